@@ -1,0 +1,1 @@
+"""Benchmarks printed by ``python -m labkit bench`` (one module per area)."""

@@ -1,0 +1,1 @@
+"""One module per ``python -m labkit`` command (see labkit/cli.py)."""

@@ -1,0 +1,44 @@
+"""``python -m labkit bench``: run the benchmarks, one JSON object per line.
+
+Each module in BENCHMARK_MODULES defines ``run() -> Iterable[dict]`` yielding
+``{"name": ..., "value": ..., "unit": ...}`` (extra keys allowed, e.g. "detail").
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+
+HELP = "run the benchmarks and print one JSON object per line"
+
+BENCHMARK_MODULES = [
+    "labkit.benchmarks.ch1",
+    "labkit.benchmarks.firmware",
+    "labkit.benchmarks.pid_motor",
+    "labkit.benchmarks.placement",
+    "labkit.benchmarks.discrepancy",
+]
+
+
+def register(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--only", action="append", default=None,
+                   help="run only benchmarks whose module name contains this text")
+
+
+def run(args) -> int:
+    failures = 0
+    for modname in BENCHMARK_MODULES:
+        if args.only and not any(o in modname for o in args.only):
+            continue
+        try:
+            module = importlib.import_module(modname)
+            for row in module.run():
+                print(json.dumps(row), flush=True)
+        except Exception as exc:  # a broken benchmark must not hide the others
+            failures += 1
+            print(json.dumps({"name": modname, "error": f"{type(exc).__name__}: {exc}"}),
+                  flush=True)
+            print(f"labkit bench: {modname} failed: {exc}", file=sys.stderr)
+    return 1 if failures else 0

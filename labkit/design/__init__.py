@@ -1,0 +1,22 @@
+"""Controller designs from the seed documents.
+
+- pid: Tustin PID forms of seed 001 (3.19, 3.21, 3.22, 3.23), PI by matching, anti-windup
+- leadlag: lead-lag by cancellation (seed 000)
+- statefeedback: state feedback + integral action + observer (seed 001 ch. 5)
+- rst: RST by the Bezout equation (seed 002)
+"""
+
+from __future__ import annotations
+
+
+def __getattr__(name):  # lazy: keep ``import labkit.design`` light
+    table = {
+        "pi_tustin": "pid", "pid_tustin": "pid", "pi_matching": "pid",
+        "leadlag_cancel": "leadlag",
+        "rst_place": "rst",
+    }
+    if name in table:
+        import importlib
+
+        return getattr(importlib.import_module(f"labkit.design.{table[name]}"), name)
+    raise AttributeError(f"module 'labkit.design' has no attribute {name!r}")

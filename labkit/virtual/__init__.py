@@ -1,0 +1,1 @@
+"""Virtual benches: simulated plants with their real imperfections (see base.Plant)."""
