@@ -18,6 +18,7 @@ BENCHMARK_MODULES = [
     "labkit.benchmarks.firmware",
     "labkit.benchmarks.pid_motor",
     "labkit.benchmarks.placement",
+    "labkit.benchmarks.rst",
     "labkit.benchmarks.discrepancy",
 ]
 
