@@ -1,0 +1,280 @@
+"""Tektronix TDS1000/TDS2000-series CSV files (as the TDS1012C-EDU writes them to a USB stick).
+
+A saved capture is a folder ``ALLnnnn`` holding ``FnnnnCH1.CSV``, ``FnnnnCH2.CSV``, optionally
+``FnnnnRFA.CSV`` (a stored reference waveform) and ``FnnnnTEK.SET`` (the scope's settings).
+Each CSV has one row per sample (2500): columns 1-2 carry the header in the first 18 rows
+(Record Length, Sample Interval, Trigger Point, Source, Vertical Units, Vertical Scale,
+Vertical Offset, Horizontal Units, Horizontal Scale, Pt Fmt, Yzero, Probe Atten, Model Number,
+Serial Number, Firmware Version; rows 4-6 are empty), columns 4-5 carry time [s] and value.
+Time is ``(i - trigger_point) * sample_interval``: t = 0 at the trigger.
+
+The ``.SET`` file is one line of SCPI settings (``:ACQUIRE:MODE AVERAGE;NUMAVG 128;...``);
+``parse_settings`` expands it into full header paths (``ACQUIRE:NUMAVG``).
+
+``write_tek_folder`` writes the same layout, so the virtual benches' captures and real ones go
+through one reader.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from labkit.capture import Capture, CaptureFormatError, _number, _read_lines, check_time
+
+#: Header rows in file order (row index -> (key, meta name, type)); rows 3-5 are blank.
+HEADER = [
+    ("Record Length", "record_length", float),
+    ("Sample Interval", "sample_interval", float),
+    ("Trigger Point", "trigger_point", float),
+    (None, None, None),
+    (None, None, None),
+    (None, None, None),
+    ("Source", "source", str),
+    ("Vertical Units", "vertical_units", str),
+    ("Vertical Scale", "vertical_scale", float),
+    ("Vertical Offset", "vertical_offset", float),
+    ("Horizontal Units", "horizontal_units", str),
+    ("Horizontal Scale", "horizontal_scale", float),
+    ("Pt Fmt", "pt_fmt", str),
+    ("Yzero", "yzero", float),
+    ("Probe Atten", "probe_atten", float),
+    ("Model Number", "model", str),
+    ("Serial Number", "serial", str),
+    ("Firmware Version", "firmware", str),
+]
+_KEYS = {k: (name, typ) for k, name, typ in HEADER if k}
+
+_FILE_RE = re.compile(r"^F(\d{4})(CH[1-4]|RF[A-D]|TEK)\.(CSV|SET)$", re.IGNORECASE)
+
+
+def _channel_name(source: str, stem_kind: str) -> str:
+    """CH1/CH2 from the Source field; stored references (RFA, Source REF1) become REFA..."""
+    if stem_kind.upper().startswith("RF"):
+        return "REF" + stem_kind[-1].upper()
+    return source.strip().upper() or stem_kind.upper()
+
+
+def load_csv(path, channel_name: str | None = None) -> Capture:
+    """Read one ``FnnnnCHx.CSV`` file into a one-channel Capture (name from Source)."""
+    path = Path(path)
+    lines = _read_lines(path)
+    header: dict = {}
+    t, v = [], []
+    for i, text in enumerate(lines):
+        if not text.strip():
+            raise CaptureFormatError(path, "empty line inside the record", i + 1)
+        fields = text.split(",")
+        if len(fields) < 5:
+            raise CaptureFormatError(
+                path, f"truncated row: {len(fields)} fields, a Tektronix row has 5 "
+                "(header key, header value, blank, time, value)", i + 1)
+        if len(fields) > 6 or (len(fields) == 6 and fields[5].strip()):
+            raise CaptureFormatError(path, f"row has {len(fields)} fields, expected 5", i + 1)
+        key = fields[0].strip()
+        if key:
+            if key not in _KEYS:
+                raise CaptureFormatError(path, f"unknown header field {key!r}", i + 1)
+            name, typ = _KEYS[key]
+            value = fields[1].strip()
+            header[name] = _number(path, i + 1, key, value) if typ is float else value
+        t.append(_number(path, i + 1, "time", fields[3]))
+        v.append(_number(path, i + 1, "value", fields[4]))
+    missing = [k for k, name, _ in HEADER if k and name not in header]
+    if missing:
+        raise CaptureFormatError(path, f"not a complete Tektronix header: missing {missing}")
+    n = int(header["record_length"])
+    if len(t) != n:
+        raise CaptureFormatError(
+            path, f"header says Record Length {n} but the file has {len(t)} samples "
+            "(truncated or padded file)", len(lines))
+    t = np.array(t)
+    check_time(path, t, range(1, len(t) + 1))
+    m = _FILE_RE.match(path.name)
+    kind = m.group(2) if m else header["source"]
+    name = channel_name or _channel_name(str(header["source"]), kind)
+    header["file"] = path.name
+    return Capture(t, {name: np.array(v)}, {name: str(header["vertical_units"])},
+                   {name: header}, str(path))
+
+
+def parse_settings(text: str) -> dict[str, str]:
+    """Expand a TEK.SET line into {full header path: value}.
+
+    SCPI rules: a command starting with ``:`` is absolute; otherwise it is relative to the
+    path of the previous command without its last node.
+    """
+    out: dict[str, str] = {}
+    base: list[str] = []
+    for cmd in text.strip().split(";"):
+        cmd = cmd.strip()
+        if not cmd:
+            continue
+        head, _, value = cmd.partition(" ")
+        if head.startswith(":"):
+            nodes = head[1:].split(":")
+        else:
+            nodes = base + head.split(":")
+        base = nodes[:-1]
+        out[":".join(nodes).upper()] = value.strip().strip('"')
+    return out
+
+
+def load_settings(path) -> dict:
+    """Read FnnnnTEK.SET: the full settings plus the acquisition fields as plain keys."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="latin-1")
+    except OSError as exc:
+        raise CaptureFormatError(path, f"cannot read settings: {exc.strerror}") from None
+    if not text.strip().startswith(":"):
+        raise CaptureFormatError(path, "not a Tektronix settings file (must start with ':')", 1)
+    s = parse_settings(text)
+
+    def num(key):
+        try:
+            return float(s[key])
+        except (KeyError, ValueError):
+            return None
+
+    return {
+        "acquisition_mode": s.get("ACQUIRE:MODE"),
+        "averages": None if num("ACQUIRE:NUMAVG") is None else int(num("ACQUIRE:NUMAVG")),
+        "trigger_source": s.get("TRIGGER:MAIN:EDGE:SOURCE"),
+        "trigger_level": num("TRIGGER:MAIN:LEVEL"),
+        "trigger_slope": s.get("TRIGGER:MAIN:EDGE:SLOPE"),
+        "horizontal_scale": num("HORIZONTAL:MAIN:SCALE"),
+        "settings": s,
+    }
+
+
+def load_folder(path) -> Capture:
+    """Read an ``ALLnnnn`` folder into one Capture with CH1, CH2 (and REFA...) channels.
+
+    Metadata: ``meta[channel]`` holds each file's header; ``meta["settings"]`` the .SET file
+    (acquisition mode, averages, trigger source, and every setting under "settings").
+    """
+    path = Path(path)
+    files = sorted(p for p in path.iterdir() if _FILE_RE.match(p.name))
+    csvs = [p for p in files if p.suffix.upper() == ".CSV"]
+    if not csvs:
+        raise CaptureFormatError(path, "unknown format: a folder without Tektronix "
+                                 "FnnnnCHx.CSV files")
+    caps = [load_csv(p) for p in csvs]
+    ref = caps[0]
+    channels, units, meta = {}, {}, {}
+    for p, c in zip(csvs, caps):
+        if len(c) != len(ref):
+            raise CaptureFormatError(
+                p, f"{len(c)} samples, but {csvs[0].name} in the same folder has {len(ref)}: "
+                "channels of one capture must have the same length")
+        if not np.allclose(c.t, ref.t, rtol=0, atol=1e-9 * max(1.0, abs(ref.t).max())):
+            raise CaptureFormatError(
+                p, f"time base differs from {csvs[0].name} (sample interval "
+                f"{c.dt:.6g} s vs {ref.dt:.6g} s)")
+        for name in c.names:
+            if name in channels:
+                raise CaptureFormatError(p, f"channel {name} appears twice in the folder")
+            channels[name] = c[name]
+            units[name] = c.units[name]
+            meta[name] = c.meta[name]
+    sets = [p for p in files if p.suffix.upper() == ".SET"]
+    if sets:
+        meta["settings"] = load_settings(sets[0])
+    meta["folder"] = path.name
+    return Capture(ref.t, channels, units, meta, str(path))
+
+
+# ------------------------------------------------------------------------- writing ----
+
+def _fmt_time(t: float, header_row: bool) -> str:
+    # The scope pads header rows with spaces and data rows with zeros (as seen in real files).
+    if header_row:
+        return f"{t:17.12f}"
+    s = f"{abs(t):015.12f}" if abs(t) < 10 else f"{abs(t):.12f}"
+    return ("-" if t < 0 or (t == 0 and np.signbit(t)) else "") + s
+
+
+def quantize_8bit(v: np.ndarray, vertical_scale: float) -> np.ndarray:
+    """Round to the scope's vertical resolution: 25 levels per division (8-bit ADC over
+    10.24 divisions); averaged waveforms are stored at the same resolution."""
+    lsb = vertical_scale / 25.0
+    return np.round(np.asarray(v, dtype=float) / lsb) * lsb
+
+
+def write_tek_csv(path, t0: float, dt: float, values, source: str, vertical_scale: float,
+                  vertical_offset: float, horizontal_scale: float, probe_atten: float = 10.0,
+                  units: str = "V", model: str = "TDS1012C-EDU", serial: str = "VIRTUAL",
+                  firmware: str = "FV:v25.07") -> Path:
+    """Write one channel as FnnnnCHx.CSV. Time of sample i is t0 + i*dt; the trigger point
+    is -t0/dt. ``values`` are written as given (quantise them first: ``quantize_8bit``)."""
+    path = Path(path)
+    values = np.asarray(values, dtype=float)
+    n = values.size
+    trig = -t0 / dt
+    hv = {
+        "record_length": f"{n:e}", "sample_interval": f"{dt:e}", "trigger_point": f"{trig:.12e}",
+        "source": source, "vertical_units": units, "vertical_scale": f"{vertical_scale:e}",
+        "vertical_offset": f"{vertical_offset:e}", "horizontal_units": "s",
+        "horizontal_scale": f"{horizontal_scale:e}", "pt_fmt": "Y", "yzero": f"{0.0:e}",
+        "probe_atten": f"{probe_atten:e}", "model": model, "serial": serial,
+        "firmware": firmware,
+    }
+    rows = []
+    for i in range(n):
+        key, name, _ = HEADER[i] if i < len(HEADER) else (None, None, None)
+        left = f"{key},{hv[name]}," if key else ",,"
+        t = (i - trig) * dt
+        rows.append(f"{left},{_fmt_time(t, i < len(HEADER))},{values[i]:10.5f},\n")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("".join(rows), encoding="ascii", newline="")
+    return path
+
+
+def settings_line(averages: int = 128, trigger_source: str = "EXT", ch_scales=(0.1, 0.1),
+                  ch_positions=(0.0, 0.0), horizontal_scale: float = 5e-3,
+                  trigger_level: float = 0.27) -> str:
+    """A TEK.SET line in the scope's own syntax (the fields labkit reads, and the usual rest)."""
+    mode = "AVERAGE" if averages > 1 else "SAMPLE"
+    parts = [":DISPLAY:FORMAT YT", "STYLE VECTORS", "PERSISTENCE 0",
+             f":ACQUIRE:MODE {mode}", f"NUMAVG {max(averages, 4)}", "STATE 1",
+             "STOPAFTER RUNSTOP"]
+    for k, (sc, pos) in enumerate(zip(ch_scales, ch_positions), start=1):
+        parts += [f":CH{k}:PROBE 1.0E1", "CURRENTPROBE 1.0E1", f"SCALE {sc:.1E}",
+                  f"POSITION {pos:.2E}", "COUPLING DC", "BANDWIDTH ON", "INVERT OFF",
+                  'YUNIT "V"']
+    parts += [":HORIZONTAL:VIEW MAIN", f"MAIN:SCALE {horizontal_scale:.1E}",
+              f":HORIZONTAL:SCALE {horizontal_scale:.1E}", ":TRIGGER:MAIN:MODE NORMAL",
+              "TYPE EDGE", "HOLDOFF:VALUE 5.0E-7", f":TRIGGER:MAIN:EDGE:SOURCE {trigger_source}",
+              "COUPLING DC", "SLOPE RISE", f":TRIGGER:MAIN:LEVEL {trigger_level:.5E}"]
+    return ";".join(parts) + "\n"
+
+
+def write_tek_folder(root, index: int, t0: float, dt: float, channels: dict, scales: dict,
+                     horizontal_scale: float, averages: int = 128, trigger_source: str = "EXT",
+                     offsets: dict | None = None, quantize: bool = True,
+                     serial: str = "VIRTUAL") -> Path:
+    """Write ``root/ALLnnnn/`` with FnnnnCHk.CSV per channel (``channels`` maps "CH1"/"CH2"/
+    "REFA" to arrays of equal length) and FnnnnTEK.SET, as the scope does.
+
+    ``scales`` maps each channel to its V/div; values are quantised to 8 bits at that scale
+    unless ``quantize`` is False. Returns the folder path.
+    """
+    folder = Path(root) / f"ALL{index:04d}"
+    offsets = offsets or {}
+    lengths = {k: np.asarray(v).size for k, v in channels.items()}
+    if len(set(lengths.values())) != 1:
+        raise ValueError(f"channels of one capture need equal lengths, got {lengths}")
+    for name, values in channels.items():
+        stem = "RF" + name[-1] if name.startswith("REF") else name
+        source = "REF" + str(ord(name[-1]) - ord("A") + 1) if name.startswith("REF") else name
+        v = quantize_8bit(values, scales[name]) if quantize else np.asarray(values, float)
+        write_tek_csv(folder / f"F{index:04d}{stem}.CSV", t0, dt, v, source, scales[name],
+                      offsets.get(name, 0.0), horizontal_scale, serial=serial)
+    chs = [scales.get("CH1", 0.1), scales.get("CH2", 0.1)]
+    (folder / f"F{index:04d}TEK.SET").write_text(
+        settings_line(averages, trigger_source, chs, horizontal_scale=horizontal_scale),
+        encoding="ascii", newline="")
+    return folder
