@@ -1,0 +1,342 @@
+"""Lead-lag controller by pole-pair cancellation and the root-locus conditions (seed 000).
+
+Seed 000, section 2.5.3, designs a digital controller for a ZOH-sampled plant (eq 16)
+
+    C(z) = K (z - alpha)(z - alpha*) / ((z - 1)(z - beta))        (eq 18, signs per errata)
+
+- the zeros ``alpha, alpha*`` cancel the plant's complex pole pair;
+- the pole at ``z = 1`` gives zero steady-state error to a step;
+- ``beta`` (real) comes from the angle condition: the loop's phase at the target pole ``p``
+  must be an odd multiple of 180 degrees, so ``p`` lies on the root locus;
+- ``K`` comes from the magnitude condition ``|C(p) G(p)| = 1`` (eq 19).
+
+:func:`leadlag_cancel` works for any discrete plant with a complex pole pair and any target
+pole inside the unit circle. Everything is evaluated exactly at ``p`` from the polynomials
+(no ``minreal``): for the seed-000 plant this gives K = 4.148568 (errata 000: the seed prints
+0.1487..., its leading 4 dropped, and its 4.148766 carries ``minreal`` round-off).
+
+The module also simulates the recursive equations (eqs 23-25) with ADC/PWM quantisation and
+actuator saturation (:func:`simulate_recursive`) and makes the "drifted" plants of the seed's
+story (:func:`scale_frequency`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from labkit import LabkitError
+
+
+class LeadLagError(LabkitError):
+    """The plant or the target pole does not admit the cancellation design."""
+
+
+def _siso_tf(Gz, argname: str = "Gz"):
+    import control as ct
+
+    if isinstance(Gz, ct.StateSpace):
+        Gz = ct.ss2tf(Gz)
+    if not isinstance(Gz, ct.TransferFunction):
+        raise LeadLagError(
+            f"{argname} must be a python-control TransferFunction or StateSpace, "
+            f"got {type(Gz).__name__}"
+        )
+    if Gz.ninputs != 1 or Gz.noutputs != 1:
+        raise LeadLagError(f"{argname} must be SISO, got {Gz.noutputs}x{Gz.ninputs}")
+    return Gz
+
+
+def _discrete_plant(Gz, argname: str = "Gz"):
+    """(num, den, Ts) of a discrete SISO plant, den monic; clear errors otherwise."""
+    Gz = _siso_tf(Gz, argname)
+    dt = Gz.dt
+    if dt is None or dt is False or dt == 0:
+        raise LeadLagError(
+            f"{argname} is continuous-time; sample it first, e.g. "
+            "control.c2d(G, Ts, 'zoh') (seed 000 eq 16)"
+        )
+    if dt is True:
+        raise LeadLagError(f"{argname} has an unspecified sampling time (dt=True); give dt=Ts")
+    num = np.trim_zeros(np.atleast_1d(np.asarray(Gz.num[0][0], dtype=float)), "f")
+    den = np.trim_zeros(np.atleast_1d(np.asarray(Gz.den[0][0], dtype=float)), "f")
+    if num.size == 0 or not np.any(num):
+        raise LeadLagError(f"{argname} is identically zero")
+    if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+        raise LeadLagError(f"{argname} has non-finite coefficients")
+    num, den = num / den[0], den / den[0]
+    return num, den, float(dt)
+
+
+def _pick_pair(poles: np.ndarray, cancel, tol: float = 1e-9):
+    """The complex plant pole (positive imaginary part) that the controller zeros cancel."""
+    upper = [q for q in poles if q.imag > tol * max(1.0, abs(q))]
+    if not upper:
+        raise LeadLagError(
+            "the plant has no complex pole pair to cancel (poles: "
+            + ", ".join(f"{q:.6g}" for q in poles)
+            + "); the seed-000 lead-lag design needs one"
+        )
+    if cancel is None:
+        # the dominant (slowest) pair: the largest magnitude
+        return max(upper, key=abs)
+    c = complex(cancel)
+    c = complex(c.real, abs(c.imag))
+    return min(upper, key=lambda q: abs(q - c))
+
+
+@dataclass(frozen=True)
+class LeadLagDesign:
+    """Result of :func:`leadlag_cancel` (seed 000 eqs 17-20).
+
+    Attributes: ``K`` (gain, eq 19), ``alpha`` (cancelled plant pole, positive imaginary
+    part), ``beta`` (real controller pole from the angle condition), ``C`` (the controller,
+    a python-control TransferFunction with ``dt = Ts``), ``Gz`` (the plant), ``p`` (target
+    pole, positive imaginary part), ``Ts``; ``beta_angle`` is the angle of ``p - beta``
+    [rad] the angle condition asks for, ``zero_angles``/``pole_angles`` the sums of the
+    angles from the loop's zeros and known poles (plant poles and z = 1) to ``p``.
+    """
+
+    K: float
+    alpha: complex
+    beta: float
+    C: object
+    Gz: object
+    p: complex
+    Ts: float
+    beta_angle: float
+    zero_angles: float
+    pole_angles: float
+    warnings: tuple = field(default=())
+
+    @property
+    def loop(self):
+        """Open loop C(z) G(z) (eq 21 before any simplification)."""
+        import control as ct
+
+        return ct.series(self.Gz, self.C, name="CG")
+
+    def closed_loop(self, Gz=None):
+        """Closed loop r -> y with unity feedback (eq 22), NOT simplified: it still holds the
+        cancelled pole pair and the zeros that cancel it. ``Gz`` lets you close the loop
+        around another plant (e.g. a drifted one) with this controller."""
+        import control as ct
+
+        G = self.Gz if Gz is None else _siso_tf(Gz)
+        return ct.feedback(ct.series(G, self.C), 1, name="T")
+
+    def effort(self, Gz=None):
+        """Transfer r -> u = C / (1 + C G), the control effort."""
+        import control as ct
+
+        G = self.Gz if Gz is None else _siso_tf(Gz)
+        return ct.feedback(self.C, G, name="U")
+
+    def minimal_closed_loop(self, Gz=None, tol: float = 1e-6):
+        """The closed loop after cancelling pole-zero pairs closer than ``tol``.
+
+        For the seed-000 design this leaves 3 poles: the designed pair p, p* and a third,
+        real pole (0.447218): eq 22 (order 7 in the seed) is a non-minimal realisation.
+        """
+        import control as ct
+
+        T = ct.minreal(self.closed_loop(Gz), tol=tol, verbose=False)
+        T.name = "Tmin"
+        return T
+
+    def controller_coefficients(self):
+        """(num, den) of C(z) in powers of z (den monic): b0 z^2 + b1 z + b2 over
+        z^2 + a1 z + a2, the coefficients of the recursive equation (eq 24)."""
+        return (np.asarray(self.C.num[0][0], float), np.asarray(self.C.den[0][0], float))
+
+
+def leadlag_cancel(Gz, p, cancel=None) -> LeadLagDesign:
+    """Design C(z) = K (z-alpha)(z-alpha*)/((z-1)(z-beta)) placing closed-loop poles at p, p*.
+
+    Parameters
+    ----------
+    Gz : discrete python-control TransferFunction (or StateSpace) with ``dt = Ts``, e.g.
+        ``control.c2d(G, Ts, 'zoh')`` (seed 000 eq 16). It must have a complex pole pair.
+    p : the desired closed-loop pole (complex, inside the unit circle; either member of the
+        conjugate pair), e.g. ``labkit.specs.z_poles(zeta, wn, Ts)`` (eq 17).
+    cancel : optional complex number: cancel the plant's complex pair nearest to it
+        (default: the pair of largest magnitude, the slowest, dominant one).
+
+    Returns a :class:`LeadLagDesign`. Raises :class:`LeadLagError` when the plant is not a
+    discrete SISO system, has no complex pair, or when ``p`` is real, outside the unit circle,
+    on a plant pole/zero, or not reachable with a real beta and K > 0 (angle condition).
+    """
+    import control as ct
+
+    num, den, Ts = _discrete_plant(Gz)
+    try:
+        p = complex(p)
+    except (TypeError, ValueError):
+        raise LeadLagError(f"p must be a complex number, got {p!r}") from None
+    if not np.isfinite(p.real) or not np.isfinite(p.imag):
+        raise LeadLagError(f"p must be finite, got {p}")
+    if abs(p) >= 1.0:
+        raise LeadLagError(
+            f"p = {p:.6g} has |p| = {abs(p):.6g} >= 1: a closed-loop pole outside (or on) "
+            "the unit circle is unstable; choose |p| < 1"
+        )
+    if abs(p.imag) <= 1e-12 * max(1.0, abs(p)):
+        raise LeadLagError(
+            f"p = {p.real:.6g} is real: the design places a complex pair p, p*; "
+            "give a complex p (e.g. labkit.specs.z_poles(zeta, wn, Ts) with zeta < 1)"
+        )
+    p = complex(p.real, abs(p.imag))
+
+    poles = np.roots(den)
+    zeros = np.roots(num) if num.size > 1 else np.array([], dtype=complex)
+    alpha = _pick_pair(poles, cancel)
+    scale = max(1.0, abs(p))
+    for q in list(poles) + list(zeros) + [1.0 + 0j]:
+        if abs(p - q) < 1e-9 * scale:
+            raise LeadLagError(f"p = {p:.6g} coincides with a plant pole/zero or z = 1")
+
+    Gp = np.polyval(num, p) / np.polyval(den, p)          # plant at p, evaluated exactly
+    zc = (p - alpha) * (p - np.conj(alpha))               # controller zeros at p
+    # sums of the angles from the loop's zeros and known poles to p (root-locus condition)
+    zero_angles = float(np.sum(np.angle(p - zeros)) + np.angle(p - alpha)
+                        + np.angle(p - np.conj(alpha)))
+    pole_angles = float(np.sum(np.angle(p - poles)) + np.angle(p - 1.0))
+    # angle condition: arg C(p)G(p) = zero_angles - pole_angles - arg(p - beta) = pi (mod 2pi)
+    # (computed from the complex values, so no sum-of-angles wrap-around issue)
+    theta = float(np.mod(np.angle(Gp * zc / (p - 1.0)) - np.pi, 2 * np.pi))
+    eps = 1e-9
+    if not (eps < theta < np.pi - eps):
+        raise LeadLagError(
+            f"angle condition: the extra pole must see p under {np.degrees(theta):.3f} deg, "
+            "which no real beta gives with K > 0 (p lies on the complementary root locus of "
+            "this structure); move p or change the controller structure"
+        )
+    beta = float(p.real - p.imag / np.tan(theta))
+    C0 = zc / ((p - 1.0) * (p - beta))
+    K = float(1.0 / abs(C0 * Gp))                          # magnitude condition (eq 19)
+
+    cnum = K * np.real(np.poly([alpha, np.conj(alpha)]))
+    cden = np.real(np.poly([1.0, beta]))
+    C = ct.tf(cnum, cden, Ts, name="C", inputs="e", outputs="u")
+    warns = []
+    if abs(beta) >= 1.0:
+        warns.append(
+            f"controller pole beta = {beta:.6g} is outside the unit circle: the controller "
+            "is unstable on its own (the firmware's coefficient check refuses it)"
+        )
+    Gname = _siso_tf(Gz)
+    return LeadLagDesign(K=K, alpha=complex(alpha), beta=beta, C=C, Gz=Gname, p=p, Ts=Ts,
+                         beta_angle=theta, zero_angles=zero_angles, pole_angles=pole_angles,
+                         warnings=tuple(warns))
+
+
+def scale_frequency(G, factor: float, name: str | None = None):
+    """The continuous plant G(s / factor): every pole and zero multiplied by ``factor``, the
+    DC gain kept. ``factor = 0.9`` is a plant 10 % slower (rise, peak and settling times
+    about 11 % longer) -- the kind of drift seed 000 reports after four weeks."""
+    import control as ct
+
+    G = _siso_tf(G, "G")
+    if G.dt not in (0, None):
+        raise LeadLagError("scale_frequency needs a continuous-time plant (dt = 0)")
+    if not factor > 0:
+        raise LeadLagError(f"factor must be > 0, got {factor!r}")
+    num = np.trim_zeros(np.asarray(G.num[0][0], float), "f")
+    den = np.trim_zeros(np.asarray(G.den[0][0], float), "f")
+    n = den.size - 1
+    m = num.size - 1
+    # G(s/f) = sum b_i (s/f)^(m-i) / sum a_i (s/f)^(n-i); multiply through by f^n
+    dnew = den * factor ** np.arange(n + 1)
+    nnew = num * factor ** (n - m + np.arange(m + 1))
+    return ct.tf(nnew, dnew, name=name or f"{G.name}_x{factor:g}".replace(".", "p"))
+
+
+@dataclass
+class LoopRecord:
+    """Samples of a simulated loop (seed 000 eqs 23-25): r, e, u (applied), v (controller
+    output before saturation), y (plant output) and ym (what the ADC read)."""
+
+    t: np.ndarray
+    r: np.ndarray
+    e: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    y: np.ndarray
+    ym: np.ndarray
+
+    @property
+    def saturated(self) -> np.ndarray:
+        """Boolean mask of the samples where the actuator clamped."""
+        return ~np.isclose(self.u, self.v, rtol=0, atol=1e-3)
+
+
+def _monic(num, den, what):
+    num = np.trim_zeros(np.atleast_1d(np.asarray(num, float)), "f")
+    den = np.trim_zeros(np.atleast_1d(np.asarray(den, float)), "f")
+    if den.size == 0 or den[0] == 0:
+        raise LeadLagError(f"{what} has a zero denominator")
+    if num.size > den.size:
+        raise LeadLagError(f"{what} is improper (numerator degree > denominator degree)")
+    b = np.concatenate([np.zeros(den.size - num.size), num]) / den[0]
+    return b, den / den[0]
+
+
+def simulate_recursive(Gz, C, r, *, board=None, u_limits=None,
+                       windup: bool = True) -> LoopRecord:
+    """Simulate the loop sample by sample with the recursive equations (seed 000 eqs 23-25).
+
+    Plant (eq 23):  c[k] = sum_i b_i u[k-i] - sum_i a_i c[k-i]  (strictly proper Gz).
+    Controller (eq 24): v[k] = sum_i d_i e[k-i] - sum_i g_i v[k-i] (or of u, see ``windup``).
+    Error (eq 25): e[k] = r[k] - c_adc[k].
+
+    ``board`` (a :class:`labkit.virtual.base.BoardSpec`, e.g. ``F28335``) quantises the
+    measurement through the ADC and the actuator through the PWM, both saturating at the
+    converters' ranges; ``u_limits=(umin, umax)`` clamps the actuator (default: the board's
+    PWM range, or no clamp without a board). With ``windup=True`` the controller's own
+    history holds its unclamped output (as the SOS firmware's internal state does); with
+    ``False`` the clamped value re-enters it (anti-windup as in the RST firmware).
+    Plant and controller start at rest at zero (the seed's start-up step from 0 V).
+    """
+    num_p, den_p, Ts = _discrete_plant(Gz)
+    bp, ap = _monic(num_p, den_p, "Gz")
+    if bp[0] != 0.0:
+        raise LeadLagError("Gz must be strictly proper (a ZOH plant is): algebraic loop")
+    Cd = _siso_tf(C, "C")
+    bc, ac = _monic(Cd.num[0][0], Cd.den[0][0], "C")
+    r = np.asarray(r, dtype=float)
+    if r.ndim != 1 or r.size == 0 or not np.all(np.isfinite(r)):
+        raise LeadLagError("r must be a non-empty 1-D array of finite values")
+    if u_limits is None and board is not None:
+        u_limits = (board.u_min, board.u_max)
+    if u_limits is not None:
+        lo, hi = float(u_limits[0]), float(u_limits[1])
+        if not lo < hi:
+            raise LeadLagError(f"u_limits must be (umin, umax) with umin < umax, got {u_limits}")
+    n = r.size
+    npl, nc = ap.size - 1, ac.size - 1
+    y_hist = np.zeros(npl)             # c[k-1], c[k-2], ...
+    u_hist = np.zeros(npl)             # u[k-1], ...  (applied to the plant)
+    e_hist = np.zeros(nc)              # e[k-1], ...
+    v_hist = np.zeros(nc)              # controller output history
+    out = {k: np.empty(n) for k in ("e", "u", "v", "y", "ym")}
+    for k in range(n):
+        y = float(bp[1:] @ u_hist - ap[1:] @ y_hist)
+        ym = board.quantize_adc(y) if board is not None else y
+        e = r[k] - ym
+        v = float(bc[0] * e + bc[1:] @ e_hist - ac[1:] @ v_hist)
+        u = v
+        if u_limits is not None:
+            u = min(max(u, lo), hi)
+        if board is not None:
+            u = board.quantize_u(u)
+        for name, val in (("e", e), ("u", u), ("v", v), ("y", y), ("ym", ym)):
+            out[name][k] = val
+        if npl:
+            y_hist = np.roll(y_hist, 1); y_hist[0] = y
+            u_hist = np.roll(u_hist, 1); u_hist[0] = u
+        if nc:
+            e_hist = np.roll(e_hist, 1); e_hist[0] = e
+            v_hist = np.roll(v_hist, 1); v_hist[0] = v if windup else u
+    t = np.arange(n) * Ts
+    return LoopRecord(t=t, r=r, e=out["e"], u=out["u"], v=out["v"], y=out["y"], ym=out["ym"])
