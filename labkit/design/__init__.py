@@ -12,6 +12,9 @@ from __future__ import annotations
 def __getattr__(name):  # lazy: keep ``import labkit.design`` light
     table = {
         "pi_tustin": "pid", "pid_tustin": "pid", "pi_matching": "pid",
+        "pd_tustin": "pid", "pid_three_part": "pid", "pid_vector": "pid",
+        "pid_continuous": "pid", "pi_cancellation": "pid", "zoh_first_order": "pid",
+        "simulate_pid": "pid",
         "leadlag_cancel": "leadlag",
         "rst_place": "rst",
     }

@@ -1,0 +1,479 @@
+"""Discrete PID of seed 001 (chapter 3) and the PI designs of seeds 001 and 003.
+
+The continuous law is eq 3.7 of seed 001 (derivative on the measurement, filter N):
+
+    U(s) = Kp (1 + 1/(Ti s)) E(s) - Kp Td s / (Td/N s + 1) Y(s)
+
+and every discrete form here is its Tustin (bilinear, eq 3.16) discretisation, so each equals
+``control.c2d(..., 'tustin')`` of the corresponding continuous transfer function (the tests check
+it to 1e-12):
+
+- :func:`pid_three_part` - eq 3.19 a-d: proportional, trapezoidal integral (3.11), filtered
+  derivative (3.18); this is also the firmware's PID (firmware/PROTOCOL.md section 3), whose
+  parameter vector :func:`pid_vector` builds.
+- :func:`pid_tustin` - eq 3.21, one difference equation, with the two corrections of the errata
+  (the e(t_k) coefficient is Kp(2Ti+h)/(2Ti); the y coefficient is -2KpTdN/(2Td+Nh)).
+- :func:`pi_tustin` - eq 3.22.  :func:`pd_tustin` - eq 3.23 with the errata's sign (-) on y.
+
+Designs: :func:`pi_matching` (seed 001 3.2.2 eqs 3.26-3.27; seed 003 eqs 4-8) reports the TRUE
+closed-loop overshoot, which the textbook formula misses because (3.27) has no zero while (3.26)
+has one at s = -1/Ti; :func:`pi_cancellation` (Ti = tau); :func:`zoh_first_order` (example 4.1).
+
+:func:`simulate_pid` runs the discrete loop (float64, for teaching; the float32 firmware-exact
+controller is ``labkit.controllers.PID``) with actuator saturation, anti-windup by clamping
+(conditional integration) or back-calculation, and a bumpless start.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from labkit import LabkitError
+
+
+class DesignError(LabkitError):
+    """A design argument is out of its domain (non-positive time, impossible spec...)."""
+
+
+def _positive(name: str, value: float) -> float:
+    value = float(value)
+    if not math.isfinite(value) or value <= 0:
+        raise DesignError(f"{name} must be a positive finite number, got {value!r}")
+    return value
+
+
+def _finite(name: str, value: float) -> float:
+    value = float(value)
+    if not math.isfinite(value):
+        raise DesignError(f"{name} must be finite, got {value!r}")
+    return value
+
+
+def _nonneg(name: str, value: float) -> float:
+    value = float(value)
+    if not math.isfinite(value) or value < 0:
+        raise DesignError(f"{name} must be >= 0 and finite, got {value!r}")
+    return value
+
+
+# --------------------------------------------------------------------------------------------
+# Continuous laws (eq 3.7) - python-control transfer functions
+# --------------------------------------------------------------------------------------------
+
+def pid_continuous(Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0):
+    """The two parts of eq 3.7 as python-control TFs: ``(C_e, C_y)``.
+
+    ``C_e(s) = Kp (1 + 1/(Ti s))`` acts on the error (``Ti = inf``: proportional only);
+    ``C_y(s) = -Kp Td s / (Td/N s + 1)`` (eq 3.6) acts on the measurement (zero when Td = 0).
+    """
+    import control
+
+    Kp = _finite("Kp", Kp)
+    Td = _nonneg("Td", Td)
+    if math.isinf(float(Ti)):
+        ce = control.tf([Kp], [1.0], name="C_e")
+    else:
+        Ti = _positive("Ti", Ti)
+        ce = control.tf([Kp * Ti, Kp], [Ti, 0.0], name="C_e")
+    if Td == 0.0:
+        cy = control.tf([0.0], [1.0], name="C_y")
+    else:
+        N = _positive("N", N)
+        cy = control.tf([-Kp * Td, 0.0], [Td / N, 1.0], name="C_y")
+    return ce, cy
+
+
+# --------------------------------------------------------------------------------------------
+# Tustin difference equations (eqs 3.19, 3.21, 3.22, 3.23)
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class PIDThreePart:
+    """Coefficients of eq 3.19: ``u_p = kp e``; ``u_I += ki (e + e1)``;
+    ``u_D = ad u_D - bd (y - y1)``; ``u = u_p + u_I + u_D``."""
+
+    kp: float
+    ki: float
+    ad: float
+    bd: float
+
+
+def pid_three_part(Kp: float, Ti: float, Td: float, N: float, h: float) -> PIDThreePart:
+    """Eq 3.19 (with 3.11 and 3.18): ki = Kp h/(2Ti), ad = (2Td-Nh)/(2Td+Nh),
+    bd = 2 Kp Td N/(2Td+Nh).  ``Ti = inf`` gives ki = 0 (P or PD).
+
+    With Td = 0 there is no derivative (bd = 0); ad is then reported as 0 instead of the
+    formula's -1 (a filter pole at z = -1 that the firmware's stability check refuses and that
+    has no effect, since u_D stays 0).
+    """
+    Kp = _finite("Kp", Kp)
+    h = _positive("h", h)
+    Td = _nonneg("Td", Td)
+    ki = 0.0 if math.isinf(float(Ti)) else Kp * h / (2.0 * _positive("Ti", Ti))
+    if Td == 0.0:
+        return PIDThreePart(Kp, ki, 0.0, 0.0)
+    N = _positive("N", N)
+    den = 2.0 * Td + N * h
+    return PIDThreePart(Kp, ki, (2.0 * Td - N * h) / den, 2.0 * Kp * Td * N / den)
+
+
+def pi_tustin(Kp: float, Ti: float, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """Eq 3.22: U(z)/E(z) = (b0 + b1 z^-1)/(1 - z^-1), returned as ``(b, a)`` in powers of z^-1.
+
+    ``b = [Kp(2Ti+Ts)/(2Ti), Kp(Ts-2Ti)/(2Ti)]``, ``a = [1, -1]``.
+    """
+    Kp = _finite("Kp", Kp)
+    Ti = _positive("Ti", Ti)
+    Ts = _positive("Ts", Ts)
+    b = np.array([Kp * (2 * Ti + Ts) / (2 * Ti), Kp * (Ts - 2 * Ti) / (2 * Ti)])
+    return b, np.array([1.0, -1.0])
+
+
+@dataclass(frozen=True)
+class TustinLaw:
+    """A two-input difference equation in powers of z^-1:
+    ``a(z^-1) u = b_e(z^-1) e + b_y(z^-1) y`` with ``a[0] = 1``."""
+
+    b_e: np.ndarray
+    b_y: np.ndarray
+    a: np.ndarray
+
+    def step(self, e: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Run the difference equation on sequences e, y from zero initial conditions."""
+        from scipy.signal import lfilter
+
+        e = np.asarray(e, float)
+        y = np.asarray(y, float)
+        if e.shape != y.shape:
+            raise DesignError(f"e and y must have the same shape, got {e.shape} and {y.shape}")
+        return lfilter(self.b_e, self.a, e) + lfilter(self.b_y, self.a, y)
+
+
+def pd_tustin(Kp: float, Td: float, N: float, h: float) -> TustinLaw:
+    """Eq 3.23 corrected (errata: the y term has a minus sign, the derivative acts on -y):
+
+    u(k) = ad u(k-1) + Kp [e(k) - ad e(k-1)] - bd [y(k) - y(k-1)],
+    ad = (2Td - Nh)/(2Td + Nh), bd = 2 Kp Td N/(2Td + Nh).
+    """
+    c = pid_three_part(Kp, math.inf, _positive("Td", Td), N, h)
+    return TustinLaw(
+        b_e=np.array([c.kp, -c.kp * c.ad]),
+        b_y=np.array([-c.bd, c.bd]),
+        a=np.array([1.0, -c.ad]),
+    )
+
+
+def pid_tustin(Kp: float, Ti: float, Td: float, N: float, h: float) -> TustinLaw:
+    """Eq 3.21 corrected per the errata: one difference equation for the whole PID,
+    denominator (1 - z^-1)(1 - ad z^-1):
+
+    u(k) = 4Td/(2Td+Nh) u(k-1) + (Nh-2Td)/(2Td+Nh) u(k-2)
+         + Kp(2Ti+h)/(2Ti) e(k)                                     [errata]
+         + Kp/Ti (Nh^2 - 4TdTi)/(2Td+Nh) e(k-1)
+         + Kp/(2Ti) (Nh^2 - 2hTd - 2TiNh + 4TdTi)/(2Td+Nh) e(k-2)
+         - 2KpTdN/(2Td+Nh) [y(k) - 2y(k-1) + y(k-2)]                 [errata]
+    """
+    Kp = _finite("Kp", Kp)
+    Ti = _positive("Ti", Ti)
+    Td = _positive("Td", Td)
+    N = _positive("N", N)
+    h = _positive("h", h)
+    D = 2 * Td + N * h
+    a = np.array([1.0, -4 * Td / D, -(N * h - 2 * Td) / D])
+    b_e = np.array([
+        Kp * (2 * Ti + h) / (2 * Ti),
+        Kp / Ti * (N * h * h - 4 * Td * Ti) / D,
+        Kp / (2 * Ti) * (N * h * h - 2 * h * Td - 2 * Ti * N * h + 4 * Td * Ti) / D,
+    ])
+    g = 2 * Kp * Td * N / D
+    return TustinLaw(b_e=b_e, b_y=np.array([-g, 2 * g, -g]), a=a)
+
+
+def pid_vector(Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, h: float = 1e-3,
+               umin: float = -15.0, umax: float = 15.0, aw: int | str = "backcalc",
+               Tt: float | None = None) -> list[float]:
+    """The firmware's PID parameter vector ``[kp, ki, ad, bd, kb, umin, umax, aw]``
+    (firmware/PROTOCOL.md section 3) from the eq 3.19 design.
+
+    ``aw``: 0/"none", 1/"clamp" (conditional integration), 2/"backcalc" (back-calculation
+    with kb = h/Tt; default Tt = sqrt(Ti Td), or Ti for a PI, the usual rule of thumb).
+    ``labkit.controllers.PID.from_vector("PID", pid_vector(...))`` (or ``PID.from_gains`` with the
+    same arguments) gives the float32 controller the firmware runs.
+    """
+    c = pid_three_part(Kp, Ti, Td, N, h)
+    mode = _aw_mode(aw)
+    umin = _finite("umin", umin)
+    umax = _finite("umax", umax)
+    if not umin < umax:
+        raise DesignError(f"umin must be < umax, got umin={umin}, umax={umax}")
+    kb = 0.0
+    if mode == 2:
+        kb = float(h) / _positive("Tt", _default_tt(Ti, Td) if Tt is None else Tt)
+    return [c.kp, c.ki, c.ad, c.bd, kb, umin, umax, float(mode)]
+
+
+def _default_tt(Ti: float, Td: float) -> float:
+    if math.isinf(float(Ti)):
+        raise DesignError("back-calculation needs Tt when there is no integral action (Ti = inf)")
+    return math.sqrt(Ti * Td) if Td > 0 else float(Ti)
+
+
+_AW = {"none": 0, "clamp": 1, "conditional": 1, "backcalc": 2, "back-calculation": 2}
+
+
+def _aw_mode(aw: int | str) -> int:
+    if isinstance(aw, str):
+        if aw.lower() not in _AW:
+            raise DesignError(f"aw must be one of {sorted(_AW)} or 0/1/2, got {aw!r}")
+        return _AW[aw.lower()]
+    if aw not in (0, 1, 2):
+        raise DesignError(f"aw must be 0 (none), 1 (clamp) or 2 (back-calculation), got {aw!r}")
+    return int(aw)
+
+
+# --------------------------------------------------------------------------------------------
+# PI designs
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class PIDesign:
+    """A PI design for the first-order plant K/(tau s + 1) and what it really does.
+
+    ``Kp``, ``Ti`` (C(s) = Kp(1 + 1/(Ti s)), seed 001 eq 3.25) and ``ki = 1/Ti`` (seed 003's
+    form C(s) = kp(1 + ki/s), eq 5). ``closed_loop``: the true loop (eq 3.26 / 6, with its zero
+    at -1/Ti); ``target``: the second-order model that was matched; ``true_overshoot`` and
+    ``target_overshoot`` in percent; ``settling_time`` (2 % band) of the true loop.
+    """
+
+    Kp: float
+    Ti: float
+    K: float
+    tau: float
+    method: str
+    closed_loop: object = field(repr=False)
+    target: object = field(repr=False)
+    true_overshoot: float = 0.0
+    target_overshoot: float = 0.0
+    settling_time: float = 0.0
+    target_settling_time: float = 0.0
+
+    @property
+    def ki(self) -> float:
+        return 1.0 / self.Ti
+
+    def tustin(self, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+        """Eq 3.22 coefficients ``(b, a)`` of this PI at sampling period Ts."""
+        return pi_tustin(self.Kp, self.Ti, Ts)
+
+    def vector(self, h: float, umin: float, umax: float, aw="backcalc", Tt=None) -> list[float]:
+        """The firmware PID vector of this PI (see :func:`pid_vector`)."""
+        return pid_vector(self.Kp, self.Ti, 0.0, 10.0, h, umin, umax, aw, Tt)
+
+
+def _plant(K: float, tau: float):
+    import control
+
+    return control.tf([K], [tau, 1.0], name="G")
+
+
+def _step_numbers(sys, band: float = 0.02, points: int = 40001) -> tuple[float, float]:
+    """Overshoot [%] and settling time [s] of a stable continuous system's step response on a
+    fine grid (python-control's step_info uses a coarse default grid: 1.989 s instead of the
+    exact 1.956 s for a first-order loop with tau = 0.5 s)."""
+    import control
+
+    slowest = min(abs(float(np.real(p))) for p in control.poles(sys))
+    T = np.linspace(0.0, 12.0 / slowest, points)
+    y = np.asarray(control.step_response(sys, T).outputs, float).ravel()
+    yf = float(control.dcgain(sys))
+    overshoot = max(0.0, 100.0 * (float(y.max()) - yf) / abs(yf))
+    out = np.nonzero(np.abs(y - yf) > band * abs(yf))[0]
+    if len(out) == 0:
+        return overshoot, 0.0
+    k = int(out[-1])
+    if k + 1 >= len(T):
+        return overshoot, math.inf
+    # linear interpolation of the last crossing of the band edge
+    edge = yf + np.sign(y[k] - yf) * band * abs(yf)
+    frac = (edge - y[k]) / (y[k + 1] - y[k]) if y[k + 1] != y[k] else 0.0
+    return overshoot, float(T[k] + frac * (T[k + 1] - T[k]))
+
+
+def _pi_closed_loop(K: float, tau: float, Kp: float, Ti: float):
+    import control
+
+    c = control.tf([Kp * Ti, Kp], [Ti, 0.0], name="C")
+    return control.feedback(c * _plant(K, tau), 1, name="T")
+
+
+def pi_matching(K: float, tau: float, zeta: float, wn: float, target: str = "3.27") -> PIDesign:
+    """PI by second-order matching of the closed-loop denominator.
+
+    The loop PI x K/(tau s + 1) has (seed 001 eq 3.26; seed 003 eq 6, delay ignored)
+    ``H(s) = (K Kp/tau)(s + 1/Ti) / (s^2 + (1 + K Kp)/tau s + K Kp/(tau Ti))``.
+    Matching the denominator with ``s^2 + 2 zeta wn s + wn^2`` gives
+
+        Kp = (2 zeta wn tau - 1)/K,    Ti = K Kp/(tau wn^2)   (seed 003: ki = 1/Ti).
+
+    ``target`` is the model compared with: "3.27" (seed 001, no zero: wn^2/(s^2+...)) or "eq4"
+    (seed 003 eq 4, (2 zeta wn s + wn^2)/(s^2+...)). The zero at s = -1/Ti of the true loop is
+    ignored by (3.27), so the true overshoot is larger than the formula's (seed 001 case:
+    14.4 % against 10 %).
+    """
+    import control
+
+    K = _finite("K", K)
+    if K == 0:
+        raise DesignError("plant gain K must be non-zero")
+    tau = _positive("tau", tau)
+    zeta = _positive("zeta", zeta)
+    wn = _positive("wn", wn)
+    Kp = (2 * zeta * wn * tau - 1) / K
+    if K * Kp <= 0:
+        raise DesignError(
+            f"2 zeta wn tau = {2 * zeta * wn * tau:.4g} <= 1: the spec is slower than the open "
+            "loop; a PI with positive gain cannot place these poles (choose a larger zeta*wn)")
+    Ti = K * Kp / (tau * wn * wn)
+    if target == "3.27":
+        tgt = control.tf([wn * wn], [1, 2 * zeta * wn, wn * wn], name="H_3_27")
+    elif target == "eq4":
+        tgt = control.tf([2 * zeta * wn, wn * wn], [1, 2 * zeta * wn, wn * wn], name="G_m")
+    else:
+        raise DesignError(f"target must be '3.27' or 'eq4', got {target!r}")
+    cl = _pi_closed_loop(K, tau, Kp, Ti)
+    os_true, ts_true = _step_numbers(cl)
+    os_tgt, ts_tgt = _step_numbers(tgt)
+    return PIDesign(Kp, Ti, K, tau, "matching", cl, tgt, os_true, os_tgt, ts_true, ts_tgt)
+
+
+def pi_cancellation(K: float, tau: float, ts: float, rule: float = 4.0) -> PIDesign:
+    """PI that cancels the plant pole: Ti = tau, so the loop is first order,
+    ``T(s) = 1/(tau_cl s + 1)`` with ``tau_cl = tau/(K Kp)``; no zero left, no overshoot.
+
+    Kp is chosen so that ``rule * tau_cl = ts`` (rule = 4, the handout's ts = 4 tau: the exact
+    2 % settling time is ln(50) tau_cl = 3.91 tau_cl, see the errata).
+    """
+    K = _finite("K", K)
+    tau = _positive("tau", tau)
+    ts = _positive("ts", ts)
+    rule = _positive("rule", rule)
+    if K == 0:
+        raise DesignError("plant gain K must be non-zero")
+    tau_cl = ts / rule
+    Kp = tau / (K * tau_cl)
+    cl = _pi_closed_loop(K, tau, Kp, tau)
+    import control
+
+    tgt = control.tf([1.0], [tau_cl, 1.0], name="T_1st")
+    os_true, ts_true = _step_numbers(cl)
+    return PIDesign(Kp, tau, K, tau, "cancellation", cl, tgt, os_true, 0.0, ts_true,
+                    math.log(50.0) * tau_cl)
+
+
+def zoh_first_order(K: float, tau: float, h: float) -> tuple[float, float]:
+    """ZOH of K/(tau s + 1) (seed 001 example 4.1): y(k+1) = phi y(k) + gamma u(k),
+    phi = exp(-h/tau), gamma = K (1 - phi)."""
+    K = _finite("K", K)
+    phi = math.exp(-_positive("h", h) / _positive("tau", tau))
+    return phi, K * (1.0 - phi)
+
+
+# --------------------------------------------------------------------------------------------
+# Discrete loop with saturation and anti-windup
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class LoopResult:
+    """Samples of a simulated discrete loop: t, r, y (measured), u (applied), v (unclamped),
+    i (integrator state)."""
+
+    t: np.ndarray
+    r: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    i: np.ndarray
+
+    def overshoot(self, r_final: float | None = None, y_start: float | None = None) -> float:
+        """Percent overshoot of y over the final reference, relative to the step size."""
+        rf = float(self.r[-1]) if r_final is None else float(r_final)
+        y0 = float(self.y[0]) if y_start is None else float(y_start)
+        if rf == y0:
+            raise DesignError("overshoot undefined: the reference does not move from y(0)")
+        return 100.0 * max(0.0, (float(np.max((self.y - rf) * np.sign(rf - y0)))) / abs(rf - y0))
+
+    def saturated_time(self) -> float:
+        """Time [s] during which the actuator was clamped."""
+        h = float(self.t[1] - self.t[0]) if len(self.t) > 1 else 0.0
+        return h * int(np.count_nonzero(self.u != self.v))
+
+
+def simulate_pid(plant, Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, *,
+                 h: float, r, umin: float = -math.inf, umax: float = math.inf,
+                 aw: int | str = "none", Tt: float | None = None, u0: float = 0.0,
+                 bumpless: bool = False, output=None) -> LoopResult:
+    """Simulate the discrete PID of eq 3.19 closing the loop on ``plant``.
+
+    ``plant``: a discrete python-control system with dt = h (e.g. ``control.c2d(G, h)``, ZOH),
+    single input/output, started in equilibrium at the input ``u0`` (or at rest if it has an
+    integrator and u0 = 0). ``r``: reference samples (array; its length sets the horizon).
+    ``output(y) -> y``: optional measurement map (noise, quantisation).
+    Saturation clamps u to [umin, umax]. Anti-windup ``aw`` as in firmware/PROTOCOL.md:
+    "none", "clamp" (hold the integrator while clamped and the error pushes further) or
+    "backcalc" (I += kb (u - v), kb = h/Tt). The derivative's y1 starts at y(0), as in the
+    firmware (no derivative kick at START). ``bumpless=True`` also starts the integrator at
+    ``u0 - Kp e(0)``, so the first output equals ``u0``, the actuator value in use when the
+    controller takes over (default False: I = 0 at START, as the firmware does).
+    """
+    import control
+
+    if not isinstance(plant, control.InputOutputSystem) or not control.isdtime(plant, strict=True):
+        raise DesignError("plant must be a discrete-time python-control system (use control.c2d)")
+    if plant.dt is not True and abs(float(plant.dt) - h) > 1e-12 * h:
+        raise DesignError(f"plant.dt = {plant.dt} differs from the controller's h = {h}")
+    sys = control.ss(plant)
+    A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
+    if B.shape[1] != 1 or C.shape[0] != 1:
+        raise DesignError("plant must be single-input single-output")
+    if np.any(D != 0):
+        raise DesignError("plant must be strictly proper (no direct feedthrough)")
+    c = pid_three_part(Kp, Ti, Td, N, h)
+    mode = _aw_mode(aw)
+    kb = h / _positive("Tt", _default_tt(Ti, Td) if Tt is None else Tt) if mode == 2 else 0.0
+    r = np.asarray(r, float).ravel()
+    n = len(r)
+    # equilibrium state at input u0: x = A x + B u0
+    try:
+        x = np.linalg.solve(np.eye(A.shape[0]) - A, B[:, 0] * u0)
+    except np.linalg.LinAlgError:
+        if u0 != 0:
+            raise DesignError("the plant has an integrator: it has no equilibrium at u0 != 0")
+        x = np.zeros(A.shape[0])
+    out = {k: np.empty(n) for k in ("y", "u", "v", "i")}
+    I = D_ = e1 = 0.0
+    y1 = None
+    for k in range(n):
+        yk = float(C[0] @ x)
+        if output is not None:
+            yk = float(output(yk))
+        e = r[k] - yk
+        if y1 is None:  # first sample
+            y1 = yk
+            if bumpless:
+                I = u0 - c.kp * e - c.ki * e
+        P = c.kp * e
+        D_ = c.ad * D_ - c.bd * (yk - y1)
+        In = I + c.ki * (e + e1)
+        v = P + In + D_
+        u = min(max(v, umin), umax)
+        if mode == 1 and u != v and (v - u) * e > 0:
+            In = I
+        elif mode == 2:
+            In = In + kb * (u - v)
+        I, e1, y1 = In, e, yk
+        out["y"][k], out["u"][k], out["v"][k], out["i"][k] = yk, u, v, I
+        x = A @ x + B[:, 0] * u
+    return LoopResult(np.arange(n) * h, r, out["y"], out["u"], out["v"], out["i"])
