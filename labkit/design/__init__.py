@@ -17,6 +17,8 @@ def __getattr__(name):  # lazy: keep ``import labkit.design`` light
         "simulate_pid": "pid",
         "leadlag_cancel": "leadlag",
         "rst_place": "rst",
+        "robust_tracking": "statefeedback", "state_feedback": "statefeedback",
+        "observer_gain": "statefeedback",
     }
     if name in table:
         import importlib

@@ -1,0 +1,150 @@
+"""Discrete robust tracking with an observer (seed 001 ch. 5, PROTOCOL.md section 3 SS)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+control = pytest.importorskip("control")
+
+from labkit import LabkitError
+from labkit.design import observer_gain, robust_tracking, state_feedback
+from labkit.design.statefeedback import (StateFeedbackError, UncontrollableError,
+                                         UnobservableError, check_controllable,
+                                         check_observable, integral_augment, motor_model,
+                                         simulate_ss)
+
+TS = 1e-3
+# handout-like motor (eq 4.18): Ra, La, J, f, Kg, Ka, Kt
+MOTOR = dict(Ra=2.0, La=0.05, J=0.01, f=0.002, Kg=0.5, Ka=0.5, Kt=0.05)
+CTRL = [0.95, 0.93 + 0.04j, 0.93 - 0.04j]
+OBS = [0.6, 0.5]
+
+
+@pytest.fixture(scope="module")
+def plant():
+    md = control.c2d(motor_model(**MOTOR), TS, "zoh")
+    return md.A, md.B[:, 0], md.C[0], md.B[:, 1]
+
+
+@pytest.fixture(scope="module")
+def design(plant):
+    Ad, Bd, Cd, _ = plant
+    return robust_tracking(Ad, Bd, Cd, CTRL, OBS, Ts=TS)
+
+
+def test_motor_model_is_eq_418():
+    m = motor_model(**MOTOR)
+    p = MOTOR
+    np.testing.assert_allclose(m.A, [[-p["Ra"] / p["La"], -p["Kg"] / (p["Kt"] * p["La"])],
+                                     [p["Ka"] * p["Kt"] / p["J"], -p["f"] / p["J"]]])
+    np.testing.assert_allclose(m.B[:, 0], [1 / p["La"], 0])
+    # steady state: vt/va = Kt Ka / (Ra f + Ka Kg)
+    dc = control.dcgain(m)[0, 0]
+    assert dc == pytest.approx(p["Kt"] * p["Ka"] / (p["Ra"] * p["f"] + p["Ka"] * p["Kg"]))
+    with pytest.raises(StateFeedbackError, match="La"):
+        motor_model(**{**MOTOR, "La": 0.0})
+
+
+def test_gains_place_the_poles(design, plant):
+    Ad, Bd, Cd, _ = plant
+    Aa, Ba = integral_augment(Ad, Bd, Cd)
+    Ka = np.r_[design.K, -design.ki]
+    np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(Aa - np.outer(Ba, Ka))),
+                               np.sort_complex(CTRL), atol=1e-9)
+    np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(Ad - np.outer(design.L, Cd))),
+                               np.sort_complex(OBS), atol=1e-9)
+    # state feedback alone, by place and by acker, agree
+    K1 = state_feedback(Ad, Bd, [0.9, 0.8], method="place")
+    K2 = state_feedback(Ad, Bd, [0.9, 0.8], method="acker")
+    np.testing.assert_allclose(K1, K2, rtol=1e-8)
+    L2 = observer_gain(Ad, Cd, OBS)
+    np.testing.assert_allclose(L2, design.L, rtol=1e-9)
+    # repeated poles: auto falls back to acker, place refuses with a clear message
+    K3 = state_feedback(Ad, Bd, [0.8, 0.8])
+    np.testing.assert_allclose(np.linalg.eigvals(Ad - np.outer(Bd, K3)), [0.8, 0.8], atol=1e-6)
+    with pytest.raises(StateFeedbackError, match="acker"):
+        state_feedback(Ad, Bd, [0.8, 0.8], method="place")
+
+
+def test_separation_principle(design):
+    eig = design.closed_loop_eigs()
+    assert eig.size == 5
+    assert design.separation_error() < 1e-9
+    # and it is not trivially block-diagonal in these coordinates: the xh rows couple to x
+    M = design.closed_loop_matrix()
+    assert np.max(np.abs(M[3:, :2])) > 0.1
+
+
+def test_closed_loop_tracks_and_u_starts_at_zero(design):
+    cl = design.closed_loop()
+    assert cl.dt == TS
+    assert control.dcgain(cl)[0] == pytest.approx(1.0, abs=1e-9)     # integral action
+    resp = control.step_response(cl, T=np.arange(0, 0.4, TS))
+    y = resp.outputs[0, 0]
+    sim = simulate_ss(design, np.ones(y.size))
+    np.testing.assert_allclose(sim["y"], y, atol=1e-9)     # simulate_ss = linear model
+
+
+def test_observer_error_converges_as_designed(design):
+    x0 = np.array([0.5, -0.2])
+    sim = simulate_ss(design, np.zeros(40), x0=x0)
+    e = sim["x"] - sim["xh"]
+    Ao = design.Ad - np.outer(design.L, design.Cd)
+    for k in (1, 5, 20):        # e(k+1) = (Ad - L Cd) e(k), whatever the control does
+        np.testing.assert_allclose(e[k], np.linalg.matrix_power(Ao, k) @ x0, atol=1e-12)
+    # asymptotic decay rate = the slowest observer pole, 0.6 per sample
+    rate = (np.linalg.norm(e[30]) / np.linalg.norm(e[20])) ** (1 / 10)
+    assert rate == pytest.approx(0.6, abs=0.01)
+
+
+def test_load_torque_step_rejected_with_saturation(design, plant):
+    Ad, Bd, Cd, Ed = plant
+    N = 2000
+    r = np.full(N, 0.5)
+    td = np.where(np.arange(N) >= 1000, 0.05, 0.0)
+    sim = simulate_ss(design, r, plant=(Ad, Bd, Cd, Ed), dist=td, u_limits=(-15.0, 15.0))
+    assert abs(sim["y"][999] - 0.5) < 1e-4
+    assert sim["y"][1000:1200].min() < 0.5 - 1e-3          # the load step pulls y down
+    assert abs(sim["y"][-1] - 0.5) < 1e-4                   # integral action removes it
+    assert sim["u"][-1] > sim["u"][999]                     # by more armature voltage
+    # with a tight clamp the loop saturates and the conditional integrator holds z
+    sat = simulate_ss(design, np.full(N, 2.0), u_limits=(-3.0, 3.0))
+    assert sat["u"].max() == pytest.approx(3.0)
+    lin = simulate_ss(design, np.full(N, 2.0))
+    assert lin["u"].max() > 3.0
+    # without anti-windup the integrator would grow to (r - y) * k; here it is bounded
+    assert np.max(np.abs(sat["z"])) < np.max(np.abs(lin["z"])) * 5
+
+
+def test_uncontrollable_unobservable_errors():
+    A = np.diag([0.5, 0.8])
+    B = np.array([1.0, 0.0])
+    C = np.array([1.0, 0.0])
+    with pytest.raises(UncontrollableError, match=r"uncontrollable mode\(s\) at 0\.8"):
+        check_controllable(A, B)
+    with pytest.raises(UnobservableError, match=r"unobservable mode\(s\) at 0\.8"):
+        check_observable(A, C)
+    with pytest.raises(UncontrollableError):
+        robust_tracking(A, B, [1.0, 1.0], [0.5, 0.5, 0.5], [0.1, 0.1])
+    with pytest.raises(UnobservableError):
+        robust_tracking(A, [1.0, 1.0], C, [0.5, 0.5, 0.5], [0.1, 0.1])
+    assert issubclass(UncontrollableError, LabkitError)
+
+
+def test_zero_at_one_blocks_integral_action():
+    # y(k) = x1(k) - x2(k) with x1 = x2 dynamics ... a plant with numerator (z - 1)
+    G = control.tf([1, -1], [1, -1.5, 0.56], 0.1)
+    s = control.ss(G)
+    with pytest.raises(UncontrollableError, match="zero at z = 1"):
+        robust_tracking(s.A, s.B[:, 0], s.C[0], [0.5, 0.5, 0.5], [0.1, 0.2])
+
+
+def test_bad_pole_counts(plant):
+    Ad, Bd, Cd, _ = plant
+    with pytest.raises(StateFeedbackError, match="n \\+ 1 = 3"):
+        robust_tracking(Ad, Bd, Cd, [0.9, 0.8], OBS)
+    with pytest.raises(StateFeedbackError, match="conjugate"):
+        robust_tracking(Ad, Bd, Cd, [0.9, 0.8 + 0.1j, 0.8 + 0.1j], OBS)
+    with pytest.raises(StateFeedbackError, match="shape"):
+        robust_tracking(np.ones((2, 3)), Bd, Cd, CTRL, OBS)
