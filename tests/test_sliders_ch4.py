@@ -1,0 +1,213 @@
+"""Chapter-4 slider logic, the design explorer figure and the widget wiring (no browser)."""
+
+from __future__ import annotations
+
+import cmath
+
+import numpy as np
+import pytest
+
+import control as ct
+
+from labkit.design import leadlag_cancel
+from labkit.sliders import SliderError, readout_html
+from labkit.sliders import ch4
+from labkit.zplane import (DesignExplorer, ExplorerError, ExplorerView, FigureOfMerit,
+                           readout, step_figures)
+
+ZETA, WN = 0.625736, 209.409          # errata 000: p = 0.8655106 + 0.1426490j at 1 ms
+
+
+@pytest.fixture(scope="module")
+def state():
+    return ch4.default_state()
+
+
+def test_update_seed_design_point(state):
+    res = ch4.update(state, zeta=ZETA, wn=WN, Ts=1e-3)
+    assert res.ok and res.error == ""
+    assert res.p == pytest.approx(0.8655106 + 0.1426490j, abs=2e-7)
+    assert res.K == pytest.approx(4.1486, abs=1e-4)
+    assert res.beta == pytest.approx(0.641194, abs=2e-6)
+    assert res.overshoot == pytest.approx(7.70, rel=0.01)
+    assert res.settling_time == pytest.approx(0.026, rel=0.01)
+    assert res.rise_time == pytest.approx(0.009, rel=0.01)
+    assert res.peak_time == pytest.approx(0.021, rel=0.01)
+    # minimal closed loop: p, p* and the third pole 0.447218 (errata 000)
+    cl = np.sort_complex(res.poles["closed loop"])
+    np.testing.assert_allclose(cl, np.sort_complex([res.p, np.conj(res.p), 0.447218]), atol=2e-6)
+    # u starts at the operating point input (1 V) plus K times the 0.5 V step
+    assert res.u[0] == pytest.approx(1.0 + 0.5 * res.K)
+    assert res.u_max == pytest.approx(1.0 + 0.5 * res.K)
+    # readout: overshoot passes (<= 8.05 %), the 5 % settling time fails (26 ms > 25.4 ms)
+    lines = res.readout.splitlines()
+    assert lines[0].startswith("zeta=0.6257 wn=209.41 rad/s Ts=1.000 ms")
+    assert any(line.split()[:3] == ["overshoot", "7.70", "%"] and line.endswith("PASS")
+               for line in lines)
+    assert any(line.startswith("settling 5%") and "26.00 ms" in line and line.endswith("FAIL")
+               for line in lines)
+    assert lines[-1] == "all specs: FAIL (settling 5%)"
+    assert res.passed is False
+
+
+def test_update_matches_python_control(state):
+    res = ch4.update(state, zeta=0.7, wn=180.0, Ts=2e-3)
+    Gz = ct.c2d(state.plant, 2e-3, "zoh")
+    d = leadlag_cancel(Gz, cmath.exp(2e-3 * complex(-0.7 * 180, 180 * np.sqrt(1 - 0.49))))
+    assert res.K == pytest.approx(d.K, rel=1e-12)
+    _, y = ct.step_response(d.closed_loop(), T=res.t)
+    _, u = ct.step_response(d.effort(), T=res.t)
+    np.testing.assert_allclose(res.y, 1.0 + 0.5 * np.squeeze(y), atol=1e-10)
+    np.testing.assert_allclose(res.u, 1.0 + 0.5 * np.squeeze(u), atol=1e-9)
+    info = ct.step_info(d.closed_loop(), T=res.t, SettlingTimeThreshold=0.05)
+    assert res.overshoot == pytest.approx(info["Overshoot"], rel=1e-6)
+    assert res.settling_time == pytest.approx(info["SettlingTime"])
+
+
+def test_more_damping_less_overshoot(state):
+    ovs = [ch4.update(state, zeta=z, wn=WN, Ts=1e-3).overshoot for z in (0.5, 0.6, 0.7, 0.8)]
+    assert all(a > b for a, b in zip(ovs, ovs[1:]))
+    # a more damped design at the same wn meets both specs within the actuator range
+    good = ch4.update(state, zeta=0.70, wn=WN, Ts=1e-3)
+    assert good.overshoot <= 8.05 and good.settling_time <= 0.0254
+    assert good.passed and good.readout.endswith("all specs: PASS")
+    # a faster one saturates the actuator: u(0) = 1 V + K * 0.5 V > 3.3 V
+    fast = ch4.update(state, zeta=0.75, wn=260.0, Ts=1e-3)
+    assert fast.u_max > 3.3 and not fast.passed
+    assert fast.readout.endswith("all specs: FAIL (u max)")
+
+
+def test_radius_angle_equals_zeta_wn(state):
+    a = ch4.update(state, zeta=ZETA, wn=WN, Ts=1e-3)
+    b = ch4.update(state, radius=abs(a.p), angle=cmath.phase(a.p), Ts=1e-3)
+    assert b.zeta == pytest.approx(ZETA, rel=1e-9)
+    assert b.wn == pytest.approx(WN, rel=1e-9)
+    assert b.K == pytest.approx(a.K, rel=1e-9)
+    assert b.readout == a.readout
+
+
+def test_sampling_rate_changes_the_design(state):
+    r1 = ch4.update(state, zeta=ZETA, wn=WN, Ts=1e-3)
+    r2 = ch4.update(state, zeta=ZETA, wn=WN, Ts=0.5e-3)
+    assert r2.t[1] == pytest.approx(0.5e-3)
+    assert r2.K != pytest.approx(r1.K, rel=1e-3)
+    assert "Ts=0.500 ms" in r2.readout
+
+
+def test_no_design_is_reported_not_raised(state):
+    res = ch4.update(state, radius=0.3, angle=0.2, Ts=1e-3)
+    assert not res.ok and "angle condition" in res.error
+    assert "no design: angle condition" in res.readout
+    assert np.isnan(res.overshoot) and res.passed is False
+
+
+@pytest.mark.parametrize("kw, msg", [
+    (dict(zeta=1.2, wn=200), "zeta"),
+    (dict(zeta=0.6, wn=-1), "wn"),
+    (dict(zeta=0.6, wn=200, Ts=0), "Ts"),
+    (dict(zeta=0.6), "give zeta and wn"),
+    (dict(radius=0.9), "both radius and angle"),
+    (dict(zeta="x", wn=200), "must be a number"),
+])
+def test_bad_arguments(state, kw, msg):
+    with pytest.raises(SliderError, match=msg):
+        ch4.update(state, **kw)
+
+
+def test_figure_of_merit_and_readout():
+    rows = [FigureOfMerit("overshoot", 7.7, "%", limit=8.05),
+            FigureOfMerit("settling", 0.026, "ms", limit=0.0254, scale=1e3),
+            FigureOfMerit("u min", -0.1, "V", limit=0.0, sense=">="),
+            FigureOfMerit("K", 4.148568, fmt=".6f"),
+            FigureOfMerit("bad", float("nan"), "x", limit=1.0)]
+    assert [r.passed for r in rows] == [True, False, False, None, False]
+    text = readout(rows, title="T")
+    assert text.splitlines()[0] == "T"
+    assert "7.70 %   <=     8.05 %   PASS" in text
+    assert "26.00 ms  <=    25.40 ms  FAIL" in text
+    assert "n/a" in text
+    assert text.splitlines()[-1] == "all specs: FAIL (settling, u min, bad)"
+    assert readout([FigureOfMerit("K", 1.0)]) .splitlines()[-1].startswith("K")
+    with pytest.raises(ExplorerError, match="sense"):
+        FigureOfMerit("x", 1.0, sense="<")
+    assert "&lt;=" in readout_html(text)
+
+
+def test_step_figures_second_order():
+    zeta, wn, Ts = 0.5, 100.0, 1e-4
+    G = ct.c2d(ct.tf([wn ** 2], [1, 2 * zeta * wn, wn ** 2]), Ts, "zoh")
+    t = np.arange(0, 0.2, Ts)
+    _, y = ct.step_response(G, T=t)
+    f = step_figures(t, np.squeeze(y))
+    assert f["overshoot"] == pytest.approx(100 * np.exp(-np.pi * zeta / np.sqrt(1 - zeta ** 2)),
+                                           rel=2e-3)
+    assert f["peak_time"] == pytest.approx(np.pi / (wn * np.sqrt(1 - zeta ** 2)), abs=2 * Ts)
+    assert np.isnan(step_figures(t, np.full(t.size, np.nan))["overshoot"])
+    with pytest.raises(ExplorerError):
+        step_figures(t, y[:10])
+
+
+def _view(state, **kw):
+    return ch4.update(state, **kw).view(state)
+
+
+def test_explorer_blit_equals_full_draw(state):
+    ex = DesignExplorer(groups=("plant", "controller", "closed loop", "desired"),
+                        zlimits=state.zlimits, show_readout=False)
+    ex.update(_view(state, zeta=ZETA, wn=WN))
+    png = ex.png()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    assert ex.full_draws == 1
+    ex.update(_view(state, zeta=0.64, wn=WN))
+    ex.draw()
+    assert ex.full_draws == 1                  # a small move only blits
+    blitted = np.array(ex.figure.canvas.buffer_rgba()).copy()
+    ex.draw(full=True)
+    full = np.array(ex.figure.canvas.buffer_rgba())
+    assert np.mean(np.any(blitted != full, axis=-1)) < 1e-3
+    # a big move outside the current limits triggers one full redraw
+    ex.update(_view(state, zeta=0.35, wn=80.0))
+    ex.draw()
+    assert ex.full_draws == 3
+
+
+def test_explorer_with_readout_and_errors(state):
+    ex = DesignExplorer(groups=("plant", "closed loop"))
+    view = ExplorerView(poles={"plant": [0.5 + 0.5j, 0.5 - 0.5j]}, zeros={"plant": [-0.5]},
+                        t=np.arange(5) * 1e-3, y=np.linspace(0, 1, 5), u=np.ones(5),
+                        u_limits=(0, 2), figures=[FigureOfMerit("overshoot", 1.0, "%", 5.0)],
+                        title="demo")
+    text = ex.update(view)
+    assert text.startswith("demo") and text.endswith("all specs: PASS")
+    assert ex.png()[:4] == b"\x89PNG"
+    with pytest.raises(ExplorerError, match="unknown pole/zero group"):
+        ex.update(ExplorerView(poles={"observer": [0.1]}, t=[0, 1], y=[0, 1], u=[0, 1]))
+    with pytest.raises(ExplorerError, match="same length"):
+        ex.update(ExplorerView(t=[0, 1, 2], y=[0, 1], u=[0, 1]))
+    with pytest.raises(ExplorerError, match="time_unit"):
+        DesignExplorer(time_unit="min")
+
+
+def test_widget_wiring_without_browser():
+    pytest.importorskip("ipywidgets")
+    panel = ch4.make_widget()
+    assert panel.renders == 1
+    first = panel.readout.value
+    assert "overshoot" in first and panel.image.value[:4] == b"\x89PNG"
+    panel.controls["zeta"].value = 0.75
+    assert panel.renders == 2
+    expected = ch4.update(panel.explorer.state, zeta=0.75, wn=209.41, Ts=1e-3)
+    assert panel.readout.value == readout_html(expected.readout)
+    panel.controls["rate"].value = 2000
+    assert "Ts=0.500 ms" in panel.readout.value
+    with pytest.raises(SliderError, match="rate_hz"):
+        ch4.make_widget(rate_hz=123)
+
+
+def test_benchmark_runs():
+    from labkit.benchmarks import placement
+
+    m = placement.measure_slider_update(moves=5)
+    assert m["median_ms"] > 0 and m["moves"] == 5
+    rows = list(placement.run())
+    assert rows[0]["name"] == "slider_update_ms_ch4" and rows[0]["unit"] == "ms"
