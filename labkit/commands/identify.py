@@ -1,0 +1,48 @@
+"""``python -m labkit identify PATH --model first|fopdt|second|third``: least-squares fit of
+a step u0 -> u1 at t0 (seed 000 section 2.2; models in ``labkit.identify``).
+
+Prints the continuous-time transfer function (seconds) as ``num``/``den`` coefficient lists
+(highest power first), the dead time, the RMS residual and the fit percentage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+HELP = "fit a first/FOPDT/second/third-order model to a step capture"
+
+
+def register(p: argparse.ArgumentParser) -> None:
+    from labkit.identify import MODELS
+
+    p.add_argument("path", help="FnnnnCHx.CSV, ALLnnnn folder, plain CSV or labkit log")
+    p.add_argument("--model", required=True, choices=MODELS)
+    p.add_argument("--channel", default=None,
+                   help="output channel (default: CH1 for Tektronix, y for CSV)")
+    p.add_argument("--u0", type=float, default=1.0, help="input level before the step")
+    p.add_argument("--u1", type=float, default=1.5, help="input level after the step")
+    p.add_argument("--t0", type=float, default=0.0, help="step time [s]")
+    p.add_argument("--delay", action="store_true",
+                   help="also fit a dead time (second, third; always on for fopdt)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def run(args) -> int:
+    from labkit.capture import load
+    from labkit.commands.metrics import pick_channel
+    from labkit.identify import fit_step
+
+    cap = load(args.path)
+    ch = pick_channel(cap, args.channel)
+    rep = fit_step(cap.t, cap[ch], model=args.model, u0=args.u0, u1=args.u1, t0=args.t0,
+                   delay=args.delay or None)
+    if args.json:
+        out = rep.as_dict()
+        out["channel"] = ch
+        print(json.dumps(out))
+    else:
+        print(f"{cap.source}  channel {ch}")
+        print(rep.summary(cap.units.get(ch, "")))
+        print(f"num {rep.num}\nden {rep.den}\ndelay {rep.delay:.6g} s")
+    return 0

@@ -1,0 +1,61 @@
+"""``python -m labkit metrics PATH``: step figures of merit of a capture (seed 000 eqs 4-5).
+
+PATH is a Tektronix ``FnnnnCHx.CSV``, an ``ALLnnnn`` folder, a plain CSV with a header row
+or a labkit log. Default channel: CH1 for Tektronix captures (which channel carries the
+plant output depends on how the probes were connected: say ``--channel``), ``y`` for
+tables. Only numpy is imported (fast start).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from labkit import LabkitError
+
+HELP = "step figures of merit (rise, delay, peak, overshoot, settling) of a capture"
+
+
+def register(p: argparse.ArgumentParser) -> None:
+    p.add_argument("path", help="FnnnnCHx.CSV, ALLnnnn folder, plain CSV or labkit log")
+    p.add_argument("--channel", default=None,
+                   help="channel of the step response (default: CH1 for Tektronix, y for CSV)")
+    p.add_argument("--t0", type=float, default=0.0, help="step time [s] (default 0: trigger)")
+    p.add_argument("--band", type=float, default=0.05, help="settling band (default 0.05)")
+    p.add_argument("--y0", type=float, default=None,
+                   help="initial level instead of the pre-step mean (the seed uses 1.00 V)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def pick_channel(cap, channel: str | None) -> str:
+    """The requested channel, or the default one (CH1 / y / the only channel); a clear
+    error listing the channels otherwise. Shared with ``labkit identify``."""
+    names = cap.names
+    if channel is None:
+        for cand in ("CH1", "y"):
+            if cand in names:
+                return cand
+        if len(names) == 1:
+            return names[0]
+        raise LabkitError(f"{cap.source}: no default channel (CH1 or y); choose one with "
+                          f"--channel among: {', '.join(names)}")
+    if channel not in names:
+        raise LabkitError(f"{cap.source}: no channel {channel!r}; channels: {', '.join(names)}")
+    return channel
+
+
+def run(args) -> int:
+    from labkit.capture import load
+    from labkit.metrics import step_metrics
+
+    cap = load(args.path)
+    ch = pick_channel(cap, args.channel)
+    m = step_metrics(cap.t, cap[ch], t0=args.t0, band=args.band, y0=args.y0)
+    if args.json:
+        out = m.as_dict()
+        out["channel"] = ch
+        print(json.dumps(out))
+    else:
+        print(f"{cap.source}  channel {ch}")
+        print(m.summary(cap.units.get(ch, "")))
+    return 0

@@ -1,0 +1,258 @@
+"""Figures of merit of a step response, computed from the data (seed 000 eqs 4-5).
+
+``step_metrics(t, y, t0)`` works on measured records: noisy, 8-bit quantised, with a
+pre-trigger segment. ``model_step_metrics(sys)`` does the same for a python-control model on
+a fine grid (initial and final values from the DC gain, not from the record).
+
+Baseline convention
+-------------------
+All levels are measured, not assumed:
+
+- ``y0`` is the mean of the pre-step segment ``t < t0`` (at least ``MIN_PRE`` samples); when
+  the record has no pre-step segment, the first sample is used and ``y0_source`` says so.
+- ``yinf`` is the mean of the settled tail (the last ``tail`` fraction of the record, 10 % by
+  default): averaging hundreds of samples makes it robust to 8-bit quantisation and noise.
+
+The seed's hand-read values (seed 000 sections 2.2-2.3, table 1) take the *input* level
+``v0 = 1.00 V`` as the initial value (and ``V0 = 0`` for eq 13's simulation, i.e. a unit
+step from zero). A real plant settles a few mV away from its input (op-amp offsets), so the
+two conventions differ by a few percent in overshoot. Pass ``y0=1.0`` (and/or ``yinf=``) to
+reproduce the seed's convention.
+
+Definitions (times in seconds from t0; r = (y - y0) / (yinf - y0), so falling steps work):
+
+- ``rise_time``: 10-90 % (eq 4). t90 is the first sample with r >= 0.9; t10 is the last
+  crossing of 0.1 *before* t90, so noise around the 10 % level before the transient does
+  not count. Both interpolated linearly between samples.
+- ``delay_time``: 50 % crossing (last crossing before t90), interpolated.
+- ``peak``, ``peak_time``: the extreme of y after t0, refined by a least-squares cubic over
+  +/- 20 % of the peak time around it (noise and quantisation flatten the raw maximum).
+- ``overshoot``: ``100 (peak - yinf) / (yinf - y0)`` percent, 0 when the peak does not
+  exceed yinf.
+- ``settling_time``: the last time ``|r - 1| > band`` (eq 5), interpolated to the band
+  edge; ``nan`` when the record ends outside the band (``settled`` is False).
+
+Only numpy is imported here, so ``python -m labkit metrics`` starts fast.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from labkit import LabkitError
+
+#: Fewest pre-step samples used as the initial level.
+MIN_PRE = 5
+
+
+class MetricsError(LabkitError):
+    """The record cannot give step metrics (no step, too short, bad arrays)."""
+
+
+@dataclass
+class StepMetrics:
+    """Figures of merit of one step response (times in seconds from ``t0``)."""
+
+    y0: float
+    yinf: float
+    rise_time: float
+    delay_time: float
+    peak_time: float
+    peak: float
+    overshoot: float
+    settling_time: float
+    band: float = 0.05
+    t0: float = 0.0
+    settled: bool = True
+    y0_source: str = "pre-step mean"
+
+    def as_dict(self) -> dict:
+        """Plain dict; NaN becomes None (valid JSON)."""
+        out = asdict(self)
+        for k, v in out.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                out[k] = None
+        return out
+
+    def summary(self, unit: str = "V") -> str:
+        """One line per figure, times in ms (fixed format, stable in notebooks)."""
+        def ms(x):
+            return "   n/a" if not math.isfinite(x) else f"{1e3 * x:7.3f} ms"
+        lines = [
+            f"y0            {self.y0:9.4f} {unit}  ({self.y0_source})",
+            f"yinf          {self.yinf:9.4f} {unit}",
+            f"rise 10-90%   {ms(self.rise_time)}",
+            f"delay 50%     {ms(self.delay_time)}",
+            f"peak          {self.peak:9.4f} {unit} at {ms(self.peak_time)}",
+            f"overshoot     {self.overshoot:9.3f} %",
+            f"settling {100 * self.band:g}%   {ms(self.settling_time)}",
+        ]
+        return "\n".join(lines)
+
+
+def _crossing_before(tt: np.ndarray, r: np.ndarray, level: float, k_end: int) -> float:
+    """Time where r crosses ``level`` upwards for the last time before index k_end
+    (r[k_end] >= level), interpolated."""
+    below = np.flatnonzero(r[:k_end] < level)
+    if below.size == 0:
+        return float(tt[0])
+    k = int(below[-1])
+    r0, r1 = r[k], r[k + 1]
+    frac = 0.0 if r1 == r0 else (level - r0) / (r1 - r0)
+    return float(tt[k] + frac * (tt[k + 1] - tt[k]))
+
+
+def _refine_peak(tt: np.ndarray, yy: np.ndarray, k: int, sign: float, half: float):
+    """Extremum of a least-squares cubic over the samples within +/- ``half`` seconds of
+    the raw extreme (at least 2 samples each side). A cubic follows the asymmetric top of a
+    decaying oscillation, so a wide window (which averages the noise and the flat top of a
+    quantised record) does not bias the peak time. Quantised records have flat tops, so the
+    window is moved towards the extremum (up to four times) until it falls inside."""
+    n = yy.size
+    tc = float(tt[k])
+    for _ in range(4):
+        kc = int(np.clip(np.searchsorted(tt, tc), 2, n - 3))
+        lo = int(np.searchsorted(tt, tc - half, side="left"))
+        hi = int(np.searchsorted(tt, tc + half, side="right"))
+        lo, hi = max(min(lo, kc - 2), 0), min(max(hi, kc + 3), n)
+        if hi - lo < 5:
+            break
+        x = tt[lo:hi] - tc
+        scale = max(abs(x).max(), 1e-300)
+        c = np.polyfit(x / scale, yy[lo:hi], 3)
+        d1 = np.polyder(c)
+        roots = [r.real for r in np.roots(d1) if abs(r.imag) < 1e-12]
+        roots = [r for r in roots if sign * np.polyval(np.polyder(d1), r) < 0]
+        if not roots:
+            break
+        xv = min(roots, key=abs)
+        if x[0] / scale <= xv <= x[-1] / scale:
+            return float(tc + xv * scale), float(np.polyval(c, xv))
+        tc_new = float(tc + np.clip(xv, x[0] / scale, x[-1] / scale) * scale)
+        if tc_new == tc:
+            break
+        tc = tc_new
+    return float(tt[k]), float(yy[k])
+
+
+def step_metrics(t, y, t0: float = 0.0, band: float = 0.05, *, y0: float | None = None,
+                 yinf: float | None = None, tail: float = 0.1,
+                 peak_window: float = 0.2) -> StepMetrics:
+    """Figures of merit of the step applied at ``t0`` (see the module docstring).
+
+    ``t``, ``y``: sample times [s] (increasing) and the response. ``band``: settling band
+    (0.05 for 5 %, 0.02 for 2 %). ``y0``/``yinf`` override the measured levels (the seed's
+    convention is ``y0 = 1.00`` V). ``tail``: fraction of the record averaged for yinf.
+    ``peak_window``: half-width of the cubic fitted around the raw peak, as a fraction of
+    the raw peak time (0 uses the 5 samples around it: right for noise-free model grids).
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.ndim != 1 or y.shape != t.shape:
+        raise MetricsError(f"t and y must be 1-D arrays of the same length, got shapes "
+                           f"{t.shape} and {y.shape}")
+    if not (0.0 < band < 1.0):
+        raise MetricsError(f"band must be in (0, 1) (0.05 for 5 %), got {band!r}")
+    if not (0.0 < tail < 0.5):
+        raise MetricsError(f"tail must be in (0, 0.5), got {tail!r}")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y))):
+        raise MetricsError("t and y must not contain NaN or Inf")
+    if t.size > 1 and not np.all(np.diff(t) > 0):
+        raise MetricsError("t must be strictly increasing")
+    post = t >= t0
+    if post.sum() < 10:
+        raise MetricsError(
+            f"fewer than 10 samples after the step time t0 = {t0:g} s (record spans "
+            f"{t[0]:.6g} .. {t[-1]:.6g} s)")
+    pre = ~post
+    y0_source = "given"
+    if y0 is None:
+        if pre.sum() >= MIN_PRE:
+            y0 = float(np.mean(y[pre]))
+            y0_source = "pre-step mean"
+        else:
+            y0 = float(y[post][0])
+            y0_source = "first sample (no pre-step segment)"
+    tt, yy = t[post] - t0, y[post]
+    if yinf is None:
+        ntail = max(3, int(round(tail * yy.size)))
+        yinf = float(np.mean(yy[-ntail:]))
+    step = yinf - y0
+    resolution = max(float(np.std(y[pre])) if pre.sum() >= MIN_PRE else 0.0,
+                     1e-12 * max(1.0, abs(yinf)))
+    if abs(step) <= 3 * resolution:
+        raise MetricsError(
+            f"no step in the record: initial level {y0:.6g} and final level {yinf:.6g} "
+            f"differ by less than 3x the pre-step noise ({resolution:.3g})")
+    sign = 1.0 if step > 0 else -1.0
+    r = (yy - y0) / step
+
+    above90 = np.flatnonzero(r >= 0.9)
+    if above90.size == 0:
+        raise MetricsError("the response never reaches 90 % of its final value")
+    k90 = int(above90[0])
+    if k90 == 0:
+        t90 = float(tt[0])
+    else:
+        r0, r1 = r[k90 - 1], r[k90]
+        t90 = float(tt[k90 - 1] + (0.9 - r0) / (r1 - r0) * (tt[k90] - tt[k90 - 1]))
+    t10 = _crossing_before(tt, r, 0.1, k90)
+    t50 = _crossing_before(tt, r, 0.5, k90)
+
+    kpk = int(np.argmax(sign * yy))
+    tpk, ypk = _refine_peak(tt, yy, kpk, sign, peak_window * max(tt[kpk], 0.0))
+    overshoot = max(0.0, 100.0 * (ypk - yinf) / step)
+
+    outside = np.flatnonzero(np.abs(r - 1.0) > band)
+    settled = True
+    if outside.size == 0:
+        ts = float(tt[0])
+    elif outside[-1] == r.size - 1:
+        ts, settled = float("nan"), False
+    else:
+        k = int(outside[-1])
+        e0, e1 = abs(r[k] - 1.0), abs(r[k + 1] - 1.0)
+        frac = 0.0 if e0 == e1 else (e0 - band) / (e0 - e1)
+        ts = float(tt[k] + frac * (tt[k + 1] - tt[k]))
+
+    return StepMetrics(y0=float(y0), yinf=float(yinf), rise_time=t90 - t10, delay_time=t50,
+                       peak_time=tpk, peak=ypk, overshoot=overshoot, settling_time=ts,
+                       band=float(band), t0=float(t0), settled=settled, y0_source=y0_source)
+
+
+def _default_horizon(sys) -> float:
+    import numpy as np
+
+    poles = np.atleast_1d(sys.poles())
+    re = -np.real(poles)
+    if poles.size == 0 or np.any(re <= 0):
+        raise MetricsError(f"model {getattr(sys, 'name', '')!r} is not stable (poles "
+                           f"{np.round(poles, 6)}): it has no step figures of merit")
+    return float(12.0 / re.min())
+
+
+def model_step_metrics(sys, band: float = 0.05, *, u0: float = 0.0, u1: float = 1.0,
+                       T: float | None = None, n: int = 20001,
+                       delay: float = 0.0) -> StepMetrics:
+    """Figures of merit of a python-control model's step from ``u0`` to ``u1`` at t = 0.
+
+    A fine uniform grid (``n`` points over ``T`` seconds; default T = 12 x the slowest time
+    constant) and the exact levels ``y0 = G(0) u0``, ``yinf = G(0) u1`` (not the last
+    sample, which is how the seed's 15.6 ms / 50.8 ms for eq 13 came out wrong).
+    ``delay`` [s] adds a dead time (FOPDT models). Continuous-time SISO models.
+    """
+    import control as ct
+
+    if not ct.isctime(sys, strict=True):
+        raise MetricsError("model_step_metrics needs a continuous-time model")
+    T = _default_horizon(sys) if T is None else float(T)
+    tgrid = np.linspace(0.0, T, int(n))
+    resp = ct.step_response(sys, T=tgrid)
+    ystep = np.squeeze(resp.outputs)
+    dc = float(np.real(ct.dcgain(sys)))
+    y = dc * u0 + (u1 - u0) * ystep
+    t = tgrid + float(delay)
+    return step_metrics(t, y, t0=0.0, band=band, y0=dc * u0, yinf=dc * u1, peak_window=0.0)
