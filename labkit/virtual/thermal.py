@@ -189,6 +189,18 @@ class ThermalPlant(Plant):
         self._x = m[0] @ self._x + m[1] * u
 
 
+def adc_code(v: float, board: BoardSpec = THERMAL_BOARD) -> int:
+    """The ADC code the board reads for pin voltage ``v`` (nearest, saturating)."""
+    lsb = (board.adc_max - board.adc_min) / ((1 << board.adc_bits) - 1)
+    return int(round((board.quantize_adc(v) - board.adc_min) / lsb))
+
+
+def pwm_volts(code, board: BoardSpec = THERMAL_BOARD):
+    """PWM duty code -> average actuator voltage."""
+    n = (1 << board.pwm_bits) - 1
+    return board.u_min + np.asarray(code, float) * (board.u_max - board.u_min) / n
+
+
 def run_open_loop(plant: ThermalPlant, pwm_codes, Ts: float | None = None):
     """Drive the bench through its board with a sequence of PWM codes (one per period Ts,
     default the board's) and read the ADC each period, as the seed's step test did.
@@ -202,12 +214,11 @@ def run_open_loop(plant: ThermalPlant, pwm_codes, Ts: float | None = None):
     n_pwm = (1 << board.pwm_bits) - 1
     if codes.ndim != 1 or np.any(codes < 0) or np.any(codes > n_pwm):
         raise ThermalBenchError(f"pwm_codes must be a 1-D sequence of integers 0..{n_pwm}")
-    u = board.u_min + codes.astype(float) * (board.u_max - board.u_min) / n_pwm
+    u = pwm_volts(codes, board)
     adc = np.empty(len(codes), dtype=int)
-    lsb = (board.adc_max - board.adc_min) / ((1 << board.adc_bits) - 1)
     v = plant.pin_voltage()
     for k in range(len(codes)):
-        adc[k] = round((board.quantize_adc(v) - board.adc_min) / lsb)
+        adc[k] = adc_code(v, board)
         v = plant.step(u[k], Ts)
     return np.arange(len(codes)) * Ts, u, adc
 
