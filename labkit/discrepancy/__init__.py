@@ -1,0 +1,19 @@
+"""Chapter 7: where simulation and measurement disagree (the discrepancy workflow).
+
+>>> from labkit.discrepancy import diagnose, NominalModel
+>>> d = diagnose(NominalModel([1.0], [0.5, 1.0]), t, u, y)    # doctest: +SKIP
+>>> d.effect, d.params, d.gap_before, d.gap_after; print(d.explanation); d.plot()
+
+- :mod:`~labkit.discrepancy.effects`: the library of physical augmentations
+- :mod:`~labkit.discrepancy.simulate`: nominal and augmented models, fast simulation
+- :mod:`~labkit.discrepancy.workflow`: ``diagnose()`` and its criterion
+- :mod:`~labkit.discrepancy.report`: localisation, plain-language report, figure
+- :mod:`~labkit.discrepancy.battery`: the seeded battery of records with hidden effects
+"""
+
+from labkit.discrepancy.effects import EFFECT_NAMES, LIBRARY
+from labkit.discrepancy.simulate import AugmentedModel, DiscrepancyError, NominalModel
+from labkit.discrepancy.workflow import Diagnosis, diagnose, noise_floor
+
+__all__ = ["EFFECT_NAMES", "LIBRARY", "AugmentedModel", "DiscrepancyError", "NominalModel",
+           "Diagnosis", "diagnose", "noise_floor"]

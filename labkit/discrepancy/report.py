@@ -1,0 +1,248 @@
+"""The report of a diagnosis: where the gap is (``localise``), what it means in plain words
+with numbers (``explain``), and the figure (``plot_diagnosis``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from labkit.discrepancy.effects import LIBRARY, Scales
+
+
+def _moving_rms(r: np.ndarray, w: int) -> np.ndarray:
+    k = np.ones(w) / w
+    return np.sqrt(np.convolve(r * r, k, mode="same"))
+
+
+def _input_events(u: np.ndarray, sc: Scales):
+    """Indices of input changes (steps, or the starts of ramps) and whether each reverses the
+    direction of the previous change."""
+    du = np.diff(u)
+    thr = 0.02 * sc.u_range
+    big = np.flatnonzero(np.abs(du) > thr) + 1
+    moving = np.abs(du) > 1e-12 * sc.u_range
+    starts = np.flatnonzero(moving[1:] & ~moving[:-1]) + 2 if du.size > 1 else np.array([], int)
+    if moving.size and moving[0]:
+        starts = np.concatenate(([1], starts))
+    idx = np.unique(np.concatenate((big, starts))).astype(int)
+    if idx.size:   # merge events closer than 2 samples
+        keep = np.concatenate(([True], np.diff(idx) > 2))
+        idx = idx[keep]
+    signs = np.sign(du[np.clip(idx - 1, 0, du.size - 1)]) if du.size else np.array([])
+    rev = np.zeros(idx.size, bool)
+    if idx.size > 1:
+        rev[1:] = signs[1:] * signs[:-1] < 0
+    return idx, rev
+
+
+def localise(t, u, y, yhat, sigma: float, sc: Scales) -> dict:
+    """Where the residual ``y - yhat`` of the re-calibrated nominal exceeds twice the noise
+    floor: regions, and plain sentences about them (after which input changes, transient or
+    steady state, small or large inputs, after reversals, lag or lead)."""
+    n = y.size
+    r = y - yhat
+    w = int(min(max(round(0.3 * sc.tau / sc.dt), 3), max(3, n // 20)))
+    lrms = _moving_rms(r, w)
+    thr = 2.0 * max(sigma, 1e-12 * sc.y_range)
+    flag = lrms > thr
+    # runs of flagged samples, merging gaps shorter than the window
+    regions = []
+    i = 0
+    while i < n:
+        if not flag[i]:
+            i += 1
+            continue
+        j = i
+        while j < n and (flag[j] or (j + w < n and flag[j:j + w].any())):
+            j += 1
+        if j - i >= w:
+            regions.append((i, j))
+        i = j + 1
+    events, rev = _input_events(u, sc)
+    settle = max(int(round(3.0 * sc.tau / sc.dt)), 1)
+    dyh = np.gradient(yhat)
+    out = []
+    trans_samples = 0
+    lag_votes = 0.0
+    ev_hit = np.zeros(events.size, bool)
+    for a, b in regions:
+        seg = slice(a, b)
+        prior = events[events <= b]
+        in_trans = np.zeros(b - a, bool)
+        for e in events[(events <= b) & (events + settle >= a)]:
+            lo, hi = max(e, a), min(e + settle, b)
+            in_trans[lo - a:hi - a] = True
+        for k, e in enumerate(events):
+            if a - w <= e <= b and np.any(flag[e:min(e + settle, n)]):
+                ev_hit[k] = True
+        trans_samples += int(in_trans.sum())
+        rr, dd = r[seg], dyh[seg]
+        lag_votes += float(np.sum(-rr * dd))
+        level = float(np.mean(np.abs(u[seg] - sc.u0)) / sc.u_amp)
+        kind = "transient" if in_trans.mean() > 0.5 else "steady state"
+        out.append({"t_start": float(t[a]), "t_end": float(t[min(b, n - 1)]),
+                    "rms": float(np.sqrt(np.mean(rr ** 2))), "kind": kind,
+                    "mean_residual": float(np.mean(rr)), "input_level": level,
+                    "after_event": bool(prior.size)})
+    flagged = int(flag.sum())
+    sentences = []
+    if not regions:
+        sentences.append(
+            f"the residual of the re-calibrated model stays within twice the noise floor "
+            f"({thr / 2:.3g}) everywhere")
+    else:
+        sentences.append(
+            f"the residual exceeds twice the noise floor ({thr / 2:.3g}) during "
+            f"{100.0 * flagged / n:.0f} % of the record, in {len(regions)} region(s)")
+        if events.size:
+            sentences.append(f"{int(ev_hit.sum())} of {events.size} input changes are "
+                             "followed by a gap")
+            nrev = int(rev.sum())
+            if nrev:
+                sentences.append(f"{int((ev_hit & rev).sum())} of the {nrev} reversals of "
+                                 "the input direction are followed by a gap")
+        frac_t = trans_samples / max(sum(b - a for a, b in regions), 1)
+        if frac_t > 0.6:
+            motion = ("the output lags the model" if lag_votes > 0 else
+                      "the output runs ahead of the model")
+            sentences.append(f"the gap sits at the start of transients ({100 * frac_t:.0f} % of "
+                             f"the flagged time within 3 time constants of an input change); "
+                             f"there {motion}")
+        elif frac_t < 0.4:
+            m = float(np.mean([reg["mean_residual"] for reg in out]))
+            sentences.append(f"the gap sits in steady state, where the output is "
+                             f"{'above' if m > 0 else 'below'} the model on average")
+        lv = np.array([reg["input_level"] for reg in out])
+        overall = float(np.mean(np.abs(u - sc.u0)) / sc.u_amp)
+        if lv.size and np.mean(lv) < 0.7 * overall:
+            sentences.append("the gap is largest at small inputs |u - u0|")
+        elif lv.size and np.mean(lv) > 1.3 * overall:
+            sentences.append("the gap is largest at large inputs |u - u0|")
+    return {"regions": out, "sentences": sentences, "window_s": w * sc.dt,
+            "threshold": thr, "flag": flag}
+
+
+def _fmt_params(effect: str, p: dict, units: dict) -> str:
+    uu, yu = units.get("u", ""), units.get("y", "")
+    uu = f" {uu}" if uu else ""
+    yu = f" {yu}" if yu else ""
+    if effect == "dead_zone":
+        return f"a dead zone of +/-{p['width']:.4g}{uu} around u0"
+    if effect == "saturation":
+        return f"input saturation at [{p['lower']:.4g}, {p['upper']:.4g}]{uu}"
+    if effect == "backlash":
+        return f"a backlash (play) of {p['width']:.4g}{uu}"
+    if effect == "rate_limit":
+        return f"an input rate limit of {p['rate']:.4g}{uu}/s"
+    if effect == "transport_delay":
+        return f"a transport delay of {_fmt_time(p['delay'])}"
+    if effect == "extra_pole":
+        return f"a first-order lag of {_fmt_time(p['tau'])} in series"
+    if effect == "quantization":
+        return f"output quantisation in steps of {p['step']:.4g}{yu}"
+    if effect == "offset":
+        return f"an output offset of {p['offset']:+.4g}{yu}"
+    if effect == "gain_error":
+        return f"a gain {100 * (p['gain_factor'] - 1):+.1f} % off the nominal"
+    return effect
+
+
+def _fmt_time(s: float) -> str:
+    if s < 1e-3:
+        return f"{s * 1e6:.3g} us"
+    if s < 1.0:
+        return f"{s * 1e3:.3g} ms"
+    return f"{s:.3g} s"
+
+
+_SYMPTOM = {
+    "dead_zone": "small inputs move the output less than the model predicts",
+    "saturation": "the largest inputs move the output less than the model predicts",
+    "backlash": "after each reversal of the input the output waits before it follows",
+    "rate_limit": "the output follows large input changes more slowly than small ones",
+    "transport_delay": "the output starts later than the model after every input change",
+    "extra_pole": "the output lags the model at the start of every transient and rounds "
+                  "its start",
+    "quantization": "the output moves on a grid of levels the model does not have",
+    "offset": "the output sits at a constant distance from the model",
+    "gain_error": "the output is everywhere proportionally larger or smaller than the model",
+}
+
+
+def explain(d) -> str:
+    """Plain-language summary of a :class:`~labkit.discrepancy.workflow.Diagnosis`."""
+    yu = d.units.get("y", "")
+    yu = f" {yu}" if yu else ""
+    h = d.holdout
+    rc = d.recalibration
+    parts = []
+    loc = "; ".join(d.localisation["sentences"])
+    parts.append(f"Where: {loc}.")
+    parts.append(
+        f"Re-calibration: gain x{rc['gain']:.4f}, time scale x{rc['time_scale']:.4f} "
+        f"(tolerance +/-{100 * rc['gain_tol']:.0f} % and +/-{100 * rc['time_tol']:.0f} %).")
+    runner = [r for r in d.ranking if r["effect"] not in d.effects[:1]]
+    if d.effect == "none":
+        best = d.ranking[0]
+        parts.append(
+            f"Verdict: the model is right within the noise. The re-calibrated nominal model "
+            f"leaves {h['recalibrated']:.3g}{yu} RMS on held-out data against a noise floor of "
+            f"{d.noise_floor:.3g}{yu}; the best candidate, {best['effect']}, would leave "
+            f"{best['gap_after']:.3g}{yu} (score {best['score']:.2f}, not significant). "
+            f"Whole record: {d.gap_before:.3g}{yu} as given, {d.gap_after:.3g}{yu} "
+            "re-calibrated.")
+        return " ".join(parts)
+    ratio = d.gap_before / d.gap_after if d.gap_after > 0 else math.inf
+    ratio_h = h["recalibrated"] / h["augmented"] if h["augmented"] > 0 else math.inf
+    win = d.ranking[[r["effect"] for r in d.ranking].index(d.effect)]
+    parts.append(
+        f"Verdict: {_SYMPTOM[d.effect]}. Adding {_fmt_params(d.effect, d.params, d.units)} "
+        f"cuts the RMS gap from {d.gap_before:.3g}{yu} to {d.gap_after:.3g}{yu} over the "
+        f"record ({ratio:.1f}x); on held-out data from {h['recalibrated']:.3g}{yu} "
+        f"(re-calibrated nominal) to {win['gap_after']:.3g}{yu} "
+        f"({h['recalibrated'] / max(win['gap_after'], 1e-300):.1f}x, score {win['score']:.1f}); "
+        f"noise floor {d.noise_floor:.3g}{yu}.")
+    if runner:
+        r = runner[0]
+        rp = _fmt_params(r["effect"], r["params"], d.units) if r["params"] else r["effect"]
+        parts.append(f"Runner-up: {rp}, {r['gap_after']:.3g}{yu} held out "
+                     f"(score {r['score']:.1f}).")
+    if len(d.effects) > 1:
+        e2 = d.effects[1]
+        parts.append(f"Still significant on top of it: "
+                     f"{_fmt_params(e2, d.model.effects[e2], d.units)} (held-out "
+                     f"{h['augmented']:.3g}{yu}, {ratio_h:.1f}x below the re-calibrated model).")
+    return " ".join(parts)
+
+
+def plot_diagnosis(d, ax=None, title: str | None = None):
+    """Two panels: measured, nominal and augmented outputs; residual before (nominal as
+    given) and after (augmented), with the regions the re-calibrated residual flags shaded."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        fig, ax = plt.subplots(2, 1, figsize=(7.5, 4.6), sharex=True)
+    else:
+        fig = ax[0].figure
+    t = d.t
+    yu = d.units.get("y", "")
+    ax[0].plot(t, d.y, color="0.55", lw=0.8, label="measured")
+    ax[0].plot(t, d.y_nominal, "C0--", lw=1.2, label="nominal")
+    lab = "augmented (" + " + ".join(d.effects) + ")" if d.effects else "re-calibrated"
+    ax[0].plot(t, d.y_after, "C3", lw=1.2, label=lab)
+    ax[0].set_ylabel(f"y [{yu}]" if yu else "y")
+    ax[0].legend(fontsize=7, loc="best")
+    ax[0].set_title(title or f"diagnosis: {d.effect}", fontsize=9)
+    ax[1].plot(t, d.y - d.y_nominal, "C0", lw=0.8,
+               label=f"before, RMS {d.gap_before:.3g}")
+    ax[1].plot(t, d.y - d.y_after, "C3", lw=0.8, label=f"after, RMS {d.gap_after:.3g}")
+    for reg in d.localisation["regions"]:
+        ax[1].axvspan(reg["t_start"], reg["t_end"], color="C1", alpha=0.18, lw=0)
+    for a_ in ax:
+        a_.grid(True, lw=0.3)
+    ax[1].set_ylabel("residual")
+    ax[1].set_xlabel("t [s]")
+    ax[1].legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    return fig
