@@ -1,0 +1,465 @@
+"""DC-motor parameter identification of seed 001, chapter 4 (experiments 4.1-4.3).
+
+- Experiment 4.1 (section 4.3): steady tachometer voltage for DC armature levels
+  (``steady_levels``); polynomial least squares (4.19)-(4.22) with ``a_q = 0`` (obs. 4.1 i)
+  and the order chosen by the residual decrease (obs. 4.1 ii) (``choose_order``); the
+  derivative of the polynomial gives the linear region (steps 3-4), a straight line through
+  the points of that region (obs. 4.1 iii) locates the dead zone (``linear_region``).
+- Experiment 4.2 (section 4.4): K-bar (4.28), Kt (4.29) and Kg = Ka (4.32) at an operating
+  point (``gains``). Eq (4.32) neglects ``Ra f`` against ``Ka Kg`` in (4.30); once Ra and f
+  are known, ``kg_from_4_30`` solves (4.30) exactly.
+- Experiment 4.3 (section 4.5): least squares (4.40a)-(4.40b) on PRBS data, solved as
+  (4.41a)-(4.41b) (errata: the handout's (4.41) cites (4.39a) where (4.40a) is meant), and
+  (4.42) -> Ra, La, J, f (``ls_parameters``). The mechanical regression carries one extra
+  column of ones: inside the linear region the Coulomb friction is a constant torque Tc, and
+  without that column it would bias f and J (it also estimates Tc).
+- The decoupled regressions (4.39) assume u_e and u_m constant between samples, which they are
+  not (vt and ia move within a sample); on exact data this leaves a small bias.
+  ``identify_parameters`` removes it (and the (4.32) approximation) by simulating the
+  identified model (4.18) with the measured input and correcting the estimates until the same
+  least squares applied to the simulated record returns the estimates of the measured one
+  (a fixed-point iteration; on noise-free data it converges to the true parameters).
+- Validation (section 4.6.3): the identified model (4.18) driven by the measured va, measured
+  and simulated ia, vt overlaid, with fit % (``validate``).
+
+``identify()`` runs the whole pipeline on the shipped records in ``data/motor``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from labkit import LabkitError
+from labkit.virtual.motor import CURRENT_SENSOR_GAIN, RAD_S_PER_RPM, MotorParams
+
+
+class MotorIdentError(LabkitError):
+    """The motor records or arguments cannot give the asked-for estimate."""
+
+
+# -- experiment 4.1 ----------------------------------------------------------------------
+@dataclass
+class SteadyLevels:
+    """Steady-state means per DC level (the student's table 4.1)."""
+
+    u: np.ndarray       #: board output of each level [V]
+    va: np.ndarray      #: armature voltage [V]
+    vt: np.ndarray      #: tachometer voltage [V]
+    vi: np.ndarray      #: current-sensor voltage [V]
+    rpm: np.ndarray     #: optical tachometer [rpm]
+
+    @property
+    def w(self) -> np.ndarray:
+        """Speed [rad/s] (obs. 4.3: Kt must be in V/(rad/s))."""
+        return self.rpm * RAD_S_PER_RPM
+
+
+def steady_levels(cap, steady_s: float = 0.5, min_hold_s: float | None = None) -> SteadyLevels:
+    """Split a DC-level record at the changes of the board output ``u`` and average each
+    channel over the last ``steady_s`` seconds of every level (levels shorter than
+    ``min_hold_s``, default ``steady_s``, are dropped: e.g. a settling prefix cut short)."""
+    for ch in ("u", "va", "vt"):
+        if ch not in cap:
+            raise MotorIdentError(f"DC-level record needs channel {ch!r}; it has {cap.names}")
+    u = cap["u"]
+    t = cap.t
+    edges = np.flatnonzero(np.diff(u) != 0) + 1
+    starts = np.concatenate([[0], edges])
+    ends = np.concatenate([edges, [u.size]])
+    min_hold = steady_s if min_hold_s is None else min_hold_s
+    out = {k: [] for k in ("u", "va", "vt", "vi", "rpm")}
+    for a, b in zip(starts, ends):
+        t_end = t[b - 1]
+        if t_end - t[a] < min_hold:
+            continue
+        sel = slice(a, b)
+        mask = t[sel] >= t_end - steady_s
+        for k in out:
+            out[k].append(float(np.mean(cap[k][sel][mask])) if k in cap else float("nan"))
+    if len(out["u"]) < 2:
+        raise MotorIdentError(f"found {len(out['u'])} DC level(s) held >= {min_hold} s in "
+                              f"{cap.source or 'the record'}; need at least 2")
+    return SteadyLevels(*(np.array(out[k]) for k in ("u", "va", "vt", "vi", "rpm")))
+
+
+def fit_polynomial(va, vt, q: int, through_origin: bool = True) -> tuple[np.ndarray, float]:
+    """Least-squares polynomial (4.19) of degree ``q``: coefficients ``[a0 .. aq]`` (highest
+    power first, numpy.polyval order) and the residual norm ``||A x - b||_2`` (4.21)-(4.22).
+    ``through_origin`` imposes ``a_q = 0`` (obs. 4.1 i). Columns are scaled before solving
+    (same solution as (4.22), better conditioned)."""
+    va = np.asarray(va, dtype=float)
+    vt = np.asarray(vt, dtype=float)
+    if q < 1:
+        raise MotorIdentError(f"polynomial degree q must be >= 1, got {q!r}")
+    low = 1 if through_origin else 0
+    if va.size <= q - low + 1:
+        raise MotorIdentError(f"{va.size} points cannot fit a degree-{q} polynomial")
+    s = float(np.max(np.abs(va))) or 1.0
+    powers = np.arange(q, low - 1, -1)
+    A = (va[:, None] / s) ** powers[None, :]
+    x, *_ = np.linalg.lstsq(A, vt, rcond=None)
+    resid = float(np.linalg.norm(A @ x - vt))
+    coeffs = x / s ** powers
+    if through_origin:
+        coeffs = np.append(coeffs, 0.0)
+    return coeffs, resid
+
+
+def choose_order(va, vt, q_max: int = 12, min_decrease: float = 0.1,
+                 through_origin: bool = True) -> tuple[int, list[float]]:
+    """Degree of (4.19) by obs. 4.1 (ii): raise q from 1 while the residual norm still drops
+    significantly. A step counts as significant when it lowers ``||e||_2`` by at least
+    ``min_decrease`` (relative); q stops at the first degree after which two successive
+    steps are both insignificant (one flat step alone is common: a dead zone and a
+    saturation make the curve roughly odd about the middle, so odd and even degrees
+    alternate). Also stops where the scaled matrix becomes nearly singular. Returns q and the
+    norms for q = 1, 2, ..."""
+    norms = []
+    for q in range(1, q_max + 1):
+        try:
+            coeffs, r = fit_polynomial(va, vt, q, through_origin)
+        except MotorIdentError:
+            break
+        s = float(np.max(np.abs(va))) or 1.0
+        A = (np.asarray(va, float)[:, None] / s) ** np.arange(q, 0 if through_origin else -1, -1)
+        if np.linalg.cond(A) > 1e10:
+            break
+        norms.append(r)
+    if not norms:
+        raise MotorIdentError("not enough DC levels for any polynomial fit")
+
+    def significant(k):        # step from degree k to k + 1 (1-based degrees)
+        return norms[k - 1] > 0 and (norms[k - 1] - norms[k]) / norms[k - 1] >= min_decrease
+
+    q = 1
+    while q < len(norms):
+        if significant(q) or (q + 1 < len(norms) and significant(q + 1)):
+            q += 1
+        else:
+            break
+    return q, norms
+
+
+@dataclass
+class LinearRegion:
+    """Result of experiment 4.1."""
+
+    q: int                      #: chosen polynomial degree
+    norms: list[float]          #: residual norms for q = 1, 2, ...
+    coeffs: np.ndarray          #: polynomial (4.19), highest power first
+    grid: np.ndarray            #: va grid of the derivative
+    deriv: np.ndarray           #: dp/dva on the grid (step 3)
+    lo: float                   #: linear region [V of va]
+    hi: float
+    slope: float                #: straight line vt = slope va + intercept in the region
+    intercept: float
+    dead_zone: float            #: va where that line crosses vt = 0
+
+    def contains(self, va) -> np.ndarray:
+        va = np.asarray(va, dtype=float)
+        return (va >= self.lo) & (va <= self.hi)
+
+
+def linear_region(va, vt, tol: float = 0.1, q: int | None = None, **order_kw) -> LinearRegion:
+    """Experiment 4.1, steps 2-4: fit (4.19), differentiate, and take as linear region the
+    interval around the derivative's maximum where it stays within ``tol`` (relative) of that
+    maximum ("approximately parallel to the abscissa"); then fit a straight line to the
+    points inside it (obs. 4.1 iii): its zero crossing is the end of the dead zone."""
+    va = np.asarray(va, dtype=float)
+    vt = np.asarray(vt, dtype=float)
+    if q is None:
+        q, norms = choose_order(va, vt, **order_kw)
+    else:
+        norms = [fit_polynomial(va, vt, k)[1] for k in range(1, q + 1)]
+    coeffs, _ = fit_polynomial(va, vt, q)
+    grid = np.linspace(va.min(), va.max(), 2001)
+    d = np.polyval(np.polyder(coeffs), grid)
+    k = int(np.argmax(d))
+    ok = d >= (1.0 - tol) * d[k]
+    a = k
+    while a > 0 and ok[a - 1]:
+        a -= 1
+    b = k
+    while b < grid.size - 1 and ok[b + 1]:
+        b += 1
+    lo, hi = float(grid[a]), float(grid[b])
+    inside = (va >= lo) & (va <= hi)
+    if inside.sum() < 2:
+        raise MotorIdentError(f"only {int(inside.sum())} DC level(s) inside the linear region "
+                              f"[{lo:.3f}, {hi:.3f}] V; use finer levels")
+    slope, intercept = np.polyfit(va[inside], vt[inside], 1)
+    return LinearRegion(q, norms, coeffs, grid, d, lo, hi, float(slope), float(intercept),
+                        float(-intercept / slope))
+
+
+# -- experiment 4.2 ----------------------------------------------------------------------
+@dataclass
+class Gains:
+    """Result of experiment 4.2."""
+
+    Kbar: float      #: DC gain vt/va at the operating point (4.28) [V/V]
+    Kt: float        #: tachometer constant (4.29) [V s/rad]
+    Kg: float        #: back-emf constant by (4.32) [V s/rad]; Ka = Kg (SI)
+    va0: float       #: operating point
+    vt0: float
+    w0: float
+
+    @property
+    def Ka(self) -> float:
+        return self.Kg
+
+
+def gains(levels: SteadyLevels, va0: float | None = None) -> Gains:
+    """Experiment 4.2: deviations from the operating point (the level nearest ``va0``,
+    default the middle level) and the one-parameter least squares (4.28), (4.29); Kg by
+    (4.32)."""
+    va, vt, w = levels.va, levels.vt, levels.w
+    if not np.all(np.isfinite(w)):
+        raise MotorIdentError("experiment 4.2 needs the optical tachometer channel 'rpm'")
+    k = va.size // 2 if va0 is None else int(np.argmin(np.abs(va - va0)))
+    dva, dvt, dw = va - va[k], vt - vt[k], w - w[k]
+    if not np.any(dva) or not np.any(dw):
+        raise MotorIdentError("experiment 4.2 needs at least two different levels")
+    kbar = float(dva @ dvt / (dva @ dva))            # (4.28)
+    kt = float(dw @ dvt / (dw @ dw))                 # (4.29)
+    return Gains(kbar, kt, kt / kbar, float(va[k]), float(vt[k]), float(w[k]))   # (4.32)
+
+
+def kg_from_4_30(Kbar: float, Kt: float, Ra: float, f: float) -> float:
+    """Solve (4.30) exactly for Kg = Ka: ``Kbar = Kt Kg / (Ra f + Kg^2)``, the root near
+    (4.32)'s ``Kt / Kbar``."""
+    disc = Kt * Kt - 4.0 * Kbar * Kbar * Ra * f
+    if disc < 0:
+        raise MotorIdentError(f"(4.30) has no real Kg for Kbar={Kbar:.6g}, Kt={Kt:.6g}, "
+                              f"Ra f={Ra * f:.6g}")
+    return (Kt + math.sqrt(disc)) / (2.0 * Kbar)
+
+
+# -- experiment 4.3 ----------------------------------------------------------------------
+@dataclass
+class Parameters:
+    """Ra, La, J, f (4.42) with the discrete quantities of (4.41) they come from."""
+
+    Ra: float
+    La: float
+    J: float
+    f: float
+    Tc: float            #: Coulomb torque from the intercept column [N m]
+    Kg: float            #: Kg = Ka used in u_e, u_m (4.34)
+    Kt: float
+    phi_e: float = float("nan")
+    gamma_e: float = float("nan")
+    phi_m: float = float("nan")
+    gamma_m: float = float("nan")
+    iterations: int = 0
+
+    def vector(self) -> np.ndarray:
+        return np.array([self.Ra, self.La, self.J, self.f, self.Tc])
+
+    def motor_params(self, base: MotorParams | None = None) -> MotorParams:
+        """These estimates as ``MotorParams`` (other fields from ``base``)."""
+        base = base or MotorParams()
+        return base.replace(Ra=self.Ra, La=self.La, J=self.J, f=self.f, Kg=self.Kg,
+                            Ka=self.Kg, Kt=self.Kt, Tc=max(self.Tc, 0.0))
+
+
+@dataclass
+class PrbsRecord:
+    """Experiment 4.3 samples: va, ia (amps) and vt at t_k = t0 + k h."""
+
+    h: float
+    va: np.ndarray
+    ia: np.ndarray
+    vt: np.ndarray
+    t: np.ndarray = field(default=None)
+
+
+def prbs_record(cap, t_start: float | None = None,
+                current_gain: float = CURRENT_SENSOR_GAIN) -> PrbsRecord:
+    """The samples of an experiment-4.3 record used by the least squares: from ``t_start``
+    (default 0.2 s before the PRBS starts, ``meta['prbs_start_s']``, when the motor is at
+    its operating point) on; ia = 2.8633 vi (obs. 4.5)."""
+    for ch in ("va", "vi", "vt"):
+        if ch not in cap:
+            raise MotorIdentError(f"PRBS record needs channel {ch!r}; it has {cap.names}")
+    if t_start is None:
+        t_start = max(float(cap.meta.get("prbs_start_s", 0.0)) - 0.2, float(cap.t[0]))
+    c = cap.slice(t_start, None)
+    dt = np.diff(c.t)
+    h = float(np.median(dt))
+    if np.max(np.abs(dt - h)) > 1e-6 * h + 1e-12:
+        raise MotorIdentError("PRBS record is not uniformly sampled")
+    return PrbsRecord(h, c["va"].copy(), current_gain * c["vi"], c["vt"].copy(), c.t.copy())
+
+
+def ls_parameters(rec: PrbsRecord, Kg: float | None, Kt: float, Ka: float | None = None,
+                  coulomb: bool = True) -> Parameters:
+    """Experiment 4.3, steps 2-4: u_e, u_m (4.34); regressions (4.40a), (4.40b) solved by
+    least squares (4.41a), (4.41b); Ra, La, f, J by (4.42). ``coulomb`` adds the column of
+    ones to (4.40b) (constant Coulomb torque in the linear region).
+
+    ``Kg=None`` estimates Kg from the same record: (4.40a) with u_e split into its two
+    measured columns, ``ia(k+1) = phi_e ia(k) + gamma_e va(k) - gamma_e (Kg/Kt) vt(k)``,
+    instead of taking Kg from (4.32); then Ka = Kg in (4.34b)."""
+    h = rec.h
+    ia, vt, va = rec.ia, rec.vt, rec.va
+    if ia.size < 10:
+        raise MotorIdentError("PRBS record too short for the least squares (4.40)")
+    if Kg is None:
+        Me = np.column_stack([ia[:-1], va[:-1], vt[:-1]])
+        xe, *_ = np.linalg.lstsq(Me, ia[1:], rcond=None)
+        Kg = float(-xe[2] * Kt / xe[1]) if xe[1] != 0 else float("nan")
+    else:
+        ue = va - (Kg / Kt) * vt                       # (4.34a)
+        Me = np.column_stack([ia[:-1], ue[:-1]])       # (4.40a)
+        xe, *_ = np.linalg.lstsq(Me, ia[1:], rcond=None)       # (4.41a)
+    Ka = Kg if Ka is None else Ka
+    um = Ka * Kt * ia                                  # (4.34b)
+    cols = [vt[:-1], um[:-1]] + ([np.ones(vt.size - 1)] if coulomb else [])
+    Mm = np.column_stack(cols)                         # (4.40b)
+    xm, *_ = np.linalg.lstsq(Mm, vt[1:], rcond=None)   # (4.41b)
+    phi_e, gamma_e = float(xe[0]), float(xe[1])
+    phi_m, gamma_m = float(xm[0]), float(xm[1])
+    if not (0 < phi_e < 1 and 0 < phi_m < 1 and gamma_e > 0 and gamma_m > 0 and Kg > 0):
+        raise MotorIdentError(
+            f"least squares gave phi_e={phi_e:.6g}, gamma_e={gamma_e:.6g}, phi_m={phi_m:.6g}, "
+            f"gamma_m={gamma_m:.6g}, Kg={Kg:.6g}: not a stable first-order pair; is the PRBS "
+            "inside the linear region and are the channels right?")
+    Ra = (1.0 - phi_e) / gamma_e                   # (4.42)
+    La = -Ra * h / math.log(phi_e)
+    f = (1.0 - phi_m) / gamma_m
+    J = -f * h / math.log(phi_m)
+    Tc = float(-xm[2] / (gamma_m * Kt)) if coulomb else 0.0
+    return Parameters(Ra, La, J, f, Tc, float(Kg), Kt, phi_e, gamma_e, phi_m, gamma_m)
+
+
+def simulate(params: MotorParams, va, h: float, x0=(0.0, 0.0), td=None):
+    """The model (4.18), ZOH-discretised with step ``h``, driven by ``va`` (and load torque
+    ``td``, scalar or array; the Coulomb torque enters here in the linear region) from
+    ``x0 = (ia, vt)``; returns (ia, vt) at the sample instants."""
+    import control
+
+    va = np.asarray(va, dtype=float)
+    td = np.broadcast_to(np.asarray(params.Tc if td is None else td, dtype=float), va.shape)
+    sysd = control.c2d(params.linear_model(name="motor_model"), h, "zoh")
+    resp = control.forced_response(sysd, U=np.vstack([va, td]), X0=np.asarray(x0, float))
+    return resp.outputs[0], resp.outputs[1]
+
+
+def _params_from(theta, Kt: float) -> MotorParams:
+    Ra, La, J, f, Tc, Kg = (float(v) for v in theta)
+    if min(Ra, La, J, Kg) <= 0:
+        raise MotorIdentError(f"the bias correction diverged (Ra={Ra:.4g}, La={La:.4g}, "
+                              f"J={J:.4g}, Kg={Kg:.4g}); the record does not fit (4.18)")
+    return MotorParams(Ra=Ra, La=La, J=J, f=max(f, 0.0), Kg=Kg, Ka=Kg, Kt=Kt, Tc=max(Tc, 0.0))
+
+
+def identify_parameters(rec: PrbsRecord, Kbar: float, Kt: float, tol: float = 1e-12,
+                        max_iter: int = 60) -> tuple[Parameters, Parameters]:
+    """Returns (handout estimate, corrected estimate).
+
+    The handout estimate is (4.40)-(4.42) with Kg from (4.32). The corrected one estimates
+    Kg from the record too (``ls_parameters(Kg=None)``) and removes the bias of the decoupled
+    regressions by indirect inference: with s(.) that least squares and theta = (Ra, La, J,
+    f, Tc, Kg), iterate ``theta <- theta + s(measured) - s(simulate(theta))`` (simulate: the
+    model (4.18) with the measured va and initial state). Its fixed point reproduces the
+    measured statistics; on noise-free data it is the true motor."""
+    handout = ls_parameters(rec, Kt / Kbar, Kt)                   # (4.32) -> (4.40)-(4.42)
+    s_meas = ls_parameters(rec, None, Kt)
+    theta = np.array([s_meas.Ra, s_meas.La, s_meas.J, s_meas.f, s_meas.Tc, s_meas.Kg])
+    target = theta.copy()
+    x0 = (rec.ia[0], rec.vt[0])
+    it = 0
+    for it in range(1, max_iter + 1):
+        mp = _params_from(theta, Kt)
+        ia_s, vt_s = simulate(mp, rec.va, rec.h, x0, td=theta[4])
+        s = ls_parameters(PrbsRecord(rec.h, rec.va, ia_s, vt_s), None, Kt)
+        sim = np.array([s.Ra, s.La, s.J, s.f, s.Tc, s.Kg])
+        new = theta + (target - sim)
+        change = np.max(np.abs(new - theta) / np.maximum(np.abs(new), 1e-300))
+        theta = new
+        if change < tol:
+            break
+    Ra, La, J, f, Tc, Kg = theta.tolist()
+    return handout, Parameters(Ra, La, J, f, Tc, Kg, Kt, iterations=it)
+
+
+# -- validation ----------------------------------------------------------------------------
+def fit_percent(measured, simulated) -> float:
+    """Normalised fit 100 (1 - ||y - y_sim|| / ||y - mean(y)||) [%]."""
+    y = np.asarray(measured, dtype=float)
+    ys = np.asarray(simulated, dtype=float)
+    den = float(np.linalg.norm(y - y.mean()))
+    if den == 0:
+        raise MotorIdentError("fit % undefined: the measured signal is constant")
+    return 100.0 * (1.0 - float(np.linalg.norm(y - ys)) / den)
+
+
+@dataclass
+class Validation:
+    t: np.ndarray
+    ia: np.ndarray
+    vt: np.ndarray
+    ia_sim: np.ndarray
+    vt_sim: np.ndarray
+    fit_ia: float
+    fit_vt: float
+
+
+def validate(params: Parameters, rec: PrbsRecord) -> Validation:
+    """Section 4.6.3 items 2-3: simulate the identified (4.18) with the measured va (and the
+    identified Coulomb torque as a constant load) and compare with the measured ia, vt."""
+    mp = params.motor_params()
+    ia_s, vt_s = simulate(mp, rec.va, rec.h, (rec.ia[0], rec.vt[0]), td=params.Tc)
+    t = rec.t if rec.t is not None else rec.h * np.arange(rec.va.size)
+    return Validation(t, rec.ia, rec.vt, ia_s, vt_s, fit_percent(rec.ia, ia_s),
+                      fit_percent(rec.vt, vt_s))
+
+
+# -- the whole pipeline ----------------------------------------------------------------------
+@dataclass
+class MotorIdentification:
+    levels41: SteadyLevels
+    region: LinearRegion
+    levels42: SteadyLevels
+    gains: Gains
+    prbs: PrbsRecord
+    handout: Parameters          #: (4.40)-(4.42) with Kg from (4.32)
+    params: Parameters           #: bias-corrected
+    validation: Validation
+
+    def motor_params(self) -> MotorParams:
+        return self.params.motor_params()
+
+
+def identify(folder=None) -> MotorIdentification:
+    """Run experiments 4.1, 4.2, 4.3 and the validation on the records in ``folder``
+    (default the shipped ``data/motor``)."""
+    from pathlib import Path
+
+    from labkit.capture import load
+    from labkit.paths import data_path
+
+    folder = Path(folder) if folder is not None else data_path("motor")
+    files = {k: folder / f"{k}.csv" for k in ("exp41_dc_levels", "exp42_operating_point",
+                                              "exp43_prbs")}
+    for k, p in files.items():
+        if not p.exists():
+            raise MotorIdentError(f"{p} is missing; regenerate it with "
+                                  "'python -m labkit data regenerate --only motor'")
+    lv41 = steady_levels(load(files["exp41_dc_levels"]))
+    region = linear_region(lv41.va, lv41.vt)
+    cap42 = load(files["exp42_operating_point"])
+    lv42 = steady_levels(cap42)
+    g = gains(lv42, cap42.meta.get("operating_point_va"))
+    rec = prbs_record(load(files["exp43_prbs"]))
+    lo, hi = float(rec.va.min()), float(rec.va.max())
+    if not (region.lo <= lo and hi <= region.hi):
+        raise MotorIdentError(f"the PRBS spans va = {lo:.2f}..{hi:.2f} V, outside the linear "
+                              f"region {region.lo:.2f}..{region.hi:.2f} V (obs. 4.2 ii)")
+    handout, params = identify_parameters(rec, g.Kbar, g.Kt)
+    return MotorIdentification(lv41, region, lv42, g, rec, handout, params,
+                               validate(params, rec))
