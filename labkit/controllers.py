@@ -122,6 +122,8 @@ class Controller:
         self.fault: str | None = None
         #: Design information kept for DESIGN.json and the header comment (plain numbers).
         self.design: dict = {}
+        #: The parameter vector in double precision, before rounding to float32.
+        self.vector64: np.ndarray | None = None
 
     # -- interface -------------------------------------------------------------------------
     def vector(self) -> np.ndarray:
@@ -130,7 +132,33 @@ class Controller:
 
     def check(self) -> None:
         """Raise CoefficientError when the firmware would refuse these coefficients."""
+        self._basic()
+        self._stability(self._arrays32())
+
+    def _basic(self) -> None:
+        """Finite values, sizes and clamps."""
         raise NotImplementedError
+
+    def _arrays32(self) -> dict:
+        """The (float32) coefficients the stability check looks at, as float64 arrays."""
+        raise NotImplementedError
+
+    def _stability(self, arrays: dict) -> None:
+        raise NotImplementedError
+
+    def _init_check(self, src: dict) -> None:
+        """Check at construction: basic checks, stability of the double-precision values
+        ``src`` (before rounding) and of the float32 values, with a message that says so
+        when only the rounding to float32 breaks stability."""
+        self._basic()
+        self._src = {k: np.asarray(v, dtype=np.float64) for k, v in src.items()}
+        self._stability(self._src)
+        try:
+            self._stability(self._arrays32())
+        except CoefficientError as exc:
+            raise CoefficientError(
+                f"rounding the coefficients to float32 breaks stability (the design is "
+                f"stable in double precision): {exc}") from None
 
     def reset(self) -> None:
         """Controller state as at START."""
@@ -178,7 +206,8 @@ class PID(Controller):
         super().__init__(umin, umax)
         self.kp, self.ki, self.ad, self.bd, self.kb = (_f32(x) for x in (kp, ki, ad, bd, kb))
         self.aw = _f32(aw)
-        self.check()
+        self.vector64 = np.array([kp, ki, ad, bd, kb, umin, umax, aw], dtype=np.float64)
+        self._init_check({"ad": float(ad)})
         self.reset()
 
     @classmethod
@@ -240,13 +269,19 @@ class PID(Controller):
         return np.array([self.kp, self.ki, self.ad, self.bd, self.kb, self.umin, self.umax,
                          self.aw], dtype=np.float32)
 
-    def check(self) -> None:
+    def _arrays32(self) -> dict:
+        return {"ad": float(self.ad)}
+
+    def _stability(self, arrays) -> None:
+        ad = float(arrays["ad"])
+        if not -1.0 < ad < 1.0:
+            raise CoefficientError(
+                f"PID: derivative filter pole ad = {ad:.9g} must be in (-1, 1)")
+
+    def _basic(self) -> None:
         v = self.vector()
         if not _finite(v):
             raise CoefficientError(f"PID vector has a non-finite value: {v.tolist()}")
-        if not -1.0 < float(self.ad) < 1.0:
-            raise CoefficientError(
-                f"PID: derivative filter pole ad = {float(self.ad):.9g} must be in (-1, 1)")
         if float(self.aw) not in (0.0, 1.0, 2.0):
             raise CoefficientError(f"PID: aw = {float(self.aw):g} must be 0, 1 or 2")
         _check_clamps(self.umin, self.umax, "PID")
@@ -308,7 +343,8 @@ class SOS(Controller):
             raise CoefficientError(
                 f"SOS: {sec.shape[0]} sections; the firmware holds 1..{LK_MAX_SOS}")
         self.sections = sec.astype(np.float32)
-        self.check()
+        self.vector64 = np.concatenate([[len(sec), float(g)], sec.ravel(), [umin, umax]])
+        self._init_check({"sections": sec})
         self.reset()
 
     @classmethod
@@ -376,12 +412,17 @@ class SOS(Controller):
                                self.sections.ravel(),
                                np.array([self.umin, self.umax], dtype=np.float32)])
 
-    def check(self) -> None:
+    def _basic(self) -> None:
         if not (_finite(self.sections) and _finite(self.g)):
             raise CoefficientError("SOS: a coefficient is not finite")
-        for i, (b0, b1, b2, a1, a2) in enumerate(self.sections.astype(np.float64)):
-            _poly_roots_ok([1.0, a1, a2], f"SOS section {i}")
         _check_clamps(self.umin, self.umax, "SOS")
+
+    def _arrays32(self) -> dict:
+        return {"sections": self.sections.astype(np.float64)}
+
+    def _stability(self, arrays) -> None:
+        for i, (b0, b1, b2, a1, a2) in enumerate(np.asarray(arrays["sections"], float)):
+            _poly_roots_ok([1.0, a1, a2], f"SOS section {i}")
 
     def reset(self) -> None:
         self.s1 = [_ZERO] * len(self.sections)
@@ -429,7 +470,9 @@ class RST(Controller):
         self.R = R.astype(np.float32)
         self.S = S.astype(np.float32)
         self.T = T.astype(np.float32)
-        self.check()
+        self.vector64 = np.concatenate([[R.size - 1, S.size - 1, T.size - 1], R, S[1:], T,
+                                        [umin, umax]]).astype(np.float64)
+        self._init_check({"S": S})
         self.reset()
 
     @classmethod
@@ -453,11 +496,16 @@ class RST(Controller):
         return np.concatenate([head, self.R, self.S[1:], self.T,
                                np.array([self.umin, self.umax], dtype=np.float32)])
 
-    def check(self) -> None:
+    def _basic(self) -> None:
         if not (_finite(self.R) and _finite(self.S) and _finite(self.T)):
             raise CoefficientError("RST: a coefficient of R, S or T is not finite")
-        _poly_roots_ok(self.S.astype(np.float64), "RST: S(z)")
         _check_clamps(self.umin, self.umax, "RST")
+
+    def _arrays32(self) -> dict:
+        return {"S": self.S.astype(np.float64)}
+
+    def _stability(self, arrays) -> None:
+        _poly_roots_ok(arrays["S"], "RST: S(z)")
 
     def reset(self) -> None:
         self.rh = [_ZERO] * (self.T.size - 1)    # r(k-1), r(k-2), ...
@@ -521,7 +569,11 @@ class SS(Controller):
         self.Ad = Ad.astype(np.float32)
         self.Bd, self.Cd, self.K, self.L = vecs["Bd"], vecs["Cd"], vecs["K"], vecs["L"]
         self.ki = _f32(ki)
-        self.check()
+        self.vector64 = np.concatenate([[n], Ad.ravel(), *(np.asarray(x, float).ravel() for x in
+                                        (Bd, Cd, K)), [float(ki)],
+                                        np.asarray(L, float).ravel(), [umin, umax]])
+        self._init_check({"Ad": Ad, "L": np.asarray(L, dtype=np.float64).ravel(),
+                          "Cd": np.asarray(Cd, dtype=np.float64).ravel()})
         self.reset()
 
     @classmethod
@@ -554,8 +606,9 @@ class SS(Controller):
                                np.array([self.umin, self.umax], dtype=np.float32)])
 
     def observer_matrix(self) -> np.ndarray:
-        A = self.Ad.astype(np.float64)
-        return A - np.outer(self.L.astype(np.float64), self.Cd.astype(np.float64))
+        """``Ad - L Cd`` of the float32 coefficients (in double precision)."""
+        a = self._arrays32()
+        return a["Ad"] - np.outer(a["L"], a["Cd"])
 
     def loop_matrix(self) -> np.ndarray:
         """Closed loop of the state feedback with the integrator (nominal plant = model)."""
@@ -567,14 +620,21 @@ class SS(Controller):
         bottom = np.hstack([-C, np.ones((1, 1))])
         return np.vstack([top, bottom])
 
-    def check(self) -> None:
+    def _basic(self) -> None:
         if not _finite(self.vector()):
             raise CoefficientError("SS: a coefficient is not finite")
-        eig = np.linalg.eigvals(self.observer_matrix())
+        _check_clamps(self.umin, self.umax, "SS")
+
+    def _arrays32(self) -> dict:
+        return {"Ad": self.Ad.astype(np.float64), "L": self.L.astype(np.float64),
+                "Cd": self.Cd.astype(np.float64)}
+
+    def _stability(self, arrays) -> None:
+        obs = np.asarray(arrays["Ad"], float) - np.outer(arrays["L"], arrays["Cd"])
+        eig = np.linalg.eigvals(obs)
         if np.max(np.abs(eig)) >= 1.0:
             raise CoefficientError(
                 f"SS: observer Ad - L*Cd unstable, max |eig| = {np.max(np.abs(eig)):.9g} >= 1")
-        _check_clamps(self.umin, self.umax, "SS")
 
     def check_loop(self) -> None:
         eig = np.linalg.eigvals(self.loop_matrix())
@@ -645,38 +705,56 @@ def vector_size(ctype: str, values) -> int:
     raise CoefficientError(f"unknown controller type {ctype!r}; choose one of {', '.join(CLASSES)}")
 
 
-def from_vector(ctype: str, values) -> Controller:
-    """Rebuild a controller from its PROTOCOL.md parameter vector; checks it like COMMIT."""
+def split_vector(ctype: str, values) -> dict:
+    """Named parts of a parameter vector (float64 arrays, no rounding, no stability check):
+    PID ``kp ki ad bd kb aw``; SOS ``g sections``; RST ``R S T``; SS ``Ad Bd Cd K ki L``;
+    all ``umin umax``."""
     ctype = str(ctype).upper()
-    v = _as_f32_array(values, f"{ctype} vector")
+    v = np.asarray(values, dtype=np.float64).ravel()
     need = vector_size(ctype, v)
     if v.size != need:
         raise CoefficientError(f"{ctype} vector has {v.size} values; it needs {need}")
     if not _finite(v):
         raise CoefficientError(f"{ctype} vector has a non-finite value")
+    out = {"type": ctype, "umin": v[-2], "umax": v[-1]}
     if ctype == "PID":
-        return PID(*v)
-    if ctype == "SOS":
+        out.update(zip(("kp", "ki", "ad", "bd", "kb"), v[:5]))
+        out.update(umin=v[5], umax=v[6], aw=v[7])
+    elif ctype == "SOS":
         n = int(v[0])
-        return SOS(v[1], v[2:2 + 5 * n].reshape(n, 5), v[-2], v[-1])
-    if ctype == "RST":
+        out.update(g=v[1], sections=v[2:2 + 5 * n].reshape(n, 5))
+    elif ctype == "RST":
         nr, ns, nt = int(v[0]), int(v[1]), int(v[2])
         i = 3
-        R = v[i:i + nr + 1]
+        out["R"] = v[i:i + nr + 1]
         i += nr + 1
-        S = np.concatenate([[1.0], v[i:i + ns]])
+        out["S"] = np.concatenate([[1.0], v[i:i + ns]])
         i += ns
-        T = v[i:i + nt + 1]
-        return RST(R, S, T, v[-2], v[-1])
-    n = int(v[0])
-    i = 1
-    Ad = v[i:i + n * n].reshape(n, n)
-    i += n * n
-    Bd, Cd, K = v[i:i + n], v[i + n:i + 2 * n], v[i + 2 * n:i + 3 * n]
-    i += 3 * n
-    ki = v[i]
-    L = v[i + 1:i + 1 + n]
-    return SS(Ad, Bd, Cd, K, ki, L, v[-2], v[-1])
+        out["T"] = v[i:i + nt + 1]
+    else:
+        n = int(v[0])
+        i = 1
+        out["Ad"] = v[i:i + n * n].reshape(n, n)
+        i += n * n
+        out["Bd"], out["Cd"], out["K"] = v[i:i + n], v[i + n:i + 2 * n], v[i + 2 * n:i + 3 * n]
+        i += 3 * n
+        out["ki"] = v[i]
+        out["L"] = v[i + 1:i + 1 + n]
+    return out
+
+
+def from_vector(ctype: str, values) -> Controller:
+    """Rebuild a controller from its PROTOCOL.md parameter vector; checks it like COMMIT."""
+    ctype = str(ctype).upper()
+    v = _as_f32_array(values, f"{ctype} vector")
+    p = split_vector(ctype, v)
+    if ctype == "PID":
+        return PID(p["kp"], p["ki"], p["ad"], p["bd"], p["kb"], p["umin"], p["umax"], p["aw"])
+    if ctype == "SOS":
+        return SOS(p["g"], p["sections"], p["umin"], p["umax"])
+    if ctype == "RST":
+        return RST(p["R"], p["S"], p["T"], p["umin"], p["umax"])
+    return SS(p["Ad"], p["Bd"], p["Cd"], p["K"], p["ki"], p["L"], p["umin"], p["umax"])
 
 
 def run(controller: Controller, r, y, reset: bool = True) -> np.ndarray:

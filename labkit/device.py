@@ -1,0 +1,890 @@
+"""Talk to the lab firmware, or to a virtual bench behind the same protocol.
+
+>>> import labkit.device
+>>> with labkit.device.connect() as dev:              # no port: the virtual device
+...     dev.upload(pi)                                 # P chunks + COMMIT + MODE
+...     cap = dev.step(0.0, 2.0, t_step=0.1, duration=1.0)   # doctest: +SKIP
+
+``connect(port=None)`` returns a :class:`Device` wired to a :class:`VirtualFirmware`: a
+pure-Python implementation of the firmware of firmware/PROTOCOL.md (command handler, watchdog
+on simulated time, frames, the controllers of :mod:`labkit.controllers`) driving a
+:class:`labkit.virtual.base.Plant` through its board's converters. Simulated time advances
+as the host reads, faster than real time. ``connect(port="auto")`` finds a board on USB
+(Arduino Uno 2341:0043 / 2341:0001, CH340 1A86:7523, FTDI 0403:6001 of the F28335
+controlCARD); ``connect(port="/dev/ttyACM0")`` opens that port with pyserial at 115200 baud.
+
+Either way the host checks the protocol version first, appends every received sample to its
+log file as it arrives (``log=``), and commands ``STOP`` (actuator to the safe value) on
+close, on error and at interpreter exit.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import re
+import time
+import weakref
+from pathlib import Path
+
+import numpy as np
+
+from labkit import PROTOCOL_VERSION, LabkitError
+from labkit import controllers as ctl
+from labkit.protocol import (BAUD, FRAME_LEN, MAX_LINE, MODES, DeviceError, ProtocolError,
+                             StreamParser, chunk_params, check_version, encode_frame,
+                             format_command, parse_reply)
+from labkit.virtual.base import BoardSpec, Plant
+
+__all__ = ["connect", "Device", "VirtualFirmware", "VirtualSerial", "find_port", "DeviceError",
+           "DeviceTimeoutError", "DeviceNotFoundError", "DeviceResetError", "DeviceFaultError"]
+
+#: USB VID:PID of the boards the kit uses.
+KNOWN_USB_IDS = {
+    (0x2341, 0x0043): "Arduino Uno",
+    (0x2341, 0x0001): "Arduino Uno (early)",
+    (0x1A86, 0x7523): "CH340 USB-serial (Uno clone)",
+    (0x0403, 0x6001): "FTDI FT232 (F28335 controlCARD)",
+}
+FW_VERSION = "1.0.0"
+
+
+class DeviceTimeoutError(LabkitError):
+    """The device did not answer, or stopped streaming, within the timeout."""
+
+
+class DeviceNotFoundError(LabkitError):
+    """No board found on USB, or the port could not be opened."""
+
+
+class DeviceResetError(LabkitError):
+    """The device printed its boot banner mid-session: it was reset (power, USB, crash)."""
+
+
+class DeviceFaultError(LabkitError):
+    """The device tripped a fault (``# FAULT WATCHDOG`` / ``# FAULT NAN``) while streaming.
+
+    ``fault`` is the fault name; ``capture`` holds the samples received before it.
+    """
+
+    def __init__(self, fault: str, capture=None, detail: str = ""):
+        self.fault = fault
+        self.capture = capture
+        super().__init__(f"device fault {fault}{': ' + detail if detail else ''}; the output "
+                         "went to its safe value (send CLEAR, i.e. dev.clear(), to continue)")
+
+
+# ====================================================================== virtual firmware ==
+_NUM_RE = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
+_NONFINITE = {"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity",
+              "-infinity"}
+
+
+class _Err(Exception):
+    def __init__(self, code, text):
+        self.code, self.text = code, text
+
+
+def _num(tok: str) -> float:
+    if tok.lower() in _NONFINITE:
+        raise _Err("RANGE", f"non-finite number {tok}")
+    if not _NUM_RE.match(tok):
+        raise _Err("SYNTAX", f"not a number: {tok}")
+    v = float(tok)
+    if not math.isfinite(v):
+        raise _Err("RANGE", f"number out of range: {tok}")
+    return v
+
+
+def _int(tok: str) -> int:
+    v = _num(tok)
+    if v != int(v):
+        raise _Err("SYNTAX", f"not an integer: {tok}")
+    return int(v)
+
+
+class VirtualFirmware:
+    """The firmware of firmware/PROTOCOL.md in Python, running a Plant on simulated time.
+
+    ``receive(bytes)`` is what the UART delivers; replies, frames and ``#`` lines accumulate
+    in ``out``. ``advance(n)`` runs n control periods (frames only while RUN). At boot the
+    firmware holds the controller of its "compiled header" (``header``: a controller;
+    default the seed-001 cancellation PI, Kp = 0.3335, Ti = 0.21 s) and prints the banner.
+    """
+
+    def __init__(self, plant: Plant, header: ctl.Controller | None = None,
+                 target: str = "virtual"):
+        self.plant = plant
+        self.board: BoardSpec = plant.board
+        self.rate = float(self.board.rate_hz)
+        self.Ts = 1.0 / self.rate
+        self.target = target
+        if header is None:
+            header = ctl.PID.from_gains(0.3335, 0.21, 0.0, 10.0, self.Ts,
+                                        umin=self.board.u_min, umax=self.board.u_max)
+        self.header = header
+        self.out = bytearray()
+        self.time = 0.0
+        self.boot()
+
+    # -- power-on -----------------------------------------------------------------------
+    def boot(self) -> None:
+        """Power-on reset: state IDLE, header controller, banner on the UART."""
+        self._inbuf = bytearray()
+        self._toolong = False
+        self.state = "IDLE"
+        self.fault = "NONE"
+        self.wd_ms = 1000
+        self.shadow = [0.0] * ctl.LK_SHADOW_SIZE
+        self._shadow_end = 0
+        self.committed: dict[str, ctl.Controller] = {self.header.TYPE: self.header.copy()}
+        self.mode = self.header.TYPE
+        self.ref = 0.0
+        self.u_open = 0.0
+        self.seq = 0
+        self.steps = 0                 # control periods since power-on
+        self._last_cmd = 0
+        self.u = self.plant.safe_u     # actuator value applied (after the board clamp)
+        self.plant.reset()
+        self.y_pin = self.plant.step(self.plant.safe_u, self.Ts)
+        self.active: ctl.Controller | None = None
+        self.out += f"# labkit-fw {FW_VERSION} proto={PROTOCOL_VERSION} boot\n".encode()
+
+    # -- UART in ------------------------------------------------------------------------
+    def receive(self, data: bytes) -> None:
+        for b in bytes(data):
+            if b == 0x0A:
+                line, toolong = bytes(self._inbuf), self._toolong
+                self._inbuf.clear()
+                self._toolong = False
+                if toolong:
+                    self._reply("ERR TOOLONG line longer than 96 characters")
+                else:
+                    self._line(line)
+            elif not self._toolong:
+                self._inbuf.append(b)
+                if len(self._inbuf) > MAX_LINE - 1:
+                    self._toolong = True
+                    self._inbuf.clear()
+
+    def _reply(self, text: str) -> None:
+        self.out += text.encode("ascii") + b"\n"
+
+    def _line(self, raw: bytes) -> None:
+        if raw.endswith(b"\r"):
+            raw = raw[:-1]
+        if any(b < 0x20 or b > 0x7E for b in raw):
+            self._reply("ERR SYNTAX non-printable byte")
+            return
+        toks = raw.decode("ascii").split()
+        if not toks:
+            self._reply("ERR SYNTAX empty line")
+            return
+        word, args = toks[0], toks[1:]
+        handler = self._COMMANDS.get(word)
+        if handler is None:
+            self._reply(f"ERR UNKNOWN {word[:24]}")
+            return
+        try:
+            reply = handler(self, args)
+        except _Err as e:
+            self._reply(f"ERR {e.code} {e.text}"[:MAX_LINE - 1])
+            return
+        self._last_cmd = self.steps                      # a valid command feeds the watchdog
+        self._reply(reply)
+
+    @staticmethod
+    def _nargs(args, n, usage):
+        if len(args) != n:
+            raise _Err("SYNTAX", f"usage: {usage}")
+
+    def _c_ver(self, args):
+        self._nargs(args, 0, "VER?")
+        b = self.board
+        return (f"OK VER fw={FW_VERSION} proto={PROTOCOL_VERSION} target={self.target} "
+                f"rate={self.rate:g} adc={b.adc_bits},{b.adc_min:g},{b.adc_max:g} "
+                f"pwm={b.pwm_bits},{b.u_min:g},{b.u_max:g}")
+
+    def _c_status(self, args):
+        self._nargs(args, 0, "STATUS?")
+        return (f"OK STATUS state={self.state} mode={self.mode} fault={self.fault} "
+                f"wd={self.wd_ms} seq={self.seq & 0xFF} ovr=0")
+
+    def _c_ping(self, args):
+        self._nargs(args, 0, "PING")
+        return "OK PING"
+
+    def _c_mode(self, args):
+        self._nargs(args, 1, "MODE OPEN|PID|SOS|RST|SS")
+        if args[0] not in MODES:
+            raise _Err("RANGE", f"unknown mode {args[0][:16]}")
+        if self.state != "IDLE":
+            raise _Err("STATE", f"MODE only in IDLE (state {self.state})")
+        self.mode = args[0]
+        return f"OK MODE {self.mode}"
+
+    def _c_p(self, args):
+        if len(args) < 2:
+            raise _Err("SYNTAX", "usage: P i v1 v2 ...")
+        i = _int(args[0])
+        vals = [_num(a) for a in args[1:]]
+        if i < 0 or i + len(vals) > len(self.shadow):
+            raise _Err("RANGE", f"index {i}+{len(vals)} beyond the {len(self.shadow)} slots")
+        self.shadow[i:i + len(vals)] = vals
+        self._shadow_end = max(self._shadow_end, i + len(vals))
+        return f"OK P {i} {len(vals)}"
+
+    def _c_commit(self, args):
+        self._nargs(args, 1, "COMMIT PID|SOS|RST|SS")
+        ctype = args[0]
+        if ctype not in ctl.CLASSES:
+            raise _Err("RANGE", f"unknown controller type {ctype[:16]}")
+        written, self._shadow_end = self._shadow_end, 0
+        try:
+            need = ctl.vector_size(ctype, self.shadow[:max(written, 3)])
+            if written != need:
+                raise ctl.CoefficientError(f"wrong size: {written} values, {ctype} needs {need}")
+            c = ctl.from_vector(ctype, self.shadow[:need])
+        except ctl.CoefficientError as exc:
+            raise _Err("BADCOEF", str(exc)[:70]) from None
+        self.committed[ctype] = c
+        if self.state == "RUN" and self.mode == ctype:
+            self.active = c.copy()                       # swapped in between two samples
+        return f"OK COMMIT {ctype}"
+
+    def _c_ref(self, args):
+        self._nargs(args, 1, "REF v")
+        self.ref = _num(args[0])
+        return "OK REF"
+
+    def _c_u(self, args):
+        self._nargs(args, 1, "U v")
+        v = _num(args[0])
+        self.u_open = min(max(v, self.board.u_min), self.board.u_max)
+        return "OK U"
+
+    def _c_wd(self, args):
+        self._nargs(args, 1, "WD ms")
+        ms = _int(args[0])
+        if not 50 <= ms <= 60000:
+            raise _Err("RANGE", f"watchdog {ms} ms not in 50..60000")
+        self.wd_ms = ms
+        return f"OK WD {ms}"
+
+    def _c_start(self, args):
+        self._nargs(args, 0, "START")
+        if self.state != "IDLE":
+            raise _Err("STATE", f"START only in IDLE (state {self.state})")
+        if self.mode != "OPEN":
+            if self.mode not in self.committed:
+                raise _Err("STATE", f"no {self.mode} coefficients committed")
+            self.active = self.committed[self.mode].copy()
+        self.state = "RUN"
+        self.seq = 0
+        return "OK START"
+
+    def _c_stop(self, args):
+        self._nargs(args, 0, "STOP")
+        if self.state == "RUN":
+            self.state = "IDLE"
+        self.u = self.plant.safe_u
+        return "OK STOP"
+
+    def _c_clear(self, args):
+        self._nargs(args, 0, "CLEAR")
+        if self.state == "SAFE":
+            self.state = "IDLE"
+            self.fault = "NONE"
+        return "OK CLEAR"
+
+    def _c_selftest(self, args):
+        self._nargs(args, 0, "SELFTEST")
+        if self.state == "RUN":
+            raise _Err("STATE", "SELFTEST only when not running")
+        from labkit.export import golden_vectors
+
+        r, y, u = golden_vectors(self.header, self.board)
+        got = ctl.run(self.header.copy(), r, y)
+        bad = np.flatnonzero(got != u)
+        if bad.size:
+            return f"OK SELFTEST fail k={int(bad[0])}"
+        return f"OK SELFTEST pass n={u.size}"
+
+    _COMMANDS = {"VER?": _c_ver, "STATUS?": _c_status, "PING": _c_ping, "MODE": _c_mode,
+                 "P": _c_p, "COMMIT": _c_commit, "REF": _c_ref, "U": _c_u, "WD": _c_wd,
+                 "START": _c_start, "STOP": _c_stop, "CLEAR": _c_clear,
+                 "SELFTEST": _c_selftest}
+
+    # -- control periods ----------------------------------------------------------------
+    def _trip(self, fault: str) -> None:
+        self.state = "SAFE"
+        self.fault = fault
+        self.u = self.plant.safe_u
+        self.out += f"# FAULT {fault}\n".encode()
+
+    def advance(self, n: int = 1) -> None:
+        """Run ``n`` control periods (ISR ticks)."""
+        board, plant, Ts = self.board, self.plant, self.Ts
+        wd_steps = self.wd_ms * self.rate / 1000.0
+        for _ in range(int(n)):
+            if self.state == "RUN" and self.steps - self._last_cmd >= wd_steps:
+                self._trip("WATCHDOG")
+            if self.state == "RUN":
+                y = float(board.quantize_adc(self.y_pin))
+                if self.mode == "OPEN":
+                    u = self.u_open
+                else:
+                    c = self.active
+                    u = float(c.step(self.ref, y))
+                    if c.fault:
+                        self._trip("NAN")
+                        u = plant.safe_u
+                u = min(max(u, board.u_min), board.u_max)
+                if self.state == "RUN":
+                    self.out += encode_frame(self.seq, self.ref, y, u)
+                    self.seq += 1
+                self.u = u
+            else:
+                self.u = plant.safe_u
+            self.y_pin = plant.step(board.quantize_u(self.u), Ts)
+            self.steps += 1
+            self.time += Ts
+
+
+class VirtualSerial:
+    """A pyserial-like port wired to a VirtualFirmware (what ``Device`` reads and writes).
+
+    ``read(size)`` returns what the firmware has sent; when that is empty it runs the
+    firmware: while RUN, just enough control periods for ``size`` bytes; otherwise ``timeout``
+    seconds of simulated time (a read that times out, as on a real port).
+    """
+
+    def __init__(self, firmware: VirtualFirmware, timeout: float = 0.05):
+        self.firmware = firmware
+        self.timeout = timeout
+        self.port = "virtual"
+        self.is_open = True
+
+    def write(self, data: bytes) -> int:
+        if not self.is_open:
+            raise DeviceNotFoundError("virtual port is closed")
+        self.firmware.receive(data)
+        return len(data)
+
+    def flush(self) -> None:
+        pass
+
+    @property
+    def in_waiting(self) -> int:
+        return len(self.firmware.out)
+
+    def read(self, size: int = 1) -> bytes:
+        fw = self.firmware
+        if len(fw.out) < size:
+            if fw.state == "RUN":
+                fw.advance(max(1, -(-(size - len(fw.out)) // FRAME_LEN)))
+            elif not fw.out:
+                fw.advance(max(1, round(self.timeout * fw.rate)))
+        data = bytes(fw.out[:size])
+        del fw.out[:size]
+        return data
+
+    def reset_input_buffer(self) -> None:
+        self.firmware.out.clear()
+
+    def clock(self) -> float:
+        return self.firmware.time
+
+    def close(self) -> None:
+        self.is_open = False
+
+
+class _SerialPort:
+    """pyserial port plus the wall clock (the interface VirtualSerial also offers)."""
+
+    def __init__(self, ser):
+        self._ser = ser
+        self.port = ser.port
+
+    def write(self, data):
+        return self._ser.write(data)
+
+    def flush(self):
+        self._ser.flush()
+
+    @property
+    def in_waiting(self):
+        return self._ser.in_waiting
+
+    @property
+    def timeout(self):
+        return self._ser.timeout
+
+    def read(self, size=1):
+        return self._ser.read(size)
+
+    def reset_input_buffer(self):
+        self._ser.reset_input_buffer()
+
+    def clock(self):
+        return time.monotonic()
+
+    def close(self):
+        self._ser.close()
+
+
+# ======================================================================== discovery ==
+def _describe(p) -> str:
+    ids = f"{p.vid:04X}:{p.pid:04X}" if p.vid is not None else "no USB id"
+    desc = p.description if p.description and p.description != "n/a" else ""
+    return f"{p.device} ({ids}{', ' + desc if desc else ''})"
+
+
+def find_port() -> str:
+    """The serial port of the one lab board on USB (by VID:PID); clear errors otherwise."""
+    from serial.tools import list_ports
+
+    ports = list(list_ports.comports())
+    hits = [p for p in ports if (p.vid, p.pid) in KNOWN_USB_IDS]
+    known = ", ".join(f"{v:04X}:{p:04X} {n}" for (v, p), n in KNOWN_USB_IDS.items())
+    if not hits:
+        seen = "; ".join(_describe(p) for p in ports) or "none"
+        raise DeviceNotFoundError(
+            f"no lab board found on USB (looked for {known}). Serial ports seen: {seen}. "
+            "Plug the board in (a data cable, not a charge-only one), or give the port, e.g. "
+            "connect(port='/dev/ttyACM0'); connect() without a port uses the virtual bench.")
+    if len(hits) > 1:
+        raise DeviceNotFoundError(
+            "several lab boards found: " + "; ".join(_describe(p) for p in hits)
+            + ". Choose one with connect(port=...).")
+    return hits[0].device
+
+
+def _plant_for(bench) -> Plant:
+    if bench is None:
+        from labkit.virtual.lti import default_plant
+
+        return default_plant()
+    if isinstance(bench, Plant):
+        return bench
+    table = {"thermal": ("labkit.virtual.thermal", "ThermalPlant"),
+             "motor": ("labkit.virtual.motor", "MotorPlant"),
+             "circuit": ("labkit.virtual.circuit", "CircuitPlant")}
+    if bench not in table:
+        raise LabkitError(f"bench={bench!r}: choose 'thermal', 'motor', 'circuit', a Plant "
+                          "instance, or None for the default first-order motor model")
+    import importlib
+
+    modname, cls = table[bench]
+    try:
+        return getattr(importlib.import_module(modname), cls)()
+    except (ImportError, AttributeError) as exc:
+        raise LabkitError(f"bench {bench!r} is not available: {exc}") from None
+
+
+# ========================================================================== device ==
+def _emergency_stop(transport) -> None:
+    """Finaliser (garbage collection or interpreter exit): actuator to safe, port closed."""
+    try:
+        transport.write(b"STOP\n")
+        transport.flush()
+    except Exception:
+        pass
+    try:
+        transport.close()
+    except Exception:
+        pass
+
+
+class Device:
+    """A connection to the firmware (real or virtual). Use :func:`connect` to make one.
+
+    Attributes after the handshake: ``info`` (the ``VER?`` fields), ``rate`` [Hz], ``Ts`` [s],
+    ``board`` (a BoardSpec from the reported converters), ``log_path``, ``parser`` (frame
+    counters), ``firmware`` (the VirtualFirmware, or None on a real port).
+    """
+
+    def __init__(self, transport, *, log=None, timeout: float = 2.0, firmware=None,
+                 boot_wait: float = 0.0):
+        self._t = transport
+        self.port = getattr(transport, "port", "?")
+        self.firmware = firmware
+        self.timeout = float(timeout)
+        self.parser = StreamParser()
+        self._replies: collections.deque[str] = collections.deque()
+        self.messages: list[str] = []
+        self._session = False
+        self._closed = False
+        self._rec: list | None = None
+        self._fault: str | None = None
+        self._run_no = 0
+        self._log_t0 = 0.0
+        self._log_t_next = 0.0
+        self._k0: int | None = None
+        self._last_k: int | None = None
+        self.log_path: Path | None = None
+        self._log = None
+        self._finalizer = weakref.finalize(self, _emergency_stop, transport)
+        try:
+            self._handshake(boot_wait)
+            if log is not None:
+                from labkit.capture import LogWriter
+
+                self.log_path = Path(log)
+                self._log = LogWriter(self.log_path, ["r", "y", "u", "seq", "run"],
+                                      units={"r": "V", "y": "V", "u": "V"},
+                                      meta={"port": self.port, "rate_hz": self.rate,
+                                            "firmware": self.info})
+        except BaseException:
+            self._finalizer()
+            raise
+
+    # -- plumbing -------------------------------------------------------------------------
+    def _handshake(self, boot_wait: float) -> None:
+        clock = self._t.clock
+        end = clock() + boot_wait
+        while clock() < end:                      # an Arduino resets when the port opens
+            self._pump()
+            if any(m.startswith("# labkit-fw") for m in self.messages):
+                break
+        self._replies.clear()
+        try:
+            rep = self.command("VER?")
+        except DeviceTimeoutError as exc:
+            raise DeviceTimeoutError(
+                f"{exc}. Is the labkit firmware flashed on {self.port} (see "
+                "firmware/arduino/README.md), and is nothing else (Arduino IDE serial "
+                "monitor) using the port?") from None
+        check_version(rep.fields, where=f"the device on {self.port}")
+        self.info = dict(rep.fields)
+        try:
+            self.rate = float(self.info["rate"])
+            adc = [float(x) for x in self.info["adc"].split(",")]
+            pwm = [float(x) for x in self.info["pwm"].split(",")]
+            self.board = BoardSpec(self.info.get("target", "?"), int(adc[0]), adc[1], adc[2],
+                                   int(pwm[0]), pwm[1], pwm[2], self.rate)
+        except (KeyError, ValueError, IndexError) as exc:
+            raise ProtocolError(f"malformed VER? reply {rep.line!r} from {self.port}: "
+                                f"{exc}") from None
+        self.Ts = 1.0 / self.rate
+        self.command("STOP")                      # a known state whatever ran before
+        self._session = True
+
+    def _send(self, line: bytes) -> None:
+        try:
+            self._t.write(line)
+        except OSError as exc:                    # serial.SerialException is an OSError
+            raise DeviceNotFoundError(f"cannot write to {self.port}: {exc}") from None
+
+    def _pump(self, size: int | None = None) -> int:
+        """Read once, dispatch the events; return the number of frames received."""
+        want = size if size is not None else max(self._t.in_waiting, 1)
+        try:
+            data = self._t.read(want)
+        except OSError as exc:
+            raise DeviceNotFoundError(f"cannot read from {self.port}: {exc}") from None
+        if not data:
+            return 0
+        rows = []
+        nframes = 0
+        reset_line = None
+        for kind, item in self.parser.feed(data):
+            if kind == "frame":
+                nframes += 1
+                self._on_frame(item, rows)
+            elif kind == "line":
+                if item.startswith("#"):
+                    self.messages.append(item)
+                    if item.startswith("# FAULT"):
+                        self._fault = item.split()[2] if len(item.split()) > 2 else "?"
+                else:
+                    self._replies.append(item)
+            elif kind == "banner":
+                self.messages.append(item)
+                if self._session:
+                    reset_line = item
+                    break
+        if rows and self._log is not None:
+            self._log.append_rows(rows)
+        if reset_line is not None:
+            n = self._log.rows if self._log is not None else 0
+            self._session = False
+            raise DeviceResetError(
+                f"the device on {self.port} was reset mid-session ({reset_line!r}); its "
+                f"controller and settings are back to the firmware defaults. "
+                + (f"The log {self.log_path} holds the {n} samples received before the reset."
+                   if self._log is not None else "Reconnect to continue."))
+        return nframes
+
+    def _on_frame(self, f, rows) -> None:
+        if self._k0 is None:
+            self._k0 = f.k
+        rel = f.k - self._k0
+        self._last_k = rel
+        if self._rec is not None:
+            self._rec.append((rel, f.r, f.y, f.u))
+        t = self._log_t0 + rel * self.Ts
+        self._log_t_next = t + self.Ts
+        rows.append((t, f.r, f.y, f.u, f.seq, self._run_no))
+
+    def command(self, word: str, *args) -> "Reply":  # noqa: F821 (protocol.Reply)
+        """Send one command line and wait for its reply (frames arriving meanwhile are
+        recorded and logged). ``ERR`` raises :class:`DeviceError` with its ``code``."""
+        line = format_command(word, *args)
+        text = line.decode().strip()
+        self._send(line)
+        clock = self._t.clock
+        deadline = clock() + self.timeout
+        while not self._replies:
+            if clock() > deadline:
+                raise DeviceTimeoutError(f"no reply to {text!r} within {self.timeout:g} s "
+                                         f"from {self.port}")
+            self._pump()
+        return parse_reply(self._replies.popleft(), command=text)
+
+    # -- simple commands ------------------------------------------------------------------
+    def version(self) -> dict:
+        """Fields of ``VER?``: fw, proto, target, rate, adc, pwm."""
+        return dict(self.command("VER?").fields)
+
+    def status(self) -> dict:
+        """Fields of ``STATUS?``: state, mode, fault, wd, seq, ovr."""
+        return dict(self.command("STATUS?").fields)
+
+    def ping(self) -> None:
+        self.command("PING")
+
+    def set_mode(self, mode: str) -> None:
+        self.command("MODE", mode)
+
+    def set_watchdog(self, ms: int) -> None:
+        self.command("WD", str(int(ms)))
+
+    def set_reference(self, r: float) -> None:
+        self.command("REF", r)
+
+    def set_output(self, u: float) -> None:
+        """Open loop: actuator value [V] (selects MODE OPEN when idle)."""
+        if self.status()["mode"] != "OPEN":
+            self.set_mode("OPEN")
+        self.command("U", u)
+
+    def clear(self) -> None:
+        self.command("CLEAR")
+
+    def selftest(self) -> str:
+        """Run ``SELFTEST`` (golden vector of the compiled header); returns the reply."""
+        rep = self.command("SELFTEST")
+        if rep.tokens and rep.tokens[0] != "pass":
+            raise DeviceError("SELFTEST", " ".join(rep.tokens), "SELFTEST")
+        return rep.line
+
+    def upload(self, controller: ctl.Controller, select: bool = True) -> None:
+        """Upload a controller: ``P`` chunks of its vector, ``COMMIT type`` and, with
+        ``select`` (and the device idle), ``MODE type``. Refused coefficients raise
+        :class:`DeviceError` with code BADCOEF."""
+        vec = controller.vector()
+        if vec.size > ctl.LK_SHADOW_SIZE:
+            raise ctl.CoefficientError(f"{controller.TYPE} vector has {vec.size} values; the "
+                                       f"firmware buffer holds {ctl.LK_SHADOW_SIZE}")
+        for line in chunk_params(vec):
+            toks = line.decode().split()
+            self.command(*toks)
+        self.command("COMMIT", controller.TYPE)
+        if select and self.status()["state"] == "IDLE":
+            self.set_mode(controller.TYPE)
+
+    # -- streaming ------------------------------------------------------------------------
+    def start(self) -> None:
+        """``START``: reset the controller state and stream frames."""
+        self._fault = None
+        self._k0 = None
+        self._run_no += 1
+        self._log_t0 = self._log_t_next
+        self.parser.reset_stream()
+        self.command("START")
+
+    def stop(self) -> None:
+        """``STOP``: actuator to the safe value, stream stops."""
+        self.command("STOP")
+
+    def _ref_schedule(self, ref, n: int):
+        if ref is None:
+            return None, []
+        if callable(ref):
+            tk = np.arange(n) * self.Ts
+            try:
+                vals = np.broadcast_to(np.asarray(ref(tk), dtype=float), (n,)).copy()
+            except Exception:
+                vals = np.array([float(ref(t)) for t in tk])
+        else:
+            arr = np.asarray(ref, dtype=float)
+            if arr.ndim == 0:
+                vals = np.full(n, float(arr))
+            else:
+                if arr.size < n:
+                    raise LabkitError(f"ref array has {arr.size} samples; the run needs {n}")
+                vals = arr[:n].copy()
+        if not np.all(np.isfinite(vals)):
+            raise LabkitError("ref contains NaN or Inf")
+        change = [k for k in range(1, n) if abs(vals[k] - vals[k - 1]) > 1e-9]
+        return float(vals[0]), [(k, float(vals[k])) for k in change]
+
+    def read(self, duration: float, ref=None, feed_watchdog: bool = True, _changes=None):
+        """Receive ``duration`` seconds of frames of the running loop as a Capture.
+
+        ``ref``: changes of the reference during the read (a function of t, or an array with
+        one value per control period; the value at t = 0 is not sent). With
+        ``feed_watchdog`` a ``PING`` goes out every quarter of the watchdog time.
+        """
+        n = int(round(duration * self.rate))
+        if _changes is None:
+            _, _changes = self._ref_schedule(ref, n)
+        changes = collections.deque(_changes)
+        ping_every = max(1, int(self.rate * int(self.status()["wd"]) / 4000.0)) \
+            if feed_watchdog else None
+        self._rec = []
+        last_cmd_k = 0
+        clock = self._t.clock
+        last_data = clock()
+        try:
+            while True:
+                got = self._rec[-1][0] + 1 if self._rec else 0
+                if got >= n or self._fault:
+                    break
+                if changes and got >= changes[0][0]:
+                    self.command("REF", changes.popleft()[1])
+                    last_cmd_k = got
+                    continue
+                if ping_every and got - last_cmd_k >= ping_every:
+                    self.command("PING")
+                    last_cmd_k = got
+                    continue
+                target = n
+                if changes:
+                    target = min(target, changes[0][0])
+                if ping_every:
+                    target = min(target, last_cmd_k + ping_every)
+                want = max(self._t.in_waiting, FRAME_LEN * max(1, target - got))
+                if self._pump(want):
+                    last_data = clock()
+                elif clock() - last_data > self.timeout:
+                    raise DeviceTimeoutError(
+                        f"no sample frames from {self.port} for {self.timeout:g} s "
+                        f"({len(self._rec)} received): is the loop running (START)?")
+            rec = [row for row in self._rec if row[0] < n]
+        finally:
+            self._rec = None
+        cap = self._capture(rec)
+        if self._fault:
+            raise DeviceFaultError(self._fault, cap, f"after {len(rec)} samples")
+        return cap
+
+    def _capture(self, rec):
+        from labkit.capture import Capture
+
+        meta = {"port": self.port, "rate_hz": self.rate, "firmware": self.info,
+                "lost": self.parser.lost, "corrupt": self.parser.corrupt,
+                "garbage": self.parser.garbage, "run": self._run_no,
+                "log": str(self.log_path) if self.log_path else None}
+        if self.firmware is not None:
+            meta["bench"] = getattr(self.firmware.plant, "name", "plant")
+        if not rec:
+            rec = [(0, float("nan"), float("nan"), float("nan"))]
+            meta["empty"] = True
+        arr = np.array(rec, dtype=float)
+        return Capture.from_arrays(arr[:, 0] * self.Ts, {"r": arr[:, 1], "y": arr[:, 2],
+                                                         "u": arr[:, 3]},
+                                   units={"r": "V", "y": "V", "u": "V"}, meta=meta)
+
+    def run(self, duration: float, ref=None) -> "Capture":  # noqa: F821
+        """Run the loop for ``duration`` s and return a Capture (t, r, y, u; meta has the
+        lost/corrupt frame counters). ``ref``: a constant, a function of t, or an array
+        with one value per control period (None: keep the current reference)."""
+        n = int(round(duration * self.rate))
+        r0, changes = self._ref_schedule(ref, n)
+        try:
+            if r0 is not None:
+                self.set_reference(r0)
+            self.start()
+            cap = self.read(duration, feed_watchdog=True, _changes=changes)
+            self.stop()
+            return cap
+        except BaseException:
+            self._safe_stop()
+            raise
+
+    def step(self, r0: float, r1: float, t_step: float, duration: float) -> "Capture":  # noqa
+        """A reference step from r0 to r1 at t_step, recorded for ``duration`` seconds."""
+        return self.run(duration, ref=lambda t: np.where(np.asarray(t) >= t_step - 1e-12,
+                                                         r1, r0))
+
+    def _safe_stop(self) -> None:
+        try:
+            if not self._closed and self._session:
+                self.command("STOP")
+        except Exception:
+            try:
+                self._t.write(b"STOP\n")
+            except Exception:
+                pass
+
+    # -- closing --------------------------------------------------------------------------
+    def close(self) -> None:
+        """STOP (actuator to the safe value), close the log and the port."""
+        if self._closed:
+            return
+        try:
+            if self._session:
+                self.command("STOP")
+        except LabkitError:
+            pass
+        finally:
+            self._closed = True
+            if self._log is not None:
+                self._log.close()
+            self._finalizer()
+
+    def __enter__(self) -> "Device":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        kind = "virtual" if self.firmware is not None else "serial"
+        return (f"<labkit Device {kind} {self.port} fw={self.info.get('fw')} "
+                f"rate={self.rate:g} Hz>")
+
+
+def connect(port: str | None = None, bench=None, log=None, timeout: float = 2.0,
+            header: ctl.Controller | None = None, boot_wait: float | None = None) -> Device:
+    """Open the lab board, or the virtual bench when ``port`` is None.
+
+    - ``port``: None (virtual device), ``"auto"`` (find the board by USB VID:PID), or a port
+      name / pyserial URL (``"/dev/ttyACM0"``, ``"COM3"``, a pty from the simavr harness).
+    - ``bench`` (virtual only): None (the seed-001 first-order motor model on an Arduino-like
+      board), ``"thermal"``, ``"motor"``, ``"circuit"`` or a ``Plant`` instance.
+    - ``log``: path of the log file every received sample is appended to (labkit log
+      format, flushed as it arrives; ``labkit.capture.load`` reads it).
+    - ``timeout`` [s]: for replies and for a stalled stream (simulated time when virtual).
+    - ``header`` (virtual only): the controller "compiled" into the virtual firmware.
+    - ``boot_wait`` [s]: how long to wait for the boot banner after opening (default 2 s on a
+      serial port, as an Uno resets when the port opens; 0 when virtual).
+    """
+    if port is None:
+        fw = VirtualFirmware(_plant_for(bench), header=header)
+        return Device(VirtualSerial(fw), log=log, timeout=timeout, firmware=fw,
+                      boot_wait=0.0)
+    if bench is not None or header is not None:
+        raise LabkitError("bench= and header= only apply to the virtual device (port=None)")
+    if port == "auto":
+        port = find_port()
+    import serial
+
+    try:
+        ser = serial.serial_for_url(port, baudrate=BAUD, timeout=0.05, write_timeout=2.0)
+    except (serial.SerialException, ValueError, OSError) as exc:
+        raise DeviceNotFoundError(f"cannot open serial port {port!r}: {exc}") from None
+    return Device(_SerialPort(ser), log=log, timeout=timeout,
+                  boot_wait=2.0 if boot_wait is None else boot_wait)

@@ -1,0 +1,127 @@
+"""A generic linear plant for the virtual device: any python-control LTI model on a board.
+
+The default bench of ``labkit.device.connect()`` is :func:`default_plant`: the seed-001 motor
+first-order model ``1.2592/(0.21 s + 1)`` (velocity in volts at the tachometer for volts at the
+amplifier input; seed 001, example 4.1 and section 3.2.2) driven by an Arduino Uno's PWM and read
+by its 10-bit ADC.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from labkit import LabkitError
+from labkit.virtual.base import ARDUINO_UNO, BoardSpec, Plant
+
+#: Seed 001 motor model (gain K = 1.2592, time constant tau = 0.21 s).
+MOTOR_K = 1.2592
+MOTOR_TAU = 0.21
+
+
+class LTIPlant(Plant):
+    """A continuous-time (or discrete, with its own dt) SISO LTI model as a virtual plant.
+
+    ``sys``: a python-control ``TransferFunction`` or ``StateSpace``, a ``(num, den)`` pair or an
+    ``(A, B, C, D)`` tuple, from actuator volts to the sensor volts at the ADC pin. The model is discretised exactly (ZOH) for each ``dt`` the
+    caller uses. ``noise_std`` [V] adds seeded Gaussian sensor noise; ``offset`` [V] is added
+    to the output.
+    """
+
+    def __init__(self, sys, board: BoardSpec = ARDUINO_UNO, name: str = "lti",
+                 noise_std: float = 0.0, offset: float = 0.0, seed: int = 0,
+                 safe_u: float = 0.0):
+        self.A, self.B, self.C, self.D, self.dt = _to_ss(sys)
+        self.board = board
+        self.name = name
+        self.noise_std = float(noise_std)
+        self.offset = float(offset)
+        self.seed = seed
+        self.safe_u = float(safe_u)
+        self._cache: dict[float, tuple] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        self.x = np.zeros(self.A.shape[0])
+        self.y = self.offset
+        self._rng = np.random.default_rng(self.seed)
+
+    def _discrete(self, dt: float):
+        key = round(dt, 15)
+        if key not in self._cache:
+            if self.dt:                       # a discrete model runs at its own period
+                if not np.isclose(self.dt, dt):
+                    raise LabkitError(f"LTIPlant {self.name}: discrete model with dt = "
+                                      f"{self.dt} stepped with dt = {dt}")
+                Ad, Bd = self.A, self.B
+            else:                             # exact ZOH: expm of [[A, B], [0, 0]] dt
+                from scipy.linalg import expm
+
+                n = self.A.shape[0]
+                M = np.zeros((n + 1, n + 1))
+                M[:n, :n] = self.A
+                M[:n, n] = self.B
+                E = expm(M * dt)
+                Ad, Bd = E[:n, :n], E[:n, n]
+            self._cache[key] = (Ad, Bd, self.C, self.D)
+        return self._cache[key]
+
+    def step(self, u: float, dt: float) -> float:
+        A, B, C, D = self._discrete(dt)
+        self.x = A @ self.x + B * float(u)
+        y = float(C @ self.x) + D * float(u) + self.offset
+        if self.noise_std:
+            y += self.noise_std * float(self._rng.standard_normal())
+        self.y = y
+        return y
+
+    def outputs(self) -> dict[str, float]:
+        return {}
+
+
+def _to_ss(sys):
+    """(A, B, C, D, dt) of a python-control LTI, a ``(num, den)`` pair (descending powers of
+    s) or an ``(A, B, C, D)`` tuple; dt = 0 for continuous time."""
+    if hasattr(sys, "A") or hasattr(sys, "num"):            # python-control objects
+        import control as ct
+
+        ss = ct.ss(sys)
+        if ss.ninputs != 1 or ss.noutputs != 1:
+            raise LabkitError(f"LTIPlant: the model must be SISO; it has {ss.ninputs} inputs "
+                              f"and {ss.noutputs} outputs")
+        dt = ss.dt
+        if dt is True:
+            raise LabkitError("LTIPlant: a discrete model needs a numeric sampling period")
+        return (np.asarray(ss.A, float), np.asarray(ss.B, float)[:, 0],
+                np.asarray(ss.C, float)[0], float(np.asarray(ss.D)[0, 0]), float(dt or 0.0))
+    try:
+        parts = [np.atleast_1d(np.asarray(p, dtype=float)) for p in sys]
+    except (TypeError, ValueError):
+        raise LabkitError(f"LTIPlant: cannot use {sys!r} as a model; give a python-control "
+                          "system, (num, den) or (A, B, C, D)") from None
+    if len(parts) == 4:
+        A = np.atleast_2d(parts[0])
+        return A, parts[1].ravel(), parts[2].ravel(), float(parts[3].ravel()[0]), 0.0
+    if len(parts) != 2:
+        raise LabkitError(f"LTIPlant: a model tuple has 2 (num, den) or 4 (A, B, C, D) parts; "
+                          f"got {len(parts)}")
+    num, den = np.trim_zeros(parts[0], "f"), np.trim_zeros(parts[1], "f")
+    if den.size == 0 or num.size > den.size:
+        raise LabkitError(f"LTIPlant: improper or empty model num={parts[0]}, den={parts[1]}")
+    a = den / den[0]
+    b = np.concatenate([np.zeros(den.size - num.size), num]) / den[0]
+    n = a.size - 1
+    if n == 0:
+        return np.zeros((0, 0)), np.zeros(0), np.zeros(0), float(b[0]), 0.0
+    D = float(b[0])
+    A = np.zeros((n, n))                                    # controllable canonical form
+    A[0, :] = -a[1:]
+    A[1:, :-1] = np.eye(n - 1)
+    B = np.zeros(n)
+    B[0] = 1.0
+    C = b[1:] - D * a[1:]
+    return A, B, C, D, 0.0
+
+
+def default_plant(board: BoardSpec = ARDUINO_UNO) -> LTIPlant:
+    """The seed-001 motor first-order model ``1.2592/(0.21 s + 1)`` on an Arduino-like board."""
+    return LTIPlant(([MOTOR_K], [MOTOR_TAU, 1.0]), board=board, name="motor-first-order")
