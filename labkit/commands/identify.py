@@ -29,20 +29,13 @@ def register(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    from labkit.capture import load
-    from labkit.commands.metrics import pick_channel
+    from labkit.commands.metrics import emit, load_record
     from labkit.identify import fit_step
 
-    cap = load(args.path)
-    ch = pick_channel(cap, args.channel)
+    cap, ch = load_record(args.path, args.channel)
     rep = fit_step(cap.t, cap[ch], model=args.model, u0=args.u0, u1=args.u1, t0=args.t0,
                    delay=args.delay or None)
-    if args.json:
-        out = rep.as_dict()
-        out["channel"] = ch
-        print(json.dumps(out))
-    else:
-        print(f"{cap.source}  channel {ch}")
-        print(rep.summary(cap.units.get(ch, "")))
-        print(f"num {rep.num}\nden {rep.den}\ndelay {rep.delay:.6g} s")
+    text = (rep.summary(cap.units.get(ch, "")) +
+            f"\nnum {rep.num}\nden {rep.den}\ndelay {rep.delay:.6g} s")
+    emit(args.json, cap, ch, rep.as_dict(), text)
     return 0

@@ -44,18 +44,27 @@ def pick_channel(cap, channel: str | None) -> str:
     return channel
 
 
-def run(args) -> int:
+def load_record(path, channel: str | None):
+    """Load a capture and choose its channel: ``(capture, channel name)``."""
     from labkit.capture import load
+
+    cap = load(path)
+    return cap, pick_channel(cap, channel)
+
+
+def emit(as_json: bool, cap, channel: str, fields: dict, text: str) -> None:
+    """Print the result: one JSON object (fields + channel) or a text summary."""
+    if as_json:
+        print(json.dumps({**fields, "channel": channel}))
+    else:
+        print(f"{cap.source}  channel {channel}")
+        print(text)
+
+
+def run(args) -> int:
     from labkit.metrics import step_metrics
 
-    cap = load(args.path)
-    ch = pick_channel(cap, args.channel)
+    cap, ch = load_record(args.path, args.channel)
     m = step_metrics(cap.t, cap[ch], t0=args.t0, band=args.band, y0=args.y0)
-    if args.json:
-        out = m.as_dict()
-        out["channel"] = ch
-        print(json.dumps(out))
-    else:
-        print(f"{cap.source}  channel {ch}")
-        print(m.summary(cap.units.get(ch, "")))
+    emit(args.json, cap, ch, m.as_dict(), m.summary(cap.units.get(ch, "")))
     return 0
