@@ -151,11 +151,13 @@ def _color(label: str, index: int) -> str:
 
 
 def zplane(ax=None, poles: Mapping[str, Sequence] | None = None,
-           zeros: Mapping[str, Sequence] | None = None, *, limits=None, title: str = "z-plane"):
+           zeros: Mapping[str, Sequence] | None = None, *, limits=None, title: str = "z-plane",
+           legend_loc: str = "best"):
     """Draw the unit circle and labelled groups of poles (x) and zeros (o) on ``ax``.
 
     ``poles``/``zeros``: dict label -> values, e.g. ``{"plant": Gz.poles()}``.
-    ``limits``: ``(xmin, xmax, ymin, ymax)`` (default: the whole unit disc). Returns ``ax``.
+    ``limits``: ``(xmin, xmax, ymin, ymax)`` (default: the whole unit disc); ``legend_loc``:
+    a matplotlib legend location. Returns ``ax``.
     """
     import matplotlib.pyplot as plt
 
@@ -187,7 +189,7 @@ def zplane(ax=None, poles: Mapping[str, Sequence] | None = None,
     ax.set_ylabel("Im z")
     ax.set_title(title)
     if labels:
-        ax.legend(fontsize=7, loc="best")
+        ax.legend(fontsize=7, loc=legend_loc)
     return ax
 
 

@@ -196,7 +196,8 @@ def test_widget_wiring_without_browser():
     assert "overshoot" in first and panel.image.value[:4] == b"\x89PNG"
     panel.controls["zeta"].value = 0.75
     assert panel.renders == 2
-    expected = ch4.update(panel.explorer.state, zeta=0.75, wn=209.41, Ts=1e-3)
+    assert panel.controls["wn"].value == 209.5           # snapped to the 0.5 rad/s grid
+    expected = ch4.update(panel.explorer.state, zeta=0.75, wn=209.5, Ts=1e-3)
     assert panel.readout.value == readout_html(expected.readout)
     panel.controls["rate"].value = 2000
     assert "Ts=0.500 ms" in panel.readout.value

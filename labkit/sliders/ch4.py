@@ -240,12 +240,18 @@ class Ch4Explorer:
         return None, self.result.readout
 
 
+def _snap(value: float, lo: float, step: float) -> float:
+    return round(lo + round((value - lo) / step) * step, 10)
+
+
 def make_widget(state: Ch4State | None = None, zeta: float = 0.6257, wn: float = 209.41,
                 rate_hz: int = 1000):
     """The chapter-4 slider panel (ipywidgets): zeta, wn [rad/s], sampling rate [Hz].
 
     Returns a :class:`labkit.sliders.Panel`; display ``panel.widget``. Its ``explorer``
     attribute is the :class:`Ch4Explorer` (``panel.explorer.result`` holds the numbers).
+    The initial zeta and wn are snapped to the sliders' grids (steps 0.005 and 0.5), so the
+    slider shows exactly the value the design uses.
     """
     import ipywidgets as w
 
@@ -253,6 +259,8 @@ def make_widget(state: Ch4State | None = None, zeta: float = 0.6257, wn: float =
 
     if rate_hz not in RATES_HZ:
         raise SliderError(f"rate_hz must be one of {RATES_HZ}, got {rate_hz!r}")
+    zeta = _snap(check_range("zeta", zeta, 0.30, 0.95), 0.30, 0.005)
+    wn = _snap(check_range("wn", wn, 60.0, 400.0), 60.0, 0.5)
     ex = Ch4Explorer(state)
     style = {"description_width": "90px"}
     layout = w.Layout(width="340px")
