@@ -1,0 +1,202 @@
+"""``python -m labkit doctor``: check the installation and the board connection.
+
+Prints one line per check (``ok``, ``WARN`` for optional parts, ``FAIL``) with what to do,
+and exits with 0 when everything required is fine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import shutil
+import sys
+
+HELP = "check the installation (packages, data, tools, serial ports) and say what to fix"
+
+#: (import name, distribution name, minimum version, required)
+PACKAGES = [
+    ("numpy", "numpy", "1.26", True),
+    ("scipy", "scipy", "1.11", True),
+    ("control", "control", "0.10.1", True),
+    ("matplotlib", "matplotlib", "3.8", True),
+    ("serial", "pyserial", "3.5", True),
+    ("ipywidgets", "ipywidgets", "8.1", False),
+    ("jupyterlab", "jupyterlab", "4.0", False),
+    ("nbval", "nbval", "0.11", False),
+    ("pytest", "pytest", "8.0", False),
+]
+LABKIT_MODULES = ["labkit.paths", "labkit.capture", "labkit.controllers", "labkit.protocol",
+                  "labkit.device", "labkit.export", "labkit.virtual.lti"]
+TOOLS = [("avr-gcc", "sudo apt-get install gcc-avr avr-libc (Arduino firmware build)"),
+         ("simavr", "sudo apt-get install simavr libsimavr-dev libelf-dev (firmware tests)"),
+         ("make", "sudo apt-get install make"),
+         ("chromium", "sudo apt-get install chromium (widget tests)")]
+DATA_PARTS = ["ch1", "thermal", "motor"]
+
+
+def register(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--port", default=None,
+                   help="also open this serial port (or 'auto') and do the version handshake")
+    p.add_argument("--timeout", type=float, default=3.0)
+
+
+def _version_tuple(v: str) -> tuple:
+    out = []
+    for part in v.split(".")[:3]:
+        digits = "".join(ch for ch in part if ch.isdigit())
+        out.append(int(digits) if digits else 0)
+    return tuple(out)
+
+
+class _Report:
+    def __init__(self):
+        self.failures = 0
+        self.warnings = 0
+
+    def ok(self, what: str) -> None:
+        print(f"[  ok ] {what}")
+
+    def warn(self, what: str, fix: str) -> None:
+        self.warnings += 1
+        print(f"[ WARN] {what}\n        -> {fix}")
+
+    def fail(self, what: str, fix: str) -> None:
+        self.failures += 1
+        print(f"[ FAIL] {what}\n        -> {fix}")
+
+
+def check_python(rep: _Report) -> None:
+    v = sys.version_info
+    if v >= (3, 11):
+        rep.ok(f"Python {v.major}.{v.minor}.{v.micro}")
+    else:
+        rep.fail(f"Python {v.major}.{v.minor} is too old", "install Python >= 3.11")
+
+
+def check_packages(rep: _Report) -> None:
+    from importlib import metadata
+
+    for mod, dist, minimum, required in PACKAGES:
+        report = rep.fail if required else rep.warn
+        fix = f"pip install -r environment.txt   (needs {dist} >= {minimum})"
+        try:
+            have = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            report(f"{dist} is not installed" + ("" if required else " (optional)"), fix)
+            continue
+        if _version_tuple(have) < _version_tuple(minimum):
+            report(f"{dist} {have} is older than {minimum}", fix)
+            continue
+        try:
+            importlib.import_module(mod)
+        except Exception as exc:  # an installed but broken package
+            report(f"{dist} {have} is installed but 'import {mod}' fails: {exc}", fix)
+            continue
+        rep.ok(f"{dist} {have}")
+
+
+def check_labkit(rep: _Report) -> None:
+    import labkit
+
+    bad = []
+    for mod in LABKIT_MODULES:
+        try:
+            importlib.import_module(mod)
+        except Exception as exc:
+            bad.append(f"{mod}: {exc}")
+    if bad:
+        rep.fail("labkit modules do not import: " + "; ".join(bad),
+                 "reinstall with pip install -e . from the project folder")
+    else:
+        rep.ok(f"labkit {labkit.__version__} (protocol {labkit.PROTOCOL_VERSION}), "
+               f"{len(LABKIT_MODULES)} modules import")
+
+
+def check_data(rep: _Report) -> None:
+    from labkit.paths import data_dir
+
+    root = data_dir()
+    missing = [p for p in DATA_PARTS if not (root / p).is_dir() or not any((root / p).iterdir())]
+    if missing:
+        rep.fail(f"shipped data missing in {root}: {', '.join(missing)}",
+                 "python -m labkit data regenerate")
+    else:
+        n = sum(1 for p in DATA_PARTS for f in (root / p).rglob("*") if f.is_file())
+        rep.ok(f"data in {root}: {', '.join(DATA_PARTS)} ({n} files)")
+
+
+def check_tools(rep: _Report) -> None:
+    for tool, fix in TOOLS:
+        path = shutil.which(tool)
+        if path:
+            rep.ok(f"{tool}: {path}")
+        else:
+            rep.warn(f"{tool} not found (optional)", fix)
+
+
+def check_virtual(rep: _Report) -> None:
+    try:
+        from labkit.device import connect
+
+        with connect() as dev:
+            info = dev.version()
+        rep.ok(f"virtual device: handshake fw={info.get('fw')} proto={info.get('proto')}")
+    except Exception as exc:
+        rep.fail(f"the virtual device does not work: {type(exc).__name__}: {exc}",
+                 "reinstall labkit (pip install -e .) and run python -m pytest tests/test_device.py")
+
+
+def check_ports(rep: _Report) -> None:
+    try:
+        from serial.tools import list_ports
+
+        from labkit.device import KNOWN_USB_IDS, _describe
+    except ImportError as exc:
+        rep.fail(f"cannot list serial ports: {exc}", "pip install pyserial")
+        return
+    ports = list(list_ports.comports())
+    boards = [p for p in ports if (p.vid, p.pid) in KNOWN_USB_IDS]
+    seen = "; ".join(_describe(p) for p in ports) or "none"
+    if boards:
+        rep.ok("lab board(s) on USB: " + "; ".join(
+            f"{_describe(p)} = {KNOWN_USB_IDS[(p.vid, p.pid)]}" for p in boards))
+    else:
+        rep.warn(f"no lab board on USB (serial ports seen: {seen})",
+                 "plug the board in with a data cable, or work with the virtual bench "
+                 "(connect() without a port); on Linux add yourself to the 'dialout' group")
+
+
+def check_port(rep: _Report, port: str, timeout: float) -> None:
+    from labkit import LabkitError
+    from labkit.device import connect
+
+    try:
+        with connect(port=port, timeout=timeout) as dev:
+            info = dev.version()
+            st = dev.status()
+        rep.ok(f"board on {dev.port}: fw={info.get('fw')} proto={info.get('proto')} "
+               f"target={info.get('target')} rate={info.get('rate')} Hz, "
+               f"state={st.get('state')} fault={st.get('fault')}")
+    except LabkitError as exc:
+        rep.fail(f"handshake with {port} failed: {exc}",
+                 "flash the labkit firmware (firmware/arduino/README.md), close other "
+                 "programs using the port, check the cable")
+
+
+def run(args) -> int:
+    rep = _Report()
+    check_python(rep)
+    check_packages(rep)
+    check_labkit(rep)
+    check_data(rep)
+    check_tools(rep)
+    check_virtual(rep)
+    check_ports(rep)
+    if args.port:
+        check_port(rep, args.port, args.timeout)
+    print()
+    if rep.failures:
+        print(f"doctor: {rep.failures} problem(s) to fix, {rep.warnings} warning(s).")
+        return 1
+    print(f"doctor: the installation is fine ({rep.warnings} warning(s) about optional parts).")
+    return 0
