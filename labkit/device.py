@@ -702,7 +702,12 @@ class Device:
         self._run_no += 1
         self._log_t0 = self._log_t_next
         self.parser.reset_stream()
-        self.command("START")
+        self._rec = []                    # frames may arrive with the reply: record them
+        try:
+            self.command("START")
+        except BaseException:
+            self._rec = None
+            raise
 
     def stop(self) -> None:
         """``STOP``: actuator to the safe value, stream stops."""
@@ -731,7 +736,8 @@ class Device:
         return float(vals[0]), [(k, float(vals[k])) for k in change]
 
     def read(self, duration: float, ref=None, feed_watchdog: bool = True, _changes=None):
-        """Receive ``duration`` seconds of frames of the running loop as a Capture.
+        """Receive ``duration`` seconds of frames of the running loop as a Capture
+        (t: time since START).
 
         ``ref``: changes of the reference during the read (a function of t, or an array with
         one value per control period; the value at t = 0 is not sent). With
@@ -743,13 +749,18 @@ class Device:
         changes = collections.deque(_changes)
         ping_every = max(1, int(self.rate * int(self.status()["wd"]) / 4000.0)) \
             if feed_watchdog else None
-        self._rec = []
+        if self._rec is None:
+            self._rec = []
+        rows = self._rec
+        base = rows[0][0] if rows else None
         last_cmd_k = 0
         clock = self._t.clock
         last_data = clock()
         try:
             while True:
-                got = self._rec[-1][0] + 1 if self._rec else 0
+                if base is None and rows:
+                    base = rows[0][0]
+                got = rows[-1][0] - base + 1 if rows else 0
                 if got >= n or self._fault:
                     break
                 if changes and got >= changes[0][0]:
@@ -772,7 +783,7 @@ class Device:
                     raise DeviceTimeoutError(
                         f"no sample frames from {self.port} for {self.timeout:g} s "
                         f"({len(self._rec)} received): is the loop running (START)?")
-            rec = [row for row in self._rec if row[0] < n]
+            rec = [row for row in rows if row[0] - base < n] if rows else []
         finally:
             self._rec = None
         cap = self._capture(rec)

@@ -1,0 +1,323 @@
+"""labkit.device: the virtual device behind the real protocol, pyserial on a pty, discovery."""
+
+import os
+import select
+import threading
+import time
+import tty
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from labkit import device as D
+from labkit import protocol as P
+from labkit.capture import load
+from labkit.controllers import PID, SOS
+from labkit.device import (DeviceError, DeviceFaultError, DeviceNotFoundError,
+                           DeviceResetError, DeviceTimeoutError)
+from labkit.virtual.base import ARDUINO_UNO
+
+KP, TI = 0.3335, 0.21          # seed 001 3.2.2 cancellation PI (errata)
+
+
+def _pi(h=1e-3):
+    return PID.from_gains(KP, TI, 0.0, 10.0, h, umin=0.0, umax=5.0)
+
+
+@pytest.fixture
+def dev():
+    d = D.connect()
+    yield d
+    d.close()
+
+
+def test_handshake_and_status(dev):
+    info = dev.version()
+    assert info["proto"] == "1" and info["fw"] == D.FW_VERSION
+    assert dev.rate == 1000.0 and dev.Ts == 1e-3
+    assert dev.board.adc_bits == 10 and dev.board.adc_max == 5.0 and dev.board.pwm_bits == 8
+    st = dev.status()
+    assert st["state"] == "IDLE" and st["fault"] == "NONE" and st["wd"] == "1000"
+    assert dev.selftest() == "OK SELFTEST pass n=32"
+
+
+def test_step_response_matches_closed_loop_simulation(dev):
+    import control as ct
+
+    pi = _pi()
+    dev.upload(pi)
+    assert dev.status()["mode"] == "PID"
+    cap = dev.step(0.0, 2.0, t_step=0.1, duration=1.5)
+    assert len(cap) == 1500 and cap.meta["lost"] == 0 and cap.meta["corrupt"] == 0
+    assert np.all(cap["r"][:100] == 0.0) and np.all(cap["r"][100:] == 2.0)
+    G = ct.c2d(ct.tf([1.2592], [0.21, 1.0], name="G"), 1e-3, "zoh")
+    C = ct.tf([KP + float(pi.ki), float(pi.ki) - KP], [1.0, -1.0], 1e-3, name="C")
+    T = ct.feedback(C * G, 1, name="T")
+    sim = ct.forced_response(T, T=cap.t, U=cap["r"]).outputs
+    lsb = (ARDUINO_UNO.adc_max - ARDUINO_UNO.adc_min) / 1023
+    assert np.max(np.abs(cap["y"] - sim)) < 2 * lsb        # within the ADC/PWM quantisation
+    assert np.all(cap["u"] >= 0.0) and np.max(cap["u"]) < 5.0
+
+
+def test_open_loop_output_and_ref_function(dev):
+    dev.set_output(2.0)
+    assert dev.status()["mode"] == "OPEN"
+    cap = dev.run(1.0)
+    assert np.all(cap["u"] == 2.0)
+    assert abs(cap["y"][-1] - 2.0 * 1.2592 * (1 - np.exp(-1.0 / 0.21))) < 0.01
+    dev.upload(_pi())
+    cap = dev.run(0.3, ref=lambda t: 1.0 + (t >= 0.1) + (t >= 0.2))
+    assert cap["r"][50] == 1.0 and cap["r"][150] == 2.0 and cap["r"][250] == 3.0
+    cap = dev.run(0.05, ref=np.linspace(0, 1, 50))
+    assert np.allclose(cap["r"], np.round(np.linspace(0, 1, 50), 3), atol=1e-9)
+
+
+def test_watchdog_silent_host_goes_safe(dev):
+    dev.set_watchdog(100)
+    dev.upload(_pi())
+    dev.set_reference(2.0)
+    dev.start()
+    with pytest.raises(DeviceFaultError) as ei:
+        dev.read(1.0, feed_watchdog=False)                  # the host stays silent
+    assert ei.value.fault == "WATCHDOG"
+    cap = ei.value.capture
+    assert 95 <= len(cap) <= 100 and cap.t[-1] < 0.1        # safe within WD = 100 ms
+    assert dev.firmware.u == 0.0 and dev.firmware.state == "SAFE"
+    st = dev.status()
+    assert st["state"] == "SAFE" and st["fault"] == "WATCHDOG"
+    with pytest.raises(DeviceError) as e2:
+        dev.start()
+    assert e2.value.code == "STATE"
+    dev.clear()
+    assert dev.status()["state"] == "IDLE"
+    cap = dev.run(0.5)                                       # the host pings: no fault
+    assert len(cap) == 500
+
+
+def _err(dev, raw: bytes) -> str:
+    dev._send(raw)
+    while not dev._replies:
+        dev._pump()
+    line = dev._replies.popleft()
+    assert line.startswith("ERR "), line
+    return line.split()[1]
+
+
+def test_garbage_and_truncated_commands_get_err_and_no_actuation(dev):
+    dev.set_output(0.0)
+    dev.start()
+    codes = [_err(dev, b"\x01\x02\xa5zz\n"), _err(dev, b"U\n"), _err(dev, b"U 4.5 7\n"),
+             _err(dev, b"U abc\n"), _err(dev, b"U nan\n"), _err(dev, b"STA\n"),
+             _err(dev, b"U" + b" 4" * 60 + b"\n"), _err(dev, b"WD 10\n"),
+             _err(dev, b"MODE PID\n")]
+    assert codes == ["SYNTAX", "SYNTAX", "SYNTAX", "SYNTAX", "RANGE", "UNKNOWN", "TOOLONG",
+                     "RANGE", "STATE"]
+    cap = dev.read(0.2)
+    assert np.all(cap["u"] == 0.0) and dev.firmware.u_open == 0.0
+    assert dev.status()["wd"] == "1000"
+    dev.stop()
+
+
+def test_unstable_coefficients_refused(dev):
+    good = _pi()
+    dev.upload(good)
+    vec = SOS(1.0, [[1, 0, 0, -0.5, 0.0]], 0.0, 5.0).vector()
+    vec[6] = 1.01                                            # a2 = 1.01: poles outside
+    for line in P.chunk_params(vec):
+        dev.command(*line.decode().split())
+    with pytest.raises(DeviceError) as ei:
+        dev.command("COMMIT", "SOS")
+    assert ei.value.code == "BADCOEF" and "unstable" in ei.value.text
+    assert "SOS" not in dev.firmware.committed
+    dev.command("P", 0, *good.vector()[:4])                 # too few values
+    with pytest.raises(DeviceError, match="wrong size"):
+        dev.command("COMMIT", "PID")
+    assert np.array_equal(dev.firmware.committed["PID"].vector(), good.vector())
+
+
+def test_log_holds_every_frame_and_stop_at_close(tmp_path):
+    log = tmp_path / "run.csv"
+    d = D.connect(log=log)
+    d.upload(_pi())
+    c1 = d.step(0.0, 1.0, 0.05, 0.3)
+    c2 = d.run(0.2, ref=1.5)
+    d.start()                                                # left running ...
+    d.read(0.05)
+    fw = d.firmware
+    d.close()                                                # ... close commands STOP
+    assert fw.state == "IDLE" and fw.u == 0.0
+    got = load(log)
+    assert len(got) == d.parser.frames >= 550
+    assert np.array_equal(got["y"][:300], c1["y"]) and np.array_equal(got["y"][300:500], c2["y"])
+    assert np.all(np.diff(got.t) > 0) and got["run"][-1] == 3
+
+
+def test_context_manager_stops_on_error():
+    with pytest.raises(ZeroDivisionError):
+        with D.connect() as d:
+            d.set_output(3.0)
+            d.start()
+            d.read(0.05)
+            fw = d.firmware
+            1 / 0
+    assert fw.state == "IDLE" and fw.u == 0.0
+
+
+def test_reset_mid_stream_raises_and_log_keeps_samples(tmp_path):
+    d = D.connect(log=tmp_path / "reset.csv")
+    d.upload(_pi())
+    d.set_reference(1.0)
+    d.start()
+    d.read(0.1)
+    d.firmware.boot()                                        # power glitch: banner
+    with pytest.raises(DeviceResetError, match="100 samples"):
+        d.read(0.1)
+    assert len(load(tmp_path / "reset.csv")) == 100
+    d.close()
+
+
+class _Corrupting(D.VirtualSerial):
+    """Flip one byte of frame 10 and drop frame 20 on the way to the host."""
+
+    def __init__(self, fw):
+        super().__init__(fw)
+        self.sent = 0
+
+    def read(self, size=1):
+        data = bytearray(super().read(size))
+        out = bytearray()
+        i = 0
+        while i < len(data):
+            if data[i] == P.SYNC and len(data) - i >= P.FRAME_LEN:
+                frame = data[i:i + P.FRAME_LEN]
+                self.sent += 1
+                if self.sent == 10:
+                    frame[3] ^= 0x40
+                if self.sent != 20:
+                    out += frame
+                i += P.FRAME_LEN
+            else:
+                out.append(data[i])
+                i += 1
+        return bytes(out)
+
+
+def test_corrupt_and_lost_frames_counted():
+    fw = D.VirtualFirmware(D._plant_for(None))
+    d = D.Device(_Corrupting(fw), firmware=fw)
+    d.set_output(1.0)
+    cap = d.run(0.1)
+    assert cap.meta["corrupt"] == 1 and cap.meta["lost"] == 2
+    assert len(cap) == 98 and cap.t[-1] == pytest.approx(0.099)
+    d.close()
+
+
+def test_version_mismatch_fails_early():
+    class Fw2(D.VirtualFirmware):
+        def _c_ver(self, args):
+            return super()._c_ver(args).replace("proto=1", "proto=2")
+        _COMMANDS = {**D.VirtualFirmware._COMMANDS, "VER?": _c_ver}
+
+    fw = Fw2(D._plant_for(None))
+    with pytest.raises(P.ProtocolError, match="speaks protocol '2'"):
+        D.Device(D.VirtualSerial(fw), firmware=fw)
+
+
+def test_discovery_lists_ports(monkeypatch):
+    from serial.tools import list_ports
+
+    def port(dev, vid=None, pid=None, desc="n/a"):
+        return SimpleNamespace(device=dev, vid=vid, pid=pid, description=desc)
+
+    monkeypatch.setattr(list_ports, "comports",
+                        lambda: [port("/dev/ttyS0"), port("/dev/ttyUSB3", 0x10C4, 0xEA60, "CP2102")])
+    with pytest.raises(DeviceNotFoundError) as ei:
+        D.find_port()
+    msg = str(ei.value)
+    assert "/dev/ttyS0 (no USB id)" in msg and "/dev/ttyUSB3 (10C4:EA60, CP2102)" in msg
+    assert "2341:0043" in msg and "1A86:7523" in msg and "0403:6001" in msg
+    monkeypatch.setattr(list_ports, "comports",
+                        lambda: [port("/dev/ttyS0"), port("/dev/ttyACM0", 0x2341, 0x0043)])
+    assert D.find_port() == "/dev/ttyACM0"
+    monkeypatch.setattr(list_ports, "comports",
+                        lambda: [port("/dev/ttyACM0", 0x2341, 0x0043),
+                                 port("/dev/ttyUSB0", 0x1A86, 0x7523)])
+    with pytest.raises(DeviceNotFoundError, match="several"):
+        D.connect(port="auto")
+
+
+def test_open_error_names_the_port():
+    with pytest.raises(DeviceNotFoundError, match="/dev/nonexistent-labkit"):
+        D.connect(port="/dev/nonexistent-labkit")
+
+
+class PtyBench(threading.Thread):
+    """The virtual firmware served in real time on the master side of a pseudo-terminal."""
+
+    def __init__(self, answer=True):
+        super().__init__(daemon=True)
+        self.master, slave = os.openpty()
+        tty.setraw(slave)
+        self.path = os.ttyname(slave)
+        self._slave = slave
+        self.fw = D.VirtualFirmware(D._plant_for(None))
+        self.answer = answer
+        self.halt = False
+
+    def run(self):
+        fw, t0, done = self.fw, time.monotonic(), 0
+        while not self.halt:
+            r, _, _ = select.select([self.master], [], [], 0.0005)
+            if r:
+                try:
+                    data = os.read(self.master, 4096)
+                except OSError:
+                    return
+                if self.answer:
+                    fw.receive(data)
+            due = int((time.monotonic() - t0) * fw.rate)
+            if due > done:
+                fw.advance(due - done)
+                done = due
+            if self.answer and fw.out:
+                os.write(self.master, bytes(fw.out))
+                fw.out.clear()
+
+    def close(self):
+        self.halt = True
+        self.join(2)
+        os.close(self.master)
+        os.close(self._slave)
+
+
+def test_pyserial_over_a_pty_streams_without_loss():
+    bench = PtyBench()
+    bench.start()
+    try:
+        with D.connect(port=bench.path, boot_wait=0.3, timeout=1.0) as d:
+            assert d.info["proto"] == "1" and d.port == bench.path
+            d.upload(_pi())
+            cap = d.step(0.0, 1.0, t_step=0.05, duration=0.3)
+        assert len(cap) == 300 and cap.meta["lost"] == 0 and cap.meta["corrupt"] == 0
+        assert cap["r"][0] == 0.0 and cap["r"][-1] == 1.0 and cap["y"][-1] > 0.3
+        assert bench.fw.state == "IDLE"                      # STOP at close
+    finally:
+        bench.close()
+
+
+def test_serial_timeout_is_clear():
+    bench = PtyBench(answer=False)
+    bench.start()
+    try:
+        with pytest.raises(DeviceTimeoutError, match="no reply to 'VER\\?' within 0.3 s"):
+            D.connect(port=bench.path, boot_wait=0.0, timeout=0.3)
+    finally:
+        bench.close()
+
+
+def test_bench_names_and_errors():
+    with pytest.raises(D.LabkitError, match="choose 'thermal'"):
+        D.connect(bench="pendulum")
+    with pytest.raises(D.LabkitError, match="only apply to the virtual"):
+        D.connect(port="/dev/ttyACM0", bench="motor")
