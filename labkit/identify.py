@@ -185,9 +185,9 @@ class FitReport:
             lines.append(f"  {k:<6} = {v:.6g}{pm}")
         return "\n".join(lines)
 
-    def plot(self, ax=None, title: str | None = None, scale: float = 1e3):
-        """Data, fit and residual (two stacked axes); returns the figure.
-        Times in ms by default (``scale``)."""
+    def plot(self, ax=None, title: str | None = None, scale: float = 1e3, unit: str = "V"):
+        """Data, fit and residual (two stacked axes, residual in milli-``unit``); returns the
+        figure. Times in ms by default (``scale = 1e3``; 1.0 for seconds)."""
         import matplotlib.pyplot as plt
 
         if ax is None:
@@ -199,13 +199,13 @@ class FitReport:
         a1.plot(self.t * scale, self.y, ".", ms=2, label="data")
         a1.plot(self.t * scale, self.yhat, "-", lw=1.2, label=f"{self.model} fit")
         a1.legend(loc="lower right", fontsize=8)
-        a1.set_ylabel("y")
+        a1.set_ylabel(f"y [{unit}]")
         if title:
             a1.set_title(title)
         a2.plot(self.t * scale, self.residuals * 1e3, lw=0.8)
         a2.axhline(0, color="k", lw=0.5)
-        a2.set_ylabel("residual [m]")
-        a2.set_xlabel("t [ms]" if scale == 1e3 else "t")
+        a2.set_ylabel(f"residual [m{unit}]")
+        a2.set_xlabel("t [ms]" if scale == 1e3 else "t [s]" if scale == 1.0 else "t")
         fig.tight_layout()
         return fig
 
