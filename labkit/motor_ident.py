@@ -463,3 +463,19 @@ def identify(folder=None) -> MotorIdentification:
     handout, params = identify_parameters(rec, g.Kbar, g.Kt)
     return MotorIdentification(lv41, region, lv42, g, rec, handout, params,
                                validate(params, rec))
+
+
+# -- closed loop of the speed (section 3.2.3 on the identified model) ------------------------
+def pi_speed_loop(params: MotorParams, Kp: float, Ti: float, h: float,
+                  name: str = "T_speed"):
+    """Designed closed loop r -> vt of the PI (3.22, Tustin) around the identified (4.18)
+    seen from the board output (amplifier gain included), ZOH at ``h``; linear, so it is the
+    response to reference *changes* about an operating point outside the dead zone."""
+    import control
+
+    from labkit.design import pi_tustin
+
+    b, a = pi_tustin(Kp, Ti, h)
+    C = control.tf(b, a, h, name="C_pi")                 # powers of z^-1: (b0 z + b1)/(z - 1)
+    Gd = control.c2d(params.speed_model(), h, "zoh")
+    return control.feedback(control.series(C, Gd), 1, name=name)

@@ -145,3 +145,31 @@ def test_errors_name_the_problem(tmp_path):
         mi.identify(tmp_path)
     with pytest.raises(LabkitError, match="degree"):
         mi.fit_polynomial([1, 2, 3], [1, 2, 3], 0)
+
+
+def test_pi_closed_loop_through_the_device_matches_the_design(shipped):
+    """Chapter 3's last cell: the PI designed on the identified model, run by the virtual
+    firmware on the motor bench, follows the designed step response."""
+    import control
+
+    import labkit.device
+    from labkit.controllers import PID
+    from labkit.design import pid as pid_design
+    from labkit.virtual.motor import MotorPlant
+
+    model = shipped.motor_params()
+    G = model.speed_model()
+    assert G.name == "G_motor" and G.input_labels == ["u"] and G.output_labels == ["vt"]
+    tau = -1.0 / max(control.poles(G).real)
+    d = pid_design.pi_cancellation(float(control.dcgain(G)), tau, ts=1.0)
+    assert d.Kp < 0                                       # the amplifier inverts
+    pi = PID.from_gains(d.Kp, d.Ti, h=1e-3, umin=-3.0, umax=3.0, aw="conditional")
+    with labkit.device.connect(bench=MotorPlant(seed=1)) as dev:
+        dev.upload(pi)
+        run = dev.step(3.0, 5.0, t_step=2.0, duration=4.0)
+    T = mi.pi_speed_loop(model, d.Kp, d.Ti, 1e-3)
+    after = run.t >= 2.0
+    y_design = 3.0 + 2.0 * control.step_response(T, T=np.round(run.t[after] - 2.0, 9)).outputs
+    assert mi.fit_percent(run["y"][after], y_design) > 97.0
+    assert np.mean(run["y"][-200:]) == pytest.approx(5.0, abs=0.01)
+    assert np.mean(run["y"][1800:2000]) == pytest.approx(3.0, abs=0.01)

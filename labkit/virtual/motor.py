@@ -176,6 +176,16 @@ class MotorParams:
                           states=["ia", "vt"], inputs=inputs, outputs=["ia", "vt"])
 
 
+    def speed_model(self, amplifier: bool = True, name: str = "G_motor"):
+        """SISO part of (4.18) a speed loop sees: board output ``u`` (``amplifier=True``,
+        gain -5 included) or armature voltage ``va`` to tachometer voltage ``vt``."""
+        import control
+
+        full = self.linear_model(torque_input=False, amplifier=amplifier)
+        return control.ss(full.A, full.B, full.C[1:, :], full.D[1:, :], name=name,
+                          states=["ia", "vt"], inputs=full.input_labels, outputs=["vt"])
+
+
 class MotorPlant(Plant):
     """The DC motor bench as a ``labkit.virtual.base.Plant`` (board: ``PCI1711``).
 
