@@ -46,6 +46,16 @@ def test_plant_is_a_bench_plant_and_matches_the_linear_model():
     assert set(plant.outputs()) == {"A", "B", "C", "M"}
 
 
+def test_exact_linear_step_agrees_with_rk4():
+    plant = CircuitPlant(CircuitParams.manufactured(5), u_init=1.0)
+    x = plant.x
+    lin = plant._linear_step(x, 1.5, 1e-3)
+    assert lin is not None
+    assert np.allclose(lin, plant._rk4(x, 1.5, 1e-3), atol=1e-8)
+    near_rail = plant.equilibrium(0.01)
+    assert plant._linear_step(near_rail, 0.01, 1e-3) is None   # RK4 with clamps there
+
+
 def test_op_amp_rails_of_the_5v_supply():
     plant = CircuitPlant(CircuitParams(), section="AC", u_init=0.0)
     t = np.arange(0, 3000) * 1e-4

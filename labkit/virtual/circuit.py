@@ -26,8 +26,10 @@ Imperfections of a real board, all seeded:
 - the PWM average: input clamped to 0 .. V_OH, the PWM high level under load (a little below
   3.3 V, so the effective gain from the commanded average is slightly under 1).
 
-``CircuitPlant`` (a ``labkit.virtual.base.Plant``) integrates the nonlinear circuit (RK4,
-substeps <= 50 us) so the virtual device can drive it in closed loop (chapter 4).
+``CircuitPlant`` (a ``labkit.virtual.base.Plant``) steps the circuit exactly (matrix
+exponential) while the op-amps are away from their rails and integrates the nonlinear circuit
+(RK4, substeps <= 50 us) near them, so the virtual device can drive it in closed loop
+(chapter 4).
 ``generate_data`` writes the chapter-1 scope captures through ``labkit.virtual.scope``.
 """
 
@@ -244,9 +246,58 @@ class CircuitPlant(Plant):
         if not dt > 0:
             raise CircuitError(f"dt must be positive, got {dt!r}")
         vin = self._vin(float(u))
+        x = self._linear_step(self.x, vin, dt)
+        if x is None:
+            x = self._rk4(self.x, vin, dt)
+        self.x = x
+        self._vin_last = vin
+        return self.output()
+
+    #: Node voltages closer than this to a rail use the nonlinear integration.
+    rail_margin = 0.05
+
+    def _inside(self, x, vin) -> bool:
+        p = self.params
+        lo, hi = p.v_low + self.rail_margin, p.v_high - self.rail_margin
+        vc3, _, v2 = x
+        ok = lo < v2 + p.offset2 < hi
+        if self.section != "BC":
+            ok = ok and lo < vc3 + p.offset1 < hi
+        return ok
+
+    def _linear_step(self, x, vin, dt):
+        """Exact (matrix-exponential) step of the circuit while no op-amp is near a rail;
+        None when a rail is close at either end of the interval (then RK4 is used)."""
+        if not self._inside(x, vin):
+            return None
+        phi, gam = self._zoh(dt)
+        xn = phi @ np.array(x) + gam @ np.array([vin, 1.0])
+        xn = (float(xn[0]), float(xn[1]), float(xn[2]))
+        return xn if self._inside(xn, vin) else None
+
+    def _zoh(self, dt):
+        """(Phi, Gamma) of the affine linear model over dt, cached per dt."""
+        cache = self.__dict__.setdefault("_zoh_cache", {})
+        key = round(dt, 15)
+        if key not in cache:
+            from scipy.linalg import expm
+
+            # the linear region is affine in (x, vin, 1): read A, b, c off the derivative
+            base, v0 = np.array([1.5, 0.0, 1.5]), 1.5
+            f0 = np.array(self._deriv(tuple(base), v0))
+            A = np.column_stack([np.array(self._deriv(tuple(base + 0.1 * e), v0)) - f0
+                                 for e in np.eye(3)]) / 0.1
+            b = (np.array(self._deriv(tuple(base), v0 + 0.1)) - f0) / 0.1
+            c = f0 - A @ base - b * v0
+            M = np.zeros((5, 5))
+            M[:3, :3], M[:3, 3], M[:3, 4] = A, b, c
+            E = expm(M * dt)
+            cache[key] = (E[:3, :3], E[:3, 3:5])
+        return cache[key]
+
+    def _rk4(self, x, vin, dt):
         n = max(1, int(math.ceil(dt / self.max_substep - 1e-9)))
         h = dt / n
-        x = self.x
         f = self._deriv
         for _ in range(n):
             k1 = f(x, vin)
@@ -255,9 +306,7 @@ class CircuitPlant(Plant):
             k4 = f(tuple(a + h * b for a, b in zip(x, k3)), vin)
             x = tuple(a + h / 6.0 * (b1 + 2 * b2 + 2 * b3 + b4)
                       for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4))
-        self.x = x
-        self._vin_last = vin
-        return self.output()
+        return x
 
     def output(self) -> float:
         vB, vC, _ = self._nodes(self.x, self._vin_last)
