@@ -30,7 +30,7 @@ class LTIPlant(Plant):
     def __init__(self, sys, board: BoardSpec = ARDUINO_UNO, name: str = "lti",
                  noise_std: float = 0.0, offset: float = 0.0, seed: int = 0,
                  safe_u: float = 0.0):
-        self.A, self.B, self.C, self.D, self.dt = _to_ss(sys)
+        self.A, self.B, self.C, self.D, self.dt = tf_to_ss(sys)
         self.board = board
         self.name = name
         self.noise_std = float(noise_std)
@@ -78,9 +78,11 @@ class LTIPlant(Plant):
         return {}
 
 
-def _to_ss(sys):
+def tf_to_ss(sys):
     """(A, B, C, D, dt) of a python-control LTI, a ``(num, den)`` pair (descending powers of
-    s) or an ``(A, B, C, D)`` tuple; dt = 0 for continuous time."""
+    s, or of z for a discrete model: the realisation is the same) or an ``(A, B, C, D)``
+    tuple; dt = 0 unless a python-control system says otherwise. ``(num, den)`` gives the
+    controllable canonical form."""
     if hasattr(sys, "A") or hasattr(sys, "num"):            # python-control objects
         import control as ct
 
