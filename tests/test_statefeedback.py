@@ -108,13 +108,18 @@ def test_load_torque_step_rejected_with_saturation(design, plant):
     assert sim["y"][1000:1200].min() < 0.5 - 1e-3          # the load step pulls y down
     assert abs(sim["y"][-1] - 0.5) < 1e-4                   # integral action removes it
     assert sim["u"][-1] > sim["u"][999]                     # by more armature voltage
-    # with a tight clamp the loop saturates and the conditional integrator holds z
-    sat = simulate_ss(design, np.full(N, 2.0), u_limits=(-3.0, 3.0))
+    # a step the clamp allows to reach (DC gain ~0.098: u = 3 V gives 0.295 V) saturates
+    # the loop; the conditional integrator holds z while u is clamped
+    rr = np.full(N, 0.25)
+    sat = simulate_ss(design, rr, u_limits=(-3.0, 3.0))
     assert sat["u"].max() == pytest.approx(3.0)
-    lin = simulate_ss(design, np.full(N, 2.0))
+    assert sat["y"][-1] == pytest.approx(0.25, abs=1e-4)
+    lin = simulate_ss(design, rr)
     assert lin["u"].max() > 3.0
-    # without anti-windup the integrator would grow to (r - y) * k; here it is bounded
-    assert np.max(np.abs(sat["z"])) < np.max(np.abs(lin["z"])) * 5
+    # without anti-windup the integrator winds up further and the overshoot grows
+    wound = simulate_ss(design, rr, u_limits=(-3.0, 3.0), anti_windup="none")
+    assert np.max(np.abs(wound["z"])) > np.max(np.abs(sat["z"]))
+    assert wound["y"].max() > 1.1 * 0.25 and sat["y"].max() < 1.01 * 0.25
 
 
 def test_uncontrollable_unobservable_errors():
@@ -148,3 +153,28 @@ def test_bad_pole_counts(plant):
         robust_tracking(Ad, Bd, Cd, [0.9, 0.8 + 0.1j, 0.8 + 0.1j], OBS)
     with pytest.raises(StateFeedbackError, match="shape"):
         robust_tracking(np.ones((2, 3)), Bd, Cd, CTRL, OBS)
+
+
+def test_protocol_anti_windup_needs_positive_ki():
+    """PROTOCOL.md's rule assumes ki > 0. With an inverting actuator (ki < 0) it holds the
+    integrator exactly when it should unwind: the loop latches in saturation. The signed
+    rule works for both signs; with ki > 0 the two rules agree."""
+    md = control.c2d(motor_model(**MOTOR), TS, "zoh")
+    A, B, C = md.A, md.B[:, 0], md.C[0]
+    rr = np.full(2000, 0.25)
+    for sign in (+1.0, -1.0):
+        d = robust_tracking(A, sign * B, C, CTRL, OBS, Ts=TS)
+        assert np.sign(d.ki) == sign
+        lim = (-3.0, 3.0)
+        proto = simulate_ss(d, rr, u_limits=lim, anti_windup="protocol")
+        signed = simulate_ss(d, rr, u_limits=lim, anti_windup="signed")
+        none = simulate_ss(d, rr, u_limits=lim, anti_windup="none")
+        assert signed["y"].max() < 1.01 * 0.25 < none["y"].max()
+        assert signed["y"][-1] == pytest.approx(0.25, abs=1e-4)
+        if sign > 0:
+            np.testing.assert_allclose(proto["y"], signed["y"])
+        else:                     # latch-up: y stays at the clamped value 0.295 V
+            assert abs(proto["u"][-1]) == pytest.approx(3.0)
+            assert proto["y"][-1] > 0.29
+    with pytest.raises(StateFeedbackError, match="anti_windup"):
+        simulate_ss(d, rr, anti_windup="maybe")

@@ -42,7 +42,7 @@ from labkit import LabkitError
 
 __all__ = [
     "RSTError", "NotCoprimeError", "RSTDesign", "rst_place", "poly_from_poles",
-    "polyval_zinv", "pid_to_rst", "rst_to_pid", "simulate_rst", "quantize",
+    "polyval_zinv", "sylvester_matrix", "pid_to_rst", "rst_to_pid", "simulate_rst", "quantize",
 ]
 
 
@@ -189,6 +189,21 @@ class RSTDesign:
         return RST.from_polys(self.R, self.S, self.T, umin=umin, umax=umax)
 
 
+def sylvester_matrix(Ap, Bp, ns: int, nr: int) -> np.ndarray:
+    """The matrix M of seed 002 eqs 45-48 (eq 25 for the PID case): ``M x = p`` with
+    ``x = [s'_0..s'_ns, r'_0..r'_nr]``; column j holds ``A'`` (or ``B'``) shifted down by j.
+    Square when ``ns + nr + 2 = max(deg A' + ns, deg B' + nr) + 1``."""
+    Ap = np.asarray(Ap, dtype=float)
+    Bp = np.asarray(Bp, dtype=float)
+    n = max(Ap.size + ns, Bp.size + nr)
+    M = np.zeros((n, ns + nr + 2))
+    for j in range(ns + 1):
+        M[j:j + Ap.size, j] = Ap
+    for j in range(nr + 1):
+        M[j:j + Bp.size, ns + 1 + j] = Bp
+    return M
+
+
 def rst_place(A, B, P, d: int = 0, Hs=(1, -1), Hr=(1,), *, T="R1", Am=None,
               Ts: float | None = None, coprime_tol: float = 1e-9) -> RSTDesign:
     """Solve ``A S' H_S + z^-d B R' H_R = P`` (seed 002 eqs 37-38) by the Sylvester matrix.
@@ -234,12 +249,8 @@ def rst_place(A, B, P, d: int = 0, Hs=(1, -1), Hr=(1,), *, T="R1", Am=None,
     if nr < 0:
         raise RSTError("A H_S has degree 0: nothing to place (give A with at least one pole "
                        "or keep the integrator in Hs)")
-    n = ns + 1 + nr + 1                # unknowns = equations (square Sylvester matrix)
-    M = np.zeros((n, n))
-    for j in range(ns + 1):
-        M[j:j + na + 1, j] = Ap
-    for j in range(nr + 1):
-        M[j:j + nb + 1, ns + 1 + j] = Bp
+    M = sylvester_matrix(Ap, Bp, ns, nr)
+    n = M.shape[0]
     p = np.zeros(n)
     p[: npp + 1] = P
 

@@ -288,13 +288,23 @@ def robust_tracking(Ad, Bd, Cd, ctrl_poles, obs_poles, *, Ts: float | None = Non
 
 
 def simulate_ss(design: SSDesign, r, *, plant=None, dist=None, u_limits=None, x0=None,
-                xh0=None, n_meas=None) -> dict:
+                xh0=None, n_meas=None, anti_windup="protocol") -> dict:
     """Run the PROTOCOL.md ``SS`` loop (float64) against a discrete plant.
 
     ``plant``: None (the design model) or ``(Ad, Bd, Cd, Ed)`` of the 'true' plant, where
     ``Ed`` is the column of a disturbance input (e.g. load torque) given by ``dist`` (samples,
     held constant over a period). ``u_limits = (umin, umax)`` clamps u and gates the
-    integrator (conditional integration). ``n_meas`` adds measurement noise to y.
+    integrator (conditional integration). ``anti_windup``:
+
+    - ``"protocol"`` (or True): the firmware's rule, hold z when ``u != v`` and
+      ``(v - u)(r - y) > 0``. It assumes ``ki > 0`` (a positive error raises u): with an
+      inverting actuator (the motor bench's amplifier, gain -5) ``ki < 0`` and the rule never
+      holds the integrator;
+    - ``"signed"``: hold when ``(v - u) ki (r - y) > 0`` (integrating would push v further
+      past the clamp), right for either sign of ki;
+    - ``"none"`` (or False): always integrate (to show the windup).
+
+    ``n_meas`` adds measurement noise to y.
     Returns ``k, r, y, u, z, x, xh`` (``x``, ``xh``: arrays of shape (N, n)) and ``t``.
     """
     r = np.asarray(r, dtype=float)
@@ -314,7 +324,12 @@ def simulate_ss(design: SSDesign, r, *, plant=None, dist=None, u_limits=None, x0
     if u_limits is not None and not u_limits[0] < u_limits[1]:
         raise StateFeedbackError(f"u_limits must be (umin, umax) with umin < umax, "
                                  f"got {u_limits}")
+    aw = {True: "protocol", False: "none"}.get(anti_windup, anti_windup)
+    if aw not in ("protocol", "signed", "none"):
+        raise StateFeedbackError(f'anti_windup must be "protocol", "signed" or "none", '
+                                 f"got {anti_windup!r}")
     A, B, C, K, L, ki = design.Ad, design.Bd, design.Cd, design.K, design.L, design.ki
+    gate = {"protocol": 1.0, "signed": float(np.sign(ki)), "none": 0.0}[aw]
     x = np.zeros(Ap.shape[0]) if x0 is None else np.asarray(x0, float).copy()
     xh = np.zeros(design.n) if xh0 is None else np.asarray(xh0, float).copy()
     z = 0.0
@@ -329,7 +344,7 @@ def simulate_ss(design: SSDesign, r, *, plant=None, dist=None, u_limits=None, x0
         if u_limits is not None:
             u = min(max(v, u_limits[0]), u_limits[1])
         out["y"][k], out["u"][k], out["z"][k] = y, u, z
-        if not (u != v and (v - u) * (r[k] - y) > 0):
+        if not (gate != 0.0 and u != v and gate * (v - u) * (r[k] - y) > 0):
             z = z + (r[k] - y)
         inn = y - float(C @ xh)
         xh = A @ xh + B * u + L * inn
