@@ -325,8 +325,9 @@ class MotorPlant(Plant):
                meta: dict | None = None):
         """Run an open-loop experiment: armature voltage ``va[k]`` (what the amplifier is asked
         to deliver; it saturates) held on [t_k, t_k + h). Returns a ``labkit.capture.Capture``
-        with, per logged sample k, ``t_k`` and the channels read by the board at ``t_k``
-        (before ``va[k]`` acts): ``u`` (board output), ``va``, ``vi``, ``vt``, ``rpm``.
+        with, per logged sample k, ``t_k`` and the channels read by the board at ``t_k``:
+        ``vi``, ``vt``, ``rpm`` before ``va[k]`` acts, ``u`` and ``va`` the levels held on
+        [t_k, t_k + h) (the amplifier is fast), as the regressions (4.40) need them.
 
         ``quantize`` passes ``va``, ``vi``, ``vt`` through the board's 12-bit ADC. The motor
         continues from its current state (call ``reset()`` for a fresh start).
