@@ -1,0 +1,147 @@
+# labkit firmware: host tests of the portable core, the Arduino (ATmega328P) build, the
+# F28335 control path built for the host against stub TI headers, and the simavr harness.
+#
+#   make -C firmware          build everything
+#   make -C firmware test     build everything and run every test; last line "N passed, M failed"
+#   make -C firmware sync     copy firmware/core into the Arduino sketch folder
+#   make -C firmware golden   regenerate the golden headers in tests/golden (labkit export)
+#   make -C firmware size     flash/RAM use of the Arduino ELF
+
+B        := build
+PYTHON   ?= python3
+CC       ?= gcc
+HOSTCFLAGS := -std=c99 -Wall -Wextra -Werror -ffp-contract=off -O2 -g
+CORE_SRC := core/lk_ctrl.c core/lk_link.c core/lk_dev.c
+CORE_HDR := core/lk_config.h core/lk_ctrl.h core/lk_link.h core/lk_dev.h
+
+# ---------------------------------------------------------------- AVR
+AVRCC    := avr-gcc
+AVRCXX   := avr-g++
+MCU      := atmega328p
+F_CPU    := 16000000UL
+AVRFLAGS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -Os -Wall -Wextra -ffunction-sections -fdata-sections \
+            -ffp-contract=off -DDECIMAL_DIG=__DECIMAL_DIG__
+AVRLD    := -mmcu=$(MCU) -Wl,--gc-sections
+SKETCH   := arduino/labkit_fw
+SKETCH_CORE := $(addprefix $(SKETCH)/,$(notdir $(CORE_SRC) $(CORE_HDR)))
+ARDUINO  ?= /usr/share/arduino/hardware/arduino/avr
+ACORE    := $(ARDUINO)/cores/arduino
+AVARIANT := $(ARDUINO)/variants/standard
+
+# ---------------------------------------------------------------- simavr
+SIMCFLAGS := -std=gnu99 -Wall -Wextra -Werror -O2 -g $(shell pkg-config --cflags simavr 2>/dev/null || echo -I/usr/include/simavr)
+SIMLIBS   := $(shell pkg-config --libs simavr 2>/dev/null || echo -lsimavr) -lelf -lutil -lm
+
+GOLDEN_H  := $(sort $(wildcard tests/golden/*.h))
+
+.PHONY: all host arduino arduino-core f28335 sim test sync golden size clean
+
+all: host arduino arduino-core f28335 sim
+
+# ---------------------------------------------------------------- host tests of the core
+$(B)/host/golden_table.h: $(GOLDEN_H) Makefile
+	@mkdir -p $(@D)
+	@{ for h in $(GOLDEN_H); do n=$$(basename $$h .h); echo "extern const lk_defaults g_$$n;"; done; \
+	   printf '#define GOLDEN_TABLE'; \
+	   for h in $(GOLDEN_H); do n=$$(basename $$h .h); printf ' {&g_%s, "%s"},' $$n $$n; done; echo; } > $@
+
+$(B)/host/golden_%.o: tests/golden/%.h tests/golden_wrap.c $(CORE_HDR)
+	@mkdir -p $(@D)
+	$(CC) $(HOSTCFLAGS) -DGOLDEN_HEADER='"golden/$*.h"' -DGOLDEN_NAME=g_$* -c tests/golden_wrap.c -o $@
+
+GOLDEN_O := $(patsubst tests/golden/%.h,$(B)/host/golden_%.o,$(GOLDEN_H))
+
+$(B)/host/test_core: tests/test_core.c tests/test_golden.c tests/lk_test.h $(CORE_SRC) $(CORE_HDR) $(GOLDEN_O) $(B)/host/golden_table.h
+	$(CC) $(HOSTCFLAGS) -I$(B)/host tests/test_core.c tests/test_golden.c $(CORE_SRC) $(GOLDEN_O) -lm -o $@
+
+host: $(B)/host/test_core
+
+# ---------------------------------------------------------------- Arduino
+sync: $(SKETCH_CORE)
+
+$(SKETCH)/%: core/%
+	cp $< $@
+
+# bare avr-gcc build (the ELF that runs in simavr)
+AVR_OBJ := $(B)/avr/labkit_fw.o $(B)/avr/main_bare.o $(B)/avr/stack_paint.o \
+           $(patsubst core/%.c,$(B)/avr/%.o,$(CORE_SRC))
+
+$(B)/avr/labkit_fw.o: $(SKETCH)/labkit_fw.ino $(SKETCH)/board.h $(SKETCH)/labkit_params.h $(SKETCH_CORE)
+	@mkdir -p $(@D)
+	$(AVRCXX) $(AVRFLAGS) -x c++ -I$(SKETCH) -c $< -o $@
+
+$(B)/avr/main_bare.o: arduino/main_bare.cpp
+	@mkdir -p $(@D)
+	$(AVRCXX) $(AVRFLAGS) -c $< -o $@
+
+$(B)/avr/stack_paint.o: arduino/stack_paint.c
+	@mkdir -p $(@D)
+	$(AVRCC) $(AVRFLAGS) -std=gnu99 -c $< -o $@
+
+$(B)/avr/%.o: $(SKETCH)/%.c $(SKETCH_CORE)
+	@mkdir -p $(@D)
+	$(AVRCC) $(AVRFLAGS) -std=c99 -Werror -c $< -o $@
+
+$(B)/avr/labkit_fw.elf: $(AVR_OBJ)
+	$(AVRCC) $(AVRLD) $(AVR_OBJ) -o $@
+
+$(B)/avr/labkit_fw.hex: $(B)/avr/labkit_fw.elf
+	avr-objcopy -O ihex -R .eeprom $< $@
+
+$(B)/avr/stack_end.txt: $(B)/avr/labkit_fw.elf
+	avr-nm $< | awk '$$3 == "_end" {print $$1}' > $@
+
+arduino: $(B)/avr/labkit_fw.elf $(B)/avr/labkit_fw.hex $(B)/avr/stack_end.txt
+
+# the same sketch linked with Debian's arduino-core-avr, as the Arduino IDE builds it
+ACORE_SRC := $(wildcard $(ACORE)/*.c) $(wildcard $(ACORE)/*.cpp)
+ACORE_OBJ := $(patsubst $(ACORE)/%,$(B)/avr-core/core/%.o,$(ACORE_SRC))
+ACFLAGS   := $(AVRFLAGS) -DARDUINO=10819 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR -I$(ACORE) -I$(AVARIANT) -w
+
+$(B)/avr-core/core/%.o: $(ACORE)/%
+	@mkdir -p $(@D)
+	$(if $(filter %.cpp,$<),$(AVRCXX) -fno-exceptions -fno-threadsafe-statics,$(AVRCC) -std=gnu11) $(ACFLAGS) -c $< -o $@
+
+$(B)/avr-core/core.a: $(ACORE_OBJ)
+	rm -f $@
+	avr-ar rcs $@ $^
+
+$(B)/avr-core/labkit_fw.ino.cpp: $(SKETCH)/labkit_fw.ino
+	@mkdir -p $(@D)
+	{ echo '#include <Arduino.h>'; echo '#line 1 "labkit_fw.ino"'; cat $<; } > $@
+
+$(B)/avr-core/labkit_fw.elf: $(B)/avr-core/labkit_fw.ino.cpp $(SKETCH_CORE) $(SKETCH)/board.h $(SKETCH)/labkit_params.h $(B)/avr-core/core.a
+	$(AVRCXX) $(ACFLAGS) -fno-exceptions -I$(SKETCH) -c $< -o $(B)/avr-core/sketch.o
+	for f in $(notdir $(CORE_SRC)); do \
+	  $(AVRCC) $(AVRFLAGS) -std=c99 -I$(SKETCH) -c $(SKETCH)/$$f -o $(B)/avr-core/$${f%.c}.o || exit 1; done
+	$(AVRCC) $(AVRLD) $(B)/avr-core/sketch.o $(patsubst core/%.c,$(B)/avr-core/%.o,$(CORE_SRC)) $(B)/avr-core/core.a -lm -o $@
+
+arduino-core: $(B)/avr-core/labkit_fw.elf
+
+size: $(B)/avr/labkit_fw.elf
+	avr-size -C --mcu=$(MCU) $<
+
+# ---------------------------------------------------------------- F28335 (host build)
+F28_SRC := f28335/main.c f28335/lk_f28335.c
+$(B)/f28335/test_f28335: $(F28_SRC) f28335/board.h f28335/lk_f28335.h f28335/labkit_params.h f28335/host/DSP2833x_Device.h f28335/host/test_f28335.c $(CORE_SRC) $(CORE_HDR)
+	@mkdir -p $(@D)
+	$(CC) $(HOSTCFLAGS) -DLK_F28335_HOST -If28335/host -If28335 -Icore f28335/lk_f28335.c f28335/host/test_f28335.c $(CORE_SRC) -lm -o $@
+
+f28335: $(B)/f28335/test_f28335
+
+# ---------------------------------------------------------------- simavr harness
+$(B)/sim/lk_sim: sim/lk_sim.c $(CORE_SRC) $(CORE_HDR)
+	@mkdir -p $(@D)
+	$(CC) $(SIMCFLAGS) -Icore sim/lk_sim.c core/lk_link.c -o $@ $(SIMLIBS)
+
+sim: $(B)/sim/lk_sim
+
+# ---------------------------------------------------------------- tests
+golden:
+	$(PYTHON) tests/make_golden.py tests/golden
+
+test: all
+	@sh tests/run_tests.sh $(B) "$(PYTHON)"
+
+clean:
+	rm -rf $(B)

@@ -1,0 +1,148 @@
+/* labkit firmware for the Arduino Uno (ATmega328P @ 16 MHz).
+ *
+ * Opens unchanged in the Arduino IDE (the lk_*.c/.h files beside this sketch are copies of
+ * firmware/core, kept in sync by `make -C firmware sync`); the command-line build is
+ * `make -C firmware arduino` (see firmware/arduino/README.md).
+ *
+ * Timing: Timer1 compare A at LK_RATE_HZ_BOARD (1 kHz) starts an ADC conversion on A0; the
+ * ADC-complete interrupt runs the control step (seed 000 structure: timer -> ADC -> control ->
+ * PWM), writes the PWM on D3 first, then queues the 9-byte sample frame. Interrupts are
+ * re-enabled during the step so the UART keeps streaming; a period that arrives while a step
+ * is still running is counted as an overrun (STATUS? ovr=). The UART (115200, U2X) is
+ * interrupt driven in both directions: a frame never waits, a reply never blocks the ISR.
+ * Protocol and controllers: firmware/PROTOCOL.md.
+ */
+#include <avr/interrupt.h>
+#include <avr/io.h>
+#include <avr/pgmspace.h>
+
+#include "board.h"
+#include "lk_dev.h"
+
+#define LK_PROGMEM PROGMEM
+#include "labkit_params.h"
+
+#if defined(LK_RATE_HZ) && (LK_RATE_HZ != LK_RATE_HZ_BOARD)
+#warning "labkit_params.h was designed for another rate than board.h runs (LK_RATE_HZ)"
+#endif
+
+static float read_flash(const float *p) { return pgm_read_float(p); }
+
+static const lk_board board = {LK_TARGET_NAME, LK_RATE_HZ_BOARD, LK_ADC_DESC, LK_PWM_DESC,
+                               0.0f, LK_PWM_VMAX, LK_USAFE};
+static const lk_defaults defaults = {LK_CTRL_TYPE, LK_PARAMS, LK_PARAMS_N, LK_GOLDEN_R,
+                                     LK_GOLDEN_Y, LK_GOLDEN_U, LK_GOLDEN_N, read_flash};
+static lk_dev dev;
+
+static volatile uint8_t rx_ring[LK_RX_RING];
+static volatile uint8_t rx_head, rx_tail;
+static volatile uint8_t busy;
+
+static void kick(void *arg)
+{
+    (void)arg;
+    uint8_t s = SREG;
+    cli();
+    UCSR0B |= (1 << UDRIE0);
+    SREG = s;
+}
+
+ISR(USART_RX_vect)
+{
+    uint8_t c = UDR0;
+    uint8_t h = rx_head, n = (uint8_t)((h + 1u) & (LK_RX_RING - 1u));
+    if (n != rx_tail) { /* a full ring drops the byte: the line then fails with ERR */
+        rx_ring[h] = c;
+        rx_head = n;
+    }
+}
+
+ISR(USART_UDRE_vect)
+{
+    int b = lk_tx_next(&dev.tx);
+    if (b < 0)
+        UCSR0B &= (uint8_t) ~(1 << UDRIE0);
+    else
+        UDR0 = (uint8_t)b;
+}
+
+ISR(TIMER1_COMPA_vect)
+{
+    if (busy)
+        lk_dev_overrun(&dev); /* the previous step is still running */
+    else
+        ADCSRA |= (1 << ADSC);
+}
+
+static uint8_t volts_to_duty(float u)
+{
+    float d = u * ((float)LK_PWM_TOP / LK_PWM_VMAX) + 0.5f;
+    if (!(d > 0.0f))
+        return 0;
+    if (d >= (float)LK_PWM_TOP)
+        return (uint8_t)LK_PWM_TOP;
+    return (uint8_t)d;
+}
+
+ISR(ADC_vect)
+{
+    uint16_t raw = ADC;
+    float y, u;
+    uint8_t duty;
+    busy = 1;
+    sei(); /* let the UART interrupts run during the step */
+    LK_MARK_PORT |= (1 << LK_MARK_BIT);
+    y = (float)raw * LK_ADC_LSB;
+    u = lk_dev_step(&dev, y);
+    duty = volts_to_duty(u);
+    OCR2B = duty;
+    lk_dev_post(&dev, (float)duty * (LK_PWM_VMAX / (float)LK_PWM_TOP));
+    LK_MARK_PORT &= (uint8_t) ~(1 << LK_MARK_BIT);
+    cli();
+    busy = 0;
+}
+
+static void hw_init(void)
+{
+    cli();
+    /* PWM: Timer2 phase-correct 8 bit, prescaler 1 (31.4 kHz), OC2B (D3) non-inverting */
+    OCR2B = 0;
+    TCCR2A = (1 << COM2B1) | (1 << WGM20);
+    TCCR2B = (1 << CS20);
+    LK_PWM_DDR |= (1 << LK_PWM_BIT);
+    LK_MARK_DDR |= (1 << LK_MARK_BIT);
+    /* ADC: reference per board.h, channel A0, prescaler 128 (125 kHz, 104 us conversion) */
+    ADMUX = (uint8_t)(LK_ADC_REFS | LK_ADC_CHANNEL);
+    ADCSRA = (1 << ADEN) | (1 << ADIE) | (1 << ADPS2) | (1 << ADPS1) | (1 << ADPS0);
+    DIDR0 = (1 << LK_ADC_CHANNEL);
+    /* UART 115200 8N1, double speed */
+    UCSR0A = (1 << U2X0); /* U2X and the frame format before the baud rate register */
+    UCSR0C = (1 << UCSZ01) | (1 << UCSZ00);
+    UBRR0H = (uint8_t)(LK_UBRR >> 8);
+    UBRR0L = (uint8_t)LK_UBRR;
+    UCSR0B = (1 << RXEN0) | (1 << TXEN0) | (1 << RXCIE0);
+    /* Timer1: CTC on OCR1A, prescaler 8 */
+    TCCR1A = 0;
+    TCCR1B = (1 << WGM12) | (1 << CS11);
+    OCR1A = LK_TIMER1_TOP;
+    TCNT1 = 0;
+    TIMSK1 = (1 << OCIE1A);
+}
+
+void setup(void)
+{
+    lk_dev_init(&dev, &board, &defaults, kick, 0);
+    hw_init();
+    sei();
+    lk_dev_boot(&dev);
+}
+
+void loop(void)
+{
+    while (rx_tail != rx_head) {
+        uint8_t c = rx_ring[rx_tail];
+        rx_tail = (uint8_t)((rx_tail + 1u) & (LK_RX_RING - 1u));
+        lk_dev_rx(&dev, c);
+    }
+    lk_dev_poll(&dev);
+}

@@ -1,0 +1,398 @@
+/* labkit firmware core: float32 controllers, see lk_ctrl.h and firmware/PROTOCOL.md §3.
+ *
+ * PID: seed 001 eq. 3.19 (Tustin, derivative on the measurement with filter N; the e(t_k)
+ * and y coefficients as corrected in the errata for eq. 3.21).  SOS: transposed direct form II
+ * (the recursive equations of seed 000 eq. 23-25 factored into sections).  RST: seed 002,
+ * S(q^-1) u = T(q^-1) r - R(q^-1) y.  SS: seed 001 ch. 5 (state feedback, integral action with
+ * xdot_I = r - c x as corrected for eq. 5.34, full-order observer).
+ */
+#include "lk_ctrl.h"
+
+#include <string.h>
+
+static int finite_f(float x)
+{
+    /* NaN fails x == x; +-Inf gives Inf - Inf = NaN. No libm needed. */
+    volatile float d = x - x;
+    return x == x && d == 0.0f;
+}
+
+static float absf(float x) { return x < 0.0f ? -x : x; }
+
+static float clampf(float v, float lo, float hi)
+{
+    float u = v;
+    if (u < lo)
+        u = lo;
+    else if (u > hi)
+        u = hi;
+    return u; /* NaN passes through: the guard sees it */
+}
+
+/* An order field: integer-valued, 0 <= n <= max. Returns -1 when invalid. */
+static int order_field(float x, int lo, int max)
+{
+    int n;
+    if (!finite_f(x) || x < (float)lo || x > (float)max)
+        return -1;
+    n = (int)x;
+    if ((float)n != x)
+        return -1;
+    return n;
+}
+
+int lk_schur_stable(const float *a, uint8_t n)
+{
+    float p[LK_MAX_RST + 2];
+    uint8_t m, i;
+    if (n > LK_MAX_RST + 1)
+        return 0;
+    for (i = 0; i <= n; i++) {
+        if (!finite_f(a[i]))
+            return 0;
+        p[i] = a[i];
+    }
+    if (p[0] == 0.0f)
+        return 0;
+    for (m = n; m > 0; m--) {
+        /* Schur-Cohn step: B(z) = (A(z) - k A*(z)) / z, k = a_m / a_0; stable iff |k| < 1 and
+         * B stable (Jury's table, one row per step). In place, pairs (i, m - i) together. */
+        float k = p[m] / p[0];
+        if (!(absf(k) < 1.0f))
+            return 0;
+        for (i = 0; 2 * i <= m; i++) {
+            float lo = p[i], hi = p[m - i];
+            p[i] = lo - k * hi;
+            if (m - i < m && m - i != i)
+                p[m - i] = hi - k * lo;
+        }
+        if (!(p[0] > 0.0f || p[0] < 0.0f))
+            return 0;
+    }
+    return 1;
+}
+
+int lk_poly_stable_int(const float *a, uint8_t n)
+{
+    float at1 = 0.0f, mag = 0.0f;
+    uint8_t i;
+    if (n == 0)
+        return finite_f(a[0]) && a[0] != 0.0f;
+    for (i = 0; i <= n; i++) {
+        if (!finite_f(a[i]))
+            return 0;
+        at1 += a[i];
+        mag += absf(a[i]);
+    }
+    if (absf(at1) <= 1e-5f * mag) {
+        /* a root at z = 1 (within float32 rounding): deflate by (z - 1), then the remaining
+         * roots must be strictly inside the unit circle (a second root at 1 is refused). */
+        float q[LK_MAX_RST + 2];
+        q[0] = a[0];
+        for (i = 1; i < n; i++)
+            q[i] = a[i] + q[i - 1];
+        return lk_schur_stable(q, (uint8_t)(n - 1));
+    }
+    return lk_schur_stable(a, n);
+}
+
+void lk_charpoly(const float *M, uint8_t n, float *c)
+{
+    /* Faddeev-LeVerrier: M_0 = 0, c_0 = 1, M_k = A M_{k-1} + c_{k-1} I,
+     * c_k = -tr(A M_k) / k; det(zI - A) = z^n + c_1 z^(n-1) + ... + c_n.
+     * M_k is updated one column at a time (column j of A M only needs column j of M). */
+    float Mk[LK_MAX_SS * LK_MAX_SS], col[LK_MAX_SS];
+    uint8_t k, i, j, l;
+    memset(Mk, 0, sizeof Mk);
+    c[0] = 1.0f;
+    for (k = 1; k <= n; k++) {
+        float tr = 0.0f;
+        for (j = 0; j < n; j++) {
+            for (i = 0; i < n; i++) {
+                float s = 0.0f;
+                for (l = 0; l < n; l++)
+                    s += M[i * n + l] * Mk[l * n + j];
+                col[i] = s + (i == j ? c[k - 1] : 0.0f);
+            }
+            for (i = 0; i < n; i++)
+                Mk[i * n + j] = col[i];
+        }
+        for (i = 0; i < n; i++)
+            for (l = 0; l < n; l++)
+                tr += M[i * n + l] * Mk[l * n + i];
+        c[k] = -tr / (float)k;
+    }
+}
+
+uint16_t lk_ctrl_vector_len(uint8_t type, const float *v, uint16_t avail)
+{
+    int n, nr, ns, nt;
+    switch (type) {
+    case LK_PID:
+        return 8;
+    case LK_SOS:
+        if (avail < 1 || (n = order_field(v[0], 1, LK_MAX_SOS)) < 0)
+            return 0;
+        return (uint16_t)(5 * n + 4);
+    case LK_RST:
+        if (avail < 3 || (nr = order_field(v[0], 0, LK_MAX_RST)) < 0 ||
+            (ns = order_field(v[1], 0, LK_MAX_RST)) < 0 ||
+            (nt = order_field(v[2], 0, LK_MAX_RST)) < 0)
+            return 0;
+        return (uint16_t)(nr + ns + nt + 7);
+    case LK_SS:
+        if (avail < 1 || (n = order_field(v[0], 1, LK_MAX_SS)) < 0)
+            return 0;
+        return (uint16_t)((n + 2) * (n + 2));
+    default:
+        return 0;
+    }
+}
+
+enum lk_coef_err lk_ctrl_init(lk_ctrl *c, uint8_t type, const float *v, uint16_t len)
+{
+    uint16_t need, i;
+    lk_ctrl *tp = c; /* built in place: no 230-byte copy on the (AVR) stack */
+    if (type != LK_PID && type != LK_SOS && type != LK_RST && type != LK_SS)
+        return LK_COEF_TYPE;
+    need = lk_ctrl_vector_len(type, v, len);
+    if (need == 0 || need != len)
+        return LK_COEF_SIZE;
+    for (i = 0; i < len; i++)
+        if (!finite_f(v[i]))
+            return LK_COEF_NOTFINITE;
+    /* umin < umax: the last two values, except for PID (kp ki ad bd kb umin umax aw) */
+    if (type == LK_PID ? !(v[5] < v[6]) : !(v[len - 2] < v[len - 1]))
+        return LK_COEF_CLAMP;
+    memset(tp, 0, sizeof *tp);
+    tp->type = type;
+    if (type == LK_PID) {
+        lk_pid *p = &tp->c.pid;
+        p->kp = v[0]; p->ki = v[1]; p->ad = v[2]; p->bd = v[3]; p->kb = v[4];
+        p->umin = v[5]; p->umax = v[6];
+        if (v[7] != 0.0f && v[7] != 1.0f && v[7] != 2.0f)
+            return LK_COEF_TYPE;
+        p->aw = (uint8_t)v[7];
+        if (!(p->ad > -1.0f && p->ad < 1.0f))
+            return LK_COEF_UNSTABLE;
+    } else if (type == LK_SOS) {
+        lk_sos *s = &tp->c.sos;
+        s->n = (uint8_t)v[0];
+        s->g = v[1];
+        for (i = 0; i < s->n; i++) {
+            const float *q = v + 2 + 5 * i;
+            float den[3];
+            s->b0[i] = q[0]; s->b1[i] = q[1]; s->b2[i] = q[2]; s->a1[i] = q[3]; s->a2[i] = q[4];
+            den[0] = 1.0f; den[1] = q[3]; den[2] = q[4];
+            if (!lk_poly_stable_int(den, 2))
+                return LK_COEF_UNSTABLE;
+        }
+        s->umin = v[len - 2]; s->umax = v[len - 1];
+    } else if (type == LK_RST) {
+        lk_rst *r = &tp->c.rst;
+        uint16_t k = 3;
+        float S[LK_MAX_RST + 1];
+        r->nr = (uint8_t)v[0]; r->ns = (uint8_t)v[1]; r->nt = (uint8_t)v[2];
+        for (i = 0; i <= r->nr; i++) r->r[i] = v[k++];
+        for (i = 1; i <= r->ns; i++) r->s[i] = v[k++];
+        for (i = 0; i <= r->nt; i++) r->t[i] = v[k++];
+        r->umin = v[k++]; r->umax = v[k];
+        S[0] = 1.0f;
+        for (i = 1; i <= r->ns; i++) S[i] = r->s[i];
+        if (!lk_poly_stable_int(S, r->ns))
+            return LK_COEF_UNSTABLE;
+    } else {
+        lk_ss *s = &tp->c.ss;
+        uint8_t n = (uint8_t)v[0], j;
+        uint16_t k = 1;
+        float M[LK_MAX_SS * LK_MAX_SS], cp[LK_MAX_SS + 1];
+        s->n = n;
+        for (i = 0; i < (uint16_t)(n * n); i++) s->Ad[i] = v[k++];
+        for (i = 0; i < n; i++) s->Bd[i] = v[k++];
+        for (i = 0; i < n; i++) s->Cd[i] = v[k++];
+        for (i = 0; i < n; i++) s->K[i] = v[k++];
+        s->ki = v[k++];
+        for (i = 0; i < n; i++) s->L[i] = v[k++];
+        s->umin = v[k++]; s->umax = v[k];
+        /* observer error dynamics: eigenvalues of Ad - L Cd strictly inside the unit circle */
+        for (i = 0; i < n; i++)
+            for (j = 0; j < n; j++)
+                M[i * n + j] = s->Ad[i * n + j] - s->L[i] * s->Cd[j];
+        lk_charpoly(M, n, cp);
+        if (!lk_schur_stable(cp, n))
+            return LK_COEF_UNSTABLE;
+    }
+    lk_ctrl_reset(tp);
+    return LK_COEF_OK;
+
+}
+
+void lk_ctrl_reset(lk_ctrl *c)
+{
+    switch (c->type) {
+    case LK_PID:
+        c->c.pid.I = c->c.pid.D = c->c.pid.e1 = c->c.pid.y1 = 0.0f;
+        c->c.pid.first = 1;
+        break;
+    case LK_SOS:
+        memset(c->c.sos.s1, 0, sizeof c->c.sos.s1);
+        memset(c->c.sos.s2, 0, sizeof c->c.sos.s2);
+        break;
+    case LK_RST:
+        memset(c->c.rst.rh, 0, sizeof c->c.rst.rh);
+        memset(c->c.rst.yh, 0, sizeof c->c.rst.yh);
+        memset(c->c.rst.uh, 0, sizeof c->c.rst.uh);
+        break;
+    case LK_SS:
+        memset(c->c.ss.xh, 0, sizeof c->c.ss.xh);
+        c->c.ss.z = 0.0f;
+        break;
+    default:
+        break;
+    }
+}
+
+static float step_pid(lk_pid *p, float r, float y, float *vout)
+{
+    float e, P, In, v, u;
+    if (p->first) {
+        p->y1 = y; /* bumpless start */
+        p->first = 0;
+    }
+    e = r - y;
+    P = p->kp * e;
+    p->D = p->ad * p->D - p->bd * (y - p->y1);
+    In = p->I + p->ki * (e + p->e1);
+    v = P + In + p->D;
+    u = clampf(v, p->umin, p->umax);
+    if (p->aw == 1 && u != v && (v - u) * e > 0.0f)
+        In = p->I; /* conditional integration: hold the integrator */
+    if (p->aw == 2)
+        In = In + p->kb * (u - v); /* back-calculation */
+    p->I = In;
+    p->e1 = e;
+    p->y1 = y;
+    *vout = v;
+    return u;
+}
+
+static float step_sos(lk_sos *s, float r, float y, float *vout)
+{
+    float x = s->g * (r - y);
+    uint8_t i;
+    for (i = 0; i < s->n; i++) {
+        float w = s->b0[i] * x + s->s1[i];
+        s->s1[i] = s->b1[i] * x - s->a1[i] * w + s->s2[i];
+        s->s2[i] = s->b2[i] * x - s->a2[i] * w;
+        x = w;
+    }
+    *vout = x;
+    return clampf(x, s->umin, s->umax);
+}
+
+static float step_rst(lk_rst *c, float r, float y, float *vout)
+{
+    float ts, rs, ss = 0.0f, u;
+    uint8_t i;
+    /* each sum accumulated from 0.0f, left to right (firmware/EXPORT.md §2) */
+    ts = 0.0f;
+    ts = ts + c->t[0] * r;
+    for (i = 1; i <= c->nt; i++)
+        ts = ts + c->t[i] * c->rh[i - 1];
+    rs = 0.0f;
+    rs = rs + c->r[0] * y;
+    for (i = 1; i <= c->nr; i++)
+        rs = rs + c->r[i] * c->yh[i - 1];
+    for (i = 1; i <= c->ns; i++)
+        ss = ss + c->s[i] * c->uh[i - 1];
+    *vout = ts - rs - ss;
+    u = clampf(*vout, c->umin, c->umax);
+    /* shift the histories; the clamped u enters the u history (anti-windup) */
+    for (i = LK_MAX_RST - 1; i > 0; i--) {
+        c->rh[i] = c->rh[i - 1];
+        c->yh[i] = c->yh[i - 1];
+        c->uh[i] = c->uh[i - 1];
+    }
+    c->rh[0] = r;
+    c->yh[0] = y;
+    c->uh[0] = u;
+    return u;
+}
+
+static float step_ss(lk_ss *s, float r, float y, float *vout)
+{
+    float v, u, kx, cx, inn, xn[LK_MAX_SS];
+    uint8_t i, j, n = s->n;
+    kx = 0.0f;
+    for (i = 0; i < n; i++)
+        kx = kx + s->K[i] * s->xh[i];
+    v = s->ki * s->z - kx;
+    u = clampf(v, s->umin, s->umax);
+    if (!(u != v && (v - u) * (r - y) > 0.0f))
+        s->z = s->z + (r - y); /* conditional integration */
+    cx = 0.0f;
+    for (i = 0; i < n; i++)
+        cx = cx + s->Cd[i] * s->xh[i];
+    inn = y - cx;
+    for (i = 0; i < n; i++) {
+        float a = 0.0f;
+        for (j = 0; j < n; j++)
+            a = a + s->Ad[i * n + j] * s->xh[j];
+        xn[i] = (a + s->Bd[i] * u) + s->L[i] * inn;
+    }
+    for (i = 0; i < n; i++)
+        s->xh[i] = xn[i];
+    *vout = v;
+    return u;
+}
+
+float lk_ctrl_step(lk_ctrl *c, float r, float y, uint8_t *fault)
+{
+    float u, v = 0.0f, lo = 0.0f, hi = 0.0f;
+    switch (c->type) {
+    case LK_PID:
+        u = step_pid(&c->c.pid, r, y, &v);
+        lo = c->c.pid.umin; hi = c->c.pid.umax;
+        break;
+    case LK_SOS:
+        u = step_sos(&c->c.sos, r, y, &v);
+        lo = c->c.sos.umin; hi = c->c.sos.umax;
+        break;
+    case LK_RST:
+        u = step_rst(&c->c.rst, r, y, &v);
+        lo = c->c.rst.umin; hi = c->c.rst.umax;
+        break;
+    case LK_SS:
+        u = step_ss(&c->c.ss, r, y, &v);
+        lo = c->c.ss.umin; hi = c->c.ss.umax;
+        break;
+    default:
+        *fault = 0;
+        return 0.0f;
+    }
+    /* guard: a non-finite output (or a non-finite value before the clamp, which the clamp
+     * would hide) -> safe value 0, state reset, fault flag */
+    if (!finite_f(u) || !finite_f(v)) {
+        lk_ctrl_reset(c);
+        *fault = 1;
+        return clampf(0.0f, lo, hi);
+    }
+    *fault = 0;
+    return u;
+}
+
+static const char *const type_names[LK_NTYPES] = {"OPEN", "PID", "SOS", "RST", "SS"};
+
+const char *lk_type_name(uint8_t type)
+{
+    return type < LK_NTYPES ? type_names[type] : "?";
+}
+
+int lk_type_from_name(const char *name)
+{
+    int i;
+    for (i = 0; i < LK_NTYPES; i++)
+        if (strcmp(name, type_names[i]) == 0)
+            return i;
+    return -1;
+}

@@ -1,0 +1,570 @@
+/* labkit firmware core: command handler, watchdog and stream (see lk_dev.h, PROTOCOL.md). */
+#include "lk_dev.h"
+
+#include <stdlib.h>
+#include <string.h>
+
+#define MSG_WATCHDOG 0x01u
+#define MSG_NAN 0x02u
+
+static const char *const state_names[] = {"IDLE", "RUN", "SAFE"};
+static const char *const fault_names[] = {"NONE", "WATCHDOG", "NAN"};
+
+/* ---- small formatting helpers (no printf: it costs kilobytes of flash on the AVR) ---- */
+typedef struct {
+    char b[LK_TXQ_LINE];
+    uint8_t n;
+} lk_out;
+
+/* the reply being composed: replies are built and queued by the main loop only, one at a
+ * time, so one static buffer serves them all (on the AVR, RAM for the stack matters more) */
+static lk_out txt;
+
+static void out_s(lk_out *o, const char *s)
+{
+    while (*s && o->n < sizeof o->b - 1u)
+        o->b[o->n++] = *s++;
+}
+
+#define F(s) LK_FLASH_STR(s)
+
+/* a string in flash (AVR) or in memory (elsewhere) */
+static void out_p(lk_out *o, const char *s)
+{
+    unsigned char ch;
+    while ((ch = LK_RD8(s)) != 0 && o->n < sizeof o->b - 1u) {
+        o->b[o->n++] = (char)ch;
+        s++;
+    }
+}
+
+static void out_u(lk_out *o, uint32_t v)
+{
+    char t[11];
+    uint8_t k = 0;
+    do {
+        t[k++] = (char)('0' + (v % 10u));
+        v /= 10u;
+    } while (v && k < sizeof t);
+    while (k && o->n < sizeof o->b - 1u)
+        o->b[o->n++] = t[--k];
+}
+
+static void send(lk_dev *d, lk_out *o)
+{
+    o->b[o->n++] = '\n';
+    while (!lk_tx_put_line(&d->tx, o->b, o->n)) {
+        /* the UART interrupt drains the ring; only a huge burst of replies waits here */
+        if (d->kick)
+            d->kick(d->kick_arg);
+    }
+    if (d->kick)
+        d->kick(d->kick_arg);
+}
+
+/* a: flash string, b: memory string or 0 */
+static void reply2(lk_dev *d, const char *a, const char *b)
+{
+    lk_out *o = &txt;
+    o->n = 0;
+    out_p(o, a);
+    if (b) {
+        out_p(o, F(" "));
+        out_s(o, b);
+    }
+    send(d, o);
+}
+
+/* code, text: flash strings */
+static void err(lk_dev *d, const char *code, const char *text)
+{
+    lk_out *o = &txt;
+    o->n = 0;
+    out_p(o, F("ERR "));
+    out_p(o, code);
+    out_p(o, F(" "));
+    out_p(o, text);
+    send(d, o);
+}
+
+/* ---- parsing ---- */
+static int parse_float(const char *s, float *out)
+{
+    char *end;
+    double v = strtod(s, &end);
+    if (end == s || *end != '\0')
+        return 0;
+    *out = (float)v;
+    return 1;
+}
+
+static int parse_long(const char *s, long *out)
+{
+    char *end;
+    long v = strtol(s, &end, 10);
+    if (end == s || *end != '\0')
+        return 0;
+    *out = v;
+    return 1;
+}
+
+static int finite_f(float x)
+{
+    volatile float d = x - x;
+    return x == x && d == 0.0f;
+}
+
+static float clampf(float v, float lo, float hi)
+{
+    return v < lo ? lo : (v > hi ? hi : v);
+}
+
+/* the bits of a float32, in hex (bit-exactness reports) */
+static void out_x(lk_out *o, float f)
+{
+    static const char hx[] = "0123456789abcdef";
+    union {
+        float f;
+        uint32_t u;
+    } b;
+    int i;
+    b.f = f;
+    out_p(o, F("0x"));
+    for (i = 28; i >= 0; i -= 4)
+        if (o->n < sizeof o->b - 1u)
+            o->b[o->n++] = hx[(b.u >> i) & 0xFu];
+}
+
+/* ---- init ---- */
+static float rd(const lk_defaults *g, const float *p)
+{
+    return g->read ? g->read(p) : *p;
+}
+
+/* Copy the header's parameter vector into the shadow buffer (it may live in flash). */
+static int load_defaults(lk_dev *d)
+{
+    const lk_defaults *g = d->defs;
+    uint16_t i;
+    if (!g || !g->params || g->nparams == 0 || g->nparams > LK_SHADOW_N)
+        return 0;
+    for (i = 0; i < g->nparams; i++)
+        d->shadow[i] = rd(g, g->params + i);
+    d->shadow_len = 0;
+    return 1;
+}
+
+static void set_wd(lk_dev *d, uint16_t ms)
+{
+    uint32_t lim = ((uint32_t)ms * d->board->rate + 999u) / 1000u;
+    LK_CRIT_BEGIN();
+    d->wd_ms = ms;
+    d->wd_limit = lim;
+    LK_CRIT_END();
+}
+
+void lk_dev_init(lk_dev *d, const lk_board *b, const lk_defaults *defs,
+                 void (*kick)(void *arg), void *kick_arg)
+{
+    memset(d, 0, sizeof *d);
+    d->board = b;
+    d->defs = defs;
+    d->kick = kick;
+    d->kick_arg = kick_arg;
+    lk_tx_init(&d->tx);
+    d->state = LK_IDLE;
+    d->mode = LK_OPEN;
+    d->fault = LK_FAULT_NONE;
+    set_wd(d, LK_WD_DEFAULT_MS);
+    /* the controller of the generated header, if it validates */
+    if (load_defaults(d) &&
+        lk_ctrl_init(&d->slot[0], defs->type, d->shadow, defs->nparams) == LK_COEF_OK) {
+        d->active = 0;
+        d->have_coef = 1;
+        d->mode = defs->type;
+    }
+}
+
+void lk_dev_boot(lk_dev *d)
+{
+    lk_out *o = &txt;
+    o->n = 0;
+    out_p(o, F("# labkit-fw " LK_FW_VERSION " proto="));
+    out_u(o, LK_PROTO_VERSION);
+    out_p(o, F(" boot"));
+    send(d, o);
+}
+
+/* ---- commands ---- */
+#define MAXTOK 12
+
+static int cmd_p(lk_dev *d, char **tok, uint8_t nt)
+{
+    long i;
+    float v[MAXTOK];
+    uint8_t k, n = (uint8_t)(nt - 2);
+    lk_out *o = &txt;
+    if (nt < 3 || !parse_long(tok[1], &i))
+        return err(d, F("SYNTAX"), F("usage: P index v1 v2 ...")), 0;
+    for (k = 0; k < n; k++)
+        if (!parse_float(tok[2 + k], &v[k]))
+            return err(d, F("SYNTAX"), F("value is not a number")), 0;
+    if (i < 0 || i + n > LK_SHADOW_N)
+        return err(d, F("RANGE"), F("index outside the 64-value buffer")), 0;
+    for (k = 0; k < n; k++)
+        if (!finite_f(v[k]))
+            return err(d, F("RANGE"), F("value is not finite")), 0;
+    for (k = 0; k < n; k++)
+        d->shadow[i + k] = v[k];
+    if ((uint16_t)(i + n) > d->shadow_len)
+        d->shadow_len = (uint16_t)(i + n);
+    o->n = 0;
+    out_p(o, F("OK P "));
+    out_u(o, (uint32_t)i);
+    out_p(o, F(" "));
+    out_u(o, n);
+    send(d, o);
+    return 1;
+}
+
+static int cmd_commit(lk_dev *d, const char *name)
+{
+    int type = lk_type_from_name(name);
+    uint8_t staging;
+    uint16_t len = d->shadow_len;
+    enum lk_coef_err e;
+    if (type <= LK_OPEN)
+        return err(d, F("SYNTAX"), F("usage: COMMIT PID|SOS|RST|SS")), 0;
+    if (d->state == LK_RUN && type != d->mode)
+        return err(d, F("STATE"), F("COMMIT of another type while RUN")), 0;
+    d->shadow_len = 0; /* the next upload starts afresh, whatever the outcome */
+    staging = (uint8_t)(d->active ^ 1u);
+    e = lk_ctrl_init(&d->slot[staging], (uint8_t)type, d->shadow, len);
+    switch (e) {
+    case LK_COEF_OK:
+        break;
+    case LK_COEF_SIZE:
+        return err(d, F("BADCOEF"), F("wrong size")), 0;
+    case LK_COEF_NOTFINITE:
+        return err(d, F("BADCOEF"), F("not finite")), 0;
+    case LK_COEF_UNSTABLE:
+        return err(d, F("BADCOEF"), F("unstable")), 0;
+    case LK_COEF_CLAMP:
+        return err(d, F("BADCOEF"), F("bad clamp limits")), 0;
+    default:
+        return err(d, F("BADCOEF"), F("bad option value")), 0;
+    }
+    /* the swap: one byte, read once per sample by the control ISR */
+    d->active = staging;
+    d->have_coef = 1;
+    reply2(d, F("OK COMMIT"), name);
+    return 1;
+}
+
+static int cmd_selftest(lk_dev *d)
+{
+    const lk_defaults *g = d->defs;
+    lk_ctrl *c = &d->slot[d->active ^ 1u]; /* the staging slot: unused by the ISR */
+    uint16_t k;
+    uint8_t fault;
+    lk_out *o = &txt;
+    o->n = 0;
+    /* (the header's vector is staged through the shadow buffer: a partial upload is lost) */
+    if (!load_defaults(d) || !g->gn || !g->gr || !g->gy || !g->gu ||
+        lk_ctrl_init(c, g->type, d->shadow, g->nparams) != LK_COEF_OK) {
+        err(d, F("SELFTEST"), F("no valid controller and golden vector in labkit_params.h"));
+        return 0;
+    }
+    for (k = 0; k < g->gn; k++) {
+        float u = lk_ctrl_step(c, rd(g, g->gr + k), rd(g, g->gy + k), &fault);
+        if (!(u == rd(g, g->gu + k))) {
+            out_p(o, F("ERR SELFTEST fail k="));
+            out_u(o, k);
+            out_p(o, F(" got="));
+            out_x(o, u);
+            out_p(o, F(" want="));
+            out_x(o, rd(g, g->gu + k));
+            send(d, o);
+            return 0;
+        }
+    }
+    out_p(o, F("OK SELFTEST pass n="));
+    out_u(o, g->gn);
+    send(d, o);
+    return 1;
+}
+
+static void cmd_status(lk_dev *d)
+{
+    lk_out *o = &txt;
+    uint8_t state, mode, fault, seq;
+    uint16_t wd, ovr;
+    LK_CRIT_BEGIN();
+    state = d->state; mode = d->mode; fault = d->fault; seq = d->seq;
+    wd = d->wd_ms; ovr = d->ovr;
+    LK_CRIT_END();
+    o->n = 0;
+    out_p(o, F("OK STATUS state="));
+    out_s(o, state_names[state]);
+    out_p(o, F(" mode="));
+    out_s(o, lk_type_name(mode));
+    out_p(o, F(" fault="));
+    out_s(o, fault_names[fault]);
+    out_p(o, F(" wd="));
+    out_u(o, wd);
+    out_p(o, F(" seq="));
+    out_u(o, seq);
+    out_p(o, F(" ovr="));
+    out_u(o, ovr);
+    send(d, o);
+}
+
+static void cmd_ver(lk_dev *d)
+{
+    lk_out *o = &txt;
+    o->n = 0;
+    out_p(o, F("OK VER fw=" LK_FW_VERSION " proto="));
+    out_u(o, LK_PROTO_VERSION);
+    out_p(o, F(" target="));
+    out_s(o, d->board->target);
+    out_p(o, F(" rate="));
+    out_u(o, d->board->rate);
+    out_p(o, F(" adc="));
+    out_s(o, d->board->adc);
+    out_p(o, F(" pwm="));
+    out_s(o, d->board->pwm);
+    send(d, o);
+}
+
+/* Returns 1 when the command was valid and acted on (it feeds the watchdog). */
+static int dispatch(lk_dev *d, char **tok, uint8_t nt)
+{
+    const char *c = tok[0];
+    float v;
+    long l;
+    if (LK_STREQ(c, "P"))
+        return cmd_p(d, tok, nt);
+    if (LK_STREQ(c, "VER?") || LK_STREQ(c, "STATUS?") || LK_STREQ(c, "PING") ||
+        LK_STREQ(c, "START") || LK_STREQ(c, "STOP") || LK_STREQ(c, "CLEAR") ||
+        LK_STREQ(c, "SELFTEST")) {
+        if (nt != 1)
+            return err(d, F("SYNTAX"), F("no arguments expected")), 0;
+        if (c[0] == 'V') {
+            cmd_ver(d);
+        } else if (c[0] == 'P') {
+            reply2(d, F("OK PING"), 0);
+        } else if (LK_STREQ(c, "STATUS?")) {
+            cmd_status(d);
+        } else if (LK_STREQ(c, "START")) {
+            if (d->state == LK_SAFE)
+                return err(d, F("STATE"), F("in SAFE: CLEAR the fault first")), 0;
+            if (d->state == LK_RUN)
+                return err(d, F("STATE"), F("already running")), 0;
+            if (d->mode != LK_OPEN && (!d->have_coef || d->slot[d->active].type != d->mode)) {
+                lk_out *o = &txt;
+                o->n = 0;
+                out_p(o, F("ERR STATE no "));
+                out_s(o, lk_type_name(d->mode));
+                out_p(o, F(" coefficients: P + COMMIT first"));
+                send(d, o);
+                return 0;
+            }
+            lk_ctrl_reset(&d->slot[d->active]);
+            LK_CRIT_BEGIN();
+            d->seq = 0;
+            d->wd_ticks = 0;
+            d->wd_feed = 0;
+            d->state = LK_RUN;
+            LK_CRIT_END();
+            reply2(d, F("OK START"), 0);
+        } else if (LK_STREQ(c, "STOP")) {
+            LK_CRIT_BEGIN();
+            if (d->state == LK_RUN)
+                d->state = LK_IDLE;
+            d->uopen = 0.0f;
+            LK_CRIT_END();
+            reply2(d, F("OK STOP"), 0);
+        } else if (LK_STREQ(c, "CLEAR")) {
+            LK_CRIT_BEGIN();
+            if (d->state == LK_SAFE)
+                d->state = LK_IDLE;
+            d->fault = LK_FAULT_NONE;
+            LK_CRIT_END();
+            reply2(d, F("OK CLEAR"), 0);
+        } else {
+            return cmd_selftest(d);
+        }
+        return 1;
+    }
+    if (LK_STREQ(c, "MODE") || LK_STREQ(c, "COMMIT") || LK_STREQ(c, "REF") ||
+        LK_STREQ(c, "U") || LK_STREQ(c, "WD")) {
+        if (nt != 2)
+            return err(d, F("SYNTAX"), F("one argument expected")), 0;
+        if (c[0] == 'M') {
+            int m = lk_type_from_name(tok[1]);
+            if (m < 0)
+                return err(d, F("SYNTAX"), F("usage: MODE OPEN|PID|SOS|RST|SS")), 0;
+            if (d->state != LK_IDLE)
+                return err(d, F("STATE"), F("MODE only in IDLE")), 0;
+            d->mode = (uint8_t)m;
+            reply2(d, F("OK MODE"), tok[1]);
+            return 1;
+        }
+        if (c[0] == 'C')
+            return cmd_commit(d, tok[1]);
+        if (c[0] == 'W') {
+            lk_out *o = &txt;
+            if (!parse_long(tok[1], &l))
+                return err(d, F("SYNTAX"), F("usage: WD ms")), 0;
+            if (l < (long)LK_WD_MIN_MS || l > (long)LK_WD_MAX_MS)
+                return err(d, F("RANGE"), F("watchdog time must be 50..60000 ms")), 0;
+            set_wd(d, (uint16_t)l);
+            o->n = 0;
+            out_p(o, F("OK WD "));
+            out_u(o, (uint32_t)l);
+            send(d, o);
+            return 1;
+        }
+        if (!parse_float(tok[1], &v))
+            return err(d, F("SYNTAX"), F("value is not a number")), 0;
+        if (!finite_f(v))
+            return err(d, F("RANGE"), F("value is not finite")), 0;
+        if (c[0] == 'R') {
+            LK_CRIT_BEGIN();
+            d->ref = v;
+            LK_CRIT_END();
+            reply2(d, F("OK REF"), 0);
+        } else {
+            v = clampf(v, d->board->umin, d->board->umax);
+            LK_CRIT_BEGIN();
+            d->uopen = v;
+            LK_CRIT_END();
+            reply2(d, F("OK U"), 0);
+        }
+        return 1;
+    }
+    err(d, F("UNKNOWN"), F("unknown command"));
+    return 0;
+}
+
+void lk_dev_command(lk_dev *d, char *line)
+{
+    char *tok[MAXTOK];
+    uint8_t nt = 0;
+    char *p = line;
+    for (; *p; p++)
+        if ((unsigned char)*p < 0x20u || (unsigned char)*p > 0x7Eu) {
+            err(d, F("SYNTAX"), F("non-printable byte"));
+            return;
+        }
+    p = line;
+    while (*p) {
+        while (*p == ' ')
+            *p++ = '\0';
+        if (!*p)
+            break;
+        if (nt == MAXTOK) {
+            err(d, F("SYNTAX"), F("too many arguments"));
+            return;
+        }
+        tok[nt++] = p;
+        while (*p && *p != ' ')
+            p++;
+    }
+    if (nt == 0) {
+        err(d, F("SYNTAX"), F("empty line"));
+        return;
+    }
+    if (dispatch(d, tok, nt))
+        d->wd_feed = 1; /* a valid command feeds the watchdog (read by the control ISR) */
+}
+
+void lk_dev_rx(lk_dev *d, uint8_t c)
+{
+    if (c == '\n') {
+        if (d->toolong) {
+            err(d, F("TOOLONG"), F("line longer than 96 characters"));
+        } else {
+            if (d->len && d->line[d->len - 1] == '\r')
+                d->len--;
+            d->line[d->len] = '\0';
+            lk_dev_command(d, d->line);
+        }
+        d->len = 0;
+        d->toolong = 0;
+        return;
+    }
+    if (d->toolong)
+        return;
+    if (d->len >= LK_LINE_MAX - 1u) { /* no room left for the '\n' within 96 characters */
+        d->toolong = 1;
+        return;
+    }
+    d->line[d->len++] = (char)c;
+}
+
+void lk_dev_poll(lk_dev *d)
+{
+    uint8_t m;
+    LK_CRIT_BEGIN();
+    m = d->msg;
+    d->msg = 0;
+    LK_CRIT_END();
+    if (m & MSG_WATCHDOG)
+        reply2(d, F("# FAULT WATCHDOG"), 0);
+    if (m & MSG_NAN)
+        reply2(d, F("# FAULT NAN"), 0);
+}
+
+/* ---- control ISR side ---- */
+float lk_dev_step(lk_dev *d, float y)
+{
+    const lk_board *b = d->board;
+    float u = b->usafe;
+    d->running_step = 0;
+    if (d->wd_feed) {
+        d->wd_ticks = 0;
+        d->wd_feed = 0;
+    }
+    if (d->state != LK_RUN)
+        return u;
+    if (++d->wd_ticks > d->wd_limit) {
+        d->state = LK_SAFE;
+        d->fault = LK_FAULT_WATCHDOG;
+        d->msg |= MSG_WATCHDOG;
+        return u;
+    }
+    d->r_step = d->ref;
+    d->y_step = y;
+    if (d->mode == LK_OPEN) {
+        u = d->uopen;
+    } else {
+        uint8_t fault = 0;
+        u = lk_ctrl_step(&d->slot[d->active], d->r_step, y, &fault);
+        if (fault) {
+            d->state = LK_SAFE;
+            d->fault = LK_FAULT_NAN;
+            d->msg |= MSG_NAN;
+            return b->usafe;
+        }
+    }
+    d->running_step = 1;
+    return clampf(u, b->umin, b->umax);
+}
+
+void lk_dev_post(lk_dev *d, float u_applied)
+{
+    uint8_t f[LK_FRAME_LEN];
+    if (!d->running_step)
+        return;
+    lk_frame_encode(f, d->seq, d->r_step, d->y_step, u_applied);
+    d->seq = (uint8_t)(d->seq + 1u); /* a dropped frame still advances seq: the host sees a gap */
+    lk_tx_put_frame(&d->tx, f);
+    if (d->kick)
+        d->kick(d->kick_arg);
+}
+
+void lk_dev_overrun(lk_dev *d)
+{
+    d->ovr++;
+}

@@ -1,0 +1,90 @@
+/* labkit firmware core: the device — command handler, controller slots, watchdog, stream.
+ *
+ * Hardware-free.  A target provides:
+ *   - an lk_board (target name, control rate, converter ranges, actuator range, safe value);
+ *   - the defaults from the generated header labkit_params.h (an lk_defaults);
+ *   - a kick() hook that enables its UART transmit interrupt, whose handler sends the bytes
+ *     returned by lk_tx_next(&dev.tx);
+ * and calls, from the main loop, lk_dev_rx() for every received byte and lk_dev_poll();
+ * from the control ISR, u = lk_dev_step(&dev, y), writes u to the actuator, then
+ * lk_dev_post(&dev, u_applied) (frame + sequence counter).
+ * Protocol: firmware/PROTOCOL.md.
+ */
+#ifndef LK_DEV_H
+#define LK_DEV_H
+
+#include <stdint.h>
+
+#include "lk_config.h"
+#include "lk_ctrl.h"
+#include "lk_link.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+enum lk_state { LK_IDLE = 0, LK_RUN = 1, LK_SAFE = 2 };
+enum lk_fault { LK_FAULT_NONE = 0, LK_FAULT_WATCHDOG = 1, LK_FAULT_NAN = 2 };
+
+typedef struct {
+    const char *target; /* "avr", "f28335", "host" */
+    uint16_t rate;      /* control rate [Hz] */
+    const char *adc;    /* "bits,min_V,max_V" as VER? prints it */
+    const char *pwm;
+    float umin, umax;   /* actuator range [V] */
+    float usafe;        /* safe output [V] */
+} lk_board;
+
+typedef struct {
+    uint8_t type;          /* LK_CTRL_TYPE: enum lk_type */
+    const float *params;   /* LK_PARAMS */
+    uint16_t nparams;      /* LK_PARAMS_N */
+    const float *gr, *gy, *gu; /* LK_GOLDEN_R/Y/U */
+    uint16_t gn;           /* LK_GOLDEN_N */
+    float (*read)(const float *p); /* reads one value (pgm_read_float on the AVR); 0: *p */
+} lk_defaults;
+
+typedef struct lk_dev {
+    const lk_board *board;
+    const lk_defaults *defs;
+    void (*kick)(void *arg);
+    void *kick_arg;
+    lk_tx tx;
+    lk_ctrl slot[2];         /* active + staging: COMMIT swaps them between samples */
+    volatile uint8_t active;
+    uint8_t have_coef;       /* slot[active] holds a validated controller */
+    float shadow[LK_SHADOW_N];
+    uint16_t shadow_len;     /* extent written by P since the last COMMIT */
+    volatile uint8_t state, mode, fault;
+    float ref, uopen;        /* written by the main loop in a critical section */
+    uint16_t wd_ms;
+    uint32_t wd_limit;       /* ticks */
+    uint32_t wd_ticks;
+    volatile uint8_t wd_feed;
+    volatile uint8_t seq;
+    volatile uint16_t ovr;
+    volatile uint8_t msg;    /* unsolicited lines requested by the ISR */
+    uint8_t running_step;    /* state was RUN at this step: post() sends a frame */
+    float r_step, y_step;
+    char line[LK_LINE_MAX + 1];
+    uint8_t len, toolong;
+} lk_dev;
+
+void lk_dev_init(lk_dev *d, const lk_board *b, const lk_defaults *defs,
+                 void (*kick)(void *arg), void *kick_arg);
+void lk_dev_boot(lk_dev *d);           /* prints "# labkit-fw ... boot" */
+void lk_dev_rx(lk_dev *d, uint8_t c);  /* main loop: one received byte */
+void lk_dev_poll(lk_dev *d);           /* main loop: unsolicited lines (# FAULT ...) */
+float lk_dev_step(lk_dev *d, float y); /* control ISR: u to apply, within the board range */
+void lk_dev_post(lk_dev *d, float u_applied); /* control ISR: frame, seq */
+void lk_dev_overrun(lk_dev *d);        /* control ISR: a period was missed */
+
+/* Handle one complete command line (without its terminator); the reply goes to the TX
+ * queue. Exposed for the host tests. */
+void lk_dev_command(lk_dev *d, char *line);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif

@@ -1,0 +1,47 @@
+/* labkit firmware core: compile-time limits (firmware/PROTOCOL.md, section 3). */
+#ifndef LK_CONFIG_H
+#define LK_CONFIG_H
+
+#define LK_FW_VERSION "1.0.0"
+#define LK_PROTO_VERSION 1
+
+#define LK_MAX_SOS 4   /* second-order sections */
+#define LK_MAX_RST 8   /* max degree of R, S, T */
+#define LK_MAX_SS 4    /* observer states */
+#define LK_SHADOW_N 64 /* floats in the shadow parameter buffer */
+#define LK_LINE_MAX 96 /* command line length including the terminating '\n' */
+
+#define LK_WD_MIN_MS 50u
+#define LK_WD_MAX_MS 60000u
+#define LK_WD_DEFAULT_MS 1000u
+
+/* TX queues (sizes must be powers of two <= 256: indices are uint8_t) */
+#define LK_TXQ_FRAME 128u
+#define LK_TXQ_LINE 128u
+
+/* String literals of the replies live in flash on the AVR (its RAM is 2 KB). */
+#if defined(__AVR__)
+#include <avr/pgmspace.h>
+#define LK_FLASH_STR(s) PSTR(s)
+#define LK_RD8(p) pgm_read_byte(p)
+#define LK_STREQ(a, lit) (strcmp_P((a), PSTR(lit)) == 0)
+#else
+#define LK_FLASH_STR(s) (s)
+#define LK_RD8(p) (*(const unsigned char *)(p))
+#define LK_STREQ(a, lit) (strcmp((a), (lit)) == 0)
+#endif
+
+/* Critical sections around multi-byte data shared between the main loop and the control ISR. */
+#if defined(__AVR__)
+#include <avr/io.h>
+#define LK_CRIT_BEGIN() uint8_t lk_sreg_ = SREG; __asm__ __volatile__("cli" ::: "memory")
+#define LK_CRIT_END() SREG = lk_sreg_
+#elif defined(__TMS320C28XX__)
+#define LK_CRIT_BEGIN() unsigned int lk_st_ = __disable_interrupts()
+#define LK_CRIT_END() __restore_interrupts(lk_st_)
+#else
+#define LK_CRIT_BEGIN() do { } while (0)
+#define LK_CRIT_END() do { } while (0)
+#endif
+
+#endif

@@ -1,0 +1,52 @@
+/* labkit firmware core: the serial link (firmware/PROTOCOL.md §2).
+ *
+ * - the 9-byte sample frame with its CRC-8 (polynomial 0x07, init 0x00, no reflection);
+ * - the transmit scheduler: frames (produced by the control ISR) and reply lines (produced
+ *   by the main loop) sit in two single-producer/single-consumer rings; the UART "data
+ *   register empty" handler takes its next byte from lk_tx_next(), which never splits a frame
+ *   or a line and prefers frames, so the stream never waits behind a reply.
+ * Indices are uint8_t, so on an 8-bit MCU every producer/consumer update is atomic.
+ */
+#ifndef LK_LINK_H
+#define LK_LINK_H
+
+#include <stdint.h>
+
+#include "lk_config.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define LK_FRAME_SYNC 0xA5u
+#define LK_FRAME_LEN 9u
+
+uint8_t lk_crc8(const uint8_t *p, uint8_t n);
+int16_t lk_millivolts(float v); /* rounded, saturating to int16 */
+void lk_frame_encode(uint8_t out[LK_FRAME_LEN], uint8_t seq, float r, float y, float u);
+
+typedef struct {
+    uint8_t fq[LK_TXQ_FRAME];
+    uint8_t lq[LK_TXQ_LINE];
+    volatile uint8_t fhead, ftail; /* frame ring: producer = control ISR */
+    volatile uint8_t lhead, ltail; /* line ring: producer = main loop */
+    uint8_t cur;                   /* consumer state: 0 idle, 1 in a frame, 2 in a line */
+    uint8_t left;                  /* bytes left of the current frame */
+    volatile uint16_t dropped;     /* frames dropped because the frame ring was full */
+} lk_tx;
+
+void lk_tx_init(lk_tx *t);
+/* Queue one frame (from the control ISR). Returns 0 and counts a drop when full. */
+int lk_tx_put_frame(lk_tx *t, const uint8_t f[LK_FRAME_LEN]);
+/* Free space in the line ring; queue a whole line (with its '\n') only when it fits. */
+uint8_t lk_tx_line_space(const lk_tx *t);
+int lk_tx_put_line(lk_tx *t, const char *s, uint8_t n);
+/* Next byte to send, or -1 when there is nothing (the UART handler then disables itself). */
+int lk_tx_next(lk_tx *t);
+int lk_tx_pending(const lk_tx *t);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif

@@ -1,0 +1,82 @@
+"""Write the golden-vector headers the firmware host tests replay (firmware/tests/golden/).
+
+One controller per type (and per PID anti-windup form), designed from the seeds:
+- pid_cond, pid_back: seed 001 3.2.2, cancellation PI Kp = 0.3335, Ti = tau = 0.21 s plus a
+  filtered derivative (Td = 20 ms, N = 10), h = 1 ms, conditional integration / back-calculation;
+- sos_leadlag: seed 000 eq. 18 with the errata signs and K = 4.148568,
+  C(z) = K (z - a)(z - a*) / ((z - 1)(z - b)), a = 0.942996 + 0.088960j, b = 0.6411941;
+- rst_sk: seed 002 eq. 26 with auxiliary poles {0, 0} (errata): R = [61.996, -122.714, 60.747],
+  S = [1, -0.5006, -0.4994], T = R(1);
+- ss_motor: seed 001 ch. 5 on the ZOH model of 1.2592/((0.21 s + 1)(0.02 s + 1)), h = 1 ms,
+  state feedback + integrator by pole placement, observer poles 0.9.
+
+Each design is saved as DESIGN.json (labkit.export.save_design) and exported with the
+documented command ``python -m labkit export DESIGN.json --target arduino -o NAME.h``, so the
+test replays exactly what a student's export would contain.
+
+Usage: python firmware/tests/make_golden.py OUTDIR
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def designs():
+    import control as ct
+
+    from labkit import controllers as lc
+
+    out = {}
+    out["pid_cond"] = lc.PID.from_gains(0.3335, 0.21, Td=0.02, N=10, h=1e-3, umin=0.0,
+                                        umax=5.0, aw="conditional")
+    out["pid_back"] = lc.PID.from_gains(0.3335, 0.21, Td=0.02, N=10, h=1e-3, umin=0.0,
+                                        umax=5.0, aw="back-calculation", Tt=0.05)
+    a = 0.942996 + 0.088960j
+    b = 0.6411941
+    K = 4.148568
+    num = K * np.real(np.poly([a, np.conj(a)]))
+    den = np.real(np.poly([1.0, b]))
+    out["sos_leadlag"] = lc.SOS.from_tf(num, den, umin=0.0, umax=3.0)
+    R = np.array([61.996, -122.714, 60.747])
+    S = np.array([1.0, -0.5006, -0.4994])
+    out["rst_sk"] = lc.RST.from_polys(R, S, [R.sum()], umin=-5.0, umax=5.0)
+    G = ct.tf([1.2592], np.polymul([0.21, 1], [0.02, 1]), name="G")
+    Gd = ct.c2d(ct.ss(G), 1e-3, "zoh")
+    Ad, Bd, Cd = np.asarray(Gd.A), np.asarray(Gd.B), np.asarray(Gd.C)
+    n = Ad.shape[0]
+    # augmented with the integrator z(k+1) = z(k) + r - Cd x (seed 001 eq. 5.34, errata)
+    Aa = np.block([[Ad, np.zeros((n, 1))], [-Cd, np.ones((1, 1))]])
+    Ba = np.vstack([Bd, np.zeros((1, 1))])
+    Ka = ct.place(Aa, Ba, [0.97, 0.975, 0.98])
+    Kx, ki = Ka[0, :n], -Ka[0, n]
+    L = ct.place(Ad.T, Cd.T, [0.9, 0.9 - 1e-3]).T
+    out["ss_motor"] = lc.SS.from_design(Ad, Bd.ravel(), Cd.ravel(), Kx, ki, L.ravel(),
+                                        umin=0.0, umax=5.0)
+    return out
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) != 2:
+        print(__doc__)
+        return 2
+    outdir = Path(argv[1])
+    outdir.mkdir(parents=True, exist_ok=True)
+    from labkit import export
+
+    for name, ctrl in designs().items():
+        js = outdir / f"{name}.json"
+        export.save_design(ctrl, js, Ts=1e-3, notes=f"firmware golden vector: {name}")
+        subprocess.run([sys.executable, "-m", "labkit", "export", str(js), "--target",
+                        "arduino", "-o", str(outdir / f"{name}.h")], check=True)
+        js.unlink()
+        print(f"wrote {outdir / (name + '.h')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))

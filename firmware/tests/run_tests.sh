@@ -1,0 +1,65 @@
+#!/bin/sh
+# Runs every firmware test and sums their "N passed, M failed" lines; prints the total last.
+# Usage: sh tests/run_tests.sh BUILD_DIR PYTHON
+B=${1:-build}
+PY=${2:-python3}
+total_p=0
+total_f=0
+tally() { # $1 = name, stdin = output of a test program
+    out=$(cat)
+    printf '%s\n' "$out" | sed "s/^/[$1] /"
+    last=$(printf '%s\n' "$out" | grep -E '^[0-9]+ passed, [0-9]+ failed$' | tail -n 1)
+    if [ -z "$last" ]; then
+        echo "[$1] no summary line: counted as 1 failure"
+        total_f=$((total_f + 1))
+        return
+    fi
+    p=${last%% passed*}
+    f=${last#*, }
+    f=${f%% failed}
+    total_p=$((total_p + p))
+    total_f=$((total_f + f))
+}
+
+# 1. host unit tests of the core + golden vectors exported by labkit
+"$B/host/test_core" 2>&1 | tally core
+
+# 2. the golden headers in tests/golden are what labkit exports today (drift check)
+if $PY -c "import labkit.export" 2>/dev/null; then
+    rm -rf "$B/golden-now"
+    if $PY tests/make_golden.py "$B/golden-now" >/dev/null 2>&1 &&
+       diff -r -x '*.json' tests/golden "$B/golden-now" >/dev/null 2>&1; then
+        echo "[golden] tests/golden matches a fresh labkit export"; total_p=$((total_p + 1))
+    else
+        echo "[golden] FAIL tests/golden differs from a fresh 'python -m labkit export' (run: make -C firmware golden)"
+        total_f=$((total_f + 1))
+    fi
+else
+    echo "[golden] FAIL labkit.export is not importable with $PY"; total_f=$((total_f + 1))
+fi
+
+# 3. the sketch folder holds the current core (the Arduino IDE compiles those copies)
+ok=1
+for f in core/*.c core/*.h; do cmp -s "$f" "arduino/labkit_fw/$(basename "$f")" || ok=0; done
+if [ $ok = 1 ]; then echo "[sync] arduino/labkit_fw has the current core"; total_p=$((total_p + 1));
+else echo "[sync] FAIL arduino/labkit_fw is out of date (run: make -C firmware sync)"; total_f=$((total_f + 1)); fi
+
+# 4. the ELF fits the ATmega328P
+avr-size -C --mcu=atmega328p "$B/avr/labkit_fw.elf" | sed 's/^/[size] /'
+avr-size -C --mcu=atmega328p "$B/avr-core/labkit_fw.elf" | grep -E 'Program|Data' | sed 's/^/[size arduino-core build] /'
+prog=$(avr-size -A "$B/avr/labkit_fw.elf" | awk '$1==".text"||$1==".data"{s+=$2} END{print s}')
+ram=$(avr-size -A "$B/avr/labkit_fw.elf" | awk '$1==".data"||$1==".bss"||$1==".noinit"{s+=$2} END{print s}')
+if [ "$prog" -le 32256 ] && [ "$ram" -le 1792 ]; then
+    echo "[size] flash $prog of 32256 bytes (0.5 KB bootloader kept), RAM $ram of 2048 (>= 256 left for the stack)"; total_p=$((total_p + 1))
+else
+    echo "[size] FAIL flash $prog / RAM $ram do not fit"; total_f=$((total_f + 1))
+fi
+
+# 5. F28335 control path on the host (stub TI headers)
+"$B/f28335/test_f28335" 2>&1 | tally f28335
+
+# 6. the real AVR ELF in simavr: handshake, stream, watchdog, faults, cycles, stack margin
+timeout 240 "$B/sim/lk_sim" "$B/avr/labkit_fw.elf" test --stack-end "$(cat "$B/avr/stack_end.txt")" 2>&1 | tally simavr
+
+echo "$total_p passed, $total_f failed"
+[ "$total_f" = 0 ]

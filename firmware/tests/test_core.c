@@ -1,0 +1,426 @@
+/* Host unit tests of firmware/core: controllers (hand-checked steps with exact binary
+ * fractions), stability tests, CRC-8 and frames, the TX scheduler, and the device (command
+ * handler, watchdog, faults, stream). Golden vectors exported by labkit are replayed by
+ * test_golden.c. Build: see firmware/Makefile (-std=c99 -Wall -Wextra -Werror -ffp-contract=off).
+ */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "../core/lk_ctrl.h"
+#include "../core/lk_dev.h"
+#include "../core/lk_link.h"
+#include "lk_test.h"
+
+int lk_test_pass = 0, lk_test_fail = 0;
+int test_golden(void); /* test_golden.c */
+
+/* ------------------------------------------------------------------ controllers ---- */
+static void run3(lk_ctrl *c, float r, const float *y, float *u)
+{
+    uint8_t f;
+    int k;
+    for (k = 0; k < 3; k++)
+        u[k] = lk_ctrl_step(c, r, y[k], &f);
+}
+
+static void test_pid(void)
+{
+    lk_ctrl c;
+    float u[3], y0[3] = {0, 0, 0};
+    /* PI, no anti-windup: u = 1.5, 2.5, 3.5 (Tustin integral: ki*(e + e1)) */
+    float v1[8] = {1, 0.5f, 0, 0, 0, -10, 10, 0};
+    float v2[8] = {1, 0.5f, 0, 0, 0, -10, 2, 1};
+    float v3[8] = {1, 0.5f, 0, 0, 0.5f, -10, 2, 2};
+    float v4[8] = {0, 0, 0.5f, 2, 0, -10, 10, 0};
+    float yd[3] = {0, 1, 1}, yb[3] = {5, 5, 5};
+    CHECK(lk_ctrl_init(&c, LK_PID, v1, 8) == LK_COEF_OK, "PI init");
+    run3(&c, 1, y0, u);
+    CHECK_F(u[0], 1.5f);
+    CHECK_F(u[1], 2.5f);
+    CHECK_F(u[2], 3.5f);
+    /* conditional integration: the integrator holds at 0.5 while clamped at 2 */
+    CHECK(lk_ctrl_init(&c, LK_PID, v2, 8) == LK_COEF_OK, "PI aw=1 init");
+    run3(&c, 1, y0, u);
+    CHECK_F(u[0], 1.5f);
+    CHECK_F(u[1], 2.0f);
+    CHECK_F(u[2], 2.0f);
+    CHECK_F(c.c.pid.I, 0.5f);
+    /* back-calculation kb = 0.5: I = 0.5, 1.25, 1.625 */
+    CHECK(lk_ctrl_init(&c, LK_PID, v3, 8) == LK_COEF_OK, "PI aw=2 init");
+    run3(&c, 1, y0, u);
+    CHECK_F(u[1], 2.0f);
+    CHECK_F(c.c.pid.I, 1.625f);
+    /* derivative on the measurement: D = ad*D - bd*(y - y1): 0, -2, -1 */
+    CHECK(lk_ctrl_init(&c, LK_PID, v4, 8) == LK_COEF_OK, "D init");
+    run3(&c, 0, yd, u);
+    CHECK_F(u[0], 0.0f);
+    CHECK_F(u[1], -2.0f);
+    CHECK_F(u[2], -1.0f);
+    /* bumpless start: y1 := y at the first step */
+    lk_ctrl_reset(&c);
+    run3(&c, 0, yb, u);
+    CHECK_F(u[0], 0.0f);
+    /* refusals */
+    v4[2] = 1.0f;
+    CHECK(lk_ctrl_init(&c, LK_PID, v4, 8) == LK_COEF_UNSTABLE, "ad = 1 refused");
+    v4[2] = 0.5f;
+    v4[5] = 10;
+    CHECK(lk_ctrl_init(&c, LK_PID, v4, 8) == LK_COEF_CLAMP, "umin = umax refused");
+    v4[5] = -10;
+    v4[7] = 3;
+    CHECK(lk_ctrl_init(&c, LK_PID, v4, 8) == LK_COEF_TYPE, "aw = 3 refused");
+    v4[7] = 0;
+    CHECK(lk_ctrl_init(&c, LK_PID, v4, 7) == LK_COEF_SIZE, "7 values refused");
+    v4[0] = NAN;
+    CHECK(lk_ctrl_init(&c, LK_PID, v4, 8) == LK_COEF_NOTFINITE, "NaN refused");
+}
+
+static void test_sos(void)
+{
+    lk_ctrl c;
+    float u[3], y0[3] = {0, 0, 0};
+    /* one integrator section, g = 2: u = 2, 4, 6 */
+    float v1[9] = {1, 2, 1, 0, 0, -1, 0, -100, 100};
+    /* + a second section 0.5 (pure gain): u = 1, 2, 3 */
+    float v2[14] = {2, 2, 1, 0, 0, -1, 0, 0.5f, 0, 0, 0, 0, -100, 100};
+    /* integrator with a pole at 0.5: (z - 1)(z - 0.5) = z^2 - 1.5 z + 0.5 */
+    float v3[9] = {1, 1, 1, 0, 0, -1.5f, 0.5f, -1, 1};
+    CHECK(lk_ctrl_init(&c, LK_SOS, v1, 9) == LK_COEF_OK, "SOS1 init");
+    run3(&c, 1, y0, u);
+    CHECK_F(u[0], 2.0f);
+    CHECK_F(u[1], 4.0f);
+    CHECK_F(u[2], 6.0f);
+    CHECK(lk_ctrl_init(&c, LK_SOS, v2, 14) == LK_COEF_OK, "SOS2 init");
+    run3(&c, 1, y0, u);
+    CHECK_F(u[0], 1.0f);
+    CHECK_F(u[2], 3.0f);
+    CHECK(lk_ctrl_init(&c, LK_SOS, v3, 9) == LK_COEF_OK, "integrator + 0.5 accepted");
+    v3[5] = -2.5f; v3[6] = 1.5f; /* roots 1 and 1.5 */
+    CHECK(lk_ctrl_init(&c, LK_SOS, v3, 9) == LK_COEF_UNSTABLE, "pole 1.5 refused");
+    v3[5] = -2.0f; v3[6] = 1.0f; /* double integrator */
+    CHECK(lk_ctrl_init(&c, LK_SOS, v3, 9) == LK_COEF_UNSTABLE, "double root at 1 refused");
+    v3[5] = 0.0f; v3[6] = 1.0f; /* poles +-j on the circle */
+    CHECK(lk_ctrl_init(&c, LK_SOS, v3, 9) == LK_COEF_UNSTABLE, "poles +-j refused");
+    v3[0] = 5;
+    CHECK(lk_ctrl_init(&c, LK_SOS, v3, 9) == LK_COEF_SIZE, "n = 5 refused");
+    CHECK(lk_ctrl_vector_len(LK_SOS, v2, 14) == 14, "SOS len");
+}
+
+static void test_rst(void)
+{
+    lk_ctrl c;
+    float u[3], yq[3] = {0.25f, 0.25f, 0.25f};
+    uint8_t f;
+    /* R = 1, S = 1 - q^-1, T = 1: u = r - y + u(k-1) = 0.75, 1.5, then clamped at 2 */
+    float v1[10] = {0, 1, 0, 1, -1, 1, -10, 2};
+    /* delay: R = 0, S = 1, T = q^-1: u(k) = r(k-1) */
+    float v2[9] = {0, 0, 1, 0, 0, 1, -10, 10};
+    CHECK(lk_ctrl_init(&c, LK_RST, v1, 8) == LK_COEF_OK, "RST init");
+    run3(&c, 1, yq, u);
+    CHECK_F(u[0], 0.75f);
+    CHECK_F(u[1], 1.5f);
+    CHECK_F(u[2], 2.0f);
+    /* the clamped u enters the history: next is 2 + 0.75 -> clamped 2, not 3.0 */
+    CHECK_F(lk_ctrl_step(&c, 1, 0.25f, &f), 2.0f);
+    CHECK_F(c.c.rst.uh[0], 2.0f);
+    CHECK(lk_ctrl_init(&c, LK_RST, v2, 8) == LK_COEF_OK, "RST delay init");
+    CHECK_F(lk_ctrl_step(&c, 1, 0, &f), 0.0f);
+    CHECK_F(lk_ctrl_step(&c, 2, 0, &f), 1.0f);
+    CHECK_F(lk_ctrl_step(&c, 3, 0, &f), 2.0f);
+    /* S = 1 - 2.1 q^-1 + 1.1 q^-2: roots 1 and 1.1 */
+    {
+        float v3[10] = {0, 2, 0, 1, -2.1f, 1.1f, 1, -10, 10};
+        CHECK(lk_ctrl_init(&c, LK_RST, v3, 9) == LK_COEF_UNSTABLE, "S root 1.1 refused");
+        v3[4] = -1.5f; v3[5] = 0.5f;
+        CHECK(lk_ctrl_init(&c, LK_RST, v3, 9) == LK_COEF_OK, "S = (1-q^-1)(1-0.5q^-1) ok");
+        CHECK(lk_ctrl_init(&c, LK_RST, v3, 10) == LK_COEF_SIZE, "RST wrong size refused");
+    }
+}
+
+static void test_ss(void)
+{
+    lk_ctrl c;
+    float u[3], y0[3] = {0, 0, 0};
+    /* n = 1: Ad 0.5, Bd 1, Cd 1, K 0.25, ki 0.125, L 0.25: u = 0, 0.125, 0.21875 */
+    float v1[9] = {1, 0.5f, 1, 1, 0.25f, 0.125f, 0.25f, -10, 10};
+    /* n = 2: double integrator observed with L = (0.5, 0.1): det = z^2 - 1.5 z + 0.6 */
+    float v2[16] = {2, 1, 1, 0, 1, 0, 1, 1, 0, 0, 0, 0, 0.5f, 0.1f, -1, 1};
+    CHECK(lk_ctrl_init(&c, LK_SS, v1, 9) == LK_COEF_OK, "SS1 init");
+    run3(&c, 1, y0, u);
+    CHECK_F(u[0], 0.0f);
+    CHECK_F(u[1], 0.125f);
+    CHECK_F(u[2], 0.21875f);
+    CHECK_F(c.c.ss.xh[0], 0.25f);
+    CHECK_F(c.c.ss.z, 3.0f);
+    v1[6] = -1.0f; /* Ad - L Cd = 1.5 */
+    CHECK(lk_ctrl_init(&c, LK_SS, v1, 9) == LK_COEF_UNSTABLE, "observer 1.5 refused");
+    CHECK(lk_ctrl_init(&c, LK_SS, v2, 16) == LK_COEF_OK, "SS2 init");
+    v2[12] = 0; v2[13] = 0; /* (z - 1)^2 */
+    CHECK(lk_ctrl_init(&c, LK_SS, v2, 16) == LK_COEF_UNSTABLE, "observer (z-1)^2 refused");
+    /* conditional integration: clamped with (v - u)(r - y) > 0 holds z */
+    {
+        float v3[9] = {1, 0.5f, 1, 1, 0, 4, 0.25f, -1, 1};
+        uint8_t f;
+        CHECK(lk_ctrl_init(&c, LK_SS, v3, 9) == LK_COEF_OK, "SS3 init");
+        lk_ctrl_step(&c, 1, 0, &f); /* v = 0: z = 1 */
+        lk_ctrl_step(&c, 1, 0, &f); /* v = 4 > 1: hold z */
+        CHECK_F(c.c.ss.z, 1.0f);
+    }
+}
+
+static void test_stability(void)
+{
+    float a1[3] = {1, -1.5f, 0.56f}, a2[3] = {1, -2.5f, 1}, a3[4] = {1, -1.5f, 0.75f, -0.125f};
+    float a4[3] = {1, 0.9f, -0.22f}, cp[3];
+    float M[4] = {0.5f, 1, -0.1f, 1};
+    CHECK(lk_schur_stable(a1, 2), "(z-.7)(z-.8)");
+    CHECK(!lk_schur_stable(a2, 2), "(z-2)(z-.5)");
+    CHECK(lk_schur_stable(a3, 3), "(z-.5)^3");
+    CHECK(!lk_schur_stable(a4, 2), "(z+1.1)(z-.2)");
+    lk_charpoly(M, 2, cp);
+    CHECK(fabsf(cp[1] + 1.5f) < 1e-6f && fabsf(cp[2] - 0.6f) < 1e-6f, "charpoly %g %g",
+          (double)cp[1], (double)cp[2]);
+}
+
+static void test_guard(void)
+{
+    lk_ctrl c;
+    uint8_t f = 0;
+    float v1[8] = {3e38f, 0, 0, 0, 0, -10, 10, 0};
+    float v2[9] = {1, 3e38f, 1, 0, 0, 0, 0, -10, 10};
+    CHECK(lk_ctrl_init(&c, LK_PID, v1, 8) == LK_COEF_OK, "PID init");
+    CHECK_F(lk_ctrl_step(&c, 10, 0, &f), 0.0f);
+    CHECK(f == 1, "PID guard fired");
+    CHECK(lk_ctrl_init(&c, LK_SOS, v2, 9) == LK_COEF_OK, "SOS init");
+    CHECK_F(lk_ctrl_step(&c, 10, 0, &f), 0.0f);
+    CHECK(f == 1, "SOS guard fired");
+    CHECK_F(c.c.sos.s1[0], 0.0f);
+}
+
+/* ------------------------------------------------------------------ link ----------- */
+static void test_link(void)
+{
+    uint8_t f[9], s[7] = {'1', '2', '3', '4', '5', '6', '7'};
+    lk_tx t;
+    int k, b, seen_line = 0, bad = 0;
+    CHECK(lk_crc8((const uint8_t *)"123456789", 9) == 0xF4, "CRC-8/0x07 check value");
+    (void)s;
+    lk_frame_encode(f, 7, 1.5f, -0.25f, 40.0f);
+    CHECK(f[0] == 0xA5 && f[1] == 7, "frame head");
+    CHECK(f[2] == (1500 & 0xFF) && f[3] == (1500 >> 8), "r LE");
+    CHECK((int16_t)(f[4] | (f[5] << 8)) == -250, "y LE negative");
+    CHECK((int16_t)(f[6] | (f[7] << 8)) == 32767, "u saturates");
+    CHECK(f[8] == lk_crc8(f + 1, 7), "frame crc");
+    CHECK(lk_millivolts(0.0015f) == 2 && lk_millivolts(-0.0015f) == -2, "mV rounding");
+    /* scheduler: a line queued while frames flow is sent whole, between frames */
+    lk_tx_init(&t);
+    lk_tx_put_frame(&t, f);
+    lk_tx_put_line(&t, "OK PING\n", 8);
+    lk_tx_put_frame(&t, f);
+    for (k = 0; k < 9; k++)
+        bad |= lk_tx_next(&t) != f[k];
+    CHECK(!bad, "first frame whole");
+    b = lk_tx_next(&t);
+    CHECK(b == 0xA5, "frames first, got %d", b);
+    for (k = 1; k < 9; k++)
+        lk_tx_next(&t);
+    for (k = 0; k < 8; k++) {
+        b = lk_tx_next(&t);
+        if (b == '\n')
+            seen_line = 1;
+    }
+    CHECK(seen_line, "line follows");
+    CHECK(lk_tx_next(&t) == -1, "then idle");
+    /* the frame ring refuses (and counts) a frame that does not fit */
+    lk_tx_init(&t);
+    for (k = 0; k < 20; k++)
+        lk_tx_put_frame(&t, f);
+    CHECK(t.dropped == 20 - (LK_TXQ_FRAME - 1) / 9, "dropped %u", (unsigned)t.dropped);
+}
+
+/* ------------------------------------------------------------------ device --------- */
+static char outbuf[65536];
+static size_t outn;
+static lk_dev dev;
+
+static void host_kick(void *arg)
+{
+    int b;
+    (void)arg;
+    while ((b = lk_tx_next(&dev.tx)) >= 0)
+        if (outn < sizeof outbuf - 1)
+            outbuf[outn++] = (char)b;
+}
+
+/* Send a line, return the ASCII reply (frames skipped). */
+static const char *cmd(const char *s)
+{
+    static char line[256];
+    size_t i, n = 0;
+    outn = 0;
+    for (; *s; s++)
+        lk_dev_rx(&dev, (uint8_t)*s);
+    for (i = 0; i < outn; i++) {
+        if ((uint8_t)outbuf[i] == 0xA5) {
+            i += 8;
+            continue;
+        }
+        if (outbuf[i] == '\n')
+            break;
+        if (n < sizeof line - 1)
+            line[n++] = outbuf[i];
+    }
+    line[n] = '\0';
+    return line;
+}
+
+static const lk_board host_board = {"host", 1000, "10,0,5", "8,0,5", 0.0f, 5.0f, 0.0f};
+
+static int frames_in(const char *buf, size_t n, int *lost, int *crcbad, uint8_t *lastseq)
+{
+    size_t i;
+    int nf = 0;
+    for (i = 0; i + 9 <= n; i++) {
+        if ((uint8_t)buf[i] != 0xA5)
+            continue;
+        if (lk_crc8((const uint8_t *)buf + i + 1, 7) != (uint8_t)buf[i + 8]) {
+            (*crcbad)++;
+            continue;
+        }
+        if (nf && (uint8_t)buf[i + 1] != (uint8_t)(*lastseq + 1))
+            (*lost)++;
+        *lastseq = (uint8_t)buf[i + 1];
+        nf++;
+        i += 8;
+    }
+    return nf;
+}
+
+static void test_device(void)
+{
+    float pid[8] = {1, 0.5f, 0, 0, 0, 0, 5, 1};
+    const lk_defaults defs = {LK_PID, pid, 8, 0, 0, 0, 0, 0};
+    char line[128];
+    int k, lost = 0, crcbad = 0;
+    uint8_t last = 0;
+    float u;
+    lk_dev_init(&dev, &host_board, &defs, host_kick, 0);
+    outn = 0;
+    lk_dev_boot(&dev);
+    CHECK(strncmp(outbuf, "# labkit-fw 1.0.0 proto=1 boot\n", outn) == 0, "banner");
+    CHECK_STR(cmd("VER?\n"), "OK VER fw=1.0.0 proto=1 target=host rate=1000 adc=10,0,5 pwm=8,0,5");
+    CHECK_STR(cmd("STATUS?\r\n"),
+              "OK STATUS state=IDLE mode=PID fault=NONE wd=1000 seq=0 ovr=0");
+    CHECK_STR(cmd("PING\n"), "OK PING");
+    /* garbage, truncated and malformed commands: ERR and nothing acted on */
+    CHECK_STR(cmd("\x01\xA5zz\n"), "ERR SYNTAX non-printable byte");
+    CHECK_STR(cmd("FOO 1\n"), "ERR UNKNOWN unknown command");
+    CHECK_STR(cmd("REF\n"), "ERR SYNTAX one argument expected");
+    CHECK_STR(cmd("REF 1.5x\n"), "ERR SYNTAX value is not a number");
+    CHECK_STR(cmd("REF nan\n"), "ERR RANGE value is not finite");
+    CHECK_STR(cmd("U 1e999\n"), "ERR RANGE value is not finite");
+    CHECK_STR(cmd("WD 10\n"), "ERR RANGE watchdog time must be 50..60000 ms");
+    CHECK_STR(cmd("P 63 1 2\n"), "ERR RANGE index outside the 64-value buffer");
+    CHECK_STR(cmd("MODE FAST\n"), "ERR SYNTAX usage: MODE OPEN|PID|SOS|RST|SS");
+    CHECK_STR(cmd("\n"), "ERR SYNTAX empty line");
+    memset(line, 'A', 100);
+    line[100] = '\n';
+    line[101] = 0;
+    CHECK_STR(cmd(line), "ERR TOOLONG line longer than 96 characters");
+    memset(line, ' ', 95);
+    memcpy(line + 91, "PING", 4);
+    line[95] = '\n';
+    line[96] = 0;
+    CHECK_STR(cmd(line), "OK PING"); /* exactly 96 characters with the '\n' */
+    CHECK_STR(cmd("STATUS?\n"), "OK STATUS state=IDLE mode=PID fault=NONE wd=1000 seq=0 ovr=0");
+    /* unstable coefficients refused; the active controller is unchanged */
+    CHECK_STR(cmd("P 0 1 0.5 1.0 0 0 0 5 1\n"), "OK P 0 8");
+    CHECK_STR(cmd("COMMIT PID\n"), "ERR BADCOEF unstable");
+    CHECK(dev.slot[dev.active].c.pid.ad == 0.0f, "old PID kept");
+    CHECK_STR(cmd("P 0 1 0.5 0 0\n"), "OK P 0 4");
+    CHECK_STR(cmd("COMMIT PID\n"), "ERR BADCOEF wrong size");
+    CHECK_STR(cmd("P 0 1 2 1 0 0 -1 0 -1 1 5\n"), "OK P 0 10");
+    CHECK_STR(cmd("COMMIT SOS\n"), "ERR BADCOEF wrong size");
+    CHECK_STR(cmd("P 0 1 2 1 0 0 -1 0\n"), "OK P 0 7");
+    CHECK_STR(cmd("P 7 -1 1\n"), "OK P 7 2");
+    CHECK_STR(cmd("COMMIT SOS\n"), "OK COMMIT SOS");
+    CHECK_STR(cmd("START\n"), "ERR STATE no PID coefficients: P + COMMIT first");
+    CHECK_STR(cmd("MODE SOS\n"), "OK MODE SOS");
+    CHECK_STR(cmd("REF 1\n"), "OK REF");
+    CHECK_STR(cmd("START\n"), "OK START");
+    CHECK_STR(cmd("MODE PID\n"), "ERR STATE MODE only in IDLE");
+    CHECK_STR(cmd("COMMIT PID\n"), "ERR STATE COMMIT of another type while RUN");
+    /* stream: integrator g = 2 on e = 1 - 0.5 -> u = 1, 2, 3, ... clamped to 1 (umax) */
+    outn = 0;
+    for (k = 0; k < 300; k++) {
+        u = lk_dev_step(&dev, 0.5f);
+        lk_dev_post(&dev, u);
+    }
+    CHECK(frames_in(outbuf, outn, &lost, &crcbad, &last) == 300, "300 frames");
+    CHECK(lost == 0 && crcbad == 0, "lost %d crc %d", lost, crcbad);
+    CHECK((int16_t)((uint8_t)outbuf[6] | ((uint8_t)outbuf[7] << 8)) == 1000, "u of frame 0 = 1 V");
+    CHECK(last == (uint8_t)299, "seq wraps");
+    /* a swap while RUN: same type, new coefficients used from the next sample */
+    CHECK_STR(cmd("P 0 1 0.5 1 0 0 -1 0 -1 1\n"), "OK P 0 9");
+    CHECK_STR(cmd("COMMIT SOS\n"), "OK COMMIT SOS");
+    u = lk_dev_step(&dev, 0.5f);
+    CHECK_F(u, 0.25f);
+    lk_dev_post(&dev, u);
+    /* watchdog: default 1000 ms = 1000 ticks at 1 kHz without a valid command */
+    CHECK_STR(cmd("WD 100\n"), "OK WD 100");
+    for (k = 0; k < 100; k++)
+        lk_dev_post(&dev, lk_dev_step(&dev, 0.5f));
+    CHECK(dev.state == LK_RUN, "still running after 100 ticks");
+    cmd("BOGUS\n"); /* an invalid command does not feed the watchdog */
+    u = lk_dev_step(&dev, 0.5f);
+    CHECK(dev.state == LK_SAFE && dev.fault == LK_FAULT_WATCHDOG, "watchdog tripped");
+    CHECK_F(u, 0.0f);
+    outn = 0;
+    lk_dev_poll(&dev);
+    outbuf[outn] = 0;
+    CHECK_STR(outbuf, "# FAULT WATCHDOG\n");
+    CHECK_STR(cmd("STATUS?\n"),
+              "OK STATUS state=SAFE mode=SOS fault=WATCHDOG wd=100 seq=145 ovr=0");
+    CHECK_STR(cmd("START\n"), "ERR STATE in SAFE: CLEAR the fault first");
+    CHECK_STR(cmd("CLEAR\n"), "OK CLEAR");
+    CHECK_STR(cmd("STATUS?\n"), "OK STATUS state=IDLE mode=SOS fault=NONE wd=100 seq=145 ovr=0");
+    /* the NaN guard: a huge gain overflows to Inf -> SAFE, fault NAN */
+    CHECK_STR(cmd("P 0 1 3e38 1 0 0 -1 0 -1 1\n"), "OK P 0 9");
+    CHECK_STR(cmd("COMMIT SOS\n"), "OK COMMIT SOS");
+    CHECK_STR(cmd("REF 4\n"), "OK REF");
+    CHECK_STR(cmd("START\n"), "OK START");
+    u = lk_dev_step(&dev, 0.0f);
+    CHECK(dev.state == LK_SAFE && dev.fault == LK_FAULT_NAN, "NaN guard -> SAFE");
+    CHECK_F(u, 0.0f);
+    outn = 0;
+    lk_dev_poll(&dev);
+    outbuf[outn] = 0;
+    CHECK_STR(outbuf, "# FAULT NAN\n");
+    CHECK_STR(cmd("CLEAR\n"), "OK CLEAR");
+    /* OPEN mode: U is clamped to the actuator range */
+    CHECK_STR(cmd("MODE OPEN\n"), "OK MODE OPEN");
+    CHECK_STR(cmd("U 7\n"), "OK U");
+    CHECK_STR(cmd("START\n"), "OK START");
+    CHECK_F(lk_dev_step(&dev, 0.0f), 5.0f);
+    CHECK_STR(cmd("STOP\n"), "OK STOP");
+    CHECK_F(lk_dev_step(&dev, 0.0f), 0.0f);
+    CHECK_STR(cmd("SELFTEST\n"), "ERR SELFTEST no valid controller and golden vector in labkit_params.h");
+}
+
+int main(void)
+{
+    int golden;
+    test_pid();
+    test_sos();
+    test_rst();
+    test_ss();
+    test_stability();
+    test_guard();
+    test_link();
+    test_device();
+    golden = test_golden();
+    printf("core: %d checks, golden vectors: %d\n", lk_test_pass + lk_test_fail, golden);
+    printf("%d passed, %d failed\n", lk_test_pass, lk_test_fail);
+    return lk_test_fail != 0;
+}
