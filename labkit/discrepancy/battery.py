@@ -53,6 +53,7 @@ class Case:
     u: np.ndarray = field(repr=False)
     y: np.ndarray = field(repr=False)
     noise_std: float = 0.0
+    noise_rel: float = 0.0       # noise_std / output range of the plant without the effect
     noise_floor: float = 0.0     # RMS of y minus the true noise-free output
 
 
@@ -201,6 +202,7 @@ def make_case(seed: int, tier: int, effect: str, index: int, n: int = N_SAMPLES)
         given = NominalModel(num * kg, den * a ** np.arange(den.size - 1, -1, -1), u0, y0)
     return Case(name=f"t{tier}-{effect}-{index}", tier=tier, effect=effect, params=params,
                 order=order, input_kind=kind, model=given, t=t, u=u, y=y, noise_std=sigma,
+                noise_rel=float(rel),
                 noise_floor=float(np.sqrt(np.mean((y - y_clean) ** 2))))
 
 

@@ -135,6 +135,8 @@ def transport_delay(v: np.ndarray, delay: float, dt: float) -> np.ndarray:
     if delay <= 0.0:
         return v
     q = delay / dt
+    if abs(q - round(q)) < 1e-9:      # a whole number of samples (up to round-off)
+        q = float(round(q))
     n = int(math.floor(q))
     f = q - n
     if n >= v.size:

@@ -25,15 +25,45 @@ def _input_events(u: np.ndarray, sc: Scales):
     starts = np.flatnonzero(moving[1:] & ~moving[:-1]) + 2 if du.size > 1 else np.array([], int)
     if moving.size and moving[0]:
         starts = np.concatenate(([1], starts))
-    idx = np.unique(np.concatenate((big, starts))).astype(int)
+    first = [0] if abs(u[0] - sc.u0) > thr else []     # the record starts with a step
+    idx = np.unique(np.concatenate((first, big, starts))).astype(int)
     if idx.size:   # merge events closer than 2 samples
         keep = np.concatenate(([True], np.diff(idx) > 2))
         idx = idx[keep]
-    signs = np.sign(du[np.clip(idx - 1, 0, du.size - 1)]) if du.size else np.array([])
+    signs = np.sign(du[np.clip(idx - 1, 0, du.size - 1)]) if du.size else np.zeros(idx.size)
+    if first:
+        signs[0] = np.sign(u[0] - sc.u0)
     rev = np.zeros(idx.size, bool)
     if idx.size > 1:
         rev[1:] = signs[1:] * signs[:-1] < 0
     return idx, rev
+
+
+def _level_gains(u, y, yhat, sc: Scales) -> list[str]:
+    """Compare, where the model has settled, the measured deviation from the model's final
+    value at small and at large inputs (a dead zone shrinks the small ones, saturation the
+    large ones)."""
+    y0 = yhat[0] if abs(u[0] - sc.u0) <= 0.02 * sc.u_range else None
+    if y0 is None:
+        return []
+    settled = np.abs(np.gradient(yhat)) * (sc.tau / sc.dt) < 0.01 * sc.y_range
+    m = yhat - y0
+    v = np.abs(u - sc.u0)
+    big = settled & (np.abs(m) > 0.05 * sc.y_range)
+    if big.sum() < 20:
+        return []
+    lo_cut, hi_cut = np.quantile(v[big], [1 / 3, 2 / 3])
+    out = []
+    ratios = []
+    for sel in (big & (v <= lo_cut), big & (v >= hi_cut)):
+        if sel.sum() < 10:
+            return []
+        ratios.append(float(np.sum((y[sel] - y0) * m[sel]) / np.sum(m[sel] ** 2)))
+    if abs(ratios[0] - ratios[1]) > 0.05:
+        out.append(f"where the model has settled, the output reaches {100 * ratios[0]:.0f} % "
+                   f"of the model's value at small inputs and {100 * ratios[1]:.0f} % at large "
+                   "inputs")
+    return out
 
 
 def localise(t, u, y, yhat, sigma: float, sc: Scales) -> dict:
@@ -113,12 +143,7 @@ def localise(t, u, y, yhat, sigma: float, sc: Scales) -> dict:
             m = float(np.mean([reg["mean_residual"] for reg in out]))
             sentences.append(f"the gap sits in steady state, where the output is "
                              f"{'above' if m > 0 else 'below'} the model on average")
-        lv = np.array([reg["input_level"] for reg in out])
-        overall = float(np.mean(np.abs(u - sc.u0)) / sc.u_amp)
-        if lv.size and np.mean(lv) < 0.7 * overall:
-            sentences.append("the gap is largest at small inputs |u - u0|")
-        elif lv.size and np.mean(lv) > 1.3 * overall:
-            sentences.append("the gap is largest at large inputs |u - u0|")
+        sentences += _level_gains(u, y, yhat, sc)
     return {"regions": out, "sentences": sentences, "window_s": w * sc.dt,
             "threshold": thr, "flag": flag}
 
@@ -197,7 +222,7 @@ def explain(d) -> str:
     ratio_h = h["recalibrated"] / h["augmented"] if h["augmented"] > 0 else math.inf
     win = d.ranking[[r["effect"] for r in d.ranking].index(d.effect)]
     parts.append(
-        f"Verdict: {_SYMPTOM[d.effect]}. Adding {_fmt_params(d.effect, d.params, d.units)} "
+        f"Verdict ({d.effect}): {_SYMPTOM[d.effect]}. Adding {_fmt_params(d.effect, d.params, d.units)} "
         f"cuts the RMS gap from {d.gap_before:.3g}{yu} to {d.gap_after:.3g}{yu} over the "
         f"record ({ratio:.1f}x); on held-out data from {h['recalibrated']:.3g}{yu} "
         f"(re-calibrated nominal) to {win['gap_after']:.3g}{yu} "

@@ -222,8 +222,9 @@ class LinearSim:
 
     def coefficients(self, a: float = 1.0, tau2: float = 0.0):
         m = self.model
-        if not m.retimable:
-            num, den = m.num, m.den
+        if not m.retimable:                       # powers of z: align to powers of z^-1
+            num = np.concatenate((np.zeros(m.den.size - m.num.size), m.num))
+            den = m.den
             if tau2 > 0:                         # ZOH of 1/(tau2 s + 1) in series
                 p = math.exp(-self.dt / tau2)
                 num = np.polymul(num, [0.0, 1.0 - p])

@@ -443,3 +443,33 @@ def diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | N
 
 def _held(r, mask) -> float:
     return float(np.mean(r[~mask] ** 2))
+
+
+def first_order_model(t, u, y, u0: float = 0.0, y0: float | None = None,
+                      name: str = "G1") -> NominalModel:
+    """The least-squares first-order, no-delay model ``K/(tau s + 1)`` of a record with any
+    input, around the operating point (u0, y0) (``y0`` defaults to the first sample: the
+    plant at rest when the record starts). This is the kind of model a student fits first
+    (seed 003 without its dead time); chapter 7 then asks what it misses."""
+    t, u, y = _record(t, u, y)
+    y0 = float(y[0]) if y0 is None else float(y0)
+    dt = uniform_time(t)
+    v = u - u0
+    if not np.any(v):
+        raise DiscrepancyError("the input never leaves u0: no response to fit a model to")
+    e = y - y0
+
+    def resid(p):
+        tau = math.exp(p[0])
+        s = LinearSim(NominalModel([1.0], [tau, 1.0]), dt).response(v)
+        k = float(s @ e) / float(s @ s)
+        return e - k * s
+
+    span = dt * (t.size - 1)
+    grid = np.log(np.geomspace(2 * dt, span, 12))
+    p0 = min(grid, key=lambda g: float(np.sum(resid([g]) ** 2)))
+    sol = least_squares(resid, [p0], bounds=([math.log(dt / 10)], [math.log(10 * span)]))
+    tau = math.exp(sol.x[0])
+    s = LinearSim(NominalModel([1.0], [tau, 1.0]), dt).response(v)
+    k = float(s @ e) / float(s @ s)
+    return NominalModel([k], [tau, 1.0], u0=u0, y0=y0, name=name)

@@ -1,0 +1,76 @@
+"""``python -m labkit diagnose DATA.csv --model MODEL.json [--json]``: chapter 7's workflow.
+
+DATA.csv: a header row with columns ``t,u,y`` (seconds, input, output; other columns are
+ignored; ``--u``/``--y`` pick other column names, e.g. ``--u Q1 --y T1`` for a TCLab file).
+MODEL.json: ``{"num": [...], "den": [...], "u0": 0.0, "y0": 0.0}``, a continuous-time transfer
+function with ``y - y0 = G(s)(u - u0)``; an optional ``"dt"`` makes it discrete-time
+(coefficients in powers of z). Prints the diagnosis (``--json``: one JSON object with
+effect, params, gap_before, gap_after, ranking, explanation). Bad files -> exit 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from labkit import LabkitError
+
+HELP = "name the effect a model misses in a measured record (chapter 7)"
+
+
+def register(p: argparse.ArgumentParser) -> None:
+    p.add_argument("data", help="CSV with a header row and columns t,u,y (or a labkit log)")
+    p.add_argument("--model", required=True, help="MODEL.json: num, den, u0, y0 [, dt]")
+    p.add_argument("--u", default="u", help="input column (default u)")
+    p.add_argument("--y", default="y", help="output column (default y)")
+    p.add_argument("--gain-tol", type=float, default=0.10,
+                   help="re-calibration tolerance of the gain (default 0.10 = +/-10 %%)")
+    p.add_argument("--time-tol", type=float, default=0.20,
+                   help="re-calibration tolerance of the time scale (default 0.20)")
+    p.add_argument("--plot", default=None, help="also save the report figure to this file")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _read_model(path: Path) -> dict:
+    if not path.is_file():
+        raise LabkitError(f"model file {path} does not exist")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise LabkitError(f"model file {path} is not a UTF-8 text file") from None
+    except json.JSONDecodeError as exc:
+        raise LabkitError(f"model file {path} is not valid JSON: {exc}") from None
+
+
+def run(args) -> int:
+    from labkit.capture import load
+    from labkit.discrepancy import NominalModel, diagnose
+
+    model = NominalModel.from_dict(_read_model(Path(args.model)), source=str(args.model))
+    cap = load(args.data)
+    for col in (args.u, args.y):
+        if col not in cap:
+            raise LabkitError(f"{args.data}: no column {col!r} (columns: "
+                              f"{', '.join(['t'] + cap.names)})")
+    units = {"t": "s", "u": cap.units.get(args.u, ""), "y": cap.units.get(args.y, "")}
+    d = diagnose(model, cap.t, cap[args.u], cap[args.y], gain_tol=args.gain_tol,
+                 time_tol=args.time_tol, units=units)
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        d.plot().savefig(args.plot, dpi=90)
+    if args.json:
+        print(json.dumps(d.to_dict()))
+        return 0
+    print(f"effect: {d.effect}  params: "
+          + (", ".join(f"{k}={v:.5g}" for k, v in d.params.items()) or "-"))
+    print(f"gap before: {d.gap_before:.5g}  gap after: {d.gap_after:.5g}  "
+          f"noise floor: {d.noise_floor:.5g}")
+    print("ranking (held-out RMS, score):")
+    for r in d.ranking:
+        star = "*" if r["significant"] else " "
+        print(f"  {star} {r['effect']:<16} {r['gap_after']:.5g}  {r['score']:.3f}")
+    print(d.explanation)
+    return 0

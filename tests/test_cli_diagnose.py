@@ -1,0 +1,122 @@
+"""``python -m labkit diagnose DATA.csv --model MODEL.json --json`` (issue 6 contract)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from labkit.discrepancy import EFFECT_NAMES
+from labkit.discrepancy.battery import make_case
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, "-m", "labkit", "diagnose", *map(str, args)],
+                          capture_output=True, text=True, timeout=120)
+
+
+class _Result:
+    def __init__(self, returncode, stdout, stderr):
+        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
+
+
+def _main(capsys, *args):
+    """The same command line in-process (the error paths: no interpreter start-up each)."""
+    from labkit.cli import main
+
+    rc = main(["diagnose", *map(str, args)])
+    out = capsys.readouterr()
+    return _Result(rc, out.out, out.err)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("diag")
+    case = make_case(7, 1, "transport_delay", 0)
+    data = d / "data.csv"
+    extra = np.full(case.t.size, 3.0)
+    np.savetxt(data, np.c_[case.t, extra, case.u, case.y], delimiter=",",
+               header="t,other,u,y", comments="")
+    model = d / "model.json"
+    model.write_text(json.dumps(case.model.to_dict()))
+    return case, data, model
+
+
+def test_json_contract(files):
+    case, data, model = files
+    p = _run(data, "--model", model, "--json")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert set(out) >= {"effect", "params", "gap_before", "gap_after", "ranking",
+                        "explanation"}
+    assert out["effect"] == "transport_delay"
+    assert out["params"]["delay"] == pytest.approx(case.params["delay"], rel=0.1)
+    assert out["gap_after"] < out["gap_before"]
+    # gap_before: RMS of y minus the model's output over the record, y0 included
+    from labkit.discrepancy import AugmentedModel
+
+    y_nom = AugmentedModel(case.model).simulate(case.t, case.u)
+    assert out["gap_before"] == pytest.approx(float(np.sqrt(np.mean((case.y - y_nom) ** 2))),
+                                              rel=1e-9)
+    for r in out["ranking"]:
+        assert r["effect"] in EFFECT_NAMES
+        assert isinstance(r["gap_after"], float) and isinstance(r["score"], float)
+    assert "transport delay" in out["explanation"]
+
+
+def test_discrete_model_json(files, tmp_path, capsys):
+    """An optional "dt" makes the model discrete (coefficients in powers of z)."""
+    from labkit.discrepancy.simulate import LinearSim
+
+    case, data, _ = files
+    dt = float(case.t[1] - case.t[0])
+    b, a = LinearSim(case.model, dt).coefficients()
+    m = tmp_path / "dmodel.json"
+    m.write_text(json.dumps({"num": b.tolist(), "den": a.tolist(), "u0": case.model.u0,
+                             "y0": case.model.y0, "dt": dt}))
+    p = _main(capsys, data, "--model", m, "--json")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["effect"] == "transport_delay"
+
+
+def test_text_report_and_plot(files, tmp_path, capsys):
+    _, data, model = files
+    png = tmp_path / "report.png"
+    p = _main(capsys, data, "--model", model, "--plot", png)
+    assert p.returncode == 0, p.stderr
+    assert "effect: transport_delay" in p.stdout and "Verdict" in p.stdout
+    assert png.stat().st_size > 5000
+
+
+@pytest.mark.parametrize("content,msg", [
+    ("not json", "not valid JSON"),
+    ('{"num": [1]}', "missing key(s) den"),
+    ('{"num": [1, 2, 3], "den": [1, 1]}', "improper"),
+    ('[1, 2]', "expected a JSON object"),
+])
+def test_bad_model_exit_1(files, tmp_path, capsys, content, msg):
+    _, data, _ = files
+    m = tmp_path / "bad.json"
+    m.write_text(content)
+    p = _main(capsys, data, "--model", m, "--json")
+    assert p.returncode == 1
+    assert msg in p.stderr and p.stdout == ""
+
+
+def test_bad_data_exit_1(files, tmp_path, capsys):
+    _, _, model = files
+    p = _run(tmp_path / "missing.csv", "--model", model)       # one real process start
+    assert p.returncode == 1 and "no such file" in p.stderr
+    noy = tmp_path / "noy.csv"
+    noy.write_text("t,u\n0,1\n1,2\n")
+    p = _main(capsys, noy, "--model", model)
+    assert p.returncode == 1 and "no column 'y'" in p.stderr
+    junk = tmp_path / "junk.csv"
+    junk.write_text("t,u,y\n0,1,x\n")
+    p = _main(capsys, junk, "--model", model)
+    assert p.returncode == 1 and "junk.csv" in p.stderr
+    p = _main(capsys, noy, "--model", tmp_path / "nomodel.json")
+    assert p.returncode == 1 and "does not exist" in p.stderr

@@ -1,0 +1,286 @@
+"""Chapter 7: the effect library, the simulation, diagnose() on hidden effects, the report."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.signal
+
+from labkit import LabkitError
+from labkit.discrepancy import AugmentedModel, DiscrepancyError, NominalModel, diagnose
+from labkit.discrepancy import effects as fx
+from labkit.discrepancy.simulate import LinearSim, zoh_tf
+from labkit.discrepancy.workflow import holdout_mask, noise_floor
+
+
+# ------------------------------------------------------------------ effect transforms
+def test_dead_zone_and_saturation_are_the_textbook_maps():
+    v = np.array([-2.0, -0.5, 0.0, 0.3, 1.0, 3.0])
+    assert fx.dead_zone(v, 0.5).tolist() == [-1.5, 0.0, 0.0, 0.0, 0.5, 2.5]
+    assert fx.saturation(v, -1.0, 2.0).tolist() == [-1.0, -0.5, 0.0, 0.3, 1.0, 2.0]
+
+
+def test_backlash_waits_for_the_play_after_a_reversal():
+    u = np.concatenate((np.linspace(0, 1, 11), np.linspace(1, 0, 11)[1:]))
+    out = fx.backlash(u, 0.2)
+    # going up: output trails the input by half the play once the play is taken up
+    assert out[10] == pytest.approx(0.9)
+    # just after the reversal the output holds until the input has moved back by the play
+    assert out[11] == pytest.approx(0.9) and out[12] == pytest.approx(0.9)
+    assert out[13] == pytest.approx(0.8)      # input 0.7 + 0.1
+    assert out[-1] == pytest.approx(0.1)
+
+
+def test_rate_limit_run_path_equals_sample_loop():
+    dt = 0.01
+    u = np.repeat([0.0, 1.0, -0.5, -0.5, 2.0], 100)
+    fast = fx.rate_limit(u, 5.0, dt)              # few runs: per-run ramps
+    noisy = u + 1e-9 * np.arange(u.size)          # every sample differs: scalar loop
+    slow = fx.rate_limit(noisy, 5.0, dt)
+    assert np.max(np.abs(fast - slow)) < 1e-6
+    assert fast[100] == pytest.approx(0.05)       # one step of rate*dt
+    assert fast[119] == pytest.approx(1.0)        # 1.0 reached after 20 samples
+    assert np.max(np.abs(np.diff(fast))) <= 5.0 * dt + 1e-12
+
+
+def test_transport_delay_integer_and_fractional():
+    v = np.arange(10, dtype=float)
+    assert fx.transport_delay(v, 0.3, 0.1).tolist() == [0, 0, 0] + list(range(7))
+    half = fx.transport_delay(v, 0.25, 0.1)
+    assert half[5] == pytest.approx(2.5)          # between v[3] and v[2]
+
+
+def test_quantization_grid_is_recovered_from_the_data():
+    rng = np.random.default_rng(0)
+    y = np.sin(np.linspace(0, 20, 3000)) * 3 + 0.01 * rng.standard_normal(3000)
+    q, o = 0.0732, 0.021
+    yq = fx.quantize(y, q, o)
+    est = fx.estimate_quantization(yq)
+    assert est is not None
+    assert est[0] == pytest.approx(q, rel=1e-9)
+    assert fx.quantize(np.array([o + 5 * q]), *est)[0] == pytest.approx(o + 5 * q)
+    assert fx.estimate_quantization(y) is None    # continuous noise: no grid
+
+
+# ------------------------------------------------------------------ simulation
+@pytest.mark.parametrize("num,den,dt", [
+    ([7239000.0], [1, 722.4, 78410, 7239000], 1e-3),      # seed 000 eq 13, Ts = 1 ms
+    ([10680.0], [1, 103.3, 10680], 1e-3),                 # eq 12
+    ([1.0, 2.0, 3.0], [1.0, 3.0, 3.0, 1.0], 0.1),
+    ([1.0], [1.0, 0.0], 0.1),                             # integrator
+])
+def test_zoh_equals_scipy_cont2discrete(num, den, dt):
+    b, a = zoh_tf(np.array(num, float), np.array(den, float), dt)
+    ref = scipy.signal.cont2discrete((num, den), dt, method="zoh")
+    assert np.allclose(b, np.ravel(ref[0]), atol=1e-12, rtol=1e-9)
+    assert np.allclose(a, ref[1], atol=1e-12, rtol=1e-9)
+
+
+def test_seed000_eq16_from_the_simulation_path():
+    """Errata: eq 16 (ZOH of eq 13 at 1 ms) den [1, -2.427244, 1.917951, -0.485585]."""
+    m = NominalModel([7239000.0], [1, 722.4, 78410, 7239000])
+    b, a = LinearSim(m, 1e-3).coefficients()
+    assert np.allclose(a, [1, -2.427244, 1.917951, -0.485585], atol=2e-6)
+    assert np.allclose(b[1:], [0.001013, 0.003403, 0.000706], atol=2e-6)
+
+
+def test_time_scale_is_g_of_a_s():
+    m = NominalModel([2.0], [1.0, 1.0])
+    v = np.ones(400)
+    y = LinearSim(m, 0.01).response(v, a=2.0)
+    t = np.arange(400) * 0.01          # ZOH: y[k] at t_k, the input applied from t_0
+    assert np.allclose(y, 2.0 * (1 - np.exp(-t / 2.0)), atol=1e-12)
+
+
+def test_discrete_model_is_retimed_through_the_inverse_zoh():
+    cont = NominalModel([3.0], [0.5, 1.0], u0=1.0, y0=2.0)
+    b, a = LinearSim(cont, 0.05).coefficients()
+    disc = NominalModel(b, a, u0=1.0, y0=2.0, dt=0.05)
+    assert disc.retimable
+    assert disc.dominant_time_constant() == pytest.approx(0.5, rel=1e-9)
+    u = np.repeat([1.0, 2.0, 0.0], 60)
+    y1 = AugmentedModel(cont, time_scale=1.1).simulate_dt(0.02, u)
+    y2 = AugmentedModel(disc, time_scale=1.1).simulate_dt(0.02, u)
+    assert np.allclose(y1, y2, atol=1e-9)
+
+
+def test_discrete_only_model_needs_its_own_sample_time():
+    m = NominalModel([0.0, 0.5], [1.0, 0.0], dt=0.1)      # y[k] = 0.5 u[k-1]: pole at z = 0
+    assert not m.retimable
+    y = AugmentedModel(m).simulate_dt(0.1, np.ones(5))
+    assert y.tolist() == [0.0, 0.5, 0.5, 0.5, 0.5]
+    with pytest.raises(DiscrepancyError, match="sampled at"):
+        LinearSim(m, 0.05)
+
+
+@pytest.mark.parametrize("d,msg", [
+    ({"num": [1]}, "missing key"),
+    ({"num": [1, 2, 3], "den": [1, 1]}, "improper"),
+    ({"num": [1], "den": [1, 1], "u0": "x"}, "u0"),
+    ({"num": [1], "den": [0, 0]}, "all zeros"),
+    ({"num": [1], "den": [1, 1], "dt": -1}, "dt"),
+    ({"num": [1], "den": [1, 1], "gain": 2}, "unknown key"),
+    ({"num": ["a"], "den": [1, 1]}, "num"),
+])
+def test_bad_models_are_clear_errors(d, msg):
+    with pytest.raises(LabkitError, match=msg):
+        NominalModel.from_dict(d, source="MODEL.json")
+
+
+def test_python_control_models_are_accepted():
+    import control
+
+    g = control.tf([2.0], [1.0, 1.0], name="G")
+    m = NominalModel.from_lti(control.tf2ss(g), u0=0.5, y0=1.0)
+    assert m.dc_gain() == pytest.approx(2.0)
+    assert (m.u0, m.y0) == (0.5, 1.0)
+
+
+# ------------------------------------------------------------------ the workflow
+def test_noise_floor_and_holdout_split():
+    rng = np.random.default_rng(3)
+    t = np.linspace(0, 50, 5000)
+    y = np.where(t > 5, 1 - np.exp(-(t - 5)), 0.0) + 0.01 * rng.standard_normal(t.size)
+    assert noise_floor(y) == pytest.approx(0.01, rel=0.1)
+    m = holdout_mask(5000)
+    assert m.sum() == 2500 and np.any(m[:250]) | np.any(m[-250:])
+
+
+def _staircase(n=5000, T=60.0):
+    t = np.linspace(0, T, n)
+    u = np.zeros(n)
+    for k, lvl in enumerate([0, 0.5, 1.0, -0.3, -1.0, 0.2, 0.8, -0.6, 0.4, 0]):
+        u[int(k * n * 0.0973) + (k > 0) * 37:] = lvl
+    return t, u
+
+
+HIDDEN = [
+    ("extra_pole", {"tau": 0.2}),
+    ("transport_delay", {"delay": 0.2}),
+    ("dead_zone", {"width": 0.15}),
+    ("saturation", {"lower": -0.7, "upper": 0.6}),
+    ("backlash", {"width": 0.2}),
+    ("rate_limit", {"rate": 1.0}),
+    ("offset", {"offset": 0.1}),
+    ("gain_error", {"gain_factor": 1.3}),
+]
+
+
+@pytest.mark.parametrize("effect,params", HIDDEN, ids=[h[0] for h in HIDDEN])
+def test_diagnose_names_the_hidden_effect_and_its_size(effect, params):
+    rng = np.random.default_rng(11)
+    t, u = _staircase()
+    nom = NominalModel([2.0], [1.0, 1.0], name="G1")
+    y = AugmentedModel(nom, effects={effect: params}).simulate(t, u)
+    y = y + 0.01 * rng.standard_normal(t.size)
+    d = diagnose(nom, t, u, y)
+    assert d.effect == effect
+    for k, v in params.items():
+        assert d.params[k] == pytest.approx(v, rel=0.05, abs=0.005), k
+    assert d.gap_after < 1.2 * 0.01
+    assert d.gap_before > 3 * d.gap_after
+    assert d.elapsed_s < 2.0
+    assert f"Verdict ({effect})" in d.explanation
+
+
+def test_quantized_output_is_named():
+    rng = np.random.default_rng(5)
+    t = np.linspace(0, 60, 5000)
+    u = np.zeros(t.size)
+    for k, lvl in enumerate([0, 0.37, 0.93, -0.21, -0.88, 0.14, 0.71]):
+        u[k * 700:] = lvl
+    nom = NominalModel([2.0], [1.0, 1.0])
+    y = fx.quantize(AugmentedModel(nom).simulate(t, u) + 0.003 * rng.standard_normal(t.size),
+                    0.1, 0.03)
+    d = diagnose(nom, t, u, y)
+    assert d.effect == "quantization"
+    assert d.params["step"] == pytest.approx(0.1, rel=1e-6)
+    assert d.gap_after < 0.7 * d.recalibration["gap"]
+
+
+def test_right_model_gets_none_even_when_slightly_off():
+    """Gain 5 % and time scale 8 % off, within the re-calibration tolerance: no effect."""
+    rng = np.random.default_rng(2)
+    t, u = _staircase()
+    truth = NominalModel([2.0], [1.0, 1.0])
+    nominal = NominalModel([2.0 / 1.05], [1.08, 1.0])
+    y = AugmentedModel(truth).simulate(t, u) + 0.01 * rng.standard_normal(t.size)
+    d = diagnose(nominal, t, u, y)
+    assert d.effect == "none" and d.effects == []
+    assert d.recalibration["gain"] == pytest.approx(1.05, rel=0.01)
+    assert d.recalibration["time_scale"] == pytest.approx(1 / 1.08, rel=0.01)
+    assert d.gap_after == pytest.approx(0.01, rel=0.1)
+    assert "right within the noise" in d.explanation
+    assert not any(r["significant"] for r in d.ranking)
+
+
+def test_second_effect_is_added_when_still_significant():
+    rng = np.random.default_rng(4)
+    t, u = _staircase()
+    nom = NominalModel([2.0], [1.0, 1.0])
+    hidden = {"dead_zone": {"width": 0.15}, "offset": {"offset": 0.08}}
+    y = AugmentedModel(nom, effects=hidden).simulate(t, u) + 0.01 * rng.standard_normal(t.size)
+    d = diagnose(nom, t, u, y)
+    assert set(d.effects) == {"dead_zone", "offset"}
+    assert d.model.effects["dead_zone"]["width"] == pytest.approx(0.15, rel=0.05)
+    assert d.model.effects["offset"]["offset"] == pytest.approx(0.08, rel=0.05)
+    assert d.gap_after < 1.2 * 0.01
+    # the augmented model simulates on its own
+    y_sim = d.model.simulate(t, u)
+    assert np.sqrt(np.mean((y - y_sim) ** 2)) == pytest.approx(d.gap_after, rel=1e-9)
+
+
+def test_record_errors_are_clear():
+    nom = NominalModel([1.0], [1.0, 1.0])
+    t = np.linspace(0, 10, 200)
+    with pytest.raises(DiscrepancyError, match="differ in length"):
+        diagnose(nom, t, np.zeros(200), np.zeros(199))
+    with pytest.raises(DiscrepancyError, match="NaN"):
+        diagnose(nom, t, np.full(200, np.nan), np.zeros(200))
+    t2 = np.concatenate((t[:100], t[100:] + 3.0))
+    with pytest.raises(DiscrepancyError, match="not uniformly sampled"):
+        diagnose(nom, t2, np.zeros(200), np.zeros(200))
+    with pytest.raises(DiscrepancyError, match="unknown candidate"):
+        diagnose(nom, t, np.zeros(200), np.zeros(200), candidates=("friction",))
+
+
+def test_report_plot_has_the_two_panels():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    rng = np.random.default_rng(1)
+    t, u = _staircase(2000, 30.0)
+    nom = NominalModel([2.0], [1.0, 1.0])
+    y = AugmentedModel(nom, effects={"transport_delay": {"delay": 0.25}}).simulate(t, u)
+    d = diagnose(nom, t, u, y + 0.01 * rng.standard_normal(t.size))
+    fig = d.plot()
+    assert len(fig.axes) == 2
+    assert len(fig.axes[0].lines) == 3 and len(fig.axes[1].lines) == 2
+    assert d.localisation["regions"]            # flagged regions shaded
+    assert len(fig.axes[1].patches) == len(d.localisation["regions"])
+    js = d.to_dict()
+    assert set(js) >= {"effect", "params", "gap_before", "gap_after", "ranking", "explanation"}
+    assert all(set(r) >= {"effect", "gap_after", "score"} for r in js["ranking"])
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------ the real TCLab step
+def test_real_tclab_step_with_first_order_model(tclab_csv):
+    """A first-order, no-delay model of the real TCLab step (Q1 = 50 % from t = 0): the
+    missing effect is the lag between heater and sensor, and adding it shrinks the gap >= 2x."""
+    from labkit.capture import load
+    from labkit.discrepancy.workflow import first_order_model
+
+    cap = load(tclab_csv)
+    t, u, y = cap.t, cap["Q1"], cap["T1"]
+    model = first_order_model(t, u, y, u0=0.0)
+    d = diagnose(model, t, u, y, units={"u": "%", "y": "degC"})
+    assert d.effect in ("extra_pole", "transport_delay")
+    assert d.gap_before / d.gap_after >= 2.0
+    lag = d.params.get("tau", d.params.get("delay"))
+    assert 3.0 < lag < 60.0                        # seconds: a sensor/conduction lag
+    assert "degC" in d.explanation
