@@ -146,6 +146,13 @@ def test_pid_vector_feeds_the_firmware_controller():
     pi_vec = pid.pi_matching(1.2592, 0.21, 0.5912, 10.0).vector(1e-3, -15, 15, aw="clamp")
     assert pi_vec[2] == 0.0 and pi_vec[3] == 0.0 and pi_vec[7] == 1.0
     controllers.from_vector("PID", pi_vec)
+    # the design object gives the controller directly, design dict filled for export
+    d = pid.pi_matching(6.068, 189.0, 3.5, 0.02, target="eq4")
+    c = d.controller(1.0, 0.0, 13.0, aw="clamp", scale=100.0)
+    assert isinstance(c, controllers.PID)
+    np.testing.assert_array_equal(
+        c.vector(), np.float32(pid.pid_vector(100 * d.Kp, d.Ti, 0, 10, 1.0, 0, 13, "clamp")))
+    assert c.design["Kp"] == d.Kp and c.design["gain_scale"] == 100.0
 
 
 def test_simulation_matches_float32_controller_and_linear_loop():

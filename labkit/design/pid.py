@@ -215,6 +215,32 @@ def pid_vector(Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, h: float 
     return [c.kp, c.ki, c.ad, c.bd, kb, umin, umax, float(mode)]
 
 
+def pid_controller(Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, h: float = 1e-3,
+                   umin: float = -15.0, umax: float = 15.0, aw: int | str = "backcalc",
+                   Tt: float | None = None, scale: float = 1.0, notes: str = ""):
+    """The float32 firmware controller (``labkit.controllers.PID``) of this design, built
+    from :func:`pid_vector`, with its ``design`` dict filled in for ``labkit.export``.
+
+    ``scale``: multiply Kp by it when the firmware's measurement is in other units than the
+    design's (the thermal bench's firmware sees LM35 volts: 100 x the degC design gain).
+    """
+    from labkit import controllers
+
+    scale = _positive("scale", scale)
+    vec = pid_vector(Kp * scale, Ti, Td, N, h, umin, umax, aw, Tt)
+    c = controllers.from_vector("PID", vec)
+    c.design = {"form": "PID seed 001 eq 3.19 (labkit.design.pid)", "Kp": float(Kp),
+                "Ti": float(Ti), "Td": float(Td), "N": float(N), "h": float(h),
+                "aw": int(vec[7])}
+    if Tt is not None:
+        c.design["Tt"] = float(Tt)
+    if scale != 1.0:
+        c.design["gain_scale"] = scale
+    if notes:
+        c.design["notes"] = str(notes)
+    return c
+
+
 def _default_tt(Ti: float, Td: float) -> float:
     if math.isinf(float(Ti)):
         raise DesignError("back-calculation needs Tt when there is no integral action (Ti = inf)")
@@ -271,6 +297,13 @@ class PIDesign:
     def vector(self, h: float, umin: float, umax: float, aw="backcalc", Tt=None) -> list[float]:
         """The firmware PID vector of this PI (see :func:`pid_vector`)."""
         return pid_vector(self.Kp, self.Ti, 0.0, 10.0, h, umin, umax, aw, Tt)
+
+    def controller(self, h: float, umin: float, umax: float, aw="backcalc", Tt=None,
+                   scale: float = 1.0):
+        """This PI as the firmware's float32 ``labkit.controllers.PID`` (see
+        :func:`pid_controller`)."""
+        return pid_controller(self.Kp, self.Ti, 0.0, 10.0, h, umin, umax, aw, Tt, scale,
+                              notes=f"PI by {self.method} for {self.K:g}/({self.tau:g} s + 1)")
 
 
 def _plant(K: float, tau: float):
