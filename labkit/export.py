@@ -294,6 +294,8 @@ def _design_lines(design: dict) -> list[str]:
     out = []
     for k in sorted(design):
         v = design[k]
+        if v is None:
+            continue
         if isinstance(v, (list, tuple, np.ndarray)):
             flat = np.asarray(v, dtype=float).ravel()
             text = "[" + ", ".join(_g(x) for x in flat) + "]"

@@ -55,8 +55,11 @@ def test_step_response_matches_closed_loop_simulation(dev):
     C = ct.tf([KP + float(pi.ki), float(pi.ki) - KP], [1.0, -1.0], 1e-3, name="C")
     T = ct.feedback(C * G, 1, name="T")
     sim = ct.forced_response(T, T=cap.t, U=cap["r"]).outputs
-    lsb = (ARDUINO_UNO.adc_max - ARDUINO_UNO.adc_min) / 1023
-    assert np.max(np.abs(cap["y"] - sim)) < 2 * lsb        # within the ADC/PWM quantisation
+    b = ARDUINO_UNO
+    adc_lsb = (b.adc_max - b.adc_min) / 1023
+    pwm_lsb = (b.u_max - b.u_min) / 255
+    # within the quantisation: half an ADC step plus half a PWM step through the DC gain
+    assert np.max(np.abs(cap["y"] - sim)) < 0.5 * adc_lsb + 0.5 * pwm_lsb * 1.2592 + 1e-3
     assert np.all(cap["u"] >= 0.0) and np.max(cap["u"]) < 5.0
 
 
