@@ -112,3 +112,14 @@ def test_not_settled_gives_nan_and_null_json():
 def test_bad_records(t, y, msg):
     with pytest.raises(MetricsError, match=msg):
         step_metrics(t, y)
+
+
+def test_model_metrics_with_dead_time_and_unstable_model():
+    import control as ct
+
+    G = ct.tf([1.0], [0.2, 1.0])
+    plain, delayed = model_step_metrics(G), model_step_metrics(G, delay=0.05)
+    assert delayed.delay_time == pytest.approx(plain.delay_time + 0.05, rel=1e-6)
+    assert delayed.rise_time == pytest.approx(plain.rise_time, rel=1e-6)
+    with pytest.raises(MetricsError, match="not stable"):
+        model_step_metrics(ct.tf([1.0], [1.0, -1.0]))
