@@ -255,3 +255,16 @@ def test_quantize():
     assert quantize(2.5, 10, 0, 5) == pytest.approx(round(2.5 / (5 / 1023)) * 5 / 1023)
     with pytest.raises(RSTError):
         quantize(1.0, 0, 0, 5)
+
+
+def test_sylvester_matrix_is_eq25(plant):
+    A, B = plant
+    a = np.convolve(A, [1, -1])          # A' = A H_S: a'1, a'2, a'3 of eq 25
+    b1, b2 = B[1], B[2]
+    want = np.array([[1, 0, 0, 0, 0],
+                     [a[1], 1, b1, 0, 0],
+                     [a[2], a[1], b2, b1, 0],
+                     [a[3], a[2], 0, b2, b1],
+                     [0, a[3], 0, 0, b2]])
+    from labkit.design.rst import sylvester_matrix
+    np.testing.assert_allclose(sylvester_matrix(a, B, 1, 2), want)
