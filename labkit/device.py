@@ -608,7 +608,6 @@ class Device:
             self._log.append_rows(rows)
         if reset_line is not None:
             n = self._log.rows if self._log is not None else 0
-            self._session = False
             raise DeviceResetError(
                 f"the device on {self.port} was reset mid-session ({reset_line!r}); its "
                 f"controller and settings are back to the firmware defaults. "
@@ -848,8 +847,11 @@ class Device:
         try:
             if self._session:
                 self.command("STOP")
-        except LabkitError:
-            pass
+        except (LabkitError, OSError):
+            try:                                  # at least try to send it
+                self._t.write(b"STOP\n")
+            except Exception:
+                pass
         finally:
             self._closed = True
             if self._log is not None:
@@ -868,6 +870,21 @@ class Device:
                 f"rate={self.rate:g} Hz>")
 
 
+def default_log_path(port: str) -> Path:
+    """``<project>/logs/<port name>-<YYYYmmdd-HHMMSS>.csv`` (a new file per connection)."""
+    from labkit.paths import PROJECT_ROOT
+
+    name = re.sub(r"^/dev/", "", str(port).rstrip("/"))
+    name = re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-") or "serial"
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    path = PROJECT_ROOT / "logs" / f"{name}-{stamp}.csv"
+    n = 1
+    while path.exists():
+        n += 1
+        path = PROJECT_ROOT / "logs" / f"{name}-{stamp}-{n}.csv"
+    return path
+
+
 def connect(port: str | None = None, bench=None, log=None, timeout: float = 2.0,
             header: ctl.Controller | None = None, boot_wait: float | None = None) -> Device:
     """Open the lab board, or the virtual bench when ``port`` is None.
@@ -877,12 +894,17 @@ def connect(port: str | None = None, bench=None, log=None, timeout: float = 2.0,
     - ``bench`` (virtual only): None (the seed-001 first-order motor model on an Arduino-like
       board), ``"thermal"``, ``"motor"``, ``"circuit"`` or a ``Plant`` instance.
     - ``log``: path of the log file every received sample is appended to (labkit log
-      format, flushed as it arrives; ``labkit.capture.load`` reads it).
+      format, flushed as it arrives; ``labkit.capture.load`` reads it). None: on a serial
+      port ``logs/<port>-<date>-<time>.csv`` in the project folder, no log when virtual;
+      False: no log.
     - ``timeout`` [s]: for replies and for a stalled stream (simulated time when virtual).
     - ``header`` (virtual only): the controller "compiled" into the virtual firmware.
     - ``boot_wait`` [s]: how long to wait for the boot banner after opening (default 2 s on a
       serial port, as an Uno resets when the port opens; 0 when virtual).
     """
+    no_log = log is False
+    if no_log:
+        log = None
     if port is None:
         fw = VirtualFirmware(_plant_for(bench), header=header)
         return Device(VirtualSerial(fw), log=log, timeout=timeout, firmware=fw,
@@ -891,6 +913,8 @@ def connect(port: str | None = None, bench=None, log=None, timeout: float = 2.0,
         raise LabkitError("bench= and header= only apply to the virtual device (port=None)")
     if port == "auto":
         port = find_port()
+    if log is None and not no_log:
+        log = default_log_path(port)
     import serial
 
     try:

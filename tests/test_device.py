@@ -294,17 +294,19 @@ class PtyBench(threading.Thread):
         os.close(self._slave)
 
 
-def test_pyserial_over_a_pty_streams_without_loss():
+def test_pyserial_over_a_pty_streams_without_loss(tmp_path):
     bench = PtyBench()
     bench.start()
     try:
-        with D.connect(port=bench.path, boot_wait=0.3, timeout=1.0) as d:
+        with D.connect(port=bench.path, boot_wait=0.3, timeout=1.0,
+                       log=tmp_path / "pty.csv") as d:
             assert d.info["proto"] == "1" and d.port == bench.path
             d.upload(_pi())
             cap = d.step(0.0, 1.0, t_step=0.05, duration=0.3)
         assert len(cap) == 300 and cap.meta["lost"] == 0 and cap.meta["corrupt"] == 0
         assert cap["r"][0] == 0.0 and cap["r"][-1] == 1.0 and cap["y"][-1] > 0.3
         assert bench.fw.state == "IDLE"                      # STOP at close
+        assert len(load(tmp_path / "pty.csv")) >= 300        # every frame logged
     finally:
         bench.close()
 
@@ -314,7 +316,7 @@ def test_serial_timeout_is_clear():
     bench.start()
     try:
         with pytest.raises(DeviceTimeoutError, match="no reply to 'VER\\?' within 0.3 s"):
-            D.connect(port=bench.path, boot_wait=0.0, timeout=0.3)
+            D.connect(port=bench.path, boot_wait=0.0, timeout=0.3, log=False)
     finally:
         bench.close()
 
@@ -324,3 +326,40 @@ def test_bench_names_and_errors():
         D.connect(bench="pendulum")
     with pytest.raises(D.LabkitError, match="only apply to the virtual"):
         D.connect(port="/dev/ttyACM0", bench="motor")
+
+
+def test_default_log_path_names_the_port():
+    p = D.default_log_path("/dev/ttyACM0")
+    assert p.parent.name == "logs" and p.name.startswith("ttyACM0-") and p.suffix == ".csv"
+    assert not p.exists()
+
+
+def test_doctor_ok_and_port_handshake(capsys):
+    from labkit import cli
+
+    bench = PtyBench()
+    bench.start()
+    try:
+        rc = cli.main(["doctor", "--port", bench.path, "--timeout", "1"])
+    finally:
+        bench.close()
+    out = capsys.readouterr().out
+    assert "virtual device: handshake fw=1.0.0 proto=1" in out
+    assert f"board on {bench.path}: fw=1.0.0 proto=1" in out
+    assert rc == 0 and "the installation is fine" in out
+
+
+def test_doctor_says_what_to_fix(tmp_path, monkeypatch, capsys):
+    from labkit import cli
+
+    monkeypatch.setenv("LABKIT_DATA", str(tmp_path / "nodata"))
+    bench = PtyBench(answer=False)
+    bench.start()
+    try:
+        rc = cli.main(["doctor", "--port", bench.path, "--timeout", "0.3"])
+    finally:
+        bench.close()
+    out = capsys.readouterr().out
+    assert rc == 1
+    assert "shipped data missing" in out and "python -m labkit data regenerate" in out
+    assert f"handshake with {bench.path} failed" in out and "flash the labkit firmware" in out

@@ -171,7 +171,7 @@ def check_port(rep: _Report, port: str, timeout: float) -> None:
     from labkit.device import connect
 
     try:
-        with connect(port=port, timeout=timeout) as dev:
+        with connect(port=port, timeout=timeout, log=False) as dev:
             info = dev.version()
             st = dev.status()
         rep.ok(f"board on {dev.port}: fw={info.get('fw')} proto={info.get('proto')} "
