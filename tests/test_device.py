@@ -363,3 +363,49 @@ def test_doctor_says_what_to_fix(tmp_path, monkeypatch, capsys):
     assert rc == 1
     assert "shipped data missing" in out and "python -m labkit data regenerate" in out
     assert f"handshake with {bench.path} failed" in out and "flash the labkit firmware" in out
+
+
+@pytest.mark.parametrize("bench,rate,adc_max", [("thermal", 1.0, 1.1), ("motor", 1000.0, 10.0),
+                                                ("circuit", 1000.0, 3.0)])
+def test_other_benches_behind_the_same_protocol(bench, rate, adc_max):
+    with D.connect(bench=bench) as d:
+        assert d.rate == rate and d.board.adc_max == adc_max
+        d.set_output(1.0)
+        cap = d.run(20 / rate)
+        assert len(cap) == 20 and np.all(cap["u"] == 1.0)
+        assert d.firmware.plant.name != "motor-first-order"
+
+
+def test_garbage_collected_device_stops_the_actuator():
+    import gc
+
+    d = D.connect()
+    d.set_output(3.0)
+    d.start()
+    d.read(0.02)
+    fw = d.firmware
+    del d
+    gc.collect()
+    assert fw.state == "IDLE" and fw.u == 0.0
+
+
+def test_interpreter_exit_stops_the_actuator():
+    import subprocess
+    import sys
+
+    bench = PtyBench()
+    bench.start()
+    try:
+        code = ("import labkit.device as D\n"
+                f"d = D.connect(port={bench.path!r}, boot_wait=0.0, log=False)\n"
+                "d.set_output(3.0)\nd.start()\nd.read(0.05)\n"
+                "print('running', flush=True)\n")          # exits without close()
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             timeout=60)
+        assert out.returncode == 0 and "running" in out.stdout, out.stderr
+        deadline = time.monotonic() + 2.0
+        while bench.fw.state == "RUN" and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert bench.fw.state == "IDLE" and bench.fw.u == 0.0
+    finally:
+        bench.close()
