@@ -24,6 +24,9 @@ the code's version:
 - v: the code filters ``theta * zeta`` (i.e. Wm[theta Wm[y]], filtered twice) where eq 12 has
   ``v = Wm[theta * omega]``.
 
+Besides, the code updates theta with zeta and m of sample k+1 (it filters first); the
+equations variant is plain forward Euler (every right-hand side at sample k).
+
 ``variant="code"`` also starts from the code's initial values (theta = 0.3, v = -23.5,
 zeta = xm = 25, m = 1.5 delta1/delta0); ``"equations"`` starts consistently at the initial
 output y0 (zeta = xm = y0, v = theta0 y0, m at its equilibrium).
@@ -127,27 +130,33 @@ class RMRAC:
         return p.sigma0
 
     def step(self, y: float, ref: float) -> float:
+        """One sample: measured y, reference ref -> the control law u (eq 9)."""
         p = self.params
         y = float(y)
         ref = float(ref)
-        Ts = p.Ts
-        u = self.theta * y + p.c0 * ref                         # (9), omega = y
-        ym = self.xm
-        self.eps1 = y - ym + self.theta * self.zeta - self.v    # (11)
-        self.xm = (1 - p.am * Ts) * self.xm + p.bm * Ts * ref   # ym = Wm[ref]
-        self.zeta = (1 - p.am * Ts) * self.zeta + p.bm * Ts * y  # zeta = Wm[omega]   (12)
+        Ts, a = p.Ts, 1.0 - p.am * p.Ts
+        th = self.theta
+        u = th * y + p.c0 * ref                                  # (9), omega = y
+        self.eps1 = y - self.xm + th * self.zeta - self.v        # (11), ym = xm
+        self.sigma = self.switching_sigma(th)
         if self.variant == "code":
-            # the code filters theta*zeta with the zeta just updated
-            self.v = (1 - p.am * Ts) * self.v + p.bm * self.theta * self.zeta * Ts
+            # the seed's C function, line by line: filters first, then theta with the
+            # updated zeta and m
+            self.xm = a * self.xm + p.bm * Ts * ref
+            self.zeta = a * self.zeta + p.bm * Ts * y
+            self.v = a * self.v + p.bm * th * self.zeta * Ts      # Wm[theta*zeta]
             self.m = (1 - p.delta0 * Ts) * self.m + (p.delta1 + abs(u) + abs(y)) * Ts
-        else:
-            self.v = (1 - p.am * Ts) * self.v + p.bm * Ts * self.theta * y   # v = Wm[theta omega]
-            self.m = (1 - p.delta0 * Ts) * self.m + p.delta1 * (abs(u) + abs(y) + 1.0) * Ts
-        m2 = self.m * self.m
-        self.sigma = self.switching_sigma(self.theta)
-        # (10); the code uses the updated zeta here too
-        self.theta = ((1 - p.gamma * self.sigma * Ts) * self.theta
-                      - Ts * p.gamma * self.eps1 * self.zeta / m2)
+            self.theta = ((1 - p.gamma * self.sigma * Ts) * th
+                          - Ts * p.gamma * self.eps1 * self.zeta / (self.m * self.m))
+            return u
+        # eqs 10-13, forward Euler: every right-hand side at sample k
+        dtheta = -p.gamma * self.eps1 * self.zeta / (self.m * self.m) - p.gamma * self.sigma * th
+        dm = -p.delta0 * self.m + p.delta1 * (abs(u) + abs(y) + 1.0)          # (13)
+        self.xm = a * self.xm + p.bm * Ts * ref                  # ym = Wm[ref]
+        self.zeta = a * self.zeta + p.bm * Ts * y                # zeta = Wm[omega]   (12)
+        self.v = a * self.v + p.bm * Ts * th * y                 # v = Wm[theta omega] (12)
+        self.m = self.m + Ts * dm
+        self.theta = th + Ts * dtheta                            # (10)
         return u
 
 

@@ -217,3 +217,26 @@ def test_bumpless_start():
 def test_bad_arguments_raise_labkit_errors(call):
     with pytest.raises(LabkitError):
         call()
+
+
+def test_designed_pi_through_the_virtual_device_matches_the_design():
+    """The seed-001 PI uploaded to the virtual firmware (motor model behind a +/-10 V 12-bit
+    acquisition board and the +/-15 V amplifier, 1 kHz): the 3 -> 5 V step matches the
+    discrete linear design within the converters' resolution."""
+    from labkit.device import connect
+    from labkit.virtual.base import BoardSpec
+    from labkit.virtual.lti import LTIPlant
+
+    h = 1e-3
+    G = control.tf([1.2592], [0.21, 1], name="G")
+    d = pid.pi_matching(1.2592, 0.21, 0.5912, 10.0)
+    board = BoardSpec("daq", 12, -10.0, 10.0, 16, -15.0, 15.0, 1000.0)
+    ref = np.where(np.arange(3000) * h >= 1.0, 5.0, 3.0)
+    with connect(bench=LTIPlant(G, board=board)) as dev:
+        dev.upload(d.controller(h, -15.0, 15.0, aw="clamp"))
+        cap = dev.run(3.0, ref=ref)
+    T = control.feedback(control.tf(*d.tustin(h), h) * control.c2d(G, h), 1)
+    design = control.forced_response(T, cap.t, cap["r"]).outputs
+    assert np.max(np.abs(cap["y"] - design)) < 0.01          # ADC LSB 4.9 mV
+    seg = cap.t >= 1.0
+    assert 100 * (cap["y"][seg].max() - 5) / 2 == pytest.approx(14.5, abs=0.3)

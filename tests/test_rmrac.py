@@ -65,10 +65,17 @@ def test_code_variant_v_filters_theta_zeta():
     p = RMRACParams()
     a, b = RMRAC(variant="equations", init="code"), RMRAC(variant="code")
     y, ref = 30.0, 32.0
-    v0, th0, z0 = a.v, a.theta, a.zeta
-    a.step(y, ref)
+    v0, th0, z0, m0, xm0 = a.v, a.theta, a.zeta, a.m, a.xm
+    u = a.step(y, ref)
     b.step(y, ref)
     z1 = (1 - p.am) * z0 + p.bm * y
+    assert u == pytest.approx(th0 * y + p.c0 * ref, abs=1e-12)                  # eq 9
+    eps1 = y - xm0 + th0 * z0 - v0                                             # eq 11
+    assert a.eps1 == b.eps1 == pytest.approx(eps1, abs=1e-12)
+    # eq 10 (sigma = 0 at |theta| < M0) and eq 13, forward Euler at Ts = 1 s
+    assert a.theta == pytest.approx(th0 - p.gamma * eps1 * z0 / m0 ** 2, abs=1e-12)
+    assert a.m == pytest.approx(m0 + (-p.delta0 * m0 + p.delta1 * (abs(u) + y + 1)), abs=1e-12)
+    assert b.m == pytest.approx(m0 + (-p.delta0 * m0 + p.delta1 + abs(u) + y), abs=1e-12)
     assert a.v == pytest.approx((1 - p.am) * v0 + p.bm * th0 * y, abs=1e-12)
     assert b.v == pytest.approx((1 - p.am) * v0 + p.bm * th0 * z1, abs=1e-12)
     assert a.zeta == b.zeta == pytest.approx(z1, abs=1e-12)

@@ -160,3 +160,29 @@ def test_seed003_pi_windup_fixed():
     assert th.overshoot(f) < 1.0
     for cap in (w, f):
         assert np.mean(cap["y"][-300:]) == pytest.approx(60.0, abs=0.15)
+
+
+def test_firmware_pid_on_the_bench_through_the_device_matches_the_design():
+    """The matching PI as the firmware's PID (LM35 volts: gain x 100), run by the virtual
+    firmware on the thermal bench, against the same discrete loop on the bench's linear model
+    (ZOH, 5 samples of delay, sensor lag, 0..13 V clamp): within the ADC/frame quantisation."""
+    import control
+
+    from labkit.design import pid
+    from labkit.device import connect
+
+    plant = ThermalPlant()
+    d = pid.pi_matching(plant.k, plant.tau, 3.5, 0.02, target="eq4")
+    ctrl = d.controller(1.0, 0.0, 13.0, aw="clamp", scale=100.0)
+    with connect(bench="thermal") as dev:
+        assert dev.version()["adc"] == "10,0,1.1"
+        dev.upload(ctrl)
+        cap = dev.run(1200, ref=float(degc_to_pin(32.0)))
+    measured = pin_to_degc(cap["y"])
+    gz = control.c2d(plant.transfer_function(delay=False), 1.0)
+    g = control.ss(control.tf(gz) * control.tf([1], [1, 0, 0, 0, 0, 0], 1.0))
+    sim = pid.simulate_pid(g, d.Kp, d.Ti, h=1.0, r=np.full(len(cap.t), 32.0 - plant.ambient),
+                           umin=0.0, umax=13.0, aw="clamp")
+    err = measured - (plant.ambient + sim.y)
+    assert np.sqrt(np.mean(err ** 2)) < 0.1 and np.max(np.abs(err)) < 0.3
+    assert np.mean(measured[-200:]) == pytest.approx(32.0, abs=0.1)
