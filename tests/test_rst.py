@@ -268,3 +268,18 @@ def test_sylvester_matrix_is_eq25(plant):
                      [0, a[3], 0, 0, b2]])
     from labkit.design.rst import sylvester_matrix
     np.testing.assert_allclose(sylvester_matrix(a, B, 1, 2), want)
+
+
+def test_firmware_controller_matches_simulation(plant):
+    """The float32 RST of labkit.controllers (PROTOCOL.md) runs the same law as simulate_rst:
+    fed the simulated y, it returns the simulated u to float32 precision."""
+    from labkit.controllers import RST, run
+    A, B = plant
+    d = rst_place(A, B, poly_from_poles(list(desired_poles()) + [0.5, 0.5]), Hr=(1, 1), Ts=TS)
+    c = d.to_controller(umin=0.0, umax=3.3)
+    assert isinstance(c, RST)
+    np.testing.assert_allclose(c.R, d.R, rtol=1e-6)
+    r = np.where(np.arange(400) >= 50, 1.0, 0.5)
+    sim = simulate_rst(d, r, u_limits=(0.0, 3.3))
+    u32 = run(c, r, sim["y"])
+    np.testing.assert_allclose(u32, sim["u"], atol=1e-4)

@@ -178,3 +178,21 @@ def test_protocol_anti_windup_needs_positive_ki():
             assert proto["y"][-1] > 0.29
     with pytest.raises(StateFeedbackError, match="anti_windup"):
         simulate_ss(d, rr, anti_windup="maybe")
+
+
+def test_third_order_plant_and_firmware_controller():
+    """n = 3 (the firmware holds up to 4 states): 4 controller + 3 observer poles, separation,
+    and the float32 SS of labkit.controllers reproduces simulate_ss."""
+    from labkit.controllers import SS, run
+    G = control.tf([2.0], [1, 3, 3, 1])
+    s = control.c2d(control.ss(G), 0.05)
+    d = robust_tracking(s.A, s.B[:, 0], s.C[0], [0.9, 0.85 + 0.1j, 0.85 - 0.1j, 0.8],
+                        [0.3, 0.2, 0.1], Ts=0.05)
+    assert d.separation_error() < 1e-8
+    c = d.to_controller(umin=-5.0, umax=5.0)
+    assert isinstance(c, SS) and c.n == 3
+    sim = simulate_ss(d, np.ones(300), u_limits=(-5.0, 5.0))
+    assert sim["y"][-1] == pytest.approx(1.0, abs=1e-6)
+    u32 = run(c, np.ones(300), sim["y"])
+    # float32 rounding of large gains (fast observer): agreement to 1e-4 of the u range
+    np.testing.assert_allclose(u32, sim["u"], atol=1e-3)

@@ -18,7 +18,8 @@ def __getattr__(name):  # lazy: keep ``import labkit.design`` light
         "leadlag_cancel": "leadlag",
         "rst_place": "rst",
         "robust_tracking": "statefeedback", "state_feedback": "statefeedback",
-        "observer_gain": "statefeedback",
+        "observer_gain": "statefeedback", "simulate_ss": "statefeedback",
+        "pid_to_rst": "rst", "rst_to_pid": "rst", "simulate_rst": "rst",
     }
     if name in table:
         import importlib
