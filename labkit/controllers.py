@@ -744,9 +744,15 @@ def split_vector(ctype: str, values) -> dict:
 
 
 def from_vector(ctype: str, values) -> Controller:
-    """Rebuild a controller from its PROTOCOL.md parameter vector; checks it like COMMIT."""
+    """Build a controller from its PROTOCOL.md parameter vector; checks it like COMMIT.
+
+    Double-precision values are kept in ``vector64`` (so export can tell a design that only
+    rounding to float32 breaks); the controller itself runs on their float32 rounding."""
     ctype = str(ctype).upper()
-    v = _as_f32_array(values, f"{ctype} vector")
+    try:
+        v = np.asarray(values, dtype=np.float64).ravel()
+    except (TypeError, ValueError) as exc:
+        raise CoefficientError(f"{ctype} vector: not a list of numbers ({exc})") from None
     p = split_vector(ctype, v)
     if ctype == "PID":
         return PID(p["kp"], p["ki"], p["ad"], p["bd"], p["kb"], p["umin"], p["umax"], p["aw"])

@@ -518,6 +518,7 @@ class Device:
         self._rec: list | None = None
         self._fault: str | None = None
         self._run_no = 0
+        self._counts0 = (0, 0, 0)
         self._log_t0 = 0.0
         self._log_t_next = 0.0
         self._k0: int | None = None
@@ -699,6 +700,7 @@ class Device:
         self._fault = None
         self._k0 = None
         self._run_no += 1
+        self._counts0 = (self.parser.lost, self.parser.corrupt, self.parser.garbage)
         self._log_t0 = self._log_t_next
         self.parser.reset_stream()
         self._rec = []                    # frames may arrive with the reply: record them
@@ -793,9 +795,10 @@ class Device:
     def _capture(self, rec):
         from labkit.capture import Capture
 
+        lost0, corrupt0, garbage0 = self._counts0
         meta = {"port": self.port, "rate_hz": self.rate, "firmware": self.info,
-                "lost": self.parser.lost, "corrupt": self.parser.corrupt,
-                "garbage": self.parser.garbage, "run": self._run_no,
+                "lost": self.parser.lost - lost0, "corrupt": self.parser.corrupt - corrupt0,
+                "garbage": self.parser.garbage - garbage0, "run": self._run_no,
                 "log": str(self.log_path) if self.log_path else None}
         if self.firmware is not None:
             meta["bench"] = getattr(self.firmware.plant, "name", "plant")
