@@ -100,7 +100,7 @@ ACFLAGS   := $(AVRFLAGS) -DARDUINO=10819 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR -I
 
 $(B)/avr-core/core/%.o: $(ACORE)/%
 	@mkdir -p $(@D)
-	$(if $(filter %.cpp,$<),$(AVRCXX) -fno-exceptions -fno-threadsafe-statics,$(AVRCC) -std=gnu11) $(ACFLAGS) -c $< -o $@
+	$(if $(filter %.cpp,$<),$(AVRCXX) -std=gnu++11 -fpermissive -fno-exceptions -fno-threadsafe-statics,$(AVRCC) -std=gnu11) $(ACFLAGS) -c $< -o $@
 
 $(B)/avr-core/core.a: $(ACORE_OBJ)
 	rm -f $@
@@ -111,7 +111,7 @@ $(B)/avr-core/labkit_fw.ino.cpp: $(SKETCH)/labkit_fw.ino
 	{ echo '#include <Arduino.h>'; echo '#line 1 "labkit_fw.ino"'; cat $<; } > $@
 
 $(B)/avr-core/labkit_fw.elf: $(B)/avr-core/labkit_fw.ino.cpp $(SKETCH_CORE) $(SKETCH)/board.h $(SKETCH)/labkit_params.h $(B)/avr-core/core.a
-	$(AVRCXX) $(ACFLAGS) -fno-exceptions -I$(SKETCH) -c $< -o $(B)/avr-core/sketch.o
+	$(AVRCXX) -std=gnu++11 $(ACFLAGS) -fno-exceptions -fno-threadsafe-statics -I$(SKETCH) -c $< -o $(B)/avr-core/sketch.o
 	for f in $(notdir $(CORE_SRC)); do \
 	  $(AVRCC) $(AVRFLAGS) -std=c99 -I$(SKETCH) -c $(SKETCH)/$$f -o $(B)/avr-core/$${f%.c}.o || exit 1; done
 	$(AVRCC) $(AVRLD) $(B)/avr-core/sketch.o $(patsubst core/%.c,$(B)/avr-core/%.o,$(CORE_SRC)) $(B)/avr-core/core.a -lm -o $@
@@ -138,7 +138,7 @@ sim: $(B)/sim/lk_sim
 
 # ---------------------------------------------------------------- tests
 golden:
-	$(PYTHON) tests/make_golden.py tests/golden
+	$(PYTHON) tests/make_golden.py tests/golden --defaults
 
 test: all
 	@sh tests/run_tests.sh $(B) "$(PYTHON)"

@@ -5,9 +5,9 @@ uint8_t lk_crc8(const uint8_t *p, uint8_t n)
 {
     uint8_t crc = 0x00, i, b;
     for (i = 0; i < n; i++) {
-        crc ^= p[i];
+        crc = (uint8_t)((crc ^ p[i]) & 0xFFu);
         for (b = 0; b < 8; b++)
-            crc = (uint8_t)((crc & 0x80u) ? (uint8_t)(crc << 1) ^ 0x07u : (uint8_t)(crc << 1));
+            crc = (uint8_t)(((crc & 0x80u) ? ((unsigned)crc << 1) ^ 0x07u : ((unsigned)crc << 1)) & 0xFFu);
     }
     return crc;
 }

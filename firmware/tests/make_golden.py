@@ -14,7 +14,10 @@ Each design is saved as DESIGN.json (labkit.export.save_design) and exported wit
 documented command ``python -m labkit export DESIGN.json --target arduino -o NAME.h``, so the
 test replays exactly what a student's export would contain.
 
-Usage: python firmware/tests/make_golden.py OUTDIR
+Usage: python firmware/tests/make_golden.py OUTDIR [--defaults]
+  --defaults  also write the default headers the targets ship: pid_cond with the seed-001
+              plant, as firmware/arduino/labkit_fw/labkit_params.h and
+              firmware/f28335/labkit_params.h
 """
 
 from __future__ import annotations
@@ -24,6 +27,30 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
+
+FW = Path(__file__).resolve().parent.parent
+
+#: plants (continuous num, den) and sampling periods of the designs
+PLANT_MOTOR = ([1.2592], [0.21, 1.0])                      # seed 001, example 4.1
+PLANT_SEED000 = ([7239000.0], [1.0, 722.4, 78410.0, 7239000.0])  # seed 000 eq. 15
+PLANT_SEED002 = ([2.45 * 1632.99 ** 2], [1.0, 2 * 0.13268 * 1632.99, 1632.99 ** 2])  # eq. 2, 5
+PLANT_SS = ([1.2592], list(np.polymul([0.21, 1.0], [0.02, 1.0])))
+SETUP = {"pid_cond": (PLANT_MOTOR, 1e-3), "pid_back": (PLANT_MOTOR, 1e-3),
+         "sos_leadlag": (PLANT_SEED000, 1e-3), "rst_sk": (PLANT_SEED002, 50e-6),
+         "ss_motor": (PLANT_SS, 1e-3)}
+
+
+def export(ctrl, name: str, out: Path, target: str = "arduino") -> None:
+    """save_design + the documented CLI, as a student would run them."""
+    from labkit import export as lx
+
+    plant, Ts = SETUP[name]
+    js = out.with_suffix(".json")
+    lx.save_design(ctrl, js, plant=plant, Ts=Ts, notes=f"firmware golden vector: {name}")
+    subprocess.run([sys.executable, "-m", "labkit", "export", str(js), "--target", target,
+                    "-o", str(out)], check=True)
+    js.unlink()
 
 
 def designs():
@@ -61,20 +88,18 @@ def designs():
 
 
 def main(argv: list[str]) -> int:
-    if len(argv) != 2:
+    args = [a for a in argv[1:] if not a.startswith("--")]
+    if len(args) != 1:
         print(__doc__)
         return 2
-    outdir = Path(argv[1])
+    outdir = Path(args[0])
     outdir.mkdir(parents=True, exist_ok=True)
-    from labkit import export
-
-    for name, ctrl in designs().items():
-        js = outdir / f"{name}.json"
-        export.save_design(ctrl, js, Ts=1e-3, notes=f"firmware golden vector: {name}")
-        subprocess.run([sys.executable, "-m", "labkit", "export", str(js), "--target",
-                        "arduino", "-o", str(outdir / f"{name}.h")], check=True)
-        js.unlink()
-        print(f"wrote {outdir / (name + '.h')}")
+    ds = designs()
+    for name, ctrl in ds.items():
+        export(ctrl, name, outdir / f"{name}.h")
+    if "--defaults" in argv:
+        export(ds["pid_cond"], "pid_cond", FW / "arduino" / "labkit_fw" / "labkit_params.h")
+        export(ds["pid_cond"], "pid_cond", FW / "f28335" / "labkit_params.h", "f28335")
     return 0
 
 

@@ -5,8 +5,8 @@ B=${1:-build}
 PY=${2:-python3}
 total_p=0
 total_f=0
-tally() { # $1 = name, stdin = output of a test program
-    out=$(cat)
+tally() { # $1 = name, $2 = output of a test program (not a pipe: the sums must persist)
+    out=$2
     printf '%s\n' "$out" | sed "s/^/[$1] /"
     last=$(printf '%s\n' "$out" | grep -E '^[0-9]+ passed, [0-9]+ failed$' | tail -n 1)
     if [ -z "$last" ]; then
@@ -22,7 +22,7 @@ tally() { # $1 = name, stdin = output of a test program
 }
 
 # 1. host unit tests of the core + golden vectors exported by labkit
-"$B/host/test_core" 2>&1 | tally core
+tally core "$("$B/host/test_core" 2>&1)"
 
 # 2. the golden headers in tests/golden are what labkit exports today (drift check)
 if $PY -c "import labkit.export" 2>/dev/null; then
@@ -56,10 +56,10 @@ else
 fi
 
 # 5. F28335 control path on the host (stub TI headers)
-"$B/f28335/test_f28335" 2>&1 | tally f28335
+tally f28335 "$("$B/f28335/test_f28335" 2>&1)"
 
 # 6. the real AVR ELF in simavr: handshake, stream, watchdog, faults, cycles, stack margin
-timeout 240 "$B/sim/lk_sim" "$B/avr/labkit_fw.elf" test --stack-end "$(cat "$B/avr/stack_end.txt")" 2>&1 | tally simavr
+tally simavr "$(timeout 240 "$B/sim/lk_sim" "$B/avr/labkit_fw.elf" test --stack-end "$(cat "$B/avr/stack_end.txt")" 2>&1)"
 
 echo "$total_p passed, $total_f failed"
 [ "$total_f" = 0 ]

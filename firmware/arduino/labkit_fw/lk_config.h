@@ -2,6 +2,14 @@
 #ifndef LK_CONFIG_H
 #define LK_CONFIG_H
 
+#include <stdint.h>
+
+#if defined(__TMS320C28XX__) && !defined(UINT8_MAX)
+/* C28x has no 8-bit type (CHAR_BIT = 16): the core masks every 8-bit quantity it wraps
+ * (CRC, seq, ring indices), so the least-width types serve. */
+typedef uint_least8_t uint8_t;
+#endif
+
 #define LK_FW_VERSION "1.0.0"
 #define LK_PROTO_VERSION 1
 

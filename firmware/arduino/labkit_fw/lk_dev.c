@@ -558,7 +558,7 @@ void lk_dev_post(lk_dev *d, float u_applied)
     if (!d->running_step)
         return;
     lk_frame_encode(f, d->seq, d->r_step, d->y_step, u_applied);
-    d->seq = (uint8_t)(d->seq + 1u); /* a dropped frame still advances seq: the host sees a gap */
+    d->seq = (uint8_t)((d->seq + 1u) & 0xFFu); /* a dropped frame still advances seq: the host sees a gap */
     lk_tx_put_frame(&d->tx, f);
     if (d->kick)
         d->kick(d->kick_arg);
