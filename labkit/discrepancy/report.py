@@ -228,6 +228,7 @@ def explain(d) -> str:
         f"(re-calibrated nominal) to {win['gap_after']:.3g}{yu} "
         f"({h['recalibrated'] / max(win['gap_after'], 1e-300):.1f}x, score {win['score']:.1f}); "
         f"noise floor {d.noise_floor:.3g}{yu}.")
+    parts.append(f"Fitted jointly: gain x{d.model.gain:.4f}, time scale x{d.model.time_scale:.4f}.")
     if runner:
         r = runner[0]
         rp = _fmt_params(r["effect"], r["params"], d.units) if r["params"] else r["effect"]

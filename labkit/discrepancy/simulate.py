@@ -294,6 +294,27 @@ class AugmentedModel:
             y = quantize(y, q["step"], q["origin"])
         return y
 
+    def to_nominal(self, name: str | None = None) -> NominalModel:
+        """The augmented model as a new nominal transfer function, when every added effect is
+        linear (extra_pole, offset, gain_error): ``g G(a s)/(tau2 s + 1)`` around
+        ``(u0, y0 + offset)`` -- "add it to the model" and carry on with the next record."""
+        nonlinear = set(self.effects) - {"extra_pole", "offset", "gain_error"}
+        if nonlinear:
+            raise DiscrepancyError(
+                f"{', '.join(sorted(nonlinear))} is not linear: it cannot be folded into a "
+                "transfer function; simulate the AugmentedModel instead")
+        m = self.nominal
+        if not m.retimable:
+            raise DiscrepancyError("a discrete-only nominal model cannot be re-timed")
+        g = self.gain * self.effects.get("gain_error", {}).get("gain_factor", 1.0)
+        a = self.time_scale
+        num = g * m.num_c * a ** np.arange(m.num_c.size - 1, -1, -1)
+        den = m.den_c * a ** np.arange(m.den_c.size - 1, -1, -1)
+        if "extra_pole" in self.effects:
+            den = np.polymul(den, [self.effects["extra_pole"]["tau"], 1.0])
+        y0 = m.y0 + self.effects.get("offset", {}).get("offset", 0.0)
+        return NominalModel(num, den, m.u0, y0, name=name or f"{m.name}_augmented")
+
     def describe(self) -> str:
         parts = [f"{self.nominal.name} with gain x{self.gain:.4f}, time scale x{self.time_scale:.4f}"]
         for name, p in self.effects.items():

@@ -1,0 +1,108 @@
+"""The records of chapter 7's stories, from the virtual benches and the real TCLab step.
+
+Each function returns a :class:`labkit.capture.Capture` with channels ``u`` and ``y`` (and
+what the bench logs besides), ready for ``diagnose(model, cap)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Seed 000 eq 12, the 2nd-order equivalent of the whole plant.
+EQ12 = ([10680.0], [1.0, 103.3, 10680.0])
+#: Seed 000 eq 13 (= 15), the product of the blocks (eq 6 x corrected eq 11, see the errata).
+EQ13 = ([7239000.0], [1.0, 722.4, 78410.0, 7239000.0])
+
+#: The input staircase of the circuit stories [V at node A], around u0 = 1.0 V (the seed's
+#: 1.0 -> 1.5 V step is the first one).
+CIRCUIT_LEVELS = (1.0, 1.5, 1.0, 2.0, 0.6, 1.8, 1.2, 2.4, 0.8, 1.6, 1.1, 2.2, 0.7, 1.4, 1.9, 1.0)
+
+
+def seed000_board():
+    """A virtual board whose blocks are exactly those the seed identified: block 1 with
+    1/tau = 613.9 rad/s (eq 6, corrected) and the Sallen-Key block of the corrected eq 11
+    (11792/(s^2 + 108.5 s + 11792)). Only C3, C1 and C2 differ from the nominal parts (by
+    +8.6 %, -7.0 % and +7.1 %, inside their 20 % tolerance); no op-amp offsets."""
+    from labkit.virtual.circuit import CircuitParams
+
+    r1 = 33e3 * 39e3 / (33e3 + 39e3)
+    r2 = 68e3
+    c1 = (1.0 / r1 + 1.0 / r2) / 108.5
+    c2 = 1.0 / (r1 * r2 * c1 * 11792.0)
+    return CircuitParams(C3=1.0 / (613.9 * 10e3), C1=c1, C2=c2)
+
+
+def circuit_record(params=None, levels=CIRCUIT_LEVELS, hold: float = 0.06, dt: float = 2e-4,
+                   noise_v: float = 2e-3, seed: int = 0):
+    """Drive the seed-000 circuit bench (node A -> node C) with a staircase held ``hold``
+    seconds per level, sampled every ``dt`` through the F28335's 12-bit ADC with
+    ``noise_v`` V rms of white noise before it (seeded)."""
+    from labkit.capture import Capture
+    from labkit.virtual.base import F28335
+    from labkit.virtual.circuit import CircuitPlant
+
+    params = seed000_board() if params is None else params
+    plant = CircuitPlant(params, section="AC", u_init=levels[0])
+    rng = np.random.default_rng(seed)
+    u = np.repeat(np.asarray(levels, float), int(round(hold / dt)))
+    y = np.empty(u.size)
+    v = plant.output()
+    for k, uk in enumerate(u):
+        y[k] = F28335.quantize_adc(v + noise_v * rng.standard_normal())
+        v = plant.step(float(uk), dt)
+    return Capture.from_arrays(np.arange(u.size) * dt, {"u": u, "y": y},
+                               units={"u": "V", "y": "V"},
+                               meta={"bench": "circuit", "seed": seed, "noise_v": noise_v})
+
+
+#: Armature-voltage staircase of the motor story [V], both signs, several amplitudes.
+MOTOR_VA = (0.0, 2.0, 4.0, 1.0, -1.5, -4.0, -0.8, 3.0, 6.0, 0.5, -2.5, -6.0)
+
+
+def motor_record(seed: int = 3, hold: float = 0.8, h: float = 2e-3):
+    """The motor bench driven through the amplifier (gain -5) with a staircase of armature
+    voltages; ``u`` is the board output [V], ``y`` the tachometer voltage [V]."""
+    from labkit.virtual.motor import MotorPlant, MotorParams, staircase
+
+    plant = MotorPlant(MotorParams(), seed=seed)
+    cap = plant.record(staircase(MOTOR_VA, hold, h), h=h)
+    from labkit.capture import Capture
+
+    return Capture.from_arrays(cap.t, {"u": cap["u"], "y": cap["vt"], "va": cap["va"]},
+                               units={"u": "V", "y": "V", "va": "V"}, meta=cap.meta)
+
+
+#: PWM codes (of 255) of the thermal story, 600 s each.
+THERMAL_PWM = (0, 150, 60, 200, 100, 30, 180)
+
+
+def thermal_record(seed: int = 2019, hold: float = 600.0):
+    """The seed-003 thermal bench (heater + LM35, 1 s sampling) driven by a staircase of PWM
+    duties; ``u`` is the PWM average [V], ``y`` the temperature the seed's code computes."""
+    from labkit.capture import Capture
+    from labkit.virtual.thermal import ThermalPlant, adc_to_degc_seed003, run_open_loop
+
+    plant = ThermalPlant(seed=seed)
+    pwm = np.repeat(THERMAL_PWM, int(round(hold)))
+    t, u, adc = run_open_loop(plant, pwm)
+    return Capture.from_arrays(t, {"u": u, "y": adc_to_degc_seed003(adc)},
+                               units={"u": "V", "y": "degC"},
+                               meta={"bench": "thermal", "seed": seed, "k": plant.k,
+                                     "tau": plant.tau, "delay": plant.delay,
+                                     "sensor_tau": plant.sensor_tau,
+                                     "ambient": plant.ambient})
+
+
+def tclab_record():
+    """The real TCLab step (Q1 = 50 % from t = 0, T1 in degC), or None when the real
+    captures are not on this machine."""
+    from labkit.capture import Capture, load
+    from labkit.paths import real_data_path
+
+    path = real_data_path("tclab", "tclab_step_test.csv")
+    if path is None:
+        return None
+    cap = load(path)
+    return Capture.from_arrays(cap.t, {"u": cap["Q1"], "y": cap["T1"]},
+                               units={"u": "%", "y": "degC"}, meta={"source": str(path)},
+                               source=str(path))
