@@ -334,35 +334,31 @@ def test_default_log_path_names_the_port():
     assert not p.exists()
 
 
-def test_doctor_ok_and_port_handshake(capsys):
+def _doctor(capsys, answer: bool, timeout: str):
     from labkit import cli
 
-    bench = PtyBench()
+    bench = PtyBench(answer=answer)
     bench.start()
     try:
-        rc = cli.main(["doctor", "--port", bench.path, "--timeout", "1"])
+        rc = cli.main(["doctor", "--port", bench.path, "--timeout", timeout])
     finally:
         bench.close()
-    out = capsys.readouterr().out
+    return rc, capsys.readouterr().out, bench.path
+
+
+def test_doctor_ok_and_port_handshake(capsys):
+    rc, out, path = _doctor(capsys, True, "1")
     assert "virtual device: handshake fw=1.0.0 proto=1" in out
-    assert f"board on {bench.path}: fw=1.0.0 proto=1" in out
+    assert f"board on {path}: fw=1.0.0 proto=1" in out
     assert rc == 0 and "the installation is fine" in out
 
 
 def test_doctor_says_what_to_fix(tmp_path, monkeypatch, capsys):
-    from labkit import cli
-
     monkeypatch.setenv("LABKIT_DATA", str(tmp_path / "nodata"))
-    bench = PtyBench(answer=False)
-    bench.start()
-    try:
-        rc = cli.main(["doctor", "--port", bench.path, "--timeout", "0.3"])
-    finally:
-        bench.close()
-    out = capsys.readouterr().out
+    rc, out, path = _doctor(capsys, False, "0.3")
     assert rc == 1
     assert "shipped data missing" in out and "python -m labkit data regenerate" in out
-    assert f"handshake with {bench.path} failed" in out and "flash the labkit firmware" in out
+    assert f"handshake with {path} failed" in out and "flash the labkit firmware" in out
 
 
 @pytest.mark.parametrize("bench,rate,adc_max", [("thermal", 1.0, 1.1), ("motor", 1000.0, 10.0),
