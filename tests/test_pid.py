@@ -240,3 +240,21 @@ def test_designed_pi_through_the_virtual_device_matches_the_design():
     assert np.max(np.abs(cap["y"] - design)) < 0.01          # ADC LSB 4.9 mV
     seg = cap.t >= 1.0
     assert 100 * (cap["y"][seg].max() - 5) / 2 == pytest.approx(14.5, abs=0.3)
+
+
+def test_pi_explore_callback_and_panel():
+    res = pid.pi_explore(0.5912, 10.0, step=2.0)
+    assert res.design.true_overshoot == pytest.approx(14.37, abs=0.01)
+    assert res.overshoot == pytest.approx(14.5, abs=0.2)          # discrete loop, no clamp
+    assert res.loop.saturated_time() == 0.0 and "14.37 %" in res.readout
+    wind = pid.pi_explore(0.5912, 10.0, step=12.0, aw="none")
+    fixed = pid.pi_explore(0.5912, 10.0, step=12.0, aw="clamp")
+    assert wind.overshoot > 20.0 and fixed.overshoot < 6.0
+    panel = pid.pi_explorer_widget()
+    assert panel.renders == 1 and panel.error == ""
+    panel.controls["aw"].value = "backcalc"
+    panel.controls["step"].value = 12.0
+    assert panel.renders == 3 and "aw = backcalc" in panel.readout.value
+    assert panel.image.value[:4] == b"\x89PNG"
+    with pytest.raises(LabkitError):
+        pid.pi_explorer_widget(zeta=5.0)

@@ -317,10 +317,15 @@ def _step_numbers(sys, band: float = 0.02, points: int = 40001) -> tuple[float, 
     fine grid (python-control's step_info uses a coarse default grid: 1.989 s instead of the
     exact 1.956 s for a first-order loop with tau = 0.5 s)."""
     import control
+    from scipy.signal import cont2discrete, lfilter
 
     slowest = min(abs(float(np.real(p))) for p in control.poles(sys))
     T = np.linspace(0.0, 12.0 / slowest, points)
-    y = np.asarray(control.step_response(sys, T).outputs, float).ravel()
+    # the ZOH equivalent is exact at the samples for a step input; lfilter runs it in C
+    num = np.asarray(sys.num[0][0], float)
+    den = np.asarray(sys.den[0][0], float)
+    bz, az, _ = cont2discrete((num, den), T[1] - T[0], method="zoh")
+    y = lfilter(np.atleast_1d(np.squeeze(bz)), az, np.ones(points))
     yf = float(control.dcgain(sys))
     overshoot = max(0.0, 100.0 * (float(y.max()) - yf) / abs(yf))
     out = np.nonzero(np.abs(y - yf) > band * abs(yf))[0]
@@ -510,3 +515,100 @@ def simulate_pid(plant, Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, 
         out["y"][k], out["u"][k], out["v"][k], out["i"][k] = yk, u, v, I
         x = A @ x + B[:, 0] * u
     return LoopResult(np.arange(n) * h, r, out["y"], out["u"], out["v"], out["i"])
+
+
+# --------------------------------------------------------------------------------------------
+# Slider panel: PI by matching, with the amplifier's saturation and anti-windup
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class PIExplore:
+    """What :func:`pi_explore` computed: the design, the simulated loop, the readout text."""
+
+    design: PIDesign
+    loop: LoopResult
+    readout: str
+    overshoot: float
+    t_step: float
+
+
+def pi_explore(zeta: float, wn: float, step: float = 2.0, umax: float = 15.0,
+               aw: int | str = "none", K: float = 1.2592, tau: float = 0.21, h: float = 1e-3,
+               r0: float = 3.0, horizon: float = 2.0) -> PIExplore:
+    """The callback of the chapter-2 panel (plain function, testable without a browser).
+
+    Designs the PI by matching (``pi_matching``: seed 001 3.2.2) for (zeta, wn), and runs the
+    discrete loop (eq 3.19, ZOH plant, period h) from equilibrium at ``r0`` (bumpless) through
+    a reference step of ``step`` at t = 0.2 s, with the amplifier clamped at +/-``umax`` and
+    anti-windup ``aw``. The readout compares the overshoot (3.27) promises, the true linear one
+    and the one of the saturated discrete loop.
+    """
+    import control
+
+    d = pi_matching(K, tau, zeta, wn)
+    G = control.c2d(control.tf([K], [tau, 1.0], name="G"), h)
+    n = int(round(horizon / h)) + 1
+    t_step = 0.2
+    r = np.where(np.arange(n) * h >= t_step - 1e-12, r0 + step, r0)
+    loop = simulate_pid(G, d.Kp, d.Ti, h=h, r=r, umin=-umax, umax=umax, aw=aw, u0=r0 / K,
+                        bumpless=True)
+    os_loop = loop.overshoot(y_start=r0)
+    text = "\n".join([
+        f"Kp = {d.Kp:.4f}   Ti = {d.Ti:.5f} s   (zeta = {zeta:.3f}, wn = {wn:.2f} rad/s)",
+        f"overshoot (3.27, no zero): {d.target_overshoot:6.2f} %",
+        f"overshoot, true linear:    {d.true_overshoot:6.2f} %",
+        f"overshoot, discrete loop with +/-{umax:g} V, aw = {aw}: {os_loop:6.2f} %",
+        f"actuator clamped for {loop.saturated_time():.3f} s, max |v| = {np.abs(loop.v).max():.2f} V",
+    ])
+    return PIExplore(d, loop, text, os_loop, t_step)
+
+
+def pi_explorer_widget(zeta: float = 0.5912, wn: float = 10.0, step: float = 2.0,
+                       aw: str = "none"):
+    """Slider panel (``labkit.sliders.Panel``): zeta, wn, the reference step and the
+    anti-windup mode, with the loop's response and control signal. Display ``panel.widget``."""
+    import io
+
+    import ipywidgets as w
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from labkit.sliders import Panel, check_range
+
+    style = {"description_width": "110px"}
+    layout = w.Layout(width="340px")
+    controls = {
+        "zeta": w.FloatSlider(value=check_range("zeta", zeta, 0.3, 1.5), min=0.3, max=1.5,
+                              step=0.01, description="zeta", continuous_update=False,
+                              style=style, layout=layout),
+        "wn": w.FloatSlider(value=check_range("wn", wn, 5.0, 40.0), min=5.0, max=40.0,
+                            step=0.5, description="wn [rad/s]", continuous_update=False,
+                            style=style, layout=layout),
+        "step": w.FloatSlider(value=check_range("step", step, 0.5, 12.0), min=0.5, max=12.0,
+                              step=0.5, description="step of r [V]", continuous_update=False,
+                              style=style, layout=layout),
+        "aw": w.Dropdown(options=["none", "clamp", "backcalc"], value=aw,
+                         description="anti-windup", style=style, layout=layout),
+    }
+
+    def render(v):
+        res = pi_explore(v["zeta"], v["wn"], step=v["step"], aw=v["aw"])
+        fig = Figure(figsize=(5.5, 3.6), dpi=72)
+        FigureCanvasAgg(fig)
+        a1, a2 = fig.subplots(2, 1, sharex=True)
+        lp = res.loop
+        a1.plot(lp.t, lp.y, label="y")
+        a1.plot(lp.t, lp.r, ":", color="gray", label="r")
+        a2.plot(lp.t, lp.u, label="u (clamped)")
+        a2.plot(lp.t, lp.v, "--", lw=0.8, label="v (PI output)")
+        a1.set_ylabel("tach [V]")
+        a2.set_ylabel("u [V]")
+        a2.set_xlabel("t [s]")
+        a1.legend(fontsize=7)
+        a2.legend(fontsize=7)
+        fig.tight_layout()
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png")
+        return buf.getvalue(), res.readout
+
+    return Panel(controls, render, title="<b>Chapter 2</b>: PI by matching, amplifier +/-15 V")
