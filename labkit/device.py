@@ -324,9 +324,13 @@ class VirtualFirmware:
 
     def advance(self, n: int = 1) -> None:
         """Run ``n`` control periods (ISR ticks)."""
+        with np.errstate(all="ignore"):           # overflow to Inf is the guard's business
+            self._advance(int(n))
+
+    def _advance(self, n: int) -> None:
         board, plant, Ts = self.board, self.plant, self.Ts
         wd_steps = self.wd_ms * self.rate / 1000.0
-        for _ in range(int(n)):
+        for _ in range(n):
             if self.state == "RUN" and self.steps - self._last_cmd >= wd_steps:
                 self._trip("WATCHDOG")
             if self.state == "RUN":
@@ -802,7 +806,7 @@ class Device:
                 "log": str(self.log_path) if self.log_path else None}
         if self.firmware is not None:
             meta["bench"] = getattr(self.firmware.plant, "name", "plant")
-        if not rec:
+        if not rec:                               # a Capture needs one row: NaN, flagged
             rec = [(0, float("nan"), float("nan"), float("nan"))]
             meta["empty"] = True
         arr = np.array(rec, dtype=float)

@@ -405,3 +405,22 @@ def test_interpreter_exit_stops_the_actuator():
         assert bench.fw.state == "IDLE" and bench.fw.u == 0.0
     finally:
         bench.close()
+
+
+def test_nan_guard_trips_fault_nan(dev):
+    dev.upload(PID(3e38, 0.0, 0.0, 0.0, 0.0, 0.0, 5.0, 0))  # kp*e overflows to +Inf
+    with pytest.raises(DeviceFaultError) as ei:
+        dev.run(0.1, ref=2.0)
+    assert ei.value.fault == "NAN"
+    assert ei.value.capture.meta["empty"]                   # tripped before the first frame
+    assert dev.status()["fault"] == "NAN" and dev.firmware.u == 0.0
+
+
+def test_line_length_limit_is_96_with_the_newline(dev):
+    line = "PING" + " " * 91                                  # 95 characters + '\n' = 96
+    dev._send(line.encode() + b"\n")
+    while not dev._replies:
+        dev._pump()
+    assert dev._replies.popleft() == "OK PING"
+    assert _err(dev, (line + " ").encode() + b"\n") == "TOOLONG"   # 97
+    assert dev.status()["state"] == "IDLE"
