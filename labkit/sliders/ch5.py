@@ -27,7 +27,7 @@ import numpy as np
 
 from labkit import LabkitError
 from labkit.design.statefeedback import robust_tracking, simulate_ss
-from labkit.sliders import SliderError, check_range
+from labkit.sliders import check_range
 from labkit.zplane import ExplorerView, FigureOfMerit, readout, step_figures
 
 
@@ -175,14 +175,15 @@ def update(state: Ch5State, zeta: float = 0.8, wn: float = 30.0, p3: float = 0.9
     fm = step_figures(t[:k_load], y[:k_load] / state.r_step, band=state.band, yfinal=1.0)
     dip = float(state.r_step - np.min(y[k_load:])) if k_load < n else nan
     sep = d.separation_error()
+    umax, umin = float(np.max(u)) + 0.0, float(np.min(u)) + 0.0     # no "-0.00" readout
     figs = _figures(state, fm["overshoot"], fm["settling_time"], fm["rise_time"], dip,
-                    float(np.max(u)), float(np.min(u)), sep)
+                    umax, umin, sep)
     passed = all(f.passed for f in figs if f.passed is not None)
     text = readout(figs, title=title)
     poles["closed loop"] = d.closed_loop_eigs()
     return Ch5Result(True, "", cp, op, d.K, d.ki, d.L, sep, fm["overshoot"],
-                     fm["settling_time"], fm["rise_time"], dip, float(np.max(u)),
-                     float(np.min(u)), bool(passed), figs, text, t, y, u,
+                     fm["settling_time"], fm["rise_time"], dip, umax, umin, bool(passed),
+                     figs, text, t, y, u,
                      np.linalg.norm(sim["x"] - sim["xh"], axis=1), poles, {}, design=d)
 
 
