@@ -14,7 +14,7 @@ def __getattr__(name):  # lazy: keep ``import labkit.design`` light
         "pi_tustin": "pid", "pid_tustin": "pid", "pi_matching": "pid",
         "pd_tustin": "pid", "pid_three_part": "pid", "pid_vector": "pid",
         "pid_continuous": "pid", "pi_cancellation": "pid", "zoh_first_order": "pid",
-        "simulate_pid": "pid", "pid_controller": "pid",
+        "simulate_pid": "pid", "pid_controller": "pid", "pi_explore": "pid",
         "leadlag_cancel": "leadlag",
         "rst_place": "rst",
         "robust_tracking": "statefeedback", "state_feedback": "statefeedback",

@@ -22,6 +22,11 @@ has one at s = -1/Ti; :func:`pi_cancellation` (Ti = tau); :func:`zoh_first_order
 :func:`simulate_pid` runs the discrete loop (float64, for teaching; the float32 firmware-exact
 controller is ``labkit.controllers.PID``) with actuator saturation, anti-windup by clamping
 (conditional integration) or back-calculation, and a bumpless start.
+
+For the firmware: :func:`pid_vector` (the PID parameter vector of firmware/PROTOCOL.md section 3)
+and :func:`pid_controller` / :meth:`PIDesign.controller` (the ``labkit.controllers.PID`` that
+``labkit.device`` uploads and ``labkit.export`` writes). :func:`pi_explore` is the callback of
+the chapter-2 slider panel :func:`pi_explorer_widget`.
 """
 
 from __future__ import annotations
