@@ -137,7 +137,8 @@ class VirtualFirmware:
         self.wd_ms = 1000
         self.shadow = [0.0] * ctl.LK_SHADOW_SIZE
         self._shadow_end = 0
-        self.committed: dict[str, ctl.Controller] = {self.header.TYPE: self.header.copy()}
+        #: The committed coefficient set (one slot, as in the C firmware): header at boot.
+        self.coef: ctl.Controller | None = self.header.copy()
         self.mode = self.header.TYPE
         self.ref = 0.0
         self.u_open = 0.0
@@ -217,7 +218,7 @@ class VirtualFirmware:
     def _c_mode(self, args):
         self._nargs(args, 1, "MODE OPEN|PID|SOS|RST|SS")
         if args[0] not in MODES:
-            raise _Err("RANGE", f"unknown mode {args[0][:16]}")
+            raise _Err("SYNTAX", "usage: MODE OPEN|PID|SOS|RST|SS")
         if self.state != "IDLE":
             raise _Err("STATE", f"MODE only in IDLE (state {self.state})")
         self.mode = args[0]
@@ -238,7 +239,9 @@ class VirtualFirmware:
         self._nargs(args, 1, "COMMIT PID|SOS|RST|SS")
         ctype = args[0]
         if ctype not in ctl.CLASSES:
-            raise _Err("RANGE", f"unknown controller type {ctype[:16]}")
+            raise _Err("SYNTAX", "usage: COMMIT PID|SOS|RST|SS")
+        if self.state == "RUN" and ctype != self.mode:
+            raise _Err("STATE", "COMMIT of another type while RUN")
         written, self._shadow_end = self._shadow_end, 0
         try:
             need = ctl.vector_size(ctype, self.shadow[:max(written, 3)])
@@ -247,8 +250,8 @@ class VirtualFirmware:
             c = ctl.from_vector(ctype, self.shadow[:need])
         except ctl.CoefficientError as exc:
             raise _Err("BADCOEF", str(exc)[:70]) from None
-        self.committed[ctype] = c
-        if self.state == "RUN" and self.mode == ctype:
+        self.coef = c
+        if self.state == "RUN":
             self.active = c.copy()                       # swapped in between two samples
         return f"OK COMMIT {ctype}"
 
@@ -276,9 +279,9 @@ class VirtualFirmware:
         if self.state != "IDLE":
             raise _Err("STATE", f"START only in IDLE (state {self.state})")
         if self.mode != "OPEN":
-            if self.mode not in self.committed:
-                raise _Err("STATE", f"no {self.mode} coefficients committed")
-            self.active = self.committed[self.mode].copy()
+            if self.coef is None or self.coef.TYPE != self.mode:
+                raise _Err("STATE", f"no {self.mode} coefficients: P + COMMIT first")
+            self.active = self.coef.copy()
         self.state = "RUN"
         self.seq = 0
         return "OK START"
@@ -288,26 +291,25 @@ class VirtualFirmware:
         if self.state == "RUN":
             self.state = "IDLE"
         self.u = self.plant.safe_u
+        self.u_open = 0.0
         return "OK STOP"
 
     def _c_clear(self, args):
         self._nargs(args, 0, "CLEAR")
         if self.state == "SAFE":
             self.state = "IDLE"
-            self.fault = "NONE"
+        self.fault = "NONE"
         return "OK CLEAR"
 
     def _c_selftest(self, args):
         self._nargs(args, 0, "SELFTEST")
-        if self.state == "RUN":
-            raise _Err("STATE", "SELFTEST only when not running")
         from labkit.export import golden_vectors
 
         r, y, u = golden_vectors(self.header, self.board)
         got = ctl.run(self.header.copy(), r, y)
         bad = np.flatnonzero(got != u)
         if bad.size:
-            return f"OK SELFTEST fail k={int(bad[0])}"
+            raise _Err("SELFTEST", f"fail k={int(bad[0])}")
         return f"OK SELFTEST pass n={u.size}"
 
     _COMMANDS = {"VER?": _c_ver, "STATUS?": _c_status, "PING": _c_ping, "MODE": _c_mode,
@@ -678,10 +680,7 @@ class Device:
 
     def selftest(self) -> str:
         """Run ``SELFTEST`` (golden vector of the compiled header); returns the reply."""
-        rep = self.command("SELFTEST")
-        if rep.tokens and rep.tokens[0] != "pass":
-            raise DeviceError("SELFTEST", " ".join(rep.tokens), "SELFTEST")
-        return rep.line
+        return self.command("SELFTEST").line     # ERR SELFTEST fail k=... raises DeviceError
 
     def upload(self, controller: ctl.Controller, select: bool = True) -> None:
         """Upload a controller: ``P`` chunks of its vector, ``COMMIT type`` and, with

@@ -132,11 +132,14 @@ def test_unstable_coefficients_refused(dev):
     with pytest.raises(DeviceError) as ei:
         dev.command("COMMIT", "SOS")
     assert ei.value.code == "BADCOEF" and "unstable" in ei.value.text
-    assert "SOS" not in dev.firmware.committed
+    assert dev.firmware.coef.TYPE == "PID"                  # the old set stays in use
     dev.command("P", 0, *good.vector()[:4])                 # too few values
     with pytest.raises(DeviceError, match="wrong size"):
         dev.command("COMMIT", "PID")
-    assert np.array_equal(dev.firmware.committed["PID"].vector(), good.vector())
+    assert np.array_equal(dev.firmware.coef.vector(), good.vector())
+    dev.set_mode("SOS")
+    with pytest.raises(DeviceError, match="no SOS coefficients"):
+        dev.start()
 
 
 def test_log_holds_every_frame_and_stop_at_close(tmp_path):
