@@ -1,0 +1,202 @@
+"""Real-browser test of the chapter-4 sliders: JupyterLab + headless Debian Chromium (Playwright).
+
+JupyterLab is started on a free local port over a temporary copy of the chapter-4 notebook
+(its own config, runtime, settings and workspace folders, so nothing of the user's is read or
+written). Chromium (``/usr/bin/chromium``, never downloaded) opens the notebook, runs all
+cells, moves the zeta slider with the keyboard on its handle, and the test checks that the
+figures-of-merit readout becomes exactly what ``labkit.sliders.ch4.update`` computes for the
+new slider value. Skipped when Chromium or Playwright is missing, except under CI (``CI``
+set), where that is a failure.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from labkit.paths import PROJECT_ROOT
+
+CHROMIUM = Path("/usr/bin/chromium")
+NOTEBOOK = PROJECT_ROOT / "notebooks" / "04_pole_placement.ipynb"
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run",
+                 "--disable-quic"]
+ZETA_PRESSES = 15          # ArrowRight presses on the zeta handle (step 0.005 each)
+
+
+def _need(condition: bool, reason: str):
+    if not condition:
+        if os.environ.get("CI"):
+            pytest.fail(reason + " and CI is set: the browser test must run in CI")
+        pytest.skip(reason)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait_http(url: str, proc: subprocess.Popen, timeout: float, log: Path) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            tail = log.read_text(errors="replace")[-3000:]
+            raise RuntimeError(f"jupyter lab exited with code {proc.returncode}:\n{tail}")
+        try:
+            with urllib.request.urlopen(url, timeout=2) as r:
+                if r.status == 200:
+                    return
+        except OSError:
+            pass
+        time.sleep(0.3)
+    raise TimeoutError(f"jupyter lab did not answer {url} within {timeout:.0f} s")
+
+
+@pytest.fixture
+def lab_server(tmp_path):
+    """A JupyterLab server over a temporary copy of the chapter-4 notebook."""
+    root = tmp_path / "root"
+    root.mkdir()
+    shutil.copy(NOTEBOOK, root / NOTEBOOK.name)
+    port, token = _free_port(), secrets.token_hex(16)
+    env = dict(os.environ)
+    env.update(JUPYTER_CONFIG_DIR=str(tmp_path / "config"),
+               JUPYTER_RUNTIME_DIR=str(tmp_path / "runtime"),
+               JUPYTERLAB_SETTINGS_DIR=str(tmp_path / "settings"),
+               JUPYTERLAB_WORKSPACES_DIR=str(tmp_path / "workspaces"),
+               PYTHONPATH=str(PROJECT_ROOT) + os.pathsep + env.get("PYTHONPATH", ""))
+    log = open(tmp_path / "jupyter.log", "wb")
+    cmd = [sys.executable, "-m", "jupyterlab", "--no-browser", f"--port={port}",
+           "--ip=127.0.0.1", f"--IdentityProvider.token={token}",
+           f"--ServerApp.root_dir={root}", "--ServerApp.port_retries=0",
+           "--LabApp.news_url=", "--LabApp.extension_manager=readonly",
+           "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate"]
+    if hasattr(os, "geteuid") and os.geteuid() == 0:
+        cmd.append("--allow-root")       # containers and CI runners often run as root
+    proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=log, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+    try:
+        _wait_http(f"http://127.0.0.1:{port}/api/status?token={token}", proc, timeout=45,
+                   log=tmp_path / "jupyter.log")
+        yield f"http://127.0.0.1:{port}", token, tmp_path / "jupyter.log"
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGTERM)
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(timeout=5)
+        log.close()
+
+
+def _wait_kernel_idle(page, timeout: float = 60.0) -> None:
+    """Accept the "Select Kernel" dialog if JupyterLab shows it, wait for an idle kernel."""
+    idle = page.locator(".jp-StatusBar-TextItem", has_text="| Idle")
+    accept = page.locator(".jp-Dialog .jp-mod-accept")
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if accept.count():
+            accept.first.click()
+        elif idle.count():
+            time.sleep(0.5)                  # a dialog may still be on its way
+            if not accept.count() and idle.count():
+                return
+        time.sleep(0.2)
+    raise TimeoutError("the notebook's kernel did not become idle")
+
+
+def _run_all(page, attempts: int = 3) -> None:
+    """Run > Run All Cells, and make sure the kernel really started on the first cell (a
+    click while the kernel is still connecting is dropped by JupyterLab): retry if not."""
+    first_prompt = page.locator(".jp-CodeCell .jp-InputPrompt").first
+    busy = page.locator(".jp-StatusBar-TextItem", has_text="| Busy")
+    for _ in range(attempts):
+        _wait_kernel_idle(page)
+        page.locator(".lm-MenuBar-itemLabel", has_text="Run").first.click()
+        page.locator("li.lm-Menu-item[data-command='runmenu:run-all']").click()
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            text = first_prompt.inner_text()
+            if busy.count() or "*" in text or any(ch.isdigit() for ch in text):
+                return
+            time.sleep(0.3)
+    raise TimeoutError("Run All Cells did not start the notebook's kernel")
+
+
+def _readout(page) -> str:
+    return page.locator(".lk-readout pre").inner_text().strip()
+
+
+def test_chapter4_slider_in_browser(lab_server):
+    _need(CHROMIUM.exists(), f"{CHROMIUM} not found (apt-get install chromium)")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        _need(False, "playwright is not installed (pip install playwright)")
+    from labkit.sliders import ch4
+
+    base, token, _log = lab_server
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS,
+                                     headless=True)
+        try:
+            page = browser.new_page(viewport={"width": 1400, "height": 1000})
+            page.set_default_timeout(60_000)
+            page.goto(f"{base}/lab/tree/{NOTEBOOK.name}?token={token}")
+            page.wait_for_selector(".jp-NotebookPanel .jp-Cell", state="attached")
+            _run_all(page)
+
+            readout = page.locator(".lk-readout pre")
+            try:
+                readout.wait_for(state="attached", timeout=90_000)
+            except Exception:
+                page.screenshot(path=str(_log.parent / "failure.png"))
+                raise
+            before = _readout(page)
+            assert "overshoot" in before
+
+            zeta_box = page.locator(".lk-slider-zeta")
+            zeta0 = float(zeta_box.locator(".widget-readout").inner_text())
+            wn = float(page.locator(".lk-slider-wn .widget-readout").inner_text())
+            expected0 = ch4.update(ch4.default_state(), zeta=zeta0, wn=wn, Ts=1e-3)
+            assert before == expected0.readout
+
+            handle = zeta_box.locator(".noUi-handle")
+            handle.focus()
+            for _ in range(ZETA_PRESSES):
+                handle.press("ArrowRight")
+            zeta1 = round(zeta0 + 0.005 * ZETA_PRESSES, 3)
+            page.wait_for_function(
+                "z => document.querySelector('.lk-slider-zeta .widget-readout')"
+                ".textContent.trim() === z", arg=f"{zeta1:.3f}", timeout=30_000)
+            expected = ch4.update(ch4.default_state(), zeta=zeta1, wn=wn, Ts=1e-3)
+            title = expected.readout.splitlines()[0]
+            page.wait_for_function(
+                "t => { const e = document.querySelector('.lk-readout pre');"
+                " return e && e.textContent.startsWith(t); }", arg=title, timeout=30_000)
+            # let the kernel finish the queued moves: the readout must settle on zeta1
+            page.wait_for_function(
+                "t => document.querySelector('.lk-readout pre').textContent.trim() === t",
+                arg=expected.readout, timeout=30_000)
+            after = _readout(page)
+        finally:
+            browser.close()
+
+    assert after == expected.readout
+    assert after != before
+    # the design says: more damping, less overshoot (7.70 % -> 4.39 % at zeta 0.70)
+    assert expected.overshoot < expected0.overshoot
+    ov_line = next(line for line in after.splitlines() if line.startswith("overshoot"))
+    assert f"{expected.overshoot:.2f} %" in ov_line and ov_line.endswith("PASS")
