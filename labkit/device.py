@@ -531,6 +531,7 @@ class Device:
         self._last_k: int | None = None
         self.log_path: Path | None = None
         self._log = None
+        self.info: dict = {}
         self._finalizer = weakref.finalize(self, _emergency_stop, transport)
         try:
             self._handshake(boot_wait)
@@ -556,7 +557,11 @@ class Device:
                 break
         self._replies.clear()
         try:
-            rep = self.command("VER?")
+            self._t.reset_input_buffer()          # whatever a former session left behind
+        except OSError:
+            pass
+        try:
+            rep = self.command("VER?", _skip_stale=True)
         except DeviceTimeoutError as exc:
             raise DeviceTimeoutError(
                 f"{exc}. Is the labkit firmware flashed on {self.port} (see "
@@ -574,7 +579,7 @@ class Device:
             raise ProtocolError(f"malformed VER? reply {rep.line!r} from {self.port}: "
                                 f"{exc}") from None
         self.Ts = 1.0 / self.rate
-        self.command("STOP")                      # a known state whatever ran before
+        self.command("STOP", _skip_stale=True)    # a known state whatever ran before
         self._session = True
 
     def _send(self, line: bytes) -> None:
@@ -623,6 +628,8 @@ class Device:
         return nframes
 
     def _on_frame(self, f, rows) -> None:
+        if not self._session:                     # a stream left running by a former session
+            return
         if self._k0 is None:
             self._k0 = f.k
         rel = f.k - self._k0
@@ -633,20 +640,26 @@ class Device:
         self._log_t_next = t + self.Ts
         rows.append((t, f.r, f.y, f.u, f.seq, self._run_no))
 
-    def command(self, word: str, *args) -> "Reply":  # noqa: F821 (protocol.Reply)
+    def command(self, word: str, *args, _skip_stale: bool = False) -> "Reply":  # noqa: F821
         """Send one command line and wait for its reply (frames arriving meanwhile are
         recorded and logged). ``ERR`` raises :class:`DeviceError` with its ``code``."""
         line = format_command(word, *args)
         text = line.decode().strip()
+        want = text.split()[0].rstrip("?")
         self._send(line)
         clock = self._t.clock
         deadline = clock() + self.timeout
-        while not self._replies:
-            if clock() > deadline:
-                raise DeviceTimeoutError(f"no reply to {text!r} within {self.timeout:g} s "
-                                         f"from {self.port}")
-            self._pump()
-        return parse_reply(self._replies.popleft(), command=text)
+        while True:
+            while not self._replies:
+                if clock() > deadline:
+                    raise DeviceTimeoutError(f"no reply to {text!r} within {self.timeout:g} s "
+                                             f"from {self.port}")
+                self._pump()
+            reply = self._replies.popleft()
+            toks = reply.split()
+            if _skip_stale and toks[:1] == ["OK"] and toks[1:2] != [want]:
+                continue                          # the answer to an earlier command
+            return parse_reply(reply, command=text)
 
     # -- simple commands ------------------------------------------------------------------
     def version(self) -> dict:

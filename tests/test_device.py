@@ -427,3 +427,12 @@ def test_line_length_limit_is_96_with_the_newline(dev):
     assert dev._replies.popleft() == "OK PING"
     assert _err(dev, (line + " ").encode() + b"\n") == "TOOLONG"   # 97
     assert dev.status()["state"] == "IDLE"
+
+
+def test_connect_to_a_device_left_streaming():
+    fw = D.VirtualFirmware(D._plant_for(None))
+    fw.receive(b"MODE OPEN\nU 1.0\nSTART\n")                  # a former session left it running
+    fw.advance(50)                                           # replies + frames still queued
+    d = D.Device(D.VirtualSerial(fw), firmware=fw)
+    assert fw.state == "IDLE" and d.status()["state"] == "IDLE"   # the handshake stopped it
+    d.close()
