@@ -1,0 +1,64 @@
+"""Firmware benchmarks, measured on the real ATmega328P ELF in simavr (firmware/sim/lk_sim).
+
+``run()`` builds the Arduino ELF and the simavr harness (``make -C firmware arduino sim``),
+runs the harness's test mode (a 1 kHz PI loop on the seed-001 plant streamed for 10 s of
+simulated time, then each controller type for 0.2 s with the cycle marker on PB0) and yields:
+
+- ``avr_cycles_pid``, ``avr_cycles_sos2``, ``avr_cycles_rst4``, ``avr_cycles_ss_observer``:
+  CPU cycles of one control step (the longest seen; nested UART/timer interrupts excluded),
+  against the budget of 16000 cycles per period at 1 kHz and 16 MHz;
+- ``stream_loss_frames``: frames lost in the 10 s stream (sequence gaps + CRC failures);
+- ``stream_link_utilisation``: bytes sent x 10 bits / (115200 baud x 10 s);
+- ``avr_stack_margin``: RAM bytes the stack never reached (painted at boot).
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+from labkit import LabkitError
+
+FIRMWARE = Path(__file__).resolve().parent.parent.parent / "firmware"
+UNITS_DETAIL = {
+    "avr_cycles_pid": "PID (seed 001 eq. 3.19), budget 16000 cycles at 1 kHz",
+    "avr_cycles_sos2": "2 second-order sections (seed 000 lead-lag + low-pass)",
+    "avr_cycles_rst4": "RST with deg R = deg S = deg T = 4",
+    "avr_cycles_ss_observer": "state feedback + integrator + observer, n = 2",
+    "stream_loss_frames": "1 kHz loop streamed for 10 s of simulated time",
+    "stream_link_utilisation": "share of the 115200 baud link used by frames and replies",
+    "avr_stack_margin": "RAM never reached by the stack",
+}
+
+
+def measure(stream_seconds: float = 10.0) -> dict[str, tuple[float, str]]:
+    """Build and run the harness; ``{name: (value, unit)}`` from its METRIC lines."""
+    for tool in ("make", "avr-gcc", "gcc"):
+        if shutil.which(tool) is None:
+            raise LabkitError(f"the firmware benchmarks need {tool!r} (see firmware/README.md)")
+    build = subprocess.run(["make", "-s", "-C", str(FIRMWARE), "arduino", "sim"],
+                           capture_output=True, text=True)
+    if build.returncode != 0:
+        raise LabkitError("make -C firmware arduino sim failed:\n" + build.stderr[-2000:])
+    b = FIRMWARE / "build"
+    stack_end = (b / "avr" / "stack_end.txt").read_text().strip()
+    proc = subprocess.run([str(b / "sim" / "lk_sim"), str(b / "avr" / "labkit_fw.elf"), "test",
+                           "--stack-end", stack_end, "--stream-seconds", str(stream_seconds)],
+                          capture_output=True, text=True, timeout=300)
+    out = {}
+    for line in proc.stdout.splitlines():
+        parts = line.split()
+        if len(parts) == 4 and parts[0] == "METRIC":
+            out[parts[1]] = (float(parts[2]), parts[3])
+    missing = [k for k in UNITS_DETAIL if k not in out]
+    if missing:
+        raise LabkitError(f"lk_sim did not report {', '.join(missing)}:\n{proc.stdout[-2000:]}"
+                          f"{proc.stderr[-1000:]}")
+    return out
+
+
+def run():
+    for name, (value, unit) in measure().items():
+        yield {"name": name, "value": value, "unit": unit,
+               "detail": UNITS_DETAIL.get(name, "")}

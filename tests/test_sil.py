@@ -1,0 +1,278 @@
+"""Software in the loop: the real ATmega328P ELF in simavr (firmware/sim/lk_sim, real time),
+closed with the seed-001 plant 1.2592/(0.21 s + 1) (example 4.1), its UART on a
+pseudo-terminal, driven by labkit.device over pyserial exactly as a board on USB.
+
+- handshake, upload of the cancellation PI of seed 001 3.2.2 (Kp = 0.3335, Ti = tau = 0.21 s,
+  errata: 0 % overshoot), reference step, stream; the streamed response matches labkit's
+  closed-loop simulation (the same float32 controller on the ZOH plant with the board's
+  10-bit ADC and 8-bit PWM) and python-control's linear closed loop within the quantisation;
+- faults: silent host -> SAFE within the watchdog time; garbage bytes and truncated commands
+  -> ERR and no actuation; unstable coefficients refused; MCU reset mid-stream ->
+  DeviceResetError and the log holds every sample received before it.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+FIRMWARE = Path(__file__).resolve().parent.parent / "firmware"
+BUILD = FIRMWARE / "build"
+K, TAU, TS = 1.2592, 0.21, 1e-3
+DT_PLANT = 50e-6                    # the harness steps the plant every 50 us of MCU time
+
+
+def _need_tools():
+    missing = [t for t in ("make", "avr-gcc", "gcc") if shutil.which(t) is None]
+    if missing:
+        msg = f"SIL needs {', '.join(missing)}"
+        if os.environ.get("CI"):
+            pytest.fail(msg + " (CI installs them: .ci/run)")
+        pytest.skip(msg)
+
+
+@pytest.fixture(scope="module")
+def built():
+    _need_tools()
+    proc = subprocess.run(["make", "-s", "-C", str(FIRMWARE), "arduino", "sim"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return BUILD / "sim" / "lk_sim", BUILD / "avr" / "labkit_fw.elf"
+
+
+def _plant_file(path: Path) -> Path:
+    """The plant for the harness: exact ZOH of K/(tau s + 1) at DT_PLANT (python-control)."""
+    import control as ct
+
+    G = ct.ss(ct.tf([K], [TAU, 1.0], name="G"))
+    Gd = ct.c2d(G, DT_PLANT, "zoh")
+    A, B, C, D = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (Gd.A, Gd.B, Gd.C, Gd.D))
+    n = A.shape[0]
+    def row(M):
+        return " ".join(repr(float(v)) for v in M.ravel())
+
+    text = f"dt {DT_PLANT!r} n {n}\nA {row(A)}\nB {row(B)}\nC {row(C)}\nD {row(D[:1, :1])}\n"
+    path.write_text(text)
+    return path
+
+
+class Harness:
+    """lk_sim in pty mode, started and stopped by its own process id."""
+
+    def __init__(self, sim: Path, elf: Path, plant: Path):
+        self.proc = subprocess.Popen([str(sim), str(elf), "pty", "--plant", str(plant)],
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     text=True)
+        self.port = None
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:
+            line = self.proc.stdout.readline()
+            if not line:
+                break
+            if line.startswith("PTY "):
+                self.port = line.split()[1]
+                break
+        if self.port is None:
+            self.stop()
+            raise RuntimeError("lk_sim did not print its pty: " + self.proc.stderr.read())
+        time.sleep(0.05)                   # the firmware boots (banner) before the host opens
+
+    def reset_mcu(self):
+        self.proc.send_signal(signal.SIGUSR1)
+
+    def stop(self):
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+
+@pytest.fixture
+def harness(built, tmp_path):
+    sim, elf = built
+    h = Harness(sim, elf, _plant_file(tmp_path / "plant.txt"))
+    yield h
+    h.stop()
+
+
+def _pi():
+    from labkit import controllers as lc
+
+    return lc.PID.from_gains(0.3335, TAU, h=TS, umin=0.0, umax=5.0, aw="conditional")
+
+
+def _connect(port, log):
+    from labkit import device
+
+    return device.connect(port=port, log=log, timeout=3.0, boot_wait=0.0)
+
+
+def _quantised_loop(ctrl, r, n):
+    """labkit's closed-loop simulation of the board: the float32 controller
+    (labkit.controllers), y through the 10-bit ADC (0..5 V), u through the 8-bit PWM
+    (0..5 V), plant by exact ZOH at Ts (python-control)."""
+    import control as ct
+
+    Gd = ct.c2d(ct.ss(ct.tf([K], [TAU, 1.0])), TS, "zoh")
+    a, b, c = float(Gd.A[0, 0]), float(Gd.B[0, 0]), float(Gd.C[0, 0])
+    ctrl.reset()
+    x = 0.0
+    ys, us = np.empty(n), np.empty(n)
+    for k in range(n):
+        y = c * x
+        code = min(max(int(y / 5.0 * 1024.0), 0), 1023)
+        yq = np.float32(code) * np.float32(5.0 / 1024.0)
+        u = float(ctrl.step(r, yq))
+        duty = min(max(int(u * 255.0 / 5.0 + 0.5), 0), 255)
+        uq = duty * 5.0 / 255.0
+        ys[k], us[k] = float(yq), uq
+        x = a * x + b * uq
+    return ys, us
+
+
+def test_sil_step_matches_simulation(harness, tmp_path):
+    import control as ct
+
+    log = tmp_path / "sil.csv"
+    with _connect(harness.port, log) as dev:
+        info = dev.version()
+        assert (info["target"], info["proto"], info["rate"]) == ("avr", "1", "1000")
+        assert dev.board.adc_bits == 10 and dev.board.pwm_bits == 8
+        assert dev.selftest().startswith("OK SELFTEST pass")   # the header's golden vector
+        dev.upload(_pi())
+        assert dev.status()["mode"] == "PID"
+        cap = dev.run(2.0, ref=1.0)
+    assert cap.meta["lost"] == 0 and cap.meta["corrupt"] == 0
+    n = len(cap.t)
+    assert n == 2000
+    assert np.allclose(np.diff(cap.t), TS)
+    y, u = cap["y"], cap["u"]
+    assert np.all(cap["r"] == 1.0)
+    # labkit's quantised closed loop of the same design
+    ys, us = _quantised_loop(_pi(), 1.0, n)
+    err_q = np.max(np.abs(y - ys))
+    # python-control's linear closed loop: C(z) = kp + ki (z + 1)/(z - 1) (Tustin, eq. 3.19)
+    pi = _pi()
+    kp, ki = float(pi.kp), float(pi.ki)
+    C = ct.tf([kp + ki, ki - kp], [1.0, -1.0], TS, name="C")
+    Gd = ct.c2d(ct.tf([K], [TAU, 1.0]), TS, "zoh")
+    T = ct.feedback(C * Gd, 1, name="T")
+    _, yl = ct.step_response(T, T=np.arange(n) * TS)
+    err_l = np.max(np.abs(y - yl))
+    adc_lsb, pwm_lsb = 5.0 / 1024, 5.0 / 255
+    # within the quantisation: a few ADC steps, plus the PWM step through the plant gain
+    assert err_q < 3 * adc_lsb + K * pwm_lsb, err_q
+    assert err_l < 3 * adc_lsb + K * pwm_lsb, err_l
+    # the cancellation PI: first order with tau_cl = tau/(K Kp) = 0.5 s, no overshoot
+    assert np.max(y) < 1.0 + 2 * adc_lsb
+    i63 = int(np.argmax(y >= 1.0 - np.exp(-1.0)))
+    assert abs(cap.t[i63] - TAU / (K * 0.3335)) < 0.02
+    # the log holds every sample, as received
+    from labkit.capture import load
+
+    logged = load(log)
+    assert len(logged.t) >= n                     # + the frames that came with STOP's reply
+    assert np.array_equal(logged["y"][:n], y)
+    print(f"SIL vs quantised simulation: max |dy| = {err_q * 1e3:.1f} mV; "
+          f"vs linear closed loop: {err_l * 1e3:.1f} mV")
+
+
+def test_sil_watchdog_silent_host(harness, tmp_path):
+    from labkit import device
+
+    with _connect(harness.port, tmp_path / "wd.csv") as dev:
+        dev.upload(_pi())
+        dev.set_watchdog(200)
+        dev.set_reference(1.0)
+        dev.start()
+        with pytest.raises(device.DeviceFaultError) as exc:
+            dev.read(1.0, feed_watchdog=False)         # the host stays silent
+        assert exc.value.fault == "WATCHDOG"
+        cap = exc.value.capture
+        # frames stop after WD = 200 ms of silence (200 periods after the last command)
+        assert 190 <= len(cap.t) <= 205, len(cap.t)
+        st = dev.status()
+        assert (st["state"], st["fault"]) == ("SAFE", "WATCHDOG")
+        assert "# FAULT WATCHDOG" in dev.messages
+        with pytest.raises(device.DeviceError) as e2:
+            dev.start()
+        assert e2.value.code == "STATE"
+        dev.clear()
+        assert dev.status()["state"] == "IDLE"
+
+
+def test_sil_garbage_and_truncated_commands(harness):
+    import serial
+
+    ser = serial.Serial(harness.port, 115200, timeout=0.5)
+    try:
+        ser.reset_input_buffer()
+
+        def ask(raw: bytes) -> str:
+            ser.write(raw)
+            return ser.readline().decode("ascii", "replace").strip()
+
+        assert ask(b"\x00\x81garbage\xfe\xa5\n").startswith("ERR SYNTAX")
+        assert ask(b"P 0\n").startswith("ERR SYNTAX")           # truncated
+        assert ask(b"REF\n").startswith("ERR SYNTAX")
+        assert ask(b"STAR\n").startswith("ERR UNKNOWN")
+        assert ask(b"U 1e9999\n").startswith("ERR RANGE")
+        assert ask(b"X" * 120 + b"\n").startswith("ERR TOOLONG")
+        status = ask(b"STATUS?\n")
+        assert "state=IDLE" in status and "fault=NONE" in status, status
+        time.sleep(0.05)
+        assert ser.in_waiting == 0                              # no frames: nothing runs
+    finally:
+        ser.close()
+
+
+def test_sil_unstable_coefficients_refused(harness):
+    from labkit import device
+
+    with _connect(harness.port, False) as dev:
+        # PID with the derivative filter pole ad = 1.5 (outside the unit circle)
+        dev.command("P", "0", "0.3335", "0.0008", "1.5", "2.668", "0", "0", "5", "1")
+        with pytest.raises(device.DeviceError) as exc:
+            dev.command("COMMIT", "PID")
+        assert exc.value.code == "BADCOEF"
+        # SOS with a section pole at z = 1.5
+        dev.command("P", "0", "1", "1", "1", "0", "0", "-2.5", "1.5", "0", "5")
+        with pytest.raises(device.DeviceError) as exc:
+            dev.command("COMMIT", "SOS")
+        assert exc.value.code == "BADCOEF"
+        assert dev.status()["state"] == "IDLE"
+
+
+def test_sil_reset_mid_stream(harness, tmp_path):
+    from labkit import device
+    from labkit.capture import load
+
+    log = tmp_path / "reset.csv"
+    dev = _connect(harness.port, log)
+    try:
+        dev.upload(_pi())
+        dev.set_reference(1.0)
+        dev.start()
+        dev.read(0.3)
+        received_before = dev.parser.frames
+        harness.reset_mcu()
+        with pytest.raises(device.DeviceResetError) as exc:
+            dev.read(2.0)
+        assert "reset" in str(exc.value)
+        frames = dev.parser.frames
+    finally:
+        dev.close()
+    logged = load(log)
+    assert frames >= received_before >= 300
+    assert len(logged.t) == frames                # every sample received before the reset
+    assert np.all(np.diff(logged.t) > 0)
