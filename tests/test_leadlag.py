@@ -10,7 +10,7 @@ import control as ct
 from labkit import LabkitError
 from labkit.design import leadlag_cancel
 from labkit.design.leadlag import LeadLagError, scale_frequency, simulate_recursive
-from labkit.virtual.base import F28335
+from labkit.virtual.base import ARDUINO_UNO, F28335
 
 TS = 1e-3
 P_SEED = 0.8655106224 + 0.1426489525j   # errata 000, eq 17 with wd
@@ -173,6 +173,11 @@ def test_recursive_with_quantisation_and_saturation(Gz, design):
     np.testing.assert_allclose(np.round(rec.ym / lsb) * lsb, rec.ym, atol=1e-12)
     assert abs(rec.ym[-20:].mean() - 1.5) < 2 * lsb
     assert not rec.saturated[160:].any()                 # the 0.5 V step stays linear
+    # an 8-bit PWM of 0..5 V quantises u by 19.6 mV steps: that is not saturation, and
+    # the start-up 4.15 V fits in its range
+    rec8 = simulate_recursive(Gz, design.C, r, board=ARDUINO_UNO)
+    assert not rec8.saturated.any()
+    assert np.max(np.abs(rec8.u[1:] - rec8.v[1:])) <= 0.5 * 5.0 / 255 + 1e-12
     with pytest.raises(LeadLagError, match="umin < umax"):
         simulate_recursive(Gz, design.C, r, u_limits=(1, 0))
     with pytest.raises(LeadLagError, match="finite"):

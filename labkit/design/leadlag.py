@@ -255,7 +255,8 @@ def scale_frequency(G, factor: float, name: str | None = None):
 @dataclass
 class LoopRecord:
     """Samples of a simulated loop (seed 000 eqs 23-25): r, e, u (applied), v (controller
-    output before saturation), y (plant output) and ym (what the ADC read)."""
+    output before saturation), y (plant output), ym (what the ADC read) and the actuator
+    limits used (None: no clamp)."""
 
     t: np.ndarray
     r: np.ndarray
@@ -264,11 +265,15 @@ class LoopRecord:
     v: np.ndarray
     y: np.ndarray
     ym: np.ndarray
+    u_limits: tuple | None = None
 
     @property
     def saturated(self) -> np.ndarray:
-        """Boolean mask of the samples where the actuator clamped."""
-        return ~np.isclose(self.u, self.v, rtol=0, atol=1e-3)
+        """Boolean mask of the samples where the actuator clamped (v outside the limits;
+        PWM quantisation alone does not count)."""
+        if self.u_limits is None:
+            return np.zeros(self.v.shape, dtype=bool)
+        return (self.v < self.u_limits[0]) | (self.v > self.u_limits[1])
 
 
 def _monic(num, den, what):
@@ -339,4 +344,5 @@ def simulate_recursive(Gz, C, r, *, board=None, u_limits=None,
             e_hist = np.roll(e_hist, 1); e_hist[0] = e
             v_hist = np.roll(v_hist, 1); v_hist[0] = v if windup else u
     t = np.arange(n) * Ts
-    return LoopRecord(t=t, r=r, e=out["e"], u=out["u"], v=out["v"], y=out["y"], ym=out["ym"])
+    return LoopRecord(t=t, r=r, e=out["e"], u=out["u"], v=out["v"], y=out["y"], ym=out["ym"],
+                      u_limits=None if u_limits is None else (lo, hi))
