@@ -712,7 +712,14 @@ class Device:
 
     # -- streaming ------------------------------------------------------------------------
     def start(self) -> None:
-        """``START``: reset the controller state and stream frames."""
+        """``START``: reset the controller state and stream frames.
+
+        For a slow loop (thermal bench, 1 Hz) the watchdog is first raised to 4 control
+        periods when it is shorter: the host feeds it between frames, so it must outlast one.
+        """
+        wd_min = int(math.ceil(4000.0 / self.rate))
+        if int(self.status()["wd"]) < wd_min:
+            self.set_watchdog(min(wd_min, 60000))
         self._fault = None
         self._k0 = None
         self._run_no += 1

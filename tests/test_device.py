@@ -436,3 +436,10 @@ def test_connect_to_a_device_left_streaming():
     d = D.Device(D.VirtualSerial(fw), firmware=fw)
     assert fw.state == "IDLE" and d.status()["state"] == "IDLE"   # the handshake stopped it
     d.close()
+
+
+def test_slow_loop_gets_a_watchdog_of_four_periods():
+    with D.connect(bench="thermal") as d:                    # 1 Hz loop, WD 1000 ms default
+        d.set_output(2.0)
+        cap = d.run(10.0)
+        assert len(cap) == 10 and d.status()["wd"] == "4000"
