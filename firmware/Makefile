@@ -34,7 +34,9 @@ SIMLIBS   := $(shell pkg-config --libs simavr 2>/dev/null || echo -lsimavr) -lel
 
 GOLDEN_H  := $(sort $(wildcard tests/golden/*.h))
 
-.PHONY: all host arduino arduino-core f28335 sim test sync golden size clean
+.PHONY: all host arduino arduino-core f28335 sim test sync golden size flash clean
+
+PORT ?= /dev/ttyACM0
 
 all: host arduino arduino-core f28335 sim
 
@@ -117,6 +119,9 @@ $(B)/avr-core/labkit_fw.elf: $(B)/avr-core/labkit_fw.ino.cpp $(SKETCH_CORE) $(SK
 	$(AVRCC) $(AVRLD) $(B)/avr-core/sketch.o $(patsubst core/%.c,$(B)/avr-core/%.o,$(CORE_SRC)) $(B)/avr-core/core.a -lm -o $@
 
 arduino-core: $(B)/avr-core/labkit_fw.elf
+
+flash: $(B)/avr/labkit_fw.hex
+	avrdude -p atmega328p -c arduino -P $(PORT) -b 115200 -D -U flash:w:$<:i
 
 size: $(B)/avr/labkit_fw.elf
 	avr-size -C --mcu=$(MCU) $<

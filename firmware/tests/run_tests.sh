@@ -61,5 +61,8 @@ tally f28335 "$("$B/f28335/test_f28335" 2>&1)"
 # 6. the real AVR ELF in simavr: handshake, stream, watchdog, faults, cycles, stack margin
 tally simavr "$(timeout 240 "$B/sim/lk_sim" "$B/avr/labkit_fw.elf" test --stack-end "$(cat "$B/avr/stack_end.txt")" 2>&1)"
 
+# 7. the same sketch linked with Debian's arduino-core-avr (as the Arduino IDE builds it)
+tally simavr-arduino-core "$(timeout 240 "$B/sim/lk_sim" "$B/avr-core/labkit_fw.elf" test --stream-seconds 3 2>&1)"
+
 echo "$total_p passed, $total_f failed"
 [ "$total_f" = 0 ]
