@@ -31,7 +31,6 @@ TOOLS = [("avr-gcc", "sudo apt-get install gcc-avr avr-libc (Arduino firmware bu
          ("simavr", "sudo apt-get install simavr libsimavr-dev libelf-dev (firmware tests)"),
          ("make", "sudo apt-get install make"),
          ("chromium", "sudo apt-get install chromium (widget tests)")]
-DATA_PARTS = ["ch1", "thermal", "motor"]
 
 
 def register(p: argparse.ArgumentParser) -> None:
@@ -113,16 +112,18 @@ def check_labkit(rep: _Report) -> None:
 
 
 def check_data(rep: _Report) -> None:
+    from labkit.commands.data import GENERATORS
     from labkit.paths import data_dir
 
+    parts = sorted(GENERATORS)
     root = data_dir()
-    missing = [p for p in DATA_PARTS if not (root / p).is_dir() or not any((root / p).iterdir())]
+    missing = [p for p in parts if not (root / p).is_dir() or not any((root / p).iterdir())]
     if missing:
         rep.fail(f"shipped data missing in {root}: {', '.join(missing)}",
                  "python -m labkit data regenerate")
     else:
-        n = sum(1 for p in DATA_PARTS for f in (root / p).rglob("*") if f.is_file())
-        rep.ok(f"data in {root}: {', '.join(DATA_PARTS)} ({n} files)")
+        n = sum(1 for p in parts for f in (root / p).rglob("*") if f.is_file())
+        rep.ok(f"data in {root}: {', '.join(parts)} ({n} files)")
 
 
 def check_tools(rep: _Report) -> None:
