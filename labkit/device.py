@@ -528,7 +528,6 @@ class Device:
         self._log_t0 = 0.0
         self._log_t_next = 0.0
         self._k0: int | None = None
-        self._last_k: int | None = None
         self.log_path: Path | None = None
         self._log = None
         self.info: dict = {}
@@ -633,7 +632,6 @@ class Device:
         if self._k0 is None:
             self._k0 = f.k
         rel = f.k - self._k0
-        self._last_k = rel
         if self._rec is not None:
             self._rec.append((rel, f.r, f.y, f.u))
         t = self._log_t0 + rel * self.Ts
