@@ -270,7 +270,7 @@ class DesignExplorer:
         (self._r_line,) = self.ax_y.plot([], [], color="0.4", lw=1.0, ls="--", label="r")
         self.ax_y.set_title("step response")
         self.ax_y.legend(fontsize=7, loc="lower right")
-        self.ax_y.grid(True, lw=0.3)
+        self.ax_y.grid(True, color="0.85", lw=0.6)
 
         (self._u_line,) = self.ax_u.plot([], [], color="tab:blue", lw=1.2, label="u")
         self._u_hi = self.ax_u.axhline(np.nan, color="tab:purple", ls=":", lw=1.2, label="limits")
@@ -278,7 +278,7 @@ class DesignExplorer:
         self.ax_u.set_title("control effort")
         self.ax_u.set_xlabel(f"t [{time_unit}]")
         self.ax_u.legend(fontsize=7, loc="upper right")
-        self.ax_u.grid(True, lw=0.3)
+        self.ax_u.grid(True, color="0.85", lw=0.6)
 
         self._text = None
         if show_readout:
@@ -292,6 +292,8 @@ class DesignExplorer:
                           self._y_line, self._r_line, self._u_line, self._u_hi, self._u_lo]
                          + ([self._text] if show_readout else []))
         self._background = None
+        #: colours of the palette PNG ``png()`` returns
+        self.png_colors = 96
         self.text = ""
         self.updates = 0
         self.full_draws = 0
@@ -379,5 +381,7 @@ class DesignExplorer:
         w, h = canvas.get_width_height(physical=True)
         img = Image.frombuffer("RGBA", (w, h), canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
         buf = io.BytesIO()
-        img.convert("RGB").save(buf, format="png", compress_level=1)
+        # a palette image (plots use few colours) encodes ~2.5x faster and 3x smaller
+        img = img.convert("RGB").quantize(self.png_colors, method=Image.Quantize.FASTOCTREE)
+        img.save(buf, format="png", compress_level=1)
         return buf.getvalue()

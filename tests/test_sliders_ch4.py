@@ -205,10 +205,28 @@ def test_widget_wiring_without_browser():
         ch4.make_widget(rate_hz=123)
 
 
-def test_benchmark_runs():
+def test_widget_polar_mode():
+    pytest.importorskip("ipywidgets")
+    panel = ch4.make_widget(polar=True)
+    assert set(panel.controls) == {"radius", "angle", "rate"}
+    r0, a0 = panel.controls["radius"].value, panel.controls["angle"].value
+    # the seed pole 0.8655 + 0.1426j: |p| = 0.877, angle 9.4 deg (snapped to the grids)
+    assert r0 == pytest.approx(0.877) and a0 == pytest.approx(9.4)
+    panel.controls["radius"].value = 0.85
+    expected = ch4.update(panel.explorer.state, radius=0.85, angle=np.radians(a0), Ts=1e-3)
+    assert panel.readout.value == readout_html(expected.readout)
+    # a slower rate keeps the z-plane pole: the same radius/angle is a slower (zeta, wn)
+    panel.controls["rate"].value = 500
+    res = panel.explorer.result
+    assert res.p == pytest.approx(expected.p) and res.wn == pytest.approx(expected.wn / 2)
+
+
+def test_benchmark_runs(monkeypatch):
     from labkit.benchmarks import placement
 
     m = placement.measure_slider_update(moves=5)
     assert m["median_ms"] > 0 and m["moves"] == 5
+    assert m["full_redraws"] == 0            # zeta moves at a fixed wn only blit
+    monkeypatch.setattr(placement, "MOVES", 3)
     rows = list(placement.run())
     assert rows[0]["name"] == "slider_update_ms_ch4" and rows[0]["unit"] == "ms"

@@ -13,7 +13,11 @@ import time
 import numpy as np
 
 
-def measure_slider_update(moves: int = 41) -> dict:
+#: slider moves timed by ``run()``
+MOVES = 41
+
+
+def measure_slider_update(moves: int = MOVES) -> dict:
     """Time ``moves`` successive zeta moves (after one warm-up at each Ts). Returns a dict
     with the median and 90th percentile [ms] and how many moves needed a full redraw."""
     from labkit.sliders.ch4 import Ch4Explorer
@@ -32,7 +36,7 @@ def measure_slider_update(moves: int = 41) -> dict:
 
 
 def run():
-    m = measure_slider_update()
+    m = measure_slider_update(MOVES)
     yield {"name": "slider_update_ms_ch4", "value": round(m["median_ms"], 3), "unit": "ms",
            "detail": (f"median of {m['moves']} zeta moves (design + simulate + redraw + PNG); "
                       f"p90 {m['p90_ms']:.2f} ms; {m['full_redraws']} full redraws; "

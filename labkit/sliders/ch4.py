@@ -245,13 +245,17 @@ def _snap(value: float, lo: float, step: float) -> float:
 
 
 def make_widget(state: Ch4State | None = None, zeta: float = 0.6257, wn: float = 209.41,
-                rate_hz: int = 1000):
+                rate_hz: int = 1000, polar: bool = False):
     """The chapter-4 slider panel (ipywidgets): zeta, wn [rad/s], sampling rate [Hz].
+
+    With ``polar=True`` the desired pole is set by its radius and angle [deg] in the z-plane
+    instead (starting at the pole of ``zeta``, ``wn`` at ``rate_hz``): moving the rate then
+    keeps the z-plane pole and changes the (zeta, wn) it stands for.
 
     Returns a :class:`labkit.sliders.Panel`; display ``panel.widget``. Its ``explorer``
     attribute is the :class:`Ch4Explorer` (``panel.explorer.result`` holds the numbers).
-    The initial zeta and wn are snapped to the sliders' grids (steps 0.005 and 0.5), so the
-    slider shows exactly the value the design uses.
+    Initial values are snapped to the sliders' grids (zeta 0.005, wn 0.5 rad/s, radius
+    0.001, angle 0.1 deg), so a slider shows exactly the value the design uses.
     """
     import ipywidgets as w
 
@@ -264,20 +268,36 @@ def make_widget(state: Ch4State | None = None, zeta: float = 0.6257, wn: float =
     ex = Ch4Explorer(state)
     style = {"description_width": "90px"}
     layout = w.Layout(width="340px")
-    controls = {
-        "zeta": w.FloatSlider(value=zeta, min=0.30, max=0.95, step=0.005, readout_format=".3f",
-                              description="zeta", continuous_update=False, style=style,
-                              layout=layout),
-        "wn": w.FloatSlider(value=wn, min=60.0, max=400.0, step=0.5, readout_format=".1f",
-                            description="wn [rad/s]", continuous_update=False, style=style,
-                            layout=layout),
-        "rate": w.SelectionSlider(options=list(RATES_HZ), value=rate_hz,
-                                  description="rate [Hz]", continuous_update=False,
-                                  style=style, layout=layout),
-    }
+
+    def slider(name, value, lo, hi, step, fmt, label):
+        return w.FloatSlider(value=value, min=lo, max=hi, step=step, readout_format=fmt,
+                             description=label, continuous_update=False, style=style,
+                             layout=layout)
+
+    if polar:
+        from labkit.specs import z_poles
+
+        p0 = complex(z_poles(zeta, wn, 1.0 / rate_hz))
+        controls = {
+            "radius": slider("radius", _snap(min(max(abs(p0), 0.5), 0.995), 0.5, 0.001),
+                             0.5, 0.995, 0.001, ".3f", "radius |p|"),
+            "angle": slider("angle", _snap(min(max(math.degrees(cmath.phase(p0)), 0.5), 45.0),
+                                           0.5, 0.1), 0.5, 45.0, 0.1, ".1f", "angle [deg]"),
+        }
+    else:
+        controls = {
+            "zeta": slider("zeta", zeta, 0.30, 0.95, 0.005, ".3f", "zeta"),
+            "wn": slider("wn", wn, 60.0, 400.0, 0.5, ".1f", "wn [rad/s]"),
+        }
+    controls["rate"] = w.SelectionSlider(options=list(RATES_HZ), value=rate_hz,
+                                         description="rate [Hz]", continuous_update=False,
+                                         style=style, layout=layout)
 
     def render(v):
-        return ex.move(zeta=v["zeta"], wn=v["wn"], Ts=1.0 / v["rate"])
+        Ts = 1.0 / v["rate"]
+        if polar:
+            return ex.move(Ts=Ts, radius=v["radius"], angle=math.radians(v["angle"]))
+        return ex.move(zeta=v["zeta"], wn=v["wn"], Ts=Ts)
 
     panel = Panel(controls, render,
                   title="<b>Chapter 4</b>: desired closed-loop poles and sampling rate")
