@@ -284,3 +284,41 @@ def test_real_tclab_step_with_first_order_model(tclab_csv):
     lag = d.params.get("tau", d.params.get("delay"))
     assert 3.0 < lag < 60.0                        # seconds: a sensor/conduction lag
     assert "degC" in d.explanation
+
+
+def test_saturation_limit_never_reached_is_reported_as_infinite():
+    rng = np.random.default_rng(8)
+    t = np.linspace(0, 10, 1000)
+    u = np.repeat(rng.uniform(0, 2, 20), 50)          # u0 = 0: no room below
+    nom = NominalModel([2.0], [1.0, 1.0])
+    y = AugmentedModel(nom, effects={"saturation": {"lower": -10.0, "upper": 1.2}}).simulate(t, u)
+    d = diagnose(nom, t, u, y + 0.005 * rng.standard_normal(t.size))
+    assert d.effect == "saturation"
+    assert d.params["upper"] == pytest.approx(1.2, rel=0.01)
+    assert d.params["lower"] == -math.inf
+    assert d.to_dict()["params"]["lower"] is None       # JSON: null
+    assert "input saturation at 1.2 (upper)" in d.explanation
+
+
+# ------------------------------------------------------------------ the chapter's stories
+def test_seed000_story_names_block1_pole_and_the_fixed_model_is_right():
+    """Eq 12 against a board whose blocks are eq 6 and the corrected eq 11 (errata): the
+    missing pole is block 1's, 1/613.9 s = 1.629 ms; with it added, a fresh record says none."""
+    from labkit.discrepancy import cases
+
+    board = cases.seed000_board()
+    assert board.p1 == pytest.approx(613.9)
+    assert board.wn ** 2 == pytest.approx(11792.0)
+    assert 2 * board.zeta * board.wn == pytest.approx(108.5)
+    eq12 = NominalModel(*cases.EQ12, u0=1.0, y0=1.0)
+    d = diagnose(eq12, cases.circuit_record(board, seed=1))
+    assert d.effect == "extra_pole"
+    assert d.params["tau"] == pytest.approx(1 / 613.9, rel=0.02)
+    assert d.gap_before / d.gap_after > 10
+    fixed = d.model.to_nominal()
+    assert fixed.den.size == 4                          # third order now
+    rec = cases.circuit_record(board, levels=(1.0, 2.1, 1.3, 0.7, 1.7, 2.3, 0.9), seed=7)
+    d2 = diagnose(fixed, rec)
+    assert d2.effect == "none"
+    with pytest.raises(DiscrepancyError, match="not linear"):
+        AugmentedModel(eq12, effects={"dead_zone": {"width": 0.1}}).to_nominal()

@@ -199,9 +199,10 @@ class Effect:
         n = self.name
         if n == "dead_zone":
             return {"width": x[0] * sc.u_amp}
-        if n == "saturation":
-            up = sc.u0 + x[0] * max(sc.u_max - sc.u0, 0.0)
-            lo = sc.u0 - x[1] * max(sc.u0 - sc.u_min, 0.0)
+        if n == "saturation":       # a limit the input never reaches is reported as +/-inf
+            du, dl = sc.u_max - sc.u0, sc.u0 - sc.u_min
+            up = sc.u0 + x[0] * du if (du > 0 and x[0] < 0.999) else math.inf
+            lo = sc.u0 - x[1] * dl if (dl > 0 and x[1] < 0.999) else -math.inf
             return {"lower": lo, "upper": up}
         if n == "backlash":
             return {"width": x[0] * sc.u_range}
@@ -220,8 +221,8 @@ class Effect:
             return [p["width"] / sc.u_amp]
         if n == "saturation":
             du, dl = sc.u_max - sc.u0, sc.u0 - sc.u_min
-            return [(p["upper"] - sc.u0) / du if du > 0 else 1.0,
-                    (sc.u0 - p["lower"]) / dl if dl > 0 else 1.0]
+            return [min((p["upper"] - sc.u0) / du, 1.0) if du > 0 else 1.0,
+                    min((sc.u0 - p["lower"]) / dl, 1.0) if dl > 0 else 1.0]
         if n == "backlash":
             return [p["width"] / sc.u_range]
         if n == "rate_limit":

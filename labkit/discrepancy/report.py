@@ -155,7 +155,9 @@ def _fmt_params(effect: str, p: dict, units: dict) -> str:
     if effect == "dead_zone":
         return f"a dead zone of +/-{p['width']:.4g}{uu} around u0"
     if effect == "saturation":
-        return f"input saturation at [{p['lower']:.4g}, {p['upper']:.4g}]{uu}"
+        sides = [f"{p[key]:.4g}{uu} ({key})" for key in ("lower", "upper")
+                 if math.isfinite(p[key])]
+        return "input saturation at " + (" and ".join(sides) or "no reachable limit")
     if effect == "backlash":
         return f"a backlash (play) of {p['width']:.4g}{uu}"
     if effect == "rate_limit":

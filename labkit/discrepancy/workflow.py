@@ -6,8 +6,10 @@ The workflow (brief, "the discrepancy workflow"):
 2. estimate the noise floor of the measurement from its second differences (white noise of
    standard deviation s has second differences of standard deviation s*sqrt(6); the largest
    10 % are dropped, they are the transients, and the trimmed RMS is corrected for the trim);
-3. split the record into 40 blocks, half of them (in a fixed pseudo-random order) used to
-   fit, half held out to score (every part of the record is seen by both halves);
+3. split the record into 40 blocks; of each consecutive pair, one (chosen pseudo-randomly)
+   is used to fit and the other is held out to score, so every stretch of the record longer
+   than two blocks (a step, a reversal, one fast ramp) is seen by both halves, and a
+   periodic input cannot line up with the split;
 4. re-calibrate the nominal model: a gain factor within +/-``gain_tol`` and a time scale within
    +/-``time_tol`` (``g G(a s)``), by least squares (the gain is solved in closed form, the time
    scale by ``scipy.optimize.least_squares``);
@@ -74,9 +76,12 @@ def holdout_mask(n: int, n_blocks: int = N_BLOCKS) -> np.ndarray:
     (a strictly alternating pattern would line up with periodic test inputs, putting every
     transient on the same side)."""
     n_blocks = max(2, min(n_blocks, n // 10))
+    n_blocks -= n_blocks % 2
     block = np.minimum((np.arange(n) * n_blocks) // n, n_blocks - 1)
-    order = np.random.default_rng(20190).permutation(n_blocks)
-    fit_blocks = order[: (n_blocks + 1) // 2]
+    # one block of each consecutive pair fits, the other is held out, the choice pseudo-
+    # random: every stretch of the record longer than two blocks is seen by both halves
+    first = np.random.default_rng(20190).integers(0, 2, n_blocks // 2)
+    fit_blocks = 2 * np.arange(n_blocks // 2) + first
     return np.isin(block, fit_blocks)
 
 
@@ -145,15 +150,46 @@ class _Problem:
         params = {name: LIBRARY[name].physical(x[sl], self.sc) for name, sl in layout}
         return a, params
 
-    def _simulate(self, effects, x, layout, mask):
-        """Prediction without quantisation, with (g, c) solved on ``mask``."""
+    def _response(self, effects, x, layout):
+        """(a, params, s): the unit-gain response of the nominal with ``effects``."""
         self.n_eval += 1
         a, params = self.unpack(effects, x, layout)
         v = apply_input_effects(self.u, self.model.u0, self.dt, params)
         tau2 = params.get("extra_pole", {}).get("tau", 0.0)
-        s = self.lin.response(v, a, tau2)
+        return a, params, self.lin.response(v, a, tau2)
+
+    def _simulate(self, effects, x, layout, mask):
+        """Prediction without quantisation, with (g, c) solved on ``mask``."""
+        a, params, s = self._response(effects, x, layout)
         g, c = self._profile(s, mask, "offset" in effects, "gain_error" in effects)
         return a, params, g, c, self.model.y0 + c + g * s
+
+    def _refine_quantized(self, fitted, x, layout, lo, hi, mask, g, c):
+        """Refit (x, g, c) for a quantised output with the interval loss: a sample read as
+        level y says only that the true output lies in [y - q/2, y + q/2], so the residual
+        is the distance to that interval (plain least squares on the staircase is biased)."""
+        q = self.quant[0]
+        h = 0.5 * q
+        free = "gain_error" in fitted
+        glo, ghi = (-np.inf, np.inf) if free else (1.0 - self.gain_tol, 1.0 + self.gain_tol)
+        with_c = "offset" in fitted
+        z0 = np.concatenate((x, [g] + ([c] if with_c else [])))
+        zlo = np.concatenate((lo, [glo] + ([-np.inf] if with_c else [])))
+        zhi = np.concatenate((hi, [ghi] + ([np.inf] if with_c else [])))
+        z0 = np.clip(z0, zlo + 1e-12 * np.abs(zlo), zhi - 1e-12 * np.abs(zhi))
+        k = x.size
+
+        def resid(z):
+            s = self._response(fitted, z[:k], layout)[2]
+            e = (self.y - (self.model.y0 + (z[k + 1] if with_c else 0.0) + z[k] * s))[mask]
+            return e - np.clip(e, -h, h)
+
+        sol = least_squares(resid, z0, bounds=(zlo, zhi), method="trf", diff_step=1e-4,
+                            max_nfev=60 + 15 * z0.size, xtol=1e-8, ftol=1e-10)
+        z = sol.x
+        a, params, s = self._response(fitted, z[:k], layout)
+        c2 = z[k + 1] if with_c else 0.0
+        return z[:k], a, params, z[k], c2, self.model.y0 + c2 + z[k] * s
 
     def _profile(self, s, mask, with_offset: bool, free_gain: bool):
         sm, em = s[mask], self.e[mask]
@@ -191,6 +227,8 @@ class _Problem:
             x = x0
         a, params, g, c, yhat = self._simulate(fitted, x, layout, mask)
         if "quantization" in effects:
+            x, a, params, g, c, yhat = self._refine_quantized(fitted, x, layout, lo, hi,
+                                                              mask, g, c)
             q, o = self.quant
             params["quantization"] = {"step": q, "origin": o}
             yhat = quantize(yhat, q, o)
