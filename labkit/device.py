@@ -47,6 +47,8 @@ KNOWN_USB_IDS = {
     (0x0403, 0x6001): "FTDI FT232 (F28335 controlCARD)",
 }
 FW_VERSION = "1.0.0"
+#: Tokens per command line the C firmware splits (firmware/core/lk_dev.c): P, index, 10 values.
+MAX_TOKENS = 12
 
 
 class DeviceTimeoutError(LabkitError):
@@ -180,6 +182,9 @@ class VirtualFirmware:
         toks = raw.decode("ascii").split()
         if not toks:
             self._reply("ERR SYNTAX empty line")
+            return
+        if len(toks) > MAX_TOKENS:
+            self._reply("ERR SYNTAX too many arguments")
             return
         word, args = toks[0], toks[1:]
         handler = self._COMMANDS.get(word)

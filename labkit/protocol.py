@@ -83,15 +83,22 @@ def format_command(word: str, *args) -> bytes:
     return line.encode("ascii")
 
 
+#: Values per ``P`` line: the C firmware splits a line into at most 12 tokens (``P``, the
+#: index and 10 values); the host sends at most 8.
+MAX_P_VALUES = 8
+
+
 def chunk_params(values, start: int = 0) -> list[bytes]:
-    """``P i v...`` lines that upload ``values`` from index ``start``, each <= 96 chars."""
+    """``P i v...`` lines that upload ``values`` from index ``start``: each <= 96 chars and
+    at most MAX_P_VALUES values."""
     lines = []
     i = start
     vals = [fmt_number(v) for v in values]
     while vals:
         head = f"P {i}"
         n = 0
-        while n < len(vals) and len(head) + 1 + len(vals[n]) + 1 <= MAX_LINE:
+        while (n < len(vals) and n < MAX_P_VALUES
+               and len(head) + 1 + len(vals[n]) + 1 <= MAX_LINE):
             head += " " + vals[n]
             n += 1
         lines.append((head + "\n").encode("ascii"))

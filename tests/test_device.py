@@ -113,9 +113,9 @@ def test_garbage_and_truncated_commands_get_err_and_no_actuation(dev):
     codes = [_err(dev, b"\x01\x02\xa5zz\n"), _err(dev, b"U\n"), _err(dev, b"U 4.5 7\n"),
              _err(dev, b"U abc\n"), _err(dev, b"U nan\n"), _err(dev, b"STA\n"),
              _err(dev, b"U" + b" 4" * 60 + b"\n"), _err(dev, b"WD 10\n"),
-             _err(dev, b"MODE PID\n")]
+             _err(dev, b"MODE PID\n"), _err(dev, b"P 0" + b" 1" * 11 + b"\n")]
     assert codes == ["SYNTAX", "SYNTAX", "SYNTAX", "SYNTAX", "RANGE", "UNKNOWN", "TOOLONG",
-                     "RANGE", "STATE"]
+                     "RANGE", "STATE", "SYNTAX"]
     cap = dev.read(0.2)
     assert np.all(cap["u"] == 0.0) and dev.firmware.u_open == 0.0
     assert dev.status()["wd"] == "1000"

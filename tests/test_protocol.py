@@ -42,6 +42,9 @@ def test_chunk_params_fit_and_reassemble():
     vals = np.float32(np.random.default_rng(0).normal(0, 1e3, 61))
     lines = P.chunk_params(vals)
     assert len(lines) > 1 and all(len(l) <= P.MAX_LINE for l in lines)
+    assert all(len(l.split()) <= 2 + P.MAX_P_VALUES for l in lines)
+    zeros = P.chunk_params(np.zeros(20, np.float32))      # short numbers: the token cap
+    assert [len(l.split()) - 2 for l in zeros] == [8, 8, 4]
     got = {}
     for l in lines:
         toks = l.decode().split()
