@@ -553,17 +553,25 @@ class Device:
 
     # -- plumbing -------------------------------------------------------------------------
     def _handshake(self, boot_wait: float) -> None:
-        clock = self._t.clock
-        end = clock() + boot_wait
-        while clock() < end:                      # an Arduino resets when the port opens
-            self._pump()
-            if any(m.startswith("# labkit-fw") for m in self.messages):
-                break
-        self._replies.clear()
         try:
             self._t.reset_input_buffer()          # whatever a former session left behind
         except OSError:
             pass
+        clock = self._t.clock
+        end = clock() + boot_wait
+        next_ping = clock() + 0.1
+        while clock() < end:
+            # An Uno resets when the port opens and prints its banner after the bootloader
+            # (~1.6 s); a board that does not reset (F28335, a simulator) answers a PING.
+            self._pump()
+            if any(m.startswith("# labkit-fw") for m in self.messages):
+                break
+            if any(r.split()[:2] == ["OK", "PING"] for r in self._replies):
+                break
+            if clock() >= next_ping:
+                self._send(b"PING\n")
+                next_ping = clock() + 0.25
+        self._replies.clear()
         try:
             rep = self.command("VER?", _skip_stale=True)
         except DeviceTimeoutError as exc:
@@ -660,8 +668,8 @@ class Device:
                 self._pump()
             reply = self._replies.popleft()
             toks = reply.split()
-            if _skip_stale and toks[:1] == ["OK"] and toks[1:2] != [want]:
-                continue                          # the answer to an earlier command
+            if _skip_stale and toks[:2] != ["OK", want]:
+                continue                          # the answer to an earlier line (handshake)
             return parse_reply(reply, command=text)
 
     # -- simple commands ------------------------------------------------------------------
@@ -928,8 +936,9 @@ def connect(port: str | None = None, bench=None, log=None, timeout: float = 2.0,
       False: no log.
     - ``timeout`` [s]: for replies and for a stalled stream (simulated time when virtual).
     - ``header`` (virtual only): the controller "compiled" into the virtual firmware.
-    - ``boot_wait`` [s]: how long to wait for the boot banner after opening (default 2 s on a
-      serial port, as an Uno resets when the port opens; 0 when virtual).
+    - ``boot_wait`` [s]: at most this long after opening, wait for the boot banner (an Uno
+      resets when the port opens) or for the answer to a ``PING`` (a board that does not
+      reset); default 2 s on a serial port, 0 when virtual.
     """
     no_log = log is False
     if no_log:

@@ -301,7 +301,7 @@ def test_pyserial_over_a_pty_streams_without_loss(tmp_path):
     bench = PtyBench()
     bench.start()
     try:
-        with D.connect(port=bench.path, boot_wait=0.3, timeout=1.0,
+        with D.connect(port=bench.path, timeout=1.0,
                        log=tmp_path / "pty.csv") as d:
             assert d.info["proto"] == "1" and d.port == bench.path
             d.upload(_pi())
