@@ -132,6 +132,8 @@ def test_errors_are_labkit_errors(plant, Gz):
         leadlag_cancel(plant, P_SEED)
     with pytest.raises(LeadLagError, match="no complex pole pair"):
         leadlag_cancel(ct.c2d(ct.tf([1], [1, 3, 2]), 0.01), 0.9 + 0.05j)
+    with pytest.raises(LeadLagError, match="no complex pole pair"):    # a triple real pole
+        leadlag_cancel(ct.tf([0.001, 0.002], np.poly([0.9, 0.9, 0.9]), 0.01), 0.9 + 0.05j)
     with pytest.raises(LeadLagError, match="TransferFunction"):
         leadlag_cancel([1, 2, 3], P_SEED)
     with pytest.raises(LeadLagError, match="SISO"):

@@ -147,6 +147,23 @@ def test_step_figures_second_order():
         step_figures(t, y[:10])
 
 
+def test_static_zplane():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from labkit.zplane import zplane
+
+    ax = zplane(poles={"plant": [0.9 + 0.1j, 0.9 - 0.1j], "desired": [0.8 + 0.2j]},
+                zeros={"plant": [-0.5]}, limits=(0, 1, -0.5, 0.5), legend_loc="lower left")
+    marks = {ln.get_label(): ln for ln in ax.get_lines()}
+    np.testing.assert_allclose(marks["plant poles"].get_xydata(), [[0.9, 0.1], [0.9, -0.1]])
+    assert marks["desired poles"].get_marker() == "+"
+    assert marks["plant zeros"].get_marker() == "o"
+    assert ax.get_xlim() == (0, 1) and ax.get_legend() is not None
+    plt.close(ax.figure)
+
+
 def _view(state, **kw):
     return ch4.update(state, **kw).view(state)
 

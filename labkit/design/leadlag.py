@@ -69,8 +69,11 @@ def _discrete_plant(Gz, argname: str = "Gz"):
     return num, den, float(dt)
 
 
-def _pick_pair(poles: np.ndarray, cancel, tol: float = 1e-9):
-    """The complex plant pole (positive imaginary part) that the controller zeros cancel."""
+def _pick_pair(poles: np.ndarray, cancel, tol: float = 1e-4):
+    """The complex plant pole (positive imaginary part) that the controller zeros cancel.
+    Roots with a relative imaginary part below ``tol`` count as real (a repeated real pole
+    comes out of the root finder with an imaginary part of order eps^(1/m), ~1e-5 for a
+    triple pole)."""
     upper = [q for q in poles if q.imag > tol * max(1.0, abs(q))]
     if not upper:
         raise LeadLagError(
