@@ -1,8 +1,9 @@
 """The seeded battery of records with hidden effects (used by the tests and the benchmark).
 
 Each case is a plant (1st, 2nd or 3rd order, random gain, damping and time constants), an
-input (a staircase of steps of several amplitudes and both signs, a PRBS around several
-levels with several amplitudes, or ramps between levels), one hidden effect from the library
+input (a staircase of steps of several amplitudes and both signs, a PRBS around four
+levels -- two near u0, one clear of it on each side -- with several amplitudes, or ramps
+between levels), one hidden effect from the library
 (or ``none``) and white measurement noise of 0.2-0.8 % of the output range. The record is
 5000 samples over about 62 dominant time constants.
 
@@ -101,9 +102,12 @@ def _input(rng, kind: str, n: int, dt: float, tau: float, u0: float, amp: float)
         nseg = 4
         seglen = n // nseg
         sign = 1.0
+        # segment means: two clear of u0 (one each side), two near it, in random order, so
+        # the record tells a dead zone (around u0) from a backlash (at every reversal)
+        means = rng.permutation([-0.5, -0.05, 0.05, 0.5]) * rng.uniform(0.8, 1.2, nseg)
         for j in range(nseg):
-            m = u0 + amp * rng.uniform(-0.5, 0.5)
-            a = amp * rng.uniform(0.2, 0.5)
+            m = u0 + amp * means[j]
+            a = amp * rng.uniform(0.15, 0.35)
             for i in range(j * seglen, n if j == nseg - 1 else (j + 1) * seglen, hold):
                 if rng.random() < 0.5:
                     sign = -sign

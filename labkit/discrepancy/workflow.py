@@ -264,6 +264,10 @@ class _Problem:
         if self.retime and start is None and not layout:
             grids.append((slice(0, 1), tuple((math.log(1 + f * self.time_tol),)
                                              for f in (-0.8, -0.4, 0.0, 0.4, 0.8))))
+        elif self.retime and grids and abs(base[0]) > 1e-3:
+            # the re-calibrated time scale may be compensating for the very effect being
+            # fitted (e.g. slowed down to mimic a rate limit): also start from a = 1
+            grids.append((slice(0, 1), ((float(base[0]),), (0.0,))))
         if not grids:
             return np.clip(base, lo, hi)
         best, best_sse = None, math.inf
