@@ -30,7 +30,9 @@ def test_make_firmware_test():
     need_tools()
     proc = subprocess.run(["make", "-C", str(FIRMWARE), "test", f"PYTHON={sys.executable}"],
                           capture_output=True, text=True, timeout=600)
-    lines = [ln for ln in proc.stdout.splitlines() if ln.strip()]
+    # make's own "make: Leaving directory" (printed by -C after the recipe) is not the test's
+    lines = [ln for ln in proc.stdout.splitlines()
+             if ln.strip() and not re.match(r"make(\[\d+\])?: (Entering|Leaving) directory", ln)]
     assert lines, proc.stderr[-3000:]
     m = re.fullmatch(r"(\d+) passed, (\d+) failed", lines[-1])
     assert m, f"last line {lines[-1]!r}\n" + "\n".join(lines[-40:]) + proc.stderr[-2000:]
