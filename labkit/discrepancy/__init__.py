@@ -13,7 +13,7 @@
 
 from labkit.discrepancy.effects import EFFECT_NAMES, LIBRARY
 from labkit.discrepancy.simulate import AugmentedModel, DiscrepancyError, NominalModel
-from labkit.discrepancy.workflow import Diagnosis, diagnose, noise_floor
+from labkit.discrepancy.workflow import Diagnosis, diagnose, first_order_model, noise_floor
 
 __all__ = ["EFFECT_NAMES", "LIBRARY", "AugmentedModel", "DiscrepancyError", "NominalModel",
-           "Diagnosis", "diagnose", "noise_floor"]
+           "Diagnosis", "diagnose", "first_order_model", "noise_floor"]

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from labkit.discrepancy.effects import LIBRARY, Scales
+from labkit.discrepancy.effects import Scales
 
 
 def _moving_rms(r: np.ndarray, w: int) -> np.ndarray:
@@ -94,7 +94,6 @@ def localise(t, u, y, yhat, sigma: float, sc: Scales) -> dict:
     dyh = np.gradient(yhat)
     out = []
     trans_samples = 0
-    lag_votes = 0.0
     ev_hit = np.zeros(events.size, bool)
     for a, b in regions:
         seg = slice(a, b)
@@ -107,8 +106,7 @@ def localise(t, u, y, yhat, sigma: float, sc: Scales) -> dict:
             if a - w <= e <= b and np.any(flag[e:min(e + settle, n)]):
                 ev_hit[k] = True
         trans_samples += int(in_trans.sum())
-        rr, dd = r[seg], dyh[seg]
-        lag_votes += float(np.sum(-rr * dd))
+        rr = r[seg]
         level = float(np.mean(np.abs(u[seg] - sc.u0)) / sc.u_amp)
         kind = "transient" if in_trans.mean() > 0.5 else "steady state"
         out.append({"t_start": float(t[a]), "t_end": float(t[min(b, n - 1)]),
@@ -134,11 +132,19 @@ def localise(t, u, y, yhat, sigma: float, sc: Scales) -> dict:
                                  "the input direction are followed by a gap")
         frac_t = trans_samples / max(sum(b - a for a, b in regions), 1)
         if frac_t > 0.6:
-            motion = ("the output lags the model" if lag_votes > 0 else
-                      "the output runs ahead of the model")
-            sentences.append(f"the gap sits at the start of transients ({100 * frac_t:.0f} % of "
-                             f"the flagged time within 3 time constants of an input change); "
-                             f"there {motion}")
+            text = (f"the gap sits at the start of transients ({100 * frac_t:.0f} % of the "
+                    "flagged time within 3 time constants of an input change)")
+            # lag/lead only when the residual looks like the model's own motion (timing)
+            sel = np.zeros(n, bool)
+            for a, b in regions:
+                sel[a:b] = True
+            rr, dd = r[sel], dyh[sel]
+            den = float(np.sqrt(np.sum(rr ** 2) * np.sum(dd ** 2)))
+            corr = float(np.sum(-rr * dd)) / den if den > 0 else 0.0
+            if abs(corr) > 0.5:
+                text += ("; there the output lags the model" if corr > 0 else
+                         "; there the output runs ahead of the model")
+            sentences.append(text)
         elif frac_t < 0.4:
             m = float(np.mean([reg["mean_residual"] for reg in out]))
             sentences.append(f"the gap sits in steady state, where the output is "
