@@ -10,9 +10,10 @@ One controller per type (and per PID anti-windup form), designed from the seeds:
 - ss_motor: seed 001 ch. 5 on the ZOH model of 1.2592/((0.21 s + 1)(0.02 s + 1)), h = 1 ms,
   state feedback + integrator by pole placement, observer poles 0.9.
 
-Each design is saved as DESIGN.json (labkit.export.save_design) and exported with the
-documented command ``python -m labkit export DESIGN.json --target arduino -o NAME.h``, so the
-test replays exactly what a student's export would contain.
+Each design is saved as DESIGN.json (labkit.export.save_design) and exported as the documented
+command ``python -m labkit export DESIGN.json --target arduino -o NAME.h`` does (the first one
+through the command itself, the others in-process through the same function, to save time),
+so the test replays exactly what a student's export would contain.
 
 Usage: python firmware/tests/make_golden.py OUTDIR [--defaults]
   --defaults  also write the default headers the targets ship: pid_cond with the seed-001
@@ -41,15 +42,19 @@ SETUP = {"pid_cond": (PLANT_MOTOR, 1e-3), "pid_back": (PLANT_MOTOR, 1e-3),
          "ss_motor": (PLANT_SS, 1e-3)}
 
 
-def export(ctrl, name: str, out: Path, target: str = "arduino") -> None:
-    """save_design + the documented CLI, as a student would run them."""
+def export(ctrl, name: str, out: Path, target: str = "arduino", cli: bool = False) -> None:
+    """save_design, then what ``python -m labkit export DESIGN.json --target T -o OUT``
+    runs (labkit.export.export_design_file; with ``cli`` through the command itself)."""
     from labkit import export as lx
 
     plant, Ts = SETUP[name]
     js = out.with_suffix(".json")
     lx.save_design(ctrl, js, plant=plant, Ts=Ts, notes=f"firmware golden vector: {name}")
-    subprocess.run([sys.executable, "-m", "labkit", "export", str(js), "--target", target,
-                    "-o", str(out)], check=True)
+    if cli:
+        subprocess.run([sys.executable, "-m", "labkit", "export", str(js), "--target", target,
+                        "-o", str(out)], check=True, stdout=subprocess.DEVNULL)
+    else:
+        lx.export_design_file(js, target, out)
     js.unlink()
 
 
@@ -95,8 +100,9 @@ def main(argv: list[str]) -> int:
     outdir = Path(args[0])
     outdir.mkdir(parents=True, exist_ok=True)
     ds = designs()
-    for name, ctrl in ds.items():
-        export(ctrl, name, outdir / f"{name}.h")
+    for i, (name, ctrl) in enumerate(ds.items()):
+        export(ctrl, name, outdir / f"{name}.h", cli=(i == 0))  # the CLI once, then in-process
+        print(f"wrote {outdir / (name + '.h')}")
     if "--defaults" in argv:
         export(ds["pid_cond"], "pid_cond", FW / "arduino" / "labkit_fw" / "labkit_params.h")
         export(ds["pid_cond"], "pid_cond", FW / "f28335" / "labkit_params.h", "f28335")
