@@ -120,3 +120,15 @@ def test_bad_data_exit_1(files, tmp_path, capsys):
     assert p.returncode == 1 and "junk.csv" in p.stderr
     p = _main(capsys, noy, "--model", tmp_path / "nomodel.json")
     assert p.returncode == 1 and "does not exist" in p.stderr
+
+
+def test_only_some_candidates(files, capsys):
+    _, data, model = files
+    p = _main(capsys, data, "--model", model, "--json", "--only", "extra_pole",
+              "--only", "offset", "--one-effect")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert {r["effect"] for r in out["ranking"]} == {"extra_pole", "offset"}
+    assert out["effect"] == "extra_pole"        # the delay's nearest stand-in
+    p = _main(capsys, data, "--model", model, "--only", "friction")
+    assert p.returncode == 1 and "unknown candidate" in p.stderr

@@ -28,6 +28,10 @@ def register(p: argparse.ArgumentParser) -> None:
                    help="re-calibration tolerance of the gain (default 0.10 = +/-10 %%)")
     p.add_argument("--time-tol", type=float, default=0.20,
                    help="re-calibration tolerance of the time scale (default 0.20)")
+    p.add_argument("--only", action="append", default=None, metavar="EFFECT",
+                   help="try only this candidate effect (repeatable; default: all)")
+    p.add_argument("--one-effect", action="store_true",
+                   help="do not look for a second effect on top of the first")
     p.add_argument("--plot", default=None, help="also save the report figure to this file")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -54,8 +58,9 @@ def run(args) -> int:
             raise LabkitError(f"{args.data}: no column {col!r} (columns: "
                               f"{', '.join(['t'] + cap.names)})")
     units = {"t": "s", "u": cap.units.get(args.u, ""), "y": cap.units.get(args.y, "")}
+    kw = {"candidates": tuple(args.only)} if args.only else {}
     d = diagnose(model, cap.t, cap[args.u], cap[args.y], gain_tol=args.gain_tol,
-                 time_tol=args.time_tol, units=units)
+                 time_tol=args.time_tol, units=units, second_effect=not args.one_effect, **kw)
     if args.plot:
         import matplotlib
 

@@ -393,8 +393,14 @@ def diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | N
     ``model``: a :class:`NominalModel`, a python-control SISO system (with ``u0``, ``y0``) or
     the MODEL.json dict. ``t`` may also be a :class:`labkit.capture.Capture` with channels
     ``u`` and ``y``. ``gain_tol``/``time_tol``: how far the nominal gain and time scale may be
-    re-calibrated (a gain off by more is the ``gain_error`` effect). See the module docstring
-    for the criterion.
+    re-calibrated (a gain off by more is the ``gain_error`` effect). ``candidates``: the
+    effects to try (default: the whole library); ``second_effect``: look for a second one.
+    See the module docstring for the criterion.
+
+    The model is simulated from rest at the operating point, as ``y - y0 = G (u - u0)``
+    says: the record should start with the plant at rest at (u0, y0), or with an input
+    step from u0 at its first sample (a record starting mid-transient shows up as a
+    discrepancy of the start).
     """
     t0 = time.perf_counter()
     if u is None and y is None and hasattr(t, "channels"):
