@@ -213,6 +213,7 @@ def test_right_model_gets_none_even_when_slightly_off():
     assert d.recalibration["time_scale"] == pytest.approx(1 / 1.08, rel=0.01)
     assert d.gap_after == pytest.approx(0.01, rel=0.1)
     assert "right within the noise" in d.explanation
+    assert d.model_right and d.to_dict()["model_right"] is True
     assert not any(r["significant"] for r in d.ranking)
 
 
@@ -322,3 +323,18 @@ def test_seed000_story_names_block1_pole_and_the_fixed_model_is_right():
     assert d2.effect == "none"
     with pytest.raises(DiscrepancyError, match="not linear"):
         AugmentedModel(eq12, effects={"dead_zone": {"width": 0.1}}).to_nominal()
+
+
+def test_gap_no_effect_explains_is_not_called_a_right_model():
+    """A damping error (zeta 0.5 vs 0.7) is no library effect: the answer is none, but the
+    report must not say the model is right."""
+    rng = np.random.default_rng(0)
+    t, u = _staircase()
+    truth = NominalModel([1.0], [1.0, 1.0, 1.0])
+    nominal = NominalModel([1.0], [1.0, 1.4, 1.0])
+    y = AugmentedModel(truth).simulate(t, u) + 0.005 * rng.standard_normal(t.size)
+    d = diagnose(nominal, t, u, y)
+    assert d.effect == "none"
+    assert not d.model_right and d.to_dict()["model_right"] is False
+    assert "no effect of the library explains the gap" in d.explanation
+    assert "right within the noise" not in d.explanation

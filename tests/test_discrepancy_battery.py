@@ -56,9 +56,11 @@ def test_accuracy(results, tier, minimum):
 
 
 def test_false_alarms_on_none(results):
-    nones = [d.effect for rows in results.values() for c, d, _ in rows if c.effect == "none"]
+    nones = [d for rows in results.values() for c, d, _ in rows if c.effect == "none"]
     assert len(nones) >= 20
-    assert np.mean([e != "none" for e in nones]) <= 0.05
+    assert np.mean([d.effect != "none" for d in nones]) <= 0.05
+    # and a right model is called right (not "a gap nothing explains")
+    assert all(d.model_right for d in nones if d.effect == "none")
 
 
 def test_gap_after_within_noise_floor_when_named(results):

@@ -216,6 +216,17 @@ def explain(d) -> str:
         f"Re-calibration: gain x{rc['gain']:.4f}, time scale x{rc['time_scale']:.4f} "
         f"(tolerance +/-{100 * rc['gain_tol']:.0f} % and +/-{100 * rc['time_tol']:.0f} %).")
     runner = [r for r in d.ranking if r["effect"] not in d.effects[:1]]
+    if d.effect == "none" and not d.model_right:
+        best = d.ranking[0]
+        parts.append(
+            f"Verdict: no effect of the library explains the gap. The re-calibrated nominal "
+            f"model leaves {h['recalibrated']:.3g}{yu} RMS on held-out data, "
+            f"{h['recalibrated'] / max(d.noise_floor, 1e-300):.1f}x the noise floor of "
+            f"{d.noise_floor:.3g}{yu}, and no candidate removes a significant part of it "
+            f"(best: {best['effect']}, score {best['score']:.2f}): the linear part itself is "
+            "off (pole or zero locations, damping), beyond a gain and a time scale; "
+            "re-identify it rather than add an effect.")
+        return " ".join(parts)
     if d.effect == "none":
         best = d.ranking[0]
         parts.append(

@@ -27,7 +27,9 @@ The workflow (brief, "the discrepancy workflow"):
    ``min_score`` (0.3) noise variances AND at least 8 % of MSE_0. Under the null hypothesis
    (the re-calibrated model is right), a fitted effect can only chase the noise of the fit
    blocks and does not improve the held-out ones, so neither test passes;
-7. the best significant candidate is the answer (``none`` if there is none); when its
+7. the best significant candidate is the answer (``none`` if there is none: the report
+   then says whether the model is right -- the re-calibrated model within 1.5x the noise
+   floor -- or whether the gap is one no effect of the library explains); when its
    held-out gap is still above 1.25x the noise floor, every other candidate is tried on top of
    it and added if it is significant against the one-effect model;
 8. the chosen model is refitted on the whole record and the gap before/after is reported.
@@ -54,6 +56,7 @@ MIN_SCORE = 0.3          # noise variances an effect must remove (held-out)
 MIN_REL = 0.08           # and this fraction of the re-calibrated nominal's held-out MSE
 PARSIMONY = 0.01         # held-out MSE penalty per effect parameter
 SECOND_EFFECT_RATIO = 1.25
+UNEXPLAINED_RATIO = 1.5  # re-calibrated gap / noise floor above which "none" is not "right"
 N_BLOCKS = 40
 
 
@@ -310,12 +313,20 @@ class Diagnosis:
     elapsed_s: float = 0.0
     units: dict = field(default_factory=dict)
 
+    @property
+    def model_right(self) -> bool:
+        """True when the re-calibrated nominal model alone leaves no more than 1.5x the noise
+        floor on held-out data (``effect == "none"`` with a gap the library cannot explain
+        is *not* a right model: its linear part is off)."""
+        return self.holdout["recalibrated"] <= UNEXPLAINED_RATIO * self.noise_floor
+
     def to_dict(self) -> dict:
         d = {"effect": self.effect, "params": self.params, "gap_before": self.gap_before,
              "gap_after": self.gap_after, "ranking": self.ranking,
              "explanation": self.explanation, "noise_floor": self.noise_floor,
              "effects": [{"effect": e, "params": self.model.effects.get(e, {})}
                          for e in self.effects],
+             "model_right": self.effect == "none" and self.model_right,
              "recalibration": self.recalibration, "holdout": self.holdout,
              "regions": self.localisation.get("regions", [])}
         return _jsonable(d)
