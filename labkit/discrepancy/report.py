@@ -66,6 +66,25 @@ def _level_gains(u, y, yhat, sc: Scales) -> list[str]:
     return out
 
 
+def _worst_events(t, u, r, events, settle: int, k: int = 3) -> list[str]:
+    """'t = 0.42 s (1 -> 1.5)' for the (at most k) input changes followed by the largest
+    RMS residual, when a few stand out from a long list."""
+    if events.size < 2:
+        return []
+    n = u.size
+    rms = np.array([np.sqrt(np.mean(r[e:min(e + settle, n)] ** 2)) for e in events])
+    order = np.argsort(rms)[::-1][:k]
+    if events.size > k and rms[order[-1]] < 1.2 * np.median(rms):
+        return []                    # nothing stands out
+    out = []
+    for i in sorted(order):
+        e = int(events[i])
+        before = u[max(e - 1, 0)] if e > 0 else u[0]
+        after = u[min(e + max(settle // 10, 1), n - 1)]
+        out.append(f"t = {t[e]:.4g} s ({before:.3g} -> {after:.3g})")
+    return out
+
+
 def localise(t, u, y, yhat, sigma: float, sc: Scales) -> dict:
     """Where the residual ``y - yhat`` of the re-calibrated nominal exceeds twice the noise
     floor: regions, and plain sentences about them (after which input changes, transient or
@@ -126,6 +145,9 @@ def localise(t, u, y, yhat, sigma: float, sc: Scales) -> dict:
         if events.size:
             sentences.append(f"{int(ev_hit.sum())} of {events.size} input changes are "
                              "followed by a gap")
+            top = _worst_events(t, u, r, events, settle)
+            if top:
+                sentences.append("the largest after the change(s) at " + ", ".join(top))
             nrev = int(rev.sum())
             if nrev:
                 sentences.append(f"{int((ev_hit & rev).sum())} of the {nrev} reversals of "
