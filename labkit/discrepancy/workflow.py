@@ -423,6 +423,7 @@ def diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | N
     for nm, tol in (("gain_tol", gain_tol), ("time_tol", time_tol)):
         if not (0.0 <= tol < 1.0):
             raise DiscrepancyError(f"{nm} must be in [0, 1), got {tol!r}")
+    candidates = (candidates,) if isinstance(candidates, str) else tuple(candidates)
     unknown = [c for c in candidates if c not in CANDIDATES]
     if unknown:
         raise DiscrepancyError(f"unknown candidate effect(s) {unknown}; choose from {CANDIDATES}")
