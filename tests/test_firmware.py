@@ -47,5 +47,5 @@ def test_make_firmware_test():
     # 10 s at 1 kHz in simavr without a lost frame, within the cycle budget
     assert "METRIC stream_loss_frames 0 frames" in out
     cycles = {k: float(v) for k, v in re.findall(r"METRIC avr_cycles_(\w+) (\S+) cycles", out)}
-    assert set(cycles) == {"pid", "sos2", "rst4", "ss_observer"}
+    assert {"pid", "sos2", "rst4", "ss_observer", "rst8_max", "ss4_max"} <= set(cycles)
     assert all(0 < c < 16000 for c in cycles.values()), cycles

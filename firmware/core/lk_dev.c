@@ -374,6 +374,7 @@ static int dispatch(lk_dev *d, char **tok, uint8_t nt)
             d->seq = 0;
             d->wd_ticks = 0;
             d->wd_feed = 0;
+            d->first_step = 1;
             d->state = LK_RUN;
             LK_CRIT_END();
             reply2(d, F("OK START"), 0);
@@ -521,6 +522,7 @@ float lk_dev_step(lk_dev *d, float y)
 {
     const lk_board *b = d->board;
     float u = b->usafe;
+    uint8_t t = d->tick;
     d->running_step = 0;
     if (d->wd_feed) {
         d->wd_ticks = 0;
@@ -528,7 +530,15 @@ float lk_dev_step(lk_dev *d, float y)
     }
     if (d->state != LK_RUN)
         return u;
-    if (++d->wd_ticks > d->wd_limit) {
+    if (d->first_step) {
+        d->tick0 = t;
+        d->last_tick = (uint8_t)((t - 1u) & 0xFFu);
+        d->first_step = 0;
+    }
+    d->seq_step = (uint8_t)((t - d->tick0) & 0xFFu);
+    d->wd_ticks += (uint8_t)((t - d->last_tick) & 0xFFu); /* periods, skipped ones included */
+    d->last_tick = t;
+    if (d->wd_ticks > d->wd_limit) {
         d->state = LK_SAFE;
         d->fault = LK_FAULT_WATCHDOG;
         d->msg |= MSG_WATCHDOG;
@@ -557,11 +567,17 @@ void lk_dev_post(lk_dev *d, float u_applied)
     uint8_t f[LK_FRAME_LEN];
     if (!d->running_step)
         return;
-    lk_frame_encode(f, d->seq, d->r_step, d->y_step, u_applied);
-    d->seq = (uint8_t)((d->seq + 1u) & 0xFFu); /* a dropped frame still advances seq: the host sees a gap */
+    lk_frame_encode(f, d->seq_step, d->r_step, d->y_step, u_applied);
+    /* a dropped frame or a skipped period leaves a gap in seq: the host counts it as lost */
+    d->seq = (uint8_t)((d->seq_step + 1u) & 0xFFu);
     lk_tx_put_frame(&d->tx, f);
     if (d->kick)
         d->kick(d->kick_arg);
+}
+
+void lk_dev_tick(lk_dev *d)
+{
+    d->tick = (uint8_t)((d->tick + 1u) & 0xFFu);
 }
 
 void lk_dev_overrun(lk_dev *d)

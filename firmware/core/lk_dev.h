@@ -6,8 +6,11 @@
  *   - a kick() hook that enables its UART transmit interrupt, whose handler sends the bytes
  *     returned by lk_tx_next(&dev.tx);
  * and calls, from the main loop, lk_dev_rx() for every received byte and lk_dev_poll();
- * from the control ISR, u = lk_dev_step(&dev, y), writes u to the actuator, then
- * lk_dev_post(&dev, u_applied) (frame + sequence counter).
+ * from the timer ISR, lk_dev_tick() every period (and lk_dev_overrun() when it cannot start
+ * the step because the previous one still runs); from the control ISR,
+ * u = lk_dev_step(&dev, y), writes u to the actuator, then lk_dev_post(&dev, u_applied).
+ * A frame's seq is its period index since START (mod 256), so a skipped period shows as a
+ * lost frame on the host, and the watchdog counts periods, not steps.
  * Protocol: firmware/PROTOCOL.md.
  */
 #ifndef LK_DEV_H
@@ -61,7 +64,9 @@ typedef struct lk_dev {
     uint32_t wd_limit;       /* ticks */
     uint32_t wd_ticks;
     volatile uint8_t wd_feed;
-    volatile uint8_t seq;
+    volatile uint8_t seq;    /* seq of the next frame (STATUS?) */
+    volatile uint8_t tick;   /* control periods, counted by the timer ISR (lk_dev_tick) */
+    uint8_t tick0, last_tick, first_step, seq_step;
     volatile uint16_t ovr;
     volatile uint8_t msg;    /* unsolicited lines requested by the ISR */
     uint8_t running_step;    /* state was RUN at this step: post() sends a frame */
@@ -77,7 +82,8 @@ void lk_dev_rx(lk_dev *d, uint8_t c);  /* main loop: one received byte */
 void lk_dev_poll(lk_dev *d);           /* main loop: unsolicited lines (# FAULT ...) */
 float lk_dev_step(lk_dev *d, float y); /* control ISR: u to apply, within the board range */
 void lk_dev_post(lk_dev *d, float u_applied); /* control ISR: frame, seq */
-void lk_dev_overrun(lk_dev *d);        /* control ISR: a period was missed */
+void lk_dev_tick(lk_dev *d);           /* timer ISR: one control period began */
+void lk_dev_overrun(lk_dev *d);        /* timer ISR: that period's step was skipped */
 
 /* Handle one complete command line (without its terminator); the reply goes to the TX
  * queue. Exposed for the host tests. */

@@ -82,6 +82,7 @@ void lk_f28_init_peripherals(void)
 
 __interrupt void lk_f28_cpu_timer0_isr(void)
 {
+    lk_dev_tick(&lk_f28_dev);
     AdcRegs.ADCTRL2.bit.SOC_SEQ1 = 1; /* sample y now */
     CpuTimer0Regs.TCR.bit.TIF = 1;
     PieCtrlRegs.PIEACK.all = PIEACK_GROUP1;

@@ -505,9 +505,16 @@ static void metric(const char *name, double v, const char *unit)
     printf("METRIC %s %.6g %s\n", name, v, unit);
 }
 
-static void measure_cycles(const char *name, const char *type, const float *v, int n)
+/* Cycles of the control step of one controller for 0.2 s (marker on PB0). With strict, the
+ * 1 kHz period must never overrun; otherwise the overruns are reported (metric). */
+static void measure_cycles(const char *name, const char *type, const float *v, int n,
+                           int strict)
 {
     char buf[64];
+    long ovr0 = -1, ovr1 = -1;
+    const char *st = strstr(cmd("STATUS?"), "ovr=");
+    if (st)
+        ovr0 = atol(st + 4);
     cmd("STOP");
     snprintf(buf, sizeof buf, "MODE %s", type);
     cmd(buf);
@@ -517,6 +524,16 @@ static void measure_cycles(const char *name, const char *type, const float *v, i
     check(strcmp(cmd("START"), "OK START") == 0, "START %s", name);
     run_until(now_s() + 0.2);
     cmd("STOP");
+    st = strstr(cmd("STATUS?"), "ovr=");
+    if (st)
+        ovr1 = atol(st + 4);
+    if (strict) {
+        check(ovr0 >= 0 && ovr1 == ovr0, "%s: no overrun of the 1 kHz period (%ld)", name,
+              ovr1 - ovr0);
+    } else {
+        snprintf(buf, sizeof buf, "avr_overruns_%s", name);
+        metric(buf, (double)(ovr1 - ovr0), "periods");
+    }
     check(mk.count >= 150 && mk.max < 16000,
           "%s: %ld steps, %llu..%llu cycles, mean %.0f (budget 16000)", name, mk.count,
           (unsigned long long)mk.min, (unsigned long long)mk.max, (double)mk.sum / mk.count);
@@ -538,6 +555,14 @@ static int run_test(double stream_s, long stack_end)
     /* SS n = 2 with an observer (Ad - L Cd stable) */
     static const float ss2[16] = {2, 0.9f, 0.1f, 0, 0.95f, 0, 0.05f, 1, 0, 0.5f, 0.2f, 0.01f,
                                   0.3f, 0.1f, 0, 5};
+    /* the compile-time maxima, for the worst case: RST of degree 8 (S = (1 - 0.5 q^-1)^8)
+     * and SS with n = 4 (observer Ad - L Cd triangular, eigenvalues 0.8 0.8 0.7 0.6) */
+    static const float rst8[31] = {8, 8, 8, 1, -0.5f, 0.25f, -0.125f, 0.0625f, 0, 0, 0, 0,
+                                   -4, 7, -7, 4.375f, -1.75f, 0.4375f, -0.0625f, 0.00390625f,
+                                   0.6875f, 0, 0, 0, 0, 0, 0, 0, 0, 0, 5};
+    static const float ss4[36] = {4, 0.9f, 0.1f, 0, 0, 0, 0.8f, 0.1f, 0, 0, 0, 0.7f, 0.1f,
+                                  0, 0, 0, 0.6f, 0, 0, 0, 0.05f, 1, 0, 0, 0, 0.5f, 0.2f,
+                                  0.1f, 0.05f, 0.01f, 0.1f, 0, 0, 0, 0, 5};
     static const float unstable[8] = {0.3335f, 0.0008f, 1.5f, 2.668f, 0, 0, 5, 1};
     const char *l;
     double t_end, t_fault, y_end, ref = 1.0;
@@ -626,10 +651,14 @@ static int run_test(double stream_s, long stack_end)
 
     /* cycles of one control step per controller type */
     cmd("WD 60000");
-    measure_cycles("pid", "PID", pid, 8);
-    measure_cycles("sos2", "SOS", sos2, 14);
-    measure_cycles("rst4", "RST", rst4, 19);
-    measure_cycles("ss_observer", "SS", ss2, 16);
+    measure_cycles("pid", "PID", pid, 8, 1);
+    measure_cycles("sos2", "SOS", sos2, 14, 1);
+    measure_cycles("rst4", "RST", rst4, 19, 1);
+    measure_cycles("ss_observer", "SS", ss2, 16, 1);
+    measure_cycles("rst8_max", "RST", rst8, 31, 1);
+    /* n = 4: the step fits the budget, but with the 104 us conversion before it and the UART
+     * interrupts during it a few periods overrun at 1 kHz (reported, see README) */
+    measure_cycles("ss4_max", "SS", ss4, 36, 0);
     cmd("STOP");
 
     if (stack_end > 0) {

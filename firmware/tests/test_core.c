@@ -275,6 +275,13 @@ static const char *cmd(const char *s)
     return line;
 }
 
+/* one control period: the timer tick, then the step */
+static float tstep(float y)
+{
+    lk_dev_tick(&dev);
+    return lk_dev_step(&dev, y);
+}
+
 static const lk_board host_board = {"host", 1000, "10,0,5", "8,0,5", 0.0f, 5.0f, 0.0f};
 
 static int frames_in(const char *buf, size_t n, int *lost, int *crcbad, uint8_t *lastseq)
@@ -354,7 +361,7 @@ static void test_device(void)
     /* stream: integrator g = 2 on e = 1 - 0.5 -> u = 1, 2, 3, ... clamped to 1 (umax) */
     outn = 0;
     for (k = 0; k < 300; k++) {
-        u = lk_dev_step(&dev, 0.5f);
+        u = tstep(0.5f);
         lk_dev_post(&dev, u);
     }
     CHECK(frames_in(outbuf, outn, &lost, &crcbad, &last) == 300, "300 frames");
@@ -364,16 +371,24 @@ static void test_device(void)
     /* a swap while RUN: same type, new coefficients used from the next sample */
     CHECK_STR(cmd("P 0 1 0.5 1 0 0 -1 0 -1 1\n"), "OK P 0 9");
     CHECK_STR(cmd("COMMIT SOS\n"), "OK COMMIT SOS");
-    u = lk_dev_step(&dev, 0.5f);
+    u = tstep(0.5f);
     CHECK_F(u, 0.25f);
     lk_dev_post(&dev, u);
+    /* a skipped period (overrun): the next frame's seq jumps by 2 (the host counts one lost
+     * frame) and STATUS counts the overrun */
+    lk_dev_tick(&dev);
+    lk_dev_overrun(&dev);
+    outn = 0;
+    lk_dev_post(&dev, tstep(0.5f));
+    CHECK(outn == 9 && (uint8_t)outbuf[0] == 0xA5 && (uint8_t)outbuf[1] == (uint8_t)302,
+          "seq after a skipped period %u", (unsigned)(uint8_t)outbuf[1]);
     /* watchdog: default 1000 ms = 1000 ticks at 1 kHz without a valid command */
     CHECK_STR(cmd("WD 100\n"), "OK WD 100");
     for (k = 0; k < 100; k++)
-        lk_dev_post(&dev, lk_dev_step(&dev, 0.5f));
+        lk_dev_post(&dev, tstep(0.5f));
     CHECK(dev.state == LK_RUN, "still running after 100 ticks");
     cmd("BOGUS\n"); /* an invalid command does not feed the watchdog */
-    u = lk_dev_step(&dev, 0.5f);
+    u = tstep(0.5f);
     CHECK(dev.state == LK_SAFE && dev.fault == LK_FAULT_WATCHDOG, "watchdog tripped");
     CHECK_F(u, 0.0f);
     outn = 0;
@@ -381,16 +396,16 @@ static void test_device(void)
     outbuf[outn] = 0;
     CHECK_STR(outbuf, "# FAULT WATCHDOG\n");
     CHECK_STR(cmd("STATUS?\n"),
-              "OK STATUS state=SAFE mode=SOS fault=WATCHDOG wd=100 seq=145 ovr=0");
+              "OK STATUS state=SAFE mode=SOS fault=WATCHDOG wd=100 seq=147 ovr=1");
     CHECK_STR(cmd("START\n"), "ERR STATE in SAFE: CLEAR the fault first");
     CHECK_STR(cmd("CLEAR\n"), "OK CLEAR");
-    CHECK_STR(cmd("STATUS?\n"), "OK STATUS state=IDLE mode=SOS fault=NONE wd=100 seq=145 ovr=0");
+    CHECK_STR(cmd("STATUS?\n"), "OK STATUS state=IDLE mode=SOS fault=NONE wd=100 seq=147 ovr=1");
     /* the NaN guard: a huge gain overflows to Inf -> SAFE, fault NAN */
     CHECK_STR(cmd("P 0 1 3e38 1 0 0 -1 0 -1 1\n"), "OK P 0 9");
     CHECK_STR(cmd("COMMIT SOS\n"), "OK COMMIT SOS");
     CHECK_STR(cmd("REF 4\n"), "OK REF");
     CHECK_STR(cmd("START\n"), "OK START");
-    u = lk_dev_step(&dev, 0.0f);
+    u = tstep(0.0f);
     CHECK(dev.state == LK_SAFE && dev.fault == LK_FAULT_NAN, "NaN guard -> SAFE");
     CHECK_F(u, 0.0f);
     outn = 0;
@@ -402,9 +417,9 @@ static void test_device(void)
     CHECK_STR(cmd("MODE OPEN\n"), "OK MODE OPEN");
     CHECK_STR(cmd("U 7\n"), "OK U");
     CHECK_STR(cmd("START\n"), "OK START");
-    CHECK_F(lk_dev_step(&dev, 0.0f), 5.0f);
+    CHECK_F(tstep(0.0f), 5.0f);
     CHECK_STR(cmd("STOP\n"), "OK STOP");
-    CHECK_F(lk_dev_step(&dev, 0.0f), 0.0f);
+    CHECK_F(tstep(0.0f), 0.0f);
     CHECK_STR(cmd("SELFTEST\n"), "ERR SELFTEST no valid controller and golden vector in labkit_params.h");
 }
 

@@ -6,7 +6,8 @@ simulated time, then each controller type for 0.2 s with the cycle marker on PB0
 
 - ``avr_cycles_pid``, ``avr_cycles_sos2``, ``avr_cycles_rst4``, ``avr_cycles_ss_observer``:
   CPU cycles of one control step (the longest seen; nested UART/timer interrupts excluded),
-  against the budget of 16000 cycles per period at 1 kHz and 16 MHz;
+  against the budget of 16000 cycles per period at 1 kHz and 16 MHz (plus the worst cases at
+  the compile-time maxima, ``avr_cycles_rst8_max`` and ``avr_cycles_ss4_max``);
 - ``stream_loss_frames``: frames lost in the 10 s stream (sequence gaps + CRC failures);
 - ``stream_link_utilisation``: bytes sent x 10 bits / (115200 baud x 10 s);
 - ``avr_stack_margin``: RAM bytes the stack never reached (painted at boot).
@@ -26,6 +27,8 @@ UNITS_DETAIL = {
     "avr_cycles_sos2": "2 second-order sections (seed 000 lead-lag + low-pass)",
     "avr_cycles_rst4": "RST with deg R = deg S = deg T = 4",
     "avr_cycles_ss_observer": "state feedback + integrator + observer, n = 2",
+    "avr_cycles_rst8_max": "RST at the firmware maximum, degrees 8/8/8 (worst case)",
+    "avr_cycles_ss4_max": "SS observer at the firmware maximum, n = 4 (worst case)",
     "stream_loss_frames": "1 kHz loop streamed for 10 s of simulated time",
     "stream_link_utilisation": "share of the 115200 baud link used by frames and replies",
     "avr_stack_margin": "RAM never reached by the stack",

@@ -68,6 +68,7 @@ ISR(USART_UDRE_vect)
 
 ISR(TIMER1_COMPA_vect)
 {
+    lk_dev_tick(&dev);
     if (busy)
         lk_dev_overrun(&dev); /* the previous step is still running */
     else
