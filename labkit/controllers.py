@@ -305,7 +305,7 @@ class PID(Controller):
         In = self.I + self.ki * (e + self.e1)
         v = P + In + D
         u = clamp(v, self.umin, self.umax)
-        if self.aw == 1 and u != v and (v - u) * e > 0:
+        if self.aw == 1 and u != v and (v - u) * (self.ki * e) > 0:
             In = self.I                       # hold the integrator
         if self.aw == 2:
             In = In + self.kb * (u - v)       # back-calculation
@@ -658,7 +658,7 @@ class SS(Controller):
         if not np.isfinite(v):
             return self._guard(v)
         u = clamp(v, self.umin, self.umax)
-        if not (u != v and (v - u) * (r - y) > 0):
+        if not (u != v and (v - u) * (self.ki * (r - y)) > 0):
             self.z = self.z + (r - y)
         acc = _ZERO
         for j in range(n):

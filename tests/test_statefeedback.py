@@ -155,10 +155,11 @@ def test_bad_pole_counts(plant):
         robust_tracking(np.ones((2, 3)), Bd, Cd, CTRL, OBS)
 
 
-def test_protocol_anti_windup_needs_positive_ki():
-    """PROTOCOL.md's rule assumes ki > 0. With an inverting actuator (ki < 0) it holds the
-    integrator exactly when it should unwind: the loop latches in saturation. The signed
-    rule works for both signs; with ki > 0 the two rules agree."""
+def test_protocol_anti_windup_works_for_both_signs_of_ki():
+    """PROTOCOL.md's rule, hold when (v - u) ki (r - y) > 0, works for either sign of ki.
+    The textbook rule without ki assumes ki > 0: with an inverting actuator (ki < 0) it
+    holds the integrator exactly when it should unwind and the loop latches in saturation;
+    with ki > 0 the two rules agree."""
     md = control.c2d(motor_model(**MOTOR), TS, "zoh")
     A, B, C = md.A, md.B[:, 0], md.C[0]
     rr = np.full(2000, 0.25)
@@ -166,16 +167,16 @@ def test_protocol_anti_windup_needs_positive_ki():
         d = robust_tracking(A, sign * B, C, CTRL, OBS, Ts=TS)
         assert np.sign(d.ki) == sign
         lim = (-3.0, 3.0)
-        proto = simulate_ss(d, rr, u_limits=lim, anti_windup="protocol")
-        signed = simulate_ss(d, rr, u_limits=lim, anti_windup="signed")
+        naive = simulate_ss(d, rr, u_limits=lim, anti_windup="unsigned")
+        signed = simulate_ss(d, rr, u_limits=lim, anti_windup="protocol")
         none = simulate_ss(d, rr, u_limits=lim, anti_windup="none")
         assert signed["y"].max() < 1.01 * 0.25 < none["y"].max()
         assert signed["y"][-1] == pytest.approx(0.25, abs=1e-4)
         if sign > 0:
-            np.testing.assert_allclose(proto["y"], signed["y"])
+            np.testing.assert_allclose(naive["y"], signed["y"])
         else:                     # latch-up: y stays at the clamped value 0.295 V
-            assert abs(proto["u"][-1]) == pytest.approx(3.0)
-            assert proto["y"][-1] > 0.29
+            assert abs(naive["u"][-1]) == pytest.approx(3.0)
+            assert naive["y"][-1] > 0.29
     with pytest.raises(StateFeedbackError, match="anti_windup"):
         simulate_ss(d, rr, anti_windup="maybe")
 

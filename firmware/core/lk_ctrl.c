@@ -265,7 +265,7 @@ static float step_pid(lk_pid *p, float r, float y, float *vout)
     In = p->I + p->ki * (e + p->e1);
     v = P + In + p->D;
     u = clampf(v, p->umin, p->umax);
-    if (p->aw == 1 && u != v && (v - u) * e > 0.0f)
+    if (p->aw == 1 && u != v && (v - u) * (p->ki * e) > 0.0f)
         In = p->I; /* conditional integration: hold the integrator */
     if (p->aw == 2)
         In = In + p->kb * (u - v); /* back-calculation */
@@ -328,7 +328,7 @@ static float step_ss(lk_ss *s, float r, float y, float *vout)
         kx = kx + s->K[i] * s->xh[i];
     v = s->ki * s->z - kx;
     u = clampf(v, s->umin, s->umax);
-    if (!(u != v && (v - u) * (r - y) > 0.0f))
+    if (!(u != v && (v - u) * (s->ki * (r - y)) > 0.0f))
         s->z = s->z + (r - y); /* conditional integration */
     cx = 0.0f;
     for (i = 0; i < n; i++)

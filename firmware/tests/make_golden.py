@@ -3,6 +3,8 @@
 One controller per type (and per PID anti-windup form), designed from the seeds:
 - pid_cond, pid_back: seed 001 3.2.2, cancellation PI Kp = 0.3335, Ti = tau = 0.21 s plus a
   filtered derivative (Td = 20 ms, N = 10), h = 1 ms, conditional integration / back-calculation;
+- pid_inv: the same PI with negative gains on an inverting plant, clamped to -1..0 V, so the
+  conditional integration meets ki < 0;
 - sos_leadlag: seed 000 eq. 18 with the errata signs and K = 4.148568,
   C(z) = K (z - a)(z - a*) / ((z - 1)(z - b)), a = 0.942996 + 0.088960j, b = 0.6411941;
 - rst_sk: seed 002 eq. 26 with auxiliary poles {0, 0} (errata): R = [61.996, -122.714, 60.747],
@@ -37,7 +39,9 @@ PLANT_MOTOR = ([1.2592], [0.21, 1.0])                      # seed 001, example 4
 PLANT_SEED000 = ([7239000.0], [1.0, 722.4, 78410.0, 7239000.0])  # seed 000 eq. 15
 PLANT_SEED002 = ([2.45 * 1632.99 ** 2], [1.0, 2 * 0.13268 * 1632.99, 1632.99 ** 2])  # eq. 2, 5
 PLANT_SS = ([1.2592], list(np.polymul([0.21, 1.0], [0.02, 1.0])))
+PLANT_INVERTING = ([-1.2592], [0.21, 1.0])   # the motor seen through the gain -5 amplifier
 SETUP = {"pid_cond": (PLANT_MOTOR, 1e-3), "pid_back": (PLANT_MOTOR, 1e-3),
+         "pid_inv": (PLANT_INVERTING, 1e-3),
          "sos_leadlag": (PLANT_SEED000, 1e-3), "rst_sk": (PLANT_SEED002, 50e-6),
          "ss_motor": (PLANT_SS, 1e-3)}
 
@@ -66,6 +70,9 @@ def designs():
     out = {}
     out["pid_cond"] = lc.PID.from_gains(0.3335, 0.21, Td=0.02, N=10, h=1e-3, umin=0.0,
                                         umax=5.0, aw="conditional")
+    # negative gains (inverting actuator): the anti-windup rule must use the sign of ki
+    out["pid_inv"] = lc.PID.from_gains(-0.3335, 0.21, Td=0.0, N=10, h=1e-3, umin=-1.0,
+                                       umax=0.0, aw="conditional")
     out["pid_back"] = lc.PID.from_gains(0.3335, 0.21, Td=0.02, N=10, h=1e-3, umin=0.0,
                                         umax=5.0, aw="back-calculation", Tt=0.05)
     a = 0.942996 + 0.088960j

@@ -158,13 +158,19 @@ static void test_ss(void)
     CHECK(lk_ctrl_init(&c, LK_SS, v2, 16) == LK_COEF_OK, "SS2 init");
     v2[12] = 0; v2[13] = 0; /* (z - 1)^2 */
     CHECK(lk_ctrl_init(&c, LK_SS, v2, 16) == LK_COEF_UNSTABLE, "observer (z-1)^2 refused");
-    /* conditional integration: clamped with (v - u)(r - y) > 0 holds z */
+    /* conditional integration: clamped with (v - u) ki (r - y) > 0 holds z */
     {
         float v3[9] = {1, 0.5f, 1, 1, 0, 4, 0.25f, -1, 1};
         uint8_t f;
         CHECK(lk_ctrl_init(&c, LK_SS, v3, 9) == LK_COEF_OK, "SS3 init");
         lk_ctrl_step(&c, 1, 0, &f); /* v = 0: z = 1 */
         lk_ctrl_step(&c, 1, 0, &f); /* v = 4 > 1: hold z */
+        CHECK_F(c.c.ss.z, 1.0f);
+        /* inverting actuator (ki < 0): v = -4 < -1 pushes further, hold z too */
+        v3[5] = -4;
+        CHECK(lk_ctrl_init(&c, LK_SS, v3, 9) == LK_COEF_OK, "SS3 ki < 0 init");
+        lk_ctrl_step(&c, 1, 0, &f); /* v = 0: z = 1 */
+        lk_ctrl_step(&c, 1, 0, &f); /* v = -4 < -1: hold z */
         CHECK_F(c.c.ss.z, 1.0f);
     }
 }

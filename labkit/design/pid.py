@@ -512,7 +512,7 @@ def simulate_pid(plant, Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, 
         In = I + c.ki * (e + e1)
         v = P + In + D_
         u = min(max(v, umin), umax)
-        if mode == 1 and u != v and (v - u) * e > 0:
+        if mode == 1 and u != v and (v - u) * (c.ki * e) > 0:
             In = I
         elif mode == 2:
             In = In + kb * (u - v)

@@ -297,11 +297,12 @@ def simulate_ss(design: SSDesign, r, *, plant=None, dist=None, u_limits=None, x0
     integrator (conditional integration). ``anti_windup``:
 
     - ``"protocol"`` (or True): the firmware's rule, hold z when ``u != v`` and
-      ``(v - u)(r - y) > 0``. It assumes ``ki > 0`` (a positive error raises u): with an
-      inverting actuator (the motor bench's amplifier, gain -5) ``ki < 0`` and the rule never
-      holds the integrator;
-    - ``"signed"``: hold when ``(v - u) ki (r - y) > 0`` (integrating would push v further
-      past the clamp), right for either sign of ki;
+      ``(v - u) ki (r - y) > 0`` (integrating would push v further past the clamp), right
+      for either sign of ki;
+    - ``"unsigned"``: the textbook rule without ki, hold when ``(v - u)(r - y) > 0``. It
+      assumes ``ki > 0`` (a positive error raises u): with an inverting actuator (the motor
+      bench's amplifier, gain -5) ``ki < 0`` and it holds the integrator exactly when it
+      should unwind -- kept to show why the firmware multiplies by ki;
     - ``"none"`` (or False): always integrate (to show the windup).
 
     ``n_meas`` adds measurement noise to y.
@@ -325,11 +326,11 @@ def simulate_ss(design: SSDesign, r, *, plant=None, dist=None, u_limits=None, x0
         raise StateFeedbackError(f"u_limits must be (umin, umax) with umin < umax, "
                                  f"got {u_limits}")
     aw = {True: "protocol", False: "none"}.get(anti_windup, anti_windup)
-    if aw not in ("protocol", "signed", "none"):
-        raise StateFeedbackError(f'anti_windup must be "protocol", "signed" or "none", '
+    if aw not in ("protocol", "unsigned", "none"):
+        raise StateFeedbackError(f'anti_windup must be "protocol", "unsigned" or "none", '
                                  f"got {anti_windup!r}")
     A, B, C, K, L, ki = design.Ad, design.Bd, design.Cd, design.K, design.L, design.ki
-    gate = {"protocol": 1.0, "signed": float(np.sign(ki)), "none": 0.0}[aw]
+    gate = {"protocol": float(np.sign(ki)), "unsigned": 1.0, "none": 0.0}[aw]
     x = np.zeros(Ap.shape[0]) if x0 is None else np.asarray(x0, float).copy()
     xh = np.zeros(design.n) if xh0 is None else np.asarray(xh0, float).copy()
     z = 0.0
