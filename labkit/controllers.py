@@ -41,9 +41,6 @@ LK_SHADOW_SIZE = 64
 #: Numeric codes of the controller types (``LK_CTRL_TYPE`` in the generated header).
 TYPE_CODES = {"OPEN": 0, "PID": 1, "SOS": 2, "RST": 3, "SS": 4}
 
-#: Anti-windup codes of the PID vector.
-AW_CODES = {"none": 0, "conditional": 1, "back-calculation": 2}
-
 _ZERO = F32(0.0)
 
 
@@ -222,44 +219,18 @@ class PID(Controller):
         ``"back-calculation"`` with tracking time ``Tt`` (``kb = h/Tt``; default
         ``Tt = sqrt(Ti*Td)``, or ``Ti`` for a PI).
         """
-        for name, val in (("Kp", Kp), ("Td", Td), ("N", N), ("h", h)):
-            if not math.isfinite(float(val)):
-                raise CoefficientError(f"PID.from_gains: {name} = {val!r} is not finite")
-        if h <= 0:
-            raise CoefficientError(f"PID.from_gains: sampling period h = {h!r} must be > 0")
-        if Td < 0:
-            raise CoefficientError(f"PID.from_gains: Td = {Td!r} must be >= 0")
-        if Ti is None or (isinstance(Ti, float) and math.isinf(Ti)):
-            ki = 0.0
-        elif Ti <= 0:
-            raise CoefficientError(f"PID.from_gains: Ti = {Ti!r} must be > 0 (or None)")
-        else:
-            ki = Kp * h / (2.0 * Ti)
-        if Td > 0:
-            if N <= 0:
-                raise CoefficientError(f"PID.from_gains: N = {N!r} must be > 0")
-            ad = (2.0 * Td - N * h) / (2.0 * Td + N * h)
-            bd = 2.0 * Kp * Td * N / (2.0 * Td + N * h)
-        else:
-            ad = bd = 0.0
-        if isinstance(aw, str):
-            if aw not in AW_CODES:
-                raise CoefficientError(
-                    f"PID.from_gains: aw = {aw!r}; choose one of {', '.join(AW_CODES)}")
-            aw_code = AW_CODES[aw]
-        else:
-            aw_code = int(aw)
-        kb = 0.0
-        if aw_code == 2:
-            if Tt is None:
-                if ki == 0.0:
-                    raise CoefficientError(
-                        "PID.from_gains: back-calculation needs integral action (Ti) or Tt")
-                Tt = math.sqrt(Ti * Td) if Td > 0 else Ti
-            if not Tt > 0:
-                raise CoefficientError(f"PID.from_gains: Tt = {Tt!r} must be > 0")
-            kb = h / Tt
-        c = cls(Kp, ki, ad, bd, kb, umin, umax, aw_code)
+        # one formula for eq 3.19: labkit.design.pid (the teaching module) computes it
+        from labkit.design.pid import DesignError, pid_vector
+
+        try:
+            vec = pid_vector(Kp, math.inf if Ti is None else Ti, Td, N, h, umin, umax, aw, Tt)
+        except DesignError as exc:
+            raise CoefficientError(f"PID.from_gains: {exc}") from None
+        kp, ki, ad, bd, kb = vec[:5]
+        aw_code = int(vec[7])
+        if aw_code == 2 and Tt is None:
+            Tt = h / kb
+        c = cls(kp, ki, ad, bd, kb, umin, umax, aw_code)
         c.design = {"form": "PID seed 001 eq. 3.19", "Kp": float(Kp),
                     "Ti": None if ki == 0.0 else float(Ti), "Td": float(Td), "N": float(N),
                     "h": float(h), "aw": aw_code, "Tt": None if Tt is None else float(Tt)}
