@@ -112,7 +112,8 @@ def step_figures(t, y, band: float = 0.05, yfinal: float | None = None) -> dict:
     Returns a dict with ``overshoot`` [%], ``rise_time`` (10-90 %), ``settling_time``
     (``band``), ``peak_time`` [s], ``peak`` and ``final``: python-control ``step_info``
     definitions, the convention of the seed-000 closed-loop figures (7.7 %, 26 ms, 9 ms,
-    21 ms). ``yfinal`` defaults to the last sample. Non-finite data give NaNs.
+    21 ms). ``yfinal`` defaults to the last sample. Non-finite data give NaNs; a record
+    that never reaches 90 % of ``yfinal`` gives NaN rise and settling times (specs FAIL).
     """
     import control as ct
 
@@ -124,7 +125,15 @@ def step_figures(t, y, band: float = 0.05, yfinal: float | None = None) -> dict:
     if not np.all(np.isfinite(y)):
         return dict(overshoot=nan, rise_time=nan, settling_time=nan, peak_time=nan,
                     peak=nan, final=nan)
-    info = ct.step_info(y, T=t, yfinal=yfinal, SettlingTimeThreshold=band)
+    try:
+        info = ct.step_info(y, T=t, yfinal=yfinal, SettlingTimeThreshold=band)
+    except IndexError:
+        # step_info cannot place the 10-90 % rise: the record never reaches 90 % of yfinal
+        # (e.g. an actuator clamp too tight for the step). Nothing rose or settled.
+        k = int(np.argmax(np.abs(y)))
+        final = float(y[-1] if yfinal is None else yfinal)
+        return dict(overshoot=0.0, rise_time=nan, settling_time=nan, peak_time=float(t[k]),
+                    peak=float(y[k]), final=final)
     return dict(overshoot=float(info["Overshoot"]), rise_time=float(info["RiseTime"]),
                 settling_time=float(info["SettlingTime"]), peak_time=float(info["PeakTime"]),
                 peak=float(info["Peak"]), final=float(info["SteadyStateValue"]))

@@ -158,9 +158,11 @@ def test_chapter4_slider_in_browser(lab_server):
             page.wait_for_selector(".jp-NotebookPanel .jp-Cell", state="attached")
             _run_all(page)
 
-            readout = page.locator(".lk-readout pre")
             try:
-                readout.wait_for(state="attached", timeout=90_000)
+                # the <pre> is attached before the first callback has filled it: wait for text
+                page.wait_for_function(
+                    "() => { const e = document.querySelector('.lk-readout pre');"
+                    " return e && e.textContent.includes('overshoot'); }", timeout=90_000)
             except Exception:
                 page.screenshot(path=str(_log.parent / "failure.png"))
                 raise

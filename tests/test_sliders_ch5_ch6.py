@@ -54,10 +54,14 @@ def test_ch5_faster_poles_use_more_control_and_can_fail(s5):
     fast = ch5.update(s5, wn=110.0, zeta=0.5, p3=0.8)
     assert fast.settling_time < slow.settling_time
     assert np.max(np.abs(fast.u)) > np.max(np.abs(slow.u))
-    tight = ch5.default_state(u_limits=(-0.5, 0.5))
+    # +/-0.5 V: the clamp is hit, conditional integration (signed, PROTOCOL.md) keeps it fine
+    res = ch5.update(ch5.default_state(u_limits=(-0.5, 0.5)), wn=110.0, zeta=0.5, p3=0.8)
+    assert np.max(np.abs(res.u)) == pytest.approx(0.5) and res.passed
+    # +/-0.3 V cannot hold the step against the load: the output never settles, FAIL (no crash)
+    tight = ch5.default_state(u_limits=(-0.3, 0.3))
     res = ch5.update(tight, wn=110.0, zeta=0.5, p3=0.8)
-    assert np.max(np.abs(res.u)) <= 0.5 + 1e-12
-    assert not res.passed and "FAIL" in res.readout
+    assert np.max(np.abs(res.u)) <= 0.3 + 1e-12
+    assert not res.passed and "FAIL" in res.readout and np.isnan(res.settling_time)
     with pytest.raises(SliderError, match="zeta"):
         ch5.update(s5, zeta=0.0)
 
