@@ -45,7 +45,8 @@ class BoardSpec:
 
 #: Arduino Uno: 10-bit ADC on the 5 V reference, 8-bit PWM of a 5 V pin.
 ARDUINO_UNO = BoardSpec("arduino-uno", 10, 0.0, 5.0, 8, 0.0, 5.0)
-#: F28335: 12-bit ADC, 0..3 V input range; ePWM with 15000 counts per period.
+#: F28335: 12-bit ADC, 0..3 V input range; ePWM1 with TBPRD = 15000 counts (about 14 bits,
+#: the resolution firmware/f28335/board.h reports), 0..3.3 V.
 F28335 = BoardSpec("f28335", 12, 0.0, 3.0, 14, 0.0, 3.3)
 
 
