@@ -155,6 +155,25 @@ def test_bad_pole_counts(plant):
         robust_tracking(np.ones((2, 3)), Bd, Cd, CTRL, OBS)
 
 
+def test_bad_pole_values_and_initial_states(plant, design):
+    Ad, Bd, Cd, _ = plant
+    # s-plane poles given to the discrete design: named, with the z = exp(s Ts) hint
+    with pytest.raises(StateFeedbackError, match="ctrl_poles .* unit circle.*exp"):
+        robust_tracking(Ad, Bd, Cd, [-30.0, -40.0, -50.0], OBS)
+    with pytest.raises(StateFeedbackError, match="obs_poles .* unit circle"):
+        robust_tracking(Ad, Bd, Cd, CTRL, [1.0, 0.5])
+    with pytest.raises(StateFeedbackError, match="obs_poles must be finite"):
+        robust_tracking(Ad, Bd, Cd, CTRL, [np.nan, 0.5])
+    with pytest.raises(StateFeedbackError, match="ctrl_poles must be a sequence"):
+        robust_tracking(Ad, Bd, Cd, "fast", OBS)
+    with pytest.raises(StateFeedbackError, match="poles must be"):
+        state_feedback(Ad, Bd, [None, 0.5])
+    with pytest.raises(StateFeedbackError, match="x0 must have 2 entries"):
+        simulate_ss(design, np.ones(5), x0=[0.0, 1.0, 2.0])
+    with pytest.raises(StateFeedbackError, match="xh0 must have 2 entries"):
+        simulate_ss(design, np.ones(5), xh0=[0.0])
+
+
 def test_protocol_anti_windup_works_for_both_signs_of_ki():
     """PROTOCOL.md's rule, hold when (v - u) ki (r - y) > 0, works for either sign of ki.
     The textbook rule without ki assumes ki > 0: with an inverting actuator (ki < 0) it

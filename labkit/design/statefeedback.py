@@ -134,10 +134,22 @@ def check_observable(A, C, *, tol: float = 1e-9, what: str = "(C, A)") -> None:
         raise UnobservableError(msg) from None
 
 
+def _pole_array(name: str, poles) -> np.ndarray:
+    """Poles as a 1-D complex array; a clear error for text, None or non-finite values."""
+    try:
+        arr = np.atleast_1d(np.asarray(poles, dtype=complex)).reshape(-1)
+    except (TypeError, ValueError):
+        raise StateFeedbackError(f"{name} must be a sequence of numbers (poles), "
+                                 f"got {poles!r}") from None
+    if not np.all(np.isfinite(arr)):
+        raise StateFeedbackError(f"{name} must be finite, got {arr}")
+    return arr
+
+
 def _place(A, B, poles, method: str) -> np.ndarray:
     import control
 
-    poles = np.atleast_1d(np.asarray(poles, dtype=complex))
+    poles = _pole_array("poles", poles)
     n = A.shape[0]
     if poles.size != n:
         raise StateFeedbackError(f"need {n} poles, got {poles.size}: {poles}")
@@ -274,8 +286,14 @@ def robust_tracking(Ad, Bd, Cd, ctrl_poles, obs_poles, *, Ts: float | None = Non
         raise UncontrollableError(
             str(exc) + ". The plant has a zero at z = 1 (DC gain 0): integral action cannot "
             "be placed (discrete counterpart of seed 001 Theorem 5.2)") from None
-    cp = np.atleast_1d(np.asarray(ctrl_poles, dtype=complex))
-    op = np.atleast_1d(np.asarray(obs_poles, dtype=complex))
+    cp = _pole_array("ctrl_poles", ctrl_poles)
+    op = _pole_array("obs_poles", obs_poles)
+    for name, pp in (("ctrl_poles", cp), ("obs_poles", op)):
+        if np.any(np.abs(pp) >= 1.0):
+            raise StateFeedbackError(
+                f"{name} {np.round(pp, 6)} must lie inside the unit circle (|z| < 1): this is "
+                "the discrete design; map s-plane poles with z = exp(s Ts) (e.g. "
+                "labkit.specs.z_poles(zeta, wn, Ts))")
     if cp.size != n + 1:
         raise StateFeedbackError(f"ctrl_poles needs n + 1 = {n + 1} poles (plant states + the "
                                  f"integrator), got {cp.size}")
@@ -331,8 +349,12 @@ def simulate_ss(design: SSDesign, r, *, plant=None, dist=None, u_limits=None, x0
                                  f"got {anti_windup!r}")
     A, B, C, K, L, ki = design.Ad, design.Bd, design.Cd, design.K, design.L, design.ki
     gate = {"protocol": float(np.sign(ki)), "unsigned": 1.0, "none": 0.0}[aw]
-    x = np.zeros(Ap.shape[0]) if x0 is None else np.asarray(x0, float).copy()
-    xh = np.zeros(design.n) if xh0 is None else np.asarray(xh0, float).copy()
+    x = np.zeros(Ap.shape[0]) if x0 is None else np.asarray(x0, float).reshape(-1).copy()
+    xh = np.zeros(design.n) if xh0 is None else np.asarray(xh0, float).reshape(-1).copy()
+    for name, v, size in (("x0", x, Ap.shape[0]), ("xh0", xh, design.n)):
+        if v.size != size:
+            raise StateFeedbackError(f"{name} must have {size} entries (one per state), "
+                                     f"got {v.size}")
     z = 0.0
     out = {k: np.zeros(N) for k in ("y", "u", "z")}
     X = np.zeros((N, x.size))
