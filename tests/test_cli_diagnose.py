@@ -132,3 +132,39 @@ def test_only_some_candidates(files, capsys):
     assert out["effect"] == "extra_pole"        # the delay's nearest stand-in
     p = _main(capsys, data, "--model", model, "--only", "friction")
     assert p.returncode == 1 and "unknown candidate" in p.stderr
+
+
+def test_unstable_model_exit_1(files, tmp_path, capsys):
+    _, data, _ = files
+    m = tmp_path / "unstable.json"
+    m.write_text('{"num": [1.0], "den": [0.2, -1.0]}')
+    p = _main(capsys, data, "--model", m, "--json")
+    assert p.returncode == 1 and "unstable" in p.stderr and "s = 5" in p.stderr
+
+
+def test_hand_made_backlash_under_a_triangle_wave(tmp_path, capsys):
+    """A record not from the battery generator: 1.5/(0.04 s^2 + 0.3 s + 1) behind a backlash
+    of 0.6, driven by a slow triangle wave (an input the battery does not use), simulated by
+    scipy's lsim on a 10x finer grid, with 0.5 % noise."""
+    from scipy.signal import lsim, sawtooth
+
+    dt, f = 0.01, 10
+    t = np.arange(3000) * dt
+    u = np.round(2.0 * sawtooth(2 * np.pi * (t + 2.0) / 8.0, 0.5), 2)   # starts at 0
+    uf = np.repeat(u, f)
+    v, pos = np.empty_like(uf), uf[0]
+    for i, x in enumerate(uf):          # play of total width 0.6, starting centred
+        pos = x - 0.3 if x - pos > 0.3 else (x + 0.3 if pos - x > 0.3 else pos)
+        v[i] = pos
+    y = lsim(([1.5], [0.04, 0.3, 1.0]), v, np.arange(uf.size) * dt / f)[1][::f]
+    y = y + 0.005 * np.ptp(y) * np.random.default_rng(11).standard_normal(y.size)
+    data, model = tmp_path / "bl.csv", tmp_path / "bl.json"
+    np.savetxt(data, np.c_[t, u, y], delimiter=",", header="t,u,y", comments="")
+    model.write_text('{"num": [1.5], "den": [0.04, 0.3, 1.0], "u0": 0.0, "y0": 0.0}')
+    p = _main(capsys, data, "--model", model, "--json")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert out["effect"] == "backlash"
+    assert out["params"]["width"] == pytest.approx(0.6, rel=0.05)
+    assert out["gap_before"] > 5 * out["gap_after"]
+    assert out["gap_after"] < 1.5 * out["noise_floor"]

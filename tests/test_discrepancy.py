@@ -231,6 +231,12 @@ def test_second_effect_is_added_when_still_significant():
     # the augmented model simulates on its own
     y_sim = d.model.simulate(t, u)
     assert np.sqrt(np.mean((y - y_sim) ** 2)) == pytest.approx(d.gap_after, rel=1e-9)
+    # the whole-record gap is that of both effects, and the verdict says so
+    first, second = d.effects
+    verdict = d.explanation[d.explanation.index("Verdict"):]
+    adding = verdict[verdict.index("Adding"):verdict.index("cuts the RMS gap")]
+    assert "(with " in adding and f"{d.gap_after:.3g}" in verdict
+    assert f"{first} alone" in verdict and "both effects" in verdict
 
 
 def test_record_errors_are_clear():
@@ -245,6 +251,30 @@ def test_record_errors_are_clear():
         diagnose(nom, t2, np.zeros(200), np.zeros(200))
     with pytest.raises(DiscrepancyError, match="unknown candidate"):
         diagnose(nom, t, np.zeros(200), np.zeros(200), candidates=("friction",))
+    with pytest.raises(DiscrepancyError, match="candidates is empty"):
+        diagnose(nom, t, np.zeros(200), np.zeros(200), candidates=())
+
+
+@pytest.mark.parametrize("model,pole", [
+    (NominalModel([1.0], [0.5, -1.0]), "s = 2"),               # a sign typo in den
+    (NominalModel([1.0], [1.0, 0.2, -0.1]), "s = 0.2317"),
+    (NominalModel([0.1], [1.0, -1.1], dt=0.1), "z = 1.1"),
+])
+def test_unstable_model_is_a_clear_error(model, pole):
+    t = np.linspace(0, 10, 200)
+    u = (t > 1).astype(float)
+    with pytest.raises(DiscrepancyError, match=f"unstable .*{pole}"):
+        diagnose(model, t, u, np.zeros(200))
+
+
+def test_integrating_model_is_accepted():
+    """A pole at s = 0 (motor position) is not unstable for this purpose."""
+    t = np.arange(400) * 0.01
+    u = np.where((t > 0.5) & (t < 1.5), 1.0, 0.0)
+    m = NominalModel([2.0], [0.1, 1.0, 0.0])
+    y = AugmentedModel(m).simulate_dt(0.01, u) + 1e-3 * np.random.default_rng(0).standard_normal(400)
+    d = diagnose(m, t, u, y, candidates=("offset",))
+    assert d.effect == "none" and d.gap_after < 2e-3
 
 
 def test_report_plot_has_the_two_panels():

@@ -43,6 +43,19 @@ def test_battery_covers_the_issue(results):
         assert 0.002 <= min(rel) and max(rel) <= 0.008
         signs = np.concatenate([np.sign(np.diff(c.u)) for c in cases if c.input_kind == "steps"])
         assert (signs > 0).any() and (signs < 0).any()
+        # every effect (and none) meets every input kind and every plant order in each tier
+        for e in expected:
+            mine = [c for c in cases if c.effect == e]
+            assert {c.input_kind for c in mine} == {"steps", "prbs", "ramps"}, e
+            assert {c.order for c in mine} == {1, 2, 3}, e
+        # steps of several amplitudes on both sides of the operating point
+        for c in cases:
+            if c.input_kind == "steps":
+                levels = np.unique(c.u) - c.model.u0
+                assert (levels > 0).any() and (levels < 0).any(), c.name
+                jumps = np.abs(np.diff(c.u))
+                jumps = jumps[jumps > 0]
+                assert jumps.max() > 2.0 * jumps.min(), c.name
 
 
 @pytest.mark.parametrize("tier,minimum", [(1, 0.95), (2, 0.90)])

@@ -170,7 +170,9 @@ def make_case(seed: int, tier: int, effect: str, index: int, n: int = N_SAMPLES)
     code = EFFECT_NAMES.index(effect)
     rng = np.random.default_rng([seed, tier, code, index])
     order = 1 + index % 3
-    kind = INPUT_KINDS[(index // 3 + code) % 3]
+    # every effect meets every input kind within its first 3 cases and every order with
+    # every kind over its first 9 (6 cases: 6 distinct (order, kind) pairs, each kind twice)
+    kind = INPUT_KINDS[(index + index // 3 + code) % 3]
     tau = float(rng.uniform(0.5, 2.0))
     dt = tau / SAMPLES_PER_TAU
     num, den = _plant(rng, order, tau)

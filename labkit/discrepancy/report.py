@@ -262,11 +262,16 @@ def explain(d) -> str:
     ratio = d.gap_before / d.gap_after if d.gap_after > 0 else math.inf
     ratio_h = h["recalibrated"] / h["augmented"] if h["augmented"] > 0 else math.inf
     win = d.ranking[[r["effect"] for r in d.ranking].index(d.effect)]
+    what = _fmt_params(d.effect, d.params, d.units)
+    if len(d.effects) > 1:        # the whole-record numbers are those of both effects
+        e2 = d.effects[1]
+        what += " (with " + _fmt_params(e2, d.model.effects[e2], d.units) + ", below)"
     parts.append(
-        f"Verdict ({d.effect}): {_SYMPTOM[d.effect]}. Adding {_fmt_params(d.effect, d.params, d.units)} "
+        f"Verdict ({d.effect}): {_SYMPTOM[d.effect]}. Adding {what} "
         f"cuts the RMS gap from {d.gap_before:.3g}{yu} to {d.gap_after:.3g}{yu} over the "
-        f"record ({ratio:.1f}x); on held-out data from {h['recalibrated']:.3g}{yu} "
-        f"(re-calibrated nominal) to {win['gap_after']:.3g}{yu} "
+        f"record ({ratio:.1f}x); on held-out data"
+        + (f", {d.effect} alone takes it" if len(d.effects) > 1 else "")
+        + f" from {h['recalibrated']:.3g}{yu} (re-calibrated nominal) to {win['gap_after']:.3g}{yu} "
         f"({h['recalibrated'] / max(win['gap_after'], 1e-300):.1f}x, score {win['score']:.1f}); "
         f"noise floor {d.noise_floor:.3g}{yu}.")
     parts.append(f"Fitted jointly: gain x{d.model.gain:.4f}, time scale x{d.model.time_scale:.4f}.")
@@ -278,8 +283,9 @@ def explain(d) -> str:
     if len(d.effects) > 1:
         e2 = d.effects[1]
         parts.append(f"Still significant on top of it: "
-                     f"{_fmt_params(e2, d.model.effects[e2], d.units)} (held-out "
-                     f"{h['augmented']:.3g}{yu}, {ratio_h:.1f}x below the re-calibrated model).")
+                     f"{_fmt_params(e2, d.model.effects[e2], d.units)} (held-out, both "
+                     f"effects: {h['augmented']:.3g}{yu}, {ratio_h:.1f}x below the "
+                     "re-calibrated model).")
     return " ".join(parts)
 
 
@@ -308,7 +314,7 @@ def plot_diagnosis(d, ax=None, title: str | None = None):
         ax[1].axvspan(reg["t_start"], reg["t_end"], color="C1", alpha=0.18, lw=0)
     for a_ in ax:
         a_.grid(True, lw=0.3)
-    ax[1].set_ylabel("residual")
+    ax[1].set_ylabel(f"residual [{yu}]" if yu else "residual")
     ax[1].set_xlabel("t [s]")
     ax[1].legend(fontsize=7, loc="best")
     fig.tight_layout()

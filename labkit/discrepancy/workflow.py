@@ -392,6 +392,28 @@ def _record(t, u, y):
     return arrs
 
 
+def _check_stable(m: NominalModel) -> None:
+    """An unstable nominal model diverges when simulated open loop with the measured input:
+    no record can be compared with it (integrators, poles at s = 0 / z = 1, are fine)."""
+    p = np.roots(m.den)
+    if m.dt is None:
+        bad = p[p.real > 1e-9 * max(1.0, float(np.max(np.abs(p), initial=0.0)))]
+        where = "s"
+    else:
+        bad = p[np.abs(p) > 1.0 + 1e-9]
+        where = "z"
+    if bad.size:
+        poles = ", ".join(f"{where} = {complex(z).real:.4g}"
+                          + (f"{complex(z).imag:+.4g}j" if abs(complex(z).imag) > 0 else "")
+                          for z in bad)
+        hint = ("num [K], den [tau, 1]" if m.dt is None else
+                "in powers of z, num [K (1 - p)], den [1, -p] with 0 < p < 1")
+        raise DiscrepancyError(
+            f"the nominal model is unstable (pole(s) at {poles}): its open-loop simulation "
+            f"diverges and cannot be compared with a record; check the signs of den "
+            f"(a stable first-order lag is {hint})")
+
+
 def _rms(r) -> float:
     return float(np.sqrt(np.mean(np.square(r))))
 
@@ -427,7 +449,10 @@ def diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | N
     unknown = [c for c in candidates if c not in CANDIDATES]
     if unknown:
         raise DiscrepancyError(f"unknown candidate effect(s) {unknown}; choose from {CANDIDATES}")
+    if not candidates:
+        raise DiscrepancyError(f"candidates is empty; give at least one of {CANDIDATES}")
     nominal = _as_model(model, u0, y0)
+    _check_stable(nominal)
     t, u, y = _record(t, u, y)
     P = _Problem(nominal, t, u, y, gain_tol, time_tol)
     cands = [c for c in candidates if c != "quantization" or P.quant is not None]
