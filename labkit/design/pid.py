@@ -43,22 +43,29 @@ class DesignError(LabkitError):
     """A design argument is out of its domain (non-positive time, impossible spec...)."""
 
 
+def _float(name: str, value) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise DesignError(f"{name} must be a number, got {value!r}") from None
+
+
 def _positive(name: str, value: float) -> float:
-    value = float(value)
+    value = _float(name, value)
     if not math.isfinite(value) or value <= 0:
         raise DesignError(f"{name} must be a positive finite number, got {value!r}")
     return value
 
 
 def _finite(name: str, value: float) -> float:
-    value = float(value)
+    value = _float(name, value)
     if not math.isfinite(value):
         raise DesignError(f"{name} must be finite, got {value!r}")
     return value
 
 
 def _nonneg(name: str, value: float) -> float:
-    value = float(value)
+    value = _float(name, value)
     if not math.isfinite(value) or value < 0:
         raise DesignError(f"{name} must be >= 0 and finite, got {value!r}")
     return value
@@ -78,7 +85,7 @@ def pid_continuous(Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0):
 
     Kp = _finite("Kp", Kp)
     Td = _nonneg("Td", Td)
-    if math.isinf(float(Ti)):
+    if math.isinf(_float("Ti", Ti)):
         ce = control.tf([Kp], [1.0], name="C_e")
     else:
         Ti = _positive("Ti", Ti)
@@ -117,7 +124,7 @@ def pid_three_part(Kp: float, Ti: float, Td: float, N: float, h: float) -> PIDTh
     Kp = _finite("Kp", Kp)
     h = _positive("h", h)
     Td = _nonneg("Td", Td)
-    ki = 0.0 if math.isinf(float(Ti)) else Kp * h / (2.0 * _positive("Ti", Ti))
+    ki = 0.0 if math.isinf(_float("Ti", Ti)) else Kp * h / (2.0 * _positive("Ti", Ti))
     if Td == 0.0:
         return PIDThreePart(Kp, ki, 0.0, 0.0)
     N = _positive("N", N)
@@ -247,7 +254,7 @@ def pid_controller(Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, h: fl
 
 
 def _default_tt(Ti: float, Td: float) -> float:
-    if math.isinf(float(Ti)):
+    if math.isinf(_float("Ti", Ti)):
         raise DesignError("back-calculation needs Tt when there is no integral action (Ti = inf)")
     return math.sqrt(Ti * Td) if Td > 0 else float(Ti)
 
