@@ -283,6 +283,8 @@ def _split_name(header: str) -> tuple[str, str | None]:
 
 def _number(path, line: int, col: str, text: str) -> float:
     try:
+        if "_" in text:                 # float() accepts "1_000"; a CSV number never has it
+            raise ValueError(text)
         x = float(text)
     except ValueError:
         shown = text.strip() or "(empty)"
@@ -316,6 +318,11 @@ def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dic
     if not names or not names[0]:
         raise CaptureFormatError(path, "empty header row", first + 1)
     if names[0].lower() not in _TIME_NAMES:
+        if ";" in header_line and "," not in header_line:
+            raise CaptureFormatError(
+                path, "unknown format: the header is separated by ';' (a spreadsheet saved "
+                "with a decimal comma?); labkit reads comma-separated files with a decimal "
+                "point: save the table as CSV with ',' between columns", first + 1)
         raise CaptureFormatError(
             path, f"unknown format: the first column is {header[0].strip()!r}, expected a time "
             "column named t or time (or a Tektronix CSV, an ALLnnnn folder, a labkit log)",
@@ -325,6 +332,9 @@ def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dic
         raise CaptureFormatError(path, f"duplicated column names {dup}", first + 1)
     if any(not n for n in names):
         raise CaptureFormatError(path, "a column has an empty name", first + 1)
+    if len(names) < 2:
+        raise CaptureFormatError(path, f"the header has only the time column "
+                                 f"{header[0].strip()!r}: no data channel", first + 1)
     for n, u in names_units:
         if u:
             units.setdefault(n, u)

@@ -748,6 +748,18 @@ class Device:
         """``STOP``: actuator to the safe value, stream stops."""
         self.command("STOP")
 
+    def _periods(self, duration) -> int:
+        """Control periods in ``duration`` seconds; a clear error unless it is at least one."""
+        try:
+            d = float(duration)
+        except (TypeError, ValueError):
+            raise LabkitError(f"duration must be a number of seconds, got {duration!r}") from None
+        n = int(round(d * self.rate)) if math.isfinite(d) else 0
+        if n < 1:
+            raise LabkitError(f"duration must be at least one control period ({self.Ts:g} s) "
+                              f"and finite, got {duration!r}")
+        return n
+
     def _ref_schedule(self, ref, n: int):
         if ref is None:
             return None, []
@@ -756,9 +768,17 @@ class Device:
             try:
                 vals = np.broadcast_to(np.asarray(ref(tk), dtype=float), (n,)).copy()
             except Exception:
-                vals = np.array([float(ref(t)) for t in tk])
+                try:
+                    vals = np.array([float(ref(t)) for t in tk])
+                except (TypeError, ValueError) as exc:
+                    raise LabkitError(f"ref: the function must return a number for each time "
+                                      f"t [s] ({exc})") from None
         else:
-            arr = np.asarray(ref, dtype=float)
+            try:
+                arr = np.asarray(ref, dtype=float)
+            except (TypeError, ValueError):
+                raise LabkitError(f"ref must be a number, a function of t or an array of "
+                                  f"numbers, got {ref!r:.60}") from None
             if arr.ndim == 0:
                 vals = np.full(n, float(arr))
             else:
@@ -778,7 +798,7 @@ class Device:
         one value per control period; the value at t = 0 is not sent). With
         ``feed_watchdog`` a ``PING`` goes out every quarter of the watchdog time.
         """
-        n = int(round(duration * self.rate))
+        n = self._periods(duration)
         if _changes is None:
             _, _changes = self._ref_schedule(ref, n)
         changes = collections.deque(_changes)
@@ -848,7 +868,7 @@ class Device:
         """Run the loop for ``duration`` s and return a Capture (t, r, y, u; meta has the
         lost/corrupt frame counters). ``ref``: a constant, a function of t, or an array
         with one value per control period (None: keep the current reference)."""
-        n = int(round(duration * self.rate))
+        n = self._periods(duration)
         r0, changes = self._ref_schedule(ref, n)
         try:
             if r0 is not None:

@@ -160,8 +160,12 @@ def load_folder(path) -> Capture:
     files = sorted(p for p in path.iterdir() if _FILE_RE.match(p.name))
     csvs = [p for p in files if p.suffix.upper() == ".CSV"]
     if not csvs:
+        subs = sorted(p.name for p in path.iterdir()
+                      if p.is_dir() and re.match(r"^ALL\d{4}$", p.name, re.IGNORECASE))
+        hint = (f"; it holds the capture folders {', '.join(subs[:6])}"
+                f"{', ...' if len(subs) > 6 else ''}: give one of them" if subs else "")
         raise CaptureFormatError(path, "unknown format: a folder without Tektronix "
-                                 "FnnnnCHx.CSV files")
+                                 "FnnnnCHx.CSV files" + hint)
     caps = [load_csv(p) for p in csvs]
     ref = caps[0]
     channels, units, meta = {}, {}, {}

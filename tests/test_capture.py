@@ -141,6 +141,9 @@ PLAIN_CASES = {
     "log_wrong_version": ("# labkit-log v9\nt,y\n0,1\n", "unsupported log version", 1),
     "log_meta_not_object": ("# labkit-log v1\n# meta: [1]\nt,y\n0,1\n", "JSON object", 2),
     "log_no_header": ("# labkit-log v1\n# meta: {}\n", "no header row", None),
+    "underscore_number": ("t,u,y\n0,0,0\n0.1,1,1_000\n", "'1_000' is not a number", 3),
+    "time_column_only": ("t\n0\n0.1\n", "only the time column", 1),
+    "semicolon_separated": ("t;u;y\n0;0;0\n0,1;1;0,2\n", "separated by ';'", 1),
 }
 
 
@@ -213,6 +216,9 @@ def test_folder_without_tek_files_and_missing_path(tmp_path):
     (tmp_path / "ALL0009" / "notes.txt").write_text("hi")
     with pytest.raises(CaptureFormatError, match="folder without Tektronix"):
         load(tmp_path / "ALL0009")
+    # the folder that holds ALLnnnn folders (a whole USB stick): the error names them
+    with pytest.raises(CaptureFormatError, match="capture folders ALL0009: give one of them"):
+        load(tmp_path)
     with pytest.raises(CaptureFormatError, match="no such file or folder"):
         load(tmp_path / "nope.csv")
 

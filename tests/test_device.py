@@ -331,6 +331,22 @@ def test_bench_names_and_errors():
         D.connect(port="/dev/ttyACM0", bench="motor")
 
 
+@pytest.mark.parametrize("kwargs,msg", [
+    ({"duration": -1.0}, "duration must be at least one control period"),
+    ({"duration": 0.0}, "duration must be at least one control period"),
+    ({"duration": float("nan")}, "duration must be at least one control period"),
+    ({"duration": "long"}, "duration must be a number"),
+    ({"duration": 0.01, "ref": "abc"}, "ref must be a number"),
+    ({"duration": 0.01, "ref": lambda t: "x"}, "ref: the function must return a number"),
+])
+def test_run_bad_arguments_are_clear_errors(dev, kwargs, msg):
+    with pytest.raises(D.LabkitError, match=msg):
+        dev.run(**kwargs)
+    assert dev.status()["state"] == "IDLE"         # nothing was started
+    cap = dev.step(0.0, 1.0, t_step=0.005, duration=0.01)   # the device is still usable
+    assert len(cap) == 10
+
+
 def test_default_log_path_names_the_port():
     p = D.default_log_path("/dev/ttyACM0")
     assert p.parent.name == "logs" and p.name.startswith("ttyACM0-") and p.suffix == ".csv"
