@@ -144,6 +144,26 @@ def test_errors_are_labkit_errors(plant, Gz):
         leadlag_cancel(Gz, complex(Gz.poles()[0]))
 
 
+def test_unstable_closed_loop_is_reported():
+    """p, p* are placed exactly, but with two complex pairs the uncancelled one can be pushed
+    out of the unit circle: the design must say so, not return it silently."""
+    from labkit.specs import z_poles
+
+    G2 = ct.tf([1], [1, 0.2, 1]) * ct.tf([4], [1, 0.4, 4])
+    Ts = 0.05
+    p = z_poles(0.7, 1.5, Ts)
+    d = leadlag_cancel(ct.c2d(G2, Ts, "zoh"), p)
+    cl = ct.poles(d.closed_loop())
+    assert np.min(np.abs(cl - p)) < 1e-8                 # the designed pole is there
+    worst = float(np.max(np.abs(cl)))
+    assert worst > 1.0                                   # and the loop is unstable
+    assert len(d.warnings) == 1 and "closed loop UNSTABLE" in d.warnings[0]
+    assert f"|z| {worst:.4f}" in d.warnings[0]
+    # the same plant with a slower target is stable and warning-free
+    ok = leadlag_cancel(ct.c2d(G2, Ts, "zoh"), z_poles(0.7, 0.8, Ts))
+    assert np.max(np.abs(ct.poles(ok.closed_loop()))) < 1.0 and ok.warnings == ()
+
+
 def test_angle_condition_unreachable(Gz):
     # a fast pole near the origin lies on the complementary locus of this structure
     with pytest.raises(LeadLagError, match="angle condition"):

@@ -101,6 +101,18 @@ def test_no_design_is_reported_not_raised(state):
     assert np.isnan(res.overshoot) and res.passed is False
 
 
+def test_unstable_design_is_flagged_in_the_readout(state):
+    """At 500 Hz a fast pole still satisfies the angle condition but the third closed-loop
+    pole leaves the unit circle: the readout says so (it used to show only FAIL numbers)."""
+    res = ch4.update(state, zeta=0.8, wn=340.0, Ts=2e-3)
+    assert res.ok and res.passed is False
+    assert np.max(np.abs(ct.poles(res.design.closed_loop()))) > 1.0
+    assert "warning: closed loop UNSTABLE" in res.readout
+    stable = ch4.update(state, zeta=0.8, wn=200.0, Ts=2e-3)
+    assert np.max(np.abs(ct.poles(stable.design.closed_loop()))) < 1.0
+    assert "warning" not in stable.readout
+
+
 @pytest.mark.parametrize("kw, msg", [
     (dict(zeta=1.2, wn=200), "zeta"),
     (dict(zeta=0.6, wn=-1), "wn"),

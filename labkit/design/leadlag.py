@@ -228,6 +228,16 @@ def leadlag_cancel(Gz, p, cancel=None) -> LeadLagDesign:
             f"controller pole beta = {beta:.6g} is outside the unit circle: the controller "
             "is unstable on its own (the firmware's coefficient check refuses it)"
         )
+    # p, p* are placed, but the other closed-loop poles go where the root locus takes them;
+    # the cancelled pair stays in the loop (internally) whatever the controller does
+    char = np.polyadd(np.polymul(cden, den), np.polymul(cnum, num))      # 1 + C G = 0
+    bad = [q for q in np.roots(char) if abs(q) >= 1.0 - 1e-9]
+    if bad:
+        warns.append(
+            "closed loop UNSTABLE: besides p, p* it has pole(s) "
+            + ", ".join(f"{q.real:.6g}{q.imag:+.6g}j (|z| {abs(q):.4f})" for q in bad)
+            + " on or outside the unit circle; move p (or cancel another pair)"
+        )
     Gname = _siso_tf(Gz)
     return LeadLagDesign(K=K, alpha=complex(alpha), beta=beta, C=C, Gz=Gname, p=p, Ts=Ts,
                          beta_angle=theta, zero_angles=zero_angles, pole_angles=pole_angles,

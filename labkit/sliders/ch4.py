@@ -206,6 +206,8 @@ def update(state: Ch4State, zeta: float | None = None, wn: float | None = None,
     judged = [f.passed for f in figs if f.passed is not None]
     passed = bool(all(judged))
     text = readout(figs, title=title)
+    if d.warnings:
+        text += "".join(f"\nwarning: {w}" for w in d.warnings)
     cl = np.roots(char)
     # the minimal closed loop: drop the roots the controller zeros cancel
     keep = np.array([min(abs(q - d.alpha), abs(q - np.conj(d.alpha))) > 1e-6 for q in cl])
