@@ -10,6 +10,7 @@ import scipy.signal
 
 from labkit import LabkitError
 from labkit.discrepancy import AugmentedModel, DiscrepancyError, NominalModel, diagnose
+from labkit.discrepancy import cases
 from labkit.discrepancy import effects as fx
 from labkit.discrepancy.simulate import LinearSim, zoh_tf
 from labkit.discrepancy.workflow import holdout_mask, noise_floor
@@ -368,3 +369,30 @@ def test_gap_no_effect_explains_is_not_called_a_right_model():
     assert not d.model_right and d.to_dict()["model_right"] is False
     assert "no effect of the library explains the gap" in d.explanation
     assert "right within the noise" not in d.explanation
+
+
+def test_motor_story_names_the_coulomb_dead_zone():
+    """Notebook 07 (b): the linear motor model (seed 001 eq 4.18, amplifier gain -5) against
+    the bench with Coulomb friction: a dead zone of Ra Tc / Ka of armature voltage."""
+    from labkit.virtual.motor import MotorParams
+
+    mp = MotorParams()
+    d = diagnose(NominalModel.from_lti(mp.speed_model(amplifier=True)), cases.motor_record(seed=3))
+    assert d.effect == "dead_zone"
+    assert abs(mp.amp_gain) * d.params["width"] == pytest.approx(mp.dead_zone(), rel=0.05)
+    assert d.gap_before > 10 * d.gap_after
+    # a torque is not exactly an input dead zone: the report says the rest is left
+    assert d.holdout["augmented"] > 1.5 * d.noise_floor
+    assert "explains most of the gap, not all of it" in d.explanation
+
+
+def test_thermal_story_names_the_dead_time():
+    """Notebook 07 (c): seed 003's plant without its 5 s dead time (errata k = 6.068): the
+    named delay is the dead time plus the LM35's 2 s lag, which acts like more dead time."""
+    rec = cases.thermal_record(seed=2019)
+    m = rec.meta
+    d = diagnose(NominalModel([m["k"]], [m["tau"], 1.0], y0=m["ambient"]), rec)
+    assert d.effect == "transport_delay"
+    assert m["delay"] < d.params["delay"] <= m["delay"] + m["sensor_tau"] + 1.0
+    assert d.gap_before > 5 * d.gap_after
+    assert "not all of it" not in d.explanation

@@ -275,6 +275,12 @@ def explain(d) -> str:
         f"({h['recalibrated'] / max(win['gap_after'], 1e-300):.1f}x, score {win['score']:.1f}); "
         f"noise floor {d.noise_floor:.3g}{yu}.")
     parts.append(f"Fitted jointly: gain x{d.model.gain:.4f}, time scale x{d.model.time_scale:.4f}.")
+    left = h["augmented"] / max(d.noise_floor, 1e-300)
+    if left > 1.5:       # named, but not the whole story: say so (UNEXPLAINED_RATIO)
+        parts.append(
+            f"The augmented model still leaves {left:.1f}x the noise floor on held-out data: "
+            f"{d.effect} explains most of the gap, not all of it (the physics may be close to, "
+            "but not exactly, this effect).")
     if runner:
         r = runner[0]
         rp = _fmt_params(r["effect"], r["params"], d.units) if r["params"] else r["effect"]
