@@ -371,10 +371,16 @@ def _sorted(z) -> list[complex]:
 def write_header(controller: ctl.Controller, path, target: str = "arduino", **kw) -> Path:
     """Write :func:`header` to ``path`` (LF line ends); returns the path."""
     path = Path(path)
+    if path.is_dir():
+        raise ExportError(f"output {path} is a folder: give the header file name, e.g. "
+                          f"{path / 'labkit_params.h'}")
     text = header(controller, target=target, name=path.name, **kw)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", encoding="ascii", newline="\n") as f:
-        f.write(text)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "w", encoding="ascii", newline="\n") as f:
+            f.write(text)
+    except OSError as exc:
+        raise ExportError(f"cannot write the header {path}: {exc.strerror or exc}") from None
     return path
 
 
@@ -417,10 +423,16 @@ def save_design(controller: ctl.Controller, path, plant=None, Ts: float | None =
     d = design_dict(controller, plant, Ts, notes)
     check_export(controller, plant, d["Ts"])
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", encoding="utf-8", newline="\n") as f:
-        json.dump(d, f, indent=2, sort_keys=True)
-        f.write("\n")
+    if path.is_dir():
+        raise ExportError(f"design path {path} is a folder: give the file name, e.g. "
+                          f"{path / 'DESIGN.json'}")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "w", encoding="utf-8", newline="\n") as f:
+            json.dump(d, f, indent=2, sort_keys=True)
+            f.write("\n")
+    except OSError as exc:
+        raise ExportError(f"cannot write the design file {path}: {exc.strerror or exc}") from None
     return path
 
 

@@ -88,3 +88,19 @@ def test_flat_record_is_a_clear_error(tmp_path):
     f.write_text("t,y\n" + "".join(f"{i / 100},{1.0}\n" for i in range(100)))
     p = _run("metrics", f, "--json")
     assert p.returncode == 1 and "no step" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_default_channel_without_a_step_names_the_other_channels(tmp_path):
+    # seed-000 SCT2 captures carry the output on CH2: the default CH1 has no step
+    f = tmp_path / "two.csv"
+    f.write_text("t,y,y2\n" + "".join(f"{i / 100},{1.0},{1.0 + (i >= 20)}\n"
+                                      for i in range(-20, 100)))
+    for cmd in (["metrics", f, "--json"], ["identify", f, "--model", "first", "--json"]):
+        p = _run(*cmd)
+        assert p.returncode == 1 and "Traceback" not in p.stderr, p.stderr
+        assert "no step" in p.stderr and "channel y was used by default" in p.stderr
+        assert "also has y2: choose with --channel" in p.stderr
+    p = _run("metrics", f, "--channel", "y", "--json")       # asked for: no hint
+    assert p.returncode == 1 and "by default" not in p.stderr
+    p = _run("metrics", f, "--channel", "y2", "--t0", "0.2", "--json")
+    assert p.returncode == 0 and json.loads(p.stdout)["yinf"] == pytest.approx(2.0)

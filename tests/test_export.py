@@ -173,3 +173,11 @@ def test_cli_export(tmp_path, capsys):
     assert cli.main(["export", str(tmp_path / "broken.json"), "--target", "arduino",
                      "-o", str(out)]) == 1
     assert "not a JSON design file" in capsys.readouterr().err
+    # -o a folder, or a path under a file: a clear error naming it, no traceback
+    assert cli.main(["export", str(js), "--target", "arduino", "-o", str(tmp_path)]) == 1
+    assert f"output {tmp_path} is a folder" in capsys.readouterr().err
+    assert cli.main(["export", str(js), "--target", "arduino",
+                     "-o", str(out / "x.h")]) == 1
+    assert f"cannot write the header {out / 'x.h'}" in capsys.readouterr().err
+    with pytest.raises(export.ExportError, match="is a folder"):
+        export.save_design(c, tmp_path, Ts=1e-3)

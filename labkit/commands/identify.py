@@ -29,12 +29,15 @@ def register(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    from labkit.commands.metrics import emit, load_record
-    from labkit.identify import fit_step
+    from labkit.commands.metrics import default_channel_hint, emit, load_record
+    from labkit.identify import IdentifyError, fit_step
 
     cap, ch = load_record(args.path, args.channel)
-    rep = fit_step(cap.t, cap[ch], model=args.model, u0=args.u0, u1=args.u1, t0=args.t0,
-                   delay=args.delay or None)
+    try:
+        rep = fit_step(cap.t, cap[ch], model=args.model, u0=args.u0, u1=args.u1, t0=args.t0,
+                       delay=args.delay or None)
+    except IdentifyError as exc:
+        raise default_channel_hint(cap, args.channel, ch, exc) from None
     text = (rep.summary(cap.units.get(ch, "")) +
             f"\nnum {rep.num}\nden {rep.den}\ndelay {rep.delay:.6g} s")
     emit(args.json, cap, ch, rep.as_dict(), text)

@@ -52,6 +52,16 @@ def load_record(path, channel: str | None):
     return cap, pick_channel(cap, channel)
 
 
+def default_channel_hint(cap, requested: str | None, channel: str, exc: LabkitError):
+    """``exc`` re-raised with a hint when the channel was picked by default and the capture
+    has others (on the seed-000 bench the output is often on CH2)."""
+    others = [n for n in cap.names if n != channel]
+    if requested is not None or not others:
+        return exc
+    return type(exc)(f"{exc} [channel {channel} was used by default; this capture also has "
+                     f"{', '.join(others)}: choose with --channel]")
+
+
 def emit(as_json: bool, cap, channel: str, fields: dict, text: str) -> None:
     """Print the result: one JSON object (fields + channel) or a text summary."""
     if as_json:
@@ -64,7 +74,12 @@ def emit(as_json: bool, cap, channel: str, fields: dict, text: str) -> None:
 def run(args) -> int:
     from labkit.metrics import step_metrics
 
+    from labkit.metrics import MetricsError
+
     cap, ch = load_record(args.path, args.channel)
-    m = step_metrics(cap.t, cap[ch], t0=args.t0, band=args.band, y0=args.y0)
+    try:
+        m = step_metrics(cap.t, cap[ch], t0=args.t0, band=args.band, y0=args.y0)
+    except MetricsError as exc:
+        raise default_channel_hint(cap, args.channel, ch, exc) from None
     emit(args.json, cap, ch, m.as_dict(), m.summary(cap.units.get(ch, "")))
     return 0
