@@ -85,13 +85,24 @@ def steady_levels(cap, steady_s: float = 0.5, min_hold_s: float | None = None) -
     return SteadyLevels(*(np.array(out[k]) for k in ("u", "va", "vt", "vi", "rpm")))
 
 
+def _levels(va, vt) -> tuple[np.ndarray, np.ndarray]:
+    """The DC levels of experiment 4.1 as float arrays; clear errors for bad shapes/values."""
+    va = np.asarray(va, dtype=float)
+    vt = np.asarray(vt, dtype=float)
+    if va.ndim != 1 or va.shape != vt.shape:
+        raise MotorIdentError(f"va and vt must be 1-D of equal length, got shapes {va.shape} "
+                              f"and {vt.shape}")
+    if not (np.all(np.isfinite(va)) and np.all(np.isfinite(vt))):
+        raise MotorIdentError("va and vt must be finite (NaN or inf in the DC levels)")
+    return va, vt
+
+
 def fit_polynomial(va, vt, q: int, through_origin: bool = True) -> tuple[np.ndarray, float]:
     """Least-squares polynomial (4.19) of degree ``q``: coefficients ``[a0 .. aq]`` (highest
     power first, numpy.polyval order) and the residual norm ``||A x - b||_2`` (4.21)-(4.22).
     ``through_origin`` imposes ``a_q = 0`` (obs. 4.1 i). Columns are scaled before solving
     (same solution as (4.22), better conditioned)."""
-    va = np.asarray(va, dtype=float)
-    vt = np.asarray(vt, dtype=float)
+    va, vt = _levels(va, vt)
     if q < 1:
         raise MotorIdentError(f"polynomial degree q must be >= 1, got {q!r}")
     low = 1 if through_origin else 0
@@ -117,6 +128,7 @@ def choose_order(va, vt, q_max: int = 12, min_decrease: float = 0.1,
     saturation make the curve roughly odd about the middle, so odd and even degrees
     alternate). Also stops where the scaled matrix becomes nearly singular. Returns q and the
     norms for q = 1, 2, ..."""
+    va, vt = _levels(va, vt)
     norms = []
     for q in range(1, q_max + 1):
         try:
@@ -168,8 +180,7 @@ def linear_region(va, vt, tol: float = 0.1, q: int | None = None, **order_kw) ->
     interval around the derivative's maximum where it stays within ``tol`` (relative) of that
     maximum ("approximately parallel to the abscissa"); then fit a straight line to the
     points inside it (obs. 4.1 iii): its zero crossing is the end of the dead zone."""
-    va = np.asarray(va, dtype=float)
-    vt = np.asarray(vt, dtype=float)
+    va, vt = _levels(va, vt)
     if q is None:
         q, norms = choose_order(va, vt, **order_kw)
     else:
@@ -178,6 +189,11 @@ def linear_region(va, vt, tol: float = 0.1, q: int | None = None, **order_kw) ->
     grid = np.linspace(va.min(), va.max(), 2001)
     d = np.polyval(np.polyder(coeffs), grid)
     k = int(np.argmax(d))
+    if not d[k] > 0:
+        raise MotorIdentError(
+            f"the steady tachometer voltage does not rise with va (largest slope "
+            f"{d[k]:.3g} V/V over {va.min():.3g}..{va.max():.3g} V): the motor did not turn "
+            "(amplifier off, levels inside the dead zone, tachometer disconnected?)")
     ok = d >= (1.0 - tol) * d[k]
     a = k
     while a > 0 and ok[a - 1]:
@@ -191,6 +207,13 @@ def linear_region(va, vt, tol: float = 0.1, q: int | None = None, **order_kw) ->
         raise MotorIdentError(f"only {int(inside.sum())} DC level(s) inside the linear region "
                               f"[{lo:.3f}, {hi:.3f}] V; use finer levels")
     slope, intercept = np.polyfit(va[inside], vt[inside], 1)
+    res = vt[inside] - (slope * va[inside] + intercept)
+    spread = float(np.sum((vt[inside] - vt[inside].mean()) ** 2))
+    if not slope > 0 or spread == 0 or float(np.sum(res ** 2)) > 0.1 * spread:
+        raise MotorIdentError(
+            f"no linear rise of vt with va in [{lo:.3g}, {hi:.3g}] V (line slope {slope:.3g} "
+            "V/V, explains less than 90 % of the variation): the motor did not turn "
+            "(amplifier off, levels inside the dead zone, tachometer disconnected?)")
     return LinearRegion(q, norms, coeffs, grid, d, lo, hi, float(slope), float(intercept),
                         float(-intercept / slope))
 
@@ -392,6 +415,9 @@ def fit_percent(measured, simulated) -> float:
     """Normalised fit 100 (1 - ||y - y_sim|| / ||y - mean(y)||) [%]."""
     y = np.asarray(measured, dtype=float)
     ys = np.asarray(simulated, dtype=float)
+    if y.shape != ys.shape:
+        raise MotorIdentError(f"fit %: measured and simulated differ in shape, {y.shape} and "
+                              f"{ys.shape}")
     den = float(np.linalg.norm(y - y.mean()))
     if den == 0:
         raise MotorIdentError("fit % undefined: the measured signal is constant")

@@ -145,6 +145,17 @@ def test_errors_name_the_problem(tmp_path):
         mi.identify(tmp_path)
     with pytest.raises(LabkitError, match="degree"):
         mi.fit_polynomial([1, 2, 3], [1, 2, 3], 0)
+    with pytest.raises(LabkitError, match="equal length"):
+        mi.choose_order([1.0, 2.0, 3.0, 4.0], [1.0, 2.0])
+    with pytest.raises(LabkitError, match="shape"):
+        mi.fit_percent([1.0, 2.0, 3.0], [1.0, 2.0])
+    # a motor that never turns (all levels in the dead zone, or the amplifier off): the
+    # tachometer shows only noise, and there is no linear region / dead zone to report
+    va = np.arange(0.0, 10.01, 0.25)
+    rng = np.random.default_rng(3)
+    for vt in (np.zeros_like(va), 0.005 * rng.standard_normal(va.size)):
+        with pytest.raises(LabkitError, match="did not turn"):
+            mi.linear_region(va, vt)
 
 
 def test_pi_closed_loop_through_the_device_matches_the_design(shipped):
