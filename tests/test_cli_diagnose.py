@@ -168,3 +168,18 @@ def test_hand_made_backlash_under_a_triangle_wave(tmp_path, capsys):
     assert out["params"]["width"] == pytest.approx(0.6, rel=0.05)
     assert out["gap_before"] > 5 * out["gap_after"]
     assert out["gap_after"] < 1.5 * out["noise_floor"]
+
+
+def test_other_columns_are_ignored_even_when_not_numbers(files, tmp_path, capsys):
+    case, _, model = files
+    data = tmp_path / "noted.csv"
+    rows = [f"{float(a)!r},{float(b)!r},{float(c)!r},step {i // 500}" for i, (a, b, c) in
+            enumerate(zip(case.t, case.u, case.y))]
+    data.write_text("t,u,y,note\n" + "\n".join(rows) + "\n")
+    p = _main(capsys, data, "--model", model, "--json")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["effect"] == "transport_delay"
+    bad = tmp_path / "noted_bad.csv"
+    bad.write_text("t,u,y,note\n" + "\n".join(rows[:30]) + "\n0.5,1.0,oops,x\n")
+    p = _main(capsys, bad, "--model", model)
+    assert p.returncode == 1 and "line 32" in p.stderr and "'oops' is not a number" in p.stderr

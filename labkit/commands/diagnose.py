@@ -47,12 +47,53 @@ def _read_model(path: Path) -> dict:
         raise LabkitError(f"model file {path} is not valid JSON: {exc}") from None
 
 
+def _load_columns(path: Path, ucol: str, ycol: str):
+    """A plain CSV whose *other* columns do not parse as numbers (a note, a timestamp): read
+    only the time column (``t``, else the first) and the ``ucol``/``ycol`` columns, as the
+    contract says other columns are ignored. None when the file is not such a table."""
+    from labkit.capture import Capture
+
+    try:
+        lines = path.read_text(encoding="utf-8-sig").splitlines()
+    except (OSError, UnicodeDecodeError):
+        return None
+    rows = [(i + 1, ln) for i, ln in enumerate(lines)
+            if ln.strip() and not ln.lstrip().startswith("#")]
+    if not rows or rows[0][1].startswith("Record Length"):
+        return None
+    names = [f.strip() for f in rows[0][1].split(",")]
+    if ucol not in names or ycol not in names:
+        return None
+    cols = {"t": names.index("t") if "t" in names else 0,
+            ucol: names.index(ucol), ycol: names.index(ycol)}
+    data = {k: [] for k in cols}
+    for line, text in rows[1:]:
+        fields = text.split(",")
+        for k, j in cols.items():
+            if j >= len(fields):
+                raise LabkitError(f"{path}, line {line}: truncated row: no column {names[j]!r}")
+            try:
+                data[k].append(float(fields[j]))
+            except ValueError:
+                raise LabkitError(f"{path}, line {line}: column {names[j]!r}: "
+                                  f"{fields[j].strip() or '(empty)'!r} is not a number") from None
+    if not data["t"]:
+        return None
+    return Capture.from_arrays(data["t"], {ucol: data[ucol], ycol: data[ycol]},
+                               units={"t": "s"}, source=str(path))
+
+
 def run(args) -> int:
-    from labkit.capture import load
+    from labkit.capture import CaptureFormatError, load
     from labkit.discrepancy import NominalModel, diagnose
 
     model = NominalModel.from_dict(_read_model(Path(args.model)), source=str(args.model))
-    cap = load(args.data)
+    try:
+        cap = load(args.data)
+    except CaptureFormatError:
+        cap = _load_columns(Path(args.data), args.u, args.y) if Path(args.data).is_file() else None
+        if cap is None:
+            raise
     for col in (args.u, args.y):
         if col not in cap:
             raise LabkitError(f"{args.data}: no column {col!r} (columns: "
