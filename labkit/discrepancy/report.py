@@ -247,7 +247,10 @@ def explain(d) -> str:
             f"{d.noise_floor:.3g}{yu}, and no candidate removes a significant part of it "
             f"(best: {best['effect']}, score {best['score']:.2f}): the linear part itself is "
             "off (pole or zero locations, damping), beyond a gain and a time scale; "
-            "re-identify it rather than add an effect.")
+            "re-identify it rather than add an effect. (Or the noise is not white: the floor "
+            "is estimated from sample-to-sample differences, which do not see slow noise or "
+            "drift; if the residual wanders without following the input changes, the model "
+            "may be right.)")
         return " ".join(parts)
     if d.effect == "none":
         best = d.ranking[0]
