@@ -9,7 +9,9 @@ Baseline convention
 All levels are measured, not assumed:
 
 - ``y0`` is the mean of the pre-step segment ``t < t0`` (at least ``MIN_PRE`` samples); when
-  the record has no pre-step segment, the first sample is used and ``y0_source`` says so.
+  the record has no pre-step segment, the first sample is used and ``y0_source`` says so,
+  provided it is taken at the step (within two samples of t0): a record that starts later
+  (a zoomed window) is refused unless ``y0`` is given.
 - ``yinf`` is the mean of the settled tail (the last ``tail`` fraction of the record, 10 % by
   default): averaging hundreds of samples makes it robust to 8-bit quantisation and noise.
 
@@ -174,6 +176,14 @@ def step_metrics(t, y, t0: float = 0.0, band: float = 0.05, *, y0: float | None 
             y0 = float(np.mean(y[pre]))
             y0_source = "pre-step mean"
         else:
+            dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+            if t[post][0] - t0 > 2.0 * dt:
+                raise MetricsError(
+                    f"the record starts at t = {t[post][0]:.6g} s, {t[post][0] - t0:.6g} s "
+                    f"after the step time t0 = {t0:g} s (a zoomed window?): its first sample "
+                    "is not the initial level. Use a capture with a pre-trigger segment (for "
+                    "figures of merit of a window, give the initial level: y0=..., "
+                    "--y0 of labkit metrics)")
             y0 = float(y[post][0])
             y0_source = "first sample (no pre-step segment)"
     tt, yy = t[post] - t0, y[post]

@@ -32,17 +32,20 @@ def test_every_real_csv_loads_and_gives_metrics(sct2_data):
         for ch in cap.names:
             try:
                 m = step_metrics(cap.t, cap[ch])
-            except MetricsError:
+            except MetricsError as exc:
                 # only zoomed windows and non-step channels may refuse (clear error)
                 assert not (full_window and ch == _output_channel(folder)), (folder, ch)
+                if not full_window:      # a window starting after the step: no initial level
+                    assert "zoomed window" in str(exc) or "no step" in str(exc), exc
                 continue
+            assert full_window, (folder, ch)         # zoomed windows never give figures
             computed += 1
             assert math.isfinite(m.rise_time) and m.rise_time >= 0
             assert math.isfinite(m.overshoot) and m.overshoot >= 0
         if full_window:
             m = step_metrics(cap.t, cap[_output_channel(folder)])
             assert 0.4 < m.yinf - m.y0 < 0.6, folder       # the 1.0 -> 1.5 V step
-    assert computed >= 25
+    assert computed >= 22      # full-window channels (CH1 of SCT2_bloco2/ALL0000 has no step)
 
 
 def _block2_full(sct2_data):

@@ -95,6 +95,22 @@ def test_falling_step_and_no_pre_segment():
     assert m.overshoot < 0.01
 
 
+def test_zoomed_window_after_the_step_is_refused_unless_y0_given():
+    # a scope window that starts 20 ms after the step (trigger point negative): its first
+    # sample is not the initial level, so the figures would be meaningless
+    tau = 5e-3
+    t = 0.02 + np.arange(500) * 1e-4
+    y = 1.0 + 0.5 * (1 - np.exp(-t / tau))
+    with pytest.raises(MetricsError, match="starts at t = 0.02 s.*zoomed window.*pre-trigger segment.*y0="):
+        step_metrics(t, y)
+    m = step_metrics(t, y, y0=1.0)
+    assert m.yinf == pytest.approx(1.5, abs=1e-3)
+    # a record whose first sample is one period after the step is still accepted
+    t1 = np.arange(1, 1001) * 1e-3
+    m1 = step_metrics(t1, 1 - np.exp(-t1 / 0.1))
+    assert m1.y0_source.startswith("first sample")
+
+
 def test_not_settled_gives_nan_and_null_json():
     t = np.linspace(-0.1, 1.5, 1601)
     y = np.where(t < 0, 0.0, 1 - np.exp(-t / 0.5))
