@@ -253,7 +253,10 @@ def test_record_errors_are_clear():
     with pytest.raises(DiscrepancyError, match="unknown candidate"):
         diagnose(nom, t, np.zeros(200), np.zeros(200), candidates=("friction",))
     with pytest.raises(DiscrepancyError, match="candidates is empty"):
-        diagnose(nom, t, np.zeros(200), np.zeros(200), candidates=())
+        diagnose(nom, t, np.ones(200), np.zeros(200), candidates=())
+    # an input that never leaves u0 tests nothing: not "the model is right"
+    with pytest.raises(DiscrepancyError, match="never leaves the operating point u0 = 0.5"):
+        diagnose(nom, t, np.full(200, 0.5), np.zeros(200), u0=0.5)
 
 
 @pytest.mark.parametrize("model,pole", [

@@ -455,6 +455,11 @@ def diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | N
     _check_stable(nominal)
     t, u, y = _record(t, u, y)
     P = _Problem(nominal, t, u, y, gain_tol, time_tol)
+    if float(np.max(np.abs(u - nominal.u0))) <= 1e-12 * max(1.0, abs(nominal.u0)):
+        raise DiscrepancyError(
+            f"the input never leaves the operating point u0 = {nominal.u0:g}: the record "
+            "does not excite the model, so it can neither confirm nor refute it (wrong input "
+            "column?)")
     cands = [c for c in candidates if c != "quantization" or P.quant is not None]
 
     sigma = noise_floor(y)
