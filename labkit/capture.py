@@ -223,14 +223,17 @@ class LogWriter:
         bad = [n for n in self.names if not n or "," in n or n == "t"]
         if bad:
             raise CaptureError(f"bad channel names for a log: {bad}")
+        units = {"t": "s", **(units or {})}
+        try:                            # before the file is created: nothing half-written
+            meta_line = json.dumps(meta or {}, default=_json_default, sort_keys=True)
+            units_line = json.dumps({k: units[k] for k in ["t", *self.names] if k in units})
+        except (TypeError, ValueError) as exc:
+            raise CaptureError(f"cannot write the log {self.path}: {exc}") from None
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._f = open(self.path, "w", newline="\n", encoding="utf-8")
-        units = {"t": "s", **(units or {})}
         self._f.write(LOG_MAGIC + "\n")
-        self._f.write("# meta: " + json.dumps(meta or {}, default=_json_default,
-                                              sort_keys=True) + "\n")
-        self._f.write("# units: " + json.dumps({k: units[k] for k in ["t", *self.names]
-                                                if k in units}) + "\n")
+        self._f.write("# meta: " + meta_line + "\n")
+        self._f.write("# units: " + units_line + "\n")
         self._f.write(",".join(["t", *self.names]) + "\n")
         self._f.flush()
         self.rows = 0

@@ -230,6 +230,13 @@ def test_bad_settings_file(tmp_path):
         load(folder)
 
 
+def test_save_with_meta_that_is_not_json_is_a_clear_error(tmp_path):
+    cap = Capture.from_arrays([0.0, 1.0], {"y": [1.0, 2.0]}, meta={"board": object()})
+    with pytest.raises(CaptureError, match="cannot write the log .*object is not JSON"):
+        cap.save(tmp_path / "log.csv")
+    assert not (tmp_path / "log.csv").exists()      # no half-written file
+
+
 def test_capture_rejects_bad_arrays():
     with pytest.raises(CaptureError, match="has 2 samples but t has 3"):
         Capture.from_arrays([0, 1, 2], {"y": [1, 2]})
