@@ -543,10 +543,16 @@ class Device:
                 from labkit.capture import LogWriter
 
                 self.log_path = Path(log)
-                self._log = LogWriter(self.log_path, ["r", "y", "u", "seq", "run"],
-                                      units={"r": "V", "y": "V", "u": "V"},
-                                      meta={"port": self.port, "rate_hz": self.rate,
-                                            "firmware": self.info})
+                try:
+                    self._log = LogWriter(self.log_path, ["r", "y", "u", "seq", "run"],
+                                          units={"r": "V", "y": "V", "u": "V"},
+                                          meta={"port": self.port, "rate_hz": self.rate,
+                                                "firmware": self.info})
+                except OSError as exc:
+                    raise LabkitError(
+                        f"cannot create the log file {self.log_path}: "
+                        f"{exc.strerror or exc}; give another path (log='run.csv') or "
+                        "log=False") from None
         except BaseException:
             self._finalizer()
             raise

@@ -347,6 +347,12 @@ def test_run_bad_arguments_are_clear_errors(dev, kwargs, msg):
     assert len(cap) == 10
 
 
+def test_log_that_cannot_be_created_is_a_clear_error(tmp_path):
+    (tmp_path / "file").write_text("")
+    with pytest.raises(D.LabkitError, match="cannot create the log file .*log=False"):
+        D.connect(log=tmp_path / "file" / "run.csv")     # a path under a file
+
+
 def test_default_log_path_names_the_port():
     p = D.default_log_path("/dev/ttyACM0")
     assert p.parent.name == "logs" and p.name.startswith("ttyACM0-") and p.suffix == ".csv"
