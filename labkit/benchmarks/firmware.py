@@ -33,6 +33,11 @@ UNITS_DETAIL = {
     "stream_link_utilisation": "share of the 115200 baud link used by frames and replies",
     "avr_stack_margin": "RAM never reached by the stack",
 }
+#: Reported by lk_sim only when they occur (not required).
+OPTIONAL_DETAIL = {
+    "avr_overruns_ss4_max": "1 kHz periods overrun by the n = 4 observer (the ADC conversion "
+                            "and UART interrupts nest in the step; see firmware/README.md)",
+}
 
 
 def measure(stream_seconds: float = 10.0) -> dict[str, tuple[float, str]]:
@@ -64,4 +69,4 @@ def measure(stream_seconds: float = 10.0) -> dict[str, tuple[float, str]]:
 def run():
     for name, (value, unit) in measure().items():
         yield {"name": name, "value": value, "unit": unit,
-               "detail": UNITS_DETAIL.get(name, "")}
+               "detail": UNITS_DETAIL.get(name) or OPTIONAL_DETAIL.get(name, "")}
