@@ -265,6 +265,7 @@ class DesignExplorer:
         self.ax_u = self.figure.add_subplot(gs[1, 1], sharex=self.ax_y)
 
         zplane(self.ax_z, limits=zlimits)
+        self._zbase = (*self.ax_z.get_xlim(), *self.ax_z.get_ylim())
         self._pole_lines, self._zero_lines = {}, {}
         for i, label in enumerate(self.groups):
             c = _color(label, i)
@@ -314,11 +315,14 @@ class DesignExplorer:
         if unknown:
             raise ExplorerError(f"unknown pole/zero group(s) {sorted(unknown)}; "
                                 f"this explorer has {list(self.groups)}")
+        all_poles = []
         for label in self.groups:
             pv = _as_complex(view.poles.get(label), f"poles[{label!r}]")
             zv = _as_complex(view.zeros.get(label), f"zeros[{label!r}]")
             self._pole_lines[label].set_data(pv.real, pv.imag)
             self._zero_lines[label].set_data(zv.real, zv.imag)
+            all_poles.append(pv)
+        self._fit_zlim(np.concatenate(all_poles) if all_poles else np.array([]))
 
         t = np.asarray(view.t, float) * self._tscale
         y = np.asarray(view.y, float)
@@ -346,6 +350,30 @@ class DesignExplorer:
             self._text.set_text(self.text)
         self.updates += 1
         return self.text
+
+    def _fit_zlim(self, poles) -> None:
+        """The z-plane keeps its zoom (``zlimits``) unless a pole lies outside it (an unstable
+        closed loop or controller pole): then it widens to show every pole, and goes back to
+        the zoom when they return. Zeros outside the zoom (sampling zeros) do not widen it."""
+        x0, x1, y0, y1 = self._zbase
+        p = poles[np.isfinite(poles)]
+        if p.size and (p.real.min() < x0 or p.real.max() > x1 or p.imag.min() < y0
+                       or p.imag.max() > y1):
+            m = 0.1 * max(p.real.max() - p.real.min(), p.imag.max() - p.imag.min(), 0.5)
+            x0, x1 = min(x0, p.real.min() - m), max(x1, p.real.max() + m)
+            y0, y1 = min(y0, p.imag.min() - m), max(y1, p.imag.max() + m)
+            # keep the panel's shape (equal aspect): grow the shorter side about its centre
+            bx, by = self._zbase[1] - self._zbase[0], self._zbase[3] - self._zbase[2]
+            if (y1 - y0) * bx < (x1 - x0) * by:
+                c, h = 0.5 * (y0 + y1), 0.5 * (x1 - x0) * by / bx
+                y0, y1 = c - h, c + h
+            else:
+                c, h = 0.5 * (x0 + x1), 0.5 * (y1 - y0) * bx / by
+                x0, x1 = c - h, c + h
+        if (*self.ax_z.get_xlim(), *self.ax_z.get_ylim()) != (x0, x1, y0, y1):
+            self.ax_z.set_xlim(x0, x1)
+            self.ax_z.set_ylim(y0, y1)
+            self._background = None
 
     def _fit_ylim(self, ax, values):
         """Keep the y limits while the data fill them reasonably; else refit (full redraw)."""

@@ -111,6 +111,14 @@ def test_unstable_design_is_flagged_in_the_readout(state):
     stable = ch4.update(state, zeta=0.8, wn=200.0, Ts=2e-3)
     assert np.max(np.abs(ct.poles(stable.design.closed_loop()))) < 1.0
     assert "warning" not in stable.readout
+    # the z-plane panel widens to show the poles outside its zoom, and zooms back
+    ex = ch4.Ch4Explorer(state)
+    base = ex.explorer.ax_z.get_xlim()
+    ex.move(zeta=0.8, wn=340.0, Ts=2e-3, encode=False)
+    beta = res.design.beta
+    assert beta < -2.0 and ex.explorer.ax_z.get_xlim()[0] < beta < base[0]
+    ex.move(zeta=0.8, wn=200.0, Ts=2e-3, encode=False)
+    assert ex.explorer.ax_z.get_xlim() == base
 
 
 @pytest.mark.parametrize("kw, msg", [
