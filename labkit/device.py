@@ -139,6 +139,7 @@ class VirtualFirmware:
         self.wd_ms = 1000
         self.shadow = [0.0] * ctl.LK_SHADOW_SIZE
         self._shadow_end = 0
+        self._shadow_set: set[int] = set()
         #: The committed coefficient set (one slot, as in the C firmware): header at boot.
         self.coef: ctl.Controller | None = self.header.copy()
         self.mode = self.header.TYPE
@@ -238,6 +239,7 @@ class VirtualFirmware:
             raise _Err("RANGE", f"index {i}+{len(vals)} beyond the {len(self.shadow)} slots")
         self.shadow[i:i + len(vals)] = vals
         self._shadow_end = max(self._shadow_end, i + len(vals))
+        self._shadow_set.update(range(i, i + len(vals)))
         return f"OK P {i} {len(vals)}"
 
     def _c_commit(self, args):
@@ -248,6 +250,10 @@ class VirtualFirmware:
         if self.state == "RUN" and ctype != self.mode:
             raise _Err("STATE", "COMMIT of another type while RUN")
         written, self._shadow_end = self._shadow_end, 0
+        complete = self._shadow_set >= set(range(written))
+        self._shadow_set = set()
+        if not complete:          # a slot below the extent was not written: stale values
+            raise _Err("BADCOEF", "values missing")
         try:
             need = ctl.vector_size(ctype, self.shadow[:max(written, 3)])
             if written != need:

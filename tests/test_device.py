@@ -136,6 +136,9 @@ def test_unstable_coefficients_refused(dev):
     dev.command("P", 0, *good.vector()[:4])                 # too few values
     with pytest.raises(DeviceError, match="wrong size"):
         dev.command("COMMIT", "PID")
+    dev.command("P", 4, *good.vector()[4:])                 # slots 0..3 not written again
+    with pytest.raises(DeviceError, match="values missing"):
+        dev.command("COMMIT", "PID")
     assert np.array_equal(dev.firmware.coef.vector(), good.vector())
     dev.set_mode("SOS")
     with pytest.raises(DeviceError, match="no SOS coefficients"):

@@ -151,6 +151,7 @@ static int load_defaults(lk_dev *d)
     for (i = 0; i < g->nparams; i++)
         d->shadow[i] = rd(g, g->params + i);
     d->shadow_len = 0;
+    memset(d->shadow_set, 0, sizeof d->shadow_set);
     return 1;
 }
 
@@ -214,8 +215,10 @@ static int cmd_p(lk_dev *d, char **tok, uint8_t nt)
     for (k = 0; k < n; k++)
         if (!finite_f(v[k]))
             return err(d, F("RANGE"), F("value is not finite")), 0;
-    for (k = 0; k < n; k++)
+    for (k = 0; k < n; k++) {
         d->shadow[i + k] = v[k];
+        d->shadow_set[(i + k) >> 3] |= (uint8_t)(1u << ((i + k) & 7u));
+    }
     if ((uint16_t)(i + n) > d->shadow_len)
         d->shadow_len = (uint16_t)(i + n);
     o->n = 0;
@@ -231,13 +234,20 @@ static int cmd_commit(lk_dev *d, const char *name)
 {
     int type = lk_type_from_name(name);
     uint8_t staging;
-    uint16_t len = d->shadow_len;
+    uint16_t k, len = d->shadow_len;
+    uint8_t complete = 1;
     enum lk_coef_err e;
     if (type <= LK_OPEN)
         return err(d, F("SYNTAX"), F("usage: COMMIT PID|SOS|RST|SS")), 0;
     if (d->state == LK_RUN && type != d->mode)
         return err(d, F("STATE"), F("COMMIT of another type while RUN")), 0;
+    for (k = 0; k < len; k++)
+        if (!(d->shadow_set[k >> 3] & (1u << (k & 7u))))
+            complete = 0;
     d->shadow_len = 0; /* the next upload starts afresh, whatever the outcome */
+    memset(d->shadow_set, 0, sizeof d->shadow_set);
+    if (!complete) /* a slot below the extent was not written: stale values, refuse */
+        return err(d, F("BADCOEF"), F("values missing")), 0;
     staging = (uint8_t)(d->active ^ 1u);
     e = lk_ctrl_init(&d->slot[staging], (uint8_t)type, d->shadow, len);
     switch (e) {

@@ -58,6 +58,7 @@ typedef struct lk_dev {
     uint8_t have_coef;       /* slot[active] holds a validated controller */
     float shadow[LK_SHADOW_N];
     uint16_t shadow_len;     /* extent written by P since the last COMMIT */
+    uint8_t shadow_set[(LK_SHADOW_N + 7) / 8]; /* which slots P wrote since then */
     volatile uint8_t state, mode, fault;
     float ref, uopen;        /* written by the main loop in a critical section */
     uint16_t wd_ms;

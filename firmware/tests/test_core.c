@@ -355,6 +355,9 @@ static void test_device(void)
     CHECK_STR(cmd("COMMIT PID\n"), "ERR BADCOEF wrong size");
     CHECK_STR(cmd("P 0 1 2 1 0 0 -1 0 -1 1 5\n"), "OK P 0 10");
     CHECK_STR(cmd("COMMIT SOS\n"), "ERR BADCOEF wrong size");
+    /* a hole below the extent (slots 0..6 not written since the last COMMIT): stale values */
+    CHECK_STR(cmd("P 7 -1 1\n"), "OK P 7 2");
+    CHECK_STR(cmd("COMMIT SOS\n"), "ERR BADCOEF values missing");
     CHECK_STR(cmd("P 0 1 2 1 0 0 -1 0\n"), "OK P 0 7");
     CHECK_STR(cmd("P 7 -1 1\n"), "OK P 7 2");
     CHECK_STR(cmd("COMMIT SOS\n"), "OK COMMIT SOS");
