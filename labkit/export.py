@@ -307,6 +307,20 @@ def _design_lines(design: dict) -> list[str]:
     return out
 
 
+def _check_period(controller: ctl.Controller, Ts: float) -> None:
+    """Refuse a Ts other than the sampling period the coefficients were computed for (the
+    design's ``h`` or ``Ts``): discrete coefficients run at another rate are another
+    controller."""
+    for key in ("h", "Ts"):
+        designed = controller.design.get(key) if isinstance(controller.design, dict) else None
+        if isinstance(designed, (int, float)) and designed > 0 and not math.isclose(
+                float(designed), float(Ts), rel_tol=1e-9):
+            raise ExportError(
+                f"the {controller.TYPE} coefficients were computed for a sampling period "
+                f"{key} = {designed:g} s but Ts = {Ts:g} s was asked for: redesign at the new "
+                "period (discrete coefficients do not carry over)")
+
+
 def header(controller: ctl.Controller, target: str = "arduino", plant=None,
            Ts: float | None = None, notes: str = "", name: str = "labkit_params.h",
            golden_n: int = GOLDEN_N, seed: int = GOLDEN_SEED) -> str:
@@ -319,6 +333,7 @@ def header(controller: ctl.Controller, target: str = "arduino", plant=None,
     Ts = float(Ts)
     if not Ts > 0:
         raise ExportError(f"Ts = {Ts!r} must be > 0")
+    _check_period(controller, Ts)
     checks = check_export(controller, plant, Ts)
     vec = controller.vector()
     r, y, u = golden_vectors(controller, board, golden_n, seed, plant=plant, Ts=Ts)
@@ -409,6 +424,7 @@ def design_dict(controller: ctl.Controller, plant=None, Ts: float | None = None,
         Ts = controller.design.get("h")
     if Ts is None or not float(Ts) > 0:
         raise ExportError("save_design needs the sampling period Ts > 0")
+    _check_period(controller, float(Ts))
     return {"format": FORMAT, "version": FORMAT_VERSION, "type": controller.TYPE,
             "vector": [float(v) for v in controller.vector()], "Ts": float(Ts),
             "vector64": None if controller.vector64 is None

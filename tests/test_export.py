@@ -181,3 +181,21 @@ def test_cli_export(tmp_path, capsys):
     assert f"cannot write the header {out / 'x.h'}" in capsys.readouterr().err
     with pytest.raises(export.ExportError, match="is a folder"):
         export.save_design(c, tmp_path, Ts=1e-3)
+
+
+def test_refuses_a_period_other_than_the_designed_one(tmp_path, capsys):
+    c = _pi()                                   # designed with h = 1 ms
+    assert c.design["h"] == 1e-3
+    with pytest.raises(ExportError, match="h = 0.001 s but Ts = 0.002 s"):
+        export.header(c, target="arduino", plant=PLANT, Ts=2e-3)
+    with pytest.raises(ExportError, match="redesign at the new period"):
+        export.save_design(c, tmp_path / "x.json", plant=PLANT, Ts=2e-3)
+    # a DESIGN.json whose Ts was edited by hand is refused by the CLI, exit 1
+    js = export.save_design(c, tmp_path / "pi.json", plant=PLANT)
+    d = json.loads(js.read_text())
+    d["Ts"] = 2e-3
+    js.write_text(json.dumps(d))
+    assert cli.main(["export", str(js), "--target", "arduino", "-o",
+                     str(tmp_path / "pi.h")]) == 1
+    assert "computed for a sampling period h = 0.001 s" in capsys.readouterr().err
+    assert not (tmp_path / "pi.h").exists()
