@@ -242,6 +242,13 @@ def gains(levels: SteadyLevels, va0: float | None = None) -> Gains:
     va, vt, w = levels.va, levels.vt, levels.w
     if not np.all(np.isfinite(w)):
         raise MotorIdentError("experiment 4.2 needs the optical tachometer channel 'rpm'")
+    if va0 is not None:
+        try:
+            va0 = float(va0)
+        except (TypeError, ValueError):
+            raise MotorIdentError(f"va0 = {va0!r} must be a number (volts)") from None
+        if not math.isfinite(va0):
+            raise MotorIdentError(f"va0 = {va0!r} must be finite")
     k = va.size // 2 if va0 is None else int(np.argmin(np.abs(va - va0)))
     dva, dvt, dw = va - va[k], vt - vt[k], w - w[k]
     if not np.any(dva) or not np.any(dw):

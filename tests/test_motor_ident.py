@@ -127,6 +127,10 @@ def test_gains_on_exact_lines():
     assert g.Kt == pytest.approx(0.08, rel=1e-12)
     assert g.Kg == pytest.approx(0.064, rel=1e-12)
     assert g.va0 == 4.0
+    with pytest.raises(mi.MotorIdentError, match="va0 = 'four' must be a number"):
+        mi.gains(lv, "four")
+    with pytest.raises(mi.MotorIdentError, match="must be finite"):
+        mi.gains(lv, float("nan"))
 
 
 def test_fit_percent():
