@@ -20,6 +20,7 @@ ipywidgets is imported inside :class:`Panel`, so ``import labkit.sliders`` stays
 from __future__ import annotations
 
 import html
+from dataclasses import dataclass
 from typing import Callable, Mapping
 
 from labkit import LabkitError
@@ -27,6 +28,40 @@ from labkit import LabkitError
 
 class SliderError(LabkitError):
     """Bad slider arguments (value outside the slider's range, unknown name...)."""
+
+
+@dataclass(kw_only=True)
+class SliderResult:
+    """What every chapter's ``update`` returns beside its own numbers: whether a design exists
+    (``ok``; ``error`` says why not), the readout against the specs (``figures``, ``readout``,
+    ``passed``), the step response ``t, y, u`` with the extremes of u, and the poles and zeros
+    the z-plane draws (dicts of group -> array). ``view(state)`` is what
+    :class:`labkit.zplane.DesignExplorer` draws; the step reference is ``state.r_step`` unless
+    a chapter overrides :meth:`reference`."""
+
+    ok: bool
+    error: str
+    u_max: float
+    u_min: float
+    passed: bool
+    figures: list
+    readout: str
+    t: object
+    y: object
+    u: object
+    poles: dict
+    zeros: dict
+    design: object = None
+
+    def reference(self, state) -> float:
+        return state.r_step
+
+    def view(self, state):
+        from labkit.zplane import ExplorerView
+
+        return ExplorerView(poles=self.poles, zeros=self.zeros, t=self.t, y=self.y,
+                            r=self.reference(state), u=self.u, u_limits=state.u_limits,
+                            figures=self.figures, title=self.readout.splitlines()[0])
 
 
 def check_range(name: str, value: float, lo: float, hi: float) -> float:

@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from labkit.design.leadlag import LeadLagError, leadlag_cancel
-from labkit.sliders import SliderError, check_range
-from labkit.zplane import ExplorerView, FigureOfMerit, readout, step_figures
+from labkit.sliders import SliderError, SliderResult, check_range
+from labkit.zplane import FigureOfMerit, readout, step_figures
 
 #: seed 000 eq 13 = eq 15 (the product of the two identified blocks)
 SEED000_NUM = (7239000.0,)
@@ -83,16 +83,16 @@ def default_state(**kw) -> Ch4State:
 
 
 @dataclass
-class Ch4Result:
+class Ch4Result(SliderResult):
     """Numbers of one slider position. ``ok`` is False when no design exists (``error``
-    says why; the figures are NaN). Times in seconds, overshoot in percent, u in volts."""
+    says why; the figures are NaN). Times in seconds, overshoot in percent, u in volts.
+    The common fields (readout, step response, poles and zeros) are those of
+    :class:`labkit.sliders.SliderResult`."""
 
     zeta: float
     wn: float
     Ts: float
     p: complex
-    ok: bool
-    error: str
     K: float
     alpha: complex
     beta: float
@@ -100,24 +100,9 @@ class Ch4Result:
     settling_time: float
     rise_time: float
     peak_time: float
-    u_max: float
-    u_min: float
-    passed: bool
-    figures: list
-    readout: str
-    t: np.ndarray
-    y: np.ndarray
-    u: np.ndarray
-    poles: dict
-    zeros: dict
-    design: object = None
 
-    def view(self, state: Ch4State) -> ExplorerView:
-        """What :class:`labkit.zplane.DesignExplorer` draws for this result."""
-        return ExplorerView(poles=self.poles, zeros=self.zeros, t=self.t, y=self.y,
-                            r=state.r0 + state.step if self.t.size else 1.0, u=self.u,
-                            u_limits=state.u_limits, figures=self.figures,
-                            title=self.readout.splitlines()[0])
+    def reference(self, state: Ch4State) -> float:
+        return state.r0 + state.step if self.t.size else 1.0
 
 
 def _pole(zeta, wn, Ts, radius, angle):
@@ -181,10 +166,12 @@ def update(state: Ch4State, zeta: float | None = None, wn: float | None = None,
         nan = float("nan")
         figs = _figures(state, nan, nan, nan, nan, nan, nan, nan, nan)
         text = readout(figs, title=title) + f"\nno design: {exc}"
-        return Ch4Result(zeta, wn, Ts, p, False, str(exc), nan, complex(nan), nan, nan, nan,
-                         nan, nan, nan, nan, False, figs, text, np.array([]), np.array([]),
-                         np.array([]), {"plant": plant_poles, "desired": [p, np.conj(p)]},
-                         {"plant": plant_zeros})
+        e = np.array([])
+        return Ch4Result(zeta, wn, Ts, p, nan, complex(nan), nan, nan, nan, nan, nan,
+                         ok=False, error=str(exc), u_max=nan, u_min=nan, passed=False,
+                         figures=figs, readout=text, t=e, y=e, u=e,
+                         poles={"plant": plant_poles, "desired": [p, np.conj(p)]},
+                         zeros={"plant": plant_zeros})
     cnum, cden = d.controller_coefficients()
     numL = np.polymul(cnum, gnum)
     denL = np.polymul(cden, gden)
@@ -214,9 +201,10 @@ def update(state: Ch4State, zeta: float | None = None, wn: float | None = None,
     poles = {"plant": plant_poles, "controller": np.array([1.0, d.beta]),
              "closed loop": cl[keep], "desired": np.array([p, np.conj(p)])}
     zeros = {"plant": plant_zeros, "controller": np.array([d.alpha, np.conj(d.alpha)])}
-    return Ch4Result(zeta, wn, Ts, p, True, "", d.K, d.alpha, d.beta, fm["overshoot"],
-                     fm["settling_time"], fm["rise_time"], fm["peak_time"], umax, umin,
-                     passed, figs, text, t, yv, u, poles, zeros, design=d)
+    return Ch4Result(zeta, wn, Ts, p, d.K, d.alpha, d.beta, fm["overshoot"],
+                     fm["settling_time"], fm["rise_time"], fm["peak_time"],
+                     ok=True, error="", u_max=umax, u_min=umin, passed=passed, figures=figs,
+                     readout=text, t=t, y=yv, u=u, poles=poles, zeros=zeros, design=d)
 
 
 class Ch4Explorer:

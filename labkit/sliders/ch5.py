@@ -27,8 +27,8 @@ import numpy as np
 
 from labkit import LabkitError
 from labkit.design.statefeedback import robust_tracking, simulate_ss
-from labkit.sliders import check_range
-from labkit.zplane import ExplorerView, FigureOfMerit, readout, step_figures
+from labkit.sliders import SliderResult, check_range
+from labkit.zplane import FigureOfMerit, readout, step_figures
 
 
 @dataclass
@@ -82,13 +82,12 @@ def default_state(**kw) -> Ch5State:
 
 
 @dataclass
-class Ch5Result:
+class Ch5Result(SliderResult):
     """Numbers of one slider position (times in s, overshoot in %, u in V).
 
-    ``ok`` is False when no design exists (``error`` says why; figures are NaN)."""
+    ``ok`` is False when no design exists (``error`` says why; figures are NaN). The common
+    fields are those of :class:`labkit.sliders.SliderResult`; ``obs_error`` is |x - xh|."""
 
-    ok: bool
-    error: str
     ctrl_poles: np.ndarray
     obs_poles: np.ndarray
     K: np.ndarray
@@ -99,23 +98,7 @@ class Ch5Result:
     settling_time: float
     rise_time: float
     load_dip: float
-    u_max: float
-    u_min: float
-    passed: bool
-    figures: list
-    readout: str
-    t: np.ndarray
-    y: np.ndarray
-    u: np.ndarray
     obs_error: np.ndarray
-    poles: dict
-    zeros: dict
-    design: object = None
-
-    def view(self, state: Ch5State) -> ExplorerView:
-        return ExplorerView(poles=self.poles, zeros=self.zeros, t=self.t, y=self.y,
-                            r=state.r_step, u=self.u, u_limits=state.u_limits,
-                            figures=self.figures, title=self.readout.splitlines()[0])
 
 
 def poles_from_sliders(zeta: float, wn: float, p3: float, obs: float, Ts: float):
@@ -162,9 +145,9 @@ def update(state: Ch5State, zeta: float = 0.8, wn: float = 30.0, p3: float = 0.9
         figs = _figures(state, nan, nan, nan, nan, nan, nan, nan)
         text = readout(figs, title=title) + f"\nno design: {exc}"
         e = np.array([])
-        return Ch5Result(False, str(exc), cp, op, np.full(2, nan), nan, np.full(2, nan), nan,
-                         nan, nan, nan, nan, nan, nan, False, figs, text, e, e, e, e, poles,
-                         {})
+        return Ch5Result(cp, op, np.full(2, nan), nan, np.full(2, nan), nan, nan, nan, nan, nan,
+                         e, ok=False, error=str(exc), u_max=nan, u_min=nan, passed=False,
+                         figures=figs, readout=text, t=e, y=e, u=e, poles=poles, zeros={})
     n = int(round(state.horizon / Ts)) + 1
     k_load = int(round(state.t_load / Ts))
     r = np.full(n, state.r_step)
@@ -181,10 +164,11 @@ def update(state: Ch5State, zeta: float = 0.8, wn: float = 30.0, p3: float = 0.9
     passed = all(f.passed for f in figs if f.passed is not None)
     text = readout(figs, title=title)
     poles["closed loop"] = d.closed_loop_eigs()
-    return Ch5Result(True, "", cp, op, d.K, d.ki, d.L, sep, fm["overshoot"],
-                     fm["settling_time"], fm["rise_time"], dip, umax, umin, bool(passed),
-                     figs, text, t, y, u,
-                     np.linalg.norm(sim["x"] - sim["xh"], axis=1), poles, {}, design=d)
+    return Ch5Result(cp, op, d.K, d.ki, d.L, sep, fm["overshoot"], fm["settling_time"],
+                     fm["rise_time"], dip, np.linalg.norm(sim["x"] - sim["xh"], axis=1),
+                     ok=True, error="", u_max=umax, u_min=umin, passed=bool(passed),
+                     figures=figs, readout=text, t=t, y=y, u=u, poles=poles, zeros={},
+                     design=d)
 
 
 class ChapterExplorer:

@@ -27,9 +27,9 @@ import numpy as np
 
 from labkit import LabkitError
 from labkit.design.rst import poly_from_poles, rst_place, simulate_rst
-from labkit.sliders import SliderError, check_range
+from labkit.sliders import SliderError, SliderResult, check_range
 from labkit.sliders.ch5 import ChapterExplorer
-from labkit.zplane import ExplorerView, FigureOfMerit, readout, step_figures
+from labkit.zplane import FigureOfMerit, readout, step_figures
 
 #: Sallen-Key filter of seed 002 (eqs 1-4 and the appendix code)
 SALLEN_KEY = dict(R1=1e3, R2=1.5e3, R3=1e3, R4=1.45e3, C1=0.5e-6, C2=0.5e-6)
@@ -105,11 +105,10 @@ def default_state(**kw) -> Ch6State:
 
 
 @dataclass
-class Ch6Result:
-    """Numbers of one slider position (times in s, overshoot in %, gains in dB)."""
+class Ch6Result(SliderResult):
+    """Numbers of one slider position (times in s, overshoot in %, gains in dB); the common
+    fields are those of :class:`labkit.sliders.SliderResult`."""
 
-    ok: bool
-    error: str
     R: np.ndarray
     S: np.ndarray
     T: np.ndarray
@@ -118,22 +117,6 @@ class Ch6Result:
     un_max_db: float
     un_3000_db: float
     u_noise_rms: float
-    u_max: float
-    u_min: float
-    passed: bool
-    figures: list
-    readout: str
-    t: np.ndarray
-    y: np.ndarray
-    u: np.ndarray
-    poles: dict
-    zeros: dict
-    design: object = None
-
-    def view(self, state: Ch6State) -> ExplorerView:
-        return ExplorerView(poles=self.poles, zeros=self.zeros, t=self.t, y=self.y,
-                            r=state.r_step, u=self.u, u_limits=state.u_limits,
-                            figures=self.figures, title=self.readout.splitlines()[0])
 
 
 def noise_gain_db(design, w=None) -> tuple[float, float]:
@@ -182,9 +165,11 @@ def update(state: Ch6State, aux1: float = 0.1, aux2: float = 0.0, hr_order: int 
     except LabkitError as exc:
         figs = _figures(state, *([nan] * 7))
         e = np.array([])
-        return Ch6Result(False, str(exc), e, e, e, nan, nan, nan, nan, nan, nan, nan, False,
-                         figs, readout(figs, title=title) + f"\nno design: {exc}", e, e, e,
-                         {"plant": plant_poles}, {"plant": plant_zeros})
+        return Ch6Result(e, e, e, nan, nan, nan, nan, nan, ok=False, error=str(exc),
+                         u_max=nan, u_min=nan, passed=False, figures=figs,
+                         readout=readout(figs, title=title) + f"\nno design: {exc}",
+                         t=e, y=e, u=e, poles={"plant": plant_poles},
+                         zeros={"plant": plant_zeros})
     n = noise.size
     r = np.full(n, state.r_step)
     ideal = simulate_rst(d, r, u_limits=state.u_limits)
@@ -201,10 +186,11 @@ def update(state: Ch6State, aux1: float = 0.1, aux2: float = 0.0, hr_order: int 
              "closed loop": d.poles()}
     zeros = {"plant": plant_zeros,
              "controller": np.roots(d.R) if d.R.size > 1 else np.array([])}
-    return Ch6Result(True, "", d.R, d.S, d.T, fm["overshoot"], fm["rise_time"], un_max, un3k,
-                     unoise, float(np.max(sim["u"])), float(np.min(sim["u"])), bool(passed),
-                     figs, readout(figs, title=title), t, sim["y"], sim["u"], poles, zeros,
-                     design=d)
+    return Ch6Result(d.R, d.S, d.T, fm["overshoot"], fm["rise_time"], un_max, un3k, unoise,
+                     ok=True, error="", u_max=float(np.max(sim["u"])),
+                     u_min=float(np.min(sim["u"])), passed=bool(passed), figures=figs,
+                     readout=readout(figs, title=title), t=t, y=sim["y"], u=sim["u"],
+                     poles=poles, zeros=zeros, design=d)
 
 
 class Ch6Explorer(ChapterExplorer):
