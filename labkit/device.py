@@ -34,7 +34,8 @@ from labkit import controllers as ctl
 from labkit.protocol import (BAUD, FRAME_LEN, MAX_LINE, MODES, DeviceError, ProtocolError,
                              StreamParser, chunk_params, check_version, encode_frame,
                              format_command, parse_reply)
-from labkit.virtual.base import BoardSpec, Plant
+from labkit.boards import BoardSpec
+from labkit.virtual.base import Plant
 
 __all__ = ["connect", "Device", "VirtualFirmware", "VirtualSerial", "find_port", "DeviceError",
            "DeviceTimeoutError", "DeviceNotFoundError", "DeviceResetError", "DeviceFaultError"]
@@ -546,7 +547,7 @@ class Device:
         try:
             self._handshake(boot_wait)
             if log is not None:
-                from labkit.capture import LogWriter
+                from labkit.io.capture import LogWriter
 
                 self.log_path = Path(log)
                 try:
@@ -859,7 +860,7 @@ class Device:
         return cap
 
     def _capture(self, rec):
-        from labkit.capture import Capture
+        from labkit.io.capture import Capture
 
         lost0, corrupt0, garbage0 = self._counts0
         meta = {"port": self.port, "rate_hz": self.rate, "firmware": self.info,
@@ -941,7 +942,7 @@ class Device:
 
 def default_log_path(port: str) -> Path:
     """``<project>/logs/<port name>-<YYYYmmdd-HHMMSS>.csv`` (a new file per connection)."""
-    from labkit.paths import PROJECT_ROOT
+    from labkit.io.paths import PROJECT_ROOT
 
     name = re.sub(r"^/dev/", "", str(port).rstrip("/"))
     name = re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-") or "serial"
@@ -963,7 +964,7 @@ def connect(port: str | None = None, bench=None, log=None, timeout: float = 2.0,
     - ``bench`` (virtual only): None (the seed-001 first-order motor model on an Arduino-like
       board), ``"thermal"``, ``"motor"``, ``"circuit"`` or a ``Plant`` instance.
     - ``log``: path of the log file every received sample is appended to (labkit log
-      format, flushed as it arrives; ``labkit.capture.load`` reads it). None: on a serial
+      format, flushed as it arrives; ``labkit.io.load`` reads it). None: on a serial
       port ``logs/<port>-<date>-<time>.csv`` in the project folder, no log when virtual;
       False: no log.
     - ``timeout`` [s]: for replies and for a stalled stream (simulated time when virtual).

@@ -24,7 +24,7 @@ import numpy as np
 
 from labkit import PROTOCOL_VERSION, LabkitError
 from labkit import controllers as ctl
-from labkit.virtual.base import ARDUINO_UNO, F28335, BoardSpec
+from labkit.boards import ARDUINO_UNO, F28335, BoardSpec
 
 FORMAT = "labkit-design"
 FORMAT_VERSION = 1

@@ -364,7 +364,7 @@ def _stderr(sol, model, spec, delay, e, yscale) -> dict:
 
 def fit_capture(cap, channel: str, model: str = "second", u0: float = 1.0, u1: float = 1.5,
                 t0: float = 0.0, delay: bool | None = None) -> FitReport:
-    """``fit_step`` on one channel of a ``labkit.capture.Capture``."""
+    """``fit_step`` on one channel of a ``labkit.io.capture.Capture``."""
     return fit_step(cap.t, cap[channel], model=model, u0=u0, u1=u1, t0=t0, delay=delay)
 
 

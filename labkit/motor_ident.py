@@ -473,8 +473,8 @@ def identify(folder=None) -> MotorIdentification:
     (default the shipped ``data/motor``)."""
     from pathlib import Path
 
-    from labkit.capture import load
-    from labkit.paths import data_path
+    from labkit.io import load
+    from labkit.io.paths import data_path
 
     folder = Path(folder) if folder is not None else data_path("motor")
     files = {k: folder / f"{k}.csv" for k in ("exp41_dc_levels", "exp42_operating_point",

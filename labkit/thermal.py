@@ -231,10 +231,10 @@ def run_pi_on_bench(controller: Seed003PI, plant=None, duration: float = 1800.0,
 
     Every Ts: read the ADC (the bench's pin voltage quantised by its 10-bit, 1.1 V board),
     run the controller, write the PWM code. ``r``: optional reference per sample (array) or
-    function of time; default the controller's own ``r``. Returns a ``labkit.capture.Capture``
+    function of time; default the controller's own ``r``. Returns a ``labkit.io.capture.Capture``
     with t, r, y [degC as the controller reads it], u [V applied], pwm, ui.
     """
-    from labkit.capture import Capture
+    from labkit.io.capture import Capture
     from labkit.virtual.thermal import ThermalPlant, adc_code, adc_to_degc_seed003, pwm_volts
 
     plant = ThermalPlant() if plant is None else plant

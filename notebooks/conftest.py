@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from labkit.paths import real_data_dir
+from labkit.io.paths import real_data_dir
 
 
 #: Notebooks whose outputs come from the real captures (directly or through

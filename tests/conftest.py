@@ -10,7 +10,7 @@ import os
 
 import pytest
 
-from labkit.paths import real_data_dir
+from labkit.io.paths import real_data_dir
 
 
 def _need_real(sub: str | None = None):

@@ -4,7 +4,7 @@ JupyterLab is started on a free local port over a temporary copy of the chapter-
 (its own config, runtime, settings and workspace folders, so nothing of the user's is read or
 written). Chromium (``/usr/bin/chromium``, never downloaded) opens the notebook, runs all
 cells, moves the zeta slider with the keyboard on its handle, and the test checks that the
-figures-of-merit readout becomes exactly what ``labkit.sliders.ch4.update`` computes for the
+figures-of-merit readout becomes exactly what ``labkit.ui.sliders.ch4.update`` computes for the
 new slider value. Skipped when Chromium or Playwright is missing, except under CI (``CI``
 set), where that is a failure.
 """
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pytest
 
-from labkit.paths import PROJECT_ROOT
+from labkit.io.paths import PROJECT_ROOT
 
 CHROMIUM = Path("/usr/bin/chromium")
 NOTEBOOK = PROJECT_ROOT / "notebooks" / "04_pole_placement.ipynb"
@@ -145,7 +145,7 @@ def test_chapter4_slider_in_browser(lab_server):
         from playwright.sync_api import sync_playwright
     except ImportError:
         _need(False, "playwright is not installed (pip install playwright)")
-    from labkit.sliders import ch4
+    from labkit.ui.sliders import ch4
 
     base, token, _log = lab_server
     with sync_playwright() as pw:

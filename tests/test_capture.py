@@ -8,8 +8,8 @@ import shutil
 import numpy as np
 import pytest
 
-from labkit.capture import Capture, CaptureError, CaptureFormatError, LogWriter, load
-from labkit.tektronix import load_folder, parse_settings, write_tek_folder
+from labkit.io import Capture, CaptureError, CaptureFormatError, LogWriter, load
+from labkit.io.tektronix import load_folder, parse_settings, write_tek_folder
 
 T0, DT, N = -0.0046, 2e-5, 2500
 

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from labkit.capture import load
+from labkit.io import load
 from labkit.identify import fit_step
 from labkit.metrics import MetricsError, step_metrics
 

@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from labkit.capture import load
+from labkit.io import load
 from labkit.identify import fit_step
 from labkit.metrics import model_step_metrics, step_metrics
-from labkit.paths import data_path
+from labkit.io.paths import data_path
 from labkit.virtual.base import Plant
 from labkit.virtual.circuit import (NOMINAL, TOLERANCE, CircuitError, CircuitParams,
                                     CircuitPlant, generate_data, tolerance_corners,

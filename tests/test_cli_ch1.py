@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from labkit.paths import PROJECT_ROOT, data_path
+from labkit.io.paths import PROJECT_ROOT, data_path
 
 
 def _run(*args):
@@ -24,7 +24,7 @@ def test_metrics_json_on_bench_folder_and_single_csv():
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout)
     assert FIELDS <= set(out) and out["channel"] == "CH1"
-    from labkit.capture import load
+    from labkit.io import load
     from labkit.metrics import step_metrics
 
     cap = load(folder)

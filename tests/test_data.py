@@ -6,7 +6,7 @@ import subprocess
 import sys
 
 from labkit.commands.data import GENERATORS
-from labkit.paths import data_dir
+from labkit.io.paths import data_dir
 
 
 def test_regenerate_reproduces_shipped_data(tmp_path):

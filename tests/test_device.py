@@ -12,11 +12,11 @@ import pytest
 
 from labkit import device as D
 from labkit import protocol as P
-from labkit.capture import load
+from labkit.io import load
 from labkit.controllers import PID, SOS
 from labkit.device import (DeviceError, DeviceFaultError, DeviceNotFoundError,
                            DeviceResetError, DeviceTimeoutError)
-from labkit.virtual.base import ARDUINO_UNO
+from labkit.boards import ARDUINO_UNO
 
 KP, TI = 0.3335, 0.21          # seed 001 3.2.2 cancellation PI (errata)
 

@@ -307,7 +307,7 @@ def test_report_plot_has_the_two_panels():
 def test_real_tclab_step_with_first_order_model(tclab_csv):
     """A first-order, no-delay model of the real TCLab step (Q1 = 50 % from t = 0): the
     missing effect is the lag between heater and sensor, and adding it shrinks the gap >= 2x."""
-    from labkit.capture import load
+    from labkit.io import load
     from labkit.discrepancy.workflow import first_order_model
 
     cap = load(tclab_csv)

@@ -10,7 +10,7 @@ import control as ct
 from labkit import LabkitError
 from labkit.design import leadlag_cancel
 from labkit.design.leadlag import LeadLagError, scale_frequency, simulate_recursive
-from labkit.virtual.base import ARDUINO_UNO, F28335
+from labkit.boards import ARDUINO_UNO, F28335
 
 TS = 1e-3
 P_SEED = 0.8655106224 + 0.1426489525j   # errata 000, eq 17 with wd

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from labkit import LabkitError
-from labkit.capture import load
-from labkit.paths import data_path
+from labkit.io import load
+from labkit.io.paths import data_path
 from labkit.virtual import motor
 from labkit.virtual.motor import PCI1711, MotorParams, MotorPlant
 

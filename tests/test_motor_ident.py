@@ -7,8 +7,8 @@ import pytest
 
 from labkit import LabkitError
 from labkit import motor_ident as mi
-from labkit.capture import Capture, load
-from labkit.paths import data_path
+from labkit.io import Capture, load
+from labkit.io.paths import data_path
 from labkit.virtual import motor
 from labkit.virtual.motor import MotorParams
 

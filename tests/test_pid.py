@@ -10,6 +10,7 @@ import pytest
 
 from labkit import LabkitError
 from labkit.design import pid
+from labkit.ui.sliders.ch2 import pi_explorer_widget
 
 CASES = [  # Kp, Ti, Td, N, h
     (1.3, 0.07, 0.01, 10.0, 1e-3),
@@ -226,7 +227,7 @@ def test_designed_pi_through_the_virtual_device_matches_the_design():
     acquisition board and the +/-15 V amplifier, 1 kHz): the 3 -> 5 V step matches the
     discrete linear design within the converters' resolution."""
     from labkit.device import connect
-    from labkit.virtual.base import BoardSpec
+    from labkit.boards import BoardSpec
     from labkit.virtual.lti import LTIPlant
 
     h = 1e-3
@@ -252,11 +253,11 @@ def test_pi_explore_callback_and_panel():
     wind = pid.pi_explore(0.5912, 10.0, step=12.0, aw="none")
     fixed = pid.pi_explore(0.5912, 10.0, step=12.0, aw="clamp")
     assert wind.overshoot > 20.0 and fixed.overshoot < 6.0
-    panel = pid.pi_explorer_widget()
+    panel = pi_explorer_widget()
     assert panel.renders == 1 and panel.error == ""
     panel.controls["aw"].value = "backcalc"
     panel.controls["step"].value = 12.0
     assert panel.renders == 3 and "aw = backcalc" in panel.readout.value
     assert panel.image.value[:4] == b"\x89PNG"
     with pytest.raises(LabkitError):
-        pid.pi_explorer_widget(zeta=5.0)
+        pi_explorer_widget(zeta=5.0)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from labkit import LabkitError
-from labkit.adaptive import RMRAC, RMRACParams, run_rmrac_on_bench, theta_star
+from labkit.design.rmrac import RMRAC, RMRACParams, run_rmrac_on_bench, theta_star
 
 THETA_STAR = theta_star(6.068, 25.9, 32.0)      # the bench's k and ambient, ref = 32 degC
 

@@ -178,7 +178,7 @@ def test_sil_step_matches_simulation(harness, tmp_path):
     i63 = int(np.argmax(y >= 1.0 - np.exp(-1.0)))
     assert abs(cap.t[i63] - TAU / (K * 0.3335)) < 0.02
     # the log holds every sample, as received
-    from labkit.capture import load
+    from labkit.io import load
 
     logged = load(log)
     assert len(logged.t) >= n                     # + the frames that came with STOP's reply
@@ -255,7 +255,7 @@ def test_sil_unstable_coefficients_refused(harness):
 
 def test_sil_reset_mid_stream(harness, tmp_path):
     from labkit import device
-    from labkit.capture import load
+    from labkit.io import load
 
     log = tmp_path / "reset.csv"
     dev = _connect(harness.port, log)

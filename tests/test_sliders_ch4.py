@@ -10,9 +10,9 @@ import pytest
 import control as ct
 
 from labkit.design import leadlag_cancel
-from labkit.sliders import SliderError, readout_html
-from labkit.sliders import ch4
-from labkit.zplane import (DesignExplorer, ExplorerError, ExplorerView, FigureOfMerit,
+from labkit.ui.sliders import SliderError, readout_html
+from labkit.ui.sliders import ch4
+from labkit.ui.zplane import (DesignExplorer, ExplorerError, ExplorerView, FigureOfMerit,
                            readout, step_figures)
 
 ZETA, WN = 0.625736, 209.409          # errata 000: p = 0.8655106 + 0.1426490j at 1 ms
@@ -172,7 +172,7 @@ def test_static_zplane():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from labkit.zplane import zplane
+    from labkit.ui.zplane import zplane
 
     ax = zplane(poles={"plant": [0.9 + 0.1j, 0.9 - 0.1j], "desired": [0.8 + 0.2j]},
                 zeros={"plant": [-0.5]}, limits=(0, 1, -0.5, 0.5), legend_loc="lower left")

@@ -10,7 +10,7 @@ pytest.importorskip("matplotlib")
 
 from labkit.design import rst_place
 from labkit.design.rst import poly_from_poles
-from labkit.sliders import SliderError, ch5, ch6
+from labkit.ui.sliders import SliderError, ch5, ch6
 
 
 @pytest.fixture(scope="module")

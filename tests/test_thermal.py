@@ -9,7 +9,7 @@ import pytest
 
 from labkit import LabkitError
 from labkit import thermal as th
-from labkit.capture import load
+from labkit.io import load
 from labkit.virtual.base import Plant
 from labkit.virtual.thermal import (THERMAL_BOARD, ThermalPlant, degc_to_pin, generate_data,
                                     pin_to_degc, step_capture)

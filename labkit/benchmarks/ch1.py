@@ -1,7 +1,7 @@
 """Chapter-1 benchmark: ``metrics_cli_s``, the wall time of ``python -m labkit metrics`` on a
 2500-point capture in a fresh interpreter (start-up and imports included; median of 5 runs).
 
-Goal: under 1 s, which keeps ``labkit.metrics``, ``labkit.capture`` and ``labkit.tektronix``
+Goal: under 1 s, which keeps ``labkit.metrics``, ``labkit.io.capture`` and ``labkit.io.tektronix``
 on numpy alone.
 """
 
@@ -19,7 +19,7 @@ RUNS = 5
 
 def _capture(tmp: Path) -> Path:
     """The shipped bench capture when present, else a freshly simulated one."""
-    from labkit.paths import data_path
+    from labkit.io.paths import data_path
 
     shipped = data_path("ch1", "plant", "ALL0000", must_exist=False)
     if shipped.is_dir():

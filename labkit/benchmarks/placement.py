@@ -20,7 +20,7 @@ MOVES = 41
 def measure_slider_update(moves: int = MOVES) -> dict:
     """Time ``moves`` successive zeta moves (after one warm-up at each Ts). Returns a dict
     with the median and 90th percentile [ms] and how many moves needed a full redraw."""
-    from labkit.sliders.ch4 import Ch4Explorer
+    from labkit.ui.sliders.ch4 import Ch4Explorer
 
     ex = Ch4Explorer()
     ex.move(zeta=0.6257, wn=209.41, Ts=1e-3)          # build the background once

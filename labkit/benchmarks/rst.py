@@ -9,7 +9,7 @@ import time
 
 def run(repeats: int = 200):
     from labkit.design.rst import poly_from_poles, rst_place
-    from labkit.sliders.ch6 import desired_pair, sampled_plant
+    from labkit.ui.sliders.ch6 import desired_pair, sampled_plant
 
     Ts = 50e-6
     A, B = sampled_plant(Ts)

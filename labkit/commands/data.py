@@ -6,7 +6,7 @@ import argparse
 import importlib
 
 from labkit import LabkitError
-from labkit.paths import data_dir
+from labkit.io.paths import data_dir
 
 HELP = "regenerate the shipped data/ from the seeded virtual benches"
 

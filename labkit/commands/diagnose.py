@@ -51,7 +51,7 @@ def _load_columns(path: Path, ucol: str, ycol: str):
     """A plain CSV whose *other* columns do not parse as numbers (a note, a timestamp): read
     only the time column (``t``, else the first) and the ``ucol``/``ycol`` columns, as the
     contract says other columns are ignored. None when the file is not such a table."""
-    from labkit.capture import Capture
+    from labkit.io.capture import Capture
 
     try:
         lines = path.read_text(encoding="utf-8-sig").splitlines()
@@ -84,7 +84,7 @@ def _load_columns(path: Path, ucol: str, ycol: str):
 
 
 def run(args) -> int:
-    from labkit.capture import CaptureFormatError, load
+    from labkit.io import CaptureFormatError, load
     from labkit.discrepancy import NominalModel, diagnose
 
     model = NominalModel.from_dict(_read_model(Path(args.model)), source=str(args.model))

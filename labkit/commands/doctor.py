@@ -25,7 +25,7 @@ PACKAGES = [
     ("nbval", "nbval", "0.11", False),
     ("pytest", "pytest", "8.0", False),
 ]
-LABKIT_MODULES = ["labkit.paths", "labkit.capture", "labkit.controllers", "labkit.protocol",
+LABKIT_MODULES = ["labkit.io.paths", "labkit.io.capture", "labkit.controllers", "labkit.protocol",
                   "labkit.device", "labkit.export", "labkit.virtual.lti"]
 TOOLS = [("avr-gcc", "sudo apt-get install gcc-avr avr-libc (Arduino firmware build)"),
          ("simavr", "sudo apt-get install simavr libsimavr-dev libelf-dev (firmware tests)"),
@@ -113,7 +113,7 @@ def check_labkit(rep: _Report) -> None:
 
 def check_data(rep: _Report) -> None:
     from labkit.commands.data import GENERATORS
-    from labkit.paths import data_dir
+    from labkit.io.paths import data_dir
 
     parts = sorted(GENERATORS)
     root = data_dir()

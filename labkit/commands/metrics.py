@@ -46,7 +46,7 @@ def pick_channel(cap, channel: str | None) -> str:
 
 def load_record(path, channel: str | None):
     """Load a capture and choose its channel: ``(capture, channel name)``."""
-    from labkit.capture import load
+    from labkit.io import load
 
     cap = load(path)
     return cap, pick_channel(cap, channel)

@@ -308,7 +308,7 @@ def simulate_recursive(Gz, C, r, *, board=None, u_limits=None,
     Controller (eq 24): v[k] = sum_i d_i e[k-i] - sum_i g_i v[k-i] (or of u, see ``windup``).
     Error (eq 25): e[k] = r[k] - c_adc[k].
 
-    ``board`` (a :class:`labkit.virtual.base.BoardSpec`, e.g. ``F28335``) quantises the
+    ``board`` (a :class:`labkit.boards.BoardSpec`, e.g. ``F28335``) quantises the
     measurement through the ADC and the actuator through the PWM, both saturating at the
     converters' ranges; ``u_limits=(umin, umax)`` clamps the actuator (default: the board's
     PWM range, or no clamp without a board). With ``windup=True`` the controller's own

@@ -1,6 +1,6 @@
 """The records of chapter 7's stories, from the virtual benches and the real TCLab step.
 
-Each function returns a :class:`labkit.capture.Capture` with channels ``u`` and ``y`` (and
+Each function returns a :class:`labkit.io.capture.Capture` with channels ``u`` and ``y`` (and
 what the bench logs besides), ready for ``diagnose(model, cap)``.
 """
 
@@ -37,8 +37,8 @@ def circuit_record(params=None, levels=CIRCUIT_LEVELS, hold: float = 0.06, dt: f
     """Drive the seed-000 circuit bench (node A -> node C) with a staircase held ``hold``
     seconds per level, sampled every ``dt`` through the F28335's 12-bit ADC with
     ``noise_v`` V rms of white noise before it (seeded)."""
-    from labkit.capture import Capture
-    from labkit.virtual.base import F28335
+    from labkit.io.capture import Capture
+    from labkit.boards import F28335
     from labkit.virtual.circuit import CircuitPlant
 
     params = seed000_board() if params is None else params
@@ -66,7 +66,7 @@ def motor_record(seed: int = 3, hold: float = 0.8, h: float = 2e-3):
 
     plant = MotorPlant(MotorParams(), seed=seed)
     cap = plant.record(staircase(MOTOR_VA, hold, h), h=h)
-    from labkit.capture import Capture
+    from labkit.io.capture import Capture
 
     return Capture.from_arrays(cap.t, {"u": cap["u"], "y": cap["vt"], "va": cap["va"]},
                                units={"u": "V", "y": "V", "va": "V"}, meta=cap.meta)
@@ -79,7 +79,7 @@ THERMAL_PWM = (0, 150, 60, 200, 100, 30, 180)
 def thermal_record(seed: int = 2019, hold: float = 600.0):
     """The seed-003 thermal bench (heater + LM35, 1 s sampling) driven by a staircase of PWM
     duties; ``u`` is the PWM average [V], ``y`` the temperature the seed's code computes."""
-    from labkit.capture import Capture
+    from labkit.io.capture import Capture
     from labkit.virtual.thermal import ThermalPlant, adc_to_degc_seed003, run_open_loop
 
     plant = ThermalPlant(seed=seed)
@@ -96,8 +96,8 @@ def thermal_record(seed: int = 2019, hold: float = 600.0):
 def tclab_record():
     """The real TCLab step (Q1 = 50 % from t = 0, T1 in degC), or None when the real
     captures are not on this machine."""
-    from labkit.capture import Capture, load
-    from labkit.paths import real_data_path
+    from labkit.io import Capture, load
+    from labkit.io.paths import real_data_path
 
     path = real_data_path("tclab", "tclab_step_test.csv")
     if path is None:

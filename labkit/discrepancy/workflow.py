@@ -424,7 +424,7 @@ def diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | N
     """Compare ``model`` with the measured record (t, u, y); name the missing effect.
 
     ``model``: a :class:`NominalModel`, a python-control SISO system (with ``u0``, ``y0``) or
-    the MODEL.json dict. ``t`` may also be a :class:`labkit.capture.Capture` with channels
+    the MODEL.json dict. ``t`` may also be a :class:`labkit.io.capture.Capture` with channels
     ``u`` and ``y``. ``gain_tol``/``time_tol``: how far the nominal gain and time scale may be
     re-calibrated (a gain off by more is the ``gain_error`` effect). ``candidates``: the
     effects to try (default: the whole library); ``second_effect``: look for a second one.

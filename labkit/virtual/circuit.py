@@ -44,7 +44,8 @@ from pathlib import Path
 import numpy as np
 
 from labkit import LabkitError
-from labkit.virtual.base import F28335, Plant
+from labkit.boards import F28335
+from labkit.virtual.base import Plant
 
 #: Nominal parts (seed 000 figure 1).
 NOMINAL = {"R1a": 33e3, "R1b": 39e3, "R2": 68e3, "C1": 700e-9, "C2": 100e-9,

@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from labkit import LabkitError
-from labkit.virtual.base import ARDUINO_UNO, BoardSpec, Plant
+from labkit.boards import ARDUINO_UNO, BoardSpec
+from labkit.virtual.base import Plant
 
 #: Seed 001 motor model (gain K = 1.2592, time constant tau = 0.21 s).
 MOTOR_K = 1.2592

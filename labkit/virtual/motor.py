@@ -37,7 +37,8 @@ from pathlib import Path
 import numpy as np
 
 from labkit import LabkitError
-from labkit.virtual.base import BoardSpec, Plant
+from labkit.boards import BoardSpec
+from labkit.virtual.base import Plant
 
 #: Acquisition board of seed 001 section 2.1 (Advantech PCI-1711): 12-bit ADC on +/-10 V and a
 #: 12-bit analogue output. The handout's +5 V offset of the board output is nulled with the
@@ -324,7 +325,7 @@ class MotorPlant(Plant):
     def record(self, va, h: float = 1e-3, log_every: int = 1, quantize: bool = True,
                meta: dict | None = None):
         """Run an open-loop experiment: armature voltage ``va[k]`` (what the amplifier is asked
-        to deliver; it saturates) held on [t_k, t_k + h). Returns a ``labkit.capture.Capture``
+        to deliver; it saturates) held on [t_k, t_k + h). Returns a ``labkit.io.capture.Capture``
         with, per logged sample k, ``t_k`` and the channels read by the board at ``t_k``:
         ``vi``, ``vt``, ``rpm`` before ``va[k]`` acts, ``u`` and ``va`` the levels held on
         [t_k, t_k + h) (the amplifier is fast), as the regressions (4.40) need them.
@@ -332,7 +333,7 @@ class MotorPlant(Plant):
         ``quantize`` passes ``va``, ``vi``, ``vt`` through the board's 12-bit ADC. The motor
         continues from its current state (call ``reset()`` for a fresh start).
         """
-        from labkit.capture import Capture
+        from labkit.io.capture import Capture
 
         va = np.asarray(va, dtype=float).ravel()
         if va.size == 0 or not np.all(np.isfinite(va)):
@@ -428,7 +429,7 @@ def generate_data(outdir, seed: int, params: MotorParams | None = None,
                   noise: bool = True) -> list[Path]:
     """Write ``outdir/motor/`` (labkit logs) for experiments 4.1-4.3; returns the paths.
     ``noise=False`` writes ideal records (no noise, no ADC/DAC quantisation) for tests."""
-    from labkit.capture import Capture
+    from labkit.io.capture import Capture
 
     outdir = Path(outdir) / "motor"
     outdir.mkdir(parents=True, exist_ok=True)

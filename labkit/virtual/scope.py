@@ -9,7 +9,7 @@
   (``noise_rms`` per acquisition, at the probe tip) and trigger jitter (uniform, +/- half a
   sample), quantised to 8 bits, then averaged; the stored average is again at 8-bit
   resolution (as in the real files: the saved values step by V/div / 25);
-- files exactly as the scope writes them, through ``labkit.tektronix.write_tek_folder``.
+- files exactly as the scope writes them, through ``labkit.io.tektronix.write_tek_folder``.
 """
 
 from __future__ import annotations
@@ -102,8 +102,8 @@ class Scope:
         return out
 
     def write(self, root, index: int, channels: dict, serial: str = "VIRTUAL") -> Path:
-        """Write ``root/ALLnnnn`` exactly as the scope does (labkit.tektronix)."""
-        from labkit.tektronix import write_tek_folder
+        """Write ``root/ALLnnnn`` exactly as the scope does (labkit.io.tektronix)."""
+        from labkit.io.tektronix import write_tek_folder
 
         offsets = getattr(self, "offsets", {})
         return write_tek_folder(root, index, self.t0, self.dt, channels,

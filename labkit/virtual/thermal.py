@@ -29,7 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from labkit import LabkitError
-from labkit.virtual.base import BoardSpec, Plant
+from labkit.boards import BoardSpec
+from labkit.virtual.base import Plant
 
 #: Arduino Uno of seed 003: 10-bit ADC with the 1.1 V internal reference (an LSB of
 #: 1.075 mV = 0.1075 degC), 8-bit PWM of a 13 V supply (LSB 13/255 = 0.0510 V, errata eq 1),
@@ -226,11 +227,11 @@ def run_open_loop(plant: ThermalPlant, pwm_codes, Ts: float | None = None):
 def step_capture(plant: ThermalPlant | None = None, duty: int = 150, t_step: float = 1.0,
                  duration: float = 1500.0):
     """The seed-003 step test (section III.B): PWM duty ``duty``/255 applied at ``t_step``,
-    1 s sampling. Returns a ``labkit.capture.Capture`` with t [s], u [V], y [degC] (read as the
+    1 s sampling. Returns a ``labkit.io.capture.Capture`` with t [s], u [V], y [degC] (read as the
     seed's code does), adc and pwm codes; meta records the bench parameters."""
     from dataclasses import asdict, fields
 
-    from labkit.capture import Capture
+    from labkit.io.capture import Capture
 
     plant = ThermalPlant() if plant is None else plant
     plant.reset()

@@ -165,10 +165,10 @@ def run_rmrac_on_bench(ctrl: RMRAC, plant=None, duration: float = 3600.0, ref=32
     seed 003's code converts it), compute u, clamp it to the PWM range 0..13 V and write the
     8-bit PWM. ``ref``: a constant, an array (one per sample) or a function of time.
 
-    Returns a ``labkit.capture.Capture`` with t, r, y, ym (reference model), u (applied),
+    Returns a ``labkit.io.capture.Capture`` with t, r, y, ym (reference model), u (applied),
     u_law (before the clamp), theta, m, v, eps1.
     """
-    from labkit.capture import Capture
+    from labkit.io.capture import Capture
     from labkit.thermal import reference_samples
     from labkit.virtual.thermal import ThermalPlant, adc_code, adc_to_degc_seed003
 

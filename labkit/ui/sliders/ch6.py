@@ -13,7 +13,7 @@ noise budget. :func:`make_widget` wires ipywidgets sliders to it.
 
 Example::
 
-    from labkit.sliders import ch6
+    from labkit.ui.sliders import ch6
     state = ch6.default_state()
     res = ch6.update(state, aux1=0.1, aux2=0.0, hr_order=0, adc_bits=12)
     print(res.readout)
@@ -27,9 +27,9 @@ import numpy as np
 
 from labkit import LabkitError
 from labkit.design.rst import poly_from_poles, rst_place, simulate_rst
-from labkit.sliders import SliderError, SliderResult, check_range
-from labkit.sliders.ch5 import ChapterExplorer
-from labkit.zplane import FigureOfMerit, readout, step_figures
+from labkit.ui.sliders import SliderError, SliderResult, check_range
+from labkit.ui.sliders.ch5 import ChapterExplorer
+from labkit.ui.zplane import FigureOfMerit, readout, step_figures
 
 #: Sallen-Key filter of seed 002 (eqs 1-4 and the appendix code)
 SALLEN_KEY = dict(R1=1e3, R2=1.5e3, R3=1e3, R4=1.45e3, C1=0.5e-6, C2=0.5e-6)
@@ -107,7 +107,7 @@ def default_state(**kw) -> Ch6State:
 @dataclass
 class Ch6Result(SliderResult):
     """Numbers of one slider position (times in s, overshoot in %, gains in dB); the common
-    fields are those of :class:`labkit.sliders.SliderResult`."""
+    fields are those of :class:`labkit.ui.sliders.SliderResult`."""
 
     R: np.ndarray
     S: np.ndarray
@@ -194,7 +194,7 @@ def update(state: Ch6State, aux1: float = 0.1, aux2: float = 0.0, hr_order: int 
 
 
 class Ch6Explorer(ChapterExplorer):
-    """Slider logic + the reused :class:`labkit.zplane.DesignExplorer` figure."""
+    """Slider logic + the reused :class:`labkit.ui.zplane.DesignExplorer` figure."""
 
     update_fn = staticmethod(update)
     groups = ("plant", "controller", "closed loop")
@@ -208,7 +208,7 @@ def make_widget(state: Ch6State | None = None, aux1: float = 0.1, aux2: float = 
     """The chapter-6 slider panel: auxiliary poles, H_R order and beta, ADC bits."""
     import ipywidgets as w
 
-    from labkit.sliders import Panel
+    from labkit.ui.sliders import Panel
 
     ex = Ch6Explorer(state)
     style = {"description_width": "90px"}

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from labkit import LabkitError
 
-PROJECT_ROOT = Path(__file__).resolve().parent.parent
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
 
 
 def data_dir() -> Path:

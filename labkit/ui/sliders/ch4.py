@@ -10,7 +10,7 @@ Mp <= 8.05 %) and the actuator limits. :func:`make_widget` wires sliders to it.
 
 Example::
 
-    from labkit.sliders import ch4
+    from labkit.ui.sliders import ch4
     state = ch4.default_state()
     res = ch4.update(state, zeta=0.6257, wn=209.41, Ts=1e-3)
     print(res.readout)          # what the widget shows
@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from labkit.design.leadlag import LeadLagError, leadlag_cancel
-from labkit.sliders import SliderError, SliderResult, check_range
-from labkit.zplane import FigureOfMerit, readout, step_figures
+from labkit.ui.sliders import SliderError, SliderResult, check_range
+from labkit.ui.zplane import FigureOfMerit, readout, step_figures
 
 #: seed 000 eq 13 = eq 15 (the product of the two identified blocks)
 SEED000_NUM = (7239000.0,)
@@ -87,7 +87,7 @@ class Ch4Result(SliderResult):
     """Numbers of one slider position. ``ok`` is False when no design exists (``error``
     says why; the figures are NaN). Times in seconds, overshoot in percent, u in volts.
     The common fields (readout, step response, poles and zeros) are those of
-    :class:`labkit.sliders.SliderResult`."""
+    :class:`labkit.ui.sliders.SliderResult`."""
 
     zeta: float
     wn: float
@@ -208,10 +208,10 @@ def update(state: Ch4State, zeta: float | None = None, wn: float | None = None,
 
 
 class Ch4Explorer:
-    """Slider logic + the reused :class:`labkit.zplane.DesignExplorer` figure."""
+    """Slider logic + the reused :class:`labkit.ui.zplane.DesignExplorer` figure."""
 
     def __init__(self, state: Ch4State | None = None):
-        from labkit.zplane import DesignExplorer
+        from labkit.ui.zplane import DesignExplorer
 
         self.state = state or default_state()
         self.explorer = DesignExplorer(groups=("plant", "controller", "closed loop", "desired"),
@@ -242,14 +242,14 @@ def make_widget(state: Ch4State | None = None, zeta: float = 0.6257, wn: float =
     instead (starting at the pole of ``zeta``, ``wn`` at ``rate_hz``): moving the rate then
     keeps the z-plane pole and changes the (zeta, wn) it stands for.
 
-    Returns a :class:`labkit.sliders.Panel`; display ``panel.widget``. Its ``explorer``
+    Returns a :class:`labkit.ui.sliders.Panel`; display ``panel.widget``. Its ``explorer``
     attribute is the :class:`Ch4Explorer` (``panel.explorer.result`` holds the numbers).
     Initial values are snapped to the sliders' grids (zeta 0.005, wn 0.5 rad/s, radius
     0.001, angle 0.1 deg), so a slider shows exactly the value the design uses.
     """
     import ipywidgets as w
 
-    from labkit.sliders import Panel
+    from labkit.ui.sliders import Panel
 
     if rate_hz not in RATES_HZ:
         raise SliderError(f"rate_hz must be one of {RATES_HZ}, got {rate_hz!r}")

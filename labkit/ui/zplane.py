@@ -20,7 +20,7 @@ which is the convention the seed-000 closed-loop numbers use.
 
 matplotlib is imported inside the functions that draw, so importing this module is light.
 
-Example (what :mod:`labkit.sliders.ch4` does)::
+Example (what :mod:`labkit.ui.sliders.ch4` does)::
 
     ex = DesignExplorer(groups=("plant", "controller", "closed loop"))
     ex.update(ExplorerView(poles={"plant": Gz.poles(), ...}, zeros={...},

@@ -1,11 +1,11 @@
 """Slider panels of the design chapters (4: lead-lag, 5: state feedback + observer, 6: RST).
 
 Each chapter module keeps its callback logic in a plain function that tests call without a
-browser (e.g. :func:`labkit.sliders.ch4.update`), and builds its widget with
+browser (e.g. :func:`labkit.ui.sliders.ch4.update`), and builds its widget with
 :class:`Panel`, the thin ipywidgets layer shared by all chapters:
 
 - one slider (any ipywidgets value widget) per design parameter, in a column;
-- an ``Image`` widget showing a :class:`labkit.zplane.DesignExplorer` figure, refreshed in
+- an ``Image`` widget showing a :class:`labkit.ui.zplane.DesignExplorer` figure, refreshed in
   place (PNG re-encoded; no axes re-created);
 - an ``HTML`` readout (``<pre>``) of the figures of merit against the specs.
 
@@ -14,7 +14,7 @@ once at start and at every slider change. CSS classes make the parts easy to fin
 browser test: ``lk-panel`` on the whole panel, ``lk-readout`` on the readout and
 ``lk-slider-<name>`` on each slider.
 
-ipywidgets is imported inside :class:`Panel`, so ``import labkit.sliders`` stays light.
+ipywidgets is imported inside :class:`Panel`, so ``import labkit.ui.sliders`` stays light.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ class SliderResult:
     (``ok``; ``error`` says why not), the readout against the specs (``figures``, ``readout``,
     ``passed``), the step response ``t, y, u`` with the extremes of u, and the poles and zeros
     the z-plane draws (dicts of group -> array). ``view(state)`` is what
-    :class:`labkit.zplane.DesignExplorer` draws; the step reference is ``state.r_step`` unless
+    :class:`labkit.ui.zplane.DesignExplorer` draws; the step reference is ``state.r_step`` unless
     a chapter overrides :meth:`reference`."""
 
     ok: bool
@@ -57,7 +57,7 @@ class SliderResult:
         return state.r_step
 
     def view(self, state):
-        from labkit.zplane import ExplorerView
+        from labkit.ui.zplane import ExplorerView
 
         return ExplorerView(poles=self.poles, zeros=self.zeros, t=self.t, y=self.y,
                             r=self.reference(state), u=self.u, u_limits=state.u_limits,

@@ -7,12 +7,12 @@ the integrator; two real observer poles), designs ``K, ki, L``
 eq 5.13 and eqs 5.22-5.35), simulates the PROTOCOL.md ``SS`` loop on the linear motor model
 (seed 001 eq 4.18, ``labkit.virtual.motor.MotorParams.linear_model``) with the actuator
 clamp, a reference step and a load-torque step, and compares the figures of merit with the
-specs. :func:`make_widget` wires ipywidgets sliders to it through :class:`labkit.sliders.Panel`
-and the reusable :class:`labkit.zplane.DesignExplorer` figure.
+specs. :func:`make_widget` wires ipywidgets sliders to it through :class:`labkit.ui.sliders.Panel`
+and the reusable :class:`labkit.ui.zplane.DesignExplorer` figure.
 
 Example::
 
-    from labkit.sliders import ch5
+    from labkit.ui.sliders import ch5
     state = ch5.default_state()
     res = ch5.update(state, zeta=0.8, wn=30.0, p3=0.95, obs=0.7)
     print(res.readout)
@@ -27,8 +27,8 @@ import numpy as np
 
 from labkit import LabkitError
 from labkit.design.statefeedback import robust_tracking, simulate_ss
-from labkit.sliders import SliderResult, check_range
-from labkit.zplane import FigureOfMerit, readout, step_figures
+from labkit.ui.sliders import SliderResult, check_range
+from labkit.ui.zplane import FigureOfMerit, readout, step_figures
 
 
 @dataclass
@@ -86,7 +86,7 @@ class Ch5Result(SliderResult):
     """Numbers of one slider position (times in s, overshoot in %, u in V).
 
     ``ok`` is False when no design exists (``error`` says why; figures are NaN). The common
-    fields are those of :class:`labkit.sliders.SliderResult`; ``obs_error`` is |x - xh|."""
+    fields are those of :class:`labkit.ui.sliders.SliderResult`; ``obs_error`` is |x - xh|."""
 
     ctrl_poles: np.ndarray
     obs_poles: np.ndarray
@@ -172,7 +172,7 @@ def update(state: Ch5State, zeta: float = 0.8, wn: float = 30.0, p3: float = 0.9
 
 
 class ChapterExplorer:
-    """Slider logic + the reused :class:`labkit.zplane.DesignExplorer` figure.
+    """Slider logic + the reused :class:`labkit.ui.zplane.DesignExplorer` figure.
 
     ``update(state, **values) -> result`` is the chapter's plain callback; the result has
     ``view(state)`` and ``readout``. Chapters 5 and 6 subclass it (``Ch5Explorer``...).
@@ -183,7 +183,7 @@ class ChapterExplorer:
     time_unit = "ms"
 
     def __init__(self, state=None, default_state_fn=None):
-        from labkit.zplane import DesignExplorer
+        from labkit.ui.zplane import DesignExplorer
 
         self.state = state or (default_state_fn or default_state)()
         self.explorer = DesignExplorer(groups=self.groups, zlimits=self.state.zlimits,
@@ -210,12 +210,12 @@ def make_widget(state: Ch5State | None = None, zeta: float = 0.8, wn: float = 30
                 p3: float = 0.95, obs: float = 0.7):
     """The chapter-5 slider panel: zeta, wn [rad/s], p3 and the observer pole ``obs``.
 
-    Returns a :class:`labkit.sliders.Panel` (display ``panel.widget``); ``panel.explorer`` is
+    Returns a :class:`labkit.ui.sliders.Panel` (display ``panel.widget``); ``panel.explorer`` is
     the :class:`Ch5Explorer` (``panel.explorer.result`` holds the numbers).
     """
     import ipywidgets as w
 
-    from labkit.sliders import Panel
+    from labkit.ui.sliders import Panel
 
     ex = Ch5Explorer(state)
     style = {"description_width": "90px"}

@@ -1,10 +1,10 @@
 """Captures: a time vector and named channels with units and metadata, and their files.
 
 One object for every record the kit handles: oscilloscope captures (Tektronix CSV, see
-``labkit.tektronix``), plain CSV tables with a header row (``t,u,y``, TCLab's
+``labkit.io.tektronix``), plain CSV tables with a header row (``t,u,y``, TCLab's
 ``Time,T1,T2,Q1,Q2``), and the logs labkit itself writes (virtual benches, the serial device).
 
->>> from labkit.capture import load
+>>> from labkit.io import load
 >>> cap = load("data/ch1/bloco2/ALL0000")          # doctest: +SKIP
 >>> cap.names, cap.units["CH2"], cap.meta["CH2"]["sample_interval"]   # doctest: +SKIP
 
@@ -284,7 +284,7 @@ def _split_name(header: str) -> tuple[str, str | None]:
     return header.strip(), None
 
 
-def _number(path, line: int, col: str, text: str) -> float:
+def parse_number(path, line: int, col: str, text: str) -> float:
     try:
         if "_" in text:                 # float() accepts "1_000"; a CSV number never has it
             raise ValueError(text)
@@ -358,7 +358,7 @@ def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dic
                     path, f"truncated row: {len(fields)} fields, the header has {ncol}", i + 1)
             raise CaptureFormatError(
                 path, f"row has {len(fields)} fields, the header has {ncol}", i + 1)
-        rows.append([_number(path, i + 1, names[j], fields[j]) for j in range(ncol)])
+        rows.append([parse_number(path, i + 1, names[j], fields[j]) for j in range(ncol)])
         data_lines.append(i + 1)
     if not rows:
         raise CaptureFormatError(path, "no data rows after the header", first + 1)
@@ -369,7 +369,7 @@ def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dic
     return Capture(t, {names[j]: data[:, j] for j in range(1, ncol)}, units, meta, str(path))
 
 
-def _read_lines(path: Path) -> list[str]:
+def read_lines(path: Path) -> list[str]:
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
@@ -390,7 +390,7 @@ def _read_lines(path: Path) -> list[str]:
 def load_log(path) -> Capture:
     """Read a labkit log (written by Capture.save or LogWriter)."""
     path = Path(path)
-    lines = _read_lines(path)
+    lines = read_lines(path)
     if lines[0].strip() != LOG_MAGIC:
         if lines[0].startswith("# labkit-log"):
             raise CaptureFormatError(path, f"unsupported log version {lines[0].strip()!r} "
@@ -420,34 +420,10 @@ def load_csv(path) -> Capture:
     """Read a plain CSV table with a header row whose first column is time
     (``t,u,y``; ``Time,T1,T2,Q1,Q2``; ``t [s],y [V]``)."""
     path = Path(path)
-    lines = _read_lines(path)
+    lines = read_lines(path)
     first = 0
     while first < len(lines) and (not lines[first].strip() or lines[first].startswith("#")):
         first += 1
     if first >= len(lines):
         raise CaptureFormatError(path, "no header row")
     return _read_table(path, lines, first, {}, {})
-
-
-def load(path, **kwargs) -> Capture:
-    """Read any capture the kit knows, choosing the reader from the content:
-
-    - a folder ``ALLnnnn`` (Tektronix: FnnnnCH1.CSV, FnnnnCH2.CSV, FnnnnRFA.CSV, FnnnnTEK.SET)
-    - a Tektronix ``FnnnnCHx.CSV`` file (first field ``Record Length``)
-    - a labkit log (first line ``# labkit-log v1``)
-    - a plain CSV with a header row whose first column is time.
-    """
-    from labkit import tektronix
-
-    path = Path(path)
-    if not path.exists():
-        raise CaptureFormatError(path, "no such file or folder")
-    if path.is_dir():
-        return tektronix.load_folder(path, **kwargs)
-    with open(path, "rb") as f:
-        head = f.read(64)
-    if head.startswith(b"Record Length"):
-        return tektronix.load_csv(path, **kwargs)
-    if head.startswith(b"# labkit-log"):
-        return load_log(path)
-    return load_csv(path)

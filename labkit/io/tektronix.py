@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from labkit.capture import Capture, CaptureFormatError, _number, _read_lines, check_time
+from labkit.io.capture import Capture, CaptureFormatError, parse_number, read_lines, check_time
 
 #: Header rows in file order (row index -> (key, meta name, type)); rows 3-5 are blank.
 HEADER = [
@@ -60,7 +60,7 @@ def _channel_name(source: str, stem_kind: str) -> str:
 def load_csv(path, channel_name: str | None = None) -> Capture:
     """Read one ``FnnnnCHx.CSV`` file into a one-channel Capture (name from Source)."""
     path = Path(path)
-    lines = _read_lines(path)
+    lines = read_lines(path)
     header: dict = {}
     t, v = [], []
     for i, text in enumerate(lines):
@@ -79,9 +79,9 @@ def load_csv(path, channel_name: str | None = None) -> Capture:
                 raise CaptureFormatError(path, f"unknown header field {key!r}", i + 1)
             name, typ = _KEYS[key]
             value = fields[1].strip()
-            header[name] = _number(path, i + 1, key, value) if typ is float else value
-        t.append(_number(path, i + 1, "time", fields[3]))
-        v.append(_number(path, i + 1, "value", fields[4]))
+            header[name] = parse_number(path, i + 1, key, value) if typ is float else value
+        t.append(parse_number(path, i + 1, "time", fields[3]))
+        v.append(parse_number(path, i + 1, "value", fields[4]))
     missing = [k for k, name, _ in HEADER if k and name not in header]
     if missing:
         raise CaptureFormatError(path, f"not a complete Tektronix header: missing {missing}")
