@@ -1,0 +1,180 @@
+"""The board file: an identified plant with its operating point and provenance.
+
+Chapter 1 (or ``python -m labkit identify ... --save BOARD.json``) writes it; chapters 2-6
+read it (their ``parameters`` cell names one), so the plant a student identified is the one
+every later design uses. It is a small JSON file, continuous time, seconds::
+
+    {"num": [...], "den": [...], "delay": 0.0, "u0": 1.0, "y0": 1.0,
+     "source": "data/ch1/plant/ALL0000", "model": "third", "fit_percent": 97.1,
+     "residual_rms": 0.0021, "name": "G", "target": "f28335", "notes": "..."}
+
+``num``/``den`` are the coefficients of ``G(s)`` in descending powers of s (``delay``
+seconds of dead time beside it); ``u0``/``y0`` the operating point the step was taken from
+(the model maps ``u - u0`` to ``y - y0``). ``target`` is the board the plant is wired to
+(``labkit.boards``), when known.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import control as ct
+import numpy as np
+
+from labkit import LabkitError
+from labkit.io.paths import PROJECT_ROOT
+
+__all__ = ["PlantFileError", "IdentifiedPlant", "load", "KEYS"]
+
+#: keys every board file has (the contract of ``python -m labkit identify --save``)
+KEYS = ("num", "den", "delay", "u0", "y0", "source")
+
+
+class PlantFileError(LabkitError, ValueError):
+    """A board file that cannot be read or a plant that cannot be stored."""
+
+
+def _coeffs(where: str, key: str, value) -> tuple[float, ...]:
+    if not isinstance(value, (list, tuple)) or not value:
+        raise PlantFileError(f"{where}: '{key}' must be a non-empty list of numbers")
+    out = []
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise PlantFileError(f"{where}: '{key}' holds {v!r}, not a finite number")
+        out.append(float(v))
+    return tuple(out)
+
+
+def _finite(where: str, key: str, value, default=None, minimum=None):
+    if value is None:
+        if default is None:
+            raise PlantFileError(f"{where}: '{key}' is missing")
+        return default
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise PlantFileError(f"{where}: '{key}' is {value!r}, not a finite number")
+    if minimum is not None and value < minimum:
+        raise PlantFileError(f"{where}: '{key}' is {value}, it must be >= {minimum}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class IdentifiedPlant:
+    """A continuous-time plant ``num/den`` (descending powers of s) with ``delay`` seconds of
+    dead time, around the operating point (``u0``, ``y0``), and where it came from."""
+
+    num: tuple[float, ...]
+    den: tuple[float, ...]
+    delay: float = 0.0
+    u0: float = 0.0
+    y0: float = 0.0
+    source: str = ""
+    model: str = ""
+    fit_percent: float | None = None
+    residual_rms: float | None = None
+    name: str = "G"
+    target: str | None = None
+    notes: str = ""
+    extra: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self):
+        where = f"plant {self.name!r}"
+        object.__setattr__(self, "num", _coeffs(where, "num", list(self.num)))
+        object.__setattr__(self, "den", _coeffs(where, "den", list(self.den)))
+        if self.den[0] == 0.0:
+            raise PlantFileError(f"{where}: the leading coefficient of 'den' is 0")
+        num = np.trim_zeros(np.asarray(self.num), "f")
+        if len(num) > len(self.den):
+            raise PlantFileError(f"{where}: improper ({len(num) - 1} zeros, "
+                                 f"{len(self.den) - 1} poles)")
+        object.__setattr__(self, "delay", _finite(where, "delay", self.delay, 0.0, 0.0))
+        object.__setattr__(self, "u0", _finite(where, "u0", self.u0, 0.0))
+        object.__setattr__(self, "y0", _finite(where, "y0", self.y0, 0.0))
+
+    # -- the model ---------------------------------------------------------------------------
+    def tf(self, name: str | None = None) -> ct.TransferFunction:
+        """``G(s)`` as a python-control transfer function (named; the delay is not in it)."""
+        return ct.tf(list(self.num), list(self.den), name=name or self.name)
+
+    @property
+    def dc_gain(self) -> float:
+        return float(np.polyval(self.num, 0.0) / np.polyval(self.den, 0.0))
+
+    @property
+    def order(self) -> int:
+        return len(self.den) - 1
+
+    @classmethod
+    def from_tf(cls, sys, **kwargs) -> "IdentifiedPlant":
+        """From a continuous python-control SISO system (``kwargs``: the other fields)."""
+        if not ct.isctime(sys, strict=True):
+            raise PlantFileError("a board file holds a continuous-time plant (dt = 0)")
+        g = ct.tf(sys)
+        num = np.atleast_1d(np.squeeze(g.num[0][0]))
+        den = np.atleast_1d(np.squeeze(g.den[0][0]))
+        kwargs.setdefault("name", sys.name if not sys.name.startswith("sys[") else "G")
+        return cls(tuple(num), tuple(den), **kwargs)
+
+    # -- the file ----------------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        extra = d.pop("extra")
+        d["num"], d["den"] = list(self.num), list(self.den)
+        d.update(extra)
+        return d
+
+    def save(self, path) -> Path:
+        """Write the board file (atomically: a failed write leaves an old file intact)."""
+        path = Path(path)
+        text = json.dumps(self.to_dict(), indent=1) + "\n"
+        try:
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+        except OSError as exc:
+            raise PlantFileError(f"{path}: cannot write the board file ({exc.strerror})") from None
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as f:
+                f.write(text)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    @classmethod
+    def from_dict(cls, d: dict, where: str = "board file") -> "IdentifiedPlant":
+        if not isinstance(d, dict):
+            raise PlantFileError(f"{where}: expected a JSON object, got {type(d).__name__}")
+        for key in ("num", "den"):
+            if key not in d:
+                raise PlantFileError(f"{where}: '{key}' is missing")
+        known = {f for f in cls.__dataclass_fields__ if f != "extra"}
+        kw = {k: v for k, v in d.items() if k in known}
+        extra = {k: v for k, v in d.items() if k not in known}
+        for key in ("source", "model", "name", "notes"):
+            if key in kw and not isinstance(kw[key], str):
+                raise PlantFileError(f"{where}: '{key}' must be a string")
+        try:
+            return cls(**kw, extra=extra)
+        except PlantFileError as exc:
+            raise PlantFileError(f"{where}: {str(exc).split(': ', 1)[-1]}") from None
+
+
+def load(path) -> IdentifiedPlant:
+    """Read a board file. Relative paths are taken from the current folder, then from the
+    repository root (so a notebook's ``board = "data/boards/..."`` works from notebooks/)."""
+    p = Path(path)
+    if not p.is_absolute() and not p.exists() and (PROJECT_ROOT / p).exists():
+        p = PROJECT_ROOT / p
+    if not p.is_file():
+        raise PlantFileError(f"{path}: no such board file")
+    if p.stat().st_size > 1_000_000:
+        raise PlantFileError(f"{path}: {p.stat().st_size} bytes is not a board file (limit 1 MB)")
+    try:
+        d = json.loads(p.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise PlantFileError(f"{path}: not a JSON board file ({exc.__class__.__name__})") from None
+    return IdentifiedPlant.from_dict(d, where=str(path))
