@@ -26,11 +26,13 @@ flushed as they are written, so a log survives the kernel dying mid-experiment.
 from __future__ import annotations
 
 import csv
-import io
+import errno
 import json
 import math
 import os
 import re
+import stat
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping
@@ -42,11 +44,15 @@ from labkit import LabkitError
 LOG_MAGIC = "# labkit-log v1"
 
 
-class CaptureError(LabkitError):
+class CaptureError(LabkitError, ValueError):
     """A capture was used wrongly (unknown channel, empty slice, bad arrays)."""
 
 
-class CaptureFormatError(LabkitError):
+class CaptureWarning(UserWarning):
+    """Something in a file was left out on purpose (a torn last row); ``meta`` records it."""
+
+
+class CaptureFormatError(LabkitError, ValueError):
     """A file could not be read as a capture. Names the file, the line and what is wrong."""
 
     def __init__(self, path, message: str, line: int | None = None):
@@ -271,10 +277,40 @@ class LogWriter:
 
 # ------------------------------------------------------------------------- reading ----
 
-_TIME_NAMES = {"t", "time", "time_s", "times", "tempo", "seconds", "sec", "s"}
+#: Largest file the readers accept [bytes]: a capture of 1,000,000 rows of three columns
+#: written with full precision takes about 60 MB. Larger files are refused (decimate or
+#: split them first) rather than read for minutes.
+MAX_FILE_BYTES = 128 * 1024 * 1024
+#: Most data rows a table may have.
+MAX_ROWS = 2_000_000
+#: Largest magnitude accepted for any number in a capture: nothing a lab instrument records
+#: comes near it, and squares and sums of such values stay finite in double precision.
+MAX_ABS = 1e12
+
+_TIME_NAMES = {"t", "time", "times", "tempo", "seconds", "sec", "s"}
+#: Time columns named with their unit (``time_s``, ``t_ms``).
+_TIME_SUFFIX_RE = re.compile(r"^(t|time|tempo)_(s|ms|us)$", re.IGNORECASE)
+#: Time units the readers convert to seconds. Anything else in a time column is refused.
+TIME_UNITS = {"s": 1.0, "sec": 1.0, "second": 1.0, "seconds": 1.0, "ms": 1e-3,
+              "msec": 1e-3, "us": 1e-6, "\u00b5s": 1e-6, "\u03bcs": 1e-6, "usec": 1e-6,
+              "ns": 1e-9, "min": 60.0}
 _UNIT_RE = re.compile(r"^\s*(.*?)\s*[\[(]\s*([^\])]*)\s*[\])]\s*$")
 #: Units of the columns of the TCLab kit's CSV files.
 _KNOWN_UNITS = {"T1": "degC", "T2": "degC", "Q1": "%", "Q2": "%"}
+
+
+def time_scale(path, unit: str, what: str, line: int | None = None) -> float:
+    """Seconds per ``unit`` (``s``, ``ms``, ``us``...); a CaptureFormatError naming the file
+    and ``what`` carries the unit otherwise (a frequency axis, an unknown unit)."""
+    u = unit.strip()
+    if u in TIME_UNITS or u.lower() in TIME_UNITS:
+        return TIME_UNITS.get(u, TIME_UNITS.get(u.lower()))
+    if u.lower() in ("hz", "khz", "mhz"):
+        raise CaptureFormatError(
+            path, f"{what} is in {u}: a frequency axis (an FFT), not a time record", line)
+    raise CaptureFormatError(
+        path, f"{what} has the unit {u!r}, which is not a time unit labkit knows (s, ms, us)",
+        line)
 
 
 def _split_name(header: str) -> tuple[str, str | None]:
@@ -285,16 +321,24 @@ def _split_name(header: str) -> tuple[str, str | None]:
 
 
 def parse_number(path, line: int, col: str, text: str) -> float:
+    """One field as a finite float of magnitude <= MAX_ABS, or a CaptureFormatError naming
+    the file, the line and the column."""
     try:
         if "_" in text:                 # float() accepts "1_000"; a CSV number never has it
             raise ValueError(text)
         x = float(text)
     except ValueError:
         shown = text.strip() or "(empty)"
+        if len(shown) > 40:
+            shown = shown[:40] + "..."
         raise CaptureFormatError(path, f"column {col!r}: {shown!r} is not a number", line) from None
     if not math.isfinite(x):
         raise CaptureFormatError(path, f"column {col!r}: {text.strip()} (NaN/Inf) is not allowed",
                                  line)
+    if abs(x) > MAX_ABS:
+        raise CaptureFormatError(
+            path, f"column {col!r}: {text.strip()} is out of range (|x| > {MAX_ABS:g}): not a "
+            "measurement", line)
     return x
 
 
@@ -312,24 +356,78 @@ def check_time(path, t: np.ndarray, row_lines) -> None:
             path, f"time is {what} ({t[k - 1]:.9g} s then {t[k]:.9g} s)", row_lines[k])
 
 
-def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dict) -> Capture:
-    """Parse a CSV table whose header row is ``lines[first]`` (0-based index)."""
+def _time_column(path, name: str, unit: str | None, line: int) -> float | None:
+    """Seconds per unit of the first column, or None when it is not a time column."""
+    low = name.lower()
+    m = _TIME_SUFFIX_RE.match(name)
+    if m:
+        if unit:
+            scale = time_scale(path, unit, f"the time column {name!r}", line)
+            if scale != TIME_UNITS[m.group(2).lower()]:
+                raise CaptureFormatError(
+                    path, f"the time column {name!r} says {m.group(2)} in its name and "
+                    f"{unit} in brackets", line)
+        return TIME_UNITS[m.group(2).lower()]
+    if low not in _TIME_NAMES:
+        return None
+    return time_scale(path, unit, f"the time column {name!r}", line) if unit else 1.0
+
+
+def _parse_rows(path, fields: list[list[str]], lines_no: list[int], names: list[str]):
+    """The table as a float array; the error of the first bad field otherwise."""
+    flat = [f for row in fields for f in row]
+    ok = not any("_" in f for f in flat)
+    if ok:
+        try:
+            data = np.array(flat, dtype=object).astype(float).reshape(len(fields), len(names))
+        except ValueError:
+            ok = False
+    if ok:
+        bad = ~np.isfinite(data) | (np.abs(data) > MAX_ABS)
+        if not bad.any():
+            return data
+        i, j = (int(k[0]) for k in np.nonzero(bad))
+        parse_number(path, lines_no[i], names[j], fields[i][j])      # raises
+    for row, ln in zip(fields, lines_no):                             # locate the bad field
+        for j, f in enumerate(row):
+            parse_number(path, ln, names[j], f)
+    raise AssertionError("unreachable: a field failed in bulk but not one by one")
+
+
+def _torn(path, meta: dict, line: int, text: str, reason: str) -> None:
+    shown = text if len(text) <= 60 else text[:60] + "..."
+    meta["torn_last_row"] = {"line": line, "text": shown, "reason": reason}
+    warnings.warn(f"{path}, line {line}: torn last row dropped ({reason}): {shown!r}",
+                  CaptureWarning, stacklevel=4)
+
+
+def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dict,
+                complete: bool, is_log: bool = False, columns=None) -> Capture:
+    """Parse a CSV table whose header row is ``lines[first]`` (0-based index).
+
+    ``complete``: the file ends with a line break. A last row that is not (the writer was
+    interrupted) is dropped with a CaptureWarning when it is malformed, or always in a
+    labkit log (LogWriter ends every row); ``meta["torn_last_row"]`` records it.
+    ``columns``: read only these channels (the others must still have the right number of
+    fields but need not be numbers).
+    """
     header_line = lines[first]
     header = next(csv.reader([header_line]))
     names_units = [_split_name(h) for h in header]
     names = [n for n, _ in names_units]
     if not names or not names[0]:
         raise CaptureFormatError(path, "empty header row", first + 1)
-    if names[0].lower() not in _TIME_NAMES:
+    t_scale = _time_column(path, names[0], names_units[0][1], first + 1)
+    if t_scale is None:
         if ";" in header_line and "," not in header_line:
             raise CaptureFormatError(
                 path, "unknown format: the header is separated by ';' (a spreadsheet saved "
                 "with a decimal comma?); labkit reads comma-separated files with a decimal "
                 "point: save the table as CSV with ',' between columns", first + 1)
         raise CaptureFormatError(
-            path, f"unknown format: the first column is {header[0].strip()!r}, expected a time "
-            "column named t or time (or a Tektronix CSV, an ALLnnnn folder, a labkit log)",
-            first + 1)
+            path, f"unknown format: the first column is {header[0].strip()[:40]!r}, expected "
+            "a time column named t or time (or a Tektronix CSV, an ALLnnnn folder, a labkit "
+            "log)", first + 1)
     if len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
         raise CaptureFormatError(path, f"duplicated column names {dup}", first + 1)
@@ -338,62 +436,155 @@ def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dic
     if len(names) < 2:
         raise CaptureFormatError(path, f"the header has only the time column "
                                  f"{header[0].strip()!r}: no data channel", first + 1)
-    for n, u in names_units:
+    if "t" in units and not names_units[0][1]:          # a log's units line
+        t_scale = time_scale(path, str(units["t"]), "the time column (units line)")
+    for n, u in names_units[1:]:
         if u:
             units.setdefault(n, u)
         elif n in _KNOWN_UNITS:
             units.setdefault(n, _KNOWN_UNITS[n])
     ncol = len(names)
-    rows, data_lines = [], []
-    for i in range(first + 1, len(lines)):
-        text = lines[i]
-        if not text.strip():
-            continue
-        if text.lstrip().startswith("#"):
-            continue
-        fields = text.split(",")
-        if len(fields) != ncol:
-            if len(fields) < ncol:
+    keep = list(range(ncol))
+    if columns is not None:
+        missing = [c for c in columns if c not in names[1:]]
+        if missing:
+            raise CaptureFormatError(path, f"no column {missing[0]!r} (columns: "
+                                     f"{', '.join(names)})", first + 1)
+        keep = [0] + [names.index(c) for c in dict.fromkeys(columns)]
+    fields, data_lines = [], []
+    body = [(i, lines[i]) for i in range(first + 1, len(lines))
+            if lines[i].strip() and not lines[i].lstrip().startswith("#")]
+    if len(body) > MAX_ROWS:
+        raise CaptureFormatError(path, f"{len(body)} data rows: more than the {MAX_ROWS} "
+                                 "labkit reads (decimate or split the record)")
+    for n_row, (i, text) in enumerate(body):
+        row = text.split(",")
+        last = n_row == len(body) - 1
+        if last and not complete:
+            reason = None
+            if len(row) < ncol:
+                reason = f"{len(row)} fields, the header has {ncol}"
+            elif len(row) == ncol:
+                try:
+                    for j in keep:
+                        parse_number(path, i + 1, names[j], row[j])
+                except CaptureFormatError as exc:
+                    reason = exc.reason
+                if reason is None and is_log:
+                    reason = "no line break at the end of the log"
+            if reason is not None and fields:
+                _torn(path, meta, i + 1, text, reason)
+                break
+        if len(row) != ncol:
+            if len(row) < ncol:
                 raise CaptureFormatError(
-                    path, f"truncated row: {len(fields)} fields, the header has {ncol}", i + 1)
+                    path, f"truncated row: {len(row)} fields, the header has {ncol}", i + 1)
             raise CaptureFormatError(
-                path, f"row has {len(fields)} fields, the header has {ncol}", i + 1)
-        rows.append([parse_number(path, i + 1, names[j], fields[j]) for j in range(ncol)])
+                path, f"row has {len(row)} fields, the header has {ncol}", i + 1)
+        fields.append([row[j] for j in keep])
         data_lines.append(i + 1)
-    if not rows:
+    if not fields:
         raise CaptureFormatError(path, "no data rows after the header", first + 1)
-    data = np.array(rows)
-    t = data[:, 0]
+    kept = [names[j] for j in keep]
+    data = _parse_rows(path, fields, data_lines, kept)
+    t = data[:, 0] * t_scale
     check_time(path, t, data_lines)
-    units.setdefault("t", "s")
-    return Capture(t, {names[j]: data[:, j] for j in range(1, ncol)}, units, meta, str(path))
+    if t_scale != 1.0:
+        meta["time_unit"] = {"file": units.get("t") or names_units[0][1] or names[0],
+                             "seconds_per_unit": t_scale}
+    units["t"] = "s"
+    units = {k: v for k, v in units.items() if k == "t" or k in kept}
+    return Capture(t, {kept[j]: data[:, j] for j in range(1, len(kept))}, units, meta,
+                   str(path))
 
 
-def read_lines(path: Path) -> list[str]:
+def check_path(path, folder_ok: bool = False) -> os.stat_result:
+    """``os.stat`` of a file the readers may open, or a CaptureFormatError saying why not:
+    missing, a symbolic link loop or a dangling link, a FIFO, a device or a socket (which
+    would block or never end), a folder (unless ``folder_ok``), larger than MAX_FILE_BYTES."""
+    path = Path(path)
     try:
-        raw = path.read_bytes()
+        st = os.stat(path)
     except FileNotFoundError:
-        raise CaptureFormatError(path, "no such file") from None
-    except IsADirectoryError:
-        raise CaptureFormatError(path, "is a folder, not a file") from None
+        if os.path.islink(path):
+            raise CaptureFormatError(
+                path, f"a dangling symbolic link (to {os.readlink(path)!r})") from None
+        raise CaptureFormatError(path, "no such file or folder") from None
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise CaptureFormatError(path, "a symbolic link loop (the link points back at "
+                                     "itself): not a file") from None
+        raise CaptureFormatError(path, f"cannot read: {exc.strerror or exc}") from None
+    except ValueError as exc:                       # NUL byte in the path
+        raise CaptureFormatError(path, f"not a valid path ({exc})") from None
+    mode = st.st_mode
+    if stat.S_ISDIR(mode):
+        if not folder_ok:
+            raise CaptureFormatError(path, "is a folder, not a file")
+        return st
+    if not stat.S_ISREG(mode):
+        kind = ("a FIFO (named pipe)" if stat.S_ISFIFO(mode) else
+                "a character device" if stat.S_ISCHR(mode) else
+                "a block device" if stat.S_ISBLK(mode) else
+                "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+        raise CaptureFormatError(path, f"is {kind}, not a file: labkit reads regular files "
+                                 "only (copy the data to a file first)")
+    if st.st_size > MAX_FILE_BYTES:
+        raise CaptureFormatError(
+            path, f"{st.st_size / 2**20:.0f} MiB: larger than the {MAX_FILE_BYTES // 2**20} "
+            "MiB labkit reads (decimate or split the record)")
+    return st
+
+
+def read_bytes(path, limit: int | None = None) -> bytes:
+    """The bytes of a regular file (checked with :func:`check_path`, opened without
+    blocking, at most MAX_FILE_BYTES); only the first ``limit`` bytes when given."""
+    path = Path(path)
+    check_path(path)
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except OSError as exc:
+        raise CaptureFormatError(path, f"cannot read: {exc.strerror or exc}") from None
+    with os.fdopen(fd, "rb") as f:
+        if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):     # swapped since the check
+            raise CaptureFormatError(path, "is not a regular file")
+        raw = f.read(MAX_FILE_BYTES + 1 if limit is None else limit)
+    if limit is None and len(raw) > MAX_FILE_BYTES:
+        raise CaptureFormatError(path, f"larger than the {MAX_FILE_BYTES // 2**20} MiB "
+                                 "labkit reads")
+    return raw
+
+
+def _text(path, raw: bytes) -> str:
     if not raw.strip():
         raise CaptureFormatError(path, "empty file")
     if b"\x00" in raw:
         raise CaptureFormatError(path, "unknown format: binary data (NUL bytes), not a CSV file")
     try:
-        text = raw.decode("utf-8-sig")
+        return raw.decode("utf-8-sig")
     except UnicodeDecodeError:
-        text = raw.decode("latin-1")
-    return io.StringIO(text).read().splitlines()
+        return raw.decode("latin-1")
 
 
-def load_log(path) -> Capture:
-    """Read a labkit log (written by Capture.save or LogWriter)."""
+def read_lines(path: Path) -> list[str]:
+    """The lines of a text file (see :func:`read_bytes`), without line ends."""
+    return _text(path, read_bytes(path)).splitlines()
+
+
+def _read_text_lines(path: Path) -> tuple[list[str], bool]:
+    """(lines, whether the file ends with a line break)."""
+    text = _text(path, read_bytes(path))
+    return text.splitlines(), text.endswith(("\n", "\r"))
+
+
+def load_log(path, columns=None) -> Capture:
+    """Read a labkit log (written by Capture.save or LogWriter). A torn last row (the
+    writer was killed mid-row) is dropped with a CaptureWarning."""
     path = Path(path)
-    lines = read_lines(path)
+    lines, complete = _read_text_lines(path)
     if lines[0].strip() != LOG_MAGIC:
         if lines[0].startswith("# labkit-log"):
-            raise CaptureFormatError(path, f"unsupported log version {lines[0].strip()!r} "
+            raise CaptureFormatError(path, f"unsupported log version {lines[0].strip()[:40]!r} "
                                      f"(this labkit reads {LOG_MAGIC!r})", 1)
         raise CaptureFormatError(path, "not a labkit log (first line must be "
                                  f"{LOG_MAGIC!r})", 1)
@@ -403,27 +594,36 @@ def load_log(path) -> Capture:
         key, _, value = lines[i][1:].strip().partition(":")
         if key in ("meta", "units"):
             try:
-                obj = json.loads(value)
-            except json.JSONDecodeError as exc:
-                raise CaptureFormatError(path, f"bad JSON in the {key} line: {exc.msg}",
+                obj = json.loads(value, parse_constant=_no_constant)
+            except (json.JSONDecodeError, RecursionError, ValueError) as exc:
+                msg = exc.msg if isinstance(exc, json.JSONDecodeError) else str(exc) or "too deep"
+                raise CaptureFormatError(path, f"bad JSON in the {key} line: {msg}",
                                          i + 1) from None
             if not isinstance(obj, dict):
                 raise CaptureFormatError(path, f"the {key} line must hold a JSON object", i + 1)
+            if key == "units" and not all(isinstance(v, str) for v in obj.values()):
+                raise CaptureFormatError(path, "the units line must map names to strings",
+                                         i + 1)
             (meta if key == "meta" else units).update(obj)
         i += 1
     if i >= len(lines):
         raise CaptureFormatError(path, "no header row after the comment lines", i)
-    return _read_table(path, lines, i, meta, units)
+    return _read_table(path, lines, i, meta, units, complete, is_log=True, columns=columns)
 
 
-def load_csv(path) -> Capture:
+def _no_constant(name):
+    raise ValueError(f"{name} is not allowed")
+
+
+def load_csv(path, columns=None) -> Capture:
     """Read a plain CSV table with a header row whose first column is time
-    (``t,u,y``; ``Time,T1,T2,Q1,Q2``; ``t [s],y [V]``)."""
+    (``t,u,y``; ``Time,T1,T2,Q1,Q2``; ``t [s],y [V]``; ``t [ms]`` and ``t [us]`` are
+    converted to seconds)."""
     path = Path(path)
-    lines = read_lines(path)
+    lines, complete = _read_text_lines(path)
     first = 0
     while first < len(lines) and (not lines[first].strip() or lines[first].startswith("#")):
         first += 1
     if first >= len(lines):
         raise CaptureFormatError(path, "no header row")
-    return _read_table(path, lines, first, {}, {})
+    return _read_table(path, lines, first, {}, {}, complete, columns=columns)

@@ -17,12 +17,14 @@ through one reader.
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
 import numpy as np
 
-from labkit.io.capture import Capture, CaptureFormatError, parse_number, read_lines, check_time
+from labkit.io.capture import (Capture, CaptureFormatError, check_path, check_time, parse_number,
+                               read_bytes, read_lines, time_scale)
 
 #: Header rows in file order (row index -> (key, meta name, type)); rows 3-5 are blank.
 HEADER = [
@@ -86,11 +88,25 @@ def load_csv(path, channel_name: str | None = None) -> Capture:
     if missing:
         raise CaptureFormatError(path, f"not a complete Tektronix header: missing {missing}")
     n = int(header["record_length"])
+    if not 0 < n <= 10**7 or n != header["record_length"]:
+        raise CaptureFormatError(path, f"Record Length {header['record_length']!r} is not a "
+                                 "sample count", 1)
     if len(t) != n:
         raise CaptureFormatError(
             path, f"header says Record Length {n} but the file has {len(t)} samples "
             "(truncated or padded file)", len(lines))
-    t = np.array(t)
+    # The time column is in the horizontal units: seconds on a time record; an FFT record
+    # (Horizontal Units Hz) has a frequency axis and is refused.
+    scale = time_scale(path, str(header["horizontal_units"]), "the horizontal axis "
+                       "(Horizontal Units)", 11)
+    if not header["sample_interval"] > 0:
+        raise CaptureFormatError(path, f"Sample Interval {header['sample_interval']!r} must be "
+                                 "> 0", 2)
+    t = np.array(t) * scale
+    if scale != 1.0:
+        header["time_unit"] = {"file": header["horizontal_units"], "seconds_per_unit": scale}
+        header["sample_interval"] *= scale
+        header["horizontal_scale"] *= scale
     check_time(path, t, range(1, len(t) + 1))
     m = _FILE_RE.match(path.name)
     kind = m.group(2) if m else header["source"]
@@ -125,19 +141,17 @@ def parse_settings(text: str) -> dict[str, str]:
 def load_settings(path) -> dict:
     """Read FnnnnTEK.SET: the full settings plus the acquisition fields as plain keys."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="latin-1")
-    except OSError as exc:
-        raise CaptureFormatError(path, f"cannot read settings: {exc.strerror}") from None
+    text = read_bytes(path).decode("latin-1")
     if not text.strip().startswith(":"):
         raise CaptureFormatError(path, "not a Tektronix settings file (must start with ':')", 1)
     s = parse_settings(text)
 
     def num(key):
         try:
-            return float(s[key])
+            x = float(s[key])
         except (KeyError, ValueError):
             return None
+        return x if math.isfinite(x) and abs(x) <= 1e12 else None
 
     return {
         "acquisition_mode": s.get("ACQUIRE:MODE"),
@@ -157,10 +171,17 @@ def load_folder(path) -> Capture:
     (acquisition mode, averages, trigger source, and every setting under "settings").
     """
     path = Path(path)
-    files = sorted(p for p in path.iterdir() if _FILE_RE.match(p.name))
+    check_path(path, folder_ok=True)
+    try:
+        entries = sorted(path.iterdir())
+    except OSError as exc:
+        raise CaptureFormatError(path, f"cannot list the folder: {exc.strerror or exc}") from None
+    if len(entries) > 1000:
+        raise CaptureFormatError(path, f"{len(entries)} entries: not an ALLnnnn capture folder")
+    files = [p for p in entries if _FILE_RE.match(p.name)]
     csvs = [p for p in files if p.suffix.upper() == ".CSV"]
     if not csvs:
-        subs = sorted(p.name for p in path.iterdir()
+        subs = sorted(p.name for p in entries
                       if p.is_dir() and re.match(r"^ALL\d{4}$", p.name, re.IGNORECASE))
         hint = (f"; it holds the capture folders {', '.join(subs[:6])}"
                 f"{', ...' if len(subs) > 6 else ''}: give one of them" if subs else "")

@@ -1,0 +1,120 @@
+"""``read_json(path)``: the kit's small JSON files (MODEL.json, DESIGN.json, board files),
+read as strictly as captures.
+
+Refused, each with a :class:`JsonFileError` naming the file (and the line when the JSON
+parser gives one): a path that is not a regular file (FIFO, device, link loop: see
+``labkit.io.capture.check_path``), more than ``MAX_JSON_BYTES``, not UTF-8, not JSON,
+nesting deeper than ``MAX_DEPTH``, NaN/Infinity, integers of more than ``MAX_INT_DIGITS``
+digits, numbers of magnitude above ``max_abs`` (1e15 by default; 1e309 would otherwise be
+read as Inf), duplicated keys.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from labkit import LabkitError
+from labkit.io.capture import CaptureFormatError, check_path, read_bytes
+
+__all__ = ["JsonFileError", "read_json", "loads_strict", "MAX_JSON_BYTES", "MAX_DEPTH"]
+
+MAX_JSON_BYTES = 1 << 20
+MAX_DEPTH = 32
+MAX_INT_DIGITS = 18
+
+
+class JsonFileError(LabkitError, ValueError):
+    """A JSON file of the kit that cannot be read (names the file, the line, the problem)."""
+
+    def __init__(self, path, message: str, line: int | None = None):
+        self.path, self.line, self.reason = str(path), line, message
+        where = f"{self.path}, line {line}" if line is not None else self.path
+        super().__init__(f"{where}: {message}")
+
+
+def _depth(text: str) -> tuple[int, int]:
+    """Deepest nesting of [ and { outside strings, and the line where it is reached."""
+    depth = best = 0
+    line = best_line = 1
+    in_str = esc = False
+    for ch in text:
+        if ch == "\n":
+            line += 1
+        if in_str:
+            if esc:
+                esc = False
+            elif ch == "\\":
+                esc = True
+            elif ch == '"':
+                in_str = False
+        elif ch == '"':
+            in_str = True
+        elif ch in "[{":
+            depth += 1
+            if depth > best:
+                best, best_line = depth, line
+        elif ch in "]}":
+            depth -= 1
+    return best, best_line
+
+
+def loads_strict(text: str, where: str = "<string>", max_abs: float = 1e15):
+    """``json.loads`` with the refusals of the module docstring; raises JsonFileError."""
+    depth, line = _depth(text)
+    if depth > MAX_DEPTH:
+        raise JsonFileError(where, f"JSON nested {depth} levels deep (at most {MAX_DEPTH})",
+                            line)
+
+    def pint(s):
+        if len(s.lstrip("-")) > MAX_INT_DIGITS:
+            raise ValueError(f"an integer of {len(s.lstrip('-'))} digits is out of range")
+        return int(s)
+
+    def pfloat(s):
+        x = float(s)
+        if not math.isfinite(x) or abs(x) > max_abs:
+            raise ValueError(f"the number {s[:30]} is out of range (|x| > {max_abs:g})")
+        return x
+
+    def pconst(name):
+        raise ValueError(f"{name} is not a number labkit accepts")
+
+    def pairs(items):
+        out = {}
+        for k, v in items:
+            if k in out:
+                raise ValueError(f"the key {k[:40]!r} appears twice")
+            out[k] = v
+        return out
+
+    try:
+        return json.loads(text, parse_int=pint, parse_float=pfloat, parse_constant=pconst,
+                          object_pairs_hook=pairs)
+    except json.JSONDecodeError as exc:
+        raise JsonFileError(where, f"not valid JSON: {exc.msg} (column {exc.colno})",
+                            exc.lineno) from None
+    except (ValueError, RecursionError) as exc:
+        raise JsonFileError(where, str(exc) or "not valid JSON") from None
+
+
+def read_json(path, what: str = "JSON file", max_abs: float = 1e15):
+    """The parsed content of a small JSON file, or a JsonFileError naming it as ``what``."""
+    path = Path(path)
+    try:
+        check_path(path)
+        st = path.stat()
+        if st.st_size > MAX_JSON_BYTES:
+            raise JsonFileError(path, f"{what} of {st.st_size} bytes: more than the "
+                                f"{MAX_JSON_BYTES} labkit reads")
+        raw = read_bytes(path)
+    except CaptureFormatError as exc:
+        raise JsonFileError(path, f"{what}: {exc.reason}") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise JsonFileError(path, f"{what} is not UTF-8 text (byte {exc.start})") from None
+    if not text.strip():
+        raise JsonFileError(path, f"empty {what}")
+    return loads_strict(text, str(path), max_abs)
