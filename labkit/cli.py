@@ -2,13 +2,27 @@
 
 Only the chosen command's module is imported, so ``python -m labkit metrics`` starts fast.
 Each command module defines ``HELP`` (one line), ``register(parser)`` and ``run(args) -> int``.
+
+Exit status (the contract of every command):
+
+- 0: done;
+- 2: bad input (a file that cannot be read, a bad argument, a design that cannot be
+  exported): one line on stderr, ``labkit COMMAND: error: ...``, naming the file (and line)
+  or the argument; never a traceback;
+- 1: the unexpected (a bug in labkit): one line on stderr asking for a bug report.
+
+Every number given on the command line must be finite (``--u1 nan`` is refused), and
+negative numbers can follow their option (``--t0 -1e-3`` as well as ``--t0=-1e-3``).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import math
+import re
 import sys
+import warnings
 
 from labkit import LabkitError, __version__
 
@@ -21,6 +35,34 @@ COMMANDS = {
     "diagnose": "labkit.commands.diagnose",
     "bench": "labkit.commands.bench",
 }
+
+#: Largest magnitude of a number given on the command line.
+MAX_ARG = 1e12
+BUG_REPORT = ("this is a bug in labkit, not in your input: please report it with the command "
+              "line and this message")
+_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.I)
+
+
+class UsageError(Exception):
+    """A bad command line (argparse's message)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):            # one line, no usage block; main() prints it
+        raise UsageError(message)
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """Shows each option's default, unless its help already states it."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if ("default" not in text.lower() and action.default is not None
+                and action.default is not False
+                and action.default is not argparse.SUPPRESS and action.option_strings
+                and action.nargs != 0):
+            text += " (default: %(default)s)"
+        return text
 
 
 def _usage() -> str:
@@ -36,6 +78,45 @@ def _usage() -> str:
     return "\n".join(lines)
 
 
+def _join_negative_numbers(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
+    """``--t0 -1e-3`` -> ``--t0=-1e-3`` for options that take one value (argparse takes
+    ``-1e-3`` for an option otherwise)."""
+    out, i = [], 0
+    while i < len(argv):
+        a = argv[i]
+        action = parser._option_string_actions.get(a) if a.startswith("-") else None
+        if (action is not None and action.nargs is None and i + 1 < len(argv)
+                and _NUMBER.match(argv[i + 1])):
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        if a == "--":
+            out.extend(argv[i:])
+            break
+        out.append(a)
+        i += 1
+    return out
+
+
+def _check_numbers(parser: argparse.ArgumentParser, args) -> None:
+    """Every float/int option must be finite and of sane magnitude."""
+    for action in parser._actions:
+        if action.type not in (float, int) or not hasattr(args, action.dest):
+            continue
+        values = getattr(args, action.dest)
+        for v in values if isinstance(values, list) else [values]:
+            if v is None or v is action.default:
+                continue
+            if not math.isfinite(v) or abs(v) > MAX_ARG:
+                name = "/".join(action.option_strings) or action.dest
+                raise UsageError(f"argument {name}: {v!r} is not a finite number of "
+                                 f"magnitude <= {MAX_ARG:g}")
+
+
+def _one_line(text) -> str:
+    return " ".join(str(text).split())
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help", "help"):
@@ -46,15 +127,46 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:
-        print(f"labkit: unknown command {name!r}; choose one of: {', '.join(COMMANDS)}",
+        print(f"labkit: unknown command {_one_line(name)[:40]!r}; choose one of: "
+              f"{', '.join(COMMANDS)}", file=sys.stderr)
+        return 2
+    prog = f"labkit {name}"
+    try:
+        module = importlib.import_module(COMMANDS[name])
+        parser = _Parser(prog=f"python -m labkit {name}", description=module.HELP,
+                         formatter_class=_HelpFormatter)
+        module.register(parser)
+        try:
+            args = parser.parse_args(_join_negative_numbers(parser, rest))
+            _check_numbers(parser, args)
+        except UsageError as exc:
+            print(f"{prog}: error: {_one_line(exc)} (python -m labkit {name} --help)",
+                  file=sys.stderr)
+            return 2
+        except SystemExit as exc:          # --help
+            return int(exc.code or 0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("default")
+            warnings.showwarning = _show_warning(prog)
+            return int(module.run(args) or 0)
+    except LabkitError as exc:
+        print(f"{prog}: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except OSError as exc:                 # a file the user named (folder missing, no permission)
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"{prog}: error: cannot use{where}: {_one_line(exc.strerror or exc)}",
               file=sys.stderr)
         return 2
-    module = importlib.import_module(COMMANDS[name])
-    parser = argparse.ArgumentParser(prog=f"python -m labkit {name}", description=module.HELP)
-    module.register(parser)
-    args = parser.parse_args(rest)
-    try:
-        return int(module.run(args) or 0)
-    except LabkitError as exc:
-        print(f"labkit {name}: error: {exc}", file=sys.stderr)
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:               # noqa: BLE001 - the contract: never a traceback
+        print(f"{prog}: internal error: {type(exc).__name__}: {_one_line(exc)[:300]} -- "
+              f"{BUG_REPORT}", file=sys.stderr)
         return 1
+
+
+def _show_warning(prog: str):
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"{prog}: warning: {_one_line(message)}", file=file or sys.stderr)
+    return show

@@ -80,9 +80,9 @@ class StepMetrics:
         return out
 
     def summary(self, unit: str = "V") -> str:
-        """One line per figure, times in ms (fixed format, stable in notebooks)."""
-        def ms(x):
-            return "   n/a" if not math.isfinite(x) else f"{1e3 * x:7.3f} ms"
+        """One line per figure (fixed format, stable in notebooks); each time in the unit
+        that suits it (:func:`format_time`: us below 1 ms, ms below 10 s, s above)."""
+        ms = format_time
         lines = [
             f"y0            {self.y0:9.4f} {unit}  ({self.y0_source})",
             f"yinf          {self.yinf:9.4f} {unit}",
@@ -93,6 +93,19 @@ class StepMetrics:
             f"settling {100 * self.band:g}%   {ms(self.settling_time)}",
         ]
         return "\n".join(lines)
+
+
+def format_time(x: float) -> str:
+    """A duration [s] with its unit chosen by magnitude: ``" 85.000 us"`` below 1 ms,
+    ``"415.922 ms"`` below 10 s, ``"415.922 s"`` from 10 s on; ``"   n/a"`` for NaN."""
+    if not math.isfinite(x):
+        return "   n/a"
+    mag = abs(x)
+    if mag >= 10.0:
+        return f"{x:7.3f} s"
+    if mag >= 1e-3 or mag == 0.0:
+        return f"{1e3 * x:7.3f} ms"
+    return f"{1e6 * x:7.3f} us"
 
 
 def _crossing_before(tt: np.ndarray, r: np.ndarray, level: float, k_end: int) -> float:
@@ -156,6 +169,10 @@ def step_metrics(t, y, t0: float = 0.0, band: float = 0.05, *, y0: float | None 
     if t.ndim != 1 or y.shape != t.shape:
         raise MetricsError(f"t and y must be 1-D arrays of the same length, got shapes "
                            f"{t.shape} and {y.shape}")
+    for name, v in (("t0", t0), ("y0", y0), ("yinf", yinf)):
+        if v is not None and not (isinstance(v, (int, float, np.floating))
+                                  and math.isfinite(v)):
+            raise MetricsError(f"{name} must be a finite number, got {v!r}")
     if not (0.0 < band < 1.0):
         raise MetricsError(f"band must be in (0, 1) (0.05 for 5 %), got {band!r}")
     if not (0.0 < tail < 0.5):

@@ -69,7 +69,7 @@ def test_identify_json():
 
 def test_bad_channel_lists_the_channels():
     p = _run("metrics", data_path("ch1", "block2", "ALL0000"), "--channel", "CH3", "--json")
-    assert p.returncode == 1
+    assert p.returncode == 2
     assert "CH3" in p.stderr and "CH1, CH2" in p.stderr
     assert p.stdout == ""
 
@@ -78,7 +78,7 @@ def test_missing_file_is_exit_1_with_clear_message(tmp_path):
     missing = tmp_path / "ALL9999"
     for cmd in (("metrics", missing, "--json"), ("identify", missing, "--model", "second")):
         p = _run(*cmd)
-        assert p.returncode == 1
+        assert p.returncode == 2
         assert str(missing) in p.stderr and "no such file" in p.stderr
         assert "Traceback" not in p.stderr
 
@@ -87,7 +87,7 @@ def test_flat_record_is_a_clear_error(tmp_path):
     f = tmp_path / "flat.csv"
     f.write_text("t,y\n" + "".join(f"{i / 100},{1.0}\n" for i in range(100)))
     p = _run("metrics", f, "--json")
-    assert p.returncode == 1 and "no step" in p.stderr and "Traceback" not in p.stderr
+    assert p.returncode == 2 and "no step" in p.stderr and "Traceback" not in p.stderr
 
 
 def test_default_channel_without_a_step_names_the_other_channels(tmp_path):
@@ -97,10 +97,10 @@ def test_default_channel_without_a_step_names_the_other_channels(tmp_path):
                                       for i in range(-20, 100)))
     for cmd in (["metrics", f, "--json"], ["identify", f, "--model", "first", "--json"]):
         p = _run(*cmd)
-        assert p.returncode == 1 and "Traceback" not in p.stderr, p.stderr
+        assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
         assert "no step" in p.stderr and "channel y was used by default" in p.stderr
         assert "also has y2: choose with --channel" in p.stderr
     p = _run("metrics", f, "--channel", "y", "--json")       # asked for: no hint
-    assert p.returncode == 1 and "by default" not in p.stderr
+    assert p.returncode == 2 and "by default" not in p.stderr
     p = _run("metrics", f, "--channel", "y2", "--t0", "0.2", "--json")
     assert p.returncode == 0 and json.loads(p.stdout)["yinf"] == pytest.approx(2.0)

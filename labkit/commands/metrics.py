@@ -1,61 +1,106 @@
 """``python -m labkit metrics PATH``: step figures of merit of a capture (seed 000 eqs 4-5).
 
 PATH is a Tektronix ``FnnnnCHx.CSV``, an ``ALLnnnn`` folder, a plain CSV with a header row
-or a labkit log. Default channel: CH1 for Tektronix captures (which channel carries the
-plant output depends on how the probes were connected: say ``--channel``), ``y`` for
-tables. Only numpy is imported (fast start).
+or a labkit log (read by the one strict reader, ``labkit.io.load``: time units are honoured).
+The channel: ``--channel``, else the default one, always named with the reason it was
+chosen: ``y`` for tables, ``CH1`` for Tektronix captures (which channel carries the plant
+output depends on how the probes were connected: say ``--channel``), the only channel of a
+one-channel record. The scope's trigger source (its settings say ``TRIGGER:MAIN:EDGE:SOURCE
+CH2``) carries the step, not the response, and is refused as the output channel.
+Only numpy is imported (fast start; matplotlib only with ``--plot``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 from labkit import LabkitError
 
 HELP = "step figures of merit (rise, delay, peak, overshoot, settling) of a capture"
 
 
+class ChannelError(LabkitError, ValueError):
+    """The output channel asked for (or the default one) cannot be used."""
+
+
 def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("path", help="FnnnnCHx.CSV, ALLnnnn folder, plain CSV or labkit log")
     p.add_argument("--channel", default=None,
-                   help="channel of the step response (default: CH1 for Tektronix, y for CSV)")
-    p.add_argument("--t0", type=float, default=0.0, help="step time [s] (default 0: trigger)")
-    p.add_argument("--band", type=float, default=0.05, help="settling band (default 0.05)")
+                   help="channel of the step response (default: y for tables, CH1 for "
+                        "Tektronix, the only channel of a one-channel record)")
+    p.add_argument("--t0", type=float, default=0.0,
+                   help="step time [s] (0: the trigger; a negative value is allowed)")
+    p.add_argument("--band", type=float, default=0.05, help="settling band (0.05 for 5 %%)")
     p.add_argument("--y0", type=float, default=None,
                    help="initial level instead of the pre-step mean (the seed uses 1.00 V)")
+    p.add_argument("--plot", default=None, metavar="FILE.png",
+                   help="also save a figure of the response and its figures to this file "
+                        "(its folder must exist)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def pick_channel(cap, channel: str | None) -> str:
-    """The requested channel, or the default one (CH1 / y / the only channel); a clear
-    error listing the channels otherwise. Shared with ``labkit identify``."""
+def trigger_channel(cap) -> str | None:
+    """The channel a Tektronix folder's settings name as trigger source (None for EXT, or
+    without settings)."""
+    settings = cap.meta.get("settings") if isinstance(cap.meta, dict) else None
+    src = (settings or {}).get("trigger_source") if isinstance(settings, dict) else None
+    src = str(src).strip().upper() if src else None
+    return src if src and src in cap.names else None
+
+
+def pick_channel(cap, channel: str | None) -> tuple[str, str]:
+    """``(channel, why)``: the requested channel, or the default one with the reason it was
+    chosen; a ChannelError listing the channels otherwise. The trigger source of a
+    Tektronix capture is never the output. Shared with ``labkit identify``."""
     names = cap.names
-    if channel is None:
-        for cand in ("CH1", "y"):
-            if cand in names:
-                return cand
-        if len(names) == 1:
-            return names[0]
-        raise LabkitError(f"{cap.source}: no default channel (CH1 or y); choose one with "
-                          f"--channel among: {', '.join(names)}")
-    if channel not in names:
-        raise LabkitError(f"{cap.source}: no channel {channel!r}; channels: {', '.join(names)}")
-    return channel
+    trig = trigger_channel(cap)
+    if channel is not None:
+        if channel not in names:
+            raise ChannelError(f"{cap.source}: no channel {channel!r}; channels: "
+                               f"{', '.join(names)}")
+        if channel == trig:
+            raise ChannelError(
+                f"{cap.source}: channel {channel} is the scope's trigger source (TEK.SET: "
+                f"TRIGGER:MAIN:EDGE:SOURCE {trig}): it carries the step, not the response; "
+                f"choose the output among: {', '.join(n for n in names if n != trig)}")
+        return channel, "asked for with --channel"
+    usable = [n for n in names if n != trig]
+    tek = "settings" in cap.meta or any(isinstance(cap.meta.get(n), dict)
+                                        and "record_length" in cap.meta[n] for n in names)
+    if not tek and "y" in names:
+        return "y", "the default of a table (column y)"
+    if "CH1" in usable:
+        why = "the default of a Tektronix capture" if tek else "the default (CH1)"
+        if trig:
+            why += f"; {trig} is the trigger source"
+        return "CH1", why
+    if len(usable) == 1:
+        why = "the only channel" if len(names) == 1 else (
+            f"the only channel that is not the trigger source {trig}")
+        return usable[0], why
+    hint = f" ({trig} is the trigger source)" if trig else ""
+    raise ChannelError(f"{cap.source}: no default output channel (y for tables, CH1 for "
+                       f"Tektronix){hint}; choose one with --channel among: "
+                       f"{', '.join(usable) or 'none'}")
 
 
 def load_record(path, channel: str | None):
-    """Load a capture and choose its channel: ``(capture, channel name)``."""
+    """Load a capture and choose its channel: ``(capture, channel name)``; the reason the
+    channel was chosen is in ``capture.meta["channel_choice"]`` (printed by :func:`emit`)."""
     from labkit.io import load
 
     cap = load(path)
-    return cap, pick_channel(cap, channel)
+    ch, why = pick_channel(cap, channel)
+    cap.meta["channel_choice"] = why
+    return cap, ch
 
 
 def default_channel_hint(cap, requested: str | None, channel: str, exc: LabkitError):
     """``exc`` re-raised with a hint when the channel was picked by default and the capture
     has others (on the seed-000 bench the output is often on CH2)."""
-    others = [n for n in cap.names if n != channel]
+    others = [n for n in cap.names if n != channel and n != trigger_channel(cap)]
     if requested is not None or not others:
         return exc
     return type(exc)(f"{exc} [channel {channel} was used by default; this capture also has "
@@ -63,23 +108,74 @@ def default_channel_hint(cap, requested: str | None, channel: str, exc: LabkitEr
 
 
 def emit(as_json: bool, cap, channel: str, fields: dict, text: str) -> None:
-    """Print the result: one JSON object (fields + channel) or a text summary."""
+    """Print the result: one JSON object (fields + channel + why) or a text summary."""
+    why = cap.meta.get("channel_choice", "")
+    notes = []
+    tu = cap.meta.get("time_unit") or next(
+        (cap.meta[n].get("time_unit") for n in cap.names
+         if isinstance(cap.meta.get(n), dict) and cap.meta[n].get("time_unit")), None)
+    if tu:
+        notes.append(f"time read in {tu['file']}, converted to s")
+    torn = cap.meta.get("torn_last_row")
+    if torn:
+        notes.append(f"torn last row (line {torn['line']}) dropped")
     if as_json:
-        print(json.dumps({**fields, "channel": channel}))
+        extra = {"channel": channel, "channel_choice": why}
+        if notes:
+            extra["notes"] = notes
+        print(json.dumps({**fields, **extra}))
     else:
-        print(f"{cap.source}  channel {channel}")
+        print(f"{cap.source}  channel {channel} ({why})")
+        for n in notes:
+            print(f"note: {n}")
         print(text)
 
 
+def _check_plot_path(path) -> Path:
+    p = Path(path)
+    if p.is_dir():
+        raise LabkitError(f"--plot {p}: is a folder; give a file name such as {p / 'step.png'}")
+    if not p.parent.is_dir():
+        raise LabkitError(f"--plot {p}: the folder {p.parent} does not exist")
+    if p.suffix.lower() not in (".png", ".pdf", ".svg", ".jpg", ".jpeg"):
+        raise LabkitError(f"--plot {p}: give a .png, .pdf, .svg or .jpg file name")
+    return p
+
+
+def _plot(path: Path, cap, ch: str, m) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(cap.t, cap[ch], lw=1, label=ch)
+    for level, name in ((m.y0, "y0"), (m.yinf, "yinf")):
+        ax.axhline(level, ls="--", lw=0.8, color="gray")
+        ax.annotate(name, (cap.t[0], level), fontsize=8)
+    ax.axvline(m.t0, ls=":", color="k", lw=0.8)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(f"{ch} [{cap.units.get(ch, '')}]")
+    ax.set_title(f"rise {m.rise_time:.4g} s, overshoot {m.overshoot:.3g} %", fontsize=9)
+    fig.tight_layout()
+    try:
+        fig.savefig(path, dpi=90)
+    except OSError as exc:
+        raise LabkitError(f"--plot {path}: cannot write: {exc.strerror or exc}") from None
+    finally:
+        plt.close(fig)
+
+
 def run(args) -> int:
-    from labkit.metrics import step_metrics
+    from labkit.metrics import MetricsError, step_metrics
 
-    from labkit.metrics import MetricsError
-
+    plot = _check_plot_path(args.plot) if args.plot else None   # before the work
     cap, ch = load_record(args.path, args.channel)
     try:
         m = step_metrics(cap.t, cap[ch], t0=args.t0, band=args.band, y0=args.y0)
     except MetricsError as exc:
         raise default_channel_hint(cap, args.channel, ch, exc) from None
+    if plot is not None:
+        _plot(plot, cap, ch, m)
     emit(args.json, cap, ch, m.as_dict(), m.summary(cap.units.get(ch, "")))
     return 0
