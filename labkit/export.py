@@ -3,21 +3,26 @@
 >>> from labkit.controllers import PID
 >>> from labkit import export
 >>> pi = PID.from_gains(0.3335, 0.21, h=1e-3, umin=0.0, umax=5.0)
->>> text = export.header(pi, target="arduino", plant=([1.2592], [0.21, 1.0]), Ts=1e-3)
->>> export.save_design(pi, "pi.json", plant=([1.2592], [0.21, 1.0]), Ts=1e-3)  # doctest: +SKIP
+>>> text = export.header(pi, target="arduino", plant=([1.2592], [0.21, 1.0]))
+>>> export.save_design(pi, "pi.json", plant=([1.2592], [0.21, 1.0]))  # doctest: +SKIP
 
+The period is the controller's own (``controller.Ts``): no function here takes a period.
 The header holds the float32 parameter vector (``LK_PARAMS``, each value printed with
 ``%.9g`` and an ``f`` suffix), the controller type and period, a comment block with the plant,
 Ts, the poles and the design (no timestamps: the same design gives the same bytes), and a
 golden input/output vector (``LK_GOLDEN_R``/``_Y``/``_U``) that the firmware ``SELFTEST``
-replays. Export refuses a design that is unstable, or that rounding to float32 makes
-unstable, with a message naming the pole.
+replays. Export refuses: a design without its plant (unless ``plant_check=False``), a
+malformed plant, a closed loop that is unstable or that rounding to float32 makes unstable
+(naming the pole), a period the target cannot run (``TARGET_RATES``). Text copied into the
+header's comments is made safe (``_c_text``); files are written atomically.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +30,7 @@ import numpy as np
 from labkit import PROTOCOL_VERSION, LabkitError
 from labkit import controllers as ctl
 from labkit.boards import ARDUINO_UNO, F28335, BoardSpec
+from labkit.io.jsonfile import JsonFileError, read_json
 
 FORMAT = "labkit-design"
 FORMAT_VERSION = 1
@@ -40,7 +46,7 @@ TARGETS = {
 }
 
 
-class ExportError(LabkitError):
+class ExportError(LabkitError, ValueError):
     """A design that cannot be exported (unstable, breaks in float32, too big, bad file)."""
 
 
@@ -87,18 +93,94 @@ def _poly_text(c, var: str) -> str:
 
 
 # ---------------------------------------------------------------------------- plants --
+#: Largest plant order (and coefficient count) export accepts.
+MAX_PLANT_ORDER = 12
+#: Largest magnitude of a plant or vector coefficient.
+MAX_COEF = 1e15
+
+
+def _real_list(value, what: str, max_len: int = MAX_PLANT_ORDER + 1) -> list[float]:
+    """A non-empty list of finite real numbers (not strings, not booleans)."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if isinstance(value, (int, float, np.number)) and not isinstance(value, bool):
+        value = [value]
+    if not isinstance(value, (list, tuple)) or not value:
+        raise ExportError(f"{what} must be a non-empty list of numbers, got {_short(value)}")
+    if len(value) > max_len:
+        raise ExportError(f"{what} has {len(value)} coefficients (at most {max_len})")
+    out = []
+    for x in value:
+        if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.number)):
+            raise ExportError(f"{what}: {_short(x)} is not a number")
+        if isinstance(x, (complex, np.complexfloating)):
+            raise ExportError(f"{what}: {_short(x)} is not a real number")
+        try:
+            v = float(x)
+        except OverflowError:
+            raise ExportError(f"{what}: {_short(x)} is out of range") from None
+        if not math.isfinite(v) or abs(v) > MAX_COEF:
+            raise ExportError(f"{what}: {_short(x)} is not a finite number of magnitude <= "
+                              f"{MAX_COEF:g}")
+        out.append(v)
+    return out
+
+
+def _short(x) -> str:
+    text = repr(x)
+    return text if len(text) <= 40 else text[:40] + "..."
+
+
+def _check_plant(p: dict) -> dict:
+    """Refuse a plant the loop check cannot use: zero or improper denominator, zero
+    numerator, bad dt, bad matrices."""
+    num = np.trim_zeros(np.asarray(p["num"], float), "f")
+    den = np.trim_zeros(np.asarray(p["den"], float), "f")
+    var = "z" if p["dt"] else "s"
+    if den.size == 0:
+        raise ExportError("the plant denominator is zero")
+    if num.size == 0:
+        raise ExportError("the plant numerator is zero: no loop to check")
+    if num.size > den.size:
+        raise ExportError(
+            f"the plant is improper (numerator of degree {num.size - 1} in {var} over a "
+            f"denominator of degree {den.size - 1}): not a physical plant")
+    if den.size == 1 and not p["dt"]:
+        pass                                            # a static gain is fine
+    for k in ("A", "B", "C", "D"):
+        if k in p:
+            try:
+                m = np.asarray(p[k], dtype=float)
+            except (TypeError, ValueError):
+                raise ExportError(f"plant matrix {k} is not a matrix of numbers") from None
+            if m.ndim > 2 or m.size > MAX_PLANT_ORDER ** 2 or not np.all(np.isfinite(m)):
+                raise ExportError(f"plant matrix {k} must be a finite matrix of at most "
+                                  f"{MAX_PLANT_ORDER} x {MAX_PLANT_ORDER}")
+            p[k] = m.tolist()
+    return p
+
+
 def plant_dict(plant) -> dict | None:
     """Normalise a plant (python-control LTI, ``(num, den)`` in s, a dict, or None) to the
-    DESIGN.json form ``{"num", "den", "dt", "name"}`` (+ ``A, B, C, D`` for state space)."""
+    DESIGN.json form ``{"num", "den", "dt", "name"}`` (+ ``A, B, C, D`` for state space).
+    Refuses (ExportError) anything malformed: non-numbers, NaN/Inf, a zero denominator, an
+    improper plant, a bad ``dt``."""
     if plant is None:
         return None
     if isinstance(plant, dict):
         if "num" not in plant or "den" not in plant:
             raise ExportError("plant dict needs 'num' and 'den'")
-        return {"name": str(plant.get("name", "G")),
-                "num": [float(x) for x in plant["num"]],
-                "den": [float(x) for x in plant["den"]], "dt": float(plant.get("dt", 0) or 0),
-                **{k: plant[k] for k in ("A", "B", "C", "D") if k in plant}}
+        dt = plant.get("dt", 0) or 0
+        if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) \
+                or dt < 0:
+            raise ExportError(f"plant dt must be 0 (continuous) or a period > 0 [s], got "
+                              f"{_short(dt)}")
+        name = plant.get("name", "G")
+        if not isinstance(name, str) or not name or len(name) > 40:
+            raise ExportError(f"plant name must be a short string, got {_short(name)}")
+        return _check_plant({"name": name, "num": _real_list(plant["num"], "plant num"),
+                             "den": _real_list(plant["den"], "plant den"), "dt": float(dt),
+                             **{k: plant[k] for k in ("A", "B", "C", "D") if k in plant}})
     if hasattr(plant, "ninputs"):
         import control as ct
 
@@ -106,21 +188,26 @@ def plant_dict(plant) -> dict | None:
             raise ExportError("the plant must be SISO")
         tf = ct.tf(plant)
         pname = str(getattr(plant, "name", "") or "G")
-        out = {"name": "G" if pname.startswith("sys[") else pname,
-               "num": [float(x) for x in np.atleast_1d(tf.num[0][0])],
-               "den": [float(x) for x in np.atleast_1d(tf.den[0][0])],
+        out = {"name": "G" if pname.startswith("sys[") else pname[:40],
+               "num": _real_list(np.real(np.atleast_1d(tf.num[0][0])), "plant num"),
+               "den": _real_list(np.real(np.atleast_1d(tf.den[0][0])), "plant den"),
                "dt": float(plant.dt or 0) if plant.dt is not True else 0.0}
         if hasattr(plant, "A"):
             for k in ("A", "B", "C", "D"):
                 out[k] = np.asarray(getattr(plant, k), dtype=float).tolist()
-        return out
-    try:
+        return _check_plant(out)
+    if hasattr(plant, "tf") and hasattr(plant, "den") and hasattr(plant, "delay"):
+        if plant.delay:                                 # labkit.plant.IdentifiedPlant
+            raise ExportError(f"the plant {getattr(plant, 'name', '')!r} has a dead time of "
+                              f"{plant.delay:g} s, which the export loop check does not model; "
+                              "give a delay-free (or discretised) plant")
+        return plant_dict(plant.tf())
+    if isinstance(plant, (list, tuple)) and len(plant) == 2:
         num, den = plant
-        return {"name": "G", "num": [float(x) for x in np.atleast_1d(num)],
-                "den": [float(x) for x in np.atleast_1d(den)], "dt": 0.0}
-    except (TypeError, ValueError):
-        raise ExportError(f"cannot use {plant!r} as a plant: give a python-control system, "
-                          "(num, den) or a dict") from None
+        return _check_plant({"name": "G", "num": _real_list(num, "plant num"),
+                             "den": _real_list(den, "plant den"), "dt": 0.0})
+    raise ExportError(f"cannot use {_short(plant)} as a plant: give a python-control system, "
+                      "(num, den) or a dict")
 
 
 def plant_text(p: dict) -> str:
@@ -131,16 +218,17 @@ def plant_text(p: dict) -> str:
 
 def _plant_z(p: dict, Ts: float):
     """Numerator and denominator of the plant in z (ZOH at Ts for a continuous plant)."""
+    import control as ct
+
     num = np.trim_zeros(np.asarray(p["num"], float), "f")
     den = np.trim_zeros(np.asarray(p["den"], float), "f")
     if p.get("dt"):
         if not np.isclose(p["dt"], Ts):
             raise ExportError(f"the plant is discrete with dt = {p['dt']} but Ts = {Ts}")
         return num, den
-    from scipy import signal
-
-    bz, az, _ = signal.cont2discrete((num, den), Ts, method="zoh")
-    return np.trim_zeros(np.atleast_1d(np.squeeze(bz)), "f"), az
+    Gz = ct.c2d(ct.tf(num, den), Ts, method="zoh")
+    bz = np.trim_zeros(np.atleast_1d(np.asarray(Gz.num[0][0], float)), "f")
+    return (bz if bz.size else np.zeros(1)), np.atleast_1d(np.asarray(Gz.den[0][0], float))
 
 
 # ------------------------------------------------------------------------ controller --
@@ -182,21 +270,88 @@ def feedback_tf(ctype: str, vector) -> tuple[np.ndarray, np.ndarray]:
 
 
 def closed_loop_poles(ctype: str, vector, plant: dict, Ts: float) -> np.ndarray:
-    """Poles of the loop (clamps ignored): roots of A(z) D_y(z) + B(z) N_y(z)."""
+    """Poles of the loop (clamps ignored): ``ct.feedback(G(z), C_y(z)).poles()`` with the
+    plant G (ZOH at Ts) and the controller's measurement path C_y (:func:`feedback_tf`)."""
+    import control as ct
+
     B, A = _plant_z(plant, Ts)
     ny, dy = feedback_tf(ctype, vector)
-    char = np.polyadd(np.polymul(A, dy), np.polymul(B, ny))
-    char = np.trim_zeros(char, "f")
-    return np.roots(char) if char.size > 1 else np.zeros(0, complex)
+    ny, dy = np.trim_zeros(np.atleast_1d(ny), "f"), np.trim_zeros(np.atleast_1d(dy), "f")
+    if ny.size == 0:                                   # no feedback: the plant's own poles
+        return np.roots(A) if A.size > 1 else np.zeros(0, complex)
+    loop = ct.feedback(ct.tf(B, A, Ts), ct.tf(ny, dy, Ts))
+    return np.atleast_1d(loop.poles())
 
 
-def check_export(controller: ctl.Controller, plant=None, Ts: float | None = None) -> dict:
-    """All export checks; returns ``{"poles": ..., "loop_poles": ...}``.
+#: Control rates each target can run, from its firmware's timer (firmware/EXPORT.md 1):
+#: (lowest Hz, highest Hz, timer clock Hz: the period must be a whole number of its ticks).
+#: Arduino Uno: Timer1 (16 bit) in CTC mode with prescaler 8 at 16 MHz (2 MHz ticks, TOP at
+#: most 65535: 31 Hz), up to 1 kHz, the rate whose timing budget is measured (PID step 6647
+#: cycles of the 16000 per period, plus the ADC and the stream frame).
+#: F28335: CPU timer 0 (32 bit) at SYSCLK 150 MHz, up to 10 kHz (the ePWM1 carrier: a faster
+#: loop would update the duty cycle more than once per PWM period).
+TARGET_RATES = {"arduino": (31.0, 1000.0, 2e6), "f28335": (1.0, 10000.0, 150e6)}
+
+
+def controller_period(controller: ctl.Controller) -> float:
+    """The sampling period [s] the controller's coefficients were computed for: its ``Ts``
+    (every labkit controller carries one), else the ``h``/``Ts`` of its design record.
+    ExportError when there is none, it is not a positive finite number, or they disagree."""
+    found = []
+    ts = getattr(controller, "Ts", None)
+    if ts is not None:
+        found.append(("Ts", ts))
+    design = controller.design if isinstance(controller.design, dict) else {}
+    for key in ("h", "Ts"):
+        v = design.get(key)
+        if v is not None:
+            found.append((f"design[{key!r}]", v))
+    if not found:
+        raise ExportError(f"the {controller.TYPE} controller has no sampling period (no .Ts, "
+                          "no design['h']): build it with a labkit design function that "
+                          "records Ts")
+    for where, v in found:
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) \
+                or not math.isfinite(v) or v <= 0:
+            raise ExportError(f"the controller's sampling period {where} = {_short(v)} must be a "
+                              "number > 0 [s]")
+    where0, ts0 = found[0]
+    for where, v in found[1:]:
+        if not math.isclose(float(v), float(ts0), rel_tol=1e-9):
+            raise ExportError(
+                f"the {controller.TYPE} coefficients were computed for a sampling period "
+                f"{where} = {float(v):g} s but {where0} = {float(ts0):g} s: redesign at one "
+                "period (discrete coefficients do not carry over)")
+    return float(ts0)
+
+
+def check_rate(Ts: float, target: str) -> int:
+    """``LK_RATE_HZ`` for a period the target can run, or ExportError stating its range."""
+    lo, hi, clock = TARGET_RATES[target]
+    rate = 1.0 / Ts
+    if not lo <= rate <= hi:
+        raise ExportError(f"Ts = {Ts:g} s ({rate:g} Hz) is outside what the {target} firmware "
+                          f"runs: {lo:g} Hz .. {hi:g} Hz (firmware/EXPORT.md section 1)")
+    n = round(rate)
+    if not math.isclose(rate, n, rel_tol=1e-9):
+        raise ExportError(f"Ts = {Ts!r} s is {rate:.9g} Hz: the firmware's LK_RATE_HZ is a whole "
+                          "number of Hz; design at a period of 1/N s")
+    ticks = clock / n
+    if not math.isclose(ticks, round(ticks), rel_tol=0, abs_tol=1e-6):
+        raise ExportError(f"{n} Hz is not a whole number of {target} timer ticks ({clock:g} Hz "
+                          f"/ {n} = {ticks:.6g}): the board would run at another period")
+    return int(n)
+
+
+def check_export(controller: ctl.Controller, plant=None, plant_check: bool = True) -> dict:
+    """All export checks; returns ``{"poles": ..., "loop_poles": ..., "Ts": ...}``.
 
     The float32 vector must pass the firmware's COMMIT check; SS also needs its nominal
-    closed loop stable. With a plant, the closed loop must be stable in double precision
-    (the design) and still with the float32 coefficients (else: rounding breaks it).
+    closed loop stable. The plant is required (``plant_check=False`` skips the loop check
+    on purpose): the closed loop must be stable in double precision (the design) and still
+    with the float32 coefficients (else: rounding breaks it).
     """
+    Ts = controller_period(controller)
     vec = controller.vector()
     try:
         ctl.from_vector(controller.TYPE, vec)
@@ -204,24 +359,32 @@ def check_export(controller: ctl.Controller, plant=None, Ts: float | None = None
             controller.check_loop()
     except ctl.CoefficientError as exc:
         raise ExportError(f"cannot export this {controller.TYPE} controller: {exc}") from None
-    out = {"poles": controller.poles(), "loop_poles": None}
+    out = {"poles": controller.poles(), "loop_poles": None, "Ts": Ts}
     p = plant_dict(plant)
-    if p is not None:
-        if not Ts or Ts <= 0:
-            raise ExportError("a plant needs the sampling period Ts > 0")
-        v64 = controller.vector64 if controller.vector64 is not None else vec
-        lp64 = closed_loop_poles(controller.TYPE, v64, p, Ts)
-        lp32 = closed_loop_poles(controller.TYPE, vec.astype(np.float64), p, Ts)
-        r64 = float(np.max(np.abs(lp64))) if lp64.size else 0.0
-        r32 = float(np.max(np.abs(lp32))) if lp32.size else 0.0
-        if r64 >= 1.0:
-            raise ExportError(f"the closed loop with {p.get('name', 'the plant')} is unstable: "
-                              f"pole radius {r64:.9g} >= 1 (in double precision)")
-        if r32 >= 1.0:
+    if p is None:
+        if plant_check:
             raise ExportError(
-                f"rounding the coefficients to float32 breaks stability of the closed loop: "
-                f"largest pole radius {r64:.9g} in double precision, {r32:.9g} in float32")
-        out["loop_poles"] = lp32
+                "no plant given: export checks the closed loop with the plant the controller "
+                "was designed for (plant=..., the \"plant\" of DESIGN.json); to export without "
+                "that check say so: plant_check=False (python -m labkit export "
+                "--no-plant-check)")
+        return out
+    v64 = controller.vector64 if controller.vector64 is not None else vec
+    lp64 = closed_loop_poles(controller.TYPE, v64, p, Ts)
+    lp32 = closed_loop_poles(controller.TYPE, vec.astype(np.float64), p, Ts)
+    r64 = float(np.max(np.abs(lp64))) if lp64.size else 0.0
+    r32 = float(np.max(np.abs(lp32))) if lp32.size else 0.0
+    if not (math.isfinite(r64) and math.isfinite(r32)):
+        raise ExportError(f"the closed loop with {_c_text(p.get('name', 'the plant'))} has no "
+                          "finite poles (coefficients out of range)")
+    if r64 >= 1.0:
+        raise ExportError(f"the closed loop with {_c_text(p.get('name', 'the plant'))} is "
+                          f"unstable: pole radius {r64:.9g} >= 1 (in double precision)")
+    if r32 >= 1.0:
+        raise ExportError(
+            f"rounding the coefficients to float32 breaks stability of the closed loop: "
+            f"largest pole radius {r64:.9g} in double precision, {r32:.9g} in float32")
+    out["loop_poles"] = lp32
     return out
 
 
@@ -290,58 +453,78 @@ def _array(name: str, size: str, values) -> str:
             + "\n};\n")
 
 
+#: Longest text copied into one comment line of the header.
+MAX_COMMENT = 200
+
+
+def _c_text(text, limit: int = MAX_COMMENT) -> str:
+    """``text`` made safe inside a C block comment: printable ASCII only (anything else,
+    and the backslash, becomes ``<U+XXXX>``), no ``*/`` or ``/*`` (a space goes between),
+    no ``??`` (trigraphs), at most ``limit`` characters (then ``...``)."""
+    out = []
+    for ch in str(text):
+        o = ord(ch)
+        out.append(ch if 0x20 <= o < 0x7F and ch != "\\" else f"<U+{o:04X}>")
+    s = "".join(out)
+    while "*/" in s or "/*" in s or "??" in s:
+        s = s.replace("*/", "* /").replace("/*", "/ *").replace("??", "? ?")
+    return s if len(s) <= limit else s[:limit] + "..."
+
+
+def _value_text(v) -> str:
+    if isinstance(v, (bool, str)) or v is None:
+        return str(v)
+    if isinstance(v, (int, float, np.number)) and not isinstance(v, complex):
+        return _g(v) if isinstance(v, (float, np.floating)) else str(v)
+    if isinstance(v, (list, tuple, np.ndarray)):
+        try:
+            flat = np.asarray(v, dtype=float).ravel()
+            if flat.size <= 64:
+                return "[" + ", ".join(_g(x) for x in flat) + "]"
+        except (TypeError, ValueError, OverflowError):
+            pass
+    try:
+        return json.dumps(v, default=str, sort_keys=True)[:MAX_COMMENT]
+    except (TypeError, ValueError, RecursionError):
+        return type(v).__name__
+
+
 def _design_lines(design: dict) -> list[str]:
     out = []
-    for k in sorted(design):
+    for k in sorted(design, key=str)[:64]:
         v = design[k]
         if v is None:
             continue
-        if isinstance(v, (list, tuple, np.ndarray)):
-            flat = np.asarray(v, dtype=float).ravel()
-            text = "[" + ", ".join(_g(x) for x in flat) + "]"
-        elif isinstance(v, float):
-            text = _g(v)
-        else:
-            text = str(v)
-        out.append(f"{k} = {text}")
+        out.append(_c_text(f"{k} = {_value_text(v)}"))
     return out
 
 
-def _check_period(controller: ctl.Controller, Ts: float) -> None:
-    """Refuse a Ts other than the sampling period the coefficients were computed for (the
-    design's ``h`` or ``Ts``): discrete coefficients run at another rate are another
-    controller."""
-    for key in ("h", "Ts"):
-        designed = controller.design.get(key) if isinstance(controller.design, dict) else None
-        if isinstance(designed, (int, float)) and designed > 0 and not math.isclose(
-                float(designed), float(Ts), rel_tol=1e-9):
-            raise ExportError(
-                f"the {controller.TYPE} coefficients were computed for a sampling period "
-                f"{key} = {designed:g} s but Ts = {Ts:g} s was asked for: redesign at the new "
-                "period (discrete coefficients do not carry over)")
+def header(controller: ctl.Controller, target: str = "arduino", plant=None, notes: str = "",
+           name: str = "labkit_params.h", golden_n: int = GOLDEN_N, seed: int = GOLDEN_SEED,
+           plant_check: bool = True) -> str:
+    """The C header text for ``target`` ("arduino" or "f28335"); see firmware/EXPORT.md.
 
-
-def header(controller: ctl.Controller, target: str = "arduino", plant=None,
-           Ts: float | None = None, notes: str = "", name: str = "labkit_params.h",
-           golden_n: int = GOLDEN_N, seed: int = GOLDEN_SEED) -> str:
-    """The C header text for ``target`` ("arduino" or "f28335"); see firmware/EXPORT.md."""
+    The period is the controller's own (``controller.Ts``; see :func:`controller_period`)
+    and must be one the target runs (:data:`TARGET_RATES`). ``plant`` is required for the
+    closed-loop check unless ``plant_check=False``."""
     if target not in TARGETS:
-        raise ExportError(f"unknown target {target!r}; choose one of {', '.join(TARGETS)}")
+        raise ExportError(f"unknown target {_c_text(target, 40)!r}; choose one of "
+                          f"{', '.join(TARGETS)}")
+    if not isinstance(golden_n, int) or not 4 <= golden_n <= 4096:
+        raise ExportError(f"golden_n must be an integer in 4..4096, got {_short(golden_n)}")
     board, target_macro, target_text = TARGETS[target]
-    if Ts is None:
-        Ts = controller.design.get("h") or 1.0 / board.rate_hz
-    Ts = float(Ts)
-    if not Ts > 0:
-        raise ExportError(f"Ts = {Ts!r} must be > 0")
-    _check_period(controller, Ts)
-    checks = check_export(controller, plant, Ts)
+    checks = check_export(controller, plant, plant_check=plant_check)
+    Ts = checks["Ts"]
+    rate = check_rate(Ts, target)
     vec = controller.vector()
     r, y, u = golden_vectors(controller, board, golden_n, seed, plant=plant, Ts=Ts)
     ctype = controller.TYPE
-    c = ["/* " + f"{name} -- generated by labkit (python -m labkit export); do not edit.",
+    c = ["/* " + _c_text(f"{name} -- generated by labkit (python -m labkit export); do not "
+                         "edit.", 300),
          f"target:     {target_text}"]
     p = plant_dict(plant)
-    c.append("plant:      " + (plant_text(p) if p else "(not given)"))
+    c.append("plant:      " + (_c_text(plant_text(p), 400) if p else
+                               "(not given: closed loop not checked, --no-plant-check)"))
     c.append(f"Ts:         {_g(Ts, 9)} s ({1.0 / Ts:g} Hz)")
     c.append(f"controller: {ctype}, {vec.size} parameters (firmware/PROTOCOL.md section 3)")
     for line in _design_lines(controller.design):
@@ -354,8 +537,8 @@ def header(controller: ctl.Controller, target: str = "arduino", plant=None,
         for i in range(0, len(lp), 4):
             c.append("    " + ", ".join(f"{_g(z)} (|z| {abs(z):.6f})" for z in lp[i:i + 4]))
     if notes:
-        for line in str(notes).splitlines():
-            c.append("notes: " + line)
+        for line in str(notes).splitlines()[:50]:
+            c.append("notes: " + _c_text(line))
     c.append(f"golden vector: {golden_n} samples, seed {seed}, replayed from reset by SELFTEST")
     comment = "\n * ".join(c) + "\n */\n"
     out = [comment,
@@ -365,7 +548,7 @@ def header(controller: ctl.Controller, target: str = "arduino", plant=None,
            f"#define LK_CTRL_TYPE {ctl.TYPE_CODES[ctype]}  /* 0 OPEN, 1 PID, 2 SOS, 3 RST, 4 SS */\n",
            f"#define LK_CTRL_NAME \"{ctype}\"\n",
            f"#define LK_TS {c_float(Ts)}\n",
-           f"#define LK_RATE_HZ {int(round(1.0 / Ts))}\n",
+           f"#define LK_RATE_HZ {rate}\n",
            f"#define LK_PARAMS_N {vec.size}\n",
            f"#define LK_GOLDEN_N {golden_n}\n\n",
            "#ifndef LK_PROGMEM\n#define LK_PROGMEM\n#endif\n\n",
@@ -374,7 +557,9 @@ def header(controller: ctl.Controller, target: str = "arduino", plant=None,
            _array("LK_GOLDEN_Y", "LK_GOLDEN_N", y),
            _array("LK_GOLDEN_U", "LK_GOLDEN_N", u),
            "\n#endif /* LABKIT_PARAMS_H */\n"]
-    return "".join(out)
+    text = "".join(out)
+    text.encode("ascii")                    # every user text went through _c_text
+    return text
 
 
 def _sorted(z) -> list[complex]:
@@ -383,19 +568,48 @@ def _sorted(z) -> list[complex]:
     return sorted((complex(x) for x in z), key=lambda w: (-abs(w), w.real, w.imag))
 
 
-def write_header(controller: ctl.Controller, path, target: str = "arduino", **kw) -> Path:
-    """Write :func:`header` to ``path`` (LF line ends); returns the path."""
-    path = Path(path)
-    if path.is_dir():
-        raise ExportError(f"output {path} is a folder: give the header file name, e.g. "
-                          f"{path / 'labkit_params.h'}")
-    text = header(controller, target=target, name=path.name, **kw)
+def _atomic_write(path: Path, text: str, encoding: str, what: str) -> None:
+    """Write ``text`` to a temporary file beside ``path``, then ``os.replace`` it: an
+    interrupted or failed write leaves the previous file untouched."""
+    tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "w", encoding="ascii", newline="\n") as f:
-            f.write(text)
+        data = text.encode(encoding)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+        tmp = None
+    except UnicodeEncodeError as exc:
+        raise ExportError(f"cannot write the {what} {path}: {exc.reason}") from None
     except OSError as exc:
-        raise ExportError(f"cannot write the header {path}: {exc.strerror or exc}") from None
+        raise ExportError(f"cannot write the {what} {path}: {exc.strerror or exc}") from None
+    finally:
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+
+
+def _output_path(path, what: str, example: str) -> Path:
+    path = Path(path)
+    if path.is_dir():
+        raise ExportError(f"{what} {path} is a folder: give the file name, e.g. "
+                          f"{path / example}")
+    if path.exists() and not path.is_file():
+        raise ExportError(f"{what} {path} is not a regular file")
+    return path
+
+
+def write_header(controller: ctl.Controller, path, target: str = "arduino", **kw) -> Path:
+    """Write :func:`header` to ``path`` (LF line ends, atomically: a failed export leaves an
+    existing header as it was); returns the path."""
+    path = _output_path(path, "output", "labkit_params.h")
+    text = header(controller, target=target, name=path.name, **kw)
+    _atomic_write(path, text, "ascii", "header")
     return path
 
 
@@ -412,76 +626,103 @@ def _json_default(x):
 
 def _jsonable(x):
     try:
-        return json.loads(json.dumps(x, default=_json_default))
-    except (TypeError, ValueError) as exc:
+        return json.loads(json.dumps(x, default=_json_default, allow_nan=True))
+    except (TypeError, ValueError, RecursionError) as exc:
         raise ExportError(f"the design information cannot be saved as JSON: {exc}") from None
 
 
-def design_dict(controller: ctl.Controller, plant=None, Ts: float | None = None,
-                notes: str = "") -> dict:
-    """The DESIGN.json content of a controller (see firmware/EXPORT.md section 3)."""
-    if Ts is None:
-        Ts = controller.design.get("h")
-    if Ts is None or not float(Ts) > 0:
-        raise ExportError("save_design needs the sampling period Ts > 0")
-    _check_period(controller, float(Ts))
+def design_dict(controller: ctl.Controller, plant=None, notes: str = "") -> dict:
+    """The DESIGN.json content of a controller (see firmware/EXPORT.md section 3); ``Ts``
+    is the controller's own period."""
+    Ts = controller_period(controller)
+    if not isinstance(controller.design, dict):
+        raise ExportError(f"controller.design must be a dict, got {type(controller.design).__name__}")
     return {"format": FORMAT, "version": FORMAT_VERSION, "type": controller.TYPE,
-            "vector": [float(v) for v in controller.vector()], "Ts": float(Ts),
+            "vector": [float(v) for v in controller.vector()], "Ts": Ts,
             "vector64": None if controller.vector64 is None
             else [float(v) for v in controller.vector64],
             "plant": plant_dict(plant), "design": _jsonable(controller.design),
             "notes": str(notes)}
 
 
-def save_design(controller: ctl.Controller, path, plant=None, Ts: float | None = None,
-                notes: str = "") -> Path:
-    """Write DESIGN.json for ``controller`` (checked like an export); returns the path."""
-    d = design_dict(controller, plant, Ts, notes)
-    check_export(controller, plant, d["Ts"])
-    path = Path(path)
-    if path.is_dir():
-        raise ExportError(f"design path {path} is a folder: give the file name, e.g. "
-                          f"{path / 'DESIGN.json'}")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "w", encoding="utf-8", newline="\n") as f:
-            json.dump(d, f, indent=2, sort_keys=True)
-            f.write("\n")
-    except OSError as exc:
-        raise ExportError(f"cannot write the design file {path}: {exc.strerror or exc}") from None
+def save_design(controller: ctl.Controller, path, plant=None, notes: str = "") -> Path:
+    """Write DESIGN.json for ``controller`` (checked like an export, atomically; the period
+    is the controller's ``Ts``); returns the path. Without a plant the file is written with
+    ``"plant": null`` and its export then needs ``--no-plant-check``."""
+    d = design_dict(controller, plant, notes)
+    check_export(controller, plant, plant_check=False)
+    path = _output_path(path, "design path", "DESIGN.json")
+    text = json.dumps(d, indent=2, sort_keys=True, allow_nan=False) + "\n"
+    _atomic_write(path, text, "utf-8", "design file")
     return path
 
 
+def _design_error(path, msg):
+    return ExportError(f"{path}: {msg}")
+
+
 def load_design(path) -> tuple[ctl.Controller, dict]:
-    """Read DESIGN.json: (controller rebuilt from its vector, the whole dict)."""
+    """Read DESIGN.json strictly (``labkit.io.read_json``; every field checked): the
+    controller rebuilt from its vector, carrying the file's ``Ts``, and the whole dict."""
     path = Path(path)
     try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ExportError(f"{path}: no such design file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ExportError(f"{path}: not a JSON design file ({exc})") from None
+        d = read_json(path, "design file", max_abs=MAX_COEF)
+    except JsonFileError as exc:
+        if exc.reason.endswith("no such file or folder"):
+            raise ExportError(f"{path}: no such design file") from None
+        raise ExportError(f"{exc} (not a JSON design file)") from None
     if not isinstance(d, dict) or d.get("format") != FORMAT:
-        raise ExportError(f"{path}: not a labkit design (\"format\": \"{FORMAT}\" missing)")
-    if d.get("version") != FORMAT_VERSION:
-        raise ExportError(f"{path}: design format version {d.get('version')!r}; this labkit "
-                          f"reads version {FORMAT_VERSION}")
+        raise _design_error(path, f"not a labkit design (\"format\": \"{FORMAT}\" missing)")
+    if d.get("version") != FORMAT_VERSION or isinstance(d.get("version"), bool):
+        raise _design_error(path, f"design format version {_short(d.get('version'))}; this "
+                            f"labkit reads version {FORMAT_VERSION}")
     for key in ("type", "vector", "Ts"):
         if key not in d:
-            raise ExportError(f"{path}: missing key {key!r}")
+            raise _design_error(path, f"missing key {key!r}")
+    if not isinstance(d["type"], str) or d["type"].upper() not in ctl.TYPE_CODES \
+            or d["type"].upper() == "OPEN":
+        raise _design_error(path, f"\"type\" must be one of PID, SOS, RST, SS, got "
+                            f"{_short(d['type'])}")
+    ts = d["Ts"]
+    if isinstance(ts, bool) or not isinstance(ts, (int, float)) or not ts > 0:
+        raise _design_error(path, f"\"Ts\" must be a period > 0 [s], got {_short(ts)}")
     try:
-        c = ctl.from_vector(d["type"], d["vector"])
-    except ctl.CoefficientError as exc:
-        raise ExportError(f"{path}: {exc}") from None
-    c.design = dict(d.get("design") or {})
-    v64 = d.get("vector64")
-    if v64 is not None and len(v64) == len(d["vector"]):
+        vec = _real_list(d["vector"], "\"vector\"", max_len=256)
+        v64 = d.get("vector64")
+        if v64 is not None:
+            v64 = _real_list(v64, "\"vector64\"", max_len=256)
+            if len(v64) != len(vec):
+                raise ExportError(f"\"vector64\" has {len(v64)} values, \"vector\" {len(vec)}")
+        design = d.get("design")
+        if design is None:
+            design = {}
+        if not isinstance(design, dict):
+            raise ExportError(f"\"design\" must be an object, got a {type(design).__name__}")
+        notes = d.get("notes", "")
+        if notes is None:
+            notes = ""
+        if not isinstance(notes, str):
+            raise ExportError(f"\"notes\" must be a string, got a {type(notes).__name__}")
+        d["plant"] = plant_dict(d.get("plant"))
+    except ExportError as exc:
+        raise _design_error(path, str(exc)) from None
+    try:
+        c = ctl.from_vector(d["type"], vec)
+    except (ctl.CoefficientError, ValueError, IndexError) as exc:
+        raise _design_error(path, f"\"vector\": {exc}") from None
+    c.design = dict(design)
+    try:
+        c.Ts = float(ts)
+    except AttributeError:               # a controller class whose Ts is read-only
+        pass
+    if v64 is not None:
         c.vector64 = np.asarray(v64, dtype=np.float64)
     return c, d
 
 
-def export_design_file(design_path, target: str, out_path) -> Path:
-    """``python -m labkit export``: DESIGN.json -> header."""
+def export_design_file(design_path, target: str, out_path, plant_check: bool = True) -> Path:
+    """``python -m labkit export``: DESIGN.json -> header (refused without the design's
+    plant unless ``plant_check=False``)."""
     c, d = load_design(design_path)
-    return write_header(c, out_path, target=target, plant=d.get("plant"), Ts=d["Ts"],
-                        notes=d.get("notes", ""))
+    return write_header(c, out_path, target=target, plant=d.get("plant"),
+                        notes=d.get("notes", ""), plant_check=plant_check)

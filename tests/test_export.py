@@ -21,7 +21,17 @@ def _pi():
     return PID.from_gains(0.3335, 0.21, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0)
 
 
+def _period(c, Ts=1e-3):
+    """The controller with its period (the design functions of labkit set it)."""
+    c.Ts = Ts
+    return c
+
+
 def _designs():
+    return {k: _period(c) for k, c in _raw_designs().items()}
+
+
+def _raw_designs():
     return {
         "PID": PID.from_gains(1.0, 0.5, 0.02, 10.0, 1e-3, umin=0.0, umax=5.0,
                               aw="back-calculation", Tt=0.05),
@@ -55,8 +65,9 @@ def test_c_float_literals():
 @pytest.mark.parametrize("ctype", ["PID", "SOS", "RST", "SS"])
 def test_header_literals_golden_and_reproducible(ctype):
     c = _designs()[ctype]
-    text = export.header(c, target="arduino", Ts=1e-3)
-    assert text == export.header(c.copy(), target="arduino", Ts=1e-3)  # same bytes
+    text = export.header(c, target="arduino", plant_check=False)
+    assert text == export.header(_period(c.copy()), target="arduino",
+                                 plant_check=False)                    # same bytes
     assert not re.search(r"20\d\d-\d\d|\d\d:\d\d:\d\d", text)          # no timestamps
     arr = _arrays(text)
     assert set(arr) == {"LK_PARAMS", "LK_GOLDEN_R", "LK_GOLDEN_Y", "LK_GOLDEN_U"}
@@ -78,8 +89,8 @@ def test_header_literals_golden_and_reproducible(ctype):
 
 def test_targets_differ_only_where_documented():
     c = _pi()
-    a = export.header(c, target="arduino", plant=PLANT, Ts=1e-3)
-    f = export.header(c, target="f28335", plant=PLANT, Ts=1e-3)
+    a = export.header(c, target="arduino", plant=PLANT)
+    f = export.header(c, target="f28335", plant=PLANT)
     assert "#define LK_TARGET_ARDUINO 1" in a and "#define LK_TARGET_F28335 1" in f
     ga, gf = _arrays(a)["LK_GOLDEN_R"], _arrays(f)["LK_GOLDEN_R"]
     assert max(float(x[:-1]) for x in gf) <= 3.0 < max(float(x[:-1]) for x in ga) + 3.0
@@ -89,7 +100,7 @@ def test_targets_differ_only_where_documented():
 
 
 def test_comment_block_states_plant_ts_poles_design():
-    text = export.header(_pi(), plant=PLANT, Ts=1e-3, notes="cancellation PI")
+    text = export.header(_pi(), plant=PLANT, notes="cancellation PI")
     head = text.split("*/")[0]
     assert "plant:      G(s) = (1.2592) / (0.21 s + 1)" in head
     assert "Ts:         0.001 s (1000 Hz)" in head
@@ -108,20 +119,20 @@ def test_refuses_when_float32_rounding_breaks_stability():
         SS([[1.0 - 1e-9]], [1.0], [1.0], [0.5], 0.1, [0.0], -1.0, 1.0)
     # closed loop with G(z) = 1/(z - 1.5) and P gain 0.5 + 1e-9: pole 1 - 1e-9 in double,
     # exactly 1 once kp is rounded to float32 (0.5)
-    p = PID(0.5 + 1e-9, 0.0, 0.0, 0.0, 0.0, -10.0, 10.0, 0)
+    p = _period(PID(0.5 + 1e-9, 0.0, 0.0, 0.0, 0.0, -10.0, 10.0, 0))
     plant = {"num": [1.0], "den": [1.0, -1.5], "dt": 1e-3}
     with pytest.raises(ExportError, match="rounding the coefficients to float32 breaks"):
-        export.header(p, plant=plant, Ts=1e-3)
+        export.header(p, plant=plant)
     with pytest.raises(ExportError, match="unstable"):
-        export.header(PID(0.4, 0, 0, 0, 0, -10, 10, 0), plant=plant, Ts=1e-3)
-    export.header(PID(0.6, 0, 0, 0, 0, -10, 10, 0), plant=plant, Ts=1e-3)  # pole 0.9: ok
+        export.header(_period(PID(0.4, 0, 0, 0, 0, -10, 10, 0)), plant=plant)
+    export.header(_period(PID(0.6, 0, 0, 0, 0, -10, 10, 0)), plant=plant)  # pole 0.9: ok
 
 
 def test_refuses_ss_with_unstable_loop():
     c = SS([[0.9, 0.1], [0.0, 0.8]], [0.0, 0.1], [1.0, 0.0], [-5.0, 0.0], 0.01, [0.5, 0.3],
            0.0, 5.0)                                     # observer fine, feedback not
     with pytest.raises(ExportError, match="closed loop"):
-        export.header(c)
+        export.header(_period(c), plant_check=False)
 
 
 def test_header_compiles_as_c99(tmp_path):
@@ -129,7 +140,7 @@ def test_header_compiles_as_c99(tmp_path):
     if gcc is None:
         pytest.skip("gcc not installed")
     for ctype, c in _designs().items():
-        export.write_header(c, tmp_path / "labkit_params.h", Ts=1e-3)
+        export.write_header(c, tmp_path / "labkit_params.h", plant_check=False)
         (tmp_path / "t.c").write_text(
             '#include <stdio.h>\n#include "labkit_params.h"\n'
             "int main(void) { int i; for (i = 0; i < LK_PARAMS_N; i++) "
@@ -163,39 +174,40 @@ def test_cli_export(tmp_path, capsys):
     import control as ct
 
     c = _designs()["SOS"]
-    js = export.save_design(c, tmp_path / "D.json", plant=ct.tf(*PLANT, name="G"), Ts=1e-3)
+    js = export.save_design(c, tmp_path / "D.json", plant=ct.tf(*PLANT, name="G"))
     out = tmp_path / "f.h"
     assert cli.main(["export", str(js), "--target", "f28335", "-o", str(out)]) == 0
     assert "wrote" in capsys.readouterr().out
-    expect = export.header(c, target="f28335", plant=PLANT, Ts=1e-3, name="f.h")
+    expect = export.header(c, target="f28335", plant=PLANT, name="f.h")
     assert out.read_text() == expect
     (tmp_path / "broken.json").write_text("{nope")
     assert cli.main(["export", str(tmp_path / "broken.json"), "--target", "arduino",
-                     "-o", str(out)]) == 1
+                     "-o", str(out)]) == 2
     assert "not a JSON design file" in capsys.readouterr().err
     # -o a folder, or a path under a file: a clear error naming it, no traceback
-    assert cli.main(["export", str(js), "--target", "arduino", "-o", str(tmp_path)]) == 1
+    assert cli.main(["export", str(js), "--target", "arduino", "-o", str(tmp_path)]) == 2
     assert f"output {tmp_path} is a folder" in capsys.readouterr().err
     assert cli.main(["export", str(js), "--target", "arduino",
-                     "-o", str(out / "x.h")]) == 1
+                     "-o", str(out / "x.h")]) == 2
     assert f"cannot write the header {out / 'x.h'}" in capsys.readouterr().err
     with pytest.raises(export.ExportError, match="is a folder"):
-        export.save_design(c, tmp_path, Ts=1e-3)
+        export.save_design(c, tmp_path)
 
 
 def test_refuses_a_period_other_than_the_designed_one(tmp_path, capsys):
     c = _pi()                                   # designed with h = 1 ms
     assert c.design["h"] == 1e-3
-    with pytest.raises(ExportError, match="h = 0.001 s but Ts = 0.002 s"):
-        export.header(c, target="arduino", plant=PLANT, Ts=2e-3)
-    with pytest.raises(ExportError, match="redesign at the new period"):
-        export.save_design(c, tmp_path / "x.json", plant=PLANT, Ts=2e-3)
-    # a DESIGN.json whose Ts was edited by hand is refused by the CLI, exit 1
-    js = export.save_design(c, tmp_path / "pi.json", plant=PLANT)
+    c.Ts = 2e-3                                 # a period that is not the design's
+    with pytest.raises(ExportError, match=r"design\['h'\] = 0.001 s but Ts = 0.002 s"):
+        export.header(c, target="arduino", plant=PLANT)
+    with pytest.raises(ExportError, match="redesign at one period"):
+        export.save_design(c, tmp_path / "x.json", plant=PLANT)
+    # a DESIGN.json whose Ts was edited by hand is refused by the CLI, exit 2
+    js = export.save_design(_pi(), tmp_path / "pi.json", plant=PLANT)
     d = json.loads(js.read_text())
     d["Ts"] = 2e-3
     js.write_text(json.dumps(d))
     assert cli.main(["export", str(js), "--target", "arduino", "-o",
-                     str(tmp_path / "pi.h")]) == 1
-    assert "computed for a sampling period h = 0.001 s" in capsys.readouterr().err
+                     str(tmp_path / "pi.h")]) == 2
+    assert "computed for a sampling period design['h'] = 0.001 s" in capsys.readouterr().err
     assert not (tmp_path / "pi.h").exists()

@@ -1,4 +1,11 @@
-"""``python -m labkit export DESIGN.json --target arduino|f28335 -o FILE.h``."""
+"""``python -m labkit export DESIGN.json --target arduino|f28335 -o FILE.h``.
+
+The period is the design's ``Ts`` (no option sets it: discrete coefficients belong to their
+period) and must be one the target runs (firmware/EXPORT.md section 1). The closed loop is
+checked with the design's ``plant``; a design without one is refused unless
+``--no-plant-check``. The header is written atomically: a refused or failed export leaves an
+existing FILE.h as it was.
+"""
 
 from __future__ import annotations
 
@@ -11,15 +18,19 @@ def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("design", help="DESIGN.json written by labkit.export.save_design "
                                   "(format: firmware/EXPORT.md)")
     p.add_argument("--target", choices=["arduino", "f28335"], required=True)
-    p.add_argument("-o", "--output", default="labkit_params.h",
-                   help="header to write (default: labkit_params.h)")
+    p.add_argument("-o", "--output", default="labkit_params.h", help="header to write")
+    p.add_argument("--no-plant-check", action="store_true",
+                   help="export even though DESIGN.json has no plant (the closed loop is "
+                        "then not checked)")
 
 
 def run(args) -> int:
     from labkit.export import export_design_file, load_design
 
-    path = export_design_file(args.design, args.target, args.output)
-    c, _ = load_design(args.design)
+    path = export_design_file(args.design, args.target, args.output,
+                              plant_check=not args.no_plant_check)
+    c, d = load_design(args.design)
+    checked = "closed loop checked" if d.get("plant") else "closed loop NOT checked"
     print(f"wrote {path} ({c.TYPE} controller, {c.vector().size} parameters, "
-          f"target {args.target})")
+          f"target {args.target}, Ts {d['Ts']:g} s, {checked})")
     return 0
