@@ -288,9 +288,10 @@ def closed_loop_poles(ctype: str, vector, plant: dict, Ts: float) -> np.ndarray:
 #: Arduino Uno: Timer1 (16 bit) in CTC mode with prescaler 8 at 16 MHz (2 MHz ticks, TOP at
 #: most 65535: 31 Hz), up to 1 kHz, the rate whose timing budget is measured (PID step 6647
 #: cycles of the 16000 per period, plus the ADC and the stream frame).
-#: F28335: CPU timer 0 (32 bit) at SYSCLK 150 MHz, up to 10 kHz (the ePWM1 carrier: a faster
-#: loop would update the duty cycle more than once per PWM period).
-TARGET_RATES = {"arduino": (31.0, 1000.0, 2e6), "f28335": (1.0, 10000.0, 150e6)}
+#: F28335: CPU timer 0 (32 bit) at SYSCLK 150 MHz, 1 Hz up to 20 kHz (seed 002 eq. 6 runs
+#: its RST loop at 20 kSPS; above, the ePWM1 carrier of 10 kHz would hold one duty cycle
+#: over more than two control periods).
+TARGET_RATES = {"arduino": (31.0, 1000.0, 2e6), "f28335": (1.0, 20000.0, 150e6)}
 
 
 def controller_period(controller: ctl.Controller) -> float:
@@ -670,7 +671,8 @@ def load_design(path) -> tuple[ctl.Controller, dict]:
     except JsonFileError as exc:
         if exc.reason.endswith("no such file or folder"):
             raise ExportError(f"{path}: no such design file") from None
-        raise ExportError(f"{exc} (not a JSON design file)") from None
+        bad = exc.reason.startswith(("not valid JSON", "design file is not UTF-8", "empty"))
+        raise ExportError(f"{exc}{' (not a JSON design file)' if bad else ''}") from None
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise _design_error(path, f"not a labkit design (\"format\": \"{FORMAT}\" missing)")
     if d.get("version") != FORMAT_VERSION or isinstance(d.get("version"), bool):

@@ -211,3 +211,196 @@ def test_refuses_a_period_other_than_the_designed_one(tmp_path, capsys):
                      str(tmp_path / "pi.h")]) == 2
     assert "computed for a sampling period design['h'] = 0.001 s" in capsys.readouterr().err
     assert not (tmp_path / "pi.h").exists()
+
+
+# ------------------------------------------------------------------ safe export (issue 12) --
+
+def test_header_takes_no_period_argument():
+    import inspect
+
+    for fn in (export.header, export.save_design, export.design_dict, export.check_export):
+        assert "Ts" not in inspect.signature(fn).parameters, fn.__name__
+    c = _pi()
+    with pytest.raises(TypeError):
+        export.header(c, plant=PLANT, Ts=1e-3)
+    bare = PID(0.5, 0, 0, 0, 0, -1, 1, 0)                # no Ts, no design record
+    with pytest.raises(ExportError, match="no sampling period"):
+        export.header(bare, plant_check=False)
+
+
+@pytest.mark.parametrize("Ts, msg", [
+    (1.0, "outside what the arduino firmware runs: 31 Hz .. 1000 Hz"),
+    (1e-9, "outside"), (1e-4, "outside"),
+    (1 / 300, "not a whole number of arduino timer ticks"),
+    (0.0015, "whole number of Hz"),
+])
+def test_refuses_periods_the_target_cannot_run(Ts, msg):
+    c = _period(PID(0.5, 0, 0, 0, 0, -1, 1, 0), Ts)
+    with pytest.raises(ExportError, match=msg):
+        export.header(c, target="arduino", plant_check=False)
+
+
+def test_period_range_per_target():
+    assert "#define LK_RATE_HZ 50\n" in export.header(
+        _period(PID(0.5, 0, 0, 0, 0, -1, 1, 0), 0.02), target="arduino", plant_check=False)
+    f = export.header(_period(PID(0.5, 0, 0, 0, 0, -1, 1, 0), 50e-6), target="f28335",
+                      plant_check=False)                   # seed 002 eq. 6: 20 kSPS
+    assert "#define LK_RATE_HZ 20000\n" in f
+    with pytest.raises(ExportError, match="outside what the arduino firmware runs"):
+        export.header(_period(PID(0.5, 0, 0, 0, 0, -1, 1, 0), 50e-6), target="arduino",
+                      plant_check=False)
+    with pytest.raises(ExportError, match="1 Hz .. 20000 Hz"):
+        export.header(_period(PID(0.5, 0, 0, 0, 0, -1, 1, 0), 2.0), target="f28335",
+                      plant_check=False)
+
+
+def test_export_without_plant_is_refused_unless_asked(tmp_path, capsys):
+    c = _pi()
+    with pytest.raises(ExportError, match="no plant given.*--no-plant-check"):
+        export.header(c)
+    js = export.save_design(c, tmp_path / "D.json")             # plant null
+    assert json.loads(js.read_text())["plant"] is None
+    out = tmp_path / "p.h"
+    assert cli.main(["export", str(js), "--target", "arduino", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "no plant given" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+    assert cli.main(["export", str(js), "--target", "arduino", "-o", str(out),
+                     "--no-plant-check"]) == 0
+    assert "closed loop NOT checked" in capsys.readouterr().out
+    assert "plant:      (not given" in out.read_text()
+
+
+def test_unstable_gain_without_plant_is_caught_with_it(tmp_path):
+    hot = PID.from_gains(1e4, 0.21, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0)
+    with pytest.raises(ExportError, match="unstable"):
+        export.header(hot, plant=PLANT)
+    export.header(hot, plant_check=False)             # only when asked for
+
+
+BAD_PLANTS = {
+    "nan": ({"num": [float("nan")], "den": [1, 1]}, "not a finite number"),
+    "inf": ({"num": [1], "den": [float("inf"), 1]}, "not a finite number"),
+    "string": ({"num": ["1"], "den": [1, 1]}, "'1' is not a number"),
+    "bool": ({"num": [True], "den": [1, 1]}, "True is not a number"),
+    "nested": ({"num": [[1]], "den": [1, 1]}, "is not a number"),
+    "zero_den": ({"num": [1], "den": [0, 0]}, "denominator is zero"),
+    "zero_num": ({"num": [0.0], "den": [1, 1]}, "numerator is zero"),
+    "improper": ({"num": [1, 2, 3], "den": [1, 1]}, "improper"),
+    "empty": ({"num": [], "den": [1, 1]}, "non-empty list"),
+    "no_den": ({"num": [1]}, "needs 'num' and 'den'"),
+    "bad_dt": ({"num": [1], "den": [1, 1], "dt": -1}, "plant dt"),
+    "dt_string": ({"num": [1], "den": [1, 1], "dt": "1ms"}, "plant dt"),
+    "huge": ({"num": [1e300], "den": [1, 1]}, "magnitude"),
+    "long": ({"num": [1], "den": [1.0] * 40}, "at most 13"),
+    "name": ({"num": [1], "den": [1, 1], "name": ["G"]}, "plant name"),
+    "list": ([1, 2, 3], "cannot use"),
+    "string_plant": ("G", "cannot use"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_PLANTS))
+def test_every_malformed_plant_is_a_clear_error(case, tmp_path):
+    plant, msg = BAD_PLANTS[case]
+    with pytest.raises(ExportError, match=msg):
+        export.header(_pi(), plant=plant)
+    js = export.save_design(_pi(), tmp_path / "D.json", plant=PLANT)
+    d = json.loads(js.read_text())
+    d["plant"] = plant
+    js.write_text(json.dumps(d))
+    with pytest.raises(ExportError, match=msg + "|NaN is not|Infinity is not|out of range"):
+        export.load_design(js)
+
+
+@pytest.mark.parametrize("edit, msg", [
+    (lambda d: d.update(design=[1, 2]), "\"design\" must be an object"),
+    (lambda d: d.update(notes=["x"]), "\"notes\" must be a string"),
+    (lambda d: d.update(type="PIDX"), "\"type\" must be one of"),
+    (lambda d: d.update(type=1), "\"type\" must be one of"),
+    (lambda d: d.update(Ts=0), "\"Ts\" must be a period > 0"),
+    (lambda d: d.update(Ts="0.001"), "\"Ts\" must be a period > 0"),
+    (lambda d: d.update(vector=["a"] * 8), "'a' is not a number"),
+    (lambda d: d.update(vector=[0.1] * 3), "vector"),
+    (lambda d: d.update(vector64=[0.1] * 3), "vector64"),
+    (lambda d: d.update(version=True), "format version"),
+    (lambda d: d.pop("Ts"), "missing key 'Ts'"),
+])
+def test_malformed_design_json_is_a_clear_error(edit, msg, tmp_path):
+    js = export.save_design(_pi(), tmp_path / "D.json", plant=PLANT)
+    d = json.loads(js.read_text())
+    edit(d)
+    js.write_text(json.dumps(d))
+    with pytest.raises(ExportError, match=msg) as exc:
+        export.load_design(js)
+    assert str(js) in str(exc.value)
+
+
+@pytest.mark.parametrize("text, msg", [
+    ('{"format": "labkit-design", "Ts": 1e999}', "out of range"),
+    ('{"format": "labkit-design", "Ts": NaN}', "NaN is not a number"),
+    ('{"format": "labkit-design", "version": ' + "9" * 5000 + "}", "5000 digits"),
+    ("[" * 100000 + "]" * 100000, "nested 100000 levels"),
+    ('{"format": "labkit-design", "format": "x"}', "appears twice"),
+])
+def test_hostile_json_is_a_clear_error(text, msg, tmp_path):
+    js = tmp_path / "D.json"
+    js.write_text(text)
+    with pytest.raises(ExportError, match=msg):
+        export.load_design(js)
+
+
+def test_failed_export_leaves_the_existing_header(tmp_path, capsys):
+    out = tmp_path / "labkit_params.h"
+    good = export.write_header(_pi(), out, plant=PLANT)
+    before = good.read_bytes()
+    hot = PID.from_gains(1e4, 0.21, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0)
+    with pytest.raises(ExportError):
+        export.write_header(hot, out, plant=PLANT)
+    assert out.read_bytes() == before
+    js = export.save_design(_pi(), tmp_path / "D.json", plant=PLANT, notes="caf\u00e9 */ x")
+    assert cli.main(["export", str(js), "--target", "arduino", "-o", str(out)]) == 0
+    assert "caf<U+00E9> * / x" in out.read_text(encoding="ascii")
+    d = json.loads(js.read_text())
+    d["plant"]["den"] = [0, 0]
+    js.write_text(json.dumps(d))
+    kept = out.read_bytes()
+    assert cli.main(["export", str(js), "--target", "arduino", "-o", str(out)]) == 2
+    assert out.read_bytes() == kept
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no temp left
+
+
+def test_injection_into_comments_cannot_escape(tmp_path):
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        pytest.skip("gcc not installed")
+    c = _pi()
+    c.design["x */ int injected = 1; /* y"] = "*/ int injected2 = 2; /*"
+    c.design["trigraph"] = "end ??/"
+    plant = {"num": [1.2592], "den": [0.21, 1.0], "name": "G*/int g;/*"}
+    notes = "line */ int injected3;\n/* nested\n\x1b[31m\x00 tab\t \\\n\u00e9\u2603"
+    out = export.write_header(c, tmp_path / "labkit_params.h", plant=plant, notes=notes)
+    text = out.read_text(encoding="ascii")
+    comment, rest = text.split("\n */\n", 1)
+    assert "*/" not in comment and "/*" not in comment[2:] and "??" not in comment
+    assert "injected" not in rest
+    (tmp_path / "t.c").write_text(
+        '#include "labkit_params.h"\nint main(void) { return LK_PARAMS_N != 8; }\n'
+        "int injected, injected2, injected3, g;\n")          # would clash if declared above
+    subprocess.run([gcc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-o",
+                    str(tmp_path / "t"), str(tmp_path / "t.c")], check=True)
+    assert subprocess.run([str(tmp_path / "t")]).returncode == 0
+
+
+def test_loop_poles_are_those_of_python_control_feedback():
+    import control as ct
+
+    c = _pi()
+    Bz, Az = export._plant_z(export.plant_dict(PLANT), 1e-3)
+    ny, dy = export.feedback_tf("PID", c.vector().astype(float))
+    expect = np.sort_complex(ct.feedback(ct.tf(Bz, Az, 1e-3), ct.tf(ny, dy, 1e-3)).poles())
+    got = np.sort_complex(export.check_export(c, PLANT)["loop_poles"])
+    np.testing.assert_allclose(got, expect, rtol=1e-12)
+    # the cancellation PI: the plant pole exp(-Ts/tau) and 1 - Kp K Ts / tau
+    np.testing.assert_allclose(sorted(abs(got)), sorted([np.exp(-1e-3 / 0.21),
+                                                         1 - 0.3335 * 1.2592 * 1e-3 / 0.21]),
+                               rtol=1e-4)
