@@ -277,3 +277,171 @@ def test_real_tclab_loads(tclab_csv):
     assert cap.names == ["T1", "T2", "Q1", "Q2"] and len(cap) == 901
     assert cap["Q1"][0] == 50.0 and cap.units["T1"] == "degC"
     assert json.dumps(cap.meta) == "{}"
+
+
+# ----------------------------------------------------- the one strict reader (issue 12) ----
+
+@pytest.mark.parametrize("head, scale", [("t [ms]", 1e-3), ("t [us]", 1e-6), ("t (s)", 1.0),
+                                         ("time_ms", 1e-3), ("t [\u00b5s]", 1e-6),
+                                         ("Time", 1.0), ("t_us", 1e-6)])
+def test_time_units_are_converted_to_seconds(tmp_path, head, scale):
+    p = tmp_path / "u.csv"
+    p.write_text(f"{head},y\n" + "".join(f"{k},{k * k}\n" for k in range(10)), encoding="utf-8")
+    cap = load(p)
+    np.testing.assert_allclose(cap.t, np.arange(10) * scale, rtol=1e-15)
+    assert cap.units["t"] == "s"
+    if scale != 1.0:
+        assert cap.meta["time_unit"]["seconds_per_unit"] == scale
+
+
+@pytest.mark.parametrize("head, msg", [("t [Hz]", "frequency axis"), ("t [h]", "not a time unit"),
+                                       ("t [V]", "not a time unit"),
+                                       ("t_ms [s]", "says ms in its name and s")])
+def test_unknown_time_units_are_refused(tmp_path, head, msg):
+    p = tmp_path / "u.csv"
+    p.write_text(f"{head},y\n0,1\n1,2\n")
+    with pytest.raises(CaptureFormatError, match=msg) as exc:
+        load(p)
+    assert exc.value.line == 1
+
+
+def test_a_log_units_line_in_ms_is_honoured(tmp_path):
+    p = tmp_path / "log.csv"
+    p.write_text('# labkit-log v1\n# meta: {}\n# units: {"t": "ms"}\nt,y\n0,1\n5,2\n')
+    assert load(p).t[-1] == pytest.approx(5e-3)
+
+
+def _tek_edit_header(folder, name, key, value):
+    p = folder / name
+    lines = p.read_text().splitlines(keepends=True)
+    for i, ln in enumerate(lines):
+        if ln.startswith(key + ","):
+            f = ln.split(",")
+            f[1] = value
+            lines[i] = ",".join(f)
+    p.write_text("".join(lines))
+
+
+def test_tektronix_horizontal_units(tmp_path):
+    folder, t, _ = _tek_folder(tmp_path)
+    _tek_edit_header(folder, "F0002CH2.CSV", "Horizontal Units", "Hz")
+    for target in (folder / "F0002CH2.CSV", folder):
+        with pytest.raises(CaptureFormatError, match="Hz: a frequency axis .*FFT") as exc:
+            load(target)
+        assert "F0002CH2.CSV" in str(exc.value)
+    folder2, _, _ = _tek_folder(tmp_path / "b")
+    _tek_edit_header(folder2, "F0002CH1.CSV", "Horizontal Units", "ms")
+    cap = load(folder2 / "F0002CH1.CSV")
+    np.testing.assert_allclose(cap.t, t * 1e-3, rtol=1e-9, atol=1e-15)
+    assert cap.meta["CH1"]["time_unit"]["file"] == "ms"
+
+
+def test_torn_last_row_of_a_log_is_dropped_with_a_warning(tmp_path):
+    from labkit.io import CaptureWarning
+
+    p = tmp_path / "run.csv"
+    with LogWriter(p, ["u", "y"]) as log:
+        for k in range(1503):
+            log.append(k * 1e-3, 0.5, k * 0.01)
+    good = p.read_bytes()
+    for torn in (b"1.503,0.5", b"1.503,0.", b"1.5", b"1.503,0.5,15.0"):
+        p.write_bytes(good + torn)
+        with pytest.warns(CaptureWarning, match="line 1508: torn last row dropped"):
+            cap = load(p)
+        assert len(cap) == 1503 and cap["y"][-1] == pytest.approx(15.02)
+        assert cap.meta["torn_last_row"]["line"] == 1508
+    p.write_bytes(good[:-1])                        # a complete row lost only its line end
+    with pytest.warns(CaptureWarning):
+        assert len(load(p)) == 1502
+    p.write_bytes(good + b"1.503,0.5\n")           # a short row that ended: not torn
+    with pytest.raises(CaptureFormatError, match="truncated row"):
+        load(p)
+
+
+def test_torn_last_row_of_a_plain_csv(tmp_path):
+    from labkit.io import CaptureWarning
+
+    p = tmp_path / "t.csv"
+    p.write_text("t,y\n0,1\n0.1,2\n0.2,")
+    with pytest.warns(CaptureWarning, match="line 4"):
+        assert len(load(p)) == 2
+    p.write_text("t,y\n0,1\n0.1,2\n0.2,3")         # no final line break but complete: kept
+    assert len(load(p)) == 3
+
+
+def test_special_files_are_refused_without_blocking(tmp_path):
+    import os
+
+    fifo = tmp_path / "fifo.csv"
+    os.mkfifo(fifo)
+    with pytest.raises(CaptureFormatError, match="FIFO"):
+        load(fifo)
+    loop = tmp_path / "loop.csv"
+    loop.symlink_to(loop)
+    with pytest.raises(CaptureFormatError, match="symbolic link loop"):
+        load(loop)
+    dang = tmp_path / "dang.csv"
+    dang.symlink_to(tmp_path / "nowhere.csv")
+    with pytest.raises(CaptureFormatError, match="dangling symbolic link"):
+        load(dang)
+    with pytest.raises(CaptureFormatError, match="character device"):
+        load("/dev/null")
+    good = tmp_path / "good.csv"
+    good.write_text("t,y\n0,1\n1,2\n")
+    link = tmp_path / "link.csv"
+    link.symlink_to(good)
+    assert len(load(link)) == 2                      # a link to a file is fine
+
+
+def test_size_and_row_limits(tmp_path, monkeypatch):
+    from labkit.io import capture
+
+    p = tmp_path / "big.csv"
+    p.write_text("t,y\n" + "".join(f"{k},{k}\n" for k in range(1000)))
+    monkeypatch.setattr(capture, "MAX_FILE_BYTES", 1000)
+    with pytest.raises(CaptureFormatError, match="larger than the"):
+        load(p)
+    monkeypatch.setattr(capture, "MAX_FILE_BYTES", 1 << 20)
+    monkeypatch.setattr(capture, "MAX_ROWS", 999)
+    with pytest.raises(CaptureFormatError, match="1000 data rows: more than the 999"):
+        load(p)
+
+
+@pytest.mark.parametrize("value", ["1e13", "-2e300", "1e400"])
+def test_huge_values_are_refused(tmp_path, value):
+    p = tmp_path / "h.csv"
+    p.write_text(f"t,y\n0,1\n0.1,{value}\n")
+    with pytest.raises(CaptureFormatError, match="out of range|NaN/Inf") as exc:
+        load(p)
+    assert exc.value.line == 3
+
+
+def test_columns_reads_only_the_named_channels(tmp_path):
+    p = tmp_path / "notes.csv"
+    p.write_text("t,u,note,y\n0,0,start,1\n0.1,1,,2\n")
+    with pytest.raises(CaptureFormatError, match="'start' is not a number"):
+        load(p)
+    cap = load(p, columns=["u", "y"])
+    assert cap.names == ["u", "y"] and cap["y"].tolist() == [1.0, 2.0]
+    with pytest.raises(CaptureFormatError, match="no column 'z'"):
+        load(p, columns=["z"])
+
+
+def test_read_json_is_strict(tmp_path):
+    from labkit.io import JsonFileError, read_json
+
+    p = tmp_path / "m.json"
+    for text, msg in [("{", "not valid JSON"), ('{"a": NaN}', "NaN"),
+                      ('{"a": 1e999}', "out of range"), ('{"a": 1e300}', "out of range"),
+                      ("[" * 50 + "]" * 50, "nested 50 levels"),
+                      ('{"a": ' + "1" * 5000 + "}", "5000 digits"),
+                      ('{"a": 1, "a": 2}', "appears twice"), ("", "empty")]:
+        p.write_text(text)
+        with pytest.raises(JsonFileError, match=msg) as exc:
+            read_json(p, "model file")
+        assert str(p) in str(exc.value)
+    p.write_text('{"num": [1.0], "den": [1, 2]}')
+    assert read_json(p) == {"num": [1.0], "den": [1, 2]}
+    p.write_bytes(b'{"a": "\xff"}')
+    with pytest.raises(JsonFileError, match="not UTF-8"):
+        read_json(p, "model file")
