@@ -104,3 +104,81 @@ def test_default_channel_without_a_step_names_the_other_channels(tmp_path):
     assert p.returncode == 2 and "by default" not in p.stderr
     p = _run("metrics", f, "--channel", "y2", "--t0", "0.2", "--json")
     assert p.returncode == 0 and json.loads(p.stdout)["yinf"] == pytest.approx(2.0)
+
+
+def test_negative_t0_and_defaults_in_help(tmp_path):
+    import numpy as np
+
+    t = np.linspace(-0.1, 1, 1101)
+    y = np.where(t < -1e-3, 0, 1 - np.exp(-np.clip(t + 1e-3, 0, None) / 0.1))
+    f = tmp_path / "step.csv"
+    f.write_text("t,y\n" + "".join(f"{float(a)!r},{float(b)!r}\n" for a, b in zip(t, y)))
+    a = _run("metrics", f, "--t0", "-1e-3", "--json")
+    b = _run("metrics", f, "--t0=-1e-3", "--json")
+    assert a.returncode == 0, a.stderr
+    assert json.loads(a.stdout) == json.loads(b.stdout)
+    assert json.loads(a.stdout)["t0"] == -1e-3
+    h = _run("metrics", "--help")
+    assert h.returncode == 0 and "(default: 0.05)" in h.stdout and "(default: 0.0)" in h.stdout
+    h = _run("identify", "--help")
+    assert "(default: 1.0)" in h.stdout and "(default: 1.5)" in h.stdout
+
+
+def test_time_in_ms_gives_figures_in_seconds(tmp_path):
+    import numpy as np
+
+    t = np.linspace(-100, 1000, 1101)                        # ms
+    y = np.where(t < 0, 0, 1 - np.exp(-np.clip(t, 0, None) / 100.0))
+    f = tmp_path / "ms.csv"
+    f.write_text("t [ms],y\n" + "".join(f"{float(a)!r},{float(b)!r}\n" for a, b in zip(t, y)))
+    p = _run("metrics", f, "--json")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert out["rise_time"] == pytest.approx(0.1 * np.log(9), rel=3e-3)   # s, not ms
+    assert out["notes"] == ["time read in ms, converted to s"]
+    p = _run("metrics", f)
+    assert "note: time read in ms" in p.stdout and "rise 10-90%   219." in p.stdout
+
+
+def test_channel_choice_is_named_and_the_trigger_is_refused(tmp_path):
+    from labkit.io.tektronix import write_tek_folder
+    import numpy as np
+
+    t = -0.005 + np.arange(2500) * 2e-5
+    step = 1.0 * (t > 0)
+    y = 0.5 * (t > 0) * (1 - np.exp(-np.clip(t, 0, None) / 0.005))
+    folder = write_tek_folder(tmp_path, 1, -0.005, 2e-5, {"CH1": y, "CH2": step},
+                              {"CH1": 0.1, "CH2": 0.5}, 5e-3, trigger_source="CH2")
+    p = _run("metrics", folder, "--json")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert out["channel"] == "CH1" and "CH2 is the trigger source" in out["channel_choice"]
+    p = _run("metrics", folder, "--channel", "CH2")
+    assert p.returncode == 2 and "trigger source" in p.stderr
+    # a folder without CH1: CH2 (the trigger) is not used silently
+    (folder / "F0001CH1.CSV").unlink()
+    p = _run("metrics", folder)
+    assert p.returncode == 2 and "no default output channel" in p.stderr
+    assert "CH2 is the trigger source" in p.stderr
+    p = _run("metrics", tmp_path / "ALL0001" / "F0001CH2.CSV", "--json")   # a lone file
+    assert p.returncode == 0 and json.loads(p.stdout)["channel_choice"] == "the only channel"
+
+
+def test_plot_into_a_missing_folder_is_a_clear_error(tmp_path):
+    folder = data_path("ch1", "plant", "ALL0000")
+    p = _run("metrics", folder, "--plot", tmp_path / "nope" / "step.png")
+    assert p.returncode == 2 and "does not exist" in p.stderr and "Traceback" not in p.stderr
+    p = _run("metrics", folder, "--plot", tmp_path / "step.png")
+    assert p.returncode == 0, p.stderr
+    assert (tmp_path / "step.png").stat().st_size > 1000
+
+
+def test_bad_arguments_exit_2_with_one_line(tmp_path):
+    folder = data_path("ch1", "plant", "ALL0000")
+    for args in (["metrics", folder, "--t0", "nan"], ["metrics", folder, "--band", "x"],
+                 ["identify", folder, "--model", "first", "--u1", "nan"],
+                 ["identify", folder, "--model", "first", "--u0", "1e300"],
+                 ["metrics"], ["metrics", folder, "--bogus"]):
+        p = _run(*args)
+        assert p.returncode == 2, (args, p.stderr)
+        assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr

@@ -139,3 +139,27 @@ def test_model_metrics_with_dead_time_and_unstable_model():
     assert delayed.rise_time == pytest.approx(plain.rise_time, rel=1e-6)
     with pytest.raises(MetricsError, match="not stable"):
         model_step_metrics(ct.tf([1.0], [1.0, -1.0]))
+
+
+def test_times_are_printed_in_the_unit_that_suits_them():
+    from labkit.metrics import format_time
+
+    assert format_time(415.922222) == "415.922 s"
+    assert format_time(0.0153) == " 15.300 ms"
+    assert format_time(8.5e-5) == " 85.000 us"
+    assert format_time(float("nan")) == "   n/a"
+    # a thermal step (tau = 190 s): seconds, not 415922 ms
+    t = np.linspace(-50, 2000, 4101)
+    y = np.where(t < 0, 25.0, 25.0 + 10 * (1 - np.exp(-np.clip(t, 0, None) / 190.0)))
+    text = step_metrics(t, y).summary("degC")
+    line = next(ln for ln in text.splitlines() if ln.startswith("rise"))
+    value, unit = line.split()[-2:]
+    assert unit == "s" and float(value) == pytest.approx(190.0 * np.log(9), rel=2e-3)
+
+
+def test_non_finite_step_time_or_levels_are_refused():
+    t = np.linspace(-1, 1, 201)
+    y = (t >= 0).astype(float)
+    for kw in ({"t0": float("nan")}, {"y0": float("inf")}, {"yinf": float("nan")}):
+        with pytest.raises(MetricsError, match="must be a finite number"):
+            step_metrics(t, y, **kw)
