@@ -127,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:
-        print(f"labkit: unknown command {_one_line(name)[:40]!r}; choose one of: "
+        print(f"labkit: error: unknown command {_one_line(name)[:40]!r}; choose one of: "
               f"{', '.join(COMMANDS)}", file=sys.stderr)
         return 2
     prog = f"labkit {name}"

@@ -726,5 +726,10 @@ def export_design_file(design_path, target: str, out_path, plant_check: bool = T
     """``python -m labkit export``: DESIGN.json -> header (refused without the design's
     plant unless ``plant_check=False``)."""
     c, d = load_design(design_path)
-    return write_header(c, out_path, target=target, plant=d.get("plant"),
-                        notes=d.get("notes", ""), plant_check=plant_check)
+    try:
+        return write_header(c, out_path, target=target, plant=d.get("plant"),
+                            notes=d.get("notes", ""), plant_check=plant_check)
+    except ExportError as exc:
+        if str(design_path) in str(exc) or str(out_path) in str(exc):
+            raise
+        raise ExportError(f"{design_path}: {exc}") from None

@@ -37,14 +37,11 @@ def register(p: argparse.ArgumentParser) -> None:
 
 
 def _read_model(path: Path) -> dict:
+    from labkit.io import read_json     # strict: depth, huge numbers, NaN, long integers
+
     if not path.is_file():
         raise LabkitError(f"model file {path} does not exist")
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise LabkitError(f"model file {path} is not a UTF-8 text file") from None
-    except json.JSONDecodeError as exc:
-        raise LabkitError(f"model file {path} is not valid JSON: {exc}") from None
+    return read_json(path, "model file")
 
 
 def _load_columns(path: Path, ucol: str, ycol: str):
