@@ -278,11 +278,11 @@ class LogWriter:
 # ------------------------------------------------------------------------- reading ----
 
 #: Largest file the readers accept [bytes]: a capture of 1,000,000 rows of three columns
-#: written with full precision takes about 60 MB. Larger files are refused (decimate or
+#: written with full precision takes about 35-60 MB. Larger files are refused (decimate or
 #: split them first) rather than read for minutes.
-MAX_FILE_BYTES = 128 * 1024 * 1024
+MAX_FILE_BYTES = 64 * 1024 * 1024
 #: Most data rows a table may have.
-MAX_ROWS = 2_000_000
+MAX_ROWS = 1_000_000
 #: Largest magnitude accepted for any number in a capture: nothing a lab instrument records
 #: comes near it, and squares and sums of such values stay finite in double precision.
 MAX_ABS = 1e12
@@ -373,25 +373,26 @@ def _time_column(path, name: str, unit: str | None, line: int) -> float | None:
     return time_scale(path, unit, f"the time column {name!r}", line) if unit else 1.0
 
 
-def _parse_rows(path, fields: list[list[str]], lines_no: list[int], names: list[str]):
-    """The table as a float array; the error of the first bad field otherwise."""
-    flat = [f for row in fields for f in row]
-    ok = not any("_" in f for f in flat)
-    if ok:
-        try:
-            data = np.array(flat, dtype=object).astype(float).reshape(len(fields), len(names))
-        except ValueError:
-            ok = False
+def _parse_rows(path, texts: list[str], lines_no: list[int], names: list[str], keep):
+    """The table as a float array (numpy's C parser: as strict as ``float()`` without
+    underscores); the error of the first bad field otherwise, with its file line."""
+    try:
+        data = np.loadtxt(texts, delimiter=",", dtype=float, usecols=keep, comments=None,
+                          ndmin=2, encoding=None)
+        ok = data.shape == (len(texts), len(keep))
+    except ValueError:
+        ok = False
     if ok:
         bad = ~np.isfinite(data) | (np.abs(data) > MAX_ABS)
         if not bad.any():
             return data
         i, j = (int(k[0]) for k in np.nonzero(bad))
-        parse_number(path, lines_no[i], names[j], fields[i][j])      # raises
-    for row, ln in zip(fields, lines_no):                             # locate the bad field
-        for j, f in enumerate(row):
-            parse_number(path, ln, names[j], f)
-    raise AssertionError("unreachable: a field failed in bulk but not one by one")
+        parse_number(path, lines_no[i], names[j], texts[i].split(",")[keep[j]])   # raises
+    for text, ln in zip(texts, lines_no):                             # locate the bad field
+        row = text.split(",")
+        for j, col in zip(keep, names):
+            parse_number(path, ln, col, row[j])
+    raise CaptureFormatError(path, "a row could not be read as numbers")
 
 
 def _torn(path, meta: dict, line: int, text: str, reason: str) -> None:
@@ -451,20 +452,20 @@ def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dic
             raise CaptureFormatError(path, f"no column {missing[0]!r} (columns: "
                                      f"{', '.join(names)})", first + 1)
         keep = [0] + [names.index(c) for c in dict.fromkeys(columns)]
-    fields, data_lines = [], []
+    texts, data_lines = [], []
     body = [(i, lines[i]) for i in range(first + 1, len(lines))
             if lines[i].strip() and not lines[i].lstrip().startswith("#")]
     if len(body) > MAX_ROWS:
         raise CaptureFormatError(path, f"{len(body)} data rows: more than the {MAX_ROWS} "
                                  "labkit reads (decimate or split the record)")
     for n_row, (i, text) in enumerate(body):
-        row = text.split(",")
-        last = n_row == len(body) - 1
-        if last and not complete:
+        nf = text.count(",") + 1
+        if n_row == len(body) - 1 and not complete and texts:
             reason = None
-            if len(row) < ncol:
-                reason = f"{len(row)} fields, the header has {ncol}"
-            elif len(row) == ncol:
+            row = text.split(",")
+            if nf < ncol:
+                reason = f"{nf} fields, the header has {ncol}"
+            elif nf == ncol:
                 try:
                     for j in keep:
                         parse_number(path, i + 1, names[j], row[j])
@@ -472,21 +473,21 @@ def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dic
                     reason = exc.reason
                 if reason is None and is_log:
                     reason = "no line break at the end of the log"
-            if reason is not None and fields:
+            if reason is not None:
                 _torn(path, meta, i + 1, text, reason)
                 break
-        if len(row) != ncol:
-            if len(row) < ncol:
+        if nf != ncol:
+            if nf < ncol:
                 raise CaptureFormatError(
-                    path, f"truncated row: {len(row)} fields, the header has {ncol}", i + 1)
-            raise CaptureFormatError(
-                path, f"row has {len(row)} fields, the header has {ncol}", i + 1)
-        fields.append([row[j] for j in keep])
+                    path, f"truncated row: {nf} fields, the header has {ncol}", i + 1)
+            raise CaptureFormatError(path, f"row has {nf} fields, the header has {ncol}", i + 1)
+        texts.append(text)
         data_lines.append(i + 1)
-    if not fields:
+    del body
+    if not texts:
         raise CaptureFormatError(path, "no data rows after the header", first + 1)
     kept = [names[j] for j in keep]
-    data = _parse_rows(path, fields, data_lines, kept)
+    data = _parse_rows(path, texts, data_lines, kept, keep)
     t = data[:, 0] * t_scale
     check_time(path, t, data_lines)
     if t_scale != 1.0:

@@ -5,8 +5,8 @@ exactly is refused with a :class:`~labkit.io.capture.CaptureFormatError` naming 
 line and what is wrong. What it checks on top of the format:
 
 - the path: FIFOs, devices, sockets, symbolic link loops and dangling links are refused
-  before anything is opened (nothing blocks); files above ``MAX_FILE_BYTES`` (128 MiB) or
-  tables above ``MAX_ROWS`` (2,000,000 rows) are refused;
+  before anything is opened (nothing blocks); files above ``MAX_FILE_BYTES`` (64 MiB) or
+  tables above ``MAX_ROWS`` (1,000,000 rows) are refused;
 - units: a time column ``t [ms]``, ``t [us]``, ``time_ms`` (and Tektronix Horizontal Units
   ms/us) is converted to seconds (``meta["time_unit"]`` says so); a frequency axis (Hz: an
   FFT record) or an unknown time unit is refused;
