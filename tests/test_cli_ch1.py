@@ -182,3 +182,38 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path):
         p = _run(*args)
         assert p.returncode == 2, (args, p.stderr)
         assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
+
+
+def test_exit_1_is_for_the_unexpected_with_a_bug_report_line(monkeypatch, capsys, tmp_path):
+    from labkit import cli
+    from labkit.commands import metrics as cmd
+
+    def boom(args):
+        raise ZeroDivisionError("division by zero")
+
+    monkeypatch.setattr(cmd, "run", boom)
+    assert cli.main(["metrics", "x.csv"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "internal error: ZeroDivisionError" in err[0]
+    assert "bug in labkit" in err[0] and "report" in err[0]
+
+    def missing(args):
+        open(tmp_path / "no" / "such.png", "w")
+
+    monkeypatch.setattr(cmd, "run", missing)
+    assert cli.main(["metrics", "x.csv"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(tmp_path / "no" / "such.png") in err[0]
+
+
+def test_a_torn_row_warning_is_one_line(tmp_path, capsys):
+    from labkit import cli
+
+    f = tmp_path / "torn.csv"
+    f.write_text("t,y\n" + "".join(f"{k / 100},{float(k >= 20)}\n" for k in range(100))
+                 + "1.0,")
+    assert cli.main(["metrics", str(f), "--t0", "0.195"]) == 0
+    cap = capsys.readouterr()
+    assert cap.err.strip() == (f"labkit metrics: warning: {f}, line 102: torn last row "
+                               "dropped (column 'y': '(empty)' is not a number): '1.0,'")
+    assert "note: torn last row (line 102) dropped" in cap.out
