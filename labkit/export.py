@@ -627,9 +627,10 @@ def _json_default(x):
 
 def _jsonable(x):
     try:
-        return json.loads(json.dumps(x, default=_json_default, allow_nan=True))
+        return json.loads(json.dumps(x, default=_json_default, allow_nan=False))
     except (TypeError, ValueError, RecursionError) as exc:
-        raise ExportError(f"the design information cannot be saved as JSON: {exc}") from None
+        why = "it holds NaN or Inf" if "out of range float" in str(exc).lower() else str(exc)
+        raise ExportError(f"the design information cannot be saved as JSON: {why}") from None
 
 
 def design_dict(controller: ctl.Controller, plant=None, notes: str = "") -> dict:

@@ -404,3 +404,11 @@ def test_loop_poles_are_those_of_python_control_feedback():
     np.testing.assert_allclose(sorted(abs(got)), sorted([np.exp(-1e-3 / 0.21),
                                                          1 - 0.3335 * 1.2592 * 1e-3 / 0.21]),
                                rtol=1e-4)
+
+
+def test_design_record_with_nan_is_refused_before_writing(tmp_path):
+    c = _pi()
+    c.design["Td"] = float("nan")
+    with pytest.raises(ExportError, match="holds NaN or Inf"):
+        export.save_design(c, tmp_path / "D.json", plant=PLANT)
+    assert not (tmp_path / "D.json").exists()
