@@ -625,12 +625,24 @@ def _json_default(x):
     raise TypeError(f"design value of type {type(x).__name__} is not JSON-serialisable")
 
 
+def _text_non_finite(x):
+    """Non-finite floats of a design record as the strings "inf", "-inf", "nan" (strict
+    JSON has no such numbers; ``Ti = inf`` means no integral action)."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return str(x)
+    if isinstance(x, dict):
+        return {k: _text_non_finite(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_text_non_finite(v) for v in x]
+    return x
+
+
 def _jsonable(x):
     try:
-        return json.loads(json.dumps(x, default=_json_default, allow_nan=False))
+        plain = json.loads(json.dumps(x, default=_json_default, allow_nan=True))
+        return _text_non_finite(plain)
     except (TypeError, ValueError, RecursionError) as exc:
-        why = "it holds NaN or Inf" if "out of range float" in str(exc).lower() else str(exc)
-        raise ExportError(f"the design information cannot be saved as JSON: {why}") from None
+        raise ExportError(f"the design information cannot be saved as JSON: {exc}") from None
 
 
 def design_dict(controller: ctl.Controller, plant=None, notes: str = "") -> dict:

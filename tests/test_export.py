@@ -406,9 +406,12 @@ def test_loop_poles_are_those_of_python_control_feedback():
                                rtol=1e-4)
 
 
-def test_design_record_with_nan_is_refused_before_writing(tmp_path):
+def test_non_finite_design_values_are_saved_as_text(tmp_path):
     c = _pi()
-    c.design["Td"] = float("nan")
-    with pytest.raises(ExportError, match="holds NaN or Inf"):
-        export.save_design(c, tmp_path / "D.json", plant=PLANT)
-    assert not (tmp_path / "D.json").exists()
+    c.design["Ti"] = float("inf")                       # no integral action
+    c.design["poles"] = [0.5, float("nan")]
+    js = export.save_design(c, tmp_path / "D.json", plant=PLANT)
+    d = json.loads(js.read_text())                      # strict JSON: no Infinity/NaN
+    assert d["design"]["Ti"] == "inf" and d["design"]["poles"] == [0.5, "nan"]
+    back, _ = export.load_design(js)
+    assert "Ti = inf" in export.header(back, plant=PLANT)
