@@ -445,3 +445,12 @@ def test_read_json_is_strict(tmp_path):
     p.write_bytes(b'{"a": "\xff"}')
     with pytest.raises(JsonFileError, match="not UTF-8"):
         read_json(p, "model file")
+
+
+def test_tektronix_time_column_must_agree_with_the_header(tmp_path):
+    folder, _, _ = _tek_folder(tmp_path)
+    _tek_edit_header(folder, "F0002CH2.CSV", "Sample Interval", "2.000000e-08")
+    with pytest.raises(CaptureFormatError, match="advances by 2e-05 s per sample but the "
+                       "header says Sample Interval 2e-08 s") as exc:
+        load(folder)
+    assert "F0002CH2.CSV" in str(exc.value) and exc.value.line == 2

@@ -108,6 +108,13 @@ def load_csv(path, channel_name: str | None = None) -> Capture:
         header["sample_interval"] *= scale
         header["horizontal_scale"] *= scale
     check_time(path, t, range(1, len(t) + 1))
+    if t.size > 1:
+        step = float(np.median(np.diff(t)))
+        if not np.isclose(step, header["sample_interval"], rtol=1e-3, atol=0):
+            raise CaptureFormatError(
+                path, f"the time column advances by {step:.6g} s per sample but the header "
+                f"says Sample Interval {header['sample_interval']:.6g} s (Horizontal Units "
+                f"{header['horizontal_units']}): the file was edited or is not one record", 2)
     m = _FILE_RE.match(path.name)
     kind = m.group(2) if m else header["source"]
     name = channel_name or _channel_name(str(header["source"]), kind)
