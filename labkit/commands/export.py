@@ -17,7 +17,11 @@ HELP = "write the C header of a saved design (DESIGN.json) for the Arduino or th
 def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("design", help="DESIGN.json written by labkit.export.save_design "
                                   "(format: firmware/EXPORT.md)")
-    p.add_argument("--target", choices=["arduino", "f28335"], required=True)
+    from labkit.export import TARGET_RATES
+
+    rates = "; ".join(f"{k} {lo:g} Hz..{hi:g} Hz" for k, (lo, hi, _) in TARGET_RATES.items())
+    p.add_argument("--target", choices=list(TARGET_RATES), required=True,
+                   help=f"board to export for; the design's Ts must be one it runs ({rates})")
     p.add_argument("-o", "--output", default="labkit_params.h", help="header to write")
     p.add_argument("--no-plant-check", action="store_true",
                    help="export even though DESIGN.json has no plant (the closed loop is "
