@@ -454,3 +454,9 @@ def test_tektronix_time_column_must_agree_with_the_header(tmp_path):
                        "header says Sample Interval 2e-08 s") as exc:
         load(folder)
     assert "F0002CH2.CSV" in str(exc.value) and exc.value.line == 2
+
+
+def test_capture_time_is_seconds_at_the_door():
+    with pytest.raises(CaptureError, match="capture time is in seconds"):
+        Capture.from_arrays([0, 1], {"y": [1, 2]}, units={"t": "ms"})
+    assert Capture.from_arrays([0, 1], {"y": [1, 2]}, units={"t": "s"}).units["t"] == "s"

@@ -94,7 +94,11 @@ class Capture:
                     f"channel {name!r} has {v.size} samples but t has {self.t.size}")
             chans[str(name)] = v
         self.channels = chans
-        self.units = {"t": "s", **{str(k): str(v) for k, v in self.units.items()}}
+        units = {str(k): str(v) for k, v in self.units.items()}
+        if units.get("t", "s") != "s":
+            raise CaptureError(f"capture time is in seconds; units['t'] = {units['t']!r} "
+                               "(convert t to seconds first)")
+        self.units = {"t": "s", **{k: v for k, v in units.items() if k != "t"}}
 
     # -- construction ---------------------------------------------------------------
     @classmethod
