@@ -334,7 +334,8 @@ ARG_VALUES = ["nan", "-nan", "inf", "-1e-3", "1e400", "", "-", "--", "x", "0", "
               "1e13", "\u00e9", "9" * 400, "-1", "0.5", "CH3", "first", "../nope"]
 
 
-def test_fuzz_arguments(tmp_path):
+def test_fuzz_arguments(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)              # --plot x, -o x: relative outputs land here
     rng = random.Random(SEED + 5)
     data = tmp_path / "d.csv"
     data.write_text(_csv_text(n=160))
