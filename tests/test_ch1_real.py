@@ -1,6 +1,6 @@
 """Chapter 1 on the real captures of the seed-000 bench and the real TCLab step test.
 
-Skipped when ../shared/data/real is absent, failing instead under CI (see conftest.py).
+The captures are shipped in data/real/ (see data/real/README.md).
 """
 
 import math
