@@ -20,6 +20,7 @@ COMMANDS = {
     "doctor": "labkit.commands.doctor",
     "diagnose": "labkit.commands.diagnose",
     "bench": "labkit.commands.bench",
+    "course": "labkit.commands.course",
 }
 
 
