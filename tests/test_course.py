@@ -1,0 +1,197 @@
+"""The instructor's workflow with nbgrader (labkit/course.py), on every notebook with graded
+cells: the released student versions have no solutions and keep the checks; the instructor
+versions score full marks; the student versions, untouched, score zero and run without an
+error outside the exercise cells; one exercise filled in scores exactly its points; with the
+benches regenerated for a class seed the instructor versions still score full marks.
+
+``LABKIT_COURSE_NOTEBOOKS=00_start_here,02b_thermal_adaptive`` limits the notebooks (each
+grading executes every chosen notebook once); unset or ``all``: every graded notebook.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from labkit import course
+from labkit.commands.data import DEFAULT_SEED
+from labkit.io.paths import data_path
+
+ROOT = Path(__file__).resolve().parents[1]
+CLASS_SEED = DEFAULT_SEED + 17
+
+
+def _chosen() -> list[Path]:
+    env = os.environ.get("LABKIT_COURSE_NOTEBOOKS", "all").strip()
+    names = None if env in ("", "all") else [n.strip() for n in env.split(",") if n.strip()]
+    found = course.graded_notebooks(course.NOTEBOOKS, names)
+    assert found, f"no graded notebook among {env}"
+    return found
+
+
+NOTEBOOKS = _chosen()
+NAMES = [p.name for p in NOTEBOOKS]
+
+
+def _cells(path):
+    return json.loads(Path(path).read_text(encoding="utf-8"))["cells"]
+
+
+def _meta(cell):
+    return cell.get("metadata", {}).get("nbgrader", {})
+
+
+@pytest.fixture(scope="module")
+def released(tmp_path_factory):
+    out = tmp_path_factory.mktemp("release")
+    paths = course.release(out, NAMES)
+    assert sorted(p.name for p in paths) == sorted(NAMES)
+    return out
+
+
+@pytest.fixture(scope="module")
+def instructor_copy(tmp_path_factory):
+    out = tmp_path_factory.mktemp("instructor")
+    for p in NOTEBOOKS:
+        shutil.copy2(p, out / p.name)
+    return out
+
+
+def test_every_graded_notebook_has_well_formed_exercises():
+    for p in NOTEBOOKS:
+        cells = _cells(p)
+        graded = [c for c in cells if _meta(c).get("grade")]
+        ids = [_meta(c)["grade_id"] for c in cells if _meta(c)]
+        assert len(ids) == len(set(ids)), f"{p.name}: duplicate grade_id"
+        for c in graded:
+            m = _meta(c)
+            assert m["locked"] and m["points"] > 0 and not m["solution"], (p.name, m)
+            assert "BEGIN SOLUTION" not in "".join(c["source"]), (p.name, m["grade_id"])
+        for c in cells:
+            src = "".join(c["source"])
+            if _meta(c).get("solution"):
+                assert "### BEGIN SOLUTION" in src and "### END SOLUTION" in src, (p.name, src)
+            elif "BEGIN SOLUTION" in src:
+                pytest.fail(f"{p.name}: a cell without solution metadata mentions BEGIN SOLUTION "
+                            "(nbgrader would clear it)")
+
+
+def test_release_strips_solutions_and_keeps_the_checks(released):
+    for p in NOTEBOOKS:
+        inst, stud = _cells(p), _cells(released / p.name)
+        assert len(inst) == len(stud), p.name
+        for a, b in zip(inst, stud):
+            src_b = "".join(b["source"])
+            assert "BEGIN SOLUTION" not in src_b and "END SOLUTION" not in src_b
+            assert not b.get("outputs"), (p.name, "outputs kept")
+            if _meta(a).get("grade"):
+                assert src_b == "".join(a["source"]), (p.name, _meta(a)["grade_id"])
+                assert _meta(b)["points"] == _meta(a)["points"]
+                assert _meta(b)["locked"]
+            elif _meta(a).get("solution"):
+                assert "raise NotImplementedError()" in src_b, (p.name, _meta(a)["grade_id"])
+            else:
+                assert src_b == "".join(a["source"]), p.name
+
+
+def test_instructor_versions_score_full_marks(instructor_copy):
+    report = course.autograde(instructor_copy, notebooks=NAMES)
+    assert sorted(n.name + ".ipynb" for n in report.notebooks) == sorted(NAMES)
+    for n in report.notebooks:
+        assert n.max_score > 0
+        assert n.score == n.max_score, n.to_dict()
+        assert n.crashes == [], (n.name, n.crashes)
+    assert report.score == report.max_score == sum(
+        c["points"] for p in NOTEBOOKS for c in course.graded_cells(p))
+
+
+def test_untouched_student_versions_score_zero_and_do_not_crash_elsewhere(released):
+    report = course.autograde(released, notebooks=NAMES)
+    for n in report.notebooks:
+        assert n.max_score > 0
+        assert n.score == 0, n.to_dict()
+        assert all(s == 0 for s, _ in n.cells.values()), n.cells
+        # every check says why it failed; nothing outside the exercises raised
+        assert set(n.feedback) == set(n.cells), n.feedback
+        assert n.crashes == [], (n.name, n.crashes)
+
+
+def test_one_exercise_filled_in_scores_exactly_its_points(released, tmp_path):
+    """The first exercise of each notebook answered (its solution cells restored from the
+    instructor version), the rest untouched: that exercise's points and nothing else."""
+    expected = {}
+    for p in NOTEBOOKS:
+        inst, stud = _cells(p), _cells(released / p.name)
+        first = next(i for i, c in enumerate(inst) if _meta(c).get("grade"))
+        for i in range(first):
+            if _meta(inst[i]).get("solution"):
+                stud[i]["source"] = inst[i]["source"]
+        nb = json.loads((released / p.name).read_text(encoding="utf-8"))
+        nb["cells"] = stud
+        (tmp_path / p.name).write_text(json.dumps(nb), encoding="utf-8")
+        expected[p.stem] = (_meta(inst[first])["grade_id"], _meta(inst[first])["points"])
+    report = course.autograde(tmp_path, notebooks=NAMES)
+    for n in report.notebooks:
+        gid, points = expected[n.name]
+        assert n.cells[gid] == (points, points), n.to_dict()
+        assert n.score == points, n.to_dict()
+
+
+def test_class_seed_regenerates_the_benches_and_the_checks_still_pass(instructor_copy,
+                                                                     tmp_path, monkeypatch):
+    data = tmp_path / "data"
+    run = subprocess.run([sys.executable, "-m", "labkit", "data", "regenerate",
+                          "--seed", str(CLASS_SEED), "--out", str(data)],
+                         capture_output=True, text=True, cwd=ROOT, timeout=600)
+    assert run.returncode == 0, run.stderr
+    shipped = data_path("thermal", "step.csv").read_bytes()
+    assert (data / "thermal" / "step.csv").read_bytes() != shipped, "the seed changed nothing"
+    monkeypatch.setenv("LABKIT_DATA", str(data))
+    report = course.autograde(instructor_copy, notebooks=NAMES)
+    for n in report.notebooks:
+        assert n.score == n.max_score, n.to_dict()
+        assert n.crashes == [], n.crashes
+
+
+# -- the check helper and the command line ---------------------------------------------------------
+def test_check_passes_within_tolerance_and_says_what_is_off(capsys):
+    course.check("k", 6.07, 6.068, rtol=0.01, unit=" degC/V")
+    assert "ok: k = 6.07 degC/V" in capsys.readouterr().out
+    with pytest.raises(AssertionError) as exc:
+        course.check("ts", 0.031, 0.025, rtol=0.05, unit=" s", hint="raise omega_n")
+    msg = str(exc.value)
+    assert "yours is 0.031 s" in msg and "0.025 s" in msg and "+24.0 %" in msg
+    assert msg.endswith("raise omega_n")
+    for bad in (None, "6", True, float("nan")):
+        with pytest.raises(AssertionError):
+            course.check("k", bad, 6.0)
+
+
+def test_cli_list_and_errors(tmp_path):
+    def cli(*args):
+        return subprocess.run([sys.executable, "-m", "labkit", "course", *args],
+                              capture_output=True, text=True, cwd=ROOT, timeout=120)
+
+    r = cli("list")
+    assert r.returncode == 0
+    for p in NOTEBOOKS:
+        pts = sum(c["points"] for c in course.graded_cells(p))
+        assert f"{p.name}: {len(course.graded_cells(p))} graded cells, {pts:g} points" in r.stdout
+    for args, words in ((("autograde", str(tmp_path / "nowhere")), "does not exist"),
+                        (("autograde", str(tmp_path)), "no notebook to grade"),
+                        (("release",), "needs a folder"),
+                        (("release", str(tmp_path), "--notebook", "99_nothing"), "no notebook 99_nothing")):
+        r = cli(*args)
+        assert r.returncode != 0, args
+        assert "Traceback" not in r.stderr and words in r.stderr, (args, r.stderr)
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    stray = tmp_path / "extra.ipynb"
+    shutil.copy2(ROOT / "notebooks" / "00_start_here.ipynb", stray)
+    r = cli("autograde", str(tmp_path))
+    assert r.returncode != 0 and "extra.ipynb has no instructor version" in r.stderr
