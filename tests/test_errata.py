@@ -1,0 +1,490 @@
+"""Every row of docs/errata.md, recomputed with labkit and python-control.
+
+Each test is registered under the row's id (the first column of the document's tables, e.g.
+``000-2``); ``test_every_row_is_verified`` fails when the document has a row no test checks,
+or a test checks a row the document no longer has. The numbers compared against are the ones
+the document prints (the handouts' values and the corrected ones): this file is what makes the
+document trustworthy.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import control as ct
+import numpy as np
+import pytest
+
+from labkit import specs, thermal
+from labkit.design import pid, rmrac
+from labkit.design.leadlag import leadlag_cancel
+from labkit.design.rst import pid_to_rst, poly_from_poles, rst_place
+from labkit.handouts import SEED000_EQ13, SEED001_MOTOR_FIRST_ORDER, SEED002_SALLEN_KEY
+from labkit.metrics import model_step_metrics
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "errata.md"
+VERIFIED: dict[str, str] = {}
+
+
+def erratum(*ids):
+    def mark(fn):
+        for i in ids:
+            VERIFIED[i] = fn.__name__
+        return fn
+    return mark
+
+
+def doc_ids() -> list[str]:
+    ids = []
+    for line in DOC.read_text(encoding="utf-8").splitlines():
+        m = re.match(r"\|\s*`(\d{3}-[\w.-]+)`\s*\|", line)
+        if m:
+            ids.append(m.group(1))
+    return ids
+
+
+def test_every_row_is_verified():
+    ids = doc_ids()
+    assert len(ids) == len(set(ids)), "duplicate row ids in docs/errata.md"
+    assert len(ids) >= 30
+    assert sorted(set(ids) - set(VERIFIED)) == [], "rows of docs/errata.md without a test"
+    assert sorted(set(VERIFIED) - set(ids)) == [], "tests for rows docs/errata.md lacks"
+
+
+def _ts5(zeta, wn):
+    return specs.settling_time(zeta, wn, 0.05)
+
+
+# -- seed 000 -------------------------------------------------------------------------------------
+def _sallen_key_nodal(R1, R2, C1, C2, w):
+    """Unity-gain Sallen-Key low-pass by nodal analysis at s = jw: R1 from the input to node
+    M, R2 from M to the + input (node P), C1 from M to the output (= P, follower), C2 from P
+    to ground. Returns Vout/Vin."""
+    s = 1j * w
+    # unknowns (vM, vP); vout = vP
+    A = np.array([[1 / R1 + 1 / R2 + s * C1, -1 / R2 - s * C1],
+                  [-1 / R2, 1 / R2 + s * C2]], dtype=complex)
+    b = np.array([1 / R1, 0.0], dtype=complex)
+    vM, vP = np.linalg.solve(A, b)
+    return vP
+
+
+@erratum("000-2")
+def test_000_eq2_sallen_key_s_coefficient():
+    def formulas(R1, R2, C1, C2, s):
+        w0sq = 1 / (R1 * R2 * C1 * C2)
+        corrected = w0sq / (s * s + (1 / (R1 * C1) + 1 / (R2 * C1)) * s + w0sq)
+        printed = w0sq / (s * s + (1 / (R1 * C1) + 1 / (R2 * C2)) * s + w0sq)
+        return corrected, printed
+
+    R1, R2, C1, C2 = 18e3, 68e3, 700e-9, 100e-9          # the seed's board (R1 = 33k || 39k)
+    for w in (10.0, 100.0, 300.0, 1000.0):
+        h = _sallen_key_nodal(R1, R2, C1, C2, w)
+        corrected, printed = formulas(R1, R2, C1, C2, 1j * w)
+        assert abs(h - corrected) < 1e-12 * abs(h)
+        if w in (100.0, 300.0):                            # near the resonance (108 rad/s)
+            assert abs(h - printed) > 0.2 * abs(h)
+    corrected, printed = formulas(R1, R2, C2, C2, 300j)    # the two agree only if C1 = C2
+    assert corrected == pytest.approx(printed)
+    assert _sallen_key_nodal(R1, R2, C2, C2, 300.0) == pytest.approx(corrected)
+
+
+@erratum("000-6", "000-7")
+def test_000_eqs6_7_block1():
+    # 5 % settling of a first-order step is 3 tau (ln 20): the seed's 4.88 ms -> tau
+    tau = specs.tau_from_band_time(4.88e-3, 0.05)
+    assert 1 / tau == pytest.approx(613.9, rel=2e-3)
+    assert tau == pytest.approx(1.629e-3, rel=2e-3)
+    g = ct.tf([613.9], [1, 613.9])
+    assert ct.dcgain(g) == pytest.approx(1.0)              # unity-gain block: 613.9, not 631.9
+    assert ct.dcgain(ct.tf([631.9], [1, 613.9])) == pytest.approx(1.0293, abs=1e-4)
+
+
+@erratum("000-8", "000-9")
+def test_000_eqs8_9_zeta_wn():
+    zeta = specs.zeta_from_overshoot(16.3265)
+    assert zeta == pytest.approx(0.499706, abs=2e-6)
+    assert specs.wn_from_peak_time(33.4e-3, zeta) == pytest.approx(108.5895, rel=2e-4)
+    assert specs.wn_from_peak_time(34.0e-3, zeta) == pytest.approx(106.67, rel=1e-3)
+
+
+@erratum("000-10", "000-11")
+def test_000_eqs10_11_block2():
+    zeta, wn = 0.499706, 108.58948
+    wd = specs.damped_frequency(zeta, wn)
+    assert wd == pytest.approx(94.06, rel=1e-3)
+    assert wn**2 == pytest.approx(11792, rel=1e-4) and 2 * zeta * wn == pytest.approx(108.5, rel=1e-3)
+    # the printed 524.2 / 376800 / 613.5 reproduce neither wd nor 2 pi wn
+    assert abs(2 * math.pi * wn * math.sqrt(1 - zeta**2) - 524.2) > 50
+    assert abs(613.9 * math.sqrt(1 - zeta**2) - 524.2) > 5
+
+
+@erratum("000-13")
+def test_000_eq13_is_the_product_of_the_blocks():
+    prod = ct.tf([613.9], [1, 613.9]) * ct.tf([11792], [1, 108.5, 11792])
+    den = np.asarray(prod.den[0][0], float)
+    assert den / den[0] == pytest.approx([1, 722.4, 78410, 7239000], rel=2e-3)
+
+
+@erratum("000-12")
+def test_000_eq12_second_order_equivalent():
+    m = model_step_metrics(ct.tf([10680], [1, 103.3, 10680]))
+    assert m.peak_time == pytest.approx(35.1e-3, abs=0.1e-3)
+
+
+@erratum("000-13m")
+def test_000_eq13_metrics_on_a_fine_grid():
+    m = model_step_metrics(SEED000_EQ13.tf(), band=0.05)
+    assert m.rise_time == pytest.approx(15.41e-3, abs=0.02e-3)
+    assert m.settling_time == pytest.approx(50.38e-3, abs=0.05e-3)
+    assert m.overshoot == pytest.approx(16.04, abs=0.01)
+    assert m.peak_time == pytest.approx(35.17e-3, abs=0.05e-3)
+
+
+@erratum("000-req", "000-poles")
+def test_000_requirements_and_desired_poles():
+    m = model_step_metrics(SEED000_EQ13.tf(), band=0.05)
+    # requirements: half the open loop's printed ts5% (50.8 ms) and Mp (16.10 %)
+    ts_req, mp_req = 50.8e-3 / 2, 16.10 / 2
+    assert (ts_req, mp_req) == pytest.approx((25.4e-3, 8.05))
+    zeta = specs.zeta_from_overshoot(mp_req)
+    assert zeta == pytest.approx(0.6257, abs=2e-4)
+    # the seed's wn = 209.41 is the exact settling formula at ts = 24.76 ms (a margin under 25.4)
+    assert _ts5(0.625736, 209.409) == pytest.approx(24.758e-3, rel=1e-3)
+    assert _ts5(0.625736, 209.409) < ts_req
+    assert m.overshoot > mp_req
+
+
+@erratum("000-16")
+def test_000_eq16_zoh():
+    gz = ct.c2d(SEED000_EQ13.tf(), 1e-3, "zoh")
+    num = np.asarray(gz.num[0][0], float)
+    den = np.asarray(gz.den[0][0], float)
+    assert num / den[0] == pytest.approx([0.001013, 0.003403, 0.000706], abs=2e-6)
+    assert den / den[0] == pytest.approx([1, -2.427244, 1.917951, -0.485585], abs=2e-6)
+
+
+@erratum("000-17")
+def test_000_eq17_z_pole_uses_wd():
+    zeta, wn, Ts = 0.625736, 209.409, 1e-3
+    p = specs.z_poles(zeta, wn, Ts)
+    assert p == pytest.approx(0.865511 + 0.142649j, abs=1e-6)
+    wrong = np.exp(-zeta * wn * Ts) * np.exp(1j * wn * Ts)          # wn in the angle
+    assert abs(wrong - p) > 0.03
+
+
+@erratum("000-18", "000-alpha", "000-K")
+def test_000_eqs18_20_leadlag():
+    p = 0.8655106224 + 0.1426489525j
+    d = leadlag_cancel(ct.c2d(SEED000_EQ13.tf(), 1e-3, "zoh"), p)
+    assert d.alpha == pytest.approx(0.942996 + 0.088960j, abs=1e-5)   # 6 printed digits
+    assert d.beta == pytest.approx(0.6411941, abs=2e-7)
+    assert d.K == pytest.approx(4.148568, abs=2e-6)
+    assert abs(d.K - 0.148765765461027) > 3.9                      # the printed K drops the 4
+    # the controller is K (z - alpha)(z - alpha*)/((z - 1)(z - beta)): minus signs
+    num, den = d.controller_coefficients()
+    assert np.roots(num) == pytest.approx(sorted([d.alpha, d.alpha.conjugate()],
+                                                 key=lambda z: z.imag), abs=1e-9) or \
+        np.roots(num) == pytest.approx([d.alpha.conjugate(), d.alpha], abs=1e-9)
+    assert sorted(np.roots(den).real) == pytest.approx([d.beta, 1.0], abs=1e-9)
+
+
+@erratum("000-21")
+def test_000_eq21_22_closed_loop():
+    Ts = 1e-3
+    d = leadlag_cancel(ct.c2d(SEED000_EQ13.tf(), Ts, "zoh"), 0.8655106224 + 0.1426489525j)
+    T = ct.feedback(d.C * d.Gz, 1)
+    tm = ct.minreal(T, tol=1e-6, verbose=False)
+    poles = np.sort_complex(tm.poles())
+    assert len(T.poles()) == 5 and len(poles) == 3                  # eq 22 is non-minimal
+    assert sorted(poles, key=lambda z: z.imag)[1].real == pytest.approx(0.447218, abs=1e-5)
+    assert max(poles, key=lambda z: z.imag) == pytest.approx(0.865511 + 0.142649j, abs=1e-5)
+    t = np.arange(0, 0.2, Ts)
+    y = ct.step_response(T, t).outputs
+    mp = 100 * (y.max() - 1)
+    assert mp == pytest.approx(7.7, abs=0.2)
+    out = np.flatnonzero(np.abs(y - 1) > 0.05)
+    assert t[out[-1] + 1] == pytest.approx(26e-3, abs=1.5e-3)
+
+
+# -- seed 001 -------------------------------------------------------------------------------------
+@erratum("001-zoh")
+def test_001_example41_zoh():
+    gz = ct.c2d(SEED001_MOTOR_FIRST_ORDER.tf(), 1e-3, "zoh")
+    phi = -gz.den[0][0][1] / gz.den[0][0][0]
+    gamma = gz.num[0][0][-1] / gz.den[0][0][0]
+    assert phi == pytest.approx(math.exp(-1e-3 / 0.21), abs=1e-12)
+    assert phi == pytest.approx(0.9952494, abs=1e-7)
+    assert gamma == pytest.approx(0.0059819, abs=1e-7)
+
+
+def _pid_s(Kp, Ti, Td, N):
+    return ct.tf([Kp], [1]) * (ct.tf([1], [1]) + ct.tf([1], [Ti, 0])
+                               + ct.tf([Td, 0], [Td / N, 1]))
+
+
+@erratum("001-3.21e", "001-3.21y")
+def test_001_eq321_coefficients():
+    """The one-equation PID (3.21) from the Tustin integral and derivative (3.17, 3.18)
+    with the derivative on -y: u(k) = u(k-1) + ... The e(k) coefficient is Kp(2Ti+h)/(2Ti) and
+    the y coefficient -2KpTdN/(2Td+Nh); the printed ones differ."""
+    Kp, Ti, Td, N, h = 1.3, 0.08, 0.01, 10.0, 1e-3
+    law = pid.pid_tustin(Kp, Ti, Td, N, h)
+    # e coefficient of the current sample
+    assert law.b_e[0] == pytest.approx(Kp * (2 * Ti + h) / (2 * Ti), rel=1e-12)
+    assert abs(law.b_e[0] - Kp / (2 * Ti) * (2 * Ti + h) / (2 * Td + N * h)) > 0.1
+    assert law.b_y[0] == pytest.approx(-2 * Kp * Td * N / (2 * Td + N * h), rel=1e-12)
+    assert abs(law.b_y[0] + 2 * Kp * Td * N / (2 * Td * h + N * h)) > 1.0
+
+
+@erratum("001-3.23")
+def test_001_eq323_pd_sign():
+    Kp, Td, N, h = 1.3, 0.01, 10.0, 1e-3
+    law = pid.pd_tustin(Kp, Td, N, h)
+    assert law.b_y[0] < 0
+    # against python-control: the derivative of -y by Tustin, same coefficient
+    dz = ct.c2d(ct.tf([Kp * Td, 0], [Td / N, 1]), h, "tustin")
+    assert -dz.num[0][0][0] / dz.den[0][0][0] == pytest.approx(law.b_y[0], rel=1e-9)
+
+
+@erratum("001-pi", "001-exact")
+def test_001_pi_by_matching_and_by_cancellation():
+    K, tau = 1.2592, 0.21
+    zeta = specs.zeta_from_overshoot(10.0)
+    assert zeta == pytest.approx(0.5912, abs=1e-4)
+    d = pid.pi_matching(K, tau, 0.5912, 10.0)                 # PO 10 %, wn = 10 rad/s
+    assert d.Kp == pytest.approx(1.17776, abs=1e-5) and d.Ti == pytest.approx(0.070621, abs=1e-6)
+    assert round(d.Kp, 4) == pytest.approx(1.1778) and math.floor(d.Kp * 1e4) / 1e4 == pytest.approx(1.1777)
+    T = ct.feedback(ct.tf([d.Kp * d.Ti, d.Kp], [d.Ti, 0]) * ct.tf([K], [tau, 1]), 1)
+    assert model_step_metrics(T).overshoot == pytest.approx(14.4, abs=0.05)
+    Kp_c = tau / (K * 0.5)                                     # Ti = tau, tau_cl = 0.5 s
+    assert Kp_c == pytest.approx(0.3335, abs=1e-4)
+    Tc = ct.feedback(ct.tf([Kp_c * tau, Kp_c], [tau, 0]) * ct.tf([K], [tau, 1]), 1)
+    mc = model_step_metrics(Tc, band=0.02)
+    assert mc.overshoot == pytest.approx(0.0, abs=1e-6)
+    assert mc.settling_time == pytest.approx(1.96, abs=0.01)
+
+
+@erratum("001-4.32")
+def test_001_eq432_neglects_ra_f():
+    from labkit import motor_ident
+    from labkit.virtual.motor import MotorParams
+
+    p = MotorParams()
+    kbar = p.Kt * p.Ka / (p.Ra * p.f + p.Ka * p.Kg)                # (4.30) times Kt
+    kg_432 = p.Kt / kbar
+    assert kg_432 / p.Kg == pytest.approx(1.25, abs=0.01)          # 25 % high
+    assert motor_ident.kg_from_4_30(kbar, p.Kt, p.Ra, p.f) == pytest.approx(p.Kg, rel=1e-9)
+    ident = motor_ident.identify()                                  # the shipped motor bench
+    assert ident.handout.Kg / p.Kg == pytest.approx(1.25, abs=0.02)
+    assert ident.handout.La / p.La == pytest.approx(2.5, abs=0.15)  # La about 2.5x
+    assert ident.params.La == pytest.approx(p.La, rel=0.02)          # corrected estimate
+
+
+@erratum("001-tau")
+def test_001_tau_is_ts_over_4_approximately():
+    # a first-order step reaches 98 % at ln(50) tau = 3.91 tau, not 4 tau
+    assert math.log(50) == pytest.approx(3.912, abs=1e-3)
+    assert 1 - math.exp(-4) == pytest.approx(0.9817, abs=1e-4)
+
+
+# -- seed 002 -------------------------------------------------------------------------------------
+@erratum("002-2")
+def test_002_eqs2_5_plant():
+    g = SEED002_SALLEN_KEY.tf()
+    wn = math.sqrt(g.den[0][0][2] / g.den[0][0][0])
+    assert wn == pytest.approx(1632.99, abs=0.01)
+    assert g.den[0][0][1] / (2 * wn) == pytest.approx(0.13268, abs=1e-5)
+    assert ct.dcgain(g) == pytest.approx(2.45)
+
+
+@erratum("002-8")
+def test_002_eq8_zoh():
+    gz = ct.c2d(SEED002_SALLEN_KEY.tf(), 50e-6, "zoh")
+    num, den = np.asarray(gz.num[0][0]), np.asarray(gz.den[0][0])
+    assert num / den[0] == pytest.approx([0.008104, 0.008045], abs=2e-6)
+    assert den / den[0] == pytest.approx([1, -1.972, 0.9786], abs=1e-3)
+
+
+@erratum("002-dmp")
+def test_002_dominant_poles_from_5ms_5pct():
+    zeta = specs.zeta_from_overshoot(5.0)
+    assert zeta == pytest.approx(0.6901, abs=1e-3)
+    # rise time 5 ms (10-90 %) of the second-order model, on a fine grid: wn = 420.07
+    def tr(wn, z):
+        return model_step_metrics(ct.tf([wn * wn], [1, 2 * z * wn, wn * wn])).rise_time
+    z = 0.6914
+    assert tr(420.07, z) == pytest.approx(5e-3, rel=2e-3)
+    assert tr(431.2, z) == pytest.approx(5e-3 * 420.07 / 431.2, rel=3e-3)
+
+
+@erratum("002-15")
+def test_002_eqs13_15_z_poles():
+    p = specs.z_poles(0.6914, 431.2, 50e-6)
+    assert p == pytest.approx(0.9851 + 0.0153j, abs=1e-4)
+
+
+def _seed002_AB():
+    gz = ct.c2d(SEED002_SALLEN_KEY.tf(), 50e-6, "zoh")
+    den = np.asarray(gz.den[0][0], float)
+    num = np.asarray(gz.num[0][0], float)
+    return den / den[0], np.concatenate([[0.0], num / den[0]])     # B(z^-1) = z^-1 (b1 + b2 z^-1)
+
+
+def _rst(aux):
+    A, B = _seed002_AB()
+    p = specs.z_poles(0.6914, 431.2, 50e-6)
+    P = poly_from_poles([p, p.conjugate(), *aux])
+    return rst_place(A, B, P, d=0, Ts=50e-6)
+
+
+@erratum("002-26")
+def test_002_eq26_auxiliary_poles():
+    d01 = _rst([0.1, 0.0])
+    assert d01.S == pytest.approx([1, -0.5503, -0.4497], abs=2e-4)
+    assert d01.R == pytest.approx([55.79, -110.5, 54.7], abs=0.1)
+    d00 = _rst([0.0, 0.0])
+    assert d00.S == pytest.approx([1, -0.5006, -0.4994], abs=2e-4)
+    assert d00.R == pytest.approx([61.996, -122.714, 60.747], abs=2e-3)
+
+
+@erratum("002-app")
+def test_002_appendix_auxiliary_poles_half():
+    d = _rst([0.5, 0.5])
+    assert d.S == pytest.approx([1, -1.1227, 0.1227], abs=2e-4)
+    assert d.R == pytest.approx([15.362, -30.595, 15.240], abs=2e-3)
+
+
+@erratum("002-27")
+def test_002_eq27_controller_pole_outside():
+    # eq 27's S printed as 1 - 2.169 z^-1 + 1.169 z^-2 = (1 - z^-1)(1 - 1.169 z^-1)
+    roots = np.roots([1, -2.169, 1.169])
+    assert sorted(roots.real) == pytest.approx([1.0, 1.169], abs=1e-9)
+
+
+@erratum("002-T")
+def test_002_closed_loop_with_T_R1():
+    d = _rst([0.0, 0.0])
+    H = d.closed_loop()
+    assert ct.dcgain(H) == pytest.approx(1.0, abs=1e-9)
+    t = np.arange(0, 0.03, 50e-6)
+    y = ct.step_response(H, t).outputs
+    assert 100 * (y.max() - 1) == pytest.approx(4.95, abs=0.05)
+    t10, t90 = t[np.argmax(y >= 0.1)], t[np.argmax(y >= 0.9)]
+    assert t90 - t10 == pytest.approx(4.85e-3, abs=0.1e-3)
+
+
+@erratum("002-UN")
+def test_002_noise_to_control_gain():
+    d = _rst([0.1, 0.0])
+    un = d.noise_to_control()
+    mag = abs(un(np.exp(1j * 3000 * 50e-6)))
+    assert 20 * math.log10(mag) == pytest.approx(-0.2, abs=0.3)
+    nyq = abs(un(-1.0))
+    assert 20 * math.log10(nyq) > 40
+
+
+@erratum("002-16", "002-18", "002-19")
+def test_002_pid_as_rst_eqs16_21():
+    """Backward differences of K(1 + 1/(Ti s) + Td s/(1 + Td s/N)): the derivation (and
+    python-control's c2d with backward differences) has N where eqs 19-21 print N Ts/Td."""
+    K, Ti, Td, N, Ts = 1.5, 2e-3, 5e-4, 10.0, 50e-6
+    R, S = pid_to_rst(K, Ti, Td, N, Ts)
+    s1p = -Td / (Td + N * Ts)                                     # eq 18 with T_c = T_s
+    assert S == pytest.approx(np.convolve([1, -1], [1, s1p]), abs=1e-12)
+    cz = ct.c2d(_pid_s(K, Ti, Td, N), Ts, "backward_diff")
+    num = np.asarray(cz.num[0][0], float)
+    den = np.asarray(cz.den[0][0], float)
+    num, den = num / den[0], den / den[0]
+    assert den == pytest.approx(S, abs=1e-12)
+    assert num == pytest.approx(R, rel=1e-9)
+    g = N                                                        # corrected factor
+    assert R == pytest.approx([K * (1 + Ts / Ti - g * s1p),
+                               K * (s1p * (1 + Ts / Ti + 2 * g) - 1),
+                               -K * s1p * (1 + g)], rel=1e-12)
+    g_printed = N * Ts / Td
+    printed = np.array([K * (1 + Ts / Ti - g_printed * s1p),
+                        K * (s1p * (1 + Ts / Ti + 2 * g_printed) - 1),
+                        -K * s1p * (1 + g_printed)])
+    assert np.max(np.abs(printed - R)) > 1.0
+    # eq 16 as printed (Td without s) is not a derivative: no gain growth with frequency
+    printed16 = ct.tf([K], [1]) * (1 + ct.tf([1], [Ti, 0]) + ct.tf([Td], [Td / N, 1]))
+    assert abs(printed16(1e5j)) < 2 * K and abs(_pid_s(K, Ti, Td, N)(1e5j)) > 5 * K
+
+
+# -- seed 003 -------------------------------------------------------------------------------------
+@erratum("003-1")
+def test_003_eq1_pwm_resolution():
+    from labkit.virtual.thermal import THERMAL_BOARD
+
+    assert (THERMAL_BOARD.u_max - THERMAL_BOARD.u_min) / 255 == pytest.approx(0.0510, abs=1e-4)
+
+
+@erratum("003-2")
+def test_003_eq2_gain():
+    assert (72.3 - 25.9) / (150 / 255 * 13) == pytest.approx(6.068, abs=1e-3)
+
+
+@erratum("003-8", "003-poles")
+def test_003_pi_and_its_closed_loop():
+    d1 = pid.pi_matching(1.0, 189.0, 3.5, 0.02, target="eq4")
+    d6 = pid.pi_matching(6.0, 189.0, 3.5, 0.02, target="eq4")
+    assert d1.Kp == pytest.approx(25.46, abs=0.01) and d1.ki == pytest.approx(0.00297, abs=1e-5)
+    assert d6.Kp == pytest.approx(4.243, abs=1e-3) and d6.ki == pytest.approx(0.00297, abs=1e-5)
+    C = ct.tf([26 / 6, 26 / 6 * 0.003], [1, 0])
+    G = ct.tf([6.0], [189.0, 1.0])
+    poles = sorted(ct.feedback(C * G, 1).poles().real)
+    assert poles == pytest.approx([-0.1399, -0.00295], abs=1e-4)
+    num, den = ct.pade(5.0, 8)
+    y = ct.step_response(ct.feedback(C * G * ct.tf(num, den), 1), np.linspace(0, 1200, 24001)).outputs
+    assert 100 * (y.max() - 1) == pytest.approx(17.6, abs=0.1)
+
+
+@erratum("003-code")
+def test_003_integer_division():
+    assert thermal.Seed003PI.as_written().pwm_scale == 255 // 13 == 19
+    assert 19 / (255 / 13) - 1 == pytest.approx(-0.031, abs=1e-3)
+
+
+@erratum("003-clamp")
+def test_003_integrator_clamp():
+    """u is in degC-scaled units (the code divides by k before scaling to PWM): the supply's
+    13 V is u = 13 k; the code's 0..255 clamp lets the integrator wind past it (section 3 of
+    notebook 02b measures 149 at r = 60 degC)."""
+    w = thermal.Seed003PI.as_written(r=60.0)
+    cap = thermal.run_pi_on_bench(w, duration=2400)
+    assert cap["ui"].max() > 13 * 6.0 * 1.5
+    fixed = thermal.run_pi_on_bench(thermal.Seed003PI.fixed(r=60.0), duration=2400)
+    assert fixed["ui"].max() <= 13 * 6.068 + 1e-9
+
+
+@erratum("003-13", "003-12")
+def test_003_rmrac_code_vs_equations():
+    import inspect
+
+    src = inspect.getsource(rmrac)
+    assert "code" in src and "equations" in src
+    p = rmrac.RMRACParams()
+    u, y = 10.0, 32.0
+    eq13 = p.delta1 * (abs(u) + abs(y) + 1)
+    code = p.delta1 + abs(u) + abs(y)
+    assert code != pytest.approx(eq13)
+
+
+# -- real data ------------------------------------------------------------------------------------
+@erratum("000-real")
+def test_000_all0003_holds_the_closed_loop_and_the_open_loop_reference():
+    from labkit.identify import fit_step
+    from labkit.io import load
+    from labkit.io.paths import real_data_path
+
+    cap = load(real_data_path("sct2_projeto1", "SCT_bloco1ord", "ALL0003"))
+    assert "REFA" in cap.names
+    fit = fit_step(cap.t, cap["REFA"], "third", u0=1.0, u1=1.5, t0=0.0)
+    assert fit.fit_percent > 95
+    from labkit.metrics import step_metrics
+    m_cl = step_metrics(cap.t, cap["CH1"], t0=0.0)
+    m_ol = step_metrics(cap.t, cap["REFA"], t0=0.0)
+    assert m_cl.settling_time < m_ol.settling_time          # CH1 is the faster closed loop
