@@ -185,9 +185,8 @@ def test_000_eqs18_20_leadlag():
     assert abs(d.K - 0.148765765461027) > 3.9                      # the printed K drops the 4
     # the controller is K (z - alpha)(z - alpha*)/((z - 1)(z - beta)): minus signs
     num, den = d.controller_coefficients()
-    assert np.roots(num) == pytest.approx(sorted([d.alpha, d.alpha.conjugate()],
-                                                 key=lambda z: z.imag), abs=1e-9) or \
-        np.roots(num) == pytest.approx([d.alpha.conjugate(), d.alpha], abs=1e-9)
+    zeros = np.roots(num)
+    assert np.sort_complex(zeros) == pytest.approx(np.sort_complex([d.alpha, np.conj(d.alpha)]), abs=1e-9)
     assert sorted(np.roots(den).real) == pytest.approx([d.beta, 1.0], abs=1e-9)
 
 
