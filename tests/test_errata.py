@@ -197,7 +197,7 @@ def test_000_eq21_22_closed_loop():
     # eq 21, the open loop after the cancellation (minimal: third order)
     ftma = ct.minreal(d.C * d.Gz, tol=1e-6, verbose=False)
     num, den = np.asarray(ftma.num[0][0], float), np.asarray(ftma.den[0][0], float)
-    assert num / den[0] == pytest.approx([0.004202, 0.01412, 0.002929], abs=2e-6)
+    assert num / den[0] == pytest.approx([0.004202, 0.01412, 0.002929], abs=5e-6)   # 4 printed digits
     assert den / den[0] == pytest.approx([1, -2.182, 1.529, -0.347], abs=1e-3)
     T = ct.feedback(d.C * d.Gz, 1)
     tm = ct.minreal(T, tol=1e-6, verbose=False)
