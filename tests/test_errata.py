@@ -492,3 +492,21 @@ def test_000_all0003_holds_the_closed_loop_and_the_open_loop_reference():
     m_cl = step_metrics(cap.t, cap["CH1"], t0=0.0)
     m_ol = step_metrics(cap.t, cap["REFA"], t0=0.0)
     assert m_cl.settling_time < m_ol.settling_time          # CH1 is the faster closed loop
+
+
+def test_coverage_summary_matches_its_tables():
+    """docs/coverage.md: the summary's counts are the counts of its per-handout tables."""
+    text = (DOC.parent / "coverage.md").read_text(encoding="utf-8")
+    parts = re.split(r"\n## Seed (\d{3})", text)
+    summary = {m.group(1): tuple(int(g) for g in m.groups()[1:])
+               for m in re.finditer(r"^\| (\d{3}) [^|]+\| (\d+) \| (\d+) \| (\d+) \| (\d+) \| (\d+) % \|$",
+                                    text, re.M)}
+    assert sorted(summary) == ["000", "001", "002", "003"]
+    for sid, body in zip(parts[1::2], parts[2::2]):
+        count = {"yes": 0, "part": 0, "no": 0, "n/a": 0}
+        for line in body.splitlines():
+            if line.startswith("| ") and not line.startswith("| item"):
+                count[line.rstrip(" |").split("|")[-1].strip()] += 1
+        n = count["yes"] + count["part"] + count["no"]
+        pct = round(100 * (count["yes"] + count["part"] / 2) / n)
+        assert summary[sid] == (n, count["yes"], count["part"], count["no"], pct), sid
