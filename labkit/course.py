@@ -271,10 +271,14 @@ def check(what: str, value, expected: float, *, rtol: float = 0.01, atol: float 
     check cell from the notebook's data). Prints ``ok: ...`` when within ``atol + rtol *
     |expected|``; else raises ``AssertionError`` saying by how much it is off and ``hint``
     (what to look at), which nbgrader scores as zero for the cell."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) and not hasattr(value, "__float__"):
-        raise AssertionError(f"{what}: expected a number, got {type(value).__name__} "
-                             f"({value!r}). {hint}".strip())
-    v, e = float(value), float(expected)
+    try:
+        if isinstance(value, (bool, str, bytes)):
+            raise TypeError
+        v = float(value)
+    except (TypeError, ValueError):
+        raise AssertionError(f"{what}: expected one number, got {type(value).__name__} "
+                             f"({str(value)[:60]}). {hint}".strip()) from None
+    e = float(expected)
     tol = atol + rtol * abs(e)
     if not math.isfinite(v) or abs(v - e) > tol:
         rel = f" ({100 * (v - e) / e:+.1f} %)" if e != 0 and math.isfinite(v) else ""

@@ -17,6 +17,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from labkit import course
@@ -168,7 +169,7 @@ def test_check_passes_within_tolerance_and_says_what_is_off(capsys):
     msg = str(exc.value)
     assert "yours is 0.031 s" in msg and "0.025 s" in msg and "+24.0 %" in msg
     assert msg.endswith("raise omega_n")
-    for bad in (None, "6", True, float("nan")):
+    for bad in (None, "6", True, float("nan"), [6.0, 6.1], np.array([6.0, 6.1])):
         with pytest.raises(AssertionError):
             course.check("k", bad, 6.0)
 
