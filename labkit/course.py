@@ -88,9 +88,18 @@ def graded_notebooks(folder=NOTEBOOKS, names=None) -> list[Path]:
 
 
 # -- the temporary nbgrader course --------------------------------------------------------------
+def _nbgrader():
+    try:
+        from nbgrader.apps import NbGraderAPI
+        from traitlets.config import Config
+    except ImportError as exc:
+        raise CourseError(f"nbgrader is not installed ({exc}); pip install -r environment.txt "
+                          "(or pip install 'labkit[course]')") from None
+    return NbGraderAPI, Config
+
+
 def _api(root: Path, timeout: float):
-    from nbgrader.apps import NbGraderAPI
-    from traitlets.config import Config
+    NbGraderAPI, Config = _nbgrader()
 
     c = Config()
     c.CourseDirectory.root = str(root)
@@ -241,6 +250,7 @@ def autograde(submission, source=NOTEBOOKS, notebooks=None,
                           f"with graded cells in {source}")
     if not submitted:
         raise CourseError(f"{submission}: no notebook to grade")
+    _nbgrader()
     from nbgrader.api import Gradebook
 
     with tempfile.TemporaryDirectory(prefix="labkit-grade-") as tmp:

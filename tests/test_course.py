@@ -196,3 +196,18 @@ def test_cli_list_and_errors(tmp_path):
     shutil.copy2(ROOT / "notebooks" / "00_start_here.ipynb", stray)
     r = cli("autograde", str(tmp_path))
     assert r.returncode != 0 and "extra.ipynb has no instructor version" in r.stderr
+
+
+def test_missing_nbgrader_is_a_clear_error(monkeypatch, tmp_path):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_nbgrader(name, *args, **kwargs):
+        if name.startswith("nbgrader"):
+            raise ImportError("No module named 'nbgrader'")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_nbgrader)
+    with pytest.raises(course.CourseError, match="nbgrader is not installed"):
+        course.release(tmp_path, [NAMES[0]])
