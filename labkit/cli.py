@@ -34,6 +34,7 @@ COMMANDS = {
     "doctor": "labkit.commands.doctor",
     "diagnose": "labkit.commands.diagnose",
     "bench": "labkit.commands.bench",
+    "course": "labkit.commands.course",
 }
 
 #: Largest magnitude of a number given on the command line.
