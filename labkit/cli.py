@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import math
+import os
 import re
 import sys
 import warnings
@@ -153,6 +154,9 @@ def main(argv: list[str] | None = None) -> int:
     except LabkitError as exc:
         print(f"{prog}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except BrokenPipeError:                # `... | head` closed our stdout: not an error
+        _silence_stdout()
+        return 0
     except OSError as exc:                 # a file the user named (folder missing, no permission)
         where = f" {exc.filename}" if exc.filename else ""
         print(f"{prog}: error: cannot use{where}: {_one_line(exc.strerror or exc)}",
@@ -165,6 +169,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{prog}: internal error: {type(exc).__name__}: {_one_line(exc)[:300]} -- "
               f"{BUG_REPORT}", file=sys.stderr)
         return 1
+
+
+def _silence_stdout() -> None:
+    """After a broken pipe, point stdout at /dev/null so the interpreter's final flush does
+    not print 'Exception ignored ... BrokenPipeError'."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
 
 
 def _show_warning(prog: str):
