@@ -24,7 +24,11 @@ Two routes, as in the seed:
 ``FitReport`` holds the parameters, the transfer function (``num``/``den``, seconds), the
 RMS residual, fit % = ``100 (1 - ||e|| / ||y - mean(y)||)`` and a residual plot.
 
-scipy is imported when fitting; python-control only when a ``tf`` is asked for.
+Around the fit: :func:`fit_percent` (the one definition of fit %, used by every chapter),
+:func:`input_step` (u0, u1 and t0 read from a recorded input column), :func:`pick_output`
+(which channel of a capture is the plant output, and why; a trigger channel is refused),
+:func:`identify_capture` (all of it on one capture) and :func:`board_from_fit` (the board
+file, ``labkit.plant.IdentifiedPlant``, of a fit).
 """
 
 from __future__ import annotations
@@ -32,16 +36,35 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import control as ct
 import numpy as np
+from scipy.optimize import least_squares
 
 from labkit import LabkitError
 from labkit import specs
+from labkit.metrics import MetricsError, model_step_metrics, step_metrics
+from labkit.plant import IdentifiedPlant
 
 MODELS = ("first", "fopdt", "second", "third")
 
 
-class IdentifyError(LabkitError):
-    """Bad arguments to an identification (unknown model, no step, bad levels)."""
+class IdentifyError(LabkitError, ValueError):
+    """Bad arguments to an identification (unknown model, no step, bad levels, a trigger
+    channel as output)."""
+
+
+def fit_percent(measured, predicted) -> float:
+    """Normalised fit ``100 (1 - ||y - yhat|| / ||y - mean(y)||)`` [%] (100: perfect; 0: no
+    better than the mean; negative: worse). The one definition every chapter uses."""
+    y = np.asarray(measured, dtype=float)
+    yh = np.asarray(predicted, dtype=float)
+    if y.shape != yh.shape:
+        raise IdentifyError(f"fit %: measured and predicted differ in shape, {y.shape} and "
+                            f"{yh.shape}")
+    den = float(np.linalg.norm(y - y.mean()))
+    if den == 0.0:
+        raise IdentifyError("fit % undefined: the measured signal is constant")
+    return 100.0 * (1.0 - float(np.linalg.norm(y - yh)) / den)
 
 
 # ----------------------------------------------------------- equivalents (eqs 6-12) ----
@@ -50,8 +73,6 @@ def first_order_from_band_time(t_band: float, band: float = 0.05, gain: float = 
     """First-order equivalent ``gain p / (s + p)`` from the time to enter the band
     (seed 000 eqs 6-7, corrected: tau = 1.629 ms and ``613.9/(s + 613.9)`` for
     t95% = 4.88 ms; the seed prints "613.9 [s]" and a numerator of 631.9)."""
-    import control as ct
-
     p = 1.0 / specs.tau_from_band_time(t_band, band)
     return ct.tf([gain * p], [1.0, p], name="H_AB")
 
@@ -62,8 +83,6 @@ def second_order_from_figures(overshoot: float, peak_time: float, gain: float = 
     [%] and peak time [s] (seed 000 eqs 8-11, corrected: no ``2 pi`` factor on wn; with
     Mp = 16.3265 % and t_pk = 33.4 ms it is 11792/(s^2 + 108.5 s + 11792)). Applied to the
     whole plant it gives eq 12. Returns (tf, zeta, wn)."""
-    import control as ct
-
     zeta = specs.zeta_from_overshoot(overshoot)
     wn = specs.wn_from_peak_time(peak_time, zeta)
     return ct.tf([gain * wn ** 2], [1.0, 2 * zeta * wn, wn ** 2], name=name), zeta, wn
@@ -157,8 +176,6 @@ class FitReport:
 
     def tf(self, name: str | None = None):
         """The fitted transfer function (python-control, delay not included)."""
-        import control as ct
-
         return ct.tf(self.num, self.den, name=name or f"G_{self.model}")
 
     def predict(self, t, u0: float | None = None, u1: float | None = None,
@@ -233,8 +250,6 @@ def _model_response(model, params, t, u0, u1, t0):
 
 def _initial_guesses(model, t, y, u0, u1, t0):
     """Starting points from the figures of merit of the record (several for 'third')."""
-    from labkit.metrics import MetricsError, step_metrics
-
     try:
         m = step_metrics(t, y, t0=t0)
     except MetricsError as exc:
@@ -269,8 +284,6 @@ def fit_step(t, y, model: str = "second", u0: float = 0.0, u1: float = 1.0,
     ``second`` and ``third``). The pre-step samples (t < t0) take part in the fit (they pin
     the initial level ``b``). Gain ``K`` is in output units per input unit.
     """
-    from scipy.optimize import least_squares
-
     if model not in MODELS:
         raise IdentifyError(f"unknown model {model!r}; choose one of {', '.join(MODELS)}")
     t = np.asarray(t, dtype=float)
@@ -280,6 +293,9 @@ def fit_step(t, y, model: str = "second", u0: float = 0.0, u1: float = 1.0,
                             f"{t.shape} and {y.shape}")
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y))):
         raise IdentifyError("t and y must not contain NaN or Inf")
+    for name, v in (("u0", u0), ("u1", u1), ("t0", t0)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise IdentifyError(f"{name} must be a finite number, got {v!r}")
     if u1 == u0:
         raise IdentifyError(f"input levels u0 and u1 are equal ({u0}): no step to fit")
     if model == "fopdt":
@@ -333,7 +349,7 @@ def fit_step(t, y, model: str = "second", u0: float = 0.0, u1: float = 1.0,
     yhat = _model_response(model, params, t, u0, u1, t0)
     e = y - yhat
     rms = float(np.sqrt(np.mean(e ** 2)))
-    fit = float(100.0 * (1.0 - np.linalg.norm(e) / max(np.linalg.norm(y - y.mean()), 1e-300)))
+    fit = fit_percent(y, yhat)
     stderr = _stderr(best, model, spec, delay, e, yscale)
     return FitReport(model=model, params=params, num=[float(v) for v in num],
                      den=[float(v) for v in den], delay=float(d if delay else 0.0), rms=rms,
@@ -377,8 +393,6 @@ def simulate_step(sys, t, u0: float = 1.0, u1: float = 1.5, t0: float = 0.0,
     Starts from steady state: ``baseline`` (default ``G(0) u0``) before the step. Used to
     set eq 12, eq 13 and fitted models beside a measured record.
     """
-    import control as ct
-
     t = np.asarray(t, dtype=float)
     dc = float(np.real(ct.dcgain(sys)))
     y0 = dc * u0 if baseline is None else baseline
@@ -402,13 +416,10 @@ def compare_models(t, y, models: dict, u0: float = 1.0, u1: float = 1.5, t0: flo
     model error). Returns {label: {"rms", "fit_percent", "metrics", "y"}} plus the
     record's own metrics under "measured".
     """
-    from labkit.metrics import model_step_metrics, step_metrics
-
     t = np.asarray(t, float)
     y = np.asarray(y, float)
     meas = step_metrics(t, y, t0=t0, band=band)
     out = {"measured": {"rms": 0.0, "fit_percent": 100.0, "metrics": meas, "y": y}}
-    norm = max(np.linalg.norm(y - y.mean()), 1e-300)
     for label, mdl in models.items():
         if isinstance(mdl, FitReport):
             yhat = mdl.predict(t, u0, u1, t0)
@@ -419,8 +430,152 @@ def compare_models(t, y, models: dict, u0: float = 1.0, u1: float = 1.5, t0: flo
         e = y - yhat
         out[label] = {
             "rms": float(np.sqrt(np.mean(e ** 2))),
-            "fit_percent": float(100 * (1 - np.linalg.norm(e) / norm)),
+            "fit_percent": fit_percent(y, yhat),
             "metrics": model_step_metrics(sysm, band=band, u0=u0, u1=u1, delay=dly),
             "y": yhat,
         }
     return out
+
+
+# ------------------------------------------------------ from a capture to a board ----
+
+#: the step of seed 000 (section 2.2: the square wave 1.0 -> 1.5 V at the trigger), used
+#: when a capture does not record its input (the scope channels are outputs and trigger)
+SEED000_STEP = (1.0, 1.5, 0.0)
+
+#: names of a recorded input column, in order of preference
+INPUT_NAMES = ("u", "Q1", "va")
+
+
+@dataclass(frozen=True)
+class StepInput:
+    """Input levels of a step and where they came from (``how``, one line)."""
+
+    u0: float
+    u1: float
+    t0: float
+    how: str
+    end: int | None = None   #: index of the first sample after the step's plateau (or None)
+
+
+def input_step(t, u, name: str = "u") -> StepInput:
+    """``u0``, ``u1`` and ``t0`` of the first step in a recorded input ``u``.
+
+    ``u0`` is the input's first value, ``t0`` the time of the first sample at which it has
+    moved by more than half the step (a logged ZOH input holds from its sample's time on),
+    ``u1`` the median of the plateau that follows (up to the next change of more than half
+    the step, whose index is ``end``)."""
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    if u.shape != t.shape or u.size < 3 or not np.all(np.isfinite(u)):
+        raise IdentifyError(f"input column {name!r}: needs >= 3 finite samples beside t")
+    u_start = float(u[0])
+    span = float(np.max(np.abs(u - u_start)))
+    if span == 0.0:
+        raise IdentifyError(f"input column {name!r} is constant ({u_start:g}): no step to fit; "
+                            "give --u0/--u1/--t0 if the input was not recorded here")
+    k = int(np.flatnonzero(np.abs(u - u_start) > 0.5 * span)[0])
+    pre = u[:k]
+    u0 = float(np.median(pre))
+    level = float(u[k])
+    away = np.flatnonzero(np.abs(u[k:] - level) > 0.5 * abs(level - u0))
+    end = int(k + away[0]) if away.size else None
+    u1 = float(np.median(u[k:end]))
+    how = (f"from the input column {name!r}: u0 = {u0:.6g}, u1 = {u1:.6g}, t0 = {t[k]:.6g} s"
+           + (f" (fitted up to t = {t[end]:.6g} s, where the input changes again)"
+              if end is not None else ""))
+    return StepInput(u0, u1, float(t[k]), how, end)
+
+
+def _looks_like_trigger(cap, name: str) -> str | None:
+    """Why channel ``name`` is the trigger (or None): the scope's trigger source, or a
+    logic edge (at most three distinct levels on a 1 %-of-range grid)."""
+    settings = cap.meta.get("settings") if isinstance(cap.meta, dict) else None
+    src = settings.get("trigger_source") if isinstance(settings, dict) else None
+    if src == name:
+        return f"it is the scope's trigger source ({src})"
+    v = np.asarray(cap[name], dtype=float)
+    rng = float(np.ptp(v)) if v.size else 0.0
+    if rng > 0 and np.unique(np.round((v - v.min()) / rng * 100)).size <= 3:
+        return (f"it is a logic edge ({v.min():.3g} -> {v.max():.3g} {cap.units.get(name, '')}"
+                ", at most three levels), the trigger, not a plant response")
+    return None
+
+
+def pick_output(cap, channel: str | None = None) -> tuple[str, str]:
+    """``(channel, why)``: the plant output of a capture. Given ``channel``: that one (an
+    unknown or trigger channel is refused). Otherwise ``y`` for tables and logs, else the
+    first channel (CH1, CH2, ...) that is not the trigger; no silent fallback: ``why`` says
+    which was chosen and why, and several candidates with none named ``y`` or CH1 are refused.
+    """
+    names = list(cap.names)
+    src = cap.source or "capture"
+    if channel is not None:
+        if channel not in names:
+            raise IdentifyError(f"{src}: no channel {channel!r}; channels: {', '.join(names)}")
+        trig = _looks_like_trigger(cap, channel)
+        if trig:
+            raise IdentifyError(f"{src}: channel {channel} cannot be the output: {trig}")
+        return channel, f"channel {channel} (--channel)"
+    if "y" in names:
+        return "y", "channel y (the output column of the table)"
+    inputs = [n for n in names if n in INPUT_NAMES]
+    cands = [n for n in names if n not in inputs and not _looks_like_trigger(cap, n)]
+    skipped = [f"{n}: {_looks_like_trigger(cap, n)}" for n in names
+               if n not in inputs and _looks_like_trigger(cap, n)]
+    note = f"; not {'; '.join(skipped)}" if skipped else ""
+    if len(cands) == 1:
+        return cands[0], f"channel {cands[0]} (the only channel that is not an input or the trigger{note})"
+    if "CH1" in cands:
+        return "CH1", (f"channel CH1 (the first scope channel; others: "
+                       f"{', '.join(c for c in cands if c != 'CH1')}; say --channel{note})")
+    if not cands:
+        raise IdentifyError(f"{src}: no output channel: {', '.join(skipped) or 'only inputs'}")
+    raise IdentifyError(f"{src}: which channel is the output? choose one with --channel among: "
+                        f"{', '.join(cands)}")
+
+
+def identify_capture(cap, model: str, channel: str | None = None, u0: float | None = None,
+                     u1: float | None = None, t0: float | None = None,
+                     delay: bool | None = None, input_channel: str | None = None):
+    """Fit ``model`` to one capture: the output from :func:`pick_output`; the input levels
+    given, else from the input column (``input_channel``, or ``u``/``Q1``/``va``) when the
+    capture has one, else seed 000's step (1.0 -> 1.5 V at t = 0, the trigger). Returns
+    ``(FitReport, channel, notes)`` where ``notes`` says which channel and levels were used.
+    """
+    ch, why = pick_output(cap, channel)
+    notes = [f"output: {why}"]
+    t, y = np.asarray(cap.t), np.asarray(cap[ch])
+    given = {k: v for k, v in (("u0", u0), ("u1", u1), ("t0", t0)) if v is not None}
+    inp = input_channel or next((n for n in INPUT_NAMES if n in cap.names and n != ch), None)
+    if input_channel is not None and input_channel not in cap.names:
+        raise IdentifyError(f"{cap.source}: no input column {input_channel!r}; channels: "
+                            f"{', '.join(cap.names)}")
+    if len(given) < 3 and inp is not None:
+        st = input_step(t, cap[inp], inp)
+        if st.end is not None:
+            t, y = t[:st.end], y[:st.end]
+        levels = {"u0": st.u0, "u1": st.u1, "t0": st.t0, **given}
+        notes.append(f"input: {st.how}" + (f"; given: {', '.join(given)}" if given else ""))
+    else:
+        levels = dict(zip(("u0", "u1", "t0"), SEED000_STEP)) | given
+        if len(given) == 3:
+            notes.append("input: levels given (--u0, --u1, --t0)")
+        else:
+            notes.append(f"input: not recorded in the capture; u0 = {levels['u0']:g}, u1 = "
+                         f"{levels['u1']:g}, t0 = {levels['t0']:g} s ("
+                         + ("given: " + ", ".join(given) + "; " if given else "")
+                         + "otherwise seed 000's step at the trigger)")
+    rep = fit_step(t, y, model=model, delay=delay, **levels)
+    return rep, ch, notes
+
+
+def board_from_fit(rep: FitReport, source: str, name: str = "G", target: str | None = None,
+                   notes: str = "", **extra) -> IdentifiedPlant:
+    """The board file of a fit: ``G(s)`` (num/den, seconds), its dead time, the operating
+    point (``u0``, and ``y0`` = the fitted initial level ``b``), the source capture, the
+    model, fit % and residual RMS."""
+    return IdentifiedPlant(tuple(rep.num), tuple(rep.den), delay=rep.delay, u0=rep.u0,
+                           y0=float(rep.params["b"]), source=str(source), model=rep.model,
+                           fit_percent=float(rep.fit_percent), residual_rms=float(rep.rms),
+                           name=name, target=target, notes=notes, extra=dict(extra))

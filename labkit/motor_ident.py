@@ -33,6 +33,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from labkit import LabkitError
+from labkit import identify as _identify
+from labkit.plant import IdentifiedPlant, PlantFileError
 from labkit.virtual.motor import CURRENT_SENSOR_GAIN, RAD_S_PER_RPM, MotorParams
 
 
@@ -419,16 +421,12 @@ def identify_parameters(rec: PrbsRecord, Kbar: float, Kt: float, tol: float = 1e
 
 # -- validation ----------------------------------------------------------------------------
 def fit_percent(measured, simulated) -> float:
-    """Normalised fit 100 (1 - ||y - y_sim|| / ||y - mean(y)||) [%]."""
-    y = np.asarray(measured, dtype=float)
-    ys = np.asarray(simulated, dtype=float)
-    if y.shape != ys.shape:
-        raise MotorIdentError(f"fit %: measured and simulated differ in shape, {y.shape} and "
-                              f"{ys.shape}")
-    den = float(np.linalg.norm(y - y.mean()))
-    if den == 0:
-        raise MotorIdentError("fit % undefined: the measured signal is constant")
-    return 100.0 * (1.0 - float(np.linalg.norm(y - ys)) / den)
+    """Normalised fit 100 (1 - ||y - y_sim|| / ||y - mean(y)||) [%]: ``labkit.identify.
+    fit_percent`` (the one definition), its errors as :class:`MotorIdentError`."""
+    try:
+        return _identify.fit_percent(measured, simulated)
+    except _identify.IdentifyError as exc:
+        raise MotorIdentError(str(exc)) from None
 
 
 @dataclass
@@ -496,6 +494,48 @@ def identify(folder=None) -> MotorIdentification:
     handout, params = identify_parameters(rec, g.Kbar, g.Kt)
     return MotorIdentification(lv41, region, lv42, g, rec, handout, params,
                                validate(params, rec))
+
+
+# -- the motor's board file ------------------------------------------------------------------
+#: MotorParams fields a motor board file stores (under "motor")
+BOARD_FIELDS = ("Ra", "La", "J", "f", "Kg", "Ka", "Kt", "Tc", "amp_gain")
+
+
+def board(ident: MotorIdentification, source: str = "data/motor",
+          name: str = "G_motor") -> IdentifiedPlant:
+    """The board file of an identification: ``G(s)`` u -> vt of (4.18) (board output to
+    tachometer voltage, amplifier gain included), the operating point of experiment 4.2, the
+    fit of the validation (vt), and the identified parameters under ``"motor"`` (what
+    chapter 5 designs on; :func:`params_from_board` reads them back)."""
+    mp = ident.motor_params()
+    g = ident.gains
+    val = ident.validation
+    rms = float(np.sqrt(np.mean((val.vt - val.vt_sim) ** 2)))
+    motor = {k: float(getattr(mp, k)) for k in BOARD_FIELDS}
+    return IdentifiedPlant.from_tf(
+        mp.speed_model(name=name), delay=0.0, u0=float(mp.va_to_u(g.va0)), y0=float(g.vt0),
+        source=str(source), model="motor (4.18)", fit_percent=float(val.fit_vt),
+        residual_rms=rms, name=name, target=None,
+        notes="seed 001 chapter 4: 4.1 linear region, 4.2 gains, 4.3 PRBS least squares "
+              "(bias-corrected); fit % of vt in the validation (4.6.3)",
+        extra={"motor": motor, "fit_ia_percent": float(val.fit_ia),
+               "linear_region_va": [float(ident.region.lo), float(ident.region.hi)]})
+
+
+def params_from_board(plant: IdentifiedPlant, base: MotorParams | None = None) -> MotorParams:
+    """The identified ``MotorParams`` of a motor board file (other fields from ``base``)."""
+    motor = plant.extra.get("motor")
+    where = plant.source or plant.name
+    if not isinstance(motor, dict):
+        raise PlantFileError(f"{where}: not a motor board file (no 'motor' parameters; write "
+                             "one with labkit.motor_ident.board)")
+    vals = {}
+    for k in BOARD_FIELDS:
+        v = motor.get(k)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise PlantFileError(f"{where}: motor parameter {k!r} is {v!r}, not a finite number")
+        vals[k] = float(v)
+    return (base or MotorParams()).replace(**vals)
 
 
 # -- closed loop of the speed (section 3.2.3 on the identified model) ------------------------

@@ -40,11 +40,14 @@ class PlantFileError(LabkitError, ValueError):
 
 
 def _coeffs(where: str, key: str, value) -> tuple[float, ...]:
+    if isinstance(value, np.ndarray) and value.ndim == 1:
+        value = value.tolist()
     if not isinstance(value, (list, tuple)) or not value:
         raise PlantFileError(f"{where}: '{key}' must be a non-empty list of numbers")
     out = []
     for v in value:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) \
+                or not math.isfinite(v):
             raise PlantFileError(f"{where}: '{key}' holds {v!r}, not a finite number")
         out.append(float(v))
     return tuple(out)
@@ -83,17 +86,33 @@ class IdentifiedPlant:
 
     def __post_init__(self):
         where = f"plant {self.name!r}"
-        object.__setattr__(self, "num", _coeffs(where, "num", list(self.num)))
-        object.__setattr__(self, "den", _coeffs(where, "den", list(self.den)))
+        object.__setattr__(self, "num", _coeffs(where, "num", self.num))
+        object.__setattr__(self, "den", _coeffs(where, "den", self.den))
         if self.den[0] == 0.0:
             raise PlantFileError(f"{where}: the leading coefficient of 'den' is 0")
         num = np.trim_zeros(np.asarray(self.num), "f")
+        if num.size == 0:
+            raise PlantFileError(f"{where}: 'num' is all zeros (no plant)")
         if len(num) > len(self.den):
             raise PlantFileError(f"{where}: improper ({len(num) - 1} zeros, "
                                  f"{len(self.den) - 1} poles)")
         object.__setattr__(self, "delay", _finite(where, "delay", self.delay, 0.0, 0.0))
         object.__setattr__(self, "u0", _finite(where, "u0", self.u0, 0.0))
         object.__setattr__(self, "y0", _finite(where, "y0", self.y0, 0.0))
+        for key in ("fit_percent", "residual_rms"):
+            v = getattr(self, key)
+            if v is not None:
+                object.__setattr__(self, key, _finite(where, key, v, minimum=(
+                    0.0 if key == "residual_rms" else None)))
+        for key in ("source", "model", "name", "notes"):
+            if not isinstance(getattr(self, key), str):
+                raise PlantFileError(f"{where}: '{key}' must be a string, got "
+                                     f"{getattr(self, key)!r}")
+        if self.target is not None and not isinstance(self.target, str):
+            raise PlantFileError(f"{where}: 'target' must be a string or null, got "
+                                 f"{self.target!r}")
+        if not isinstance(self.extra, dict):
+            raise PlantFileError(f"{where}: 'extra' must be a dict")
 
     # -- the model ---------------------------------------------------------------------------
     def tf(self, name: str | None = None) -> ct.TransferFunction:
@@ -107,6 +126,20 @@ class IdentifiedPlant:
     @property
     def order(self) -> int:
         return len(self.den) - 1
+
+    def summary(self) -> str:
+        """One paragraph: G(s), dead time, operating point, provenance, fit."""
+        num = " ".join(f"{c:.6g}" for c in self.num)
+        den = " ".join(f"{c:.6g}" for c in self.den)
+        lines = [f"{self.name}(s) = [{num}] / [{den}]"
+                 + (f" e^(-{self.delay:.4g} s)" if self.delay else "")
+                 + f"   (DC gain {self.dc_gain:.6g}, order {self.order})",
+                 f"operating point u0 = {self.u0:.6g}, y0 = {self.y0:.6g}",
+                 f"source: {self.source or '?'}" + (f", model {self.model}" if self.model else "")
+                 + (f", fit {self.fit_percent:.2f} %" if self.fit_percent is not None else "")
+                 + (f", residual rms {self.residual_rms:.3g}"
+                    if self.residual_rms is not None else "")]
+        return "\n".join(lines)
 
     @classmethod
     def from_tf(cls, sys, **kwargs) -> "IdentifiedPlant":
@@ -130,7 +163,10 @@ class IdentifiedPlant:
     def save(self, path) -> Path:
         """Write the board file (atomically: a failed write leaves an old file intact)."""
         path = Path(path)
-        text = json.dumps(self.to_dict(), indent=1) + "\n"
+        try:
+            text = json.dumps(self.to_dict(), indent=1, allow_nan=False) + "\n"
+        except (TypeError, ValueError) as exc:
+            raise PlantFileError(f"{path}: cannot store the plant as JSON ({exc})") from None
         try:
             fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
         except OSError as exc:
@@ -154,9 +190,6 @@ class IdentifiedPlant:
         known = {f for f in cls.__dataclass_fields__ if f != "extra"}
         kw = {k: v for k, v in d.items() if k in known}
         extra = {k: v for k, v in d.items() if k not in known}
-        for key in ("source", "model", "name", "notes"):
-            if key in kw and not isinstance(kw[key], str):
-                raise PlantFileError(f"{where}: '{key}' must be a string")
         try:
             return cls(**kw, extra=extra)
         except PlantFileError as exc:
@@ -175,6 +208,6 @@ def load(path) -> IdentifiedPlant:
         raise PlantFileError(f"{path}: {p.stat().st_size} bytes is not a board file (limit 1 MB)")
     try:
         d = json.loads(p.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:  # ValueError: JSON, digits
         raise PlantFileError(f"{path}: not a JSON board file ({exc.__class__.__name__})") from None
     return IdentifiedPlant.from_dict(d, where=str(path))
