@@ -11,7 +11,8 @@ from labkit.plant import IdentifiedPlant
 
 __all__ = [
     "SEED000_BLOCK1", "SEED000_BLOCK2", "SEED000_EQ12", "SEED000_EQ13",
-    "SEED001_MOTOR_FIRST_ORDER", "SEED002_SALLEN_KEY", "SEED003_THERMAL", "ALL",
+    "SEED001_MOTOR_FIRST_ORDER", "SEED002_SALLEN_KEY", "SEED002_EQ10_A", "SEED002_EQ10_B",
+    "SEED002_EQ10_TS", "SEED003_THERMAL", "ALL",
 ]
 
 #: Seed 000 eqs 6-7, block 1 (RC): 613.9/(s + 613.9) (the seed prints "613.9 [s]" for tau
@@ -42,6 +43,12 @@ _WN, _ZETA, _KG = 1632.99, 0.13268, 2.45
 SEED002_SALLEN_KEY = IdentifiedPlant((_KG * _WN**2,), (1.0, 2 * _ZETA * _WN, _WN**2),
                                      name="G", source="seed 002 eqs 2, 5", model="second",
                                      target="f28335")
+#: Seed 002 eq 10, the discrete model the paper identified from a record (iv221, Ts = 50 us),
+#: in powers of z^-1: A = 1 - 1.972 z^-1 + 0.9783 z^-2, B = 0.03943 z^-1 - 0.02246 z^-2 (used
+#: for eq 27; chapter 6 identifies its own from a record instead).
+SEED002_EQ10_A = (1.0, -1.972, 0.9783)
+SEED002_EQ10_B = (0.0, 0.03943, -0.02246)
+SEED002_EQ10_TS = 50e-6
 #: Seed 003 section 2, the thermal plant 6/(189 s + 1) e^{-5 s} (degC per volt; the data
 #: give k = 6.068).
 SEED003_THERMAL = IdentifiedPlant((6.0,), (189.0, 1.0), delay=5.0, name="G",

@@ -43,6 +43,7 @@ from scipy.optimize import least_squares
 from labkit import LabkitError
 from labkit import specs
 from labkit.metrics import MetricsError, model_step_metrics, step_metrics
+from labkit.io.capture import Capture
 from labkit.plant import IdentifiedPlant
 
 MODELS = ("first", "fopdt", "second", "third")
@@ -579,3 +580,34 @@ def board_from_fit(rep: FitReport, source: str, name: str = "G", target: str | N
                            y0=float(rep.params["b"]), source=str(source), model=rep.model,
                            fit_percent=float(rep.fit_percent), residual_rms=float(rep.rms),
                            name=name, target=target, notes=notes, extra=dict(extra))
+
+
+def record_step(bench, Ts: float, u0: float, u1: float, t_step: float, duration: float,
+                board=None, settle: float = 0.0, name: str = "step record") -> Capture:
+    """An open-loop step record ``t, u, y`` of a virtual plant (``labkit.virtual`` ``Plant``:
+    ``step(u, dt)`` returns the output ``dt`` later), sampled every ``Ts`` as a board would:
+    at ``t_k`` the ADC reads ``y`` (``board.quantize_adc`` when a ``board`` is given), then
+    ``u_k`` (``board.quantize_u``) is held for ``Ts``. The plant is first held at ``u0`` for
+    ``settle`` seconds (not recorded; make it long against the slowest time constant so the
+    record starts in steady state); the step u0 -> u1 is at ``t_step``. The input levels are in the
+    record, so :func:`identify_capture` reads them from it (seed 002 section IV)."""
+    if not (Ts > 0 and duration > t_step >= 0):
+        raise IdentifyError(f"record_step: need Ts > 0 and duration > t_step >= 0, got Ts = "
+                            f"{Ts}, t_step = {t_step}, duration = {duration}")
+    n = int(round(duration / Ts))
+    t = np.arange(n) * Ts
+    u = np.where(t >= t_step - 1e-12, float(u1), float(u0))
+    if board is not None:
+        u = np.array([board.quantize_u(v) for v in u])
+    y = np.empty(n)
+    yk = float(getattr(bench, "y", 0.0))
+    for _ in range(int(round(settle / Ts))):
+        yk = bench.step(float(u[0]), Ts)
+    for k in range(n):
+        y[k] = board.quantize_adc(yk) if board is not None else yk
+        yk = bench.step(float(u[k]), Ts)
+    meta = {"experiment": name, "Ts": Ts, "u0": u0, "u1": u1, "t_step": t_step,
+            "bench": getattr(bench, "name", type(bench).__name__),
+            "board": getattr(board, "name", None)}
+    return Capture.from_arrays(t, {"u": u, "y": y}, units={"t": "s", "u": "V", "y": "V"},
+                               meta=meta, source=name)

@@ -29,7 +29,7 @@ import numpy as np
 from labkit import LabkitError
 from labkit.io.paths import PROJECT_ROOT
 
-__all__ = ["PlantFileError", "IdentifiedPlant", "load", "KEYS"]
+__all__ = ["PlantFileError", "IdentifiedPlant", "load", "resolve", "KEYS"]
 
 #: keys every board file has (the contract of ``python -m labkit identify --save``)
 KEYS = ("num", "den", "delay", "u0", "y0", "source")
@@ -152,6 +152,16 @@ class IdentifiedPlant:
         kwargs.setdefault("name", sys.name if not sys.name.startswith("sys[") else "G")
         return cls(tuple(num), tuple(den), **kwargs)
 
+    def source_path(self) -> Path:
+        """Where the plant came from (``source``) as a path (see :func:`resolve`); an error
+        naming it when it does not exist."""
+        if not self.source:
+            raise PlantFileError(f"plant {self.name!r}: no 'source' recorded")
+        p = resolve(self.source)
+        if not p.exists():
+            raise PlantFileError(f"plant {self.name!r}: source {self.source} does not exist")
+        return p
+
     # -- the file ----------------------------------------------------------------------------
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -196,12 +206,19 @@ class IdentifiedPlant:
             raise PlantFileError(f"{where}: {str(exc).split(': ', 1)[-1]}") from None
 
 
-def load(path) -> IdentifiedPlant:
-    """Read a board file. Relative paths are taken from the current folder, then from the
-    repository root (so a notebook's ``board = "data/boards/..."`` works from notebooks/)."""
+def resolve(path) -> Path:
+    """A path as board files use them: absolute, or relative to the current folder when it
+    exists there, else relative to the repository root."""
     p = Path(path)
     if not p.is_absolute() and not p.exists() and (PROJECT_ROOT / p).exists():
         p = PROJECT_ROOT / p
+    return p
+
+
+def load(path) -> IdentifiedPlant:
+    """Read a board file. Relative paths are taken from the current folder, then from the
+    repository root (so a notebook's ``board = "data/boards/..."`` works from notebooks/)."""
+    p = resolve(path)
     if not p.is_file():
         raise PlantFileError(f"{path}: no such board file")
     if p.stat().st_size > 1_000_000:
