@@ -10,22 +10,25 @@ Two kinds, each a :class:`labkit.plant.IdentifiedPlant` saved as JSON:
   ``thermal_step.json`` (``data/thermal/step.csv``).
 
 Which board each chapter's ``parameters`` cell names by default: :data:`CHAPTER_DEFAULTS`.
-``write_all(folder)`` regenerates them (``tests/test_plant.py`` checks the shipped ones are
-what it writes).
+``write_all(folder, data)`` writes them from the captures in ``data``; ``generate_data(outdir,
+seed)`` is the ``python -m labkit data regenerate`` generator (it draws the captures with the
+benches' own generators in a temporary folder, so it needs no other part written first).
 """
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
 from labkit import handouts
 from labkit import motor_ident
 from labkit.identify import board_from_fit, identify_capture
 from labkit.io import load
-from labkit.io.paths import PROJECT_ROOT
+from labkit.io.paths import PROJECT_ROOT, data_dir
 from labkit.plant import IdentifiedPlant
+from labkit.virtual import circuit, motor, thermal
 
-__all__ = ["BOARDS_DIR", "CHAPTER_DEFAULTS", "identified", "write_all"]
+__all__ = ["BOARDS_DIR", "CHAPTER_DEFAULTS", "identified", "write_all", "generate_data"]
 
 BOARDS_DIR = PROJECT_ROOT / "data" / "boards"
 
@@ -38,37 +41,50 @@ CHAPTER_DEFAULTS = {
     "06": "data/boards/seed002_sallen_key.json",
 }
 
-#: captures identified into board files: file name -> (capture, model, plant name, target)
+#: captures identified into board files: file name -> (capture in data/, model, name, target)
 CAPTURES = {
-    "ch1_block1.json": ("data/ch1/block1/ALL0000", "first", "G1", "f28335"),
-    "ch1_block2.json": ("data/ch1/block2/ALL0000", "second", "G2", "f28335"),
-    "ch1_plant.json": ("data/ch1/plant/ALL0000", "third", "G", "f28335"),
-    "thermal_step.json": ("data/thermal/step.csv", "fopdt", "G", "arduino-uno"),
+    "ch1_block1.json": ("ch1/block1/ALL0000", "first", "G1", "f28335"),
+    "ch1_block2.json": ("ch1/block2/ALL0000", "second", "G2", "f28335"),
+    "ch1_plant.json": ("ch1/plant/ALL0000", "third", "G", "f28335"),
+    "thermal_step.json": ("thermal/step.csv", "fopdt", "G", "arduino-uno"),
 }
 
 
 def identified(capture: str, model: str, name: str = "G", target: str | None = None,
-               root: Path = PROJECT_ROOT) -> IdentifiedPlant:
-    """Identify ``model`` on one capture (path relative to ``root``) into a board file."""
-    cap = load(Path(root) / capture)
+               data=None) -> IdentifiedPlant:
+    """Identify ``model`` on one capture (path inside the ``data`` folder, default the
+    project's data/) into a board file whose source is ``data/<capture>``."""
+    cap = load(Path(data if data is not None else data_dir()) / capture)
     rep, ch, notes = identify_capture(cap, model)
-    return board_from_fit(rep, source=capture, name=name, target=target,
+    return board_from_fit(rep, source=f"data/{capture}", name=name, target=target,
                           notes="; ".join(notes), channel=ch, u1=rep.u1, t0=rep.t0)
 
 
-def write_all(folder=BOARDS_DIR, root: Path = PROJECT_ROOT) -> list[Path]:
-    """Write every shipped board file into ``folder``; returns the paths."""
+def write_all(folder=BOARDS_DIR, data=None) -> list[Path]:
+    """Write every shipped board file into ``folder`` from the captures in ``data``
+    (default: the project's data/); returns the paths."""
     folder = Path(folder)
+    data = Path(data if data is not None else data_dir())
     folder.mkdir(parents=True, exist_ok=True)
     out = []
     for key, plant in handouts.ALL.items():
         out.append(plant.save(folder / f"{key}.json"))
     for fname, (capture, model, name, target) in CAPTURES.items():
-        out.append(identified(capture, model, name, target, root).save(folder / fname))
-    ident = motor_ident.identify(Path(root) / "data" / "motor")
+        out.append(identified(capture, model, name, target, data).save(folder / fname))
+    ident = motor_ident.identify(data / "motor")
     out.append(motor_ident.board(ident, source="data/motor").save(folder /
                                                                   "motor_identified.json"))
     return out
+
+
+def generate_data(outdir, seed: int) -> list[Path]:
+    """The ``data regenerate`` generator: ``outdir/boards/*.json`` from the captures the
+    benches draw with ``seed`` (in a temporary folder: the same captures as data/ holds for
+    the same seed)."""
+    with tempfile.TemporaryDirectory(prefix="labkit-boards-") as tmp:
+        for gen in (circuit.generate_data, thermal.generate_data, motor.generate_data):
+            gen(tmp, seed)
+        return write_all(Path(outdir) / "boards", data=tmp)
 
 
 if __name__ == "__main__":      # python -m labkit.boardfiles

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from labkit import LabkitError, boardfiles, handouts, motor_ident
+from labkit.commands.data import DEFAULT_SEED
 from labkit.identify import fit_percent, fit_step, identify_capture, input_step, pick_output
 from labkit.io import load
 from labkit.io.capture import Capture
@@ -116,6 +117,8 @@ def test_relative_paths_resolve_from_the_repository_root(tmp_path, monkeypatch):
 
 def test_shipped_board_files_are_what_labkit_writes(tmp_path):
     written = boardfiles.write_all(tmp_path)
+    assert [p.name for p in boardfiles.generate_data(tmp_path / "gen", DEFAULT_SEED)] == \
+        [p.name for p in written]
     shipped = sorted(p.name for p in (PROJECT_ROOT / "data" / "boards").glob("*.json"))
     assert sorted(p.name for p in written) == shipped
     for p in written:

@@ -16,6 +16,7 @@ GENERATORS = {
     "ch1": "labkit.virtual.circuit:generate_data",
     "thermal": "labkit.virtual.thermal:generate_data",
     "motor": "labkit.virtual.motor:generate_data",
+    "boards": "labkit.boardfiles:generate_data",
 }
 
 DEFAULT_SEED = 2019
