@@ -48,6 +48,10 @@ from labkit.plant import IdentifiedPlant
 
 MODELS = ("first", "fopdt", "second", "third")
 
+#: a record longer than this is fitted on every k-th sample (k = ceil(n / FIT_SAMPLES)); the
+#: RMS residual and fit % are computed on every sample
+FIT_SAMPLES = 20_000
+
 
 class IdentifyError(LabkitError, ValueError):
     """Bad arguments to an identification (unknown model, no step, bad levels, a trigger
@@ -283,7 +287,8 @@ def fit_step(t, y, model: str = "second", u0: float = 0.0, u1: float = 1.0,
 
     ``delay``: fit a dead time too (always for ``fopdt``, never for ``first``; optional for
     ``second`` and ``third``). The pre-step samples (t < t0) take part in the fit (they pin
-    the initial level ``b``). Gain ``K`` is in output units per input unit.
+    the initial level ``b``). Gain ``K`` is in output units per input unit. Records longer
+    than :data:`FIT_SAMPLES` are fitted on every k-th sample (the residual and fit % on all).
     """
     if model not in MODELS:
         raise IdentifyError(f"unknown model {model!r}; choose one of {', '.join(MODELS)}")
@@ -324,11 +329,14 @@ def fit_step(t, y, model: str = "second", u0: float = 0.0, u1: float = 1.0,
         lo.append(0.0)
         hi.append(max(span, 1e-12))
     yscale = max(float(np.std(y)), 1e-12)
+    # long records: fit on every k-th sample (at most FIT_SAMPLES), judge on all of them
+    k = max(1, math.ceil(t.size / FIT_SAMPLES))
+    tf, yf = t[::k], y[::k]
 
     def residual(theta):
         b, K, dyn, d = _split(model, theta)
-        h = unit_step_from_poles(spec.poles(*dyn), t - t0 - d)
-        return (b + K * (u1 - u0) * h - y) / yscale
+        h = unit_step_from_poles(spec.poles(*dyn), tf - t0 - d)
+        return (b + K * (u1 - u0) * h - yf) / yscale
 
     best = None
     for x0 in starts:
@@ -351,7 +359,7 @@ def fit_step(t, y, model: str = "second", u0: float = 0.0, u1: float = 1.0,
     e = y - yhat
     rms = float(np.sqrt(np.mean(e ** 2)))
     fit = fit_percent(y, yhat)
-    stderr = _stderr(best, model, spec, delay, e, yscale)
+    stderr = _stderr(best, model, spec, delay, e[::k], yscale)
     return FitReport(model=model, params=params, num=[float(v) for v in num],
                      den=[float(v) for v in den], delay=float(d if delay else 0.0), rms=rms,
                      fit_percent=fit, t=t, y=y, yhat=yhat, u0=float(u0), u1=float(u1),

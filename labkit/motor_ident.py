@@ -181,8 +181,15 @@ def linear_region(va, vt, tol: float = 0.1, q: int | None = None, **order_kw) ->
     """Experiment 4.1, steps 2-4: fit (4.19), differentiate, and take as linear region the
     interval around the derivative's maximum where it stays within ``tol`` (relative) of that
     maximum ("approximately parallel to the abscissa"); then fit a straight line to the
-    points inside it (obs. 4.1 iii): its zero crossing is the end of the dead zone."""
+    points inside it (obs. 4.1 iii): its zero crossing is the end of the dead zone.
+
+    Levels at which the tachometer reading is clipped (two or more levels with the same
+    largest reading: the acquisition board's input limit) are left out first: they are the
+    board, not the motor, and a polynomial through the corner would bend the derivative."""
     va, vt = _levels(va, vt)
+    top = vt >= vt.max() - 1e-9 * (abs(vt.max()) + 1.0)
+    if top.sum() >= 2 and (~top).sum() >= 3:
+        va, vt = va[~top], vt[~top]
     if q is None:
         q, norms = choose_order(va, vt, **order_kw)
     else:

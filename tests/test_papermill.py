@@ -29,9 +29,7 @@ from labkit.virtual.lti import LTIPlant
 
 pytest.importorskip("papermill")
 
-SEED = 11         # a bench seed the shipped data never used
-MOTOR_SEED = 13   # a motor drawn with it keeps its tachometer below the board's 10 V over the
-                  # PRBS range (with clipping inside it, 4.1's polynomial finds no linear region)
+SEED = 11   # a bench seed the shipped data never used
 
 
 def _motor_params(seed: int) -> motor.MotorParams:
@@ -55,14 +53,14 @@ def boards(tmp_path_factory):
     out["04"] = board_from_fit(rep, source=str(cap.source), notes="; ".join(used)).save(
         root / "ch4.json")
     # chapters 3 and 5: the motor records of another bench, identified (seed 001 chapter 4)
-    params = _motor_params(MOTOR_SEED)
-    motor.generate_data(root, MOTOR_SEED, params=params)
+    params = _motor_params(SEED)
+    motor.generate_data(root, SEED, params=params)
     ident = motor_ident.identify(root / "motor")
     out["03"] = out["05"] = motor_ident.board(ident, source=str(root / "motor")).save(
         root / "motor.json")
     # chapter 2: a first-order fit (u = va -> vt) to a step of that motor's linear model
     lin = LTIPlant(params.speed_model(amplifier=False, name="va_to_vt"), name="motor-va",
-                   noise_std=2e-3, seed=MOTOR_SEED)
+                   noise_std=2e-3, seed=SEED)
     rec = record_step(lin, 1e-3, 3.0, 5.0, t_step=0.1, duration=2.0, settle=2.0)
     rep, _, used = identify_capture(rec, "first")
     out["02"] = board_from_fit(rep, source="step record", notes="; ".join(used)).save(
