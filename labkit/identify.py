@@ -497,10 +497,13 @@ def input_step(t, u, name: str = "u") -> StepInput:
 
 
 def _looks_like_trigger(cap, name: str) -> str | None:
-    """Why channel ``name`` is the trigger (or None): the scope's trigger source, or a
-    logic edge (at most three distinct levels on a 1 %-of-range grid)."""
+    """Why channel ``name`` is the trigger (or None): on a scope capture, the scope's trigger
+    source, or a logic edge (at most three distinct levels on a 1 %-of-range grid). Tables and
+    logs have no trigger channel (a coarse ADC may give an output few levels)."""
     settings = cap.meta.get("settings") if isinstance(cap.meta, dict) else None
-    src = settings.get("trigger_source") if isinstance(settings, dict) else None
+    if not isinstance(settings, dict):
+        return None
+    src = settings.get("trigger_source")
     if src == name:
         return f"it is the scope's trigger source ({src})"
     v = np.asarray(cap[name], dtype=float)

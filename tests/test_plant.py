@@ -191,6 +191,9 @@ def test_output_channel_is_named_and_the_trigger_refused():
         size=50), "CH4": np.random.default_rng(1).normal(size=50)})
     with pytest.raises(LabkitError, match="which channel is the output"):
         pick_output(two)
+    # a table's coarse output (three ADC codes) is an output, not a trigger
+    coarse = Capture.from_arrays(np.arange(50) * 1.0, {"v": np.repeat([0.0, 1.0, 2.0], [10, 10, 30])})
+    assert pick_output(coarse, "v")[0] == "v" and pick_output(coarse)[0] == "v"
 
 
 def test_fit_percent_is_one_definition():
