@@ -7,9 +7,18 @@ the virtual firmware all see the converters through it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-__all__ = ["BoardSpec", "ARDUINO_UNO", "F28335"]
+import numpy as np
+
+from labkit import LabkitError
+
+__all__ = ["BoardError", "BoardSpec", "ARDUINO_UNO", "F28335"]
+
+
+class BoardError(LabkitError, ValueError):
+    """A board specification that no converter has (bits, ranges, rate)."""
 
 
 @dataclass(frozen=True)
@@ -24,6 +33,37 @@ class BoardSpec:
     u_min: float            # actuator volts at duty 0 (or the DAC's lowest output)
     u_max: float            # actuator volts at full duty
     rate_hz: float = 1000.0
+
+    def __post_init__(self):
+        for name in ("adc_bits", "pwm_bits"):
+            bits = getattr(self, name)
+            if not (isinstance(bits, int) and 1 <= bits <= 32):
+                raise BoardError(f"BoardSpec {self.name!r}: {name} must be an integer in "
+                                 f"1..32, got {bits!r}")
+        if not self.adc_max > self.adc_min:
+            raise BoardError(f"BoardSpec {self.name!r}: ADC range needs adc_max > adc_min, "
+                             f"got [{self.adc_min}, {self.adc_max}]")
+        if not self.u_max > self.u_min:
+            raise BoardError(f"BoardSpec {self.name!r}: actuator range needs u_max > u_min, "
+                             f"got [{self.u_min}, {self.u_max}]")
+        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
+            raise BoardError(f"BoardSpec {self.name!r}: rate_hz must be positive, "
+                             f"got {self.rate_hz!r}")
+
+    @property
+    def Ts(self) -> float:
+        """The board's control period [s] (1 / rate_hz)."""
+        return 1.0 / self.rate_hz
+
+    @property
+    def adc_step(self) -> float:
+        """Volts per ADC code (one LSB)."""
+        return (self.adc_max - self.adc_min) / ((1 << self.adc_bits) - 1)
+
+    @property
+    def pwm_step(self) -> float:
+        """Actuator volts per PWM/DAC code (one LSB)."""
+        return (self.u_max - self.u_min) / ((1 << self.pwm_bits) - 1)
 
     def quantize_adc(self, v: float) -> float:
         """Volts -> nearest ADC code (saturating) -> volts, as the firmware sees it."""
@@ -40,6 +80,13 @@ class BoardSpec:
         code = round((u - self.u_min) / lsb)
         code = 0 if code < 0 else n if code > n else code
         return self.u_min + code * lsb
+
+    def quantize_adc_array(self, v) -> np.ndarray:
+        """:meth:`quantize_adc` of every element of an array (same codes, vectorised)."""
+        n = (1 << self.adc_bits) - 1
+        code = np.clip(np.round((np.asarray(v, dtype=float) - self.adc_min) / self.adc_step),
+                       0, n)
+        return self.adc_min + code * self.adc_step
 
 
 #: Arduino Uno: 10-bit ADC on the 5 V reference, 8-bit PWM of a 5 V pin.

@@ -17,15 +17,24 @@ Conventions shared with the C core (also stated in firmware/EXPORT.md):
 Controllers: :class:`PID` (seed 001, eq. 3.19a-d with the derivative on the measurement and
 filter N, eq. 3.18), :class:`SOS` (cascaded biquads, transposed direct form II), :class:`RST`
 (seed 002: S(q^-1) u = T(q^-1) r - R(q^-1) y) and :class:`SS` (seed 001 ch. 5: state feedback,
-integral action and a full-order observer). ``from_vector(type, values)`` rebuilds one from the
-parameter vector that ``P``/``COMMIT`` upload; ``run(controller, r, y)`` replays sequences.
+integral action and a full-order observer). ``from_vector(type, values, Ts=...)`` rebuilds one
+from the parameter vector that ``P``/``COMMIT`` upload; ``run(controller, r, y)`` replays
+sequences.
+
+Every controller owns its sample period: ``Ts`` (seconds; the period its discrete coefficients
+were computed for, ``None`` only for a bare vector whose period nobody stated) and
+``transfer()``, the python-control transfer function ``C(z)`` of its feedback path
+(``u = -C(z) y`` with r = 0, i.e. ``u = C(z) e`` for a controller acting on the error) with
+``dt = Ts``. The PID factory is :func:`labkit.design.pid_controller`.
 """
 
 from __future__ import annotations
 
 import math
 
+import control as ct
 import numpy as np
+from scipy import signal
 
 from labkit import LabkitError
 
@@ -50,6 +59,20 @@ class CoefficientError(LabkitError):
 
 def _f32(x) -> np.float32:
     return F32(x)
+
+
+def _period(Ts) -> float | None:
+    """A controller's sample period: None or a positive finite number of seconds."""
+    if Ts is None:
+        return None
+    try:
+        v = float(Ts)
+    except (TypeError, ValueError):
+        raise CoefficientError(f"Ts must be a sample period in seconds, got {Ts!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise CoefficientError(f"Ts must be a positive finite sample period in seconds, "
+                               f"got {Ts!r}")
+    return v
 
 
 def clamp(v: np.float32, lo: np.float32, hi: np.float32) -> np.float32:
@@ -112,9 +135,11 @@ class Controller:
 
     TYPE = "?"
 
-    def __init__(self, umin, umax):
+    def __init__(self, umin, umax, Ts=None):
         self.umin = _f32(umin)
         self.umax = _f32(umax)
+        #: Sample period [s] the coefficients were computed for (None: not stated).
+        self.Ts = _period(Ts)
         #: ``None`` or ``"NAN"`` after the guard tripped.
         self.fault: str | None = None
         #: Design information kept for DESIGN.json and the header comment (plain numbers).
@@ -169,6 +194,20 @@ class Controller:
         """Poles of the controller itself (z-plane), for the header comment."""
         raise NotImplementedError
 
+    def transfer(self, name: str = "C"):
+        """The feedback path ``C(z)`` of the float32 coefficients as a python-control
+        TransferFunction with ``dt = Ts`` (``u = -C(z) y`` with r = 0; for SOS and PID
+        without derivative this is ``U(z)/E(z)``). Linear: no clamp, no guard."""
+        num, den = self._feedback_polys()
+        return ct.tf(num, den, self._dt(), name=name, inputs="e", outputs="u")
+
+    def _feedback_polys(self) -> tuple[np.ndarray, np.ndarray]:
+        """(num, den) of C(z) in descending powers of z."""
+        raise NotImplementedError
+
+    def _dt(self):
+        return self.Ts if self.Ts is not None else True
+
     # -- shared ----------------------------------------------------------------------------
     def _guard(self, v: np.float32) -> np.float32:
         if not np.isfinite(v):
@@ -178,8 +217,8 @@ class Controller:
         return clamp(v, self.umin, self.umax)
 
     def copy(self):
-        """A fresh controller with the same coefficients (state reset)."""
-        c = from_vector(self.TYPE, self.vector())
+        """A fresh controller with the same coefficients and Ts (state reset)."""
+        c = from_vector(self.TYPE, self.vector(), Ts=self.Ts)
         c.design = dict(self.design)
         return c
 
@@ -193,48 +232,20 @@ class PID(Controller):
     """Discrete PID of seed 001, eq. 3.19a-d: Tustin integral (3.11), derivative on the
     measurement with filter N (3.18), output clamp and anti-windup.
 
-    Vector ``kp, ki, ad, bd, kb, umin, umax, aw``. Use :meth:`from_gains` from Kp, Ti, Td, N, h.
+    Vector ``kp, ki, ad, bd, kb, umin, umax, aw``. Build one from Kp, Ti, Td, N, Ts with
+    :func:`labkit.design.pid_controller`.
     """
 
     TYPE = "PID"
     SIZE = 8
 
-    def __init__(self, kp, ki, ad, bd, kb, umin, umax, aw=0):
-        super().__init__(umin, umax)
+    def __init__(self, kp, ki, ad, bd, kb, umin, umax, aw=0, Ts=None):
+        super().__init__(umin, umax, Ts)
         self.kp, self.ki, self.ad, self.bd, self.kb = (_f32(x) for x in (kp, ki, ad, bd, kb))
         self.aw = _f32(aw)
         self.vector64 = np.array([kp, ki, ad, bd, kb, umin, umax, aw], dtype=np.float64)
         self._init_check({"ad": float(ad)})
         self.reset()
-
-    @classmethod
-    def from_gains(cls, Kp, Ti, Td=0.0, N=10.0, h=1e-3, umin=0.0, umax=5.0, aw="conditional",
-                   Tt=None) -> "PID":
-        """PID from the gains of seed 001 eq. 3.19: ``ki = Kp*h/(2*Ti)`` (3.19b),
-        ``ad = (2Td - Nh)/(2Td + Nh)``, ``bd = 2*Kp*Td*N/(2Td + Nh)`` (3.19c, 3.18).
-
-        ``Ti = None`` or ``inf``: no integral action. ``Td = 0``: no derivative (then ``ad``
-        and ``bd`` are 0; the filter pole -1 of the Td = 0 limit would never be excited).
-        ``aw``: ``"none"``, ``"conditional"`` (conditional integration) or
-        ``"back-calculation"`` with tracking time ``Tt`` (``kb = h/Tt``; default
-        ``Tt = sqrt(Ti*Td)``, or ``Ti`` for a PI).
-        """
-        # one formula for eq 3.19: labkit.design.pid (the teaching module) computes it
-        from labkit.design.pid import DesignError, pid_vector
-
-        try:
-            vec = pid_vector(Kp, math.inf if Ti is None else Ti, Td, N, h, umin, umax, aw, Tt)
-        except DesignError as exc:
-            raise CoefficientError(f"PID.from_gains: {exc}") from None
-        kp, ki, ad, bd, kb = vec[:5]
-        aw_code = int(vec[7])
-        if aw_code == 2 and Tt is None:
-            Tt = h / kb
-        c = cls(kp, ki, ad, bd, kb, umin, umax, aw_code)
-        c.design = {"form": "PID seed 001 eq. 3.19", "Kp": float(Kp),
-                    "Ti": None if ki == 0.0 else float(Ti), "Td": float(Td), "N": float(N),
-                    "h": float(h), "aw": aw_code, "Tt": None if Tt is None else float(Tt)}
-        return c
 
     def vector(self) -> np.ndarray:
         return np.array([self.kp, self.ki, self.ad, self.bd, self.kb, self.umin, self.umax,
@@ -292,6 +303,20 @@ class PID(Controller):
             p.append(float(self.ad))
         return np.array(p, dtype=complex)
 
+    def _feedback_polys(self):
+        # eq 3.19 with r = 0: u = -(kp + ki (z+1)/(z-1)) y + bd (z-1)/(z-ad) ... on -y
+        kp, ki, ad, bd = (float(x) for x in (self.kp, self.ki, self.ad, self.bd))
+        num, den = np.array([kp]), np.array([1.0])
+        parts = []
+        if ki != 0.0:
+            parts.append((np.array([ki, ki]), np.array([1.0, -1.0])))
+        if bd != 0.0:
+            parts.append((np.array([bd, -bd]), np.array([1.0, -ad])))
+        for n2, d2 in parts:
+            num = np.polyadd(np.polymul(num, d2), np.polymul(n2, den))
+            den = np.polymul(den, d2)
+        return num, den
+
 
 # ------------------------------------------------------------------------------------------
 class SOS(Controller):
@@ -303,8 +328,8 @@ class SOS(Controller):
 
     TYPE = "SOS"
 
-    def __init__(self, g, sections, umin, umax):
-        super().__init__(umin, umax)
+    def __init__(self, g, sections, umin, umax, Ts=None):
+        super().__init__(umin, umax, Ts)
         self.g = _f32(g)
         sec = np.asarray(sections, dtype=np.float64)
         if sec.ndim != 2 or sec.shape[1] != 5:
@@ -319,21 +344,29 @@ class SOS(Controller):
         self.reset()
 
     @classmethod
-    def from_tf(cls, num, den=None, umin=0.0, umax=5.0) -> "SOS":
+    def from_tf(cls, num, den=None, umin=0.0, umax=5.0, Ts=None) -> "SOS":
         """SOS from a discrete transfer function C(z) = num(z)/den(z) (descending powers of
-        z, as python-control writes them) or from a python-control ``TransferFunction``.
+        z, as python-control writes them) or from a python-control ``TransferFunction``
+        (whose ``dt`` is then the controller's ``Ts``).
 
         Uses ``scipy.signal.tf2sos``; the gain of each section is normalised into ``g``.
         A strictly proper C(z) is delayed correctly (num is left-padded to den's length).
         """
-        from scipy import signal
-
         if den is None:
             if not hasattr(num, "num"):
                 raise CoefficientError("SOS.from_tf: give num and den, or a TransferFunction")
             tf = num
             if tf.ninputs != 1 or tf.noutputs != 1:
                 raise CoefficientError("SOS.from_tf: the transfer function must be SISO")
+            if tf.dt in (None, 0):
+                raise CoefficientError("SOS.from_tf: the transfer function is continuous; "
+                                       "discretise it first (control.c2d)")
+            if Ts is None and tf.dt is not True:
+                Ts = float(tf.dt)
+            elif Ts is not None and tf.dt is not True and not math.isclose(
+                    float(tf.dt), float(Ts), rel_tol=1e-9):
+                raise CoefficientError(f"SOS.from_tf: the transfer function has dt = "
+                                       f"{tf.dt:g} s but Ts = {Ts:g} s was given")
             num, den = tf.num[0][0], tf.den[0][0]
         b = np.atleast_1d(np.asarray(num, dtype=np.float64))
         a = np.atleast_1d(np.asarray(den, dtype=np.float64))
@@ -374,8 +407,10 @@ class SOS(Controller):
             raise CoefficientError(
                 f"SOS.from_tf: order {a.size - 1} needs {len(rows)} sections; the firmware "
                 f"holds at most {LK_MAX_SOS} (order {2 * LK_MAX_SOS})")
-        c = cls(g, rows, umin, umax)
+        c = cls(g, rows, umin, umax, Ts=Ts)
         c.design = {"form": "SOS from C(z)", "num": b.tolist(), "den": a.tolist()}
+        if c.Ts is not None:
+            c.design["Ts"] = c.Ts
         return c
 
     def vector(self) -> np.ndarray:
@@ -415,6 +450,14 @@ class SOS(Controller):
         return np.concatenate([np.roots([1.0, float(s[3]), float(s[4])])
                                for s in self.sections]).astype(complex)
 
+    def _feedback_polys(self):
+        sec = self.sections.astype(np.float64)
+        num, den = np.array([float(self.g)]), np.array([1.0])
+        for b0, b1, b2, a1, a2 in sec:
+            num = np.polymul(num, [b0, b1, b2])
+            den = np.polymul(den, [1.0, a1, a2])
+        return num, den
+
 
 # ------------------------------------------------------------------------------------------
 class RST(Controller):
@@ -427,8 +470,8 @@ class RST(Controller):
 
     TYPE = "RST"
 
-    def __init__(self, R, S, T, umin, umax):
-        super().__init__(umin, umax)
+    def __init__(self, R, S, T, umin, umax, Ts=None):
+        super().__init__(umin, umax, Ts)
         R = np.atleast_1d(np.asarray(R, dtype=np.float64))
         S = np.atleast_1d(np.asarray(S, dtype=np.float64))
         T = np.atleast_1d(np.asarray(T, dtype=np.float64))
@@ -447,7 +490,7 @@ class RST(Controller):
         self.reset()
 
     @classmethod
-    def from_polys(cls, R, S, T, umin=0.0, umax=5.0) -> "RST":
+    def from_polys(cls, R, S, T, umin=0.0, umax=5.0, Ts=None) -> "RST":
         """RST from coefficient arrays in powers of q^-1 (``R = [r0, r1, ...]``, ``S = [s0,
         s1, ...]``, ``T = [t0, ...]``), as the Bezout design of seed 002 gives them. When
         ``s0 != 1`` the three polynomials are divided by s0 (same control law)."""
@@ -457,9 +500,11 @@ class RST(Controller):
         s0 = S[0]
         R = np.atleast_1d(np.asarray(R, dtype=np.float64)) / s0
         T = np.atleast_1d(np.asarray(T, dtype=np.float64)) / s0
-        c = cls(R, S / s0, T, umin, umax)
+        c = cls(R, S / s0, T, umin, umax, Ts=Ts)
         c.design = {"form": "RST seed 002", "R": R.tolist(), "S": (S / s0).tolist(),
                     "T": T.tolist()}
+        if c.Ts is not None:
+            c.design["Ts"] = c.Ts
         return c
 
     def vector(self) -> np.ndarray:
@@ -512,6 +557,13 @@ class RST(Controller):
     def poles(self) -> np.ndarray:
         return np.roots(self.S.astype(np.float64)).astype(complex)
 
+    def _feedback_polys(self):
+        # R(z^-1)/S(z^-1): multiply both by z^m (m the larger degree)
+        R = self.R.astype(np.float64)
+        S = self.S.astype(np.float64)
+        m = max(R.size, S.size)
+        return np.r_[R, np.zeros(m - R.size)], np.r_[S, np.zeros(m - S.size)]
+
 
 # ------------------------------------------------------------------------------------------
 class SS(Controller):
@@ -524,8 +576,8 @@ class SS(Controller):
 
     TYPE = "SS"
 
-    def __init__(self, Ad, Bd, Cd, K, ki, L, umin, umax):
-        super().__init__(umin, umax)
+    def __init__(self, Ad, Bd, Cd, K, ki, L, umin, umax, Ts=None):
+        super().__init__(umin, umax, Ts)
         Ad = np.atleast_2d(np.asarray(Ad, dtype=np.float64))
         n = Ad.shape[0]
         if Ad.shape != (n, n) or not 1 <= n <= LK_MAX_SS:
@@ -548,7 +600,8 @@ class SS(Controller):
         self.reset()
 
     @classmethod
-    def from_design(cls, Ad, Bd, Cd, K, ki, L, umin=0.0, umax=5.0, check_loop=True) -> "SS":
+    def from_design(cls, Ad, Bd, Cd, K, ki, L, umin=0.0, umax=5.0, check_loop=True,
+                    Ts=None) -> "SS":
         """SS from a discrete model (Ad, Bd, Cd), the state-feedback gain K, the integral
         gain ki (u = ki*z - K x, z the sum of r - y) and the observer gain L (seed 001
         eq. 5.34 with the errata: the integrator state obeys z(k+1) = z(k) + r - Cd x).
@@ -556,7 +609,7 @@ class SS(Controller):
         ``check_loop``: also require the nominal closed loop ``[[Ad - Bd K, Bd ki], [-Cd, 1]]``
         to be stable (the firmware only checks the observer ``Ad - L Cd``).
         """
-        c = cls(Ad, Bd, Cd, K, ki, L, umin, umax)
+        c = cls(Ad, Bd, Cd, K, ki, L, umin, umax, Ts=Ts)
         if check_loop:
             c.check_loop()
         c.design = {"form": "state feedback + integrator + observer, seed 001 ch. 5",
@@ -565,6 +618,8 @@ class SS(Controller):
                     "Cd": np.asarray(Cd, dtype=float).ravel().tolist(),
                     "K": np.asarray(K, dtype=float).ravel().tolist(), "ki": float(ki),
                     "L": np.asarray(L, dtype=float).ravel().tolist()}
+        if c.Ts is not None:
+            c.design["Ts"] = c.Ts
         return c
 
     @property
@@ -647,6 +702,22 @@ class SS(Controller):
     def poles(self) -> np.ndarray:
         return np.linalg.eigvals(self.observer_matrix()).astype(complex)
 
+    def transfer(self, name: str = "C"):
+        """``C(z) = -U(z)/Y(z)`` with r = 0: observer + integrator + state feedback
+        (states ``xh, z``; ``u = ki z - K xh``) as a python-control TransferFunction."""
+        A = self.Ad.astype(np.float64)
+        B = self.Bd.astype(np.float64)[:, None]
+        C = self.Cd.astype(np.float64)[None, :]
+        K = self.K.astype(np.float64)[None, :]
+        L = self.L.astype(np.float64)[:, None]
+        ki = float(self.ki)
+        n = self.n
+        Ac = np.block([[A - L @ C - B @ K, B * ki], [np.zeros((1, n)), np.ones((1, 1))]])
+        Bc = np.vstack([-L, np.ones((1, 1))])          # input e = -y
+        Cc = np.hstack([-K, np.array([[ki]])])
+        sys = ct.ss(Ac, Bc, Cc, np.zeros((1, 1)), self._dt())
+        return ct.tf(ct.ss2tf(sys), name=name, inputs="e", outputs="u")
+
 
 # ------------------------------------------------------------------------------------------
 CLASSES = {"PID": PID, "SOS": SOS, "RST": RST, "SS": SS}
@@ -714,8 +785,10 @@ def split_vector(ctype: str, values) -> dict:
     return out
 
 
-def from_vector(ctype: str, values) -> Controller:
+def from_vector(ctype: str, values, Ts: float | None = None) -> Controller:
     """Build a controller from its PROTOCOL.md parameter vector; checks it like COMMIT.
+    ``Ts``: the sample period the coefficients are for (the firmware's own period when the
+    vector arrives over the link).
 
     Double-precision values are kept in ``vector64`` (so export can tell a design that only
     rounding to float32 breaks); the controller itself runs on their float32 rounding."""
@@ -726,12 +799,13 @@ def from_vector(ctype: str, values) -> Controller:
         raise CoefficientError(f"{ctype} vector: not a list of numbers ({exc})") from None
     p = split_vector(ctype, v)
     if ctype == "PID":
-        return PID(p["kp"], p["ki"], p["ad"], p["bd"], p["kb"], p["umin"], p["umax"], p["aw"])
+        return PID(p["kp"], p["ki"], p["ad"], p["bd"], p["kb"], p["umin"], p["umax"], p["aw"],
+                   Ts=Ts)
     if ctype == "SOS":
-        return SOS(p["g"], p["sections"], p["umin"], p["umax"])
+        return SOS(p["g"], p["sections"], p["umin"], p["umax"], Ts=Ts)
     if ctype == "RST":
-        return RST(p["R"], p["S"], p["T"], p["umin"], p["umax"])
-    return SS(p["Ad"], p["Bd"], p["Cd"], p["K"], p["ki"], p["L"], p["umin"], p["umax"])
+        return RST(p["R"], p["S"], p["T"], p["umin"], p["umax"], Ts=Ts)
+    return SS(p["Ad"], p["Bd"], p["Cd"], p["K"], p["ki"], p["L"], p["umin"], p["umax"], Ts=Ts)
 
 
 def run(controller: Controller, r, y, reset: bool = True) -> np.ndarray:

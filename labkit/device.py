@@ -35,6 +35,8 @@ from labkit.protocol import (BAUD, FRAME_LEN, MAX_LINE, MODES, DeviceError, Prot
                              StreamParser, chunk_params, check_version, encode_frame,
                              format_command, parse_reply)
 from labkit.boards import BoardSpec
+from labkit.design.pid import pid_controller
+from labkit.loop import actuate, measure
 from labkit.virtual.base import Plant
 
 __all__ = ["connect", "Device", "VirtualFirmware", "VirtualSerial", "find_port", "DeviceError",
@@ -123,8 +125,8 @@ class VirtualFirmware:
         self.Ts = 1.0 / self.rate
         self.target = target
         if header is None:
-            header = ctl.PID.from_gains(0.3335, 0.21, 0.0, 10.0, self.Ts,
-                                        umin=self.board.u_min, umax=self.board.u_max)
+            header = pid_controller(Kp=0.3335, Ti=0.21, Ts=self.Ts, umin=self.board.u_min,
+                                    umax=self.board.u_max, aw="clamp")
         self.header = header
         self.out = bytearray()
         self.time = 0.0
@@ -348,7 +350,7 @@ class VirtualFirmware:
             if self.state == "RUN" and self.steps - self._last_cmd >= wd_steps:
                 self._trip("WATCHDOG")
             if self.state == "RUN":
-                y = float(board.quantize_adc(self.y_pin))
+                y = float(measure(self.y_pin, board))          # labkit.loop: the ADC
                 if self.mode == "OPEN":
                     u = self.u_open
                 else:
@@ -364,7 +366,7 @@ class VirtualFirmware:
                 self.u = u
             else:
                 self.u = plant.safe_u
-            self.y_pin = plant.step(board.quantize_u(self.u), Ts)
+            _, self.y_pin = actuate(plant, self.u, Ts, board)  # PWM, plant over Ts
             self.steps += 1
             self.time += Ts
 

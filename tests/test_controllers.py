@@ -6,6 +6,8 @@ from scipy import signal
 
 from labkit import controllers as C
 from labkit.controllers import PID, RST, SOS, SS, CoefficientError
+from labkit.design import pid_controller
+from labkit.design.pid import DesignError
 
 F = np.float32
 
@@ -31,26 +33,56 @@ def test_pid_antiwindup_conditional_and_backcalc():
     assert c.I == F(0.5)                    # no anti-windup: integrates anyway
 
 
-def test_pid_from_gains_formulas_seed001():
-    # seed 001 3.2.2 (errata): cancellation PI Kp = 0.3335, Ti = tau = 0.21 s, h = 1 ms
-    c = PID.from_gains(0.3335, 0.21, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0)
+def test_pid_factory_formulas_seed001():
+    # seed 001 3.2.2 (errata): cancellation PI Kp = 0.3335, Ti = tau = 0.21 s, Ts = 1 ms
+    c = pid_controller(Kp=0.3335, Ti=0.21, Td=0.0, N=10.0, Ts=1e-3, umin=0.0, umax=5.0)
     assert c.ki == F(0.3335 * 1e-3 / (2 * 0.21))
     assert c.ad == 0 and c.bd == 0          # Td = 0: no derivative
-    c = PID.from_gains(1.0, 0.5, 0.05, 10.0, 1e-3, aw="back-calculation", Tt=0.1)
+    assert c.Ts == 1e-3 and c.aw == 1       # default: conditional integration
+    c = pid_controller(1.0, 0.5, 0.05, 10.0, Ts=1e-3, aw="back-calculation", Tt=0.1)
     assert c.ad == F((0.1 - 0.01) / (0.1 + 0.01))
     assert c.bd == F(2 * 0.05 * 10 / 0.11)
     assert c.kb == F(1e-3 / 0.1) and c.aw == 2
-    with pytest.raises(CoefficientError, match="Ti"):
-        PID.from_gains(1.0, -1.0)
-    with pytest.raises(CoefficientError, match="aw"):
-        PID.from_gains(1.0, 1.0, aw="sometimes")
+    with pytest.raises(DesignError, match="Ti"):
+        pid_controller(1.0, -1.0)
+    with pytest.raises(DesignError, match="aw"):
+        pid_controller(1.0, 1.0, aw="sometimes")
+    with pytest.raises(DesignError, match="Ts"):
+        pid_controller(1.0, 1.0, Ts=0.0)
+
+
+def test_every_controller_carries_ts_and_transfer():
+    """Ts is the design's period; transfer() is C(z) with dt = Ts, the same law as step()
+    when nothing clamps (impulse response of e -> u)."""
+    import control as ct
+
+    ctrls = [pid_controller(1.0, 0.5, 0.05, 10.0, Ts=2e-3, umin=-1e6, umax=1e6, aw="none"),
+             SOS.from_tf(ct.tf([0.5, -0.3, 0.1, 0.02], [1, -1.5, 0.7, -0.1], 1e-3),
+                         umin=-1e6, umax=1e6),
+             RST.from_polys([2.0, -1.5, 0.3], [1, -0.6, -0.4], [0.8, 0.1], umin=-1e6,
+                            umax=1e6, Ts=5e-5),
+             SS.from_design(**{**_ss_example(), "umin": -1e6, "umax": 1e6}, Ts=1e-3)]
+    for c in ctrls:
+        tf = c.transfer()
+        assert c.Ts is not None and tf.dt == c.Ts and tf.name == "C"
+        assert c.copy().Ts == c.Ts
+        # u = -C(z) y for r = 0: an impulse on y at k = 5 (y(0) = 0, so the PID's bumpless
+        # start changes nothing) gives the impulse response of -C
+        n = 40
+        y = np.zeros(n)
+        y[5] = 1e-3
+        u = C.run(c, np.zeros(n), y).astype(float)
+        want = np.ravel(ct.forced_response(-tf, np.arange(n) * c.Ts, y).outputs)
+        np.testing.assert_allclose(u, want, atol=1e-6, rtol=1e-4)
+    with pytest.raises(CoefficientError, match="Ts"):
+        PID(1, 0, 0, 0, 0, -1, 1, 0, Ts=-1.0)
 
 
 def test_pid_linear_part_matches_seed_eq_3_19():
     rng = np.random.default_rng(3)
     r, y = np.ones(300), rng.normal(0.0, 0.1, 300)
     Kp, Ti, Td, N, h = 1.2, 0.07, 0.01, 10.0, 1e-3
-    c = PID.from_gains(Kp, Ti, Td, N, h, umin=-1e6, umax=1e6, aw="none")
+    c = pid_controller(Kp, Ti, Td, N, Ts=h, umin=-1e6, umax=1e6, aw="none")
     u = C.run(c, r, y)
     e = r - y
     ki = Kp * h / (2 * Ti)
@@ -186,7 +218,7 @@ def test_guard_nan_resets_and_faults():
 
 
 @pytest.mark.parametrize("ctrl", [
-    PID.from_gains(1.0, 0.5, 0.05, 10.0, 1e-3),
+    pid_controller(1.0, 0.5, 0.05, 10.0, Ts=1e-3),
     SOS.from_tf([0.5, -0.3, 0.1, 0.02], [1, -1.5, 0.7, -0.1]),
     RST.from_polys([2.0, -1.5, 0.3], [1, -0.6, -0.4], [0.8, 0.1]),
     SS.from_design(**_ss_example()),

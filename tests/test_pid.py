@@ -140,8 +140,9 @@ def test_pid_vector_feeds_the_firmware_controller():
     c = pid.pid_three_part(1.3, 0.07, 0.01, 10.0, 1e-3)
     assert vec == [c.kp, c.ki, c.ad, c.bd, 1e-3 / 0.05, -15.0, 15.0, 2.0]
     ctrl = controllers.from_vector("PID", vec)
-    ref = controllers.PID.from_gains(1.3, 0.07, 0.01, 10.0, 1e-3, -15.0, 15.0,
-                                     "back-calculation", Tt=0.05)
+    ref = pid.pid_controller(Kp=1.3, Ti=0.07, Td=0.01, N=10.0, Ts=1e-3, umin=-15.0,
+                             umax=15.0, aw="back-calculation", Tt=0.05)
+    assert ref.Ts == 1e-3 and ref.design["Ts"] == 1e-3
     np.testing.assert_array_equal(ctrl.vector(), ref.vector())
     # a PI has no derivative: ad = 0 (not the -1 the firmware would refuse)
     pi_vec = pid.pi_matching(1.2592, 0.21, 0.5912, 10.0).vector(1e-3, -15, 15, aw="clamp")
@@ -165,7 +166,7 @@ def test_simulation_matches_float32_controller_and_linear_loop():
     d = pid.pi_matching(1.2592, 0.21, 0.5912, 10.0)
     G = control.c2d(control.tf([1.2592], [0.21, 1], name="G"), h)
     r = np.where(np.arange(2000) * h >= 0.1, 1.0, 0.0)
-    res = pid.simulate_pid(G, d.Kp, d.Ti, h=h, r=r)
+    res = pid.simulate_pid(G, d.Kp, d.Ti, Ts=h, r=r)
     b, a = d.tustin(h)
     T = control.feedback(control.tf(b, a, h) * control.tf(G), 1)
     y_lin = control.forced_response(T, np.arange(2000) * h, r).outputs
@@ -181,7 +182,7 @@ def test_anti_windup_fixes_windup_on_the_thermal_pi():
     d = pid.pi_matching(6.068, 189.0, 3.5, 0.02, target="eq4")
     G = control.c2d(control.tf([6.068], [189.0, 1.0], name="G"), 1.0)
     r = np.full(1500, 30.0)
-    runs = {aw: pid.simulate_pid(G, d.Kp, d.Ti, h=1.0, r=r, umin=0.0, umax=13.0, aw=aw)
+    runs = {aw: pid.simulate_pid(G, d.Kp, d.Ti, Ts=1.0, r=r, umin=0.0, umax=13.0, aw=aw)
             for aw in ("none", "clamp", "backcalc")}
     assert runs["none"].saturated_time() > 60
     assert runs["none"].overshoot() == pytest.approx(7.79, abs=0.05)
@@ -191,7 +192,7 @@ def test_anti_windup_fixes_windup_on_the_thermal_pi():
         assert res.u.min() >= 0.0 and res.u.max() <= 13.0
         assert abs(res.y[-1] - 30.0) < 0.05
     # the same request without saturation limits: no overshoot either (it was the windup)
-    free = pid.simulate_pid(G, d.Kp, d.Ti, h=1.0, r=r)
+    free = pid.simulate_pid(G, d.Kp, d.Ti, Ts=1.0, r=r)
     assert free.overshoot() < 0.1
 
 
@@ -199,10 +200,10 @@ def test_bumpless_start():
     G = control.c2d(control.tf([1.2592], [0.21, 1], name="G"), 1e-3)
     r = np.full(500, 4.0)  # the loop takes over at the reference the plant already holds
     u0 = 4.0 / 1.2592
-    res = pid.simulate_pid(G, 1.1776, 0.0706, h=1e-3, r=r, u0=u0, bumpless=True)
+    res = pid.simulate_pid(G, 1.1776, 0.0706, Ts=1e-3, r=r, u0=u0, bumpless=True)
     assert res.u[0] == pytest.approx(u0, abs=1e-12)
     assert np.max(np.abs(res.u - u0)) < 1e-9
-    kick = pid.simulate_pid(G, 1.1776, 0.0706, h=1e-3, r=r, u0=u0)
+    kick = pid.simulate_pid(G, 1.1776, 0.0706, Ts=1e-3, r=r, u0=u0)
     assert abs(kick.u[0] - u0) > 1.0        # I = 0 at START: the output jumps
 
 

@@ -13,19 +13,23 @@ it to 1e-12):
   parameter vector :func:`pid_vector` builds.
 - :func:`pid_tustin` - eq 3.21, one difference equation, with the two corrections of the errata
   (the e(t_k) coefficient is Kp(2Ti+h)/(2Ti); the y coefficient is -2KpTdN/(2Td+Nh)).
+
+(The handout writes the sample period h; every signature here calls it ``Ts``.)
 - :func:`pi_tustin` - eq 3.22.  :func:`pd_tustin` - eq 3.23 with the errata's sign (-) on y.
 
 Designs: :func:`pi_matching` (seed 001 3.2.2 eqs 3.26-3.27; seed 003 eqs 4-8) reports the TRUE
 closed-loop overshoot, which the textbook formula misses because (3.27) has no zero while (3.26)
 has one at s = -1/Ti; :func:`pi_cancellation` (Ti = tau); :func:`zoh_first_order` (example 4.1).
 
-:func:`simulate_pid` runs the discrete loop (float64, for teaching; the float32 firmware-exact
-controller is ``labkit.controllers.PID``) with actuator saturation, anti-windup by clamping
-(conditional integration) or back-calculation, and a bumpless start.
+:func:`simulate_pid` runs the float64 law :class:`PIDLaw` (for teaching; the float32
+firmware-exact controller is ``labkit.controllers.PID``) in the kit's one sampled loop
+(:func:`labkit.loop.simulate`) with actuator saturation, anti-windup by clamping (conditional
+integration) or back-calculation, and a bumpless start.
 
 For the firmware: :func:`pid_vector` (the PID parameter vector of firmware/PROTOCOL.md section 3)
-and :func:`pid_controller` / :meth:`PIDesign.controller` (the ``labkit.controllers.PID`` that
-``labkit.device`` uploads and ``labkit.export`` writes). :func:`pi_explore` is the callback of
+and :func:`pid_controller`, the kit's one PID factory (also :meth:`PIDesign.controller`): the
+``labkit.controllers.PID`` with its ``Ts`` that ``labkit.device`` uploads and ``labkit.export``
+writes. :func:`pi_explore` is the callback of
 the chapter-2 slider panel :func:`pi_explorer_widget`.
 """
 
@@ -34,9 +38,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import control
 import numpy as np
+from scipy.signal import cont2discrete, lfilter
 
 from labkit import LabkitError
+from labkit import controllers
+from labkit.boards import ARDUINO_UNO
+from labkit.loop import DiscretePlant, simulate
 
 
 class DesignError(LabkitError):
@@ -81,8 +90,6 @@ def pid_continuous(Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0):
     ``C_e(s) = Kp (1 + 1/(Ti s))`` acts on the error (``Ti = inf``: proportional only);
     ``C_y(s) = -Kp Td s / (Td/N s + 1)`` (eq 3.6) acts on the measurement (zero when Td = 0).
     """
-    import control
-
     Kp = _finite("Kp", Kp)
     Td = _nonneg("Td", Td)
     if math.isinf(_float("Ti", Ti)):
@@ -113,8 +120,8 @@ class PIDThreePart:
     bd: float
 
 
-def pid_three_part(Kp: float, Ti: float, Td: float, N: float, h: float) -> PIDThreePart:
-    """Eq 3.19 (with 3.11 and 3.18): ki = Kp h/(2Ti), ad = (2Td-Nh)/(2Td+Nh),
+def pid_three_part(Kp: float, Ti: float, Td: float, N: float, Ts: float) -> PIDThreePart:
+    """Eq 3.19 (with 3.11 and 3.18; h = Ts): ki = Kp h/(2Ti), ad = (2Td-Nh)/(2Td+Nh),
     bd = 2 Kp Td N/(2Td+Nh).  ``Ti = inf`` gives ki = 0 (P or PD).
 
     With Td = 0 there is no derivative (bd = 0); ad is then reported as 0 instead of the
@@ -122,7 +129,7 @@ def pid_three_part(Kp: float, Ti: float, Td: float, N: float, h: float) -> PIDTh
     has no effect, since u_D stays 0).
     """
     Kp = _finite("Kp", Kp)
-    h = _positive("h", h)
+    h = _positive("Ts", Ts)
     Td = _nonneg("Td", Td)
     ki = 0.0 if math.isinf(_float("Ti", Ti)) else Kp * h / (2.0 * _positive("Ti", Ti))
     if Td == 0.0:
@@ -155,8 +162,6 @@ class TustinLaw:
 
     def step(self, e: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Run the difference equation on sequences e, y from zero initial conditions."""
-        from scipy.signal import lfilter
-
         e = np.asarray(e, float)
         y = np.asarray(y, float)
         if e.shape != y.shape:
@@ -164,13 +169,13 @@ class TustinLaw:
         return lfilter(self.b_e, self.a, e) + lfilter(self.b_y, self.a, y)
 
 
-def pd_tustin(Kp: float, Td: float, N: float, h: float) -> TustinLaw:
+def pd_tustin(Kp: float, Td: float, N: float, Ts: float) -> TustinLaw:
     """Eq 3.23 corrected (errata: the y term has a minus sign, the derivative acts on -y):
 
     u(k) = ad u(k-1) + Kp [e(k) - ad e(k-1)] - bd [y(k) - y(k-1)],
     ad = (2Td - Nh)/(2Td + Nh), bd = 2 Kp Td N/(2Td + Nh).
     """
-    c = pid_three_part(Kp, math.inf, _positive("Td", Td), N, h)
+    c = pid_three_part(Kp, math.inf, _positive("Td", Td), N, Ts)
     return TustinLaw(
         b_e=np.array([c.kp, -c.kp * c.ad]),
         b_y=np.array([-c.bd, c.bd]),
@@ -178,8 +183,8 @@ def pd_tustin(Kp: float, Td: float, N: float, h: float) -> TustinLaw:
     )
 
 
-def pid_tustin(Kp: float, Ti: float, Td: float, N: float, h: float) -> TustinLaw:
-    """Eq 3.21 corrected per the errata: one difference equation for the whole PID,
+def pid_tustin(Kp: float, Ti: float, Td: float, N: float, Ts: float) -> TustinLaw:
+    """Eq 3.21 corrected per the errata (h = Ts): one difference equation for the whole PID,
     denominator (1 - z^-1)(1 - ad z^-1):
 
     u(k) = 4Td/(2Td+Nh) u(k-1) + (Nh-2Td)/(2Td+Nh) u(k-2)
@@ -192,7 +197,7 @@ def pid_tustin(Kp: float, Ti: float, Td: float, N: float, h: float) -> TustinLaw
     Ti = _positive("Ti", Ti)
     Td = _positive("Td", Td)
     N = _positive("N", N)
-    h = _positive("h", h)
+    h = _positive("Ts", Ts)
     D = 2 * Td + N * h
     a = np.array([1.0, -4 * Td / D, -(N * h - 2 * Td) / D])
     b_e = np.array([
@@ -204,18 +209,28 @@ def pid_tustin(Kp: float, Ti: float, Td: float, N: float, h: float) -> TustinLaw
     return TustinLaw(b_e=b_e, b_y=np.array([-g, 2 * g, -g]), a=a)
 
 
-def pid_vector(Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, h: float = 1e-3,
-               umin: float = -15.0, umax: float = 15.0, aw: int | str = "backcalc",
-               Tt: float | None = None) -> list[float]:
-    """The firmware's PID parameter vector ``[kp, ki, ad, bd, kb, umin, umax, aw]``
-    (firmware/PROTOCOL.md section 3) from the eq 3.19 design.
+#: Defaults of the PID factory: the board ``labkit.device.connect()`` gives (the Arduino Uno:
+#: 1 kHz, PWM 0..5 V) and conditional integration (needs no tuning constant, works for P/PD).
+DEFAULT_TS = ARDUINO_UNO.Ts
+DEFAULT_UMIN = ARDUINO_UNO.u_min
+DEFAULT_UMAX = ARDUINO_UNO.u_max
+DEFAULT_AW = "clamp"
 
-    ``aw``: 0/"none", 1/"clamp" (conditional integration), 2/"backcalc" (back-calculation
-    with kb = h/Tt; default Tt = sqrt(Ti Td), or Ti for a PI, the usual rule of thumb).
-    ``labkit.controllers.PID.from_vector("PID", pid_vector(...))`` (or ``PID.from_gains`` with the
-    same arguments) gives the float32 controller the firmware runs.
+
+def pid_vector(Kp: float, Ti: float = math.inf, Td: float = 0.0, N: float = 10.0,
+               Ts: float = DEFAULT_TS, umin: float = DEFAULT_UMIN, umax: float = DEFAULT_UMAX,
+               aw: int | str = DEFAULT_AW, Tt: float | None = None) -> list[float]:
+    """The firmware's PID parameter vector ``[kp, ki, ad, bd, kb, umin, umax, aw]``
+    (firmware/PROTOCOL.md section 3) from the eq 3.19 design at period ``Ts``.
+
+    ``aw``: 0/"none", 1/"clamp"/"conditional" (conditional integration), 2/"backcalc"/
+    "back-calculation" (kb = Ts/Tt; default Tt = sqrt(Ti Td), or Ti for a PI, the usual rule
+    of thumb). ``labkit.controllers.from_vector("PID", pid_vector(...), Ts=Ts)`` (or
+    :func:`pid_controller` with the same arguments) gives the float32 controller the
+    firmware runs.
     """
-    c = pid_three_part(Kp, Ti, Td, N, h)
+    Ti = math.inf if Ti is None else Ti
+    c = pid_three_part(Kp, Ti, Td, N, Ts)
     mode = _aw_mode(aw)
     umin = _finite("umin", umin)
     umax = _finite("umax", umax)
@@ -223,29 +238,40 @@ def pid_vector(Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, h: float 
         raise DesignError(f"umin must be < umax, got umin={umin}, umax={umax}")
     kb = 0.0
     if mode == 2:
-        kb = float(h) / _positive("Tt", _default_tt(Ti, Td) if Tt is None else Tt)
+        kb = float(Ts) / _positive("Tt", _default_tt(Ti, Td) if Tt is None else Tt)
     return [c.kp, c.ki, c.ad, c.bd, kb, umin, umax, float(mode)]
 
 
-def pid_controller(Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, h: float = 1e-3,
-                   umin: float = -15.0, umax: float = 15.0, aw: int | str = "backcalc",
+def pid_controller(Kp: float, Ti: float = math.inf, Td: float = 0.0, N: float = 10.0,
+                   Ts: float = DEFAULT_TS, umin: float = DEFAULT_UMIN,
+                   umax: float = DEFAULT_UMAX, aw: int | str = DEFAULT_AW,
                    Tt: float | None = None, scale: float = 1.0, notes: str = ""):
-    """The float32 firmware controller (``labkit.controllers.PID``) of this design, built
-    from :func:`pid_vector`, with its ``design`` dict filled in for ``labkit.export``.
+    """The kit's one PID factory: the float32 firmware controller ``labkit.controllers.PID``
+    of the eq 3.19 design (seed 001; coefficients from :func:`pid_vector`), carrying its
+    ``Ts`` and ``transfer()``, with its ``design`` dict filled in for ``labkit.export``.
+
+    Defaults: ``Ti = inf`` (no integral action), ``Td = 0``, ``N = 10``, ``Ts = 1 ms``,
+    ``umin, umax = 0, 5 V`` (the Arduino Uno board of ``labkit.device.connect()``),
+    ``aw = "clamp"`` (conditional integration, as the firmware; "backcalc" with ``Tt`` and
+    "none" are the others). ``Ti = None`` means inf.
 
     ``scale``: multiply Kp by it when the firmware's measurement is in other units than the
     design's (the thermal bench's firmware sees LM35 volts: 100 x the degC design gain).
     """
-    from labkit import controllers
-
     scale = _positive("scale", scale)
-    vec = pid_vector(Kp * scale, Ti, Td, N, h, umin, umax, aw, Tt)
-    c = controllers.from_vector("PID", vec)
+    Ti = math.inf if Ti is None else Ti
+    vec = pid_vector(Kp * scale, Ti, Td, N, Ts, umin, umax, aw, Tt)
+    try:
+        c = controllers.from_vector("PID", vec, Ts=Ts)
+    except controllers.CoefficientError as exc:
+        raise DesignError(f"pid_controller: {exc}") from None
     c.design = {"form": "PID seed 001 eq 3.19 (labkit.design.pid)", "Kp": float(Kp),
-                "Ti": float(Ti), "Td": float(Td), "N": float(N), "h": float(h),
-                "aw": int(vec[7])}
+                "Ti": None if vec[1] == 0.0 else float(Ti), "Td": float(Td), "N": float(N),
+                "Ts": float(Ts), "aw": int(vec[7])}
     if Tt is not None:
         c.design["Tt"] = float(Tt)
+    elif int(vec[7]) == 2:
+        c.design["Tt"] = float(Ts) / vec[4]
     if scale != 1.0:
         c.design["gain_scale"] = scale
     if notes:
@@ -306,21 +332,20 @@ class PIDesign:
         """Eq 3.22 coefficients ``(b, a)`` of this PI at sampling period Ts."""
         return pi_tustin(self.Kp, self.Ti, Ts)
 
-    def vector(self, h: float, umin: float, umax: float, aw="backcalc", Tt=None) -> list[float]:
-        """The firmware PID vector of this PI (see :func:`pid_vector`)."""
-        return pid_vector(self.Kp, self.Ti, 0.0, 10.0, h, umin, umax, aw, Tt)
+    def vector(self, Ts: float, umin: float, umax: float, aw="backcalc",
+               Tt=None) -> list[float]:
+        """The firmware PID vector of this PI at period Ts (see :func:`pid_vector`)."""
+        return pid_vector(self.Kp, self.Ti, 0.0, 10.0, Ts, umin, umax, aw, Tt)
 
-    def controller(self, h: float, umin: float, umax: float, aw="backcalc", Tt=None,
+    def controller(self, Ts: float, umin: float, umax: float, aw="backcalc", Tt=None,
                    scale: float = 1.0):
-        """This PI as the firmware's float32 ``labkit.controllers.PID`` (see
+        """This PI at period Ts as the firmware's float32 ``labkit.controllers.PID`` (see
         :func:`pid_controller`)."""
-        return pid_controller(self.Kp, self.Ti, 0.0, 10.0, h, umin, umax, aw, Tt, scale,
+        return pid_controller(self.Kp, self.Ti, 0.0, 10.0, Ts, umin, umax, aw, Tt, scale,
                               notes=f"PI by {self.method} for {self.K:g}/({self.tau:g} s + 1)")
 
 
 def _plant(K: float, tau: float):
-    import control
-
     return control.tf([K], [tau, 1.0], name="G")
 
 
@@ -328,9 +353,6 @@ def _step_numbers(sys, band: float = 0.02, points: int = 40001) -> tuple[float, 
     """Overshoot [%] and settling time [s] of a stable continuous system's step response on a
     fine grid (python-control's step_info uses a coarse default grid: 1.989 s instead of the
     exact 1.956 s for a first-order loop with tau = 0.5 s)."""
-    import control
-    from scipy.signal import cont2discrete, lfilter
-
     slowest = min(abs(float(np.real(p))) for p in control.poles(sys))
     T = np.linspace(0.0, 12.0 / slowest, points)
     # the ZOH equivalent is exact at the samples for a step input; lfilter runs it in C
@@ -353,8 +375,6 @@ def _step_numbers(sys, band: float = 0.02, points: int = 40001) -> tuple[float, 
 
 
 def _pi_closed_loop(K: float, tau: float, Kp: float, Ti: float):
-    import control
-
     c = control.tf([Kp * Ti, Kp], [Ti, 0.0], name="C")
     return control.feedback(c * _plant(K, tau), 1, name="T")
 
@@ -373,8 +393,6 @@ def pi_matching(K: float, tau: float, zeta: float, wn: float, target: str = "3.2
     ignored by (3.27), so the true overshoot is larger than the formula's (seed 001 case:
     14.4 % against 10 %).
     """
-    import control
-
     K = _finite("K", K)
     if K == 0:
         raise DesignError("plant gain K must be non-zero")
@@ -415,19 +433,17 @@ def pi_cancellation(K: float, tau: float, ts: float, rule: float = 4.0) -> PIDes
     tau_cl = ts / rule
     Kp = tau / (K * tau_cl)
     cl = _pi_closed_loop(K, tau, Kp, tau)
-    import control
-
     tgt = control.tf([1.0], [tau_cl, 1.0], name="T_1st")
     os_true, ts_true = _step_numbers(cl)
     return PIDesign(Kp, tau, K, tau, "cancellation", cl, tgt, os_true, 0.0, ts_true,
                     math.log(50.0) * tau_cl)
 
 
-def zoh_first_order(K: float, tau: float, h: float) -> tuple[float, float]:
-    """ZOH of K/(tau s + 1) (seed 001 example 4.1): y(k+1) = phi y(k) + gamma u(k),
-    phi = exp(-h/tau), gamma = K (1 - phi)."""
+def zoh_first_order(K: float, tau: float, Ts: float) -> tuple[float, float]:
+    """ZOH of K/(tau s + 1) (seed 001 example 4.1, h = Ts): y(k+1) = phi y(k) + gamma u(k),
+    phi = exp(-Ts/tau), gamma = K (1 - phi)."""
     K = _finite("K", K)
-    phi = math.exp(-_positive("h", h) / _positive("tau", tau))
+    phi = math.exp(-_positive("Ts", Ts) / _positive("tau", tau))
     return phi, K * (1.0 - phi)
 
 
@@ -461,72 +477,95 @@ class LoopResult:
         return h * int(np.count_nonzero(self.u != self.v))
 
 
-def simulate_pid(plant, Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, *,
-                 h: float, r, umin: float = -math.inf, umax: float = math.inf,
-                 aw: int | str = "none", Tt: float | None = None, u0: float = 0.0,
-                 bumpless: bool = False, output=None) -> LoopResult:
-    """Simulate the discrete PID of eq 3.19 closing the loop on ``plant``.
+class PIDLaw:
+    """The PID of eq 3.19 in float64 (the teaching twin of ``labkit.controllers.PID``):
+    ``step(r, y) -> u`` with the clamp to ``[umin, umax]`` and anti-windup ``aw`` (0 none,
+    1 conditional integration, 2 back-calculation with ``kb``). After a step, ``v`` is the
+    unclamped output and ``I`` the integrator. The derivative's y1 starts at the first y
+    (no derivative kick); ``bumpless_u0`` (not None) starts the integrator so that the first
+    output equals it."""
 
-    ``plant``: a discrete python-control system with dt = h (e.g. ``control.c2d(G, h)``, ZOH),
-    single input/output, started in equilibrium at the input ``u0`` (or at rest if it has an
-    integrator and u0 = 0). ``r``: reference samples (array; its length sets the horizon).
-    ``output(y) -> y``: optional measurement map (noise, quantisation).
+    def __init__(self, c: PIDThreePart, umin: float, umax: float, mode: int, kb: float,
+                 bumpless_u0: float | None = None):
+        self.c, self.umin, self.umax, self.mode, self.kb = c, umin, umax, mode, kb
+        self.bumpless_u0 = bumpless_u0
+        self.reset()
+
+    def reset(self) -> None:
+        self.I = self.D = self.e1 = 0.0
+        self.y1 = None
+        self.v = 0.0
+
+    def step(self, r: float, y: float) -> float:
+        c = self.c
+        e = r - y
+        if self.y1 is None:                 # first sample
+            self.y1 = y
+            if self.bumpless_u0 is not None:
+                self.I = self.bumpless_u0 - c.kp * e - c.ki * e
+        self.D = c.ad * self.D - c.bd * (y - self.y1)
+        In = self.I + c.ki * (e + self.e1)
+        v = c.kp * e + In + self.D
+        u = min(max(v, self.umin), self.umax)
+        if self.mode == 1 and u != v and (v - u) * (c.ki * e) > 0:
+            In = self.I
+        elif self.mode == 2:
+            In = In + self.kb * (u - v)
+        self.I, self.e1, self.y1, self.v = In, e, y, v
+        return u
+
+
+def simulate_pid(plant, Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, *,
+                 Ts: float | None = None, r, umin: float = -math.inf, umax: float = math.inf,
+                 aw: int | str = "none", Tt: float | None = None, u0: float = 0.0,
+                 bumpless: bool = False, output=None, h: float | None = None) -> LoopResult:
+    """Simulate the discrete PID of eq 3.19 (float64, :class:`PIDLaw`) closing the loop on
+    ``plant`` in the kit's one sampled loop (:func:`labkit.loop.simulate`).
+
+    ``plant``: a discrete python-control system with dt = Ts (e.g. ``control.c2d(G, Ts)``,
+    ZOH), single input/output, started in equilibrium at the input ``u0`` (or at rest if it
+    has an integrator and u0 = 0). ``Ts``: the period (default: the plant's dt; ``h`` is
+    the old name, still accepted). ``r``: reference samples (array; its length sets the
+    horizon). ``output(y) -> y``: optional measurement map (noise, quantisation).
     Saturation clamps u to [umin, umax]. Anti-windup ``aw`` as in firmware/PROTOCOL.md:
     "none", "clamp" (hold the integrator while clamped and the error pushes further) or
-    "backcalc" (I += kb (u - v), kb = h/Tt). The derivative's y1 starts at y(0), as in the
+    "backcalc" (I += kb (u - v), kb = Ts/Tt). The derivative's y1 starts at y(0), as in the
     firmware (no derivative kick at START). ``bumpless=True`` also starts the integrator at
     ``u0 - Kp e(0)``, so the first output equals ``u0``, the actuator value in use when the
     controller takes over (default False: I = 0 at START, as the firmware does).
     """
-    import control
-
     if not isinstance(plant, control.InputOutputSystem) or not control.isdtime(plant, strict=True):
         raise DesignError("plant must be a discrete-time python-control system (use control.c2d)")
-    if plant.dt is not True and abs(float(plant.dt) - h) > 1e-12 * h:
-        raise DesignError(f"plant.dt = {plant.dt} differs from the controller's h = {h}")
+    if Ts is None:
+        Ts = h
+    if Ts is None:
+        if plant.dt is True:
+            raise DesignError("give Ts: the plant's sampling time is unspecified (dt=True)")
+        Ts = float(plant.dt)
+    Ts = _positive("Ts", Ts)
+    if plant.dt is not True and abs(float(plant.dt) - Ts) > 1e-12 * Ts:
+        raise DesignError(f"plant.dt = {plant.dt} differs from the controller's Ts = {Ts}")
     sys = control.ss(plant)
     A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
     if B.shape[1] != 1 or C.shape[0] != 1:
         raise DesignError("plant must be single-input single-output")
     if np.any(D != 0):
         raise DesignError("plant must be strictly proper (no direct feedthrough)")
-    c = pid_three_part(Kp, Ti, Td, N, h)
+    c = pid_three_part(Kp, Ti, Td, N, Ts)
     mode = _aw_mode(aw)
-    kb = h / _positive("Tt", _default_tt(Ti, Td) if Tt is None else Tt) if mode == 2 else 0.0
-    r = np.asarray(r, float).ravel()
-    n = len(r)
+    kb = Ts / _positive("Tt", _default_tt(Ti, Td) if Tt is None else Tt) if mode == 2 else 0.0
     # equilibrium state at input u0: x = A x + B u0
     try:
-        x = np.linalg.solve(np.eye(A.shape[0]) - A, B[:, 0] * u0)
+        x0 = np.linalg.solve(np.eye(A.shape[0]) - A, B[:, 0] * u0)
     except np.linalg.LinAlgError:
         if u0 != 0:
             raise DesignError("the plant has an integrator: it has no equilibrium at u0 != 0")
-        x = np.zeros(A.shape[0])
-    out = {k: np.empty(n) for k in ("y", "u", "v", "i")}
-    I = D_ = e1 = 0.0
-    y1 = None
-    for k in range(n):
-        yk = float(C[0] @ x)
-        if output is not None:
-            yk = float(output(yk))
-        e = r[k] - yk
-        if y1 is None:  # first sample
-            y1 = yk
-            if bumpless:
-                I = u0 - c.kp * e - c.ki * e
-        P = c.kp * e
-        D_ = c.ad * D_ - c.bd * (yk - y1)
-        In = I + c.ki * (e + e1)
-        v = P + In + D_
-        u = min(max(v, umin), umax)
-        if mode == 1 and u != v and (v - u) * (c.ki * e) > 0:
-            In = I
-        elif mode == 2:
-            In = In + kb * (u - v)
-        I, e1, y1 = In, e, yk
-        out["y"][k], out["u"][k], out["v"][k], out["i"][k] = yk, u, v, I
-        x = A @ x + B[:, 0] * u
-    return LoopResult(np.arange(n) * h, r, out["y"], out["u"], out["v"], out["i"])
+        x0 = np.zeros(A.shape[0])
+    law = PIDLaw(c, umin, umax, mode, kb, bumpless_u0=u0 if bumpless else None)
+    run = simulate(law, DiscretePlant(A, B[:, 0], C[0], x0=x0), r, Ts=Ts,
+                   sensor=None if output is None else (lambda y: float(output(y))),
+                   record=("v", "I"))
+    return LoopResult(run.t, run.r, run.ym, run.u, run.extra["v"], run.extra["I"])
 
 
 # --------------------------------------------------------------------------------------------
@@ -545,24 +584,22 @@ class PIExplore:
 
 
 def pi_explore(zeta: float, wn: float, step: float = 2.0, umax: float = 15.0,
-               aw: int | str = "none", K: float = 1.2592, tau: float = 0.21, h: float = 1e-3,
+               aw: int | str = "none", K: float = 1.2592, tau: float = 0.21, Ts: float = 1e-3,
                r0: float = 3.0, horizon: float = 2.0) -> PIExplore:
     """The callback of the chapter-2 panel (plain function, testable without a browser).
 
     Designs the PI by matching (``pi_matching``: seed 001 3.2.2) for (zeta, wn), and runs the
-    discrete loop (eq 3.19, ZOH plant, period h) from equilibrium at ``r0`` (bumpless) through
+    discrete loop (eq 3.19, ZOH plant, period Ts) from equilibrium at ``r0`` (bumpless) through
     a reference step of ``step`` at t = 0.2 s, with the amplifier clamped at +/-``umax`` and
     anti-windup ``aw``. The readout compares the overshoot (3.27) promises, the true linear one
     and the one of the saturated discrete loop.
     """
-    import control
-
     d = pi_matching(K, tau, zeta, wn)
-    G = control.c2d(control.tf([K], [tau, 1.0], name="G"), h)
-    n = int(round(horizon / h)) + 1
+    G = control.c2d(control.tf([K], [tau, 1.0], name="G"), Ts)
+    n = int(round(horizon / Ts)) + 1
     t_step = 0.2
-    r = np.where(np.arange(n) * h >= t_step - 1e-12, r0 + step, r0)
-    loop = simulate_pid(G, d.Kp, d.Ti, h=h, r=r, umin=-umax, umax=umax, aw=aw, u0=r0 / K,
+    r = np.where(np.arange(n) * Ts >= t_step - 1e-12, r0 + step, r0)
+    loop = simulate_pid(G, d.Kp, d.Ti, Ts=Ts, r=r, umin=-umax, umax=umax, aw=aw, u0=r0 / K,
                         bumpless=True)
     os_loop = loop.overshoot(y_start=r0)
     text = "\n".join([

@@ -32,6 +32,10 @@ class Plant:
         """Apply actuator voltage ``u`` for ``dt`` seconds; return the ADC-pin voltage."""
         raise NotImplementedError
 
+    def output(self) -> float:
+        """The ADC-pin voltage now (before the next step)."""
+        raise NotImplementedError
+
     def outputs(self) -> dict[str, float]:
         """Extra named measurements after the last step (volts at their pins)."""
         return {}

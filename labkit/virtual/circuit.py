@@ -46,6 +46,7 @@ import numpy as np
 from labkit import LabkitError
 from labkit.boards import F28335
 from labkit.virtual.base import Plant
+from labkit.virtual.lti import zoh
 
 #: Nominal parts (seed 000 figure 1).
 NOMINAL = {"R1a": 33e3, "R1b": 39e3, "R2": 68e3, "C1": 700e-9, "C2": 100e-9,
@@ -281,8 +282,6 @@ class CircuitPlant(Plant):
         cache = self.__dict__.setdefault("_zoh_cache", {})
         key = round(dt, 15)
         if key not in cache:
-            from scipy.linalg import expm
-
             # the linear region is affine in (x, vin, 1): read A, b, c off the derivative
             base, v0 = np.array([1.5, 0.0, 1.5]), 1.5
             f0 = np.array(self._deriv(tuple(base), v0))
@@ -290,10 +289,7 @@ class CircuitPlant(Plant):
                                  for e in np.eye(3)]) / 0.1
             b = (np.array(self._deriv(tuple(base), v0 + 0.1)) - f0) / 0.1
             c = f0 - A @ base - b * v0
-            M = np.zeros((5, 5))
-            M[:3, :3], M[:3, 3], M[:3, 4] = A, b, c
-            E = expm(M * dt)
-            cache[key] = (E[:3, :3], E[:3, 3:5])
+            cache[key] = zoh(A, np.column_stack([b, c]), dt)
         return cache[key]
 
     def _rk4(self, x, vin, dt):

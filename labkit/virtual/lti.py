@@ -8,7 +8,9 @@ by its 10-bit ADC.
 
 from __future__ import annotations
 
+import control as ct
 import numpy as np
+from scipy.signal import cont2discrete
 
 from labkit import LabkitError
 from labkit.boards import ARDUINO_UNO, BoardSpec
@@ -17,6 +19,21 @@ from labkit.virtual.base import Plant
 #: Seed 001 motor model (gain K = 1.2592, time constant tau = 0.21 s).
 MOTOR_K = 1.2592
 MOTOR_TAU = 0.21
+
+
+def zoh(A, B, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """The one zero-order-hold discretisation of the kit: ``(Ad, Bd)`` of
+    ``x' = A x + B u`` with u held over ``Ts`` (``scipy.signal.cont2discrete``, exact: the
+    matrix exponential of ``[[A, B], [0, 0]] Ts``). ``B`` may have several columns (a
+    disturbance input, an affine term); a 1-D B gives a 1-D Bd."""
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    B = np.asarray(B, dtype=float)
+    flat = B.ndim == 1
+    B2 = B.reshape(-1, 1) if flat else B
+    n = A.shape[0]
+    Ad, Bd, _, _, _ = cont2discrete((A, B2, np.zeros((1, n)), np.zeros((1, B2.shape[1]))),
+                                    float(Ts), method="zoh")
+    return Ad, (Bd[:, 0] if flat else Bd)
 
 
 class LTIPlant(Plant):
@@ -54,15 +71,8 @@ class LTIPlant(Plant):
                     raise LabkitError(f"LTIPlant {self.name}: discrete model with dt = "
                                       f"{self.dt} stepped with dt = {dt}")
                 Ad, Bd = self.A, self.B
-            else:                             # exact ZOH: expm of [[A, B], [0, 0]] dt
-                from scipy.linalg import expm
-
-                n = self.A.shape[0]
-                M = np.zeros((n + 1, n + 1))
-                M[:n, :n] = self.A
-                M[:n, n] = self.B
-                E = expm(M * dt)
-                Ad, Bd = E[:n, :n], E[:n, n]
+            else:                             # exact ZOH
+                Ad, Bd = zoh(self.A, self.B, dt)
             self._cache[key] = (Ad, Bd, self.C, self.D)
         return self._cache[key]
 
@@ -75,6 +85,9 @@ class LTIPlant(Plant):
         self.y = y
         return y
 
+    def output(self) -> float:
+        return self.y
+
     def outputs(self) -> dict[str, float]:
         return {}
 
@@ -85,8 +98,6 @@ def tf_to_ss(sys):
     tuple; dt = 0 unless a python-control system says otherwise. ``(num, den)`` gives the
     controllable canonical form."""
     if hasattr(sys, "A") or hasattr(sys, "num"):            # python-control objects
-        import control as ct
-
         ss = ct.ss(sys)
         if ss.ninputs != 1 or ss.noutputs != 1:
             raise LabkitError(f"LTIPlant: the model must be SISO; it has {ss.ninputs} inputs "

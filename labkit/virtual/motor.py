@@ -39,6 +39,7 @@ import numpy as np
 from labkit import LabkitError
 from labkit.boards import BoardSpec
 from labkit.virtual.base import Plant
+from labkit.virtual.lti import zoh
 
 #: Acquisition board of seed 001 section 2.1 (Advantech PCI-1711): 12-bit ADC on +/-10 V and a
 #: 12-bit analogue output. The handout's +5 V offset of the board output is nulled with the
@@ -249,16 +250,10 @@ class MotorPlant(Plant):
         with x = (ia, w) and T the total opposing torque."""
         got = self._cache.get(dt)
         if got is None:
-            from scipy.linalg import expm
-
             p = self.params
             A = np.array([[-p.Ra / p.La, -p.Kg / p.La], [p.Ka / p.J, -p.f / p.J]])
             B = np.array([[1.0 / p.La, 0.0], [0.0, -1.0 / p.J]])
-            M = np.zeros((4, 4))
-            M[:2, :2] = A
-            M[:2, 2:] = B
-            E = expm(M * dt)
-            F, G = E[:2, :2], E[:2, 2:]
+            F, G = zoh(A, B, dt)
             got = (tuple(F.ravel().tolist()), tuple(G.ravel().tolist()),
                    math.exp(-p.Ra / p.La * dt))
             if len(self._cache) > 16:
@@ -315,6 +310,10 @@ class MotorPlant(Plant):
         if p.rpm_resolution > 0:
             rpm = p.rpm_resolution * round(rpm / p.rpm_resolution)
         return {"vt": vt, "vi": vi, "va": va, "rpm": rpm, "ia": self.ia, "w": self.w}
+
+    def output(self) -> float:
+        """The tachometer voltage now (the ADC input of the speed loop)."""
+        return self._meas["vt"]
 
     def outputs(self) -> dict[str, float]:
         """Channels after the last step (volts at the pins; ``rpm`` as displayed; ``ia`` [A]

@@ -31,6 +31,7 @@ import numpy as np
 from labkit import LabkitError
 from labkit.boards import BoardSpec
 from labkit.virtual.base import Plant
+from labkit.virtual.lti import zoh
 
 #: Arduino Uno of seed 003: 10-bit ADC with the 1.1 V internal reference (an LSB of
 #: 1.075 mV = 0.1075 degC), 8-bit PWM of a 13 V supply (LSB 13/255 = 0.0510 V, errata eq 1),
@@ -131,6 +132,10 @@ class ThermalPlant(Plant):
         self._time += dt
         return self.pin_voltage()
 
+    def output(self) -> float:
+        """The LM35 voltage on the ADC pin now (with a fresh noise sample)."""
+        return self.pin_voltage()
+
     def outputs(self) -> dict[str, float]:
         """The noise-free LM35 voltage (``lm35_clean``), for checks."""
         return {"lm35_clean": self.sensor_temperature * LM35_V_PER_DEGC + self.lm35_offset_v}
@@ -174,17 +179,11 @@ class ThermalPlant(Plant):
         key = round(dt, 12)
         m = self._cache.get(key)
         if m is None:
-            from scipy.linalg import expm
-
             a = np.array([[-1.0 / self.tau, 0.0],
                           [1.0 / self.sensor_tau if self.sensor_tau > 0 else 0.0,
                            -1.0 / self.sensor_tau if self.sensor_tau > 0 else 0.0]])
             b = np.array([self.k / self.tau, 0.0])
-            big = np.zeros((3, 3))
-            big[:2, :2] = a
-            big[:2, 2] = b
-            e = expm(big * dt)
-            m = (e[:2, :2], e[:2, 2])
+            m = zoh(a, b, dt)
             if len(self._cache) < 64:
                 self._cache[key] = m
         self._x = m[0] @ self._x + m[1] * u
