@@ -15,7 +15,9 @@ its two halves, for a caller that runs the controller itself (the virtual firmwa
 
 A controller is anything with ``step(r, y) -> u`` and ``reset()``: the float32 firmware
 references of :mod:`labkit.controllers` (then the loop is what the firmware computes) or the
-float64 teaching laws of :mod:`labkit.design`. A plant is a virtual bench plant
+float64 teaching laws of :mod:`labkit.design`. A controller that also has ``track(u)`` is told
+the input actually applied (after the clamp and the PWM) before the next period, for laws
+whose history holds the applied input (anti-windup by feeding back the clamped u). A plant is a virtual bench plant
 (:class:`labkit.virtual.base.Plant`: ``step(u, dt) -> y`` and ``output()``), a python-control
 LTI system (continuous: sampled by ZOH at Ts; discrete: dt must equal Ts) or a discrete
 ``(A, B, C[, D])`` tuple; see :func:`as_plant`.
@@ -163,11 +165,11 @@ def simulate(controller, plant, r, *, Ts: float | None = None, board: BoardSpec 
 
     ``Ts``: the period (default ``controller.Ts``). ``board``: ADC and PWM quantisation
     (``pwm=False``: ADC only); ``u_limits``: actuator clamp (default: the board's PWM range
-    when a board is given, else none); ``y_limits``: clip the measurement without a board.
+    when the board's PWM is used, else none); ``y_limits``: clip the measurement without a board.
     ``noise``: added to y before the ADC; ``w``: added to the applied u; ``dist``: the second
     input ``E d`` of a :class:`DiscretePlant`. ``sensor(ym) -> value`` maps the ADC reading
-    to the controller's units. ``record``: names of controller attributes to log after each
-    step (into ``extra``); ``states``: log the plant state (DiscretePlant). ``reset``: reset
+    to the controller's units. ``record``: names of controller attributes to log at the end
+    of each period, after ``step`` and ``track`` (into ``extra``); ``states``: log the plant state (DiscretePlant). ``reset``: reset
     controller and plant first.
     """
     if Ts is None:
@@ -180,7 +182,7 @@ def simulate(controller, plant, r, *, Ts: float | None = None, board: BoardSpec 
     n = r.size
     if n == 0 or not np.all(np.isfinite(r)):
         raise LoopError("r must be a non-empty sequence of finite reference samples")
-    if u_limits is None and board is not None:
+    if u_limits is None and board is not None and pwm:
         u_limits = (board.u_min, board.u_max)
     if u_limits is not None:
         u_limits = (float(u_limits[0]), float(u_limits[1]))
@@ -200,9 +202,10 @@ def simulate(controller, plant, r, *, Ts: float | None = None, board: BoardSpec 
     feed = getattr(p, "D", 0.0) if isinstance(p, DiscretePlant) else 0.0
     out_y, out_ym = np.empty(n), np.empty(n)
     out_v, out_u = np.empty(n), np.empty(n)
-    extra = {name: np.empty(n) for name in record}
+    extra = {name: [None] * n for name in record}
     X = np.empty((n, p.x.size)) if states else None
     step = controller.step
+    track = getattr(controller, "track", None)
     y = p.output()
     lo, hi = u_limits if u_limits is not None else (-math.inf, math.inf)
     quant_u = board.quantize_u if (board is not None and pwm) else None
@@ -217,13 +220,17 @@ def simulate(controller, plant, r, *, Ts: float | None = None, board: BoardSpec 
         u = lo if v < lo else hi if v > hi else v
         if quant_u is not None:
             u = quant_u(u)
+        if track is not None:
+            track(u)
         ua = u if w is None else u + w[k]
         out_y[k] = y + feed * ua if feed else y
         out_ym[k], out_v[k], out_u[k] = ym, v, u
         for name in record:
-            extra[name][k] = getattr(controller, name)
+            val = getattr(controller, name)
+            extra[name][k] = val.copy() if isinstance(val, np.ndarray) else val
         if dist is not None:
             y = p.step(ua, Ts, dist[k])
         else:
             y = p.step(ua, Ts)
+    extra = {name: np.asarray(vals, dtype=float) for name, vals in extra.items()}
     return LoopRun(np.arange(n) * Ts, r.copy(), out_y, out_ym, out_v, out_u, X, extra)

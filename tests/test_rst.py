@@ -10,7 +10,7 @@ control = pytest.importorskip("control")
 from labkit import LabkitError
 from labkit.design import rst_place
 from labkit.design.rst import (NotCoprimeError, RSTError, pid_to_rst, poly_from_poles,
-                               quantize, rst_to_pid, simulate_rst)
+                               adc_board, rst_to_pid, simulate_rst)
 
 TS = 50e-6
 
@@ -250,11 +250,20 @@ def test_simulation_matches_closed_loop_and_adc(plant):
     assert s["u"].max() <= 2.0 and s["u"].min() >= 0.0
 
 
-def test_quantize():
-    np.testing.assert_allclose(quantize([0.0, 5.0, 6.0, -1.0], 10, 0, 5), [0, 5, 5, 0])
-    assert quantize(2.5, 10, 0, 5) == pytest.approx(round(2.5 / (5 / 1023)) * 5 / 1023)
+def test_adc_is_the_board_quantiser():
+    b = adc_board(10, 0, 5)
+    assert [b.quantize_adc(v) for v in (0.0, 5.0, 6.0, -1.0)] == [0, 5, 5, 0]
+    np.testing.assert_allclose(b.quantize_adc_array([0.0, 5.0, 6.0, -1.0]), [0, 5, 5, 0])
+    assert b.quantize_adc(2.5) == pytest.approx(round(2.5 / (5 / 1023)) * 5 / 1023)
+    assert b.adc_step == pytest.approx(5 / 1023)
     with pytest.raises(RSTError):
-        quantize(1.0, 0, 0, 5)
+        adc_board(0, 0, 5)
+    # adc_bits/adc_range is the same converter as board=
+    A = [1.0, -0.9]
+    d = rst_place(A, [0.0, 0.1], poly_from_poles([0.5, 0.4]), Ts=1e-3)
+    r = np.full(50, 1.0)
+    np.testing.assert_array_equal(simulate_rst(d, r, adc_bits=10, adc_range=(0, 5))["u"],
+                                  simulate_rst(d, r, board=adc_board(10, 0, 5))["u"])
 
 
 def test_sylvester_matrix_is_eq25(plant):

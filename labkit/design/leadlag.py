@@ -24,9 +24,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import control as ct
 import numpy as np
 
 from labkit import LabkitError
+from labkit.loop import DiscretePlant, simulate
 
 
 class LeadLagError(LabkitError):
@@ -34,8 +36,6 @@ class LeadLagError(LabkitError):
 
 
 def _siso_tf(Gz, argname: str = "Gz"):
-    import control as ct
-
     if isinstance(Gz, ct.StateSpace):
         Gz = ct.ss2tf(Gz)
     if not isinstance(Gz, ct.TransferFunction):
@@ -116,23 +116,17 @@ class LeadLagDesign:
     @property
     def loop(self):
         """Open loop C(z) G(z) (eq 21 before any simplification)."""
-        import control as ct
-
         return ct.series(self.Gz, self.C, name="CG")
 
     def closed_loop(self, Gz=None):
         """Closed loop r -> y with unity feedback (eq 22), NOT simplified: it still holds the
         cancelled pole pair and the zeros that cancel it. ``Gz`` lets you close the loop
         around another plant (e.g. a drifted one) with this controller."""
-        import control as ct
-
         G = self.Gz if Gz is None else _siso_tf(Gz)
         return ct.feedback(ct.series(G, self.C), 1, name="T")
 
     def effort(self, Gz=None):
         """Transfer r -> u = C / (1 + C G), the control effort."""
-        import control as ct
-
         G = self.Gz if Gz is None else _siso_tf(Gz)
         return ct.feedback(self.C, G, name="U")
 
@@ -142,8 +136,6 @@ class LeadLagDesign:
         For the seed-000 design this leaves 3 poles: the designed pair p, p* and a third,
         real pole (0.447218): eq 22 (order 7 in the seed) is a non-minimal realisation.
         """
-        import control as ct
-
         T = ct.minreal(self.closed_loop(Gz), tol=tol, verbose=False)
         T.name = "Tmin"
         return T
@@ -170,8 +162,6 @@ def leadlag_cancel(Gz, p, cancel=None) -> LeadLagDesign:
     discrete SISO system, has no complex pair, or when ``p`` is real, outside the unit circle,
     on a plant pole/zero, or not reachable with a real beta and K > 0 (angle condition).
     """
-    import control as ct
-
     num, den, Ts = _discrete_plant(Gz)
     try:
         p = complex(p)
@@ -248,8 +238,6 @@ def scale_frequency(G, factor: float, name: str | None = None):
     """The continuous plant G(s / factor): every pole and zero multiplied by ``factor``, the
     DC gain kept. ``factor = 0.9`` is a plant 10 % slower (rise, peak and settling times
     about 11 % longer) -- the kind of drift seed 000 reports after four weeks."""
-    import control as ct
-
     G = _siso_tf(G, "G")
     if G.dt not in (0, None):
         raise LeadLagError("scale_frequency needs a continuous-time plant (dt = 0)")
@@ -300,13 +288,45 @@ def _monic(num, den, what):
     return b, den / den[0]
 
 
+class RecursiveLaw:
+    """The controller's recursive equation (seed 000 eq 24) with e = r - y (eq 25):
+    ``v[k] = sum_i d_i e[k-i] - sum_i g_i h[k-i]``, where the history h holds the
+    controller's own output v (``windup=True``, as the SOS firmware's internal state) or the
+    input actually applied (``windup=False``: the clamped u, as the RST firmware)."""
+
+    def __init__(self, bc: np.ndarray, ac: np.ndarray, windup: bool = True):
+        self.bc, self.ac, self.windup = bc, ac, windup
+        self.reset()
+
+    def reset(self) -> None:
+        nc = self.ac.size - 1
+        self.e_hist = np.zeros(nc)     # e[k-1], e[k-2], ...
+        self.v_hist = np.zeros(nc)     # controller output (or applied input) history
+        self.v = 0.0
+        self._e = 0.0
+
+    def step(self, r: float, y: float) -> float:
+        e = r - y
+        self.v = float(self.bc[0] * e + self.bc[1:] @ self.e_hist - self.ac[1:] @ self.v_hist)
+        self._e = e
+        return self.v
+
+    def track(self, u: float) -> None:
+        if self.e_hist.size:
+            self.e_hist = np.roll(self.e_hist, 1)
+            self.e_hist[0] = self._e
+            self.v_hist = np.roll(self.v_hist, 1)
+            self.v_hist[0] = self.v if self.windup else u
+
+
 def simulate_recursive(Gz, C, r, *, board=None, u_limits=None,
                        windup: bool = True) -> LoopRecord:
-    """Simulate the loop sample by sample with the recursive equations (seed 000 eqs 23-25).
+    """Simulate the loop sample by sample (seed 000 eqs 23-25) in the kit's one sampled
+    loop (:func:`labkit.loop.simulate`).
 
-    Plant (eq 23):  c[k] = sum_i b_i u[k-i] - sum_i a_i c[k-i]  (strictly proper Gz).
-    Controller (eq 24): v[k] = sum_i d_i e[k-i] - sum_i g_i v[k-i] (or of u, see ``windup``).
-    Error (eq 25): e[k] = r[k] - c_adc[k].
+    Plant (eq 23): ``Gz`` (strictly proper, as a ZOH plant is), stepped one period at a time.
+    Controller (eq 24): v[k] = sum_i d_i e[k-i] - sum_i g_i v[k-i] (or of u, see ``windup``),
+    :class:`RecursiveLaw`. Error (eq 25): e[k] = r[k] - c_adc[k].
 
     ``board`` (a :class:`labkit.boards.BoardSpec`, e.g. ``F28335``) quantises the
     measurement through the ADC and the actuator through the PWM, both saturating at the
@@ -331,31 +351,9 @@ def simulate_recursive(Gz, C, r, *, board=None, u_limits=None,
         lo, hi = float(u_limits[0]), float(u_limits[1])
         if not lo < hi:
             raise LeadLagError(f"u_limits must be (umin, umax) with umin < umax, got {u_limits}")
-    n = r.size
-    npl, nc = ap.size - 1, ac.size - 1
-    y_hist = np.zeros(npl)             # c[k-1], c[k-2], ...
-    u_hist = np.zeros(npl)             # u[k-1], ...  (applied to the plant)
-    e_hist = np.zeros(nc)              # e[k-1], ...
-    v_hist = np.zeros(nc)              # controller output history
-    out = {k: np.empty(n) for k in ("e", "u", "v", "y", "ym")}
-    for k in range(n):
-        y = float(bp[1:] @ u_hist - ap[1:] @ y_hist)
-        ym = board.quantize_adc(y) if board is not None else y
-        e = r[k] - ym
-        v = float(bc[0] * e + bc[1:] @ e_hist - ac[1:] @ v_hist)
-        u = v
-        if u_limits is not None:
-            u = min(max(u, lo), hi)
-        if board is not None:
-            u = board.quantize_u(u)
-        for name, val in (("e", e), ("u", u), ("v", v), ("y", y), ("ym", ym)):
-            out[name][k] = val
-        if npl:
-            y_hist = np.roll(y_hist, 1); y_hist[0] = y
-            u_hist = np.roll(u_hist, 1); u_hist[0] = u
-        if nc:
-            e_hist = np.roll(e_hist, 1); e_hist[0] = e
-            v_hist = np.roll(v_hist, 1); v_hist[0] = v if windup else u
-    t = np.arange(n) * Ts
-    return LoopRecord(t=t, r=r, e=out["e"], u=out["u"], v=out["v"], y=out["y"], ym=out["ym"],
-                      u_limits=None if u_limits is None else (lo, hi))
+        u_limits = (lo, hi)
+    plant = DiscretePlant.from_system(ct.tf(bp, ap, Ts), Ts)
+    run = simulate(RecursiveLaw(bc, ac, windup), plant, r, Ts=Ts, board=board,
+                   u_limits=u_limits)
+    return LoopRecord(t=run.t, r=run.r, e=run.r - run.ym, u=run.u, v=run.v, y=run.y,
+                      ym=run.ym, u_limits=u_limits)

@@ -35,11 +35,16 @@ output y0 (zeta = xm = y0, v = theta0 y0, m at its equilibrium).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
+import control as ct
 import numpy as np
 
 from labkit import LabkitError
+from labkit.io.capture import Capture
+from labkit.loop import simulate
+from labkit.thermal import reference_samples
+from labkit.virtual.thermal import ThermalPlant, adc_code, adc_to_degc_seed003
 
 
 class AdaptiveError(LabkitError):
@@ -120,6 +125,17 @@ class RMRAC:
             u0 = self.theta * y0 + p.c0 * y0
             self.m = p.delta1 * (abs(u0) + abs(y0) + 1.0) / p.delta0
 
+    @property
+    def Ts(self) -> float:
+        """The sample period [s] the law is discretised for (``params.Ts``)."""
+        return self.params.Ts
+
+    def transfer(self, name: str = "C"):
+        """The law frozen at the current theta: ``u = theta y + c0 ref``, i.e. the feedback
+        path ``C(z) = -theta`` (a static gain, ``dt = Ts``); the adaptation moves it."""
+        return ct.tf([-float(self.theta)], [1.0], self.Ts, name=name, inputs="e",
+                     outputs="u")
+
     def switching_sigma(self, theta: float) -> float:
         p = self.params
         a = abs(theta)
@@ -160,40 +176,45 @@ class RMRAC:
         return u
 
 
+class _BenchLaw:
+    """RMRAC in the loop's controller form ``step(r, y)``; ``ym_k`` is the reference model's
+    output the step started from (what seed 003's code logs)."""
+
+    def __init__(self, ctrl: RMRAC):
+        self.ctrl = ctrl
+        self.Ts = ctrl.Ts
+
+    def reset(self) -> None:
+        self.ctrl.reset()
+
+    def step(self, r: float, y: float) -> float:
+        self.ym_k = self.ctrl.xm
+        return self.ctrl.step(y, r)
+
+    def __getattr__(self, name):                  # theta, m, v, eps1 of the law
+        return getattr(self.ctrl, name)
+
+
 def run_rmrac_on_bench(ctrl: RMRAC, plant=None, duration: float = 3600.0, ref=32.0):
-    """Close the RMRAC on the thermal bench from ambient: each Ts read the ADC (y in degC as
-    seed 003's code converts it), compute u, clamp it to the PWM range 0..13 V and write the
-    8-bit PWM. ``ref``: a constant, an array (one per sample) or a function of time.
+    """Close the RMRAC on the thermal bench from ambient, in the kit's one sampled loop
+    (:func:`labkit.loop.simulate`): each Ts read the ADC (y in degC as seed 003's code
+    converts it), compute u, clamp it to the PWM range 0..13 V and write the 8-bit PWM.
+    ``ref``: a constant, an array (one per sample) or a function of time.
 
     Returns a ``labkit.io.capture.Capture`` with t, r, y, ym (reference model), u (applied),
     u_law (before the clamp), theta, m, v, eps1.
     """
-    from labkit.io.capture import Capture
-    from labkit.thermal import reference_samples
-    from labkit.virtual.thermal import ThermalPlant, adc_code, adc_to_degc_seed003
-
     plant = ThermalPlant() if plant is None else plant
-    plant.reset()
-    ctrl.reset()
     board = plant.board
     t, rr = reference_samples(ref, duration, ctrl.params.Ts)
-    n = len(t)
-    names = ("y", "ym", "u", "u_law", "theta", "m", "v", "eps1")
-    cols = {k: np.empty(n) for k in names}
-    vpin = plant.pin_voltage()
-    for k in range(n):
-        y = float(adc_to_degc_seed003(adc_code(vpin, board)))
-        cols["ym"][k] = ctrl.xm
-        law = ctrl.step(y, rr[k])
-        u = board.quantize_u(law)
-        cols["y"][k], cols["u"][k], cols["u_law"][k] = y, u, law
-        cols["theta"][k], cols["m"][k], cols["v"][k] = ctrl.theta, ctrl.m, ctrl.v
-        cols["eps1"][k] = ctrl.eps1
-        vpin = plant.step(u, ctrl.params.Ts)
+    run = simulate(_BenchLaw(ctrl), plant, rr, Ts=ctrl.params.Ts, board=board,
+                   sensor=lambda v: float(adc_to_degc_seed003(adc_code(v, board))),
+                   record=("ym_k", "theta", "m", "v", "eps1"))
+    cols = {"y": run.ym, "ym": run.extra["ym_k"], "u": run.u, "u_law": run.v,
+            "theta": run.extra["theta"], "m": run.extra["m"], "v": run.extra["v"],
+            "eps1": run.extra["eps1"]}
     if not np.all(np.isfinite(cols["theta"])):
         raise AdaptiveError("the adaptive law diverged (theta is not finite)")
-    from dataclasses import asdict
-
     meta = {"bench": "thermal", "controller": f"RMRAC seed 003 ({ctrl.variant})",
             "init": ctrl.init, "params": asdict(ctrl.params)}
     units = {"r": "degC", "y": "degC", "ym": "degC", "u": "V", "u_law": "V", "theta": "1",

@@ -36,13 +36,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import control as ct
 import numpy as np
 
 from labkit import LabkitError
+from labkit.boards import BoardError, BoardSpec
+from labkit.controllers import RST
+from labkit.loop import DiscretePlant, simulate
 
 __all__ = [
     "RSTError", "NotCoprimeError", "RSTDesign", "rst_place", "poly_from_poles",
-    "polyval_zinv", "sylvester_matrix", "pid_to_rst", "rst_to_pid", "simulate_rst", "quantize",
+    "polyval_zinv", "sylvester_matrix", "pid_to_rst", "rst_to_pid", "simulate_rst", "RSTLaw",
+    "adc_board",
 ]
 
 
@@ -100,15 +105,13 @@ def _roots_z(c: np.ndarray) -> np.ndarray:
 
 def _tf(num_zinv, den_zinv, dt, name=None):
     """python-control TransferFunction from z^-1 coefficient arrays (pad to equal length)."""
-    import control
-
     num = np.asarray(num_zinv, dtype=float)
     den = np.asarray(den_zinv, dtype=float)
     n = max(num.size, den.size)
     num = np.concatenate([num, np.zeros(n - num.size)])
     den = np.concatenate([den, np.zeros(n - den.size)])
     kw = {"name": name} if name else {}
-    return control.tf(num, den, dt, **kw)
+    return ct.tf(num, den, dt, **kw)
 
 
 # ----------------------------------------------------------------------------- the design
@@ -182,11 +185,14 @@ class RSTDesign:
         """Roots of S (a root outside the unit circle = an unstable controller, eq 27)."""
         return _roots_z(self.S)
 
-    def to_controller(self, umin: float, umax: float):
-        """The float32 firmware controller ``labkit.controllers.RST`` (PROTOCOL.md sec. 3)."""
-        from labkit.controllers import RST
+    def transfer(self, name: str = "C"):
+        """The feedback part R/S with ``dt = Ts`` (``u = -(R/S) y`` for r = 0), named."""
+        return self.controller(name)
 
-        return RST.from_polys(self.R, self.S, self.T, umin=umin, umax=umax)
+    def to_controller(self, umin: float, umax: float):
+        """The float32 firmware controller ``labkit.controllers.RST`` (PROTOCOL.md sec. 3),
+        carrying this design's Ts."""
+        return RST.from_polys(self.R, self.S, self.T, umin=umin, umax=umax, Ts=self.Ts)
 
 
 def sylvester_matrix(Ap, Bp, ns: int, nr: int) -> np.ndarray:
@@ -388,25 +394,55 @@ def rst_to_pid(R, S, Ts: float) -> dict:
 
 # ----------------------------------------------------------------------------- simulation
 
-def quantize(v, bits: int, vmin: float, vmax: float):
-    """An ``bits``-bit ADC on ``[vmin, vmax]``: nearest code (saturating) back to volts."""
-    if not (isinstance(bits, (int, np.integer)) and 1 <= bits <= 32):
-        raise RSTError(f"ADC bits must be an integer in 1..32, got {bits!r}")
-    if not vmax > vmin:
-        raise RSTError(f"ADC range must have vmax > vmin, got [{vmin}, {vmax}]")
-    nmax = (1 << int(bits)) - 1
-    lsb = (vmax - vmin) / nmax
-    code = np.clip(np.round((np.asarray(v, dtype=float) - vmin) / lsb), 0, nmax)
-    return vmin + code * lsb
+def adc_board(bits: int, vmin: float = 0.0, vmax: float = 5.0) -> BoardSpec:
+    """A converter for :func:`simulate_rst`: a ``bits``-bit ADC on ``[vmin, vmax]`` (the
+    kit's one quantiser, :class:`labkit.boards.BoardSpec`; its PWM is not used)."""
+    try:
+        return BoardSpec(f"adc{bits}", bits, float(vmin), float(vmax), 16, float(vmin),
+                         float(vmax))
+    except BoardError as exc:
+        raise RSTError(f"ADC: {exc}") from None
 
 
-def simulate_rst(design: RSTDesign, r, *, w=None, n=None, adc_bits: int | None = None,
-                 adc_range=(0.0, 5.0), u_limits=None, A=None, B=None, d=None) -> dict:
-    """Sample-by-sample loop: plant ``z^-d B/A`` (by default the design model; pass A, B, d
-    for another 'true' plant), controller ``S u = T r - R y_m`` with the measured
-    ``y_m = ADC(y + n)`` (``adc_bits=None``: no quantisation), input disturbance ``w`` added
-    to u, optional clamp ``u_limits = (umin, umax)`` (the clamped u enters the history, as in
-    the firmware). Returns ``{"k", "t", "r", "y", "ym", "u"}`` arrays (``t`` needs ``Ts``).
+class RSTLaw:
+    """``S(q^-1) u = T(q^-1) r - R(q^-1) y`` in float64 from rest (s0 = 1): ``step`` gives
+    the unclamped v; ``track(u)`` puts the input actually applied (the clamped u) into the
+    u history, as the firmware's anti-windup does."""
+
+    def __init__(self, R, S, T):
+        self.R, self.S, self.T = (np.asarray(x, dtype=float) for x in (R, S, T))
+        self.reset()
+
+    def reset(self) -> None:
+        self.rh = np.zeros(self.T.size)      # r(k), r(k-1), ...
+        self.yh = np.zeros(self.R.size)      # y(k), y(k-1), ...
+        self.uh = np.zeros(self.S.size - 1)  # u(k-1), ...
+
+    def step(self, r: float, y: float) -> float:
+        self.rh = np.roll(self.rh, 1)
+        self.rh[0] = r
+        self.yh = np.roll(self.yh, 1)
+        self.yh[0] = y
+        return float(self.T @ self.rh - self.R @ self.yh - self.S[1:] @ self.uh)
+
+    def track(self, u: float) -> None:
+        if self.uh.size:
+            self.uh = np.roll(self.uh, 1)
+            self.uh[0] = u
+
+
+def simulate_rst(design: RSTDesign, r, *, w=None, n=None, board: BoardSpec | None = None,
+                 pwm: bool = False, adc_bits: int | None = None, adc_range=(0.0, 5.0),
+                 u_limits=None, A=None, B=None, d=None) -> dict:
+    """Sample-by-sample loop in the kit's one sampled loop (:func:`labkit.loop.simulate`):
+    plant ``z^-d B/A`` (by default the design model; pass A, B, d for another 'true'
+    plant), controller ``S u = T r - R y_m`` (:class:`RSTLaw`) with the measured
+    ``y_m = ADC(y + n)``, input disturbance ``w`` added to u, optional clamp
+    ``u_limits = (umin, umax)`` (the clamped u enters the history, as in the firmware).
+
+    The ADC is ``board`` (a :class:`labkit.boards.BoardSpec`; ``pwm=True`` also quantises u
+    through its PWM), or ``adc_bits`` on ``adc_range`` (:func:`adc_board`); neither: no
+    quantisation. Returns ``{"k", "t", "r", "y", "ym", "u"}`` arrays (``t`` needs ``Ts``).
 
     The ZOH-discretised plant is exact at the sampling instants, so this is the PSIM
     experiment of seed 002 section IX (figs 18-23) without the continuous waveform in between.
@@ -415,8 +451,8 @@ def simulate_rst(design: RSTDesign, r, *, w=None, n=None, adc_bits: int | None =
     if r.ndim != 1 or r.size < 1:
         raise RSTError("r must be a 1-D array of reference samples")
     N_ = r.size
-    w = np.zeros(N_) if w is None else np.broadcast_to(np.asarray(w, float), (N_,))
-    nz = np.zeros(N_) if n is None else np.broadcast_to(np.asarray(n, float), (N_,))
+    if board is None and adc_bits:
+        board = adc_board(adc_bits, *adc_range)
     Ap = design.A if A is None else _poly("A", A)
     Bp = design.B if B is None else _poly("B", B)
     dd = design.d if d is None else int(d)
@@ -425,39 +461,13 @@ def simulate_rst(design: RSTDesign, r, *, w=None, n=None, adc_bits: int | None =
         umin, umax = float(u_limits[0]), float(u_limits[1])
         if not umin < umax:
             raise RSTError(f"u_limits must be (umin, umax) with umin < umax, got {u_limits}")
-    R, S, T = design.R, design.S, design.T
-    y = np.zeros(N_)
-    ym = np.zeros(N_)
-    u = np.zeros(N_)
-    ua = np.zeros(N_)          # applied plant input u + w
-    for k in range(N_):
-        acc = 0.0
-        for i in range(1, Ap.size):
-            if k - i >= 0:
-                acc -= Ap[i] * y[k - i]
-        for i in range(1, Bd.size):
-            if k - i >= 0:
-                acc += Bd[i] * ua[k - i]
-        y[k] = acc
-        meas = y[k] + nz[k]
-        ym[k] = quantize(meas, adc_bits, *adc_range) if adc_bits else meas
-        v = 0.0
-        for i in range(T.size):
-            if k - i >= 0:
-                v += T[i] * r[k - i]
-        for i in range(R.size):
-            if k - i >= 0:
-                v -= R[i] * ym[k - i]
-        for i in range(1, S.size):
-            if k - i >= 0:
-                v -= S[i] * u[k - i]
-        if u_limits is not None:
-            v = min(max(v, umin), umax)
-        u[k] = v
-        ua[k] = v + w[k]
-        if Bd[0] != 0.0:                   # biproper plant: direct feed-through this sample
-            y[k] += Bd[0] * ua[k]
-    out = {"k": np.arange(N_), "r": r.copy(), "y": y, "ym": ym, "u": u}
+        u_limits = (umin, umax)
+    Ts = design.Ts if design.Ts is not None else 1.0
+    G = _tf(Bd, Ap, design.Ts if design.Ts is not None else True)
+    run = simulate(RSTLaw(design.R, design.S, design.T), DiscretePlant.from_system(G, Ts), r,
+                   Ts=Ts, board=board, pwm=pwm, u_limits=u_limits, noise=n,
+                   w=None if w is None else np.broadcast_to(np.asarray(w, float), (N_,)))
+    out = {"k": np.arange(N_), "r": r.copy(), "y": run.y, "ym": run.ym, "u": run.u}
     if design.Ts is not None:
-        out["t"] = np.arange(N_) * design.Ts
+        out["t"] = run.t
     return out

@@ -29,14 +29,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import control
 import numpy as np
 
 from labkit import LabkitError
+from labkit.controllers import SS
+from labkit.loop import DiscretePlant, simulate
 
 __all__ = [
     "StateFeedbackError", "UncontrollableError", "UnobservableError", "check_controllable",
     "check_observable", "state_feedback", "observer_gain", "integral_augment",
-    "robust_tracking", "SSDesign", "simulate_ss", "motor_model",
+    "robust_tracking", "SSDesign", "SSLaw", "simulate_ss", "motor_model",
 ]
 
 
@@ -106,8 +109,7 @@ def check_controllable(A, B, *, tol: float = 1e-9, what: str = "(A, B)") -> None
     """Raise :class:`UncontrollableError` naming the uncontrollable modes (Theorem 5.1)."""
     A, B = _abc(A, B)
     n = A.shape[0]
-    Wc = np.hstack([np.linalg.matrix_power(A, k) @ B for k in range(n)])
-    s = np.linalg.svd(Wc, compute_uv=False)
+    s = np.linalg.svd(control.ctrb(A, B), compute_uv=False)
     modes = _pbh_modes(A, B, tol)
     if modes or s[-1] <= tol * max(1.0, s[0]):
         rank = int(np.sum(s > tol * max(1.0, s[0])))
@@ -121,17 +123,16 @@ def check_controllable(A, B, *, tol: float = 1e-9, what: str = "(A, B)") -> None
 def check_observable(A, C, *, tol: float = 1e-9, what: str = "(C, A)") -> None:
     """Raise :class:`UnobservableError` naming the unobservable modes (section 5.6)."""
     A, C = _abc(A, None, C)
-    try:
-        check_controllable(A.T, C.T, tol=tol, what=what)
-    except UncontrollableError as exc:
-        msg = str(exc).replace("not controllable", "not observable") \
-            .replace("controllability", "observability") \
-            .replace("uncontrollable", "unobservable") \
-            .replace("State feedback cannot move these poles (seed 001 Theorem 5.1); "
-                     "choose another input or a minimal model",
-                     "no observer gain L can place these poles (seed 001 sec. 5.6); "
-                     "measure another output or use a minimal model")
-        raise UnobservableError(msg) from None
+    n = A.shape[0]
+    s = np.linalg.svd(control.obsv(A, C), compute_uv=False)
+    modes = _pbh_modes(A.T, C.T, tol)                 # duality: PBH on (A^T, C^T)
+    if modes or s[-1] <= tol * max(1.0, s[0]):
+        rank = int(np.sum(s > tol * max(1.0, s[0])))
+        names = ", ".join(_fmt(m) for m in modes) or "(numerically)"
+        raise UnobservableError(
+            f"{what} is not observable: observability matrix rank {rank} < {n}; "
+            f"unobservable mode(s) at {names}. no observer gain L can place these poles "
+            "(seed 001 sec. 5.6); measure another output or use a minimal model")
 
 
 def _pole_array(name: str, poles) -> np.ndarray:
@@ -147,8 +148,6 @@ def _pole_array(name: str, poles) -> np.ndarray:
 
 
 def _place(A, B, poles, method: str) -> np.ndarray:
-    import control
-
     poles = _pole_array("poles", poles)
     n = A.shape[0]
     if poles.size != n:
@@ -246,8 +245,6 @@ class SSDesign:
 
     def closed_loop(self, name: str = "SScl"):
         """python-control ss of the loop: input r, outputs y and u (linear, no clamp)."""
-        import control
-
         n = self.n
         M = self.closed_loop_matrix()
         Bm = np.zeros((2 * n + 1, 1))
@@ -259,12 +256,17 @@ class SSDesign:
         return control.ss(M, Bm, Cm, np.zeros((2, 1)), self.Ts if self.Ts else True,
                           name=name, inputs=["r"], outputs=["y", "u"])
 
-    def to_controller(self, umin: float, umax: float):
-        """``labkit.controllers.SS`` (float32 firmware reference) from these gains."""
-        from labkit.controllers import SS
+    def transfer(self, name: str = "C"):
+        """The feedback path ``C(z) = -U/Y`` (observer + integrator + K, r = 0) with
+        ``dt = Ts``: what :meth:`to_controller` runs, without the clamp."""
+        return SS(self.Ad, self.Bd, self.Cd, self.K, self.ki, self.L, -1e30, 1e30,
+                  Ts=self.Ts).transfer(name)
 
+    def to_controller(self, umin: float, umax: float):
+        """``labkit.controllers.SS`` (float32 firmware reference) from these gains, carrying
+        this design's Ts."""
         return SS.from_design(self.Ad, self.Bd, self.Cd, self.K, self.ki, self.L,
-                              umin=umin, umax=umax)
+                              umin=umin, umax=umax, Ts=self.Ts)
 
 
 def robust_tracking(Ad, Bd, Cd, ctrl_poles, obs_poles, *, Ts: float | None = None,
@@ -305,9 +307,40 @@ def robust_tracking(Ad, Bd, Cd, ctrl_poles, obs_poles, *, Ts: float | None = Non
                     ki=float(-Ka[n]), L=L, ctrl_poles=cp, obs_poles=op, Ts=Ts)
 
 
+class SSLaw:
+    """The PROTOCOL.md ``SS`` law in float64: ``v = ki z - K xh`` (``step``), then, given the
+    applied u (``track``), the gated integrator ``z += r - y`` and the prediction observer
+    ``xh = Ad xh + Bd u + L (y - Cd xh)``. ``gate``: sign(ki) for the firmware's rule, 1 for
+    the textbook rule, 0 for none (see :func:`simulate_ss`)."""
+
+    def __init__(self, design: "SSDesign", gate: float, xh0=None):
+        self.d, self.gate = design, gate
+        self.xh0 = np.zeros(design.n) if xh0 is None else np.asarray(xh0, float).reshape(-1)
+        self.reset()
+
+    def reset(self) -> None:
+        self.xh = self.xh0.copy()
+        self.z = 0.0
+        self._ry = (0.0, 0.0, 0.0)
+
+    def step(self, r: float, y: float) -> float:
+        v = self.d.ki * self.z - float(self.d.K @ self.xh)
+        self._ry = (r, y, v)
+        self.z_k, self.xh_k = self.z, self.xh        # the states this output came from
+        return v
+
+    def track(self, u: float) -> None:
+        d = self.d
+        r, y, v = self._ry
+        if not (self.gate != 0.0 and u != v and self.gate * (v - u) * (r - y) > 0):
+            self.z = self.z + (r - y)
+        self.xh = d.Ad @ self.xh + d.Bd * u + d.L * (y - float(d.Cd @ self.xh))
+
+
 def simulate_ss(design: SSDesign, r, *, plant=None, dist=None, u_limits=None, x0=None,
                 xh0=None, n_meas=None, anti_windup="protocol") -> dict:
-    """Run the PROTOCOL.md ``SS`` loop (float64) against a discrete plant.
+    """Run the PROTOCOL.md ``SS`` loop (float64, :class:`SSLaw`) against a discrete plant in
+    the kit's one sampled loop (:func:`labkit.loop.simulate`).
 
     ``plant``: None (the design model) or ``(Ad, Bd, Cd, Ed)`` of the 'true' plant, where
     ``Ed`` is the column of a disturbance input (e.g. load torque) given by ``dist`` (samples,
@@ -338,8 +371,6 @@ def simulate_ss(design: SSDesign, r, *, plant=None, dist=None, u_limits=None, x0
         Ep = np.asarray(plant[3], dtype=float).reshape(-1)
         if Ep.size != Ap.shape[0]:
             raise StateFeedbackError(f"Ed must have {Ap.shape[0]} entries, got {Ep.size}")
-    dist = np.zeros(N) if dist is None else np.broadcast_to(np.asarray(dist, float), (N,))
-    nm = np.zeros(N) if n_meas is None else np.broadcast_to(np.asarray(n_meas, float), (N,))
     if u_limits is not None and not u_limits[0] < u_limits[1]:
         raise StateFeedbackError(f"u_limits must be (umin, umax) with umin < umax, "
                                  f"got {u_limits}")
@@ -347,34 +378,21 @@ def simulate_ss(design: SSDesign, r, *, plant=None, dist=None, u_limits=None, x0
     if aw not in ("protocol", "unsigned", "none"):
         raise StateFeedbackError(f'anti_windup must be "protocol", "unsigned" or "none", '
                                  f"got {anti_windup!r}")
-    A, B, C, K, L, ki = design.Ad, design.Bd, design.Cd, design.K, design.L, design.ki
-    gate = {"protocol": float(np.sign(ki)), "unsigned": 1.0, "none": 0.0}[aw]
-    x = np.zeros(Ap.shape[0]) if x0 is None else np.asarray(x0, float).reshape(-1).copy()
-    xh = np.zeros(design.n) if xh0 is None else np.asarray(xh0, float).reshape(-1).copy()
+    gate = {"protocol": float(np.sign(design.ki)), "unsigned": 1.0, "none": 0.0}[aw]
+    x = np.zeros(Ap.shape[0]) if x0 is None else np.asarray(x0, float).reshape(-1)
+    xh = np.zeros(design.n) if xh0 is None else np.asarray(xh0, float).reshape(-1)
     for name, v, size in (("x0", x, Ap.shape[0]), ("xh0", xh, design.n)):
         if v.size != size:
             raise StateFeedbackError(f"{name} must have {size} entries (one per state), "
                                      f"got {v.size}")
-    z = 0.0
-    out = {k: np.zeros(N) for k in ("y", "u", "z")}
-    X = np.zeros((N, x.size))
-    XH = np.zeros((N, design.n))
-    for k in range(N):
-        y = float(Cp @ x) + nm[k]
-        X[k], XH[k] = x, xh
-        v = ki * z - float(K @ xh)
-        u = v
-        if u_limits is not None:
-            u = min(max(v, u_limits[0]), u_limits[1])
-        out["y"][k], out["u"][k], out["z"][k] = y, u, z
-        if not (gate != 0.0 and u != v and gate * (v - u) * (r[k] - y) > 0):
-            z = z + (r[k] - y)
-        inn = y - float(C @ xh)
-        xh = A @ xh + B * u + L * inn
-        x = Ap @ x + Bp * u + Ep * dist[k]
-    out.update(k=np.arange(N), r=r.copy(), x=X, xh=XH)
+    law = SSLaw(design, gate, xh)
+    true = DiscretePlant(Ap, Bp, Cp, E=Ep if dist is not None else None, x0=x)
+    run = simulate(law, true, r, Ts=design.Ts or 1.0, u_limits=u_limits, noise=n_meas,
+                   dist=dist, record=("z_k", "xh_k"), states=True)
+    out = {"k": np.arange(N), "r": r.copy(), "y": run.ym, "u": run.u, "z": run.extra["z_k"],
+           "x": run.x, "xh": run.extra["xh_k"].reshape(N, design.n)}
     if design.Ts:
-        out["t"] = np.arange(N) * design.Ts
+        out["t"] = run.t
     return out
 
 
@@ -386,8 +404,6 @@ def motor_model(Ra: float, La: float, J: float, f: float, Kg: float, Ka: float, 
     (tachometer voltage, eq 4.17). Use ``labkit.virtual.motor.MotorParams.linear_model()``
     for the bench's own parameters; this is the handout model with parameters you pass in.
     """
-    import control
-
     for nm, v in (("Ra", Ra), ("La", La), ("J", J), ("f", f), ("Kg", Kg), ("Ka", Ka),
                   ("Kt", Kt)):
         if not (np.isfinite(v) and v > 0):
