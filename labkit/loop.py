@@ -17,7 +17,11 @@ A controller is anything with ``step(r, y) -> u`` and ``reset()``: the float32 f
 references of :mod:`labkit.controllers` (then the loop is what the firmware computes) or the
 float64 teaching laws of :mod:`labkit.design`. A controller that also has ``track(u)`` is told
 the input actually applied (after the clamp and the PWM) before the next period, for laws
-whose history holds the applied input (anti-windup by feeding back the clamped u). A plant is a virtual bench plant
+whose history holds the applied input (anti-windup by feeding back the clamped u). A linear
+law that gives ``linear_polys() -> (num, den)`` of its C(z), on a plant built from
+polynomials (:meth:`DiscretePlant.from_polys`), with nothing nonlinear in the loop, is run by
+``scipy.signal.lfilter`` on the closed-loop polynomials: the same recursion, computed in C
+(the chapter-4 slider runs it on every move). A plant is a virtual bench plant
 (:class:`labkit.virtual.base.Plant`: ``step(u, dt) -> y`` and ``output()``), a python-control
 LTI system (continuous: sampled by ZOH at Ts; discrete: dt must equal Ts) or a discrete
 ``(A, B, C[, D])`` tuple; see :func:`as_plant`.
@@ -30,10 +34,11 @@ from dataclasses import dataclass, field
 
 import control as ct
 import numpy as np
+from scipy.signal import lfilter
 
 from labkit import LabkitError
 from labkit.boards import BoardSpec
-from labkit.virtual.lti import zoh
+from labkit.virtual.lti import tf_to_ss, zoh
 
 __all__ = ["LoopError", "LoopRun", "DiscretePlant", "as_plant", "measure", "actuate",
            "simulate"]
@@ -63,7 +68,19 @@ class DiscretePlant:
         self.dt = dt
         self.name = name
         self.x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float).reshape(n).copy()
+        #: (num, den) in descending powers of z when built from a transfer function
+        self.polys = None
         self.reset()
+
+    @classmethod
+    def from_polys(cls, num, den, Ts: float, *, name: str = "plant"):
+        """From ``G(z) = num(z)/den(z)`` (descending powers of z): the controllable canonical
+        form of the difference equation (seed 000 eq 23), keeping the polynomials."""
+        A, B, C, D, _ = tf_to_ss((num, den))
+        p = cls(A, B, C, D, dt=Ts, name=name)
+        den = np.asarray(den, dtype=float)
+        p.polys = (np.asarray(num, dtype=float) / den[0], den / den[0])
+        return p
 
     @classmethod
     def from_system(cls, sys, Ts: float, *, x0=None, name: str | None = None):
@@ -82,17 +99,31 @@ class DiscretePlant:
         return cls(A, B[:, 0], C[0], D[0, 0], x0=x0, dt=Ts, name=name or sys.name or "plant")
 
     def reset(self) -> None:
-        self.x = self.x0.copy()
+        # plain Python floats: a loop step is a few multiply-adds, numpy's per-call overhead
+        # would dominate (the sliders run hundreds of periods per move)
+        self._A = [[float(a) for a in row] for row in self.A] if self.A.size else []
+        self._B = [float(b) for b in self.B]
+        self._C = [float(c) for c in self.C]
+        self._E = None if self.E is None else [float(e) for e in self.E]
+        self._x = [float(v) for v in self.x0]
+
+    @property
+    def x(self) -> np.ndarray:
+        """The state now."""
+        return np.array(self._x)
 
     def output(self) -> float:
-        return float(self.C @ self.x)
+        return sum(c * v for c, v in zip(self._C, self._x))
 
     def step(self, u: float, dt=None, d: float = 0.0) -> float:
-        x = self.A @ self.x + self.B * u
-        if self.E is not None and d:
-            x = x + self.E * d
-        self.x = x
-        return float(self.C @ x)
+        x = self._x
+        if self._E is not None and d:
+            x = [sum(a * v for a, v in zip(row, x)) + b * u + e * d
+                 for row, b, e in zip(self._A, self._B, self._E)]
+        else:
+            x = [sum(a * v for a, v in zip(row, x)) + b * u for row, b in zip(self._A, self._B)]
+        self._x = x
+        return sum(c * v for c, v in zip(self._C, x))
 
 
 def as_plant(plant, Ts: float):
@@ -151,6 +182,32 @@ class LoopRun:
     extra: dict = field(default_factory=dict)
 
 
+def _linear(ctrl_polys, plant_polys, r: np.ndarray, Ts: float) -> LoopRun:
+    """The loop with nothing nonlinear in it (no converter, clamp, noise or disturbance):
+    the same difference equations, run by ``scipy.signal.lfilter`` on the closed-loop
+    polynomials ``y/r = C G/(1 + C G)``, ``u/r = C/(1 + C G)`` (from rest)."""
+    cn, cd = (np.asarray(c, dtype=float) for c in ctrl_polys)
+    gn, gd = plant_polys
+    dd, ny, nu = np.convolve(cd, gd), np.convolve(cn, gn), np.convolve(cn, gd)
+    m = max(dd.size, ny.size)
+    char = np.zeros(m)
+    char[m - dd.size:] += dd                                   # 1 + C G = 0
+    char[m - ny.size:] += ny
+    if char[0] == 0.0:
+        raise LoopError("the closed loop is not causal (algebraic loop)")
+    y = lfilter(_pad(ny, m), char, r)
+    u = lfilter(_pad(nu, m), char, r)
+    return LoopRun(np.arange(r.size) * Ts, r.copy(), y, y.copy(), u, u.copy())
+
+
+def _pad(c: np.ndarray, m: int) -> np.ndarray:
+    if c.size == m:
+        return c
+    out = np.zeros(m)
+    out[m - c.size:] = c
+    return out
+
+
 def _seq(name: str, value, n: int) -> np.ndarray | None:
     if value is None:
         return None
@@ -189,6 +246,11 @@ def simulate(controller, plant, r, *, Ts: float | None = None, board: BoardSpec 
         if not u_limits[0] < u_limits[1]:
             raise LoopError(f"u_limits must be (umin, umax) with umin < umax, got {u_limits}")
     p = as_plant(plant, Ts)
+    lin = getattr(controller, "linear_polys", None)
+    if (lin is not None and reset and board is None and u_limits is None and y_limits is None
+            and noise is None and w is None and dist is None and sensor is None and not record
+            and not states and getattr(p, "polys", None) is not None and not np.any(p.x0)):
+        return _linear(lin(), p.polys, r, Ts)
     if reset:
         controller.reset()
         if hasattr(controller, "fault"):
@@ -204,6 +266,11 @@ def simulate(controller, plant, r, *, Ts: float | None = None, board: BoardSpec 
     out_v, out_u = np.empty(n), np.empty(n)
     extra = {name: [None] * n for name in record}
     X = np.empty((n, p.x.size)) if states else None
+    if board is None and y_limits is None:
+        def measure_(v, _b, _l):              # no converter: the loop reads y itself
+            return v
+    else:
+        measure_ = measure
     step = controller.step
     track = getattr(controller, "track", None)
     y = p.output()
@@ -213,7 +280,7 @@ def simulate(controller, plant, r, *, Ts: float | None = None, board: BoardSpec 
         if states:
             X[k] = p.x
         ym = y if noise is None else y + noise[k]
-        ym = measure(ym, board, y_limits)
+        ym = measure_(ym, board, y_limits)
         if sensor is not None:
             ym = sensor(ym)
         v = float(step(r[k], ym))

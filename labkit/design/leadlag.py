@@ -295,28 +295,37 @@ class RecursiveLaw:
     input actually applied (``windup=False``: the clamped u, as the RST firmware)."""
 
     def __init__(self, bc: np.ndarray, ac: np.ndarray, windup: bool = True):
-        self.bc, self.ac, self.windup = bc, ac, windup
+        self._polys = (np.asarray(bc, dtype=float), np.asarray(ac, dtype=float))
+        self.b0 = float(bc[0])
+        self.bc = [float(x) for x in bc[1:]]      # d_1, d_2, ... (plain floats: this runs
+        self.ac = [float(x) for x in ac[1:]]      # once per sample, in the sliders too)
+        self.windup = windup
         self.reset()
 
     def reset(self) -> None:
-        nc = self.ac.size - 1
-        self.e_hist = np.zeros(nc)     # e[k-1], e[k-2], ...
-        self.v_hist = np.zeros(nc)     # controller output (or applied input) history
+        nc = len(self.ac)
+        self.e_hist = [0.0] * nc       # e[k-1], e[k-2], ...
+        self.v_hist = [0.0] * nc       # controller output (or applied input) history
         self.v = 0.0
         self._e = 0.0
 
     def step(self, r: float, y: float) -> float:
         e = r - y
-        self.v = float(self.bc[0] * e + self.bc[1:] @ self.e_hist - self.ac[1:] @ self.v_hist)
+        v = self.b0 * e
+        for d, eh, g, vh in zip(self.bc, self.e_hist, self.ac, self.v_hist):
+            v += d * eh - g * vh
+        self.v = v
         self._e = e
-        return self.v
+        return v
+
+    def linear_polys(self):
+        """(num, den) of C(z): without a clamp the history choice makes no difference."""
+        return self._polys
 
     def track(self, u: float) -> None:
-        if self.e_hist.size:
-            self.e_hist = np.roll(self.e_hist, 1)
-            self.e_hist[0] = self._e
-            self.v_hist = np.roll(self.v_hist, 1)
-            self.v_hist[0] = self.v if self.windup else u
+        if self.e_hist:
+            self.e_hist = [self._e] + self.e_hist[:-1]
+            self.v_hist = [self.v if self.windup else u] + self.v_hist[:-1]
 
 
 def simulate_recursive(Gz, C, r, *, board=None, u_limits=None,
@@ -352,7 +361,7 @@ def simulate_recursive(Gz, C, r, *, board=None, u_limits=None,
         if not lo < hi:
             raise LeadLagError(f"u_limits must be (umin, umax) with umin < umax, got {u_limits}")
         u_limits = (lo, hi)
-    plant = DiscretePlant.from_system(ct.tf(bp, ap, Ts), Ts)
+    plant = DiscretePlant.from_polys(bp, ap, Ts)       # eq 23
     run = simulate(RecursiveLaw(bc, ac, windup), plant, r, Ts=Ts, board=board,
                    u_limits=u_limits)
     return LoopRecord(t=run.t, r=run.r, e=run.r - run.ym, u=run.u, v=run.v, y=run.y,

@@ -3,7 +3,7 @@
 The callback logic is :func:`update`, a plain function: it samples the plant (ZOH, seed 000
 eq 16; cached per Ts), designs the lead-lag controller by cancellation
 (:func:`labkit.design.leadlag_cancel`, eqs 17-20), simulates the linear closed loop with a
-cheap discrete recursion (``scipy.signal.lfilter`` on the loop polynomials, eqs 21-25),
+cheap discrete recursion (``simulate_recursive``: the kit's one sampled loop, eqs 21-25),
 computes the figures of merit on the sample instants (python-control ``step_info``
 definitions) and compares them with the specs (seed 000, section 2.4: ts5% <= 25.4 ms,
 Mp <= 8.05 %) and the actuator limits. :func:`make_widget` wires sliders to it.
@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from labkit.design.leadlag import LeadLagError, leadlag_cancel
+from labkit.design.leadlag import LeadLagError, leadlag_cancel, simulate_recursive
 from labkit.ui.sliders import SliderError, SliderResult, check_range
 from labkit.ui.zplane import FigureOfMerit, readout, step_figures
 
@@ -149,8 +149,6 @@ def update(state: Ch4State, zeta: float | None = None, wn: float | None = None,
     the operating-point input ``r0 / G(0)``. A design that does not exist (angle condition
     not met with K > 0...) gives ``ok=False`` and a readout that says why.
     """
-    from scipy.signal import lfilter
-
     Ts = check_range("Ts", Ts, 1e-6, 1.0)
     p, zeta, wn = _pole(zeta, wn, Ts, radius, angle)
     Gz = state.plant_z(Ts)
@@ -177,14 +175,12 @@ def update(state: Ch4State, zeta: float | None = None, wn: float | None = None,
     denL = np.polymul(cden, gden)
     char = np.polyadd(denL, numL)                       # 1 + C G = 0
     n = int(round(state.horizon / Ts)) + 1
-    t = np.arange(n) * Ts
-    x = np.ones(n)
-    # r -> y = CG/(1+CG), r -> u = C/(1+CG) = C*den_G/char; pad to equal length (causal)
-    y = lfilter(np.r_[np.zeros(char.size - numL.size), numL], char, x)
-    unum = np.polymul(cnum, gden)
-    uu = lfilter(np.r_[np.zeros(char.size - unum.size), unum], char, x)
+    # the unit step through the kit's one sampled loop (deviation from the operating point;
+    # linear: no converter, no clamp -- the limits are judged on the result)
+    rec = simulate_recursive(Gz, d.C, np.ones(n))
+    t, y = rec.t, rec.y
     u_op = state.r0 / (np.sum(gnum) / np.sum(gden))
-    u = u_op + state.step * uu
+    u = u_op + state.step * rec.u
     yv = state.r0 + state.step * y
     fm = step_figures(t, y, band=state.band, yfinal=1.0)
     umax, umin = float(np.max(u)), float(np.min(u))
