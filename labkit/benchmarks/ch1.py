@@ -14,20 +14,19 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
+from labkit.io.paths import data_path
+from labkit.virtual.circuit import CAPTURES, CircuitParams, bench_capture
+
 RUNS = 5
 
 
 def _capture(tmp: Path) -> Path:
     """The shipped bench capture when present, else a freshly simulated one."""
-    from labkit.io.paths import data_path
-
     shipped = data_path("ch1", "plant", "ALL0000", must_exist=False)
     if shipped.is_dir():
         return shipped
-    import numpy as np
-
-    from labkit.virtual.circuit import CAPTURES, CircuitParams, bench_capture
-
     cfg = CAPTURES["plant"]
     scope, chans = bench_capture(CircuitParams(), cfg["section"], cfg["horizontal_scale"],
                                  cfg["vertical_scale"], np.random.default_rng(0))

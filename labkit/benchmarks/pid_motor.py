@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import time
 
+from labkit import motor_ident
+
 
 def run():
     """Yield ``motor_ident_s``: wall time of ``labkit.motor_ident.identify()`` (experiments
     4.1-4.3, bias correction and validation) on the shipped records in data/motor; the best
     of 3 runs, with the identified parameters as detail."""
-    from labkit import motor_ident
-
     best = float("inf")
     result = None
     for _ in range(3):

@@ -12,6 +12,8 @@ import time
 
 import numpy as np
 
+from labkit.ui.sliders.ch4 import Ch4Explorer
+
 
 #: slider moves timed by ``run()``
 MOVES = 41
@@ -20,8 +22,6 @@ MOVES = 41
 def measure_slider_update(moves: int = MOVES) -> dict:
     """Time ``moves`` successive zeta moves (after one warm-up at each Ts). Returns a dict
     with the median and 90th percentile [ms] and how many moves needed a full redraw."""
-    from labkit.ui.sliders.ch4 import Ch4Explorer
-
     ex = Ch4Explorer()
     ex.move(zeta=0.6257, wn=209.41, Ts=1e-3)          # build the background once
     zetas = 0.55 + 0.15 * (np.arange(moves) % 21) / 20

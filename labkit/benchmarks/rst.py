@@ -6,11 +6,11 @@ from __future__ import annotations
 import statistics
 import time
 
+from labkit.design.rst import poly_from_poles, rst_place
+from labkit.ui.sliders.ch6 import desired_pair, sampled_plant
+
 
 def run(repeats: int = 200):
-    from labkit.design.rst import poly_from_poles, rst_place
-    from labkit.ui.sliders.ch6 import desired_pair, sampled_plant
-
     Ts = 50e-6
     A, B = sampled_plant(Ts)
     P = poly_from_poles(list(desired_pair(Ts)) + [0.1, 0.0])

@@ -42,8 +42,7 @@ import control
 import numpy as np
 from scipy.signal import cont2discrete, lfilter
 
-from labkit import LabkitError
-from labkit import controllers
+from labkit import LabkitError, controllers
 from labkit.boards import ARDUINO_UNO
 from labkit.loop import DiscretePlant, simulate
 

@@ -31,10 +31,16 @@ Example (what :mod:`labkit.ui.sliders.ch4` does)::
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
+import control as ct
+import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from PIL import Image
 
 from labkit import LabkitError
 
@@ -115,8 +121,6 @@ def step_figures(t, y, band: float = 0.05, yfinal: float | None = None) -> dict:
     21 ms). ``yfinal`` defaults to the last sample. Non-finite data give NaNs; a record
     that never reaches 90 % of ``yfinal`` gives NaN rise and settling times (specs FAIL).
     """
-    import control as ct
-
     t = np.asarray(t, float)
     y = np.asarray(y, float)
     if t.shape != y.shape or t.ndim != 1 or t.size < 3:
@@ -168,8 +172,6 @@ def zplane(ax=None, poles: Mapping[str, Sequence] | None = None,
     ``limits``: ``(xmin, xmax, ymin, ymax)`` (default: the whole unit disc); ``legend_loc``:
     a matplotlib legend location. Returns ``ax``.
     """
-    import matplotlib.pyplot as plt
-
     if ax is None:
         _, ax = plt.subplots(figsize=(4, 4))
     th = np.linspace(0, 2 * np.pi, 361)
@@ -248,9 +250,6 @@ class DesignExplorer:
     def __init__(self, groups: Sequence[str] = ("plant", "controller", "closed loop"),
                  zlimits=None, figsize=(8.0, 5.6), dpi: float = 72, time_unit: str = "ms",
                  show_readout: bool = True):
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-
         if time_unit not in ("ms", "s"):
             raise ExplorerError(f"time_unit must be 'ms' or 's', got {time_unit!r}")
         self.groups = tuple(groups)
@@ -409,10 +408,6 @@ class DesignExplorer:
 
     def png(self) -> bytes:
         """The figure as PNG bytes (what the slider widget shows in an Image widget)."""
-        import io
-
-        from PIL import Image
-
         self.draw()
         canvas = self.figure.canvas
         w, h = canvas.get_width_height(physical=True)

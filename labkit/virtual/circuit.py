@@ -41,12 +41,17 @@ import math
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
+import control as ct
+import matplotlib.pyplot as plt
 import numpy as np
 
 from labkit import LabkitError
 from labkit.boards import F28335
+from labkit.identify import unit_step_from_poles
+from labkit.metrics import step_metrics
 from labkit.virtual.base import Plant
 from labkit.virtual.lti import zoh
+from labkit.virtual.scope import Scope
 
 #: Nominal parts (seed 000 figure 1).
 NOMINAL = {"R1a": 33e3, "R1b": 39e3, "R2": 68e3, "C1": 700e-9, "C2": 100e-9,
@@ -144,8 +149,6 @@ class CircuitParams:
 
     def tf(self, section: str = "AC", name: str | None = None):
         """python-control transfer function of a section (linear part, with input gain)."""
-        import control as ct
-
         k = self.gain(section)
         p1, wn, z = self.p1, self.wn, self.zeta
         sk_den = [1.0, 2 * z * wn, wn * wn]
@@ -160,8 +163,6 @@ class CircuitParams:
     def step(self, t, section: str = "AC", u0: float = 1.0, u1: float = 1.5) -> np.ndarray:
         """Linear step response of a section at times t (step at t = 0, offsets included,
         no saturation): fast closed form, used by the Monte Carlo."""
-        from labkit.identify import unit_step_from_poles
-
         t = np.asarray(t, dtype=float)
         off = self._offset(section)
         k = self.gain(section)
@@ -347,8 +348,6 @@ class ToleranceResult:
     def plot(self, ax=None, max_lines: int = 60):
         """Seed 000 fig. 2: the family of step responses, nominal in black; returns the
         figure."""
-        import matplotlib.pyplot as plt
-
         if ax is None:
             fig, ax = plt.subplots(figsize=(6, 3.2))
         fig = ax.figure
@@ -366,8 +365,6 @@ class ToleranceResult:
 
 
 def _metrics_of(t, responses, u0, u1, params, section):
-    from labkit.metrics import step_metrics
-
     names = ("rise_time", "delay_time", "peak_time", "overshoot", "settling_time")
     out = {k: np.empty(len(responses)) for k in names}
     for i, (y, p) in enumerate(zip(responses, params)):
@@ -435,8 +432,6 @@ def bench_capture(params: CircuitParams, section: str, horizontal_scale: float,
     """Simulate one step experiment u0 -> u1 (PWM average) and acquire it with the scope.
     Returns ``(t, channels)`` ready for ``Scope.write``: CH1 the section output, CH2 the
     trigger (the step edge 0.8 V -> 1.8 V, as on the real bench)."""
-    from labkit.virtual.scope import Scope
-
     scope = scope or Scope(horizontal_scale=horizontal_scale,
                            vertical_scale={"CH1": vertical_scale, "CH2": 0.1})
     t_fine = scope.time_fine()

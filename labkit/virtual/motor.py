@@ -34,10 +34,12 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import control
 import numpy as np
 
 from labkit import LabkitError
 from labkit.boards import BoardSpec
+from labkit.io.capture import Capture
 from labkit.virtual.base import Plant
 from labkit.virtual.lti import zoh
 
@@ -165,8 +167,6 @@ class MotorParams:
         The Coulomb friction is not in it (it is a constant torque in the linear region: add
         it as ``td``).
         """
-        import control
-
         A, B = self.matrices()
         if amplifier:
             B = B.copy()
@@ -181,8 +181,6 @@ class MotorParams:
     def speed_model(self, amplifier: bool = True, name: str = "G_motor"):
         """SISO part of (4.18) a speed loop sees: board output ``u`` (``amplifier=True``,
         gain -5 included) or armature voltage ``va`` to tachometer voltage ``vt``."""
-        import control
-
         full = self.linear_model(torque_input=False, amplifier=amplifier)
         return control.ss(full.A, full.B, full.C[1:, :], full.D[1:, :], name=name,
                           states=["ia", "vt"], inputs=full.input_labels, outputs=["vt"])
@@ -332,8 +330,6 @@ class MotorPlant(Plant):
         ``quantize`` passes ``va``, ``vi``, ``vt`` through the board's 12-bit ADC. The motor
         continues from its current state (call ``reset()`` for a fresh start).
         """
-        from labkit.io.capture import Capture
-
         va = np.asarray(va, dtype=float).ravel()
         if va.size == 0 or not np.all(np.isfinite(va)):
             raise MotorBenchError("record needs a non-empty, finite armature-voltage sequence")
@@ -428,8 +424,6 @@ def generate_data(outdir, seed: int, params: MotorParams | None = None,
                   noise: bool = True) -> list[Path]:
     """Write ``outdir/motor/`` (labkit logs) for experiments 4.1-4.3; returns the paths.
     ``noise=False`` writes ideal records (no noise, no ADC/DAC quantisation) for tests."""
-    from labkit.io.capture import Capture
-
     outdir = Path(outdir) / "motor"
     outdir.mkdir(parents=True, exist_ok=True)
     params = params or MotorParams()

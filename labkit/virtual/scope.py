@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from labkit import LabkitError
+from labkit.io.tektronix import write_tek_folder
 
 
 class ScopeError(LabkitError):
@@ -103,8 +104,6 @@ class Scope:
 
     def write(self, root, index: int, channels: dict, serial: str = "VIRTUAL") -> Path:
         """Write ``root/ALLnnnn`` exactly as the scope does (labkit.io.tektronix)."""
-        from labkit.io.tektronix import write_tek_folder
-
         offsets = getattr(self, "offsets", {})
         return write_tek_folder(root, index, self.t0, self.dt, channels,
                                 {ch: self.vertical_scale[ch] for ch in channels},

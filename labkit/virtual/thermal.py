@@ -23,13 +23,15 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
+import control
 import numpy as np
 
 from labkit import LabkitError
 from labkit.boards import BoardSpec
+from labkit.io.capture import Capture
 from labkit.virtual.base import Plant
 from labkit.virtual.lti import zoh
 
@@ -165,8 +167,6 @@ class ThermalPlant(Plant):
     def transfer_function(self, delay: bool = True, sensor: bool = True):
         """The bench's linear model u [V] -> sensor temperature rise [degC] (python-control);
         the dead time as a 5th-order Pade approximant when ``delay``."""
-        import control
-
         g = control.tf([self.k], [self.tau, 1.0])
         if sensor and self.sensor_tau > 0:
             g = g * control.tf([1.0], [self.sensor_tau, 1.0])
@@ -228,10 +228,6 @@ def step_capture(plant: ThermalPlant | None = None, duty: int = 150, t_step: flo
     """The seed-003 step test (section III.B): PWM duty ``duty``/255 applied at ``t_step``,
     1 s sampling. Returns a ``labkit.io.capture.Capture`` with t [s], u [V], y [degC] (read as the
     seed's code does), adc and pwm codes; meta records the bench parameters."""
-    from dataclasses import asdict, fields
-
-    from labkit.io.capture import Capture
-
     plant = ThermalPlant() if plant is None else plant
     plant.reset()
     Ts = 1.0 / plant.board.rate_hz

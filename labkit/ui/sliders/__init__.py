@@ -23,7 +23,10 @@ import html
 from dataclasses import dataclass
 from typing import Callable, Mapping
 
+import ipywidgets as w
+
 from labkit import LabkitError
+from labkit.ui.zplane import ExplorerView
 
 
 class SliderError(LabkitError):
@@ -57,8 +60,6 @@ class SliderResult:
         return state.r_step
 
     def view(self, state):
-        from labkit.ui.zplane import ExplorerView
-
         return ExplorerView(poles=self.poles, zeros=self.zeros, t=self.t, y=self.y,
                             r=self.reference(state), u=self.u, u_limits=state.u_limits,
                             figures=self.figures, title=self.readout.splitlines()[0])
@@ -96,8 +97,6 @@ class Panel:
 
     def __init__(self, controls: Mapping[str, object],
                  render: Callable[[dict], tuple[bytes, str]], title: str | None = None):
-        import ipywidgets as w
-
         self.controls = dict(controls)
         self._render = render
         self.renders = 0

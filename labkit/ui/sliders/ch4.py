@@ -23,11 +23,14 @@ import cmath
 import math
 from dataclasses import dataclass, field
 
+import control as ct
+import ipywidgets as w
 import numpy as np
 
 from labkit.design.leadlag import LeadLagError, leadlag_cancel, simulate_recursive
-from labkit.ui.sliders import SliderError, SliderResult, check_range
-from labkit.ui.zplane import FigureOfMerit, readout, step_figures
+from labkit.specs import z_poles
+from labkit.ui.sliders import Panel, SliderError, SliderResult, check_range
+from labkit.ui.zplane import DesignExplorer, FigureOfMerit, readout, step_figures
 
 #: seed 000 eq 13 = eq 15 (the product of the two identified blocks)
 SEED000_NUM = (7239000.0,)
@@ -60,8 +63,6 @@ class Ch4State:
     _gz: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self):
-        import control as ct
-
         if self.plant is None:
             self.plant = ct.tf(list(SEED000_NUM), list(SEED000_DEN), name="G")
         if not ct.isctime(self.plant, strict=True):
@@ -69,8 +70,6 @@ class Ch4State:
 
     def plant_z(self, Ts: float):
         """ZOH-sampled plant at Ts (seed 000 eq 16), cached."""
-        import control as ct
-
         key = round(Ts, 12)
         if key not in self._gz:
             self._gz[key] = ct.c2d(self.plant, Ts, "zoh", name="Gz")
@@ -116,8 +115,6 @@ def _pole(zeta, wn, Ts, radius, angle):
         return p, -s.real / abs(s), abs(s)
     if zeta is None or wn is None:
         raise SliderError("give zeta and wn (or radius and angle)")
-    from labkit.specs import z_poles
-
     zeta = check_range("zeta", zeta, 1e-6, 1.0 - 1e-9)
     wn = check_range("wn", wn, 1e-9, math.inf)
     return complex(z_poles(zeta, wn, Ts)), zeta, wn
@@ -207,8 +204,6 @@ class Ch4Explorer:
     """Slider logic + the reused :class:`labkit.ui.zplane.DesignExplorer` figure."""
 
     def __init__(self, state: Ch4State | None = None):
-        from labkit.ui.zplane import DesignExplorer
-
         self.state = state or default_state()
         self.explorer = DesignExplorer(groups=("plant", "controller", "closed loop", "desired"),
                                        zlimits=self.state.zlimits, figsize=(8.0, 4.4),
@@ -243,10 +238,6 @@ def make_widget(state: Ch4State | None = None, zeta: float = 0.6257, wn: float =
     Initial values are snapped to the sliders' grids (zeta 0.005, wn 0.5 rad/s, radius
     0.001, angle 0.1 deg), so a slider shows exactly the value the design uses.
     """
-    import ipywidgets as w
-
-    from labkit.ui.sliders import Panel
-
     if rate_hz not in RATES_HZ:
         raise SliderError(f"rate_hz must be one of {RATES_HZ}, got {rate_hz!r}")
     zeta = _snap(check_range("zeta", zeta, 0.30, 0.95), 0.30, 0.005)
@@ -261,8 +252,6 @@ def make_widget(state: Ch4State | None = None, zeta: float = 0.6257, wn: float =
                              layout=layout)
 
     if polar:
-        from labkit.specs import z_poles
-
         p0 = complex(z_poles(zeta, wn, 1.0 / rate_hz))
         controls = {
             "radius": slider("radius", _snap(min(max(abs(p0), 0.5), 0.995), 0.5, 0.001),

@@ -23,12 +23,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import control
+import ipywidgets as w
 import numpy as np
 
 from labkit import LabkitError
 from labkit.design.statefeedback import robust_tracking, simulate_ss
-from labkit.ui.sliders import SliderResult, check_range
-from labkit.ui.zplane import FigureOfMerit, readout, step_figures
+from labkit.ui.sliders import Panel, SliderResult, check_range
+from labkit.ui.zplane import DesignExplorer, FigureOfMerit, readout, step_figures
+from labkit.virtual.motor import MotorParams
 
 
 @dataclass
@@ -58,16 +61,12 @@ class Ch5State:
 
     def __post_init__(self):
         if self.params is None:
-            from labkit.virtual.motor import MotorParams
-
             self.params = MotorParams()
         check_range("Ts", self.Ts, 1e-5, 0.1)
 
     def model(self):
         """(Ad, Bd, Cd, Ed) of the ZOH-sampled model: u -> vt, load torque column Ed."""
         if self._model is None:
-            import control
-
             m = self.params.linear_model(torque_input=True, amplifier=True)
             md = control.c2d(m, self.Ts, "zoh")
             C = np.asarray(md.C)[list(m.output_labels).index("vt")]
@@ -183,8 +182,6 @@ class ChapterExplorer:
     time_unit = "ms"
 
     def __init__(self, state=None, default_state_fn=None):
-        from labkit.ui.zplane import DesignExplorer
-
         self.state = state or (default_state_fn or default_state)()
         self.explorer = DesignExplorer(groups=self.groups, zlimits=self.state.zlimits,
                                        time_unit=self.time_unit)
@@ -213,10 +210,6 @@ def make_widget(state: Ch5State | None = None, zeta: float = 0.8, wn: float = 30
     Returns a :class:`labkit.ui.sliders.Panel` (display ``panel.widget``); ``panel.explorer`` is
     the :class:`Ch5Explorer` (``panel.explorer.result`` holds the numbers).
     """
-    import ipywidgets as w
-
-    from labkit.ui.sliders import Panel
-
     ex = Ch5Explorer(state)
     style = {"description_width": "90px"}
     layout = w.Layout(width="340px")

@@ -23,11 +23,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import control
+import ipywidgets as w
 import numpy as np
 
 from labkit import LabkitError
-from labkit.design.rst import poly_from_poles, rst_place, simulate_rst
-from labkit.ui.sliders import SliderError, SliderResult, check_range
+from labkit.design.rst import adc_board, poly_from_poles, rst_place, simulate_rst
+from labkit.ui.sliders import Panel, SliderError, SliderResult, check_range
 from labkit.ui.sliders.ch5 import ChapterExplorer
 from labkit.ui.zplane import FigureOfMerit, readout, step_figures
 
@@ -42,8 +44,6 @@ ADC_BITS = (10, 12, 16)
 def sallen_key_tf(R1, R2, R3, R4, C1, C2, name: str = "Gsk"):
     """Continuous Sallen-Key low-pass of seed 002 eqs 1-4 (K_G wn^2 / (s^2 + 2 zeta wn s +
     wn^2))."""
-    import control
-
     wn = np.sqrt(1 / (C1 * C2 * R1 * R2))
     kg = 1 + R4 / R3
     zeta = (1 / (C2 * R2) + 1 / (C2 * R1) + (1 - kg) / (C1 * R1)) / (2 * wn)
@@ -52,8 +52,6 @@ def sallen_key_tf(R1, R2, R3, R4, C1, C2, name: str = "Gsk"):
 
 def sampled_plant(Ts: float = 50e-6, **components):
     """``(A, B)`` in powers of z^-1 of the ZOH-sampled Sallen-Key filter (seed 002 eq 8)."""
-    import control
-
     Gd = control.c2d(sallen_key_tf(**{**SALLEN_KEY, **components}), Ts, "zoh")
     A = np.asarray(Gd.den[0][0], float)
     B = np.concatenate([np.zeros(len(A) - len(Gd.num[0][0])), Gd.num[0][0]])
@@ -62,8 +60,6 @@ def sampled_plant(Ts: float = 50e-6, **components):
 
 def desired_pair(Ts: float = 50e-6) -> np.ndarray:
     """The dominant poles of seed 002 eq 15 (0.9851 +/- 0.0153j at 50 us)."""
-    import control
-
     return np.roots(control.c2d(control.tf(list(DESIRED_NUM), list(DESIRED_DEN)), Ts,
                                 "zoh").den[0][0])
 
@@ -173,7 +169,7 @@ def update(state: Ch6State, aux1: float = 0.1, aux2: float = 0.0, hr_order: int 
     n = noise.size
     r = np.full(n, state.r_step)
     ideal = simulate_rst(d, r, u_limits=state.u_limits)
-    sim = simulate_rst(d, r, n=noise, adc_bits=adc_bits, adc_range=state.adc_range,
+    sim = simulate_rst(d, r, n=noise, board=adc_board(adc_bits, *state.adc_range),
                        u_limits=state.u_limits)
     t = sim["t"]
     fm = step_figures(t, ideal["y"] / state.r_step, yfinal=1.0)
@@ -206,10 +202,6 @@ class Ch6Explorer(ChapterExplorer):
 def make_widget(state: Ch6State | None = None, aux1: float = 0.1, aux2: float = 0.0,
                 hr_order: int = 0, beta: float = 1.0, adc_bits: int = 12):
     """The chapter-6 slider panel: auxiliary poles, H_R order and beta, ADC bits."""
-    import ipywidgets as w
-
-    from labkit.ui.sliders import Panel
-
     ex = Ch6Explorer(state)
     style = {"description_width": "90px"}
     layout = w.Layout(width="340px")
