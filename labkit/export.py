@@ -25,6 +25,7 @@ import numpy as np
 from labkit import PROTOCOL_VERSION, LabkitError
 from labkit import controllers as ctl
 from labkit.boards import ARDUINO_UNO, F28335, BoardSpec
+from labkit.loop import DiscretePlant, simulate
 
 FORMAT = "labkit-design"
 FORMAT_VERSION = 1
@@ -246,10 +247,12 @@ def golden_vectors(controller: ctl.Controller, board: BoardSpec = ARDUINO_UNO,
     """Seeded (r, y) in the board's ADC range and the u of the float32 reference, from reset.
 
     r: four levels (uniform in 20..80 % of the ADC range) held n/4 samples each. y: with a
-    plant (ZOH at Ts), or for SS the observer's model (Ad, Bd, Cd), the output of that model
-    in closed loop with the controller (from rest); otherwise a first-order follower of r
-    (0.3 per sample). Noise of 0.5 % of the range is added and y is clipped to the range.
-    All three are float32; u is what ``labkit.controllers.run`` gives for (r, y).
+    plant (ZOH at the controller's Ts, or ``Ts``), or for SS the observer's model (Ad, Bd,
+    Cd), the output of that model in closed loop with the controller (from rest), run by the
+    kit's one sampled loop (:func:`labkit.loop.simulate`: noise added, the reading clipped to
+    the ADC range, not quantised); otherwise a first-order follower of r (0.3 per sample).
+    Noise of 0.5 % of the range is added and y is clipped to the range. All three are
+    float32; u is what ``labkit.controllers.run`` gives for (r, y).
     """
     rng = np.random.default_rng(seed)
     lo, hi = float(board.adc_min), float(board.adc_max)
@@ -257,24 +260,19 @@ def golden_vectors(controller: ctl.Controller, board: BoardSpec = ARDUINO_UNO,
     levels = lo + span * rng.uniform(0.2, 0.8, 4)
     r32 = np.repeat(levels, -(-n // 4))[:n].astype(np.float32)
     noise = 0.005 * span * rng.standard_normal(n)
-    y32 = np.empty(n, dtype=np.float32)
+    if Ts is None:
+        Ts = controller.Ts
     model = _golden_model(controller, plant, Ts)
     if model is None:
+        y32 = np.empty(n, dtype=np.float32)
         prev = lo + 0.1 * span
         for k in range(n):
             prev = prev + 0.3 * (float(r32[k]) - prev)
             y32[k] = min(max(prev + noise[k], lo), hi)
     else:
-        A, B, Cm, Dm = model
-        x = np.zeros(np.shape(A)[0])
-        c = controller.copy()
-        u_prev = 0.0
-        for k in range(n):
-            y = float(np.dot(Cm, x)) + float(Dm) * u_prev + noise[k]
-            y32[k] = min(max(y, lo), hi)
-            u = float(c.step(r32[k], y32[k]))
-            x = np.dot(A, x) + np.asarray(B, float) * u if x.size else x
-            u_prev = u
+        run = simulate(controller.copy(), DiscretePlant(*model), r32, Ts=Ts or 1.0,
+                       y_limits=(lo, hi), noise=noise)
+        y32 = run.ym.astype(np.float32)
     u = ctl.run(controller.copy(), r32, y32)
     return r32, y32, u
 

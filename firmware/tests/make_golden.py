@@ -9,7 +9,7 @@ One controller per type (and per PID anti-windup form), designed from the seeds:
   C(z) = K (z - a)(z - a*) / ((z - 1)(z - b)), a = 0.942996 + 0.088960j, b = 0.6411941;
 - rst_sk: seed 002 eq. 26 with auxiliary poles {0, 0} (errata): R = [61.996, -122.714, 60.747],
   S = [1, -0.5006, -0.4994], T = R(1);
-- ss_motor: seed 001 ch. 5 on the ZOH model of 1.2592/((0.21 s + 1)(0.02 s + 1)), h = 1 ms,
+- ss_motor: seed 001 ch. 5 on the ZOH model of 1.2592/((0.21 s + 1)(0.02 s + 1)), Ts = 1 ms,
   state feedback + integrator by pole placement, observer poles 0.9.
 
 Each design is saved as DESIGN.json (labkit.export.save_design) and exported as the documented
@@ -66,24 +66,25 @@ def designs():
     import control as ct
 
     from labkit import controllers as lc
+    from labkit.design import pid_controller
 
     out = {}
-    out["pid_cond"] = lc.PID.from_gains(0.3335, 0.21, Td=0.02, N=10, h=1e-3, umin=0.0,
-                                        umax=5.0, aw="conditional")
+    out["pid_cond"] = pid_controller(Kp=0.3335, Ti=0.21, Td=0.02, N=10, Ts=1e-3, umin=0.0,
+                                     umax=5.0, aw="conditional")
     # negative gains (inverting actuator): the anti-windup rule must use the sign of ki
-    out["pid_inv"] = lc.PID.from_gains(-0.3335, 0.21, Td=0.0, N=10, h=1e-3, umin=-1.0,
-                                       umax=0.0, aw="conditional")
-    out["pid_back"] = lc.PID.from_gains(0.3335, 0.21, Td=0.02, N=10, h=1e-3, umin=0.0,
-                                        umax=5.0, aw="back-calculation", Tt=0.05)
+    out["pid_inv"] = pid_controller(Kp=-0.3335, Ti=0.21, Td=0.0, N=10, Ts=1e-3, umin=-1.0,
+                                    umax=0.0, aw="conditional")
+    out["pid_back"] = pid_controller(Kp=0.3335, Ti=0.21, Td=0.02, N=10, Ts=1e-3, umin=0.0,
+                                     umax=5.0, aw="back-calculation", Tt=0.05)
     a = 0.942996 + 0.088960j
     b = 0.6411941
     K = 4.148568
     num = K * np.real(np.poly([a, np.conj(a)]))
     den = np.real(np.poly([1.0, b]))
-    out["sos_leadlag"] = lc.SOS.from_tf(num, den, umin=0.0, umax=3.0)
+    out["sos_leadlag"] = lc.SOS.from_tf(num, den, umin=0.0, umax=3.0, Ts=1e-3)
     R = np.array([61.996, -122.714, 60.747])
     S = np.array([1.0, -0.5006, -0.4994])
-    out["rst_sk"] = lc.RST.from_polys(R, S, [R.sum()], umin=-5.0, umax=5.0)
+    out["rst_sk"] = lc.RST.from_polys(R, S, [R.sum()], umin=-5.0, umax=5.0, Ts=50e-6)
     G = ct.tf([1.2592], np.polymul([0.21, 1], [0.02, 1]), name="G")
     Gd = ct.c2d(ct.ss(G), 1e-3, "zoh")
     Ad, Bd, Cd = np.asarray(Gd.A), np.asarray(Gd.B), np.asarray(Gd.C)
@@ -95,7 +96,7 @@ def designs():
     Kx, ki = Ka[0, :n], -Ka[0, n]
     L = ct.place(Ad.T, Cd.T, [0.9, 0.9 - 1e-3]).T
     out["ss_motor"] = lc.SS.from_design(Ad, Bd.ravel(), Cd.ravel(), Kx, ki, L.ravel(),
-                                        umin=0.0, umax=5.0)
+                                        umin=0.0, umax=5.0, Ts=1e-3)
     return out
 
 

@@ -7,9 +7,9 @@
  *     N = 10
  *     Td = 0
  *     Ti = 0.21
+ *     Ts = 0.001
  *     aw = 1
- *     form = PID seed 001 eq. 3.19
- *     h = 0.001
+ *     form = PID seed 001 eq 3.19 (labkit.design.pid)
  * controller poles: 1
  * closed-loop poles (float32 coefficients, clamps ignored):
  *     0.998 (|z| 0.998000), 0.995249 (|z| 0.995249)

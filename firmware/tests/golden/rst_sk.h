@@ -6,6 +6,7 @@
  *     R = [61.996, -122.714, 60.747]
  *     S = [1, -0.5006, -0.4994]
  *     T = [0.029]
+ *     Ts = 5e-05
  *     form = RST seed 002
  * controller poles: 1, -0.4994
  * closed-loop poles (float32 coefficients, clamps ignored):

@@ -3,6 +3,7 @@
  * plant:      G(s) = (7.239e+06) / (s^3 + 722.4 s^2 + 78410 s + 7.239e+06)
  * Ts:         0.001 s (1000 Hz)
  * controller: SOS, 9 parameters (firmware/PROTOCOL.md section 3)
+ *     Ts = 0.001
  *     den = [1, -1.64119, 0.641194]
  *     form = SOS from C(z)
  *     num = [4.14857, -7.82417, 3.72191]

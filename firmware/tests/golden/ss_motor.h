@@ -8,6 +8,7 @@
  *     Cd = [0, 299.81]
  *     K = [21.238, 1655.28]
  *     L = [0.00682915, 0.000491908]
+ *     Ts = 0.001
  *     form = state feedback + integrator + observer, seed 001 ch. 5
  *     ki = 0.0514152
  * controller poles: 0.899998, 0.899002
