@@ -1,8 +1,8 @@
 """Controller coefficients for the firmware: C headers and DESIGN.json (firmware/EXPORT.md).
 
->>> from labkit.controllers import PID
+>>> from labkit.design import pid_controller
 >>> from labkit import export
->>> pi = PID.from_gains(0.3335, 0.21, h=1e-3, umin=0.0, umax=5.0)
+>>> pi = pid_controller(Kp=0.3335, Ti=0.21, Ts=1e-3, umin=0.0, umax=5.0)
 >>> text = export.header(pi, target="arduino", plant=([1.2592], [0.21, 1.0]), Ts=1e-3)
 >>> export.save_design(pi, "pi.json", plant=([1.2592], [0.21, 1.0]), Ts=1e-3)  # doctest: +SKIP
 
@@ -419,7 +419,7 @@ def design_dict(controller: ctl.Controller, plant=None, Ts: float | None = None,
                 notes: str = "") -> dict:
     """The DESIGN.json content of a controller (see firmware/EXPORT.md section 3)."""
     if Ts is None:
-        Ts = controller.design.get("h")
+        Ts = controller.Ts
     if Ts is None or not float(Ts) > 0:
         raise ExportError("save_design needs the sampling period Ts > 0")
     _check_period(controller, float(Ts))

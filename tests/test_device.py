@@ -17,12 +17,13 @@ from labkit.controllers import PID, SOS
 from labkit.device import (DeviceError, DeviceFaultError, DeviceNotFoundError,
                            DeviceResetError, DeviceTimeoutError)
 from labkit.boards import ARDUINO_UNO
+from labkit.design import pid_controller
 
 KP, TI = 0.3335, 0.21          # seed 001 3.2.2 cancellation PI (errata)
 
 
 def _pi(h=1e-3):
-    return PID.from_gains(KP, TI, 0.0, 10.0, h, umin=0.0, umax=5.0)
+    return pid_controller(KP, TI, 0.0, 10.0, h, umin=0.0, umax=5.0)
 
 
 @pytest.fixture

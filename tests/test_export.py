@@ -11,6 +11,7 @@ import pytest
 from labkit import cli, export
 from labkit import controllers as C
 from labkit.controllers import PID, RST, SOS, SS, CoefficientError
+from labkit.design import pid_controller
 from labkit.export import ExportError
 
 PLANT = ([1.2592], [0.21, 1.0])          # seed 001 first-order motor model
@@ -18,12 +19,12 @@ LIT = re.compile(r"-?\d+(\.\d*)?(e[-+]\d+)?f")
 
 
 def _pi():
-    return PID.from_gains(0.3335, 0.21, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0)
+    return pid_controller(0.3335, 0.21, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0)
 
 
 def _designs():
     return {
-        "PID": PID.from_gains(1.0, 0.5, 0.02, 10.0, 1e-3, umin=0.0, umax=5.0,
+        "PID": pid_controller(1.0, 0.5, 0.02, 10.0, 1e-3, umin=0.0, umax=5.0,
                               aw="back-calculation", Tt=0.05),
         "SOS": SOS.from_tf(4.148568 * np.real(np.poly([0.942996 + 0.08896j,
                                                        0.942996 - 0.08896j])),
@@ -184,9 +185,9 @@ def test_cli_export(tmp_path, capsys):
 
 
 def test_refuses_a_period_other_than_the_designed_one(tmp_path, capsys):
-    c = _pi()                                   # designed with h = 1 ms
-    assert c.design["h"] == 1e-3
-    with pytest.raises(ExportError, match="h = 0.001 s but Ts = 0.002 s"):
+    c = _pi()                                   # designed with Ts = 1 ms
+    assert c.Ts == c.design["Ts"] == 1e-3
+    with pytest.raises(ExportError, match="Ts = 0.001 s but Ts = 0.002 s"):
         export.header(c, target="arduino", plant=PLANT, Ts=2e-3)
     with pytest.raises(ExportError, match="redesign at the new period"):
         export.save_design(c, tmp_path / "x.json", plant=PLANT, Ts=2e-3)
@@ -197,5 +198,5 @@ def test_refuses_a_period_other_than_the_designed_one(tmp_path, capsys):
     js.write_text(json.dumps(d))
     assert cli.main(["export", str(js), "--target", "arduino", "-o",
                      str(tmp_path / "pi.h")]) == 1
-    assert "computed for a sampling period h = 0.001 s" in capsys.readouterr().err
+    assert "computed for a sampling period Ts = 0.001 s" in capsys.readouterr().err
     assert not (tmp_path / "pi.h").exists()

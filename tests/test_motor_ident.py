@@ -168,7 +168,6 @@ def test_pi_closed_loop_through_the_device_matches_the_design(shipped):
     import control
 
     import labkit.device
-    from labkit.controllers import PID
     from labkit.design import pid as pid_design
     from labkit.virtual.motor import MotorPlant
 
@@ -178,7 +177,7 @@ def test_pi_closed_loop_through_the_device_matches_the_design(shipped):
     tau = -1.0 / max(control.poles(G).real)
     d = pid_design.pi_cancellation(float(control.dcgain(G)), tau, ts=1.0)
     assert d.Kp < 0                                       # the amplifier inverts
-    pi = PID.from_gains(d.Kp, d.Ti, h=1e-3, umin=-3.0, umax=3.0, aw="conditional")
+    pi = pid_design.pid_controller(d.Kp, d.Ti, Ts=1e-3, umin=-3.0, umax=3.0, aw="conditional")
     with labkit.device.connect(bench=MotorPlant(seed=1)) as dev:
         dev.upload(pi)
         run = dev.step(3.0, 5.0, t_step=2.0, duration=4.0)

@@ -106,9 +106,9 @@ def harness(built, tmp_path):
 
 
 def _pi():
-    from labkit import controllers as lc
+    from labkit.design import pid_controller
 
-    return lc.PID.from_gains(0.3335, TAU, h=TS, umin=0.0, umax=5.0, aw="conditional")
+    return pid_controller(0.3335, TAU, Ts=TS, umin=0.0, umax=5.0, aw="conditional")
 
 
 def _connect(port, log):
