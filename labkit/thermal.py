@@ -235,24 +235,27 @@ def run_pi_on_bench(controller: Seed003PI, plant=None, duration: float = 1800.0,
     with t, r, y [degC as the controller reads it], u [V applied], pwm, ui.
     """
     from labkit.io.capture import Capture
+    from labkit.loop import simulate
     from labkit.virtual.thermal import ThermalPlant, adc_code, adc_to_degc_seed003, pwm_volts
 
     plant = ThermalPlant() if plant is None else plant
-    plant.reset()
-    controller.reset()
     board = plant.board
     t, rr = reference_samples(controller.r if r is None else r, duration, controller.Ts)
-    n = len(t)
-    cols = {name: np.empty(n) for name in ("y", "u", "pwm", "ui")}
-    v = plant.pin_voltage()
-    for k in range(n):
-        code = adc_code(v, board)
-        controller.r = float(rr[k])
-        up = controller.step(code)
-        u = float(pwm_volts(up, board))
-        cols["y"][k] = adc_to_degc_seed003(code)
-        cols["u"][k], cols["pwm"][k], cols["ui"][k] = u, up, controller.ui
-        v = plant.step(u, controller.Ts)
+
+    class _Law:                       # the PI in codes, as the loop's controller (volts out)
+        def reset(self):
+            controller.reset()
+
+        def step(self, ref, code):
+            controller.r = float(ref)
+            self.pwm = controller.step(int(code))
+            self.ui = controller.ui
+            return float(pwm_volts(self.pwm, board))
+
+    run = simulate(_Law(), plant, rr, Ts=controller.Ts, board=board, pwm=False,
+                   sensor=lambda v: adc_code(v, board), record=("pwm", "ui"))
+    cols = {"y": adc_to_degc_seed003(run.ym.astype(int)), "u": run.u,
+            "pwm": run.extra["pwm"], "ui": run.extra["ui"]}
     meta = {"bench": "thermal", "controller": "seed 003 PI", "kp": controller.kp,
             "ki": controller.ki, "k": controller.k, "integer_division": controller.integer_division,
             "ui_max": controller.ui_max, "anti_windup": controller.anti_windup}

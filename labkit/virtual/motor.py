@@ -319,22 +319,26 @@ class MotorPlant(Plant):
         return dict(self._meas)
 
     # -- experiments ------------------------------------------------------------------------
-    def record(self, va, h: float = 1e-3, log_every: int = 1, quantize: bool = True,
-               meta: dict | None = None):
+    def record(self, va, Ts: float = 1e-3, log_every: int = 1, quantize: bool = True,
+               meta: dict | None = None, *, h: float | None = None):
         """Run an open-loop experiment: armature voltage ``va[k]`` (what the amplifier is asked
-        to deliver; it saturates) held on [t_k, t_k + h). Returns a ``labkit.io.capture.Capture``
+        to deliver; it saturates) held on [t_k, t_k + Ts). Returns a ``labkit.io.capture.Capture``
         with, per logged sample k, ``t_k`` and the channels read by the board at ``t_k``:
         ``vi``, ``vt``, ``rpm`` before ``va[k]`` acts, ``u`` and ``va`` the levels held on
-        [t_k, t_k + h) (the amplifier is fast), as the regressions (4.40) need them.
+        [t_k, t_k + Ts) (the amplifier is fast), as the regressions (4.40) need them.
 
         ``quantize`` passes ``va``, ``vi``, ``vt`` through the board's 12-bit ADC. The motor
-        continues from its current state (call ``reset()`` for a fresh start).
+        continues from its current state (call ``reset()`` for a fresh start). ``Ts``: the
+        sample interval [s] (``h`` is its old name, still accepted).
         """
+        if h is not None:
+            Ts = h
+        h = Ts
         va = np.asarray(va, dtype=float).ravel()
         if va.size == 0 or not np.all(np.isfinite(va)):
             raise MotorBenchError("record needs a non-empty, finite armature-voltage sequence")
         if not (h > 0 and math.isfinite(h)):
-            raise MotorBenchError(f"record needs a sample interval h > 0, got {h!r}")
+            raise MotorBenchError(f"record needs a sample interval Ts > 0, got {h!r}")
         if int(log_every) < 1:
             raise MotorBenchError(f"log_every must be >= 1, got {log_every!r}")
         log_every = int(log_every)
@@ -348,7 +352,7 @@ class MotorPlant(Plant):
             if k % log_every == 0:
                 m = self._meas
                 # the board reads vi, vt at t_k and writes u[k]; the (fast) amplifier output
-                # read at t_k is the level held on [t_k, t_k + h)
+                # read at t_k is the level held on [t_k, t_k + Ts)
                 va_read = self.params.amplifier(float(u[k]))
                 if self.noise:
                     va_read += self.params.va_noise * self.rng.standard_normal()
@@ -398,11 +402,12 @@ def prbs(n_bits: int = 9, length: int | None = None, seed: int = 1) -> np.ndarra
     return out
 
 
-def staircase(levels, hold: float, h: float) -> np.ndarray:
-    """Armature-voltage sequence holding each of ``levels`` for ``hold`` seconds."""
-    n = int(round(hold / h))
+def staircase(levels, hold: float, Ts: float) -> np.ndarray:
+    """Armature-voltage sequence holding each of ``levels`` for ``hold`` seconds, one value
+    per sample interval ``Ts``."""
+    n = int(round(hold / Ts))
     if n < 1:
-        raise MotorBenchError(f"staircase: hold {hold!r} s is shorter than h = {h!r} s")
+        raise MotorBenchError(f"staircase: hold {hold!r} s is shorter than Ts = {Ts!r} s")
     return np.repeat(np.asarray(levels, dtype=float), n)
 
 
@@ -434,7 +439,7 @@ def generate_data(outdir, seed: int, params: MotorParams | None = None,
     plant = MotorPlant(params, seed=seed, noise=noise)
     levels = np.round(np.arange(0.0, 10.0 + 1e-9, 0.25), 6)
     va = staircase(levels, 1.2, 1e-3)
-    cap = plant.record(va, h=1e-3, log_every=50, quantize=noise,
+    cap = plant.record(va, Ts=1e-3, log_every=50, quantize=noise,
                        meta={"experiment": "4.1", "levels": levels.tolist(), "hold_s": 1.2,
                              "description": EXPERIMENTS["exp41_dc_levels.csv"]})
     written.append(cap.save(outdir / "exp41_dc_levels.csv"))
@@ -443,7 +448,7 @@ def generate_data(outdir, seed: int, params: MotorParams | None = None,
     plant = MotorPlant(params, seed=seed + 1, noise=noise)
     levels = np.round(OPERATING_POINT_VA + np.arange(-1.0, 1.0 + 1e-9, 0.25), 6)
     va = np.concatenate([np.full(1500, levels[0]), staircase(levels, 1.5, 1e-3)])
-    cap = plant.record(va, h=1e-3, log_every=50, quantize=noise,
+    cap = plant.record(va, Ts=1e-3, log_every=50, quantize=noise,
                        meta={"experiment": "4.2", "levels": levels.tolist(), "hold_s": 1.5,
                              "operating_point_va": OPERATING_POINT_VA, "settle_s": 1.5,
                              "description": EXPERIMENTS["exp42_operating_point.csv"]})
@@ -453,7 +458,7 @@ def generate_data(outdir, seed: int, params: MotorParams | None = None,
     plant = MotorPlant(params, seed=seed + 2, noise=noise)
     va = prbs_record(OPERATING_POINT_VA, PRBS_AMPLITUDE, seed=seed, duration=4.0,
                      bit=PRBS_BIT_S)
-    cap = plant.record(va, h=1e-3, log_every=1, quantize=noise,
+    cap = plant.record(va, Ts=1e-3, log_every=1, quantize=noise,
                        meta={"experiment": "4.3", "operating_point_va": OPERATING_POINT_VA,
                              "prbs_amplitude": PRBS_AMPLITUDE, "prbs_start_s": 1.0,
                              "bit_s": PRBS_BIT_S,
@@ -465,11 +470,12 @@ def generate_data(outdir, seed: int, params: MotorParams | None = None,
 
 
 def prbs_record(va0: float, amplitude: float, seed: int = 1, settle: float = 1.0,
-                duration: float = 4.0, bit: float = PRBS_BIT_S, h: float = 1e-3) -> np.ndarray:
+                duration: float = 4.0, bit: float = PRBS_BIT_S, Ts: float = 1e-3) -> np.ndarray:
     """Armature-voltage sequence of experiment 4.3: ``settle`` s at ``va0``, then a PRBS of
-    +/-``amplitude`` around it with ``bit``-second bits for ``duration`` s."""
-    n_per_bit = int(round(bit / h))
+    +/-``amplitude`` around it with ``bit``-second bits for ``duration`` s, one value per
+    sample interval ``Ts``."""
+    n_per_bit = int(round(bit / Ts))
     n_bits = int(math.ceil(duration / bit))
     bits = prbs(9, n_bits, seed=(seed % 511) + 1)
-    return np.concatenate([np.full(int(round(settle / h)), va0),
+    return np.concatenate([np.full(int(round(settle / Ts)), va0),
                            va0 + amplitude * np.repeat(bits, n_per_bit)])
