@@ -28,6 +28,7 @@ import control as ct
 import numpy as np
 
 from labkit import LabkitError
+from labkit.controllers import SOS
 from labkit.loop import DiscretePlant, simulate
 
 
@@ -139,6 +140,16 @@ class LeadLagDesign:
         T = ct.minreal(self.closed_loop(Gz), tol=tol, verbose=False)
         T.name = "Tmin"
         return T
+
+    def transfer(self, name: str = "C"):
+        """C(z) with ``dt = Ts`` (eq 18), the controller acting on e = r - y."""
+        return ct.tf(self.C.num[0][0], self.C.den[0][0], self.Ts, name=name, inputs="e",
+                     outputs="u")
+
+    def to_controller(self, umin: float, umax: float):
+        """The float32 firmware controller (``labkit.controllers.SOS``, cascaded biquads)
+        of C(z), carrying this design's Ts."""
+        return SOS.from_tf(self.C, umin=umin, umax=umax, Ts=self.Ts)
 
     def controller_coefficients(self):
         """(num, den) of C(z) in powers of z (den monic): b0 z^2 + b1 z + b2 over
