@@ -220,3 +220,13 @@ def test_scale_frequency_and_drift(plant, design):
     assert ct.dcgain(T) == pytest.approx(1.0, abs=1e-8)   # the integrator still does its job
     with pytest.raises(LeadLagError, match="factor"):
         scale_frequency(plant, -1)
+
+
+def test_design_hands_over_a_controller_with_its_period(Gz, design):
+    c = design.to_controller(umin=0.0, umax=3.3)
+    assert c.Ts == TS == design.transfer().dt
+    tf = c.transfer()
+    assert tf.dt == TS
+    # the float32 biquads are C(z) of the design (to float32 rounding)
+    w = np.exp(1j * np.linspace(0.01, 3.0, 25))
+    np.testing.assert_allclose(tf(w), design.C(w), rtol=1e-4)

@@ -287,6 +287,7 @@ def test_firmware_controller_matches_simulation(plant):
     d = rst_place(A, B, poly_from_poles(list(desired_poles()) + [0.5, 0.5]), Hr=(1, 1), Ts=TS)
     c = d.to_controller(umin=0.0, umax=3.3)
     assert isinstance(c, RST)
+    assert c.Ts == TS and c.transfer().dt == TS == d.transfer().dt
     np.testing.assert_allclose(c.R, d.R, rtol=1e-6)
     r = np.where(np.arange(400) >= 50, 1.0, 0.5)
     sim = simulate_rst(d, r, u_limits=(0.0, 3.3))

@@ -211,6 +211,14 @@ def test_third_order_plant_and_firmware_controller():
     assert d.separation_error() < 1e-8
     c = d.to_controller(umin=-5.0, umax=5.0)
     assert isinstance(c, SS) and c.n == 3
+    assert c.Ts == 0.05 and c.transfer().dt == 0.05
+    # C(z) = -U/Y closes the same loop: the plant's closed loop with it has the design's
+    # controller + observer poles (separation)
+    T = control.feedback(control.tf(s) * d.transfer(), 1)
+    want = np.sort_complex(np.r_[d.ctrl_poles, d.obs_poles])
+    got = np.sort_complex(control.minreal(T, 1e-6, verbose=False).poles())
+    assert got.size == want.size
+    np.testing.assert_allclose(np.poly(got), np.poly(want), atol=1e-5)
     sim = simulate_ss(d, np.ones(300), u_limits=(-5.0, 5.0))
     assert sim["y"][-1] == pytest.approx(1.0, abs=1e-6)
     u32 = run(c, np.ones(300), sim["y"])

@@ -331,6 +331,12 @@ class PIDesign:
         """Eq 3.22 coefficients ``(b, a)`` of this PI at sampling period Ts."""
         return pi_tustin(self.Kp, self.Ti, Ts)
 
+    def transfer(self, Ts: float, name: str = "C"):
+        """Eq 3.22 at period Ts as a python-control TransferFunction with ``dt = Ts``:
+        ``C(z) = (b0 z + b1)/(z - 1)``."""
+        b, a = self.tustin(Ts)
+        return control.tf(b, a, Ts, name=name, inputs="e", outputs="u")
+
     def vector(self, Ts: float, umin: float, umax: float, aw="backcalc",
                Tt=None) -> list[float]:
         """The firmware PID vector of this PI at period Ts (see :func:`pid_vector`)."""
