@@ -220,7 +220,8 @@ def simulate(controller, plant, r, *, Ts: float | None = None, board: BoardSpec 
              sensor=None, record=(), states: bool = False, reset: bool = True) -> LoopRun:
     """Run the sampled loop of the module docstring over the reference samples ``r``.
 
-    ``Ts``: the period (default ``controller.Ts``). ``board``: ADC and PWM quantisation
+    ``Ts``: the period (default ``controller.Ts``; a controller that carries another Ts is
+    refused). ``board``: ADC and PWM quantisation
     (``pwm=False``: ADC only); ``u_limits``: actuator clamp (default: the board's PWM range
     when the board's PWM is used, else none); ``y_limits``: clip the measurement without a board.
     ``noise``: added to y before the ADC; ``w``: added to the applied u; ``dist``: the second
@@ -229,8 +230,13 @@ def simulate(controller, plant, r, *, Ts: float | None = None, board: BoardSpec 
     of each period, after ``step`` and ``track`` (into ``extra``); ``states``: log the plant state (DiscretePlant). ``reset``: reset
     controller and plant first.
     """
+    own = getattr(controller, "Ts", None)
     if Ts is None:
-        Ts = getattr(controller, "Ts", None)
+        Ts = own
+    elif own is not None and not math.isclose(float(own), float(Ts), rel_tol=1e-9):
+        raise LoopError(f"the controller was designed for Ts = {float(own):g} s but the loop "
+                        f"runs at Ts = {float(Ts):g} s: redesign at the loop's period "
+                        "(discrete coefficients do not carry over)")
     if Ts is None or not (math.isfinite(float(Ts)) and float(Ts) > 0):
         raise LoopError(f"the loop needs a positive sample period Ts; got {Ts!r} (give Ts= "
                         "or a controller that carries its Ts)")

@@ -67,6 +67,8 @@ def test_clamp_noise_disturbance_and_errors():
     np.testing.assert_allclose(out.ym, out.y + 0.01)         # noise on the reading only
     with pytest.raises(LabkitError, match="Ts"):
         loop.simulate(object.__new__(type("C", (), {"step": None, "reset": None})), G, r)
+    with pytest.raises(LabkitError, match="designed for Ts = 0.001 s .* Ts = 0.002 s"):
+        loop.simulate(c, G, r, Ts=2e-3)
     with pytest.raises(LabkitError, match="umin < umax"):
         loop.simulate(c, G, r, u_limits=(1.0, 0.0))
     with pytest.raises(LabkitError, match="finite"):
