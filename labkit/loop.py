@@ -70,17 +70,27 @@ class DiscretePlant:
         self.x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float).reshape(n).copy()
         #: (num, den) in descending powers of z when built from a transfer function
         self.polys = None
+        self._lazy = False
         self.reset()
 
     @classmethod
     def from_polys(cls, num, den, Ts: float, *, name: str = "plant"):
         """From ``G(z) = num(z)/den(z)`` (descending powers of z): the controllable canonical
-        form of the difference equation (seed 000 eq 23), keeping the polynomials."""
-        A, B, C, D, _ = tf_to_ss((num, den))
-        p = cls(A, B, C, D, dt=Ts, name=name)
+        form of the difference equation (seed 000 eq 23), keeping the polynomials. The
+        matrices are built when the plant is first stepped (the linear path needs none)."""
         den = np.asarray(den, dtype=float)
+        p = cls.__new__(cls)
         p.polys = (np.asarray(num, dtype=float) / den[0], den / den[0])
+        p.dt, p.name, p.E = Ts, name, None
+        p._lazy = True
+        n = den.size - 1
+        p.x0 = np.zeros(n)
         return p
+
+    def _build(self) -> None:
+        A, B, C, D, _ = tf_to_ss(self.polys)
+        self.A, self.B, self.C, self.D = np.atleast_2d(A), B, C, D
+        self._lazy = False
 
     @classmethod
     def from_system(cls, sys, Ts: float, *, x0=None, name: str | None = None):
@@ -99,6 +109,8 @@ class DiscretePlant:
         return cls(A, B[:, 0], C[0], D[0, 0], x0=x0, dt=Ts, name=name or sys.name or "plant")
 
     def reset(self) -> None:
+        if self._lazy:
+            self._build()
         # plain Python floats: a loop step is a few multiply-adds, numpy's per-call overhead
         # would dominate (the sliders run hundreds of periods per move)
         self._A = [[float(a) for a in row] for row in self.A] if self.A.size else []
@@ -257,11 +269,12 @@ def simulate(controller, plant, r, *, Ts: float | None = None, board: BoardSpec 
             and noise is None and w is None and dist is None and sensor is None and not record
             and not states and getattr(p, "polys", None) is not None and not np.any(p.x0)):
         return _linear(lin(), p.polys, r, Ts)
+    if reset or getattr(p, "_lazy", False):
+        p.reset()
     if reset:
         controller.reset()
         if hasattr(controller, "fault"):
             controller.fault = None
-        p.reset()
     noise = _seq("noise", noise, n)
     w = _seq("w", w, n)
     dist = _seq("dist", dist, n)

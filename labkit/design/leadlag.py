@@ -49,6 +49,22 @@ def _siso_tf(Gz, argname: str = "Gz"):
     return Gz
 
 
+def _lead_trim(c) -> np.ndarray:
+    """Drop leading zeros of a polynomial (np.trim_zeros(c, "f"), without its overhead:
+    the chapter-4 slider runs this on every move)."""
+    c = np.atleast_1d(np.asarray(c, dtype=float))
+    nz = np.flatnonzero(c)
+    return c[nz[0]:] if nz.size else c[:0]
+
+
+def _polyadd(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a + b for polynomials in descending powers (aligned at the constant term)."""
+    out = np.zeros(max(a.size, b.size))
+    out[out.size - a.size:] += a
+    out[out.size - b.size:] += b
+    return out
+
+
 def _discrete_plant(Gz, argname: str = "Gz"):
     """(num, den, Ts) of a discrete SISO plant, den monic; clear errors otherwise."""
     Gz = _siso_tf(Gz, argname)
@@ -60,8 +76,8 @@ def _discrete_plant(Gz, argname: str = "Gz"):
         )
     if dt is True:
         raise LeadLagError(f"{argname} has an unspecified sampling time (dt=True); give dt=Ts")
-    num = np.trim_zeros(np.atleast_1d(np.asarray(Gz.num[0][0], dtype=float)), "f")
-    den = np.trim_zeros(np.atleast_1d(np.asarray(Gz.den[0][0], dtype=float)), "f")
+    num = _lead_trim(Gz.num[0][0])
+    den = _lead_trim(Gz.den[0][0])
     if num.size == 0 or not np.any(num):
         raise LeadLagError(f"{argname} is identically zero")
     if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
@@ -231,7 +247,7 @@ def leadlag_cancel(Gz, p, cancel=None) -> LeadLagDesign:
         )
     # p, p* are placed, but the other closed-loop poles go where the root locus takes them;
     # the cancelled pair stays in the loop (internally) whatever the controller does
-    char = np.polyadd(np.polymul(cden, den), np.polymul(cnum, num))      # 1 + C G = 0
+    char = _polyadd(np.convolve(cden, den), np.convolve(cnum, num))      # 1 + C G = 0
     bad = [q for q in np.roots(char) if abs(q) >= 1.0 - 1e-9]
     if bad:
         warns.append(
@@ -289,8 +305,8 @@ class LoopRecord:
 
 
 def _monic(num, den, what):
-    num = np.trim_zeros(np.atleast_1d(np.asarray(num, float)), "f")
-    den = np.trim_zeros(np.atleast_1d(np.asarray(den, float)), "f")
+    num = _lead_trim(num)
+    den = _lead_trim(den)
     if den.size == 0 or den[0] == 0:
         raise LeadLagError(f"{what} has a zero denominator")
     if num.size > den.size:

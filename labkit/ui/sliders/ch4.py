@@ -168,9 +168,11 @@ def update(state: Ch4State, zeta: float | None = None, wn: float | None = None,
                          poles={"plant": plant_poles, "desired": [p, np.conj(p)]},
                          zeros={"plant": plant_zeros})
     cnum, cden = d.controller_coefficients()
-    numL = np.polymul(cnum, gnum)
-    denL = np.polymul(cden, gden)
-    char = np.polyadd(denL, numL)                       # 1 + C G = 0
+    numL = np.convolve(cnum, gnum)
+    denL = np.convolve(cden, gden)
+    char = np.zeros(max(numL.size, denL.size))          # 1 + C G = 0
+    char[char.size - denL.size:] += denL
+    char[char.size - numL.size:] += numL
     n = int(round(state.horizon / Ts)) + 1
     # the unit step through the kit's one sampled loop (deviation from the operating point;
     # linear: no converter, no clamp -- the limits are judged on the result)
