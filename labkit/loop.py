@@ -14,8 +14,13 @@ the same sequence once per period ``Ts`` (what the firmware's ISR does, firmware
 its two halves, for a caller that runs the controller itself (the virtual firmware).
 
 A controller is anything with ``step(r, y) -> u`` and ``reset()``: the float32 firmware
-references of :mod:`labkit.controllers` (then the loop is what the firmware computes) or the
-float64 teaching laws of :mod:`labkit.design`. A controller that also has ``track(u)`` is told
+references of :mod:`labkit.controllers` (then the loop computes what the firmware computes:
+the reading is rounded to float32 by the controller, its arithmetic is float32, the plant and
+the converters are the bench's float64 physics) or the float64 teaching laws of
+:mod:`labkit.design` (``PIDLaw``, ``RecursiveLaw``, ``RSTLaw``, ``SSLaw``). Who uses it:
+``design.simulate_pid``, ``simulate_recursive``, ``simulate_rst``, ``simulate_ss``,
+``rmrac.run_rmrac_on_bench``, ``thermal.run_pi_on_bench``, the sliders (through those),
+``export.golden_vectors`` and ``device.VirtualFirmware`` (``measure``/``actuate``). A controller that also has ``track(u)`` is told
 the input actually applied (after the clamp and the PWM) before the next period, for laws
 whose history holds the applied input (anti-windup by feeding back the clamped u). A linear
 law that gives ``linear_polys() -> (num, den)`` of its C(z), on a plant built from
