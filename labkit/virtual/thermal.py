@@ -191,8 +191,7 @@ class ThermalPlant(Plant):
 
 def adc_code(v: float, board: BoardSpec = THERMAL_BOARD) -> int:
     """The ADC code the board reads for pin voltage ``v`` (nearest, saturating)."""
-    lsb = (board.adc_max - board.adc_min) / ((1 << board.adc_bits) - 1)
-    return int(round((board.quantize_adc(v) - board.adc_min) / lsb))
+    return int(round((board.quantize_adc(v) - board.adc_min) / board.adc_step))
 
 
 def pwm_volts(code, board: BoardSpec = THERMAL_BOARD):
