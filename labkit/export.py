@@ -327,7 +327,7 @@ def header(controller: ctl.Controller, target: str = "arduino", plant=None,
         raise ExportError(f"unknown target {target!r}; choose one of {', '.join(TARGETS)}")
     board, target_macro, target_text = TARGETS[target]
     if Ts is None:
-        Ts = controller.design.get("h") or 1.0 / board.rate_hz
+        Ts = controller.Ts or 1.0 / board.rate_hz
     Ts = float(Ts)
     if not Ts > 0:
         raise ExportError(f"Ts = {Ts!r} must be > 0")
