@@ -11,6 +11,7 @@ import pytest
 from labkit import cli, export
 from labkit import controllers as C
 from labkit.controllers import PID, RST, SOS, SS, CoefficientError
+from labkit.design import pid_controller
 from labkit.export import ExportError
 
 PLANT = ([1.2592], [0.21, 1.0])          # seed 001 first-order motor model
@@ -18,7 +19,7 @@ LIT = re.compile(r"-?\d+(\.\d*)?(e[-+]\d+)?f")
 
 
 def _pi():
-    return PID.from_gains(0.3335, 0.21, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0)
+    return pid_controller(0.3335, 0.21, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0)
 
 
 def _period(c, Ts=1e-3):
@@ -33,7 +34,7 @@ def _designs():
 
 def _raw_designs():
     return {
-        "PID": PID.from_gains(1.0, 0.5, 0.02, 10.0, 1e-3, umin=0.0, umax=5.0,
+        "PID": pid_controller(1.0, 0.5, 0.02, 10.0, 1e-3, umin=0.0, umax=5.0,
                               aw="back-calculation", Tt=0.05),
         "SOS": SOS.from_tf(4.148568 * np.real(np.poly([0.942996 + 0.08896j,
                                                        0.942996 - 0.08896j])),
@@ -195,10 +196,10 @@ def test_cli_export(tmp_path, capsys):
 
 
 def test_refuses_a_period_other_than_the_designed_one(tmp_path, capsys):
-    c = _pi()                                   # designed with h = 1 ms
-    assert c.design["h"] == 1e-3
+    c = _pi()                                   # designed with Ts = 1 ms
+    assert c.Ts == c.design["Ts"] == 1e-3
     c.Ts = 2e-3                                 # a period that is not the design's
-    with pytest.raises(ExportError, match=r"design\['h'\] = 0.001 s but Ts = 0.002 s"):
+    with pytest.raises(ExportError, match=r"design\['Ts'\] = 0.001 s"):
         export.header(c, target="arduino", plant=PLANT)
     with pytest.raises(ExportError, match="redesign at one period"):
         export.save_design(c, tmp_path / "x.json", plant=PLANT)
@@ -209,7 +210,7 @@ def test_refuses_a_period_other_than_the_designed_one(tmp_path, capsys):
     js.write_text(json.dumps(d))
     assert cli.main(["export", str(js), "--target", "arduino", "-o",
                      str(tmp_path / "pi.h")]) == 2
-    assert "computed for a sampling period design['h'] = 0.001 s" in capsys.readouterr().err
+    assert "computed for a sampling period design['Ts'] = 0.001 s" in capsys.readouterr().err
     assert not (tmp_path / "pi.h").exists()
 
 
@@ -272,7 +273,7 @@ def test_export_without_plant_is_refused_unless_asked(tmp_path, capsys):
 
 
 def test_unstable_gain_without_plant_is_caught_with_it(tmp_path):
-    hot = PID.from_gains(1e4, 0.21, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0)
+    hot = pid_controller(1e4, 0.21, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0)
     with pytest.raises(ExportError, match="unstable"):
         export.header(hot, plant=PLANT)
     export.header(hot, plant_check=False)             # only when asked for
@@ -353,7 +354,7 @@ def test_failed_export_leaves_the_existing_header(tmp_path, capsys):
     out = tmp_path / "labkit_params.h"
     good = export.write_header(_pi(), out, plant=PLANT)
     before = good.read_bytes()
-    hot = PID.from_gains(1e4, 0.21, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0)
+    hot = pid_controller(1e4, 0.21, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0)
     with pytest.raises(ExportError):
         export.write_header(hot, out, plant=PLANT)
     assert out.read_bytes() == before

@@ -24,9 +24,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import control as ct
 import numpy as np
 
 from labkit import LabkitError
+from labkit.controllers import SOS
+from labkit.loop import DiscretePlant, simulate
 
 
 class LeadLagError(LabkitError):
@@ -34,8 +37,6 @@ class LeadLagError(LabkitError):
 
 
 def _siso_tf(Gz, argname: str = "Gz"):
-    import control as ct
-
     if isinstance(Gz, ct.StateSpace):
         Gz = ct.ss2tf(Gz)
     if not isinstance(Gz, ct.TransferFunction):
@@ -46,6 +47,22 @@ def _siso_tf(Gz, argname: str = "Gz"):
     if Gz.ninputs != 1 or Gz.noutputs != 1:
         raise LeadLagError(f"{argname} must be SISO, got {Gz.noutputs}x{Gz.ninputs}")
     return Gz
+
+
+def _lead_trim(c) -> np.ndarray:
+    """Drop leading zeros of a polynomial (np.trim_zeros(c, "f"), without its overhead:
+    the chapter-4 slider runs this on every move)."""
+    c = np.atleast_1d(np.asarray(c, dtype=float))
+    nz = np.flatnonzero(c)
+    return c[nz[0]:] if nz.size else c[:0]
+
+
+def _polyadd(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a + b for polynomials in descending powers (aligned at the constant term)."""
+    out = np.zeros(max(a.size, b.size))
+    out[out.size - a.size:] += a
+    out[out.size - b.size:] += b
+    return out
 
 
 def _discrete_plant(Gz, argname: str = "Gz"):
@@ -59,8 +76,8 @@ def _discrete_plant(Gz, argname: str = "Gz"):
         )
     if dt is True:
         raise LeadLagError(f"{argname} has an unspecified sampling time (dt=True); give dt=Ts")
-    num = np.trim_zeros(np.atleast_1d(np.asarray(Gz.num[0][0], dtype=float)), "f")
-    den = np.trim_zeros(np.atleast_1d(np.asarray(Gz.den[0][0], dtype=float)), "f")
+    num = _lead_trim(Gz.num[0][0])
+    den = _lead_trim(Gz.den[0][0])
     if num.size == 0 or not np.any(num):
         raise LeadLagError(f"{argname} is identically zero")
     if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
@@ -116,23 +133,17 @@ class LeadLagDesign:
     @property
     def loop(self):
         """Open loop C(z) G(z) (eq 21 before any simplification)."""
-        import control as ct
-
         return ct.series(self.Gz, self.C, name="CG")
 
     def closed_loop(self, Gz=None):
         """Closed loop r -> y with unity feedback (eq 22), NOT simplified: it still holds the
         cancelled pole pair and the zeros that cancel it. ``Gz`` lets you close the loop
         around another plant (e.g. a drifted one) with this controller."""
-        import control as ct
-
         G = self.Gz if Gz is None else _siso_tf(Gz)
         return ct.feedback(ct.series(G, self.C), 1, name="T")
 
     def effort(self, Gz=None):
         """Transfer r -> u = C / (1 + C G), the control effort."""
-        import control as ct
-
         G = self.Gz if Gz is None else _siso_tf(Gz)
         return ct.feedback(self.C, G, name="U")
 
@@ -142,11 +153,19 @@ class LeadLagDesign:
         For the seed-000 design this leaves 3 poles: the designed pair p, p* and a third,
         real pole (0.447218): eq 22 (order 7 in the seed) is a non-minimal realisation.
         """
-        import control as ct
-
         T = ct.minreal(self.closed_loop(Gz), tol=tol, verbose=False)
         T.name = "Tmin"
         return T
+
+    def transfer(self, name: str = "C"):
+        """C(z) with ``dt = Ts`` (eq 18), the controller acting on e = r - y."""
+        return ct.tf(self.C.num[0][0], self.C.den[0][0], self.Ts, name=name, inputs="e",
+                     outputs="u")
+
+    def to_controller(self, umin: float, umax: float):
+        """The float32 firmware controller (``labkit.controllers.SOS``, cascaded biquads)
+        of C(z), carrying this design's Ts."""
+        return SOS.from_tf(self.C, umin=umin, umax=umax, Ts=self.Ts)
 
     def controller_coefficients(self):
         """(num, den) of C(z) in powers of z (den monic): b0 z^2 + b1 z + b2 over
@@ -170,8 +189,6 @@ def leadlag_cancel(Gz, p, cancel=None) -> LeadLagDesign:
     discrete SISO system, has no complex pair, or when ``p`` is real, outside the unit circle,
     on a plant pole/zero, or not reachable with a real beta and K > 0 (angle condition).
     """
-    import control as ct
-
     num, den, Ts = _discrete_plant(Gz)
     try:
         p = complex(p)
@@ -230,7 +247,7 @@ def leadlag_cancel(Gz, p, cancel=None) -> LeadLagDesign:
         )
     # p, p* are placed, but the other closed-loop poles go where the root locus takes them;
     # the cancelled pair stays in the loop (internally) whatever the controller does
-    char = np.polyadd(np.polymul(cden, den), np.polymul(cnum, num))      # 1 + C G = 0
+    char = _polyadd(np.convolve(cden, den), np.convolve(cnum, num))      # 1 + C G = 0
     bad = [q for q in np.roots(char) if abs(q) >= 1.0 - 1e-9]
     if bad:
         warns.append(
@@ -248,8 +265,6 @@ def scale_frequency(G, factor: float, name: str | None = None):
     """The continuous plant G(s / factor): every pole and zero multiplied by ``factor``, the
     DC gain kept. ``factor = 0.9`` is a plant 10 % slower (rise, peak and settling times
     about 11 % longer) -- the kind of drift seed 000 reports after four weeks."""
-    import control as ct
-
     G = _siso_tf(G, "G")
     if G.dt not in (0, None):
         raise LeadLagError("scale_frequency needs a continuous-time plant (dt = 0)")
@@ -290,8 +305,8 @@ class LoopRecord:
 
 
 def _monic(num, den, what):
-    num = np.trim_zeros(np.atleast_1d(np.asarray(num, float)), "f")
-    den = np.trim_zeros(np.atleast_1d(np.asarray(den, float)), "f")
+    num = _lead_trim(num)
+    den = _lead_trim(den)
     if den.size == 0 or den[0] == 0:
         raise LeadLagError(f"{what} has a zero denominator")
     if num.size > den.size:
@@ -300,13 +315,54 @@ def _monic(num, den, what):
     return b, den / den[0]
 
 
+class RecursiveLaw:
+    """The controller's recursive equation (seed 000 eq 24) with e = r - y (eq 25):
+    ``v[k] = sum_i d_i e[k-i] - sum_i g_i h[k-i]``, where the history h holds the
+    controller's own output v (``windup=True``, as the SOS firmware's internal state) or the
+    input actually applied (``windup=False``: the clamped u, as the RST firmware)."""
+
+    def __init__(self, bc: np.ndarray, ac: np.ndarray, windup: bool = True):
+        self._polys = (np.asarray(bc, dtype=float), np.asarray(ac, dtype=float))
+        self.b0 = float(bc[0])
+        self.bc = [float(x) for x in bc[1:]]      # d_1, d_2, ... (plain floats: this runs
+        self.ac = [float(x) for x in ac[1:]]      # once per sample, in the sliders too)
+        self.windup = windup
+        self.reset()
+
+    def reset(self) -> None:
+        nc = len(self.ac)
+        self.e_hist = [0.0] * nc       # e[k-1], e[k-2], ...
+        self.v_hist = [0.0] * nc       # controller output (or applied input) history
+        self.v = 0.0
+        self._e = 0.0
+
+    def step(self, r: float, y: float) -> float:
+        e = r - y
+        v = self.b0 * e
+        for d, eh, g, vh in zip(self.bc, self.e_hist, self.ac, self.v_hist):
+            v += d * eh - g * vh
+        self.v = v
+        self._e = e
+        return v
+
+    def linear_polys(self):
+        """(num, den) of C(z): without a clamp the history choice makes no difference."""
+        return self._polys
+
+    def track(self, u: float) -> None:
+        if self.e_hist:
+            self.e_hist = [self._e] + self.e_hist[:-1]
+            self.v_hist = [self.v if self.windup else u] + self.v_hist[:-1]
+
+
 def simulate_recursive(Gz, C, r, *, board=None, u_limits=None,
                        windup: bool = True) -> LoopRecord:
-    """Simulate the loop sample by sample with the recursive equations (seed 000 eqs 23-25).
+    """Simulate the loop sample by sample (seed 000 eqs 23-25) in the kit's one sampled
+    loop (:func:`labkit.loop.simulate`).
 
-    Plant (eq 23):  c[k] = sum_i b_i u[k-i] - sum_i a_i c[k-i]  (strictly proper Gz).
-    Controller (eq 24): v[k] = sum_i d_i e[k-i] - sum_i g_i v[k-i] (or of u, see ``windup``).
-    Error (eq 25): e[k] = r[k] - c_adc[k].
+    Plant (eq 23): ``Gz`` (strictly proper, as a ZOH plant is), stepped one period at a time.
+    Controller (eq 24): v[k] = sum_i d_i e[k-i] - sum_i g_i v[k-i] (or of u, see ``windup``),
+    :class:`RecursiveLaw`. Error (eq 25): e[k] = r[k] - c_adc[k].
 
     ``board`` (a :class:`labkit.boards.BoardSpec`, e.g. ``F28335``) quantises the
     measurement through the ADC and the actuator through the PWM, both saturating at the
@@ -331,31 +387,9 @@ def simulate_recursive(Gz, C, r, *, board=None, u_limits=None,
         lo, hi = float(u_limits[0]), float(u_limits[1])
         if not lo < hi:
             raise LeadLagError(f"u_limits must be (umin, umax) with umin < umax, got {u_limits}")
-    n = r.size
-    npl, nc = ap.size - 1, ac.size - 1
-    y_hist = np.zeros(npl)             # c[k-1], c[k-2], ...
-    u_hist = np.zeros(npl)             # u[k-1], ...  (applied to the plant)
-    e_hist = np.zeros(nc)              # e[k-1], ...
-    v_hist = np.zeros(nc)              # controller output history
-    out = {k: np.empty(n) for k in ("e", "u", "v", "y", "ym")}
-    for k in range(n):
-        y = float(bp[1:] @ u_hist - ap[1:] @ y_hist)
-        ym = board.quantize_adc(y) if board is not None else y
-        e = r[k] - ym
-        v = float(bc[0] * e + bc[1:] @ e_hist - ac[1:] @ v_hist)
-        u = v
-        if u_limits is not None:
-            u = min(max(u, lo), hi)
-        if board is not None:
-            u = board.quantize_u(u)
-        for name, val in (("e", e), ("u", u), ("v", v), ("y", y), ("ym", ym)):
-            out[name][k] = val
-        if npl:
-            y_hist = np.roll(y_hist, 1); y_hist[0] = y
-            u_hist = np.roll(u_hist, 1); u_hist[0] = u
-        if nc:
-            e_hist = np.roll(e_hist, 1); e_hist[0] = e
-            v_hist = np.roll(v_hist, 1); v_hist[0] = v if windup else u
-    t = np.arange(n) * Ts
-    return LoopRecord(t=t, r=r, e=out["e"], u=out["u"], v=out["v"], y=out["y"], ym=out["ym"],
-                      u_limits=None if u_limits is None else (lo, hi))
+        u_limits = (lo, hi)
+    plant = DiscretePlant.from_polys(bp, ap, Ts)       # eq 23
+    run = simulate(RecursiveLaw(bc, ac, windup), plant, r, Ts=Ts, board=board,
+                   u_limits=u_limits)
+    return LoopRecord(t=run.t, r=run.r, e=run.r - run.ym, u=run.u, v=run.v, y=run.y,
+                      ym=run.ym, u_limits=u_limits)

@@ -34,11 +34,14 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import control
 import numpy as np
 
 from labkit import LabkitError
 from labkit.boards import BoardSpec
+from labkit.io.capture import Capture
 from labkit.virtual.base import Plant
+from labkit.virtual.lti import zoh
 
 #: Acquisition board of seed 001 section 2.1 (Advantech PCI-1711): 12-bit ADC on +/-10 V and a
 #: 12-bit analogue output. The handout's +5 V offset of the board output is nulled with the
@@ -164,8 +167,6 @@ class MotorParams:
         The Coulomb friction is not in it (it is a constant torque in the linear region: add
         it as ``td``).
         """
-        import control
-
         A, B = self.matrices()
         if amplifier:
             B = B.copy()
@@ -180,8 +181,6 @@ class MotorParams:
     def speed_model(self, amplifier: bool = True, name: str = "G_motor"):
         """SISO part of (4.18) a speed loop sees: board output ``u`` (``amplifier=True``,
         gain -5 included) or armature voltage ``va`` to tachometer voltage ``vt``."""
-        import control
-
         full = self.linear_model(torque_input=False, amplifier=amplifier)
         return control.ss(full.A, full.B, full.C[1:, :], full.D[1:, :], name=name,
                           states=["ia", "vt"], inputs=full.input_labels, outputs=["vt"])
@@ -249,16 +248,10 @@ class MotorPlant(Plant):
         with x = (ia, w) and T the total opposing torque."""
         got = self._cache.get(dt)
         if got is None:
-            from scipy.linalg import expm
-
             p = self.params
             A = np.array([[-p.Ra / p.La, -p.Kg / p.La], [p.Ka / p.J, -p.f / p.J]])
             B = np.array([[1.0 / p.La, 0.0], [0.0, -1.0 / p.J]])
-            M = np.zeros((4, 4))
-            M[:2, :2] = A
-            M[:2, 2:] = B
-            E = expm(M * dt)
-            F, G = E[:2, :2], E[:2, 2:]
+            F, G = zoh(A, B, dt)
             got = (tuple(F.ravel().tolist()), tuple(G.ravel().tolist()),
                    math.exp(-p.Ra / p.La * dt))
             if len(self._cache) > 16:
@@ -316,30 +309,36 @@ class MotorPlant(Plant):
             rpm = p.rpm_resolution * round(rpm / p.rpm_resolution)
         return {"vt": vt, "vi": vi, "va": va, "rpm": rpm, "ia": self.ia, "w": self.w}
 
+    def output(self) -> float:
+        """The tachometer voltage now (the ADC input of the speed loop)."""
+        return self._meas["vt"]
+
     def outputs(self) -> dict[str, float]:
         """Channels after the last step (volts at the pins; ``rpm`` as displayed; ``ia`` [A]
         and ``w`` [rad/s] are the true states)."""
         return dict(self._meas)
 
     # -- experiments ------------------------------------------------------------------------
-    def record(self, va, h: float = 1e-3, log_every: int = 1, quantize: bool = True,
-               meta: dict | None = None):
+    def record(self, va, Ts: float = 1e-3, log_every: int = 1, quantize: bool = True,
+               meta: dict | None = None, *, h: float | None = None):
         """Run an open-loop experiment: armature voltage ``va[k]`` (what the amplifier is asked
-        to deliver; it saturates) held on [t_k, t_k + h). Returns a ``labkit.io.capture.Capture``
+        to deliver; it saturates) held on [t_k, t_k + Ts). Returns a ``labkit.io.capture.Capture``
         with, per logged sample k, ``t_k`` and the channels read by the board at ``t_k``:
         ``vi``, ``vt``, ``rpm`` before ``va[k]`` acts, ``u`` and ``va`` the levels held on
-        [t_k, t_k + h) (the amplifier is fast), as the regressions (4.40) need them.
+        [t_k, t_k + Ts) (the amplifier is fast), as the regressions (4.40) need them.
 
         ``quantize`` passes ``va``, ``vi``, ``vt`` through the board's 12-bit ADC. The motor
-        continues from its current state (call ``reset()`` for a fresh start).
+        continues from its current state (call ``reset()`` for a fresh start). ``Ts``: the
+        sample interval [s] (``h`` is its old name, still accepted).
         """
-        from labkit.io.capture import Capture
-
+        if h is not None:
+            Ts = h
+        h = Ts
         va = np.asarray(va, dtype=float).ravel()
         if va.size == 0 or not np.all(np.isfinite(va)):
             raise MotorBenchError("record needs a non-empty, finite armature-voltage sequence")
         if not (h > 0 and math.isfinite(h)):
-            raise MotorBenchError(f"record needs a sample interval h > 0, got {h!r}")
+            raise MotorBenchError(f"record needs a sample interval Ts > 0, got {h!r}")
         if int(log_every) < 1:
             raise MotorBenchError(f"log_every must be >= 1, got {log_every!r}")
         log_every = int(log_every)
@@ -353,7 +352,7 @@ class MotorPlant(Plant):
             if k % log_every == 0:
                 m = self._meas
                 # the board reads vi, vt at t_k and writes u[k]; the (fast) amplifier output
-                # read at t_k is the level held on [t_k, t_k + h)
+                # read at t_k is the level held on [t_k, t_k + Ts)
                 va_read = self.params.amplifier(float(u[k]))
                 if self.noise:
                     va_read += self.params.va_noise * self.rng.standard_normal()
@@ -403,11 +402,12 @@ def prbs(n_bits: int = 9, length: int | None = None, seed: int = 1) -> np.ndarra
     return out
 
 
-def staircase(levels, hold: float, h: float) -> np.ndarray:
-    """Armature-voltage sequence holding each of ``levels`` for ``hold`` seconds."""
-    n = int(round(hold / h))
+def staircase(levels, hold: float, Ts: float) -> np.ndarray:
+    """Armature-voltage sequence holding each of ``levels`` for ``hold`` seconds, one value
+    per sample interval ``Ts``."""
+    n = int(round(hold / Ts))
     if n < 1:
-        raise MotorBenchError(f"staircase: hold {hold!r} s is shorter than h = {h!r} s")
+        raise MotorBenchError(f"staircase: hold {hold!r} s is shorter than Ts = {Ts!r} s")
     return np.repeat(np.asarray(levels, dtype=float), n)
 
 
@@ -429,8 +429,6 @@ def generate_data(outdir, seed: int, params: MotorParams | None = None,
                   noise: bool = True) -> list[Path]:
     """Write ``outdir/motor/`` (labkit logs) for experiments 4.1-4.3; returns the paths.
     ``noise=False`` writes ideal records (no noise, no ADC/DAC quantisation) for tests."""
-    from labkit.io.capture import Capture
-
     outdir = Path(outdir) / "motor"
     outdir.mkdir(parents=True, exist_ok=True)
     params = params or MotorParams()
@@ -441,7 +439,7 @@ def generate_data(outdir, seed: int, params: MotorParams | None = None,
     plant = MotorPlant(params, seed=seed, noise=noise)
     levels = np.round(np.arange(0.0, 10.0 + 1e-9, 0.25), 6)
     va = staircase(levels, 1.2, 1e-3)
-    cap = plant.record(va, h=1e-3, log_every=50, quantize=noise,
+    cap = plant.record(va, Ts=1e-3, log_every=50, quantize=noise,
                        meta={"experiment": "4.1", "levels": levels.tolist(), "hold_s": 1.2,
                              "description": EXPERIMENTS["exp41_dc_levels.csv"]})
     written.append(cap.save(outdir / "exp41_dc_levels.csv"))
@@ -450,7 +448,7 @@ def generate_data(outdir, seed: int, params: MotorParams | None = None,
     plant = MotorPlant(params, seed=seed + 1, noise=noise)
     levels = np.round(OPERATING_POINT_VA + np.arange(-1.0, 1.0 + 1e-9, 0.25), 6)
     va = np.concatenate([np.full(1500, levels[0]), staircase(levels, 1.5, 1e-3)])
-    cap = plant.record(va, h=1e-3, log_every=50, quantize=noise,
+    cap = plant.record(va, Ts=1e-3, log_every=50, quantize=noise,
                        meta={"experiment": "4.2", "levels": levels.tolist(), "hold_s": 1.5,
                              "operating_point_va": OPERATING_POINT_VA, "settle_s": 1.5,
                              "description": EXPERIMENTS["exp42_operating_point.csv"]})
@@ -460,7 +458,7 @@ def generate_data(outdir, seed: int, params: MotorParams | None = None,
     plant = MotorPlant(params, seed=seed + 2, noise=noise)
     va = prbs_record(OPERATING_POINT_VA, PRBS_AMPLITUDE, seed=seed, duration=4.0,
                      bit=PRBS_BIT_S)
-    cap = plant.record(va, h=1e-3, log_every=1, quantize=noise,
+    cap = plant.record(va, Ts=1e-3, log_every=1, quantize=noise,
                        meta={"experiment": "4.3", "operating_point_va": OPERATING_POINT_VA,
                              "prbs_amplitude": PRBS_AMPLITUDE, "prbs_start_s": 1.0,
                              "bit_s": PRBS_BIT_S,
@@ -472,11 +470,12 @@ def generate_data(outdir, seed: int, params: MotorParams | None = None,
 
 
 def prbs_record(va0: float, amplitude: float, seed: int = 1, settle: float = 1.0,
-                duration: float = 4.0, bit: float = PRBS_BIT_S, h: float = 1e-3) -> np.ndarray:
+                duration: float = 4.0, bit: float = PRBS_BIT_S, Ts: float = 1e-3) -> np.ndarray:
     """Armature-voltage sequence of experiment 4.3: ``settle`` s at ``va0``, then a PRBS of
-    +/-``amplitude`` around it with ``bit``-second bits for ``duration`` s."""
-    n_per_bit = int(round(bit / h))
+    +/-``amplitude`` around it with ``bit``-second bits for ``duration`` s, one value per
+    sample interval ``Ts``."""
+    n_per_bit = int(round(bit / Ts))
     n_bits = int(math.ceil(duration / bit))
     bits = prbs(9, n_bits, seed=(seed % 511) + 1)
-    return np.concatenate([np.full(int(round(settle / h)), va0),
+    return np.concatenate([np.full(int(round(settle / Ts)), va0),
                            va0 + amplitude * np.repeat(bits, n_per_bit)])

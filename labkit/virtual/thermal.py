@@ -23,14 +23,17 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
+import control
 import numpy as np
 
 from labkit import LabkitError
 from labkit.boards import BoardSpec
+from labkit.io.capture import Capture
 from labkit.virtual.base import Plant
+from labkit.virtual.lti import zoh
 
 #: Arduino Uno of seed 003: 10-bit ADC with the 1.1 V internal reference (an LSB of
 #: 1.075 mV = 0.1075 degC), 8-bit PWM of a 13 V supply (LSB 13/255 = 0.0510 V, errata eq 1),
@@ -131,6 +134,10 @@ class ThermalPlant(Plant):
         self._time += dt
         return self.pin_voltage()
 
+    def output(self) -> float:
+        """The LM35 voltage on the ADC pin now (with a fresh noise sample)."""
+        return self.pin_voltage()
+
     def outputs(self) -> dict[str, float]:
         """The noise-free LM35 voltage (``lm35_clean``), for checks."""
         return {"lm35_clean": self.sensor_temperature * LM35_V_PER_DEGC + self.lm35_offset_v}
@@ -160,8 +167,6 @@ class ThermalPlant(Plant):
     def transfer_function(self, delay: bool = True, sensor: bool = True):
         """The bench's linear model u [V] -> sensor temperature rise [degC] (python-control);
         the dead time as a 5th-order Pade approximant when ``delay``."""
-        import control
-
         g = control.tf([self.k], [self.tau, 1.0])
         if sensor and self.sensor_tau > 0:
             g = g * control.tf([1.0], [self.sensor_tau, 1.0])
@@ -174,17 +179,11 @@ class ThermalPlant(Plant):
         key = round(dt, 12)
         m = self._cache.get(key)
         if m is None:
-            from scipy.linalg import expm
-
             a = np.array([[-1.0 / self.tau, 0.0],
                           [1.0 / self.sensor_tau if self.sensor_tau > 0 else 0.0,
                            -1.0 / self.sensor_tau if self.sensor_tau > 0 else 0.0]])
             b = np.array([self.k / self.tau, 0.0])
-            big = np.zeros((3, 3))
-            big[:2, :2] = a
-            big[:2, 2] = b
-            e = expm(big * dt)
-            m = (e[:2, :2], e[:2, 2])
+            m = zoh(a, b, dt)
             if len(self._cache) < 64:
                 self._cache[key] = m
         self._x = m[0] @ self._x + m[1] * u
@@ -192,8 +191,7 @@ class ThermalPlant(Plant):
 
 def adc_code(v: float, board: BoardSpec = THERMAL_BOARD) -> int:
     """The ADC code the board reads for pin voltage ``v`` (nearest, saturating)."""
-    lsb = (board.adc_max - board.adc_min) / ((1 << board.adc_bits) - 1)
-    return int(round((board.quantize_adc(v) - board.adc_min) / lsb))
+    return int(round((board.quantize_adc(v) - board.adc_min) / board.adc_step))
 
 
 def pwm_volts(code, board: BoardSpec = THERMAL_BOARD):
@@ -229,10 +227,6 @@ def step_capture(plant: ThermalPlant | None = None, duty: int = 150, t_step: flo
     """The seed-003 step test (section III.B): PWM duty ``duty``/255 applied at ``t_step``,
     1 s sampling. Returns a ``labkit.io.capture.Capture`` with t [s], u [V], y [degC] (read as the
     seed's code does), adc and pwm codes; meta records the bench parameters."""
-    from dataclasses import asdict, fields
-
-    from labkit.io.capture import Capture
-
     plant = ThermalPlant() if plant is None else plant
     plant.reset()
     Ts = 1.0 / plant.board.rate_hz

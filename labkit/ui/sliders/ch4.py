@@ -3,7 +3,7 @@
 The callback logic is :func:`update`, a plain function: it samples the plant (ZOH, seed 000
 eq 16; cached per Ts), designs the lead-lag controller by cancellation
 (:func:`labkit.design.leadlag_cancel`, eqs 17-20), simulates the linear closed loop with a
-cheap discrete recursion (``scipy.signal.lfilter`` on the loop polynomials, eqs 21-25),
+cheap discrete recursion (``simulate_recursive``: the kit's one sampled loop, eqs 21-25),
 computes the figures of merit on the sample instants (python-control ``step_info``
 definitions) and compares them with the specs (seed 000, section 2.4: ts5% <= 25.4 ms,
 Mp <= 8.05 %) and the actuator limits. :func:`make_widget` wires sliders to it.
@@ -23,11 +23,14 @@ import cmath
 import math
 from dataclasses import dataclass, field
 
+import control as ct
+import ipywidgets as w
 import numpy as np
 
-from labkit.design.leadlag import LeadLagError, leadlag_cancel
-from labkit.ui.sliders import SliderError, SliderResult, check_range
-from labkit.ui.zplane import FigureOfMerit, readout, step_figures
+from labkit.design.leadlag import LeadLagError, leadlag_cancel, simulate_recursive
+from labkit.specs import z_poles
+from labkit.ui.sliders import Panel, SliderError, SliderResult, check_range
+from labkit.ui.zplane import DesignExplorer, FigureOfMerit, readout, step_figures
 
 #: seed 000 eq 13 = eq 15 (the product of the two identified blocks)
 SEED000_NUM = (7239000.0,)
@@ -60,8 +63,6 @@ class Ch4State:
     _gz: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self):
-        import control as ct
-
         if self.plant is None:
             self.plant = ct.tf(list(SEED000_NUM), list(SEED000_DEN), name="G")
         if not ct.isctime(self.plant, strict=True):
@@ -69,8 +70,6 @@ class Ch4State:
 
     def plant_z(self, Ts: float):
         """ZOH-sampled plant at Ts (seed 000 eq 16), cached."""
-        import control as ct
-
         key = round(Ts, 12)
         if key not in self._gz:
             self._gz[key] = ct.c2d(self.plant, Ts, "zoh", name="Gz")
@@ -116,8 +115,6 @@ def _pole(zeta, wn, Ts, radius, angle):
         return p, -s.real / abs(s), abs(s)
     if zeta is None or wn is None:
         raise SliderError("give zeta and wn (or radius and angle)")
-    from labkit.specs import z_poles
-
     zeta = check_range("zeta", zeta, 1e-6, 1.0 - 1e-9)
     wn = check_range("wn", wn, 1e-9, math.inf)
     return complex(z_poles(zeta, wn, Ts)), zeta, wn
@@ -149,8 +146,6 @@ def update(state: Ch4State, zeta: float | None = None, wn: float | None = None,
     the operating-point input ``r0 / G(0)``. A design that does not exist (angle condition
     not met with K > 0...) gives ``ok=False`` and a readout that says why.
     """
-    from scipy.signal import lfilter
-
     Ts = check_range("Ts", Ts, 1e-6, 1.0)
     p, zeta, wn = _pole(zeta, wn, Ts, radius, angle)
     Gz = state.plant_z(Ts)
@@ -173,18 +168,18 @@ def update(state: Ch4State, zeta: float | None = None, wn: float | None = None,
                          poles={"plant": plant_poles, "desired": [p, np.conj(p)]},
                          zeros={"plant": plant_zeros})
     cnum, cden = d.controller_coefficients()
-    numL = np.polymul(cnum, gnum)
-    denL = np.polymul(cden, gden)
-    char = np.polyadd(denL, numL)                       # 1 + C G = 0
+    numL = np.convolve(cnum, gnum)
+    denL = np.convolve(cden, gden)
+    char = np.zeros(max(numL.size, denL.size))          # 1 + C G = 0
+    char[char.size - denL.size:] += denL
+    char[char.size - numL.size:] += numL
     n = int(round(state.horizon / Ts)) + 1
-    t = np.arange(n) * Ts
-    x = np.ones(n)
-    # r -> y = CG/(1+CG), r -> u = C/(1+CG) = C*den_G/char; pad to equal length (causal)
-    y = lfilter(np.r_[np.zeros(char.size - numL.size), numL], char, x)
-    unum = np.polymul(cnum, gden)
-    uu = lfilter(np.r_[np.zeros(char.size - unum.size), unum], char, x)
+    # the unit step through the kit's one sampled loop (deviation from the operating point;
+    # linear: no converter, no clamp -- the limits are judged on the result)
+    rec = simulate_recursive(Gz, d.C, np.ones(n))
+    t, y = rec.t, rec.y
     u_op = state.r0 / (np.sum(gnum) / np.sum(gden))
-    u = u_op + state.step * uu
+    u = u_op + state.step * rec.u
     yv = state.r0 + state.step * y
     fm = step_figures(t, y, band=state.band, yfinal=1.0)
     umax, umin = float(np.max(u)), float(np.min(u))
@@ -211,8 +206,6 @@ class Ch4Explorer:
     """Slider logic + the reused :class:`labkit.ui.zplane.DesignExplorer` figure."""
 
     def __init__(self, state: Ch4State | None = None):
-        from labkit.ui.zplane import DesignExplorer
-
         self.state = state or default_state()
         self.explorer = DesignExplorer(groups=("plant", "controller", "closed loop", "desired"),
                                        zlimits=self.state.zlimits, figsize=(8.0, 4.4),
@@ -247,10 +240,6 @@ def make_widget(state: Ch4State | None = None, zeta: float = 0.6257, wn: float =
     Initial values are snapped to the sliders' grids (zeta 0.005, wn 0.5 rad/s, radius
     0.001, angle 0.1 deg), so a slider shows exactly the value the design uses.
     """
-    import ipywidgets as w
-
-    from labkit.ui.sliders import Panel
-
     if rate_hz not in RATES_HZ:
         raise SliderError(f"rate_hz must be one of {RATES_HZ}, got {rate_hz!r}")
     zeta = _snap(check_range("zeta", zeta, 0.30, 0.95), 0.30, 0.005)
@@ -265,8 +254,6 @@ def make_widget(state: Ch4State | None = None, zeta: float = 0.6257, wn: float =
                              layout=layout)
 
     if polar:
-        from labkit.specs import z_poles
-
         p0 = complex(z_poles(zeta, wn, 1.0 / rate_hz))
         controls = {
             "radius": slider("radius", _snap(min(max(abs(p0), 0.5), 0.995), 0.5, 0.001),
