@@ -7,7 +7,7 @@ no python-control). Import the submodule you need, e.g. ``from labkit import met
 __version__ = "0.1.0"
 
 #: Version of the serial protocol spoken with the firmware (see firmware/PROTOCOL.md).
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 
 
 class LabkitError(Exception):

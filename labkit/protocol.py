@@ -1,11 +1,14 @@
-"""The serial protocol of firmware/PROTOCOL.md (version 1), host side, without any I/O.
+"""The serial protocol of firmware/PROTOCOL.md (version 2), host side, without any I/O.
 
-- :func:`format_command` builds a command line (checked against the 96-character limit).
+- :func:`format_command` builds a command line with its ``*HH`` checksum (checked against the
+  96-character limit); :func:`add_checksum` / :func:`split_checksum` are the line check.
 - :func:`parse_reply` turns an ``OK ...`` line into a :class:`Reply` and raises
   :class:`DeviceError` (with the ``code``) for an ``ERR CODE text`` line.
-- :func:`encode_frame` / :func:`decode_frame`: the 9-byte sample frame with its CRC-8.
+- :func:`encode_frame` / :func:`decode_frame`: the 10-byte sample frame (16-bit seq, CRC-8).
+- :func:`coef_crc`: the CRC-16 of a coefficient vector the board echoes after ``COMMIT``.
 - :class:`StreamParser`: feed it the received bytes; it splits ASCII lines from frames,
-  counts corrupt and lost frames, unwraps the sequence counter and spots the boot banner.
+  checks every line's checksum, numbers the frames (16-bit seq, unwrapped), drops
+  duplicates and phantom frames, counts corrupt and lost frames and spots the boot banner.
 """
 
 from __future__ import annotations
@@ -17,16 +20,22 @@ from dataclasses import dataclass, field
 from labkit import PROTOCOL_VERSION, LabkitError
 
 SYNC = 0xA5
-FRAME_LEN = 9
-MAX_LINE = 96                     # characters, including the terminating '\n'
+FRAME_LEN = 10
+SEQ_MOD = 1 << 16                 # the frame's sequence number is 16 bits
+MAX_LINE = 96                     # characters, including the checksum and the '\n'
 BAUD = 115200
 BANNER_RE = re.compile(r"^# labkit-fw (\S+) proto=(\d+) boot")
-ERROR_CODES = ("UNKNOWN", "SYNTAX", "TOOLONG", "RANGE", "STATE", "BADCOEF")
+ERROR_CODES = ("UNKNOWN", "SYNTAX", "TOOLONG", "RANGE", "STATE", "BADCOEF", "CRC")
 MODES = ("OPEN", "PID", "SOS", "RST", "SS")
+_HEX = "0123456789ABCDEF"
 
 
 class ProtocolError(LabkitError):
     """A line or frame that does not follow firmware/PROTOCOL.md."""
+
+
+class ChecksumError(ProtocolError):
+    """A received line whose ``*HH`` checksum is missing or wrong (corrupted in transit)."""
 
 
 class DeviceError(LabkitError):
@@ -61,6 +70,48 @@ def crc8(data: bytes) -> int:
     return c
 
 
+def crc16(data: bytes) -> int:
+    """CRC-16/CCITT-FALSE: polynomial 0x1021, init 0xFFFF, no reflection (check 0x29B1)."""
+    c = 0xFFFF
+    for b in data:
+        c ^= b << 8
+        for _ in range(8):
+            c = ((c << 1) ^ 0x1021) & 0xFFFF if c & 0x8000 else (c << 1) & 0xFFFF
+    return c
+
+
+def coef_crc(values) -> int:
+    """CRC-16 of a coefficient vector as the board holds it: each value as float32, its
+    IEEE-754 bits sent least significant byte first (what ``OK COMMIT ... crc=`` echoes)."""
+    import struct
+
+    vals = [float(v) for v in values]
+    return crc16(struct.pack(f"<{len(vals)}f", *vals))
+
+
+def add_checksum(text: str) -> str:
+    """``"PING"`` -> ``"PING*XX"``: the line's CRC-8 in two upper-case hex digits."""
+    c = crc8(text.encode("ascii"))
+    return f"{text}*{_HEX[c >> 4]}{_HEX[c & 15]}"
+
+
+def split_checksum(line: str) -> str:
+    """The text of a received ``TEXT*HH`` line; ChecksumError if HH is missing or wrong."""
+    star = line.rfind("*")
+    if star < 0 or len(line) != star + 3:
+        raise ChecksumError(f"line {line[:60]!r} has no *HH checksum")
+    text, hh = line[:star], line[star + 1:]
+    if any(ch not in _HEX for ch in hh):
+        raise ChecksumError(f"line {line[:60]!r}: checksum {hh!r} is not two hex digits")
+    try:
+        raw = text.encode("ascii")
+    except UnicodeEncodeError:
+        raise ChecksumError(f"line {line[:60]!r} has non-ASCII bytes") from None
+    if crc8(raw) != int(hh, 16):
+        raise ChecksumError(f"line {line[:60]!r}: checksum mismatch (corrupted in transit)")
+    return text
+
+
 def fmt_number(x) -> str:
     """A number as the protocol writes it: ``%.9g`` (round-trips a float32 exactly)."""
     x = float(x)
@@ -70,27 +121,29 @@ def fmt_number(x) -> str:
 
 
 def format_command(word: str, *args) -> bytes:
-    """``format_command("P", 0, 1.5, 2)`` -> ``b"P 0 1.5 2\\n"`` (checked <= 96 chars)."""
+    """``format_command("P", 0, 1.5, 2)`` -> ``b"P 0 1.5 2*HH\\n"`` (checked <= 96 chars)."""
     parts = [str(word)]
     for a in args:
         parts.append(a if isinstance(a, str) else fmt_number(a))
-    line = " ".join(parts) + "\n"
+    text = " ".join(parts)
+    if not text.isprintable() or not text.isascii() or "*" in text:
+        raise ProtocolError(f"command {text!r} has non-printable, non-ASCII or '*' characters")
+    line = add_checksum(text) + "\n"
     if len(line) > MAX_LINE:
-        raise ProtocolError(f"command {line.strip()[:40]!r}... is {len(line)} characters; "
-                            f"the firmware accepts at most {MAX_LINE}")
-    if not line[:-1].isprintable():
-        raise ProtocolError(f"command {line!r} has non-printable characters")
+        raise ProtocolError(f"command {text[:40]!r}... is {len(line)} characters with its "
+                            f"checksum; the firmware accepts at most {MAX_LINE}")
     return line.encode("ascii")
 
 
 #: Values per ``P`` line: the C firmware splits a line into at most 12 tokens (``P``, the
 #: index and 10 values); the host sends at most 8.
 MAX_P_VALUES = 8
+_CHECKSUM_LEN = 3                 # "*HH"
 
 
 def chunk_params(values, start: int = 0) -> list[bytes]:
-    """``P i v...`` lines that upload ``values`` from index ``start``: each <= 96 chars and
-    at most MAX_P_VALUES values."""
+    """``P i v...*HH`` lines that upload ``values`` from index ``start``: each <= 96 chars
+    with its checksum and at most MAX_P_VALUES values."""
     lines = []
     i = start
     vals = [fmt_number(v) for v in values]
@@ -98,17 +151,17 @@ def chunk_params(values, start: int = 0) -> list[bytes]:
         head = f"P {i}"
         n = 0
         while (n < len(vals) and n < MAX_P_VALUES
-               and len(head) + 1 + len(vals[n]) + 1 <= MAX_LINE):
+               and len(head) + 1 + len(vals[n]) + _CHECKSUM_LEN + 1 <= MAX_LINE):
             head += " " + vals[n]
             n += 1
-        lines.append((head + "\n").encode("ascii"))
+        lines.append((add_checksum(head) + "\n").encode("ascii"))
         vals = vals[n:]
         i += n
     return lines
 
 
 def parse_kv(tokens) -> dict[str, str]:
-    """``["fw=1.0.0", "proto=1"]`` -> ``{"fw": "1.0.0", "proto": "1"}`` (others ignored)."""
+    """``["fw=2.0.0", "proto=2"]`` -> ``{"fw": "2.0.0", "proto": "2"}`` (others ignored)."""
     out = {}
     for t in tokens:
         if "=" in t:
@@ -128,7 +181,8 @@ class Reply:
 
 
 def parse_reply(line: str, command: str | None = None) -> Reply:
-    """Parse one reply line; ``ERR ...`` raises DeviceError, anything else ProtocolError."""
+    """Parse one reply line (its checksum already removed by the parser); ``ERR ...`` raises
+    DeviceError, anything else ProtocolError."""
     toks = line.strip().split()
     if not toks:
         raise ProtocolError(f"empty reply line{_to(command)}")
@@ -162,8 +216,9 @@ def _mv(v: float) -> int:
 
 
 def encode_frame(seq: int, r: float, y: float, u: float) -> bytes:
-    """The 9-byte frame: sync, seq, r, y, u (int16 LE millivolts, saturating), CRC-8."""
-    body = bytearray([seq & 0xFF])
+    """The 10-byte frame: sync, seq (uint16 LE), r, y, u (int16 LE millivolts,
+    saturating), CRC-8 over bytes 1-8."""
+    body = bytearray((seq % SEQ_MOD).to_bytes(2, "little"))
     for v in (r, y, u):
         body += _mv(v).to_bytes(2, "little", signed=True)
     return bytes([SYNC]) + bytes(body) + bytes([crc8(body)])
@@ -171,7 +226,7 @@ def encode_frame(seq: int, r: float, y: float, u: float) -> bytes:
 
 @dataclass
 class Frame:
-    seq: int            # raw uint8
+    seq: int            # raw uint16
     r: float            # volts
     y: float
     u: float
@@ -179,47 +234,77 @@ class Frame:
 
 
 def decode_frame(buf: bytes) -> Frame:
-    """Decode 9 bytes; raises ProtocolError for a bad sync byte or CRC."""
+    """Decode 10 bytes; raises ProtocolError for a bad sync byte or CRC."""
     if len(buf) != FRAME_LEN or buf[0] != SYNC:
         raise ProtocolError(f"not a frame: {bytes(buf)!r}")
-    if crc8(buf[1:8]) != buf[8]:
+    if crc8(buf[1:9]) != buf[9]:
         raise ProtocolError(f"frame CRC mismatch: {bytes(buf).hex()}")
-    r = int.from_bytes(buf[2:4], "little", signed=True) / 1000.0
-    y = int.from_bytes(buf[4:6], "little", signed=True) / 1000.0
-    u = int.from_bytes(buf[6:8], "little", signed=True) / 1000.0
-    return Frame(buf[1], r, y, u)
+    seq = int.from_bytes(buf[1:3], "little")
+    r = int.from_bytes(buf[3:5], "little", signed=True) / 1000.0
+    y = int.from_bytes(buf[5:7], "little", signed=True) / 1000.0
+    u = int.from_bytes(buf[7:9], "little", signed=True) / 1000.0
+    return Frame(seq, r, y, u)
 
 
 # --------------------------------------------------------------------------- parser --
 
-_LINE_START = re.compile(r"(OK|ERR)( |$)|# ")
+_LINE_START = re.compile(r"(OK|ERR)( |\*)|# ")
+_HALF = SEQ_MOD // 2
 
 
 class StreamParser:
     """Incremental split of the received bytes into frames and ASCII lines.
 
     ``feed(data)`` returns a list of events, in arrival order: ``("frame", Frame)``,
-    ``("line", str)`` (replies and ``#`` lines, without the line end), ``("banner", str)``
-    (the boot banner ``# labkit-fw ... boot``) and ``("garbage", str)`` (a line that is
-    neither). Counters: ``frames``, ``corrupt`` (CRC failures), ``lost`` (gaps in seq),
-    ``garbage``. A corrupt frame resynchronises at the next 0xA5 after its first byte; the
-    bytes in between are read as text, and a line they spoil is cut back to its first valid
-    start (the first ``OK``/``ERR``/``#`` in it).
+    ``("line", str)`` (replies and ``#`` lines whose checksum holds, without it),
+    ``("badline", str)`` (a reply or ``#`` line whose checksum fails: corrupted in
+    transit), ``("banner", str)`` (the boot banner ``# labkit-fw ... boot``) and
+    ``("garbage", str)`` (a line that is neither).
+
+    Numbering (PROTOCOL.md section 2): a frame whose seq is the next one is accepted at
+    once; one that repeats the last accepted seq (or an older one: a forward distance of
+    2^15 or more) is a duplicate and dropped; one that skips ahead is held until the next
+    frame confirms it (the next frame lies beyond it): a noise frame that passes the CRC
+    with a random seq is then dropped (``rejected``) instead of shifting every later
+    index. So every accepted frame keeps its true index ``k`` and ``lost`` counts exactly
+    the frames never received between the first and the last accepted one.
+
+    Counters: ``frames`` (accepted), ``corrupt`` (CRC failures), ``lost``, ``duplicates``,
+    ``rejected`` (held frames that the stream contradicted), ``garbage``, ``badlines``.
     """
 
     def __init__(self):
         self.frames = 0
         self.corrupt = 0
         self.lost = 0
+        self.duplicates = 0
+        self.rejected = 0
         self.garbage = 0
+        self.badlines = 0
         self._buf = bytearray()
         self._line = bytearray()
-        self._last_seq: int | None = None
-        self._k = 0
+        self._last: int | None = None     # raw seq of the last accepted frame
+        self._k = 0                       # its unwrapped index
+        self._held: Frame | None = None   # a frame after a gap, waiting for confirmation
 
-    def reset_stream(self) -> None:
-        """Forget the sequence (call at START): the next frame's seq starts the count."""
-        self._last_seq = None
+    def reset_stream(self, first_seq: int | None = 0) -> None:
+        """Forget the sequence (call at START, which restarts seq at 0): with
+        ``first_seq`` the stream is expected to start there (a first frame that is not it
+        needs confirmation like any gap); None: the first frames set the count."""
+        self._held = None
+        if first_seq is None:
+            self._last = None
+        else:
+            self._last = (first_seq - 1) % SEQ_MOD
+            self._k = first_seq - 1
+
+    def flush(self) -> list[tuple[str, object]]:
+        """At the end of a stream: accept a frame still held for confirmation."""
+        if self._held is None:
+            return []
+        f, self._held = self._held, None
+        self._accept(f)
+        return [("frame", f)]
 
     def feed(self, data: bytes) -> list[tuple[str, object]]:
         self._buf += data
@@ -233,14 +318,11 @@ class StreamParser:
                 if n - i < FRAME_LEN:
                     break                         # wait for the rest of the frame
                 chunk = bytes(buf[i:i + FRAME_LEN])
-                if crc8(chunk[1:8]) != chunk[8]:
+                if crc8(chunk[1:9]) != chunk[9]:
                     self.corrupt += 1
                     i += 1                        # resync after the first byte
                     continue
-                frame = decode_frame(chunk)
-                self._number(frame)
-                self.frames += 1
-                events.append(("frame", frame))
+                self._number(decode_frame(chunk), events)
                 i += FRAME_LEN
                 continue
             j = i
@@ -254,31 +336,70 @@ class StreamParser:
         del buf[:i]
         return events
 
-    def _number(self, frame: Frame) -> None:
-        if self._last_seq is None:
-            self._k = frame.seq
+    # -- numbering ----------------------------------------------------------------------
+    def _accept(self, f: Frame) -> None:
+        if self._last is None:
+            self._k = f.seq
         else:
-            gap = (frame.seq - self._last_seq) & 0xFF
-            if gap == 0:
-                gap = 256                         # a whole wrap lost is the only reading
+            gap = (f.seq - self._last) % SEQ_MOD
             self.lost += gap - 1
             self._k += gap
-        self._last_seq = frame.seq
-        frame.k = self._k
+        self._last = f.seq
+        f.k = self._k
+        self.frames += 1
+
+    def _number(self, f: Frame, events) -> None:
+        held = self._held
+        if held is not None:
+            d = (f.seq - held.seq) % SEQ_MOD
+            if d == 0:                            # a copy of the held frame
+                self.duplicates += 1
+                return
+            behind_last = self._last is not None and (f.seq - self._last) % SEQ_MOD >= _HALF
+            if behind_last or (self._last is not None and (f.seq - self._last) % SEQ_MOD == 0):
+                self.duplicates += 1              # older than what is accepted: a duplicate
+                return
+            self._held = None
+            if d < _HALF:                         # beyond the held one: it was real
+                self._accept(held)
+                events.append(("frame", held))
+            else:                                 # between the last and the held: noise
+                self.rejected += 1
+        if self._last is None:
+            self._held = f                        # the first frame needs its confirmation
+            return
+        d = (f.seq - self._last) % SEQ_MOD
+        if d == 0 or d >= _HALF:
+            self.duplicates += 1
+        elif d == 1:
+            self._accept(f)
+            events.append(("frame", f))
+        else:
+            self._held = f                        # a gap: real loss, or a noise frame
+
+    # -- lines --------------------------------------------------------------------------
+    def _classify(self, text: str) -> tuple[str, str]:
+        try:
+            body = split_checksum(text)
+        except ChecksumError:
+            self.badlines += 1
+            if "labkit-fw" in text and "boot" in text:
+                return ("banner", text)           # a reset, even with a spoilt banner
+            return ("badline", text)
+        if BANNER_RE.match(body):
+            return ("banner", body)
+        return ("line", body)
 
     def _finish_line(self) -> tuple[str, str]:
         raw = bytes(self._line)
         self._line.clear()
         text = raw.decode("ascii", errors="replace").rstrip("\r")
-        if BANNER_RE.match(text):
-            return ("banner", text)
-        if is_reply(text) or text.startswith("#"):
-            return ("line", text)
+        if is_reply(text.split("*")[0] if "*" in text else text) or text.startswith("#"):
+            return self._classify(text)
         m = _LINE_START.search(text)
         if m is not None:
             self.garbage += 1
-            rest = text[m.start():]
-            return ("banner", rest) if BANNER_RE.match(rest) else ("line", rest)
+            return self._classify(text[m.start():])
         if text:
             self.garbage += 1
         return ("garbage", text)

@@ -10,8 +10,8 @@
 typedef uint_least8_t uint8_t;
 #endif
 
-#define LK_FW_VERSION "1.0.0"
-#define LK_PROTO_VERSION 1
+#define LK_FW_VERSION "2.0.0"
+#define LK_PROTO_VERSION 2
 
 #define LK_MAX_SOS 4   /* second-order sections */
 #define LK_MAX_RST 8   /* max degree of R, S, T */

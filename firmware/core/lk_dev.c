@@ -1,4 +1,6 @@
-/* labkit firmware core: command handler, watchdog and stream (see lk_dev.h, PROTOCOL.md). */
+/* labkit firmware core: command handler, watchdog and stream (see lk_dev.h, PROTOCOL.md).
+ * Protocol 2: every line in both directions ends in "*HH" (CRC-8 of the text, upper-case
+ * hex); COMMIT echoes the CRC-16 of the vector it committed; frames carry a 16-bit seq. */
 #include "lk_dev.h"
 
 #include <stdlib.h>
@@ -20,9 +22,12 @@ typedef struct {
  * time, so one static buffer serves them all (on the AVR, RAM for the stack matters more) */
 static lk_out txt;
 
+/* room kept at the end of every line for its checksum "*HH" and the '\n' */
+#define LK_OUT_MAX ((uint8_t)(sizeof txt.b - 4u))
+
 static void out_s(lk_out *o, const char *s)
 {
-    while (*s && o->n < sizeof o->b - 1u)
+    while (*s && o->n < LK_OUT_MAX)
         o->b[o->n++] = *s++;
 }
 
@@ -32,7 +37,7 @@ static void out_s(lk_out *o, const char *s)
 static void out_p(lk_out *o, const char *s)
 {
     unsigned char ch;
-    while ((ch = LK_RD8(s)) != 0 && o->n < sizeof o->b - 1u) {
+    while ((ch = LK_RD8(s)) != 0 && o->n < LK_OUT_MAX) {
         o->b[o->n++] = (char)ch;
         s++;
     }
@@ -46,12 +51,27 @@ static void out_u(lk_out *o, uint32_t v)
         t[k++] = (char)('0' + (v % 10u));
         v /= 10u;
     } while (v && k < sizeof t);
-    while (k && o->n < sizeof o->b - 1u)
+    while (k && o->n < LK_OUT_MAX)
         o->b[o->n++] = t[--k];
 }
 
+static const char hexdig[] = "0123456789ABCDEF";
+
+static void out_hex16(lk_out *o, uint16_t v)
+{
+    int i;
+    for (i = 12; i >= 0; i -= 4)
+        if (o->n < LK_OUT_MAX)
+            o->b[o->n++] = hexdig[(v >> i) & 0xFu];
+}
+
+/* the line's checksum and terminator, then into the TX ring */
 static void send(lk_dev *d, lk_out *o)
 {
+    uint8_t c = lk_crc8_str(o->b, o->n);
+    o->b[o->n++] = '*';
+    o->b[o->n++] = hexdig[(c >> 4) & 0xFu];
+    o->b[o->n++] = hexdig[c & 0xFu];
     o->b[o->n++] = '\n';
     while (!lk_tx_put_line(&d->tx, o->b, o->n)) {
         /* the UART interrupt drains the ring; only a huge burst of replies waits here */
@@ -131,7 +151,7 @@ static void out_x(lk_out *o, float f)
     b.f = f;
     out_p(o, F("0x"));
     for (i = 28; i >= 0; i -= 4)
-        if (o->n < sizeof o->b - 1u)
+        if (o->n < LK_OUT_MAX)
             o->b[o->n++] = hx[(b.u >> i) & 0xFu];
 }
 
@@ -182,6 +202,8 @@ void lk_dev_init(lk_dev *d, const lk_board *b, const lk_defaults *defs,
         lk_ctrl_init(&d->slot[0], defs->type, d->shadow, defs->nparams) == LK_COEF_OK) {
         d->active = 0;
         d->have_coef = 1;
+        d->slot_crc[0] = lk_crc16_floats(d->shadow, defs->nparams);
+        d->slot_n[0] = defs->nparams;
         d->mode = defs->type;
     }
 }
@@ -264,10 +286,23 @@ static int cmd_commit(lk_dev *d, const char *name)
     default:
         return err(d, F("BADCOEF"), F("bad option value")), 0;
     }
+    d->slot_crc[staging] = lk_crc16_floats(d->shadow, len);
+    d->slot_n[staging] = len;
     /* the swap: one byte, read once per sample by the control ISR */
     d->active = staging;
     d->have_coef = 1;
-    reply2(d, F("OK COMMIT"), name);
+    /* the echo: what was committed, for the host to compare with what it sent */
+    {
+        lk_out *o = &txt;
+        o->n = 0;
+        out_p(o, F("OK COMMIT "));
+        out_s(o, lk_type_name((uint8_t)type));
+        out_p(o, F(" n="));
+        out_u(o, len);
+        out_p(o, F(" crc="));
+        out_hex16(o, d->slot_crc[staging]);
+        send(d, o);
+    }
     return 1;
 }
 
@@ -307,12 +342,14 @@ static int cmd_selftest(lk_dev *d)
 static void cmd_status(lk_dev *d)
 {
     lk_out *o = &txt;
-    uint8_t state, mode, fault, seq;
-    uint16_t wd, ovr;
+    uint8_t state, mode, fault, act, have;
+    uint16_t wd, ovr, seq;
     LK_CRIT_BEGIN();
     state = d->state; mode = d->mode; fault = d->fault; seq = d->seq;
     wd = d->wd_ms; ovr = d->ovr;
     LK_CRIT_END();
+    act = d->active; /* written by the main loop only (COMMIT) */
+    have = d->have_coef;
     o->n = 0;
     out_p(o, F("OK STATUS state="));
     out_s(o, state_names[state]);
@@ -326,6 +363,17 @@ static void cmd_status(lk_dev *d)
     out_u(o, seq);
     out_p(o, F(" ovr="));
     out_u(o, ovr);
+    /* the committed controller: type, length and CRC-16 of its vector (PROTOCOL.md s. 1) */
+    out_p(o, F(" coef="));
+    if (have) {
+        out_s(o, lk_type_name(d->slot[act].type));
+        out_p(o, F(" n="));
+        out_u(o, d->slot_n[act]);
+        out_p(o, F(" crc="));
+        out_hex16(o, d->slot_crc[act]);
+    } else {
+        out_p(o, F("NONE"));
+    }
     send(d, o);
 }
 
@@ -461,8 +509,17 @@ static int dispatch(lk_dev *d, char **tok, uint8_t nt)
 void lk_dev_command(lk_dev *d, char *line)
 {
     char *tok[MAXTOK];
-    uint8_t nt = 0;
+    uint8_t nt = 0, textlen = 0;
     char *p = line;
+    /* the checksum first: a line that does not carry its own is never acted on (one
+     * exception, read-only: a bare "VER?", so a terminal or an older host can identify
+     * the board) */
+    if (lk_line_check(line, (uint8_t)strlen(line), &textlen)) {
+        line[textlen] = '\0';
+    } else if (!LK_STREQ(line, "VER?")) {
+        err(d, F("CRC"), F("bad or missing checksum (TEXT*HH, HH = CRC-8 of TEXT)"));
+        return;
+    }
     for (; *p; p++)
         if ((unsigned char)*p < 0x20u || (unsigned char)*p > 0x7Eu) {
             err(d, F("SYNTAX"), F("non-printable byte"));
@@ -541,12 +598,15 @@ float lk_dev_step(lk_dev *d, float y)
     if (d->state != LK_RUN)
         return u;
     if (d->first_step) {
-        d->tick0 = t;
         d->last_tick = (uint8_t)((t - 1u) & 0xFFu);
+        d->seq_step = 0xFFFFu; /* the first step is period 0 */
         d->first_step = 0;
     }
-    d->seq_step = (uint8_t)((t - d->tick0) & 0xFFu);
-    d->wd_ticks += (uint8_t)((t - d->last_tick) & 0xFFu); /* periods, skipped ones included */
+    {
+        uint8_t dt = (uint8_t)((t - d->last_tick) & 0xFFu); /* periods, skipped ones included */
+        d->seq_step = (uint16_t)((d->seq_step + dt) & 0xFFFFu);
+        d->wd_ticks += dt;
+    }
     d->last_tick = t;
     if (d->wd_ticks > d->wd_limit) {
         d->state = LK_SAFE;
@@ -579,7 +639,7 @@ void lk_dev_post(lk_dev *d, float u_applied)
         return;
     lk_frame_encode(f, d->seq_step, d->r_step, d->y_step, u_applied);
     /* a dropped frame or a skipped period leaves a gap in seq: the host counts it as lost */
-    d->seq = (uint8_t)((d->seq_step + 1u) & 0xFFu);
+    d->seq = (uint16_t)((d->seq_step + 1u) & 0xFFFFu);
     lk_tx_put_frame(&d->tx, f);
     if (d->kick)
         d->kick(d->kick_arg);

@@ -12,6 +12,68 @@ uint8_t lk_crc8(const uint8_t *p, uint8_t n)
     return crc;
 }
 
+uint8_t lk_crc8_str(const char *s, uint8_t n)
+{
+    return lk_crc8((const uint8_t *)s, n);
+}
+
+static uint16_t crc16_byte(uint16_t crc, uint8_t b)
+{
+    uint8_t k;
+    crc = (uint16_t)((crc ^ ((uint16_t)(b & 0xFFu) << 8)) & 0xFFFFu);
+    for (k = 0; k < 8; k++)
+        crc = (uint16_t)(((crc & 0x8000u) ? (((unsigned)crc << 1) ^ 0x1021u) : ((unsigned)crc << 1)) & 0xFFFFu);
+    return crc;
+}
+
+uint16_t lk_crc16(const uint8_t *p, uint16_t n)
+{
+    uint16_t crc = 0xFFFFu, i;
+    for (i = 0; i < n; i++)
+        crc = crc16_byte(crc, p[i]);
+    return crc;
+}
+
+uint16_t lk_crc16_floats(const float *v, uint16_t n)
+{
+    union {
+        float f;
+        uint32_t u;
+    } b;
+    uint16_t crc = 0xFFFFu, i;
+    uint8_t k;
+    for (i = 0; i < n; i++) {
+        b.f = v[i];
+        for (k = 0; k < 32; k += 8)
+            crc = crc16_byte(crc, (uint8_t)((b.u >> k) & 0xFFu));
+    }
+    return crc;
+}
+
+static int hexval(char c)
+{
+    if (c >= '0' && c <= '9')
+        return c - '0';
+    if (c >= 'A' && c <= 'F')
+        return c - 'A' + 10;
+    return -1; /* upper case only: one spelling per checksum */
+}
+
+int lk_line_check(const char *line, uint8_t len, uint8_t *textlen)
+{
+    int hi, lo;
+    if (len < 3 || line[len - 3] != '*')
+        return 0;
+    hi = hexval(line[len - 2]);
+    lo = hexval(line[len - 1]);
+    if (hi < 0 || lo < 0)
+        return 0;
+    if (lk_crc8_str(line, (uint8_t)(len - 3u)) != (uint8_t)(hi * 16 + lo))
+        return 0;
+    *textlen = (uint8_t)(len - 3u);
+    return 1;
+}
+
 int16_t lk_millivolts(float v)
 {
     float x = v * 1000.0f;
@@ -31,14 +93,15 @@ static void put16(uint8_t *p, int16_t v)
     p[1] = (uint8_t)(u >> 8);
 }
 
-void lk_frame_encode(uint8_t out[LK_FRAME_LEN], uint8_t seq, float r, float y, float u)
+void lk_frame_encode(uint8_t out[LK_FRAME_LEN], uint16_t seq, float r, float y, float u)
 {
     out[0] = LK_FRAME_SYNC;
-    out[1] = seq;
-    put16(out + 2, lk_millivolts(r));
-    put16(out + 4, lk_millivolts(y));
-    put16(out + 6, lk_millivolts(u));
-    out[8] = lk_crc8(out + 1, 7);
+    out[1] = (uint8_t)(seq & 0xFFu);
+    out[2] = (uint8_t)((seq >> 8) & 0xFFu);
+    put16(out + 3, lk_millivolts(r));
+    put16(out + 5, lk_millivolts(y));
+    put16(out + 7, lk_millivolts(u));
+    out[9] = lk_crc8(out + 1, 8);
 }
 
 void lk_tx_init(lk_tx *t)

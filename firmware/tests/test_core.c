@@ -207,29 +207,42 @@ static void test_guard(void)
 /* ------------------------------------------------------------------ link ----------- */
 static void test_link(void)
 {
-    uint8_t f[9], s[7] = {'1', '2', '3', '4', '5', '6', '7'};
+    uint8_t f[LK_FRAME_LEN], tl = 0;
     lk_tx t;
     int k, b, seen_line = 0, bad = 0;
+    float one = 1.0f;
     CHECK(lk_crc8((const uint8_t *)"123456789", 9) == 0xF4, "CRC-8/0x07 check value");
-    (void)s;
-    lk_frame_encode(f, 7, 1.5f, -0.25f, 40.0f);
-    CHECK(f[0] == 0xA5 && f[1] == 7, "frame head");
-    CHECK(f[2] == (1500 & 0xFF) && f[3] == (1500 >> 8), "r LE");
-    CHECK((int16_t)(f[4] | (f[5] << 8)) == -250, "y LE negative");
-    CHECK((int16_t)(f[6] | (f[7] << 8)) == 32767, "u saturates");
-    CHECK(f[8] == lk_crc8(f + 1, 7), "frame crc");
+    CHECK(lk_crc16((const uint8_t *)"123456789", 9) == 0x29B1, "CRC-16/CCITT-FALSE check value");
+    /* 1.0f = 0x3F800000, bytes LSB first: 00 00 80 3F */
+    {
+        const uint8_t b1[4] = {0x00, 0x80 - 0x80, 0x80, 0x3F};
+        CHECK(lk_crc16_floats(&one, 1) == lk_crc16(b1, 4), "float CRC over LE bytes");
+    }
+    /* the line checksum (values of the Python reference, labkit.protocol.crc8) */
+    CHECK(lk_crc8_str("PING", 4) == 0x1F && lk_crc8_str("START", 5) == 0x98, "line CRC-8");
+    CHECK(lk_line_check("PING*1F", 7, &tl) && tl == 4, "PING*1F holds");
+    CHECK(!lk_line_check("PING*1E", 7, &tl), "wrong checksum refused");
+    CHECK(!lk_line_check("PING*1f", 7, &tl), "lower-case hex refused (one spelling)");
+    CHECK(!lk_line_check("PING", 4, &tl) && !lk_line_check("*", 1, &tl) &&
+              !lk_line_check("PING*1F ", 8, &tl), "no checksum at the end");
+    lk_frame_encode(f, 0x1234, 1.5f, -0.25f, 40.0f);
+    CHECK(f[0] == 0xA5 && f[1] == 0x34 && f[2] == 0x12, "frame head, 16-bit seq LE");
+    CHECK(f[3] == (1500 & 0xFF) && f[4] == (1500 >> 8), "r LE");
+    CHECK((int16_t)(f[5] | (f[6] << 8)) == -250, "y LE negative");
+    CHECK((int16_t)(f[7] | (f[8] << 8)) == 32767, "u saturates");
+    CHECK(f[9] == lk_crc8(f + 1, 8), "frame crc");
     CHECK(lk_millivolts(0.0015f) == 2 && lk_millivolts(-0.0015f) == -2, "mV rounding");
     /* scheduler: a line queued while frames flow is sent whole, between frames */
     lk_tx_init(&t);
     lk_tx_put_frame(&t, f);
     lk_tx_put_line(&t, "OK PING\n", 8);
     lk_tx_put_frame(&t, f);
-    for (k = 0; k < 9; k++)
+    for (k = 0; k < (int)LK_FRAME_LEN; k++)
         bad |= lk_tx_next(&t) != f[k];
     CHECK(!bad, "first frame whole");
     b = lk_tx_next(&t);
     CHECK(b == 0xA5, "frames first, got %d", b);
-    for (k = 1; k < 9; k++)
+    for (k = 1; k < (int)LK_FRAME_LEN; k++)
         lk_tx_next(&t);
     for (k = 0; k < 8; k++) {
         b = lk_tx_next(&t);
@@ -242,7 +255,7 @@ static void test_link(void)
     lk_tx_init(&t);
     for (k = 0; k < 20; k++)
         lk_tx_put_frame(&t, f);
-    CHECK(t.dropped == 20 - (LK_TXQ_FRAME - 1) / 9, "dropped %u", (unsigned)t.dropped);
+    CHECK(t.dropped == 20 - (LK_TXQ_FRAME - 1) / LK_FRAME_LEN, "dropped %u", (unsigned)t.dropped);
 }
 
 /* ------------------------------------------------------------------ device --------- */
@@ -259,17 +272,19 @@ static void host_kick(void *arg)
             outbuf[outn++] = (char)b;
 }
 
-/* Send a line, return the ASCII reply (frames skipped). */
-static const char *cmd(const char *s)
+/* Send raw bytes, return the ASCII reply (frames skipped) without its checksum, or
+ * "<BAD CHECKSUM ...>" when the reply's own checksum does not hold. */
+static const char *raw(const char *s, size_t len)
 {
     static char line[256];
     size_t i, n = 0;
+    uint8_t tl = 0;
     outn = 0;
-    for (; *s; s++)
-        lk_dev_rx(&dev, (uint8_t)*s);
+    for (i = 0; i < len; i++)
+        lk_dev_rx(&dev, (uint8_t)s[i]);
     for (i = 0; i < outn; i++) {
         if ((uint8_t)outbuf[i] == 0xA5) {
-            i += 8;
+            i += LK_FRAME_LEN - 1u;
             continue;
         }
         if (outbuf[i] == '\n')
@@ -278,7 +293,35 @@ static const char *cmd(const char *s)
             line[n++] = outbuf[i];
     }
     line[n] = '\0';
+    if (!lk_line_check(line, (uint8_t)n, &tl)) {
+        static char bad[300];
+        snprintf(bad, sizeof bad, "<BAD CHECKSUM %s>", line);
+        return bad;
+    }
+    line[tl] = '\0';
     return line;
+}
+
+/* the line s ("TEXT\n" or "TEXT\r\n") with its checksum: "TEXT*HH\n" */
+static const char *with_crc(const char *s)
+{
+    static char b[256];
+    static const char hx[] = "0123456789ABCDEF";
+    size_t n = strcspn(s, "\r\n");
+    uint8_t c = lk_crc8_str(s, (uint8_t)n);
+    memcpy(b, s, n);
+    b[n] = '*';
+    b[n + 1] = hx[c >> 4];
+    b[n + 2] = hx[c & 15];
+    snprintf(b + n + 3, sizeof b - n - 3, "%s", s + n);
+    return b;
+}
+
+/* Send a command line with its checksum, return the reply. */
+static const char *cmd(const char *s)
+{
+    const char *l = with_crc(s);
+    return raw(l, strlen(l));
 }
 
 /* one control period: the timer tick, then the step */
@@ -290,22 +333,27 @@ static float tstep(float y)
 
 static const lk_board host_board = {"host", 1000, "10,0,5", "8,0,5", 0.0f, 5.0f, 0.0f};
 
-static int frames_in(const char *buf, size_t n, int *lost, int *crcbad, uint8_t *lastseq)
+static unsigned seq16(const char *f)
+{
+    return (unsigned)(uint8_t)f[1] | (unsigned)(uint8_t)f[2] << 8;
+}
+
+static int frames_in(const char *buf, size_t n, int *lost, int *crcbad, unsigned *lastseq)
 {
     size_t i;
     int nf = 0;
-    for (i = 0; i + 9 <= n; i++) {
+    for (i = 0; i + LK_FRAME_LEN <= n; i++) {
         if ((uint8_t)buf[i] != 0xA5)
             continue;
-        if (lk_crc8((const uint8_t *)buf + i + 1, 7) != (uint8_t)buf[i + 8]) {
+        if (lk_crc8((const uint8_t *)buf + i + 1, 8) != (uint8_t)buf[i + 9]) {
             (*crcbad)++;
             continue;
         }
-        if (nf && (uint8_t)buf[i + 1] != (uint8_t)(*lastseq + 1))
+        if (nf && seq16(buf + i) != ((*lastseq + 1u) & 0xFFFFu))
             (*lost)++;
-        *lastseq = (uint8_t)buf[i + 1];
+        *lastseq = seq16(buf + i);
         nf++;
-        i += 8;
+        i += LK_FRAME_LEN - 1u;
     }
     return nf;
 }
@@ -316,16 +364,28 @@ static void test_device(void)
     const lk_defaults defs = {LK_PID, pid, 8, 0, 0, 0, 0, 0};
     char line[128];
     int k, lost = 0, crcbad = 0;
-    uint8_t last = 0;
+    unsigned last = 0;
     float u;
+    char want[128];
     lk_dev_init(&dev, &host_board, &defs, host_kick, 0);
     outn = 0;
     lk_dev_boot(&dev);
-    CHECK(strncmp(outbuf, "# labkit-fw 1.0.0 proto=1 boot\n", outn) == 0, "banner");
-    CHECK_STR(cmd("VER?\n"), "OK VER fw=1.0.0 proto=1 target=host rate=1000 adc=10,0,5 pwm=8,0,5");
-    CHECK_STR(cmd("STATUS?\r\n"),
-              "OK STATUS state=IDLE mode=PID fault=NONE wd=1000 seq=0 ovr=0");
+    outbuf[outn] = 0;
+    CHECK_STR(outbuf, with_crc("# labkit-fw 2.0.0 proto=2 boot\n"));
+    CHECK_STR(cmd("VER?\n"), "OK VER fw=2.0.0 proto=2 target=host rate=1000 adc=10,0,5 pwm=8,0,5");
+    /* a bare VER? (no checksum) is the one line answered without one: read-only */
+    CHECK_STR(raw("VER?\n", 5), "OK VER fw=2.0.0 proto=2 target=host rate=1000 adc=10,0,5 pwm=8,0,5");
+    snprintf(want, sizeof want,
+             "OK STATUS state=IDLE mode=PID fault=NONE wd=1000 seq=0 ovr=0 coef=PID n=8 crc=%04X",
+             (unsigned)lk_crc16_floats(pid, 8));
+    CHECK_STR(cmd("STATUS?\r\n"), want);
     CHECK_STR(cmd("PING\n"), "OK PING");
+    /* protocol 2: a line without its checksum, or with a wrong one, is refused */
+    CHECK_STR(raw("PING\n", 5), "ERR CRC bad or missing checksum (TEXT*HH, HH = CRC-8 of TEXT)");
+    CHECK_STR(raw("REF 2*00\n", 9), "ERR CRC bad or missing checksum (TEXT*HH, HH = CRC-8 of TEXT)");
+    CHECK(dev.ref == 0.0f, "REF with a wrong checksum not acted on");
+    CHECK_STR(raw("START\n", 6), "ERR CRC bad or missing checksum (TEXT*HH, HH = CRC-8 of TEXT)");
+    CHECK(dev.state == LK_IDLE, "START without a checksum not acted on");
     /* garbage, truncated and malformed commands: ERR and nothing acted on */
     CHECK_STR(cmd("\x01\xA5zz\n"), "ERR SYNTAX non-printable byte");
     CHECK_STR(cmd("FOO 1\n"), "ERR UNKNOWN unknown command");
@@ -341,12 +401,13 @@ static void test_device(void)
     line[100] = '\n';
     line[101] = 0;
     CHECK_STR(cmd(line), "ERR TOOLONG line longer than 96 characters");
-    memset(line, ' ', 95);
-    memcpy(line + 91, "PING", 4);
-    line[95] = '\n';
-    line[96] = 0;
-    CHECK_STR(cmd(line), "OK PING"); /* exactly 96 characters with the '\n' */
-    CHECK_STR(cmd("STATUS?\n"), "OK STATUS state=IDLE mode=PID fault=NONE wd=1000 seq=0 ovr=0");
+    memset(line, ' ', 92);
+    memcpy(line + 88, "PING", 4);
+    line[92] = '\n';
+    line[93] = 0;
+    CHECK(strlen(with_crc(line)) == 96, "96 characters");
+    CHECK_STR(cmd(line), "OK PING"); /* exactly 96 characters with "*HH" and the '\n' */
+    CHECK_STR(cmd("STATUS?\n"), want);
     /* unstable coefficients refused; the active controller is unchanged */
     CHECK_STR(cmd("P 0 1 0.5 1.0 0 0 0 5 1\n"), "OK P 0 8");
     CHECK_STR(cmd("COMMIT PID\n"), "ERR BADCOEF unstable");
@@ -360,7 +421,13 @@ static void test_device(void)
     CHECK_STR(cmd("COMMIT SOS\n"), "ERR BADCOEF values missing");
     CHECK_STR(cmd("P 0 1 2 1 0 0 -1 0\n"), "OK P 0 7");
     CHECK_STR(cmd("P 7 -1 1\n"), "OK P 7 2");
-    CHECK_STR(cmd("COMMIT SOS\n"), "OK COMMIT SOS");
+    {
+        /* the echo: n and the CRC-16 of exactly the values written */
+        const float sos[9] = {1, 2, 1, 0, 0, -1, 0, -1, 1};
+        snprintf(want, sizeof want, "OK COMMIT SOS n=9 crc=%04X",
+                 (unsigned)lk_crc16_floats(sos, 9));
+        CHECK_STR(cmd("COMMIT SOS\n"), want);
+    }
     CHECK_STR(cmd("START\n"), "ERR STATE no PID coefficients: P + COMMIT first");
     CHECK_STR(cmd("MODE SOS\n"), "OK MODE SOS");
     CHECK_STR(cmd("REF 1\n"), "OK REF");
@@ -375,11 +442,11 @@ static void test_device(void)
     }
     CHECK(frames_in(outbuf, outn, &lost, &crcbad, &last) == 300, "300 frames");
     CHECK(lost == 0 && crcbad == 0, "lost %d crc %d", lost, crcbad);
-    CHECK((int16_t)((uint8_t)outbuf[6] | ((uint8_t)outbuf[7] << 8)) == 1000, "u of frame 0 = 1 V");
-    CHECK(last == (uint8_t)299, "seq wraps");
+    CHECK((int16_t)((uint8_t)outbuf[7] | ((uint8_t)outbuf[8] << 8)) == 1000, "u of frame 0 = 1 V");
+    CHECK(seq16(outbuf) == 0 && last == 299, "16-bit seq from 0 at START: %u", last);
     /* a swap while RUN: same type, new coefficients used from the next sample */
     CHECK_STR(cmd("P 0 1 0.5 1 0 0 -1 0 -1 1\n"), "OK P 0 9");
-    CHECK_STR(cmd("COMMIT SOS\n"), "OK COMMIT SOS");
+    CHECK(strncmp(cmd("COMMIT SOS\n"), "OK COMMIT SOS n=9 crc=", 22) == 0, "swap while RUN");
     u = tstep(0.5f);
     CHECK_F(u, 0.25f);
     lk_dev_post(&dev, u);
@@ -389,8 +456,8 @@ static void test_device(void)
     lk_dev_overrun(&dev);
     outn = 0;
     lk_dev_post(&dev, tstep(0.5f));
-    CHECK(outn == 9 && (uint8_t)outbuf[0] == 0xA5 && (uint8_t)outbuf[1] == (uint8_t)302,
-          "seq after a skipped period %u", (unsigned)(uint8_t)outbuf[1]);
+    CHECK(outn == LK_FRAME_LEN && (uint8_t)outbuf[0] == 0xA5 && seq16(outbuf) == 302,
+          "seq after a skipped period %u", seq16(outbuf));
     /* watchdog: default 1000 ms = 1000 ticks at 1 kHz without a valid command */
     CHECK_STR(cmd("WD 100\n"), "OK WD 100");
     for (k = 0; k < 100; k++)
@@ -403,15 +470,22 @@ static void test_device(void)
     outn = 0;
     lk_dev_poll(&dev);
     outbuf[outn] = 0;
-    CHECK_STR(outbuf, "# FAULT WATCHDOG\n");
-    CHECK_STR(cmd("STATUS?\n"),
-              "OK STATUS state=SAFE mode=SOS fault=WATCHDOG wd=100 seq=147 ovr=1");
-    CHECK_STR(cmd("START\n"), "ERR STATE in SAFE: CLEAR the fault first");
-    CHECK_STR(cmd("CLEAR\n"), "OK CLEAR");
-    CHECK_STR(cmd("STATUS?\n"), "OK STATUS state=IDLE mode=SOS fault=NONE wd=100 seq=147 ovr=1");
+    CHECK_STR(outbuf, with_crc("# FAULT WATCHDOG\n"));
+    {
+        const float sos[9] = {1, 0.5f, 1, 0, 0, -1, 0, -1, 1};
+        unsigned c = lk_crc16_floats(sos, 9);
+        snprintf(want, sizeof want,
+                 "OK STATUS state=SAFE mode=SOS fault=WATCHDOG wd=100 seq=403 ovr=1 coef=SOS n=9 crc=%04X", c);
+        CHECK_STR(cmd("STATUS?\n"), want);
+        CHECK_STR(cmd("START\n"), "ERR STATE in SAFE: CLEAR the fault first");
+        CHECK_STR(cmd("CLEAR\n"), "OK CLEAR");
+        snprintf(want, sizeof want,
+                 "OK STATUS state=IDLE mode=SOS fault=NONE wd=100 seq=403 ovr=1 coef=SOS n=9 crc=%04X", c);
+        CHECK_STR(cmd("STATUS?\n"), want);
+    }
     /* the NaN guard: a huge gain overflows to Inf -> SAFE, fault NAN */
     CHECK_STR(cmd("P 0 1 3e38 1 0 0 -1 0 -1 1\n"), "OK P 0 9");
-    CHECK_STR(cmd("COMMIT SOS\n"), "OK COMMIT SOS");
+    CHECK(strncmp(cmd("COMMIT SOS\n"), "OK COMMIT SOS n=9", 17) == 0, "commit 3e38");
     CHECK_STR(cmd("REF 4\n"), "OK REF");
     CHECK_STR(cmd("START\n"), "OK START");
     u = tstep(0.0f);
@@ -420,7 +494,7 @@ static void test_device(void)
     outn = 0;
     lk_dev_poll(&dev);
     outbuf[outn] = 0;
-    CHECK_STR(outbuf, "# FAULT NAN\n");
+    CHECK_STR(outbuf, with_crc("# FAULT NAN\n"));
     CHECK_STR(cmd("CLEAR\n"), "OK CLEAR");
     /* OPEN mode: U is clamped to the actuator range */
     CHECK_STR(cmd("MODE OPEN\n"), "OK MODE OPEN");
@@ -430,6 +504,76 @@ static void test_device(void)
     CHECK_STR(cmd("STOP\n"), "OK STOP");
     CHECK_F(tstep(0.0f), 0.0f);
     CHECK_STR(cmd("SELFTEST\n"), "ERR SELFTEST no valid controller and golden vector in labkit_params.h");
+}
+
+/* Every single-bit flip of every bit of a command line (its checksum and '\n' included):
+ * the line is refused, or what the device holds afterwards is exactly what was sent. */
+static void test_bit_flips(void)
+{
+    static const float pid[8] = {0.333499998f, 0.000794047606f, 0.600000024f, 2.66799998f,
+                                 0.0f, 0.0f, 5.0f, 1.0f};
+    static const float dflt[8] = {1, 0.5f, 0, 0, 0, 0, 5, 1};
+    const lk_defaults defs = {LK_PID, dflt, 8, 0, 0, 0, 0, 0};
+    static const char *const lines[] = {
+        "P 0 0.333499998 0.000794047606 0.600000024 2.66799998 0 0 5 1\n",
+        "COMMIT PID\n", "REF 1.5\n", "U 2.5\n", "WD 500\n"};
+    uint16_t want_crc = lk_crc16_floats(pid, 8);
+    unsigned li, bit, flips = 0, refused = 0, exact = 0, wrong = 0, bits = 0;
+    char buf[128];
+    for (li = 0; li < sizeof lines / sizeof lines[0]; li++) {
+        const char *good = with_crc(lines[li]);
+        size_t n = strlen(good);
+        char saved[128];
+        memcpy(saved, good, n + 1);
+        bits += 8u * (unsigned)n;
+        for (bit = 0; bit < 8u * n; bit++) {
+            const char *rep;
+            int acted;
+            memcpy(buf, saved, n + 1);
+            buf[bit / 8] = (char)(buf[bit / 8] ^ (1 << (bit % 8)));
+            lk_dev_init(&dev, &host_board, &defs, host_kick, 0);
+            if (li == 1) /* COMMIT: the vector is uploaded intact first */
+                cmd(lines[0]);
+            rep = raw(buf, n);
+            if (li == 0) /* P: then the (intact) COMMIT */
+                rep = cmd("COMMIT PID\n");
+            else
+                raw("\n", 1); /* the next line boundary, for a flipped terminator */
+            flips++;
+            if (li <= 1) {
+                acted = dev.slot_crc[dev.active] != lk_crc16_floats(dflt, 8);
+                if (acted && dev.slot_crc[dev.active] == want_crc && dev.slot_n[dev.active] == 8 &&
+                    dev.slot[dev.active].type == LK_PID && dev.slot[dev.active].c.pid.kp == pid[0])
+                    exact++;
+                else if (acted)
+                    wrong++;
+                else
+                    refused++;
+            } else {
+                float got = li == 2 ? dev.ref : li == 3 ? dev.uopen : (float)dev.wd_ms;
+                float sent = li == 2 ? 1.5f : li == 3 ? 2.5f : 500.0f;
+                float before = li == 4 ? 1000.0f : 0.0f;
+                if (got == sent)
+                    exact++;
+                else if (got == before)
+                    refused++;
+                else
+                    wrong++;
+            }
+            (void)rep;
+        }
+    }
+    printf("bit flips: %u single-bit flips of P, COMMIT, REF, U, WD lines: %u refused, "
+           "%u committed exactly, %u wrong\n", flips, refused, exact, wrong);
+    CHECK(wrong == 0 && flips == bits && refused + exact == flips,
+          "%u flips changed what the device holds", wrong);
+    /* and the intact lines are acted on (the test can see a change) */
+    lk_dev_init(&dev, &host_board, &defs, host_kick, 0);
+    cmd(lines[0]);
+    CHECK(strncmp(cmd(lines[1]), "OK COMMIT PID n=8 crc=", 22) == 0 &&
+              dev.slot_crc[dev.active] == want_crc, "intact P + COMMIT commit the vector");
+    CHECK_STR(cmd(lines[2]), "OK REF");
+    CHECK(dev.ref == 1.5f, "intact REF");
 }
 
 int main(void)
@@ -443,6 +587,7 @@ int main(void)
     test_guard();
     test_link();
     test_device();
+    test_bit_flips();
     golden = test_golden();
     printf("core: %d checks, golden vectors: %d\n", lk_test_pass + lk_test_fail, golden);
     printf("%d passed, %d failed\n", lk_test_pass, lk_test_fail);

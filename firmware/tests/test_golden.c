@@ -60,9 +60,15 @@ int test_golden(void)
               table[i].name, bad, g->gn, first_bad);
         lk_dev_init(&gdev, &board, g, gkick, 0);
         gn = 0;
-        lk_dev_command(&gdev, strcpy(want, "SELFTEST"));
+        snprintf(want, sizeof want, "SELFTEST*%02X", (unsigned)lk_crc8_str("SELFTEST", 8));
+        lk_dev_command(&gdev, want);
         gout[gn] = 0;
-        snprintf(want, sizeof want, "OK SELFTEST pass n=%u\n", g->gn);
+        {
+            char text[40];
+            int n = snprintf(text, sizeof text, "OK SELFTEST pass n=%u", g->gn);
+            snprintf(want, sizeof want, "%s*%02X\n", text,
+                     (unsigned)lk_crc8_str(text, (uint8_t)n));
+        }
         CHECK_STR(gout, want);
         printf("golden %-16s %2u samples bit-exact: %s\n", table[i].name, g->gn,
                bad ? "NO" : "yes");

@@ -9,9 +9,11 @@
  * from the timer ISR, lk_dev_tick() every period (and lk_dev_overrun() when it cannot start
  * the step because the previous one still runs); from the control ISR,
  * u = lk_dev_step(&dev, y), writes u to the actuator, then lk_dev_post(&dev, u_applied).
- * A frame's seq is its period index since START (mod 256), so a skipped period shows as a
+ * A frame's seq is its period index since START (mod 65536), so a skipped period shows as a
  * lost frame on the host, and the watchdog counts periods, not steps.
- * Protocol: firmware/PROTOCOL.md.
+ * Every command line carries its "*HH" checksum (CRC-8 of the text); a line without a valid
+ * one gets ERR CRC and is never acted on. Every reply carries one too.
+ * Protocol: firmware/PROTOCOL.md (protocol 2).
  */
 #ifndef LK_DEV_H
 #define LK_DEV_H
@@ -54,6 +56,8 @@ typedef struct lk_dev {
     void *kick_arg;
     lk_tx tx;
     lk_ctrl slot[2];         /* active + staging: COMMIT swaps them between samples */
+    uint16_t slot_crc[2];    /* CRC-16 of the vector each slot was built from (the echo) */
+    uint16_t slot_n[2];      /* and its length */
     volatile uint8_t active;
     uint8_t have_coef;       /* slot[active] holds a validated controller */
     float shadow[LK_SHADOW_N];
@@ -65,9 +69,10 @@ typedef struct lk_dev {
     uint32_t wd_limit;       /* ticks */
     uint32_t wd_ticks;
     volatile uint8_t wd_feed;
-    volatile uint8_t seq;    /* seq of the next frame (STATUS?) */
+    volatile uint16_t seq;   /* seq of the next frame (STATUS?) */
     volatile uint8_t tick;   /* control periods, counted by the timer ISR (lk_dev_tick) */
-    uint8_t tick0, last_tick, first_step, seq_step;
+    uint8_t last_tick, first_step;
+    uint16_t seq_step;       /* period index since START (mod 65536) of this step's frame */
     volatile uint16_t ovr;
     volatile uint8_t msg;    /* unsolicited lines requested by the ISR */
     uint8_t running_step;    /* state was RUN at this step: post() sends a frame */

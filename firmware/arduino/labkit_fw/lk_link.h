@@ -1,6 +1,8 @@
-/* labkit firmware core: the serial link (firmware/PROTOCOL.md §2).
+/* labkit firmware core: the serial link (firmware/PROTOCOL.md, protocol 2).
  *
- * - the 9-byte sample frame with its CRC-8 (polynomial 0x07, init 0x00, no reflection);
+ * - the 10-byte sample frame (16-bit seq) with its CRC-8 (polynomial 0x07, init 0x00, no
+ *   reflection); the same CRC-8 is the "*HH" checksum of every ASCII line;
+ * - CRC-16/CCITT-FALSE of a coefficient vector (the COMMIT echo);
  * - the transmit scheduler: frames (produced by the control ISR) and reply lines (produced
  *   by the main loop) sit in two single-producer/single-consumer rings; the UART "data
  *   register empty" handler takes its next byte from lk_tx_next(), which never splits a frame
@@ -19,11 +21,18 @@ extern "C" {
 #endif
 
 #define LK_FRAME_SYNC 0xA5u
-#define LK_FRAME_LEN 9u
+#define LK_FRAME_LEN 10u
 
 uint8_t lk_crc8(const uint8_t *p, uint8_t n);
+uint8_t lk_crc8_str(const char *s, uint8_t n); /* of n characters (the line checksum) */
+uint16_t lk_crc16(const uint8_t *p, uint16_t n); /* CRC-16/CCITT-FALSE, check 0x29B1 */
+/* CRC-16/CCITT-FALSE (0x1021, init 0xFFFF) over the float32 bit patterns of v[0..n),
+ * each sent least significant byte first */
+uint16_t lk_crc16_floats(const float *v, uint16_t n);
+/* "TEXT*HH": 1 and the length of TEXT when the line ends in the right checksum, else 0 */
+int lk_line_check(const char *line, uint8_t len, uint8_t *textlen);
 int16_t lk_millivolts(float v); /* rounded, saturating to int16 */
-void lk_frame_encode(uint8_t out[LK_FRAME_LEN], uint8_t seq, float r, float y, float u);
+void lk_frame_encode(uint8_t out[LK_FRAME_LEN], uint16_t seq, float r, float y, float u);
 
 typedef struct {
     uint8_t fq[LK_TXQ_FRAME];
