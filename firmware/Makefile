@@ -6,8 +6,28 @@
 #   make -C firmware sync     copy firmware/core into the Arduino sketch folder
 #   make -C firmware golden   regenerate the golden headers in tests/golden (labkit export)
 #   make -C firmware size     flash/RAM use of the Arduino ELF
+#   make -C firmware arduino PARAMS=FILE.h
+#                             the sketch built with that generated header instead of
+#                             arduino/labkit_fw/labkit_params.h, into build/params/NAME/
+#                             (NAME: the header's file name without .h; or B=DIR);
+#                             a header exported for another rate stops the build (#error)
 
+# PARAMS: a header path, absolute, relative to the directory make was started from, or to
+# firmware/
+ifdef PARAMS
+PARAMS_H := $(firstword $(wildcard $(filter /%,$(PARAMS)) $(PWD)/$(PARAMS) $(CURDIR)/$(PARAMS)))
+ifeq ($(PARAMS_H),)
+$(error PARAMS=$(PARAMS): no such header (give a path relative to $(PWD), or an absolute one))
+endif
+B        ?= build/params/$(basename $(notdir $(PARAMS_H)))
+PARAMS_DEF := -DLK_PARAMS_FILE='"$(abspath $(PARAMS_H))"'
+# which header the objects in $(B) were built with: a new PARAMS path rebuilds them
+PARAMS_STAMP := $(B)/params-path.txt
+$(shell mkdir -p $(B) && { [ "$$(cat $(PARAMS_STAMP) 2>/dev/null)" = "$(abspath $(PARAMS_H))" ] || echo "$(abspath $(PARAMS_H))" > $(PARAMS_STAMP); })
+else
 B        := build
+PARAMS_DEF :=
+endif
 PYTHON   ?= python3
 CC       ?= gcc
 HOSTCFLAGS := -std=c99 -Wall -Wextra -Werror -ffp-contract=off -O2 -g
@@ -68,9 +88,11 @@ $(SKETCH)/%: core/%
 AVR_OBJ := $(B)/avr/labkit_fw.o $(B)/avr/main_bare.o $(B)/avr/stack_paint.o \
            $(patsubst core/%.c,$(B)/avr/%.o,$(CORE_SRC))
 
-$(B)/avr/labkit_fw.o: $(SKETCH)/labkit_fw.ino $(SKETCH)/board.h $(SKETCH)/labkit_params.h $(SKETCH_CORE)
+SKETCH_PARAMS := $(if $(PARAMS_H),$(PARAMS_H) $(PARAMS_STAMP),$(SKETCH)/labkit_params.h)
+
+$(B)/avr/labkit_fw.o: $(SKETCH)/labkit_fw.ino $(SKETCH)/board.h $(SKETCH_PARAMS) $(SKETCH_CORE)
 	@mkdir -p $(@D)
-	$(AVRCXX) $(AVRFLAGS) -x c++ -I$(SKETCH) -c $< -o $@
+	$(AVRCXX) $(AVRFLAGS) $(PARAMS_DEF) -x c++ -I$(SKETCH) -c $< -o $@
 
 $(B)/avr/main_bare.o: arduino/main_bare.cpp
 	@mkdir -p $(@D)
@@ -112,8 +134,8 @@ $(B)/avr-core/labkit_fw.ino.cpp: $(SKETCH)/labkit_fw.ino
 	@mkdir -p $(@D)
 	{ echo '#include <Arduino.h>'; echo '#line 1 "labkit_fw.ino"'; cat $<; } > $@
 
-$(B)/avr-core/labkit_fw.elf: $(B)/avr-core/labkit_fw.ino.cpp $(SKETCH_CORE) $(SKETCH)/board.h $(SKETCH)/labkit_params.h $(B)/avr-core/core.a
-	$(AVRCXX) -std=gnu++11 $(ACFLAGS) -fno-exceptions -fno-threadsafe-statics -I$(SKETCH) -c $< -o $(B)/avr-core/sketch.o
+$(B)/avr-core/labkit_fw.elf: $(B)/avr-core/labkit_fw.ino.cpp $(SKETCH_CORE) $(SKETCH)/board.h $(SKETCH_PARAMS) $(B)/avr-core/core.a
+	$(AVRCXX) -std=gnu++11 $(ACFLAGS) $(PARAMS_DEF) -fno-exceptions -fno-threadsafe-statics -I$(SKETCH) -c $< -o $(B)/avr-core/sketch.o
 	for f in $(notdir $(CORE_SRC)); do \
 	  $(AVRCC) $(AVRFLAGS) -std=c99 -I$(SKETCH) -c $(SKETCH)/$$f -o $(B)/avr-core/$${f%.c}.o || exit 1; done
 	$(AVRCC) $(AVRLD) $(B)/avr-core/sketch.o $(patsubst core/%.c,$(B)/avr-core/%.o,$(CORE_SRC)) $(B)/avr-core/core.a -lm -o $@
@@ -132,7 +154,15 @@ $(B)/f28335/test_f28335: $(F28_SRC) f28335/board.h f28335/lk_f28335.h f28335/lab
 	@mkdir -p $(@D)
 	$(CC) $(HOSTCFLAGS) -DLK_F28335_HOST -If28335/host -If28335 -Icore f28335/lk_f28335.c f28335/host/test_f28335.c $(CORE_SRC) -lm -o $@
 
-f28335: $(B)/f28335/test_f28335
+# the same control path with a header exported for 20 kHz on a board built for 20 kHz: CPU
+# timer 0 is programmed from the header's LK_RATE_HZ (period 150 MHz / 20 kHz - 1 = 7499)
+F28_RATE_H := tests/golden/rst_sk.h
+$(B)/f28335/test_f28335_rate: $(F28_SRC) f28335/board.h f28335/lk_f28335.h $(F28_RATE_H) f28335/host/DSP2833x_Device.h f28335/host/test_f28335.c $(CORE_SRC) $(CORE_HDR)
+	@mkdir -p $(@D)
+	$(CC) $(HOSTCFLAGS) -DLK_F28335_HOST -DLK_F28_RATE_HZ=20000 -DLK_PARAMS_FILE='"$(abspath $(F28_RATE_H))"' \
+	  -DLK_TEST_EXPECT_PRD=7499ul -If28335/host -If28335 -Icore f28335/lk_f28335.c f28335/host/test_f28335.c $(CORE_SRC) -lm -o $@
+
+f28335: $(B)/f28335/test_f28335 $(B)/f28335/test_f28335_rate
 
 # ---------------------------------------------------------------- simavr harness
 $(B)/sim/lk_sim: sim/lk_sim.c $(CORE_SRC) $(CORE_HDR)

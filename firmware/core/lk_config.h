@@ -33,7 +33,9 @@ typedef uint_least8_t uint8_t;
 #define LK_FLASH_STR(s) PSTR(s)
 #define LK_RD8(p) pgm_read_byte(p)
 #define LK_STREQ(a, lit) (strcmp_P((a), PSTR(lit)) == 0)
+#define LK_FLASH_TABLE PROGMEM /* constant tables read with LK_RD8 */
 #else
+#define LK_FLASH_TABLE
 #define LK_FLASH_STR(s) (s)
 #define LK_RD8(p) (*(const unsigned char *)(p))
 #define LK_STREQ(a, lit) (strcmp((a), (lit)) == 0)

@@ -13,7 +13,11 @@
 
 #define LK_F28_SYSCLK_HZ 150000000ul
 #define LK_F28_LSPCLK_HZ 37500000ul /* SYSCLK / 4 (reset default LOSPCP) */
-#define LK_F28_RATE_HZ 1000u
+/* the control rate this board is built for [Hz]; the header's LK_RATE_HZ must equal it (the
+ * build stops otherwise: lk_f28335.c) and CPU timer 0 is programmed from LK_RATE_HZ */
+#ifndef LK_F28_RATE_HZ
+#define LK_F28_RATE_HZ 1000
+#endif
 #define LK_F28_ADC_VREF 3.0f
 #define LK_F28_ADC_DESC "12,0,3"
 #define LK_F28_PWM_TBPRD 15000u

@@ -1,6 +1,7 @@
 /* labkit firmware on the TMS320F28335: peripherals and ISRs (see lk_f28335.h, board.h).
  *
- * Seed 000 structure: CPU timer 0 at 1 kHz -> software start of ADC SEQ1 (one conversion,
+ * Seed 000 structure: CPU timer 0 at LK_RATE_HZ (the generated header's rate, which must be
+ * the board's LK_F28_RATE_HZ: the build stops otherwise) -> software start of ADC SEQ1 (one conversion,
  * ADCINA2) -> SEQ1 interrupt: y, control step (firmware/core, float32 on the FPU), ePWM1
  * compare written first, then the frame queued; SCI-A sends it from its TX FIFO interrupt.
  */
@@ -8,7 +9,26 @@
 
 #include "board.h"
 #include "lk_f28335.h"
+#ifdef LK_PARAMS_FILE
+#include LK_PARAMS_FILE
+#else
 #include "labkit_params.h"
+#endif
+
+/* A controller designed for another sampling period must not reach this board. */
+#define LK_STR_(x) #x
+#define LK_STR(x) LK_STR_(x)
+#ifndef LK_RATE_HZ
+#error "labkit_params.h does not state LK_RATE_HZ (the rate it was exported for): re-export it with python -m labkit export"
+#elif LK_RATE_HZ != LK_F28_RATE_HZ
+#if defined(__GNUC__)
+#pragma message("labkit_params.h was exported for LK_RATE_HZ = " LK_STR(LK_RATE_HZ) " Hz; this board (board.h LK_F28_RATE_HZ) runs at " LK_STR(LK_F28_RATE_HZ) " Hz")
+#endif
+#error "labkit_params.h: LK_RATE_HZ differs from the board's LK_F28_RATE_HZ (board.h): export the controller for this board's period, or build with -DLK_F28_RATE_HZ=<its rate>"
+#endif
+#if LK_RATE_HZ < 1 || LK_RATE_HZ > 20000
+#error "LK_RATE_HZ: the F28335 target runs 1..20000 Hz (CPU timer 0 at 150 MHz; the control step and the ADC must fit a period)"
+#endif
 
 #ifndef LK_F28_RX_READY
 #define LK_F28_RX_READY() (SciaRegs.SCIFFRX.bit.RXFFST != 0u)
@@ -19,7 +39,7 @@
 
 lk_dev lk_f28_dev;
 
-static const lk_board f28_board = {"f28335", LK_F28_RATE_HZ, LK_F28_ADC_DESC, LK_F28_PWM_DESC,
+static const lk_board f28_board = {"f28335", LK_RATE_HZ, LK_F28_ADC_DESC, LK_F28_PWM_DESC,
                                    0.0f, LK_F28_PWM_VMAX, 0.0f};
 static const lk_defaults f28_defaults = {LK_CTRL_TYPE, LK_PARAMS, LK_PARAMS_N, LK_GOLDEN_R,
                                          LK_GOLDEN_Y, LK_GOLDEN_U, LK_GOLDEN_N, 0};
@@ -74,8 +94,8 @@ void lk_f28_init_peripherals(void)
     SciaRegs.SCIFFRX.all = 0x2044;
     SciaRegs.SCICTL1.all = 0x0023; /* out of reset */
 
-    /* CPU timer 0: period = SYSCLK / rate */
-    CpuTimer0Regs.PRD.all = LK_F28_SYSCLK_HZ / LK_F28_RATE_HZ - 1ul;
+    /* CPU timer 0: period = SYSCLK / LK_RATE_HZ (the header's rate) */
+    CpuTimer0Regs.PRD.all = LK_F28_SYSCLK_HZ / (uint32_t)LK_RATE_HZ - 1ul;
     CpuTimer0Regs.TCR.bit.TIE = 1;
     CpuTimer0Regs.TCR.bit.TSS = 0;
 }

@@ -9,7 +9,9 @@
  *                            the MCU (the firmware reboots: a "device reset" for the host)
  *   lk_sim ELF test  [opts]  C-driven checks in simulated time (handshake, SELFTEST, upload,
  *                            closed-loop step, 10 s stream at 1 kHz, watchdog, garbage,
- *                            unstable coefficients, cycles per control step, stack margin);
+ *                            bit flips of command lines, unstable coefficients, cycles per
+ *                            control step, stack margin), protocol 2 ("*HH" line checksums,
+ *                            10-byte frames with a 16-bit seq);
  *                            prints "METRIC name value unit" lines and "N passed, M failed"
  *
  * Options: --plant FILE (text: "dt <s> n <n> A <n*n> B <n> C <n> D <1>", default the first
@@ -126,9 +128,9 @@ static struct {
     int in_frame, nf;
     char line[256];
     int nl;
-    long frames, lost, corrupt, bytes;
+    long frames, lost, corrupt, bytes, badlines;
     int have_seq;
-    uint8_t seq;
+    uint16_t seq;
     double r, y, u; /* last frame [V] */
 } sp;
 #define NLINES 64
@@ -198,18 +200,19 @@ static void parse_byte(uint8_t b)
         sp.f[sp.nf++] = b;
         if (sp.nf == (int)LK_FRAME_LEN) {
             sp.in_frame = 0;
-            if (lk_crc8(sp.f + 1, 7) != sp.f[8]) {
+            uint16_t seq = (uint16_t)(sp.f[1] | sp.f[2] << 8);
+            if (lk_crc8(sp.f + 1, 8) != sp.f[9]) {
                 sp.corrupt++;
                 return;
             }
-            if (sp.have_seq && sp.f[1] != (uint8_t)(sp.seq + 1))
-                sp.lost += (uint8_t)(sp.f[1] - sp.seq - 1);
+            if (sp.have_seq && seq != (uint16_t)(sp.seq + 1u))
+                sp.lost += (uint16_t)(seq - sp.seq - 1u);
             sp.have_seq = 1;
-            sp.seq = sp.f[1];
+            sp.seq = seq;
             sp.frames++;
-            sp.r = (int16_t)(sp.f[2] | sp.f[3] << 8) / 1000.0;
-            sp.y = (int16_t)(sp.f[4] | sp.f[5] << 8) / 1000.0;
-            sp.u = (int16_t)(sp.f[6] | sp.f[7] << 8) / 1000.0;
+            sp.r = (int16_t)(sp.f[3] | sp.f[4] << 8) / 1000.0;
+            sp.y = (int16_t)(sp.f[5] | sp.f[6] << 8) / 1000.0;
+            sp.u = (int16_t)(sp.f[7] | sp.f[8] << 8) / 1000.0;
         }
         return;
     }
@@ -220,7 +223,17 @@ static void parse_byte(uint8_t b)
         return;
     }
     if (b == '\n') {
+        uint8_t tl = 0;
         sp.line[sp.nl] = 0;
+        /* protocol 2: every line ends in "*HH"; the text is kept, a bad line is marked */
+        if (sp.nl < 256 && lk_line_check(sp.line, (uint8_t)sp.nl, &tl)) {
+            sp.line[tl] = 0;
+        } else {
+            sp.badlines++;
+            memmove(sp.line + 4, sp.line, (size_t)sp.nl + 1u > sizeof sp.line - 4u ? sizeof sp.line - 4u : (size_t)sp.nl + 1u);
+            memcpy(sp.line, "BAD ", 4);
+            sp.line[sizeof sp.line - 1] = 0;
+        }
         push_line(sp.line);
         sp.nl = 0;
     } else if (sp.nl < (int)sizeof sp.line - 1) {
@@ -457,6 +470,17 @@ static void send(const char *s)
     }
 }
 
+/* "TEXT" -> "TEXT*HH\n" (protocol 2) */
+static const char *with_crc(const char *text)
+{
+    static char b[160];
+    uint8_t c = lk_crc8_str(text, (uint8_t)strlen(text));
+    snprintf(b, sizeof b, "%s*%02X\n", text, (unsigned)c);
+    return b;
+}
+
+static void send_cmd(const char *text) { send(with_crc(text)); }
+
 /* Next line that starts with prefix (others are skipped), within timeout [s]; "" if none. */
 static const char *wait_line(const char *prefix, double timeout)
 {
@@ -477,13 +501,18 @@ static const char *wait_line(const char *prefix, double timeout)
     return "";
 }
 
+/* raw bytes (no checksum added), the next line */
+static const char *cmd_raw(const char *bytes)
+{
+    lines_tail = lines_head; /* forget older lines */
+    send(bytes);
+    return wait_line("", 0.1);
+}
+
+/* a command with its checksum, the reply's text */
 static const char *cmd(const char *line)
 {
-    char buf[128];
-    lines_tail = lines_head; /* forget older lines */
-    snprintf(buf, sizeof buf, "%s\n", line);
-    send(buf);
-    return wait_line("", 0.1);
+    return cmd_raw(with_crc(line));
 }
 
 static void upload(const char *type, const float *v, int n)
@@ -492,12 +521,20 @@ static void upload(const char *type, const float *v, int n)
     int i = 0, k;
     while (i < n) {
         int len = snprintf(buf, sizeof buf, "P %d", i);
-        for (k = 0; k < 6 && i < n; k++, i++)
-            len += snprintf(buf + len, sizeof buf - (size_t)len, " %.9g", (double)v[i]);
+        /* hexadecimal floats (C99 %a): exact on the AVR, whose decimal strtod may miss by
+         * one ulp (the COMMIT echo below would catch it) */
+        for (k = 0; k < 5 && i < n; k++, i++)
+            len += snprintf(buf + len, sizeof buf - (size_t)len, " %a", (double)v[i]);
         cmd(buf);
     }
     snprintf(buf, sizeof buf, "COMMIT %s", type);
-    check(strncmp(cmd(buf), "OK COMMIT", 9) == 0, "%s accepted", buf);
+    {
+        const char *l = cmd(buf);
+        char want[64];
+        snprintf(want, sizeof want, "OK COMMIT %s n=%d crc=%04X", type, n,
+                 (unsigned)lk_crc16_floats(v, (uint16_t)n));
+        check(strcmp(l, want) == 0, "%s accepted, echo [%s], want [%s]", buf, l, want);
+    }
 }
 
 static void metric(const char *name, double v, const char *unit)
@@ -571,9 +608,9 @@ static int run_test(double stream_s, long stack_end)
     uint64_t bytes0;
 
     l = wait_line("# labkit-fw", 0.1);
-    check(strcmp(l, "# labkit-fw 1.0.0 proto=1 boot") == 0, "boot banner [%s]", l);
+    check(strcmp(l, "# labkit-fw 2.0.0 proto=2 boot") == 0, "boot banner [%s]", l);
     l = cmd("VER?");
-    check(strcmp(l, "OK VER fw=1.0.0 proto=1 target=avr rate=1000 adc=10,0,5 pwm=8,0,5") == 0,
+    check(strcmp(l, "OK VER fw=2.0.0 proto=2 target=avr rate=1000 adc=10,0,5 pwm=8,0,5") == 0,
           "handshake [%s]", l);
     l = cmd("SELFTEST");
     check(strncmp(l, "OK SELFTEST pass", 16) == 0,
@@ -582,8 +619,12 @@ static int run_test(double stream_s, long stack_end)
     check(strncmp(l, "OK STATUS state=IDLE", 20) == 0, "idle after boot [%s]", l);
 
     /* garbage, truncated and unknown commands: ERR, nothing acted on */
+    l = cmd_raw("\x01\x02garb\xff\xfe" "age\n");
+    check(strncmp(l, "ERR CRC", 7) == 0, "garbage bytes -> [%s]", l);
+    l = cmd_raw("REF 1\n");
+    check(strncmp(l, "ERR CRC", 7) == 0, "a command without its checksum -> [%s]", l);
     l = cmd("\x01\x02garb\xff\xfe" "age");
-    check(strncmp(l, "ERR SYNTAX", 10) == 0, "garbage bytes -> [%s]", l);
+    check(strncmp(l, "ERR SYNTAX", 10) == 0, "non-printable bytes with a valid checksum -> [%s]", l);
     l = cmd("P 0");
     check(strncmp(l, "ERR SYNTAX", 10) == 0, "truncated P -> [%s]", l);
     l = cmd("STA");
@@ -603,6 +644,45 @@ static int run_test(double stream_s, long stack_end)
     l = cmd("COMMIT PID");
     check(strcmp(l, "ERR BADCOEF unstable") == 0, "derivative pole 1.5 refused [%s]", l);
 
+    /* single-bit flips of a P line and of REF (a subset of the bits, every 7th): the AVR
+     * refuses each; what it holds afterwards is unchanged (STATUS coef, REF not acted on) */
+    {
+        char good[128], bad[128], st0[128];
+        size_t n, bit;
+        int refused = 0, tried = 0;
+        upload("PID", pid, 8);
+        snprintf(st0, sizeof st0, "%s", cmd("STATUS?"));
+        snprintf(good, sizeof good, "%s", with_crc("P 0 9.5 0.5 0 0 0 0 5 1"));
+        n = strlen(good);
+        for (bit = 0; bit < 8 * n; bit += 7) {
+            memcpy(bad, good, n + 1);
+            bad[bit / 8] = (char)(bad[bit / 8] ^ (1 << (bit % 8)));
+            l = cmd_raw(bad);
+            if (strncmp(l, "ERR", 3) == 0 || l[0] == 0)
+                refused++;
+            cmd_raw("\n"); /* a line boundary for a flipped terminator */
+            tried++;
+        }
+        l = cmd("COMMIT PID");
+        check(strncmp(l, "ERR BADCOEF", 11) == 0, "nothing of the flipped P lines to commit [%s]", l);
+        l = cmd("STATUS?");
+        check(refused == tried && strcmp(l, st0) == 0,
+              "%d of %d single-bit flips of a P line refused, the committed PI unchanged [%s]",
+              refused, tried, l);
+        snprintf(good, sizeof good, "%s", with_crc("REF 3.5"));
+        n = strlen(good);
+        refused = tried = 0;
+        for (bit = 0; bit < 8 * n; bit++) {
+            memcpy(bad, good, n + 1);
+            bad[bit / 8] = (char)(bad[bit / 8] ^ (1 << (bit % 8)));
+            l = cmd_raw(bad);
+            cmd_raw("\n");
+            refused += strncmp(l, "ERR", 3) == 0 || l[0] == 0;
+            tried++;
+        }
+        check(refused == tried, "%d of %d single-bit flips of REF refused", refused, tried);
+    }
+
     /* closed loop: PI on the simulated plant, step to 1 V, stream */
     upload("PID", pid, 8);
     cmd("WD 1000");
@@ -616,19 +696,20 @@ static int run_test(double stream_s, long stack_end)
     while (now_s() < t_end) {
         if (!run_until(now_s() + 0.2))
             break;
-        send("PING\n"); /* keep-alive, interleaved with the stream */
+        send_cmd("PING"); /* keep-alive, interleaved with the stream */
     }
     frames = sp.frames - f0;
     y_end = sp.y;
-    check(sp.lost == 0 && sp.corrupt == 0 && frames >= (long)(stream_s * 1000) - 2,
-          "stream %.0f s at 1 kHz: %ld frames, %ld lost, %ld corrupt", stream_s, frames,
-          sp.lost, sp.corrupt);
+    check(sp.lost == 0 && sp.corrupt == 0 && sp.badlines == 0 &&
+              frames >= (long)(stream_s * 1000) - 2,
+          "stream %.0f s at 1 kHz: %ld frames, %ld lost, %ld corrupt, %ld bad lines", stream_s,
+          frames, sp.lost, sp.corrupt, sp.badlines);
     check(fabs(y_end - ref) < 0.02, "closed loop settles: y = %.3f V for r = %.3f V", y_end, ref);
     metric("stream_loss_frames", (double)sp.lost, "frames");
     metric("stream_link_utilisation", (double)((uint64_t)sp.bytes - bytes0) * 10.0 / 115200.0 /
                                           stream_s, "fraction");
     lines_tail = lines_head;
-    send("STATUS?\n");
+    send_cmd("STATUS?");
     l = wait_line("OK STATUS", 0.1);
     check(strstr(l, "state=RUN") && strstr(l, "ovr=0"), "no overrun [%s]", l);
 

@@ -55,8 +55,29 @@ else
     echo "[size] FAIL flash $prog / RAM $ram do not fit"; total_f=$((total_f + 1))
 fi
 
-# 5. F28335 control path on the host (stub TI headers)
+# 5. F28335 control path on the host (stub TI headers), with the default header and with a
+#    header exported for 20 kHz (the timer follows LK_RATE_HZ)
 tally f28335 "$("$B/f28335/test_f28335" 2>&1)"
+tally f28335-rate "$("$B/f28335/test_f28335_rate" 2>&1)"
+
+# 5b. a header exported for another rate than the board's stops the build, naming both
+rate_refused() { # $1 = name, $2.. = compiler command; the build must fail with the #error
+    name=$1; shift
+    out=$("$@" 2>&1)
+    if [ $? -ne 0 ] && printf '%s' "$out" | grep -q '#error' &&
+       printf '%s' "$out" | grep -q '20000 Hz' && printf '%s' "$out" | grep -q '1000 Hz'; then
+        echo "[rate] $name: a 20 kHz header on a 1 kHz board stops the build (#error, both rates named)"
+        total_p=$((total_p + 1))
+    else
+        echo "[rate] FAIL $name: a 20 kHz header on a 1 kHz board did not stop the build:"
+        printf '%s\n' "$out" | tail -n 5
+        total_f=$((total_f + 1))
+    fi
+}
+rate_refused f28335 ${CC:-cc} -std=c99 -DLK_F28335_HOST -DLK_PARAMS_FILE="\"$PWD/tests/golden/rst_sk.h\"" \
+    -If28335/host -If28335 -Icore -fsyntax-only f28335/lk_f28335.c
+rate_refused avr avr-g++ -mmcu=atmega328p -DF_CPU=16000000UL -DLK_PARAMS_FILE="\"$PWD/tests/golden/rst_sk.h\"" \
+    -x c++ -Iarduino/labkit_fw -fsyntax-only arduino/labkit_fw/labkit_fw.ino
 
 # 6. the real AVR ELF in simavr: handshake, stream, watchdog, faults, cycles, stack margin
 tally simavr "$(timeout 240 "$B/sim/lk_sim" "$B/avr/labkit_fw.elf" test --stack-end "$(cat "$B/avr/stack_end.txt")" 2>&1)"

@@ -10,7 +10,7 @@
 #define LK_BOARD_H
 
 #ifndef LK_RATE_HZ_BOARD
-#define LK_RATE_HZ_BOARD 1000u      /* control rate [Hz], Timer1 compare A */
+#define LK_RATE_HZ_BOARD 1000       /* control rate [Hz], Timer1 compare A */
 #endif
 
 #define LK_TARGET_NAME "avr"

@@ -4,9 +4,10 @@
  * firmware/core, kept in sync by `make -C firmware sync`); the command-line build is
  * `make -C firmware arduino` (see firmware/arduino/README.md).
  *
- * Timing: Timer1 compare A at LK_RATE_HZ_BOARD (1 kHz) starts an ADC conversion on A0; the
+ * Timing: Timer1 compare A at LK_RATE_HZ_BOARD (1 kHz; the header's LK_RATE_HZ must match:
+ * the build stops otherwise) starts an ADC conversion on A0; the
  * ADC-complete interrupt runs the control step (seed 000 structure: timer -> ADC -> control ->
- * PWM), writes the PWM on D3 first, then queues the 9-byte sample frame. Interrupts are
+ * PWM), writes the PWM on D3 first, then queues the 10-byte sample frame. Interrupts are
  * re-enabled during the step so the UART keeps streaming; a period that arrives while a step
  * is still running is counted as an overrun (STATUS? ovr=). The UART (115200, U2X) is
  * interrupt driven in both directions: a frame never waits, a reply never blocks the ISR.
@@ -20,10 +21,26 @@
 #include "lk_dev.h"
 
 #define LK_PROGMEM PROGMEM
+/* the generated header: labkit_params.h beside the sketch, or the one given to
+ * `make -C firmware arduino PARAMS=FILE.h` (-DLK_PARAMS_FILE="FILE.h") */
+#ifdef LK_PARAMS_FILE
+#include LK_PARAMS_FILE
+#else
 #include "labkit_params.h"
+#endif
 
-#if defined(LK_RATE_HZ) && (LK_RATE_HZ != LK_RATE_HZ_BOARD)
-#warning "labkit_params.h was designed for another rate than board.h runs (LK_RATE_HZ)"
+/* A controller designed for another sampling period must not reach this board: the build
+ * stops. (#error cannot print macro values; the message pragma before it names both.) */
+#define LK_STR_(x) #x
+#define LK_STR(x) LK_STR_(x)
+#ifndef LK_RATE_HZ
+#error "labkit_params.h does not state LK_RATE_HZ (the rate it was exported for): re-export it with python -m labkit export"
+#elif LK_RATE_HZ != LK_RATE_HZ_BOARD
+#pragma message("labkit_params.h was exported for LK_RATE_HZ = " LK_STR(LK_RATE_HZ) " Hz; this board (board.h LK_RATE_HZ_BOARD) runs at " LK_STR(LK_RATE_HZ_BOARD) " Hz")
+#error "labkit_params.h: LK_RATE_HZ differs from the board's LK_RATE_HZ_BOARD (both printed in the note above): export the controller for this board's period, or build with -DLK_RATE_HZ_BOARD=<its rate>"
+#endif
+#if LK_RATE_HZ_BOARD < 31 || LK_RATE_HZ_BOARD > 4000
+#error "LK_RATE_HZ_BOARD: the Uno runs 31..4000 Hz (Timer1 with prescaler 8 counts at most 65536; the 104 us ADC conversion and the step must fit a period)"
 #endif
 
 static float read_flash(const float *p) { return pgm_read_float(p); }

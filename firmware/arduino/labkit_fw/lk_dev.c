@@ -3,6 +3,7 @@
  * hex); COMMIT echoes the CRC-16 of the vector it committed; frames carry a 16-bit seq. */
 #include "lk_dev.h"
 
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -55,14 +56,19 @@ static void out_u(lk_out *o, uint32_t v)
         o->b[o->n++] = t[--k];
 }
 
-static const char hexdig[] = "0123456789ABCDEF";
+/* one upper-case hex digit (computed: a table would sit in the AVR's RAM) */
+static char hexdig(unsigned v)
+{
+    v &= 0xFu;
+    return (char)(v < 10u ? '0' + v : 'A' + (v - 10u));
+}
 
 static void out_hex16(lk_out *o, uint16_t v)
 {
     int i;
     for (i = 12; i >= 0; i -= 4)
         if (o->n < LK_OUT_MAX)
-            o->b[o->n++] = hexdig[(v >> i) & 0xFu];
+            o->b[o->n++] = hexdig((unsigned)(v >> i));
 }
 
 /* the line's checksum and terminator, then into the TX ring */
@@ -70,8 +76,8 @@ static void send(lk_dev *d, lk_out *o)
 {
     uint8_t c = lk_crc8_str(o->b, o->n);
     o->b[o->n++] = '*';
-    o->b[o->n++] = hexdig[(c >> 4) & 0xFu];
-    o->b[o->n++] = hexdig[c & 0xFu];
+    o->b[o->n++] = hexdig((unsigned)c >> 4);
+    o->b[o->n++] = hexdig(c);
     o->b[o->n++] = '\n';
     while (!lk_tx_put_line(&d->tx, o->b, o->n)) {
         /* the UART interrupt drains the ring; only a huge burst of replies waits here */
@@ -108,10 +114,64 @@ static void err(lk_dev *d, const char *code, const char *text)
 }
 
 /* ---- parsing ---- */
+/* A hexadecimal float "[-]0xH.HHHHHHp[+-]E" (C99 %a, Python float.hex()): exact, whatever
+ * the C library's strtod rounds (avr-libc's decimal strtod can miss by one ulp). At most 7
+ * hex digits; the value must be a float32 exactly, else 0. */
+static int parse_hexfloat(const char *s, float *out)
+{
+    uint32_t m = 0;
+    int e = 0, neg = 0, esign = 1, nd = 0, frac = 0, ex = 0, ne = 0;
+    float f;
+    if (*s == '-' || *s == '+')
+        neg = *s++ == '-';
+    if (s[0] != '0' || (s[1] != 'x' && s[1] != 'X'))
+        return 0;
+    for (s += 2; *s && *s != 'p' && *s != 'P'; s++) {
+        int h;
+        if (*s == '.' && !frac) {
+            frac = 1;
+            continue;
+        }
+        h = (*s >= '0' && *s <= '9') ? *s - '0' : (*s >= 'a' && *s <= 'f') ? *s - 'a' + 10
+            : (*s >= 'A' && *s <= 'F') ? *s - 'A' + 10 : -1;
+        if (h < 0 || ++nd > 7)
+            return 0;
+        m = (m << 4) | (uint32_t)h;
+        if (frac)
+            e -= 4;
+    }
+    if (!nd || (*s != 'p' && *s != 'P'))
+        return 0;
+    s++;
+    if (*s == '-' || *s == '+')
+        esign = *s++ == '-' ? -1 : 1;
+    for (; *s >= '0' && *s <= '9'; s++, ne++)
+        if ((ex = ex * 10 + (*s - '0')) > 400)
+            return 0;
+    if (!ne || *s)
+        return 0;
+    e += esign * ex;
+    f = (float)ldexp((double)m, e);
+    if (m && (f == 0.0f || ldexp((double)f, -e) != (double)m || f - f != 0.0f))
+        return 0; /* under/overflow or not a float32 */
+    *out = neg ? -f : f;
+    return 1;
+}
+
 static int parse_float(const char *s, float *out)
 {
     char *end;
-    double v = strtod(s, &end);
+    double v;
+    long l;
+    if (parse_hexfloat(s, out))
+        return 1;
+    /* a plain integer of at most 7 digits: exact through long (strtod need not be) */
+    l = strtol(s, &end, 10);
+    if (end != s && *end == '\0' && l > -10000000L && l < 10000000L) {
+        *out = (float)l;
+        return 1;
+    }
+    v = strtod(s, &end);
     if (end == s || *end != '\0')
         return 0;
     *out = (float)v;

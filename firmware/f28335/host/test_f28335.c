@@ -42,38 +42,49 @@ static void drain_tx(void)
         lk_f28_scia_tx_isr();
 }
 
-/* frames and lines out of txq */
-static long frames, lost, corrupt;
+/* frames and lines out of txq (protocol 2: 10-byte frames, 16-bit seq, "*HH" on lines) */
+static long frames, lost, corrupt, badlines;
 static int have_seq;
 static unsigned seq;
 static double fy, fu;
 static char last_line[128];
 
+static void end_line(size_t n)
+{
+    uint8_t tl = 0;
+    last_line[n] = 0;
+    if (lk_line_check(last_line, (uint8_t)n, &tl))
+        last_line[tl] = 0; /* the checksum holds: keep the text */
+    else
+        badlines++;
+}
+
 static void parse_tx(void)
 {
     size_t i = 0, n = 0;
     while (i < tx_n) {
-        if (txq[i] == LK_FRAME_SYNC && i + 9 <= tx_n) {
-            uint8_t f[9];
-            int k;
-            for (k = 0; k < 9; k++)
+        if (txq[i] == LK_FRAME_SYNC && i + LK_FRAME_LEN <= tx_n) {
+            uint8_t f[LK_FRAME_LEN];
+            unsigned k, s;
+            for (k = 0; k < LK_FRAME_LEN; k++)
                 f[k] = txq[i + k];
-            if (lk_crc8(f + 1, 7) != f[8]) {
+            if (lk_crc8(f + 1, 8) != f[9]) {
                 corrupt++;
             } else {
-                if (have_seq && f[1] != ((seq + 1) & 0xFF))
+                s = (unsigned)f[1] | (unsigned)f[2] << 8;
+                if (have_seq && s != ((seq + 1) & 0xFFFFu))
                     lost++;
                 have_seq = 1;
-                seq = f[1];
+                seq = s;
                 frames++;
-                fy = (int16_t)(f[4] | f[5] << 8) / 1000.0;
-                fu = (int16_t)(f[6] | f[7] << 8) / 1000.0;
+                fy = (int16_t)(f[5] | f[6] << 8) / 1000.0;
+                fu = (int16_t)(f[7] | f[8] << 8) / 1000.0;
             }
-            i += 9;
+            i += LK_FRAME_LEN;
             continue;
         }
         if (txq[i] == '\n') {
-            last_line[n] = 0;
+            end_line(n);
             n = 0;
         } else if (n < sizeof last_line - 1) {
             last_line[n++] = (char)txq[i];
@@ -83,10 +94,21 @@ static void parse_tx(void)
     tx_n = 0;
 }
 
+/* a command line ("TEXT\n") sent with its checksum "TEXT*HH\n"; "" sends nothing */
 static const char *cmd(const char *s)
 {
-    for (; *s; s++)
-        rxq[rx_h++ % sizeof rxq] = (unsigned char)*s;
+    size_t n = strcspn(s, "\n");
+    if (n) {
+        static const char hx[] = "0123456789ABCDEF";
+        uint8_t c = lk_crc8_str(s, (uint8_t)n);
+        size_t i;
+        for (i = 0; i < n; i++)
+            rxq[rx_h++ % sizeof rxq] = (unsigned char)s[i];
+        rxq[rx_h++ % sizeof rxq] = '*';
+        rxq[rx_h++ % sizeof rxq] = (unsigned char)hx[c >> 4];
+        rxq[rx_h++ % sizeof rxq] = (unsigned char)hx[c & 15];
+        rxq[rx_h++ % sizeof rxq] = '\n';
+    }
     lk_f28_background();
     drain_tx();
     parse_tx();
@@ -115,6 +137,41 @@ static void period(void)
     drain_tx();
 }
 
+#ifdef LK_TEST_EXPECT_PRD
+/* The build with another header (make: test_f28335_rate): CPU timer 0 follows the header's
+ * LK_RATE_HZ, the board reports that rate, the header's golden vector replays, one frame
+ * per period. */
+int main(void)
+{
+    int k;
+    char want[96];
+    const char *l;
+    lk_f28_init_device();
+    lk_f28_init_peripherals();
+    CHECK(CpuTimer0Regs.PRD.all == LK_TEST_EXPECT_PRD, "CPU timer 0 period %lu, want %lu",
+          (unsigned long)CpuTimer0Regs.PRD.all, (unsigned long)LK_TEST_EXPECT_PRD);
+    lk_dev_boot(&lk_f28_dev);
+    drain_tx();
+    parse_tx();
+    snprintf(want, sizeof want, "OK VER fw=2.0.0 proto=2 target=f28335 rate=%lu adc=12,0,3 pwm=14,0,3.3",
+             (unsigned long)(150000000ul / (LK_TEST_EXPECT_PRD + 1ul)));
+    l = cmd("VER?\n");
+    CHECK(strcmp(l, want) == 0, "VER [%s]", l);
+    l = cmd("SELFTEST\n");
+    CHECK(strncmp(l, "OK SELFTEST pass", 16) == 0, "SELFTEST of the header [%s]", l);
+    CHECK(strcmp(cmd("START\n"), "OK START") == 0, "START");
+    for (k = 0; k < 500; k++)
+        period();
+    parse_tx();
+    CHECK(frames == 500 && lost == 0 && corrupt == 0 && badlines == 0,
+          "frames %ld lost %ld corrupt %ld", frames, lost, corrupt);
+    printf("f28335 host at %lu Hz: timer period %lu, %ld frames\n",
+           (unsigned long)(150000000ul / (LK_TEST_EXPECT_PRD + 1ul)),
+           (unsigned long)CpuTimer0Regs.PRD.all, frames);
+    printf("%d passed, %d failed\n", npass, nfail);
+    return nfail != 0;
+}
+#else
 int main(void)
 {
     int k;
@@ -133,14 +190,14 @@ int main(void)
     lk_dev_boot(&lk_f28_dev);
     drain_tx();
     parse_tx();
-    CHECK(strcmp(last_line, "# labkit-fw 1.0.0 proto=1 boot") == 0, "banner [%s]", last_line);
+    CHECK(strcmp(last_line, "# labkit-fw 2.0.0 proto=2 boot") == 0, "banner [%s]", last_line);
     l = cmd("VER?\n");
-    CHECK(strcmp(l, "OK VER fw=1.0.0 proto=1 target=f28335 rate=1000 adc=12,0,3 pwm=14,0,3.3") == 0,
+    CHECK(strcmp(l, "OK VER fw=2.0.0 proto=2 target=f28335 rate=1000 adc=12,0,3 pwm=14,0,3.3") == 0,
           "VER [%s]", l);
     l = cmd("SELFTEST\n");
     CHECK(strcmp(l, "OK SELFTEST pass n=32") == 0, "SELFTEST of the f28335 header [%s]", l);
     l = cmd("STATUS?\n");
-    CHECK(strcmp(l, "OK STATUS state=IDLE mode=PID fault=NONE wd=1000 seq=0 ovr=0") == 0,
+    CHECK(strncmp(l, "OK STATUS state=IDLE mode=PID fault=NONE wd=1000 seq=0 ovr=0 coef=PID n=8 crc=", 78) == 0,
           "STATUS [%s]", l);
     CHECK(strcmp(cmd("REF 1.0\n"), "OK REF") == 0, "REF");
     CHECK(strcmp(cmd("START\n"), "OK START") == 0, "START");
@@ -170,7 +227,9 @@ int main(void)
           (unsigned)EPwm1Regs.CMPA.half.CMPA);
     l = cmd("STATUS?\n");
     CHECK(strstr(l, "state=SAFE") && strstr(l, "fault=WATCHDOG"), "STATUS [%s]", l);
+    CHECK(badlines == 0, "%ld reply lines with a bad checksum", badlines);
     printf("f28335 host: closed loop y = %.4f V, %ld frames\n", fy, frames);
     printf("%d passed, %d failed\n", npass, nfail);
     return nfail != 0;
 }
+#endif
