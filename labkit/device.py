@@ -21,7 +21,9 @@ close, on error and at interpreter exit.
 from __future__ import annotations
 
 import collections
+import logging
 import math
+import os
 import re
 import time
 import weakref
@@ -31,14 +33,16 @@ import numpy as np
 
 from labkit import PROTOCOL_VERSION, LabkitError
 from labkit import controllers as ctl
-from labkit.protocol import (BAUD, FRAME_LEN, MAX_LINE, MODES, DeviceError, ProtocolError,
-                             StreamParser, chunk_params, check_version, encode_frame,
-                             format_command, parse_reply)
+from labkit.protocol import (BAUD, FRAME_LEN, MAX_LINE, MODES, SEQ_MOD, ChecksumError,
+                             DeviceError, ProtocolError, StreamParser, add_checksum,
+                             check_version, chunk_params, coef_crc, encode_frame,
+                             format_command, parse_kv, parse_reply, split_checksum)
 from labkit.boards import BoardSpec
 from labkit.virtual.base import Plant
 
 __all__ = ["connect", "Device", "VirtualFirmware", "VirtualSerial", "find_port", "DeviceError",
-           "DeviceTimeoutError", "DeviceNotFoundError", "DeviceResetError", "DeviceFaultError"]
+           "DeviceTimeoutError", "DeviceNotFoundError", "DeviceResetError", "DeviceFaultError",
+           "DevicePortBusyError", "DevicePeriodError", "LinkError"]
 
 #: USB VID:PID of the boards the kit uses.
 KNOWN_USB_IDS = {
@@ -47,9 +51,17 @@ KNOWN_USB_IDS = {
     (0x1A86, 0x7523): "CH340 USB-serial (Uno clone)",
     (0x0403, 0x6001): "FTDI FT232 (F28335 controlCARD)",
 }
-FW_VERSION = "1.0.0"
+FW_VERSION = "2.0.0"
 #: Tokens per command line the C firmware splits (firmware/core/lk_dev.c): P, index, 10 values.
 MAX_TOKENS = 12
+#: Resends of a command whose reply was corrupted, lost, or ``ERR CRC`` (the board saw a
+#: corrupted line and did not act on it): at most this many, each logged.
+RETRIES = 3
+#: Commands that may be sent twice with the effect of once (the others, COMMIT and START,
+#: are verified with STATUS? before any resend).
+IDEMPOTENT = {"VER?", "STATUS?", "PING", "MODE", "P", "REF", "U", "WD", "STOP", "CLEAR",
+              "SELFTEST"}
+log = logging.getLogger("labkit.device")
 
 
 class DeviceTimeoutError(LabkitError):
@@ -58,6 +70,23 @@ class DeviceTimeoutError(LabkitError):
 
 class DeviceNotFoundError(LabkitError):
     """No board found on USB, or the port could not be opened."""
+
+
+class DevicePortBusyError(DeviceNotFoundError):
+    """The serial port is held by another program (labkit opens it exclusively)."""
+
+
+class LinkError(LabkitError):
+    """The link kept corrupting a command or its reply beyond the retry limit, or the board
+    holds other coefficients than the host sent (the COMMIT echo disagrees)."""
+
+
+class DevicePeriodError(LabkitError, ValueError):
+    """A controller designed for another sampling period than the board runs."""
+
+
+class _ReplyLost(Exception):
+    """Internal: the reply to a command was corrupted or did not come (outcome unknown)."""
 
 
 class DeviceResetError(LabkitError):
@@ -79,6 +108,9 @@ class DeviceFaultError(LabkitError):
 
 # ====================================================================== virtual firmware ==
 _NUM_RE = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
+_HEX_RE = re.compile(r"^[+-]?0[xX](?=[0-9a-fA-F.]*[0-9a-fA-F])([0-9a-fA-F]*)\.?([0-9a-fA-F]*)"
+                     r"[pP][+-]?\d{1,3}$")
+_INT_RE = re.compile(r"^[+-]?\d+$")
 _NONFINITE = {"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity",
               "-infinity"}
 
@@ -89,11 +121,27 @@ class _Err(Exception):
 
 
 def _num(tok: str) -> float:
+    """A value token as the C firmware parses it: a hexadecimal float (exact, at most 7 hex
+    digits, a float32 exactly), an integer, or a decimal number rounded to float32."""
     if tok.lower() in _NONFINITE:
         raise _Err("RANGE", f"non-finite number {tok}")
+    m = _HEX_RE.match(tok)
+    if m is not None:
+        if len(m.group(1)) + len(m.group(2)) > 7:
+            raise _Err("SYNTAX", f"not a number: {tok}")
+        try:
+            v = float.fromhex(tok)
+        except OverflowError:
+            raise _Err("SYNTAX", f"not a float32: {tok}") from None
+        with np.errstate(over="ignore"):
+            exact = math.isfinite(v) and float(np.float32(v)) == v
+        if not exact:
+            raise _Err("SYNTAX", f"not a float32: {tok}")
+        return v
     if not _NUM_RE.match(tok):
         raise _Err("SYNTAX", f"not a number: {tok}")
-    v = float(tok)
+    with np.errstate(over="ignore"):
+        v = float(np.float32(float(tok)))
     if not math.isfinite(v):
         raise _Err("RANGE", f"number out of range: {tok}")
     return v
@@ -153,7 +201,9 @@ class VirtualFirmware:
         self.plant.reset()
         self.y_pin = self.plant.step(self.plant.safe_u, self.Ts)
         self.active: ctl.Controller | None = None
-        self.out += f"# labkit-fw {FW_VERSION} proto={PROTOCOL_VERSION} boot\n".encode()
+        self._coef_crc = coef_crc(self.header.vector())
+        self._coef_n = int(self.header.vector().size)
+        self._reply(f"# labkit-fw {FW_VERSION} proto={PROTOCOL_VERSION} boot")
 
     # -- UART in ------------------------------------------------------------------------
     def receive(self, data: bytes) -> None:
@@ -173,11 +223,17 @@ class VirtualFirmware:
                     self._inbuf.clear()
 
     def _reply(self, text: str) -> None:
-        self.out += text.encode("ascii") + b"\n"
+        self.out += add_checksum(text).encode("ascii") + b"\n"
 
     def _line(self, raw: bytes) -> None:
         if raw.endswith(b"\r"):
             raw = raw[:-1]
+        try:                         # protocol 2: the checksum first, then anything else
+            raw = split_checksum(raw.decode("latin-1")).encode("latin-1")
+        except ChecksumError:
+            if raw != b"VER?":       # a bare VER? is answered (read-only identification)
+                self._reply("ERR CRC bad or missing checksum (TEXT*HH, HH = CRC-8 of TEXT)")
+                return
         if any(b < 0x20 or b > 0x7E for b in raw):
             self._reply("ERR SYNTAX non-printable byte")
             return
@@ -215,8 +271,10 @@ class VirtualFirmware:
 
     def _c_status(self, args):
         self._nargs(args, 0, "STATUS?")
+        coef = (f"{self.coef.TYPE} n={self._coef_n} crc={self._coef_crc:04X}"
+                if self.coef is not None else "NONE")
         return (f"OK STATUS state={self.state} mode={self.mode} fault={self.fault} "
-                f"wd={self.wd_ms} seq={self.seq & 0xFF} ovr=0")
+                f"wd={self.wd_ms} seq={self.seq % SEQ_MOD} ovr=0 coef={coef}")
 
     def _c_ping(self, args):
         self._nargs(args, 0, "PING")
@@ -263,9 +321,11 @@ class VirtualFirmware:
         except ctl.CoefficientError as exc:
             raise _Err("BADCOEF", str(exc)[:70]) from None
         self.coef = c
+        self._coef_crc = coef_crc(self.shadow[:need])
+        self._coef_n = need
         if self.state == "RUN":
             self.active = c.copy()                       # swapped in between two samples
-        return f"OK COMMIT {ctype}"
+        return f"OK COMMIT {ctype} n={need} crc={self._coef_crc:04X}"
 
     def _c_ref(self, args):
         self._nargs(args, 1, "REF v")
@@ -334,7 +394,7 @@ class VirtualFirmware:
         self.state = "SAFE"
         self.fault = fault
         self.u = self.plant.safe_u
-        self.out += f"# FAULT {fault}\n".encode()
+        self._reply(f"# FAULT {fault}")
 
     def advance(self, n: int = 1) -> None:
         """Run ``n`` control periods (ISR ticks)."""
@@ -359,7 +419,7 @@ class VirtualFirmware:
                         u = plant.safe_u
                 u = min(max(u, board.u_min), board.u_max)
                 if self.state == "RUN":
-                    self.out += encode_frame(self.seq, self.ref, y, u)
+                    self.out += encode_frame(self.seq % SEQ_MOD, self.ref, y, u)
                     self.seq += 1
                 self.u = u
             else:
@@ -501,10 +561,13 @@ def _plant_for(bench) -> Plant:
 
 
 # ========================================================================== device ==
+_STOP_LINE = format_command("STOP")
+
+
 def _emergency_stop(transport) -> None:
     """Finaliser (garbage collection or interpreter exit): actuator to safe, port closed."""
     try:
-        transport.write(b"STOP\n")
+        transport.write(_STOP_LINE)
         transport.flush()
     except Exception:
         pass
@@ -529,14 +592,18 @@ class Device:
         self.firmware = firmware
         self.timeout = float(timeout)
         self.parser = StreamParser()
-        self._replies: collections.deque[str] = collections.deque()
+        #: (checksum ok, text) of every reply line received and not yet consumed
+        self._replies: collections.deque[tuple[bool, str]] = collections.deque()
+        #: one line per resend, e.g. "P 0 ...: reply corrupted (attempt 2 of 4)"
+        self.link_log: list[str] = []
+        self._committed: tuple[str, int, int] | None = None
         self.messages: list[str] = []
         self._session = False
         self._closed = False
         self._rec: list | None = None
         self._fault: str | None = None
         self._run_no = 0
-        self._counts0 = (0, 0, 0)
+        self._counts0 = (0, 0, 0, 0, 0, 0)
         self._log_t0 = 0.0
         self._log_t_next = 0.0
         self._k0: int | None = None
@@ -579,10 +646,10 @@ class Device:
             self._pump()
             if any(m.startswith("# labkit-fw") for m in self.messages):
                 break
-            if any(r.split()[:2] == ["OK", "PING"] for r in self._replies):
+            if any(r[1].split()[:2] == ["OK", "PING"] for r in self._replies):
                 break
             if clock() >= next_ping:
-                self._send(b"PING\n")
+                self._send(format_command("PING"))
                 next_ping = clock() + 0.25
         self._replies.clear()
         try:
@@ -592,6 +659,9 @@ class Device:
                 f"{exc}. Is the labkit firmware flashed on {self.port} (see "
                 "firmware/arduino/README.md), and is nothing else (Arduino IDE serial "
                 "monitor) using the port?") from None
+        except LinkError:
+            self._identify_old_firmware()
+            raise
         check_version(rep.fields, where=f"the device on {self.port}")
         self.info = dict(rep.fields)
         try:
@@ -607,6 +677,19 @@ class Device:
         self.command("STOP", _skip_stale=True)    # a known state whatever ran before
         self._session = True
 
+    def _identify_old_firmware(self) -> None:
+        """No VER? reply with a valid checksum: a bare ``VER?`` (answered by every firmware
+        version) tells an older protocol from a bad link."""
+        self._replies.clear()
+        self._send(b"VER?\n")
+        clock = self._t.clock
+        deadline = clock() + self.timeout
+        while clock() < deadline and not self._replies:
+            self._pump()
+        for _ok, text in self._replies:
+            fields = parse_kv(text.split("*")[0].split())
+            if text.startswith("OK VER") and fields.get("proto") not in (None, "2"):
+                check_version(fields, where=f"the device on {self.port}")
     def _send(self, line: bytes) -> None:
         try:
             self._t.write(line)
@@ -635,7 +718,12 @@ class Device:
                     if item.startswith("# FAULT"):
                         self._fault = item.split()[2] if len(item.split()) > 2 else "?"
                 else:
-                    self._replies.append(item)
+                    self._replies.append((True, item))
+            elif kind in ("badline", "garbage") and item:
+                if item.startswith("#"):
+                    self.messages.append(item)    # a spoilt unsolicited line
+                else:
+                    self._replies.append((False, item))   # a reply corrupted in transit
             elif kind == "banner":
                 self.messages.append(item)
                 if self._session:
@@ -665,25 +753,83 @@ class Device:
         rows.append((t, f.r, f.y, f.u, f.seq, self._run_no))
 
     def command(self, word: str, *args, _skip_stale: bool = False) -> "Reply":  # noqa: F821
-        """Send one command line and wait for its reply (frames arriving meanwhile are
-        recorded and logged). ``ERR`` raises :class:`DeviceError` with its ``code``."""
+        """Send one command line (with its checksum) and wait for its reply (frames arriving
+        meanwhile are recorded and logged). ``ERR`` raises :class:`DeviceError` with its
+        ``code``.
+
+        Retry policy (PROTOCOL.md section 5): ``ERR CRC`` (the board saw a corrupted line
+        and did nothing) is always resent; a corrupted or missing reply is resent when the
+        command is idempotent (all but COMMIT and START, which callers verify with STATUS?);
+        at most RETRIES resends, each logged (``link_log`` and the ``labkit.device``
+        logger); then :class:`LinkError` (or DeviceTimeoutError when nothing came back)."""
+        word = str(word)
+        try:
+            return self._command(word, args, _skip_stale, resend=word in IDEMPOTENT)
+        except _ReplyLost as exc:
+            raise LinkError(f"the reply to {word!r} from {self.port} was corrupted in "
+                            f"transit ({exc}); the command may have been acted on") from None
+
+    def _command(self, word: str, args, skip_stale: bool = False, resend: bool = True):
         line = format_command(word, *args)
-        text = line.decode().strip()
+        text = split_checksum(line.decode().rstrip("\n"))
         want = text.split()[0].rstrip("?")
-        self._send(line)
+        attempts = RETRIES + 1
+        timeouts = 0
+        for attempt in range(1, attempts + 1):
+            self._drain_stale()
+            self._send(line)
+            try:
+                rep = self._await_reply(text, want, skip_stale)
+            except _ReplyLost as exc:
+                why = str(exc)
+                timeouts += why.startswith("no reply")
+                if not resend:
+                    raise
+            except DeviceError as exc:
+                if exc.code != "CRC":
+                    raise
+                why = "the board saw a corrupted line (ERR CRC) and did not act on it"
+            else:
+                return rep
+            if attempt == attempts:
+                if timeouts == attempts:
+                    raise DeviceTimeoutError(f"no reply to {text!r} within {self.timeout:g} s "
+                                             f"from {self.port} ({attempts} attempts)")
+                raise LinkError(f"{text!r} to {self.port}: {why}, {attempts} times; the link "
+                                "is too noisy (check the cable, the baud rate, the ground)")
+            msg = f"{text[:40]}: {why}; resent (attempt {attempt + 1} of {attempts})"
+            self.link_log.append(msg)
+            log.warning("%s: %s", self.port, msg)
+        raise AssertionError("unreachable")
+
+    def _drain_stale(self) -> None:
+        """Before a (re)send: read what already arrived and forget unanswered replies."""
+        try:
+            waiting = self._t.in_waiting
+        except OSError:
+            waiting = 0
+        if waiting:
+            self._pump(waiting)
+        self._replies.clear()
+
+    def _await_reply(self, text: str, want: str, skip_stale: bool):
         clock = self._t.clock
         deadline = clock() + self.timeout
         while True:
             while not self._replies:
                 if clock() > deadline:
-                    raise DeviceTimeoutError(f"no reply to {text!r} within {self.timeout:g} s "
-                                             f"from {self.port}")
+                    raise _ReplyLost(f"no reply within {self.timeout:g} s")
                 self._pump()
-            reply = self._replies.popleft()
+            ok, reply = self._replies.popleft()
+            if not ok:
+                raise _ReplyLost(f"reply {reply[:40]!r} fails its checksum")
             toks = reply.split()
-            if _skip_stale and toks[:2] != ["OK", want]:
+            if skip_stale and toks[:2] != ["OK", want] and toks[:2] != ["ERR", "CRC"]:
                 continue                          # the answer to an earlier line (handshake)
-            return parse_reply(reply, command=text)
+            rep = parse_reply(reply, command=text)
+            if want == "P" and rep.tokens[:2] != text.split()[1:2] + [str(len(text.split()) - 2)]:
+                raise _ReplyLost(f"reply {reply!r} does not answer {text[:30]!r}")
+            return rep
 
     # -- simple commands ------------------------------------------------------------------
     def version(self) -> dict:
@@ -721,18 +867,69 @@ class Device:
 
     def upload(self, controller: ctl.Controller, select: bool = True) -> None:
         """Upload a controller: ``P`` chunks of its vector, ``COMMIT type`` and, with
-        ``select`` (and the device idle), ``MODE type``. Refused coefficients raise
-        :class:`DeviceError` with code BADCOEF."""
+        ``select`` (and the device idle), ``MODE type``.
+
+        Refused before anything is sent when the controller's ``Ts`` is not the board's
+        period (:class:`DevicePeriodError`, naming both). The board's echo (``OK COMMIT type
+        n=.. crc=..``: the CRC-16 of the float32 vector it committed) must match what was
+        sent, else the upload is repeated (bounded) and then :class:`LinkError`. Refused
+        coefficients raise :class:`DeviceError` with code BADCOEF."""
+        self.check_period(controller)
         vec = controller.vector()
         if vec.size > ctl.LK_SHADOW_SIZE:
             raise ctl.CoefficientError(f"{controller.TYPE} vector has {vec.size} values; the "
                                        f"firmware buffer holds {ctl.LK_SHADOW_SIZE}")
-        for line in chunk_params(vec):
-            toks = line.decode().split()
-            self.command(*toks)
-        self.command("COMMIT", controller.TYPE)
+        ctype = controller.TYPE
+        want = (ctype, int(vec.size), coef_crc(vec))
+        for attempt in range(1, RETRIES + 2):
+            for line in chunk_params(vec):
+                toks = split_checksum(line.decode().rstrip("\n")).split()
+                self.command(*toks)
+            try:
+                rep = self._command("COMMIT", (ctype,), resend=False)
+                got = (rep.tokens[0] if rep.tokens else "?", _int_field(rep.fields, "n"),
+                       _hex_field(rep.fields, "crc"))
+            except _ReplyLost as exc:                  # committed or not? ask the board
+                got = self._board_coef()
+                why = f"COMMIT reply lost ({exc})"
+            else:
+                why = "the board's echo differs from what was sent"
+            if got == want:
+                break
+            msg = (f"upload of {ctype}: {why}: board holds {_coef_text(got)}, sent "
+                   f"{_coef_text(want)}")
+            if attempt == RETRIES + 1:
+                raise LinkError(msg + f"; {attempt} attempts: the board's controller is not "
+                                "the one sent, do not START it")
+            self.link_log.append(msg + f"; uploading again (attempt {attempt + 1})")
+            log.warning("%s: %s", self.port, self.link_log[-1])
+        self._committed = want
         if select and self.status()["state"] == "IDLE":
-            self.set_mode(controller.TYPE)
+            self.set_mode(ctype)
+
+    def check_period(self, controller) -> None:
+        """DevicePeriodError unless ``controller.Ts`` (when it has one) is the board's
+        sampling period ``1/rate``."""
+        Ts = getattr(controller, "Ts", None)
+        if Ts is None:
+            return
+        try:
+            Ts = float(Ts)
+        except (TypeError, ValueError):
+            raise DevicePeriodError(f"controller Ts = {Ts!r} is not a number of seconds") \
+                from None
+        if not (math.isfinite(Ts) and abs(Ts - self.Ts) <= 1e-6 * self.Ts):
+            raise DevicePeriodError(
+                f"controller designed for Ts = {Ts:g} s ({_rate_text(Ts)}), but the board on "
+                f"{self.port} runs at Ts = {self.Ts:g} s ({self.rate:g} Hz): redesign (or "
+                f"discretise) it for Ts = {self.Ts:g} s")
+
+    def _board_coef(self) -> tuple[str, int, int] | None:
+        """(type, n, crc) of the board's committed controller, from STATUS?."""
+        f = self.status()
+        if f.get("coef", "NONE") == "NONE":
+            return None
+        return f["coef"], _int_field(f, "n"), _hex_field(f, "crc")
 
     # -- streaming ------------------------------------------------------------------------
     def start(self) -> None:
@@ -742,20 +939,43 @@ class Device:
         periods when it is shorter: the host feeds it between frames, so it must outlast one.
         """
         wd_min = int(math.ceil(4000.0 / self.rate))
-        if int(self.status()["wd"]) < wd_min:
+        st = self.status()
+        if self._committed is not None and st.get("mode") == self._committed[0]:
+            got = (st.get("coef", "NONE"), _int_field(st, "n"), _hex_field(st, "crc"))
+            if got != self._committed:          # the host verifies before START
+                raise LinkError(f"not starting: the board on {self.port} holds "
+                                f"{_coef_text(got)}, but {_coef_text(self._committed)} was "
+                                "uploaded")
+        if int(st["wd"]) < wd_min:
             self.set_watchdog(min(wd_min, 60000))
         self._fault = None
         self._k0 = None
         self._run_no += 1
-        self._counts0 = (self.parser.lost, self.parser.corrupt, self.parser.garbage)
+        self._counts0 = (self.parser.lost, self.parser.corrupt, self.parser.garbage,
+                         self.parser.duplicates, self.parser.rejected, len(self.link_log))
         self._log_t0 = self._log_t_next
         self.parser.reset_stream()
         self._rec = []                    # frames may arrive with the reply: record them
         try:
-            self.command("START")
+            self._start_once()
         except BaseException:
             self._rec = None
             raise
+
+    def _start_once(self) -> None:
+        """START, sent again only when STATUS? says the board did not start."""
+        for attempt in range(1, RETRIES + 2):
+            try:
+                self._command("START", (), resend=False)
+                return
+            except _ReplyLost as exc:
+                if self.status()["state"] == "RUN":
+                    return                        # it started; only the reply was spoilt
+                msg = f"START reply lost ({exc}) and the board is not running"
+                if attempt == RETRIES + 1:
+                    raise LinkError(msg + f"; {attempt} attempts") from None
+                self.link_log.append(msg + f"; resent (attempt {attempt + 1})")
+                log.warning("%s: %s", self.port, self.link_log[-1])
 
     def stop(self) -> None:
         """``STOP``: actuator to the safe value, stream stops."""
@@ -862,10 +1082,13 @@ class Device:
     def _capture(self, rec):
         from labkit.io.capture import Capture
 
-        lost0, corrupt0, garbage0 = self._counts0
+        lost0, corrupt0, garbage0, dup0, rej0, resend0 = self._counts0
         meta = {"port": self.port, "rate_hz": self.rate, "firmware": self.info,
                 "lost": self.parser.lost - lost0, "corrupt": self.parser.corrupt - corrupt0,
-                "garbage": self.parser.garbage - garbage0, "run": self._run_no,
+                "garbage": self.parser.garbage - garbage0,
+                "duplicates": self.parser.duplicates - dup0,
+                "rejected": self.parser.rejected - rej0,
+                "resends": len(self.link_log) - resend0, "run": self._run_no,
                 "log": str(self.log_path) if self.log_path else None}
         if self.firmware is not None:
             meta["bench"] = getattr(self.firmware.plant, "name", "plant")
@@ -905,7 +1128,7 @@ class Device:
                 self.command("STOP")
         except Exception:
             try:
-                self._t.write(b"STOP\n")
+                self._t.write(_STOP_LINE)
             except Exception:
                 pass
 
@@ -919,7 +1142,7 @@ class Device:
                 self.command("STOP")
         except (LabkitError, OSError):
             try:                                  # at least try to send it
-                self._t.write(b"STOP\n")
+                self._t.write(_STOP_LINE)
             except Exception:
                 pass
         finally:
@@ -940,6 +1163,31 @@ class Device:
                 f"rate={self.rate:g} Hz>")
 
 
+def _int_field(fields: dict, key: str) -> int | None:
+    try:
+        return int(fields[key])
+    except (KeyError, ValueError):
+        return None
+
+
+def _hex_field(fields: dict, key: str) -> int | None:
+    try:
+        return int(fields[key], 16)
+    except (KeyError, ValueError):
+        return None
+
+
+def _coef_text(c) -> str:
+    if not c:
+        return "no controller"
+    t, n, crc = c
+    return f"{t} n={n} crc={crc:04X}" if isinstance(crc, int) else f"{t} n={n} crc=?"
+
+
+def _rate_text(Ts: float) -> str:
+    return f"{1.0 / Ts:g} Hz" if Ts > 0 else "no rate"
+
+
 def default_log_path(port: str) -> Path:
     """``<project>/logs/<port name>-<YYYYmmdd-HHMMSS>.csv`` (a new file per connection)."""
     from labkit.io.paths import PROJECT_ROOT
@@ -953,6 +1201,70 @@ def default_log_path(port: str) -> Path:
         n += 1
         path = PROJECT_ROOT / "logs" / f"{name}-{stamp}-{n}.csv"
     return path
+
+
+def port_holders(port: str) -> list[str]:
+    """Processes that have ``port`` open (Linux: /proc/*/fd), as ``"pid 123 (cmdline)"``;
+    empty when unknown (another OS, no permission)."""
+    try:
+        target = os.path.realpath(port)
+        st = os.stat(target)
+    except OSError:
+        return []
+    out = []
+    me = os.getpid()
+    try:
+        pids = [int(d) for d in os.listdir("/proc") if d.isdigit()]
+    except OSError:
+        return []
+    for pid in pids:
+        if pid == me:
+            continue
+        fd_dir = f"/proc/{pid}/fd"
+        try:
+            fds = os.listdir(fd_dir)
+        except OSError:
+            continue
+        for fd in fds:
+            try:
+                fst = os.stat(os.path.join(fd_dir, fd))
+            except OSError:
+                continue
+            if (fst.st_rdev, fst.st_ino, fst.st_dev) == (st.st_rdev, st.st_ino, st.st_dev):
+                try:
+                    with open(f"/proc/{pid}/cmdline", "rb") as fh:
+                        cmd = fh.read().replace(b"\0", b" ").decode(errors="replace").strip()
+                except OSError:
+                    cmd = "?"
+                out.append(f"pid {pid} ({cmd[:80]})")
+                break
+    return out
+
+
+def open_exclusive(port: str):
+    """Open ``port`` with pyserial, exclusively (``exclusive=True``: an advisory lock every
+    labkit and pyserial client honours). A port another client holds raises
+    DevicePortBusyError naming the port and the holder when it can be found; nothing is
+    written to the port (the lock is taken before any configuration)."""
+    import serial
+
+    kw = {"baudrate": BAUD, "timeout": 0.05, "write_timeout": 2.0}
+    is_url = "://" in str(port)
+    try:
+        return serial.serial_for_url(port, exclusive=True, **kw) if not is_url else \
+            serial.serial_for_url(port, **kw)
+    except (serial.SerialException, ValueError, OSError) as exc:
+        text = str(exc)
+        if "exclusively lock" in text or "Resource temporarily unavailable" in text or \
+                getattr(exc, "errno", None) in (11, 16):
+            holders = port_holders(port)
+            who = ("held by " + "; ".join(holders)) if holders else \
+                "held by another program (its process could not be identified)"
+            raise DevicePortBusyError(
+                f"serial port {port!r} is in use: {who}. labkit opens the port exclusively "
+                "so that two programs never command one board; close the other program "
+                "(another notebook, a serial monitor) or wait for its run to finish") from None
+        raise DeviceNotFoundError(f"cannot open serial port {port!r}: {exc}") from None
 
 
 def connect(port: str | None = None, bench=None, log=None, timeout: float = 2.0,
@@ -986,11 +1298,6 @@ def connect(port: str | None = None, bench=None, log=None, timeout: float = 2.0,
         port = find_port()
     if log is None and not no_log:
         log = default_log_path(port)
-    import serial
-
-    try:
-        ser = serial.serial_for_url(port, baudrate=BAUD, timeout=0.05, write_timeout=2.0)
-    except (serial.SerialException, ValueError, OSError) as exc:
-        raise DeviceNotFoundError(f"cannot open serial port {port!r}: {exc}") from None
+    ser = open_exclusive(port)
     return Device(_SerialPort(ser), log=log, timeout=timeout,
                   boot_wait=2.0 if boot_wait is None else boot_wait)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import re
+import struct
 from dataclasses import dataclass, field
 
 from labkit import PROTOCOL_VERSION, LabkitError
@@ -83,9 +84,7 @@ def crc16(data: bytes) -> int:
 def coef_crc(values) -> int:
     """CRC-16 of a coefficient vector as the board holds it: each value as float32, its
     IEEE-754 bits sent least significant byte first (what ``OK COMMIT ... crc=`` echoes)."""
-    import struct
-
-    vals = [float(v) for v in values]
+    vals = [to_float32(v) for v in values]
     return crc16(struct.pack(f"<{len(vals)}f", *vals))
 
 
@@ -112,12 +111,32 @@ def split_checksum(line: str) -> str:
     return text
 
 
-def fmt_number(x) -> str:
-    """A number as the protocol writes it: ``%.9g`` (round-trips a float32 exactly)."""
+def to_float32(x) -> float:
+    """``x`` rounded to the float32 the firmware holds (ProtocolError when out of range)."""
     x = float(x)
     if not math.isfinite(x):
         raise ProtocolError(f"cannot send a non-finite number ({x!r})")
-    return f"{x:.9g}"
+    try:
+        f = struct.unpack("<f", struct.pack("<f", x))[0]
+    except OverflowError:
+        raise ProtocolError(f"cannot send {x!r}: beyond the float32 range of the firmware") \
+            from None
+    return f
+
+
+def fmt_number(x) -> str:
+    """A number as the protocol writes it (PROTOCOL.md section 1): the float32 the firmware
+    will hold, exactly: an integer of at most 7 digits in decimal (``5``, ``-12``), anything
+    else as a hexadecimal float (``0x1.5581p-2``, C99 ``%a``), which every firmware parses
+    without rounding (avr-libc's decimal strtod can miss by one ulp)."""
+    f = to_float32(x)
+    if f.is_integer() and abs(f) < 1e7 and not (f == 0 and math.copysign(1.0, f) < 0):
+        return str(int(f))
+    h = f.hex()                                   # '-0x1.3333340000000p-2'
+    mant, exp = h.split("p")
+    if "." in mant:
+        mant = mant.rstrip("0").rstrip(".")
+    return f"{mant}p{exp}"
 
 
 def format_command(word: str, *args) -> bytes:
@@ -383,7 +402,7 @@ class StreamParser:
             body = split_checksum(text)
         except ChecksumError:
             self.badlines += 1
-            if "labkit-fw" in text and "boot" in text:
+            if sum(w in text for w in ("labkit-fw", "proto=", "boot")) >= 2:
                 return ("banner", text)           # a reset, even with a spoilt banner
             return ("badline", text)
         if BANNER_RE.match(body):
