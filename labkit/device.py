@@ -36,7 +36,8 @@ from labkit import controllers as ctl
 from labkit.protocol import (BAUD, FRAME_LEN, MAX_LINE, MODES, SEQ_MOD, ChecksumError,
                              DeviceError, ProtocolError, StreamParser, add_checksum,
                              check_version, chunk_params, coef_crc, encode_frame,
-                             format_command, parse_kv, parse_reply, split_checksum)
+                             format_command, parse_kv, parse_reply, split_checksum,
+                             split_checksum_bytes)
 from labkit.boards import BoardSpec
 from labkit.virtual.base import Plant
 
@@ -229,7 +230,7 @@ class VirtualFirmware:
         if raw.endswith(b"\r"):
             raw = raw[:-1]
         try:                         # protocol 2: the checksum first, then anything else
-            raw = split_checksum(raw.decode("latin-1")).encode("latin-1")
+            raw = split_checksum_bytes(raw)
         except ChecksumError:
             if raw != b"VER?":       # a bare VER? is answered (read-only identification)
                 self._reply("ERR CRC bad or missing checksum (TEXT*HH, HH = CRC-8 of TEXT)")

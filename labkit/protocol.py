@@ -94,21 +94,28 @@ def add_checksum(text: str) -> str:
     return f"{text}*{_HEX[c >> 4]}{_HEX[c & 15]}"
 
 
+def split_checksum_bytes(raw: bytes) -> bytes:
+    """The text of a ``TEXT*HH`` line as bytes (what the firmware checks: the CRC-8 of every
+    byte before the last ``*``); ChecksumError if HH is missing or wrong."""
+    star = raw.rfind(b"*")
+    if star < 0 or len(raw) != star + 3:
+        raise ChecksumError(f"line {raw[:60]!r} has no *HH checksum")
+    hh = raw[star + 1:].decode("latin-1")
+    if any(ch not in _HEX for ch in hh):
+        raise ChecksumError(f"line {raw[:60]!r}: checksum {hh!r} is not two upper-case hex "
+                            "digits")
+    if crc8(raw[:star]) != int(hh, 16):
+        raise ChecksumError(f"line {raw[:60]!r}: checksum mismatch (corrupted in transit)")
+    return raw[:star]
+
+
 def split_checksum(line: str) -> str:
     """The text of a received ``TEXT*HH`` line; ChecksumError if HH is missing or wrong."""
-    star = line.rfind("*")
-    if star < 0 or len(line) != star + 3:
-        raise ChecksumError(f"line {line[:60]!r} has no *HH checksum")
-    text, hh = line[:star], line[star + 1:]
-    if any(ch not in _HEX for ch in hh):
-        raise ChecksumError(f"line {line[:60]!r}: checksum {hh!r} is not two hex digits")
     try:
-        raw = text.encode("ascii")
+        raw = line.encode("ascii")
     except UnicodeEncodeError:
         raise ChecksumError(f"line {line[:60]!r} has non-ASCII bytes") from None
-    if crc8(raw) != int(hh, 16):
-        raise ChecksumError(f"line {line[:60]!r}: checksum mismatch (corrupted in transit)")
-    return text
+    return split_checksum_bytes(raw).decode("ascii")
 
 
 def to_float32(x) -> float:

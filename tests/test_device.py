@@ -34,11 +34,14 @@ def dev():
 
 def test_handshake_and_status(dev):
     info = dev.version()
-    assert info["proto"] == "1" and info["fw"] == D.FW_VERSION
+    assert info["proto"] == "2" and info["fw"] == D.FW_VERSION
     assert dev.rate == 1000.0 and dev.Ts == 1e-3
     assert dev.board.adc_bits == 10 and dev.board.adc_max == 5.0 and dev.board.pwm_bits == 8
     st = dev.status()
     assert st["state"] == "IDLE" and st["fault"] == "NONE" and st["wd"] == "1000"
+    # the committed controller (the header's at boot): type, length, CRC-16 of its vector
+    hv = dev.firmware.header.vector()
+    assert (st["coef"], int(st["n"]), int(st["crc"], 16)) == ("PID", hv.size, P.coef_crc(hv))
     assert dev.selftest() == "OK SELFTEST pass n=32"
 
 
@@ -98,12 +101,18 @@ def test_watchdog_silent_host_goes_safe(dev):
     assert len(cap) == 500
 
 
-def _err(dev, raw: bytes) -> str:
-    dev._send(raw)
+def _crc(raw: bytes) -> bytes:
+    """``b"TEXT\n"`` -> ``b"TEXT*HH\n"`` (any bytes: the checksum is over what is sent)."""
+    text = raw[:-1] if raw.endswith(b"\n") else raw
+    return text + b"*%02X\n" % P.crc8(text)
+
+
+def _err(dev, raw: bytes, crc: bool = True) -> str:
+    dev._send(_crc(raw) if crc else raw)
     while not dev._replies:
         dev._pump()
-    line = dev._replies.popleft()
-    assert line.startswith("ERR "), line
+    ok, line = dev._replies.popleft()
+    assert ok and line.startswith("ERR "), line
     return line.split()[1]
 
 
@@ -113,9 +122,12 @@ def test_garbage_and_truncated_commands_get_err_and_no_actuation(dev):
     codes = [_err(dev, b"\x01\x02\xa5zz\n"), _err(dev, b"U\n"), _err(dev, b"U 4.5 7\n"),
              _err(dev, b"U abc\n"), _err(dev, b"U nan\n"), _err(dev, b"STA\n"),
              _err(dev, b"U" + b" 4" * 60 + b"\n"), _err(dev, b"WD 10\n"),
-             _err(dev, b"MODE PID\n"), _err(dev, b"P 0" + b" 1" * 11 + b"\n")]
+             _err(dev, b"MODE PID\n"), _err(dev, b"P 0" + b" 1" * 11 + b"\n"),
+             _err(dev, b"U 4.5\n", crc=False), _err(dev, b"\x01\x02zz\n", crc=False),
+             _err(dev, b"U 4.5*00\n", crc=False), _err(dev, b"U 0x1.8p+0x\n"),
+             _err(dev, b"U 0x1.fffffffp+0\n")]
     assert codes == ["SYNTAX", "SYNTAX", "SYNTAX", "SYNTAX", "RANGE", "UNKNOWN", "TOOLONG",
-                     "RANGE", "STATE", "SYNTAX"]
+                     "RANGE", "STATE", "SYNTAX", "CRC", "CRC", "CRC", "SYNTAX", "SYNTAX"]
     cap = dev.read(0.2)
     assert np.all(cap["u"] == 0.0) and dev.firmware.u_open == 0.0
     assert dev.status()["wd"] == "1000"
@@ -128,7 +140,7 @@ def test_unstable_coefficients_refused(dev):
     vec = SOS(1.0, [[1, 0, 0, -0.5, 0.0]], 0.0, 5.0).vector()
     vec[6] = 1.01                                            # a2 = 1.01: poles outside
     for line in P.chunk_params(vec):
-        dev.command(*line.decode().split())
+        dev.command(*P.split_checksum(line.decode().rstrip("\n")).split())
     with pytest.raises(DeviceError) as ei:
         dev.command("COMMIT", "SOS")
     assert ei.value.code == "BADCOEF" and "unstable" in ei.value.text
@@ -223,13 +235,32 @@ def test_corrupt_and_lost_frames_counted():
 
 
 def test_version_mismatch_fails_early():
-    class Fw2(D.VirtualFirmware):
+    class Fw3(D.VirtualFirmware):
         def _c_ver(self, args):
-            return super()._c_ver(args).replace("proto=1", "proto=2")
+            return super()._c_ver(args).replace("proto=2", "proto=3")
         _COMMANDS = {**D.VirtualFirmware._COMMANDS, "VER?": _c_ver}
 
-    fw = Fw2(D._plant_for(None))
-    with pytest.raises(P.ProtocolError, match="speaks protocol '2'"):
+    fw = Fw3(D._plant_for(None))
+    with pytest.raises(P.ProtocolError, match="speaks protocol '3'"):
+        D.Device(D.VirtualSerial(fw), firmware=fw)
+
+
+class _Proto1Firmware(D.VirtualFirmware):
+    """A board still running protocol-1 firmware: no checksums, ERR UNKNOWN to "VER?*HH"."""
+
+    def _reply(self, text):
+        self.out += text.replace("proto=2", "proto=1").encode() + b"\n"
+
+    def _line(self, raw):
+        if raw == b"VER?":
+            self._reply(self._c_ver([]))
+        else:
+            self._reply("ERR UNKNOWN unknown command")
+
+
+def test_a_protocol_1_board_is_named_not_a_bad_link():
+    fw = _Proto1Firmware(D._plant_for(None))
+    with pytest.raises(P.ProtocolError, match="speaks protocol '1'.*flash the firmware"):
         D.Device(D.VirtualSerial(fw), firmware=fw)
 
 
@@ -306,7 +337,7 @@ def test_pyserial_over_a_pty_streams_without_loss(tmp_path):
     try:
         with D.connect(port=bench.path, timeout=1.0,
                        log=tmp_path / "pty.csv") as d:
-            assert d.info["proto"] == "1" and d.port == bench.path
+            assert d.info["proto"] == "2" and d.port == bench.path
             d.upload(_pi())
             cap = d.step(0.0, 1.0, t_step=0.05, duration=0.3)
         assert len(cap) == 300 and cap.meta["lost"] == 0 and cap.meta["corrupt"] == 0
@@ -376,8 +407,8 @@ def _doctor(capsys, answer: bool, timeout: str):
 
 def test_doctor_ok_and_port_handshake(capsys):
     rc, out, path = _doctor(capsys, True, "1")
-    assert "virtual device: handshake fw=1.0.0 proto=1" in out
-    assert f"board on {path}: fw=1.0.0 proto=1" in out
+    assert f"virtual device: handshake fw={D.FW_VERSION} proto=2" in out
+    assert f"board on {path}: fw={D.FW_VERSION} proto=2" in out
     assert rc == 0 and "the installation is fine" in out
 
 
@@ -445,18 +476,18 @@ def test_nan_guard_trips_fault_nan(dev):
 
 
 def test_line_length_limit_is_96_with_the_newline(dev):
-    line = "PING" + " " * 91                                  # 95 characters + '\n' = 96
-    dev._send(line.encode() + b"\n")
+    line = "PING" + " " * 88                     # 92 characters + "*HH" + '\n' = 96
+    dev._send(_crc(line.encode()))
     while not dev._replies:
         dev._pump()
-    assert dev._replies.popleft() == "OK PING"
+    assert dev._replies.popleft() == (True, "OK PING")
     assert _err(dev, (line + " ").encode() + b"\n") == "TOOLONG"   # 97
     assert dev.status()["state"] == "IDLE"
 
 
 def test_connect_to_a_device_left_streaming():
     fw = D.VirtualFirmware(D._plant_for(None))
-    fw.receive(b"MODE OPEN\nU 1.0\nSTART\n")                  # a former session left it running
+    fw.receive(_crc(b"MODE OPEN") + _crc(b"U 1") + _crc(b"START"))  # a former session left it running
     fw.advance(50)                                           # replies + frames still queued
     d = D.Device(D.VirtualSerial(fw), firmware=fw)
     assert fw.state == "IDLE" and d.status()["state"] == "IDLE"   # the handshake stopped it
