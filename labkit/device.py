@@ -230,6 +230,8 @@ class VirtualFirmware:
         if raw.endswith(b"\r"):
             raw = raw[:-1]
         try:                         # protocol 2: the checksum first, then anything else
+            if b"\0" in raw:          # the C firmware's line ends at a NUL: never valid
+                raise ChecksumError("NUL byte")
             raw = split_checksum_bytes(raw)
         except ChecksumError:
             if raw != b"VER?":       # a bare VER? is answered (read-only identification)

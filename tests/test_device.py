@@ -125,9 +125,9 @@ def test_garbage_and_truncated_commands_get_err_and_no_actuation(dev):
              _err(dev, b"MODE PID\n"), _err(dev, b"P 0" + b" 1" * 11 + b"\n"),
              _err(dev, b"U 4.5\n", crc=False), _err(dev, b"\x01\x02zz\n", crc=False),
              _err(dev, b"U 4.5*00\n", crc=False), _err(dev, b"U 0x1.8p+0x\n"),
-             _err(dev, b"U 0x1.fffffffp+0\n")]
+             _err(dev, b"U 0x1.fffffffp+0\n"), _err(dev, b"U 1\x00\n")]
     assert codes == ["SYNTAX", "SYNTAX", "SYNTAX", "SYNTAX", "RANGE", "UNKNOWN", "TOOLONG",
-                     "RANGE", "STATE", "SYNTAX", "CRC", "CRC", "CRC", "SYNTAX", "SYNTAX"]
+                     "RANGE", "STATE", "SYNTAX", "CRC", "CRC", "CRC", "SYNTAX", "SYNTAX", "CRC"]
     cap = dev.read(0.2)
     assert np.all(cap["u"] == 0.0) and dev.firmware.u_open == 0.0
     assert dev.status()["wd"] == "1000"
@@ -304,6 +304,7 @@ class PtyBench(threading.Thread):
         self.fw = D.VirtualFirmware(D._plant_for(None))
         self.answer = answer
         self.halt = False
+        self.received = bytearray()               # every byte the host sent
 
     def run(self):
         fw, t0, done = self.fw, time.monotonic(), 0
@@ -314,6 +315,7 @@ class PtyBench(threading.Thread):
                     data = os.read(self.master, 4096)
                 except OSError:
                     return
+                self.received += data
                 if self.answer:
                     fw.receive(data)
             due = int((time.monotonic() - t0) * fw.rate)
@@ -344,6 +346,47 @@ def test_pyserial_over_a_pty_streams_without_loss(tmp_path):
         assert cap["r"][0] == 0.0 and cap["r"][-1] == 1.0 and cap["y"][-1] > 0.3
         assert bench.fw.state == "IDLE"                      # STOP at close
         assert len(load(tmp_path / "pty.csv")) >= 300        # every frame logged
+    finally:
+        bench.close()
+
+
+def test_second_client_on_the_port_fails_clearly_and_sends_nothing():
+    """Two processes on one port: the second gets DevicePortBusyError naming the port and
+    the holder, and never writes to the board; the first's run completes."""
+    import subprocess
+    import sys
+
+    bench = PtyBench()
+    bench.start()
+    try:
+        code = ("import labkit.device as D\n"
+                "from labkit.controllers import PID\n"
+                f"d = D.connect(port={bench.path!r}, boot_wait=0.0, log=False)\n"
+                "d.upload(PID.from_gains(0.3335, 0.21, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0))\n"
+                "print('connected', flush=True)\n"
+                "cap = d.run(2.0, ref=1.0)\n"
+                "d.close()\n"
+                "print('done', len(cap), cap.meta['lost'], flush=True)\n")
+        first = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                                 stderr=subprocess.PIPE, text=True)
+        try:
+            assert first.stdout.readline().strip() == "connected", first.stderr.read()
+            before = bytes(bench.received)
+            with pytest.raises(D.DevicePortBusyError) as ei:
+                D.connect(port=bench.path, boot_wait=0.0, timeout=0.5, log=False)
+            msg = str(ei.value)
+            assert bench.path in msg and f"pid {first.pid}" in msg and "in use" in msg
+            out, err = first.communicate(timeout=60)
+        finally:
+            if first.poll() is None:
+                first.kill()
+                first.wait()
+        assert first.returncode == 0, err
+        assert out.split() == ["done", "2000", "0"]        # the first run completed
+        # the second client wrote nothing: one handshake (one VER?) in all the traffic
+        text = bytes(bench.received).decode("ascii", "replace")
+        assert text.count("VER?") == 1 and before in bytes(bench.received)
+        assert bench.fw.state == "IDLE"
     finally:
         bench.close()
 

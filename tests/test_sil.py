@@ -6,9 +6,13 @@ pseudo-terminal, driven by labkit.device over pyserial exactly as a board on USB
   errata: 0 % overshoot), reference step, stream; the streamed response matches labkit's
   closed-loop simulation (the same float32 controller on the ZOH plant with the board's
   10-bit ADC and 8-bit PWM) and python-control's linear closed loop within the quantisation;
-- faults: silent host -> SAFE within the watchdog time; garbage bytes and truncated commands
-  -> ERR and no actuation; unstable coefficients refused; MCU reset mid-stream ->
-  DeviceResetError and the log holds every sample received before it.
+- faults: silent host -> SAFE within the watchdog time; garbage bytes, truncated commands
+  and lines without their checksum -> ERR and no actuation; unstable coefficients refused;
+  MCU reset mid-stream -> DeviceResetError and the log holds every sample received before it;
+- protocol 2 on the real firmware: the COMMIT echo (the AVR's CRC-16 of what it parsed)
+  matches the host's; with bit flips / truncation / garbage on the host's lines and 1 %
+  duplicated frames, garbage bursts and 300 consecutive dropped frames on the AVR's stream,
+  every sample keeps its true index and the lost count is exact.
 """
 
 from __future__ import annotations
@@ -146,7 +150,7 @@ def test_sil_step_matches_simulation(harness, tmp_path):
     log = tmp_path / "sil.csv"
     with _connect(harness.port, log) as dev:
         info = dev.version()
-        assert (info["target"], info["proto"], info["rate"]) == ("avr", "1", "1000")
+        assert (info["target"], info["proto"], info["rate"]) == ("avr", "2", "1000")
         assert dev.board.adc_bits == 10 and dev.board.pwm_bits == 8
         assert dev.selftest().startswith("OK SELFTEST pass")   # the header's golden vector
         dev.upload(_pi())
@@ -218,17 +222,24 @@ def test_sil_garbage_and_truncated_commands(harness):
     try:
         ser.reset_input_buffer()
 
-        def ask(raw: bytes) -> str:
-            ser.write(raw)
-            return ser.readline().decode("ascii", "replace").strip()
+        from labkit import protocol as P
 
-        assert ask(b"\x00\x81garbage\xfe\xa5\n").startswith("ERR SYNTAX")
-        assert ask(b"P 0\n").startswith("ERR SYNTAX")           # truncated
-        assert ask(b"REF\n").startswith("ERR SYNTAX")
-        assert ask(b"STAR\n").startswith("ERR UNKNOWN")
-        assert ask(b"U 1e9999\n").startswith("ERR RANGE")
-        assert ask(b"X" * 120 + b"\n").startswith("ERR TOOLONG")
-        status = ask(b"STATUS?\n")
+        def ask(raw: bytes, crc: bool = True) -> str:
+            ser.write(raw + b"*%02X\n" % P.crc8(raw) if crc else raw + b"\n")
+            return P.split_checksum(ser.readline().decode("ascii", "replace").rstrip("\n"))
+
+        assert ask(b"\x01\x81garbage\xfe\xa5").startswith("ERR SYNTAX")
+        assert ask(b"\x00\x81garbage\xfe\xa5").startswith("ERR CRC")   # a NUL ends the line
+        assert ask(b"\x00\x81garbage\xfe\xa5", crc=False).startswith("ERR CRC")
+        assert ask(b"START", crc=False).startswith("ERR CRC")     # no checksum: refused
+        assert ask(b"P 0").startswith("ERR SYNTAX")           # truncated
+        assert ask(b"REF").startswith("ERR SYNTAX")
+        assert ask(b"STAR").startswith("ERR UNKNOWN")
+        assert ask(b"U 1e9999").startswith("ERR RANGE")
+        assert ask(b"U 0x1.fffffffp+0").startswith("ERR SYNTAX")  # not a float32
+        assert ask(b"X" * 120).startswith("ERR TOOLONG")
+        assert ask(b"VER?", crc=False).startswith("OK VER fw=2.0.0 proto=2")
+        status = ask(b"STATUS?")
         assert "state=IDLE" in status and "fault=NONE" in status, status
         time.sleep(0.05)
         assert ser.in_waiting == 0                              # no frames: nothing runs
@@ -276,3 +287,107 @@ def test_sil_reset_mid_stream(harness, tmp_path):
     assert frames >= received_before >= 300
     assert len(logged.t) == frames                # every sample received before the reset
     assert np.all(np.diff(logged.t) > 0)
+
+
+class FaultyPort:
+    """The pyserial transport of labkit.device with faults on the wire (seeded): host ->
+    AVR lines get a flipped bit, are truncated or get garbage in front (``p_cmd``); on the
+    AVR's stream, frames are duplicated (``p_dup``), followed by garbage bursts
+    (``p_garbage``) or dropped (``drop`` = first seq, count). ``delivered``: the seq of every
+    frame passed on intact."""
+
+    def __init__(self, inner, seed, p_cmd=0.0, p_dup=0.0, p_garbage=0.0, drop=None):
+        self.inner = inner
+        self.port = inner.port
+        self.rng = np.random.default_rng(seed)
+        self.p_cmd, self.p_dup, self.p_garbage, self.drop = p_cmd, p_dup, p_garbage, drop
+        self.pending = bytearray()
+        self.delivered = []
+        self.faults = {"cmd": 0, "dup": 0, "garbage": 0, "dropped": 0}
+        self.armed = False
+
+    def write(self, data):
+        if self.armed and len(data) > 2 and self.rng.random() < self.p_cmd:
+            self.faults["cmd"] += 1
+            b = bytearray(data)
+            kind = self.rng.integers(3)
+            if kind == 0:
+                bit = int(self.rng.integers(8 * len(b)))
+                b[bit // 8] ^= 1 << (bit % 8)
+            elif kind == 1:
+                b = b[:int(self.rng.integers(1, len(b)))]
+            else:
+                b = b"\x13\x7fzz" + bytes(b)
+            data = bytes(b)
+        return self.inner.write(data)
+
+    def read(self, size=1):
+        from labkit import protocol as P
+
+        self.pending += self.inner.read(size)
+        buf, out, i = self.pending, bytearray(), 0
+        while i < len(buf):
+            if buf[i] == P.SYNC:                     # the AVR's stream is clean: a frame
+                if len(buf) - i < P.FRAME_LEN:
+                    break
+                frame = bytes(buf[i:i + P.FRAME_LEN])
+                i += P.FRAME_LEN
+                seq = P.decode_frame(frame).seq
+                if self.armed and self.drop and \
+                        self.drop[0] <= seq < self.drop[0] + self.drop[1]:
+                    self.faults["dropped"] += 1
+                    continue
+                out += frame
+                if self.armed:
+                    self.delivered.append(seq)
+                    if self.rng.random() < self.p_dup:
+                        out += frame
+                        self.faults["dup"] += 1
+                    if self.rng.random() < self.p_garbage:
+                        g = self.rng.integers(0, 256, int(self.rng.integers(1, 24)),
+                                              dtype=np.uint8).tobytes()
+                        out += bytes([P.SYNC]) + g if self.rng.random() < 0.5 else g
+                        self.faults["garbage"] += 1
+                continue
+            j = buf.find(b"\n", i)
+            if j < 0:
+                break
+            out += buf[i:j + 1]
+            i = j + 1
+        del buf[:i]
+        return bytes(out)
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+
+def test_sil_noisy_link_keeps_every_index_and_the_exact_controller(harness):
+    """The real AVR firmware over the pty with faults injected on the host side."""
+    from labkit import device
+    from labkit import protocol as P
+
+    link = FaultyPort(device._SerialPort(device.open_exclusive(harness.port)), seed=5,
+                      p_cmd=0.15, p_dup=0.01, p_garbage=0.01, drop=(1000, 300))
+    dev = device.Device(link, timeout=1.0, boot_wait=0.0)
+    try:
+        link.armed = True
+        pi = _pi()
+        dev.upload(pi)                               # resent as needed, echo verified
+        st = dev.status()
+        assert (st["coef"], int(st["crc"], 16)) == ("PID", P.coef_crc(pi.vector()))
+        cap = dev.run(2.5, ref=1.0)
+        link.armed = False
+    finally:
+        dev.close()
+    assert link.faults["cmd"] >= 2 and len(dev.link_log) >= 2
+    k = np.round(cap.t / TS).astype(int)
+    first = min(link.delivered)
+    assert set((k + first).tolist()) <= set(link.delivered)      # true indices
+    assert np.all(np.diff(k) > 0)
+    assert cap.meta["lost"] == (k[-1] - k[0] + 1) - len(k) >= 300
+    assert cap.meta["duplicates"] >= 5 and link.faults["garbage"] >= 5
+    # the samples are the closed loop's: the same response as the clean simulation
+    ys, _ = _quantised_loop(_pi(), 1.0, int(k[-1]) + 1)
+    assert np.max(np.abs(cap["y"] - ys[k])) < 3 * 5.0 / 1024 + K * 5.0 / 255
+    print(f"SIL noisy link: {len(k)} samples, lost {cap.meta['lost']}, duplicates "
+          f"{cap.meta['duplicates']}, resends {len(dev.link_log)}, faults {link.faults}")
