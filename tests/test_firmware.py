@@ -49,3 +49,52 @@ def test_make_firmware_test():
     cycles = {k: float(v) for k, v in re.findall(r"METRIC avr_cycles_(\w+) (\S+) cycles", out)}
     assert {"pid", "sos2", "rst4", "ss_observer", "rst8_max", "ss4_max"} <= set(cycles)
     assert all(0 < c < 16000 for c in cycles.values()), cycles
+    # protocol 2: every single-bit flip of the command lines refused (host and simavr)
+    m = re.search(r"bit flips: (\d+) single-bit flips .*: (\d+) refused, (\d+) committed "
+                  r"exactly, (\d+) wrong", out)
+    assert m and int(m.group(4)) == 0 and int(m.group(2)) + int(m.group(3)) == int(m.group(1))
+    assert re.search(r"\[simavr\] ok +\d+ of \d+ single-bit flips of a P line refused", out)
+    # the F28335 timer follows the header's rate; a header for another rate stops the build
+    assert "f28335 host at 20000 Hz: timer period 7499" in out
+    assert "[rate] f28335: a 20 kHz header on a 1 kHz board stops the build" in out
+    assert "[rate] avr: a 20 kHz header on a 1 kHz board stops the build" in out
+
+
+def _make_arduino(params: str, build: Path):
+    root = FIRMWARE.parent
+    env = {**os.environ, "PWD": str(root)}           # as a shell started in the repository
+    return subprocess.run(["make", "-C", "firmware", "arduino", f"PARAMS={params}",
+                           f"B={build}"], cwd=root, env=env, capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_make_arduino_with_params_builds_that_header(tmp_path):
+    """``make -C firmware arduino PARAMS=FILE.h`` (a path relative to where make starts):
+    the sketch built with that header, which the ELF then carries."""
+    need_tools()
+    proc = _make_arduino("firmware/tests/golden/sos_leadlag.h", tmp_path / "b")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    elf = tmp_path / "b" / "avr" / "labkit_fw.elf"
+    assert elf.is_file() and (tmp_path / "b" / "avr" / "labkit_fw.hex").is_file()
+    # the header's controller type is the one compiled in (SOS = 2 in the defaults struct):
+    # the build used it, not the sketch's PID header
+    syms = subprocess.run(["avr-nm", "-S", str(elf)], capture_output=True, text=True).stdout
+    sizes = {ln.split()[-1]: int(ln.split()[1], 16) for ln in syms.splitlines()
+             if len(ln.split()) == 4}
+    header = (FIRMWARE / "tests" / "golden" / "sos_leadlag.h").read_text()
+    n = int(re.search(r"#define LK_PARAMS_N (\d+)", header).group(1))
+    assert sizes.get("_ZL9LK_PARAMS", sizes.get("LK_PARAMS")) == 4 * n, sizes
+
+
+def test_make_arduino_refuses_a_header_exported_for_another_rate(tmp_path):
+    need_tools()
+    header = FIRMWARE / "tests" / "golden" / "rst_sk.h"
+    assert "#define LK_RATE_HZ 20000" in header.read_text()      # labkit exported it at 20 kHz
+    proc = _make_arduino(str(header), tmp_path / "b")
+    assert proc.returncode != 0
+    err = proc.stderr
+    assert "#error" in err and "LK_RATE_HZ" in err
+    assert "LK_RATE_HZ = 20000 Hz" in err and "runs at 1000 Hz" in err   # both rates named
+    assert not (tmp_path / "b" / "avr" / "labkit_fw.elf").exists()
+    proc = _make_arduino("no/such/header.h", tmp_path / "c")
+    assert proc.returncode != 0 and "PARAMS=no/such/header.h: no such header" in proc.stderr

@@ -117,7 +117,7 @@ static void err(lk_dev *d, const char *code, const char *text)
 /* A hexadecimal float "[-]0xH.HHHHHHp[+-]E" (C99 %a, Python float.hex()): exact, whatever
  * the C library's strtod rounds (avr-libc's decimal strtod can miss by one ulp). At most 7
  * hex digits; the value must be a float32 exactly, else 0. */
-static int parse_hexfloat(const char *s, float *out)
+LK_NOINLINE static int parse_hexfloat(const char *s, float *out)
 {
     uint32_t m = 0;
     int e = 0, neg = 0, esign = 1, nd = 0, frac = 0, ex = 0, ne = 0;
@@ -281,24 +281,27 @@ void lk_dev_boot(lk_dev *d)
 /* ---- commands ---- */
 #define MAXTOK 12
 
-static int cmd_p(lk_dev *d, char **tok, uint8_t nt)
+LK_NOINLINE static int cmd_p(lk_dev *d, char **tok, uint8_t nt)
 {
     long i;
-    float v[MAXTOK];
-    uint8_t k, n = (uint8_t)(nt - 2);
+    float v;
+    uint8_t k, n = (uint8_t)(nt - 2), nonfinite = 0;
     lk_out *o = &txt;
     if (nt < 3 || !parse_long(tok[1], &i))
         return err(d, F("SYNTAX"), F("usage: P index v1 v2 ...")), 0;
-    for (k = 0; k < n; k++)
-        if (!parse_float(tok[2 + k], &v[k]))
+    /* all or nothing: every value is checked before any is written (parsed twice rather
+     * than held in an array: the AVR's stack is small) */
+    for (k = 0; k < n; k++) {
+        if (!parse_float(tok[2 + k], &v))
             return err(d, F("SYNTAX"), F("value is not a number")), 0;
+        nonfinite |= (uint8_t)!finite_f(v);
+    }
     if (i < 0 || i + n > LK_SHADOW_N)
         return err(d, F("RANGE"), F("index outside the 64-value buffer")), 0;
-    for (k = 0; k < n; k++)
-        if (!finite_f(v[k]))
-            return err(d, F("RANGE"), F("value is not finite")), 0;
+    if (nonfinite)
+        return err(d, F("RANGE"), F("value is not finite")), 0;
     for (k = 0; k < n; k++) {
-        d->shadow[i + k] = v[k];
+        parse_float(tok[2 + k], &d->shadow[i + k]);
         d->shadow_set[(i + k) >> 3] |= (uint8_t)(1u << ((i + k) & 7u));
     }
     if ((uint16_t)(i + n) > d->shadow_len)

@@ -41,6 +41,14 @@ typedef uint_least8_t uint8_t;
 #define LK_STREQ(a, lit) (strcmp((a), (lit)) == 0)
 #endif
 
+/* Keep a function out of line: its locals then live on the stack only while it runs, not in
+ * the frame of every caller (the AVR's stack is what is left of 2 KB of RAM). */
+#if defined(__GNUC__)
+#define LK_NOINLINE __attribute__((noinline))
+#else
+#define LK_NOINLINE
+#endif
+
 /* Critical sections around multi-byte data shared between the main loop and the control ISR. */
 #if defined(__AVR__)
 #include <avr/io.h>
