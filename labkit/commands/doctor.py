@@ -169,7 +169,7 @@ def check_ports(rep: _Report) -> None:
 
 def check_port(rep: _Report, port: str, timeout: float) -> None:
     from labkit import LabkitError
-    from labkit.device import connect
+    from labkit.device import DevicePortBusyError, connect
 
     try:
         with connect(port=port, timeout=timeout, log=False) as dev:
@@ -178,6 +178,12 @@ def check_port(rep: _Report, port: str, timeout: float) -> None:
         rep.ok(f"board on {dev.port}: fw={info.get('fw')} proto={info.get('proto')} "
                f"target={info.get('target')} rate={info.get('rate')} Hz, "
                f"state={st.get('state')} fault={st.get('fault')}")
+        if dev.link_log:
+            rep.warn(f"the link to {dev.port} corrupted {len(dev.link_log)} line(s) during "
+                     f"the check (resent): {dev.link_log[0]}",
+                     "check the USB cable and the ground between the board and the bench")
+    except DevicePortBusyError as exc:
+        rep.fail(str(exc), "close the program that holds the port, then run doctor again")
     except LabkitError as exc:
         rep.fail(f"handshake with {port} failed: {exc}",
                  "flash the labkit firmware (firmware/arduino/README.md), close other "
