@@ -11,11 +11,17 @@ on simulated time, frames, the controllers of :mod:`labkit.controllers`) driving
 :class:`labkit.virtual.base.Plant` through its board's converters. Simulated time advances
 as the host reads, faster than real time. ``connect(port="auto")`` finds a board on USB
 (Arduino Uno 2341:0043 / 2341:0001, CH340 1A86:7523, FTDI 0403:6001 of the F28335
-controlCARD); ``connect(port="/dev/ttyACM0")`` opens that port with pyserial at 115200 baud.
+controlCARD); ``connect(port="/dev/ttyACM0")`` opens that port with pyserial at 115200 baud,
+exclusively (a second client gets :class:`DevicePortBusyError` naming the holder and sends
+nothing).
 
-Either way the host checks the protocol version first, appends every received sample to its
-log file as it arrives (``log=``), and commands ``STOP`` (actuator to the safe value) on
-close, on error and at interpreter exit.
+Either way the host checks the protocol version first (protocol 2: every line carries a
+checksum), appends every received sample to its log file as it arrives (``log=``), and
+commands ``STOP`` (actuator to the safe value) on close, on error and at interpreter exit.
+A corrupted or lost reply is resent within a bounded, logged retry policy (``RETRIES``,
+``Device.link_log``); an upload is verified against the board's echo (the CRC-16 of the
+float32 vector it committed) and again before ``START``; a controller whose ``Ts`` is not
+the board's period is refused before anything is sent (firmware/PROTOCOL.md section 4).
 """
 
 from __future__ import annotations
@@ -829,6 +835,10 @@ class Device:
             toks = reply.split()
             if skip_stale and toks[:2] != ["OK", want] and toks[:2] != ["ERR", "CRC"]:
                 continue                          # the answer to an earlier line (handshake)
+            if len(toks) >= 2 and toks[0] == "OK" and toks[1] != want:
+                log.info("%s: skipped the late reply %r while waiting for %r", self.port,
+                         reply[:40], text[:40])
+                continue                          # a late answer to an earlier command
             rep = parse_reply(reply, command=text)
             if want == "P" and rep.tokens[:2] != text.split()[1:2] + [str(len(text.split()) - 2)]:
                 raise _ReplyLost(f"reply {reply!r} does not answer {text[:30]!r}")
