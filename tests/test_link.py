@@ -123,6 +123,7 @@ class FaultyLink(D.VirtualSerial):
         self.p_cmd, self.p_dup, self.p_garbage, self.p_reply = p_cmd, p_dup, p_garbage, p_reply
         self.drop = drop
         self.spoil_first = spoil_first
+        self.truncate = False
         self.pending = bytearray()
         self.delivered: list[int] = []
         self.faults = {"cmd": 0, "dup": 0, "garbage": 0, "dropped": 0, "reply": 0}
@@ -179,8 +180,11 @@ class FaultyLink(D.VirtualSerial):
             if spoil and len(line) > 3:
                 if self.spoil_first is not None and line.startswith(self.spoil_first):
                     self.spoil_first = None
-                k = int(self.rng.integers(len(line) - 1))
-                line[k] ^= 0x10
+                if self.truncate:                    # the end of the line lost, '\n' too
+                    line = line[:int(self.rng.integers(1, len(line) - 1))]
+                else:
+                    k = int(self.rng.integers(len(line) - 1))
+                    line[k] ^= 0x10
                 self.faults["reply"] += 1
             out += line
         del buf[:i]
@@ -198,6 +202,34 @@ def test_one_corrupted_byte_in_a_status_reply_is_retried():
     st = d.status()                                  # no ValueError: resent, logged
     assert st["state"] == "IDLE" and link.faults["reply"] == 1
     assert len(d.link_log) == 1 and "STATUS?" in d.link_log[0] and "resent" in d.link_log[0]
+    d.close()
+
+
+def test_a_truncated_reply_is_retried():
+    """A reply whose end (and '\n') was lost merges with the next line: timed out, resent."""
+    fw = D.VirtualFirmware(D._plant_for(None))
+    link = FaultyLink(fw, seed=3, spoil_first=b"OK STATUS")
+    link.truncate = True
+    d = _device(link)
+    st = d.status()
+    assert st["state"] == "IDLE" and st["coef"] == "PID" and link.faults["reply"] == 1
+    assert 1 <= len(d.link_log) <= D.RETRIES
+    assert d.status()["state"] == "IDLE" and d.ping() is None     # and the link is in step
+    d.close()
+
+
+def test_a_reset_is_seen_even_when_its_banner_is_spoilt():
+    fw = D.VirtualFirmware(D._plant_for(None))
+    link = FaultyLink(fw)
+    d = _device(link)
+    d.set_output(1.0)
+    d.start()
+    d.read(0.05)
+    link.spoil_first = b"# labkit-fw"             # one corrupted byte in the boot banner
+    fw.boot()
+    with pytest.raises(D.DeviceResetError, match="reset mid-session"):
+        d.read(0.1)
+    assert link.faults["reply"] == 1
     d.close()
 
 
