@@ -338,3 +338,21 @@ def test_upload_refuses_a_controller_of_another_period():
         ok.Ts = 0.001
         dev.upload(ok)                               # the board's own period: accepted
         assert dev.firmware.coef.TYPE == "PID"
+
+
+@pytest.mark.parametrize("tok,want", [
+    ("0x1.8p+0", 1.5), ("-0x1.a04f44p-11", float(np.float32(-0.000794047606))),
+    ("0x1p-149", 2.0 ** -149), ("5", 5.0), ("-0x0p+0", -0.0), ("0x.8p+0", 0.5),
+    ("0x1ffffffp+0", "SYNTAX"), ("0x1.fffffffp+0", "SYNTAX"), ("0x1p+128", "SYNTAX"),
+    ("0x1.8p-149", "SYNTAX"), ("0x1.8p", "SYNTAX"), ("0x1.8", "SYNTAX"), ("nan", "RANGE")])
+def test_virtual_firmware_parses_numbers_as_the_c_firmware(tok, want):
+    """The same tokens as firmware/tests/test_core.c: hex floats exact or refused."""
+    fw = _fw()
+    fw.receive(P.add_checksum(f"REF {tok}").encode() + b"\n")
+    reply = P.split_checksum(_replies(fw)[-1].decode())
+    if isinstance(want, str):
+        assert reply.split()[:2] == ["ERR", want]
+        assert fw.ref == 0.0
+    else:
+        assert reply == "OK REF" and fw.ref == want
+        assert np.signbit(fw.ref) == np.signbit(want)

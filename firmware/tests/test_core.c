@@ -393,6 +393,21 @@ static void test_device(void)
     CHECK_STR(cmd("REF 1.5x\n"), "ERR SYNTAX value is not a number");
     CHECK_STR(cmd("REF nan\n"), "ERR RANGE value is not finite");
     CHECK_STR(cmd("U 1e999\n"), "ERR RANGE value is not finite");
+    /* hexadecimal floats: exact; more than a float32's 24 bits, or out of range: refused */
+    CHECK_STR(cmd("U 0x1ffffffp+0\n"), "ERR SYNTAX value is not a number");
+    CHECK_STR(cmd("U 0x1.fffffffp+0\n"), "ERR SYNTAX value is not a number");
+    CHECK_STR(cmd("U 0x1p+128\n"), "ERR SYNTAX value is not a number");
+    CHECK_STR(cmd("U 0x1.8p-149\n"), "ERR SYNTAX value is not a number"); /* 1.5 x 2^-149 */
+    CHECK_STR(cmd("U 0x1.8p\n"), "ERR SYNTAX value is not a number");
+    CHECK_STR(cmd("U 0x1.8p+0\n"), "OK U");
+    CHECK(dev.uopen == 1.5f, "U 0x1.8p+0 = 1.5");
+    CHECK_STR(cmd("U -0x1.a04f44p-11\n"), "OK U");
+    CHECK(dev.uopen == 0.0f, "clamped to the actuator range");
+    CHECK_STR(cmd("REF -0x1.a04f44p-11\n"), "OK REF");
+    CHECK(dev.ref == -0.000794047606f, "REF exact float32 %.9g", (double)dev.ref);
+    CHECK_STR(cmd("REF 0x1p-149\n"), "OK REF");
+    CHECK(dev.ref > 0.0f && dev.ref * 0.5f == 0.0f, "the smallest subnormal, exactly");
+    CHECK_STR(cmd("REF 0\n"), "OK REF");
     CHECK_STR(cmd("WD 10\n"), "ERR RANGE watchdog time must be 50..60000 ms");
     CHECK_STR(cmd("P 63 1 2\n"), "ERR RANGE index outside the 64-value buffer");
     CHECK_STR(cmd("MODE FAST\n"), "ERR SYNTAX usage: MODE OPEN|PID|SOS|RST|SS");

@@ -151,6 +151,12 @@ LK_NOINLINE static int parse_hexfloat(const char *s, float *out)
     if (!ne || *s)
         return 0;
     e += esign * ex;
+    while (m && !(m & 1u)) { /* the significant bits only: at most 24 for a float32 */
+        m >>= 1;
+        e++;
+    }
+    if (m > 0xFFFFFFul) /* (on the AVR double is float: (double)m would round silently) */
+        return 0;
     f = (float)ldexp((double)m, e);
     if (m && (f == 0.0f || ldexp((double)f, -e) != (double)m || f - f != 0.0f))
         return 0; /* under/overflow or not a float32 */
@@ -163,8 +169,9 @@ static int parse_float(const char *s, float *out)
     char *end;
     double v;
     long l;
-    if (parse_hexfloat(s, out))
-        return 1;
+    const char *h = (*s == '-' || *s == '+') ? s + 1 : s;
+    if (h[0] == '0' && (h[1] == 'x' || h[1] == 'X')) /* hex: exact or refused, never */
+        return parse_hexfloat(s, out);                /* rounded by a C library strtod */
     /* a plain integer of at most 7 digits: exact through long (strtod need not be) */
     l = strtol(s, &end, 10);
     if (end != s && *end == '\0' && l > -10000000L && l < 10000000L) {
