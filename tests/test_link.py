@@ -356,3 +356,23 @@ def test_virtual_firmware_parses_numbers_as_the_c_firmware(tok, want):
     else:
         assert reply == "OK REF" and fw.ref == want
         assert np.signbit(fw.ref) == np.signbit(want)
+
+
+def test_start_verifies_the_committed_controller_first():
+    """Before START the host compares STATUS?'s coef CRC with what it uploaded: a board
+    holding anything else (here changed behind the host's back) is not started."""
+    fw = D.VirtualFirmware(D._plant_for(None))
+    d = D.Device(D.VirtualSerial(fw), firmware=fw)
+    d.upload(_pi())
+    other = PID.from_gains(2 * KP, TI, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0).vector()
+    for line in P.chunk_params(other):
+        fw.receive(line)
+    fw.receive(P.format_command("COMMIT", "PID"))
+    fw.out.clear()
+    with pytest.raises(D.LinkError, match="not starting.*holds PID n=8 crc=.*but PID n=8"):
+        d.start()
+    assert fw.state == "IDLE"
+    d.upload(_pi())                                  # uploaded again: verified, starts
+    d.start()
+    assert fw.state == "RUN"
+    d.close()
