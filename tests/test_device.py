@@ -530,7 +530,7 @@ def test_line_length_limit_is_96_with_the_newline(dev):
 
 def test_connect_to_a_device_left_streaming():
     fw = D.VirtualFirmware(D._plant_for(None))
-    fw.receive(_crc(b"MODE OPEN") + _crc(b"U 1") + _crc(b"START"))  # a former session left it running
+    fw.receive(_crc(b"MODE OPEN") + _crc(b"U 1") + _crc(b"START"))  # a former session: running
     fw.advance(50)                                           # replies + frames still queued
     d = D.Device(D.VirtualSerial(fw), firmware=fw)
     assert fw.state == "IDLE" and d.status()["state"] == "IDLE"   # the handshake stopped it
