@@ -10,8 +10,8 @@
 typedef uint_least8_t uint8_t;
 #endif
 
-#define LK_FW_VERSION "1.0.0"
-#define LK_PROTO_VERSION 1
+#define LK_FW_VERSION "2.0.0"
+#define LK_PROTO_VERSION 2
 
 #define LK_MAX_SOS 4   /* second-order sections */
 #define LK_MAX_RST 8   /* max degree of R, S, T */
@@ -33,10 +33,20 @@ typedef uint_least8_t uint8_t;
 #define LK_FLASH_STR(s) PSTR(s)
 #define LK_RD8(p) pgm_read_byte(p)
 #define LK_STREQ(a, lit) (strcmp_P((a), PSTR(lit)) == 0)
+#define LK_FLASH_TABLE PROGMEM /* constant tables read with LK_RD8 */
 #else
+#define LK_FLASH_TABLE
 #define LK_FLASH_STR(s) (s)
 #define LK_RD8(p) (*(const unsigned char *)(p))
 #define LK_STREQ(a, lit) (strcmp((a), (lit)) == 0)
+#endif
+
+/* Keep a function out of line: its locals then live on the stack only while it runs, not in
+ * the frame of every caller (the AVR's stack is what is left of 2 KB of RAM). */
+#if defined(__GNUC__)
+#define LK_NOINLINE __attribute__((noinline))
+#else
+#define LK_NOINLINE
 #endif
 
 /* Critical sections around multi-byte data shared between the main loop and the control ISR. */
