@@ -287,12 +287,15 @@ def closed_loop_poles(ctype: str, vector, plant: dict, Ts: float) -> np.ndarray:
 #: Control rates each target can run, from its firmware's timer (firmware/EXPORT.md 1):
 #: (lowest Hz, highest Hz, timer clock Hz: the period must be a whole number of its ticks).
 #: Arduino Uno: Timer1 (16 bit) in CTC mode with prescaler 8 at 16 MHz (2 MHz ticks, TOP at
-#: most 65535: 31 Hz), up to 1 kHz, the rate whose timing budget is measured (PID step 6647
-#: cycles of the 16000 per period, plus the ADC and the stream frame).
+#: most 65535: 31 Hz and up), or prescaler 256 below 31 Hz (62.5 kHz ticks: seed 003's 1 Hz
+#: thermal loop), up to 4 kHz, the limit firmware/arduino/labkit_fw.ino states (the 104 us ADC
+#: conversion and the step must fit a period; `python -m labkit bench` measures the steps).
 #: F28335: CPU timer 0 (32 bit) at SYSCLK 150 MHz, 1 Hz up to 20 kHz (seed 002 eq. 6 runs
 #: its RST loop at 20 kSPS; above, the ePWM1 carrier of 10 kHz would hold one duty cycle
 #: over more than two control periods).
-TARGET_RATES = {"arduino": (31.0, 1000.0, 2e6), "f28335": (1.0, 20000.0, 150e6)}
+TARGET_RATES = {"arduino": (1.0, 4000.0, 2e6), "f28335": (1.0, 20000.0, 150e6)}
+#: Below this rate the Uno's Timer1 counts 16 us ticks (prescaler 256; board.h) instead of 0.5 us.
+ARDUINO_SLOW_HZ, ARDUINO_SLOW_CLOCK = 31, 62500.0
 
 
 def controller_period(controller: ctl.Controller) -> float:
@@ -338,6 +341,8 @@ def check_rate(Ts: float, target: str) -> int:
     if not math.isclose(rate, n, rel_tol=1e-9):
         raise ExportError(f"Ts = {Ts!r} s is {rate:.9g} Hz: the firmware's LK_RATE_HZ is a whole "
                           "number of Hz; design at a period of 1/N s")
+    if target == "arduino" and n < ARDUINO_SLOW_HZ:
+        clock = ARDUINO_SLOW_CLOCK
     ticks = clock / n
     if not math.isclose(ticks, round(ticks), rel_tol=0, abs_tol=1e-6):
         raise ExportError(f"{n} Hz is not a whole number of {target} timer ticks ({clock:g} Hz "

@@ -121,7 +121,8 @@ def test_negative_t0_and_defaults_in_help(tmp_path):
     h = _run("metrics", "--help")
     assert h.returncode == 0 and "(default: 0.05)" in h.stdout and "(default: 0.0)" in h.stdout
     h = _run("identify", "--help")
-    assert "(default: 1.0)" in h.stdout and "(default: 1.5)" in h.stdout
+    text = " ".join(h.stdout.split())
+    assert "from the input column, else 1.0" in text and "from the input column, else 1.5" in text
 
 
 def test_time_in_ms_gives_figures_in_seconds(tmp_path):

@@ -230,7 +230,8 @@ def test_header_takes_no_period_argument():
 
 
 @pytest.mark.parametrize("Ts, msg", [
-    (1.0, "outside what the arduino firmware runs: 31 Hz .. 1000 Hz"),
+    (2.0, "outside what the arduino firmware runs: 1 Hz .. 4000 Hz"),
+    (1 / 7, "not a whole number of arduino timer ticks"),     # 62500 / 7 below 31 Hz
     (1e-9, "outside"), (1e-4, "outside"),
     (1 / 300, "not a whole number of arduino timer ticks"),
     (0.0015, "whole number of Hz"),
@@ -242,6 +243,8 @@ def test_refuses_periods_the_target_cannot_run(Ts, msg):
 
 
 def test_period_range_per_target():
+    assert "#define LK_RATE_HZ 1\n" in export.header(             # seed 003: 1 Hz, 62500 ticks
+        _period(PID(0.5, 0, 0, 0, 0, -1, 1, 0), 1.0), target="arduino", plant_check=False)
     assert "#define LK_RATE_HZ 50\n" in export.header(
         _period(PID(0.5, 0, 0, 0, 0, -1, 1, 0), 0.02), target="arduino", plant_check=False)
     f = export.header(_period(PID(0.5, 0, 0, 0, 0, -1, 1, 0), 50e-6), target="f28335",

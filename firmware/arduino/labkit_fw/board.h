@@ -44,7 +44,16 @@
 
 #define LK_BAUD 115200ul
 #define LK_UBRR ((F_CPU / (8ul * LK_BAUD)) - 1ul) /* U2X: 16 -> 117647 baud (+2.1 %) */
-#define LK_TIMER1_TOP ((uint16_t)(F_CPU / 8ul / LK_RATE_HZ_BOARD - 1ul)) /* prescaler 8 */
+/* Timer1 in CTC mode: prescaler 8 (0.5 us ticks) from 31 Hz up, 256 (16 us ticks) below, so
+ * seed 003's thermal loop runs at 1 Hz (62500 ticks) */
+#if LK_RATE_HZ_BOARD >= 31
+#define LK_TIMER1_PRESCALE 8ul
+#define LK_TIMER1_CS (1 << CS11)
+#else
+#define LK_TIMER1_PRESCALE 256ul
+#define LK_TIMER1_CS (1 << CS12)
+#endif
+#define LK_TIMER1_TOP ((uint16_t)(F_CPU / LK_TIMER1_PRESCALE / LK_RATE_HZ_BOARD - 1ul))
 
 #define LK_RX_RING 128u             /* power of two */
 

@@ -39,8 +39,8 @@
 #pragma message("labkit_params.h was exported for LK_RATE_HZ = " LK_STR(LK_RATE_HZ) " Hz; this board (board.h LK_RATE_HZ_BOARD) runs at " LK_STR(LK_RATE_HZ_BOARD) " Hz")
 #error "labkit_params.h: LK_RATE_HZ differs from the board's LK_RATE_HZ_BOARD (both printed in the note above): export the controller for this board's period, or build with -DLK_RATE_HZ_BOARD=<its rate>"
 #endif
-#if LK_RATE_HZ_BOARD < 31 || LK_RATE_HZ_BOARD > 4000
-#error "LK_RATE_HZ_BOARD: the Uno runs 31..4000 Hz (Timer1 with prescaler 8 counts at most 65536; the 104 us ADC conversion and the step must fit a period)"
+#if LK_RATE_HZ_BOARD < 1 || LK_RATE_HZ_BOARD > 4000
+#error "LK_RATE_HZ_BOARD: the Uno runs 1..4000 Hz (Timer1 counts at most 65536 ticks of 0.5 us, or of 16 us below 31 Hz; the 104 us ADC conversion and the step must fit a period)"
 #endif
 
 static float read_flash(const float *p) { return pgm_read_float(p); }
@@ -139,9 +139,9 @@ static void hw_init(void)
     UBRR0H = (uint8_t)(LK_UBRR >> 8);
     UBRR0L = (uint8_t)LK_UBRR;
     UCSR0B = (1 << RXEN0) | (1 << TXEN0) | (1 << RXCIE0);
-    /* Timer1: CTC on OCR1A, prescaler 8 */
+    /* Timer1: CTC on OCR1A, prescaler per board.h */
     TCCR1A = 0;
-    TCCR1B = (1 << WGM12) | (1 << CS11);
+    TCCR1B = (1 << WGM12) | LK_TIMER1_CS;
     OCR1A = LK_TIMER1_TOP;
     TCNT1 = 0;
     TIMSK1 = (1 << OCIE1A);
