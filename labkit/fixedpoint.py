@@ -419,7 +419,7 @@ class FixedController:
             dy = sat16(y - self.y1)
             self.D = sat16(rshr(ad * self.D, 15) - rshr(bd * dy, fd))
             ke = ki * e
-            In = add32(add32(self.I, q31(ke, fi)), q31(ki * self.e1, fi))
+            In = add32(self.I, q31(ke + ki * self.e1, fi))
             v = rshr(kp * e, fp) + rshr(In, 16) + self.D
             u = self._clamp(v)
             if aw == 1 and u != v and (v > u) == (ke > 0) and ke != 0:

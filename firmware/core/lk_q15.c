@@ -11,7 +11,13 @@
 
 #include "lk_ctrl.h"
 
-int16_t lk_q15_sat16(int32_t x)
+#if defined(__GNUC__)
+#define LK_INLINE static inline __attribute__((always_inline))
+#else
+#define LK_INLINE static inline
+#endif
+
+LK_INLINE int16_t sat16(int32_t x)
 {
     if (x > INT16_MAX)
         return INT16_MAX;
@@ -20,15 +26,28 @@ int16_t lk_q15_sat16(int32_t x)
     return (int16_t)x;
 }
 
-int32_t lk_q15_rshr(int32_t acc, uint8_t f)
+/* floor((acc + 2^(f-1)) / 2^f), round half up, computed as ((acc >> (f-1)) + 1) >> 1 (the
+ * same integer, and no bias that could overflow).  The AVR shifts a 32-bit value one bit per
+ * 4 instructions: whole bytes go first (a shift by 16 or 8 is a register move). */
+LK_INLINE int32_t rshr(int32_t acc, uint8_t f)
 {
-    /* round half up; |acc| < 2^31 - 2^15 by the L1 rule, so the bias never overflows */
+    uint8_t s;
     if (f == 0)
         return acc;
-    return (acc + ((int32_t)1 << (f - 1))) >> f;
+    s = (uint8_t)(f - 1);
+    if (s >= 16) {
+        int16_t h = (int16_t)(acc >> 16);
+        h = (int16_t)(h >> (s - 16));
+        return ((int32_t)h + 1) >> 1;
+    }
+    if (s >= 8) {
+        acc >>= 8;
+        s = (uint8_t)(s - 8);
+    }
+    return ((acc >> s) + 1) >> 1;
 }
 
-int32_t lk_q15_add32(int32_t a, int32_t b)
+LK_INLINE int32_t add32(int32_t a, int32_t b)
 {
     uint32_t s = (uint32_t)a + (uint32_t)b;
     /* overflow when a and b have the same sign and the sum the other one */
@@ -37,11 +56,11 @@ int32_t lk_q15_add32(int32_t a, int32_t b)
     return (int32_t)s;
 }
 
-int32_t lk_q15_q31(int32_t p, uint8_t f)
+LK_INLINE int32_t q31(int32_t p, uint8_t f)
 {
     uint8_t k;
     if (f >= 16)
-        return lk_q15_rshr(p, (uint8_t)(f - 16));
+        return rshr(p, (uint8_t)(f - 16));
     k = (uint8_t)(16 - f);
     if (p > (INT32_MAX >> k))
         return INT32_MAX;
@@ -49,6 +68,49 @@ int32_t lk_q15_q31(int32_t p, uint8_t f)
         return INT32_MIN;
     return p * ((int32_t)1 << k);
 }
+
+/* acc + a * b, the 16 x 16 -> 32 multiply-accumulate.  On the AVR: four hardware 8 x 8
+ * products (MULS, MUL, MULSU, MULSU: Atmel AVR201's signed 16 x 16) added straight into the
+ * accumulator, 24 cycles, instead of a call to libgcc's __mulhisi3 and a 32-bit add.  The
+ * sums never overflow (L1 rule), the C fallback is plain arithmetic. */
+LK_INLINE int32_t mac(int32_t acc, int16_t a, int16_t b)
+{
+#if defined(__AVR__) && defined(__AVR_HAVE_MUL__)
+    uint8_t z;
+    __asm__("clr %[z]\n\t"
+            "muls %B[x], %B[y]\n\t"
+            "add %C[acc], r0\n\t"
+            "adc %D[acc], r1\n\t"
+            "mul %A[x], %A[y]\n\t"
+            "add %A[acc], r0\n\t"
+            "adc %B[acc], r1\n\t"
+            "adc %C[acc], %[z]\n\t"
+            "adc %D[acc], %[z]\n\t"
+            "mulsu %B[x], %A[y]\n\t"
+            "sbc %D[acc], %[z]\n\t"
+            "add %B[acc], r0\n\t"
+            "adc %C[acc], r1\n\t"
+            "adc %D[acc], %[z]\n\t"
+            "mulsu %B[y], %A[x]\n\t"
+            "sbc %D[acc], %[z]\n\t"
+            "add %B[acc], r0\n\t"
+            "adc %C[acc], r1\n\t"
+            "adc %D[acc], %[z]\n\t"
+            "clr __zero_reg__"
+            : [acc] "+r"(acc), [z] "=&r"(z)
+            : [x] "a"(a), [y] "a"(b)
+            : "r0");
+    return acc;
+#else
+    return acc + (int32_t)a * b;
+#endif
+}
+
+int16_t lk_q15_sat16(int32_t x) { return sat16(x); }
+int32_t lk_q15_mac(int32_t acc, int16_t a, int16_t b) { return mac(acc, a, b); }
+int32_t lk_q15_rshr(int32_t acc, uint8_t f) { return rshr(acc, f); }
+int32_t lk_q15_add32(int32_t a, int32_t b) { return add32(a, b); }
+int32_t lk_q15_q31(int32_t p, uint8_t f) { return q31(p, f); }
 
 static int16_t clamp16(int32_t v, int16_t lo, int16_t hi)
 {
@@ -61,7 +123,7 @@ static int32_t dot(const int16_t *c, const int16_t *x, uint8_t n)
     int32_t acc = 0;
     uint8_t j;
     for (j = 0; j < n; j++)
-        acc += (int32_t)c[j] * x[j];
+        acc = mac(acc, c[j], x[j]);
     return acc;
 }
 
@@ -136,6 +198,10 @@ int lk_q15_init(lk_q15 *c, uint8_t type, const int16_t *v, uint16_t len)
                 return LK_COEF_SIZE;
             q->b0 = v[k]; q->b1 = v[k + 1]; q->b2 = v[k + 2]; q->a1 = v[k + 3]; q->a2 = v[k + 4];
             q->f = (uint8_t)v[k + 5];
+            if (q->a1 == INT16_MIN || q->a2 == INT16_MIN)
+                return LK_COEF_SIZE; /* -a must fit: the export keeps |c_q| <= 2^15 - 1 */
+            q->na1 = (int16_t)-q->a1; /* the step only adds products */
+            q->na2 = (int16_t)-q->a2;
             if (!l1_ok(v + k, 5))
                 return LK_COEF_SIZE;
         }
@@ -217,19 +283,18 @@ static int16_t step_pid(lk_q15_pid *p, int16_t r, int16_t y)
         p->y1 = y; /* bumpless start */
         p->first = 0;
     }
-    e = lk_q15_sat16((int32_t)r - y);
-    dy = lk_q15_sat16((int32_t)y - p->y1);
-    p->D = lk_q15_sat16(lk_q15_rshr((int32_t)p->ad * p->D, 15) -
-                        lk_q15_rshr((int32_t)p->bd * dy, p->fd));
-    ke = (int32_t)p->ki * e;
-    In = lk_q15_add32(lk_q15_add32(p->I, lk_q15_q31(ke, p->fi)),
-                      lk_q15_q31((int32_t)p->ki * p->e1, p->fi));
-    v = lk_q15_rshr((int32_t)p->kp * e, p->fp) + lk_q15_rshr(In, 16) + p->D;
+    e = sat16((int32_t)r - y);
+    dy = sat16((int32_t)y - p->y1);
+    p->D = sat16(rshr(mac(0, p->ad, p->D), 15) - rshr(mac(0, p->bd, dy), p->fd));
+    ke = mac(0, p->ki, e);
+    /* ki (e + e1) as two products: |ki| <= 2^15 - 1 keeps their sum inside int32 */
+    In = add32(p->I, q31(mac(ke, p->ki, p->e1), p->fi));
+    v = rshr(mac(0, p->kp, e), p->fp) + rshr(In, 16) + p->D;
     u = clamp16(v, p->umin, p->umax);
     if (p->aw == 1 && u != v && ((v > u) == (ke > 0)) && ke != 0)
         In = p->I; /* conditional integration: (v - u) (ki e) > 0 */
     else if (p->aw == 2)
-        In = lk_q15_add32(In, lk_q15_q31((int32_t)p->kb * lk_q15_sat16((int32_t)u - v), p->fb));
+        In = add32(In, q31(mac(0, p->kb, sat16((int32_t)u - v)), p->fb));
     p->I = In;
     p->e1 = e;
     p->y1 = y;
@@ -238,12 +303,12 @@ static int16_t step_pid(lk_q15_pid *p, int16_t r, int16_t y)
 
 static int16_t step_sos(lk_q15_sos *s, int16_t r, int16_t y)
 {
-    int16_t x = lk_q15_sat16((int32_t)r - y);
+    int16_t x = sat16((int32_t)r - y);
     lk_q15_sec *q = s->s, *end = s->s + s->n;
     for (; q < end; q++) {
-        int32_t acc = (int32_t)q->b0 * x + (int32_t)q->b1 * q->x1 + (int32_t)q->b2 * q->x2 -
-                      (int32_t)q->a1 * q->w1 - (int32_t)q->a2 * q->w2;
-        int16_t w = lk_q15_sat16(lk_q15_rshr(acc, q->f));
+        int32_t acc = mac(mac(mac(mac(mac(0, q->b0, x), q->b1, q->x1), q->b2, q->x2),
+                              q->na1, q->w1), q->na2, q->w2);
+        int16_t w = sat16(rshr(acc, q->f));
         q->x2 = q->x1;
         q->x1 = x;
         q->w2 = q->w1;
@@ -269,9 +334,9 @@ static int16_t step_rst(lk_q15_rst *c, int16_t r, int16_t y)
     shift_in(c->rh, c->nt, r);
     shift_in(c->yh, c->nr, y);
     shift_in(c->uh, c->ns, 0); /* uh[1..ns] = u(k-1)..u(k-ns); uh[0] set below */
-    v = lk_q15_rshr(dot(c->t, c->rh, (uint8_t)(c->nt + 1)), c->ft) -
-        lk_q15_rshr(dot(c->r, c->yh, (uint8_t)(c->nr + 1)), c->fr) -
-        lk_q15_rshr(dot(c->s + 1, c->uh + 1, c->ns), c->fs);
+    v = rshr(dot(c->t, c->rh, (uint8_t)(c->nt + 1)), c->ft) -
+        rshr(dot(c->r, c->yh, (uint8_t)(c->nr + 1)), c->fr) -
+        rshr(dot(c->s + 1, c->uh + 1, c->ns), c->fs);
     u = clamp16(v, c->umin, c->umax);
     c->uh[0] = u; /* the clamped u enters the history (anti-windup) */
     return u;
@@ -282,16 +347,16 @@ static int16_t step_ss(lk_q15_ss *s, int16_t r, int16_t y)
     int16_t xn[LK_MAX_SS], u, e;
     int32_t v, ke;
     uint8_t i, n = s->n;
-    v = lk_q15_rshr(s->Z, 16) - lk_q15_rshr(dot(s->k, s->x, n), s->fk);
+    v = rshr(s->Z, 16) - rshr(dot(s->k, s->x, n), s->fk);
     u = clamp16(v, s->umin, s->umax);
-    e = lk_q15_sat16((int32_t)r - y);
-    ke = (int32_t)s->ki * e;
+    e = sat16((int32_t)r - y);
+    ke = mac(0, s->ki, e);
     if (!(u != v && ((v > u) == (ke > 0)) && ke != 0))
-        s->Z = lk_q15_add32(s->Z, lk_q15_q31(ke, s->fki)); /* conditional integration */
+        s->Z = add32(s->Z, q31(ke, s->fki)); /* conditional integration */
     s->x[n] = u;
     s->x[n + 1] = y;
     for (i = 0; i < n; i++)
-        xn[i] = lk_q15_sat16(lk_q15_rshr(dot(s->row[i].a, s->x, (uint8_t)(n + 2)), s->row[i].f));
+        xn[i] = sat16(rshr(dot(s->row[i].a, s->x, (uint8_t)(n + 2)), s->row[i].f));
     for (i = 0; i < n; i++)
         s->x[i] = xn[i];
     return u;

@@ -16,7 +16,7 @@
  * Parameter vectors (int16 words, the `LK_Q15_PARAMS` of a --fixed-point header):
  *   PID  kp fp ki fi ad bd fd kb fb umin umax aw                          (12 words; ad: f = 15)
  *        e = sat(r - y); P = rshr(kp e, fp); D = sat(rshr(ad D, 15) - rshr(bd sat(y - y1), fd));
- *        I' = sat(I + q31(ki e, fi) + q31(ki e1, fi)); v = P + rshr(I', 16) + D; u = clamp(v);
+ *        I' = sat(I + q31(ki e + ki e1, fi)); v = P + rshr(I', 16) + D; u = clamp(v);
  *        aw 1: I' = I when u != v and (v - u)(ki e) > 0; aw 2: I' = sat(I' + q31(kb sat(u - v), fb))
  *   SOS  n, n x [b0 b1 b2 a1 a2 f], umin umax           (1 + 6n + 2 words; direct form I, x = e)
  *        w = sat(rshr(b0 x + b1 x1 + b2 x2 - a1 w1 - a2 w2, f)); x = w; u = clamp(x)
@@ -54,7 +54,7 @@ typedef struct {
 } lk_q15_pid;
 
 typedef struct {
-    int16_t b0, b1, b2, a1, a2;
+    int16_t b0, b1, b2, a1, a2, na1, na2; /* na = -a, set at init */
     uint8_t f;
     int16_t x1, x2, w1, w2;
 } lk_q15_sec;
@@ -114,6 +114,7 @@ int16_t lk_q15_sat16(int32_t x);
 int32_t lk_q15_rshr(int32_t acc, uint8_t f);
 int32_t lk_q15_q31(int32_t p, uint8_t f);
 int32_t lk_q15_add32(int32_t a, int32_t b);
+int32_t lk_q15_mac(int32_t acc, int16_t a, int16_t b); /* acc + a b (inline asm on the AVR) */
 
 #ifdef __cplusplus
 }

@@ -50,10 +50,28 @@ static int16_t wbuf[LK_Q15_MAX_WORDS];
 volatile float sink_f;
 volatile int16_t sink_q;
 
+/* the AVR multiply-accumulate against libgcc's 32-bit product, on the corner values */
+static void mac_test(void)
+{
+    static const int16_t v[] = {-32768, -32767, -257, -256, -255, -129, -128, -1, 0, 1, 127,
+                                128, 255, 256, 257, 12345, -12345, 32767};
+    volatile int32_t acc0 = -123456789l;
+    uint8_t i, j, bad = 0;
+    for (i = 0; i < sizeof v / sizeof v[0]; i++)
+        for (j = 0; j < sizeof v / sizeof v[0]; j++) {
+            volatile int16_t a = v[i], b = v[j];
+            int32_t want = (int32_t)((uint32_t)acc0 + (uint32_t)((int32_t)a * b));
+            if (lk_q15_mac(acc0, a, b) != want)
+                bad++;
+        }
+    out_str(bad ? "GOLDEN mac bad\n" : "GOLDEN mac ok\n");
+}
+
 int main(void)
 {
     uint8_t i, f;
     uint16_t k, bad;
+    mac_test();
     for (i = 0; i < Q15_GOLDEN_N; i++) {
         const q15_golden *g = &q15_golden_cases[i];
         uint8_t idf = (uint8_t)(2 * i + 1), idq = (uint8_t)(2 * i + 2);

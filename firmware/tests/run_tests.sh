@@ -23,6 +23,7 @@ tally() { # $1 = name, $2 = output of a test program (not a pipe: the sums must 
 
 # 1. host unit tests of the core + golden vectors exported by labkit
 tally core "$("$B/host/test_core" 2>&1)"
+tally q15 "$("$B/host/test_q15" 2>&1)"
 
 # 2. the golden headers in tests/golden are what labkit exports today (drift check)
 if $PY -c "import labkit.export" 2>/dev/null; then

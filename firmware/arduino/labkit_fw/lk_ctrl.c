@@ -10,23 +10,53 @@
 
 #include <string.h>
 
+/* the bits of a float32 (a union: C99 TC3 6.5.2.3; no memcpy call on the AVR) */
+typedef union {
+    float f;
+    int32_t i;
+    uint32_t u;
+} f32bits;
+
 static int finite_f(float x)
 {
-    /* NaN fails x == x; +-Inf gives Inf - Inf = NaN. No libm needed. */
-    volatile float d = x - x;
-    return x == x && d == 0.0f;
+    /* IEEE 754 binary32: finite unless the exponent field is all ones (Inf, NaN). A bit test,
+     * not float arithmetic: two integer instructions instead of a soft-float subtraction. */
+    f32bits b;
+    b.f = x;
+    return (b.u & 0x7F800000ul) != 0x7F800000ul;
 }
 
 static float absf(float x) { return x < 0.0f ? -x : x; }
 
+/* The bits of a float as an int32 that orders like the float (any non-NaN value; -0 sorts
+ * just below +0): compares in a few integer instructions instead of a soft-float call. */
+static int32_t ordf(float x)
+{
+    f32bits b;
+    b.f = x;
+    return b.i < 0 ? (int32_t)(b.i ^ 0x7FFFFFFFl) : b.i;
+}
+
+/* 1 when a and b are not the same float32 (bit pattern) */
+static int diff_f(float a, float b)
+{
+    f32bits x, y;
+    x.f = a;
+    y.f = b;
+    return x.u != y.u;
+}
+
+/* v < lo ? lo : v > hi ? hi : v.  As the float comparison, except that v = -0 with lo = +0
+ * gives +0 (a zero's sign, which never reaches a nonzero result) and a NaN v comes out as
+ * any of the three: the guard tests v itself, before the clamp. */
 static float clampf(float v, float lo, float hi)
 {
-    float u = v;
-    if (u < lo)
-        u = lo;
-    else if (u > hi)
-        u = hi;
-    return u; /* NaN passes through: the guard sees it */
+    int32_t o = ordf(v);
+    if (o < ordf(lo))
+        return lo;
+    if (o > ordf(hi))
+        return hi;
+    return v;
 }
 
 /* An order field: integer-valued, 0 <= n <= max. Returns -1 when invalid. */
@@ -252,7 +282,7 @@ void lk_ctrl_reset(lk_ctrl *c)
     }
 }
 
-static float step_pid(lk_pid *p, float r, float y, float *vout)
+static float step_pid(lk_pid *p, float r, float y, float *uout)
 {
     float e, P, In, v, u;
     if (p->first) {
@@ -265,18 +295,20 @@ static float step_pid(lk_pid *p, float r, float y, float *vout)
     In = p->I + p->ki * (e + p->e1);
     v = P + In + p->D;
     u = clampf(v, p->umin, p->umax);
-    if (p->aw == 1 && u != v && (v - u) * (p->ki * e) > 0.0f)
-        In = p->I; /* conditional integration: hold the integrator */
-    if (p->aw == 2)
+    if (p->aw == 1) {
+        if (diff_f(u, v) && (v - u) * (p->ki * e) > 0.0f)
+            In = p->I; /* conditional integration: hold the integrator */
+    } else if (p->aw == 2) {
         In = In + p->kb * (u - v); /* back-calculation */
+    }
     p->I = In;
     p->e1 = e;
     p->y1 = y;
-    *vout = v;
-    return u;
+    *uout = u;
+    return v;
 }
 
-static float step_sos(lk_sos *s, float r, float y, float *vout)
+static float step_sos(lk_sos *s, float r, float y)
 {
     float x = s->g * (r - y);
     uint8_t i;
@@ -286,85 +318,94 @@ static float step_sos(lk_sos *s, float r, float y, float *vout)
         s->s2[i] = s->b2[i] * x - s->a2[i] * w;
         x = w;
     }
-    *vout = x;
-    return clampf(x, s->umin, s->umax);
+    return x;
 }
 
-static float step_rst(lk_rst *c, float r, float y, float *vout)
+/* sum c[0] x[0] + c[1] x[1] + ... + c[n-1] x[n-1], left to right (n >= 1). Starting from the
+ * first product instead of 0.0f + first product gives the same float (0 + p == p; only the
+ * sign of a zero sum can differ, and a zero's sign never reaches a nonzero result here). */
+static float dotf(const float *c, const float *x, uint8_t n)
 {
-    float ts, rs, ss = 0.0f, u;
+    float acc = c[0] * x[0];
     uint8_t i;
-    /* each sum accumulated from 0.0f, left to right (firmware/EXPORT.md §2) */
-    ts = 0.0f;
-    ts = ts + c->t[0] * r;
+    for (i = 1; i < n; i++)
+        acc = acc + c[i] * x[i];
+    return acc;
+}
+
+/* h[n-1] = h[n-2], ..., h[1] = h[0]; h[0] = x: only the n entries the controller reads
+ * (firmware/EXPORT.md §2: deg T, deg R, deg S of them) */
+static void shift_in(float *h, uint8_t n, float x)
+{
+    float *p;
+    if (n == 0)
+        return;
+    for (p = h + n - 1; p > h; p--)
+        p[0] = p[-1];
+    h[0] = x;
+}
+
+static float step_rst(lk_rst *c, float r, float y, float *uout)
+{
+    float ts, rs, v, u;
+    uint8_t i;
+    /* each sum accumulated left to right (firmware/EXPORT.md §2) */
+    ts = c->t[0] * r;
     for (i = 1; i <= c->nt; i++)
         ts = ts + c->t[i] * c->rh[i - 1];
-    rs = 0.0f;
-    rs = rs + c->r[0] * y;
+    rs = c->r[0] * y;
     for (i = 1; i <= c->nr; i++)
         rs = rs + c->r[i] * c->yh[i - 1];
-    for (i = 1; i <= c->ns; i++)
-        ss = ss + c->s[i] * c->uh[i - 1];
-    *vout = ts - rs - ss;
-    u = clampf(*vout, c->umin, c->umax);
+    v = ts - rs;
+    if (c->ns)
+        v = v - dotf(c->s + 1, c->uh, c->ns);
+    u = clampf(v, c->umin, c->umax);
     /* shift the histories; the clamped u enters the u history (anti-windup) */
-    for (i = LK_MAX_RST - 1; i > 0; i--) {
-        c->rh[i] = c->rh[i - 1];
-        c->yh[i] = c->yh[i - 1];
-        c->uh[i] = c->uh[i - 1];
-    }
-    c->rh[0] = r;
-    c->yh[0] = y;
-    c->uh[0] = u;
-    return u;
+    shift_in(c->rh, c->nt, r);
+    shift_in(c->yh, c->nr, y);
+    shift_in(c->uh, c->ns, u);
+    *uout = u;
+    return v;
 }
 
-static float step_ss(lk_ss *s, float r, float y, float *vout)
+static float step_ss(lk_ss *s, float r, float y, float *uout)
 {
-    float v, u, kx, cx, inn, xn[LK_MAX_SS];
-    uint8_t i, j, n = s->n;
-    kx = 0.0f;
-    for (i = 0; i < n; i++)
-        kx = kx + s->K[i] * s->xh[i];
-    v = s->ki * s->z - kx;
+    float v, u, inn, e, xn[LK_MAX_SS];
+    const float *row = s->Ad;
+    uint8_t i, n = s->n;
+    v = s->ki * s->z - dotf(s->K, s->xh, n);
     u = clampf(v, s->umin, s->umax);
-    if (!(u != v && (v - u) * (s->ki * (r - y)) > 0.0f))
-        s->z = s->z + (r - y); /* conditional integration */
-    cx = 0.0f;
-    for (i = 0; i < n; i++)
-        cx = cx + s->Cd[i] * s->xh[i];
-    inn = y - cx;
-    for (i = 0; i < n; i++) {
-        float a = 0.0f;
-        for (j = 0; j < n; j++)
-            a = a + s->Ad[i * n + j] * s->xh[j];
-        xn[i] = (a + s->Bd[i] * u) + s->L[i] * inn;
-    }
+    e = r - y;
+    if (!(diff_f(u, v) && (v - u) * (s->ki * e) > 0.0f))
+        s->z = s->z + e; /* conditional integration */
+    inn = y - dotf(s->Cd, s->xh, n);
+    for (i = 0; i < n; i++, row += n)
+        xn[i] = (dotf(row, s->xh, n) + s->Bd[i] * u) + s->L[i] * inn;
     for (i = 0; i < n; i++)
         s->xh[i] = xn[i];
-    *vout = v;
-    return u;
+    *uout = u;
+    return v;
 }
 
+/* One step of the controller: returns v, the output before the clamp, and writes the
+ * clamped u.  u is v, umin or umax, so u is finite whenever v is (umin, umax are checked
+ * finite at COMMIT): the guard tests v alone. */
 float lk_ctrl_step(lk_ctrl *c, float r, float y, uint8_t *fault)
 {
-    float u, v = 0.0f, lo = 0.0f, hi = 0.0f;
+    float u, v;
     switch (c->type) {
     case LK_PID:
-        u = step_pid(&c->c.pid, r, y, &v);
-        lo = c->c.pid.umin; hi = c->c.pid.umax;
+        v = step_pid(&c->c.pid, r, y, &u);
         break;
     case LK_SOS:
-        u = step_sos(&c->c.sos, r, y, &v);
-        lo = c->c.sos.umin; hi = c->c.sos.umax;
+        v = step_sos(&c->c.sos, r, y);
+        u = clampf(v, c->c.sos.umin, c->c.sos.umax);
         break;
     case LK_RST:
-        u = step_rst(&c->c.rst, r, y, &v);
-        lo = c->c.rst.umin; hi = c->c.rst.umax;
+        v = step_rst(&c->c.rst, r, y, &u);
         break;
     case LK_SS:
-        u = step_ss(&c->c.ss, r, y, &v);
-        lo = c->c.ss.umin; hi = c->c.ss.umax;
+        v = step_ss(&c->c.ss, r, y, &u);
         break;
     default:
         *fault = 0;
@@ -372,7 +413,14 @@ float lk_ctrl_step(lk_ctrl *c, float r, float y, uint8_t *fault)
     }
     /* guard: a non-finite output (or a non-finite value before the clamp, which the clamp
      * would hide) -> safe value 0, state reset, fault flag */
-    if (!finite_f(u) || !finite_f(v)) {
+    if (!finite_f(v)) {
+        float lo, hi;
+        switch (c->type) {
+        case LK_PID: lo = c->c.pid.umin; hi = c->c.pid.umax; break;
+        case LK_SOS: lo = c->c.sos.umin; hi = c->c.sos.umax; break;
+        case LK_RST: lo = c->c.rst.umin; hi = c->c.rst.umax; break;
+        default: lo = c->c.ss.umin; hi = c->c.ss.umax; break;
+        }
         lk_ctrl_reset(c);
         *fault = 1;
         return clampf(0.0f, lo, hi);
