@@ -596,7 +596,8 @@ def check_quantisation(controller, plant_dt_tf, bits: int = 16,
                f"the pole at {_z(p[i])}, allowed {allowed[i]:.2e})")
     else:
         i = int(np.argmax(np.where(out, np.inf, moves / allowed)))
-        what = (f"leaves the unit circle (|z| = {abs(q[i]):.4f})" if out[i] else
+        what = (f"is on or outside the unit circle (|z| = {abs(q[i]):.6f}): the loop would "
+                "not be stable" if out[i] else
                 f"moves by {moves[i]:.2e}, more than the {allowed[i]:.2e} allowed "
                 f"({tol:.0%} of its distance {1 - abs(p[i]):.3g} to the unit circle)")
         msg = (f"{ctype} refused for {bits}-bit fixed point: with the quantised coefficients "
@@ -727,6 +728,7 @@ def avr_bench(golden: Path = GOLDEN_HEADER, timeout: float = 120.0,
              "-Wextra", "-Werror", "-ffp-contract=off", "-ffunction-sections",
              "-fdata-sections", "-Wl,--gc-sections", f"-I{core}", f"-I{golden.parent}",
              str(sim / "q15_bench_avr.c"), str(core / "lk_ctrl.c"), str(core / "lk_q15.c"),
+             str(core / "lk_link.c"),
              "-o", str(elf)],
             ["gcc", "-std=gnu99", "-O2", "-Wall", "-Wextra", "-Werror", "-I/usr/include/simavr",
              str(sim / "q15_bench.c"), "-o", str(host), "-lsimavr", "-lelf", "-lm"],

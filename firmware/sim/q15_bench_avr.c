@@ -5,13 +5,15 @@
  * input sequence, each step between two writes to GPIOR0 (segment id, then 0: the harness
  * counts the cycles), the Q15 output compared with the Python reference.  Text goes out
  * byte by byte through GPIOR1: "NAME id name" and "GOLDEN name ok|bad".  Then sleep with
- * interrupts off (simavr stops).
+ * interrupts off (simavr stops).  Last, lk_frame_encode (the stream frame of each step) is
+ * timed the same way, for its share of the marked step of the firmware.
  */
 #include <avr/interrupt.h>
 #include <avr/io.h>
 #include <avr/sleep.h>
 
 #include "lk_ctrl.h"
+#include "lk_link.h"
 #include "lk_q15.h"
 #include "q15_golden.h"
 
@@ -115,6 +117,17 @@ int main(void)
         out_str("GOLDEN ");
         out_str(g->name);
         out_str(bad ? " bad\n" : " ok\n");
+    }
+    /* the frame of every streamed step (lk_link.c, not a controller: its share of the step) */
+    name_seg(63, "frame_encode", "");
+    for (k = 0; k < 64; k++) {
+        uint8_t fr[LK_FRAME_LEN];
+        volatile float r = 1.0f, y = 0.001f * (float)k, u = 2.5f;
+        float a = r, b = y, c = u;
+        GPIOR0 = 63;
+        lk_frame_encode(fr, (uint8_t)k, a, b, c);
+        GPIOR0 = 0;
+        sink_q = fr[8];
     }
     out_str("END\n");
     cli();

@@ -321,10 +321,16 @@ static float step_sos(lk_sos *s, float r, float y)
     return x;
 }
 
+#if defined(__GNUC__)
+#define LK_HOT_INLINE static inline __attribute__((always_inline))
+#else
+#define LK_HOT_INLINE static inline
+#endif
+
 /* sum c[0] x[0] + c[1] x[1] + ... + c[n-1] x[n-1], left to right (n >= 1). Starting from the
  * first product instead of 0.0f + first product gives the same float (0 + p == p; only the
  * sign of a zero sum can differ, and a zero's sign never reaches a nonzero result here). */
-static float dotf(const float *c, const float *x, uint8_t n)
+LK_HOT_INLINE float dotf(const float *c, const float *x, uint8_t n)
 {
     float acc = c[0] * x[0];
     uint8_t i;

@@ -1,0 +1,209 @@
+"""labkit.fixedpoint: the Q15 path (scaling, bit-exact reference of firmware/core/lk_q15.c on
+the host and on the AVR in simavr, the coefficient-quantisation check)."""
+
+import math
+import shutil
+import subprocess
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+
+from labkit import LabkitError
+from labkit.boards import ARDUINO_UNO, F28335
+from labkit.controllers import PID, SOS, from_vector, run
+import labkit.fixedpoint as fp
+
+FW = fp.FIRMWARE
+TS = 1e-3
+#: seed 001, example 4.1: the motor 1.2592 / (0.21 s + 1), sampled at 1 ms
+PLANT = control.c2d(control.tf([1.2592], [0.21, 1.0]), TS)
+KP, KI = 0.3335, 0.000794047606   # the PI of seed 001 3.2.2 (kp, ki = Kp h / (2 Ti))
+PWM_LSB = (ARDUINO_UNO.u_max - ARDUINO_UNO.u_min) / (2 ** ARDUINO_UNO.pwm_bits - 1)
+
+
+def pi_as_one_section():
+    """The same PI written as one direct-form section C(z) = (b0 + b1 z^-1) / (1 - z^-1):
+    b0 and b1 almost cancel (the zero at 0.9952 sits next to the integrator's pole)."""
+    return SOS(1.0, [[KP + KI, -(KP - KI), 0.0, -1.0, 0.0]], 0.0, 5.0)
+
+
+# ------------------------------------------------------------------ primitives
+def test_rshr_rounds_half_up_like_the_formula():
+    rng = np.random.default_rng(1)
+    for a in [*rng.integers(-2 ** 31, 2 ** 31 - 2 ** 16, 300), -3, 3, -5, 5, -1, 1, 0]:
+        for f in (1, 2, 7, 8, 9, 15, 16, 17, 24, 30):
+            assert fp.rshr(int(a), f) == math.floor((int(a) + 2 ** (f - 1)) / 2 ** f)
+    assert fp.rshr(12345, 0) == 12345
+
+
+def test_saturation_and_q31():
+    assert fp.sat16(40000) == 32767 and fp.sat16(-40000) == -32768 and fp.sat16(-7) == -7
+    assert fp.add32(2 ** 31 - 1, 1) == 2 ** 31 - 1 and fp.add32(-2 ** 31, -1) == -2 ** 31
+    assert fp.q31(2 ** 29, 15) == 2 ** 30          # 0.5 with 30 fractional bits -> Q31
+    assert fp.q31(2 ** 30, 14) == 2 ** 31 - 1      # 2.0 saturates
+    assert fp.q31(3, 17) == 2                      # right shift by one, rounded up
+
+
+# ------------------------------------------------------------------ scaling
+@pytest.mark.parametrize("name,ctype,vec", fp.BENCH_VECTORS, ids=[b[0] for b in fp.BENCH_VECTORS])
+def test_every_sum_obeys_the_l1_rule(name, ctype, vec):
+    d = fp.to_fixed(from_vector(ctype, vec), ARDUINO_UNO)
+    c = fp.FixedController(ctype, d.words)
+    if ctype == "SOS":
+        groups = [(s[:5], s[5]) for s in c.sec]
+    elif ctype == "RST":
+        groups = [(c.R, c.fr), (c.S, c.fs), (c.T, c.ft)]
+    elif ctype == "SS":
+        groups = [*c.rows, (c.K, c.fk)]
+    else:
+        groups = []
+    for coefs, f in groups:
+        assert 2 <= f <= 30
+        assert max(abs(q) for q in coefs) <= 2 ** 15 - 1
+        # with |x| <= 2^15 every partial sum stays inside int32
+        assert sum(abs(q) for q in coefs) * 2 ** 15 < 2 ** 31
+    assert all(-2 ** 15 <= w < 2 ** 15 for w in d.words)
+
+
+def test_observer_state_scaling_follows_the_l1_norms():
+    ss4 = dict((b[0], b) for b in fp.BENCH_VECTORS)["ss4_max"]
+    d = fp.to_fixed(from_vector("SS", ss4[2]), ARDUINO_UNO)
+    peak, k = np.array(d.scaling["peak_volts"]), np.array(d.scaling["k"])
+    Y = ARDUINO_UNO.adc_max
+    # each state's full scale Y 2^k covers its worst-case peak, with less than a factor 2 spare
+    assert np.all(peak <= Y * 2.0 ** k) and np.all(peak > Y * 2.0 ** (k - 1))
+    # the small states of this observer get more resolution than the input full scale
+    assert k.min() < 0
+
+
+def test_l1_norm_of_a_first_order_response():
+    # x(k+1) = 0.5 x + w: impulse response 1, 0.5, 0.25, ... sums to 2
+    assert fp._l1([[0.5]], [1.0])[0] == pytest.approx(2.0)
+    assert math.isinf(fp._l1([[1.0]], [1.0])[0])
+    assert fp._tf_l1(np.array([1.0]), np.array([1.0, -0.5])) == pytest.approx(2.0)
+
+
+def test_dequantised_coefficients_are_close_to_the_design():
+    pid = from_vector("PID", dict((b[0], b) for b in fp.BENCH_VECTORS)["pid"][2])
+    c = fp.quantised_coefficients(pid)
+    for k in ("kp", "ki", "ad", "bd"):
+        exact = float(getattr(pid, k))
+        assert c[k] == pytest.approx(exact, rel=2.0 ** -13)
+
+
+def test_bad_arguments_are_labkit_errors():
+    pid = PID(KP, KI, 0, 0, 0, 0, 5, 1)
+    with pytest.raises(fp.FixedPointError, match="PID, SOS, RST or SS"):
+        fp.to_fixed(object())
+    with pytest.raises(fp.FixedPointError, match="bits"):
+        fp.to_fixed(pid, bits=20)
+    with pytest.raises(fp.FixedPointError, match="BoardSpec"):
+        fp.to_fixed(pid, board="uno")
+    with pytest.raises(fp.FixedPointError, match="too large"):
+        fp.to_fixed(PID(1e6, 0, 0, 0, 0, 0, 5, 0))
+    with pytest.raises(fp.FixedPointError, match="discrete"):
+        fp.check_quantisation(pid, control.tf([1], [1, 1]))
+    assert issubclass(fp.QuantisationError, LabkitError)
+    assert issubclass(fp.FixedPointError, ValueError)
+
+
+def test_other_board_changes_the_scaling():
+    pid = PID(KP, KI, 0, 0, 0, 0, 3.0, 1)
+    uno, f28 = fp.to_fixed(pid, ARDUINO_UNO), fp.to_fixed(pid, F28335)
+    assert (uno.y_scale, uno.u_scale) == (5.0, 5.0)
+    assert (f28.y_scale, f28.u_scale) == (3.0, 3.3)
+    assert uno.words != f28.words
+
+
+# ------------------------------------------------------------------ the reference
+def test_fixed_point_follows_the_float_controllers():
+    """Over the golden sequences the Q15 output stays within about one PWM step of the float32
+    controller (rst8_max is left out: its bang-bang test vector flips on any difference)."""
+    for name, d, fvec, rq, yq, uq in fp.golden_cases():
+        if name == "rst8_max":
+            continue
+        uf = run(from_vector(d.ctype, fvec), [fp.from_q15(x, d.y_scale) for x in rq],
+                 [fp.from_q15(x, d.y_scale) for x in yq])
+        err = np.max(np.abs(uf - np.array([fp.from_q15(u, d.u_scale) for u in uq])))
+        assert err < 1.5 * PWM_LSB, name
+
+
+def test_golden_header_is_current():
+    assert fp.GOLDEN_HEADER.read_text() == fp.golden_header_text(), \
+        "firmware/tests/q15_golden.h is stale: run labkit.fixedpoint.write_golden_header()"
+
+
+def test_fixed_header_declares_the_vector():
+    d = fp.to_fixed(PID(KP, KI, 0.6, 2.668, 0, 0, 5, 1))
+    h = fp.fixed_header(d)
+    assert "#define LK_Q15_TYPE 1" in h and f"LK_Q15_NPARAMS {len(d.words)}" in h
+    assert "{" + ", ".join(map(str, d.words)) + "}" in h
+    with pytest.raises(fp.FixedPointError):
+        fp.fixed_header(fp.to_fixed(PID(KP, KI, 0, 0, 0, 0, 5, 1), bits=8))
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+def test_c_core_matches_the_reference_on_the_host(tmp_path):
+    exe = tmp_path / "test_q15"
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off",
+                    "-O2", str(FW / "tests" / "test_q15.c"), str(FW / "core" / "lk_q15.c"),
+                    "-o", str(exe)], check=True)
+    out = subprocess.run([str(exe)], capture_output=True, text=True).stdout
+    assert out.rstrip().endswith(" 0 failed"), out
+    assert out.count("bit-exact: yes") == len(fp.BENCH_VECTORS)
+
+
+@pytest.mark.skipif(shutil.which("avr-gcc") is None or shutil.which("gcc") is None or
+                    not Path("/usr/include/simavr/sim_avr.h").exists(),
+                    reason="needs avr-gcc, gcc and the simavr headers")
+def test_avr_bit_exact_and_fast():
+    res = fp.avr_bench()
+    assert res["golden_ok"] == {**{b[0]: True for b in fp.BENCH_VECTORS}, "mac": True}
+    cyc = res["cycles"]
+    assert cyc["pid_q15"] <= 1000
+    assert cyc["rst8_max_q15"] <= 4000 and cyc["ss4_max_q15"] <= 4000
+    # fixed point is the faster path on the AVR for every controller
+    for name, _, _ in fp.BENCH_VECTORS:
+        assert cyc[f"{name}_q15"] < cyc[name] / 2, name
+
+
+# ------------------------------------------------------------------ quantisation check
+def test_quantisation_refuses_at_8_bits_and_passes_at_16():
+    c = pi_as_one_section()
+    with pytest.raises(fp.QuantisationError) as exc:
+        fp.check_quantisation(c, PLANT, bits=8)
+    msg = str(exc.value)
+    assert "8-bit" in msg and "unit circle" in msg and "refused" in msg
+    rep = exc.value.report
+    assert not rep.ok and rep.bits == 8
+    assert np.any(np.abs(rep.poles_quantised) >= 1.0) or np.any(rep.moves > rep.allowed)
+    ok = fp.check_quantisation(c, PLANT, bits=16)
+    assert ok.ok and np.all(ok.moves <= ok.allowed) and np.all(np.abs(ok.poles_quantised) < 1)
+    assert "16-bit" in ok.message
+
+
+def test_separate_gains_survive_fewer_bits_than_the_direct_form():
+    """The PID keeps one exponent per gain: the same PI that fails as one direct-form section
+    at 8 bits passes as a PID (the lesson of seed 002: the realisation matters)."""
+    pid = PID(KP, KI, 0, 0, 0, 0, 5, 1)
+    assert fp.check_quantisation(pid, PLANT, bits=8).ok
+    with pytest.raises(fp.QuantisationError):
+        fp.check_quantisation(pi_as_one_section(), PLANT, bits=8)
+
+
+def test_closed_loop_poles_match_python_control():
+    pid = PID(KP, KI, 0, 0, 0, 0, 5, 1)
+    p = np.sort_complex(fp.closed_loop_poles("PID", fp._source(pid)[1], PLANT))
+    # C(z) of eq. 3.19 without derivative: kp + ki (1 + z^-1) / (1 - z^-1)
+    C = control.tf([KP + KI, -(KP - KI)], [1, -1], TS)
+    ref = control.feedback(C * PLANT, 1).poles()
+    for z in ref:  # every pole of the minimal loop appears (the extra state sits at z = 0)
+        assert np.min(np.abs(p - z)) < 1e-9
+    assert np.sum(np.abs(p) < 1e-9) == p.size - ref.size
+
+
+def test_unstable_design_is_reported_as_such():
+    with pytest.raises(fp.FixedPointError, match="unstable"):
+        fp.check_quantisation(PID(-5.0, 0.0, 0, 0, 0, -5, 5, 0), PLANT)
