@@ -267,11 +267,13 @@ def to_fixed(controller, board: BoardSpec = ARDUINO_UNO, bits: int = 16) -> Fixe
             w_i = U * 2.0 ** ks[i]
             gain = (p["g"] if i == 0 else 1.0) * w_prev / w_i
             b = sec[i, :3] * gain
-            q, f = _group([*b, *sec[i, 3:]], bits, F_SUM_MIN, f"SOS section {i + 1}")
-            words += [*q, f]
-            deq = np.array(q, float) / 2.0 ** f
-            rows.append([*(deq[:3] / gain * (p["g"] if i == 0 else 1.0)), *deq[3:]])
-            fs.append(f)
+            qb, fb = _group(b, bits, F_SUM_MIN, f"SOS section {i + 1} numerator")
+            qa, fa = _group(sec[i, 3:], bits, F_SUM_MIN, f"SOS section {i + 1} denominator")
+            words += [*qb, fb, *qa, fa]
+            deq_b = np.array(qb, float) / 2.0 ** fb
+            rows.append([*(deq_b / gain * (p["g"] if i == 0 else 1.0)),
+                         *(np.array(qa, float) / 2.0 ** fa)])
+            fs.append((fb, fa))
             w_prev = w_i
         words += [lo, hi]
         # the gain g is folded into section 1: the dequantised sections carry it
@@ -368,7 +370,7 @@ class FixedController:
                 raise FixedPointError(f"PID fixed-point vector has {len(w)} words; needs 12")
         elif self.ctype == "SOS":
             self.n = w[0]
-            self.sec = [w[1 + 6 * i:7 + 6 * i] for i in range(self.n)]
+            self.sec = [w[1 + 7 * i:8 + 7 * i] for i in range(self.n)]
         elif self.ctype == "RST":
             nr, ns, nt = w[0], w[1], w[2]
             self.fr, self.fs, self.ft = w[3], w[4], w[5]
@@ -430,9 +432,9 @@ class FixedController:
             return u
         if self.ctype == "SOS":
             x = sat16(r - y)
-            for (b0, b1, b2, a1, a2, f), s in zip(self.sec, self.st):
-                acc = b0 * x + b1 * s[0] + b2 * s[1] - a1 * s[2] - a2 * s[3]
-                w = sat16(rshr(acc, f))
+            for (b0, b1, b2, fb, a1, a2, fa), s in zip(self.sec, self.st):
+                w = sat16(rshr(b0 * x + b1 * s[0] + b2 * s[1], fb) +
+                          rshr(-a1 * s[2] - a2 * s[3], fa))
                 s[1], s[0], s[3], s[2] = s[0], x, s[2], w
                 x = w
             return self._clamp(x)

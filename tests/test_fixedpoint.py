@@ -52,7 +52,7 @@ def test_every_sum_obeys_the_l1_rule(name, ctype, vec):
     d = fp.to_fixed(from_vector(ctype, vec), ARDUINO_UNO)
     c = fp.FixedController(ctype, d.words)
     if ctype == "SOS":
-        groups = [(s[:5], s[5]) for s in c.sec]
+        groups = [g for s in c.sec for g in ((s[:3], s[3]), (s[4:6], s[6]))]
     elif ctype == "RST":
         groups = [(c.R, c.fr), (c.S, c.fs), (c.T, c.ft)]
     elif ctype == "SS":

@@ -47,13 +47,13 @@ static void test_steps(void)
     /* PI: kp = 0.5 (q 16384, f 15), ki = 0.25 (8192, f 15), no D; e = 0.25 (8192):
      * P = 4096; I' = q31(8192*8192 + 0, 15) = 2^26 * 2 = 2^27 -> rshr 16 = 2048; u = 6144 */
     int16_t pi[12] = {16384, 15, 8192, 15, 0, 0, 15, 0, 15, -32768, 32767, 0};
-    int16_t sos[9] = {1, 16384, 0, 0, -8192, 0, 15, -32768, 32767};
+    int16_t sos[10] = {1, 16384, 0, 0, 15, -8192, 0, 15, -32768, 32767};
     CHECK(lk_q15_init(&c, LK_PID, pi, 12) == LK_COEF_OK, "PI init");
     CHECK_I(lk_q15_step(&c, 8192, 0), 6144);
     /* step 2: I = 2^27 + q31(8192 * (8192 + 8192), 15) = 2^27 + 2^28 -> 6144 + 4096 */
     CHECK_I(lk_q15_step(&c, 8192, 0), 10240);
     /* SOS, one section w = 0.5 x + 0.25 w1 (a1 = -0.25): x = 0.5 -> 0.25, 0.3125 */
-    CHECK(lk_q15_init(&c, LK_SOS, sos, 9) == LK_COEF_OK, "SOS init");
+    CHECK(lk_q15_init(&c, LK_SOS, sos, 10) == LK_COEF_OK, "SOS init");
     CHECK_I(lk_q15_step(&c, 16384, 0), 8192);
     CHECK_I(lk_q15_step(&c, 16384, 0), 10240);
     /* RST: deg R = 0 (R = 0.5), S = 1 - 0.5 q^-1, T = 1 (32767 / 2^15): u = T r - R y + 0.5 u1 */
@@ -76,7 +76,7 @@ static void test_refusals(void)
 {
     lk_q15 c;
     int16_t pi[12] = {16384, 15, 8192, 15, 0, 0, 15, 0, 15, 0, 32767, 0};
-    int16_t sos[9] = {1, 16384, 0, 0, -8192, 0, 15, -32768, 32767};
+    int16_t sos[10] = {1, 16384, 0, 0, 15, -8192, 0, 15, -32768, 32767};
     CHECK(lk_q15_init(&c, LK_PID, pi, 11) == LK_COEF_SIZE, "11 words refused");
     pi[1] = 31;
     CHECK(lk_q15_init(&c, LK_PID, pi, 12) == LK_COEF_SIZE, "shift 31 refused");
@@ -86,14 +86,17 @@ static void test_refusals(void)
     pi[9] = 0;
     pi[11] = 3;
     CHECK(lk_q15_init(&c, LK_PID, pi, 12) == LK_COEF_TYPE, "aw = 3 refused");
-    sos[6] = 1;
-    CHECK(lk_q15_init(&c, LK_SOS, sos, 9) == LK_COEF_SIZE, "sum shift 1 refused");
-    sos[6] = 15;
+    sos[7] = 1;
+    CHECK(lk_q15_init(&c, LK_SOS, sos, 10) == LK_COEF_SIZE, "sum shift 1 refused");
+    sos[7] = 15;
+    sos[5] = -32768;
+    CHECK(lk_q15_init(&c, LK_SOS, sos, 10) == LK_COEF_SIZE, "a1 = -32768 refused");
+    sos[5] = 0;
     sos[1] = sos[2] = sos[3] = 32767;
-    CHECK(lk_q15_init(&c, LK_SOS, sos, 9) == LK_COEF_SIZE, "L1 rule: sum |c| >= 2^16 refused");
+    CHECK(lk_q15_init(&c, LK_SOS, sos, 10) == LK_COEF_SIZE, "L1 rule: sum |b| >= 2^16 refused");
     sos[0] = 5;
-    CHECK(lk_q15_init(&c, LK_SOS, sos, 9) == LK_COEF_SIZE, "5 sections refused");
-    CHECK(lk_q15_init(&c, 7, sos, 9) == LK_COEF_TYPE, "unknown type refused");
+    CHECK(lk_q15_init(&c, LK_SOS, sos, 10) == LK_COEF_SIZE, "5 sections refused");
+    CHECK(lk_q15_init(&c, 7, sos, 10) == LK_COEF_TYPE, "unknown type refused");
 }
 
 static void test_golden(void)

@@ -13,8 +13,10 @@
 
 #if defined(__GNUC__)
 #define LK_INLINE static inline __attribute__((always_inline))
+#define LK_STEP static __attribute__((noinline)) /* own prologue: saves only its registers */
 #else
 #define LK_INLINE static inline
+#define LK_STEP static
 #endif
 
 LK_INLINE int16_t sat16(int32_t x)
@@ -135,7 +137,7 @@ uint16_t lk_q15_vector_len(uint8_t type, const int16_t *v, uint16_t avail)
     case LK_SOS:
         if (avail < 1 || v[0] < 1 || v[0] > LK_MAX_SOS)
             return 0;
-        return (uint16_t)(1 + 6 * v[0] + 2);
+        return (uint16_t)(1 + 7 * v[0] + 2);
     case LK_RST:
         if (avail < 3 || v[0] < 0 || v[0] > LK_MAX_RST || v[1] < 0 || v[1] > LK_MAX_RST ||
             v[2] < 0 || v[2] > LK_MAX_RST)
@@ -192,17 +194,17 @@ int lk_q15_init(lk_q15 *c, uint8_t type, const int16_t *v, uint16_t len)
     } else if (type == LK_SOS) {
         lk_q15_sos *s = &c->c.sos;
         s->n = (uint8_t)v[0];
-        for (i = 0, k = 1; i < s->n; i++, k += 6) {
+        for (i = 0, k = 1; i < s->n; i++, k += 7) {
             lk_q15_sec *q = &s->s[i];
-            if (!sum_shift_ok(v[k + 5]))
+            if (!sum_shift_ok(v[k + 3]) || !sum_shift_ok(v[k + 6]))
                 return LK_COEF_SIZE;
-            q->b0 = v[k]; q->b1 = v[k + 1]; q->b2 = v[k + 2]; q->a1 = v[k + 3]; q->a2 = v[k + 4];
-            q->f = (uint8_t)v[k + 5];
+            q->b0 = v[k]; q->b1 = v[k + 1]; q->b2 = v[k + 2]; q->fb = (uint8_t)v[k + 3];
+            q->a1 = v[k + 4]; q->a2 = v[k + 5]; q->fa = (uint8_t)v[k + 6];
             if (q->a1 == INT16_MIN || q->a2 == INT16_MIN)
                 return LK_COEF_SIZE; /* -a must fit: the export keeps |c_q| <= 2^15 - 1 */
             q->na1 = (int16_t)-q->a1; /* the step only adds products */
             q->na2 = (int16_t)-q->a2;
-            if (!l1_ok(v + k, 5))
+            if (!l1_ok(v + k, 3) || !l1_ok(v + k + 4, 2))
                 return LK_COEF_SIZE;
         }
         s->umin = v[k]; s->umax = v[k + 1];
@@ -275,7 +277,7 @@ void lk_q15_reset(lk_q15 *c)
     }
 }
 
-static int16_t step_pid(lk_q15_pid *p, int16_t r, int16_t y)
+LK_STEP int16_t step_pid(lk_q15_pid *p, int16_t r, int16_t y)
 {
     int16_t e, dy, u;
     int32_t In, v, ke;
@@ -301,14 +303,14 @@ static int16_t step_pid(lk_q15_pid *p, int16_t r, int16_t y)
     return u;
 }
 
-static int16_t step_sos(lk_q15_sos *s, int16_t r, int16_t y)
+LK_STEP int16_t step_sos(lk_q15_sos *s, int16_t r, int16_t y)
 {
     int16_t x = sat16((int32_t)r - y);
     lk_q15_sec *q = s->s, *end = s->s + s->n;
     for (; q < end; q++) {
-        int32_t acc = mac(mac(mac(mac(mac(0, q->b0, x), q->b1, q->x1), q->b2, q->x2),
-                              q->na1, q->w1), q->na2, q->w2);
-        int16_t w = sat16(rshr(acc, q->f));
+        int32_t nb = mac(mac(mac(0, q->b0, x), q->b1, q->x1), q->b2, q->x2);
+        int32_t na = mac(mac(0, q->na1, q->w1), q->na2, q->w2);
+        int16_t w = sat16(rshr(nb, q->fb) + rshr(na, q->fa));
         q->x2 = q->x1;
         q->x1 = x;
         q->w2 = q->w1;
@@ -327,7 +329,7 @@ static void shift_in(int16_t *h, uint8_t n, int16_t x)
     h[0] = x;
 }
 
-static int16_t step_rst(lk_q15_rst *c, int16_t r, int16_t y)
+LK_STEP int16_t step_rst(lk_q15_rst *c, int16_t r, int16_t y)
 {
     int32_t v;
     int16_t u;
@@ -342,7 +344,7 @@ static int16_t step_rst(lk_q15_rst *c, int16_t r, int16_t y)
     return u;
 }
 
-static int16_t step_ss(lk_q15_ss *s, int16_t r, int16_t y)
+LK_STEP int16_t step_ss(lk_q15_ss *s, int16_t r, int16_t y)
 {
     int16_t xn[LK_MAX_SS], u, e;
     int32_t v, ke;

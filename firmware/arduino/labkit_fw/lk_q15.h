@@ -18,8 +18,10 @@
  *        e = sat(r - y); P = rshr(kp e, fp); D = sat(rshr(ad D, 15) - rshr(bd sat(y - y1), fd));
  *        I' = sat(I + q31(ki e + ki e1, fi)); v = P + rshr(I', 16) + D; u = clamp(v);
  *        aw 1: I' = I when u != v and (v - u)(ki e) > 0; aw 2: I' = sat(I' + q31(kb sat(u - v), fb))
- *   SOS  n, n x [b0 b1 b2 a1 a2 f], umin umax           (1 + 6n + 2 words; direct form I, x = e)
- *        w = sat(rshr(b0 x + b1 x1 + b2 x2 - a1 w1 - a2 w2, f)); x = w; u = clamp(x)
+ *   SOS  n, n x [b0 b1 b2 fb a1 a2 fa], umin umax        (1 + 7n + 2 words; direct form I, x = e)
+ *        w = sat(rshr(b0 x + b1 x1 + b2 x2, fb) + rshr(-a1 w1 - a2 w2, fa)); x = w; u = clamp(x)
+ *        (numerator and denominator each with its own exponent: a small gain folded into
+ *        the b's keeps its precision next to a1 ~ -2)
  *   RST  nr ns nt fr fs ft, r0..r_nr, s1..s_ns, t0..t_nt, umin umax
  *        v = rshr(T.[r, r1..], ft) - rshr(R.[y, y1..], fr) - rshr(S.[u1..], fs); u = clamp(v)
  *   SS   n, n x [F_i0..F_i(n-1) Bd_i L_i f_i], K_0..K_(n-1) fk, ki fki, umin umax
@@ -27,7 +29,7 @@
  *        bound the states: x' = F x + Bd u + L y)
  *        v = rshr(Z, 16) - rshr(K.x, fk); u = clamp(v); unless (u != v and (v-u)(ki e) > 0):
  *        Z = sat(Z + q31(ki sat(r - y), fki)); x_i = sat(rshr(F_i.x + Bd_i u + L_i y, f_i))
- * Every shift of a sum (SOS f, RST fr fs ft, SS f_i fk) is 2..30.
+ * Every shift of a sum (SOS fb fa, RST fr fs ft, SS f_i fk) is 2..30.
  * q31(p, f) brings a product with f + 15 fractional bits to Q31 (rounded right shift by
  * f - 16, or saturating left shift by 16 - f).  sat() saturates to int16 (int32 for I, Z).
  *
@@ -55,7 +57,7 @@ typedef struct {
 
 typedef struct {
     int16_t b0, b1, b2, a1, a2, na1, na2; /* na = -a, set at init */
-    uint8_t f;
+    uint8_t fb, fa;
     int16_t x1, x2, w1, w2;
 } lk_q15_sec;
 
