@@ -760,3 +760,38 @@ def avr_bench(golden: Path = GOLDEN_HEADER, timeout: float = 120.0,
         raise FixedPointError(f"the AVR bench failed (exit {res.returncode}):\n"
                               f"{res.stdout[-1500:]}{res.stderr[-1000:]}")
     return out
+
+
+def _metric_name(seg: str) -> str:
+    """Segment name of the bench -> the name ``python -m labkit bench`` reports:
+    ``pid_q15`` -> ``avr_cycles_pid_q15``, ``rst8_max_q15`` -> ``avr_cycles_rst8_q15_max``;
+    float steps of the controller alone -> ``avr_ctrl_cycles_<case>`` (the marked step of
+    the firmware, measured by lk_sim, keeps ``avr_cycles_<case>``)."""
+    if seg.endswith("_q15"):
+        base = seg[:-4]
+        if base.endswith("_max"):
+            return f"avr_cycles_{base[:-4]}_q15_max"
+        return f"avr_cycles_{base}_q15"
+    if seg == "frame_encode":
+        return "avr_cycles_frame_encode"
+    return f"avr_ctrl_cycles_{seg}"
+
+
+def bench_metrics(result: dict | None = None) -> list:
+    """The bench as benchmark rows (``{"name", "value", "unit", "detail"}``, the form of
+    labkit/benchmarks/firmware.py): cycles of one Q15 step, of one float32 controller step
+    alone and of lk_frame_encode, on the ATmega328P at 16 MHz (16000 cycles = 1 ms).
+    Raises :class:`FixedPointError` when a Q15 golden vector is not bit-exact on the AVR."""
+    res = avr_bench() if result is None else result
+    bad = [k for k, ok in res["golden_ok"].items() if not ok]
+    if bad:
+        raise FixedPointError(f"the AVR is not bit-exact with labkit.fixedpoint on {bad}")
+    rows = []
+    for seg, cyc in res["cycles"].items():
+        kind = ("Q15 step (lk_q15.c)" if seg.endswith("_q15") else
+                "lk_frame_encode (the stream frame of each step)" if seg == "frame_encode"
+                else "float32 step of lk_ctrl.c alone")
+        rows.append({"name": _metric_name(seg), "value": float(cyc), "unit": "cycles",
+                     "detail": f"{kind}, longest of {seg.replace('_q15', '')} golden case; "
+                               "budget 16000 at 1 kHz"})
+    return rows

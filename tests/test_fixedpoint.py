@@ -167,6 +167,12 @@ def test_avr_bit_exact_and_fast():
     # fixed point is the faster path on the AVR for every controller
     for name, _, _ in fp.BENCH_VECTORS:
         assert cyc[f"{name}_q15"] < cyc[name] / 2, name
+    # the rows labkit bench can report, under the names of issue 13
+    rows = {r["name"]: r["value"] for r in fp.bench_metrics(res)}
+    assert rows["avr_cycles_pid_q15"] == cyc["pid_q15"]
+    assert rows["avr_cycles_rst8_q15_max"] == cyc["rst8_max_q15"]
+    assert {"avr_cycles_sos2_q15", "avr_cycles_ss4_q15_max", "avr_ctrl_cycles_pid",
+            "avr_cycles_frame_encode"} <= set(rows)
 
 
 # ------------------------------------------------------------------ quantisation check
