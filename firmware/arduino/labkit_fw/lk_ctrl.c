@@ -126,7 +126,15 @@ int lk_poly_stable_int(const float *a, uint8_t n)
     return lk_schur_stable(a, n);
 }
 
-void lk_charpoly(const float *M, uint8_t n, float *c)
+/* element (i, l) of the matrix whose characteristic polynomial is wanted: M itself or, when M
+ * is null, the observer matrix Ad - L Cd of s computed on the fly: the same float expression
+ * a copy of the matrix would hold, without 64 bytes more of stack at COMMIT */
+static float cp_elem(const float *M, const lk_ss *s, uint8_t n, uint8_t i, uint8_t l)
+{
+    return M ? M[i * n + l] : s->Ad[i * n + l] - s->L[i] * s->Cd[l];
+}
+
+static void charpoly(const float *M, const lk_ss *s_, uint8_t n, float *c)
 {
     /* Faddeev-LeVerrier: M_0 = 0, c_0 = 1, M_k = A M_{k-1} + c_{k-1} I,
      * c_k = -tr(A M_k) / k; det(zI - A) = z^n + c_1 z^(n-1) + ... + c_n.
@@ -141,7 +149,7 @@ void lk_charpoly(const float *M, uint8_t n, float *c)
             for (i = 0; i < n; i++) {
                 float s = 0.0f;
                 for (l = 0; l < n; l++)
-                    s += M[i * n + l] * Mk[l * n + j];
+                    s += cp_elem(M, s_, n, i, l) * Mk[l * n + j];
                 col[i] = s + (i == j ? c[k - 1] : 0.0f);
             }
             for (i = 0; i < n; i++)
@@ -149,9 +157,14 @@ void lk_charpoly(const float *M, uint8_t n, float *c)
         }
         for (i = 0; i < n; i++)
             for (l = 0; l < n; l++)
-                tr += M[i * n + l] * Mk[l * n + i];
+                tr += cp_elem(M, s_, n, i, l) * Mk[l * n + i];
         c[k] = -tr / (float)k;
     }
+}
+
+void lk_charpoly(const float *M, uint8_t n, float *c)
+{
+    charpoly(M, 0, n, c);
 }
 
 uint16_t lk_ctrl_vector_len(uint8_t type, const float *v, uint16_t avail)
@@ -221,21 +234,19 @@ enum lk_coef_err lk_ctrl_init(lk_ctrl *c, uint8_t type, const float *v, uint16_t
     } else if (type == LK_RST) {
         lk_rst *r = &tp->c.rst;
         uint16_t k = 3;
-        float S[LK_MAX_RST + 1];
         r->nr = (uint8_t)v[0]; r->ns = (uint8_t)v[1]; r->nt = (uint8_t)v[2];
         for (i = 0; i <= r->nr; i++) r->r[i] = v[k++];
         for (i = 1; i <= r->ns; i++) r->s[i] = v[k++];
         for (i = 0; i <= r->nt; i++) r->t[i] = v[k++];
         r->umin = v[k++]; r->umax = v[k];
-        S[0] = 1.0f;
-        for (i = 1; i <= r->ns; i++) S[i] = r->s[i];
-        if (!lk_poly_stable_int(S, r->ns))
+        r->s[0] = 1.0f; /* S(q^-1) = 1 + s1 q^-1 + ...: checked in place (no copy on the stack) */
+        if (!lk_poly_stable_int(r->s, r->ns))
             return LK_COEF_UNSTABLE;
     } else {
         lk_ss *s = &tp->c.ss;
-        uint8_t n = (uint8_t)v[0], j;
+        uint8_t n = (uint8_t)v[0];
         uint16_t k = 1;
-        float M[LK_MAX_SS * LK_MAX_SS], cp[LK_MAX_SS + 1];
+        float cp[LK_MAX_SS + 1];
         s->n = n;
         for (i = 0; i < (uint16_t)(n * n); i++) s->Ad[i] = v[k++];
         for (i = 0; i < n; i++) s->Bd[i] = v[k++];
@@ -245,10 +256,7 @@ enum lk_coef_err lk_ctrl_init(lk_ctrl *c, uint8_t type, const float *v, uint16_t
         for (i = 0; i < n; i++) s->L[i] = v[k++];
         s->umin = v[k++]; s->umax = v[k];
         /* observer error dynamics: eigenvalues of Ad - L Cd strictly inside the unit circle */
-        for (i = 0; i < n; i++)
-            for (j = 0; j < n; j++)
-                M[i * n + j] = s->Ad[i * n + j] - s->L[i] * s->Cd[j];
-        lk_charpoly(M, n, cp);
+        charpoly(0, s, n, cp);
         if (!lk_schur_stable(cp, n))
             return LK_COEF_UNSTABLE;
     }
