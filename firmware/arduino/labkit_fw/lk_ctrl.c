@@ -10,6 +10,19 @@
 
 #include <string.h>
 
+#if defined(__GNUC__)
+#define LK_HOT_INLINE static inline __attribute__((always_inline))
+#else
+#define LK_HOT_INLINE static inline
+#endif
+#if defined(__AVR__) && defined(__GNUC__)
+/* the step is soft-float calls and their operands: -O2 schedules them better than the -Os of
+ * the rest of the firmware (simavr: the n = 4 observer 1.7 % faster); COMMIT stays -Os */
+#define LK_FAST __attribute__((optimize("O2")))
+#else
+#define LK_FAST
+#endif
+
 /* the bits of a float32 (a union: C99 TC3 6.5.2.3; no memcpy call on the AVR) */
 typedef union {
     float f;
@@ -290,7 +303,7 @@ void lk_ctrl_reset(lk_ctrl *c)
     }
 }
 
-static float step_pid(lk_pid *p, float r, float y, float *uout)
+LK_FAST static float step_pid(lk_pid *p, float r, float y, float *uout)
 {
     float e, P, In, v, u;
     if (p->first) {
@@ -316,7 +329,7 @@ static float step_pid(lk_pid *p, float r, float y, float *uout)
     return v;
 }
 
-static float step_sos(lk_sos *s, float r, float y)
+LK_FAST static float step_sos(lk_sos *s, float r, float y)
 {
     float x = s->g * (r - y);
     uint8_t i;
@@ -329,11 +342,6 @@ static float step_sos(lk_sos *s, float r, float y)
     return x;
 }
 
-#if defined(__GNUC__)
-#define LK_HOT_INLINE static inline __attribute__((always_inline))
-#else
-#define LK_HOT_INLINE static inline
-#endif
 
 /* sum c[0] x[0] + c[1] x[1] + ... + c[n-1] x[n-1], left to right (n >= 1). Starting from the
  * first product instead of 0.0f + first product gives the same float (0 + p == p; only the
@@ -359,7 +367,7 @@ static void shift_in(float *h, uint8_t n, float x)
     h[0] = x;
 }
 
-static float step_rst(lk_rst *c, float r, float y, float *uout)
+LK_FAST static float step_rst(lk_rst *c, float r, float y, float *uout)
 {
     float ts, rs, v, u;
     uint8_t i;
@@ -382,7 +390,7 @@ static float step_rst(lk_rst *c, float r, float y, float *uout)
     return v;
 }
 
-static float step_ss(lk_ss *s, float r, float y, float *uout)
+LK_FAST static float step_ss(lk_ss *s, float r, float y, float *uout)
 {
     float v, u, inn, e, xn[LK_MAX_SS];
     const float *row = s->Ad;
@@ -404,7 +412,7 @@ static float step_ss(lk_ss *s, float r, float y, float *uout)
 /* One step of the controller: returns v, the output before the clamp, and writes the
  * clamped u.  u is v, umin or umax, so u is finite whenever v is (umin, umax are checked
  * finite at COMMIT): the guard tests v alone. */
-float lk_ctrl_step(lk_ctrl *c, float r, float y, uint8_t *fault)
+LK_FAST float lk_ctrl_step(lk_ctrl *c, float r, float y, uint8_t *fault)
 {
     float u, v;
     switch (c->type) {
