@@ -602,10 +602,15 @@ def check_quantisation(controller, plant_dt_tf, bits: int = 16,
                 "not be stable" if out[i] else
                 f"moves by {moves[i]:.2e}, more than the {allowed[i]:.2e} allowed "
                 f"({tol:.0%} of its distance {1 - abs(p[i]):.3g} to the unit circle)")
+        advice = {"SOS": "second-order sections with the gain and the zeros spread over "
+                         "them", "RST": "second-order sections instead of the high-order "
+                         "polynomials R, S, T", "SS": "distinct instead of repeated poles "
+                         "(a multiple pole is the most sensitive)",
+                  "PID": "a PID with separate gains"}[ctype]
         msg = (f"{ctype} refused for {bits}-bit fixed point: with the quantised coefficients "
                f"the closed-loop pole at {_z(p[i])} goes to {_z(q[i])}, which {what}. Use "
-               "more bits (or the float path), second-order sections instead of a high-order "
-               "polynomial, or a longer sampling period (poles further from z = 1).")
+               f"more bits (or the float path), {advice}, or a longer sampling period "
+               "(poles further from z = 1).")
     report = QuantisationReport(ok, bits, tol, p, q, moves, allowed, msg)
     if not ok:
         raise QuantisationError(msg, report)

@@ -124,9 +124,11 @@ def test_fixed_point_follows_the_float_controllers():
     for name, d, fvec, rq, yq, uq in fp.golden_cases():
         if name == "rst8_max":
             continue
-        uf = run(from_vector(d.ctype, fvec), [fp.from_q15(x, d.y_scale) for x in rq],
-                 [fp.from_q15(x, d.y_scale) for x in yq])
-        err = np.max(np.abs(uf - np.array([fp.from_q15(u, d.u_scale) for u in uq])))
+        r, y = [fp.from_q15(x, d.y_scale) for x in rq], [fp.from_q15(x, d.y_scale) for x in yq]
+        uf = run(from_vector(d.ctype, fvec), r, y)
+        uq_volts = d.run(r, y)
+        assert np.array_equal(uq_volts, [fp.from_q15(u, d.u_scale) for u in uq])
+        err = np.max(np.abs(uf - uq_volts))
         assert err < 1.5 * PWM_LSB, name
 
 
@@ -197,6 +199,17 @@ def test_separate_gains_survive_fewer_bits_than_the_direct_form():
     assert fp.check_quantisation(pid, PLANT, bits=8).ok
     with pytest.raises(fp.QuantisationError):
         fp.check_quantisation(pi_as_one_section(), PLANT, bits=8)
+
+
+def test_observer_with_a_repeated_pole_needs_more_than_8_bits():
+    """ss4_max: observer eigenvalues 0.8 (twice), 0.7, 0.6; the plant is its own model."""
+    v = dict((b[0], b) for b in fp.BENCH_VECTORS)["ss4_max"][2]
+    ctrl = from_vector("SS", v)
+    plant = control.ss(np.reshape(v[1:17], (4, 4)), np.reshape(v[17:21], (4, 1)),
+                       np.reshape(v[21:25], (1, 4)), 0, TS)
+    with pytest.raises(fp.QuantisationError, match="repeated"):
+        fp.check_quantisation(ctrl, plant, bits=8)
+    assert fp.check_quantisation(ctrl, plant, bits=16).ok
 
 
 def test_closed_loop_poles_match_python_control():
