@@ -36,7 +36,7 @@ from scipy.optimize import linear_sum_assignment
 
 from labkit import LabkitError
 from labkit.boards import ARDUINO_UNO, BoardSpec
-from labkit.controllers import TYPE_CODES, from_vector, split_vector
+from labkit.controllers import TYPE_CODES, from_vector, run, split_vector
 
 __all__ = ["FixedPointError", "QuantisationError", "FixedDesign", "FixedController",
            "QuantisationReport", "to_fixed", "quantised_coefficients", "check_quantisation",
@@ -656,8 +656,10 @@ BENCH_VECTORS = [
 
 def golden_cases(n: int = 64, board: BoardSpec = ARDUINO_UNO, seed: int = 13):
     """The bench controllers with input sequences: ``[(name, FixedDesign, float vector,
-    r_q, y_q, u_q)]``; y is a first-order response quantised by the 10-bit ADC, with
-    noise and a step of r in the middle (so clamps and anti-windup are exercised)."""
+    r_q, y_q, u_q, u_float)]``; y is a first-order response quantised by the 10-bit ADC,
+    with noise and a step of r in the middle (so clamps and anti-windup are exercised).
+    ``u_float``: the float32 controller (labkit.controllers) on r, y = r_q, y_q times
+    Y / 32768 (exact in float32), the golden vector of the float step on the AVR."""
     rng = np.random.default_rng(seed)
     Y, _ = _scales(board)
     cases = []
@@ -671,7 +673,9 @@ def golden_cases(n: int = 64, board: BoardSpec = ARDUINO_UNO, seed: int = 13):
         yq = [int(c) * 32 for c in codes]  # 10-bit ADC: y_q = code << 5
         rq = [to_q15(v, Y) for v in r]
         uq = FixedController(ctype, d.words).run(rq, yq)
-        cases.append((name, d, np.asarray(ctrl.vector(), np.float32), rq, yq, uq))
+        scale = np.float32(Y / 32768.0)
+        uf = run(ctrl, np.float32(rq) * scale, np.float32(yq) * scale)
+        cases.append((name, d, np.asarray(ctrl.vector(), np.float32), rq, yq, uq, uf))
     return cases
 
 
@@ -690,19 +694,22 @@ def golden_header_text(cases=None) -> str:
     def arr(ctype, name, vals):
         return f"static const {ctype} {name}[{len(vals)}] Q15G_ROM = {{{', '.join(vals)}}};"
 
-    for name, d, fvec, rq, yq, uq in cases:
+    out.append(f"#define Q15G_Y_FS {cases[0][1].y_scale!r}f /* volts of r, y at Q15 1.0 */")
+    for name, d, fvec, rq, yq, uq, uf in cases:
         out.append(arr("int16_t", f"q15g_{name}_w", [str(w) for w in d.words]))
-        out.append(arr("float", f"q15g_{name}_fv", [f"{float(x)!r}f" for x in fvec]))
+        out.append(arr("float", f"q15g_{name}_fv", [f"{float(x).hex()}f" for x in fvec]))
+        out.append(arr("float", f"q15g_{name}_uf", [f"{float(x).hex()}f" for x in uf]))
         for s, v in (("r", rq), ("y", yq), ("u", uq)):
             out.append(arr("int16_t", f"q15g_{name}_{s}", [str(x) for x in v]))
     out += ["", "typedef struct {", "    const char *name;", "    uint8_t type;",
             "    const int16_t *w;", "    uint16_t nw;", "    const float *fv;",
-            "    uint16_t nfv;", "    const int16_t *r, *y, *u;", "    uint16_t n;",
+            "    uint16_t nfv;", "    const int16_t *r, *y, *u;", "    const float *uf;",
+            "    uint16_t n;",
             "} q15_golden;", "", "static const q15_golden q15_golden_cases[] = {"]
-    for name, d, fvec, rq, _, _ in cases:
+    for name, d, fvec, rq, *_ in cases:
         out.append(f"    {{\"{name}\", {d.type_code}, q15g_{name}_w, {len(d.words)}, "
                    f"q15g_{name}_fv, {len(fvec)}, q15g_{name}_r, q15g_{name}_y, q15g_{name}_u, "
-                   f"{len(rq)}}},")
+                   f"q15g_{name}_uf, {len(rq)}}},")
     out += ["};", f"#define Q15_GOLDEN_N {len(cases)}", "", "#endif", ""]
     return "\n".join(out)
 

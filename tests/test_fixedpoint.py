@@ -121,7 +121,7 @@ def test_other_board_changes_the_scaling():
 def test_fixed_point_follows_the_float_controllers():
     """Over the golden sequences the Q15 output stays within about one PWM step of the float32
     controller (rst8_max is left out: its bang-bang test vector flips on any difference)."""
-    for name, d, fvec, rq, yq, uq in fp.golden_cases():
+    for name, d, fvec, rq, yq, uq, _ in fp.golden_cases():
         if name == "rst8_max":
             continue
         r, y = [fp.from_q15(x, d.y_scale) for x in rq], [fp.from_q15(x, d.y_scale) for x in yq]
@@ -151,6 +151,7 @@ def test_c_core_matches_the_reference_on_the_host(tmp_path):
     exe = tmp_path / "test_q15"
     subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off",
                     "-O2", str(FW / "tests" / "test_q15.c"), str(FW / "core" / "lk_q15.c"),
+                    str(FW / "core" / "lk_ctrl.c"),
                     "-o", str(exe)], check=True)
     out = subprocess.run([str(exe)], capture_output=True, text=True).stdout
     assert out.rstrip().endswith(" 0 failed"), out
@@ -162,7 +163,10 @@ def test_c_core_matches_the_reference_on_the_host(tmp_path):
                     reason="needs avr-gcc, gcc and the simavr headers")
 def test_avr_bit_exact_and_fast():
     res = fp.avr_bench()
-    assert res["golden_ok"] == {**{b[0]: True for b in fp.BENCH_VECTORS}, "mac": True}
+    # Q15 and float32 steps both bit-exact with their Python references, on the AVR
+    assert res["golden_ok"] == {**{b[0]: True for b in fp.BENCH_VECTORS},
+                                **{b[0] + "_float": True for b in fp.BENCH_VECTORS},
+                                "mac": True}
     cyc = res["cycles"]
     assert cyc["pid_q15"] <= 1000
     assert cyc["rst8_max_q15"] <= 4000 and cyc["ss4_max_q15"] <= 4000

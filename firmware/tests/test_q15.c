@@ -1,6 +1,7 @@
 /* Host tests of the fixed-point core firmware/core/lk_q15.c: the primitives (rounding shift,
  * saturation, Q31 conversion, multiply-accumulate), hand-checked steps, the refusals of
- * lk_q15_init, and the golden vectors of labkit.fixedpoint (tests/q15_golden.h) bit for bit.
+ * lk_q15_init, and the golden vectors of labkit.fixedpoint (tests/q15_golden.h) bit for bit;
+ * on the same inputs the float32 step (lk_ctrl.c) against labkit.controllers.
  * Build: firmware/Makefile (target build/host/test_q15). */
 #include <stdio.h>
 #include <string.h>
@@ -115,6 +116,22 @@ static void test_golden(void)
               g->name, bad, (unsigned)g->n, first);
         printf("q15 golden %-12s %u samples bit-exact: %s\n", g->name, (unsigned)g->n,
                bad ? "NO" : "yes");
+        {
+            /* the float32 step of the same controller against labkit.controllers */
+            lk_ctrl fc;
+            uint8_t f;
+            unsigned fbad = 0;
+            CHECK(lk_ctrl_init(&fc, g->type, g->fv, g->nfv) == LK_COEF_OK, "%s: float vector",
+                  g->name);
+            for (k = 0; k < g->n; k++) {
+                float u = lk_ctrl_step(&fc, g->r[k] * (Q15G_Y_FS / 32768.0f),
+                                       g->y[k] * (Q15G_Y_FS / 32768.0f), &f);
+                if (!(u == g->uf[k]) || (memcmp(&u, &g->uf[k], sizeof u) && !(u == 0.0f)))
+                    fbad++;
+            }
+            CHECK(fbad == 0, "%s: %u float32 samples differ from labkit.controllers", g->name,
+                  fbad);
+        }
     }
 }
 
