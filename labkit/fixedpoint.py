@@ -721,6 +721,16 @@ def write_golden_header(path=GOLDEN_HEADER) -> Path:
 
 
 # ---------------------------------------------------------------------- simavr bench
+def _simavr_flags(kind: str) -> list:
+    """Compiler flags of libsimavr from pkg-config, as firmware/Makefile finds them."""
+    if shutil.which("pkg-config"):
+        res = subprocess.run(["pkg-config", f"--{kind}", "simavr"], capture_output=True,
+                             text=True)
+        if res.returncode == 0 and res.stdout.strip():
+            return res.stdout.split()
+    return ["-I/usr/include/simavr"] if kind == "cflags" else ["-lsimavr"]
+
+
 def avr_bench(golden: Path = GOLDEN_HEADER, timeout: float = 120.0,
               profile: str | None = None) -> dict:
     """Build firmware/sim/q15_bench_avr.c (float lk_ctrl and Q15 lk_q15 steps on the golden
@@ -744,8 +754,8 @@ def avr_bench(golden: Path = GOLDEN_HEADER, timeout: float = 120.0,
              str(sim / "q15_bench_avr.c"), str(core / "lk_ctrl.c"), str(core / "lk_q15.c"),
              str(core / "lk_link.c"),
              "-o", str(elf)],
-            ["gcc", "-std=gnu99", "-O2", "-Wall", "-Wextra", "-Werror", "-I/usr/include/simavr",
-             str(sim / "q15_bench.c"), "-o", str(host), "-lsimavr", "-lelf", "-lm"],
+            ["gcc", "-std=gnu99", "-O2", "-Wall", "-Wextra", "-Werror", *_simavr_flags("cflags"),
+             str(sim / "q15_bench.c"), "-o", str(host), *_simavr_flags("libs"), "-lelf", "-lm"],
         ]
         for cmd in cmds:
             res = subprocess.run(cmd, capture_output=True, text=True)
