@@ -51,8 +51,8 @@ static lk_ctrl fc;
 static lk_q15 qc;
 static float fbuf[48];
 static int16_t wbuf[LK_Q15_MAX_WORDS];
-volatile float sink_f;
-volatile int16_t sink_q;
+volatile float sink_f, in_f[2];
+volatile int16_t sink_q, in_q[2];
 
 /* the AVR multiply-accumulate against libgcc's 32-bit product, on the corner values */
 static void mac_test(void)
@@ -92,9 +92,12 @@ int main(void)
         } else {
             bad = 0;
             for (k = 0; k < g->n; k++) {
-                float r = (float)Q15G_RD16(&g->r[k]) * (Q15G_Y_FS / 32768.0f);
-                float y = (float)Q15G_RD16(&g->y[k]) * (Q15G_Y_FS / 32768.0f);
-                float u, want = Q15G_RDF(&g->uf[k]);
+                float r, y, u, want = Q15G_RDF(&g->uf[k]);
+                /* through volatiles: the conversions happen before the segment opens */
+                in_f[0] = (float)Q15G_RD16(&g->r[k]) * (Q15G_Y_FS / 32768.0f);
+                in_f[1] = (float)Q15G_RD16(&g->y[k]) * (Q15G_Y_FS / 32768.0f);
+                r = in_f[0];
+                y = in_f[1];
                 GPIOR0 = idf;
                 u = lk_ctrl_step(&fc, r, y, &f);
                 GPIOR0 = 0;
@@ -115,7 +118,11 @@ int main(void)
         }
         bad = 0;
         for (k = 0; k < g->n; k++) {
-            int16_t r = Q15G_RD16(&g->r[k]), y = Q15G_RD16(&g->y[k]), u;
+            int16_t r, y, u;
+            in_q[0] = Q15G_RD16(&g->r[k]);
+            in_q[1] = Q15G_RD16(&g->y[k]);
+            r = in_q[0];
+            y = in_q[1];
             GPIOR0 = idq;
             u = lk_q15_step(&qc, r, y);
             GPIOR0 = 0;
