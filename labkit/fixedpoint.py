@@ -41,7 +41,8 @@ from labkit.controllers import TYPE_CODES, from_vector, run, split_vector
 __all__ = ["FixedPointError", "QuantisationError", "FixedDesign", "FixedController",
            "QuantisationReport", "to_fixed", "quantised_coefficients", "check_quantisation",
            "closed_loop_poles", "fixed_header", "golden_cases", "write_golden_header",
-           "avr_bench", "sat16", "rshr", "q31", "add32"]
+           "avr_bench", "bench_metrics", "sat16", "rshr", "q31", "add32", "to_q15",
+           "from_q15", "from_code", "to_duty", "to_mv"]
 
 FIRMWARE = Path(__file__).resolve().parent.parent / "firmware"
 GOLDEN_HEADER = FIRMWARE / "tests" / "q15_golden.h"
@@ -110,6 +111,21 @@ def to_q15(v: float, full_scale: float) -> int:
 
 def from_q15(q: int, full_scale: float) -> float:
     return q * full_scale / 32768.0
+
+
+def from_code(code: int, bits: int) -> int:
+    """An n-bit converter code as Q15 of the converter's full scale (lk_q15_from_code)."""
+    return int(code) << (15 - bits)
+
+
+def to_duty(u: int, top: int) -> int:
+    """Q15 u as a PWM compare value 0..top (lk_q15_to_duty)."""
+    return 0 if u <= 0 else (int(u) * top + 16384) >> 15
+
+
+def to_mv(u: int, fs_mv: int) -> int:
+    """Q15 u in millivolts of a full scale of fs_mv (lk_q15_to_mv)."""
+    return rshr(int(u) * fs_mv, 15)
 
 
 def _group(values, bits: int = 16, f_min: int = 0, what: str = "coefficients"):
@@ -794,8 +810,8 @@ def _metric_name(seg: str) -> str:
         if base.endswith("_max"):
             return f"avr_cycles_{base[:-4]}_q15_max"
         return f"avr_cycles_{base}_q15"
-    if seg == "frame_encode":
-        return "avr_cycles_frame_encode"
+    if seg in ("frame_encode", "pid_q15_io"):
+        return f"avr_cycles_{seg}"
     return f"avr_ctrl_cycles_{seg}"
 
 
@@ -812,6 +828,8 @@ def bench_metrics(result: dict | None = None) -> list:
     for seg, cyc in res["cycles"].items():
         kind = ("Q15 step (lk_q15.c)" if seg.endswith("_q15") else
                 "lk_frame_encode (the stream frame of each step)" if seg == "frame_encode"
+                else "integer PID step with its conversions (ADC code to Q15, Q15 to PWM "
+                     "duty and to the frame's millivolts)" if seg == "pid_q15_io"
                 else "float32 step of lk_ctrl.c alone")
         rows.append({"name": _metric_name(seg), "value": float(cyc), "unit": "cycles",
                      "detail": f"{kind}, longest of {seg.replace('_q15', '')} golden case; "

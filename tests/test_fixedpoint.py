@@ -46,6 +46,16 @@ def test_saturation_and_q31():
     assert fp.q31(3, 17) == 2                      # right shift by one, rounded up
 
 
+def test_converters_of_the_dispatcher():
+    # 10-bit ADC on the Y = 5 V scale: code 512 is 2.5 V, Q15 0.5
+    assert fp.from_code(512, 10) == 2 ** 14
+    assert fp.from_q15(fp.from_code(1023, 10), 5.0) == pytest.approx(1023 * 5.0 / 1024)
+    # PWM of 8 bits (top 255) on U = 5 V: u = 2.5 V -> 128 (127.5 rounded up), u < 0 -> 0
+    assert fp.to_duty(2 ** 14, 255) == 128 and fp.to_duty(-5, 255) == 0
+    assert fp.to_duty(32767, 255) == 255
+    assert fp.to_mv(2 ** 14, 5000) == 2500 and fp.to_mv(-2 ** 14, 5000) == -2500
+
+
 # ------------------------------------------------------------------ scaling
 @pytest.mark.parametrize("name,ctype,vec", fp.BENCH_VECTORS, ids=[b[0] for b in fp.BENCH_VECTORS])
 def test_every_sum_obeys_the_l1_rule(name, ctype, vec):

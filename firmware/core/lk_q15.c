@@ -114,6 +114,27 @@ int32_t lk_q15_rshr(int32_t acc, uint8_t f) { return rshr(acc, f); }
 int32_t lk_q15_add32(int32_t a, int32_t b) { return add32(a, b); }
 int32_t lk_q15_q31(int32_t p, uint8_t f) { return q31(p, f); }
 
+int16_t lk_q15_from_code(uint16_t code, uint8_t bits)
+{
+    return (int16_t)(code << (15 - bits));
+}
+
+uint16_t lk_q15_to_duty(int16_t u, uint16_t top)
+{
+    if (u <= 0)
+        return 0;
+    /* u > 0 and top <= 2^15 - 1 (checked by the caller's constant): a signed product */
+    return (uint16_t)(mac(16384, u, (int16_t)top) >> 15);
+}
+
+int16_t lk_q15_to_mv(int16_t u, uint16_t fs_mv)
+{
+    /* rshr(u fs, 15): |u fs| < 2^30, so the rounded sum shifted left once has the result in
+     * its upper 16 bits (one shift instead of fourteen) */
+    int32_t a = mac(16384, u, (int16_t)fs_mv);
+    return (int16_t)(uint16_t)(((uint32_t)a << 1) >> 16);
+}
+
 static int16_t clamp16(int32_t v, int16_t lo, int16_t hi)
 {
     return v < lo ? lo : v > hi ? hi : (int16_t)v;

@@ -134,6 +134,29 @@ int main(void)
         out_str(g->name);
         out_str(bad ? " bad\n" : " ok\n");
     }
+    /* the integer path of a whole step as the dispatcher would run it (PID, case 0): ADC code
+     * -> Q15, the step, Q15 -> PWM compare value and the three millivolt fields of a frame */
+    name_seg(62, "pid_q15_io", "");
+    for (k = 0; k < q15_golden_cases[0].nw && k < LK_Q15_MAX_WORDS; k++)
+        wbuf[k] = Q15G_RD16(&q15_golden_cases[0].w[k]);
+    lk_q15_init(&qc, q15_golden_cases[0].type, wbuf, q15_golden_cases[0].nw);
+    for (k = 0; k < 64; k++) {
+        uint16_t code, duty;
+        int16_t r, y, u, mv[3];
+        in_q[0] = (int16_t)(k * 16);
+        in_q[1] = 8192;
+        code = (uint16_t)in_q[0];
+        r = in_q[1];
+        GPIOR0 = 62;
+        y = lk_q15_from_code(code, 10);
+        u = lk_q15_step(&qc, r, y);
+        duty = lk_q15_to_duty(u, 255);
+        mv[0] = lk_q15_to_mv(r, 5000);
+        mv[1] = lk_q15_to_mv(y, 5000);
+        mv[2] = lk_q15_to_mv(u, 5000);
+        GPIOR0 = 0;
+        sink_q = (int16_t)(duty + mv[0] + mv[1] + mv[2]);
+    }
     /* the frame of every streamed step (lk_link.c, not a controller: its share of the step) */
     name_seg(63, "frame_encode", "");
     for (k = 0; k < 64; k++) {

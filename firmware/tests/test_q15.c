@@ -40,6 +40,12 @@ static void test_primitives(void)
     CHECK_I(lk_q15_q31(3, 17), 2);                   /* right shift by 1, rounded */
     CHECK_I(lk_q15_mac(10, -32768, -32768), 10 + (1l << 30));
     CHECK_I(lk_q15_mac(0, -32768, 32767), -32768l * 32767);
+    CHECK_I(lk_q15_from_code(512, 10), 16384);
+    CHECK_I(lk_q15_to_duty(16384, 255), 128);
+    CHECK_I(lk_q15_to_duty(32767, 255), 255);
+    CHECK_I(lk_q15_to_duty(-5, 255), 0);
+    CHECK_I(lk_q15_to_mv(16384, 5000), 2500);
+    CHECK_I(lk_q15_to_mv(-16384, 5000), -2500);
 }
 
 static void test_steps(void)

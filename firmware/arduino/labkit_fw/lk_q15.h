@@ -111,6 +111,16 @@ void lk_q15_reset(lk_q15 *c);
  * clamped to umin..umax.  Integer arithmetic cannot produce NaN: saturation is the guard. */
 int16_t lk_q15_step(lk_q15 *c, int16_t r, int16_t y);
 
+/* Converters for the dispatcher (integer all the way from the ADC to the PWM):
+ * lk_q15_from_code: an n-bit converter code (0 .. 2^n - 1) as Q15 of the converter's full
+ *   scale (the export's Y when it is the ADC reference): code << (15 - n);
+ * lk_q15_to_duty: u (Q15 of the actuator full scale U) as a PWM compare value 0..top for a
+ *   PWM whose full duty is U: round(u top / 2^15), 0 below 0;
+ * lk_q15_to_mv: u in millivolts for the stream frame, fs_mv = the full scale in mV. */
+int16_t lk_q15_from_code(uint16_t code, uint8_t bits);
+uint16_t lk_q15_to_duty(int16_t u, uint16_t top);
+int16_t lk_q15_to_mv(int16_t u, uint16_t fs_mv);
+
 /* The primitives (exposed for the host tests). */
 int16_t lk_q15_sat16(int32_t x);
 int32_t lk_q15_rshr(int32_t acc, uint8_t f);
