@@ -17,8 +17,11 @@ Seed 002 argues for Q0.15 arithmetic on a small MCU; this module is that argumen
   bit on the host and on the AVR.
 - :func:`check_quantisation` refuses a design whose quantised coefficients move a closed-loop
   pole by more than a stated tolerance or out of the unit circle, and says so in plain words.
+- :func:`export_header` is what ``labkit export --fixed-point`` writes (check, then the
+  ``LK_Q15_*`` declarations of :func:`fixed_header`).
 - :func:`avr_bench` measures the cycles of one step, float and Q15, on the ATmega328P in simavr
-  (firmware/sim/q15_bench.c driving firmware/sim/q15_bench_avr.c).
+  (firmware/sim/q15_bench.c driving firmware/sim/q15_bench_avr.c), and checks both against
+  their Python references on the AVR; :func:`bench_metrics` gives them as benchmark rows.
 """
 
 from __future__ import annotations
@@ -40,7 +43,7 @@ from labkit.controllers import TYPE_CODES, from_vector, run, split_vector
 
 __all__ = ["FixedPointError", "QuantisationError", "FixedDesign", "FixedController",
            "QuantisationReport", "to_fixed", "quantised_coefficients", "check_quantisation",
-           "closed_loop_poles", "fixed_header", "golden_cases", "write_golden_header",
+           "closed_loop_poles", "fixed_header", "export_header", "golden_cases", "write_golden_header",
            "avr_bench", "bench_metrics", "sat16", "rshr", "q31", "add32", "to_q15",
            "from_q15", "from_code", "to_duty", "to_mv"]
 
@@ -624,7 +627,8 @@ def check_quantisation(controller, plant_dt_tf, bits: int = 16,
                          "(a multiple pole is the most sensitive)",
                   "PID": "a PID with separate gains"}[ctype]
         msg = (f"{ctype} refused for {bits}-bit fixed point: with the quantised coefficients "
-               f"the closed-loop pole at {_z(p[i])} goes to {_z(q[i])}, which {what}. Use "
+               f"the closed-loop pole at {_z(p[i], q[i])} goes to {_z(q[i], p[i])}, which "
+               f"{what}. Use "
                f"more bits (or the float path), {advice}, or a longer sampling period "
                "(poles further from z = 1).")
     report = QuantisationReport(ok, bits, tol, p, q, moves, allowed, msg)
@@ -633,9 +637,14 @@ def check_quantisation(controller, plant_dt_tf, bits: int = 16,
     return report
 
 
-def _z(z) -> str:
+def _z(z, near=None) -> str:
+    """A pole, with enough decimals to tell it from |z| = 1 (and from ``near``)."""
     z = complex(z)
-    return f"{z.real:.4f}" if abs(z.imag) < 5e-5 else f"{z.real:.4f}{z.imag:+.4f}j"
+    gaps = [abs(1.0 - abs(z))] + ([] if near is None else [abs(complex(near) - z)])
+    gap = min(gaps)
+    d = 4 if gap >= 1e-3 else min(12, math.ceil(-math.log10(max(gap, 1e-12))) + 2)
+    return (f"{z.real:.{d}f}" if abs(z.imag) < 0.5 * 10 ** -d else
+            f"{z.real:.{d}f}{z.imag:+.{d}f}j")
 
 
 # ---------------------------------------------------------------------- headers, golden vectors
@@ -650,6 +659,20 @@ def fixed_header(design: FixedDesign, name: str = "LK_Q15") -> str:
             f"#define {name}_Y_FS {design.y_scale!r}f /* volts of r and y at Q15 1.0 */\n"
             f"#define {name}_U_FS {design.u_scale!r}f /* volts of u at Q15 1.0 */\n{ts}"
             f"static const int16_t {name}_PARAMS[{len(design.words)}] = {{{words}}};\n")
+
+
+def export_header(controller, plant_dt_tf, board: BoardSpec = ARDUINO_UNO, tol: float = 0.1,
+                  name: str = "LK_Q15") -> str:
+    """What ``labkit export --fixed-point`` writes: the quantisation check against the loop
+    with ``plant_dt_tf`` (raises :class:`QuantisationError` with the reason), then the
+    declarations of :func:`fixed_header`, preceded by a comment with the check's verdict and
+    the scaling chosen."""
+    report = check_quantisation(controller, plant_dt_tf, bits=16, board=board, tol=tol)
+    design = to_fixed(controller, board)
+    scaling = "; ".join(f"{k} = {v}" for k, v in design.scaling.items() if k != "peak_volts")
+    return (f"/* Q15 fixed point for {board.name} (firmware/core/lk_q15.h).\n"
+            f" * {report.message}.\n * Fractional bits / signal scalings: {scaling}. */\n"
+            + fixed_header(design, name))
 
 
 #: The controllers firmware/sim/lk_sim.c times (seed 001 PI, seed 000 lead-lag + low-pass,

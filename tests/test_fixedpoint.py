@@ -156,6 +156,27 @@ def test_fixed_header_declares_the_vector():
         fp.fixed_header(fp.to_fixed(PID(KP, KI, 0, 0, 0, 0, 5, 1), bits=8))
 
 
+def test_export_header_checks_then_declares(tmp_path):
+    pid = PID(KP, KI, 0, 0, 0, 0, 5, 1)
+    h = fp.export_header(pid, PLANT)
+    assert "every closed-loop pole stays within" in h and "#define LK_Q15_TYPE 1" in h
+    with pytest.raises(fp.QuantisationError, match="refused for 16-bit"):
+        # poles so close to z = 1 that 16 bits are not enough: the PI as one section at 5 us
+        plant = control.c2d(control.tf([1.2592], [0.21, 1.0]), 5e-6)
+        ki = KP * 5e-6 / (2 * 0.21)
+        fp.export_header(SOS(1.0, [[KP + ki, -(KP - ki), 0, -1, 0]], 0, 5), plant)
+    # the header compiles with lk_q15.c and the vector it declares is accepted
+    src = tmp_path / "use.c"
+    src.write_text('#include <stdio.h>\n#include "lk_ctrl.h"\n#include "lk_q15.h"\n' + h +
+                   "int main(void) { lk_q15 c; return lk_q15_init(&c, LK_Q15_TYPE, "
+                   "LK_Q15_PARAMS, LK_Q15_NPARAMS) != LK_COEF_OK; }\n")
+    if shutil.which("gcc"):
+        exe = tmp_path / "use"
+        subprocess.run(["gcc", "-std=c99", "-Wall", "-Werror", f"-I{FW / 'core'}", str(src),
+                        str(FW / "core" / "lk_q15.c"), "-o", str(exe)], check=True)
+        assert subprocess.run([str(exe)]).returncode == 0
+
+
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 def test_c_core_matches_the_reference_on_the_host(tmp_path):
     exe = tmp_path / "test_q15"
