@@ -693,6 +693,13 @@ BENCH_VECTORS = [
 ]
 
 
+#: Golden-only cases: back-calculation anti-windup and a clamp inside the range (the PI of
+#: seed 001 with a derivative, kb = h/Tt = 0.1, u in -1..2 V).
+GOLDEN_EXTRA = [
+    ("pid_back", "PID", [0.3335, 0.000794047606, 0.6, 2.668, 0.1, -1, 2, 2]),
+]
+
+
 def golden_cases(n: int = 64, board: BoardSpec = ARDUINO_UNO, seed: int = 13):
     """The bench controllers with input sequences: ``[(name, FixedDesign, float vector,
     r_q, y_q, u_q, u_float)]``; y is a first-order response quantised by the 10-bit ADC,
@@ -702,7 +709,7 @@ def golden_cases(n: int = 64, board: BoardSpec = ARDUINO_UNO, seed: int = 13):
     rng = np.random.default_rng(seed)
     Y, _ = _scales(board)
     cases = []
-    for name, ctype, vec in BENCH_VECTORS:
+    for name, ctype, vec in BENCH_VECTORS + GOLDEN_EXTRA:
         ctrl = from_vector(ctype, vec)
         d = to_fixed(ctrl, board)
         r = np.where(np.arange(n) < n // 2, 1.0, 2.5)

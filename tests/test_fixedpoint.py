@@ -186,7 +186,7 @@ def test_c_core_matches_the_reference_on_the_host(tmp_path):
                     "-o", str(exe)], check=True)
     out = subprocess.run([str(exe)], capture_output=True, text=True).stdout
     assert out.rstrip().endswith(" 0 failed"), out
-    assert out.count("bit-exact: yes") == len(fp.BENCH_VECTORS)
+    assert out.count("bit-exact: yes") == len(fp.BENCH_VECTORS + fp.GOLDEN_EXTRA)
 
 
 @pytest.mark.skipif(shutil.which("avr-gcc") is None or shutil.which("gcc") is None or
@@ -195,9 +195,9 @@ def test_c_core_matches_the_reference_on_the_host(tmp_path):
 def test_avr_bit_exact_and_fast():
     res = fp.avr_bench()
     # Q15 and float32 steps both bit-exact with their Python references, on the AVR
-    assert res["golden_ok"] == {**{b[0]: True for b in fp.BENCH_VECTORS},
-                                **{b[0] + "_float": True for b in fp.BENCH_VECTORS},
-                                "mac": True}
+    cases = fp.BENCH_VECTORS + fp.GOLDEN_EXTRA
+    assert res["golden_ok"] == {**{b[0]: True for b in cases},
+                                **{b[0] + "_float": True for b in cases}, "mac": True}
     cyc = res["cycles"]
     assert cyc["pid_q15"] <= 1000
     assert cyc["rst8_max_q15"] <= 4000 and cyc["ss4_max_q15"] <= 4000
