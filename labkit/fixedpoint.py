@@ -43,7 +43,8 @@ from labkit.controllers import TYPE_CODES, from_vector, run, split_vector
 
 __all__ = ["FixedPointError", "QuantisationError", "FixedDesign", "FixedController",
            "QuantisationReport", "to_fixed", "quantised_coefficients", "check_quantisation",
-           "closed_loop_poles", "fixed_header", "export_header", "golden_cases", "write_golden_header",
+           "closed_loop_poles", "fixed_header", "export_header", "golden_cases",
+           "write_golden_header",
            "avr_bench", "bench_metrics", "sat16", "rshr", "q31", "add32", "to_q15",
            "from_q15", "from_code", "to_duty", "to_mv"]
 
@@ -197,7 +198,8 @@ def _source(controller) -> tuple[str, dict, float | None]:
 
 def _scales(board: BoardSpec) -> tuple[float, float]:
     if not isinstance(board, BoardSpec):
-        raise FixedPointError(f"board must be a labkit.boards.BoardSpec, not {type(board).__name__}")
+        raise FixedPointError(
+            f"board must be a labkit.boards.BoardSpec, not {type(board).__name__}")
     y = max(abs(board.adc_min), abs(board.adc_max))
     u = max(abs(board.u_min), abs(board.u_max))
     if not (y > 0 and u > 0):

@@ -197,7 +197,8 @@ def test_avr_bit_exact_and_fast():
     # Q15 and float32 steps both bit-exact with their Python references, on the AVR
     cases = fp.BENCH_VECTORS + fp.GOLDEN_EXTRA
     assert res["golden_ok"] == {**{b[0]: True for b in cases},
-                                **{b[0] + "_float": True for b in cases}, "mac": True}
+                                **{b[0] + "_float": True for b in cases}, "mac": True,
+                                "rshr": True}
     cyc = res["cycles"]
     assert cyc["pid_q15"] <= 1000
     assert cyc["rst8_max_q15"] <= 4000 and cyc["ss4_max_q15"] <= 4000

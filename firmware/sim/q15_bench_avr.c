@@ -71,11 +71,29 @@ static void mac_test(void)
     out_str(bad ? "GOLDEN mac bad\n" : "GOLDEN mac ok\n");
 }
 
+/* the rounding shifts against floor((acc + 2^(f-1)) / 2^f) computed in 64 bits */
+static void rshr_test(void)
+{
+    uint32_t x = 12345u;
+    uint16_t k, bad = 0;
+    uint8_t f;
+    for (f = 1; f <= 30; f++)
+        for (k = 0; k < 300u; k++) {
+            int32_t acc;
+            x = x * 1664525u + 1013904223u;
+            acc = k == 0 ? INT32_MAX : k == 1 ? INT32_MIN : (int32_t)x;
+            if (lk_q15_rshr(acc, f) != (int32_t)(((int64_t)acc + ((int64_t)1 << (f - 1))) >> f))
+                bad++;
+        }
+    out_str(bad ? "GOLDEN rshr bad\n" : "GOLDEN rshr ok\n");
+}
+
 int main(void)
 {
     uint8_t i, f;
     uint16_t k, bad;
     mac_test();
+    rshr_test();
     for (i = 0; i < Q15_GOLDEN_N; i++) {
         const q15_golden *g = &q15_golden_cases[i];
         uint8_t idf = (uint8_t)(2 * i + 1), idq = (uint8_t)(2 * i + 2);

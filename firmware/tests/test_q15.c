@@ -28,6 +28,35 @@ static void test_primitives(void)
     CHECK_I(lk_q15_rshr((int32_t)3 << 19, 20), 2);   /* 1.5 -> 2 through the 16-bit path */
     CHECK_I(lk_q15_rshr(-((int32_t)3 << 19), 20), -1); /* -1.5 -> -1 */
     CHECK_I(lk_q15_rshr(123, 0), 123);
+    /* the fast paths of f = 15 and 16, at the ends of int32 */
+    CHECK_I(lk_q15_rshr(INT32_MAX, 1), 1l << 30);
+    CHECK_I(lk_q15_rshr(INT32_MIN, 1), -(1l << 30));
+    CHECK_I(lk_q15_rshr(INT32_MAX, 2), 1l << 29);
+    CHECK_I(lk_q15_rshr(INT32_MAX, 30), 2);
+    CHECK_I(lk_q15_rshr(INT32_MAX, 16), 32768);
+    CHECK_I(lk_q15_rshr(INT32_MIN, 16), -32768);
+    CHECK_I(lk_q15_rshr(INT32_MAX, 15), 65536);
+    CHECK_I(lk_q15_rshr(INT32_MIN, 15), -65536);
+    CHECK_I(lk_q15_rshr(49152, 15), 2);
+    CHECK_I(lk_q15_rshr(16384, 15), 1);
+    CHECK_I(lk_q15_rshr(16383, 15), 0);
+    CHECK_I(lk_q15_rshr(-16384, 15), 0);
+    CHECK_I(lk_q15_rshr(-16385, 15), -1);
+    {
+        /* every shift against floor((acc + 2^(f-1)) / 2^f) in 64 bits, 20000 values each */
+        uint32_t x = 12345u;
+        unsigned k, bad = 0;
+        uint8_t f;
+        for (f = 1; f <= 30; f++)
+            for (k = 0; k < 20000u; k++) {
+                int32_t acc;
+                x = x * 1664525u + 1013904223u;
+                acc = (int32_t)x;
+                if (lk_q15_rshr(acc, f) != (int32_t)(((int64_t)acc + ((int64_t)1 << (f - 1))) >> f))
+                    bad++;
+            }
+        CHECK(bad == 0, "%u rounding shifts differ from the 64-bit formula", bad);
+    }
     CHECK_I(lk_q15_sat16(40000), 32767);
     CHECK_I(lk_q15_sat16(-40000), -32768);
     CHECK_I(lk_q15_sat16(-5), -5);

@@ -28,14 +28,36 @@ LK_INLINE int16_t sat16(int32_t x)
     return (int16_t)x;
 }
 
-/* floor((acc + 2^(f-1)) / 2^f), round half up, computed as ((acc >> (f-1)) + 1) >> 1 (the
- * same integer, and no bias that could overflow).  The AVR shifts a 32-bit value one bit per
- * 4 instructions: whole bytes go first (a shift by 16 or 8 is a register move). */
+/* rshr(acc, 16) and rshr(acc, 15) (the Q31 integrators, the Q15 coefficients) from the upper
+ * word hi and the lower word lo of acc = hi 2^16 + lo: a register move and a compare instead
+ * of fifteen shifts, exact for every int32 (no bias is added: nothing can overflow) */
+LK_INLINE int32_t rshr16(int32_t acc)
+{
+    int32_t hi = (int16_t)(uint16_t)((uint32_t)acc >> 16);
+    return hi + (((uint16_t)acc & 0x8000u) ? 1 : 0);
+}
+
+LK_INLINE int32_t rshr15(int32_t acc)
+{
+    int32_t hi = (int16_t)(uint16_t)((uint32_t)acc >> 16);
+    uint16_t lo = (uint16_t)acc;
+    return 2 * hi + (lo >= 49152u ? 2 : lo >= 16384u ? 1 : 0);
+}
+
+/* floor((acc + 2^(f-1)) / 2^f), round half up, computed as ((acc >> (f-1)) + 1) >> 1: the
+ * same integer, and for f >= 2 no sum that could overflow.  The AVR shifts a 32-bit value one
+ * bit per 4 instructions: whole bytes go first (a shift by 16 or 8 is a register move). */
 LK_INLINE int32_t rshr(int32_t acc, uint8_t f)
 {
     uint8_t s;
+    if (f == 15)
+        return rshr15(acc);
+    if (f == 16)
+        return rshr16(acc);
     if (f == 0)
         return acc;
+    if (f == 1)
+        return (acc >> 1) + (acc & 1); /* (acc >> 0) + 1 could overflow */
     s = (uint8_t)(f - 1);
     if (s >= 16) {
         int16_t h = (int16_t)(acc >> 16);
