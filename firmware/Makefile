@@ -57,6 +57,7 @@ $(B)/host/test_core: tests/test_core.c tests/test_golden.c tests/lk_test.h $(COR
 	$(CC) $(HOSTCFLAGS) -I$(B)/host tests/test_core.c tests/test_golden.c $(CORE_SRC) $(GOLDEN_O) -lm -o $@
 
 $(B)/host/test_q15: tests/test_q15.c tests/q15_golden.h tests/lk_test.h core/lk_q15.c core/lk_q15.h core/lk_ctrl.c $(CORE_HDR)
+	@mkdir -p $(@D)
 	$(CC) $(HOSTCFLAGS) tests/test_q15.c core/lk_q15.c core/lk_ctrl.c -o $@
 
 host: $(B)/host/test_core $(B)/host/test_q15
