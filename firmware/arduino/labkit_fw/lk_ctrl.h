@@ -83,8 +83,9 @@ enum lk_coef_err lk_ctrl_init(lk_ctrl *c, uint8_t type, const float *v, uint16_t
 /* Reset the controller state (what START does). */
 void lk_ctrl_reset(lk_ctrl *c);
 
-/* One control step. Returns u; *fault is set to 1 when the guard fired (u was NaN/Inf:
- * u := 0 and the state was reset), else 0.  The clamp umin..umax is applied. */
+/* One control step. Returns u; *fault is set to 1 when the guard fired (the output before
+ * the clamp was NaN/Inf: u := 0 clamped, and the state was reset), else 0.  The clamp
+ * umin..umax is applied. */
 float lk_ctrl_step(lk_ctrl *c, float r, float y, uint8_t *fault);
 
 /* Stability helpers (exposed for the host tests).
