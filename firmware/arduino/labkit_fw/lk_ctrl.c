@@ -84,17 +84,13 @@ static int order_field(float x, int lo, int max)
     return n;
 }
 
-int lk_schur_stable(const float *a, uint8_t n)
+/* Schur-Cohn / Jury step-down on p[0..n], in place (p is overwritten). */
+static int schur_inplace(float *p, uint8_t n)
 {
-    float p[LK_MAX_RST + 2];
     uint8_t m, i;
-    if (n > LK_MAX_RST + 1)
-        return 0;
-    for (i = 0; i <= n; i++) {
-        if (!finite_f(a[i]))
+    for (i = 0; i <= n; i++)
+        if (!finite_f(p[i]))
             return 0;
-        p[i] = a[i];
-    }
     if (p[0] == 0.0f)
         return 0;
     for (m = n; m > 0; m--) {
@@ -115,9 +111,20 @@ int lk_schur_stable(const float *a, uint8_t n)
     return 1;
 }
 
+int lk_schur_stable(const float *a, uint8_t n)
+{
+    float p[LK_MAX_RST + 2];
+    uint8_t i;
+    if (n > LK_MAX_RST + 1)
+        return 0;
+    for (i = 0; i <= n; i++)
+        p[i] = a[i];
+    return schur_inplace(p, n);
+}
+
 int lk_poly_stable_int(const float *a, uint8_t n)
 {
-    float at1 = 0.0f, mag = 0.0f;
+    float at1 = 0.0f, mag = 0.0f, p[LK_MAX_RST + 2]; /* one buffer: COMMIT's stack is small */
     uint8_t i;
     if (n == 0)
         return finite_f(a[0]) && a[0] != 0.0f;
@@ -130,13 +137,18 @@ int lk_poly_stable_int(const float *a, uint8_t n)
     if (absf(at1) <= 1e-5f * mag) {
         /* a root at z = 1 (within float32 rounding): deflate by (z - 1), then the remaining
          * roots must be strictly inside the unit circle (a second root at 1 is refused). */
-        float q[LK_MAX_RST + 2];
-        q[0] = a[0];
+        if (n > LK_MAX_RST + 2)
+            return 0;
+        p[0] = a[0];
         for (i = 1; i < n; i++)
-            q[i] = a[i] + q[i - 1];
-        return lk_schur_stable(q, (uint8_t)(n - 1));
+            p[i] = a[i] + p[i - 1];
+        return schur_inplace(p, (uint8_t)(n - 1));
     }
-    return lk_schur_stable(a, n);
+    if (n > LK_MAX_RST + 1)
+        return 0;
+    for (i = 0; i <= n; i++)
+        p[i] = a[i];
+    return schur_inplace(p, n);
 }
 
 /* element (i, l) of the matrix whose characteristic polynomial is wanted: M itself or, when M
@@ -147,14 +159,15 @@ static float cp_elem(const float *M, const lk_ss *s, uint8_t n, uint8_t i, uint8
     return M ? M[i * n + l] : s->Ad[i * n + l] - s->L[i] * s->Cd[l];
 }
 
-static void charpoly(const float *M, const lk_ss *s_, uint8_t n, float *c)
+/* Mk: n x n scratch (COMMIT passes room inside the staging slot, see lk_ctrl.h) */
+static void charpoly(const float *M, const lk_ss *s_, uint8_t n, float *c, float *Mk)
 {
     /* Faddeev-LeVerrier: M_0 = 0, c_0 = 1, M_k = A M_{k-1} + c_{k-1} I,
      * c_k = -tr(A M_k) / k; det(zI - A) = z^n + c_1 z^(n-1) + ... + c_n.
      * M_k is updated one column at a time (column j of A M only needs column j of M). */
-    float Mk[LK_MAX_SS * LK_MAX_SS], col[LK_MAX_SS];
+    float col[LK_MAX_SS];
     uint8_t k, i, j, l;
-    memset(Mk, 0, sizeof Mk);
+    memset(Mk, 0, (size_t)n * n * sizeof Mk[0]);
     c[0] = 1.0f;
     for (k = 1; k <= n; k++) {
         float tr = 0.0f;
@@ -177,8 +190,12 @@ static void charpoly(const float *M, const lk_ss *s_, uint8_t n, float *c)
 
 void lk_charpoly(const float *M, uint8_t n, float *c)
 {
-    charpoly(M, 0, n, c);
+    float Mk[LK_MAX_SS * LK_MAX_SS];
+    charpoly(M, 0, n, c, Mk);
 }
+
+/* the scratch member of the union must not make lk_ctrl larger (lk_rst sets its size) */
+typedef char lk_scratch_fits[sizeof(((lk_ctrl *)0)->c.scratch) <= sizeof(lk_rst) ? 1 : -1];
 
 uint16_t lk_ctrl_vector_len(uint8_t type, const float *v, uint16_t avail)
 {
@@ -269,7 +286,7 @@ enum lk_coef_err lk_ctrl_init(lk_ctrl *c, uint8_t type, const float *v, uint16_t
         for (i = 0; i < n; i++) s->L[i] = v[k++];
         s->umin = v[k++]; s->umax = v[k];
         /* observer error dynamics: eigenvalues of Ad - L Cd strictly inside the unit circle */
-        charpoly(0, s, n, cp);
+        charpoly(0, s, n, cp, tp->c.scratch.m); /* the scratch overlaps xh, z: reset below */
         if (!lk_schur_stable(cp, n))
             return LK_COEF_UNSTABLE;
     }

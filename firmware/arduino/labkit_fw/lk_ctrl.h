@@ -11,6 +11,7 @@
 #ifndef LK_CTRL_H
 #define LK_CTRL_H
 
+#include <stddef.h>
 #include <stdint.h>
 
 #include "lk_config.h"
@@ -68,6 +69,13 @@ typedef struct {
         lk_sos sos;
         lk_rst rst;
         lk_ss ss;
+        /* COMMIT's scratch for the observer check (Faddeev-LeVerrier's n x n matrix): from
+         * lk_ss.xh on, the state that the reset then clears, and the room lk_rst leaves
+         * after lk_ss: 64 bytes that are not on the stack (lk_ctrl.c checks the size) */
+        struct {
+            uint8_t skip[offsetof(lk_ss, xh)];
+            float m[LK_MAX_SS * LK_MAX_SS];
+        } scratch;
     } c;
 } lk_ctrl;
 
