@@ -235,7 +235,7 @@ def _k_of(bound: float, ref: float) -> int:
     return min(max(k, K_RANGE[0]), K_RANGE[1])
 
 
-def _clamps(p, u_scale, bits):
+def _clamps(p, u_scale):
     lo, hi = to_q15(p["umin"], u_scale), to_q15(p["umax"], u_scale)
     if not lo < hi:
         raise FixedPointError(f"umin = {p['umin']:g} V and umax = {p['umax']:g} V are not "
@@ -253,7 +253,7 @@ def to_fixed(controller, board: BoardSpec = ARDUINO_UNO, bits: int = 16) -> Fixe
     ctype, p, Ts = _source(controller)
     Y, U = _scales(board)
     ry = Y / U
-    lo, hi = _clamps(p, U, bits)
+    lo, hi = _clamps(p, U)
     sc = {}
     if ctype == "PID":
         (kp,), fp = _group([p["kp"] * ry], bits, 0, "PID kp")
