@@ -11,6 +11,7 @@
 #ifndef LK_CTRL_H
 #define LK_CTRL_H
 
+#include <stddef.h>
 #include <stdint.h>
 
 #include "lk_config.h"
@@ -68,6 +69,13 @@ typedef struct {
         lk_sos sos;
         lk_rst rst;
         lk_ss ss;
+        /* COMMIT's scratch for the observer check (Faddeev-LeVerrier's n x n matrix): from
+         * lk_ss.xh on, the state that the reset then clears, and the room lk_rst leaves
+         * after lk_ss: 64 bytes that are not on the stack (lk_ctrl.c checks the size) */
+        struct {
+            uint8_t skip[offsetof(lk_ss, xh)];
+            float m[LK_MAX_SS * LK_MAX_SS];
+        } scratch;
     } c;
 } lk_ctrl;
 
@@ -83,8 +91,9 @@ enum lk_coef_err lk_ctrl_init(lk_ctrl *c, uint8_t type, const float *v, uint16_t
 /* Reset the controller state (what START does). */
 void lk_ctrl_reset(lk_ctrl *c);
 
-/* One control step. Returns u; *fault is set to 1 when the guard fired (u was NaN/Inf:
- * u := 0 and the state was reset), else 0.  The clamp umin..umax is applied. */
+/* One control step. Returns u; *fault is set to 1 when the guard fired (the output before
+ * the clamp was NaN/Inf: u := 0 clamped, and the state was reset), else 0.  The clamp
+ * umin..umax is applied. */
 float lk_ctrl_step(lk_ctrl *c, float r, float y, uint8_t *fault);
 
 /* Stability helpers (exposed for the host tests).

@@ -10,23 +10,66 @@
 
 #include <string.h>
 
+#if defined(__GNUC__)
+#define LK_HOT_INLINE static inline __attribute__((always_inline))
+#else
+#define LK_HOT_INLINE static inline
+#endif
+#if defined(__AVR__) && defined(__GNUC__)
+/* the step is soft-float calls and their operands: -O2 schedules them better than the -Os of
+ * the rest of the firmware (simavr: the n = 4 observer 1.7 % faster); COMMIT stays -Os */
+#define LK_FAST __attribute__((optimize("O2")))
+#else
+#define LK_FAST
+#endif
+
+/* the bits of a float32 (a union: C99 TC3 6.5.2.3; no memcpy call on the AVR) */
+typedef union {
+    float f;
+    int32_t i;
+    uint32_t u;
+} f32bits;
+
 static int finite_f(float x)
 {
-    /* NaN fails x == x; +-Inf gives Inf - Inf = NaN. No libm needed. */
-    volatile float d = x - x;
-    return x == x && d == 0.0f;
+    /* IEEE 754 binary32: finite unless the exponent field is all ones (Inf, NaN). A bit test,
+     * not float arithmetic: two integer instructions instead of a soft-float subtraction. */
+    f32bits b;
+    b.f = x;
+    return (b.u & 0x7F800000ul) != 0x7F800000ul;
 }
 
 static float absf(float x) { return x < 0.0f ? -x : x; }
 
+/* The bits of a float as an int32 that orders like the float (any non-NaN value; -0 sorts
+ * just below +0): compares in a few integer instructions instead of a soft-float call. */
+static int32_t ordf(float x)
+{
+    f32bits b;
+    b.f = x;
+    return b.i < 0 ? (int32_t)(b.i ^ 0x7FFFFFFFl) : b.i;
+}
+
+/* 1 when a and b are not the same float32 (bit pattern) */
+static int diff_f(float a, float b)
+{
+    f32bits x, y;
+    x.f = a;
+    y.f = b;
+    return x.u != y.u;
+}
+
+/* v < lo ? lo : v > hi ? hi : v.  As the float comparison, except that v = -0 with lo = +0
+ * gives +0 (a zero's sign, which never reaches a nonzero result) and a NaN v comes out as
+ * any of the three: the guard tests v itself, before the clamp. */
 static float clampf(float v, float lo, float hi)
 {
-    float u = v;
-    if (u < lo)
-        u = lo;
-    else if (u > hi)
-        u = hi;
-    return u; /* NaN passes through: the guard sees it */
+    int32_t o = ordf(v);
+    if (o < ordf(lo))
+        return lo;
+    if (o > ordf(hi))
+        return hi;
+    return v;
 }
 
 /* An order field: integer-valued, 0 <= n <= max. Returns -1 when invalid. */
@@ -41,17 +84,13 @@ static int order_field(float x, int lo, int max)
     return n;
 }
 
-int lk_schur_stable(const float *a, uint8_t n)
+/* Schur-Cohn / Jury step-down on p[0..n], in place (p is overwritten). */
+static int schur_inplace(float *p, uint8_t n)
 {
-    float p[LK_MAX_RST + 2];
     uint8_t m, i;
-    if (n > LK_MAX_RST + 1)
-        return 0;
-    for (i = 0; i <= n; i++) {
-        if (!finite_f(a[i]))
+    for (i = 0; i <= n; i++)
+        if (!finite_f(p[i]))
             return 0;
-        p[i] = a[i];
-    }
     if (p[0] == 0.0f)
         return 0;
     for (m = n; m > 0; m--) {
@@ -72,9 +111,20 @@ int lk_schur_stable(const float *a, uint8_t n)
     return 1;
 }
 
+int lk_schur_stable(const float *a, uint8_t n)
+{
+    float p[LK_MAX_RST + 2];
+    uint8_t i;
+    if (n > LK_MAX_RST + 1)
+        return 0;
+    for (i = 0; i <= n; i++)
+        p[i] = a[i];
+    return schur_inplace(p, n);
+}
+
 int lk_poly_stable_int(const float *a, uint8_t n)
 {
-    float at1 = 0.0f, mag = 0.0f;
+    float at1 = 0.0f, mag = 0.0f, p[LK_MAX_RST + 2]; /* one buffer: COMMIT's stack is small */
     uint8_t i;
     if (n == 0)
         return finite_f(a[0]) && a[0] != 0.0f;
@@ -87,23 +137,37 @@ int lk_poly_stable_int(const float *a, uint8_t n)
     if (absf(at1) <= 1e-5f * mag) {
         /* a root at z = 1 (within float32 rounding): deflate by (z - 1), then the remaining
          * roots must be strictly inside the unit circle (a second root at 1 is refused). */
-        float q[LK_MAX_RST + 2];
-        q[0] = a[0];
+        if (n > LK_MAX_RST + 2)
+            return 0;
+        p[0] = a[0];
         for (i = 1; i < n; i++)
-            q[i] = a[i] + q[i - 1];
-        return lk_schur_stable(q, (uint8_t)(n - 1));
+            p[i] = a[i] + p[i - 1];
+        return schur_inplace(p, (uint8_t)(n - 1));
     }
-    return lk_schur_stable(a, n);
+    if (n > LK_MAX_RST + 1)
+        return 0;
+    for (i = 0; i <= n; i++)
+        p[i] = a[i];
+    return schur_inplace(p, n);
 }
 
-void lk_charpoly(const float *M, uint8_t n, float *c)
+/* element (i, l) of the matrix whose characteristic polynomial is wanted: M itself or, when M
+ * is null, the observer matrix Ad - L Cd of s computed on the fly: the same float expression
+ * a copy of the matrix would hold, without 64 bytes more of stack at COMMIT */
+static float cp_elem(const float *M, const lk_ss *s, uint8_t n, uint8_t i, uint8_t l)
+{
+    return M ? M[i * n + l] : s->Ad[i * n + l] - s->L[i] * s->Cd[l];
+}
+
+/* Mk: n x n scratch (COMMIT passes room inside the staging slot, see lk_ctrl.h) */
+static void charpoly(const float *M, const lk_ss *s_, uint8_t n, float *c, float *Mk)
 {
     /* Faddeev-LeVerrier: M_0 = 0, c_0 = 1, M_k = A M_{k-1} + c_{k-1} I,
      * c_k = -tr(A M_k) / k; det(zI - A) = z^n + c_1 z^(n-1) + ... + c_n.
      * M_k is updated one column at a time (column j of A M only needs column j of M). */
-    float Mk[LK_MAX_SS * LK_MAX_SS], col[LK_MAX_SS];
+    float col[LK_MAX_SS];
     uint8_t k, i, j, l;
-    memset(Mk, 0, sizeof Mk);
+    memset(Mk, 0, (size_t)n * n * sizeof Mk[0]);
     c[0] = 1.0f;
     for (k = 1; k <= n; k++) {
         float tr = 0.0f;
@@ -111,7 +175,7 @@ void lk_charpoly(const float *M, uint8_t n, float *c)
             for (i = 0; i < n; i++) {
                 float s = 0.0f;
                 for (l = 0; l < n; l++)
-                    s += M[i * n + l] * Mk[l * n + j];
+                    s += cp_elem(M, s_, n, i, l) * Mk[l * n + j];
                 col[i] = s + (i == j ? c[k - 1] : 0.0f);
             }
             for (i = 0; i < n; i++)
@@ -119,10 +183,19 @@ void lk_charpoly(const float *M, uint8_t n, float *c)
         }
         for (i = 0; i < n; i++)
             for (l = 0; l < n; l++)
-                tr += M[i * n + l] * Mk[l * n + i];
+                tr += cp_elem(M, s_, n, i, l) * Mk[l * n + i];
         c[k] = -tr / (float)k;
     }
 }
+
+void lk_charpoly(const float *M, uint8_t n, float *c)
+{
+    float Mk[LK_MAX_SS * LK_MAX_SS];
+    charpoly(M, 0, n, c, Mk);
+}
+
+/* the scratch member of the union must not make lk_ctrl larger (lk_rst sets its size) */
+typedef char lk_scratch_fits[sizeof(((lk_ctrl *)0)->c.scratch) <= sizeof(lk_rst) ? 1 : -1];
 
 uint16_t lk_ctrl_vector_len(uint8_t type, const float *v, uint16_t avail)
 {
@@ -191,21 +264,19 @@ enum lk_coef_err lk_ctrl_init(lk_ctrl *c, uint8_t type, const float *v, uint16_t
     } else if (type == LK_RST) {
         lk_rst *r = &tp->c.rst;
         uint16_t k = 3;
-        float S[LK_MAX_RST + 1];
         r->nr = (uint8_t)v[0]; r->ns = (uint8_t)v[1]; r->nt = (uint8_t)v[2];
         for (i = 0; i <= r->nr; i++) r->r[i] = v[k++];
         for (i = 1; i <= r->ns; i++) r->s[i] = v[k++];
         for (i = 0; i <= r->nt; i++) r->t[i] = v[k++];
         r->umin = v[k++]; r->umax = v[k];
-        S[0] = 1.0f;
-        for (i = 1; i <= r->ns; i++) S[i] = r->s[i];
-        if (!lk_poly_stable_int(S, r->ns))
+        r->s[0] = 1.0f; /* S(q^-1) = 1 + s1 q^-1 + ...: checked in place (no copy on the stack) */
+        if (!lk_poly_stable_int(r->s, r->ns))
             return LK_COEF_UNSTABLE;
     } else {
         lk_ss *s = &tp->c.ss;
-        uint8_t n = (uint8_t)v[0], j;
+        uint8_t n = (uint8_t)v[0];
         uint16_t k = 1;
-        float M[LK_MAX_SS * LK_MAX_SS], cp[LK_MAX_SS + 1];
+        float cp[LK_MAX_SS + 1];
         s->n = n;
         for (i = 0; i < (uint16_t)(n * n); i++) s->Ad[i] = v[k++];
         for (i = 0; i < n; i++) s->Bd[i] = v[k++];
@@ -215,10 +286,7 @@ enum lk_coef_err lk_ctrl_init(lk_ctrl *c, uint8_t type, const float *v, uint16_t
         for (i = 0; i < n; i++) s->L[i] = v[k++];
         s->umin = v[k++]; s->umax = v[k];
         /* observer error dynamics: eigenvalues of Ad - L Cd strictly inside the unit circle */
-        for (i = 0; i < n; i++)
-            for (j = 0; j < n; j++)
-                M[i * n + j] = s->Ad[i * n + j] - s->L[i] * s->Cd[j];
-        lk_charpoly(M, n, cp);
+        charpoly(0, s, n, cp, tp->c.scratch.m); /* the scratch overlaps xh, z: reset below */
         if (!lk_schur_stable(cp, n))
             return LK_COEF_UNSTABLE;
     }
@@ -252,7 +320,7 @@ void lk_ctrl_reset(lk_ctrl *c)
     }
 }
 
-static float step_pid(lk_pid *p, float r, float y, float *vout)
+LK_FAST static float step_pid(lk_pid *p, float r, float y, float *uout)
 {
     float e, P, In, v, u;
     if (p->first) {
@@ -265,18 +333,20 @@ static float step_pid(lk_pid *p, float r, float y, float *vout)
     In = p->I + p->ki * (e + p->e1);
     v = P + In + p->D;
     u = clampf(v, p->umin, p->umax);
-    if (p->aw == 1 && u != v && (v - u) * (p->ki * e) > 0.0f)
-        In = p->I; /* conditional integration: hold the integrator */
-    if (p->aw == 2)
+    if (p->aw == 1) {
+        if (diff_f(u, v) && (v - u) * (p->ki * e) > 0.0f)
+            In = p->I; /* conditional integration: hold the integrator */
+    } else if (p->aw == 2) {
         In = In + p->kb * (u - v); /* back-calculation */
+    }
     p->I = In;
     p->e1 = e;
     p->y1 = y;
-    *vout = v;
-    return u;
+    *uout = u;
+    return v;
 }
 
-static float step_sos(lk_sos *s, float r, float y, float *vout)
+LK_FAST static float step_sos(lk_sos *s, float r, float y)
 {
     float x = s->g * (r - y);
     uint8_t i;
@@ -286,85 +356,95 @@ static float step_sos(lk_sos *s, float r, float y, float *vout)
         s->s2[i] = s->b2[i] * x - s->a2[i] * w;
         x = w;
     }
-    *vout = x;
-    return clampf(x, s->umin, s->umax);
+    return x;
 }
 
-static float step_rst(lk_rst *c, float r, float y, float *vout)
+
+/* sum c[0] x[0] + c[1] x[1] + ... + c[n-1] x[n-1], left to right (n >= 1). Starting from the
+ * first product instead of 0.0f + first product gives the same float (0 + p == p; only the
+ * sign of a zero sum can differ, and a zero's sign never reaches a nonzero result here). */
+LK_HOT_INLINE float dotf(const float *c, const float *x, uint8_t n)
 {
-    float ts, rs, ss = 0.0f, u;
+    float acc = c[0] * x[0];
     uint8_t i;
-    /* each sum accumulated from 0.0f, left to right (firmware/EXPORT.md §2) */
-    ts = 0.0f;
-    ts = ts + c->t[0] * r;
+    for (i = 1; i < n; i++)
+        acc = acc + c[i] * x[i];
+    return acc;
+}
+
+/* h[n-1] = h[n-2], ..., h[1] = h[0]; h[0] = x: only the n entries the controller reads
+ * (firmware/EXPORT.md §2: deg T, deg R, deg S of them) */
+static void shift_in(float *h, uint8_t n, float x)
+{
+    float *p;
+    if (n == 0)
+        return;
+    for (p = h + n - 1; p > h; p--)
+        p[0] = p[-1];
+    h[0] = x;
+}
+
+LK_FAST static float step_rst(lk_rst *c, float r, float y, float *uout)
+{
+    float ts, rs, v, u;
+    uint8_t i;
+    /* each sum accumulated left to right (firmware/EXPORT.md §2) */
+    ts = c->t[0] * r;
     for (i = 1; i <= c->nt; i++)
         ts = ts + c->t[i] * c->rh[i - 1];
-    rs = 0.0f;
-    rs = rs + c->r[0] * y;
+    rs = c->r[0] * y;
     for (i = 1; i <= c->nr; i++)
         rs = rs + c->r[i] * c->yh[i - 1];
-    for (i = 1; i <= c->ns; i++)
-        ss = ss + c->s[i] * c->uh[i - 1];
-    *vout = ts - rs - ss;
-    u = clampf(*vout, c->umin, c->umax);
+    v = ts - rs;
+    if (c->ns)
+        v = v - dotf(c->s + 1, c->uh, c->ns);
+    u = clampf(v, c->umin, c->umax);
     /* shift the histories; the clamped u enters the u history (anti-windup) */
-    for (i = LK_MAX_RST - 1; i > 0; i--) {
-        c->rh[i] = c->rh[i - 1];
-        c->yh[i] = c->yh[i - 1];
-        c->uh[i] = c->uh[i - 1];
-    }
-    c->rh[0] = r;
-    c->yh[0] = y;
-    c->uh[0] = u;
-    return u;
+    shift_in(c->rh, c->nt, r);
+    shift_in(c->yh, c->nr, y);
+    shift_in(c->uh, c->ns, u);
+    *uout = u;
+    return v;
 }
 
-static float step_ss(lk_ss *s, float r, float y, float *vout)
+LK_FAST static float step_ss(lk_ss *s, float r, float y, float *uout)
 {
-    float v, u, kx, cx, inn, xn[LK_MAX_SS];
-    uint8_t i, j, n = s->n;
-    kx = 0.0f;
-    for (i = 0; i < n; i++)
-        kx = kx + s->K[i] * s->xh[i];
-    v = s->ki * s->z - kx;
+    float v, u, inn, e, xn[LK_MAX_SS];
+    const float *row = s->Ad;
+    uint8_t i, n = s->n;
+    v = s->ki * s->z - dotf(s->K, s->xh, n);
     u = clampf(v, s->umin, s->umax);
-    if (!(u != v && (v - u) * (s->ki * (r - y)) > 0.0f))
-        s->z = s->z + (r - y); /* conditional integration */
-    cx = 0.0f;
-    for (i = 0; i < n; i++)
-        cx = cx + s->Cd[i] * s->xh[i];
-    inn = y - cx;
-    for (i = 0; i < n; i++) {
-        float a = 0.0f;
-        for (j = 0; j < n; j++)
-            a = a + s->Ad[i * n + j] * s->xh[j];
-        xn[i] = (a + s->Bd[i] * u) + s->L[i] * inn;
-    }
+    e = r - y;
+    if (!(diff_f(u, v) && (v - u) * (s->ki * e) > 0.0f))
+        s->z = s->z + e; /* conditional integration */
+    inn = y - dotf(s->Cd, s->xh, n);
+    for (i = 0; i < n; i++, row += n)
+        xn[i] = (dotf(row, s->xh, n) + s->Bd[i] * u) + s->L[i] * inn;
     for (i = 0; i < n; i++)
         s->xh[i] = xn[i];
-    *vout = v;
-    return u;
+    *uout = u;
+    return v;
 }
 
-float lk_ctrl_step(lk_ctrl *c, float r, float y, uint8_t *fault)
+/* One step of the controller: returns v, the output before the clamp, and writes the
+ * clamped u.  u is v, umin or umax, so u is finite whenever v is (umin, umax are checked
+ * finite at COMMIT): the guard tests v alone. */
+LK_FAST float lk_ctrl_step(lk_ctrl *c, float r, float y, uint8_t *fault)
 {
-    float u, v = 0.0f, lo = 0.0f, hi = 0.0f;
+    float u, v;
     switch (c->type) {
     case LK_PID:
-        u = step_pid(&c->c.pid, r, y, &v);
-        lo = c->c.pid.umin; hi = c->c.pid.umax;
+        v = step_pid(&c->c.pid, r, y, &u);
         break;
     case LK_SOS:
-        u = step_sos(&c->c.sos, r, y, &v);
-        lo = c->c.sos.umin; hi = c->c.sos.umax;
+        v = step_sos(&c->c.sos, r, y);
+        u = clampf(v, c->c.sos.umin, c->c.sos.umax);
         break;
     case LK_RST:
-        u = step_rst(&c->c.rst, r, y, &v);
-        lo = c->c.rst.umin; hi = c->c.rst.umax;
+        v = step_rst(&c->c.rst, r, y, &u);
         break;
     case LK_SS:
-        u = step_ss(&c->c.ss, r, y, &v);
-        lo = c->c.ss.umin; hi = c->c.ss.umax;
+        v = step_ss(&c->c.ss, r, y, &u);
         break;
     default:
         *fault = 0;
@@ -372,7 +452,14 @@ float lk_ctrl_step(lk_ctrl *c, float r, float y, uint8_t *fault)
     }
     /* guard: a non-finite output (or a non-finite value before the clamp, which the clamp
      * would hide) -> safe value 0, state reset, fault flag */
-    if (!finite_f(u) || !finite_f(v)) {
+    if (!finite_f(v)) {
+        float lo, hi;
+        switch (c->type) {
+        case LK_PID: lo = c->c.pid.umin; hi = c->c.pid.umax; break;
+        case LK_SOS: lo = c->c.sos.umin; hi = c->c.sos.umax; break;
+        case LK_RST: lo = c->c.rst.umin; hi = c->c.rst.umax; break;
+        default: lo = c->c.ss.umin; hi = c->c.ss.umax; break;
+        }
         lk_ctrl_reset(c);
         *fault = 1;
         return clampf(0.0f, lo, hi);
