@@ -361,9 +361,9 @@ def test_second_client_on_the_port_fails_clearly_and_sends_nothing():
     bench.start()
     try:
         code = ("import labkit.device as D\n"
-                "from labkit.controllers import PID\n"
+                "from labkit.design import pid_controller\n"
                 f"d = D.connect(port={bench.path!r}, boot_wait=0.0, log=False)\n"
-                "d.upload(PID.from_gains(0.3335, 0.21, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0))\n"
+                "d.upload(pid_controller(0.3335, 0.21, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0))\n"
                 "print('connected', flush=True)\n"
                 "cap = d.run(2.0, ref=1.0)\n"
                 "d.close()\n"

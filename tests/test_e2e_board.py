@@ -109,8 +109,7 @@ def test_capture_to_firmware_on_a_new_board(tmp_path):
     d = leadlag_cancel(Gz, P)
     sos = SOS.from_tf(d.C, umin=ARDUINO_UNO.u_min, umax=ARDUINO_UNO.u_max)
     # 5. export, 6. build the ELF with that header
-    header = export.write_header(sos, tmp_path / "e2e_params.h", target="arduino", plant=G,
-                                 Ts=TS)
+    header = export.write_header(sos, tmp_path / "e2e_params.h", target="arduino", plant=G)
     build = subprocess.run(["timeout", "600", "make", "-s", "-C", str(FIRMWARE), "arduino",
                             "sim", f"PARAMS={header}"], capture_output=True, text=True)
     assert build.returncode == 0, build.stderr[-3000:]

@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 
 from labkit import cli, export
-from labkit.controllers import PID
+from labkit.design import pid_controller
 from labkit.io import LogWriter
 from labkit.io.tektronix import write_tek_folder
 
@@ -275,7 +275,7 @@ def test_fuzz_model_json(tmp_path):
 
 
 def _design(tmp_path):
-    pi = PID.from_gains(0.3335, 0.21, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0)
+    pi = pid_controller(0.3335, 0.21, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0)
     return export.save_design(pi, tmp_path / "good.json", plant=([1.2592], [0.21, 1.0]),
                               notes="PI")
 

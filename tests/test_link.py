@@ -17,13 +17,13 @@ import pytest
 from labkit import LabkitError
 from labkit import device as D
 from labkit import protocol as P
-from labkit.controllers import PID
+from labkit.design import pid_controller
 
 KP, TI = 0.3335, 0.21          # seed 001 3.2.2 cancellation PI (errata)
 
 
 def _pi(Ts=1e-3):
-    return PID.from_gains(KP, TI, 0.02, 10.0, Ts, umin=0.0, umax=5.0)
+    return pid_controller(KP, TI, 0.02, 10.0, Ts, umin=0.0, umax=5.0)
 
 
 def _fw():
@@ -364,7 +364,7 @@ def test_start_verifies_the_committed_controller_first():
     fw = D.VirtualFirmware(D._plant_for(None))
     d = D.Device(D.VirtualSerial(fw), firmware=fw)
     d.upload(_pi())
-    other = PID.from_gains(2 * KP, TI, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0).vector()
+    other = pid_controller(2 * KP, TI, 0.0, 10.0, 1e-3, umin=0.0, umax=5.0).vector()
     for line in P.chunk_params(other):
         fw.receive(line)
     fw.receive(P.format_command("COMMIT", "PID"))

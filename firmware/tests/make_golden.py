@@ -31,13 +31,15 @@ from pathlib import Path
 
 import numpy as np
 
+from labkit.handouts import SEED000_EQ13, SEED001_MOTOR_FIRST_ORDER, SEED002_SALLEN_KEY
+
 
 FW = Path(__file__).resolve().parent.parent
 
 #: plants (continuous num, den) and sampling periods of the designs
-PLANT_MOTOR = ([1.2592], [0.21, 1.0])                      # seed 001, example 4.1
-PLANT_SEED000 = ([7239000.0], [1.0, 722.4, 78410.0, 7239000.0])  # seed 000 eq. 15
-PLANT_SEED002 = ([2.45 * 1632.99 ** 2], [1.0, 2 * 0.13268 * 1632.99, 1632.99 ** 2])  # eq. 2, 5
+PLANT_MOTOR = (list(SEED001_MOTOR_FIRST_ORDER.num), list(SEED001_MOTOR_FIRST_ORDER.den))
+PLANT_SEED000 = (list(SEED000_EQ13.num), list(SEED000_EQ13.den))            # seed 000 eq. 15
+PLANT_SEED002 = (list(SEED002_SALLEN_KEY.num), list(SEED002_SALLEN_KEY.den))  # eq. 2, 5
 PLANT_SS = ([1.2592], list(np.polymul([0.21, 1.0], [0.02, 1.0])))
 PLANT_INVERTING = ([-1.2592], [0.21, 1.0])   # the motor seen through the gain -5 amplifier
 SETUP = {"pid_cond": (PLANT_MOTOR, 1e-3), "pid_back": (PLANT_MOTOR, 1e-3),
@@ -52,8 +54,11 @@ def export(ctrl, name: str, out: Path, target: str = "arduino", cli: bool = Fals
     from labkit import export as lx
 
     plant, Ts = SETUP[name]
+    assert ctrl.Ts == Ts, (name, ctrl.Ts, Ts)       # the controller owns its period
+    if 1.0 / Ts > lx.TARGET_RATES[target][1]:       # rst_sk: seed 002's 20 kHz, F28335 only
+        target = "f28335"
     js = out.with_suffix(".json")
-    lx.save_design(ctrl, js, plant=plant, Ts=Ts, notes=f"firmware golden vector: {name}")
+    lx.save_design(ctrl, js, plant=plant, notes=f"firmware golden vector: {name}")
     if cli:
         subprocess.run([sys.executable, "-m", "labkit", "export", str(js), "--target", target,
                         "-o", str(out)], check=True, stdout=subprocess.DEVNULL)

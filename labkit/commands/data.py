@@ -61,7 +61,7 @@ def generate_samples(outdir, seed: int) -> list:
     d = leadlag_cancel(ct.c2d(G, SAMPLE_TS, "zoh"), p)
     sos = SOS.from_tf(d.C, umin=F28335.u_min, umax=F28335.u_max)
     design = export.save_design(
-        sos, folder / "DESIGN.json", plant=G, Ts=SAMPLE_TS,
+        sos, folder / "DESIGN.json", plant=G,
         notes=f"seed 000 chapter 4: lead-lag by cancellation (eqs 16-20), pole {p:.6f}, "
               f"K = {d.K:.6f}, beta = {d.beta:.7f}; written by 'python -m labkit data "
               f"regenerate --only samples'")
