@@ -247,9 +247,14 @@ def test_record_errors_are_clear():
         diagnose(nom, t, np.zeros(200), np.zeros(199))
     with pytest.raises(DiscrepancyError, match="NaN"):
         diagnose(nom, t, np.full(200, np.nan), np.zeros(200))
+    # a gap (missing samples) is a time base; a time that goes back is not, and is named
     t2 = np.concatenate((t[:100], t[100:] + 3.0))
-    with pytest.raises(DiscrepancyError, match="not uniformly sampled"):
-        diagnose(nom, t2, np.zeros(200), np.zeros(200))
+    u2 = (t2 > 1).astype(float)
+    assert diagnose(nom, t2, u2, AugmentedModel(nom).simulate(t2, u2)).effect == "none"
+    t3 = t.copy()
+    t3[120] = t3[118]
+    with pytest.raises(DiscrepancyError, match="time does not increase at sample 120"):
+        diagnose(nom, t3, u2, np.zeros(200))
     with pytest.raises(DiscrepancyError, match="unknown candidate"):
         diagnose(nom, t, np.zeros(200), np.zeros(200), candidates=("friction",))
     with pytest.raises(DiscrepancyError, match="candidates is empty"):

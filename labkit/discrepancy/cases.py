@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Seed 000 eq 12, the 2nd-order equivalent of the whole plant.
-EQ12 = ([10680.0], [1.0, 103.3, 10680.0])
+from labkit.handouts import SEED000_EQ12, SEED000_EQ13
+
+#: Seed 000 eq 12, the 2nd-order equivalent of the whole plant (from :mod:`labkit.handouts`).
+EQ12 = (list(SEED000_EQ12.num), list(SEED000_EQ12.den))
 #: Seed 000 eq 13 (= 15), the product of the blocks (eq 6 x corrected eq 11, see the errata).
-EQ13 = ([7239000.0], [1.0, 722.4, 78410.0, 7239000.0])
+EQ13 = (list(SEED000_EQ13.num), list(SEED000_EQ13.den))
 
 #: The input staircase of the circuit stories [V at node A], around u0 = 1.0 V (the seed's
 #: 1.0 -> 1.5 V step is the first one).
@@ -37,22 +39,55 @@ def circuit_record(params=None, levels=CIRCUIT_LEVELS, hold: float = 0.06, dt: f
     """Drive the seed-000 circuit bench (node A -> node C) with a staircase held ``hold``
     seconds per level, sampled every ``dt`` through the F28335's 12-bit ADC with
     ``noise_v`` V rms of white noise before it (seeded)."""
+    u = np.repeat(np.asarray(levels, float), int(round(hold / dt)))
+    return circuit_run(u, dt, params, noise_v=noise_v, seed=seed)
+
+
+def circuit_run(u, dt: float, params=None, noise_v: float = 2e-3, seed: int = 0, t=None):
+    """Run any input ``u`` (node A, volts, one sample per ``dt``; or on the sample times
+    ``t``, held between them) on the seed-000 circuit bench from rest at ``u[0]``; the output
+    (node C) is read through the F28335's 12-bit ADC with ``noise_v`` V rms of white noise
+    before it (seeded). The input of a generated experiment
+    (:func:`labkit.discrepancy.experiment.separating_input`) runs here as on the board."""
     from labkit.io.capture import Capture
     from labkit.boards import F28335
     from labkit.virtual.circuit import CircuitPlant
 
     params = seed000_board() if params is None else params
-    plant = CircuitPlant(params, section="AC", u_init=levels[0])
+    u = np.asarray(u, float)
+    t = np.arange(u.size) * dt if t is None else np.asarray(t, float)
+    h = np.append(np.diff(t), dt)
+    plant = CircuitPlant(params, section="AC", u_init=float(u[0]))
     rng = np.random.default_rng(seed)
-    u = np.repeat(np.asarray(levels, float), int(round(hold / dt)))
     y = np.empty(u.size)
     v = plant.output()
     for k, uk in enumerate(u):
         y[k] = F28335.quantize_adc(v + noise_v * rng.standard_normal())
-        v = plant.step(float(uk), dt)
-    return Capture.from_arrays(np.arange(u.size) * dt, {"u": u, "y": y},
-                               units={"u": "V", "y": "V"},
+        v = plant.step(float(uk), float(h[k]))
+    return Capture.from_arrays(t, {"u": u, "y": y}, units={"u": "V", "y": "V"},
                                meta={"bench": "circuit", "seed": seed, "noise_v": noise_v})
+
+
+def seed000_reference_record():
+    """The real whole-plant step of seed 000 (``SCT_bloco1ord/ALL0003``, the scope's stored
+    reference waveform REFA; PWM average 1.0 -> 1.5 V at t = 0, the trigger), or None when
+    the real captures are not on this machine. ``u`` is the plant input the report states
+    (the trigger channel shows the edge, not the level); ``meta["y0"]`` is the output at
+    rest, the mean of the pre-trigger segment."""
+    from labkit.io import Capture, load
+    from labkit.io.paths import real_data_path
+
+    path = real_data_path("sct2_projeto1", "SCT_bloco1ord", "ALL0003")
+    if path is None:
+        path = real_data_path("SCT_bloco1ord", "ALL0003")
+    if path is None:
+        return None
+    cap = load(path)
+    t, y = cap.t, cap["REFA"]
+    u = np.where(t >= 0.0, 1.5, 1.0)
+    return Capture.from_arrays(t, {"u": u, "y": y}, units={"u": "V", "y": "V"},
+                               meta={"source": str(path), "y0": float(np.mean(y[t < 0.0])),
+                                     "u0": 1.0}, source=str(path))
 
 
 #: Armature-voltage staircase of the motor story [V], both signs, several amplitudes.

@@ -99,11 +99,28 @@ def backlash(u: np.ndarray, width: float) -> np.ndarray:
     return np.repeat(np.asarray(out), lengths)
 
 
-def rate_limit(u: np.ndarray, rate: float, dt: float) -> np.ndarray:
+def rate_limit(u: np.ndarray, rate: float, dt: float, h: np.ndarray | None = None) -> np.ndarray:
     """Slew-rate limit: the applied input moves towards the command at most ``rate`` units/s
-    (a per-sample step of ``rate*dt``); it starts at ``u[0]``."""
+    (a per-sample step of ``rate*dt``, or ``rate*h[k]`` over a record's actual intervals
+    ``h``); it starts at ``u[0]``."""
     step = rate * dt
     starts, vals = _runs(u)
+    if h is not None:                    # irregular time base: rate * elapsed time
+        tk = np.cumsum(h) - h                                   # time of sample k
+        edges = np.concatenate(([-float(h[0])], tk[:-1]))       # time of sample k - 1
+        lengths = np.diff(np.concatenate((starts, [u.size])))
+        pieces = []
+        pos = float(u[0])
+        for s0, x, n in zip(starts.tolist(), vals.tolist(), lengths.tolist()):
+            d = x - pos
+            if d == 0.0:
+                pieces.append(np.full(n, pos))
+                continue
+            el = rate * (tk[s0:s0 + n] - edges[s0])
+            seg = pos + np.sign(d) * np.minimum(el, abs(d))
+            pieces.append(seg)
+            pos = float(seg[-1])
+        return np.concatenate(pieces)
     if vals.size > u.size // 8:          # ramps, noise: one tight scalar loop
         out = np.empty(u.size)
         pos = float(u[0])
@@ -128,12 +145,20 @@ def rate_limit(u: np.ndarray, rate: float, dt: float) -> np.ndarray:
     return np.concatenate(pieces)
 
 
-def transport_delay(v: np.ndarray, delay: float, dt: float) -> np.ndarray:
-    """Delay the input deviation by ``delay`` seconds (fractional delays by linear
-    interpolation between samples, which keeps the delay a smooth fit parameter); before the
-    record starts the input sat at the operating point (zero deviation)."""
+def transport_delay(v: np.ndarray, delay: float, dt: float,
+                    h: np.ndarray | None = None) -> np.ndarray:
+    """Delay the input deviation by ``delay`` seconds; before the record starts the input sat
+    at the operating point (zero deviation). Each sample becomes the mean of the delayed held
+    input over its interval (on a uniform grid: linear interpolation between two samples,
+    which keeps the delay a smooth fit parameter); ``h``: the record's actual intervals."""
     if delay <= 0.0:
         return v
+    if h is not None:                   # irregular: the mean of v_held(t - delay) over [t_k, t_k+1)
+        edges = np.concatenate(([0.0], np.cumsum(h)))
+        area = np.concatenate(([0.0], np.cumsum(v * h)))
+        lo = np.interp(edges[:-1] - delay, edges, area, left=0.0)
+        hi = np.interp(edges[1:] - delay, edges, area, left=0.0)
+        return (hi - lo) / h
     q = delay / dt
     if abs(q - round(q)) < 1e-9:      # a whole number of samples (up to round-off)
         q = float(round(q))
@@ -270,12 +295,14 @@ LIBRARY: dict[str, Effect] = {e.name: e for e in (
 
 
 def apply_input_effects(u: np.ndarray, u0: float, dt: float,
-                        effects: dict[str, dict[str, float]]) -> np.ndarray:
+                        effects: dict[str, dict[str, float]],
+                        h: np.ndarray | None = None) -> np.ndarray:
     """Apply the input-side effects present in ``effects`` (in :data:`INPUT_ORDER`) to the
-    absolute input ``u``; return the input *deviation* the linear part sees."""
+    absolute input ``u``; return the input *deviation* the linear part sees. ``h``: the
+    record's actual sample intervals when they are not uniform (``dt`` otherwise)."""
     x = u
     if "rate_limit" in effects:
-        x = rate_limit(x, effects["rate_limit"]["rate"], dt)
+        x = rate_limit(x, effects["rate_limit"]["rate"], dt, h)
     if "saturation" in effects:
         p = effects["saturation"]
         x = saturation(x, p["lower"], p["upper"])
@@ -285,5 +312,5 @@ def apply_input_effects(u: np.ndarray, u0: float, dt: float,
     if "dead_zone" in effects:
         v = dead_zone(v, effects["dead_zone"]["width"])
     if "transport_delay" in effects:
-        v = transport_delay(v, effects["transport_delay"]["delay"], dt)
+        v = transport_delay(v, effects["transport_delay"]["delay"], dt, h)
     return v

@@ -211,6 +211,30 @@ def _fmt_time(s: float) -> str:
     return f"{s:.3g} s"
 
 
+def symptom(effect: str, f: dict) -> str:
+    """What the effect does to *this* record: only patterns the record contains (``f``:
+    :func:`~labkit.discrepancy.workflow.record_features`)."""
+    many = f.get("changes", 0) > 1
+    every = "every input change" if many else "the input change"
+    if effect == "rate_limit":
+        if f.get("amplitudes"):
+            return _SYMPTOM["rate_limit"]
+        return (f"the output leaves its level more slowly than the model after {every}, as if "
+                "the input arrived as a ramp")
+    if effect == "dead_zone" and not f.get("small_inputs"):
+        return "the output moves less than the model predicts, by a constant amount of input"
+    if effect == "saturation" and not f.get("amplitudes"):
+        return "the output settles short of the model's level, as if the input were clipped"
+    if effect == "backlash" and not f.get("reversals"):
+        return "the output waits before it follows the input"
+    if effect == "transport_delay":
+        return f"the output starts later than the model after {every}"
+    if effect == "extra_pole":
+        return (f"the output lags the model at the start of {'every transient' if many else 'the transient'}"
+                " and rounds its start")
+    return _SYMPTOM[effect]
+
+
 _SYMPTOM = {
     "dead_zone": "small inputs move the output less than the model predicts",
     "saturation": "the largest inputs move the output less than the model predicts",
@@ -234,6 +258,13 @@ def explain(d) -> str:
     parts = []
     loc = "; ".join(d.localisation["sentences"])
     parts.append(f"Where: {loc}.")
+    if d.time_base and "not resampled" in d.time_base:
+        parts.append(f"Time base: {d.time_base}.")
+    if d.data_reduction:
+        parts.append(f"Long record: {d.data_reduction['text']}.")
+    noise = d.noise or {}
+    if noise.get("pre_trigger") is not None and "not white" in noise.get("method", ""):
+        parts.append(f"Noise floor from {noise['method']}.")
     parts.append(
         f"Re-calibration: gain x{rc['gain']:.4f}, time scale x{rc['time_scale']:.4f} "
         f"(tolerance +/-{100 * rc['gain_tol']:.0f} % and +/-{100 * rc['time_tol']:.0f} %).")
@@ -251,6 +282,7 @@ def explain(d) -> str:
             "is estimated from sample-to-sample differences, which do not see slow noise or "
             "drift; if the residual wanders without following the input changes, the model "
             "may be right.)")
+        parts += _linear_sentences(d, yu)
         return " ".join(parts)
     if d.effect == "none":
         best = d.ranking[0]
@@ -269,8 +301,19 @@ def explain(d) -> str:
     if len(d.effects) > 1:        # the whole-record numbers are those of both effects
         e2 = d.effects[1]
         what += " (with " + _fmt_params(e2, d.model.effects[e2], d.units) + ", below)"
+    feats = d.record_features or {}
+    if d.indistinguishable:
+        tie = ", ".join(d.indistinguishable)
+        n_ch = feats.get("changes", 0)
+        parts.append(
+            f"Tie: on held-out data this record ({n_ch} input change{'s' if n_ch != 1 else ''})"
+            f" cannot tell {d.effect} from {tie}: their gaps are within the noise of each "
+            f"other. What the record shows: the output falls behind the model after the input "
+            f"change{'s' if n_ch != 1 else ''}; which mechanism does it is not decided. "
+            f"Next experiment: {d.next_experiment}")
     parts.append(
-        f"Verdict ({d.effect}): {_SYMPTOM[d.effect]}. Adding {what} "
+        f"Verdict ({d.effect}{', tied' if d.indistinguishable else ''}): "
+        f"{symptom(d.effect, feats)}. Adding {what} "
         f"cuts the RMS gap from {d.gap_before:.3g}{yu} to {d.gap_after:.3g}{yu} over the "
         f"record ({ratio:.1f}x); on held-out data"
         + (f", {d.effect} alone takes it" if len(d.effects) > 1 else "")
@@ -278,6 +321,7 @@ def explain(d) -> str:
         f"({h['recalibrated'] / max(win['gap_after'], 1e-300):.1f}x, score {win['score']:.1f}); "
         f"noise floor {d.noise_floor:.3g}{yu}.")
     parts.append(f"Fitted jointly: gain x{d.model.gain:.4f}, time scale x{d.model.time_scale:.4f}.")
+    parts += _linear_sentences(d, yu)
     left = h["augmented"] / max(d.noise_floor, 1e-300)
     if left > 1.5:       # named, but not the whole story: say so (UNEXPLAINED_RATIO)
         parts.append(
@@ -290,12 +334,21 @@ def explain(d) -> str:
         parts.append(f"Runner-up: {rp}, {r['gap_after']:.3g}{yu} held out "
                      f"(score {r['score']:.1f}).")
     if len(d.effects) > 1:
-        e2 = d.effects[1]
+        more = [_fmt_params(e, d.model.effects[e], d.units) for e in d.effects[1:]]
         parts.append(f"Still significant on top of it: "
-                     f"{_fmt_params(e2, d.model.effects[e2], d.units)} (held-out, both "
+                     f"{' and '.join(more)} (held-out, all "
                      f"effects: {h['augmented']:.3g}{yu}, {ratio_h:.1f}x below the "
-                     "re-calibrated model).")
+                     "re-calibrated model; both effects together).")
     return " ".join(parts)
+
+
+def _linear_sentences(d, yu: str) -> list[str]:
+    lin = d.linear or {}
+    if not lin.get("applied"):
+        return []
+    moves = "; ".join(m["text"] for m in lin["moves"]) or "nothing moved more than 0.5 %"
+    return [f"Linear part re-fitted (each pole and zero within +/-{100 * lin['tolerance']:.0f} "
+            f"% of the nominal): {moves}; held-out gap {lin['gap_held']:.3g}{yu}."]
 
 
 def plot_diagnosis(d, ax=None, title: str | None = None):

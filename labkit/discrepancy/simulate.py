@@ -16,6 +16,7 @@ simulated as given with ``a`` fixed at 1.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -171,56 +172,210 @@ def _d2c(num, den, dt):
     return nc, dc
 
 
-def _expm_small(M: np.ndarray) -> np.ndarray:
-    """exp(M) of a small matrix by scaling and squaring a degree-12 Taylor series (plain
-    numpy products: scipy's expm goes through threaded LAPACK calls that cost milliseconds
-    per call on a busy machine, and the fits call this thousands of times)."""
-    nrm = float(np.max(np.sum(np.abs(M), axis=1)))
-    s = max(0, int(math.ceil(math.log2(nrm))) + 1) if nrm > 0.5 else 0
-    X = M / (2.0 ** s)
-    E = np.eye(M.shape[0])
-    term = np.eye(M.shape[0])
-    for k in range(1, 13):
-        term = term @ X / k
-        E = E + term
-    for _ in range(s):
-        E = E @ E
-    return E
+class TimeBase:
+    """The record's own time base: sample times ``t``, the interval ``h[k]`` over which the
+    input sample ``u[k]`` is held (ZOH: ``h[k] = t[k+1] - t[k]``; the last sample is held for
+    the median interval), the median interval ``dt`` and whether the record is uniform.
+
+    A serial log's clock wanders and the host misses frames (an interval of twice the period):
+    such a record is simulated over its actual intervals, exactly (ZOH over each interval),
+    not resampled. Only a time that does not increase is not a time base."""
+
+    #: largest relative deviation of an interval from the median still simulated as uniform
+    UNIFORM_TOL = 1e-3
+
+    def __init__(self, t, what: str = "record"):
+        t = np.asarray(t, float).ravel()
+        if t.size < 20:
+            raise DiscrepancyError(f"{what} has {t.size} samples; the workflow needs at least 20")
+        d = np.diff(t)
+        bad = np.flatnonzero(~(d > 0))
+        if bad.size:
+            k = int(bad[0]) + 1
+            raise DiscrepancyError(
+                f"{what}: time does not increase at sample {k} (t = {t[k - 1]:.9g} s then "
+                f"{t[k]:.9g} s): not a time base (sort the rows or remove the repeated ones)")
+        self.t = t
+        self.dt = float(np.median(d))
+        self.h = np.append(d, self.dt)
+        rel = np.abs(d - self.dt) / self.dt
+        self.uniform = float(np.max(rel)) <= self.UNIFORM_TOL
+        whole = np.maximum(np.round(d / self.dt), 1.0)
+        self.missing = int(np.sum(whole - 1))
+        self.jitter = float(np.max(np.abs(d / whole - self.dt)) / self.dt)
+        if self.uniform:              # rounding of printed time stamps: use the mean interval
+            self.dt = float((t[-1] - t[0]) / (t.size - 1))
+            self.h = np.full(t.size, self.dt)
+
+    @classmethod
+    def uniform_grid(cls, dt: float, n: int) -> "TimeBase":
+        return cls(np.arange(n) * float(dt))
+
+    @property
+    def n(self) -> int:
+        return self.t.size
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    def describe(self) -> str:
+        """One sentence for the report."""
+        if self.uniform:
+            return f"uniform sampling every {self.dt:.4g} s"
+        d = self.h[:-1]
+        return (f"simulated over each actual interval (ZOH), not resampled: intervals "
+                f"{d.min():.4g} to {d.max():.4g} s around a median of {self.dt:.4g} s "
+                f"(jitter up to {100 * self.jitter:.0f} %), {self.missing} missing sample(s)")
+
+    def subset(self, idx) -> "TimeBase":
+        return TimeBase(self.t[idx])
+
+
+def _as_timebase(tb) -> TimeBase | float:
+    return tb if isinstance(tb, TimeBase) else float(tb)
+
+
+def _ss(num: np.ndarray, den: np.ndarray):
+    """Controllable-canonical state space of num/den (powers of s), proper."""
+    A, B, C, D = scipy.signal.tf2ss(num, den)
+    return A, B[:, 0], C[0], float(D[0, 0])
 
 
 def zoh_tf(num: np.ndarray, den: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """ZOH discretisation of num/den (powers of s) at ``dt``: (b, a) in powers of z^-1 for
-    ``scipy.signal.lfilter``; equal to ``scipy.signal.cont2discrete(..., method="zoh")``."""
+    """ZOH discretisation of num/den (powers of s) at ``dt`` by
+    ``scipy.signal.cont2discrete``: (b, a) in powers of z^-1 for ``scipy.signal.lfilter``."""
     den = np.asarray(den, float)
-    num = np.asarray(num, float) / den[0]
-    den = den / den[0]
-    n = den.size - 1
-    num = np.concatenate((np.zeros(n + 1 - num.size), num))
-    D = num[0]
-    C = num[1:] - D * den[1:]
-    M = np.zeros((n + 1, n + 1))
-    M[0, :n] = -den[1:]                  # controllable canonical form
-    M[1:n, 0:n - 1] += np.eye(n - 1)
-    M[0, n] = 1.0
-    E = _expm_small(M * dt)
-    Ad, Bd = E[:n, :n], E[:n, n]
+    num = np.asarray(num, float)
+    if den.size == 1:
+        return np.array([num[-1] / den[0]]), np.array([1.0])
+    return _zoh_ss(*_ss(num, den), dt)
+
+
+def _zoh_ss(A, B, C, D, dt):
+    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete(
+        (A, B[:, None], C[None, :], np.array([[D]])), dt, method="zoh")
+    Bd, Cd, Dd = Bd[:, 0], Cd[0], float(Dd[0, 0])
     a = np.real(np.poly(Ad))
-    b = np.real(np.poly(Ad - np.outer(Bd, C))) + (D - 1.0) * a
+    b = np.real(np.poly(Ad - np.outer(Bd, Cd))) + (Dd - 1.0) * a
     return b, a
+
+
+def _modes(A, B, C):
+    """Eigen-decomposition (poles, input and output weights) of a continuous state space;
+    repeated poles (an eigenbasis worse than 1e10) are split by a relative 1e-7 (a defective matrix has no eigenbasis; the
+    response changes by about that much)."""
+    lam, V = np.linalg.eig(A)
+    if V.size and np.linalg.cond(V) > 1e10:
+        n = lam.size
+        scale = max(1.0, float(np.max(np.abs(lam))))
+        p = np.roots(np.poly(A)) + 1e-7 * scale * np.arange(1, n + 1)
+        den = np.real(np.poly(p))
+        num = np.real(np.poly(A - np.outer(B, C))) - np.real(np.poly(A))
+        num[np.abs(num) < 1e-12 * np.max(np.abs(num), initial=1e-300)] = 0.0
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", scipy.signal.BadCoefficients)
+            A, B, C, _ = _ss(np.trim_zeros(num, "f") if np.any(num) else np.zeros(1), den)
+        lam, V = np.linalg.eig(A)
+    bm = np.linalg.solve(V, B.astype(complex))
+    cm = C @ V
+    return lam, bm, cm
+
+
+def zoh_response_nonuniform(A, B, C, D, h: np.ndarray, t: np.ndarray, v: np.ndarray):
+    """Response at the sample times ``t`` of the continuous system (A, B, C, D) driven from
+    rest by ``v[k]`` held over ``[t[k], t[k] + h[k])``: exact ZOH over every interval, in
+    modal form. Mode i obeys ``x(t_k) = sum_{m<k} exp(p_i (t_k - t_{m+1})) c_m`` with
+    ``c_m = b_i v_m (exp(p_i h_m) - 1) / p_i``, evaluated as a cumulative sum in blocks short
+    enough that the exponentials stay representable."""
+    y = D * v
+    if A.size == 0:
+        return y
+    lam, bm, cm = _modes(A, B, C)
+    tt = t - t[0]
+    n = v.size
+    out = np.zeros(n)
+    for p, b, c in zip(lam, bm, cm):
+        if p.imag < -1e-12 * max(1.0, abs(p)):
+            continue                           # its conjugate carries it (2 Re below)
+        pair = p.imag > 1e-12 * max(1.0, abs(p))
+        if not pair:
+            p, b, c = p.real, b.real if abs(b.imag) < 1e-12 * abs(b) else b, c
+        z = p * h
+        small = np.abs(z) < 1e-8
+        zs = np.where(small, 1.0, z)
+        phi = np.where(small, 1.0, np.expm1(zs) / zs) * h
+        cin = b * phi * v                      # contribution over [t_m, t_m+1] at t_m+1
+        rate = max(abs(p.real), 1e-300)
+        x = np.zeros(n, complex if (pair or np.iscomplexobj(cin)) else float)
+        s, xs = 0, 0.0
+        while s < n - 1:
+            # block [s, e]: |Re p| (t_e - t_s) <= 200
+            e = int(np.searchsorted(tt, tt[s] + 200.0 / rate, side="right")) - 1
+            e = min(max(e, s + 1), n - 1)
+            rel = tt[s:e + 1] - tt[s]
+            grow = np.exp(-p * rel)            # exp(-p (t - t_s)) (<= e^200)
+            acc = np.concatenate(([0.0], np.cumsum(grow[1:] * cin[s:e])))
+            x[s:e + 1] = (xs + acc) / grow
+            s, xs = e, x[e]
+        out += (2.0 if pair else 1.0) * np.real(c * x)
+    return out + y
 
 
 class LinearSim:
     """The nominal linear part on one record's time base: ``response(v, a, tau2)`` is
-    ``G(a s)/(tau2 s + 1)`` driven by the input deviation ``v`` from rest."""
+    ``G(a s)/(tau2 s + 1)`` driven from rest by the input deviation ``v`` (ZOH).
 
-    def __init__(self, model: NominalModel, dt: float):
-        self.model, self.dt = model, float(dt)
-        if not model.retimable and abs(model.dt - dt) > 1e-3 * dt:
-            raise DiscrepancyError(
-                f"the discrete model has dt = {model.dt:g} s but the record is sampled at "
-                f"{dt:g} s, and the model cannot be re-sampled (it has poles at z <= 0)")
+    ``timebase``: a :class:`TimeBase` or a sample time in seconds (uniform). A uniform record
+    is discretised once per parameter set (``scipy.signal.cont2discrete``) and filtered with
+    ``scipy.signal.lfilter``; a jittered one is simulated over each actual interval
+    (:func:`zoh_response_nonuniform`)."""
+
+    def __init__(self, model: NominalModel, timebase):
+        tb = _as_timebase(timebase)
+        self.tb = tb if isinstance(tb, TimeBase) else None
+        self.model = model
+        self.dt = tb.dt if isinstance(tb, TimeBase) else tb
+        self.uniform = self.tb is None or self.tb.uniform
+        if not model.retimable:
+            if not self.uniform:
+                raise DiscrepancyError(
+                    "the discrete model has poles at z <= 0 and cannot be simulated on a "
+                    "record with an irregular time base; give a continuous-time model "
+                    "(or resample the record at the model's dt)")
+            if abs(model.dt - self.dt) > 1e-3 * self.dt:
+                raise DiscrepancyError(
+                    f"the discrete model has dt = {model.dt:g} s but the record is sampled at "
+                    f"{self.dt:g} s, and the model cannot be re-sampled (it has poles at "
+                    "z <= 0)")
+        if model.retimable and model.den_c.size > 1:
+            self._ss = _ss(model.num_c, model.den_c)
+        else:
+            self._ss = None
+
+    def _state_space(self, a: float, tau2: float):
+        m = self.model
+        if self._ss is None:
+            k = float(m.num_c[-1] / m.den_c[-1])
+            A, B, C, D = np.zeros((0, 0)), np.zeros(0), np.zeros(0), k
+        else:
+            A, B, C, D = self._ss
+            if a != 1.0:                         # G(a s): x' = (A x + B v) / a
+                A, B = A / a, B / a
+        if tau2 > 0:                             # then 1/(tau2 s + 1) in series
+            n = A.shape[0]
+            A2 = np.zeros((n + 1, n + 1))
+            A2[:n, :n] = A
+            A2[n, :n] = C / tau2
+            A2[n, n] = -1.0 / tau2
+            B2 = np.append(B, D / tau2)
+            C2 = np.zeros(n + 1)
+            C2[n] = 1.0
+            A, B, C, D = A2, B2, C2, 0.0
+        return A, B, C, D
 
     def coefficients(self, a: float = 1.0, tau2: float = 0.0):
+        """(b, a) of the ZOH discretisation at the record's (uniform) sample time."""
         m = self.model
         if not m.retimable:                       # powers of z: align to powers of z^-1
             num = np.concatenate((np.zeros(m.den.size - m.num.size), m.num))
@@ -230,40 +385,16 @@ class LinearSim:
                 num = np.polymul(num, [0.0, 1.0 - p])
                 den = np.polymul(den, [1.0, -p])
             return num, den
-        num, den = m.num_c, m.den_c
-        if a != 1.0:
-            num = num * a ** np.arange(num.size - 1, -1, -1)
-            den = den * a ** np.arange(den.size - 1, -1, -1)
-        if tau2 > 0:
-            den = np.polymul(den, [tau2, 1.0])
-        if den.size == 1:                         # static gain
-            return np.array([num[-1] / den[0]]), np.array([1.0])
-        return zoh_tf(num, den, self.dt)
+        A, B, C, D = self._state_space(a, tau2)
+        if A.size == 0:                           # static gain
+            return np.array([D]), np.array([1.0])
+        return _zoh_ss(A, B, C, D, self.dt)
 
     def response(self, v: np.ndarray, a: float = 1.0, tau2: float = 0.0) -> np.ndarray:
-        b, d = self.coefficients(a, tau2)
-        return scipy.signal.lfilter(b, d, v)
-
-
-def uniform_time(t: np.ndarray, what: str = "record") -> float:
-    """The sample time of a (nearly) uniformly sampled record; jitter up to 5 % of the median
-    interval is accepted (serial logs), more is an error."""
-    t = np.asarray(t, float)
-    if t.size < 20:
-        raise DiscrepancyError(f"{what} has {t.size} samples; the workflow needs at least 20")
-    d = np.diff(t)
-    dt = float(np.median(d))
-    if not dt > 0:
-        raise DiscrepancyError(f"{what}: time must increase")
-    if np.max(np.abs(d - dt)) > 0.05 * dt:
-        mean_dt = (t[-1] - t[0]) / (t.size - 1)
-        if np.max(np.abs(t - (t[0] + mean_dt * np.arange(t.size)))) > 0.5 * mean_dt:
-            k = int(np.argmax(np.abs(d - dt)))
-            raise DiscrepancyError(
-                f"{what} is not uniformly sampled (interval {d[k]:g} s at sample {k + 1}, "
-                f"median {dt:g} s); resample it first")
-        dt = mean_dt
-    return dt
+        if self.uniform:
+            b, d = self.coefficients(a, tau2)
+            return scipy.signal.lfilter(b, d, v)
+        return zoh_response_nonuniform(*self._state_space(a, tau2), self.tb.h, self.tb.t, v)
 
 
 @dataclass
@@ -277,16 +408,18 @@ class AugmentedModel:
     effects: dict[str, dict[str, float]] = field(default_factory=dict)
 
     def simulate(self, t, u) -> np.ndarray:
-        t = np.asarray(t, float)
-        u = np.asarray(u, float)
-        dt = uniform_time(t)
-        return self.simulate_dt(dt, u)
+        """The predicted output on the record's own time base (see :class:`TimeBase`)."""
+        return self.simulate_dt(TimeBase(t), np.asarray(u, float))
 
-    def simulate_dt(self, dt: float, u: np.ndarray) -> np.ndarray:
+    def simulate_dt(self, dt, u: np.ndarray) -> np.ndarray:
+        """As :meth:`simulate`, with a sample time (uniform) or a :class:`TimeBase`."""
         m = self.nominal
-        v = apply_input_effects(u, m.u0, dt, self.effects)
+        tb = _as_timebase(dt)
+        h = tb.h if isinstance(tb, TimeBase) and not tb.uniform else None
+        step = tb.dt if isinstance(tb, TimeBase) else tb
+        v = apply_input_effects(u, m.u0, step, self.effects, h=h)
         tau2 = self.effects.get("extra_pole", {}).get("tau", 0.0)
-        s = LinearSim(m, dt).response(v, self.time_scale, tau2)
+        s = LinearSim(m, tb).response(v, self.time_scale, tau2)
         g = self.gain * self.effects.get("gain_error", {}).get("gain_factor", 1.0)
         y = m.y0 + self.effects.get("offset", {}).get("offset", 0.0) + g * s
         if "quantization" in self.effects:

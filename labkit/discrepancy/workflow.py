@@ -46,8 +46,9 @@ from scipy.optimize import least_squares
 
 from labkit.discrepancy.effects import (EFFECT_NAMES, LIBRARY, Scales, apply_input_effects,
                                         estimate_quantization, quantize)
+from labkit.discrepancy.linear import LinearParams
 from labkit.discrepancy.simulate import (AugmentedModel, DiscrepancyError, LinearSim,
-                                         NominalModel, uniform_time)
+                                         NominalModel, TimeBase)
 
 #: Candidates tried by default (every effect of the library).
 CANDIDATES = tuple(n for n in EFFECT_NAMES if n != "none")
@@ -58,6 +59,11 @@ PARSIMONY = 0.01         # held-out MSE penalty per effect parameter
 SECOND_EFFECT_RATIO = 1.25
 UNEXPLAINED_RATIO = 1.5  # re-calibrated gap / noise floor above which "none" is not "right"
 N_BLOCKS = 40
+MAX_EFFECTS = 3          # effects stacked at most
+TIE_Z = 2.0              # held-out MSE differences within this many standard errors tie
+TIE_RATIO = 1.5          # ... and within this factor of the best held-out MSE
+MAX_FIT_SAMPLES = 12000  # longer records are decimated / fitted on a prefix
+SAMPLES_PER_TAU = 40     # decimation keeps at least this many per dominant time constant
 
 
 def noise_floor(y: np.ndarray) -> float:
@@ -101,8 +107,12 @@ class Fit:
     yhat: np.ndarray
     mse_fit: float
     mse_held: float = math.nan
+    nominal: NominalModel | None = None      # set when the linear part was re-fitted
+    lin_x: np.ndarray | None = None
+    held_sq: np.ndarray | None = None        # squared held-out residual, per sample
 
     def model(self, nominal: NominalModel) -> AugmentedModel:
+        nominal = self.nominal if self.nominal is not None else nominal
         eff = {k: dict(v) for k, v in self.params.items()}
         gain = self.g
         if "gain_error" in eff:
@@ -114,12 +124,15 @@ class Fit:
 class _Problem:
     """One record + nominal model: simulation and fitting of effect sets."""
 
-    def __init__(self, model: NominalModel, t, u, y, gain_tol: float, time_tol: float):
+    def __init__(self, model: NominalModel, tb: TimeBase, u, y, gain_tol: float,
+                 time_tol: float):
         self.model = model
-        self.t, self.u, self.y = t, u, y
-        self.dt = uniform_time(t)
-        self.lin = LinearSim(model, self.dt)
-        duration = self.dt * (t.size - 1)
+        self.tb = tb
+        self.t, self.u, self.y = tb.t, u, y
+        self.dt = tb.dt
+        self.h = None if tb.uniform else tb.h
+        self.lin = LinearSim(model, tb)
+        duration = tb.duration
         self.tau = model.dominant_time_constant(duration)
         self.sc = Scales.of(u, y, model.u0, self.dt, self.tau)
         self.gain_tol, self.time_tol = float(gain_tol), float(time_tol)
@@ -157,7 +170,7 @@ class _Problem:
         """(a, params, s): the unit-gain response of the nominal with ``effects``."""
         self.n_eval += 1
         a, params = self.unpack(effects, x, layout)
-        v = apply_input_effects(self.u, self.model.u0, self.dt, params)
+        v = apply_input_effects(self.u, self.model.u0, self.dt, params, h=self.h)
         tau2 = params.get("extra_pole", {}).get("tau", 0.0)
         return a, params, self.lin.response(v, a, tau2)
 
@@ -241,7 +254,53 @@ class _Problem:
             params["gain_error"] = {"gain_factor": g}
         r = self.y - yhat
         return Fit(effects, x, a, g, c, params, yhat, float(np.mean(r[mask] ** 2)),
-                   float(np.mean(r[~mask] ** 2)) if (~mask).any() else math.nan)
+                   float(np.mean(r[~mask] ** 2)) if (~mask).any() else math.nan,
+                   held_sq=r[~mask] ** 2)
+
+    def fit_linear(self, start: Fit, mask: np.ndarray, lp) -> Fit:
+        """Re-fit the linear part (poles, zeros: :class:`~labkit.discrepancy.linear.
+        LinearParams`) jointly with the effects of ``start``; the time scale of ``start`` is
+        folded into the poles (so the reported moves are against the nominal as given)."""
+        effects = start.effects
+        layout, lo, hi = self._layout(effects)
+        fitted = tuple(e for e in effects if e != "quantization")
+        a0 = start.a
+        k0 = 1 if self.retime else 0
+        llo, lhi = lp.bounds()
+        nl = lp.size
+        zlo = np.concatenate((llo, lo[k0:]))
+        zhi = np.concatenate((lhi, hi[k0:]))
+        z0 = np.clip(np.concatenate((lp.x0, start.x[k0:])), zlo + 1e-12, zhi - 1e-12)
+        saved = self.lin
+
+        def x_of(z):
+            return np.concatenate(([0.0] if self.retime else [], z[nl:]))
+
+        def resid(z):
+            self.lin = LinearSim(lp.model(z[:nl], a0), self.tb)
+            return (self.y - self._simulate(fitted, x_of(z), layout, mask)[4])[mask]
+
+        try:
+            sol = least_squares(resid, z0, bounds=(zlo, zhi), method="trf", diff_step=1e-4,
+                                max_nfev=30 + 10 * z0.size, xtol=1e-7, ftol=1e-9)
+            z = sol.x
+            nominal = lp.model(z[:nl], a0)
+            self.lin = LinearSim(nominal, self.tb)
+            _, params, g, c, yhat = self._simulate(fitted, x_of(z), layout, mask)
+        finally:
+            self.lin = saved
+        if "quantization" in effects:
+            q, o = self.quant
+            params["quantization"] = {"step": q, "origin": o}
+            yhat = quantize(yhat, q, o)
+        if "offset" in effects:
+            params["offset"] = {"offset": c}
+        if "gain_error" in effects:
+            params["gain_error"] = {"gain_factor": g}
+        r = self.y - yhat
+        return Fit(effects, x_of(z), 1.0, g, c, params, yhat, float(np.mean(r[mask] ** 2)),
+                   float(np.mean(r[~mask] ** 2)) if (~mask).any() else math.nan,
+                   nominal=nominal, lin_x=z[:nl], held_sq=r[~mask] ** 2)
 
     def _starts(self, effects, layout, lo, hi, mask, start: Fit | None) -> np.ndarray:
         """Best starting vector: known values from ``start`` and a coarse grid for the
@@ -312,6 +371,20 @@ class Diagnosis:
     y_after: np.ndarray = field(repr=False, default=None)
     elapsed_s: float = 0.0
     units: dict = field(default_factory=dict)
+    #: candidates the record cannot separate from ``effect`` (empty when it can)
+    indistinguishable: list[str] = field(default_factory=list)
+    #: the experiment that would separate them, in plain words ("" when nothing is ambiguous)
+    next_experiment: str = ""
+    #: the re-fit of the linear part: {"applied", "moves": [...], "gap_held": ...}
+    linear: dict = field(default_factory=dict)
+    #: how the record's time base was simulated, and any decimation (plain words)
+    time_base: str = ""
+    data_reduction: dict = field(default_factory=dict)
+    #: the noise floor's estimates and the whiteness test of the final residual
+    noise: dict = field(default_factory=dict)
+    #: what the record contains (number and sizes of input changes, reversals...)
+    record_features: dict = field(default_factory=dict)
+    nominal: NominalModel | None = field(repr=False, default=None)
 
     @property
     def model_right(self) -> bool:
@@ -328,7 +401,11 @@ class Diagnosis:
                          for e in self.effects],
              "model_right": self.effect == "none" and self.model_right,
              "recalibration": self.recalibration, "holdout": self.holdout,
-             "regions": self.localisation.get("regions", [])}
+             "regions": self.localisation.get("regions", []),
+             "indistinguishable": list(self.indistinguishable),
+             "next_experiment": self.next_experiment,
+             "linear_refit": self.linear, "time_base": self.time_base,
+             "data_reduction": self.data_reduction, "noise": self.noise}
         return _jsonable(d)
 
     def plot(self, **kw):
@@ -337,6 +414,13 @@ class Diagnosis:
         from labkit.discrepancy.report import plot_diagnosis
 
         return plot_diagnosis(self, **kw)
+
+    def experiment(self, **kw):
+        """The input that separates the tied candidates, for the board (see
+        :func:`labkit.discrepancy.experiment.separating_input`)."""
+        from labkit.discrepancy.experiment import separating_input
+
+        return separating_input(self, **kw)
 
 
 def _jsonable(obj):
@@ -387,8 +471,6 @@ def _record(t, u, y):
         raise DiscrepancyError(
             f"record columns differ in length: t {arrs[0].size}, u {arrs[1].size}, "
             f"y {arrs[2].size}")
-    if arrs[0].size > 1 and not np.all(np.diff(arrs[0]) > 0):
-        raise DiscrepancyError("record time t is not strictly increasing")
     return arrs
 
 
@@ -418,17 +500,149 @@ def _rms(r) -> float:
     return float(np.sqrt(np.mean(np.square(r))))
 
 
+def _pre_trigger(u: np.ndarray, y: np.ndarray, u0: float) -> np.ndarray | None:
+    """The samples before the first input change when the record starts at rest at u0 (a
+    scope's pre-trigger segment): the model is at rest there, so y is noise alone."""
+    amp = float(np.max(np.abs(u - u0)))
+    if abs(u[0] - u0) > 1e-9 * max(amp, 1e-300):
+        return None
+    moved = np.flatnonzero(np.abs(u - u[0]) > 1e-9 * max(amp, 1e-300))
+    k = int(moved[0]) if moved.size else u.size
+    if k < 20:
+        return None
+    return y[:k]
+
+
+def noise_estimate(u: np.ndarray, y: np.ndarray, u0: float, quant=None) -> dict:
+    """The noise floor and how it was found: the white estimate from second differences
+    (:func:`noise_floor`), the RMS of the pre-trigger segment where there is one (it sees
+    slow or coloured noise the second differences do not), and the quantiser's
+    ``q/sqrt(12)`` when the output sits on a grid. ``floor`` is the largest of the
+    estimates: a right model is not blamed for coloured noise."""
+    white = noise_floor(y)
+    pre = _pre_trigger(u, y, u0)
+    pre_rms = float(np.std(pre)) if pre is not None else None
+    floor = max(white, pre_rms or 0.0)
+    how = "second differences (white noise)"
+    if pre_rms is not None and pre_rms > white:
+        how = f"the pre-trigger segment ({pre.size} samples at rest): the noise is not white"
+    if quant is not None:
+        floor = math.sqrt(floor ** 2 + quant[0] ** 2 / 12.0)
+        how += f", with the output quantiser's q/sqrt(12) (q = {quant[0]:.4g})"
+    return {"floor": floor, "white": white, "pre_trigger": pre_rms,
+            "pre_trigger_samples": 0 if pre is None else int(pre.size), "method": how}
+
+
+def whiteness(r: np.ndarray, lags: int = 20) -> dict:
+    """Ljung-Box test of a residual: is what the model leaves white noise? (``white``:
+    Q below the 99 % point of chi-square with ``lags`` degrees of freedom)."""
+    from scipy.stats import chi2
+
+    r = np.asarray(r, float) - float(np.mean(r))
+    n = r.size
+    den = float(r @ r)
+    lags = int(min(lags, max(1, n // 5)))
+    if den <= 0 or n < 3 * lags:
+        return {"lag1": 0.0, "Q": 0.0, "white": True, "lags": lags}
+    rho = np.array([float(r[:-k] @ r[k:]) / den for k in range(1, lags + 1)])
+    q = float(n * (n + 2) * np.sum(rho ** 2 / (n - np.arange(1, lags + 1))))
+    return {"lag1": float(rho[0]), "Q": q, "white": bool(q < chi2.ppf(0.99, lags)),
+            "lags": lags}
+
+
+def record_features(u: np.ndarray, u0: float) -> dict:
+    """What the input of a record contains: the number of input changes (a ramp counts as
+    one), their sizes, reversals, and whether it visits small inputs around u0 -- so that
+    the report never states a pattern the record does not contain."""
+    amp = max(float(np.max(np.abs(u - u0))), 1e-300)
+    du = np.diff(u)
+    moving = np.abs(du) > 1e-9 * amp
+    # group consecutive moving samples into one change (ramps)
+    starts = np.flatnonzero(moving & ~np.concatenate(([False], moving[:-1])))
+    ends = np.flatnonzero(moving & ~np.concatenate((moving[1:], [False])))
+    sizes = np.array([float(np.sum(du[a:b + 1])) for a, b in zip(starts, ends)])
+    if abs(u[0] - u0) > 1e-9 * amp:
+        sizes = np.concatenate(([u[0] - u0], sizes))
+    big = sizes[np.abs(sizes) > 0.05 * amp]
+    mags = np.abs(big)
+    rev = int(np.sum(np.sign(big[1:]) * np.sign(big[:-1]) < 0)) if big.size > 1 else 0
+    dev = np.abs(u - u0)
+    small = bool(np.mean((dev > 0.02 * amp) & (dev < 0.35 * amp)) > 0.05)
+    return {"changes": int(big.size),
+            "amplitudes": bool(mags.size >= 2 and mags.max() > 1.5 * mags.min()),
+            "reversals": rev, "small_inputs": small,
+            "both_signs": bool(np.any(u - u0 > 0.05 * amp) and np.any(u - u0 < -0.05 * amp))}
+
+
+def _block_ids(n: int, n_blocks: int = N_BLOCKS) -> np.ndarray:
+    n_blocks = max(2, min(n_blocks, n // 10))
+    n_blocks -= n_blocks % 2
+    return np.minimum((np.arange(n) * n_blocks) // n, n_blocks - 1)
+
+
+def _tied(best: Fit, other: Fit, blocks: np.ndarray, pen_best: float, pen_other: float) -> bool:
+    """True when ``other``'s held-out gap is within the noise of ``best``'s: the difference
+    of their (penalised) held-out MSE is below TIE_Z standard errors of the difference of
+    the block means of the squared residuals, and below TIE_RATIO times the best's."""
+    if pen_other > TIE_RATIO * pen_best:
+        return False
+    d = other.held_sq - best.held_sq
+    ids = np.unique(blocks)
+    means = np.array([float(np.mean(d[blocks == b])) for b in ids])
+    if means.size < 3:
+        return False
+    se = float(np.std(means, ddof=1) / math.sqrt(means.size))
+    return (pen_other - pen_best) <= TIE_Z * se
+
+
+def _reduce(tb: TimeBase, u: np.ndarray, y: np.ndarray, tau: float):
+    """A long record, reduced to what the fits need: decimated to keep SAMPLES_PER_TAU
+    samples per dominant time constant (the input averaged over each new interval, the
+    output sampled), then, if still longer than MAX_FIT_SAMPLES, its first MAX_FIT_SAMPLES
+    samples (the model starts from rest, so a prefix is a valid record). Returns
+    (timebase, u, y, info); info is empty when the record is used whole."""
+    n = tb.n
+    if n <= MAX_FIT_SAMPLES:
+        return tb, u, y, {}
+    m = int(max(1, min(math.floor(tau / (SAMPLES_PER_TAU * tb.dt)),
+                       math.ceil(n / MAX_FIT_SAMPLES))))
+    if m > 1:
+        k = n // m
+        idx = np.arange(k) * m
+        hh = tb.h[:k * m].reshape(k, m)
+        uu = (u[:k * m].reshape(k, m) * hh).sum(axis=1) / hh.sum(axis=1)
+        t2, u2, y2 = tb.t[idx], uu, y[idx]
+    else:
+        t2, u2, y2 = tb.t, u, y
+    keep = min(t2.size, MAX_FIT_SAMPLES)
+    t2, u2, y2 = t2[:keep], u2[:keep], y2[:keep]
+    span = float(t2[-1] - t2[0])
+    text = (f"the record has {n} samples: fitted on " + (
+        f"every {m}th sample (the input averaged over each interval, {SAMPLES_PER_TAU} or "
+        f"more samples per dominant time constant of {tau:.3g} s)" if m > 1 else "the samples")
+        + (f", its first {span:.4g} s ({keep} samples)" if keep < n // m else "")
+        + "; the gaps are measured on the whole record")
+    return TimeBase(t2), u2, y2, {"samples": n, "decimation": m, "fit_samples": int(keep),
+                                  "fit_span_s": span, "text": text}
+
+
 def diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | None = None,
              gain_tol: float = 0.10, time_tol: float = 0.20, candidates=CANDIDATES,
-             second_effect: bool = True, units: dict | None = None) -> Diagnosis:
-    """Compare ``model`` with the measured record (t, u, y); name the missing effect.
+             second_effect: bool = True, refit_linear: bool = True,
+             units: dict | None = None) -> Diagnosis:
+    """Compare ``model`` with the measured record (t, u, y); name the missing effect(s).
 
     ``model``: a :class:`NominalModel`, a python-control SISO system (with ``u0``, ``y0``) or
     the MODEL.json dict. ``t`` may also be a :class:`labkit.io.capture.Capture` with channels
     ``u`` and ``y``. ``gain_tol``/``time_tol``: how far the nominal gain and time scale may be
     re-calibrated (a gain off by more is the ``gain_error`` effect). ``candidates``: the
-    effects to try (default: the whole library); ``second_effect``: look for a second one.
-    See the module docstring for the criterion.
+    effects to try (default: the whole library); ``second_effect``: keep adding effects while
+    one is significant on held-out data; ``refit_linear``: re-fit the nominal's poles and
+    zeros (within +/-30 %) once the effects are in. See the module docstring.
+
+    The time base is the record's own: jitter and missing samples are simulated over each
+    actual interval (ZOH); only a time that does not increase is refused. A record longer
+    than MAX_FIT_SAMPLES is decimated to the bandwidth the model needs (the report says so).
 
     The model is simulated from rest at the operating point, as ``y - y0 = G (u - u0)``
     says: the record should start with the plant at rest at (u0, y0), or with an input
@@ -454,28 +668,35 @@ def diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | N
     nominal = _as_model(model, u0, y0)
     _check_stable(nominal)
     t, u, y = _record(t, u, y)
-    P = _Problem(nominal, t, u, y, gain_tol, time_tol)
+    tb_full = TimeBase(t)
     if float(np.max(np.abs(u - nominal.u0))) <= 1e-12 * max(1.0, abs(nominal.u0)):
         raise DiscrepancyError(
             f"the input never leaves the operating point u0 = {nominal.u0:g}: the record "
             "does not excite the model, so it can neither confirm nor refute it (wrong input "
             "column?)")
+    tau = nominal.dominant_time_constant(tb_full.duration)
+    tb, uw, yw, reduction = _reduce(tb_full, u, y, tau)
+    P = _Problem(nominal, tb, uw, yw, gain_tol, time_tol)
     cands = [c for c in candidates if c != "quantization" or P.quant is not None]
 
-    sigma = noise_floor(y)
-    if P.quant is not None:   # a continuous model cannot do better than the grid's q/sqrt(12)
-        sigma = math.sqrt(sigma ** 2 + P.quant[0] ** 2 / 12.0)
-    mask = holdout_mask(y.size)
-    y_nom = LinearSim(nominal, P.dt).response(u - nominal.u0) + nominal.y0
+    noise = noise_estimate(uw, yw, nominal.u0, P.quant)
+    sigma = noise["floor"]
+    mask = holdout_mask(yw.size)
+    blocks = _block_ids(yw.size)[~mask]
     base = P.fit((), mask)
     fits = {c: P.fit((c,), mask, start=base) for c in cands}
 
     best_rms = math.sqrt(min([base.mse_held] + [f.mse_held for f in fits.values()]))
     s_ref = max(min(sigma, best_rms), 1e-12 * max(1.0, P.sc.y_range))
 
-    def score(f: Fit, ref: Fit) -> tuple[float, bool]:
+    def penalised(f: Fit, ref: Fit) -> float:
         p = sum(len(LIBRARY[e].params) for e in f.effects if e not in ref.effects)
-        pen = f.mse_held * (1.0 + PARSIMONY * p)
+        if f.lin_x is not None and ref.lin_x is None:
+            p += f.lin_x.size
+        return f.mse_held * (1.0 + PARSIMONY * p)
+
+    def score(f: Fit, ref: Fit) -> tuple[float, bool]:
+        pen = penalised(f, ref)
         sc = (ref.mse_held - pen) / s_ref ** 2
         return sc, (sc >= MIN_SCORE and pen <= (1.0 - MIN_REL) * ref.mse_held)
 
@@ -492,40 +713,80 @@ def diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | N
     ranking.sort(key=lambda r: ("note" in r, -r["score"]))
     winners = [r for r in ranking if r["significant"]]
     chosen = base
+    tied: list[str] = []
     if winners:
-        chosen = fits[winners[0]["effect"]]
-        if second_effect and math.sqrt(chosen.mse_held) > SECOND_EFFECT_RATIO * s_ref:
+        first = fits[winners[0]["effect"]]
+        chosen = first
+        pen0 = penalised(first, base)
+        for r in winners[1:]:
+            f = fits[r["effect"]]
+            if _tied(first, f, blocks, pen0, penalised(f, base)):
+                tied.append(r["effect"])
+        # keep adding effects while one is significant on held-out data
+        while (second_effect and len(chosen.effects) < MAX_EFFECTS
+               and math.sqrt(chosen.mse_held) > SECOND_EFFECT_RATIO * s_ref):
             best2 = None
             for c in cands:
-                if c == chosen.effects[0]:
+                if c in chosen.effects or c in tied:
                     continue
                 f2 = P.fit(chosen.effects + (c,), mask, start=chosen)
                 sc2, sig2 = score(f2, chosen)
                 if sig2 and (best2 is None or sc2 > best2[0]):
                     best2 = (sc2, f2)
-            if best2 is not None:
-                chosen = best2[1]
-    full = np.ones(y.size, bool)
-    final = P.fit(chosen.effects, full, start=chosen)
+            if best2 is None:
+                break
+            chosen = best2[1]
+    # re-fit the linear part with the effects in; kept when significant on held-out data
+    linear = {"applied": False, "moves": []}
+    lp = LinearParams.of(nominal) if refit_linear else None
+    if lp is not None and lp.size and math.sqrt(chosen.mse_held) > SECOND_EFFECT_RATIO * s_ref:
+        fl = P.fit_linear(chosen, mask, lp)
+        sc_l, sig_l = score(fl, chosen)
+        linear.update({"tried": True, "score": sc_l, "gap_held": math.sqrt(fl.mse_held),
+                       "tolerance": lp.tol})
+        if sig_l:
+            linear.update({"applied": True, "moves": lp.moves(fl.lin_x, chosen.a)})
+            chosen = fl
+    full = np.ones(yw.size, bool)
+    if chosen.nominal is not None:
+        P_final = _Problem(chosen.nominal, tb, uw, yw, gain_tol, 0.0)
+        final = P_final.fit(chosen.effects, full, start=chosen)
+        final.nominal = chosen.nominal
+    else:
+        final = P.fit(chosen.effects, full, start=chosen)
     recal = P.fit((), full, start=base)
     aug = final.model(nominal)
     effect = chosen.effects[0] if chosen.effects else "none"
     params = dict(aug.effects.get(effect, {}))
 
+    # the whole record (every sample, original time base)
+    recal_model = recal.model(nominal)
+    y_nom = AugmentedModel(nominal).simulate_dt(tb_full, u)
+    y_rec = recal_model.simulate_dt(tb_full, u) if reduction else recal.yhat
+    y_aft = aug.simulate_dt(tb_full, u) if reduction else final.yhat
+    noise["whiteness"] = whiteness(y - y_aft)
+    feats = record_features(u, nominal.u0)
+
+    from labkit.discrepancy.experiment import suggest
     from labkit.discrepancy.report import explain, localise
 
-    loc = localise(t, u, y, recal.yhat, sigma, P.sc)
+    sc_full = Scales.of(u, y, nominal.u0, tb_full.dt, tau)
+    loc = localise(t, u, y, y_rec, sigma, sc_full)
     diag = Diagnosis(
-        effect=effect, params=params, gap_before=_rms(y - y_nom), gap_after=_rms(y - final.yhat),
+        effect=effect, params=params, gap_before=_rms(y - y_nom), gap_after=_rms(y - y_aft),
         noise_floor=sigma, ranking=ranking, explanation="", model=aug,
         effects=list(chosen.effects),
         recalibration={"gain": recal.g, "time_scale": recal.a,
-                       "gap": _rms(y - recal.yhat), "gain_tol": gain_tol, "time_tol": time_tol},
-        holdout={"nominal": math.sqrt(_held(y - y_nom, mask)),
+                       "gap": _rms(y - y_rec), "gain_tol": gain_tol, "time_tol": time_tol},
+        holdout={"nominal": math.sqrt(_held(yw - AugmentedModel(nominal).simulate_dt(tb, uw),
+                                            mask)),
                  "recalibrated": math.sqrt(base.mse_held),
                  "augmented": math.sqrt(chosen.mse_held), "noise_ref": s_ref},
-        localisation=loc, t=t, u=u, y=y, y_nominal=y_nom, y_recalibrated=recal.yhat,
-        y_after=final.yhat, units=dict(units or {}))
+        localisation=loc, t=t, u=u, y=y, y_nominal=y_nom, y_recalibrated=y_rec,
+        y_after=y_aft, units=dict(units or {}), indistinguishable=tied,
+        linear=linear, time_base=tb_full.describe(), data_reduction=reduction, noise=noise,
+        record_features=feats, nominal=nominal)
+    diag.next_experiment = suggest(diag) if tied else ""
     diag.explanation = explain(diag)
     diag.elapsed_s = time.perf_counter() - t0
     return diag
@@ -543,7 +804,7 @@ def first_order_model(t, u, y, u0: float = 0.0, y0: float | None = None,
     (seed 003 without its dead time); chapter 7 then asks what it misses."""
     t, u, y = _record(t, u, y)
     y0 = float(y[0]) if y0 is None else float(y0)
-    dt = uniform_time(t)
+    dt = TimeBase(t)
     v = u - u0
     if not np.any(v):
         raise DiscrepancyError("the input never leaves u0: no response to fit a model to")
@@ -555,10 +816,10 @@ def first_order_model(t, u, y, u0: float = 0.0, y0: float | None = None,
         k = float(s @ e) / float(s @ s)
         return e - k * s
 
-    span = dt * (t.size - 1)
-    grid = np.log(np.geomspace(2 * dt, span, 12))
+    span = dt.duration
+    grid = np.log(np.geomspace(2 * dt.dt, span, 12))
     p0 = min(grid, key=lambda g: float(np.sum(resid([g]) ** 2)))
-    sol = least_squares(resid, [p0], bounds=([math.log(dt / 10)], [math.log(10 * span)]))
+    sol = least_squares(resid, [p0], bounds=([math.log(dt.dt / 10)], [math.log(10 * span)]))
     tau = math.exp(sol.x[0])
     s = LinearSim(NominalModel([1.0], [tau, 1.0]), dt).response(v)
     k = float(s @ e) / float(s @ s)
