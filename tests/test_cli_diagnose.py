@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+from labkit import LabkitError
 from labkit.discrepancy import EFFECT_NAMES
 from labkit.discrepancy.battery import make_case
 
@@ -97,29 +98,30 @@ def test_text_report_and_plot(files, tmp_path, capsys):
     ('{"num": [1, 2, 3], "den": [1, 1]}', "improper"),
     ('[1, 2]', "expected a JSON object"),
 ])
-def test_bad_model_exit_1(files, tmp_path, capsys, content, msg):
+def test_bad_model_exit_2(files, tmp_path, capsys, content, msg):
     _, data, _ = files
     m = tmp_path / "bad.json"
     m.write_text(content)
     p = _main(capsys, data, "--model", m, "--json")
-    assert p.returncode == 1
-    assert msg in p.stderr and p.stdout == ""
+    assert p.returncode == 2
+    assert msg in p.stderr and p.stdout == "" and p.stderr.count("\n") == 1
 
 
-def test_bad_data_exit_1(files, tmp_path, capsys):
+def test_bad_data_exit_2(files, tmp_path, capsys):
     _, _, model = files
     p = _run(tmp_path / "missing.csv", "--model", model)       # one real process start
-    assert p.returncode == 1 and "no such file" in p.stderr
+    assert p.returncode == 2 and "no such file" in p.stderr
+    assert p.stderr.count("\n") == 1 and "Traceback" not in p.stderr
     noy = tmp_path / "noy.csv"
     noy.write_text("t,u\n0,1\n1,2\n")
     p = _main(capsys, noy, "--model", model)
-    assert p.returncode == 1 and "no column 'y'" in p.stderr
+    assert p.returncode == 2 and "no column 'y'" in p.stderr
     junk = tmp_path / "junk.csv"
     junk.write_text("t,u,y\n0,1,x\n")
     p = _main(capsys, junk, "--model", model)
-    assert p.returncode == 1 and "junk.csv" in p.stderr
+    assert p.returncode == 2 and "junk.csv" in p.stderr
     p = _main(capsys, noy, "--model", tmp_path / "nomodel.json")
-    assert p.returncode == 1 and "does not exist" in p.stderr
+    assert p.returncode == 2 and "does not exist" in p.stderr
 
 
 def test_only_some_candidates(files, capsys):
@@ -131,15 +133,15 @@ def test_only_some_candidates(files, capsys):
     assert {r["effect"] for r in out["ranking"]} == {"extra_pole", "offset"}
     assert out["effect"] == "extra_pole"        # the delay's nearest stand-in
     p = _main(capsys, data, "--model", model, "--only", "friction")
-    assert p.returncode == 1 and "unknown candidate" in p.stderr
+    assert p.returncode == 2 and "unknown candidate" in p.stderr
 
 
-def test_unstable_model_exit_1(files, tmp_path, capsys):
+def test_unstable_model_exit_2(files, tmp_path, capsys):
     _, data, _ = files
     m = tmp_path / "unstable.json"
     m.write_text('{"num": [1.0], "den": [0.2, -1.0]}')
     p = _main(capsys, data, "--model", m, "--json")
-    assert p.returncode == 1 and "unstable" in p.stderr and "s = 5" in p.stderr
+    assert p.returncode == 2 and "unstable" in p.stderr and "s = 5" in p.stderr
 
 
 def test_hand_made_backlash_under_a_triangle_wave(tmp_path, capsys):
@@ -170,16 +172,60 @@ def test_hand_made_backlash_under_a_triangle_wave(tmp_path, capsys):
     assert out["gap_after"] < 1.5 * out["noise_floor"]
 
 
-def test_other_columns_are_ignored_even_when_not_numbers(files, tmp_path, capsys):
+def test_what_the_strict_reader_refuses_diagnose_refuses(files, tmp_path, capsys):
+    """Issue 12 item 7: one reader. A file ``labkit.io.load`` refuses (a note column that is
+    not a number, ``1_5``, a row with an extra field, a non-increasing time) is refused by
+    diagnose with exit 2 and one line on stderr, the reader's message."""
+    from labkit.io import load
+
     case, _, model = files
-    data = tmp_path / "noted.csv"
-    rows = [f"{float(a)!r},{float(b)!r},{float(c)!r},step {i // 500}" for i, (a, b, c) in
-            enumerate(zip(case.t, case.u, case.y))]
-    data.write_text("t,u,y,note\n" + "\n".join(rows) + "\n")
+    rows = [f"{float(a)!r},{float(b)!r},{float(c)!r}" for a, b, c in
+            zip(case.t[:200], case.u[:200], case.y[:200])]
+    bad = {
+        "noted.csv": "t,u,y,note\n" + "\n".join(r + f",step {i}" for i, r in
+                                                enumerate(rows)) + "\n",
+        "underscore.csv": "t,u,y\n" + "\n".join(rows[:50]) + "\n1_5,1.0,2.0\n"
+                          + "\n".join(rows[51:]) + "\n",
+        "extra.csv": "t,u,y\n" + "\n".join(rows[:30]) + "\n" + rows[30] + ",7\n"
+                     + "\n".join(rows[31:]) + "\n",
+        "backwards.csv": "t,u,y\n" + "\n".join(rows[:40] + [rows[10]] + rows[41:]) + "\n",
+    }
+    for name, text in bad.items():
+        path = tmp_path / name
+        path.write_text(text)
+        with pytest.raises(LabkitError) as exc:
+            load(path)
+        p = _main(capsys, path, "--model", model, "--json")
+        assert p.returncode == 2, (name, p.stdout[:200])
+        assert p.stdout == "" and p.stderr.count("\n") == 1, name
+        assert " ".join(str(exc.value).split()) in p.stderr, name
+
+
+def test_jittered_log_with_missing_samples_is_diagnosed(tmp_path, capsys):
+    """A serial log: +/-3 % interval jitter and 1 % missing samples. The command accepts it,
+    names the hidden delay and says it simulated over the actual intervals."""
+    from labkit.discrepancy import AugmentedModel
+
+    case = make_case(7, 1, "transport_delay", 0)
+    rng = np.random.default_rng(5)
+    dt = float(case.t[1] - case.t[0])
+    h = dt * (1.0 + rng.uniform(-0.03, 0.03, case.t.size))
+    t = np.concatenate(([0.0], np.cumsum(h[:-1])))
+    y_clean = AugmentedModel(case.model, effects={"transport_delay": case.params}).simulate(
+        t, case.u)
+    y = y_clean + case.noise_std * rng.standard_normal(t.size)
+    keep = rng.random(t.size) > 0.01
+    keep[:5] = True
+    data, model = tmp_path / "log.csv", tmp_path / "m.json"
+    np.savetxt(data, np.c_[t[keep], case.u[keep], y[keep]], delimiter=",", header="t,u,y",
+               comments="")
+    model.write_text(json.dumps(case.model.to_dict()))
     p = _main(capsys, data, "--model", model, "--json")
     assert p.returncode == 0, p.stderr
-    assert json.loads(p.stdout)["effect"] == "transport_delay"
-    bad = tmp_path / "noted_bad.csv"
-    bad.write_text("t,u,y,note\n" + "\n".join(rows[:30]) + "\n0.5,1.0,oops,x\n")
-    p = _main(capsys, bad, "--model", model)
-    assert p.returncode == 1 and "line 32" in p.stderr and "'oops' is not a number" in p.stderr
+    out = json.loads(p.stdout)
+    assert out["effect"] == "transport_delay"
+    assert out["params"]["delay"] == pytest.approx(case.params["delay"], rel=0.1)
+    assert "actual interval" in out["time_base"] and "missing" in out["time_base"]
+    assert isinstance(out["indistinguishable"], list)
+    assert isinstance(out["next_experiment"], str)
+    assert (out["next_experiment"] == "") == (out["indistinguishable"] == [])

@@ -5,13 +5,17 @@ ignored; ``--u``/``--y`` pick other column names, e.g. ``--u Q1 --y T1`` for a T
 MODEL.json: ``{"num": [...], "den": [...], "u0": 0.0, "y0": 0.0}``, a continuous-time transfer
 function with ``y - y0 = G(s)(u - u0)``; an optional ``"dt"`` makes it discrete-time
 (coefficients in powers of z). Prints the diagnosis (``--json``: one JSON object with
-effect, params, gap_before, gap_after, ranking, explanation). Bad files -> exit 1.
+effect, params, gap_before, gap_after, ranking, explanation, effects, indistinguishable,
+next_experiment, ...). The record is read by the strict reader ``labkit.io.load``; its own
+time base is used (jitter and missing samples are simulated over each actual interval).
+Bad files or arguments -> exit 2 and one line on stderr.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from labkit import LabkitError
@@ -47,53 +51,23 @@ def _read_model(path: Path) -> dict:
         raise LabkitError(f"model file {path} is not valid JSON: {exc}") from None
 
 
-def _load_columns(path: Path, ucol: str, ycol: str):
-    """A plain CSV whose *other* columns do not parse as numbers (a note, a timestamp): read
-    only the time column (``t``, else the first) and the ``ucol``/``ycol`` columns, as the
-    contract says other columns are ignored. None when the file is not such a table."""
-    from labkit.io.capture import Capture
-
-    try:
-        lines = path.read_text(encoding="utf-8-sig").splitlines()
-    except (OSError, UnicodeDecodeError):
-        return None
-    rows = [(i + 1, ln) for i, ln in enumerate(lines)
-            if ln.strip() and not ln.lstrip().startswith("#")]
-    if not rows or rows[0][1].startswith("Record Length"):
-        return None
-    names = [f.strip() for f in rows[0][1].split(",")]
-    if ucol not in names or ycol not in names:
-        return None
-    cols = {"t": names.index("t") if "t" in names else 0,
-            ucol: names.index(ucol), ycol: names.index(ycol)}
-    data = {k: [] for k in cols}
-    for line, text in rows[1:]:
-        fields = text.split(",")
-        for k, j in cols.items():
-            if j >= len(fields):
-                raise LabkitError(f"{path}, line {line}: truncated row: no column {names[j]!r}")
-            try:
-                data[k].append(float(fields[j]))
-            except ValueError:
-                raise LabkitError(f"{path}, line {line}: column {names[j]!r}: "
-                                  f"{fields[j].strip() or '(empty)'!r} is not a number") from None
-    if not data["t"]:
-        return None
-    return Capture.from_arrays(data["t"], {ucol: data[ucol], ycol: data[ycol]},
-                               units={"t": "s"}, source=str(path))
-
-
 def run(args) -> int:
-    from labkit.io import CaptureFormatError, load
+    """Bad input (a file the strict reader refuses, a bad model, a bad argument): exit 2 and
+    one line on stderr naming it."""
+    try:
+        return _run(args)
+    except LabkitError as exc:
+        msg = " ".join(str(exc).split())
+        print(f"labkit diagnose: error: {msg}", file=sys.stderr)
+        return 2
+
+
+def _run(args) -> int:
+    from labkit.io import load
     from labkit.discrepancy import NominalModel, diagnose
 
     model = NominalModel.from_dict(_read_model(Path(args.model)), source=str(args.model))
-    try:
-        cap = load(args.data)
-    except CaptureFormatError:
-        cap = _load_columns(Path(args.data), args.u, args.y) if Path(args.data).is_file() else None
-        if cap is None:
-            raise
+    cap = load(args.data)          # the one strict reader: what it refuses, diagnose refuses
     for col in (args.u, args.y):
         if col not in cap:
             raise LabkitError(f"{args.data}: no column {col!r} (columns: "
@@ -118,5 +92,8 @@ def run(args) -> int:
     for r in d.ranking:
         star = "*" if r["significant"] else " "
         print(f"  {star} {r['effect']:<16} {r['gap_after']:.5g}  {r['score']:.3f}")
+    if d.indistinguishable:
+        print("indistinguishable from " + d.effect + ": " + ", ".join(d.indistinguishable))
+        print("next experiment: " + d.next_experiment)
     print(d.explanation)
     return 0
