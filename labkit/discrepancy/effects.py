@@ -172,9 +172,26 @@ def transport_delay(v: np.ndarray, delay: float, dt: float,
     return (1.0 - f) * a + f * b
 
 
-def quantize(y: np.ndarray, step: float, origin: float) -> np.ndarray:
-    """Round the output to the grid ``origin + k*step`` (an ADC or a digital sensor)."""
-    return origin + step * np.round((y - origin) / step)
+def quantize(y: np.ndarray, step: float, origin: float, noise: float = 0.0) -> np.ndarray:
+    """Round the output to the grid ``origin + k*step`` (an ADC or a digital sensor).
+
+    ``noise``: the RMS of the white noise *before* the quantiser; then the result is the
+    expected reading ``E[Q(y + n)]`` (the noise dithers the quantiser: with noise of a fifth
+    of a step or more, rounding the prediction would be a worse guess than the mean)."""
+    if noise <= 0.05 * step:
+        return origin + step * np.round((y - origin) / step)
+    from scipy.special import ndtr
+
+    x = (np.asarray(y, float) - origin) / step
+    m = np.round(x)
+    s = noise / step
+    width = int(math.ceil(4.0 * s)) + 1
+    out = np.zeros_like(x)
+    for k in range(-width, width + 1):
+        lvl = m + k
+        p = ndtr((lvl + 0.5 - x) / s) - ndtr((lvl - 0.5 - x) / s)
+        out += p * lvl
+    return origin + step * out
 
 
 def estimate_quantization(y: np.ndarray) -> tuple[float, float] | None:

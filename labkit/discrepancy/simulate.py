@@ -424,7 +424,7 @@ class AugmentedModel:
         y = m.y0 + self.effects.get("offset", {}).get("offset", 0.0) + g * s
         if "quantization" in self.effects:
             q = self.effects["quantization"]
-            y = quantize(y, q["step"], q["origin"])
+            y = quantize(y, q["step"], q["origin"], q.get("noise", 0.0))
         return y
 
     def to_nominal(self, name: str | None = None) -> NominalModel:

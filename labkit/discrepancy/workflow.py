@@ -59,6 +59,7 @@ PARSIMONY = 0.01         # held-out MSE penalty per effect parameter
 SECOND_EFFECT_RATIO = 1.25
 UNEXPLAINED_RATIO = 1.5  # re-calibrated gap / noise floor above which "none" is not "right"
 N_BLOCKS = 40
+QUANT_SHARE = 0.25       # q^2/12 over the held-out MSE above which a grid is named
 MAX_EFFECTS = 3          # effects stacked at most
 TIE_Z = 2.0              # held-out MSE differences within this many standard errors tie
 TIE_RATIO = 1.5          # ... and within this factor of the best held-out MSE
@@ -246,8 +247,12 @@ class _Problem:
             x, a, params, g, c, yhat = self._refine_quantized(fitted, x, layout, lo, hi,
                                                               mask, g, c)
             q, o = self.quant
-            params["quantization"] = {"step": q, "origin": o}
-            yhat = quantize(yhat, q, o)
+            # the noise before the quantiser: what the unquantised prediction leaves, less
+            # the quantiser's own q^2/12 (Sheppard)
+            mse_u = float(np.mean((self.y - yhat)[mask] ** 2))
+            sig = math.sqrt(max(mse_u - q * q / 12.0, 0.0))
+            params["quantization"] = {"step": q, "origin": o, "noise": sig}
+            yhat = quantize(yhat, q, o, sig)
         if "offset" in effects:
             params["offset"] = {"offset": c}
         if "gain_error" in effects:
@@ -291,8 +296,9 @@ class _Problem:
             self.lin = saved
         if "quantization" in effects:
             q, o = self.quant
-            params["quantization"] = {"step": q, "origin": o}
-            yhat = quantize(yhat, q, o)
+            qn = start.params.get("quantization", {}).get("noise", 0.0)
+            params["quantization"] = {"step": q, "origin": o, "noise": qn}
+            yhat = quantize(yhat, q, o, qn)
         if "offset" in effects:
             params["offset"] = {"offset": c}
         if "gain_error" in effects:
@@ -736,6 +742,13 @@ def diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | N
             if best2 is None:
                 break
             chosen = best2[1]
+    # the lattice of the samples: an output on a grid whose q^2/12 is a sizeable part of what
+    # the model leaves is quantised, whether or not rounding the prediction helps the MSE
+    if (P.quant is not None and "quantization" in cands and "quantization" not in chosen.effects
+            and P.quant[0] ** 2 / 12.0 >= QUANT_SHARE * chosen.mse_held):
+        fq = P.fit(chosen.effects + ("quantization",), mask, start=chosen)
+        if fq.mse_held <= 1.02 * chosen.mse_held:
+            chosen = fq
     # re-fit the linear part with the effects in; kept when significant on held-out data
     linear = {"applied": False, "moves": []}
     lp = LinearParams.of(nominal) if refit_linear else None
