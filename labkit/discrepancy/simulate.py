@@ -308,6 +308,16 @@ def zoh_response_nonuniform(A, B, C, D, h: np.ndarray, t: np.ndarray, v: np.ndar
         cin = b * phi * v                      # contribution over [t_m, t_m+1] at t_m+1
         rate = max(abs(p.real), 1e-300)
         x = np.zeros(n, complex if (pair or np.iscomplexobj(cin)) else float)
+        if rate * float(np.min(h)) > 40.0:     # settles within every interval
+            x[1:] = cin[:-1]
+            out += (2.0 if pair else 1.0) * np.real(c * x)
+            continue
+        if rate * float(np.max(h)) > 150.0:    # a long gap: step by step (rare)
+            decay = np.exp(z)
+            for k in range(n - 1):
+                x[k + 1] = decay[k] * x[k] + cin[k]
+            out += (2.0 if pair else 1.0) * np.real(c * x)
+            continue
         s, xs = 0, 0.0
         while s < n - 1:
             # block [s, e]: |Re p| (t_e - t_s) <= 200

@@ -62,6 +62,7 @@ N_BLOCKS = 40
 QUANT_SHARE = 0.25       # q^2/12 over the held-out MSE above which a grid is named
 MAX_EFFECTS = 3          # effects stacked at most
 TIE_Z = 2.0              # held-out MSE differences within this many standard errors tie
+TIE_REFIT = 3            # close candidates also compared with the linear part re-fitted
 TIE_RATIO = 1.5          # ... and within this factor of the best held-out MSE
 MAX_FIT_SAMPLES = 12000  # longer records are decimated / fitted on a prefix
 SAMPLES_PER_TAU = 40     # decimation keeps at least this many per dominant time constant
@@ -632,10 +633,21 @@ def _reduce(tb: TimeBase, u: np.ndarray, y: np.ndarray, tau: float):
                                   "fit_span_s": span, "text": text}
 
 
-def diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | None = None,
-             gain_tol: float = 0.10, time_tol: float = 0.20, candidates=CANDIDATES,
-             second_effect: bool = True, refit_linear: bool = True,
-             units: dict | None = None) -> Diagnosis:
+def diagnose(model, t, u=None, y=None, **kw) -> Diagnosis:
+    """Compare ``model`` with the measured record (t, u, y); name the missing effect(s).
+    (See :func:`_diagnose` for the arguments.) The fits call small dense-matrix routines
+    thousands of times: they run with one BLAS thread (threadpoolctl), which on a busy
+    machine is 10-30x faster than letting each tiny call spread over all cores."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return _diagnose(model, t, u, y, **kw)
+
+
+def _diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | None = None,
+              gain_tol: float = 0.10, time_tol: float = 0.20, candidates=CANDIDATES,
+              second_effect: bool = True, refit_linear: bool = True,
+              units: dict | None = None) -> Diagnosis:
     """Compare ``model`` with the measured record (t, u, y); name the missing effect(s).
 
     ``model``: a :class:`NominalModel`, a python-control SISO system (with ``u0``, ``y0``) or
@@ -724,16 +736,30 @@ def diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | N
         first = fits[winners[0]["effect"]]
         chosen = first
         pen0 = penalised(first, base)
+        lp = LinearParams.of(nominal) if refit_linear else None
+        refits = {}
+        if (lp is not None and lp.size
+                and math.sqrt(first.mse_held) > SECOND_EFFECT_RATIO * s_ref):
+            # a model whose linear part is off can favour the wrong look-alike: compare the
+            # close runners-up with the linear part re-fitted too
+            for r in winners[:TIE_REFIT]:
+                if fits[r["effect"]].mse_held <= 2.0 * first.mse_held:
+                    refits[r["effect"]] = P.fit_linear(fits[r["effect"]], mask, lp)
         for r in winners[1:]:
             f = fits[r["effect"]]
+            c = r["effect"]
             if _tied(first, f, blocks, pen0, penalised(f, base)):
-                tied.append(r["effect"])
+                tied.append(c)
+            elif c in refits and first.effects[0] in refits:
+                a, b = refits[first.effects[0]], refits[c]
+                if b.mse_held <= a.mse_held or _tied(a, b, blocks, a.mse_held, b.mse_held):
+                    tied.append(c)
         # keep adding effects while one is significant on held-out data
         while (second_effect and len(chosen.effects) < MAX_EFFECTS
                and math.sqrt(chosen.mse_held) > SECOND_EFFECT_RATIO * s_ref):
             best2 = None
             for c in cands:
-                if c in chosen.effects or c in tied:
+                if c in chosen.effects:
                     continue
                 f2 = P.fit(chosen.effects + (c,), mask, start=chosen)
                 sc2, sig2 = score(f2, chosen)
@@ -742,6 +768,20 @@ def diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | N
             if best2 is None:
                 break
             chosen = best2[1]
+    # backward elimination: an effect the others make redundant (a look-alike picked first,
+    # then the right one added) is dropped when the rest do as well on held-out data
+    while len(chosen.effects) > 1:
+        worst = None
+        for e in chosen.effects:
+            rest = tuple(x for x in chosen.effects if x != e)
+            fr = P.fit(rest, mask, start=chosen)
+            sc_e, sig_e = score(chosen, fr)
+            if not sig_e and (worst is None or sc_e < worst[0]):
+                worst = (sc_e, fr)
+        if worst is None:
+            break
+        chosen = worst[1]
+    tied = [c for c in tied if c not in chosen.effects]   # a tied one may be a second effect
     # the lattice of the samples: an output on a grid whose q^2/12 is a sizeable part of what
     # the model leaves is quantised, whether or not rounding the prediction helps the MSE
     if (P.quant is not None and "quantization" in cands and "quantization" not in chosen.effects
