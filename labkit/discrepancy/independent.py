@@ -432,3 +432,24 @@ def correct(case: PhysCase, d) -> bool:
     if len(case.truth) >= 2:
         return set(d.effects) == set(case.truth)
     return d.effect == (case.truth[0] if case.truth else "none")
+
+
+def long_record(n: int = 600_000, seed: int = 5, dt: float = 1e-3) -> PhysCase:
+    """A long stream: ``n`` samples at 1 kHz (600,000: ten minutes) of the seed-001 motor's
+    first-order model (1.2592/(0.21 s + 1)) behind a driver threshold (``dead_zone``, 0.3 V),
+    a staircase of several amplitudes, 0.5 % noise; the linear part by ``scipy.signal.lsim``
+    with the input held (ZOH) between samples."""
+    from labkit.handouts import SEED001_MOTOR_FIRST_ORDER as G
+
+    rng = np.random.default_rng([seed, n])
+    tau = float(G.den[0])
+    u = _staircase(rng, n, dt, tau * 1.5, 0.0, 3.0)
+    w = 0.3
+    v = np.where(np.abs(u) > w, u - np.sign(u) * w, 0.0)
+    t = np.arange(n) * dt
+    y = scipy.signal.lsim((list(G.num), list(G.den)), v, t, interp=False)[1]
+    sigma = 0.005 * float(np.ptp(y))
+    y = y + sigma * rng.standard_normal(n)
+    return PhysCase(f"long-{n}", ("dead_zone",), {"num": list(G.num), "den": list(G.den),
+                                                   "u0": 0.0, "y0": 0.0},
+                    t, u, y, "long stream", sigma)

@@ -70,8 +70,8 @@ class LinearParams:
         return np.zeros(self.size)
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        b = math.log(1.0 + self.tol)
-        return np.full(self.size, -b), np.full(self.size, b)
+        return (np.full(self.size, math.log(1.0 - self.tol)),
+                np.full(self.size, math.log(1.0 + self.tol)))
 
     def _roots(self, x, reals, pairs):
         k = 0
