@@ -1,4 +1,6 @@
-"""Chapter 7 benchmarks, from the seeded battery of :mod:`labkit.discrepancy.battery`:
+"""Chapter 7 benchmarks.
+
+From the seeded self-consistency battery of :mod:`labkit.discrepancy.battery`:
 
 - ``diagnose_case_s``: median wall time of one ``diagnose`` (5000 samples, the whole library,
   second-effect search included) over both tiers;
@@ -6,7 +8,22 @@
 - ``diagnose_false_alarm_rate``: fraction of ``none`` cases (both tiers) given an effect;
 - ``diagnose_gap_ratio_max``: largest gap_after / noise floor among correctly named cases.
 
-The confusion matrices go in the ``detail`` key of the accuracy rows (and on stderr).
+From the independent physics battery of :mod:`labkit.discrepancy.independent` (hidden effects
+produced by the virtual benches and by mechanisms integrated on a finer grid, never by the
+fitting code), three cases per combination:
+
+- ``diagnose_accuracy_independent``: exact nominal model (every single effect, ``none``, the
+  motor, thermal and circuit benches, the Arduino ADC);
+- ``diagnose_accuracy_independent_off``: nominal off by up to 7 % in gain, 10 % in time scale;
+- ``diagnose_accuracy_two_effects``: an input effect with an output or dynamics one (the
+  named effects must be exactly the pair);
+- ``diagnose_accuracy_jitter``: serial-log time bases (+/-3 % jitter, 1 % missing samples);
+- ``diagnose_false_alarm_independent``: ``none`` cases of those batteries given an effect;
+- ``diagnose_cost_ratio_600k``: CPU time of ``diagnose`` on a 600,000-sample record (ten
+  minutes at 1 kHz) over that on a 5,000-sample one, same generator, same run.
+
+The confusion matrices and misses go in the ``detail`` key of the accuracy rows (and on
+stderr).
 """
 
 from __future__ import annotations
@@ -16,7 +33,7 @@ import sys
 import time
 
 
-def run(seed: int = 7):
+def _self_battery(seed: int):
     from labkit.discrepancy import diagnose
     from labkit.discrepancy.battery import battery, confusion, format_confusion
 
@@ -45,3 +62,57 @@ def run(seed: int = 7):
            "unit": "fraction", "detail": f"{sum(nones)} of {len(nones)} 'none' cases"}
     yield {"name": "diagnose_gap_ratio_max", "value": round(max(ratios), 4), "unit": "x",
            "detail": "gap_after / noise floor, correctly named cases"}
+
+
+_NAMES = {"exact": "diagnose_accuracy_independent",
+          "off": "diagnose_accuracy_independent_off",
+          "two": "diagnose_accuracy_two_effects",
+          "jitter": "diagnose_accuracy_jitter"}
+
+
+def _independent(seed: int, per: int):
+    from labkit.discrepancy import diagnose
+    from labkit.discrepancy.independent import correct, physics_battery
+
+    nones = []
+    for kind, name in _NAMES.items():
+        good, misses = 0, []
+        cases = physics_battery(kind, seed=seed, per=per)
+        for case in cases:
+            d = diagnose(case.model, case.t, case.u, case.y)
+            ok = correct(case, d)
+            good += ok
+            if not ok:
+                misses.append(f"{case.name} -> {'+'.join(d.effects) or 'none'}")
+            if not case.truth:
+                nones.append(d.effect != "none")
+        detail = f"{good} of {len(cases)} cases (seed {seed}, {per} per combination)" + (
+            "; misses: " + "; ".join(misses) if misses else "")
+        print(f"{name}: {detail}", file=sys.stderr)
+        yield {"name": name, "value": round(good / len(cases), 4), "unit": "fraction",
+               "detail": detail}
+    yield {"name": "diagnose_false_alarm_independent",
+           "value": round(sum(nones) / len(nones), 4), "unit": "fraction",
+           "detail": f"{sum(nones)} of {len(nones)} 'none' cases of the independent batteries"}
+
+
+def _cost_ratio():
+    from labkit.discrepancy import diagnose
+    from labkit.discrepancy.independent import long_record
+
+    out = {}
+    for n in (5000, 600_000):
+        c = long_record(n)
+        t0 = time.process_time()
+        d = diagnose(c.model, c.t, c.u, c.y)
+        out[n] = (time.process_time() - t0, d)
+    (ts, ds), (tl, dl) = out[5000], out[600_000]
+    yield {"name": "diagnose_cost_ratio_600k", "value": round(tl / ts, 3), "unit": "x",
+           "detail": f"CPU {tl:.2f} s on 600,000 samples vs {ts:.2f} s on 5,000 (named "
+                     f"{dl.effect} / {ds.effect}); {dl.data_reduction.get('text', '')}"}
+
+
+def run(seed: int = 7, independent_seed: int = 11, per: int = 3):
+    yield from _self_battery(seed)
+    yield from _independent(independent_seed, per)
+    yield from _cost_ratio()
