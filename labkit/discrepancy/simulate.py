@@ -2,9 +2,12 @@
 
 A nominal model is a SISO transfer function around an operating point,
 ``y - y0 = G(s) (u - u0)`` (or ``G(z)`` with a sample time ``dt``). It is simulated with the
-measured input from rest at the operating point, discretised once per parameter set by ZOH at
-the record's sample time (exact for the piecewise-constant input a DAC/PWM applies) and run
-with ``scipy.signal.lfilter``.
+measured input from rest at the operating point, on the record's own time base
+(:class:`TimeBase`), by ZOH (exact for the piecewise-constant input a DAC/PWM applies): a
+uniform record is discretised once per parameter set by ``scipy.signal.cont2discrete`` and run
+with ``scipy.signal.lfilter``; a serial log with jitter and missing samples is simulated over
+each actual interval, exactly, in the modal form of the state space
+(:func:`zoh_response_nonuniform`) -- never resampled.
 
 Re-calibration: a gain factor ``g`` and a time scale ``a`` give ``g G(a s)`` (``a > 1`` is a
 slower plant). ``G(a s)`` discretised at ``dt`` equals ``G(s)`` discretised at ``dt/a``.

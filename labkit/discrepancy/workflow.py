@@ -2,10 +2,19 @@
 
 The workflow (brief, "the discrepancy workflow"):
 
+0. take the record's own time base (:class:`~labkit.discrepancy.simulate.TimeBase`: jitter and
+   missing samples are simulated over each actual interval; only a time that does not
+   increase is refused, naming the sample); a record longer than MAX_FIT_SAMPLES is
+   decimated to SAMPLES_PER_TAU samples per dominant time constant and, if still long,
+   fitted on its first MAX_FIT_SAMPLES samples (the report says so; the gaps are measured on
+   the whole record);
 1. simulate the nominal model with the measured input (from rest at the operating point);
-2. estimate the noise floor of the measurement from its second differences (white noise of
-   standard deviation s has second differences of standard deviation s*sqrt(6); the largest
-   10 % are dropped, they are the transients, and the trimmed RMS is corrected for the trim);
+2. estimate the noise floor of the measurement (:func:`noise_estimate`): from its second
+   differences (white noise of standard deviation s has second differences of standard
+   deviation s*sqrt(6); the largest 10 % are dropped, they are the transients, and the
+   trimmed RMS is corrected for the trim), or the pre-trigger segment's RMS when it is larger
+   (slow, coloured noise), plus q/sqrt(12) when the output sits on a quantiser's grid; the
+   final residual gets a whiteness (Ljung-Box) test;
 3. split the record into 40 blocks; of each consecutive pair, one (chosen pseudo-randomly)
    is used to fit and the other is held out to score, so every stretch of the record longer
    than two blocks (a step, a reversal, one fast ramp) is seen by both halves, and a
@@ -29,10 +38,19 @@ The workflow (brief, "the discrepancy workflow"):
    blocks and does not improve the held-out ones, so neither test passes;
 7. the best significant candidate is the answer (``none`` if there is none: the report
    then says whether the model is right -- the re-calibrated model within 1.5x the noise
-   floor -- or whether the gap is one no effect of the library explains); when its
-   held-out gap is still above 1.25x the noise floor, every other candidate is tried on top of
-   it and added if it is significant against the one-effect model;
-8. the chosen model is refitted on the whole record and the gap before/after is reported.
+   floor -- or whether the gap is one no effect of the library explains). Candidates whose
+   held-out MSE is within TIE_Z block standard errors and TIE_RATIO of the winner's (also
+   compared with the linear part re-fitted) are ``indistinguishable`` from it: the report
+   names the set, states only what the record shows, and gives the ``next_experiment``
+   (:mod:`~labkit.discrepancy.experiment`);
+8. while the held-out gap is above 1.25x the noise floor, the candidate most significant on
+   top of the current set is added (at most MAX_EFFECTS); then an effect the others make
+   redundant is dropped (backward elimination); an output on a grid whose q^2/12 is at least
+   QUANT_SHARE of what is left is named ``quantization`` (the lattice of the samples);
+9. the linear part is re-fitted with the effects in (:mod:`~labkit.discrepancy.linear`:
+   each pole and zero within +/-30 % of the nominal) and kept when significant on held-out
+   data; what moved is reported;
+10. the chosen model is refitted on the whole record and the gap before/after is reported.
 """
 
 from __future__ import annotations
