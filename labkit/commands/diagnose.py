@@ -1,7 +1,7 @@
 """``python -m labkit diagnose DATA.csv --model MODEL.json [--json]``: chapter 7's workflow.
 
-DATA.csv: a header row with columns ``t,u,y`` (seconds, input, output; other columns are
-ignored; ``--u``/``--y`` pick other column names, e.g. ``--u Q1 --y T1`` for a TCLab file).
+DATA.csv: a header row with columns ``t,u,y`` (seconds, input, output; other numeric columns
+are ignored; ``--u``/``--y`` pick other column names, e.g. ``--u Q1 --y T1`` for a TCLab file).
 MODEL.json: ``{"num": [...], "den": [...], "u0": 0.0, "y0": 0.0}``, a continuous-time transfer
 function with ``y - y0 = G(s)(u - u0)``; an optional ``"dt"`` makes it discrete-time
 (coefficients in powers of z). Prints the diagnosis (``--json``: one JSON object with
@@ -67,6 +67,9 @@ def _run(args) -> int:
     from labkit.discrepancy import NominalModel, diagnose
 
     model = NominalModel.from_dict(_read_model(Path(args.model)), source=str(args.model))
+    if args.plot and not Path(args.plot).resolve().parent.is_dir():
+        raise LabkitError(f"--plot {args.plot}: the folder {Path(args.plot).parent} does not "
+                          "exist")
     cap = load(args.data)          # the one strict reader: what it refuses, diagnose refuses
     for col in (args.u, args.y):
         if col not in cap:

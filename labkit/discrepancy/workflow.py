@@ -803,6 +803,7 @@ def _diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | 
     # the lattice of the samples: an output on a grid whose q^2/12 is a sizeable part of what
     # the model leaves is quantised, whether or not rounding the prediction helps the MSE
     if (P.quant is not None and "quantization" in cands and "quantization" not in chosen.effects
+            and (second_effect or not chosen.effects)
             and P.quant[0] ** 2 / 12.0 >= QUANT_SHARE * chosen.mse_held):
         fq = P.fit(chosen.effects + ("quantization",), mask, start=chosen)
         if fq.mse_held <= 1.02 * chosen.mse_held:
