@@ -308,9 +308,8 @@ def explain(d) -> str:
         parts.append(
             f"Tie: on held-out data this record ({n_ch} input change{'s' if n_ch != 1 else ''})"
             f" cannot tell {d.effect} from {tie}: their gaps are within the noise of each "
-            f"other. What the record shows: the output falls behind the model after the input "
-            f"change{'s' if n_ch != 1 else ''}; which mechanism does it is not decided. "
-            f"Next experiment: {d.next_experiment}")
+            f"other. What the record shows: {_shown(d, n_ch)}; which mechanism does it is not "
+            f"decided. Next experiment: {d.next_experiment}")
     parts.append(
         f"Verdict ({d.effect}{', tied' if d.indistinguishable else ''}): "
         f"{symptom(d.effect, feats)}. Adding {what} "
@@ -322,6 +321,14 @@ def explain(d) -> str:
         f"noise floor {d.noise_floor:.3g}{yu}.")
     parts.append(f"Fitted jointly: gain x{d.model.gain:.4f}, time scale x{d.model.time_scale:.4f}.")
     parts += _linear_sentences(d, yu)
+    wt = (d.noise or {}).get("whiteness")
+    if wt is not None and not wt["white"]:
+        if d.gap_after <= 1.2 * d.noise_floor:
+            parts.append(f"What is left is at the noise floor but not white (Ljung-Box Q = "
+                         f"{wt['Q']:.0f} over {wt['lags']} lags): the noise is coloured.")
+        else:
+            parts.append(f"What is left is not white noise (Ljung-Box Q = {wt['Q']:.0f} over "
+                         f"{wt['lags']} lags): some structure remains.")
     left = h["augmented"] / max(d.noise_floor, 1e-300)
     if left > 1.5:       # named, but not the whole story: say so (UNEXPLAINED_RATIO)
         parts.append(
@@ -340,6 +347,20 @@ def explain(d) -> str:
                      f"effects: {h['augmented']:.3g}{yu}, {ratio_h:.1f}x below the "
                      "re-calibrated model; both effects together).")
     return " ".join(parts)
+
+
+_TIMING = {"rate_limit", "transport_delay", "extra_pole", "backlash"}
+
+
+def _shown(d, n_ch: int) -> str:
+    """What a tied set has in common, in words the record supports."""
+    names = {d.effect, *d.indistinguishable}
+    after = f"after the input change{'s' if n_ch != 1 else ''}"
+    if names <= _TIMING:
+        return f"the output falls behind the model {after}"
+    if not names & _TIMING:
+        return "the output settles at levels other than the model's"
+    return f"the output differs from the model {after}"
 
 
 def _linear_sentences(d, yu: str) -> list[str]:
