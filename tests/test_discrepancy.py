@@ -404,3 +404,47 @@ def test_thermal_story_names_the_dead_time():
     assert m["delay"] < d.params["delay"] <= m["delay"] + m["sensor_tau"] + 1.0
     assert d.gap_before > 5 * d.gap_after
     assert "not all of it" not in d.explanation
+
+
+# ------------------------------------------------------------------ the next experiment
+def test_separating_input_contrasts_and_board_limits():
+    from labkit.boards import ARDUINO_UNO
+    from labkit.discrepancy.experiment import separating_input
+
+    e = separating_input(names={"rate_limit", "extra_pole", "transport_delay"}, u0=2.0,
+                         amplitude=1.0, tau=0.1, Ts=1e-3, effect_time=0.01, board=ARDUINO_UNO)
+    assert e.parts == ["amplitudes", "fast"]
+    assert e.u[0] == ARDUINO_UNO.quantize_u(2.0) and e.t[1] == pytest.approx(1e-3)
+    steps = np.abs(np.diff(e.u))
+    steps = steps[steps > 0.02]
+    assert steps.max() > 2.0 * steps.min()          # several amplitudes
+    assert 0.0 <= e.u.min() and e.u.max() <= 5.0
+    dz = separating_input(names={"dead_zone", "gain_error"}, u0=0.0, amplitude=2.0, tau=1.0,
+                          Ts=0.01)
+    assert "small" in dz.parts and np.any((np.abs(dz.u) > 0) & (np.abs(dz.u) < 0.5))
+    with pytest.raises(DiscrepancyError, match="needs a Diagnosis"):
+        separating_input()
+    with pytest.raises(DiscrepancyError, match="Ts must be a positive"):
+        separating_input(names={"offset"}, u0=0.0, amplitude=1.0, tau=1.0, Ts=-1.0)
+
+
+def test_notebook_07_exercises_are_in_nbgrader_format():
+    import json
+    from pathlib import Path
+
+    nb = json.loads((Path(__file__).resolve().parents[1] / "notebooks"
+                     / "07_model_discrepancy.ipynb").read_text(encoding="utf-8"))
+    cells = nb["cells"]
+    graded = [i for i, c in enumerate(cells) if c["metadata"].get("nbgrader", {}).get("grade")]
+    assert 4 <= len(graded) <= 6
+    for i in graded:
+        g = cells[i]["metadata"]["nbgrader"]
+        assert g["grade_id"].startswith("ch7_") and g["points"] > 0 and g["locked"]
+        assert g["schema_version"] == 3 and not g["solution"] and not g["task"]
+        sol = cells[i - 1]
+        s = sol["metadata"]["nbgrader"]
+        assert s["solution"] and not s["grade"] and not s["locked"]
+        assert s["grade_id"] == g["grade_id"] + "_sol"
+        src = "".join(sol["source"])
+        assert "### BEGIN SOLUTION" in src and "### END SOLUTION" in src
+        assert "assert" in "".join(cells[i]["source"])
