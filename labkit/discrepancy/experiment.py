@@ -46,11 +46,17 @@ def _needs(names: set[str]) -> list[str]:
     return out or ["amplitudes", "fast"]
 
 
+def _tied_names(d) -> set[str]:
+    """The named effects that have look-alikes, and the look-alikes."""
+    ties = getattr(d, "ties", None) or {c: d.effect for c in d.indistinguishable}
+    return set(ties) | set(ties.values())
+
+
 def _effect_time(d) -> float:
     """The size of the tied lag/delay (seconds), from the fitted parameters."""
     sizes = []
     for r in d.ranking:
-        if r["effect"] in ({d.effect} | set(d.indistinguishable)):
+        if r["effect"] in _tied_names(d):
             p = r.get("params", {})
             for k in ("tau", "delay"):
                 if k in p and p[k] and math.isfinite(p[k]):
@@ -80,7 +86,7 @@ def suggest(d) -> str:
     Diagnosis` with a tie ("" when nothing is ambiguous)."""
     if not d.indistinguishable:
         return ""
-    names = {d.effect, *d.indistinguishable}
+    names = _tied_names(d)
     needs = _needs(names)
     hold = _fmt_s(max(2.0 * _effect_time(d), 3.0 * _dt(d)))
     parts = [_WORDS[k].format(hold=hold) for k in needs]
@@ -121,7 +127,7 @@ def separating_input(d=None, *, names=None, u0: float | None = None,
     ``board``: a :class:`labkit.boards.BoardSpec`; the command is then clipped to the board's
     actuator range and quantised by its PWM/DAC (``quantize_u``). Seeded (``seed``)."""
     if d is not None:
-        names = {d.effect, *d.indistinguishable} if names is None else set(names)
+        names = (_tied_names(d) or {d.effect}) if names is None else set(names)
         u0 = d.nominal.u0 if u0 is None else u0
         amplitude = float(np.max(np.abs(d.u - d.nominal.u0))) if amplitude is None else amplitude
         tau = d.nominal.dominant_time_constant() if tau is None else tau

@@ -303,15 +303,19 @@ def explain(d) -> str:
         what += " (with " + _fmt_params(e2, d.model.effects[e2], d.units) + ", below)"
     feats = d.record_features or {}
     if d.indistinguishable:
-        tie = ", ".join(d.indistinguishable)
+        ties = d.ties or {c: d.effect for c in d.indistinguishable}
+        groups = {}
+        for c, p in ties.items():
+            groups.setdefault(p, []).append(c)
+        tie = "; nor ".join(f"{p} from {', '.join(cs)}" for p, cs in groups.items())
         n_ch = feats.get("changes", 0)
         parts.append(
             f"Tie: on held-out data this record ({n_ch} input change{'s' if n_ch != 1 else ''})"
-            f" cannot tell {d.effect} from {tie}: their gaps are within the noise of each "
+            f" cannot tell {tie}: their gaps are within the noise of each "
             f"other. What the record shows: {_shown(d, n_ch)}; which mechanism does it is not "
             f"decided. Next experiment: {d.next_experiment}")
     parts.append(
-        f"Verdict ({d.effect}{', tied' if d.indistinguishable else ''}): "
+        f"Verdict ({d.effect}{', tied' if d.effect in (d.ties or {}).values() else ''}): "
         f"{symptom(d.effect, feats)}. Adding {what} "
         f"cuts the RMS gap from {d.gap_before:.3g}{yu} to {d.gap_after:.3g}{yu} over the "
         f"record ({ratio:.1f}x); on held-out data"
@@ -354,7 +358,8 @@ _TIMING = {"rate_limit", "transport_delay", "extra_pole", "backlash"}
 
 def _shown(d, n_ch: int) -> str:
     """What a tied set has in common, in words the record supports."""
-    names = {d.effect, *d.indistinguishable}
+    ties = d.ties or {c: d.effect for c in d.indistinguishable}
+    names = set(ties) | set(ties.values())
     after = f"after the input change{'s' if n_ch != 1 else ''}"
     if names <= _TIMING:
         return f"the output falls behind the model {after}"

@@ -80,6 +80,7 @@ N_BLOCKS = 40
 QUANT_SHARE = 0.25       # q^2/12 over the held-out MSE above which a grid is named
 MAX_EFFECTS = 3          # effects stacked at most
 TIE_Z = 2.0              # held-out MSE differences within this many standard errors tie
+PAIR_SEARCH = 4          # leading candidates paired when greedy stacking stays far off
 TIE_REFIT = 3            # close candidates also compared with the linear part re-fitted
 TIE_RATIO = 1.5          # ... and within this factor of the best held-out MSE
 MAX_FIT_SAMPLES = 12000  # longer records are decimated / fitted on a prefix
@@ -398,6 +399,8 @@ class Diagnosis:
     units: dict = field(default_factory=dict)
     #: candidates the record cannot separate from ``effect`` (empty when it can)
     indistinguishable: list[str] = field(default_factory=list)
+    #: each indistinguishable candidate -> the named effect it cannot be told from
+    ties: dict = field(default_factory=dict)
     #: the experiment that would separate them, in plain words ("" when nothing is ambiguous)
     next_experiment: str = ""
     #: the re-fit of the linear part: {"applied", "moves": [...], "gap_held": ...}
@@ -427,7 +430,7 @@ class Diagnosis:
              "model_right": self.effect == "none" and self.model_right,
              "recalibration": self.recalibration, "holdout": self.holdout,
              "regions": self.localisation.get("regions", []),
-             "indistinguishable": list(self.indistinguishable),
+             "indistinguishable": list(self.indistinguishable), "ties": dict(self.ties),
              "next_experiment": self.next_experiment,
              "linear_refit": self.linear, "time_base": self.time_base,
              "data_reduction": self.data_reduction, "noise": self.noise}
@@ -750,6 +753,7 @@ def _diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | 
     winners = [r for r in ranking if r["significant"]]
     chosen = base
     tied: list[str] = []
+    tied_more: list[str] = []
     if winners:
         first = fits[winners[0]["effect"]]
         chosen = first
@@ -772,20 +776,44 @@ def _diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | 
                 a, b = refits[first.effects[0]], refits[c]
                 if b.mse_held <= a.mse_held or _tied(a, b, blocks, a.mse_held, b.mse_held):
                     tied.append(c)
-        # keep adding effects while one is significant on held-out data
+        # keep adding effects while one is significant on held-out data; a candidate as
+        # good as the one added (within the noise) is reported as indistinguishable from it
         while (second_effect and len(chosen.effects) < MAX_EFFECTS
                and math.sqrt(chosen.mse_held) > SECOND_EFFECT_RATIO * s_ref):
-            best2 = None
+            tried = []
             for c in cands:
                 if c in chosen.effects:
                     continue
                 f2 = P.fit(chosen.effects + (c,), mask, start=chosen)
                 sc2, sig2 = score(f2, chosen)
-                if sig2 and (best2 is None or sc2 > best2[0]):
-                    best2 = (sc2, f2)
-            if best2 is None:
+                if sig2:
+                    tried.append((sc2, c, f2))
+            if not tried:
                 break
-            chosen = best2[1]
+            tried.sort(key=lambda r: -r[0])
+            best2 = tried[0][2]
+            pen_b = penalised(best2, chosen)
+            for _, c, f2 in tried[1:]:
+                if _tied(best2, f2, blocks, pen_b, penalised(f2, chosen)):
+                    tied_more.append((c, tried[0][1]))
+            chosen = best2
+        # greedy selection can start from a look-alike and never recover (a saturation
+        # standing in for a rate limit plus an offset): when far from the floor, try every
+        # pair of the leading candidates
+        if (second_effect and len(winners) >= 2
+                and math.sqrt(chosen.mse_held) > UNEXPLAINED_RATIO * s_ref):
+            lead = [r["effect"] for r in winners[:PAIR_SEARCH]]
+            best_pair = None
+            for i, a in enumerate(lead):
+                for b in lead[i + 1:]:
+                    if {a, b} <= set(chosen.effects):
+                        continue
+                    fp = P.fit((a, b), mask, start=fits[a])
+                    if best_pair is None or fp.mse_held < best_pair.mse_held:
+                        best_pair = fp
+            if best_pair is not None and best_pair.mse_held < (1.0 - MIN_REL) * chosen.mse_held:
+                chosen = best_pair
+                tied_more.clear()
     # backward elimination: an effect the others make redundant (a look-alike picked first,
     # then the right one added) is dropped when the rest do as well on held-out data
     while len(chosen.effects) > 1:
@@ -799,7 +827,10 @@ def _diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | 
         if worst is None:
             break
         chosen = worst[1]
-    tied = [c for c in tied if c not in chosen.effects]   # a tied one may be a second effect
+    ties = {c: first.effects[0] for c in tied} if winners else {}
+    ties.update({c: partner for c, partner in tied_more if c not in ties})
+    ties = {c: p for c, p in ties.items() if c not in chosen.effects and p in chosen.effects}
+    tied = list(ties)
     # the lattice of the samples: an output on a grid whose q^2/12 is a sizeable part of what
     # the model leaves is quantised, whether or not rounding the prediction helps the MSE
     if (P.quant is not None and "quantization" in cands and "quantization" not in chosen.effects
@@ -855,7 +886,7 @@ def _diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | 
                  "recalibrated": math.sqrt(base.mse_held),
                  "augmented": math.sqrt(chosen.mse_held), "noise_ref": s_ref},
         localisation=loc, t=t, u=u, y=y, y_nominal=y_nom, y_recalibrated=y_rec,
-        y_after=y_aft, units=dict(units or {}), indistinguishable=tied,
+        y_after=y_aft, units=dict(units or {}), indistinguishable=tied, ties=ties,
         linear=linear, time_base=tb_full.describe(), data_reduction=reduction, noise=noise,
         record_features=feats, nominal=nominal)
     diag.next_experiment = suggest(diag) if tied else ""
