@@ -231,3 +231,26 @@ def test_jittered_log_with_missing_samples_is_diagnosed(tmp_path, capsys):
     assert isinstance(out["indistinguishable"], list)
     assert isinstance(out["next_experiment"], str)
     assert (out["next_experiment"] == "") == (out["indistinguishable"] == [])
+
+
+def test_shipped_thermal_step_is_a_tie_not_a_rate_limit_verdict(tmp_path, capsys):
+    """Issue 11: on data/thermal/step.csv (one step) with the bench's own nominal model the
+    old report named rate_limit over transport_delay by 28.850 to 28.842 and said "large vs
+    small input changes". Now: a tie that includes the delay, and the next experiment."""
+    from labkit.io import load
+    from labkit.io.paths import data_path
+
+    path = data_path("thermal", "step.csv", must_exist=False)
+    if not path.exists():
+        pytest.skip("data/thermal/step.csv not generated on this machine")
+    plant = load(path).meta["plant"]
+    model = tmp_path / "thermal.json"
+    model.write_text(json.dumps({"num": [plant["k"]], "den": [plant["tau"], 1.0],
+                                 "u0": 0.0, "y0": plant["ambient"]}))
+    p = _main(capsys, path, "--model", model, "--json")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    named = {out["effect"], *out["indistinguishable"]}
+    assert "transport_delay" in named and len(named) >= 2
+    assert out["next_experiment"]
+    assert "more slowly than small ones" not in out["explanation"]
