@@ -13,7 +13,6 @@ alarms on ``none`` at most 5 %. This test runs one case per combination (the ben
 from __future__ import annotations
 
 import ast
-import math
 import time
 from pathlib import Path
 
