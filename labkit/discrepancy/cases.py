@@ -129,14 +129,11 @@ def thermal_record(seed: int = 2019, hold: float = 600.0):
 
 
 def tclab_record():
-    """The real TCLab step (Q1 = 50 % from t = 0, T1 in degC), or None when the real
-    captures are not on this machine."""
+    """The real TCLab step (Q1 = 50 % from t = 0, T1 in degC), shipped in data/real/tclab."""
     from labkit.io import Capture, load
     from labkit.io.paths import real_data_path
 
     path = real_data_path("tclab", "tclab_step_test.csv")
-    if path is None:
-        return None
     cap = load(path)
     return Capture.from_arrays(cap.t, {"u": cap["Q1"], "y": cap["T1"]},
                                units={"u": "%", "y": "degC"}, meta={"source": str(path)},
