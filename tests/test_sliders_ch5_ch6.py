@@ -116,3 +116,76 @@ def test_widgets_redraw_on_slider_move():
     p6.controls["hr_order"].value = 1
     assert p6.explorer.result.un_max_db < before
     assert "H_R=(1+1.00z^-1)^1" in p6.readout.value
+
+
+def _texts(fig):
+    return [t.get_text() for t in fig.findobj(lambda a: hasattr(a, "get_text"))]
+
+
+@pytest.mark.parametrize("mod", [ch5, ch6])
+def test_panel_readout_once_zoom_near_one_and_first_line_fits(mod):
+    """Issue 10 item 5: the readout is the HTML only (not repeated in the figure), its first
+    line is short and never wraps, and a close-up panel separates the poles near z = 1."""
+    ex = (ch5.Ch5Explorer if mod is ch5 else ch6.Ch6Explorer)()
+    _, text = ex.move(encode=False)
+    fig = ex.explorer.figure
+    assert ex.explorer.ax_text is None
+    body = text.splitlines()
+    assert not any(line in t for t in _texts(fig) for line in body[1:] if line.strip())
+    assert len(body[0]) <= 48
+    from labkit.ui.sliders import readout_html
+    assert "white-space:pre;" in readout_html(text)
+    # the close-up: every pole of the result within its limits is drawn there, and the
+    # closest pair of distinct poles near z = 1 is several marker sizes apart on its scale
+    zoom = ex.explorer.ax_zoom
+    x0, x1, y0, y1 = zoom.get_xlim() + zoom.get_ylim()
+    assert (x0, x1, y0, y1) == pytest.approx(ex.state.zoom)
+    near = np.unique(np.round(np.concatenate([np.atleast_1d(v) for v in
+                                              ex.result.poles.values()]), 9))
+    near = near[(near.real > x0) & (near.real < x1) & (np.abs(near.imag) < y1)]
+    assert near.size >= 3
+    drawn = np.concatenate([ln.get_xdata() + 1j * ln.get_ydata()
+                            for _, ln, _ in ex.explorer._zoom_lines])
+    for p in near:
+        assert np.min(np.abs(drawn - p)) < 1e-8
+    # on the main panel these poles lie within a few hundredths: the zoom spreads them
+    gaps = np.abs(near[:, None] - near[None, :])[np.triu_indices(near.size, 1)]
+    assert gaps.min() / (x1 - x0) > 0.1
+    main = ex.explorer.ax_z.get_xlim()
+    assert gaps.min() / (main[1] - main[0]) < 0.03
+
+
+@pytest.mark.parametrize("mod, moves", [
+    (ch5, [dict(obs=o) for o in (0.5, 0.6, 0.7, 0.8, 0.9)] * 3),
+    (ch6, [dict(aux1=a) for a in (0.0, 0.1, 0.2, 0.3, 0.4)] * 3),
+])
+def test_panel_update_under_20_ms(mod, moves):
+    """One slider move (design + simulation + redraw + PNG encoding) takes < 20 ms (median
+    over 15 moves; the first, full draw excluded). CPU time of this process: the test
+    machine is shared, and wall time there also counts the other jobs' turns."""
+    import time
+    ex = (ch5.Ch5Explorer if mod is ch5 else ch6.Ch6Explorer)()
+    ex.move()
+    times = []
+    for kw in moves:
+        t0 = time.process_time()
+        ex.move(**kw)
+        times.append(time.process_time() - t0)
+    assert ex.explorer.full_draws == 1          # the moves only blit
+    assert float(np.median(times)) < 0.020, f"median {np.median(times) * 1e3:.1f} ms"
+
+
+def test_ch6_ideal_response_is_the_sampled_loop(s6):
+    """The linear filters ch6 uses for the noise-free response give the sample-by-sample
+    loop's numbers (labkit.design.rst.simulate_rst), and the clamp falls back to that loop."""
+    from labkit.design.rst import simulate_rst
+    res = ch6.update(s6, aux1=0.3, hr_order=1, beta=0.5)
+    r = np.full(res.t.size, s6.r_step)
+    loop = simulate_rst(res.design, r, u_limits=s6.u_limits)
+    fast = ch6._ideal_response(res.design, r, s6.u_limits)
+    np.testing.assert_allclose(fast["y"], loop["y"], atol=1e-9)
+    np.testing.assert_allclose(fast["u"], loop["u"], atol=1e-9)
+    tight = (-0.2, 0.2)
+    clamped = ch6._ideal_response(res.design, r, tight)
+    assert np.max(clamped["u"]) == pytest.approx(0.2)
+    np.testing.assert_allclose(clamped["y"], simulate_rst(res.design, r, u_limits=tight)["y"])

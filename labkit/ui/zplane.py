@@ -239,6 +239,13 @@ class DesignExplorer:
         slider panel that shows the readout as HTML beside the figure passes False: the
         z-plane then takes the whole left column, and a refresh is ~5x cheaper (rendering
         the table's glyphs is what costs most).
+    zoom : ``(xmin, xmax, ymin, ymax)`` of a second z-plane panel (a close-up, typically
+        around z = 1 where a fast sample rate stacks the slow poles), drawn below the main
+        one in the left column (needs ``show_readout=False``); the main panel outlines the
+        zoomed box. Default None: no close-up.
+    pole_markers : dict group -> ``(marker, size)`` or ``(marker, size, "hollow")``
+        overriding the default markers (e.g. hollow squares for the closed loop, so that
+        closed-loop poles that coincide with controller or observer poles do not hide them).
 
     Speed: the axes, ticks, labels and legends are rendered once into a background; a refresh
     only re-draws the data artists over it (blitting) unless the data left the current axis
@@ -249,31 +256,55 @@ class DesignExplorer:
 
     def __init__(self, groups: Sequence[str] = ("plant", "controller", "closed loop"),
                  zlimits=None, figsize=(8.0, 5.6), dpi: float = 72, time_unit: str = "ms",
-                 show_readout: bool = True):
+                 show_readout: bool = True, zoom=None, pole_markers=None):
         if time_unit not in ("ms", "s"):
             raise ExplorerError(f"time_unit must be 'ms' or 's', got {time_unit!r}")
+        if zoom is not None:
+            if show_readout:
+                raise ExplorerError("zoom needs show_readout=False (the close-up takes the "
+                                    "readout's panel)")
+            zoom = tuple(float(v) for v in zoom)
+            if len(zoom) != 4 or not (zoom[0] < zoom[1] and zoom[2] < zoom[3]):
+                raise ExplorerError(f"zoom must be (xmin, xmax, ymin, ymax) with min < max, "
+                                    f"got {zoom!r}")
+        markers = dict(pole_markers or {})
         self.groups = tuple(groups)
         self._tscale = 1e3 if time_unit == "ms" else 1.0
         self.figure = Figure(figsize=figsize, dpi=dpi)
         FigureCanvasAgg(self.figure)
         gs = self.figure.add_gridspec(2, 2, width_ratios=(1.0, 1.35) if show_readout
                                       else (1.1, 1.0))
-        self.ax_z = self.figure.add_subplot(gs[0, 0] if show_readout else gs[:, 0])
+        self.ax_z = self.figure.add_subplot(gs[0, 0] if (show_readout or zoom) else gs[:, 0])
         self.ax_y = self.figure.add_subplot(gs[0, 1])
         self.ax_text = self.figure.add_subplot(gs[1, 0]) if show_readout else None
+        self.ax_zoom = self.figure.add_subplot(gs[1, 0]) if zoom is not None else None
         self.ax_u = self.figure.add_subplot(gs[1, 1], sharex=self.ax_y)
 
         zplane(self.ax_z, limits=zlimits)
         self._zbase = (*self.ax_z.get_xlim(), *self.ax_z.get_ylim())
         self._pole_lines, self._zero_lines = {}, {}
+        self._zoom_lines = []
         for i, label in enumerate(self.groups):
             c = _color(label, i)
-            m, ms = _pole_marker(label)
+            m, ms, *style = markers.get(label, _pole_marker(label))
+            fill = {"mfc": "none"} if "hollow" in style else {}
             (self._pole_lines[label],) = self.ax_z.plot([], [], m, color=c, ms=ms, mew=1.8,
-                                                       label=label)
+                                                       label=label, **fill)
             (self._zero_lines[label],) = self.ax_z.plot([], [], "o", color=c, ms=7,
                                                        mfc="none", mew=1.4)
+            if zoom is not None:
+                pz = self.ax_zoom.plot([], [], m, color=c, ms=ms, mew=1.8, **fill)[0]
+                zz = self.ax_zoom.plot([], [], "o", color=c, ms=7, mfc="none", mew=1.4)[0]
+                self._zoom_lines += [(label, pz, zz)]
         self.ax_z.legend(fontsize=7, loc="lower left")
+        if zoom is not None:
+            zplane(self.ax_zoom, limits=zoom, title="close-up near z = 1")
+            self.ax_zoom.set_xlabel("")
+            self.ax_zoom.tick_params(labelsize=7)
+            self.ax_zoom.grid(True, color="0.9", lw=0.5)
+            x0, x1, y0, y1 = zoom
+            self.ax_z.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], color="0.5", lw=0.8,
+                           ls=":")
 
         (self._y_line,) = self.ax_y.plot([], [], color="tab:red", lw=1.4, label="y")
         (self._r_line,) = self.ax_y.plot([], [], color="0.4", lw=1.0, ls="--", label="r")
@@ -298,6 +329,7 @@ class DesignExplorer:
         self.figure.subplots_adjust(left=0.09, right=0.98, top=0.94, bottom=0.11,
                                     wspace=0.22, hspace=0.38)
         self._dynamic = ([*self._pole_lines.values(), *self._zero_lines.values(),
+                          *[a for _, pz, zz in self._zoom_lines for a in (pz, zz)],
                           self._y_line, self._r_line, self._u_line, self._u_hi, self._u_lo]
                          + ([self._text] if show_readout else []))
         self._background = None
@@ -321,6 +353,9 @@ class DesignExplorer:
             self._pole_lines[label].set_data(pv.real, pv.imag)
             self._zero_lines[label].set_data(zv.real, zv.imag)
             all_poles.append(pv)
+        for label, pz, zz in self._zoom_lines:
+            pz.set_data(*self._pole_lines[label].get_data())
+            zz.set_data(*self._zero_lines[label].get_data())
         self._fit_zlim(np.concatenate(all_poles) if all_poles else np.array([]))
 
         t = np.asarray(view.t, float) * self._tscale

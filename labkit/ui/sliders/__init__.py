@@ -78,8 +78,10 @@ def check_range(name: str, value: float, lo: float, hi: float) -> float:
 
 def readout_html(text: str) -> str:
     """The readout text as the HTML the panel shows (monospace, escaped)."""
-    return ('<pre class="lk-readout-text" style="font-size:11px;line-height:1.25;margin:0">'
-            + html.escape(text) + "</pre>")
+    # white-space:pre: a line never wraps (the notebook's CSS may set pre-wrap); a line wider
+    # than the column scrolls instead
+    return ('<pre class="lk-readout-text" style="font-size:11px;line-height:1.25;margin:0;'
+            'white-space:pre;overflow-x:auto">' + html.escape(text) + "</pre>")
 
 
 class Panel:

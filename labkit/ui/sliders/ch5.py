@@ -57,6 +57,7 @@ class Ch5State:
     settling_max: float = 0.25
     band: float = 0.05
     zlimits: tuple = (-0.1, 1.1, -0.45, 0.45)
+    zoom: tuple = (0.88, 1.01, -0.065, 0.065)
     _model: tuple | None = field(default=None, repr=False)
 
     def __post_init__(self):
@@ -134,7 +135,7 @@ def update(state: Ch5State, zeta: float = 0.8, wn: float = 30.0, p3: float = 0.9
     Ts = state.Ts
     cp, op = poles_from_sliders(zeta, wn, p3, obs, Ts)
     Ad, Bd, Cd, Ed = state.model()
-    title = f"zeta={zeta:.3f} wn={wn:.1f} rad/s p3={p3:.3f} obs={obs:.3f} Ts={Ts * 1e3:.2f} ms"
+    title = f"zeta {zeta:.2f}  wn {wn:.0f}/s  p3 {p3:.3f}  obs {obs:.2f}"
     plant_poles = np.linalg.eigvals(Ad)
     poles = {"plant": plant_poles, "controller": cp, "observer": op}
     nan = float("nan")
@@ -183,8 +184,14 @@ class ChapterExplorer:
 
     def __init__(self, state=None, default_state_fn=None):
         self.state = state or (default_state_fn or default_state)()
+        # the readout is the panel's HTML (not repeated in the figure); the left column is
+        # the z-plane and a close-up around z = 1, where a fast sample rate stacks the slow
+        # poles; closed-loop poles are hollow squares, so that the controller and observer
+        # poles they coincide with (separation principle) stay visible
         self.explorer = DesignExplorer(groups=self.groups, zlimits=self.state.zlimits,
-                                       time_unit=self.time_unit)
+                                       time_unit=self.time_unit, show_readout=False,
+                                       zoom=self.state.zoom,
+                                       pole_markers={"closed loop": ("s", 10, "hollow")})
         self.result = None
 
     def move(self, encode: bool = True, **values):

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import control
 import ipywidgets as w
 import numpy as np
+from scipy.signal import lfilter
 
 from labkit import LabkitError
 from labkit.design.rst import adc_board, poly_from_poles, rst_place, simulate_rst
@@ -85,6 +86,7 @@ class Ch6State:
     overshoot_max: float = 5.0
     noise_gain_max: float = 40.0
     zlimits: tuple = (-1.1, 1.1, -0.6, 0.6)
+    zoom: tuple = (0.88, 1.03, -0.1, 0.1)
     _cache: dict = field(default_factory=dict, repr=False)
 
     def plant(self):
@@ -168,7 +170,7 @@ def update(state: Ch6State, aux1: float = 0.1, aux2: float = 0.0, hr_order: int 
                          zeros={"plant": plant_zeros})
     n = noise.size
     r = np.full(n, state.r_step)
-    ideal = simulate_rst(d, r, u_limits=state.u_limits)
+    ideal = _ideal_response(d, r, state.u_limits)
     sim = simulate_rst(d, r, n=noise, board=adc_board(adc_bits, *state.adc_range),
                        u_limits=state.u_limits)
     t = sim["t"]
@@ -187,6 +189,26 @@ def update(state: Ch6State, aux1: float = 0.1, aux2: float = 0.0, hr_order: int 
                      u_min=float(np.min(sim["u"])), passed=bool(passed), figures=figs,
                      readout=readout(figs, title=title), t=t, y=sim["y"], u=sim["u"],
                      poles=poles, zeros=zeros, design=d)
+
+
+def _zinv_add(a, b) -> np.ndarray:
+    out = np.zeros(max(a.size, b.size))
+    out[:a.size] += a
+    out[:b.size] += b
+    return out
+
+
+def _ideal_response(d, r, u_limits) -> dict:
+    """The noise-free, unquantised loop: the linear filters y = z^-d B T / P r and
+    u = A T / P r with P = A S + z^-d B R (eq 22; the same numbers as
+    :func:`labkit.design.rst.simulate_rst` to rounding, at a fraction of its cost); when u
+    leaves ``u_limits`` the clamp acts and the sample-by-sample loop is run instead."""
+    Bd = np.concatenate([np.zeros(d.d), d.B])
+    P = _zinv_add(np.convolve(d.A, d.S), np.convolve(Bd, d.R))
+    u = lfilter(np.convolve(d.A, d.T), P, r)
+    if u_limits is not None and (u.max() > u_limits[1] or u.min() < u_limits[0]):
+        return simulate_rst(d, r, u_limits=u_limits)
+    return {"y": lfilter(np.convolve(Bd, d.T), P, r), "u": u}
 
 
 class Ch6Explorer(ChapterExplorer):
