@@ -479,3 +479,121 @@ def prbs_record(va0: float, amplitude: float, seed: int = 1, settle: float = 1.0
     bits = prbs(9, n_bits, seed=(seed % 511) + 1)
     return np.concatenate([np.full(int(round(settle / Ts)), va0),
                            va0 + amplitude * np.repeat(bits, n_per_bit)])
+
+
+# -- chapter 2: the acquisition board and the amplifier (seed 001 section 2.3) ---------------
+#: Seed 001 section 2.2.2: the board's analogue output carries a +5 V offset, which the
+#: amplifier's offset adjustment cancels (experiment 2).
+BOARD_OUTPUT_OFFSET = 5.0
+
+
+@dataclass(frozen=True)
+class DaqRecord:
+    """One chapter-2 experiment: what the scope shows and what the board read.
+
+    ``t_scope`` [s], ``ch1`` (the generator, or the board output), ``ch2`` (the amplifier's
+    output; empty when not connected) on the scope's fine time base; ``t`` [s] and ``adc``
+    [V] the board's samples every ``Ts`` seconds (empty when the board only writes)."""
+
+    t_scope: np.ndarray
+    ch1: np.ndarray
+    ch2: np.ndarray
+    t: np.ndarray
+    adc: np.ndarray
+    Ts: float
+
+
+def _sine_args(freq, amplitude, Ts, duration, scope_dt):
+    for name, v in (("freq", freq), ("amplitude", amplitude), ("Ts", Ts),
+                    ("duration", duration), ("scope_dt", scope_dt)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise MotorBenchError(f"{name} must be a finite positive number, got {v!r}")
+    if scope_dt > Ts:
+        raise MotorBenchError(f"scope_dt = {scope_dt!r} s must not exceed Ts = {Ts!r} s")
+    t_scope = np.arange(int(round(duration / scope_dt)) + 1) * scope_dt
+    return t_scope, amplitude * np.sin(2 * np.pi * freq * t_scope)
+
+
+def _sample_and_hold(t_scope, Ts):
+    """Index of the last board sample instant k Ts <= t for every scope instant t."""
+    return np.floor(t_scope / Ts + 1e-9).astype(int)
+
+
+def sine_acquisition(freq: float = 2.0, amplitude: float = 4.5, Ts: float = 1e-3,
+                     duration: float = 2.0, seed: int = 0, noise_rms: float = 2e-3,
+                     scope_dt: float = 1e-4, board: BoardSpec = PCI1711) -> DaqRecord:
+    """Seed 001 experiment 1 (section 2.3.2): a function generator's sine (``freq`` Hz,
+    ``amplitude`` V; the handout's 2 Hz, 4.5 V) on scope channel 1 and on a board input,
+    sampled every ``Ts`` (the handout's 1 ms) by the 12-bit ADC of ``board`` with
+    ``noise_rms`` of input noise (seeded)."""
+    t_scope, v = _sine_args(freq, amplitude, Ts, duration, scope_dt)
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(round(duration / Ts)) + 1) * Ts
+    analog = amplitude * np.sin(2 * np.pi * freq * t) + noise_rms * rng.standard_normal(t.size)
+    return DaqRecord(t_scope, v, np.array([]), t, board.quantize_adc_array(analog), float(Ts))
+
+
+def amplifier_output(u, knob: float, params: MotorParams | None = None,
+                     board_offset: float = BOARD_OUTPUT_OFFSET) -> np.ndarray:
+    """The power amplifier's output [V] for board output samples ``u`` [V] (12-bit DAC of
+    ``PCI1711``, plus the board's ``board_offset``), with the offset adjustment ``knob`` [V,
+    input-referred]: ``sat(amp_gain (DAC(u) + board_offset - knob) + amp_offset)``."""
+    p = params or MotorParams()
+    u = np.asarray(u, dtype=float)
+    dac = np.array([PCI1711.quantize_u(x) for x in u.ravel()]).reshape(u.shape)
+    return np.clip(p.amp_gain * (dac + board_offset - knob) + p.amp_offset,
+                   -p.amp_sat, p.amp_sat)
+
+
+def sine_output(amplitude: float = 4.5, freq: float = 1.0, knob: float = 0.0,
+                Ts: float = 1e-3, duration: float = 2.0, params: MotorParams | None = None,
+                scope_dt: float = 1e-4) -> DaqRecord:
+    """Seed 001 experiment 2 (section 2.3.3): the program writes ``amplitude sin(2 pi freq t)``
+    through the Gain block ``1/amp_gain`` (-1/5, fig 2.7) to the board output every ``Ts``;
+    the scope shows the board output (ch1) and the amplifier output (ch2), with the
+    amplifier's offset adjustment at ``knob`` [V]. ``amplitude = 0`` is the first step of
+    the experiment (zero the offset)."""
+    p = params or MotorParams()
+    if not (isinstance(amplitude, (int, float)) and math.isfinite(amplitude) and amplitude >= 0):
+        raise MotorBenchError(f"amplitude must be finite and >= 0, got {amplitude!r}")
+    t_scope, _ = _sine_args(freq, 1.0, Ts, duration, scope_dt)
+    t = np.arange(int(round(duration / Ts)) + 1) * Ts
+    u = amplitude * np.sin(2 * np.pi * freq * t) / p.amp_gain          # the Gain block
+    k = _sample_and_hold(t_scope, Ts)
+    ch1 = np.array([PCI1711.quantize_u(x) for x in u])[k] + BOARD_OUTPUT_OFFSET
+    ch2 = amplifier_output(u, knob, p)[k]
+    return DaqRecord(t_scope, ch1, ch2, np.array([]), np.array([]), float(Ts))
+
+
+def zero_offset(params: MotorParams | None = None, turn: float = 1e-3,
+                max_steps: int = 60) -> tuple[float, list[tuple[float, float]]]:
+    """Experiment 2 step 6: with the sine at zero amplitude, turn the offset adjustment
+    (``turn`` volts per step) until the mean output is of the order of millivolts. The
+    student reads the mean on the scope and moves the knob by the mean divided by the gain,
+    then refines; returns the final knob and the ``(knob, mean output)`` history."""
+    p = params or MotorParams()
+    knob, history = 0.0, []
+    for _ in range(int(max_steps)):
+        mean = float(np.mean(sine_output(0.0, knob=knob, params=p, duration=0.2).ch2))
+        history.append((knob, mean))
+        if abs(mean) < abs(p.amp_gain) * turn:
+            break
+        knob = turn * round((knob + mean / p.amp_gain) / turn)
+    return knob, history
+
+
+def sine_loopback(freq: float = 2.0, amplitude: float = 4.5, Ts: float = 1e-3,
+                  knob: float = BOARD_OUTPUT_OFFSET, duration: float = 1.0, seed: int = 0,
+                  noise_rms: float = 2e-3, params: MotorParams | None = None,
+                  scope_dt: float = 1e-4) -> DaqRecord:
+    """Seed 001 experiment 3 (section 2.3.4, fig 2.11): the generator's sine on a board
+    input and on scope channel 1; the program writes every sample back through the Gain
+    block (1/amp_gain) to the board output, whose amplified signal is scope channel 2
+    (held between samples: a zero-order hold). ``knob`` is the offset adjustment of
+    experiment 2 (default: the board's +5 V offset exactly cancelled)."""
+    p = params or MotorParams()
+    acq = sine_acquisition(freq, amplitude, Ts, duration, seed, noise_rms, scope_dt)
+    u = acq.adc / p.amp_gain
+    out = amplifier_output(u, knob, p)
+    k = np.minimum(_sample_and_hold(acq.t_scope, Ts), out.size - 1)
+    return DaqRecord(acq.t_scope, acq.ch1, out[k], acq.t, acq.adc, float(Ts))
