@@ -18,6 +18,7 @@ GENERATORS = {
     "motor": "labkit.virtual.motor:generate_data",
     "boards": "labkit.boardfiles:generate_data",
     "samples": "labkit.commands.data:generate_samples",
+    "bench": "labkit.benchmarks.avr_cycles:generate_data",
 }
 
 DEFAULT_SEED = 2019
