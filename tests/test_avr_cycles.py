@@ -56,3 +56,11 @@ def test_max_rate_and_errors(tmp_path):
     bad.write_text("{")
     with pytest.raises(ValueError, match="not JSON"):
         avr_cycles.load(bad)
+
+
+def test_without_simavr_the_shipped_measurement_is_kept(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(avr_cycles, "simavr_available", lambda: False)
+    written = avr_cycles.generate_data(tmp_path, 7)
+    assert written == [tmp_path / "bench" / "avr_cycles.json"]
+    assert written[0].read_bytes() == avr_cycles.bench_file().read_bytes()
+    assert "not measured again" in capsys.readouterr().err

@@ -31,7 +31,7 @@ from labkit.design.rst import RSTDesign, poly_from_poles, rst_place
 from labkit.fixedpoint import (FIRMWARE, FixedController, avr_bench, golden_cases,
                                golden_header_text, to_fixed, to_q15)
 from labkit.handouts import SEED002_SALLEN_KEY
-from labkit.io.paths import data_dir
+from labkit.io.paths import PROJECT_ROOT, data_dir
 from labkit.ui.sliders.ch6 import desired_pair
 
 __all__ = ["CASE", "CLOCK_HZ", "SOURCES", "BenchFileError", "chapter6_design",
@@ -125,11 +125,17 @@ def bench_file(root: Path | None = None) -> Path:
 def generate_data(outdir, seed: int) -> list:
     """``python -m labkit data regenerate --only bench``: measure in simavr and write
     ``outdir/bench/avr_cycles.json`` (``seed`` is not used: simavr counts cycles exactly).
-    Without simavr nothing is written (the shipped file stays as it is), with a warning."""
+    Without simavr the project's shipped file is copied there unchanged (when ``outdir`` is
+    another folder; the cycles do not depend on the seed), with a warning on stderr."""
     if not simavr_available():
-        print("bench: simavr or the AVR tool chain is missing; data/bench/avr_cycles.json "
-              "not regenerated", file=sys.stderr)
-        return []
+        shipped, path = PROJECT_ROOT / "data" / "bench" / "avr_cycles.json", bench_file(outdir)
+        print("bench: simavr or the AVR tool chain is missing: avr_cycles.json not measured "
+              "again (the shipped measurement is kept)", file=sys.stderr)
+        if not shipped.is_file() or shipped.resolve() == path.resolve():
+            return []
+        path.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(shipped, path)
+        return [path]
     res = measure()
     out = {"what": "cycles of one controller step on the ATmega328P at 16 MHz, simavr; "
                    "'<case>' float32 (lk_ctrl.c), '<case>_q15' Q15 (lk_q15.c); 'rst_ch6' is "
