@@ -28,7 +28,7 @@ class BoardSpec:
     name: str
     adc_bits: int
     adc_min: float          # volts at code 0
-    adc_max: float          # volts at full scale
+    adc_max: float          # the reference: volts of code 2**adc_bits (never reached)
     pwm_bits: int
     u_min: float            # actuator volts at duty 0 (or the DAC's lowest output)
     u_max: float            # actuator volts at full duty
@@ -57,8 +57,11 @@ class BoardSpec:
 
     @property
     def adc_step(self) -> float:
-        """Volts per ADC code (one LSB)."""
-        return (self.adc_max - self.adc_min) / ((1 << self.adc_bits) - 1)
+        """Volts per ADC code (one LSB): the range over 2**bits, as the converters (ATmega328P
+        datasheet 24.7: ADC = Vin * 1024 / Vref) and the firmware (``LK_ADC_LSB`` = Vref / 1024,
+        F28335 Vref / 4096) convert; the highest code, 2**bits - 1, reads one LSB below
+        ``adc_max``."""
+        return (self.adc_max - self.adc_min) / (1 << self.adc_bits)
 
     @property
     def pwm_step(self) -> float:
@@ -66,9 +69,10 @@ class BoardSpec:
         return (self.u_max - self.u_min) / ((1 << self.pwm_bits) - 1)
 
     def quantize_adc(self, v: float) -> float:
-        """Volts -> nearest ADC code (saturating) -> volts, as the firmware sees it."""
+        """Volts -> nearest ADC code (saturating at 2**bits - 1) -> code * LSB, the volts the
+        firmware computes from that code (:attr:`adc_step`)."""
         n = (1 << self.adc_bits) - 1
-        lsb = (self.adc_max - self.adc_min) / n
+        lsb = self.adc_step
         code = round((v - self.adc_min) / lsb)
         code = 0 if code < 0 else n if code > n else code
         return self.adc_min + code * lsb

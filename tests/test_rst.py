@@ -252,10 +252,11 @@ def test_simulation_matches_closed_loop_and_adc(plant):
 
 def test_adc_is_the_board_quantiser():
     b = adc_board(10, 0, 5)
-    assert [b.quantize_adc(v) for v in (0.0, 5.0, 6.0, -1.0)] == [0, 5, 5, 0]
-    np.testing.assert_allclose(b.quantize_adc_array([0.0, 5.0, 6.0, -1.0]), [0, 5, 5, 0])
-    assert b.quantize_adc(2.5) == pytest.approx(round(2.5 / (5 / 1023)) * 5 / 1023)
-    assert b.adc_step == pytest.approx(5 / 1023)
+    top = 1023 * 5 / 1024  # the highest code reads Vref - 1 LSB (Vref / 1024 per code)
+    assert [b.quantize_adc(v) for v in (0.0, 5.0, 6.0, -1.0)] == [0, top, top, 0]
+    np.testing.assert_allclose(b.quantize_adc_array([0.0, 5.0, 6.0, -1.0]), [0, top, top, 0])
+    assert b.quantize_adc(2.6) == pytest.approx(round(2.6 / (5 / 1024)) * 5 / 1024)
+    assert b.adc_step == pytest.approx(5 / 1024)
     with pytest.raises(RSTError):
         adc_board(0, 0, 5)
     # adc_bits/adc_range is the same converter as board=

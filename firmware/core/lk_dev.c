@@ -559,8 +559,10 @@ static int dispatch(lk_dev *d, char **tok, uint8_t nt)
         if (!finite_f(v))
             return err(d, F("RANGE"), F("value is not finite")), 0;
         if (c[0] == 'R') {
+            int16_t mv = lk_millivolts(v); /* once here, not in every frame */
             LK_CRIT_BEGIN();
             d->ref = v;
+            d->ref_mv = mv;
             LK_CRIT_END();
             reply2(d, F("OK REF"), 0);
         } else {
@@ -685,6 +687,7 @@ float lk_dev_step(lk_dev *d, float y)
         return u;
     }
     d->r_step = d->ref;
+    d->r_step_mv = d->ref_mv;
     d->y_step = y;
     if (d->mode == LK_OPEN) {
         u = d->uopen;
@@ -704,10 +707,16 @@ float lk_dev_step(lk_dev *d, float y)
 
 void lk_dev_post(lk_dev *d, float u_applied)
 {
+    if (d->running_step)
+        lk_dev_post_mv(d, lk_millivolts(d->y_step), lk_millivolts(u_applied));
+}
+
+void lk_dev_post_mv(lk_dev *d, int16_t y_mv, int16_t u_mv)
+{
     uint8_t f[LK_FRAME_LEN];
     if (!d->running_step)
         return;
-    lk_frame_encode(f, d->seq_step, d->r_step, d->y_step, u_applied);
+    lk_frame_encode_mv(f, d->seq_step, d->r_step_mv, y_mv, u_mv);
     /* a dropped frame or a skipped period leaves a gap in seq: the host counts it as lost */
     d->seq = (uint16_t)((d->seq_step + 1u) & 0xFFFFu);
     lk_tx_put_frame(&d->tx, f);

@@ -33,6 +33,21 @@ uint16_t lk_crc16_floats(const float *v, uint16_t n);
 int lk_line_check(const char *line, uint8_t len, uint8_t *textlen);
 int16_t lk_millivolts(float v); /* rounded, saturating to int16 */
 void lk_frame_encode(uint8_t out[LK_FRAME_LEN], uint16_t seq, float r, float y, float u);
+/* the same frame from values already in millivolts (integer only: the AVR's stream path) */
+void lk_frame_encode_mv(uint8_t out[LK_FRAME_LEN], uint16_t seq, int16_t r_mv, int16_t y_mv,
+                        int16_t u_mv);
+/* Millivolts of a converter code by one integer multiply, rounded half up (exact, no float):
+ * ADC code of a (1 << bits)-code converter referred to vref_mv: code * vref_mv / 2^bits;
+ * PWM duty of a top-count timer spanning vmax_mv: duty * vmax_mv / top, by the multiplier
+ * LK_DUTY_MV_MUL (vmax_mv * 2^17 / top, rounded), exact for top <= 255 and vmax_mv < 32768:
+ * its error, at most top * 0.5 / 2^17 mV, is below the distance 0.5 / top mV of the nearest
+ * half-way value (tests/test_core.c checks every duty of both Uno boards against the float
+ * conversion). */
+#define LK_CODE_MV(code, vref_mv, bits) \
+    ((int16_t)(((uint32_t)(code) * (uint32_t)(vref_mv) + (1ul << ((bits) - 1))) >> (bits)))
+#define LK_DUTY_MV_MUL(vmax_mv, top) \
+    ((uint32_t)(((uint64_t)(vmax_mv) * 131072u * 2u + (top)) / (2u * (top))))
+#define LK_DUTY_MV(duty, mul) ((int16_t)(((uint32_t)(duty) * (mul) + 65536ul) >> 17))
 
 typedef struct {
     uint8_t fq[LK_TXQ_FRAME];

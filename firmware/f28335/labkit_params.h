@@ -7,9 +7,9 @@
  *     N = 10
  *     Td = 0.02
  *     Ti = 0.21
+ *     Ts = 0.001
  *     aw = 1
- *     form = PID seed 001 eq. 3.19
- *     h = 0.001
+ *     form = PID seed 001 eq 3.19 (labkit.design.pid)
  * controller poles: 1, 0.6
  * closed-loop poles (float32 coefficients, clamps ignored):
  *     0.997937 (|z| 0.997937), 0.995575 (|z| 0.995575), 0.583778 (|z| 0.583778)

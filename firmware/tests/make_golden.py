@@ -44,6 +44,9 @@ SETUP = {"pid_cond": (PLANT_MOTOR, 1e-3), "pid_back": (PLANT_MOTOR, 1e-3),
          "pid_inv": (PLANT_INVERTING, 1e-3),
          "sos_leadlag": (PLANT_SEED000, 1e-3), "rst_sk": (PLANT_SEED002, 50e-6),
          "ss_motor": (PLANT_SS, 1e-3)}
+#: the target each golden header is exported for: the Uno runs 1..4000 Hz, so the 20 kHz RST
+#: of seed 002 is an F28335 header (also the 20 kHz header of the rate tests)
+TARGET = {"rst_sk": "f28335"}
 
 
 def export(ctrl, name: str, out: Path, target: str = "arduino", cli: bool = False) -> None:
@@ -51,9 +54,9 @@ def export(ctrl, name: str, out: Path, target: str = "arduino", cli: bool = Fals
     runs (labkit.export.export_design_file; with ``cli`` through the command itself)."""
     from labkit import export as lx
 
-    plant, Ts = SETUP[name]
+    plant, _ = SETUP[name]  # the period is the controller's Ts
     js = out.with_suffix(".json")
-    lx.save_design(ctrl, js, plant=plant, Ts=Ts, notes=f"firmware golden vector: {name}")
+    lx.save_design(ctrl, js, plant=plant, notes=f"firmware golden vector: {name}")
     if cli:
         subprocess.run([sys.executable, "-m", "labkit", "export", str(js), "--target", target,
                         "-o", str(out)], check=True, stdout=subprocess.DEVNULL)
@@ -109,7 +112,7 @@ def main(argv: list[str]) -> int:
     outdir.mkdir(parents=True, exist_ok=True)
     ds = designs()
     for i, (name, ctrl) in enumerate(ds.items()):
-        export(ctrl, name, outdir / f"{name}.h", cli=(i == 0))  # the CLI once, then in-process
+        export(ctrl, name, outdir / f"{name}.h", TARGET.get(name, "arduino"), cli=(i == 0))  # the CLI once, then in-process
         print(f"wrote {outdir / (name + '.h')}")
     if "--defaults" in argv:
         export(ds["pid_cond"], "pid_cond", FW / "arduino" / "labkit_fw" / "labkit_params.h")

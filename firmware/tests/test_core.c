@@ -232,6 +232,30 @@ static void test_link(void)
     CHECK((int16_t)(f[7] | (f[8] << 8)) == 32767, "u saturates");
     CHECK(f[9] == lk_crc8(f + 1, 8), "frame crc");
     CHECK(lk_millivolts(0.0015f) == 2 && lk_millivolts(-0.0015f) == -2, "mV rounding");
+    /* the AVR's integer millivolts (lk_link.h) are the float conversions of the same codes
+     * (5 V and 1.1 V ADC references, 5 V and 13 V PWM: both Uno benches), for every code */
+    {
+        uint8_t g[LK_FRAME_LEN];
+        int code, bad_adc = 0, bad_pwm = 0, ties = 0;
+        const uint32_t m5 = LK_DUTY_MV_MUL(5000u, 255u), m13 = LK_DUTY_MV_MUL(13000u, 255u);
+        for (code = 0; code < 1024; code++) {
+            bad_adc += LK_CODE_MV(code, 5000u, 10) != lk_millivolts((float)code * (5.0f / 1024.0f));
+            /* 1.1 V: the integer one is the exact rounding; the float one may differ only at
+             * exact half-millivolt values (code * 1100 / 1024 = n + 0.5) */
+            if ((code * 1100) % 1024 == 512)
+                ties++;
+            else
+                bad_adc += LK_CODE_MV(code, 1100u, 10) != lk_millivolts((float)code * (1.1f / 1024.0f));
+        }
+        for (code = 0; code < 256; code++) {
+            bad_pwm += LK_DUTY_MV(code, m5) != lk_millivolts((float)code * (5.0f / 255.0f));
+            bad_pwm += LK_DUTY_MV(code, m13) != lk_millivolts((float)code * (13.0f / 255.0f));
+        }
+        CHECK(bad_adc == 0 && ties == 4, "ADC code -> mV by one integer multiply (%d differ)", bad_adc);
+        CHECK(bad_pwm == 0, "PWM duty -> mV by one integer multiply (%d differ)", bad_pwm);
+        lk_frame_encode_mv(g, 0x1234, 1500, -250, 32767);
+        CHECK(memcmp(f, g, LK_FRAME_LEN) == 0, "integer frame == float frame");
+    }
     /* scheduler: a line queued while frames flow is sent whole, between frames */
     lk_tx_init(&t);
     lk_tx_put_frame(&t, f);

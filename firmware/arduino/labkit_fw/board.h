@@ -18,15 +18,19 @@
 
 #ifdef LK_BENCH_THERMAL
 #define LK_ADC_VREF 1.1f            /* internal reference, seed 003 */
+#define LK_ADC_VREF_MV 1100u
 #define LK_ADC_REFS ((1 << REFS1) | (1 << REFS0))
 #define LK_ADC_DESC "10,0,1.1"
 #define LK_PWM_VMAX 13.0f           /* 13 V supply through the transistor, seed 003 eq. 1 */
+#define LK_PWM_VMAX_MV 13000u
 #define LK_PWM_DESC "8,0,13"
 #else
 #define LK_ADC_VREF 5.0f            /* AVcc */
+#define LK_ADC_VREF_MV 5000u
 #define LK_ADC_REFS (1 << REFS0)
 #define LK_ADC_DESC "10,0,5"
 #define LK_PWM_VMAX 5.0f
+#define LK_PWM_VMAX_MV 5000u
 #define LK_PWM_DESC "8,0,5"
 #endif
 

@@ -7,7 +7,8 @@
  * Timing: Timer1 compare A at LK_RATE_HZ_BOARD (1 kHz; the header's LK_RATE_HZ must match:
  * the build stops otherwise) starts an ADC conversion on A0; the
  * ADC-complete interrupt runs the control step (seed 000 structure: timer -> ADC -> control ->
- * PWM), writes the PWM on D3 first, then queues the 10-byte sample frame. Interrupts are
+ * PWM), writes the PWM on D3 first, then queues the 10-byte sample frame (integer
+ * millivolts from the ADC code and the duty). Interrupts are
  * re-enabled during the step so the UART keeps streaming; a period that arrives while a step
  * is still running is counted as an overrun (STATUS? ovr=). The UART (115200, U2X) is
  * interrupt driven in both directions: a frame never waits, a reply never blocks the ISR.
@@ -92,30 +93,35 @@ ISR(TIMER1_COMPA_vect)
         ADCSRA |= (1 << ADSC);
 }
 
+/* u is within the board's range (lk_dev_step clamps it to 0..LK_PWM_VMAX, NaN never gets
+ * there: the controller's guard), so d = u * 255 / VMAX + 0.5 lies in 0.5..255.5 and the
+ * truncation is the rounded duty: no clamp here */
 static uint8_t volts_to_duty(float u)
 {
-    float d = u * ((float)LK_PWM_TOP / LK_PWM_VMAX) + 0.5f;
-    if (!(d > 0.0f))
-        return 0;
-    if (d >= (float)LK_PWM_TOP)
-        return (uint8_t)LK_PWM_TOP;
-    return (uint8_t)d;
+    return (uint8_t)(u * ((float)LK_PWM_TOP / LK_PWM_VMAX) + 0.5f);
 }
 
+/* the frame's millivolts from the converter codes, integer only (lk_link.h) */
+#define LK_DUTY_MUL LK_DUTY_MV_MUL(LK_PWM_VMAX_MV, LK_PWM_TOP)
+
+/* The marker (PB0, the cycles lk_sim reports) covers the control step proper: ADC code to
+ * volts, the controller (lk_dev_step: watchdog, seq, the controller, clamp), volts to duty
+ * and the PWM write. The frame (integer millivolts, CRC, TX queue, ~400 cycles) follows it,
+ * still inside this ISR: the output is never delayed by the stream, and an overrun (STATUS?
+ * ovr=) counts the whole ISR. */
 ISR(ADC_vect)
 {
     uint16_t raw = ADC;
-    float y, u;
+    float u;
     uint8_t duty;
     busy = 1;
     sei(); /* let the UART interrupts run during the step */
     LK_MARK_PORT |= (1 << LK_MARK_BIT);
-    y = (float)raw * LK_ADC_LSB;
-    u = lk_dev_step(&dev, y);
+    u = lk_dev_step(&dev, (float)raw * LK_ADC_LSB);
     duty = volts_to_duty(u);
     OCR2B = duty;
-    lk_dev_post(&dev, (float)duty * (LK_PWM_VMAX / (float)LK_PWM_TOP));
     LK_MARK_PORT &= (uint8_t) ~(1 << LK_MARK_BIT);
+    lk_dev_post_mv(&dev, LK_CODE_MV(raw, LK_ADC_VREF_MV, 10), LK_DUTY_MV(duty, LK_DUTY_MUL));
     cli();
     busy = 0;
 }

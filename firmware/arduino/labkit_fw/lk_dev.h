@@ -8,7 +8,9 @@
  * and calls, from the main loop, lk_dev_rx() for every received byte and lk_dev_poll();
  * from the timer ISR, lk_dev_tick() every period (and lk_dev_overrun() when it cannot start
  * the step because the previous one still runs); from the control ISR,
- * u = lk_dev_step(&dev, y), writes u to the actuator, then lk_dev_post(&dev, u_applied).
+ * u = lk_dev_step(&dev, y), writes u to the actuator, then lk_dev_post(&dev, u_applied)
+ * (or lk_dev_post_mv(&dev, y_mv, u_mv) with y and the applied u already in millivolts, by
+ * integer arithmetic from the converter codes: the AVR's stream path, no float).
  * A frame's seq is its period index since START (mod 65536), so a skipped period shows as a
  * lost frame on the host, and the watchdog counts periods, not steps.
  * Every command line carries its "*HH" checksum (CRC-8 of the text); a line without a valid
@@ -65,6 +67,7 @@ typedef struct lk_dev {
     uint8_t shadow_set[(LK_SHADOW_N + 7) / 8]; /* which slots P wrote since then */
     volatile uint8_t state, mode, fault;
     float ref, uopen;        /* written by the main loop in a critical section */
+    int16_t ref_mv;          /* ref in millivolts (the frame's r), set with ref */
     uint16_t wd_ms;
     uint32_t wd_limit;       /* ticks */
     uint32_t wd_ticks;
@@ -77,6 +80,7 @@ typedef struct lk_dev {
     volatile uint8_t msg;    /* unsolicited lines requested by the ISR */
     uint8_t running_step;    /* state was RUN at this step: post() sends a frame */
     float r_step, y_step;
+    int16_t r_step_mv;
     char line[LK_LINE_MAX + 1];
     uint8_t len, toolong;
 } lk_dev;
@@ -88,6 +92,7 @@ void lk_dev_rx(lk_dev *d, uint8_t c);  /* main loop: one received byte */
 void lk_dev_poll(lk_dev *d);           /* main loop: unsolicited lines (# FAULT ...) */
 float lk_dev_step(lk_dev *d, float y); /* control ISR: u to apply, within the board range */
 void lk_dev_post(lk_dev *d, float u_applied); /* control ISR: frame, seq */
+void lk_dev_post_mv(lk_dev *d, int16_t y_mv, int16_t u_mv); /* the same, in millivolts */
 void lk_dev_tick(lk_dev *d);           /* timer ISR: one control period began */
 void lk_dev_overrun(lk_dev *d);        /* timer ISR: that period's step was skipped */
 

@@ -117,15 +117,24 @@ static void put16(uint8_t *p, int16_t v)
     p[1] = (uint8_t)(u >> 8);
 }
 
-void lk_frame_encode(uint8_t out[LK_FRAME_LEN], uint16_t seq, float r, float y, float u)
+void lk_frame_encode_mv(uint8_t out[LK_FRAME_LEN], uint16_t seq, int16_t r_mv, int16_t y_mv,
+                        int16_t u_mv)
 {
+    uint8_t crc = 0, i;
     out[0] = LK_FRAME_SYNC;
     out[1] = (uint8_t)(seq & 0xFFu);
     out[2] = (uint8_t)((seq >> 8) & 0xFFu);
-    put16(out + 3, lk_millivolts(r));
-    put16(out + 5, lk_millivolts(y));
-    put16(out + 7, lk_millivolts(u));
-    out[9] = lk_crc8(out + 1, 8);
+    put16(out + 3, r_mv);
+    put16(out + 5, y_mv);
+    put16(out + 7, u_mv);
+    for (i = 1; i < 9; i++) /* lk_crc8 of bytes 1..8, inline */
+        crc = (uint8_t)LK_RD8(&crc8_table[(crc ^ out[i]) & 0xFFu]);
+    out[9] = crc;
+}
+
+void lk_frame_encode(uint8_t out[LK_FRAME_LEN], uint16_t seq, float r, float y, float u)
+{
+    lk_frame_encode_mv(out, seq, lk_millivolts(r), lk_millivolts(y), lk_millivolts(u));
 }
 
 void lk_tx_init(lk_tx *t)
