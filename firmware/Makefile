@@ -39,8 +39,10 @@ AVRCC    := avr-gcc
 AVRCXX   := avr-g++
 MCU      := atmega328p
 F_CPU    := 16000000UL
+# AVRDEFS: extra build-time settings of the sketch, e.g. -DLK_BAUD=500000 -DLK_RATE_HZ_BOARD=2000
+AVRDEFS  ?=
 AVRFLAGS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -Os -Wall -Wextra -ffunction-sections -fdata-sections \
-            -ffp-contract=off -DDECIMAL_DIG=__DECIMAL_DIG__
+            -ffp-contract=off -DDECIMAL_DIG=__DECIMAL_DIG__ $(AVRDEFS)
 AVRLD    := -mmcu=$(MCU) -Wl,--gc-sections
 SKETCH   := arduino/labkit_fw
 SKETCH_CORE := $(addprefix $(SKETCH)/,$(notdir $(CORE_SRC) $(CORE_HDR)))
@@ -54,7 +56,7 @@ SIMLIBS   := $(shell pkg-config --libs simavr 2>/dev/null || echo -lsimavr) -lel
 
 GOLDEN_H  := $(sort $(wildcard tests/golden/*.h))
 
-.PHONY: all host arduino arduino-core f28335 sim test sync golden size flash clean
+.PHONY: all host arduino arduino-core f28335 sim fast test sync golden size flash clean
 
 PORT ?= /dev/ttyACM0
 
@@ -146,6 +148,13 @@ $(B)/avr-core/labkit_fw.elf: $(B)/avr-core/labkit_fw.ino.cpp $(SKETCH_CORE) $(SK
 
 arduino-core: $(B)/avr-core/labkit_fw.elf
 
+# the fast link: the sketch at 2 kHz and 500000 baud (exact at 16 MHz, UBRR 3) with the PI
+# exported for 2 kHz (sim/pid_2khz.h, written by make golden), into $(B)/fast2k; lk_sim's
+# stream mode checks that a 10 s stream at 2 kHz loses no frame
+FAST_B := $(B)/fast2k
+fast:
+	@$(MAKE) -s arduino PARAMS=sim/pid_2khz.h B=$(FAST_B) AVRDEFS="-DLK_RATE_HZ_BOARD=2000 -DLK_BAUD=500000ul"
+
 flash: $(B)/avr/labkit_fw.hex
 	avrdude -p atmega328p -c arduino -P $(PORT) -b 115200 -D -U flash:w:$<:i
 
@@ -179,7 +188,7 @@ sim: $(B)/sim/lk_sim
 golden:
 	$(PYTHON) tests/make_golden.py tests/golden --defaults
 
-test: all
+test: all fast
 	@sh tests/run_tests.sh $(B) "$(PYTHON)"
 
 clean:

@@ -26,6 +26,9 @@ typedef uint_least8_t uint8_t;
 /* TX queues (sizes must be powers of two <= 256: indices are uint8_t) */
 #define LK_TXQ_FRAME 128u
 #define LK_TXQ_LINE 128u
+/* the reply being composed (one static buffer): the longest reply, STATUS? with every field
+ * at its widest, is 101 bytes with "*HH\n" (16 bytes less than a ring-sized buffer: stack) */
+#define LK_REPLY_MAX 112u
 
 /* String literals of the replies live in flash on the AVR (its RAM is 2 KB). */
 #if defined(__AVR__)

@@ -15,7 +15,7 @@ static const char *const fault_names[] = {"NONE", "WATCHDOG", "NAN"};
 
 /* ---- small formatting helpers (no printf: it costs kilobytes of flash on the AVR) ---- */
 typedef struct {
-    char b[LK_TXQ_LINE];
+    char b[LK_REPLY_MAX];
     uint8_t n;
 } lk_out;
 
@@ -461,6 +461,8 @@ static void cmd_ver(lk_dev *d)
     out_s(o, d->board->adc);
     out_p(o, F(" pwm="));
     out_s(o, d->board->pwm);
+    out_p(o, F(" baud="));
+    out_u(o, d->board->baud);
     send(d, o);
 }
 

@@ -40,6 +40,7 @@ typedef struct {
     const char *pwm;
     float umin, umax;   /* actuator range [V] */
     float usafe;        /* safe output [V] */
+    uint32_t baud;      /* UART baud rate, as VER? states it (baud=) */
 } lk_board;
 
 typedef struct {

@@ -40,7 +40,7 @@
 lk_dev lk_f28_dev;
 
 static const lk_board f28_board = {"f28335", LK_RATE_HZ, LK_F28_ADC_DESC, LK_F28_PWM_DESC,
-                                   0.0f, LK_F28_PWM_VMAX, 0.0f};
+                                   0.0f, LK_F28_PWM_VMAX, 0.0f, LK_F28_BAUD};
 static const lk_defaults f28_defaults = {LK_CTRL_TYPE, LK_PARAMS, LK_PARAMS_N, LK_GOLDEN_R,
                                          LK_GOLDEN_Y, LK_GOLDEN_U, LK_GOLDEN_N, 0};
 static float r_prev;

@@ -14,7 +14,12 @@
  *                            10-byte frames with a 16-bit seq);
  *                            prints "METRIC name value unit" lines and "N passed, M failed"
  *
- * Options: --plant FILE (text: "dt <s> n <n> A <n*n> B <n> C <n> D <1>", default the first
+ *   lk_sim ELF stream [opts] the fast link: boot, VER? (its rate= and baud= must be --rate and
+ *                            --baud), the header's controller STARTed, --stream-seconds of
+ *                            stream; prints "METRIC stream_loss_frames_<N>khz ..."
+ *
+ * Options: --rate HZ and --baud B (what the ELF was built for: default 1000 and 115200),
+ * --plant FILE (text: "dt <s> n <n> A <n*n> B <n> C <n> D <1>", default the first
  * order 1.2592/(0.21 s + 1) of seed 001 at dt = 50 us), --speed X (pty mode, default 1),
  * --stack-end HEX (address of _end, for the stack margin), --stream-seconds S (test mode).
  */
@@ -46,7 +51,7 @@
 #define F_CPU 16000000u
 #define OCR2B_ADDR 0xB4u
 #define RAMEND_ADDR 0x8FFu
-#define BYTE_CYCLES 1360u /* 10 bits at 117647 baud (UBRR 16, U2X) */
+#define BYTE_CYCLES 1360u /* host -> AVR pacing: 10 bits at 117647 baud (UBRR 16, U2X) */
 #define MAXN 8
 
 /* ---------------------------------------------------------------- plant */
@@ -121,6 +126,8 @@ static size_t inq_head, inq_tail;
 static uint8_t outq[1 << 20];
 static size_t outq_head, outq_tail;
 static int mode_pty;
+static double g_rate = 1000.0; /* what the ELF was built for (--rate, --baud) */
+static long g_baud = 115200;
 
 /* stream parser (test mode) */
 static struct {
@@ -610,8 +617,8 @@ static int run_test(double stream_s, long stack_end)
     l = wait_line("# labkit-fw", 0.1);
     check(strcmp(l, "# labkit-fw 2.0.0 proto=2 boot") == 0, "boot banner [%s]", l);
     l = cmd("VER?");
-    check(strcmp(l, "OK VER fw=2.0.0 proto=2 target=avr rate=1000 adc=10,0,5 pwm=8,0,5") == 0,
-          "handshake [%s]", l);
+    check(strcmp(l, "OK VER fw=2.0.0 proto=2 target=avr rate=1000 adc=10,0,5 pwm=8,0,5 "
+                    "baud=115200") == 0, "handshake [%s]", l);
     l = cmd("SELFTEST");
     check(strncmp(l, "OK SELFTEST pass", 16) == 0,
           "SELFTEST replays the header's golden vector on the AVR float library [%s]", l);
@@ -706,7 +713,7 @@ static int run_test(double stream_s, long stack_end)
           frames, sp.lost, sp.corrupt, sp.badlines);
     check(fabs(y_end - ref) < 0.02, "closed loop settles: y = %.3f V for r = %.3f V", y_end, ref);
     metric("stream_loss_frames", (double)sp.lost, "frames");
-    metric("stream_link_utilisation", (double)((uint64_t)sp.bytes - bytes0) * 10.0 / 115200.0 /
+    metric("stream_link_utilisation", (double)((uint64_t)sp.bytes - bytes0) * 10.0 / (double)g_baud /
                                           stream_s, "fraction");
     lines_tail = lines_head;
     send_cmd("STATUS?");
@@ -754,6 +761,54 @@ static int run_test(double stream_s, long stack_end)
     return nfail != 0;
 }
 
+/* The fast link: the header's controller (committed at boot) streamed at --rate over --baud */
+static int run_stream(double stream_s)
+{
+    char want[96], name[64];
+    const char *l;
+    double t_end;
+    long f0, frames;
+    uint64_t bytes0;
+    l = wait_line("# labkit-fw", 0.1);
+    check(strcmp(l, "# labkit-fw 2.0.0 proto=2 boot") == 0, "boot banner [%s]", l);
+    l = cmd("VER?");
+    snprintf(want, sizeof want, " rate=%.0f adc=10,0,5 pwm=8,0,5 baud=%ld", g_rate, g_baud);
+    check(strstr(l, want) != NULL, "handshake states the link [%s]", l);
+    cmd("STOP");
+    cmd("WD 1000");
+    cmd("REF 1");
+    memset(&sp, 0, sizeof sp);
+    lines_tail = lines_head;
+    l = cmd("START");
+    check(strcmp(l, "OK START") == 0, "START the header's controller [%s]", l);
+    t_end = now_s() + stream_s;
+    f0 = sp.frames;
+    bytes0 = (uint64_t)sp.bytes;
+    while (now_s() < t_end) {
+        if (!run_until(now_s() + 0.2))
+            break;
+        send_cmd("PING");
+    }
+    frames = sp.frames - f0;
+    check(sp.lost == 0 && sp.corrupt == 0 && sp.badlines == 0 &&
+              frames >= (long)(stream_s * g_rate) - 2,
+          "stream %.0f s at %.0f Hz, %ld baud: %ld frames, %ld lost, %ld corrupt, %ld bad lines",
+          stream_s, g_rate, g_baud, frames, sp.lost, sp.corrupt, sp.badlines);
+    check(fabs(sp.y - 1.0) < 0.02, "closed loop settles: y = %.3f V for r = 1 V", sp.y);
+    lines_tail = lines_head;
+    send_cmd("STATUS?");
+    l = wait_line("OK STATUS", 0.1);
+    check(strstr(l, "state=RUN") && strstr(l, "ovr=0"), "no overrun [%s]", l);
+    snprintf(name, sizeof name, "stream_loss_frames_%.0fkhz", g_rate / 1000.0);
+    metric(name, (double)sp.lost, "frames");
+    snprintf(name, sizeof name, "stream_link_utilisation_%.0fkhz", g_rate / 1000.0);
+    metric(name, (double)((uint64_t)sp.bytes - bytes0) * 10.0 / (double)g_baud / stream_s,
+           "fraction");
+    cmd("STOP");
+    printf("%d passed, %d failed\n", npass, nfail);
+    return nfail != 0;
+}
+
 int main(int argc, char **argv)
 {
     const char *elf, *mode;
@@ -761,8 +816,8 @@ int main(int argc, char **argv)
     long stack_end = 0;
     int i;
     if (argc < 3) {
-        fprintf(stderr, "usage: lk_sim ELF pty|test [--plant FILE] [--speed X] "
-                        "[--stack-end HEX] [--stream-seconds S]\n");
+        fprintf(stderr, "usage: lk_sim ELF pty|test|stream [--plant FILE] [--speed X] "
+                        "[--stack-end HEX] [--stream-seconds S] [--rate HZ] [--baud B]\n");
         return 2;
     }
     elf = argv[1];
@@ -776,6 +831,10 @@ int main(int argc, char **argv)
             speed = atof(argv[++i]);
         } else if (!strcmp(argv[i], "--stack-end") && i + 1 < argc) {
             stack_end = strtol(argv[++i], NULL, 16);
+        } else if (!strcmp(argv[i], "--rate") && i + 1 < argc) {
+            g_rate = atof(argv[++i]);
+        } else if (!strcmp(argv[i], "--baud") && i + 1 < argc) {
+            g_baud = atol(argv[++i]);
         } else if (!strcmp(argv[i], "--stream-seconds") && i + 1 < argc) {
             stream_s = atof(argv[++i]);
         } else {
@@ -791,8 +850,14 @@ int main(int argc, char **argv)
         return 2;
     if (!strcmp(mode, "pty"))
         return run_pty(speed);
+    if (!(g_rate > 0) || g_baud <= 0) {
+        fprintf(stderr, "lk_sim: --rate and --baud must be > 0\n");
+        return 2;
+    }
     if (!strcmp(mode, "test"))
         return run_test(stream_s, stack_end);
-    fprintf(stderr, "lk_sim: unknown mode %s (pty or test)\n", mode);
+    if (!strcmp(mode, "stream"))
+        return run_stream(stream_s);
+    fprintf(stderr, "lk_sim: unknown mode %s (pty, test or stream)\n", mode);
     return 2;
 }

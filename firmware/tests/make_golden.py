@@ -103,6 +103,15 @@ def designs():
     return out
 
 
+def pid_2khz():
+    """The PI + D of pid_cond designed for 2 kHz (h = 0.5 ms): the header of the 2 kHz,
+    500000 baud build the simavr stream test runs (make -C firmware fast)."""
+    from labkit.design import pid_controller
+
+    return pid_controller(Kp=0.3335, Ti=0.21, Td=0.02, N=10, Ts=5e-4, umin=0.0, umax=5.0,
+                          aw="conditional")
+
+
 def main(argv: list[str]) -> int:
     args = [a for a in argv[1:] if not a.startswith("--")]
     if len(args) != 1:
@@ -117,6 +126,7 @@ def main(argv: list[str]) -> int:
     if "--defaults" in argv:
         export(ds["pid_cond"], "pid_cond", FW / "arduino" / "labkit_fw" / "labkit_params.h")
         export(ds["pid_cond"], "pid_cond", FW / "f28335" / "labkit_params.h", "f28335")
+        export(pid_2khz(), "pid_cond", FW / "sim" / "pid_2khz.h")
     return 0
 
 

@@ -86,5 +86,8 @@ tally simavr "$(timeout 240 "$B/sim/lk_sim" "$B/avr/labkit_fw.elf" test --stack-
 # 7. the same sketch linked with Debian's arduino-core-avr (as the Arduino IDE builds it)
 tally simavr-arduino-core "$(timeout 240 "$B/sim/lk_sim" "$B/avr-core/labkit_fw.elf" test --stream-seconds 3 2>&1)"
 
+# 8. the fast link: the 2 kHz, 500000 baud build streams 10 s without losing a frame
+tally simavr-2khz "$(timeout 240 "$B/sim/lk_sim" "$B/fast2k/avr/labkit_fw.elf" stream --rate 2000 --baud 500000 --stream-seconds 10 2>&1)"
+
 echo "$total_p passed, $total_f failed"
 [ "$total_f" = 0 ]

@@ -355,7 +355,7 @@ static float tstep(float y)
     return lk_dev_step(&dev, y);
 }
 
-static const lk_board host_board = {"host", 1000, "10,0,5", "8,0,5", 0.0f, 5.0f, 0.0f};
+static const lk_board host_board = {"host", 1000, "10,0,5", "8,0,5", 0.0f, 5.0f, 0.0f, 115200ul};
 
 static unsigned seq16(const char *f)
 {
@@ -396,9 +396,9 @@ static void test_device(void)
     lk_dev_boot(&dev);
     outbuf[outn] = 0;
     CHECK_STR(outbuf, with_crc("# labkit-fw 2.0.0 proto=2 boot\n"));
-    CHECK_STR(cmd("VER?\n"), "OK VER fw=2.0.0 proto=2 target=host rate=1000 adc=10,0,5 pwm=8,0,5");
+    CHECK_STR(cmd("VER?\n"), "OK VER fw=2.0.0 proto=2 target=host rate=1000 adc=10,0,5 pwm=8,0,5 baud=115200");
     /* a bare VER? (no checksum) is the one line answered without one: read-only */
-    CHECK_STR(raw("VER?\n", 5), "OK VER fw=2.0.0 proto=2 target=host rate=1000 adc=10,0,5 pwm=8,0,5");
+    CHECK_STR(raw("VER?\n", 5), "OK VER fw=2.0.0 proto=2 target=host rate=1000 adc=10,0,5 pwm=8,0,5 baud=115200");
     snprintf(want, sizeof want,
              "OK STATUS state=IDLE mode=PID fault=NONE wd=1000 seq=0 ovr=0 coef=PID n=8 crc=%04X",
              (unsigned)lk_crc16_floats(pid, 8));

@@ -33,7 +33,7 @@ static void gkick(void *arg)
 
 int test_golden(void)
 {
-    static const lk_board board = {"host", 1000, "10,0,5", "8,0,5", 0.0f, 5.0f, 0.0f};
+    static const lk_board board = {"host", 1000, "10,0,5", "8,0,5", 0.0f, 5.0f, 0.0f, 115200ul};
     size_t i;
     int samples = 0;
     for (i = 0; table[i].d; i++) {

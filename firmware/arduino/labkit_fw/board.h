@@ -46,8 +46,16 @@
 #define LK_MARK_PORT PORTB
 #define LK_MARK_BIT 0
 
+/* UART baud rate, build-time (-DLK_BAUD=500000, or make ... BAUD=500000): 115200 (the
+ * default, UBRR 16 -> 117647 baud, +2.1 %), or 250000 / 500000, exact at 16 MHz (UBRR 7 / 3,
+ * U2X) and needed by a 2 kHz stream (20000 bytes/s of frames). VER? states it (baud=). */
+#ifndef LK_BAUD
 #define LK_BAUD 115200ul
-#define LK_UBRR ((F_CPU / (8ul * LK_BAUD)) - 1ul) /* U2X: 16 -> 117647 baud (+2.1 %) */
+#endif
+#if LK_BAUD != 115200ul && LK_BAUD != 250000ul && LK_BAUD != 500000ul
+#error "LK_BAUD: the Uno's link runs 115200, 250000 or 500000 baud (the last two exact at 16 MHz)"
+#endif
+#define LK_UBRR ((F_CPU / (8ul * LK_BAUD)) - 1ul) /* U2X */
 /* Timer1 in CTC mode: prescaler 8 (0.5 us ticks) from 31 Hz up, 256 (16 us ticks) below, so
  * seed 003's thermal loop runs at 1 Hz (62500 ticks) */
 #if LK_RATE_HZ_BOARD >= 31

@@ -10,7 +10,7 @@
  * PWM), writes the PWM on D3 first, then queues the 10-byte sample frame (integer
  * millivolts from the ADC code and the duty). Interrupts are
  * re-enabled during the step so the UART keeps streaming; a period that arrives while a step
- * is still running is counted as an overrun (STATUS? ovr=). The UART (115200, U2X) is
+ * is still running is counted as an overrun (STATUS? ovr=). The UART (LK_BAUD, U2X) is
  * interrupt driven in both directions: a frame never waits, a reply never blocks the ISR.
  * Protocol and controllers: firmware/PROTOCOL.md.
  */
@@ -47,7 +47,7 @@
 static float read_flash(const float *p) { return pgm_read_float(p); }
 
 static const lk_board board = {LK_TARGET_NAME, LK_RATE_HZ_BOARD, LK_ADC_DESC, LK_PWM_DESC,
-                               0.0f, LK_PWM_VMAX, LK_USAFE};
+                               0.0f, LK_PWM_VMAX, LK_USAFE, LK_BAUD};
 static const lk_defaults defaults = {LK_CTRL_TYPE, LK_PARAMS, LK_PARAMS_N, LK_GOLDEN_R,
                                      LK_GOLDEN_Y, LK_GOLDEN_U, LK_GOLDEN_N, read_flash};
 static lk_dev dev;
@@ -139,7 +139,7 @@ static void hw_init(void)
     ADMUX = (uint8_t)(LK_ADC_REFS | LK_ADC_CHANNEL);
     ADCSRA = (1 << ADEN) | (1 << ADIE) | (1 << ADPS2) | (1 << ADPS1) | (1 << ADPS0);
     DIDR0 = (1 << LK_ADC_CHANNEL);
-    /* UART 115200 8N1, double speed */
+    /* UART LK_BAUD (board.h) 8N1, double speed */
     UCSR0A = (1 << U2X0); /* U2X and the frame format before the baud rate register */
     UCSR0C = (1 << UCSZ01) | (1 << UCSZ00);
     UBRR0H = (uint8_t)(LK_UBRR >> 8);

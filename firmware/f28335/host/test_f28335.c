@@ -153,7 +153,7 @@ int main(void)
     lk_dev_boot(&lk_f28_dev);
     drain_tx();
     parse_tx();
-    snprintf(want, sizeof want, "OK VER fw=2.0.0 proto=2 target=f28335 rate=%lu adc=12,0,3 pwm=14,0,3.3",
+    snprintf(want, sizeof want, "OK VER fw=2.0.0 proto=2 target=f28335 rate=%lu adc=12,0,3 pwm=14,0,3.3 baud=115200",
              (unsigned long)(150000000ul / (LK_TEST_EXPECT_PRD + 1ul)));
     l = cmd("VER?\n");
     CHECK(strcmp(l, want) == 0, "VER [%s]", l);
@@ -192,7 +192,7 @@ int main(void)
     parse_tx();
     CHECK(strcmp(last_line, "# labkit-fw 2.0.0 proto=2 boot") == 0, "banner [%s]", last_line);
     l = cmd("VER?\n");
-    CHECK(strcmp(l, "OK VER fw=2.0.0 proto=2 target=f28335 rate=1000 adc=12,0,3 pwm=14,0,3.3") == 0,
+    CHECK(strcmp(l, "OK VER fw=2.0.0 proto=2 target=f28335 rate=1000 adc=12,0,3 pwm=14,0,3.3 baud=115200") == 0,
           "VER [%s]", l);
     l = cmd("SELFTEST\n");
     CHECK(strcmp(l, "OK SELFTEST pass n=32") == 0, "SELFTEST of the f28335 header [%s]", l);
