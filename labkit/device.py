@@ -278,7 +278,7 @@ class VirtualFirmware:
         b = self.board
         return (f"OK VER fw={FW_VERSION} proto={PROTOCOL_VERSION} target={self.target} "
                 f"rate={self.rate:g} adc={b.adc_bits},{b.adc_min:g},{b.adc_max:g} "
-                f"pwm={b.pwm_bits},{b.u_min:g},{b.u_max:g}")
+                f"pwm={b.pwm_bits},{b.u_min:g},{b.u_max:g} baud={BAUD}")
 
     def _c_status(self, args):
         self._nargs(args, 0, "STATUS?")

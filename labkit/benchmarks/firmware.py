@@ -10,7 +10,19 @@ simulated time, then each controller type for 0.2 s with the cycle marker on PB0
   the compile-time maxima, ``avr_cycles_rst8_max`` and ``avr_cycles_ss4_max``);
 - ``stream_loss_frames``: frames lost in the 10 s stream (sequence gaps + CRC failures);
 - ``stream_link_utilisation``: bytes sent x 10 bits / (115200 baud x 10 s);
-- ``avr_stack_margin``: RAM bytes the stack never reached (painted at boot).
+- ``avr_stack_margin``: RAM bytes the stack never reached (painted at boot);
+- ``avr_overruns_ss4_max``: 1 kHz periods the n = 4 observer overran (0 expected);
+- ``stream_loss_frames_2khz``: frames lost in a 10 s stream of the 2 kHz, 500000 baud build
+  (``make -C firmware fast``, ``lk_sim ... stream``);
+- ``avr_cycles_pid_q15``, ``avr_cycles_sos2_q15``, ``avr_cycles_rst8_q15_max``,
+  ``avr_cycles_ss4_q15_max`` (and the other Q15 and float-controller-alone figures of
+  :func:`labkit.fixedpoint.bench_metrics`): one Q15 step of lk_q15.c on the ATmega328P in
+  simavr, its golden vectors bit-exact with labkit.fixedpoint.
+
+What the marker covers (``avr_cycles_*``): ADC code to volts, ``lk_dev_step`` (watchdog,
+seq, the controller, clamp), volts to PWM duty and the OCR2B write. The frame (integer
+millivolts, CRC-8, TX queue) follows in the same ISR after the marker drops; the overrun
+counts see the whole ISR.
 """
 
 from __future__ import annotations
@@ -20,6 +32,7 @@ import subprocess
 from pathlib import Path
 
 from labkit import LabkitError
+from labkit.fixedpoint import bench_metrics
 
 FIRMWARE = Path(__file__).resolve().parent.parent.parent / "firmware"
 UNITS_DETAIL = {
@@ -32,12 +45,17 @@ UNITS_DETAIL = {
     "stream_loss_frames": "1 kHz loop streamed for 10 s of simulated time",
     "stream_link_utilisation": "share of the 115200 baud link used by frames and replies",
     "avr_stack_margin": "RAM never reached by the stack",
+    "avr_overruns_ss4_max": "1 kHz periods overrun by the n = 4 observer in float (the ADC "
+                            "conversion and UART interrupts nest in the step)",
 }
-#: Reported by lk_sim only when they occur (not required).
-OPTIONAL_DETAIL = {
-    "avr_overruns_ss4_max": "1 kHz periods overrun by the n = 4 observer (the ADC conversion "
-                            "and UART interrupts nest in the step; see firmware/README.md)",
+STREAM_DETAIL = {
+    "stream_loss_frames_2khz": "2 kHz loop at 500000 baud streamed for 10 s of simulated time",
+    "stream_link_utilisation_2khz": "share of the 500000 baud link used at 2 kHz",
 }
+#: the Q15 figures the bench must report (labkit.fixedpoint.bench_metrics)
+Q15_REQUIRED = ("avr_cycles_pid_q15", "avr_cycles_sos2_q15", "avr_cycles_rst8_q15_max",
+                "avr_cycles_ss4_q15_max")
+OPTIONAL_DETAIL: dict[str, str] = {}
 
 
 def measure(stream_seconds: float = 10.0) -> dict[str, tuple[float, str]]:
@@ -63,10 +81,42 @@ def measure(stream_seconds: float = 10.0) -> dict[str, tuple[float, str]]:
     if missing:
         raise LabkitError(f"lk_sim did not report {', '.join(missing)}:\n{proc.stdout[-2000:]}"
                           f"{proc.stderr[-1000:]}")
+    out.update(measure_fast(stream_seconds))
+    return out
+
+
+def measure_fast(stream_seconds: float = 10.0) -> dict[str, tuple[float, str]]:
+    """The 2 kHz, 500000 baud build (``make -C firmware fast``) streamed by ``lk_sim ...
+    stream``; ``{name: (value, unit)}``."""
+    build = subprocess.run(["make", "-s", "-C", str(FIRMWARE), "fast", "sim"],
+                           capture_output=True, text=True)
+    if build.returncode != 0:
+        raise LabkitError("make -C firmware fast sim failed:\n" + build.stderr[-2000:])
+    b = FIRMWARE / "build"
+    proc = subprocess.run(["timeout", "300", str(b / "sim" / "lk_sim"),
+                           str(b / "fast2k" / "avr" / "labkit_fw.elf"), "stream", "--rate",
+                           "2000", "--baud", "500000", "--stream-seconds", str(stream_seconds)],
+                          capture_output=True, text=True)
+    out = {}
+    for line in proc.stdout.splitlines():
+        parts = line.split()
+        if len(parts) == 4 and parts[0] == "METRIC":
+            out[parts[1]] = (float(parts[2]), parts[3])
+    missing = [k for k in STREAM_DETAIL if k not in out]
+    if missing:
+        raise LabkitError(f"lk_sim stream did not report {', '.join(missing)}:\n"
+                          f"{proc.stdout[-2000:]}{proc.stderr[-1000:]}")
     return out
 
 
 def run():
     for name, (value, unit) in measure().items():
         yield {"name": name, "value": value, "unit": unit,
-               "detail": UNITS_DETAIL.get(name) or OPTIONAL_DETAIL.get(name, "")}
+               "detail": UNITS_DETAIL.get(name) or STREAM_DETAIL.get(name)
+               or OPTIONAL_DETAIL.get(name, "")}
+    rows = bench_metrics()
+    missing = [k for k in Q15_REQUIRED if k not in {r["name"] for r in rows}]
+    if missing:
+        raise LabkitError(f"the Q15 bench (labkit.fixedpoint.avr_bench) did not report "
+                          f"{', '.join(missing)}")
+    yield from rows

@@ -23,13 +23,25 @@ def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--target", choices=list(TARGET_RATES), required=True,
                    help=f"board to export for; the design's Ts must be one it runs ({rates})")
     p.add_argument("-o", "--output", default="labkit_params.h", help="header to write")
+    p.add_argument("--fixed-point", action="store_true",
+                   help="write the Q15 fixed-point header (firmware/core/lk_q15.h, arduino "
+                        "only) instead of the float one; refused, with the reason, when the "
+                        "quantised coefficients move a closed-loop pole too far (needs the "
+                        "design's plant)")
     p.add_argument("--no-plant-check", action="store_true",
                    help="export even though DESIGN.json has no plant (the closed loop is "
                         "then not checked)")
 
 
 def run(args) -> int:
-    from labkit.export import export_design_file, load_design
+    from labkit.export import export_design_file, export_fixed_design_file, load_design
+
+    if args.fixed_point:
+        path = export_fixed_design_file(args.design, args.target, args.output)
+        c, d = load_design(args.design)
+        print(f"wrote {path} (Q15 {c.TYPE} controller, target {args.target}, Ts {d['Ts']:g} s, "
+              "quantisation checked against the closed loop)")
+        return 0
 
     path = export_design_file(args.design, args.target, args.output,
                               plant_check=not args.no_plant_check)
