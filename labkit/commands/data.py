@@ -59,9 +59,9 @@ def generate_samples(outdir, seed: int) -> list:
     wd = specs.damped_frequency(SAMPLE_ZETA, SAMPLE_WN)
     p = np.exp(SAMPLE_TS * complex(-SAMPLE_ZETA * SAMPLE_WN, wd))
     d = leadlag_cancel(ct.c2d(G, SAMPLE_TS, "zoh"), p)
-    sos = SOS.from_tf(d.C, umin=F28335.u_min, umax=F28335.u_max)
+    sos = SOS.from_tf(d.C, umin=F28335.u_min, umax=F28335.u_max, Ts=SAMPLE_TS)
     design = export.save_design(
-        sos, folder / "DESIGN.json", plant=G, Ts=SAMPLE_TS,
+        sos, folder / "DESIGN.json", plant=G,
         notes=f"seed 000 chapter 4: lead-lag by cancellation (eqs 16-20), pole {p:.6f}, "
               f"K = {d.K:.6f}, beta = {d.beta:.7f}; written by 'python -m labkit data "
               f"regenerate --only samples'")
