@@ -31,8 +31,8 @@ endif
 PYTHON   ?= python3
 CC       ?= gcc
 HOSTCFLAGS := -std=c99 -Wall -Wextra -Werror -ffp-contract=off -O2 -g
-CORE_SRC := core/lk_ctrl.c core/lk_link.c core/lk_dev.c
-CORE_HDR := core/lk_config.h core/lk_ctrl.h core/lk_link.h core/lk_dev.h
+CORE_SRC := core/lk_ctrl.c core/lk_link.c core/lk_dev.c core/lk_q15.c
+CORE_HDR := core/lk_config.h core/lk_ctrl.h core/lk_link.h core/lk_dev.h core/lk_q15.h
 
 # ---------------------------------------------------------------- AVR
 AVRCC    := avr-gcc
@@ -152,8 +152,11 @@ arduino-core: $(B)/avr-core/labkit_fw.elf
 # exported for 2 kHz (sim/pid_2khz.h, written by make golden), into $(B)/fast2k; lk_sim's
 # stream mode checks that a 10 s stream at 2 kHz loses no frame
 FAST_B := $(B)/fast2k
+# and the same PI as a Q15 header (export --fixed-point: sim/pid_q15_2khz.h), into $(B)/q15-2k
+Q15_B := $(B)/q15-2k
 fast:
 	@$(MAKE) -s arduino PARAMS=sim/pid_2khz.h B=$(FAST_B) AVRDEFS="-DLK_RATE_HZ_BOARD=2000 -DLK_BAUD=500000ul"
+	@$(MAKE) -s arduino PARAMS=sim/pid_q15_2khz.h B=$(Q15_B) AVRDEFS="-DLK_RATE_HZ_BOARD=2000 -DLK_BAUD=500000ul"
 
 flash: $(B)/avr/labkit_fw.hex
 	avrdude -p atmega328p -c arduino -P $(PORT) -b 115200 -D -U flash:w:$<:i

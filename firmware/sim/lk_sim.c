@@ -16,7 +16,8 @@
  *
  *   lk_sim ELF stream [opts] the fast link: boot, VER? (its rate= and baud= must be --rate and
  *                            --baud), the header's controller STARTed, --stream-seconds of
- *                            stream; prints "METRIC stream_loss_frames_<N>khz ..."
+ *                            stream; prints "METRIC stream_loss_frames_<N>khz[_TAG] ..." and
+ *                            the marked step's cycles (--tag TAG: a suffix of the names)
  *
  * Options: --rate HZ and --baud B (what the ELF was built for: default 1000 and 115200),
  * --plant FILE (text: "dt <s> n <n> A <n*n> B <n> C <n> D <1>", default the first
@@ -128,6 +129,7 @@ static size_t outq_head, outq_tail;
 static int mode_pty;
 static double g_rate = 1000.0; /* what the ELF was built for (--rate, --baud) */
 static long g_baud = 115200;
+static const char *g_tag = ""; /* --tag: suffix of the stream mode's metric names */
 
 /* stream parser (test mode) */
 static struct {
@@ -779,6 +781,7 @@ static int run_stream(double stream_s)
     cmd("REF 1");
     memset(&sp, 0, sizeof sp);
     lines_tail = lines_head;
+    memset(&mk, 0, sizeof mk);
     l = cmd("START");
     check(strcmp(l, "OK START") == 0, "START the header's controller [%s]", l);
     t_end = now_s() + stream_s;
@@ -799,9 +802,12 @@ static int run_stream(double stream_s)
     send_cmd("STATUS?");
     l = wait_line("OK STATUS", 0.1);
     check(strstr(l, "state=RUN") && strstr(l, "ovr=0"), "no overrun [%s]", l);
-    snprintf(name, sizeof name, "stream_loss_frames_%.0fkhz", g_rate / 1000.0);
+    snprintf(name, sizeof name, "stream_loss_frames_%.0fkhz%s", g_rate / 1000.0, g_tag);
     metric(name, (double)sp.lost, "frames");
-    snprintf(name, sizeof name, "stream_link_utilisation_%.0fkhz", g_rate / 1000.0);
+    /* the marked step of the header's controller (ADC code to PWM write) during the stream */
+    snprintf(name, sizeof name, "avr_marked_cycles_%.0fkhz%s", g_rate / 1000.0, g_tag);
+    metric(name, (double)mk.max, "cycles");
+    snprintf(name, sizeof name, "stream_link_utilisation_%.0fkhz%s", g_rate / 1000.0, g_tag);
     metric(name, (double)((uint64_t)sp.bytes - bytes0) * 10.0 / (double)g_baud / stream_s,
            "fraction");
     cmd("STOP");
@@ -831,6 +837,10 @@ int main(int argc, char **argv)
             speed = atof(argv[++i]);
         } else if (!strcmp(argv[i], "--stack-end") && i + 1 < argc) {
             stack_end = strtol(argv[++i], NULL, 16);
+        } else if (!strcmp(argv[i], "--tag") && i + 1 < argc) {
+            static char tag[32];
+            snprintf(tag, sizeof tag, "_%s", argv[++i]);
+            g_tag = tag;
         } else if (!strcmp(argv[i], "--rate") && i + 1 < argc) {
             g_rate = atof(argv[++i]);
         } else if (!strcmp(argv[i], "--baud") && i + 1 < argc) {

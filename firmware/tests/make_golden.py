@@ -103,6 +103,17 @@ def designs():
     return out
 
 
+def export_q15(ctrl, out: Path) -> None:
+    """``python -m labkit export DESIGN.json --target arduino --fixed-point -o OUT``."""
+    from labkit import export as lx
+
+    js = out.with_suffix(".json")
+    lx.save_design(ctrl, js, plant=PLANT_MOTOR, notes="firmware Q15 header")
+    subprocess.run([sys.executable, "-m", "labkit", "export", str(js), "--target", "arduino",
+                    "--fixed-point", "-o", str(out)], check=True, stdout=subprocess.DEVNULL)
+    js.unlink()
+
+
 def pid_2khz():
     """The PI + D of pid_cond designed for 2 kHz (h = 0.5 ms): the header of the 2 kHz,
     500000 baud build the simavr stream test runs (make -C firmware fast)."""
@@ -127,6 +138,7 @@ def main(argv: list[str]) -> int:
         export(ds["pid_cond"], "pid_cond", FW / "arduino" / "labkit_fw" / "labkit_params.h")
         export(ds["pid_cond"], "pid_cond", FW / "f28335" / "labkit_params.h", "f28335")
         export(pid_2khz(), "pid_cond", FW / "sim" / "pid_2khz.h")
+        export_q15(pid_2khz(), FW / "sim" / "pid_q15_2khz.h")
     return 0
 
 

@@ -89,5 +89,8 @@ tally simavr-arduino-core "$(timeout 240 "$B/sim/lk_sim" "$B/avr-core/labkit_fw.
 # 8. the fast link: the 2 kHz, 500000 baud build streams 10 s without losing a frame
 tally simavr-2khz "$(timeout 240 "$B/sim/lk_sim" "$B/fast2k/avr/labkit_fw.elf" stream --rate 2000 --baud 500000 --stream-seconds 10 2>&1)"
 
+# 9. the fixed-point path: the Q15 PI (export --fixed-point) at 2 kHz, 500000 baud, streams 10 s
+tally simavr-q15 "$(timeout 240 "$B/sim/lk_sim" "$B/q15-2k/avr/labkit_fw.elf" stream --rate 2000 --baud 500000 --stream-seconds 10 --tag q15 2>&1)"
+
 echo "$total_p passed, $total_f failed"
 [ "$total_f" = 0 ]

@@ -30,6 +30,23 @@
 #include "labkit_params.h"
 #endif
 
+/* A --fixed-point header (python -m labkit export ... --fixed-point) defines LK_Q15_TYPE: the
+ * sketch then runs that Q15 controller (lk_q15.h) in the ISR, integer from the ADC code to the
+ * PWM duty and the frame's millivolts; its r and y are Q15 of LK_Q15_Y_FS (the ADC reference,
+ * so y_q = code << 5) and u Q15 of LK_Q15_U_FS (the PWM's full duty). No golden vector: SELFTEST
+ * answers ERR SELFTEST (the Q15 golden vectors are replayed by the AVR bench instead). Float
+ * controllers can still be uploaded (P + COMMIT) and run with their MODE. */
+#ifdef LK_Q15_TYPE
+#include "lk_q15.h"
+#define LK_RATE_HZ LK_Q15_RATE_HZ
+/* the header's full scales must be this board's ADC reference and PWM full scale (board.h):
+ * a header exported for the other bench does not compile (negative array size) */
+typedef char lk_q15_y_fs_is_the_adc_reference
+    [(long)(LK_Q15_Y_FS * 1000.0f + 0.5f) == (long)LK_ADC_VREF_MV ? 1 : -1];
+typedef char lk_q15_u_fs_is_the_pwm_full_scale
+    [(long)(LK_Q15_U_FS * 1000.0f + 0.5f) == (long)LK_PWM_VMAX_MV ? 1 : -1];
+#endif
+
 /* A controller designed for another sampling period must not reach this board: the build
  * stops. (#error cannot print macro values; the message pragma before it names both.) */
 #define LK_STR_(x) #x
@@ -48,8 +65,13 @@ static float read_flash(const float *p) { return pgm_read_float(p); }
 
 static const lk_board board = {LK_TARGET_NAME, LK_RATE_HZ_BOARD, LK_ADC_DESC, LK_PWM_DESC,
                                0.0f, LK_PWM_VMAX, LK_USAFE, LK_BAUD};
+#ifdef LK_Q15_TYPE
+static const lk_defaults defaults = {0, 0, 0, 0, 0, 0, 0, read_flash};
+static lk_q15 q15;
+#else
 static const lk_defaults defaults = {LK_CTRL_TYPE, LK_PARAMS, LK_PARAMS_N, LK_GOLDEN_R,
                                      LK_GOLDEN_Y, LK_GOLDEN_U, LK_GOLDEN_N, read_flash};
+#endif
 static lk_dev dev;
 
 static volatile uint8_t rx_ring[LK_RX_RING];
@@ -117,8 +139,22 @@ ISR(ADC_vect)
     busy = 1;
     sei(); /* let the UART interrupts run during the step */
     LK_MARK_PORT |= (1 << LK_MARK_BIT);
-    u = lk_dev_step(&dev, (float)raw * LK_ADC_LSB);
-    duty = volts_to_duty(u);
+#ifdef LK_Q15_TYPE
+    if (dev.mode == LK_Q15_TYPE) { /* the fixed-point path: no float in the step */
+        uint8_t go = lk_dev_begin(&dev);
+        duty = 0; /* the safe value, LK_USAFE = 0 V */
+        if (go) {
+            if (go == 2)
+                lk_q15_reset(&q15); /* the first step since START */
+            duty = (uint8_t)lk_q15_to_duty(
+                lk_q15_step(&q15, dev.r_step_q15, lk_q15_from_code(raw, 10)), LK_PWM_TOP);
+        }
+    } else
+#endif
+    {
+        u = lk_dev_step(&dev, (float)raw * LK_ADC_LSB);
+        duty = volts_to_duty(u);
+    }
     OCR2B = duty;
     LK_MARK_PORT &= (uint8_t) ~(1 << LK_MARK_BIT);
     lk_dev_post_mv(&dev, LK_CODE_MV(raw, LK_ADC_VREF_MV, 10), LK_DUTY_MV(duty, LK_DUTY_MUL));
@@ -156,6 +192,16 @@ static void hw_init(void)
 void setup(void)
 {
     lk_dev_init(&dev, &board, &defaults, kick, 0);
+#ifdef LK_Q15_TYPE
+    {
+        int16_t w[LK_Q15_NPARAMS];
+        uint8_t i;
+        for (i = 0; i < LK_Q15_NPARAMS; i++)
+            w[i] = (int16_t)pgm_read_word(&LK_Q15_PARAMS[i]);
+        if (lk_q15_init(&q15, LK_Q15_TYPE, w, LK_Q15_NPARAMS) == 0)
+            lk_dev_set_q15(&dev, LK_Q15_TYPE, LK_Q15_Y_FS);
+    }
+#endif
     hw_init();
     sei();
     lk_dev_boot(&dev);

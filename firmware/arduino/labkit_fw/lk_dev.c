@@ -490,7 +490,8 @@ static int dispatch(lk_dev *d, char **tok, uint8_t nt)
                 return err(d, F("STATE"), F("in SAFE: CLEAR the fault first")), 0;
             if (d->state == LK_RUN)
                 return err(d, F("STATE"), F("already running")), 0;
-            if (d->mode != LK_OPEN && (!d->have_coef || d->slot[d->active].type != d->mode)) {
+            if (d->mode != LK_OPEN && !(d->ext_type && d->mode == d->ext_type) &&
+                (!d->have_coef || d->slot[d->active].type != d->mode)) {
                 lk_out *o = &txt;
                 o->n = 0;
                 out_p(o, F("ERR STATE no "));
@@ -562,9 +563,15 @@ static int dispatch(lk_dev *d, char **tok, uint8_t nt)
             return err(d, F("RANGE"), F("value is not finite")), 0;
         if (c[0] == 'R') {
             int16_t mv = lk_millivolts(v); /* once here, not in every frame */
+            int16_t q = 0;
+            if (d->ext_type) { /* Q15 of the input full scale, rounded, saturated */
+                float x = floorf(v * d->q15_rscale + 0.5f);
+                q = x >= 32767.0f ? 32767 : x <= -32768.0f ? -32768 : (int16_t)x;
+            }
             LK_CRIT_BEGIN();
             d->ref = v;
             d->ref_mv = mv;
+            d->ref_q15 = q;
             LK_CRIT_END();
             reply2(d, F("OK REF"), 0);
         } else {
@@ -659,22 +666,28 @@ void lk_dev_poll(lk_dev *d)
 }
 
 /* ---- control ISR side ---- */
-float lk_dev_step(lk_dev *d, float y)
+void lk_dev_set_q15(lk_dev *d, uint8_t type, float y_fs)
 {
-    const lk_board *b = d->board;
-    float u = b->usafe;
-    uint8_t t = d->tick;
+    d->ext_type = type;
+    d->q15_rscale = 32768.0f / y_fs;
+    d->mode = type;
+}
+
+uint8_t lk_dev_begin(lk_dev *d)
+{
+    uint8_t t = d->tick, first = 0;
     d->running_step = 0;
     if (d->wd_feed) {
         d->wd_ticks = 0;
         d->wd_feed = 0;
     }
     if (d->state != LK_RUN)
-        return u;
+        return 0;
     if (d->first_step) {
         d->last_tick = (uint8_t)((t - 1u) & 0xFFu);
         d->seq_step = 0xFFFFu; /* the first step is period 0 */
         d->first_step = 0;
+        first = 1;
     }
     {
         uint8_t dt = (uint8_t)((t - d->last_tick) & 0xFFu); /* periods, skipped ones included */
@@ -686,10 +699,21 @@ float lk_dev_step(lk_dev *d, float y)
         d->state = LK_SAFE;
         d->fault = LK_FAULT_WATCHDOG;
         d->msg |= MSG_WATCHDOG;
-        return u;
+        return 0;
     }
     d->r_step = d->ref;
     d->r_step_mv = d->ref_mv;
+    d->r_step_q15 = d->ref_q15;
+    d->running_step = 1;
+    return (uint8_t)(1u + first);
+}
+
+float lk_dev_step(lk_dev *d, float y)
+{
+    const lk_board *b = d->board;
+    float u;
+    if (!lk_dev_begin(d))
+        return b->usafe;
     d->y_step = y;
     if (d->mode == LK_OPEN) {
         u = d->uopen;
@@ -700,10 +724,10 @@ float lk_dev_step(lk_dev *d, float y)
             d->state = LK_SAFE;
             d->fault = LK_FAULT_NAN;
             d->msg |= MSG_NAN;
+            d->running_step = 0;
             return b->usafe;
         }
     }
-    d->running_step = 1;
     return clampf(u, b->umin, b->umax);
 }
 

@@ -69,6 +69,10 @@ typedef struct lk_dev {
     volatile uint8_t state, mode, fault;
     float ref, uopen;        /* written by the main loop in a critical section */
     int16_t ref_mv;          /* ref in millivolts (the frame's r), set with ref */
+    int16_t ref_q15;         /* ref in Q15 of q15_yfs (the fixed-point controller's r) */
+    uint8_t ext_type;        /* a fixed-point controller of this type runs in the target's
+                              * ISR (lk_dev_set_q15; 0: none) */
+    float q15_rscale;        /* Q15 per volt of r: 32768 / the input full scale */
     uint16_t wd_ms;
     uint32_t wd_limit;       /* ticks */
     uint32_t wd_ticks;
@@ -81,7 +85,7 @@ typedef struct lk_dev {
     volatile uint8_t msg;    /* unsolicited lines requested by the ISR */
     uint8_t running_step;    /* state was RUN at this step: post() sends a frame */
     float r_step, y_step;
-    int16_t r_step_mv;
+    int16_t r_step_mv, r_step_q15;
     char line[LK_LINE_MAX + 1];
     uint8_t len, toolong;
 } lk_dev;
@@ -92,6 +96,14 @@ void lk_dev_boot(lk_dev *d);           /* prints "# labkit-fw ... boot" */
 void lk_dev_rx(lk_dev *d, uint8_t c);  /* main loop: one received byte */
 void lk_dev_poll(lk_dev *d);           /* main loop: unsolicited lines (# FAULT ...) */
 float lk_dev_step(lk_dev *d, float y); /* control ISR: u to apply, within the board range */
+/* The fixed-point path (the Uno with a --fixed-point header): the target runs a Q15
+ * controller of `type` (lk_q15.h) itself; the device selects it (MODE type), converts every
+ * REF to Q15 of y_fs volts once (ref_q15), accepts START for it, and in the ISR
+ * lk_dev_begin() does the watchdog and the numbering: 0 = do not run (output the safe
+ * value), 1 = run the step with r_step_q15, 2 = the same, first step since START (reset the
+ * controller's state first). The float path's lk_dev_step() is lk_dev_begin() + lk_ctrl. */
+void lk_dev_set_q15(lk_dev *d, uint8_t type, float y_fs);
+uint8_t lk_dev_begin(lk_dev *d);
 void lk_dev_post(lk_dev *d, float u_applied); /* control ISR: frame, seq */
 void lk_dev_post_mv(lk_dev *d, int16_t y_mv, int16_t u_mv); /* the same, in millivolts */
 void lk_dev_tick(lk_dev *d);           /* timer ISR: one control period began */
