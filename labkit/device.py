@@ -39,7 +39,7 @@ import numpy as np
 
 from labkit import PROTOCOL_VERSION, LabkitError
 from labkit import controllers as ctl
-from labkit.protocol import (BAUD, FRAME_LEN, MAX_LINE, MODES, SEQ_MOD, ChecksumError,
+from labkit.protocol import (BAUD, BAUDS, FRAME_LEN, MAX_LINE, MODES, SEQ_MOD, ChecksumError,
                              DeviceError, ProtocolError, StreamParser, add_checksum,
                              check_version, chunk_params, coef_crc, encode_frame,
                              format_command, parse_kv, parse_reply, split_checksum,
@@ -278,7 +278,7 @@ class VirtualFirmware:
         b = self.board
         return (f"OK VER fw={FW_VERSION} proto={PROTOCOL_VERSION} target={self.target} "
                 f"rate={self.rate:g} adc={b.adc_bits},{b.adc_min:g},{b.adc_max:g} "
-                f"pwm={b.pwm_bits},{b.u_min:g},{b.u_max:g} baud={BAUD}")
+                f"pwm={b.pwm_bits},{b.u_min:g},{b.u_max:g} baud={getattr(self, 'baud', BAUD)}")
 
     def _c_status(self, args):
         self._nargs(args, 0, "STATUS?")
@@ -515,6 +515,14 @@ class _SerialPort:
     def reset_input_buffer(self):
         self._ser.reset_input_buffer()
 
+    @property
+    def baudrate(self):
+        return self._ser.baudrate
+
+    @baudrate.setter
+    def baudrate(self, value):
+        self._ser.baudrate = value              # pyserial reconfigures the open port
+
     def clock(self):
         return time.monotonic()
 
@@ -651,17 +659,20 @@ class Device:
         clock = self._t.clock
         end = clock() + boot_wait
         next_ping = clock() + 0.1
+        heard = False
         while clock() < end:
             # An Uno resets when the port opens and prints its banner after the bootloader
             # (~1.6 s); a board that does not reset (F28335, a simulator) answers a PING.
             self._pump()
-            if any(m.startswith("# labkit-fw") for m in self.messages):
-                break
-            if any(r[1].split()[:2] == ["OK", "PING"] for r in self._replies):
+            if any(m.startswith("# labkit-fw") for m in self.messages) or \
+                    any(r[1].split()[:2] == ["OK", "PING"] for r in self._replies):
+                heard = True
                 break
             if clock() >= next_ping:
                 self._send(format_command("PING"))
                 next_ping = clock() + 0.25
+        if not heard and boot_wait > 0 and hasattr(self._t, "baudrate"):
+            self._probe_baud()
         self._replies.clear()
         try:
             rep = self.command("VER?", _skip_stale=True)
@@ -685,8 +696,36 @@ class Device:
             raise ProtocolError(f"malformed VER? reply {rep.line!r} from {self.port}: "
                                 f"{exc}") from None
         self.Ts = 1.0 / self.rate
+        baud = getattr(self._t, "baudrate", None)
+        if baud is not None and self.info.get("baud") not in (None, str(baud)):
+            # only a link that ignores the rate (a pty of the simavr harness, USB CDC) talks
+            # at another one than the UART's: noted, not an error
+            self.link_log.append(f"baud rate: the device states baud={self.info['baud']}, "
+                                 f"the port is set to {baud} (a link that ignores the rate)")
         self.command("STOP", _skip_stale=True)    # a known state whatever ran before
         self._session = True
+
+    def _probe_baud(self) -> None:
+        """Silence at the configured rate: try the other rates the firmware is built for
+        (``protocol.BAUDS``, board.h LK_BAUD), a PING at each; keep the first that answers
+        (else leave the configured one: the VER? that follows then fails clearly)."""
+        first = self._t.baudrate
+        clock = self._t.clock
+        for rate in [b for b in BAUDS if b != first] + [first]:
+            self._t.baudrate = rate
+            try:
+                self._t.reset_input_buffer()
+            except OSError:
+                pass
+            self._replies.clear()
+            self._send(b"\n" + format_command("PING"))  # "\n": end any garbage line first
+            deadline = clock() + 0.3
+            while clock() < deadline:
+                self._pump()
+                if any(r[0] and r[1].split()[:2] == ["OK", "PING"] for r in self._replies):
+                    self.link_log.append(f"baud rate: the device answers at {rate} baud "
+                                         f"(silent at {first})")
+                    return
 
     def _identify_old_firmware(self) -> None:
         """No VER? reply with a valid checksum: a bare ``VER?`` (answered by every firmware

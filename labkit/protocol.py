@@ -25,6 +25,9 @@ FRAME_LEN = 10
 SEQ_MOD = 1 << 16                 # the frame's sequence number is 16 bits
 MAX_LINE = 96                     # characters, including the checksum and the '\n'
 BAUD = 115200
+#: the rates the Uno firmware is built for (board.h LK_BAUD; 250000 and 500000 exact at 16 MHz,
+#: needed by a 2 kHz stream): the host finds the board's at connect (VER? states it, baud=)
+BAUDS = (115200, 500000, 250000)
 BANNER_RE = re.compile(r"^# labkit-fw (\S+) proto=(\d+) boot")
 ERROR_CODES = ("UNKNOWN", "SYNTAX", "TOOLONG", "RANGE", "STATE", "BADCOEF", "CRC")
 MODES = ("OPEN", "PID", "SOS", "RST", "SS")

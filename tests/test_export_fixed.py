@@ -35,7 +35,7 @@ def test_fixed_point_header_holds_the_q15_words(tmp_path):
     res = _cli(js, "--target", "arduino", "--fixed-point", "-o", out)
     assert res.returncode == 0, res.stderr
     text = out.read_text()
-    words = [int(w) for w in re.search(r"LK_Q15_PARAMS\[\d+\] = \{([^}]*)\}", text)
+    words = [int(w) for w in re.search(r"LK_Q15_PARAMS\[\d+\] LK_PROGMEM = \{([^}]*)\}", text)
              .group(1).split(",")]
     assert words == list(to_fixed(c).words)
     assert "#define LK_Q15_RATE_HZ 1000" in text and "stays within" in text

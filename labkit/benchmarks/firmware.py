@@ -51,6 +51,12 @@ UNITS_DETAIL = {
 STREAM_DETAIL = {
     "stream_loss_frames_2khz": "2 kHz loop at 500000 baud streamed for 10 s of simulated time",
     "stream_link_utilisation_2khz": "share of the 500000 baud link used at 2 kHz",
+    "avr_marked_cycles_2khz": "marked step of the float PI in the 2 kHz build (budget 8000)",
+    "stream_loss_frames_2khz_q15": "the Q15 PI (export --fixed-point) at 2 kHz, 500000 baud, "
+                                   "streamed for 10 s",
+    "stream_link_utilisation_2khz_q15": "share of the 500000 baud link used at 2 kHz (Q15)",
+    "avr_marked_cycles_2khz_q15": "marked step of the Q15 PI in the firmware (ADC code to "
+                                  "PWM write, integer only; budget 8000 at 2 kHz)",
 }
 #: the Q15 figures the bench must report (labkit.fixedpoint.bench_metrics)
 Q15_REQUIRED = ("avr_cycles_pid_q15", "avr_cycles_sos2_q15", "avr_cycles_rst8_q15_max",
@@ -86,22 +92,23 @@ def measure(stream_seconds: float = 10.0) -> dict[str, tuple[float, str]]:
 
 
 def measure_fast(stream_seconds: float = 10.0) -> dict[str, tuple[float, str]]:
-    """The 2 kHz, 500000 baud build (``make -C firmware fast``) streamed by ``lk_sim ...
-    stream``; ``{name: (value, unit)}``."""
+    """The 2 kHz, 500000 baud builds (``make -C firmware fast``: the float PI and the same PI
+    as a Q15 header) streamed by ``lk_sim ... stream``; ``{name: (value, unit)}``."""
     build = subprocess.run(["make", "-s", "-C", str(FIRMWARE), "fast", "sim"],
                            capture_output=True, text=True)
     if build.returncode != 0:
         raise LabkitError("make -C firmware fast sim failed:\n" + build.stderr[-2000:])
     b = FIRMWARE / "build"
-    proc = subprocess.run(["timeout", "300", str(b / "sim" / "lk_sim"),
-                           str(b / "fast2k" / "avr" / "labkit_fw.elf"), "stream", "--rate",
-                           "2000", "--baud", "500000", "--stream-seconds", str(stream_seconds)],
-                          capture_output=True, text=True)
     out = {}
-    for line in proc.stdout.splitlines():
-        parts = line.split()
-        if len(parts) == 4 and parts[0] == "METRIC":
-            out[parts[1]] = (float(parts[2]), parts[3])
+    for folder, tag in (("fast2k", []), ("q15-2k", ["--tag", "q15"])):
+        proc = subprocess.run(["timeout", "300", str(b / "sim" / "lk_sim"),
+                               str(b / folder / "avr" / "labkit_fw.elf"), "stream", "--rate",
+                               "2000", "--baud", "500000", "--stream-seconds",
+                               str(stream_seconds), *tag], capture_output=True, text=True)
+        for line in proc.stdout.splitlines():
+            parts = line.split()
+            if len(parts) == 4 and parts[0] == "METRIC":
+                out[parts[1]] = (float(parts[2]), parts[3])
     missing = [k for k in STREAM_DETAIL if k not in out]
     if missing:
         raise LabkitError(f"lk_sim stream did not report {', '.join(missing)}:\n"
