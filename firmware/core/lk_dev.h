@@ -61,6 +61,7 @@ typedef struct lk_dev {
     lk_ctrl slot[2];         /* active + staging: COMMIT swaps them between samples */
     uint16_t slot_crc[2];    /* CRC-16 of the vector each slot was built from (the echo) */
     uint16_t slot_n[2];      /* and its length */
+    uint8_t slot_inside[2];  /* its own clamp lies within the board's range: no second clamp */
     volatile uint8_t active;
     uint8_t have_coef;       /* slot[active] holds a validated controller */
     float shadow[LK_SHADOW_N];

@@ -542,6 +542,22 @@ static void test_device(void)
     CHECK_F(tstep(0.0f), 5.0f);
     CHECK_STR(cmd("STOP\n"), "OK STOP");
     CHECK_F(tstep(0.0f), 0.0f);
+    /* a controller whose own clamp is wider than the board's range: the board clamps (a
+     * controller within the range is not clamped twice: slot_inside) */
+    CHECK_STR(cmd("MODE PID\n"), "OK MODE PID");
+    CHECK_STR(cmd("P 0 2 0 0 0 0 -10 10 1\n"), "OK P 0 8");
+    CHECK(strncmp(cmd("COMMIT PID\n"), "OK COMMIT PID n=8", 17) == 0, "commit P = 2, -10..10");
+    CHECK(!dev.slot_inside[dev.active], "clamp -10..10 is wider than the board's 0..5");
+    CHECK_STR(cmd("START\n"), "OK START");
+    CHECK_F(tstep(0.0f), 5.0f);  /* 2 * 4 = 8 -> the board's 5 */
+    CHECK_F(tstep(4.5f), 0.0f);  /* 2 * (4 - 4.5) = -1 -> the board's 0 */
+    CHECK_STR(cmd("STOP\n"), "OK STOP");
+    CHECK_STR(cmd("P 0 2 0 0 0 0 0 5 1\n"), "OK P 0 8");
+    CHECK(strncmp(cmd("COMMIT PID\n"), "OK COMMIT PID n=8", 17) == 0, "commit P = 2, 0..5");
+    CHECK(dev.slot_inside[dev.active], "clamp 0..5 within the board's range");
+    CHECK_STR(cmd("START\n"), "OK START");
+    CHECK_F(tstep(3.0f), 2.0f);
+    CHECK_STR(cmd("STOP\n"), "OK STOP");
     CHECK_STR(cmd("SELFTEST\n"), "ERR SELFTEST no valid controller and golden vector in labkit_params.h");
 }
 

@@ -242,6 +242,21 @@ static int load_defaults(lk_dev *d)
     return 1;
 }
 
+/* 1 when the controller's clamp umin..umax lies within the board's actuator range: its
+ * output then needs no second clamp in lk_dev_step */
+static uint8_t clamp_inside(const lk_ctrl *c, const lk_board *b)
+{
+    float lo, hi;
+    switch (c->type) {
+    case LK_PID: lo = c->c.pid.umin; hi = c->c.pid.umax; break;
+    case LK_SOS: lo = c->c.sos.umin; hi = c->c.sos.umax; break;
+    case LK_RST: lo = c->c.rst.umin; hi = c->c.rst.umax; break;
+    case LK_SS: lo = c->c.ss.umin; hi = c->c.ss.umax; break;
+    default: return 0;
+    }
+    return (uint8_t)(lo >= b->umin && hi <= b->umax);
+}
+
 static void set_wd(lk_dev *d, uint16_t ms)
 {
     uint32_t lim = ((uint32_t)ms * d->board->rate + 999u) / 1000u;
@@ -271,6 +286,7 @@ void lk_dev_init(lk_dev *d, const lk_board *b, const lk_defaults *defs,
         d->have_coef = 1;
         d->slot_crc[0] = lk_crc16_floats(d->shadow, defs->nparams);
         d->slot_n[0] = defs->nparams;
+        d->slot_inside[0] = clamp_inside(&d->slot[0], b);
         d->mode = defs->type;
     }
 }
@@ -358,6 +374,7 @@ static int cmd_commit(lk_dev *d, const char *name)
     }
     d->slot_crc[staging] = lk_crc16_floats(d->shadow, len);
     d->slot_n[staging] = len;
+    d->slot_inside[staging] = clamp_inside(&d->slot[staging], d->board);
     /* the swap: one byte, read once per sample by the control ISR */
     d->active = staging;
     d->have_coef = 1;
@@ -716,10 +733,10 @@ float lk_dev_step(lk_dev *d, float y)
         return b->usafe;
     d->y_step = y;
     if (d->mode == LK_OPEN) {
-        u = d->uopen;
+        u = d->uopen; /* clamped by the U command */
     } else {
-        uint8_t fault = 0;
-        u = lk_ctrl_step(&d->slot[d->active], d->r_step, y, &fault);
+        uint8_t fault = 0, a = d->active;
+        u = lk_ctrl_step(&d->slot[a], d->r_step, y, &fault);
         if (fault) {
             d->state = LK_SAFE;
             d->fault = LK_FAULT_NAN;
@@ -727,8 +744,10 @@ float lk_dev_step(lk_dev *d, float y)
             d->running_step = 0;
             return b->usafe;
         }
+        if (!d->slot_inside[a]) /* the controller's own clamp is wider than the board */
+            u = clampf(u, b->umin, b->umax);
     }
-    return clampf(u, b->umin, b->umax);
+    return u;
 }
 
 void lk_dev_post(lk_dev *d, float u_applied)
