@@ -128,7 +128,7 @@ static uint8_t volts_to_duty(float u)
 
 /* The marker (PB0, the cycles lk_sim reports) covers the control step proper: ADC code to
  * volts, the controller (lk_dev_step: watchdog, seq, the controller, clamp), volts to duty
- * and the PWM write. The frame (integer millivolts, CRC, TX queue, ~400 cycles) follows it,
+ * and the PWM write. The frame (integer millivolts, CRC, TX queue) follows it,
  * still inside this ISR: the output is never delayed by the stream, and an overrun (STATUS?
  * ovr=) counts the whole ISR. */
 ISR(ADC_vect)
