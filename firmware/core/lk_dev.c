@@ -15,7 +15,7 @@ static const char *const fault_names[] = {"NONE", "WATCHDOG", "NAN"};
 
 /* ---- small formatting helpers (no printf: it costs kilobytes of flash on the AVR) ---- */
 typedef struct {
-    char b[LK_TXQ_LINE];
+    char b[LK_REPLY_MAX];
     uint8_t n;
 } lk_out;
 
@@ -242,6 +242,21 @@ static int load_defaults(lk_dev *d)
     return 1;
 }
 
+/* 1 when the controller's clamp umin..umax lies within the board's actuator range: its
+ * output then needs no second clamp in lk_dev_step */
+static uint8_t clamp_inside(const lk_ctrl *c, const lk_board *b)
+{
+    float lo, hi;
+    switch (c->type) {
+    case LK_PID: lo = c->c.pid.umin; hi = c->c.pid.umax; break;
+    case LK_SOS: lo = c->c.sos.umin; hi = c->c.sos.umax; break;
+    case LK_RST: lo = c->c.rst.umin; hi = c->c.rst.umax; break;
+    case LK_SS: lo = c->c.ss.umin; hi = c->c.ss.umax; break;
+    default: return 0;
+    }
+    return (uint8_t)(lo >= b->umin && hi <= b->umax);
+}
+
 static void set_wd(lk_dev *d, uint16_t ms)
 {
     uint32_t lim = ((uint32_t)ms * d->board->rate + 999u) / 1000u;
@@ -271,6 +286,7 @@ void lk_dev_init(lk_dev *d, const lk_board *b, const lk_defaults *defs,
         d->have_coef = 1;
         d->slot_crc[0] = lk_crc16_floats(d->shadow, defs->nparams);
         d->slot_n[0] = defs->nparams;
+        d->slot_inside[0] = clamp_inside(&d->slot[0], b);
         d->mode = defs->type;
     }
 }
@@ -358,6 +374,7 @@ static int cmd_commit(lk_dev *d, const char *name)
     }
     d->slot_crc[staging] = lk_crc16_floats(d->shadow, len);
     d->slot_n[staging] = len;
+    d->slot_inside[staging] = clamp_inside(&d->slot[staging], d->board);
     /* the swap: one byte, read once per sample by the control ISR */
     d->active = staging;
     d->have_coef = 1;
@@ -461,6 +478,8 @@ static void cmd_ver(lk_dev *d)
     out_s(o, d->board->adc);
     out_p(o, F(" pwm="));
     out_s(o, d->board->pwm);
+    out_p(o, F(" baud="));
+    out_u(o, d->board->baud);
     send(d, o);
 }
 
@@ -488,7 +507,8 @@ static int dispatch(lk_dev *d, char **tok, uint8_t nt)
                 return err(d, F("STATE"), F("in SAFE: CLEAR the fault first")), 0;
             if (d->state == LK_RUN)
                 return err(d, F("STATE"), F("already running")), 0;
-            if (d->mode != LK_OPEN && (!d->have_coef || d->slot[d->active].type != d->mode)) {
+            if (d->mode != LK_OPEN && !(d->ext_type && d->mode == d->ext_type) &&
+                (!d->have_coef || d->slot[d->active].type != d->mode)) {
                 lk_out *o = &txt;
                 o->n = 0;
                 out_p(o, F("ERR STATE no "));
@@ -559,8 +579,16 @@ static int dispatch(lk_dev *d, char **tok, uint8_t nt)
         if (!finite_f(v))
             return err(d, F("RANGE"), F("value is not finite")), 0;
         if (c[0] == 'R') {
+            int16_t mv = lk_millivolts(v); /* once here, not in every frame */
+            int16_t q = 0;
+            if (d->ext_type) { /* Q15 of the input full scale, rounded, saturated */
+                float x = floorf(v * d->q15_rscale + 0.5f);
+                q = x >= 32767.0f ? 32767 : x <= -32768.0f ? -32768 : (int16_t)x;
+            }
             LK_CRIT_BEGIN();
             d->ref = v;
+            d->ref_mv = mv;
+            d->ref_q15 = q;
             LK_CRIT_END();
             reply2(d, F("OK REF"), 0);
         } else {
@@ -655,22 +683,28 @@ void lk_dev_poll(lk_dev *d)
 }
 
 /* ---- control ISR side ---- */
-float lk_dev_step(lk_dev *d, float y)
+void lk_dev_set_q15(lk_dev *d, uint8_t type, float y_fs)
 {
-    const lk_board *b = d->board;
-    float u = b->usafe;
-    uint8_t t = d->tick;
+    d->ext_type = type;
+    d->q15_rscale = 32768.0f / y_fs;
+    d->mode = type;
+}
+
+uint8_t lk_dev_begin(lk_dev *d)
+{
+    uint8_t t = d->tick, first = 0;
     d->running_step = 0;
     if (d->wd_feed) {
         d->wd_ticks = 0;
         d->wd_feed = 0;
     }
     if (d->state != LK_RUN)
-        return u;
+        return 0;
     if (d->first_step) {
         d->last_tick = (uint8_t)((t - 1u) & 0xFFu);
         d->seq_step = 0xFFFFu; /* the first step is period 0 */
         d->first_step = 0;
+        first = 1;
     }
     {
         uint8_t dt = (uint8_t)((t - d->last_tick) & 0xFFu); /* periods, skipped ones included */
@@ -682,32 +716,52 @@ float lk_dev_step(lk_dev *d, float y)
         d->state = LK_SAFE;
         d->fault = LK_FAULT_WATCHDOG;
         d->msg |= MSG_WATCHDOG;
-        return u;
+        return 0;
     }
     d->r_step = d->ref;
+    d->r_step_mv = d->ref_mv;
+    d->r_step_q15 = d->ref_q15;
+    d->running_step = 1;
+    return (uint8_t)(1u + first);
+}
+
+float lk_dev_step(lk_dev *d, float y)
+{
+    const lk_board *b = d->board;
+    float u;
+    if (!lk_dev_begin(d))
+        return b->usafe;
     d->y_step = y;
     if (d->mode == LK_OPEN) {
-        u = d->uopen;
+        u = d->uopen; /* clamped by the U command */
     } else {
-        uint8_t fault = 0;
-        u = lk_ctrl_step(&d->slot[d->active], d->r_step, y, &fault);
+        uint8_t fault = 0, a = d->active;
+        u = lk_ctrl_step(&d->slot[a], d->r_step, y, &fault);
         if (fault) {
             d->state = LK_SAFE;
             d->fault = LK_FAULT_NAN;
             d->msg |= MSG_NAN;
+            d->running_step = 0;
             return b->usafe;
         }
+        if (!d->slot_inside[a]) /* the controller's own clamp is wider than the board */
+            u = clampf(u, b->umin, b->umax);
     }
-    d->running_step = 1;
-    return clampf(u, b->umin, b->umax);
+    return u;
 }
 
 void lk_dev_post(lk_dev *d, float u_applied)
 {
+    if (d->running_step)
+        lk_dev_post_mv(d, lk_millivolts(d->y_step), lk_millivolts(u_applied));
+}
+
+void lk_dev_post_mv(lk_dev *d, int16_t y_mv, int16_t u_mv)
+{
     uint8_t f[LK_FRAME_LEN];
     if (!d->running_step)
         return;
-    lk_frame_encode(f, d->seq_step, d->r_step, d->y_step, u_applied);
+    lk_frame_encode_mv(f, d->seq_step, d->r_step_mv, y_mv, u_mv);
     /* a dropped frame or a skipped period leaves a gap in seq: the host counts it as lost */
     d->seq = (uint16_t)((d->seq_step + 1u) & 0xFFFFu);
     lk_tx_put_frame(&d->tx, f);

@@ -46,6 +46,9 @@ SETUP = {"pid_cond": (PLANT_MOTOR, 1e-3), "pid_back": (PLANT_MOTOR, 1e-3),
          "pid_inv": (PLANT_INVERTING, 1e-3),
          "sos_leadlag": (PLANT_SEED000, 1e-3), "rst_sk": (PLANT_SEED002, 50e-6),
          "ss_motor": (PLANT_SS, 1e-3)}
+#: the target each golden header is exported for: the Uno runs 1..4000 Hz, so the 20 kHz RST
+#: of seed 002 is an F28335 header (also the 20 kHz header of the rate tests)
+TARGET = {"rst_sk": "f28335"}
 
 
 def export(ctrl, name: str, out: Path, target: str = "arduino", cli: bool = False) -> None:
@@ -53,10 +56,7 @@ def export(ctrl, name: str, out: Path, target: str = "arduino", cli: bool = Fals
     runs (labkit.export.export_design_file; with ``cli`` through the command itself)."""
     from labkit import export as lx
 
-    plant, Ts = SETUP[name]
-    assert ctrl.Ts == Ts, (name, ctrl.Ts, Ts)       # the controller owns its period
-    if 1.0 / Ts > lx.TARGET_RATES[target][1]:       # rst_sk: seed 002's 20 kHz, F28335 only
-        target = "f28335"
+    plant, _ = SETUP[name]  # the period is the controller's Ts
     js = out.with_suffix(".json")
     lx.save_design(ctrl, js, plant=plant, notes=f"firmware golden vector: {name}")
     if cli:
@@ -105,6 +105,26 @@ def designs():
     return out
 
 
+def export_q15(ctrl, out: Path) -> None:
+    """``python -m labkit export DESIGN.json --target arduino --fixed-point -o OUT``."""
+    from labkit import export as lx
+
+    js = out.with_suffix(".json")
+    lx.save_design(ctrl, js, plant=PLANT_MOTOR, notes="firmware Q15 header")
+    subprocess.run([sys.executable, "-m", "labkit", "export", str(js), "--target", "arduino",
+                    "--fixed-point", "-o", str(out)], check=True, stdout=subprocess.DEVNULL)
+    js.unlink()
+
+
+def pid_2khz():
+    """The PI + D of pid_cond designed for 2 kHz (h = 0.5 ms): the header of the 2 kHz,
+    500000 baud build the simavr stream test runs (make -C firmware fast)."""
+    from labkit.design import pid_controller
+
+    return pid_controller(Kp=0.3335, Ti=0.21, Td=0.02, N=10, Ts=5e-4, umin=0.0, umax=5.0,
+                          aw="conditional")
+
+
 def main(argv: list[str]) -> int:
     args = [a for a in argv[1:] if not a.startswith("--")]
     if len(args) != 1:
@@ -114,11 +134,13 @@ def main(argv: list[str]) -> int:
     outdir.mkdir(parents=True, exist_ok=True)
     ds = designs()
     for i, (name, ctrl) in enumerate(ds.items()):
-        export(ctrl, name, outdir / f"{name}.h", cli=(i == 0))  # the CLI once, then in-process
+        export(ctrl, name, outdir / f"{name}.h", TARGET.get(name, "arduino"), cli=(i == 0))  # the CLI once, then in-process
         print(f"wrote {outdir / (name + '.h')}")
     if "--defaults" in argv:
         export(ds["pid_cond"], "pid_cond", FW / "arduino" / "labkit_fw" / "labkit_params.h")
         export(ds["pid_cond"], "pid_cond", FW / "f28335" / "labkit_params.h", "f28335")
+        export(pid_2khz(), "pid_cond", FW / "sim" / "pid_2khz.h")
+        export_q15(pid_2khz(), FW / "sim" / "pid_q15_2khz.h")
     return 0
 
 

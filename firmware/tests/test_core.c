@@ -232,6 +232,30 @@ static void test_link(void)
     CHECK((int16_t)(f[7] | (f[8] << 8)) == 32767, "u saturates");
     CHECK(f[9] == lk_crc8(f + 1, 8), "frame crc");
     CHECK(lk_millivolts(0.0015f) == 2 && lk_millivolts(-0.0015f) == -2, "mV rounding");
+    /* the AVR's integer millivolts (lk_link.h) are the float conversions of the same codes
+     * (5 V and 1.1 V ADC references, 5 V and 13 V PWM: both Uno benches), for every code */
+    {
+        uint8_t g[LK_FRAME_LEN];
+        int code, bad_adc = 0, bad_pwm = 0, ties = 0;
+        const uint32_t m5 = LK_DUTY_MV_MUL(5000u, 255u), m13 = LK_DUTY_MV_MUL(13000u, 255u);
+        for (code = 0; code < 1024; code++) {
+            bad_adc += LK_CODE_MV(code, 5000u, 10) != lk_millivolts((float)code * (5.0f / 1024.0f));
+            /* 1.1 V: the integer one is the exact rounding; the float one may differ only at
+             * exact half-millivolt values (code * 1100 / 1024 = n + 0.5) */
+            if ((code * 1100) % 1024 == 512)
+                ties++;
+            else
+                bad_adc += LK_CODE_MV(code, 1100u, 10) != lk_millivolts((float)code * (1.1f / 1024.0f));
+        }
+        for (code = 0; code < 256; code++) {
+            bad_pwm += LK_DUTY_MV(code, m5) != lk_millivolts((float)code * (5.0f / 255.0f));
+            bad_pwm += LK_DUTY_MV(code, m13) != lk_millivolts((float)code * (13.0f / 255.0f));
+        }
+        CHECK(bad_adc == 0 && ties == 4, "ADC code -> mV by one integer multiply (%d differ)", bad_adc);
+        CHECK(bad_pwm == 0, "PWM duty -> mV by one integer multiply (%d differ)", bad_pwm);
+        lk_frame_encode_mv(g, 0x1234, 1500, -250, 32767);
+        CHECK(memcmp(f, g, LK_FRAME_LEN) == 0, "integer frame == float frame");
+    }
     /* scheduler: a line queued while frames flow is sent whole, between frames */
     lk_tx_init(&t);
     lk_tx_put_frame(&t, f);
@@ -331,7 +355,7 @@ static float tstep(float y)
     return lk_dev_step(&dev, y);
 }
 
-static const lk_board host_board = {"host", 1000, "10,0,5", "8,0,5", 0.0f, 5.0f, 0.0f};
+static const lk_board host_board = {"host", 1000, "10,0,5", "8,0,5", 0.0f, 5.0f, 0.0f, 115200ul};
 
 static unsigned seq16(const char *f)
 {
@@ -372,9 +396,9 @@ static void test_device(void)
     lk_dev_boot(&dev);
     outbuf[outn] = 0;
     CHECK_STR(outbuf, with_crc("# labkit-fw 2.0.0 proto=2 boot\n"));
-    CHECK_STR(cmd("VER?\n"), "OK VER fw=2.0.0 proto=2 target=host rate=1000 adc=10,0,5 pwm=8,0,5");
+    CHECK_STR(cmd("VER?\n"), "OK VER fw=2.0.0 proto=2 target=host rate=1000 adc=10,0,5 pwm=8,0,5 baud=115200");
     /* a bare VER? (no checksum) is the one line answered without one: read-only */
-    CHECK_STR(raw("VER?\n", 5), "OK VER fw=2.0.0 proto=2 target=host rate=1000 adc=10,0,5 pwm=8,0,5");
+    CHECK_STR(raw("VER?\n", 5), "OK VER fw=2.0.0 proto=2 target=host rate=1000 adc=10,0,5 pwm=8,0,5 baud=115200");
     snprintf(want, sizeof want,
              "OK STATUS state=IDLE mode=PID fault=NONE wd=1000 seq=0 ovr=0 coef=PID n=8 crc=%04X",
              (unsigned)lk_crc16_floats(pid, 8));
@@ -518,6 +542,22 @@ static void test_device(void)
     CHECK_F(tstep(0.0f), 5.0f);
     CHECK_STR(cmd("STOP\n"), "OK STOP");
     CHECK_F(tstep(0.0f), 0.0f);
+    /* a controller whose own clamp is wider than the board's range: the board clamps (a
+     * controller within the range is not clamped twice: slot_inside) */
+    CHECK_STR(cmd("MODE PID\n"), "OK MODE PID");
+    CHECK_STR(cmd("P 0 2 0 0 0 0 -10 10 1\n"), "OK P 0 8");
+    CHECK(strncmp(cmd("COMMIT PID\n"), "OK COMMIT PID n=8", 17) == 0, "commit P = 2, -10..10");
+    CHECK(!dev.slot_inside[dev.active], "clamp -10..10 is wider than the board's 0..5");
+    CHECK_STR(cmd("START\n"), "OK START");
+    CHECK_F(tstep(0.0f), 5.0f);  /* 2 * 4 = 8 -> the board's 5 */
+    CHECK_F(tstep(4.5f), 0.0f);  /* 2 * (4 - 4.5) = -1 -> the board's 0 */
+    CHECK_STR(cmd("STOP\n"), "OK STOP");
+    CHECK_STR(cmd("P 0 2 0 0 0 0 0 5 1\n"), "OK P 0 8");
+    CHECK(strncmp(cmd("COMMIT PID\n"), "OK COMMIT PID n=8", 17) == 0, "commit P = 2, 0..5");
+    CHECK(dev.slot_inside[dev.active], "clamp 0..5 within the board's range");
+    CHECK_STR(cmd("START\n"), "OK START");
+    CHECK_F(tstep(3.0f), 2.0f);
+    CHECK_STR(cmd("STOP\n"), "OK STOP");
     CHECK_STR(cmd("SELFTEST\n"), "ERR SELFTEST no valid controller and golden vector in labkit_params.h");
 }
 

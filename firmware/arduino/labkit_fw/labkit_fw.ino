@@ -7,9 +7,10 @@
  * Timing: Timer1 compare A at LK_RATE_HZ_BOARD (1 kHz; the header's LK_RATE_HZ must match:
  * the build stops otherwise) starts an ADC conversion on A0; the
  * ADC-complete interrupt runs the control step (seed 000 structure: timer -> ADC -> control ->
- * PWM), writes the PWM on D3 first, then queues the 10-byte sample frame. Interrupts are
+ * PWM), writes the PWM on D3 first, then queues the 10-byte sample frame (integer
+ * millivolts from the ADC code and the duty). Interrupts are
  * re-enabled during the step so the UART keeps streaming; a period that arrives while a step
- * is still running is counted as an overrun (STATUS? ovr=). The UART (115200, U2X) is
+ * is still running is counted as an overrun (STATUS? ovr=). The UART (LK_BAUD, U2X) is
  * interrupt driven in both directions: a frame never waits, a reply never blocks the ISR.
  * Protocol and controllers: firmware/PROTOCOL.md.
  */
@@ -29,6 +30,23 @@
 #include "labkit_params.h"
 #endif
 
+/* A --fixed-point header (python -m labkit export ... --fixed-point) defines LK_Q15_TYPE: the
+ * sketch then runs that Q15 controller (lk_q15.h) in the ISR, integer from the ADC code to the
+ * PWM duty and the frame's millivolts; its r and y are Q15 of LK_Q15_Y_FS (the ADC reference,
+ * so y_q = code << 5) and u Q15 of LK_Q15_U_FS (the PWM's full duty). No golden vector: SELFTEST
+ * answers ERR SELFTEST (the Q15 golden vectors are replayed by the AVR bench instead). Float
+ * controllers can still be uploaded (P + COMMIT) and run with their MODE. */
+#ifdef LK_Q15_TYPE
+#include "lk_q15.h"
+#define LK_RATE_HZ LK_Q15_RATE_HZ
+/* the header's full scales must be this board's ADC reference and PWM full scale (board.h):
+ * a header exported for the other bench does not compile (negative array size) */
+typedef char lk_q15_y_fs_is_the_adc_reference
+    [(long)(LK_Q15_Y_FS * 1000.0f + 0.5f) == (long)LK_ADC_VREF_MV ? 1 : -1];
+typedef char lk_q15_u_fs_is_the_pwm_full_scale
+    [(long)(LK_Q15_U_FS * 1000.0f + 0.5f) == (long)LK_PWM_VMAX_MV ? 1 : -1];
+#endif
+
 /* A controller designed for another sampling period must not reach this board: the build
  * stops. (#error cannot print macro values; the message pragma before it names both.) */
 #define LK_STR_(x) #x
@@ -46,9 +64,14 @@
 static float read_flash(const float *p) { return pgm_read_float(p); }
 
 static const lk_board board = {LK_TARGET_NAME, LK_RATE_HZ_BOARD, LK_ADC_DESC, LK_PWM_DESC,
-                               0.0f, LK_PWM_VMAX, LK_USAFE};
+                               0.0f, LK_PWM_VMAX, LK_USAFE, LK_BAUD};
+#ifdef LK_Q15_TYPE
+static const lk_defaults defaults = {0, 0, 0, 0, 0, 0, 0, read_flash};
+static lk_q15 q15;
+#else
 static const lk_defaults defaults = {LK_CTRL_TYPE, LK_PARAMS, LK_PARAMS_N, LK_GOLDEN_R,
                                      LK_GOLDEN_Y, LK_GOLDEN_U, LK_GOLDEN_N, read_flash};
+#endif
 static lk_dev dev;
 
 static volatile uint8_t rx_ring[LK_RX_RING];
@@ -92,30 +115,49 @@ ISR(TIMER1_COMPA_vect)
         ADCSRA |= (1 << ADSC);
 }
 
+/* u is within the board's range (lk_dev_step clamps it to 0..LK_PWM_VMAX, NaN never gets
+ * there: the controller's guard), so d = u * 255 / VMAX + 0.5 lies in 0.5..255.5 and the
+ * truncation is the rounded duty: no clamp here */
 static uint8_t volts_to_duty(float u)
 {
-    float d = u * ((float)LK_PWM_TOP / LK_PWM_VMAX) + 0.5f;
-    if (!(d > 0.0f))
-        return 0;
-    if (d >= (float)LK_PWM_TOP)
-        return (uint8_t)LK_PWM_TOP;
-    return (uint8_t)d;
+    return (uint8_t)(u * ((float)LK_PWM_TOP / LK_PWM_VMAX) + 0.5f);
 }
 
+/* the frame's millivolts from the converter codes, integer only (lk_link.h) */
+#define LK_DUTY_MUL LK_DUTY_MV_MUL(LK_PWM_VMAX_MV, LK_PWM_TOP)
+
+/* The marker (PB0, the cycles lk_sim reports) covers the control step proper: ADC code to
+ * volts, the controller (lk_dev_step: watchdog, seq, the controller, clamp), volts to duty
+ * and the PWM write. The frame (integer millivolts, CRC, TX queue) follows it,
+ * still inside this ISR: the output is never delayed by the stream, and an overrun (STATUS?
+ * ovr=) counts the whole ISR. */
 ISR(ADC_vect)
 {
     uint16_t raw = ADC;
-    float y, u;
+    float u;
     uint8_t duty;
     busy = 1;
     sei(); /* let the UART interrupts run during the step */
     LK_MARK_PORT |= (1 << LK_MARK_BIT);
-    y = (float)raw * LK_ADC_LSB;
-    u = lk_dev_step(&dev, y);
-    duty = volts_to_duty(u);
+#ifdef LK_Q15_TYPE
+    if (dev.mode == LK_Q15_TYPE) { /* the fixed-point path: no float in the step */
+        uint8_t go = lk_dev_begin(&dev);
+        duty = 0; /* the safe value, LK_USAFE = 0 V */
+        if (go) {
+            if (go == 2)
+                lk_q15_reset(&q15); /* the first step since START */
+            duty = (uint8_t)lk_q15_to_duty(
+                lk_q15_step(&q15, dev.r_step_q15, lk_q15_from_code(raw, 10)), LK_PWM_TOP);
+        }
+    } else
+#endif
+    {
+        u = lk_dev_step(&dev, (float)raw * LK_ADC_LSB);
+        duty = volts_to_duty(u);
+    }
     OCR2B = duty;
-    lk_dev_post(&dev, (float)duty * (LK_PWM_VMAX / (float)LK_PWM_TOP));
     LK_MARK_PORT &= (uint8_t) ~(1 << LK_MARK_BIT);
+    lk_dev_post_mv(&dev, LK_CODE_MV(raw, LK_ADC_VREF_MV, 10), LK_DUTY_MV(duty, LK_DUTY_MUL));
     cli();
     busy = 0;
 }
@@ -133,7 +175,7 @@ static void hw_init(void)
     ADMUX = (uint8_t)(LK_ADC_REFS | LK_ADC_CHANNEL);
     ADCSRA = (1 << ADEN) | (1 << ADIE) | (1 << ADPS2) | (1 << ADPS1) | (1 << ADPS0);
     DIDR0 = (1 << LK_ADC_CHANNEL);
-    /* UART 115200 8N1, double speed */
+    /* UART LK_BAUD (board.h) 8N1, double speed */
     UCSR0A = (1 << U2X0); /* U2X and the frame format before the baud rate register */
     UCSR0C = (1 << UCSZ01) | (1 << UCSZ00);
     UBRR0H = (uint8_t)(LK_UBRR >> 8);
@@ -150,6 +192,16 @@ static void hw_init(void)
 void setup(void)
 {
     lk_dev_init(&dev, &board, &defaults, kick, 0);
+#ifdef LK_Q15_TYPE
+    {
+        int16_t w[LK_Q15_NPARAMS];
+        uint8_t i;
+        for (i = 0; i < LK_Q15_NPARAMS; i++)
+            w[i] = (int16_t)pgm_read_word(&LK_Q15_PARAMS[i]);
+        if (lk_q15_init(&q15, LK_Q15_TYPE, w, LK_Q15_NPARAMS) == 0)
+            lk_dev_set_q15(&dev, LK_Q15_TYPE, LK_Q15_Y_FS);
+    }
+#endif
     hw_init();
     sei();
     lk_dev_boot(&dev);
