@@ -39,15 +39,36 @@ import numpy as np
 
 from labkit import PROTOCOL_VERSION, LabkitError
 from labkit import controllers as ctl
-from labkit.protocol import (BAUD, BAUDS, FRAME_LEN, MAX_LINE, MODES, SEQ_MOD, ChecksumError,
-                             DeviceError, ProtocolError, StreamParser, add_checksum,
-                             check_version, chunk_params, coef_crc, encode_frame,
-                             format_command, parse_kv, parse_reply, split_checksum,
-                             split_checksum_bytes)
 from labkit.boards import BoardSpec
 from labkit.design.pid import pid_controller
+from labkit.export import golden_vectors
+from labkit.io.capture import Capture
+from labkit.io.paths import PROJECT_ROOT
 from labkit.loop import actuate, measure
+from labkit.protocol import (
+    BAUD,
+    BAUDS,
+    FRAME_LEN,
+    MAX_LINE,
+    MODES,
+    SEQ_MOD,
+    ChecksumError,
+    DeviceError,
+    ProtocolError,
+    StreamParser,
+    add_checksum,
+    check_version,
+    chunk_params,
+    coef_crc,
+    encode_frame,
+    format_command,
+    parse_kv,
+    parse_reply,
+    split_checksum,
+    split_checksum_bytes,
+)
 from labkit.virtual.base import Plant
+from labkit.virtual.lti import default_plant
 
 __all__ = ["connect", "Device", "VirtualFirmware", "VirtualSerial", "find_port", "DeviceError",
            "DeviceTimeoutError", "DeviceNotFoundError", "DeviceResetError", "DeviceFaultError",
@@ -386,7 +407,6 @@ class VirtualFirmware:
 
     def _c_selftest(self, args):
         self._nargs(args, 0, "SELFTEST")
-        from labkit.export import golden_vectors
 
         r, y, u = golden_vectors(self.header, self.board)
         got = ctl.run(self.header.copy(), r, y)
@@ -559,7 +579,6 @@ def find_port() -> str:
 
 def _plant_for(bench) -> Plant:
     if bench is None:
-        from labkit.virtual.lti import default_plant
 
         return default_plant()
     if isinstance(bench, Plant):
@@ -1134,7 +1153,6 @@ class Device:
         return cap
 
     def _capture(self, rec):
-        from labkit.io.capture import Capture
 
         lost0, corrupt0, garbage0, dup0, rej0, resend0 = self._counts0
         meta = {"port": self.port, "rate_hz": self.rate, "firmware": self.info,
@@ -1244,7 +1262,6 @@ def _rate_text(Ts: float) -> str:
 
 def default_log_path(port: str) -> Path:
     """``<project>/logs/<port name>-<YYYYmmdd-HHMMSS>.csv`` (a new file per connection)."""
-    from labkit.io.paths import PROJECT_ROOT
 
     name = re.sub(r"^/dev/", "", str(port).rstrip("/"))
     name = re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-") or "serial"

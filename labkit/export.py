@@ -26,13 +26,17 @@ import re
 import tempfile
 from pathlib import Path
 
+import control as ct
 import numpy as np
+from scipy import signal
 
 from labkit import PROTOCOL_VERSION, LabkitError
 from labkit import controllers as ctl
 from labkit.boards import ARDUINO_UNO, F28335, BoardSpec
+from labkit.fixedpoint import FixedPointError, export_header
 from labkit.io.jsonfile import JsonFileError, read_json
 from labkit.loop import DiscretePlant, simulate
+from labkit.virtual.lti import tf_to_ss
 
 FORMAT = "labkit-design"
 FORMAT_VERSION = 1
@@ -184,7 +188,6 @@ def plant_dict(plant) -> dict | None:
                              "den": _real_list(plant["den"], "plant den"), "dt": float(dt),
                              **{k: plant[k] for k in ("A", "B", "C", "D") if k in plant}})
     if hasattr(plant, "ninputs"):
-        import control as ct
 
         if plant.ninputs != 1 or plant.noutputs != 1:
             raise ExportError("the plant must be SISO")
@@ -220,7 +223,6 @@ def plant_text(p: dict) -> str:
 
 def _plant_z(p: dict, Ts: float):
     """Numerator and denominator of the plant in z (ZOH at Ts for a continuous plant)."""
-    import control as ct
 
     num = np.trim_zeros(np.asarray(p["num"], float), "f")
     den = np.trim_zeros(np.asarray(p["den"], float), "f")
@@ -265,7 +267,6 @@ def feedback_tf(ctype: str, vector) -> tuple[np.ndarray, np.ndarray]:
     Ac[n, n] = 1.0
     By = np.concatenate([L, [-1.0]])
     Cc = np.concatenate([-K, [ki]])
-    from scipy import signal
 
     num, den = signal.ss2tf(Ac, By[:, None], Cc[None, :], np.zeros((1, 1)))
     return -np.atleast_1d(np.squeeze(num)), den
@@ -274,7 +275,6 @@ def feedback_tf(ctype: str, vector) -> tuple[np.ndarray, np.ndarray]:
 def closed_loop_poles(ctype: str, vector, plant: dict, Ts: float) -> np.ndarray:
     """Poles of the loop (clamps ignored): ``ct.feedback(G(z), C_y(z)).poles()`` with the
     plant G (ZOH at Ts) and the controller's measurement path C_y (:func:`feedback_tf`)."""
-    import control as ct
 
     B, A = _plant_z(plant, Ts)
     ny, dy = feedback_tf(ctype, vector)
@@ -400,7 +400,6 @@ def _golden_model(controller: ctl.Controller, plant, Ts: float | None):
     """(A, B, C, D) of the discrete model that closes the golden loop, or None."""
     p = plant_dict(plant)
     if p is not None and Ts:
-        from labkit.virtual.lti import tf_to_ss
 
         B, A = _plant_z(p, Ts)
         Am, Bm, Cm, Dm, _ = tf_to_ss((B, A))
@@ -761,9 +760,7 @@ def export_fixed_design_file(design_path, target: str, out_path, tol: float = 0.
     move a closed-loop pole by more than ``tol`` of its distance to the unit circle (the
     reason in the error). Only the Arduino has a fixed-point path (the F28335's FPU keeps
     float)."""
-    import control as ct
 
-    from labkit.fixedpoint import FixedPointError, export_header
 
     if target != "arduino":
         raise ExportError(f"--fixed-point: only the arduino target has a Q15 path (the F28335 "

@@ -29,11 +29,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
+import control
 import numpy as np
 
 from labkit import LabkitError
 from labkit import identify as _identify
+from labkit.design import pi_tustin
+from labkit.io import load
+from labkit.io.paths import data_path
 from labkit.plant import IdentifiedPlant, PlantFileError
 from labkit.virtual.motor import CURRENT_SENSOR_GAIN, RAD_S_PER_RPM, MotorParams
 
@@ -379,7 +384,6 @@ def simulate(params: MotorParams, va, h: float, x0=(0.0, 0.0), td=None):
     """The model (4.18), ZOH-discretised with step ``h``, driven by ``va`` (and load torque
     ``td``, scalar or array; the Coulomb torque enters here in the linear region) from
     ``x0 = (ia, vt)``; returns (ia, vt) at the sample instants."""
-    import control
 
     va = np.asarray(va, dtype=float)
     td = np.broadcast_to(np.asarray(params.Tc if td is None else td, dtype=float), va.shape)
@@ -476,10 +480,7 @@ class MotorIdentification:
 def identify(folder=None) -> MotorIdentification:
     """Run experiments 4.1, 4.2, 4.3 and the validation on the records in ``folder``
     (default the shipped ``data/motor``)."""
-    from pathlib import Path
 
-    from labkit.io import load
-    from labkit.io.paths import data_path
 
     folder = Path(folder) if folder is not None else data_path("motor")
     files = {k: folder / f"{k}.csv" for k in ("exp41_dc_levels", "exp42_operating_point",
@@ -551,9 +552,7 @@ def pi_speed_loop(params: MotorParams, Kp: float, Ti: float, h: float,
     """Designed closed loop r -> vt of the PI (3.22, Tustin) around the identified (4.18)
     seen from the board output (amplifier gain included), ZOH at ``h``; linear, so it is the
     response to reference *changes* about an operating point outside the dead zone."""
-    import control
 
-    from labkit.design import pi_tustin
 
     b, a = pi_tustin(Kp, Ti, h)
     C = control.tf(b, a, h, name="C_pi")                 # powers of z^-1: (b0 z + b1)/(z - 1)

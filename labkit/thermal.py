@@ -19,9 +19,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import control
 import numpy as np
 
 from labkit import LabkitError
+from labkit.identify import fit_step
+from labkit.io.capture import Capture
+from labkit.loop import simulate
+from labkit.virtual.thermal import ThermalPlant, adc_code, adc_to_degc_seed003, pwm_volts
 
 
 class ThermalError(LabkitError):
@@ -59,7 +64,6 @@ class FOPDT:
     def tf(self, pade: int = 0):
         """python-control TF (the dead time as a Pade approximant of order ``pade``, or
         left out when 0)."""
-        import control
 
         g = control.tf([self.k], [self.tau, 1.0])
         if pade and self.delay > 0:
@@ -141,7 +145,6 @@ def fopdt_63(t, y, u0: float, u1: float, t0: float, tail: float = 0.05,
 
 def fopdt_lsq(t, y, u0: float, u1: float, t0: float) -> FOPDT:
     """Least-squares FOPDT (``labkit.identify.fit_step(model="fopdt")``) as an :class:`FOPDT`."""
-    from labkit.identify import fit_step
 
     t, y = _check_record(t, y)
     rep = fit_step(t, y, model="fopdt", u0=u0, u1=u1, t0=t0)
@@ -234,9 +237,6 @@ def run_pi_on_bench(controller: Seed003PI, plant=None, duration: float = 1800.0,
     function of time; default the controller's own ``r``. Returns a ``labkit.io.capture.Capture``
     with t, r, y [degC as the controller reads it], u [V applied], pwm, ui.
     """
-    from labkit.io.capture import Capture
-    from labkit.loop import simulate
-    from labkit.virtual.thermal import ThermalPlant, adc_code, adc_to_degc_seed003, pwm_volts
 
     plant = ThermalPlant() if plant is None else plant
     board = plant.board

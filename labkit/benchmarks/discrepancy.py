@@ -32,10 +32,12 @@ import statistics
 import sys
 import time
 
+from labkit.discrepancy import diagnose
+from labkit.discrepancy.battery import battery, confusion, format_confusion
+from labkit.discrepancy.independent import correct, long_record, physics_battery
+
 
 def _self_battery(seed: int):
-    from labkit.discrepancy import diagnose
-    from labkit.discrepancy.battery import battery, confusion, format_confusion
 
     times, nones, ratios, rows = [], [], [], []
     for tier in (1, 2):
@@ -71,8 +73,6 @@ _NAMES = {"exact": "diagnose_accuracy_independent",
 
 
 def _independent(seed: int, per: int):
-    from labkit.discrepancy import diagnose
-    from labkit.discrepancy.independent import correct, physics_battery
 
     nones = []
     for kind, name in _NAMES.items():
@@ -97,8 +97,6 @@ def _independent(seed: int, per: int):
 
 
 def _cost_ratio():
-    from labkit.discrepancy import diagnose
-    from labkit.discrepancy.independent import long_record
 
     out = {}
     for n in (5000, 600_000):

@@ -8,7 +8,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from labkit.boards import F28335
 from labkit.handouts import SEED000_EQ12, SEED000_EQ13
+from labkit.io import Capture, load
+from labkit.io.paths import real_data_path
+from labkit.virtual.circuit import CircuitParams, CircuitPlant
+from labkit.virtual.motor import MotorParams, MotorPlant, staircase
+from labkit.virtual.thermal import ThermalPlant, adc_to_degc_seed003, run_open_loop
 
 #: Seed 000 eq 12, the 2nd-order equivalent of the whole plant (from :mod:`labkit.handouts`).
 EQ12 = (list(SEED000_EQ12.num), list(SEED000_EQ12.den))
@@ -25,7 +31,6 @@ def seed000_board():
     1/tau = 613.9 rad/s (eq 6, corrected) and the Sallen-Key block of the corrected eq 11
     (11792/(s^2 + 108.5 s + 11792)). Only C3, C1 and C2 differ from the nominal parts (by
     +8.6 %, -7.0 % and +7.1 %, inside their 20 % tolerance); no op-amp offsets."""
-    from labkit.virtual.circuit import CircuitParams
 
     r1 = 33e3 * 39e3 / (33e3 + 39e3)
     r2 = 68e3
@@ -49,9 +54,6 @@ def circuit_run(u, dt: float, params=None, noise_v: float = 2e-3, seed: int = 0,
     (node C) is read through the F28335's 12-bit ADC with ``noise_v`` V rms of white noise
     before it (seeded). The input of a generated experiment
     (:func:`labkit.discrepancy.experiment.separating_input`) runs here as on the board."""
-    from labkit.io.capture import Capture
-    from labkit.boards import F28335
-    from labkit.virtual.circuit import CircuitPlant
 
     params = seed000_board() if params is None else params
     u = np.asarray(u, float)
@@ -74,8 +76,6 @@ def seed000_reference_record():
     the real captures are not on this machine. ``u`` is the plant input the report states
     (the trigger channel shows the edge, not the level); ``meta["y0"]`` is the output at
     rest, the mean of the pre-trigger segment."""
-    from labkit.io import Capture, load
-    from labkit.io.paths import real_data_path
 
     path = real_data_path("sct2_projeto1", "SCT_bloco1ord", "ALL0003")
     if path is None:
@@ -97,11 +97,9 @@ MOTOR_VA = (0.0, 2.0, 4.0, 1.0, -1.5, -4.0, -0.8, 3.0, 6.0, 0.5, -2.5, -6.0)
 def motor_record(seed: int = 3, hold: float = 0.8, h: float = 2e-3):
     """The motor bench driven through the amplifier (gain -5) with a staircase of armature
     voltages; ``u`` is the board output [V], ``y`` the tachometer voltage [V]."""
-    from labkit.virtual.motor import MotorPlant, MotorParams, staircase
 
     plant = MotorPlant(MotorParams(), seed=seed)
     cap = plant.record(staircase(MOTOR_VA, hold, h), h=h)
-    from labkit.io.capture import Capture
 
     return Capture.from_arrays(cap.t, {"u": cap["u"], "y": cap["vt"], "va": cap["va"]},
                                units={"u": "V", "y": "V", "va": "V"}, meta=cap.meta)
@@ -114,8 +112,6 @@ THERMAL_PWM = (0, 150, 60, 200, 100, 30, 180)
 def thermal_record(seed: int = 2019, hold: float = 600.0):
     """The seed-003 thermal bench (heater + LM35, 1 s sampling) driven by a staircase of PWM
     duties; ``u`` is the PWM average [V], ``y`` the temperature the seed's code computes."""
-    from labkit.io.capture import Capture
-    from labkit.virtual.thermal import ThermalPlant, adc_to_degc_seed003, run_open_loop
 
     plant = ThermalPlant(seed=seed)
     pwm = np.repeat(THERMAL_PWM, int(round(hold)))
@@ -130,8 +126,6 @@ def thermal_record(seed: int = 2019, hold: float = 600.0):
 
 def tclab_record():
     """The real TCLab step (Q1 = 50 % from t = 0, T1 in degC), shipped in data/real/tclab."""
-    from labkit.io import Capture, load
-    from labkit.io.paths import real_data_path
 
     path = real_data_path("tclab", "tclab_step_test.csv")
     cap = load(path)

@@ -30,8 +30,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import control
 import numpy as np
 import scipy.signal
+
+from labkit.boards import ARDUINO_UNO, F28335
+from labkit.handouts import SEED000_EQ12
+from labkit.handouts import SEED001_MOTOR_FIRST_ORDER as G
+from labkit.virtual.circuit import CircuitParams, CircuitPlant
+from labkit.virtual.motor import MotorParams, MotorPlant, staircase
+from labkit.virtual.thermal import ThermalPlant, adc_to_degc_seed003, run_open_loop
 
 __all__ = ["PhysCase", "physics_case", "physics_battery", "single_step_third_order",
            "INPUT_EFFECTS", "OUTPUT_EFFECTS"]
@@ -272,7 +280,6 @@ def motor_case(seed: int, friction: bool = True, saturate: bool = False,
     """The motor bench (seed 001): Coulomb friction inside the shaft's torque balance
     (``dead_zone``) and/or the amplifier's +/-15 V rails (``saturation``: armature voltages
     beyond them asked for); tachometer ripple and noise, the PCI-1711's 12-bit ADC."""
-    from labkit.virtual.motor import MotorParams, MotorPlant, staircase
 
     rng = np.random.default_rng([seed, 97])
     mp = MotorParams() if friction else MotorParams().replace(Tc=0.0)
@@ -288,7 +295,6 @@ def motor_case(seed: int, friction: bool = True, saturate: bool = False,
     # beyond the rails the tachometer exceeds the PCI-1711's +/-10 V: read it unclipped
     cap = MotorPlant(mp, seed=seed).record(staircase(levels, hold, h), h=h,
                                            quantize=not saturate)
-    import control
 
     sys = control.ss2tf(mp.speed_model(amplifier=True))
     num, den = np.ravel(sys.num[0][0]), np.ravel(sys.den[0][0])
@@ -303,7 +309,6 @@ def motor_case(seed: int, friction: bool = True, saturate: bool = False,
 def thermal_case(seed: int) -> PhysCase:
     """The thermal bench (seed 003): its 5 s dead time (and the LM35's lag) against the
     model without it; a staircase of PWM duties, 1 s sampling."""
-    from labkit.virtual.thermal import ThermalPlant, adc_to_degc_seed003, run_open_loop
 
     rng = np.random.default_rng([seed, 3])
     plant = ThermalPlant(seed=seed)
@@ -319,9 +324,6 @@ def thermal_case(seed: int) -> PhysCase:
 def circuit_case(seed: int, levels=None, dt: float = 2e-4, hold: float = 0.05) -> PhysCase:
     """The seed-000 board (RC block x Sallen-Key block) against eq 12: the RC block's pole
     is what the 2nd-order equivalent leaves out (``extra_pole``); F28335 12-bit ADC."""
-    from labkit.boards import F28335
-    from labkit.handouts import SEED000_EQ12
-    from labkit.virtual.circuit import CircuitPlant
 
     rng = np.random.default_rng([seed, 0])
     params = _seed000_board()
@@ -342,7 +344,6 @@ def circuit_case(seed: int, levels=None, dt: float = 2e-4, hold: float = 0.05) -
 def adc_case(seed: int, n: int = N) -> PhysCase:
     """A plant read through the Arduino Uno's 10-bit ADC (its real 4.9 mV step, from
     ``labkit.boards``) with 1 mV of noise before it: ``quantization``."""
-    from labkit.boards import ARDUINO_UNO
 
     rng = np.random.default_rng([seed, 10])
     tau = float(rng.uniform(0.2, 1.0))
@@ -358,7 +359,6 @@ def adc_case(seed: int, n: int = N) -> PhysCase:
 
 
 def _seed000_board():
-    from labkit.virtual.circuit import CircuitParams
 
     r1 = 33e3 * 39e3 / (33e3 + 39e3)
     c1 = (1.0 / r1 + 1.0 / 68e3) / 108.5
@@ -370,9 +370,6 @@ def single_step_third_order(seed: int = 0, noise_v: float = 2e-3, dt: float = 1e
     """The seed-000 board (3rd order) given one step, 1.0 -> 1.5 V at t = 0 after a
     pre-trigger tenth of the record (as the scope records it), against its 2nd-order
     equivalent eq 12: the record has one input change."""
-    from labkit.boards import F28335
-    from labkit.handouts import SEED000_EQ12
-    from labkit.virtual.circuit import CircuitPlant
 
     rng = np.random.default_rng([seed, 1])
     u = np.where(np.arange(n) >= n // 10, 1.5, 1.0)
@@ -439,7 +436,6 @@ def long_record(n: int = 600_000, seed: int = 5, dt: float = 1e-3) -> PhysCase:
     first-order model (1.2592/(0.21 s + 1)) behind a driver threshold (``dead_zone``, 0.3 V),
     a staircase of several amplitudes, 0.5 % noise; the linear part by ``scipy.signal.lsim``
     with the input held (ZOH) between samples."""
-    from labkit.handouts import SEED001_MOTOR_FIRST_ORDER as G
 
     rng = np.random.default_rng([seed, n])
     tau = float(G.den[0])

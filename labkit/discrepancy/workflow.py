@@ -55,18 +55,33 @@ The workflow (brief, "the discrepancy workflow"):
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.stats import chi2
 
-from labkit.discrepancy.effects import (EFFECT_NAMES, LIBRARY, Scales, apply_input_effects,
-                                        estimate_quantization, quantize)
+from labkit.discrepancy.effects import (
+    EFFECT_NAMES,
+    LIBRARY,
+    Scales,
+    apply_input_effects,
+    estimate_quantization,
+    quantize,
+)
+from labkit.discrepancy.experiment import separating_input, suggest
 from labkit.discrepancy.linear import LinearParams
-from labkit.discrepancy.simulate import (AugmentedModel, DiscrepancyError, LinearSim,
-                                         NominalModel, TimeBase)
+from labkit.discrepancy.report import explain, localise, plot_diagnosis
+from labkit.discrepancy.simulate import (
+    AugmentedModel,
+    DiscrepancyError,
+    LinearSim,
+    NominalModel,
+    TimeBase,
+)
 
 #: Candidates tried by default (every effect of the library).
 CANDIDATES = tuple(n for n in EFFECT_NAMES if n != "none")
@@ -359,7 +374,6 @@ class _Problem:
         if not grids:
             return np.clip(base, lo, hi)
         best, best_sse = None, math.inf
-        import itertools
 
         for combo in itertools.product(*[g for _, g in grids]):
             x = base.copy()
@@ -439,14 +453,12 @@ class Diagnosis:
     def plot(self, **kw):
         """Measured, nominal and augmented responses; residual before and after with the
         flagged regions shaded (see :func:`labkit.discrepancy.report.plot_diagnosis`)."""
-        from labkit.discrepancy.report import plot_diagnosis
 
         return plot_diagnosis(self, **kw)
 
     def experiment(self, **kw):
         """The input that separates the tied candidates, for the board (see
         :func:`labkit.discrepancy.experiment.separating_input`)."""
-        from labkit.discrepancy.experiment import separating_input
 
         return separating_input(self, **kw)
 
@@ -564,7 +576,6 @@ def noise_estimate(u: np.ndarray, y: np.ndarray, u0: float, quant=None) -> dict:
 def whiteness(r: np.ndarray, lags: int = 20) -> dict:
     """Ljung-Box test of a residual: is what the model leaves white noise? (``white``:
     Q below the 99 % point of chi-square with ``lags`` degrees of freedom)."""
-    from scipy.stats import chi2
 
     r = np.asarray(r, float) - float(np.mean(r))
     n = r.size
@@ -870,8 +881,6 @@ def _diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | 
     noise["whiteness"] = whiteness(y - y_aft)
     feats = record_features(u, nominal.u0)
 
-    from labkit.discrepancy.experiment import suggest
-    from labkit.discrepancy.report import explain, localise
 
     sc_full = Scales.of(u, y, nominal.u0, tb_full.dt, tau)
     loc = localise(t, u, y, y_rec, sigma, sc_full)
