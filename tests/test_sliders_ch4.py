@@ -267,3 +267,92 @@ def test_benchmark_runs(monkeypatch):
     monkeypatch.setattr(placement, "MOVES", 3)
     rows = list(placement.run())
     assert rows[0]["name"] == "slider_update_ms_ch4" and rows[0]["unit"] == "ms"
+
+
+# ---- dragging the desired pole (labkit.ui.drag) ------------------------------------------
+
+def _mouse(fig, name, x, y, button=1):
+    """Send one matplotlib mouse event at figure pixel (x, y) (origin bottom left)."""
+    from matplotlib.backend_bases import MouseEvent
+    ev = MouseEvent(name, fig.canvas, x, y, button=button)
+    fig.canvas.callbacks.process(name, ev)
+
+
+def test_pole_from_xy_mirrors_and_clips():
+    from labkit.ui import drag
+    assert drag.pole_from_xy(0.8, -0.1) == pytest.approx(0.8 + 0.1j)
+    p = drag.pole_from_xy(1.5, 0.2)
+    assert abs(p) == pytest.approx(drag.R_MAX) and p.imag > 0
+    assert cmath.phase(drag.pole_from_xy(0.5, 0.0)) == pytest.approx(drag.ANGLE_MIN)
+    with pytest.raises(SliderError, match="finite"):
+        drag.pole_from_xy(float("nan"), 0.1)
+
+
+def test_drag_to_redesigns_like_the_sliders(state):
+    from labkit.ui import drag
+    d = drag.PoleDragger(state, zeta=ZETA, wn=WN, Ts=1e-3)
+    assert d.result.p == pytest.approx(ch4.update(state, zeta=ZETA, wn=WN, Ts=1e-3).p)
+    y0 = d.result.y.copy()
+    res = d.drag_to(0.85, 0.12)
+    exp = ch4.update(state, Ts=1e-3, radius=abs(0.85 + 0.12j), angle=cmath.phase(0.85 + 0.12j))
+    assert res.p == pytest.approx(0.85 + 0.12j)
+    assert res.K == pytest.approx(exp.K) and res.beta == pytest.approx(exp.beta)
+    assert res.readout == exp.readout
+    np.testing.assert_allclose(res.y, exp.y)
+    assert np.max(np.abs(res.y - y0)) > 1e-3               # the step response changed
+    line = d.explorer._y_line.get_ydata()
+    np.testing.assert_allclose(line, exp.y)                 # and the figure shows it
+    # the closed loop has its pole where the mouse left it
+    assert min(abs(q - res.p) for q in res.poles["closed loop"]) < 1e-6
+
+
+def test_mouse_events_drag_the_pole(state):
+    """Press on the desired pole, move, release: the design follows; a press away from the
+    pole does not grab it."""
+    from labkit.ui import drag
+    d = drag.PoleDragger(state, zeta=ZETA, wn=WN, Ts=1e-3)
+    fig, ax = d.figure, d.explorer.ax_z
+    px, py = ax.transData.transform((d.pole.real, d.pole.imag))
+    target = ax.transData.transform((0.80, 0.20))
+    _mouse(fig, "button_press_event", px + 40, py + 40)     # not on the pole
+    _mouse(fig, "motion_notify_event", *target)
+    assert not d.dragging and d.pole == pytest.approx(d.result.p)
+    assert abs(d.pole - (0.80 + 0.20j)) > 1e-2
+    _mouse(fig, "button_press_event", px + 3, py - 3)       # on it (within pick_px)
+    assert d.dragging
+    _mouse(fig, "motion_notify_event", *target)
+    _mouse(fig, "button_release_event", *target)
+    assert not d.dragging
+    assert d.pole == pytest.approx(0.80 + 0.20j, abs=1e-9)
+    # the conjugate is a handle too
+    cx, cy = ax.transData.transform((d.pole.real, -d.pole.imag))
+    _mouse(fig, "button_press_event", cx, cy)
+    _mouse(fig, "motion_notify_event", *ax.transData.transform((0.9, -0.1)))
+    _mouse(fig, "button_release_event", 0, 0)
+    assert d.pole == pytest.approx(0.9 + 0.1j, abs=1e-9)
+
+
+def test_drag_update_under_20_ms(state):
+    """Design + simulation + redraw of the changed artists, per mouse move (median of a sweep
+    across the z-plane; the first moves warm the caches)."""
+    from labkit.ui import drag
+    d = drag.PoleDragger(state, zeta=ZETA, wn=WN, Ts=1e-3)
+    for k in range(60):
+        d.drag_to(0.80 + 0.002 * k, 0.18 - 0.001 * k)
+    ms = np.array(d.timings_ms[10:])
+    assert np.median(ms) < 20.0, f"median drag update {np.median(ms):.1f} ms"
+    assert np.percentile(ms, 90) < 40.0
+
+
+def test_drag_widget_on_ipympl(state):
+    from labkit.ui import drag
+    d = drag.PoleDragger(state, zeta=ZETA, wn=WN, Ts=1e-3)
+    box = d.widget()
+    assert "lk-drag" in box._dom_classes
+    canvas, out = box.children
+    assert type(canvas).__module__.startswith("ipympl")
+    assert "lk-drag-readout" in out._dom_classes
+    px, py = d.pole_pixels()
+    assert f'data-px="{px:.1f}"' in out.value and "overshoot" in out.value
+    d.drag_to(0.85, 0.12)                                  # a move refreshes the readout
+    assert out.value == d.readout_html() and "p=0.850000+0.120000j" in out.value
