@@ -30,16 +30,22 @@ origin at the top left) and the figure size (``data-w``, ``data-h``).
 
 from __future__ import annotations
 
+import base64
 import cmath
 import html
 import math
 import time
 
 import ipywidgets as w
+import matplotlib
 import numpy as np
-from ipympl.backend_nbagg import Canvas, FigureManager
+from IPython.display import display
 
 from labkit.ui.sliders import SliderError, ch4
+
+_BACKEND = matplotlib.get_backend()
+from ipympl.backend_nbagg import Canvas, FigureManager  # noqa: E402  (selects ipympl...)
+matplotlib.use(_BACKEND)                                 # (...: keep the user's backend)
 
 #: largest radius the dragged pole may take (stays inside the unit circle)
 R_MAX = 0.999
@@ -181,3 +187,14 @@ class PoleDragger:
         self.canvas = canvas
         canvas.draw_idle()
         return box
+
+
+def show(widget, png: bytes, text: str = "") -> None:
+    """Display ``widget`` with a static PNG beside it in the same output: a live front end
+    (JupyterLab, Notebook, VS Code) renders the widget, a static view (GitHub, nbviewer
+    without the widget state, a PDF) shows the picture instead of ``VBox(children=...)``."""
+    bundle = {"application/vnd.jupyter.widget-view+json":
+              {"version_major": 2, "version_minor": 0, "model_id": widget.model_id},
+              "image/png": base64.b64encode(png).decode("ascii"),
+              "text/plain": text or f"{type(widget).__name__} (open in Jupyter to interact)"}
+    display(bundle, raw=True)
