@@ -1,16 +1,20 @@
-"""Real-browser test of the chapter-4 sliders: JupyterLab + headless Debian Chromium (Playwright).
+"""Real-browser tests of the chapter-4 panels: JupyterLab + headless Debian Chromium (Playwright).
 
 JupyterLab is started on a free local port over a temporary copy of the chapter-4 notebook
 (its own config, runtime, settings and workspace folders, so nothing of the user's is read or
 written). Chromium (``/usr/bin/chromium``, never downloaded) opens the notebook, runs all
 cells, moves the zeta slider with the keyboard on its handle, and the test checks that the
 figures-of-merit readout becomes exactly what ``labkit.ui.sliders.ch4.update`` computes for the
-new slider value. Skipped when Chromium or Playwright is missing, except under CI (``CI``
+new slider value; a second test drags the desired pole on the ipympl z-plane
+(``labkit.ui.drag``) with the mouse and checks that the design and the step response follow.
+Skipped when Chromium or Playwright is missing, except under CI (``CI``
 set), where that is a failure.
 """
 
 from __future__ import annotations
 
+import cmath
+import json
 import os
 import secrets
 import shutil
@@ -68,7 +72,19 @@ def lab_server(tmp_path):
     """A JupyterLab server over a temporary copy of the chapter-4 notebook."""
     root = tmp_path / "root"
     root.mkdir()
-    shutil.copy(NOTEBOOK, root / NOTEBOOK.name)
+    # a clean copy: no outputs and no saved widget state (the stored panels of the static view
+    # would otherwise be on the page, stale, until Run All replaces them)
+    nb = json.loads(NOTEBOOK.read_text(encoding="utf-8"))
+    nb["metadata"].pop("widgets", None)
+    for cell in nb["cells"]:
+        if cell["cell_type"] == "code":
+            cell["outputs"], cell["execution_count"] = [], None
+    (root / NOTEBOOK.name).write_text(json.dumps(nb), encoding="utf-8")
+    # render every cell (JupyterLab 4 skips the rendering of cells outside the viewport: their
+    # text reads empty and an ipympl canvas there stays 0 x 0 until scrolled to)
+    tracker = tmp_path / "settings" / "@jupyterlab" / "notebook-extension"
+    tracker.mkdir(parents=True)
+    (tracker / "tracker.jupyterlab-settings").write_text('{"windowingMode": "none"}')
     port, token = _free_port(), secrets.token_hex(16)
     env = dict(os.environ)
     env.update(JUPYTER_CONFIG_DIR=str(tmp_path / "config"),
@@ -136,15 +152,23 @@ def _run_all(page, attempts: int = 3) -> None:
 
 
 def _readout(page) -> str:
-    return page.locator(".lk-readout pre").inner_text().strip()
+    # JupyterLab does not render cells outside the viewport (innerText is then empty)
+    pre = page.locator(".lk-readout pre")
+    pre.scroll_into_view_if_needed()
+    return pre.inner_text().strip()
 
 
-def test_chapter4_slider_in_browser(lab_server):
+def _playwright():
     _need(CHROMIUM.exists(), f"{CHROMIUM} not found (apt-get install chromium)")
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:
         _need(False, "playwright is not installed (pip install playwright)")
+    return sync_playwright
+
+
+def test_chapter4_slider_in_browser(lab_server):
+    sync_playwright = _playwright()
     from labkit.ui.sliders import ch4
 
     base, token, _log = lab_server
@@ -202,3 +226,82 @@ def test_chapter4_slider_in_browser(lab_server):
     assert expected.overshoot < expected0.overshoot
     ov_line = next(line for line in after.splitlines() if line.startswith("overshoot"))
     assert f"{expected.overshoot:.2f} %" in ov_line and ov_line.endswith("PASS")
+
+
+DRAG_PX = 45          # how far down (towards the real axis) the pole is dragged, CSS pixels
+
+
+def _drag_readout(page) -> str:
+    pre = page.locator(".lk-drag-readout pre")
+    pre.scroll_into_view_if_needed()
+    return pre.inner_text().strip()
+
+
+def _pole_of(readout: str) -> complex:
+    """The desired pole from the readout's first line (``... p=0.865516+0.142656j``)."""
+    return complex(readout.splitlines()[0].split("p=")[1].strip())
+
+
+def test_chapter4_drag_pole_in_browser(lab_server):
+    """Grab the desired pole on the z-plane (ipympl canvas), drag it towards the real axis:
+    the readout becomes the design for the new pole (more damping: less overshoot) and the
+    step-response panel is redrawn."""
+    sync_playwright = _playwright()
+    from labkit.ui.sliders import ch4
+
+    base, token, _log = lab_server
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS,
+                                     headless=True)
+        try:
+            page = browser.new_page(viewport={"width": 1400, "height": 1000})
+            page.set_default_timeout(60_000)
+            page.goto(f"{base}/lab/tree/{NOTEBOOK.name}?token={token}")
+            page.wait_for_selector(".jp-NotebookPanel .jp-Cell", state="attached")
+            _run_all(page)
+            try:
+                page.wait_for_function(
+                    "() => { const e = document.querySelector('.lk-drag-readout pre');"
+                    " return e && e.textContent.includes('overshoot'); }", timeout=90_000)
+                canvas = page.locator(".lk-drag .jupyter-matplotlib-canvas-div canvas").last
+                canvas.scroll_into_view_if_needed()
+                canvas.wait_for(state="visible")
+            except Exception:
+                page.screenshot(path=str(_log.parent / "failure.png"))
+                raise
+            before = _drag_readout(page)
+            pre = page.locator(".lk-drag-readout pre")
+            px, py = float(pre.get_attribute("data-px")), float(pre.get_attribute("data-py"))
+            fig_w = float(pre.get_attribute("data-w"))
+            time.sleep(1.0)                       # let the first frame arrive on the canvas
+            box = canvas.bounding_box()
+            scale = box["width"] / fig_w          # CSS pixels per figure pixel
+            x0, y0 = box["x"] + px * scale, box["y"] + py * scale
+            shot0 = canvas.screenshot()
+            page.mouse.move(x0, y0)
+            page.mouse.down()
+            page.mouse.move(x0, y0 + DRAG_PX / 2, steps=4)
+            page.mouse.move(x0, y0 + DRAG_PX, steps=4)
+            page.mouse.up()
+            try:
+                page.wait_for_function(
+                    "t => document.querySelector('.lk-drag-readout pre').textContent.trim() !== t",
+                    arg=before, timeout=30_000)
+            except Exception:
+                page.screenshot(path=str(_log.parent / "failure.png"))
+                raise
+            time.sleep(1.5)                       # the last moves and the redraw
+            after = _drag_readout(page)
+            shot1 = canvas.screenshot()
+        finally:
+            browser.close()
+
+    p0, p1 = _pole_of(before), _pole_of(after)
+    assert p1.imag < p0.imag - 0.01, (p0, p1)           # dragged down, towards the real axis
+    assert abs(p1.real - p0.real) < 0.01, (p0, p1)      # a vertical drag
+    exp0 = ch4.update(ch4.default_state(), Ts=1e-3, radius=abs(p0), angle=cmath.phase(p0))
+    exp1 = ch4.update(ch4.default_state(), Ts=1e-3, radius=abs(p1), angle=cmath.phase(p1))
+    ov = float(next(line for line in after.splitlines() if line.startswith("overshoot")).split()[1])
+    assert ov == pytest.approx(exp1.overshoot, abs=0.02)  # the readout is the new design
+    assert exp1.overshoot < exp0.overshoot               # more damping, less overshoot
+    assert shot1 != shot0                                # the figure was redrawn

@@ -171,21 +171,28 @@ class PoleDragger:
     # -- the notebook widget ----------------------------------------------------------------
     def widget(self):
         """The panel: the figure on an ipympl canvas (drag the pole with the mouse) above the
-        readout. Needs a Jupyter front end with ipympl (JupyterLab, Notebook 7, VS Code)."""
+        readout. Needs a Jupyter front end with ipympl (JupyterLab, Notebook 7, VS Code).
+        ``first_frame`` is then the PNG of the starting design (for :func:`show`)."""
+        # the first frame, rendered on the Agg canvas before the ipympl canvas takes over:
+        # the canvas' embedded picture (the front end shows it until the kernel's frames
+        # arrive; a saved widget state shows it in static views). Nothing is drawn on the
+        # ipympl canvas before its front end says it is ready (frames sent earlier are lost
+        # and leave the view blank).
+        first = self.first_frame = self.explorer.png()
         canvas = Canvas(self.figure)
         FigureManager(canvas, 0)
         canvas.header_visible = False
         canvas.toolbar_visible = False
         canvas.resizable = False
+        canvas._data_url = "data:image/png;base64," + base64.b64encode(first).decode("ascii")
+        canvas._closed = False
         self._connect()
         self.explorer._background = None      # the cached background was the Agg canvas'
-        self.explorer.draw(full=True)
         self._readout = w.HTML(self.readout_html())
         self._readout.add_class("lk-drag-readout")
         box = w.VBox([canvas, self._readout])
         box.add_class("lk-drag")
         self.canvas = canvas
-        canvas.draw_idle()
         return box
 
 
