@@ -342,6 +342,13 @@ def test_drag_update_under_20_ms(state):
     ms = np.array(d.timings_ms[10:])
     assert np.median(ms) < 20.0, f"median drag update {np.median(ms):.1f} ms"
     assert np.percentile(ms, 90) < 40.0
+    # on the ipympl canvas, including the encoding of the new frame for the front end
+    w = drag.PoleDragger(state, zeta=ZETA, wn=WN, Ts=1e-3)
+    w.widget()
+    for k in range(60):
+        w.drag_to(0.80 + 0.002 * k, 0.18 - 0.001 * k)
+    ms = np.array(w.timings_ms[10:])
+    assert np.median(ms) < 20.0, f"median drag update with the frame push {np.median(ms):.1f} ms"
 
 
 def test_drag_widget_on_ipympl(state):

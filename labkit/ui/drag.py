@@ -105,14 +105,14 @@ class PoleDragger:
 
     def drag_to(self, x: float, y: float) -> ch4.Ch4Result:
         """Move the desired pole to (x, y) in z-plane units: re-design, re-simulate, redraw
-        the changed artists. Returns the new result; appends the time taken to
-        ``timings_ms``."""
+        the changed artists (and, on the ipympl canvas, send the new frame and readout). Returns
+        the new result; appends the time taken, all of it, to ``timings_ms``."""
         t0 = time.perf_counter()
         p = pole_from_xy(x, y)
         self._apply(ch4.update(self.state, Ts=self.Ts, radius=abs(p), angle=cmath.phase(p)))
         self.explorer.draw()
-        self.timings_ms.append((time.perf_counter() - t0) * 1e3)
         self._push()
+        self.timings_ms.append((time.perf_counter() - t0) * 1e3)
         return self.result
 
     def pole_pixels(self) -> tuple[float, float]:
