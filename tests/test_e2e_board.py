@@ -136,7 +136,7 @@ def test_capture_to_firmware_on_a_new_board(tmp_path):
     r = run["r"]
     pred = simulate_recursive(Gz, d.C, r, board=ARDUINO_UNO)
     on_truth = simulate_recursive(ct.c2d(G_true, TS, "zoh"), d.C, r, board=ARDUINO_UNO)
-    adc = (ARDUINO_UNO.adc_max - ARDUINO_UNO.adc_min) / (2 ** ARDUINO_UNO.adc_bits - 1)
+    adc = ARDUINO_UNO.adc_step
     pwm = (ARDUINO_UNO.u_max - ARDUINO_UNO.u_min) / (2 ** ARDUINO_UNO.pwm_bits - 1)
     bound = 3 * adc + abs(board.dc_gain) * pwm            # a few ADC steps + one PWM step
     ident_err = float(np.max(np.abs(pred.y - on_truth.y)))

@@ -190,7 +190,7 @@ def test_recursive_with_quantisation_and_saturation(Gz, design):
     assert rec.saturated[0]
     assert rec.u.max() == pytest.approx(F28335.u_max)
     assert rec.u.min() >= F28335.u_min
-    lsb = (F28335.adc_max - F28335.adc_min) / (2 ** F28335.adc_bits - 1)
+    lsb = F28335.adc_step
     # ADC readings are on the LSB grid, the loop settles within a couple of LSB (integrator)
     np.testing.assert_allclose(np.round(rec.ym / lsb) * lsb, rec.ym, atol=1e-12)
     assert abs(rec.ym[-20:].mean() - 1.5) < 2 * lsb
