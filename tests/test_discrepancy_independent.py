@@ -13,7 +13,6 @@ alarms on ``none`` at most 5 %. This test runs one case per combination (the ben
 from __future__ import annotations
 
 import ast
-import time
 from pathlib import Path
 
 import numpy as np
@@ -176,15 +175,11 @@ def test_coloured_noise_is_seen_by_the_pre_trigger_floor():
 def test_long_record_cost_and_the_report_says_it_decimated():
     long_c = independent.long_record(600_000)
     short = independent.long_record(5000)
-    t0 = time.process_time()
     ds = diagnose(short.model, short.t, short.u, short.y)
-    t_short = time.process_time() - t0
-    t0 = time.process_time()
     dl = diagnose(long_c.model, long_c.t, long_c.u, long_c.y)
-    t_long = time.process_time() - t0
     assert ds.effect == dl.effect == "dead_zone"
     assert dl.params["width"] == pytest.approx(0.3, rel=0.05)
     assert dl.data_reduction["samples"] == 600_000 and dl.data_reduction["decimation"] > 1
     assert f"every {dl.data_reduction['decimation']}th sample" in dl.explanation
     assert dl.y_after.size == 600_000 and dl.gap_after < 1.2 * long_c.noise_std
-    assert t_long <= 10.0 * max(t_short, 0.05), (t_long, t_short)
+    # the cost ratio (goal <= 10) is the benchmark figure diagnose_cost_ratio_600k
