@@ -214,7 +214,7 @@ def test_bumpless_start():
     lambda: pid.pi_matching(1.0, 1.0, 0.1, 1.0),           # 2 zeta wn tau < 1
     lambda: pid.pid_vector(1.0, 0.1, umin=5.0, umax=1.0),
     lambda: pid.pid_vector(1.0, 0.1, aw="sometimes"),
-    lambda: pid.simulate_pid(control.tf([1], [1, 1]), 1.0, 1.0, h=0.1, r=[1.0]),
+    lambda: pid.simulate_pid(control.tf([1], [1, 1]), 1.0, 1.0, Ts=0.1, r=[1.0]),
     lambda: pid.pi_tustin("fast", 0.1, 1e-3),              # not a number: named, not ValueError
     lambda: pid.pid_three_part(1.0, None, 0.0, 10.0, 1e-3),
 ])

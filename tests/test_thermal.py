@@ -181,7 +181,7 @@ def test_firmware_pid_on_the_bench_through_the_device_matches_the_design():
     measured = pin_to_degc(cap["y"])
     gz = control.c2d(plant.transfer_function(delay=False), 1.0)
     g = control.ss(control.tf(gz) * control.tf([1], [1, 0, 0, 0, 0, 0], 1.0))
-    sim = pid.simulate_pid(g, d.Kp, d.Ti, h=1.0, r=np.full(len(cap.t), 32.0 - plant.ambient),
+    sim = pid.simulate_pid(g, d.Kp, d.Ti, Ts=1.0, r=np.full(len(cap.t), 32.0 - plant.ambient),
                            umin=0.0, umax=13.0, aw="clamp")
     err = measured - (plant.ambient + sim.y)
     assert np.sqrt(np.mean(err ** 2)) < 0.1 and np.max(np.abs(err)) < 0.3

@@ -523,14 +523,13 @@ class PIDLaw:
 def simulate_pid(plant, Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, *,
                  Ts: float | None = None, r, umin: float = -math.inf, umax: float = math.inf,
                  aw: int | str = "none", Tt: float | None = None, u0: float = 0.0,
-                 bumpless: bool = False, output=None, h: float | None = None) -> LoopResult:
+                 bumpless: bool = False, output=None) -> LoopResult:
     """Simulate the discrete PID of eq 3.19 (float64, :class:`PIDLaw`) closing the loop on
     ``plant`` in the kit's one sampled loop (:func:`labkit.loop.simulate`).
 
     ``plant``: a discrete python-control system with dt = Ts (e.g. ``control.c2d(G, Ts)``,
     ZOH), single input/output, started in equilibrium at the input ``u0`` (or at rest if it
-    has an integrator and u0 = 0). ``Ts``: the period (default: the plant's dt; ``h`` is
-    the old name, still accepted). ``r``: reference samples (array; its length sets the
+    has an integrator and u0 = 0). ``Ts``: the period (default: the plant's dt). ``r``: reference samples (array; its length sets the
     horizon). ``output(y) -> y``: optional measurement map (noise, quantisation).
     Saturation clamps u to [umin, umax]. Anti-windup ``aw`` as in firmware/PROTOCOL.md:
     "none", "clamp" (hold the integrator while clamped and the error pushes further) or
@@ -541,8 +540,6 @@ def simulate_pid(plant, Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, 
     """
     if not isinstance(plant, control.InputOutputSystem) or not control.isdtime(plant, strict=True):
         raise DesignError("plant must be a discrete-time python-control system (use control.c2d)")
-    if Ts is None:
-        Ts = h
     if Ts is None:
         if plant.dt is True:
             raise DesignError("give Ts: the plant's sampling time is unspecified (dt=True)")

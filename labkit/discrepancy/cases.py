@@ -99,7 +99,7 @@ def motor_record(seed: int = 3, hold: float = 0.8, h: float = 2e-3):
     voltages; ``u`` is the board output [V], ``y`` the tachometer voltage [V]."""
 
     plant = MotorPlant(MotorParams(), seed=seed)
-    cap = plant.record(staircase(MOTOR_VA, hold, h), h=h)
+    cap = plant.record(staircase(MOTOR_VA, hold, h), Ts=h)
 
     return Capture.from_arrays(cap.t, {"u": cap["u"], "y": cap["vt"], "va": cap["va"]},
                                units={"u": "V", "y": "V", "va": "V"}, meta=cap.meta)

@@ -293,7 +293,7 @@ def motor_case(seed: int, friction: bool = True, saturate: bool = False,
                 break
         levels.append(float(v))
     # beyond the rails the tachometer exceeds the PCI-1711's +/-10 V: read it unclipped
-    cap = MotorPlant(mp, seed=seed).record(staircase(levels, hold, h), h=h,
+    cap = MotorPlant(mp, seed=seed).record(staircase(levels, hold, h), Ts=h,
                                            quantize=not saturate)
 
     sys = control.ss2tf(mp.speed_model(amplifier=True))

@@ -320,7 +320,7 @@ class MotorPlant(Plant):
 
     # -- experiments ------------------------------------------------------------------------
     def record(self, va, Ts: float = 1e-3, log_every: int = 1, quantize: bool = True,
-               meta: dict | None = None, *, h: float | None = None):
+               meta: dict | None = None):
         """Run an open-loop experiment: armature voltage ``va[k]`` (what the amplifier is asked
         to deliver; it saturates) held on [t_k, t_k + Ts). Returns a ``labkit.io.capture.Capture``
         with, per logged sample k, ``t_k`` and the channels read by the board at ``t_k``:
@@ -329,10 +329,8 @@ class MotorPlant(Plant):
 
         ``quantize`` passes ``va``, ``vi``, ``vt`` through the board's 12-bit ADC. The motor
         continues from its current state (call ``reset()`` for a fresh start). ``Ts``: the
-        sample interval [s] (``h`` is its old name, still accepted).
+        sample interval [s].
         """
-        if h is not None:
-            Ts = h
         h = Ts
         va = np.asarray(va, dtype=float).ravel()
         if va.size == 0 or not np.all(np.isfinite(va)):
