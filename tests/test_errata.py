@@ -494,6 +494,106 @@ def test_000_all0003_holds_the_closed_loop_and_the_open_loop_reference():
     assert m_cl.settling_time < m_ol.settling_time          # CH1 is the faster closed loop
 
 
+
+def _real(folder, name):
+    from labkit.io import load
+    from labkit.io.paths import real_data_path
+
+    return load(real_data_path("sct2_projeto1", folder, name))
+
+
+def _last_exit(t, y, lo, hi):
+    out = np.flatnonzero((y < lo) | (y > hi))
+    return t[out[-1] + 1] if out.size else t[0]
+
+
+@erratum("000-T1")
+def test_000_table1_old_block2_from_its_capture():
+    from labkit.metrics import step_metrics
+
+    cap = _real("SCT_bloco2ord", "ALL0000")
+    m = step_metrics(cap.t, cap["CH1"], t0=0.0, band=0.05)
+    assert m.overshoot == pytest.approx(17.38, abs=0.01)
+    assert m.overshoot - 18.38 == pytest.approx(-1.0, abs=0.01)       # the units digit slipped
+    assert m.settling_time == pytest.approx(49.1e-3, abs=0.05e-3)
+    assert m.rise_time == pytest.approx(14.8e-3, abs=0.05e-3)          # the printed tr agrees
+    tail = _real("SCT_bloco2ord", "ALL0004")                           # zoomed tail, 0.02 V/div
+    assert _last_exit(tail.t, tail["CH1"], m.yinf - 0.05 * (m.yinf - m.y0),
+                      m.yinf + 0.05 * (m.yinf - m.y0)) == pytest.approx(48.3e-3, abs=0.05e-3)
+    # no choice of levels reproduces the printed 18.38 % or 40.0 ms
+    for v0, vinf in ((m.y0, m.yinf), (1.00, 1.49), (1.01, 1.50)):
+        d = vinf - v0
+        assert abs(100 * (m.peak - vinf) / d - 18.38) > 0.9
+        for c in (cap, tail):
+            ts = _last_exit(c.t, c["CH1"], vinf - 0.05 * d, vinf + 0.05 * d)
+            assert abs(ts - 40.0e-3) > 7e-3
+
+
+@erratum("000-fig11")
+def test_000_fig11_measured_closed_loop():
+    from labkit.metrics import step_metrics
+
+    cap = _real("SCT_bloco1ord", "ALL0003")
+    m = step_metrics(cap.t, cap["CH1"], t0=0.0, band=0.05)
+    assert m.overshoot == pytest.approx(6.96, abs=0.01)
+    assert step_metrics(cap.t, cap["CH1"], t0=0.0, y0=1.0).overshoot == pytest.approx(6.86, abs=0.01)
+    assert m.settling_time == pytest.approx(25.57e-3, abs=0.01e-3)
+    assert m.rise_time == pytest.approx(9.66e-3, abs=0.01e-3)
+    assert m.peak == pytest.approx(1.5447, abs=1e-4)
+    assert 100 * (1.54 - 1.51) / (1.51 - 1.00) == pytest.approx(5.88, abs=0.005)   # the cursors
+    assert m.overshoot - 5.88 > 1.0
+    # the printed zeta, wn follow from 5.88 % and t_pk = 21.2 ms (eqs 8, 9)
+    z = specs.zeta_from_overshoot(5.88)
+    assert z == pytest.approx(0.6697192, abs=1e-4)
+    assert specs.wn_from_peak_time(21.2e-3, z) == pytest.approx(199.5495, abs=0.02)
+
+
+@erratum("000-fs")
+def test_000_sampling_rate_rule():
+    wd = specs.damped_frequency(0.625736, 209.409)                    # the desired poles
+    assert wd == pytest.approx(163.34, abs=0.01)
+    assert abs(wd - specs.damped_frequency(0.499706, 108.58948)) > 60  # not the plant's (94.06)
+    fs_rule = np.array([8, 10]) * wd / (2 * math.pi)
+    assert fs_rule == pytest.approx([208.0, 260.0], abs=0.1)
+    assert 400 / (wd / (2 * math.pi)) == pytest.approx(15.4, abs=0.05)
+    assert 1000 / (wd / (2 * math.pi)) == pytest.approx(38.5, abs=0.05)
+
+
+@erratum("000-Pp")
+def test_000_p_planta_from_eq17():
+    p = specs.z_poles(0.6697192, 199.5495, 1e-3)
+    assert p == pytest.approx(0.865314 + 0.129176j, abs=1e-6)
+    printed = 0.865738 + 0.129468j
+    assert abs(p - printed) == pytest.approx(5.1e-4, abs=0.05e-4)
+    s = np.log(printed) / 1e-3                                        # the pole printed, back to s
+    assert (-s.real / abs(s), abs(s)) == pytest.approx((0.6676, 199.39), abs=1e-2)
+
+
+@erratum("002-amp")
+def test_002_noise_amplification_pid_vs_rst():
+    from scipy.signal import lfilter
+
+    lsb10 = 2.0**6 / 2.0**15                                          # 0.1953 % in Q0.15
+    out = {}
+    for aux in ([0.1, 0.0], [0.5, 0.5]):
+        d = _rst(aux)
+        h = lfilter(-np.convolve(d.A, d.R), d.P, np.r_[1.0, np.zeros(3999)])
+        step = np.cumsum(h)
+        assert -step[0] == pytest.approx(d.R[0])                      # u jumps by r0 at once
+        assert np.max(np.abs(step)) == pytest.approx(d.R[0], rel=1e-9)  # and that is its largest
+        # U/N from R and S alone (-R/(S + R G)): T plays no part
+        z = np.exp(1j * np.array([30.0, 3000.0, 30000.0]) * 50e-6)
+        pv = lambda c, zz: np.polyval(np.asarray(c)[::-1], 1 / zz)
+        un_rs = -pv(d.R, z) / (pv(d.S, z) + pv(d.R, z) * pv(d.Bd, z) / pv(d.A, z))
+        assert np.abs(un_rs - d.noise_to_control()(z)) == pytest.approx(0, abs=1e-6 * np.abs(un_rs).max())
+        out[tuple(aux)] = d.R[0]
+    pid, rst = out[(0.1, 0.0)], out[(0.5, 0.5)]
+    assert pid == pytest.approx(55.8, abs=0.05) and rst == pytest.approx(15.4, abs=0.05)
+    assert abs(pid - 20) > 30 and abs(rst - 60) > 40                  # printed labels swapped
+    assert 100 * lsb10 * pid == pytest.approx(10.9, abs=0.05)
+    assert 100 * lsb10 * rst == pytest.approx(3.0, abs=0.05)
+
+
 def test_coverage_summary_matches_its_tables():
     """docs/coverage.md: the summary's counts are the counts of its per-handout tables."""
     text = (DOC.parent / "coverage.md").read_text(encoding="utf-8")
