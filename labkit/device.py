@@ -821,7 +821,8 @@ class Device:
         self._log_t_next = t + self.Ts
         rows.append((t, f.r, f.y, f.u, f.seq, self._run_no))
 
-    def command(self, word: str, *args, _skip_stale: bool = False) -> "Reply":  # noqa: F821
+    def command(self, word: str, *args, _skip_stale: bool = False,
+                _timeout: float | None = None) -> "Reply":  # noqa: F821
         """Send one command line (with its checksum) and wait for its reply (frames arriving
         meanwhile are recorded and logged). ``ERR`` raises :class:`DeviceError` with its
         ``code``.
@@ -833,12 +834,14 @@ class Device:
         logger); then :class:`LinkError` (or DeviceTimeoutError when nothing came back)."""
         word = str(word)
         try:
-            return self._command(word, args, _skip_stale, resend=word in IDEMPOTENT)
+            return self._command(word, args, _skip_stale, resend=word in IDEMPOTENT,
+                                 timeout=_timeout)
         except _ReplyLost as exc:
             raise LinkError(f"the reply to {word!r} from {self.port} was corrupted in "
                             f"transit ({exc}); the command may have been acted on") from None
 
-    def _command(self, word: str, args, skip_stale: bool = False, resend: bool = True):
+    def _command(self, word: str, args, skip_stale: bool = False, resend: bool = True,
+                 timeout: float | None = None):
         line = format_command(word, *args)
         text = split_checksum(line.decode().rstrip("\n"))
         want = text.split()[0].rstrip("?")
@@ -848,7 +851,7 @@ class Device:
             self._drain_stale()
             self._send(line)
             try:
-                rep = self._await_reply(text, want, skip_stale)
+                rep = self._await_reply(text, want, skip_stale, timeout)
             except _ReplyLost as exc:
                 why = str(exc)
                 timeouts += why.startswith("no reply")
@@ -881,13 +884,15 @@ class Device:
             self._pump(waiting)
         self._replies.clear()
 
-    def _await_reply(self, text: str, want: str, skip_stale: bool):
+    def _await_reply(self, text: str, want: str, skip_stale: bool,
+                     timeout: float | None = None):
         clock = self._t.clock
-        deadline = clock() + self.timeout
+        timeout = self.timeout if timeout is None else timeout
+        deadline = clock() + timeout
         while True:
             while not self._replies:
                 if clock() > deadline:
-                    raise _ReplyLost(f"no reply within {self.timeout:g} s")
+                    raise _ReplyLost(f"no reply within {timeout:g} s")
                 self._pump()
             ok, reply = self._replies.popleft()
             if not ok:
@@ -1108,15 +1113,20 @@ class Device:
         if _changes is None:
             _, _changes = self._ref_schedule(ref, n)
         changes = collections.deque(_changes)
-        ping_every = max(1, int(self.rate * int(self.status()["wd"]) / 4000.0)) \
-            if feed_watchdog else None
+        wd_s = int(self.status()["wd"]) / 1000.0
+        ping_every = max(1, int(self.rate * wd_s / 4.0)) if feed_watchdog else None
+        # while the loop runs, a lost line must be resent before the watchdog expires: the
+        # keepalive goes out every quarter of the watchdog time (by frames received, or by the
+        # clock when frames are lost), and its replies are awaited an eighth of it, so all
+        # RETRIES resends fit in the remaining three quarters
+        reply_timeout = min(self.timeout, max(0.05, wd_s / 8.0))
         if self._rec is None:
             self._rec = []
         rows = self._rec
         base = rows[0][0] if rows else None
         last_cmd_k = 0
         clock = self._t.clock
-        last_data = clock()
+        last_data = last_cmd_t = clock()
         try:
             while True:
                 if base is None and rows:
@@ -1125,12 +1135,13 @@ class Device:
                 if got >= n or self._fault:
                     break
                 if changes and got >= changes[0][0]:
-                    self.command("REF", changes.popleft()[1])
-                    last_cmd_k = got
+                    self.command("REF", changes.popleft()[1], _timeout=reply_timeout)
+                    last_cmd_k, last_cmd_t = got, clock()
                     continue
-                if ping_every and got - last_cmd_k >= ping_every:
-                    self.command("PING")
-                    last_cmd_k = got
+                if ping_every and (got - last_cmd_k >= ping_every
+                                   or clock() - last_cmd_t >= wd_s / 4.0):
+                    self.command("PING", _timeout=reply_timeout)
+                    last_cmd_k, last_cmd_t = got, clock()
                     continue
                 target = n
                 if changes:
