@@ -198,12 +198,8 @@ class Controller:
         """The feedback path ``C(z)`` of the float32 coefficients as a python-control
         TransferFunction with ``dt = Ts`` (``u = -C(z) y`` with r = 0; for SOS and PID
         without derivative this is ``U(z)/E(z)``). Linear: no clamp, no guard."""
-        num, den = self._feedback_polys()
+        num, den = feedback_polys(self.TYPE, self.vector())
         return ct.tf(num, den, self._dt(), name=name, inputs="e", outputs="u")
-
-    def _feedback_polys(self) -> tuple[np.ndarray, np.ndarray]:
-        """(num, den) of C(z) in descending powers of z."""
-        raise NotImplementedError
 
     def _dt(self):
         return self.Ts if self.Ts is not None else True
@@ -303,19 +299,6 @@ class PID(Controller):
             p.append(float(self.ad))
         return np.array(p, dtype=complex)
 
-    def _feedback_polys(self):
-        # eq 3.19 with r = 0: u = -(kp + ki (z+1)/(z-1)) y + bd (z-1)/(z-ad) ... on -y
-        kp, ki, ad, bd = (float(x) for x in (self.kp, self.ki, self.ad, self.bd))
-        num, den = np.array([kp]), np.array([1.0])
-        parts = []
-        if ki != 0.0:
-            parts.append((np.array([ki, ki]), np.array([1.0, -1.0])))
-        if bd != 0.0:
-            parts.append((np.array([bd, -bd]), np.array([1.0, -ad])))
-        for n2, d2 in parts:
-            num = np.polyadd(np.polymul(num, d2), np.polymul(n2, den))
-            den = np.polymul(den, d2)
-        return num, den
 
 
 # ------------------------------------------------------------------------------------------
@@ -450,13 +433,6 @@ class SOS(Controller):
         return np.concatenate([np.roots([1.0, float(s[3]), float(s[4])])
                                for s in self.sections]).astype(complex)
 
-    def _feedback_polys(self):
-        sec = self.sections.astype(np.float64)
-        num, den = np.array([float(self.g)]), np.array([1.0])
-        for b0, b1, b2, a1, a2 in sec:
-            num = np.polymul(num, [b0, b1, b2])
-            den = np.polymul(den, [1.0, a1, a2])
-        return num, den
 
 
 # ------------------------------------------------------------------------------------------
@@ -557,12 +533,6 @@ class RST(Controller):
     def poles(self) -> np.ndarray:
         return np.roots(self.S.astype(np.float64)).astype(complex)
 
-    def _feedback_polys(self):
-        # R(z^-1)/S(z^-1): multiply both by z^m (m the larger degree)
-        R = self.R.astype(np.float64)
-        S = self.S.astype(np.float64)
-        m = max(R.size, S.size)
-        return np.r_[R, np.zeros(m - R.size)], np.r_[S, np.zeros(m - S.size)]
 
 
 # ------------------------------------------------------------------------------------------
@@ -702,21 +672,6 @@ class SS(Controller):
     def poles(self) -> np.ndarray:
         return np.linalg.eigvals(self.observer_matrix()).astype(complex)
 
-    def transfer(self, name: str = "C"):
-        """``C(z) = -U(z)/Y(z)`` with r = 0: observer + integrator + state feedback
-        (states ``xh, z``; ``u = ki z - K xh``) as a python-control TransferFunction."""
-        A = self.Ad.astype(np.float64)
-        B = self.Bd.astype(np.float64)[:, None]
-        C = self.Cd.astype(np.float64)[None, :]
-        K = self.K.astype(np.float64)[None, :]
-        L = self.L.astype(np.float64)[:, None]
-        ki = float(self.ki)
-        n = self.n
-        Ac = np.block([[A - L @ C - B @ K, B * ki], [np.zeros((1, n)), np.ones((1, 1))]])
-        Bc = np.vstack([-L, np.ones((1, 1))])          # input e = -y
-        Cc = np.hstack([-K, np.array([[ki]])])
-        sys = ct.ss(Ac, Bc, Cc, np.zeros((1, 1)), self._dt())
-        return ct.tf(ct.ss2tf(sys), name=name, inputs="e", outputs="u")
 
 
 # ------------------------------------------------------------------------------------------
@@ -783,6 +738,46 @@ def split_vector(ctype: str, values) -> dict:
         out["ki"] = v[i]
         out["L"] = v[i + 1:i + 1 + n]
     return out
+
+
+def _frac_add(n1, d1, n2, d2):
+    return np.polyadd(np.polymul(n1, d2), np.polymul(n2, d1)), np.polymul(d1, d2)
+
+
+def feedback_polys(ctype: str, values) -> tuple[np.ndarray, np.ndarray]:
+    """(num, den) in descending powers of z of the measurement path ``C(z)`` of a parameter
+    vector, in float64 (``u = -C(z) y`` with r = 0; for SOS and PID without derivative this
+    is ``U(z)/E(z)``). Linear: no clamp, no guard. :meth:`Controller.transfer` and the
+    export's closed-loop check both use it."""
+    p = split_vector(ctype, values)
+    ctype = p["type"]
+    if ctype == "PID":                # eq 3.19 with r = 0: kp + ki (z+1)/(z-1) + bd (z-1)/(z-ad)
+        n, d = np.array([p["kp"]]), np.array([1.0])
+        if p["ki"] != 0:
+            n, d = _frac_add(n, d, p["ki"] * np.array([1.0, 1.0]), np.array([1.0, -1.0]))
+        if p["bd"] != 0:
+            n, d = _frac_add(n, d, p["bd"] * np.array([1.0, -1.0]), np.array([1.0, -p["ad"]]))
+        return n, d
+    if ctype == "SOS":
+        n, d = np.array([p["g"]]), np.array([1.0])
+        for b0, b1, b2, a1, a2 in p["sections"]:
+            n, d = np.polymul(n, [b0, b1, b2]), np.polymul(d, [1.0, a1, a2])
+        return n, d
+    if ctype == "RST":                # R(z^-1)/S(z^-1): both times z^m, m the larger degree
+        m = max(p["R"].size, p["S"].size)
+        return (np.concatenate([p["R"], np.zeros(m - p["R"].size)]),
+                np.concatenate([p["S"], np.zeros(m - p["S"].size)]))
+    # SS: observer + integrator + state feedback (states xh, z; u = ki z - K xh)
+    Ad, Bd, Cd, K, ki, L = (p[k] for k in ("Ad", "Bd", "Cd", "K", "ki", "L"))
+    n = Ad.shape[0]
+    Ac = np.zeros((n + 1, n + 1))
+    Ac[:n, :n] = Ad - np.outer(L, Cd) - np.outer(Bd, K)
+    Ac[:n, n] = Bd * ki
+    Ac[n, n] = 1.0
+    By = np.concatenate([L, [-1.0]])
+    Cc = np.concatenate([-K, [ki]])
+    num, den = signal.ss2tf(Ac, By[:, None], Cc[None, :], np.zeros((1, 1)))
+    return -np.atleast_1d(np.squeeze(num)), den
 
 
 def from_vector(ctype: str, values, Ts: float | None = None) -> Controller:

@@ -28,7 +28,6 @@ from pathlib import Path
 
 import control as ct
 import numpy as np
-from scipy import signal
 
 from labkit import PROTOCOL_VERSION, LabkitError
 from labkit import controllers as ctl
@@ -236,48 +235,13 @@ def _plant_z(p: dict, Ts: float):
 
 
 # ------------------------------------------------------------------------ controller --
-def _frac_add(n1, d1, n2, d2):
-    return np.polyadd(np.polymul(n1, d2), np.polymul(n2, d1)), np.polymul(d1, d2)
-
-
-def feedback_tf(ctype: str, vector) -> tuple[np.ndarray, np.ndarray]:
-    """(num, den) in z of the linear part of the measurement path, ``u = ... - C_y(z) y``."""
-    p = ctl.split_vector(ctype, vector)
-    if ctype == "PID":
-        n, d = np.array([p["kp"]]), np.array([1.0])
-        if p["ki"] != 0:
-            n, d = _frac_add(n, d, p["ki"] * np.array([1.0, 1.0]), np.array([1.0, -1.0]))
-        if p["bd"] != 0:
-            n, d = _frac_add(n, d, p["bd"] * np.array([1.0, -1.0]), np.array([1.0, -p["ad"]]))
-        return n, d
-    if ctype == "SOS":
-        n, d = np.array([p["g"]]), np.array([1.0])
-        for b0, b1, b2, a1, a2 in p["sections"]:
-            n, d = np.polymul(n, [b0, b1, b2]), np.polymul(d, [1.0, a1, a2])
-        return n, d
-    if ctype == "RST":
-        m = max(p["R"].size, p["S"].size)
-        return (np.concatenate([p["R"], np.zeros(m - p["R"].size)]),
-                np.concatenate([p["S"], np.zeros(m - p["S"].size)]))
-    Ad, Bd, Cd, K, ki, L = (p[k] for k in ("Ad", "Bd", "Cd", "K", "ki", "L"))
-    n = Ad.shape[0]
-    Ac = np.zeros((n + 1, n + 1))
-    Ac[:n, :n] = Ad - np.outer(L, Cd) - np.outer(Bd, K)
-    Ac[:n, n] = Bd * ki
-    Ac[n, n] = 1.0
-    By = np.concatenate([L, [-1.0]])
-    Cc = np.concatenate([-K, [ki]])
-
-    num, den = signal.ss2tf(Ac, By[:, None], Cc[None, :], np.zeros((1, 1)))
-    return -np.atleast_1d(np.squeeze(num)), den
-
-
 def closed_loop_poles(ctype: str, vector, plant: dict, Ts: float) -> np.ndarray:
     """Poles of the loop (clamps ignored): ``ct.feedback(G(z), C_y(z)).poles()`` with the
-    plant G (ZOH at Ts) and the controller's measurement path C_y (:func:`feedback_tf`)."""
+    plant G (ZOH at Ts) and the controller's measurement path C_y
+    (:func:`labkit.controllers.feedback_polys`)."""
 
     B, A = _plant_z(plant, Ts)
-    ny, dy = feedback_tf(ctype, vector)
+    ny, dy = ctl.feedback_polys(ctype, vector)
     ny, dy = np.trim_zeros(np.atleast_1d(ny), "f"), np.trim_zeros(np.atleast_1d(dy), "f")
     if ny.size == 0:                                   # no feedback: the plant's own poles
         return np.roots(A) if A.size > 1 else np.zeros(0, complex)

@@ -400,7 +400,7 @@ def test_loop_poles_are_those_of_python_control_feedback():
 
     c = _pi()
     Bz, Az = export._plant_z(export.plant_dict(PLANT), 1e-3)
-    ny, dy = export.feedback_tf("PID", c.vector().astype(float))
+    ny, dy = C.feedback_polys("PID", c.vector().astype(float))
     expect = np.sort_complex(ct.feedback(ct.tf(Bz, Az, 1e-3), ct.tf(ny, dy, 1e-3)).poles())
     got = np.sort_complex(export.check_export(c, PLANT)["loop_poles"])
     np.testing.assert_allclose(got, expect, rtol=1e-12)

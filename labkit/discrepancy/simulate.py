@@ -28,6 +28,7 @@ import scipy.signal
 
 from labkit import LabkitError
 from labkit.discrepancy.effects import apply_input_effects, quantize
+from labkit.virtual.lti import zoh
 
 
 class DiscrepancyError(LabkitError):
@@ -247,7 +248,7 @@ def _ss(num: np.ndarray, den: np.ndarray):
 
 def zoh_tf(num: np.ndarray, den: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """ZOH discretisation of num/den (powers of s) at ``dt`` by
-    ``scipy.signal.cont2discrete``: (b, a) in powers of z^-1 for ``scipy.signal.lfilter``."""
+    :func:`labkit.virtual.lti.zoh`: (b, a) in powers of z^-1 for ``scipy.signal.lfilter``."""
     den = np.asarray(den, float)
     num = np.asarray(num, float)
     if den.size == 1:
@@ -256,11 +257,9 @@ def zoh_tf(num: np.ndarray, den: np.ndarray, dt: float) -> tuple[np.ndarray, np.
 
 
 def _zoh_ss(A, B, C, D, dt):
-    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete(
-        (A, B[:, None], C[None, :], np.array([[D]])), dt, method="zoh")
-    Bd, Cd, Dd = Bd[:, 0], Cd[0], float(Dd[0, 0])
+    Ad, Bd = zoh(A, B, dt)                      # the kit's one ZOH; C and D carry over
     a = np.real(np.poly(Ad))
-    b = np.real(np.poly(Ad - np.outer(Bd, Cd))) + (Dd - 1.0) * a
+    b = np.real(np.poly(Ad - np.outer(Bd, C))) + (D - 1.0) * a
     return b, a
 
 
