@@ -29,7 +29,10 @@ import io
 import json
 import logging
 import math
+import os
 import shutil
+import sys
+import sysconfig
 import tempfile
 import warnings
 from dataclasses import dataclass, field
@@ -110,13 +113,34 @@ def _api(root: Path, timeout: float):
     return NbGraderAPI(config=c), c.CourseDirectory.db_url
 
 
+def interpreter_path(path: str | None = None) -> str:
+    """``PATH`` with the scripts folder of the running interpreter first: the tools nbgrader
+    starts by name (``alembic``, and Jupyter's kernels) come from the environment labkit runs
+    in, whether or not that environment is activated (an IDE, cron, or a venv's python called
+    by its full path leave its ``bin/`` off ``PATH``)."""
+    path = os.environ.get("PATH", "") if path is None else path
+    first = [sysconfig.get_path("scripts"), str(Path(sys.executable).parent)]
+    rest = [p for p in path.split(os.pathsep) if p and p not in first]
+    return os.pathsep.join(dict.fromkeys(first + rest))
+
+
 @contextlib.contextmanager
-def _quiet():
-    """nbgrader's SQLAlchemy warnings and INFO log lines are not the user's business."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        logging.getLogger("traitlets").setLevel(logging.WARNING)
-        yield
+def _nbgrader_run():
+    """Around every nbgrader call: its tools found from this interpreter
+    (:func:`interpreter_path`), and its SQLAlchemy warnings and INFO log lines, which are not
+    the user's business, silenced."""
+    saved = os.environ.get("PATH")
+    os.environ["PATH"] = interpreter_path()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            logging.getLogger("traitlets").setLevel(logging.WARNING)
+            yield
+    finally:
+        if saved is None:
+            os.environ.pop("PATH", None)
+        else:
+            os.environ["PATH"] = saved
 
 
 def _check(result: dict, what: str) -> None:
@@ -132,7 +156,7 @@ def _generate(root: Path, sources: list[Path], timeout: float):
     for p in sources:
         shutil.copy2(p, src / p.name)
     api, db = _api(root, timeout)
-    with _quiet():
+    with _nbgrader_run():
         _check(api.generate_assignment(ASSIGNMENT), "generate_assignment")
     return api, db
 
@@ -260,10 +284,10 @@ def autograde(submission, source=NOTEBOOKS, notebooks=None,
         dest.mkdir(parents=True)
         for p in submitted:
             shutil.copy2(p, dest / p.name)
-        with _quiet(), contextlib.redirect_stderr(io.StringIO()):
+        with _nbgrader_run(), contextlib.redirect_stderr(io.StringIO()):
             _check(api.autograde(ASSIGNMENT, STUDENT, create=True), "autograde")
         report = []
-        with _quiet(), Gradebook(db) as gb:
+        with _nbgrader_run(), Gradebook(db) as gb:
             sub = gb.find_submission(ASSIGNMENT, STUDENT)
             for nb in sorted(sub.notebooks, key=lambda n: n.name):
                 path = root / "autograded" / STUDENT / ASSIGNMENT / f"{nb.name}.ipynb"

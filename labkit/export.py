@@ -76,6 +76,14 @@ def _g(x, digits: int = 6) -> str:
     return f"{float(x):.{digits}g}"
 
 
+def _pole(z) -> complex:
+    """A z-plane pole with the parts below 1e-6 (the resolution the header prints |z| with)
+    set to zero: a multiple pole at the origin comes out of the root finder as a cluster of
+    radius ~1e-9 whose digits change with the machine."""
+    z = complex(z)
+    return complex(z.real if abs(z.real) >= 1e-6 else 0.0, z.imag if abs(z.imag) >= 1e-6 else 0.0)
+
+
 def _poly_text(c, var: str) -> str:
     c = [float(x) for x in c]
     n = len(c) - 1
@@ -503,7 +511,8 @@ def header(controller: ctl.Controller, target: str = "arduino", plant=None, note
         lp = _sorted(checks["loop_poles"])
         c.append("closed-loop poles (float32 coefficients, clamps ignored):")
         for i in range(0, len(lp), 4):
-            c.append("    " + ", ".join(f"{_g(z)} (|z| {abs(z):.6f})" for z in lp[i:i + 4]))
+            c.append("    " + ", ".join(f"{_g(_pole(z))} (|z| {abs(z):.6f})"
+                                        for z in lp[i:i + 4]))
     if notes:
         for line in str(notes).splitlines()[:50]:
             c.append("notes: " + _c_text(line))

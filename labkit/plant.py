@@ -147,10 +147,45 @@ class IdentifiedPlant:
         if not ct.isctime(sys, strict=True):
             raise PlantFileError("a board file holds a continuous-time plant (dt = 0)")
         g = ct.tf(sys)
-        num = np.atleast_1d(np.squeeze(g.num[0][0]))
-        den = np.atleast_1d(np.squeeze(g.den[0][0]))
+        num, den = cls.without_roundoff(np.atleast_1d(np.squeeze(g.num[0][0])),
+                                        np.atleast_1d(np.squeeze(g.den[0][0])))
         kwargs.setdefault("name", sys.name if not sys.name.startswith("sys[") else "G")
         return cls(tuple(num), tuple(den), **kwargs)
+
+    #: a coefficient whose term is below this share of the largest term, at the plant's own
+    #: frequency scale, is rounding noise of the conversion that formed the polynomial
+    ROUNDOFF_REL = 1e-10
+
+    @classmethod
+    def without_roundoff(cls, num, den) -> tuple[np.ndarray, np.ndarray]:
+        """``num``, ``den`` with the rounding noise of a state-space -> polynomial conversion
+        removed: ``ss2tf`` of a strictly proper system leaves a leading numerator coefficient
+        like ``1.1e-13`` beside ``-15763.8`` (machine- and version-dependent, and it changes
+        the polynomial's length). Each coefficient is weighed as its term at the plant's
+        frequency scale ``w0 = |den[-1] / den[0]| ** (1 / n)`` (powers of s span many decades
+        otherwise); terms below ``ROUNDOFF_REL`` of the polynomial's largest become exact
+        zeros, and leading zeros are dropped."""
+        num = np.asarray(num, dtype=float)
+        den = np.asarray(den, dtype=float)
+        nz = np.flatnonzero(den)
+        n = len(den) - 1
+        w0 = 1.0
+        if n > 0 and nz.size and den[0] != 0.0:
+            last = nz[-1]                      # integrators: the lowest nonzero power
+            if last > 0:
+                w0 = abs(den[last] / den[0]) ** (1.0 / last)
+
+        def clean(p):
+            powers = np.arange(len(p) - 1, -1, -1, dtype=float)
+            with np.errstate(over="ignore"):
+                terms = np.abs(p) * w0 ** powers
+            if not np.all(np.isfinite(terms)) or terms.max() == 0.0:
+                return p
+            p = np.where(terms < cls.ROUNDOFF_REL * terms.max(), 0.0, p)
+            p = np.trim_zeros(p, "f")
+            return p if p.size else np.zeros(1)
+
+        return clean(num), clean(den)
 
     def source_path(self) -> Path:
         """Where the plant came from (``source``) as a path (see :func:`resolve`); an error

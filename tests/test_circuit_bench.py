@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from datafiles import first_difference
 
 from labkit.io import load
 from labkit.identify import fit_step
@@ -105,7 +106,8 @@ def test_generate_data_is_deterministic_and_matches_shipped(tmp_path):
     for p in paths:
         assert p.is_file() and (tmp_path / "ch1") in p.parents
         shipped = data_path("ch1", *p.relative_to(tmp_path / "ch1").parts)
-        assert shipped.read_bytes() == p.read_bytes(), f"{shipped} is stale: regenerate"
+        diff = first_difference(shipped.read_bytes(), p.read_bytes())
+        assert diff is None, f"{shipped} is stale ({diff}): regenerate"
     cap = load(tmp_path / "ch1" / "plant" / "ALL0000")
     assert cap.names == ["CH1", "CH2"] and len(cap) == 2500
     assert cap.meta["settings"]["averages"] == 128

@@ -211,3 +211,36 @@ def test_missing_nbgrader_is_a_clear_error(monkeypatch, tmp_path):
     monkeypatch.setattr(builtins, "__import__", no_nbgrader)
     with pytest.raises(course.CourseError, match="nbgrader is not installed"):
         course.release(tmp_path, [NAMES[0]])
+
+
+def test_release_and_autograde_without_an_activated_environment(tmp_path):
+    """The environment's python called by its full path with PATH=/usr/bin:/bin (an IDE, a
+    cron job): nbgrader's alembic and the grading kernel still come from this environment."""
+    env = dict(os.environ, PATH="/usr/bin:/bin")
+    env.pop("VIRTUAL_ENV", None)
+    name = NAMES[0]
+
+    def cli(*args):
+        return subprocess.run([sys.executable, "-m", "labkit", "course", *args, "--notebook",
+                               name, "--json"], capture_output=True, text=True, cwd=tmp_path,
+                              env=env, timeout=600)
+
+    rel = cli("release", str(tmp_path / "out"))
+    assert rel.returncode == 0, rel.stderr[-2000:]
+    assert (tmp_path / "out" / name).is_file()
+    inst = tmp_path / "inst"
+    inst.mkdir()
+    shutil.copy2(ROOT / "notebooks" / name, inst / name)
+    graded = cli("autograde", str(inst))
+    assert graded.returncode == 0, graded.stderr[-2000:]
+    out = json.loads(graded.stdout)
+    assert out["score"] == out["max_score"] > 0, out
+
+
+def test_interpreter_path_puts_this_environment_first():
+    import sysconfig
+
+    scripts = sysconfig.get_path("scripts")
+    path = course.interpreter_path("/usr/bin:/bin:" + scripts)
+    assert path.split(os.pathsep)[0] == scripts
+    assert path.split(os.pathsep).count(scripts) == 1 and "/usr/bin" in path.split(os.pathsep)

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from datafiles import first_difference
 
 from labkit.commands.data import GENERATORS
 from labkit.io import load
@@ -27,8 +28,9 @@ def test_regenerate_reproduces_shipped_data(tmp_path):
     assert regenerated, "the generators wrote nothing"
     for rel in regenerated:
         assert (shipped / rel).is_file(), f"data/{rel} is generated but not shipped"
-        assert (shipped / rel).read_bytes() == (out / rel).read_bytes(), (
-            f"data/{rel} differs from what 'python -m labkit data regenerate' writes")
+        diff = first_difference((shipped / rel).read_bytes(), (out / rel).read_bytes())
+        assert diff is None, (
+            f"data/{rel} differs from what 'python -m labkit data regenerate' writes: {diff}")
     # every shipped file (but the README) comes from a generator
     # (data/real/ holds the real captures: not generated, checked below)
     shipped_files = sorted(p.relative_to(shipped) for p in shipped.rglob("*")

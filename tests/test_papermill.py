@@ -102,8 +102,11 @@ def test_notebook_runs_on_another_board(chapter, boards, tmp_path):
     board = boards[chapter]
     load_board(board)
     out = tmp_path / name
+    # PATH=/usr/bin:/bin and this environment's python by its full path (not activated): the
+    # kernel papermill starts must still be this environment's
     env = dict(os.environ, PYTHONPATH=str(PROJECT_ROOT) + os.pathsep + os.environ.get(
-        "PYTHONPATH", ""), MPLBACKEND="Agg")
+        "PYTHONPATH", ""), MPLBACKEND="Agg", PATH="/usr/bin:/bin")
+    env.pop("VIRTUAL_ENV", None)
     p = subprocess.run([sys.executable, "-m", "papermill", str(src), str(out), "-p", "board",
                         str(board), "-k", "python3", "--cwd", str(PROJECT_ROOT),
                         "--no-progress-bar"],

@@ -246,3 +246,23 @@ def test_long_records_are_fitted_fast_and_judged_on_every_sample():
     rep = fit_step(t, y, "first", 1.0, 1.5, 0.0)
     assert rep.params["tau"] == pytest.approx(0.02, rel=1e-3)
     assert rep.yhat.size == n and rep.fit_percent == pytest.approx(fit_percent(y, rep.yhat))
+
+
+def test_conversion_round_off_is_not_stored():
+    """ss2tf of a strictly proper plant leaves a leading numerator coefficient of rounding
+    noise (1e-13 beside 1.6e4) whose value, and so the polynomial's length, depends on the
+    machine: the board file stores the plant without it."""
+    noisy = IdentifiedPlant.without_roundoff([1.1368683772161603e-13, -15763.83],
+                                             [1.0, 521.78, 2506.2])
+    assert list(noisy[0]) == [-15763.83] and list(noisy[1]) == [1.0, 521.78, 2506.2]
+    # real coefficients spanning many decades are kept (poles at 1e4 rad/s: 1 ... 1e12)
+    num, den = IdentifiedPlant.without_roundoff([1.0, 2e4], [1.0, 3e4, 3e8, 1e12])
+    assert list(num) == [1.0, 2e4] and list(den) == [1.0, 3e4, 3e8, 1e12]
+    # an integrator's zero constant term is not a scale; a zero far beyond the poles is kept
+    assert list(IdentifiedPlant.without_roundoff([1e-6, 1.0], [1.0, 0.0])[0]) == [1e-6, 1.0]
+    # from a state-space model: the same board whatever the round-off of the conversion
+    g = ct.ss(ct.tf([-15763.83], [1.0, 521.78, 2506.2]))
+    b = IdentifiedPlant.from_tf(g, name="G")
+    assert len(b.num) == 1 and b.num[0] == pytest.approx(-15763.83, rel=1e-12)
+    shipped = load_board(PROJECT_ROOT / "data" / "boards" / "motor_identified.json")
+    assert len(shipped.num) == 1, "the shipped motor board stores conversion noise"

@@ -32,6 +32,7 @@ from labkit.fixedpoint import (FIRMWARE, FixedController, avr_bench, golden_case
                                golden_header_text, to_fixed, to_q15)
 from labkit.handouts import SEED002_SALLEN_KEY
 from labkit.io.paths import PROJECT_ROOT, data_dir
+from labkit.toolchain import SIMAVR, missing
 from labkit.ui.sliders.ch6 import desired_pair
 
 __all__ = ["CASE", "CLOCK_HZ", "SOURCES", "BenchFileError", "chapter6_design",
@@ -96,8 +97,7 @@ def firmware_digest() -> str:
 
 def simavr_available() -> bool:
     """True when the AVR tool chain and simavr's library are there (see firmware/README.md)."""
-    return all(shutil.which(t) for t in ("avr-gcc", "gcc", "avr-nm")) and (
-        Path("/usr/include/simavr").is_dir() or shutil.which("simavr") is not None)
+    return not missing(SIMAVR)
 
 
 def measure(design: RSTDesign | None = None, timeout: float = 120.0) -> dict:

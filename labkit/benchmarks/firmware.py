@@ -27,12 +27,12 @@ counts see the whole ISR.
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 from pathlib import Path
 
 from labkit import LabkitError
 from labkit.fixedpoint import bench_metrics
+from labkit.toolchain import FIRMWARE as FIRMWARE_TOOLS, require
 
 FIRMWARE = Path(__file__).resolve().parent.parent.parent / "firmware"
 UNITS_DETAIL = {
@@ -66,9 +66,7 @@ OPTIONAL_DETAIL: dict[str, str] = {}
 
 def measure(stream_seconds: float = 10.0) -> dict[str, tuple[float, str]]:
     """Build and run the harness; ``{name: (value, unit)}`` from its METRIC lines."""
-    for tool in ("make", "avr-gcc", "gcc"):
-        if shutil.which(tool) is None:
-            raise LabkitError(f"the firmware benchmarks need {tool!r} (see firmware/README.md)")
+    require(FIRMWARE_TOOLS, "the firmware benchmarks")
     build = subprocess.run(["make", "-s", "-C", str(FIRMWARE), "arduino", "sim"],
                            capture_output=True, text=True)
     if build.returncode != 0:

@@ -11,6 +11,8 @@ import importlib
 import json
 import sys
 
+from labkit.toolchain import ToolMissingError
+
 HELP = "run the benchmarks and print one JSON object per line"
 
 BENCHMARK_MODULES = [
@@ -29,7 +31,9 @@ def register(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    failures = 0
+    """Exit 0; 2 when a benchmark cannot run on this machine (a missing tool, named with its
+    Debian packages); 1 when a benchmark is broken (a bug)."""
+    failures = unavailable = 0
     for modname in BENCHMARK_MODULES:
         if args.only and not any(o in modname for o in args.only):
             continue
@@ -37,9 +41,13 @@ def run(args) -> int:
             module = importlib.import_module(modname)
             for row in module.run():
                 print(json.dumps(row), flush=True)
+        except ToolMissingError as exc:
+            unavailable += 1
+            print(json.dumps({"name": modname, "skipped": str(exc)}), flush=True)
+            print(f"labkit bench: {exc}", file=sys.stderr)
         except Exception as exc:  # a broken benchmark must not hide the others
             failures += 1
             print(json.dumps({"name": modname, "error": f"{type(exc).__name__}: {exc}"}),
                   flush=True)
             print(f"labkit bench: {modname} failed: {exc}", file=sys.stderr)
-    return 1 if failures else 0
+    return 1 if failures else 2 if unavailable else 0

@@ -10,27 +10,34 @@ import argparse
 import importlib
 import shutil
 import sys
+from pathlib import Path
+
+from labkit.io.paths import PROJECT_ROOT
+from labkit.toolchain import TOOLS, install_hint, missing
 
 HELP = "check the installation (packages, data, tools, serial ports) and say what to fix"
 
-#: (import name, distribution name, minimum version, required)
+#: (import name, distribution name, minimum version, required): the core, then what the
+#: README's steps use (notebooks, sliders, papermill, nbgrader, the tests)
 PACKAGES = [
     ("numpy", "numpy", "1.26", True),
     ("scipy", "scipy", "1.11", True),
     ("control", "control", "0.10.1", True),
     ("matplotlib", "matplotlib", "3.8", True),
     ("serial", "pyserial", "3.5", True),
+    ("threadpoolctl", "threadpoolctl", "3.1", True),
     ("ipywidgets", "ipywidgets", "8.1", False),
     ("jupyterlab", "jupyterlab", "4.0", False),
+    ("ipympl", "ipympl", "0.9", False),
+    ("papermill", "papermill", "2.4", False),
+    ("nbgrader", "nbgrader", "0.9.6", False),
     ("nbval", "nbval", "0.11", False),
     ("pytest", "pytest", "8.0", False),
+    ("playwright", "playwright", "1.40", False),
 ]
 LABKIT_MODULES = ["labkit.io.paths", "labkit.io.capture", "labkit.controllers", "labkit.protocol",
                   "labkit.device", "labkit.export", "labkit.virtual.lti"]
-TOOLS = [("avr-gcc", "sudo apt-get install gcc-avr avr-libc (Arduino firmware build)"),
-         ("simavr", "sudo apt-get install simavr libsimavr-dev libelf-dev (firmware tests)"),
-         ("make", "sudo apt-get install make"),
-         ("chromium", "sudo apt-get install chromium (widget tests)")]
+ENVIRONMENT = PROJECT_ROOT / "environment.txt"
 
 
 def register(p: argparse.ArgumentParser) -> None:
@@ -126,13 +133,76 @@ def check_data(rep: _Report) -> None:
         rep.ok(f"data in {root}: {', '.join(parts)} ({n} files)")
 
 
+def pins(path=None) -> dict[str, str]:
+    """``{distribution: version}`` of the lock file's (default: environment.txt) ``==`` pins
+    that apply to this interpreter and platform (environment markers evaluated); {} without
+    the file."""
+    path = ENVIRONMENT if path is None else Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError:
+        return {}
+    try:
+        from packaging.markers import Marker
+    except ImportError:                     # no packaging: markers cannot be evaluated
+        Marker = None
+    out = {}
+    for line in text.splitlines():
+        req, _, marker = line.split("#", 1)[0].partition(";")
+        if "==" not in req:
+            continue
+        if marker.strip() and (Marker is None or not Marker(marker.strip()).evaluate()):
+            continue
+        name, _, version = req.partition("==")
+        out[_canonical(name)] = version.strip()
+    return out
+
+
+def _canonical(name: str) -> str:
+    return name.strip().lower().replace("_", "-").replace(".", "-")
+
+
+def check_pins(rep: _Report, path=None) -> None:
+    """The installed versions against environment.txt's pins (the committed outputs were made
+    with them: another version may change a printed digit, and nbval with it)."""
+    from importlib import metadata
+
+    want = pins(path)
+    if not want:
+        rep.warn(f"no pins to compare with ({path or ENVIRONMENT} not found)",
+                 "run doctor from a checkout of the project")
+        return
+    have = {}
+    for name in want:               # the distribution found first, the one that is imported
+        try:
+            have[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    absent = sorted(n for n in want if n not in have)
+    differ = sorted(f"{n} {have[n]} (pinned {v})" for n, v in want.items()
+                    if n in have and have[n] != v)
+    if not absent and not differ:
+        rep.ok(f"all {len(want)} packages at environment.txt's pinned versions")
+        return
+    parts = []
+    if differ:
+        parts.append(f"{len(differ)} differ: " + ", ".join(differ[:8])
+                     + (" ..." if len(differ) > 8 else ""))
+    if absent:
+        parts.append(f"{len(absent)} not installed: " + ", ".join(absent[:8])
+                     + (" ..." if len(absent) > 8 else ""))
+    rep.warn(f"not the pinned environment ({'; '.join(parts)})",
+             "pip install -r environment.txt (in a fresh virtual environment) to get the "
+             "versions the notebooks' outputs were made with")
+
+
 def check_tools(rep: _Report) -> None:
-    for tool, fix in TOOLS:
+    for tool, (what, _pkgs) in TOOLS.items():
         path = shutil.which(tool)
-        if path:
+        if not missing([tool]):
             rep.ok(f"{tool}: {path}")
         else:
-            rep.warn(f"{tool} not found (optional)", fix)
+            rep.warn(f"{tool} not found (optional: {what})", install_hint([tool]))
 
 
 def check_virtual(rep: _Report) -> None:
@@ -194,6 +264,7 @@ def run(args) -> int:
     rep = _Report()
     check_python(rep)
     check_packages(rep)
+    check_pins(rep)
     check_labkit(rep)
     check_data(rep)
     check_tools(rep)

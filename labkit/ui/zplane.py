@@ -43,6 +43,7 @@ from matplotlib.figure import Figure
 from PIL import Image
 
 from labkit import LabkitError
+from labkit.verdicts import below
 
 
 class ExplorerError(LabkitError):
@@ -75,6 +76,9 @@ class FigureOfMerit:
     sense: str = "<="
     scale: float = 1.0
     fmt: str = ".2f"
+    #: a residual that should be zero (no spec): printed as ``< tol`` (its round-off is not
+    #: the reader's business, and changes with the machine), or its value when above ``tol``
+    tol: float | None = None
 
     def __post_init__(self):
         if self.sense not in ("<=", ">="):
@@ -91,6 +95,8 @@ class FigureOfMerit:
 
     def line(self, width: int = 16) -> str:
         v = self.value * self.scale
+        if self.tol is not None:
+            return f"{self.name:<{width}} {below(v, self.tol * self.scale)} {self.unit}".rstrip()
         val = f"{v:{self.fmt}}" if np.isfinite(v) else "n/a"
         text = f"{self.name:<{width}} {val:>9} {self.unit:<3}"
         if self.limit is not None:

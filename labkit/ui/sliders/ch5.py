@@ -125,7 +125,7 @@ def _figures(state, ov, ts, tr, dip, umax, umin, sep):
         FigureOfMerit("load dip", dip, "V", fmt=".4f"),
         FigureOfMerit("u max", umax, "V", limit=state.u_limits[1]),
         FigureOfMerit("u min", umin, "V", limit=state.u_limits[0], sense=">="),
-        FigureOfMerit("separation", sep, "", fmt=".1e"),
+        FigureOfMerit("separation", sep, "", tol=1e-9),
     ]
 
 
