@@ -7,9 +7,11 @@ import json
 
 import numpy as np
 import pytest
+from needs import need_tools
 
 from labkit import LabkitError
 from labkit.benchmarks import avr_cycles
+from labkit.toolchain import SIMAVR
 from labkit.fixedpoint import FixedController
 
 
@@ -22,8 +24,8 @@ def test_shipped_file_is_current_and_complete():
         assert cyc[f"{case}_q15"] < cyc[case], f"{case}: Q15 is not faster than float32"
 
 
-@pytest.mark.skipif(not avr_cycles.simavr_available(), reason="simavr not installed")
 def test_fresh_measurement_equals_the_shipped_file():
+    need_tools(*SIMAVR)
     fresh = avr_cycles.measure()
     assert all(fresh["golden_ok"].values())
     assert fresh["cycles"] == avr_cycles.load()["cycles"]   # simavr counts exactly

@@ -9,6 +9,7 @@ from pathlib import Path
 import control
 import numpy as np
 import pytest
+from needs import need_tools
 
 from labkit import LabkitError
 from labkit.boards import ARDUINO_UNO, F28335
@@ -177,8 +178,8 @@ def test_export_header_checks_then_declares(tmp_path):
         assert subprocess.run([str(exe)]).returncode == 0
 
 
-@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 def test_c_core_matches_the_reference_on_the_host(tmp_path):
+    need_tools("gcc")
     exe = tmp_path / "test_q15"
     subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off",
                     "-O2", str(FW / "tests" / "test_q15.c"), str(FW / "core" / "lk_q15.c"),
@@ -189,10 +190,8 @@ def test_c_core_matches_the_reference_on_the_host(tmp_path):
     assert out.count("bit-exact: yes") == len(fp.BENCH_VECTORS + fp.GOLDEN_EXTRA)
 
 
-@pytest.mark.skipif(shutil.which("avr-gcc") is None or shutil.which("gcc") is None or
-                    not Path("/usr/include/simavr/sim_avr.h").exists(),
-                    reason="needs avr-gcc, gcc and the simavr headers")
 def test_avr_bit_exact_and_fast():
+    need_tools("gcc", "avr-gcc", "avr-nm", "simavr")
     res = fp.avr_bench()
     # Q15 and float32 steps both bit-exact with their Python references, on the AVR
     cases = fp.BENCH_VECTORS + fp.GOLDEN_EXTRA
