@@ -185,7 +185,8 @@ def release(out, notebooks=None, source=NOTEBOOKS) -> list[Path]:
 @dataclass
 class NotebookGrade:
     """One notebook's grade: points per graded cell (``cells``: grade_id -> (score, max)),
-    and the cells outside the exercises that raised (``crashes``: (index, error name))."""
+    and the cells outside the exercises that raised (``crashes``: (index, "Error: message"), so
+    the instructor sees why, e.g. a board file outside the chapter's class)."""
 
     name: str
     score: float
@@ -223,8 +224,8 @@ class GradeReport:
             for gid, (s, m) in n.cells.items():
                 hint = n.feedback.get(gid, "")
                 lines.append(f"  {gid:<24s} {s:g} / {m:g}" + (f"   {hint}" if hint else ""))
-            for idx, ename in n.crashes:
-                lines.append(f"  cell {idx} (not an exercise) raised {ename}")
+            for idx, err in n.crashes:
+                lines.append(f"  cell {idx} (not an exercise) raised {err}")
         lines.append(f"total: {self.score:g} / {self.max_score:g}")
         return "\n".join(lines)
 
@@ -250,9 +251,28 @@ def _read_autograded(path: Path, name: str, gb_notebook) -> NotebookGrade:
         if meta.get("grade"):
             feedback[meta.get("grade_id")] = err
         elif not meta.get("solution"):
-            crashes.append((i, err.split(":")[0]))
+            crashes.append((i, err))
     score = float(gb_notebook.score or 0.0)
     return NotebookGrade(name, score, float(gb_notebook.max_score), cells, crashes, feedback)
+
+
+#: what is not the student's work in a submission folder
+_NOT_STUDENT_FILES = shutil.ignore_patterns(".ipynb_checkpoints", "__pycache__", "*.ipynb")
+
+
+def _copy_student_files(submission: Path, dest: Path) -> None:
+    """The student's other files (a board file beside the notebook, ``my_boards/``, their
+    own captures) go beside their notebooks, where the graded kernels run: a relative
+    ``board = "BOARD.json"`` is graded on that file, and what a chapter writes stays in the
+    grading folder, never in the instructor's checkout."""
+    for item in sorted(submission.iterdir()):
+        if _NOT_STUDENT_FILES(str(submission), [item.name]):
+            continue
+        target = dest / item.name
+        if item.is_dir():
+            shutil.copytree(item, target, ignore=_NOT_STUDENT_FILES, symlinks=True)
+        elif item.is_file():
+            shutil.copy2(item, target)
 
 
 def autograde(submission, source=NOTEBOOKS, notebooks=None,
@@ -284,6 +304,7 @@ def autograde(submission, source=NOTEBOOKS, notebooks=None,
         dest.mkdir(parents=True)
         for p in submitted:
             shutil.copy2(p, dest / p.name)
+        _copy_student_files(submission, dest)
         with _nbgrader_run(), contextlib.redirect_stderr(io.StringIO()):
             _check(api.autograde(ASSIGNMENT, STUDENT, create=True), "autograde")
         report = []

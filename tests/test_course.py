@@ -101,8 +101,16 @@ def test_release_strips_solutions_and_keeps_the_checks(released):
                 assert src_b == "".join(a["source"]), p.name
 
 
+def _tree(folder: Path) -> dict:
+    return {str(p.relative_to(folder)): p.stat().st_mtime_ns for p in folder.rglob("*")} \
+        if folder.exists() else {}
+
+
 def test_instructor_versions_score_full_marks(instructor_copy):
+    checkout = {f: _tree(f) for f in (ROOT / "my_boards", ROOT / "notebooks" / "my_boards")}
     report = course.autograde(instructor_copy, notebooks=NAMES)
+    # grading ran chapter 1 (it writes my_boards/ch1_plant.json): into the grading folder
+    assert {f: _tree(f) for f in checkout} == checkout, "grading wrote into the checkout"
     assert sorted(n.name + ".ipynb" for n in report.notebooks) == sorted(NAMES)
     for n in report.notebooks:
         assert n.max_score > 0
@@ -244,3 +252,32 @@ def test_interpreter_path_puts_this_environment_first():
     path = course.interpreter_path("/usr/bin:/bin:" + scripts)
     assert path.split(os.pathsep)[0] == scripts
     assert path.split(os.pathsep).count(scripts) == 1 and "/usr/bin" in path.split(os.pathsep)
+
+
+def test_a_board_file_beside_the_notebook_is_graded(tmp_path):
+    """``board = "BOARD.json"`` in a student's chapter 4, the file beside the notebook: the
+    grading reads that file (a board outside the chapter's class stops with its name; one
+    inside is graded to full marks on it)."""
+    from labkit import handouts
+    from labkit.plant import load as load_board
+
+    name = "04_pole_placement.ipynb"
+    if name not in NAMES:
+        pytest.skip("chapter 4 is not among LABKIT_COURSE_NOTEBOOKS")
+    nb = json.loads((ROOT / "notebooks" / name).read_text(encoding="utf-8"))
+    for c in nb["cells"]:
+        if "parameters" in c.get("metadata", {}).get("tags", []):
+            c["source"] = 'board = "BOARD.json"\n'
+    for case, board in (("outside", handouts.SEED000_BLOCK1),
+                        ("inside", load_board("data/boards/ch1_plant.json"))):
+        sub = tmp_path / case
+        sub.mkdir()
+        (sub / name).write_text(json.dumps(nb), encoding="utf-8")
+        board.save(sub / "BOARD.json")
+        (n,) = course.autograde(sub, notebooks=[name]).notebooks
+        if case == "outside":
+            assert n.score == 0 and n.crashes, n.to_dict()
+            said = json.dumps(n.to_dict())
+            assert "BOARD.json: chapter 04 needs" in said and "no such board" not in said, said
+        else:
+            assert n.score == n.max_score > 0 and n.crashes == [], n.to_dict()

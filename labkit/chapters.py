@@ -1,0 +1,271 @@
+"""What board each chapter's method is for, checked before the chapter designs on it.
+
+Every chapter 02-06 starts from a board file named in its ``parameters`` cell. The method of
+a chapter applies to a class of plants only: chapter 2's PI matching to a first-order plant,
+chapter 4's lead-lag to a plant whose dominant poles are a complex pair (it cancels them),
+chapter 6's RST to a second-order model. :func:`require` reads the board and, outside the
+chapter's class, stops with an error that names the board file, what the chapter needs, what
+the board has and what fits instead -- in the first cell after ``parameters``, not twenty
+cells later as an angle condition or a failed assertion.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from labkit import LabkitError, export, handouts
+from labkit.io.paths import PROJECT_ROOT
+from labkit.plant import IdentifiedPlant, PlantFileError, load, resolve
+from labkit.virtual.motor import MotorParams
+
+__all__ = ["BoardClassError", "BoardClass", "CLASSES", "require", "poles_text",
+           "MOTOR_RECORDS", "WORK", "write_design"]
+
+#: the three records of seed 001's experiments 4.1-4.3 (chapter 3 identifies the motor on them)
+MOTOR_RECORDS = ("exp41_dc_levels.csv", "exp42_operating_point.csv", "exp43_prbs.csv")
+
+
+class BoardClassError(LabkitError, ValueError):
+    """A board outside the class of plants a chapter's method is for."""
+
+
+def poles_text(poles) -> str:
+    """``'real poles -3.2 and -40'``, ``'poles -51.7 +/- 89.5j and -120'``: a board's poles
+    as a student reads them (3 significant digits, conjugate pairs once)."""
+    poles = sorted(np.asarray(poles, complex), key=lambda p: (abs(p), p.imag))
+    parts, seen = [], []
+    for p in poles:
+        if any(abs(p - np.conj(q)) < 1e-9 * max(1.0, abs(p)) for q in seen):
+            continue
+        seen.append(p)
+        if abs(p.imag) <= 1e-9 * max(1.0, abs(p)):
+            parts.append(f"{p.real:.3g}")
+        else:
+            parts.append(f"{p.real:.3g} +/- {abs(p.imag):.3g}j")
+    if not parts:
+        return "no poles"
+    joined = parts[0] if len(parts) == 1 else ", ".join(parts[:-1]) + " and " + parts[-1]
+    if any("j" in s for s in parts):
+        return f"poles {joined}"
+    return f"{'a real pole' if len(poles) == 1 else 'real poles'} {joined}"
+
+
+def _poles(plant: IdentifiedPlant) -> np.ndarray:
+    return np.roots(plant.den) if plant.order else np.zeros(0, complex)
+
+
+def _unstable(plant: IdentifiedPlant) -> str | None:
+    p = _poles(plant)
+    bad = p[p.real >= 0]
+    if bad.size:
+        return f"it is not stable ({poles_text(p)}: {bad.size} in the right half-plane or on " \
+               "the imaginary axis)"
+    return None
+
+
+#: the range a chapter's method is tested for: 0.5x to 2x each of the handout's parameters
+#: (damping 0.2-0.7, and down to half the handout's when it is lighter)
+SPAN = (0.5, 2.0)
+DAMPING = (0.2, 0.7)
+#: marks a problem of range (the board is of the chapter's class, but far from the handout's)
+RANGE = "\0range\0"
+
+
+def _outside(name: str, value: float, nominal: float, unit: str = "",
+             span=SPAN) -> str | None:
+    lo, hi = span[0] * nominal, span[1] * nominal
+    lo, hi = min(lo, hi), max(lo, hi)
+    if lo <= value <= hi:
+        return None
+    return RANGE + (f"{name} = {value:.3g}{unit} is outside {lo:.3g}-{hi:.3g}{unit} "
+                    f"({span[0]:g}x-{span[1]:g}x the handout's {nominal:.3g}{unit})")
+
+
+def _pair(poles) -> tuple[float, float]:
+    """``(wn, zeta)`` of a complex pole pair."""
+    p = complex(poles)
+    wn = abs(p)
+    return wn, -p.real / wn
+
+
+def _first(*problems) -> str | None:
+    return next((p for p in problems if p), None)
+
+
+def _first_order(plant: IdentifiedPlant) -> str | None:
+    zeros = np.trim_zeros(np.asarray(plant.num), "f").size - 1
+    if plant.order != 1 or zeros != 0:
+        return f"it is of order {plant.order} with {zeros} zero(s) ({poles_text(_poles(plant))})"
+    bad = _unstable(plant)
+    if bad:
+        return bad
+    h = handouts.SEED001_MOTOR_FIRST_ORDER
+    tau, h_tau = plant.den[0] / plant.den[1], h.den[0] / h.den[1]
+    return _first(_outside("K", plant.dc_gain, h.dc_gain),
+                  _outside("tau", tau, h_tau, " s"))
+
+
+def _dominant_complex_pair(plant: IdentifiedPlant) -> str | None:
+    bad = _unstable(plant)
+    if bad:
+        return bad
+    p = _poles(plant)
+    if p.size < 2:
+        return f"it has {poles_text(p)}, no complex pair"
+    slowest = p[np.argmin(np.abs(p.real))]
+    if abs(slowest.imag) <= 1e-9 * max(1.0, abs(slowest)):
+        return f"its dominant pole is real ({poles_text(p)})"
+    h = handouts.SEED000_EQ13
+    hp = np.roots(h.den)
+    h_wn, h_zeta = _pair(hp[np.argmax(np.abs(hp.imag))])
+    wn, zeta = _pair(slowest)
+    return _first(_outside("the dominant pair's wn", wn, h_wn, " rad/s"),
+                  _outside("its damping", zeta, 1.0, "", span=DAMPING),
+                  _outside("the DC gain", plant.dc_gain, h.dc_gain))
+
+
+def _second_order(plant: IdentifiedPlant) -> str | None:
+    zeros = np.trim_zeros(np.asarray(plant.num), "f").size - 1
+    if plant.order != 2 or zeros != 0:
+        return f"it is of order {plant.order} with {zeros} zero(s) ({poles_text(_poles(plant))})"
+    bad = _unstable(plant)
+    if bad:
+        return bad
+    p = _poles(plant)
+    if abs(p[0].imag) <= 1e-9 * max(1.0, abs(p[0])):
+        return f"it is overdamped ({poles_text(p)}): no resonance for eqs 1-5"
+    h = handouts.SEED002_SALLEN_KEY
+    h_wn, h_zeta = _pair(np.roots(h.den)[0])
+    wn, zeta = _pair(p[0])
+    return _first(_outside("wn", wn, h_wn, " rad/s"),
+                  _outside("zeta", zeta, 1.0, "", span=(min(DAMPING[0], SPAN[0] * h_zeta),
+                                                        DAMPING[1])),
+                  _outside("the DC gain", plant.dc_gain, h.dc_gain))
+
+
+def _motor(plant: IdentifiedPlant) -> str | None:
+    motor = plant.extra.get("motor")
+    if not isinstance(motor, dict):
+        return ("it holds no identified motor parameters (model "
+                f"{plant.model or '?'!r}, source {plant.source or '?'})")
+    nominal = MotorParams()
+    for k in ("Ra", "La", "J", "f", "Kg", "Kt"):
+        v = motor.get(k)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            return f"its motor parameter {k} is {v!r}, not a number"
+        bad = _outside(k, float(v), getattr(nominal, k))
+        if bad:
+            return bad
+    return None
+
+
+def _motor_records(plant: IdentifiedPlant) -> str | None:
+    bad = _motor(plant)
+    if bad:
+        return bad
+    folder = resolve(plant.source) if plant.source else None
+    if folder is None or not folder.is_dir():
+        return f"its source {plant.source or '?'} is not a folder of records"
+    gone = [f for f in MOTOR_RECORDS if not (folder / f).is_file()]
+    if gone:
+        return f"its source {plant.source} lacks {', '.join(gone)}"
+    return None
+
+
+@dataclass(frozen=True)
+class BoardClass:
+    """The plants a chapter's method applies to: ``needs`` (what the chapter says it needs),
+    ``problem(plant)`` (why a board is outside, or None) and ``fits`` (what to do instead)."""
+
+    chapter: str
+    needs: str
+    problem: Callable[[IdentifiedPlant], str | None]
+    fits: str
+
+
+CLASSES = {
+    "02": BoardClass("02", "a stable first-order board K/(tau s + 1) (seed 001 section 3.2.2: "
+                     "the PI is designed by matching a second-order loop to it)", _first_order,
+                     "identify a first-order model (python -m labkit identify STEP.csv "
+                     "--model first --save BOARD.json), or design higher orders in chapter 4 "
+                     "(lead-lag) or chapter 6 (RST)"),
+    "03": BoardClass("03", "a motor board written by labkit.motor_ident.board, whose source is "
+                     "the folder of the three records " + ", ".join(MOTOR_RECORDS),
+                     _motor_records,
+                     "record the three experiments (seed 001 section 4.1-4.3) into one folder, "
+                     "or use the shipped data/boards/motor_identified.json"),
+    "04": BoardClass("04", "a stable plant whose dominant poles are a complex pair (seed 000: "
+                     "the lead-lag cancels that pair)", _dominant_complex_pair,
+                     "for real dominant poles use chapter 2's PI or chapter 6's RST; for a "
+                     "capture with overshoot, identify with --model third or --model second"),
+    "05": BoardClass("05", "a motor board (labkit.motor_ident.board: the identified Ra, La, J, "
+                     "f, Kg, Kt that the state-space model of eq 4.18 is built from)", _motor,
+                     "run chapter 3 on the motor's records, or use the shipped "
+                     "data/boards/motor_identified.json"),
+    "06": BoardClass("06", "a stable second-order board K wn^2/(s^2 + 2 zeta wn s + wn^2) "
+                     "without zeros (seed 002: the Sallen-Key filter, eqs 1-5)",
+                     _second_order,
+                     "identify a second-order model (python -m labkit identify STEP.csv "
+                     "--model second --save BOARD.json), or use chapter 4 for third order"),
+}
+
+
+def require(chapter: str, board) -> IdentifiedPlant:
+    """The board file ``board`` read (:func:`labkit.plant.load`), checked against
+    ``CLASSES[chapter]``; :class:`BoardClassError` naming the file when it is outside."""
+    try:
+        cls = CLASSES[str(chapter)]
+    except KeyError:
+        raise ValueError(f"chapter {chapter!r}: board classes exist for "
+                         f"{', '.join(CLASSES)}") from None
+    if Path(str(board)).suffix.lower() != ".json" and resolve(board).is_dir():
+        raise BoardClassError(f"{board}: a folder, not a board file; chapter {cls.chapter} "
+                              f"needs {cls.needs}")
+    try:
+        plant = load(board)
+    except PlantFileError as exc:
+        raise BoardClassError(f"{exc}; chapter {cls.chapter} needs {cls.needs}") from None
+    problem = cls.problem(plant)
+    if problem and problem.startswith(RANGE):
+        raise BoardClassError(
+            f"{board}: chapter {cls.chapter} is made for {cls.needs} within 0.5x-2x the "
+            f"handout's parameters; {problem[len(RANGE):]}. Its design targets and period "
+            "are the handout's and are checked on that range only: use a board in range")
+    if problem:
+        raise BoardClassError(f"{board}: chapter {cls.chapter} needs {cls.needs}; {problem}. "
+                              f"Instead: {cls.fits}")
+    return plant
+
+
+#: where a chapter writes the student's files: ``my_boards/`` in the folder the notebook runs
+#: in (beside it in JupyterLab; the grading folder under autograde), never the repository's
+WORK = Path("my_boards")
+
+
+def write_design(chapter: str, controller, plant, target: str, notes: str = "") -> list[str]:
+    """Save the chapter's design as ``my_boards/chNN_design.json`` (``labkit.export.
+    save_design``, plant included, so its export checks the closed loop) and return the
+    lines to print: where it went, the one command that exports its header, the one that
+    builds the firmware with it."""
+    if target not in ("arduino", "f28335"):
+        raise ValueError(f"target {target!r}: 'arduino' or 'f28335'")
+    path = WORK / f"ch{chapter}_design.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    export.save_design(controller, path, plant=plant, notes=notes)
+    header = f"labkit_params_ch{chapter}.h"
+    fw = Path(os.path.relpath(PROJECT_ROOT / "firmware")).as_posix()
+    lines = [f"design written: {path.as_posix()} (beside this notebook)",
+             f"its header:     python -m labkit export {path.as_posix()} --target {target} "
+             f"-o {header}"]
+    if target == "arduino":
+        lines.append(f"the firmware:   make -C {fw} arduino PARAMS={header}")
+    else:
+        lines.append(f"the firmware:   {header} as labkit_params.h of the CCS project in "
+                     f"{fw}/f28335 (its README); on the Uno: export with --target arduino "
+                     f"and make -C {fw} arduino PARAMS=...")
+    return lines
