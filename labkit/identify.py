@@ -43,7 +43,8 @@ from scipy.optimize import least_squares
 from labkit import LabkitError
 from labkit import specs
 from labkit.metrics import MetricsError, model_step_metrics, step_metrics
-from labkit.io.capture import Capture
+from labkit.io.capture import INPUT_NAMES, Capture
+from labkit.io.tektronix import trigger_reason
 from labkit.plant import IdentifiedPlant
 
 MODELS = ("first", "fopdt", "second", "third")
@@ -452,8 +453,6 @@ def compare_models(t, y, models: dict, u0: float = 1.0, u1: float = 1.5, t0: flo
 #: when a capture does not record its input (the scope channels are outputs and trigger)
 SEED000_STEP = (1.0, 1.5, 0.0)
 
-#: names of a recorded input column, in order of preference
-INPUT_NAMES = ("u", "Q1", "va")
 
 
 @dataclass(frozen=True)
@@ -496,24 +495,6 @@ def input_step(t, u, name: str = "u") -> StepInput:
     return StepInput(u0, u1, float(t[k]), how, end)
 
 
-def _looks_like_trigger(cap, name: str) -> str | None:
-    """Why channel ``name`` is the trigger (or None): on a scope capture, the scope's trigger
-    source, or a logic edge (at most three distinct levels on a 1 %-of-range grid). Tables and
-    logs have no trigger channel (a coarse ADC may give an output few levels)."""
-    settings = cap.meta.get("settings") if isinstance(cap.meta, dict) else None
-    if not isinstance(settings, dict):
-        return None
-    src = settings.get("trigger_source")
-    if src == name:
-        return f"it is the scope's trigger source ({src})"
-    v = np.asarray(cap[name], dtype=float)
-    rng = float(np.ptp(v)) if v.size else 0.0
-    if rng > 0 and np.unique(np.round((v - v.min()) / rng * 100)).size <= 3:
-        return (f"it is a logic edge ({v.min():.3g} -> {v.max():.3g} {cap.units.get(name, '')}"
-                ", at most three levels), the trigger, not a plant response")
-    return None
-
-
 def pick_output(cap, channel: str | None = None) -> tuple[str, str]:
     """``(channel, why)``: the plant output of a capture. Given ``channel``: that one (an
     unknown or trigger channel is refused). Otherwise ``y`` for tables and logs, else the
@@ -525,16 +506,16 @@ def pick_output(cap, channel: str | None = None) -> tuple[str, str]:
     if channel is not None:
         if channel not in names:
             raise IdentifyError(f"{src}: no channel {channel!r}; channels: {', '.join(names)}")
-        trig = _looks_like_trigger(cap, channel)
+        trig = trigger_reason(cap, channel)
         if trig:
             raise IdentifyError(f"{src}: channel {channel} cannot be the output: {trig}")
         return channel, f"channel {channel} (--channel)"
     if "y" in names:
         return "y", "channel y (the output column of the table)"
     inputs = [n for n in names if n in INPUT_NAMES]
-    cands = [n for n in names if n not in inputs and not _looks_like_trigger(cap, n)]
-    skipped = [f"{n}: {_looks_like_trigger(cap, n)}" for n in names
-               if n not in inputs and _looks_like_trigger(cap, n)]
+    cands = [n for n in names if n not in inputs and not trigger_reason(cap, n)]
+    skipped = [f"{n}: {trigger_reason(cap, n)}" for n in names
+               if n not in inputs and trigger_reason(cap, n)]
     note = f"; not {'; '.join(skipped)}" if skipped else ""
     if len(cands) == 1:
         return cands[0], f"channel {cands[0]} (the only channel that is not an input or the trigger{note})"

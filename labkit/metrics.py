@@ -30,7 +30,8 @@ Definitions (times in seconds from t0; r = (y - y0) / (yinf - y0), so falling st
 - ``peak``, ``peak_time``: the extreme of y after t0, refined by a least-squares cubic over
   +/- 20 % of the peak time around it (noise and quantisation flatten the raw maximum).
 - ``overshoot``: ``100 (peak - yinf) / (yinf - y0)`` percent, 0 when the peak does not
-  exceed yinf.
+  exceed yinf. A record whose peak is more than ``MAX_EXCURSION`` steps from y0 (it
+  returns towards y0: a pulse) is refused.
 - ``settling_time``: the last time ``|r - 1| > band`` (eq 5), interpolated to the band
   edge; ``nan`` when the record ends outside the band (``settled`` is False).
 
@@ -153,6 +154,25 @@ def _refine_peak(tt: np.ndarray, yy: np.ndarray, k: int, sign: float, half: floa
     return float(tt[k]), float(yy[k])
 
 
+#: Largest peak excursion of a step response, in steps (an overshoot of 900 %); a record
+#: that goes further than this before it ends returns towards its initial level.
+MAX_EXCURSION = 10.0
+
+
+def _check_not_a_pulse(tt: np.ndarray, yy: np.ndarray, y0: float, yinf: float) -> None:
+    """MetricsError when the response returns towards its initial level (a pulse: the input
+    stepped back down), which would give an overshoot of thousands of percent."""
+    k = int(np.argmax(np.abs(yy - y0)))
+    ratio = abs(yy[k] - y0) / abs(yinf - y0)
+    if ratio > MAX_EXCURSION:
+        raise MetricsError(
+            f"not a step response: the output moves {yy[k] - y0:.6g} from its initial level "
+            f"{y0:.6g} ({format_time(tt[k]).strip()} after t0) but ends only "
+            f"{yinf - y0:.6g} from it, {ratio:.0f}x less: it returns towards the initial "
+            "level (a pulse, or the input stepped back); measure a record that ends on the "
+            "step's plateau")
+
+
 def step_metrics(t, y, t0: float = 0.0, band: float = 0.05, *, y0: float | None = None,
                  yinf: float | None = None, tail: float = 0.1,
                  peak_window: float = 0.2) -> StepMetrics:
@@ -231,6 +251,7 @@ def step_metrics(t, y, t0: float = 0.0, band: float = 0.05, *, y0: float | None 
 
     kpk = int(np.argmax(sign * yy))
     tpk, ypk = _refine_peak(tt, yy, kpk, sign, peak_window * max(tt[kpk], 0.0))
+    _check_not_a_pulse(tt, yy, y0, yinf)
     overshoot = max(0.0, 100.0 * (ypk - yinf) / step)
 
     outside = np.flatnonzero(np.abs(r - 1.0) > band)

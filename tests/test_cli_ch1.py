@@ -153,16 +153,19 @@ def test_channel_choice_is_named_and_the_trigger_is_refused(tmp_path):
     p = _run("metrics", folder, "--json")
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout)
-    assert out["channel"] == "CH1" and "CH2 is the trigger source" in out["channel_choice"]
+    assert out["channel"] == "CH1"
+    assert "not CH2: it is the scope's trigger source (CH2)" in out["channel_choice"]
     p = _run("metrics", folder, "--channel", "CH2")
     assert p.returncode == 2 and "trigger source" in p.stderr
+    p = _run("metrics", folder / "F0001CH1.CSV", "--json")                 # a lone file
+    assert p.returncode == 0 and json.loads(p.stdout)["channel"] == "CH1"
     # a folder without CH1: CH2 (the trigger) is not used silently
     (folder / "F0001CH1.CSV").unlink()
     p = _run("metrics", folder)
-    assert p.returncode == 2 and "no default output channel" in p.stderr
-    assert "CH2 is the trigger source" in p.stderr
-    p = _run("metrics", tmp_path / "ALL0001" / "F0001CH2.CSV", "--json")   # a lone file
-    assert p.returncode == 0 and json.loads(p.stdout)["channel_choice"] == "the only channel"
+    assert p.returncode == 2 and "no output channel: CH2" in p.stderr
+    assert "trigger source" in p.stderr and "is the output's file missing?" in p.stderr
+    p = _run("metrics", tmp_path / "ALL0001" / "F0001CH2.CSV", "--json")   # the lone edge
+    assert p.returncode == 2 and "CH2: it is a logic edge" in p.stderr
 
 
 def test_plot_into_a_missing_folder_is_a_clear_error(tmp_path):

@@ -17,6 +17,7 @@ import json
 from pathlib import Path
 
 from labkit import LabkitError
+from labkit.io.tektronix import is_scope_capture, trigger_reason
 
 HELP = "step figures of merit (rise, delay, peak, overshoot, settling) of a capture"
 
@@ -41,46 +42,38 @@ def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def trigger_channel(cap) -> str | None:
-    """The channel a Tektronix folder's settings name as trigger source (None for EXT, or
-    without settings)."""
-    settings = cap.meta.get("settings") if isinstance(cap.meta, dict) else None
-    src = (settings or {}).get("trigger_source") if isinstance(settings, dict) else None
-    src = str(src).strip().upper() if src else None
-    return src if src and src in cap.names else None
-
-
 def pick_channel(cap, channel: str | None) -> tuple[str, str]:
     """``(channel, why)``: the requested channel, or the default one with the reason it was
-    chosen; a ChannelError listing the channels otherwise. The trigger source of a
-    Tektronix capture is never the output. Shared with ``labkit identify``."""
+    chosen; a ChannelError listing the channels otherwise. The trigger of a Tektronix
+    capture (its settings' trigger source, or a logic edge:
+    :func:`labkit.io.tektronix.trigger_reason`) is never the output."""
     names = cap.names
-    trig = trigger_channel(cap)
+    triggers = {n: trigger_reason(cap, n) for n in names}
+    usable = [n for n in names if not triggers[n]]
     if channel is not None:
         if channel not in names:
             raise ChannelError(f"{cap.source}: no channel {channel!r}; channels: "
                                f"{', '.join(names)}")
-        if channel == trig:
+        if triggers[channel]:
             raise ChannelError(
-                f"{cap.source}: channel {channel} is the scope's trigger source (TEK.SET: "
-                f"TRIGGER:MAIN:EDGE:SOURCE {trig}): it carries the step, not the response; "
-                f"choose the output among: {', '.join(n for n in names if n != trig)}")
+                f"{cap.source}: channel {channel} cannot be the output: {triggers[channel]}; "
+                + (f"choose the output among: {', '.join(usable)}" if usable else
+                   "the capture has no other channel (is the output's file missing?)"))
         return channel, "asked for with --channel"
-    usable = [n for n in names if n != trig]
-    tek = "settings" in cap.meta or any(isinstance(cap.meta.get(n), dict)
-                                        and "record_length" in cap.meta[n] for n in names)
-    if not tek and "y" in names:
+    skipped = "; ".join(f"{n}: {why}" for n, why in triggers.items() if why)
+    if not usable:
+        raise ChannelError(f"{cap.source}: no output channel: {skipped} (is the output's "
+                           "file missing?)")
+    if not is_scope_capture(cap) and "y" in names:
         return "y", "the default of a table (column y)"
     if "CH1" in usable:
-        why = "the default of a Tektronix capture" if tek else "the default (CH1)"
-        if trig:
-            why += f"; {trig} is the trigger source"
-        return "CH1", why
+        why = "the default of a Tektronix capture" if is_scope_capture(cap) else "the default (CH1)"
+        return "CH1", why + (f"; not {skipped}" if skipped else "")
     if len(usable) == 1:
         why = "the only channel" if len(names) == 1 else (
-            f"the only channel that is not the trigger source {trig}")
+            f"the only channel that is not the trigger; not {skipped}")
         return usable[0], why
-    hint = f" ({trig} is the trigger source)" if trig else ""
+    hint = f" (not {skipped})" if skipped else ""
     raise ChannelError(f"{cap.source}: no default output channel (y for tables, CH1 for "
                        f"Tektronix){hint}; choose one with --channel among: "
                        f"{', '.join(usable) or 'none'}")
@@ -99,8 +92,12 @@ def load_record(path, channel: str | None):
 
 def default_channel_hint(cap, requested: str | None, channel: str, exc: LabkitError):
     """``exc`` re-raised with a hint when the channel was picked by default and the capture
-    has others (on the seed-000 bench the output is often on CH2)."""
-    others = [n for n in cap.names if n != channel and n != trigger_channel(cap)]
+    has other channels that could be the output (not an input column, not the trigger): on
+    the seed-000 bench the output is often on CH2."""
+    from labkit.io.capture import INPUT_NAMES
+
+    others = [n for n in cap.names if n != channel and n not in INPUT_NAMES
+              and not trigger_reason(cap, n)]
     if requested is not None or not others:
         return exc
     return type(exc)(f"{exc} [channel {channel} was used by default; this capture also has "

@@ -291,6 +291,9 @@ MAX_ROWS = 1_000_000
 #: comes near it, and squares and sums of such values stay finite in double precision.
 MAX_ABS = 1e12
 
+#: Names of a recorded plant input column, in order of preference (u; TCLab's heater Q1;
+#: the motor's armature voltage va).
+INPUT_NAMES = ("u", "Q1", "va")
 _TIME_NAMES = {"t", "time", "times", "tempo", "seconds", "sec", "s"}
 #: Time columns named with their unit (``time_s``, ``t_ms``).
 _TIME_SUFFIX_RE = re.compile(r"^(t|time|tempo)_(s|ms|us)$", re.IGNORECASE)
@@ -406,6 +409,18 @@ def _torn(path, meta: dict, line: int, text: str, reason: str) -> None:
                   CaptureWarning, stacklevel=4)
 
 
+def _cut_last_field(field: str, rows: list[str]) -> str | None:
+    """Why the last field of an unterminated last row looks cut by an interrupted writer
+    (``1.99999998`` written as ``1``): it is shorter than that column's field in every
+    other row. None when it is not."""
+    width = len(field.strip())
+    shortest = min(len(r[r.rfind(",") + 1:].strip()) for r in rows)
+    if width < shortest:
+        return (f"its last field {field.strip()!r} has {width} characters, that column has "
+                f"at least {shortest} in every other row: cut short")
+    return None
+
+
 def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dict,
                 complete: bool, is_log: bool = False, columns=None) -> Capture:
     """Parse a CSV table whose header row is ``lines[first]`` (0-based index).
@@ -477,6 +492,8 @@ def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dic
                     reason = exc.reason
                 if reason is None and is_log:
                     reason = "no line break at the end of the log"
+                if reason is None:
+                    reason = _cut_last_field(row[-1], texts)
             if reason is not None:
                 _torn(path, meta, i + 1, text, reason)
                 break
@@ -503,6 +520,21 @@ def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dic
                    str(path))
 
 
+def _link_trouble(path: Path) -> str:
+    """What makes ``os.stat`` give ELOOP on ``path``: a loop of symbolic links, or a chain
+    longer than the system follows (40 links on Linux)."""
+    seen, p = set(), Path(os.path.abspath(path))
+    while p.is_symlink() and len(seen) < 1000:
+        if p in seen:
+            return "a symbolic link loop (the link leads back to itself): not a file"
+        seen.add(p)
+        p = Path(os.path.normpath(p.parent / os.readlink(p)))
+    if p.is_symlink():
+        return "a symbolic link loop (the link leads back to itself): not a file"
+    return (f"a chain of {len(seen)} symbolic links: more than the system follows; link to "
+            f"the file itself ({p})")
+
+
 def check_path(path, folder_ok: bool = False) -> os.stat_result:
     """``os.stat`` of a file the readers may open, or a CaptureFormatError saying why not:
     missing, a symbolic link loop or a dangling link, a FIFO, a device or a socket (which
@@ -517,8 +549,7 @@ def check_path(path, folder_ok: bool = False) -> os.stat_result:
         raise CaptureFormatError(path, "no such file or folder") from None
     except OSError as exc:
         if exc.errno == errno.ELOOP:
-            raise CaptureFormatError(path, "a symbolic link loop (the link points back at "
-                                     "itself): not a file") from None
+            raise CaptureFormatError(path, _link_trouble(path)) from None
         raise CaptureFormatError(path, f"cannot read: {exc.strerror or exc}") from None
     except ValueError as exc:                       # NUL byte in the path
         raise CaptureFormatError(path, f"not a valid path ({exc})") from None

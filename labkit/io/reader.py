@@ -17,6 +17,7 @@ line and what is wrong. What it checks on top of the format:
 
 from __future__ import annotations
 
+import codecs
 import stat
 from pathlib import Path
 
@@ -40,7 +41,7 @@ def load(path, columns=None) -> Capture:
     path = Path(path)
     if stat.S_ISDIR(check_path(path, folder_ok=True).st_mode):
         return tektronix.load_folder(path)
-    head = read_bytes(path, limit=64)
+    head = read_bytes(path, limit=64).removeprefix(codecs.BOM_UTF8)   # saved by Notepad
     if head.startswith(b"Record Length"):
         return tektronix.load_csv(path)
     if head.startswith(b"# labkit-log"):

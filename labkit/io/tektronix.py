@@ -171,6 +171,34 @@ def load_settings(path) -> dict:
     }
 
 
+def is_scope_capture(cap: Capture) -> bool:
+    """Whether ``cap`` came from a Tektronix file or folder (its settings, or a channel
+    with the scope's per-file header)."""
+    meta = cap.meta if isinstance(cap.meta, dict) else {}
+    return isinstance(meta.get("settings"), dict) or any(
+        isinstance(meta.get(n), dict) and "record_length" in meta[n] for n in cap.names)
+
+
+def trigger_reason(cap: Capture, name: str) -> str | None:
+    """Why channel ``name`` of a scope capture is the trigger, not a plant response (None
+    when it is not): the settings name it as trigger source, or it is a logic edge (at most
+    three distinct levels on a 1 %-of-range grid), which is how the edge shows when the
+    scope triggers on EXT or its settings file is missing. Tables and logs have no trigger
+    channel (a coarse ADC may give an output few levels)."""
+    if not is_scope_capture(cap):
+        return None
+    settings = cap.meta.get("settings")
+    src = settings.get("trigger_source") if isinstance(settings, dict) else None
+    if src and str(src).strip().upper() == name:
+        return f"it is the scope's trigger source ({src})"
+    v = np.asarray(cap[name], dtype=float)
+    rng = float(np.ptp(v)) if v.size else 0.0
+    if rng > 0 and np.unique(np.round((v - v.min()) / rng * 100)).size <= 3:
+        return (f"it is a logic edge ({v.min():.3g} -> {v.max():.3g} {cap.units.get(name, '')}"
+                ", at most three levels), the trigger, not a plant response")
+    return None
+
+
 def load_folder(path) -> Capture:
     """Read an ``ALLnnnn`` folder into one Capture with CH1, CH2 (and REFA...) channels.
 
