@@ -21,9 +21,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
-import tempfile
 from pathlib import Path
 
 import control as ct
@@ -34,6 +32,7 @@ from labkit import controllers as ctl
 from labkit.boards import ARDUINO_UNO, F28335, BoardSpec
 from labkit.fixedpoint import FixedPointError, export_header
 from labkit.io.jsonfile import JsonFileError, read_json
+from labkit.io.output import output_problem, write_atomic
 from labkit.loop import DiscretePlant, simulate
 from labkit.virtual.lti import tf_to_ss
 
@@ -537,38 +536,26 @@ def _sorted(z) -> list[complex]:
 
 
 def _atomic_write(path: Path, text: str, encoding: str, what: str) -> None:
-    """Write ``text`` to a temporary file beside ``path``, then ``os.replace`` it: an
-    interrupted or failed write leaves the previous file untouched."""
-    tmp = None
+    """Write ``text`` atomically (``labkit.io.output.write_atomic``: an interrupted or failed
+    write leaves the previous file untouched), creating its folder."""
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
         data = text.encode(encoding)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-        tmp = None
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, data)
     except UnicodeEncodeError as exc:
         raise ExportError(f"cannot write the {what} {path}: {exc.reason}") from None
     except OSError as exc:
         raise ExportError(f"cannot write the {what} {path}: {exc.strerror or exc}") from None
-    finally:
-        if tmp is not None:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
 
 
 def _output_path(path, what: str, example: str) -> Path:
     path = Path(path)
-    if path.is_dir():
+    problem = output_problem(path)
+    if problem and problem.startswith("is a folder"):
         raise ExportError(f"{what} {path} is a folder: give the file name, e.g. "
                           f"{path / example}")
-    if path.exists() and not path.is_file():
-        raise ExportError(f"{what} {path} is not a regular file")
+    if problem:
+        raise ExportError(f"{what} {path} {problem}")
     return path
 
 

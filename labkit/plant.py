@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -27,6 +25,8 @@ import control as ct
 import numpy as np
 
 from labkit import LabkitError
+from labkit.io.jsonfile import JsonFileError, read_json
+from labkit.io.output import output_problem, write_atomic
 from labkit.io.paths import PROJECT_ROOT
 
 __all__ = ["PlantFileError", "IdentifiedPlant", "load", "resolve", "KEYS"]
@@ -171,23 +171,20 @@ class IdentifiedPlant:
         return d
 
     def save(self, path) -> Path:
-        """Write the board file (atomically: a failed write leaves an old file intact)."""
+        """Write the board file (atomically: a failed write leaves an old file intact; a
+        folder, a device node or a FIFO is refused, never replaced)."""
         path = Path(path)
+        problem = output_problem(path)
+        if problem:
+            raise PlantFileError(f"{path}: cannot write the board file there: {problem}")
         try:
             text = json.dumps(self.to_dict(), indent=1, allow_nan=False) + "\n"
         except (TypeError, ValueError) as exc:
             raise PlantFileError(f"{path}: cannot store the plant as JSON ({exc})") from None
         try:
-            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+            write_atomic(path, text.encode("utf-8"))
         except OSError as exc:
             raise PlantFileError(f"{path}: cannot write the board file ({exc.strerror})") from None
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(text)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
         return path
 
     @classmethod
@@ -216,15 +213,17 @@ def resolve(path) -> Path:
 
 
 def load(path) -> IdentifiedPlant:
-    """Read a board file. Relative paths are taken from the current folder, then from the
-    repository root (so a notebook's ``board = "data/boards/..."`` works from notebooks/)."""
-    p = resolve(path)
-    if not p.is_file():
-        raise PlantFileError(f"{path}: no such board file")
-    if p.stat().st_size > 1_000_000:
-        raise PlantFileError(f"{path}: {p.stat().st_size} bytes is not a board file (limit 1 MB)")
+    """Read a board file (strictly: ``labkit.io.read_json``). Relative paths are taken from
+    the current folder, then from the repository root (so a notebook's
+    ``board = "data/boards/..."`` works from notebooks/). A path that is not a regular
+    file (a folder, a FIFO, a device, a link loop) is refused saying what it is."""
     try:
-        d = json.loads(p.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, ValueError, RecursionError) as exc:  # ValueError: JSON, digits
-        raise PlantFileError(f"{path}: not a JSON board file ({exc.__class__.__name__})") from None
+        d = read_json(resolve(path), "board file", max_abs=math.inf)
+    except JsonFileError as exc:
+        reason = exc.reason
+        if reason.endswith("no such file or folder"):
+            reason = "no such board file"
+        elif reason.startswith(("not valid JSON", "JSON nested")):
+            reason = f"not a JSON board file ({reason})"
+        raise PlantFileError(f"{path}: {reason}") from None
     return IdentifiedPlant.from_dict(d, where=str(path))

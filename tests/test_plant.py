@@ -56,8 +56,8 @@ MALFORMED = [
     (json.dumps({**GOOD, "num": "1"}), "'num' must be a non-empty list"),
     (json.dumps({**GOOD, "num": [True]}), "not a finite number"),
     (json.dumps({**GOOD, "num": ["1"]}), "not a finite number"),
-    ('{"num": [NaN], "den": [1, 1]}', "not a finite number"),
-    ('{"num": [1], "den": [1, Infinity]}', "not a finite number"),
+    ('{"num": [NaN], "den": [1, 1]}', "NaN is not a number labkit accepts"),
+    ('{"num": [1], "den": [1, Infinity]}', "Infinity is not a number labkit accepts"),
     (json.dumps({**GOOD, "num": [0.0]}), "all zeros"),
     (json.dumps({**GOOD, "den": [0.0, 1.0]}), "leading coefficient"),
     (json.dumps({**GOOD, "num": [1.0, 2.0, 3.0]}), "improper"),
@@ -90,11 +90,11 @@ def test_malformed_board_files_are_refused_naming_the_file(tmp_path, text, match
 def test_missing_big_and_folder_paths(tmp_path):
     with pytest.raises(PlantFileError, match="no such board file"):
         load_board(tmp_path / "none.json")
-    with pytest.raises(PlantFileError, match="no such board file"):
+    with pytest.raises(PlantFileError, match="is a folder"):
         load_board(tmp_path)
     big = tmp_path / "big.json"
-    big.write_text(" " * 1_000_001)
-    with pytest.raises(PlantFileError, match="limit 1 MB"):
+    big.write_text(" " * (2 << 20))
+    with pytest.raises(PlantFileError, match="more than the 1048576 labkit reads"):
         load_board(big)
 
 

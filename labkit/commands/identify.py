@@ -13,10 +13,12 @@ import argparse
 import json
 import re
 
+from labkit import LabkitError
 from labkit.commands.metrics import default_channel_hint
 from labkit.identify import (MODELS, SEED000_STEP, IdentifyError, board_from_fit,
                              identify_capture, pick_output)
 from labkit.io import load
+from labkit.io.output import output_problem
 
 HELP = "fit a first/FOPDT/second/third-order model to a step capture (--save: board file)"
 
@@ -49,6 +51,10 @@ def register(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
+    if args.save:                                       # before the work
+        problem = output_problem(args.save)
+        if problem:
+            raise LabkitError(f"--save {args.save}: {problem}")
     cap = load(args.path)
     chosen, _ = pick_output(cap, args.channel)
     try:

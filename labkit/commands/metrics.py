@@ -129,9 +129,14 @@ def emit(as_json: bool, cap, channel: str, fields: dict, text: str) -> None:
 
 
 def _check_plot_path(path) -> Path:
+    from labkit.io.output import output_problem
+
     p = Path(path)
     if p.is_dir():
         raise LabkitError(f"--plot {p}: is a folder; give a file name such as {p / 'step.png'}")
+    problem = output_problem(p)
+    if problem:
+        raise LabkitError(f"--plot {p}: {problem}")
     if not p.parent.is_dir():
         raise LabkitError(f"--plot {p}: the folder {p.parent} does not exist")
     if p.suffix.lower() not in (".png", ".pdf", ".svg", ".jpg", ".jpeg"):

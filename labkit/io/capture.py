@@ -520,6 +520,15 @@ def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dic
                    str(path))
 
 
+def file_kind(mode: int) -> str:
+    """What a file that is not a regular one is (from its ``st_mode``), for messages."""
+    return ("a FIFO (named pipe)" if stat.S_ISFIFO(mode) else
+            "a character device" if stat.S_ISCHR(mode) else
+            "a block device" if stat.S_ISBLK(mode) else
+            "a socket" if stat.S_ISSOCK(mode) else
+            "a folder" if stat.S_ISDIR(mode) else "not a regular file")
+
+
 def _link_trouble(path: Path) -> str:
     """What makes ``os.stat`` give ELOOP on ``path``: a loop of symbolic links, or a chain
     longer than the system follows (40 links on Linux)."""
@@ -559,11 +568,7 @@ def check_path(path, folder_ok: bool = False) -> os.stat_result:
             raise CaptureFormatError(path, "is a folder, not a file")
         return st
     if not stat.S_ISREG(mode):
-        kind = ("a FIFO (named pipe)" if stat.S_ISFIFO(mode) else
-                "a character device" if stat.S_ISCHR(mode) else
-                "a block device" if stat.S_ISBLK(mode) else
-                "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
-        raise CaptureFormatError(path, f"is {kind}, not a file: labkit reads regular files "
+        raise CaptureFormatError(path, f"is {file_kind(mode)}, not a file: labkit reads regular files "
                                  "only (copy the data to a file first)")
     if st.st_size > MAX_FILE_BYTES:
         raise CaptureFormatError(
