@@ -119,8 +119,17 @@ def _one_line(text) -> str:
     return " ".join(str(text).split())
 
 
+def _printable_stdout() -> None:
+    """Text that cannot be encoded on stdout (a file name with a non-UTF-8 byte, printed
+    under a strict UTF-8 locale) is printed escaped (``\\udcff``), not a crash."""
+    reconfigure = getattr(sys.stdout, "reconfigure", None)
+    if reconfigure is not None and getattr(sys.stdout, "errors", None) == "strict":
+        reconfigure(errors="backslashreplace")
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    _printable_stdout()
     if not argv or argv[0] in ("-h", "--help", "help"):
         print(_usage())
         return 0

@@ -31,7 +31,7 @@ from labkit import PROTOCOL_VERSION, LabkitError
 from labkit import controllers as ctl
 from labkit.boards import ARDUINO_UNO, F28335, BoardSpec
 from labkit.fixedpoint import FixedPointError, export_header
-from labkit.io.jsonfile import JsonFileError, read_json
+from labkit.io.jsonfile import JsonFileError, loads_strict, read_json
 from labkit.io.output import output_problem, write_atomic
 from labkit.loop import DiscretePlant, simulate
 from labkit.virtual.lti import tf_to_ss
@@ -149,8 +149,6 @@ def _check_plant(p: dict) -> dict:
         raise ExportError(
             f"the plant is improper (numerator of degree {num.size - 1} in {var} over a "
             f"denominator of degree {den.size - 1}): not a physical plant")
-    if den.size == 1 and not p["dt"]:
-        pass                                            # a static gain is fine
     for k in ("A", "B", "C", "D"):
         if k in p:
             try:
@@ -164,9 +162,23 @@ def _check_plant(p: dict) -> dict:
     return p
 
 
+#: Longest plant dead time export models, in sampling periods (each is a pole at z = 0).
+MAX_DELAY_PERIODS = 200
+
+
+def _delay_entry(delay) -> dict:
+    """``{"delay": seconds}`` for a dead time > 0, ``{}`` for none (DESIGN.json without a
+    delay stays as it was); ExportError unless it is a finite number >= 0 [s]."""
+    if isinstance(delay, bool) or not isinstance(delay, (int, float, np.floating)) \
+            or not math.isfinite(delay) or delay < 0:
+        raise ExportError(f"plant delay must be a dead time >= 0 [s], got {_short(delay)}")
+    return {"delay": float(delay)} if delay > 0 else {}
+
+
 def plant_dict(plant) -> dict | None:
     """Normalise a plant (python-control LTI, ``(num, den)`` in s, a dict, or None) to the
-    DESIGN.json form ``{"num", "den", "dt", "name"}`` (+ ``A, B, C, D`` for state space).
+    DESIGN.json form ``{"num", "den", "dt", "name"}`` (+ ``"delay"`` [s] for a dead time,
+    + ``A, B, C, D`` for state space).
     Refuses (ExportError) anything malformed: non-numbers, NaN/Inf, a zero denominator, an
     improper plant, a bad ``dt``."""
     if plant is None:
@@ -184,6 +196,7 @@ def plant_dict(plant) -> dict | None:
             raise ExportError(f"plant name must be a short string, got {_short(name)}")
         return _check_plant({"name": name, "num": _real_list(plant["num"], "plant num"),
                              "den": _real_list(plant["den"], "plant den"), "dt": float(dt),
+                             **_delay_entry(plant.get("delay", 0.0)),
                              **{k: plant[k] for k in ("A", "B", "C", "D") if k in plant}})
     if hasattr(plant, "ninputs"):
 
@@ -200,11 +213,7 @@ def plant_dict(plant) -> dict | None:
                 out[k] = np.asarray(getattr(plant, k), dtype=float).tolist()
         return _check_plant(out)
     if hasattr(plant, "tf") and hasattr(plant, "den") and hasattr(plant, "delay"):
-        if plant.delay:                                 # labkit.plant.IdentifiedPlant
-            raise ExportError(f"the plant {getattr(plant, 'name', '')!r} has a dead time of "
-                              f"{plant.delay:g} s, which the export loop check does not model; "
-                              "give a delay-free (or discretised) plant")
-        return plant_dict(plant.tf())
+        return {**plant_dict(plant.tf()), **_delay_entry(plant.delay)}   # IdentifiedPlant
     if isinstance(plant, (list, tuple)) and len(plant) == 2:
         num, den = plant
         return _check_plant({"name": "G", "num": _real_list(num, "plant num"),
@@ -216,21 +225,62 @@ def plant_dict(plant) -> dict | None:
 def plant_text(p: dict) -> str:
     var = "z" if p.get("dt") else "s"
     return (f"{p.get('name', 'G')}({var}) = ({_poly_text(p['num'], var)}) / "
-            f"({_poly_text(p['den'], var)})" + (f", dt = {_g(p['dt'])} s" if p.get("dt") else ""))
+            f"({_poly_text(p['den'], var)})" + (f", dt = {_g(p['dt'])} s" if p.get("dt") else "")
+            + (f", dead time {_g(p['delay'])} s" if p.get("delay") else ""))
 
 
 def _plant_z(p: dict, Ts: float):
-    """Numerator and denominator of the plant in z (ZOH at Ts for a continuous plant)."""
-
+    """Numerator and denominator of the plant in z (ZOH at Ts for a continuous plant), its
+    dead time included (:func:`_delayed_zoh`). A static gain stays a static gain (c2d
+    would give it an uncancelled pole and zero at z = 1)."""
     num = np.trim_zeros(np.asarray(p["num"], float), "f")
     den = np.trim_zeros(np.asarray(p["den"], float), "f")
+    delay = float(p.get("delay", 0.0))
     if p.get("dt"):
         if not np.isclose(p["dt"], Ts):
-            raise ExportError(f"the plant is discrete with dt = {p['dt']} but Ts = {Ts}")
-        return num, den
-    Gz = ct.c2d(ct.tf(num, den), Ts, method="zoh")
+            raise ExportError(f"the plant is discrete with dt = {p['dt']!r} but Ts = {Ts!r}")
+        periods = _delay_periods(delay, Ts)
+        if not float(periods).is_integer():
+            raise ExportError(f"the discrete plant's dead time {delay:g} s is not a whole "
+                              f"number of periods Ts = {Ts:g} s")
+        return num, np.concatenate([den, np.zeros(int(periods))])
+    Gz = _delayed_zoh(ct.tf(num, den), Ts, delay)
     bz = np.trim_zeros(np.atleast_1d(np.asarray(Gz.num[0][0], float)), "f")
     return (bz if bz.size else np.zeros(1)), np.atleast_1d(np.asarray(Gz.den[0][0], float))
+
+
+def _delay_periods(delay: float, Ts: float) -> float:
+    """The dead time in periods (a whole number when within 1e-9 of one)."""
+    periods = delay / Ts
+    if periods > MAX_DELAY_PERIODS:
+        raise ExportError(f"the plant's dead time {delay:g} s is {periods:.0f} periods of "
+                          f"Ts = {Ts:g} s: more than the {MAX_DELAY_PERIODS} export models")
+    return float(round(periods)) if abs(periods - round(periods)) < 1e-9 else periods
+
+
+def _delayed_zoh(G, Ts: float, delay: float):
+    """ZOH discretisation of ``G(s) e^(-delay s)``, exact (Astrom & Wittenmark, sampling a
+    system with time delay): with ``delay = d Ts + f``, 0 < f < Ts,
+    ``x+ = Phi(Ts) x + Phi(Ts - f) Gamma(f) u[k-d-1] + Gamma(Ts - f) u[k-d]`` and
+    ``y = C x + D u[k-d-1]``, times ``z^-d``; python-control's c2d gives each Phi, Gamma.
+    A static gain has no states: it is ``D z^-d`` (``z^-(d+1)`` when f > 0)."""
+    periods = _delay_periods(delay, Ts)
+    d = int(periods)
+    frac = (periods - d) * Ts
+    sys = ct.ss(G)
+    n = sys.nstates
+    if n == 0:
+        Gz = ct.tf(sys.D[0, 0], [1.0] + [0.0] * (frac > 0), Ts)
+    elif frac == 0.0:
+        Gz = ct.c2d(G, Ts, method="zoh")
+    else:
+        full = ct.c2d(sys, Ts, method="zoh")
+        late, early = ct.c2d(sys, Ts - frac, method="zoh"), ct.c2d(sys, frac, method="zoh")
+        A = np.block([[full.A, late.A @ early.B], [np.zeros((1, n + 1))]])
+        B = np.vstack([late.B, np.ones((1, 1))])
+        C = np.hstack([sys.C, sys.D])
+        Gz = ct.tf(ct.ss(A, B, C, np.zeros((1, 1)), Ts))
+    return Gz * ct.tf([1.0], [1.0] + [0.0] * d, Ts) if d else Gz
 
 
 # ------------------------------------------------------------------------ controller --
@@ -289,7 +339,7 @@ def controller_period(controller: ctl.Controller) -> float:
         if not math.isclose(float(v), float(ts0), rel_tol=1e-9):
             raise ExportError(
                 f"the {controller.TYPE} coefficients were computed for a sampling period "
-                f"{where} = {float(v):g} s but {where0} = {float(ts0):g} s: redesign at one "
+                f"{where} = {float(v)!r} s but {where0} = {float(ts0)!r} s: redesign at one "
                 "period (discrete coefficients do not carry over)")
     return float(ts0)
 
@@ -618,9 +668,13 @@ def save_design(controller: ctl.Controller, path, plant=None, notes: str = "") -
     is the controller's ``Ts``); returns the path. Without a plant the file is written with
     ``"plant": null`` and its export then needs ``--no-plant-check``."""
     d = design_dict(controller, plant, notes)
-    check_export(controller, plant, plant_check=False)
+    check_export(controller, plant, plant_check=plant is not None)
     path = _output_path(path, "design path", "DESIGN.json")
     text = json.dumps(d, indent=2, sort_keys=True, allow_nan=False) + "\n"
+    try:                                   # what load_design would refuse is not written
+        design_from_dict(loads_strict(text, str(path), max_abs=MAX_COEF), path)
+    except JsonFileError as exc:
+        raise ExportError(f"cannot save the design: {exc}") from None
     _atomic_write(path, text, "utf-8", "design file")
     return path
 
@@ -640,6 +694,12 @@ def load_design(path) -> tuple[ctl.Controller, dict]:
             raise ExportError(f"{path}: no such design file") from None
         bad = exc.reason.startswith(("not valid JSON", "design file is not UTF-8", "empty"))
         raise ExportError(f"{exc}{' (not a JSON design file)' if bad else ''}") from None
+    return design_from_dict(d, path)
+
+
+def design_from_dict(d, path) -> tuple[ctl.Controller, dict]:
+    """The controller of a parsed DESIGN.json ``d`` (every field checked; errors name
+    ``path``) and the dict, its plant normalised (:func:`plant_dict`)."""
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise _design_error(path, f"not a labkit design (\"format\": \"{FORMAT}\" missing)")
     if d.get("version") != FORMAT_VERSION or isinstance(d.get("version"), bool):

@@ -46,7 +46,10 @@ def run(args) -> int:
     path = export_design_file(args.design, args.target, args.output,
                               plant_check=not args.no_plant_check)
     c, d = load_design(args.design)
-    checked = "closed loop checked" if d.get("plant") else "closed loop NOT checked"
+    plant = d.get("plant")
+    checked = ("closed loop NOT checked" if not plant else
+               f"closed loop checked with the plant's dead time of {plant['delay']:g} s"
+               if plant.get("delay") else "closed loop checked")
     print(f"wrote {path} ({c.TYPE} controller, {c.vector().size} parameters, "
           f"target {args.target}, Ts {d['Ts']:g} s, {checked})")
     return 0
