@@ -72,6 +72,8 @@ def test_a_scope_folder_without_its_output_file_is_not_measured_on_the_trigger_e
     assert load(folder).meta["settings"]["trigger_source"] == "EXT"
     rc, _, err = run(capsys, "metrics", folder)
     assert rc == 2 and "no output channel: CH2: it is a logic edge" in err
+    rc, out, _ = run(capsys, "metrics", folder, "--channel", "CH2", "--json")
+    assert rc == 0 and json.loads(out)["rise_time"] < 1e-4      # asked for: the edge's rise
     (folder / "F0000TEK.SET").unlink()                   # and without the settings
     for argv in (["metrics", folder], ["identify", folder, "--model", "first"]):
         rc, _, err = run(capsys, *argv)

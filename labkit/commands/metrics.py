@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 
 from labkit import LabkitError
-from labkit.io.tektronix import is_scope_capture, trigger_reason
+from labkit.io.tektronix import is_scope_capture, trigger_reason, trigger_source
 
 HELP = "step figures of merit (rise, delay, peak, overshoot, settling) of a capture"
 
@@ -46,7 +46,8 @@ def pick_channel(cap, channel: str | None) -> tuple[str, str]:
     """``(channel, why)``: the requested channel, or the default one with the reason it was
     chosen; a ChannelError listing the channels otherwise. The trigger of a Tektronix
     capture (its settings' trigger source, or a logic edge:
-    :func:`labkit.io.tektronix.trigger_reason`) is never the output."""
+    :func:`labkit.io.tektronix.trigger_reason`) is never the default; the trigger source is
+    refused even when asked for (a logic edge asked for by name is measured: its rise)."""
     names = cap.names
     triggers = {n: trigger_reason(cap, n) for n in names}
     usable = [n for n in names if not triggers[n]]
@@ -54,7 +55,7 @@ def pick_channel(cap, channel: str | None) -> tuple[str, str]:
         if channel not in names:
             raise ChannelError(f"{cap.source}: no channel {channel!r}; channels: "
                                f"{', '.join(names)}")
-        if triggers[channel]:
+        if channel == trigger_source(cap):     # a logic edge asked for by name is measured
             raise ChannelError(
                 f"{cap.source}: channel {channel} cannot be the output: {triggers[channel]}; "
                 + (f"choose the output among: {', '.join(usable)}" if usable else

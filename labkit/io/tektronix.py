@@ -179,6 +179,14 @@ def is_scope_capture(cap: Capture) -> bool:
         isinstance(meta.get(n), dict) and "record_length" in meta[n] for n in cap.names)
 
 
+def trigger_source(cap: Capture) -> str | None:
+    """The channel the scope's settings name as trigger source (``CH2``), or None (EXT, no
+    settings file)."""
+    settings = cap.meta.get("settings") if isinstance(cap.meta, dict) else None
+    src = settings.get("trigger_source") if isinstance(settings, dict) else None
+    return str(src).strip().upper() if src else None
+
+
 def trigger_reason(cap: Capture, name: str) -> str | None:
     """Why channel ``name`` of a scope capture is the trigger, not a plant response (None
     when it is not): the settings name it as trigger source, or it is a logic edge (at most
@@ -187,10 +195,8 @@ def trigger_reason(cap: Capture, name: str) -> str | None:
     channel (a coarse ADC may give an output few levels)."""
     if not is_scope_capture(cap):
         return None
-    settings = cap.meta.get("settings")
-    src = settings.get("trigger_source") if isinstance(settings, dict) else None
-    if src and str(src).strip().upper() == name:
-        return f"it is the scope's trigger source ({src})"
+    if trigger_source(cap) == name:
+        return f"it is the scope's trigger source ({name})"
     v = np.asarray(cap[name], dtype=float)
     rng = float(np.ptp(v)) if v.size else 0.0
     if rng > 0 and np.unique(np.round((v - v.min()) / rng * 100)).size <= 3:
