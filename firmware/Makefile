@@ -30,7 +30,13 @@ PARAMS_DEF :=
 endif
 PYTHON   ?= python3
 CC       ?= gcc
-HOSTCFLAGS := -std=c99 -Wall -Wextra -Werror -ffp-contract=off -O2 -g
+# the host builds of the core run under AddressSanitizer and UBSan (any finding aborts the
+# test program: no summary line, counted as a failure); SAN= builds them without
+SAN      ?= -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
+HOSTCFLAGS := -std=c99 -Wall -Wextra -Werror -ffp-contract=off -O2 -g $(SAN)
+# the bounded parser fuzz: lines fed to lk_dev_rx (tests/fuzz_parser.c), a fixed seed
+FUZZ_LINES ?= 1000000
+FUZZ_SEED  ?= 1
 CORE_SRC := core/lk_ctrl.c core/lk_link.c core/lk_dev.c core/lk_q15.c
 CORE_HDR := core/lk_config.h core/lk_ctrl.h core/lk_link.h core/lk_dev.h core/lk_q15.h
 
@@ -50,6 +56,17 @@ ARDUINO  ?= /usr/share/arduino/hardware/arduino/avr
 ACORE    := $(ARDUINO)/cores/arduino
 AVARIANT := $(ARDUINO)/variants/standard
 
+# ---------------------------------------------------------------- what this machine has
+# Without the AVR toolchain, simavr or Debian's Arduino core, `make test` builds and runs the
+# host tests and names what it skipped with the Debian packages that bring it
+# (tests/run_tests.sh; under CI a skip is a failure).
+HAVE_AVR    := $(if $(shell command -v $(AVRCC) 2>/dev/null),$(if $(shell command -v $(AVRCXX) 2>/dev/null),$(if $(shell command -v avr-size 2>/dev/null),yes)))
+HAVE_SIMAVR := $(if $(shell pkg-config --exists simavr 2>/dev/null && pkg-config --exists libelf 2>/dev/null && echo yes),yes)
+HAVE_ACORE  := $(if $(wildcard $(ACORE)/Arduino.h),yes)
+export LK_HAVE_AVR=$(HAVE_AVR)
+export LK_HAVE_SIMAVR=$(HAVE_SIMAVR)
+export LK_HAVE_ACORE=$(HAVE_ACORE)
+
 # ---------------------------------------------------------------- simavr
 SIMCFLAGS := -std=gnu99 -Wall -Wextra -Werror -O2 -g $(shell pkg-config --cflags simavr 2>/dev/null || echo -I/usr/include/simavr)
 SIMLIBS   := $(shell pkg-config --libs simavr 2>/dev/null || echo -lsimavr) -lelf -lutil -lm
@@ -60,7 +77,11 @@ GOLDEN_H  := $(sort $(wildcard tests/golden/*.h))
 
 PORT ?= /dev/ttyACM0
 
-all: host arduino arduino-core f28335 sim
+# the parts this machine can build (the others are named by `make test`)
+BUILDABLE := host f28335 $(if $(HAVE_AVR),arduino) $(if $(HAVE_AVR),$(if $(HAVE_ACORE),arduino-core)) \
+             $(if $(HAVE_SIMAVR),sim)
+
+all: $(BUILDABLE)
 
 # ---------------------------------------------------------------- host tests of the core
 $(B)/host/golden_table.h: $(GOLDEN_H) Makefile
@@ -82,7 +103,11 @@ $(B)/host/test_q15: tests/test_q15.c tests/q15_golden.h tests/lk_test.h core/lk_
 	@mkdir -p $(@D)
 	$(CC) $(HOSTCFLAGS) tests/test_q15.c core/lk_q15.c core/lk_ctrl.c -o $@
 
-host: $(B)/host/test_core $(B)/host/test_q15
+$(B)/host/fuzz_parser: tests/fuzz_parser.c tests/lk_test.h $(CORE_SRC) $(CORE_HDR)
+	@mkdir -p $(@D)
+	$(CC) $(HOSTCFLAGS) -Icore tests/fuzz_parser.c $(CORE_SRC) -lm -o $@
+
+host: $(B)/host/test_core $(B)/host/test_q15 $(B)/host/fuzz_parser
 
 # ---------------------------------------------------------------- Arduino
 sync: $(SKETCH_CORE)
@@ -191,8 +216,8 @@ sim: $(B)/sim/lk_sim
 golden:
 	$(PYTHON) tests/make_golden.py tests/golden --defaults
 
-test: all fast
-	@sh tests/run_tests.sh $(B) "$(PYTHON)"
+test: all $(if $(HAVE_AVR),fast)
+	@FUZZ_LINES=$(FUZZ_LINES) FUZZ_SEED=$(FUZZ_SEED) sh tests/run_tests.sh $(B) "$(PYTHON)"
 
 clean:
 	rm -rf $(B)

@@ -54,6 +54,9 @@ def test_make_firmware_test():
                   r"exactly, (\d+) wrong", out)
     assert m and int(m.group(4)) == 0 and int(m.group(2)) + int(m.group(3)) == int(m.group(1))
     assert re.search(r"\[simavr\] ok +\d+ of \d+ single-bit flips of a P line refused", out)
+    # the core's host tests ran under ASan + UBSan, and the bounded parser fuzz with them
+    assert re.search(r"\[fuzz\] fuzz: 1000000 lines \(seed 1\).*0 sanitizer findings", out)
+    assert "[skip]" not in out                      # everything was there: nothing skipped
     # the F28335 timer follows the header's rate; a header for another rate stops the build
     assert "f28335 host at 20000 Hz: timer period 7499" in out
     assert "[rate] f28335: a 20 kHz header on a 1 kHz board stops the build" in out
@@ -98,3 +101,34 @@ def test_make_arduino_refuses_a_header_exported_for_another_rate(tmp_path):
     assert not (tmp_path / "b" / "avr" / "labkit_fw.elf").exists()
     proc = _make_arduino("no/such/header.h", tmp_path / "c")
     assert proc.returncode != 0 and "PARAMS=no/such/header.h: no such header" in proc.stderr
+
+
+def test_make_firmware_test_without_the_avr_toolchain(tmp_path):
+    """Issue 16: without avr-gcc (here: AVRCC pointing nowhere) and simavr, ``make test``
+    still builds and runs the host tests, names what it skipped with the Debian packages
+    that bring it and ends with its "N passed, 0 failed" line; under CI a skip fails."""
+    if shutil.which("make") is None or shutil.which("gcc") is None:
+        msg = "make and gcc are needed for the firmware host tests"
+        if os.environ.get("CI"):
+            pytest.fail(msg + " (CI installs them: .ci/run)")
+        pytest.skip(msg)
+    args = ["make", "-s", "-C", str(FIRMWARE), "test", f"PYTHON={sys.executable}",
+            "AVRCC=/nonexistent/avr-gcc", "HAVE_SIMAVR=", f"B={tmp_path / 'b'}",
+            "FUZZ_LINES=20000"]
+    env = {k: v for k, v in os.environ.items() if k != "CI"}
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=600, env=env)
+    lines = [ln for ln in proc.stdout.splitlines() if ln.strip()]
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    m = re.fullmatch(r"(\d+) passed, 0 failed", lines[-1])
+    assert m and int(m.group(1)) > 100, lines[-1]
+    out = proc.stdout
+    assert "apt-get install gcc-avr avr-libc binutils-avr" in out
+    assert "apt-get install simavr libsimavr-dev libelf-dev" in out
+    assert "[skip] skipped: AVR ELF (size, rate check); simavr runs" in out
+    assert "core: " in out and "[fuzz] fuzz: 20000 lines" in out and "[f28335]" in out
+    assert "[simavr]" not in out and "[size]" not in out
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=600,
+                          env={**env, "CI": "1"})
+    assert proc.returncode != 0
+    assert "(CI is set: a skip is a failure)" in proc.stdout
+    assert re.search(r"\d+ passed, [1-9]\d* failed$", proc.stdout.strip())

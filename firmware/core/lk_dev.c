@@ -9,6 +9,9 @@
 
 #define MSG_WATCHDOG 0x01u
 #define MSG_NAN 0x02u
+/* lk_dev.toolong: what is wrong with the line being received */
+#define LK_RX_TOOLONG 0x01u
+#define LK_RX_NUL 0x02u
 
 static const char *const state_names[] = {"IDLE", "RUN", "SAFE"};
 static const char *const fault_names[] = {"NONE", "WATCHDOG", "NAN"};
@@ -312,6 +315,9 @@ LK_NOINLINE static int cmd_p(lk_dev *d, char **tok, uint8_t nt)
     lk_out *o = &txt;
     if (nt < 3 || !parse_long(tok[1], &i))
         return err(d, F("SYNTAX"), F("usage: P index v1 v2 ...")), 0;
+    /* the index range-checked before any arithmetic on it (a long may hold LONG_MAX) */
+    if (i < 0 || i > (long)LK_SHADOW_N || (long)n > (long)LK_SHADOW_N - i)
+        return err(d, F("RANGE"), F("index outside the 64-value buffer")), 0;
     /* all or nothing: every value is checked before any is written (parsed twice rather
      * than held in an array: the AVR's stack is small) */
     for (k = 0; k < n; k++) {
@@ -319,8 +325,6 @@ LK_NOINLINE static int cmd_p(lk_dev *d, char **tok, uint8_t nt)
             return err(d, F("SYNTAX"), F("value is not a number")), 0;
         nonfinite |= (uint8_t)!finite_f(v);
     }
-    if (i < 0 || i + n > LK_SHADOW_N)
-        return err(d, F("RANGE"), F("index outside the 64-value buffer")), 0;
     if (nonfinite)
         return err(d, F("RANGE"), F("value is not finite")), 0;
     for (k = 0; k < n; k++) {
@@ -493,7 +497,7 @@ static int dispatch(lk_dev *d, char **tok, uint8_t nt)
         return cmd_p(d, tok, nt);
     if (LK_STREQ(c, "VER?") || LK_STREQ(c, "STATUS?") || LK_STREQ(c, "PING") ||
         LK_STREQ(c, "START") || LK_STREQ(c, "STOP") || LK_STREQ(c, "CLEAR") ||
-        LK_STREQ(c, "SELFTEST")) {
+        LK_STREQ(c, "SELFTEST") || LK_STREQ(c, "ABORT")) {
         if (nt != 1)
             return err(d, F("SYNTAX"), F("no arguments expected")), 0;
         if (c[0] == 'V') {
@@ -533,6 +537,11 @@ static int dispatch(lk_dev *d, char **tok, uint8_t nt)
             d->uopen = 0.0f;
             LK_CRIT_END();
             reply2(d, F("OK STOP"), 0);
+        } else if (LK_STREQ(c, "ABORT")) {
+            /* forget a partial upload (P without its COMMIT): the next one starts afresh */
+            d->shadow_len = 0;
+            memset(d->shadow_set, 0, sizeof d->shadow_set);
+            reply2(d, F("OK ABORT"), 0);
         } else if (LK_STREQ(c, "CLEAR")) {
             LK_CRIT_BEGIN();
             if (d->state == LK_SAFE)
@@ -609,10 +618,15 @@ void lk_dev_command(lk_dev *d, char *line)
     char *tok[MAXTOK];
     uint8_t nt = 0, textlen = 0;
     char *p = line;
+    size_t len = strlen(line);
+    if (len >= LK_LINE_MAX) { /* (lk_dev_rx never passes one: a caller of the host tests) */
+        err(d, F("TOOLONG"), F("line longer than 96 characters"));
+        return;
+    }
     /* the checksum first: a line that does not carry its own is never acted on (one
      * exception, read-only: a bare "VER?", so a terminal or an older host can identify
      * the board) */
-    if (lk_line_check(line, (uint8_t)strlen(line), &textlen)) {
+    if (lk_line_check(line, (uint8_t)len, &textlen)) {
         line[textlen] = '\0';
     } else if (!LK_STREQ(line, "VER?")) {
         err(d, F("CRC"), F("bad or missing checksum (TEXT*HH, HH = CRC-8 of TEXT)"));
@@ -648,8 +662,10 @@ void lk_dev_command(lk_dev *d, char *line)
 void lk_dev_rx(lk_dev *d, uint8_t c)
 {
     if (c == '\n') {
-        if (d->toolong) {
+        if (d->toolong & LK_RX_TOOLONG) {
             err(d, F("TOOLONG"), F("line longer than 96 characters"));
+        } else if (d->toolong & LK_RX_NUL) { /* a C string would end at it: never valid */
+            err(d, F("CRC"), F("bad or missing checksum (TEXT*HH, HH = CRC-8 of TEXT)"));
         } else {
             if (d->len && d->line[d->len - 1] == '\r')
                 d->len--;
@@ -660,12 +676,14 @@ void lk_dev_rx(lk_dev *d, uint8_t c)
         d->toolong = 0;
         return;
     }
-    if (d->toolong)
+    if (d->toolong & LK_RX_TOOLONG)
         return;
     if (d->len >= LK_LINE_MAX - 1u) { /* no room left for the '\n' within 96 characters */
-        d->toolong = 1;
+        d->toolong |= LK_RX_TOOLONG;
         return;
     }
+    if (c == 0u)
+        d->toolong |= LK_RX_NUL;
     d->line[d->len++] = (char)c;
 }
 

@@ -88,7 +88,7 @@ typedef struct lk_dev {
     float r_step, y_step;
     int16_t r_step_mv, r_step_q15;
     char line[LK_LINE_MAX + 1];
-    uint8_t len, toolong;
+    uint8_t len, toolong;    /* toolong: LK_RX_TOOLONG, LK_RX_NUL bits (lk_dev.c) */
 } lk_dev;
 
 void lk_dev_init(lk_dev *d, const lk_board *b, const lk_defaults *defs,

@@ -434,6 +434,34 @@ static void test_device(void)
     CHECK_STR(cmd("REF 0\n"), "OK REF");
     CHECK_STR(cmd("WD 10\n"), "ERR RANGE watchdog time must be 50..60000 ms");
     CHECK_STR(cmd("P 63 1 2\n"), "ERR RANGE index outside the 64-value buffer");
+    /* the index is range-checked before any arithmetic: no signed overflow, no write
+     * outside the buffer (the host's long and the AVR's 32-bit long) */
+    CHECK_STR(cmd("P 9223372036854775807 1\n"), "ERR RANGE index outside the 64-value buffer");
+    CHECK_STR(cmd("P 2147483647 1\n"), "ERR RANGE index outside the 64-value buffer");
+    CHECK_STR(cmd("P -9223372036854775808 1\n"), "ERR RANGE index outside the 64-value buffer");
+    CHECK_STR(cmd("P 64 1\n"), "ERR RANGE index outside the 64-value buffer");
+    CHECK(dev.shadow_len == 0, "nothing written");
+    /* a NUL byte: the line is refused (ERR CRC), even with a valid checksum before it */
+    {
+        const char *wd = with_crc("WD 777\n");
+        char nul[64];
+        size_t n = strlen(wd) - 1; /* without the '\n' */
+        memcpy(nul, wd, n);
+        memcpy(nul + n, "\0junk\n", 6);
+        CHECK_STR(raw(nul, n + 6), "ERR CRC bad or missing checksum (TEXT*HH, HH = CRC-8 of TEXT)");
+        CHECK(dev.wd_ms == 1000u, "WD with a NUL not acted on (wd %u)", (unsigned)dev.wd_ms);
+        CHECK_STR(cmd("PING\n"), "OK PING"); /* the next line is received normally */
+    }
+    /* ABORT forgets a partial upload: a link cut after P leaves nothing the next upload
+     * trips on (here 16 stale values, then an 8-value PID) */
+    CHECK_STR(cmd("P 0 1 0.5 0 0 0 0 5 1 1 1\n"), "OK P 0 10");
+    CHECK_STR(cmd("P 10 1 1 1 1 1 1\n"), "OK P 10 6");
+    CHECK_STR(cmd("ABORT\n"), "OK ABORT");
+    CHECK(dev.shadow_len == 0, "shadow extent cleared by ABORT");
+    CHECK_STR(cmd("P 0 1 0.5 0 0 0 0 5 1\n"), "OK P 0 8");
+    CHECK(strncmp(cmd("COMMIT PID\n"), "OK COMMIT PID n=8 crc=", 22) == 0,
+          "the 8-value PID after ABORT commits");
+    CHECK_STR(cmd("ABORT 1\n"), "ERR SYNTAX no arguments expected");
     CHECK_STR(cmd("MODE FAST\n"), "ERR SYNTAX usage: MODE OPEN|PID|SOS|RST|SS");
     CHECK_STR(cmd("\n"), "ERR SYNTAX empty line");
     memset(line, 'A', 100);
