@@ -29,7 +29,6 @@ from __future__ import annotations
 import collections
 import logging
 import math
-import os
 import re
 import time
 import weakref
@@ -37,73 +36,55 @@ from pathlib import Path
 
 import numpy as np
 
-from labkit import PROTOCOL_VERSION, LabkitError
+from labkit import LabkitError
 from labkit import controllers as ctl
 from labkit.boards import BoardSpec
-from labkit.design.pid import pid_controller
-from labkit.export import golden_vectors
 from labkit.io.capture import Capture
 from labkit.io.paths import PROJECT_ROOT
-from labkit.loop import actuate, measure
+from labkit.port import (
+    KNOWN_USB_IDS,
+    DeviceNotFoundError,
+    DevicePortBusyError,
+    SerialPort,
+    find_port,
+    open_exclusive,
+    port_holders,
+)
 from labkit.protocol import (
-    BAUD,
     BAUDS,
     FRAME_LEN,
-    MAX_LINE,
-    MODES,
-    SEQ_MOD,
-    ChecksumError,
     DeviceError,
     ProtocolError,
     StreamParser,
-    add_checksum,
     check_version,
     chunk_params,
     coef_crc,
-    encode_frame,
     format_command,
     parse_kv,
     parse_reply,
     split_checksum,
-    split_checksum_bytes,
 )
 from labkit.virtual.base import Plant
+from labkit.virtual.firmware import FW_VERSION, MAX_TOKENS, VirtualFirmware, VirtualSerial
 from labkit.virtual.lti import default_plant
 
 __all__ = ["connect", "Device", "VirtualFirmware", "VirtualSerial", "find_port", "DeviceError",
            "DeviceTimeoutError", "DeviceNotFoundError", "DeviceResetError", "DeviceFaultError",
-           "DevicePortBusyError", "DevicePeriodError", "LinkError"]
+           "DevicePortBusyError", "DevicePeriodError", "LinkError", "KNOWN_USB_IDS",
+           "FW_VERSION", "MAX_TOKENS", "open_exclusive", "port_holders"]
 
-#: USB VID:PID of the boards the kit uses.
-KNOWN_USB_IDS = {
-    (0x2341, 0x0043): "Arduino Uno",
-    (0x2341, 0x0001): "Arduino Uno (early)",
-    (0x1A86, 0x7523): "CH340 USB-serial (Uno clone)",
-    (0x0403, 0x6001): "FTDI FT232 (F28335 controlCARD)",
-}
-FW_VERSION = "2.0.0"
-#: Tokens per command line the C firmware splits (firmware/core/lk_dev.c): P, index, 10 values.
-MAX_TOKENS = 12
 #: Resends of a command whose reply was corrupted, lost, or ``ERR CRC`` (the board saw a
 #: corrupted line and did not act on it): at most this many, each logged.
 RETRIES = 3
 #: Commands that may be sent twice with the effect of once (the others, COMMIT and START,
 #: are verified with STATUS? before any resend).
 IDEMPOTENT = {"VER?", "STATUS?", "PING", "MODE", "P", "REF", "U", "WD", "STOP", "CLEAR",
-              "SELFTEST"}
+              "SELFTEST", "ABORT", "SWAP"}
 log = logging.getLogger("labkit.device")
 
 
 class DeviceTimeoutError(LabkitError):
     """The device did not answer, or stopped streaming, within the timeout."""
-
-
-class DeviceNotFoundError(LabkitError):
-    """No board found on USB, or the port could not be opened."""
-
-
-class DevicePortBusyError(DeviceNotFoundError):
-    """The serial port is held by another program (labkit opens it exclusively)."""
 
 
 class LinkError(LabkitError):
@@ -134,447 +115,6 @@ class DeviceFaultError(LabkitError):
         self.capture = capture
         super().__init__(f"device fault {fault}{': ' + detail if detail else ''}; the output "
                          "went to its safe value (send CLEAR, i.e. dev.clear(), to continue)")
-
-
-# ====================================================================== virtual firmware ==
-_NUM_RE = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
-_HEX_RE = re.compile(r"^[+-]?0[xX](?=[0-9a-fA-F.]*[0-9a-fA-F])([0-9a-fA-F]*)\.?([0-9a-fA-F]*)"
-                     r"[pP][+-]?\d{1,3}$")
-_INT_RE = re.compile(r"^[+-]?\d+$")
-_NONFINITE = {"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity",
-              "-infinity"}
-
-
-class _Err(Exception):
-    def __init__(self, code, text):
-        self.code, self.text = code, text
-
-
-def _num(tok: str) -> float:
-    """A value token as the C firmware parses it: a hexadecimal float (exact, at most 7 hex
-    digits, a float32 exactly), an integer, or a decimal number rounded to float32."""
-    if tok.lower() in _NONFINITE:
-        raise _Err("RANGE", f"non-finite number {tok}")
-    m = _HEX_RE.match(tok)
-    if m is not None:
-        if len(m.group(1)) + len(m.group(2)) > 7:
-            raise _Err("SYNTAX", f"not a number: {tok}")
-        try:
-            v = float.fromhex(tok)
-        except OverflowError:
-            raise _Err("SYNTAX", f"not a float32: {tok}") from None
-        with np.errstate(over="ignore"):
-            exact = math.isfinite(v) and float(np.float32(v)) == v
-        if not exact:
-            raise _Err("SYNTAX", f"not a float32: {tok}")
-        return v
-    if not _NUM_RE.match(tok):
-        raise _Err("SYNTAX", f"not a number: {tok}")
-    with np.errstate(over="ignore"):
-        v = float(np.float32(float(tok)))
-    if not math.isfinite(v):
-        raise _Err("RANGE", f"number out of range: {tok}")
-    return v
-
-
-def _int(tok: str) -> int:
-    v = _num(tok)
-    if v != int(v):
-        raise _Err("SYNTAX", f"not an integer: {tok}")
-    return int(v)
-
-
-class VirtualFirmware:
-    """The firmware of firmware/PROTOCOL.md in Python, running a Plant on simulated time.
-
-    ``receive(bytes)`` is what the UART delivers; replies, frames and ``#`` lines accumulate
-    in ``out``. ``advance(n)`` runs n control periods (frames only while RUN). At boot the
-    firmware holds the controller of its "compiled header" (``header``: a controller;
-    default the seed-001 cancellation PI, Kp = 0.3335, Ti = 0.21 s) and prints the banner.
-    """
-
-    def __init__(self, plant: Plant, header: ctl.Controller | None = None,
-                 target: str = "virtual"):
-        self.plant = plant
-        self.board: BoardSpec = plant.board
-        self.rate = float(self.board.rate_hz)
-        self.Ts = 1.0 / self.rate
-        self.target = target
-        if header is None:
-            header = pid_controller(Kp=0.3335, Ti=0.21, Ts=self.Ts, umin=self.board.u_min,
-                                    umax=self.board.u_max, aw="clamp")
-        self.header = header
-        self.out = bytearray()
-        self.time = 0.0
-        self.boot()
-
-    # -- power-on -----------------------------------------------------------------------
-    def boot(self) -> None:
-        """Power-on reset: state IDLE, header controller, banner on the UART."""
-        self._inbuf = bytearray()
-        self._toolong = False
-        self.state = "IDLE"
-        self.fault = "NONE"
-        self.wd_ms = 1000
-        self.shadow = [0.0] * ctl.LK_SHADOW_SIZE
-        self._shadow_end = 0
-        self._shadow_set: set[int] = set()
-        #: The committed coefficient set (one slot, as in the C firmware): header at boot.
-        self.coef: ctl.Controller | None = self.header.copy()
-        self.mode = self.header.TYPE
-        self.ref = 0.0
-        self.u_open = 0.0
-        self.seq = 0
-        self.steps = 0                 # control periods since power-on
-        self._last_cmd = 0
-        self.u = self.plant.safe_u     # actuator value applied (after the board clamp)
-        self.plant.reset()
-        self.y_pin = self.plant.step(self.plant.safe_u, self.Ts)
-        self.active: ctl.Controller | None = None
-        self._coef_crc = coef_crc(self.header.vector())
-        self._coef_n = int(self.header.vector().size)
-        self._reply(f"# labkit-fw {FW_VERSION} proto={PROTOCOL_VERSION} boot")
-
-    # -- UART in ------------------------------------------------------------------------
-    def receive(self, data: bytes) -> None:
-        for b in bytes(data):
-            if b == 0x0A:
-                line, toolong = bytes(self._inbuf), self._toolong
-                self._inbuf.clear()
-                self._toolong = False
-                if toolong:
-                    self._reply("ERR TOOLONG line longer than 96 characters")
-                else:
-                    self._line(line)
-            elif not self._toolong:
-                self._inbuf.append(b)
-                if len(self._inbuf) > MAX_LINE - 1:
-                    self._toolong = True
-                    self._inbuf.clear()
-
-    def _reply(self, text: str) -> None:
-        self.out += add_checksum(text).encode("ascii") + b"\n"
-
-    def _line(self, raw: bytes) -> None:
-        if raw.endswith(b"\r"):
-            raw = raw[:-1]
-        try:                         # protocol 2: the checksum first, then anything else
-            if b"\0" in raw:          # the C firmware's line ends at a NUL: never valid
-                raise ChecksumError("NUL byte")
-            raw = split_checksum_bytes(raw)
-        except ChecksumError:
-            if raw != b"VER?":       # a bare VER? is answered (read-only identification)
-                self._reply("ERR CRC bad or missing checksum (TEXT*HH, HH = CRC-8 of TEXT)")
-                return
-        if any(b < 0x20 or b > 0x7E for b in raw):
-            self._reply("ERR SYNTAX non-printable byte")
-            return
-        toks = raw.decode("ascii").split()
-        if not toks:
-            self._reply("ERR SYNTAX empty line")
-            return
-        if len(toks) > MAX_TOKENS:
-            self._reply("ERR SYNTAX too many arguments")
-            return
-        word, args = toks[0], toks[1:]
-        handler = self._COMMANDS.get(word)
-        if handler is None:
-            self._reply(f"ERR UNKNOWN {word[:24]}")
-            return
-        try:
-            reply = handler(self, args)
-        except _Err as e:
-            self._reply(f"ERR {e.code} {e.text}"[:MAX_LINE - 1])
-            return
-        self._last_cmd = self.steps                      # a valid command feeds the watchdog
-        self._reply(reply)
-
-    @staticmethod
-    def _nargs(args, n, usage):
-        if len(args) != n:
-            raise _Err("SYNTAX", f"usage: {usage}")
-
-    def _c_ver(self, args):
-        self._nargs(args, 0, "VER?")
-        b = self.board
-        return (f"OK VER fw={FW_VERSION} proto={PROTOCOL_VERSION} target={self.target} "
-                f"rate={self.rate:g} adc={b.adc_bits},{b.adc_min:g},{b.adc_max:g} "
-                f"pwm={b.pwm_bits},{b.u_min:g},{b.u_max:g} baud={getattr(self, 'baud', BAUD)}")
-
-    def _c_status(self, args):
-        self._nargs(args, 0, "STATUS?")
-        coef = (f"{self.coef.TYPE} n={self._coef_n} crc={self._coef_crc:04X}"
-                if self.coef is not None else "NONE")
-        return (f"OK STATUS state={self.state} mode={self.mode} fault={self.fault} "
-                f"wd={self.wd_ms} seq={self.seq % SEQ_MOD} ovr=0 coef={coef}")
-
-    def _c_ping(self, args):
-        self._nargs(args, 0, "PING")
-        return "OK PING"
-
-    def _c_mode(self, args):
-        self._nargs(args, 1, "MODE OPEN|PID|SOS|RST|SS")
-        if args[0] not in MODES:
-            raise _Err("SYNTAX", "usage: MODE OPEN|PID|SOS|RST|SS")
-        if self.state != "IDLE":
-            raise _Err("STATE", f"MODE only in IDLE (state {self.state})")
-        self.mode = args[0]
-        return f"OK MODE {self.mode}"
-
-    def _c_p(self, args):
-        if len(args) < 2:
-            raise _Err("SYNTAX", "usage: P i v1 v2 ...")
-        i = _int(args[0])
-        vals = [_num(a) for a in args[1:]]
-        if i < 0 or i + len(vals) > len(self.shadow):
-            raise _Err("RANGE", f"index {i}+{len(vals)} beyond the {len(self.shadow)} slots")
-        self.shadow[i:i + len(vals)] = vals
-        self._shadow_end = max(self._shadow_end, i + len(vals))
-        self._shadow_set.update(range(i, i + len(vals)))
-        return f"OK P {i} {len(vals)}"
-
-    def _c_commit(self, args):
-        self._nargs(args, 1, "COMMIT PID|SOS|RST|SS")
-        ctype = args[0]
-        if ctype not in ctl.CLASSES:
-            raise _Err("SYNTAX", "usage: COMMIT PID|SOS|RST|SS")
-        if self.state == "RUN" and ctype != self.mode:
-            raise _Err("STATE", "COMMIT of another type while RUN")
-        written, self._shadow_end = self._shadow_end, 0
-        complete = self._shadow_set >= set(range(written))
-        self._shadow_set = set()
-        if not complete:          # a slot below the extent was not written: stale values
-            raise _Err("BADCOEF", "values missing")
-        try:
-            need = ctl.vector_size(ctype, self.shadow[:max(written, 3)])
-            if written != need:
-                raise ctl.CoefficientError(f"wrong size: {written} values, {ctype} needs {need}")
-            c = ctl.from_vector(ctype, self.shadow[:need])
-        except ctl.CoefficientError as exc:
-            raise _Err("BADCOEF", str(exc)[:70]) from None
-        self.coef = c
-        self._coef_crc = coef_crc(self.shadow[:need])
-        self._coef_n = need
-        if self.state == "RUN":
-            self.active = c.copy()                       # swapped in between two samples
-        return f"OK COMMIT {ctype} n={need} crc={self._coef_crc:04X}"
-
-    def _c_ref(self, args):
-        self._nargs(args, 1, "REF v")
-        self.ref = _num(args[0])
-        return "OK REF"
-
-    def _c_u(self, args):
-        self._nargs(args, 1, "U v")
-        v = _num(args[0])
-        self.u_open = min(max(v, self.board.u_min), self.board.u_max)
-        return "OK U"
-
-    def _c_wd(self, args):
-        self._nargs(args, 1, "WD ms")
-        ms = _int(args[0])
-        if not 50 <= ms <= 60000:
-            raise _Err("RANGE", f"watchdog {ms} ms not in 50..60000")
-        self.wd_ms = ms
-        return f"OK WD {ms}"
-
-    def _c_start(self, args):
-        self._nargs(args, 0, "START")
-        if self.state != "IDLE":
-            raise _Err("STATE", f"START only in IDLE (state {self.state})")
-        if self.mode != "OPEN":
-            if self.coef is None or self.coef.TYPE != self.mode:
-                raise _Err("STATE", f"no {self.mode} coefficients: P + COMMIT first")
-            self.active = self.coef.copy()
-        self.state = "RUN"
-        self.seq = 0
-        return "OK START"
-
-    def _c_stop(self, args):
-        self._nargs(args, 0, "STOP")
-        if self.state == "RUN":
-            self.state = "IDLE"
-        self.u = self.plant.safe_u
-        self.u_open = 0.0
-        return "OK STOP"
-
-    def _c_clear(self, args):
-        self._nargs(args, 0, "CLEAR")
-        if self.state == "SAFE":
-            self.state = "IDLE"
-        self.fault = "NONE"
-        return "OK CLEAR"
-
-    def _c_selftest(self, args):
-        self._nargs(args, 0, "SELFTEST")
-
-        r, y, u = golden_vectors(self.header, self.board)
-        got = ctl.run(self.header.copy(), r, y)
-        bad = np.flatnonzero(got != u)
-        if bad.size:
-            raise _Err("SELFTEST", f"fail k={int(bad[0])}")
-        return f"OK SELFTEST pass n={u.size}"
-
-    _COMMANDS = {"VER?": _c_ver, "STATUS?": _c_status, "PING": _c_ping, "MODE": _c_mode,
-                 "P": _c_p, "COMMIT": _c_commit, "REF": _c_ref, "U": _c_u, "WD": _c_wd,
-                 "START": _c_start, "STOP": _c_stop, "CLEAR": _c_clear,
-                 "SELFTEST": _c_selftest}
-
-    # -- control periods ----------------------------------------------------------------
-    def _trip(self, fault: str) -> None:
-        self.state = "SAFE"
-        self.fault = fault
-        self.u = self.plant.safe_u
-        self._reply(f"# FAULT {fault}")
-
-    def advance(self, n: int = 1) -> None:
-        """Run ``n`` control periods (ISR ticks)."""
-        with np.errstate(all="ignore"):           # overflow to Inf is the guard's business
-            self._advance(int(n))
-
-    def _advance(self, n: int) -> None:
-        board, plant, Ts = self.board, self.plant, self.Ts
-        wd_steps = self.wd_ms * self.rate / 1000.0
-        for _ in range(n):
-            if self.state == "RUN" and self.steps - self._last_cmd >= wd_steps:
-                self._trip("WATCHDOG")
-            if self.state == "RUN":
-                y = float(measure(self.y_pin, board))          # labkit.loop: the ADC
-                if self.mode == "OPEN":
-                    u = self.u_open
-                else:
-                    c = self.active
-                    u = float(c.step(self.ref, y))
-                    if c.fault:
-                        self._trip("NAN")
-                        u = plant.safe_u
-                u = min(max(u, board.u_min), board.u_max)
-                if self.state == "RUN":
-                    self.out += encode_frame(self.seq % SEQ_MOD, self.ref, y, u)
-                    self.seq += 1
-                self.u = u
-            else:
-                self.u = plant.safe_u
-            _, self.y_pin = actuate(plant, self.u, Ts, board)  # PWM, plant over Ts
-            self.steps += 1
-            self.time += Ts
-
-
-class VirtualSerial:
-    """A pyserial-like port wired to a VirtualFirmware (what ``Device`` reads and writes).
-
-    ``read(size)`` returns what the firmware has sent; when that is empty it runs the
-    firmware: while RUN, just enough control periods for ``size`` bytes; otherwise ``timeout``
-    seconds of simulated time (a read that times out, as on a real port).
-    """
-
-    def __init__(self, firmware: VirtualFirmware, timeout: float = 0.05):
-        self.firmware = firmware
-        self.timeout = timeout
-        self.port = "virtual"
-        self.is_open = True
-
-    def write(self, data: bytes) -> int:
-        if not self.is_open:
-            raise DeviceNotFoundError("virtual port is closed")
-        self.firmware.receive(data)
-        return len(data)
-
-    def flush(self) -> None:
-        pass
-
-    @property
-    def in_waiting(self) -> int:
-        return len(self.firmware.out)
-
-    def read(self, size: int = 1) -> bytes:
-        fw = self.firmware
-        if len(fw.out) < size:
-            if fw.state == "RUN":
-                fw.advance(max(1, -(-(size - len(fw.out)) // FRAME_LEN)))
-            elif not fw.out:
-                fw.advance(max(1, round(self.timeout * fw.rate)))
-        data = bytes(fw.out[:size])
-        del fw.out[:size]
-        return data
-
-    def reset_input_buffer(self) -> None:
-        self.firmware.out.clear()
-
-    def clock(self) -> float:
-        return self.firmware.time
-
-    def close(self) -> None:
-        self.is_open = False
-
-
-class _SerialPort:
-    """pyserial port plus the wall clock (the interface VirtualSerial also offers)."""
-
-    def __init__(self, ser):
-        self._ser = ser
-        self.port = ser.port
-
-    def write(self, data):
-        return self._ser.write(data)
-
-    def flush(self):
-        self._ser.flush()
-
-    @property
-    def in_waiting(self):
-        return self._ser.in_waiting
-
-    @property
-    def timeout(self):
-        return self._ser.timeout
-
-    def read(self, size=1):
-        return self._ser.read(size)
-
-    def reset_input_buffer(self):
-        self._ser.reset_input_buffer()
-
-    @property
-    def baudrate(self):
-        return self._ser.baudrate
-
-    @baudrate.setter
-    def baudrate(self, value):
-        self._ser.baudrate = value              # pyserial reconfigures the open port
-
-    def clock(self):
-        return time.monotonic()
-
-    def close(self):
-        self._ser.close()
-
-
-# ======================================================================== discovery ==
-def _describe(p) -> str:
-    ids = f"{p.vid:04X}:{p.pid:04X}" if p.vid is not None else "no USB id"
-    desc = p.description if p.description and p.description != "n/a" else ""
-    return f"{p.device} ({ids}{', ' + desc if desc else ''})"
-
-
-def find_port() -> str:
-    """The serial port of the one lab board on USB (by VID:PID); clear errors otherwise."""
-    from serial.tools import list_ports
-
-    ports = list(list_ports.comports())
-    hits = [p for p in ports if (p.vid, p.pid) in KNOWN_USB_IDS]
-    known = ", ".join(f"{v:04X}:{p:04X} {n}" for (v, p), n in KNOWN_USB_IDS.items())
-    if not hits:
-        seen = "; ".join(_describe(p) for p in ports) or "none"
-        raise DeviceNotFoundError(
-            f"no lab board found on USB (looked for {known}). Serial ports seen: {seen}. "
-            "Plug the board in (a data cable, not a charge-only one), or give the port, e.g. "
-            "connect(port='/dev/ttyACM0'); connect() without a port uses the virtual bench.")
-    if len(hits) > 1:
-        raise DeviceNotFoundError(
-            "several lab boards found: " + "; ".join(_describe(p) for p in hits)
-            + ". Choose one with connect(port=...).")
-    return hits[0].device
 
 
 def _plant_for(bench) -> Plant:
@@ -1285,70 +825,6 @@ def default_log_path(port: str) -> Path:
     return path
 
 
-def port_holders(port: str) -> list[str]:
-    """Processes that have ``port`` open (Linux: /proc/*/fd), as ``"pid 123 (cmdline)"``;
-    empty when unknown (another OS, no permission)."""
-    try:
-        target = os.path.realpath(port)
-        st = os.stat(target)
-    except OSError:
-        return []
-    out = []
-    me = os.getpid()
-    try:
-        pids = [int(d) for d in os.listdir("/proc") if d.isdigit()]
-    except OSError:
-        return []
-    for pid in pids:
-        if pid == me:
-            continue
-        fd_dir = f"/proc/{pid}/fd"
-        try:
-            fds = os.listdir(fd_dir)
-        except OSError:
-            continue
-        for fd in fds:
-            try:
-                fst = os.stat(os.path.join(fd_dir, fd))
-            except OSError:
-                continue
-            if (fst.st_rdev, fst.st_ino, fst.st_dev) == (st.st_rdev, st.st_ino, st.st_dev):
-                try:
-                    with open(f"/proc/{pid}/cmdline", "rb") as fh:
-                        cmd = fh.read().replace(b"\0", b" ").decode(errors="replace").strip()
-                except OSError:
-                    cmd = "?"
-                out.append(f"pid {pid} ({cmd[:80]})")
-                break
-    return out
-
-
-def open_exclusive(port: str):
-    """Open ``port`` with pyserial, exclusively (``exclusive=True``: an advisory lock every
-    labkit and pyserial client honours). A port another client holds raises
-    DevicePortBusyError naming the port and the holder when it can be found; nothing is
-    written to the port (the lock is taken before any configuration)."""
-    import serial
-
-    kw = {"baudrate": BAUD, "timeout": 0.05, "write_timeout": 2.0}
-    is_url = "://" in str(port)
-    try:
-        return serial.serial_for_url(port, exclusive=True, **kw) if not is_url else \
-            serial.serial_for_url(port, **kw)
-    except (serial.SerialException, ValueError, OSError) as exc:
-        text = str(exc)
-        if "exclusively lock" in text or "Resource temporarily unavailable" in text or \
-                getattr(exc, "errno", None) in (11, 16):
-            holders = port_holders(port)
-            who = ("held by " + "; ".join(holders)) if holders else \
-                "held by another program (its process could not be identified)"
-            raise DevicePortBusyError(
-                f"serial port {port!r} is in use: {who}. labkit opens the port exclusively "
-                "so that two programs never command one board; close the other program "
-                "(another notebook, a serial monitor) or wait for its run to finish") from None
-        raise DeviceNotFoundError(f"cannot open serial port {port!r}: {exc}") from None
-
-
 def connect(port: str | None = None, bench=None, log=None, timeout: float = 2.0,
             header: ctl.Controller | None = None, boot_wait: float | None = None) -> Device:
     """Open the lab board, or the virtual bench when ``port`` is None.
@@ -1381,5 +857,5 @@ def connect(port: str | None = None, bench=None, log=None, timeout: float = 2.0,
     if log is None and not no_log:
         log = default_log_path(port)
     ser = open_exclusive(port)
-    return Device(_SerialPort(ser), log=log, timeout=timeout,
+    return Device(SerialPort(ser), log=log, timeout=timeout,
                   boot_wait=2.0 if boot_wait is None else boot_wait)

@@ -27,6 +27,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from labkit.port import SerialPort, open_exclusive
+
 FIRMWARE = Path(__file__).resolve().parent.parent / "firmware"
 BUILD = FIRMWARE / "build"
 K, TAU, TS = 1.2592, 0.21, 1e-3
@@ -366,7 +368,7 @@ def test_sil_noisy_link_keeps_every_index_and_the_exact_controller(harness):
     from labkit import device
     from labkit import protocol as P
 
-    link = FaultyPort(device._SerialPort(device.open_exclusive(harness.port)), seed=5,
+    link = FaultyPort(SerialPort(open_exclusive(harness.port)), seed=5,
                       p_cmd=0.15, p_dup=0.01, p_garbage=0.01, drop=(1000, 300))
     dev = device.Device(link, timeout=1.0, boot_wait=0.0)
     try:

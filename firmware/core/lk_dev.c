@@ -379,9 +379,17 @@ static int cmd_commit(lk_dev *d, const char *name)
     d->slot_crc[staging] = lk_crc16_floats(d->shadow, len);
     d->slot_n[staging] = len;
     d->slot_inside[staging] = clamp_inside(&d->slot[staging], d->board);
-    /* the swap: one byte, read once per sample by the control ISR */
-    d->active = staging;
-    d->have_coef = 1;
+    if (d->state == LK_RUN) {
+        /* a run-time update is staged, not used: the host compares the echo with what it
+         * sent and swaps it in with SWAP crc (a CRC-8 that let a damaged value through
+         * never reaches the running loop) */
+        d->staged = 1;
+    } else {
+        /* the swap: one byte, read once per sample by the control ISR */
+        d->active = staging;
+        d->have_coef = 1;
+        d->staged = 0;
+    }
     /* the echo: what was committed, for the host to compare with what it sent */
     {
         lk_out *o = &txt;
@@ -397,10 +405,42 @@ static int cmd_commit(lk_dev *d, const char *name)
     return 1;
 }
 
+/* SWAP XXXX: use the run-time update staged by COMMIT while RUN, whose echo (CRC-16) the
+ * host verified, from the next sample. Idempotent: the controller already active with that
+ * CRC answers OK too (a resend after a lost reply). */
+static int cmd_swap(lk_dev *d, const char *hex)
+{
+    uint16_t crc = 0;
+    uint8_t k, staging = (uint8_t)(d->active ^ 1u);
+    lk_out *o = &txt;
+    for (k = 0; k < 4; k++) {
+        char ch = hex[k];
+        int h = (ch >= '0' && ch <= '9') ? ch - '0' : (ch >= 'A' && ch <= 'F') ? ch - 'A' + 10 : -1;
+        if (h < 0)
+            return err(d, F("SYNTAX"), F("usage: SWAP XXXX (the COMMIT echo's crc)")), 0;
+        crc = (uint16_t)((crc << 4) | (uint16_t)h);
+    }
+    if (hex[4] != '\0')
+        return err(d, F("SYNTAX"), F("usage: SWAP XXXX (the COMMIT echo's crc)")), 0;
+    if (d->staged && d->slot_crc[staging] == crc) {
+        d->active = staging; /* one byte, read once per sample by the control ISR */
+        d->have_coef = 1;
+        d->staged = 0;
+    } else if (!(d->have_coef && d->slot_crc[d->active] == crc)) {
+        return err(d, F("STATE"), F("no staged update with that crc: COMMIT while RUN first")), 0;
+    }
+    o->n = 0;
+    out_p(o, F("OK SWAP "));
+    out_hex16(o, crc);
+    send(d, o);
+    return 1;
+}
+
 static int cmd_selftest(lk_dev *d)
 {
     const lk_defaults *g = d->defs;
     lk_ctrl *c = &d->slot[d->active ^ 1u]; /* the staging slot: unused by the ISR */
+    d->staged = 0;                          /* (a staged update is overwritten) */
     uint16_t k;
     uint8_t fault;
     lk_out *o = &txt;
@@ -522,6 +562,7 @@ static int dispatch(lk_dev *d, char **tok, uint8_t nt)
                 return 0;
             }
             lk_ctrl_reset(&d->slot[d->active]);
+            d->staged = 0;
             LK_CRIT_BEGIN();
             d->seq = 0;
             d->wd_ticks = 0;
@@ -535,6 +576,7 @@ static int dispatch(lk_dev *d, char **tok, uint8_t nt)
             if (d->state == LK_RUN)
                 d->state = LK_IDLE;
             d->uopen = 0.0f;
+            d->staged = 0; /* an update never swapped in is dropped */
             LK_CRIT_END();
             reply2(d, F("OK STOP"), 0);
         } else if (LK_STREQ(c, "ABORT")) {
@@ -555,9 +597,11 @@ static int dispatch(lk_dev *d, char **tok, uint8_t nt)
         return 1;
     }
     if (LK_STREQ(c, "MODE") || LK_STREQ(c, "COMMIT") || LK_STREQ(c, "REF") ||
-        LK_STREQ(c, "U") || LK_STREQ(c, "WD")) {
+        LK_STREQ(c, "U") || LK_STREQ(c, "WD") || LK_STREQ(c, "SWAP")) {
         if (nt != 2)
             return err(d, F("SYNTAX"), F("one argument expected")), 0;
+        if (c[0] == 'S')
+            return cmd_swap(d, tok[1]);
         if (c[0] == 'M') {
             int m = lk_type_from_name(tok[1]);
             if (m < 0)

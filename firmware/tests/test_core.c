@@ -511,9 +511,24 @@ static void test_device(void)
     CHECK(lost == 0 && crcbad == 0, "lost %d crc %d", lost, crcbad);
     CHECK((int16_t)((uint8_t)outbuf[7] | ((uint8_t)outbuf[8] << 8)) == 1000, "u of frame 0 = 1 V");
     CHECK(seq16(outbuf) == 0 && last == 299, "16-bit seq from 0 at START: %u", last);
-    /* a swap while RUN: same type, new coefficients used from the next sample */
+    /* a run-time update: COMMIT while RUN stages it (the running controller unchanged),
+     * SWAP with the echo's crc uses it from the next sample */
     CHECK_STR(cmd("P 0 1 0.5 1 0 0 -1 0 -1 1\n"), "OK P 0 9");
-    CHECK(strncmp(cmd("COMMIT SOS\n"), "OK COMMIT SOS n=9 crc=", 22) == 0, "swap while RUN");
+    {
+        const float sos2[9] = {1, 0.5f, 1, 0, 0, -1, 0, -1, 1};
+        char sw[32];
+        unsigned crc = lk_crc16_floats(sos2, 9);
+        snprintf(want, sizeof want, "OK COMMIT SOS n=9 crc=%04X", crc);
+        CHECK_STR(cmd("COMMIT SOS\n"), want);
+        CHECK(dev.staged && dev.slot[dev.active].c.sos.g == 2.0f, "staged; g = 2 still runs");
+        snprintf(sw, sizeof sw, "SWAP %04X\n", (crc + 1u) & 0xFFFFu);
+        CHECK_STR(cmd(sw), "ERR STATE no staged update with that crc: COMMIT while RUN first");
+        CHECK_STR(cmd("SWAP 12g4\n"), "ERR SYNTAX usage: SWAP XXXX (the COMMIT echo's crc)");
+        snprintf(sw, sizeof sw, "SWAP %04X\n", crc);
+        snprintf(want, sizeof want, "OK SWAP %04X", crc);
+        CHECK_STR(cmd(sw), want);
+        CHECK_STR(cmd(sw), want); /* idempotent: a resend after a lost reply */
+    }
     u = tstep(0.5f);
     CHECK_F(u, 0.25f);
     lk_dev_post(&dev, u);

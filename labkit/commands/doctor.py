@@ -151,7 +151,7 @@ def check_ports(rep: _Report) -> None:
     try:
         from serial.tools import list_ports
 
-        from labkit.device import KNOWN_USB_IDS, _describe
+        from labkit.port import KNOWN_USB_IDS, _describe
     except ImportError as exc:
         rep.fail(f"cannot list serial ports: {exc}", "pip install pyserial")
         return

@@ -64,6 +64,7 @@ typedef struct lk_dev {
     uint8_t slot_inside[2];  /* its own clamp lies within the board's range: no second clamp */
     volatile uint8_t active;
     uint8_t have_coef;       /* slot[active] holds a validated controller */
+    uint8_t staged;          /* the other slot holds a run-time update awaiting SWAP */
     float shadow[LK_SHADOW_N];
     uint16_t shadow_len;     /* extent written by P since the last COMMIT */
     uint8_t shadow_set[(LK_SHADOW_N + 7) / 8]; /* which slots P wrote since then */
