@@ -110,11 +110,12 @@ class DeviceFaultError(LabkitError):
     ``fault`` is the fault name; ``capture`` holds the samples received before it.
     """
 
-    def __init__(self, fault: str, capture=None, detail: str = ""):
+    def __init__(self, fault: str, capture=None, detail: str = "",
+                 hint: str = "send CLEAR, i.e. dev.clear(), to continue"):
         self.fault = fault
         self.capture = capture
         super().__init__(f"device fault {fault}{': ' + detail if detail else ''}; the output "
-                         "went to its safe value (send CLEAR, i.e. dev.clear(), to continue)")
+                         f"went to its safe value ({hint})")
 
 
 def _plant_for(bench) -> Plant:
@@ -164,7 +165,7 @@ class Device:
     """
 
     def __init__(self, transport, *, log=None, timeout: float = 2.0, firmware=None,
-                 boot_wait: float = 0.0):
+                 boot_wait: float = 0.0, clear_fault: bool = False):
         self._t = transport
         self.port = getattr(transport, "port", "?")
         self.firmware = firmware
@@ -175,6 +176,11 @@ class Device:
         #: one line per resend, e.g. "P 0 ...: reply corrupted (attempt 2 of 4)"
         self.link_log: list[str] = []
         self._committed: tuple[str, int, int] | None = None
+        #: the mode this session selected (upload, set_mode): START runs nothing else
+        self._mode: str | None = None
+        #: while the loop runs: the watchdog time [s] every reply wait must fit in
+        self._running_wd: float | None = None
+        self._next_k = 0                  # index since START of the next sample read()
         self.messages: list[str] = []
         self._session = False
         self._closed = False
@@ -184,13 +190,12 @@ class Device:
         self._counts0 = (0, 0, 0, 0, 0, 0)
         self._log_t0 = 0.0
         self._log_t_next = 0.0
-        self._k0: int | None = None
         self.log_path: Path | None = None
         self._log = None
         self.info: dict = {}
         self._finalizer = weakref.finalize(self, _emergency_stop, transport)
         try:
-            self._handshake(boot_wait)
+            self._handshake(boot_wait, clear_fault)
             if log is not None:
                 from labkit.io.capture import LogWriter
 
@@ -210,7 +215,7 @@ class Device:
             raise
 
     # -- plumbing -------------------------------------------------------------------------
-    def _handshake(self, boot_wait: float) -> None:
+    def _handshake(self, boot_wait: float, clear_fault: bool = False) -> None:
         try:
             self._t.reset_input_buffer()          # whatever a former session left behind
         except OSError:
@@ -263,6 +268,18 @@ class Device:
                                  f"the port is set to {baud} (a link that ignores the rate)")
         self.command("STOP", _skip_stale=True)    # a known state whatever ran before
         self._session = True
+        st = self.status()                        # a fault left by an earlier session
+        if st.get("state") == "SAFE":
+            fault = st.get("fault", "?")
+            if not clear_fault:
+                raise DeviceFaultError(
+                    fault, detail=f"the board on {self.port} is in SAFE, a fault pending from "
+                    "an earlier session (its host stopped feeding the watchdog, or the loop "
+                    "went non-finite)", hint="connect(..., clear_fault=True) clears it")
+            self.command("CLEAR")
+            msg = f"handshake: cleared the pending fault {fault} (clear_fault=True)"
+            self.link_log.append(msg)
+            log.warning("%s: %s", self.port, msg)
 
     def _probe_baud(self) -> None:
         """Silence at the configured rate: try the other rates the firmware is built for
@@ -330,7 +347,10 @@ class Device:
                     self._replies.append((True, item))
             elif kind in ("badline", "garbage") and item:
                 if item.startswith("#"):
-                    self.messages.append(item)    # a spoilt unsolicited line
+                    self.messages.append(item)    # a spoilt unsolicited line: the banner
+                    if self._session and self._running_wd is not None:
+                        self._fault = self._fault or "?"   # is caught above; so a fault
+                                                           # (its name: STATUS?)
                 else:
                     self._replies.append((False, item))   # a reply corrupted in transit
             elif kind == "banner":
@@ -352,9 +372,7 @@ class Device:
     def _on_frame(self, f, rows) -> None:
         if not self._session:                     # a stream left running by a former session
             return
-        if self._k0 is None:
-            self._k0 = f.k
-        rel = f.k - self._k0
+        rel = f.k                                 # the frame's own index since START
         if self._rec is not None:
             self._rec.append((rel, f.r, f.y, f.u))
         t = self._log_t0 + rel * self.Ts
@@ -385,6 +403,8 @@ class Device:
         line = format_command(word, *args)
         text = split_checksum(line.decode().rstrip("\n"))
         want = text.split()[0].rstrip("?")
+        if timeout is None and self._running_wd is not None:
+            timeout = self.reply_timeout()
         attempts = RETRIES + 1
         timeouts = 0
         for attempt in range(1, attempts + 1):
@@ -394,13 +414,20 @@ class Device:
                 rep = self._await_reply(text, want, skip_stale, timeout)
             except _ReplyLost as exc:
                 why = str(exc)
-                timeouts += why.startswith("no reply")
+                lost = why.startswith("no reply")
+                timeouts += lost
+                if lost:
+                    # the line may sit unterminated in the board's buffer (a flipped '\n'):
+                    # end it, so that a resend is never appended to it
+                    self._end_stuck_line(timeout)
                 if not resend:
                     raise
             except DeviceError as exc:
-                if exc.code != "CRC":
+                if exc.code not in ("CRC", "TOOLONG"):
                     raise
-                why = "the board saw a corrupted line (ERR CRC) and did not act on it"
+                # TOOLONG for a line within the limit: it ran into a damaged one
+                why = (f"the board saw a corrupted line (ERR {exc.code}) and did not act on "
+                       "it")
             else:
                 return rep
             if attempt == attempts:
@@ -413,6 +440,29 @@ class Device:
             self.link_log.append(msg)
             log.warning("%s: %s", self.port, msg)
         raise AssertionError("unreachable")
+
+    def reply_timeout(self) -> float:
+        """How long a reply is awaited [s]: ``timeout``, and while the loop runs an eighth of
+        the watchdog time, so that every resend fits before the watchdog expires."""
+        if self._running_wd is None:
+            return self.timeout
+        return min(self.timeout, max(0.05, self._running_wd / 8.0))
+
+    def _end_stuck_line(self, timeout: float | None) -> None:
+        """Send a lone ``\\n`` (the board answers ``ERR CRC`` to what it ends) and consume
+        that answer, so the next line starts afresh."""
+        self._send(b"\n")
+        clock = self._t.clock
+        deadline = clock() + (self.timeout if timeout is None else timeout)
+        while clock() < deadline:
+            if self._replies:
+                ok, reply = self._replies[0]
+                if not ok or reply.split()[:2] == ["ERR", "CRC"]:
+                    self._replies.popleft()
+                    return
+                self._replies.popleft()           # a late reply to the stuck line itself
+                continue
+            self._pump()
 
     def _drain_stale(self) -> None:
         """Before a (re)send: read what already arrived and forget unanswered replies."""
@@ -463,6 +513,7 @@ class Device:
 
     def set_mode(self, mode: str) -> None:
         self.command("MODE", mode)
+        self._mode = str(mode)
 
     def set_watchdog(self, ms: int) -> None:
         self.command("WD", str(int(ms)))
@@ -484,11 +535,15 @@ class Device:
         return self.command("SELFTEST").line     # ERR SELFTEST fail k=... raises DeviceError
 
     def upload(self, controller: ctl.Controller, select: bool = True) -> None:
-        """Upload a controller: ``P`` chunks of its vector, ``COMMIT type`` and, with
-        ``select`` (and the device idle), ``MODE type``.
+        """Upload a controller: ``ABORT`` (a partial upload of an earlier session is
+        forgotten), ``P`` chunks of its vector, ``COMMIT type`` and, with ``select``, ``MODE
+        type``: afterwards the board is IDLE with this controller selected, or, while the loop
+        runs the same type, the running controller is replaced between two samples (``SWAP``,
+        sent only once the echo matched).
 
         Refused before anything is sent when the controller's ``Ts`` is not the board's
-        period (:class:`DevicePeriodError`, naming both). The board's echo (``OK COMMIT type
+        period (:class:`DevicePeriodError`, naming both), and when the board is in SAFE
+        (:class:`DeviceFaultError`: ``dev.clear()`` first). The board's echo (``OK COMMIT type
         n=.. crc=..``: the CRC-16 of the float32 vector it committed) must match what was
         sent, else the upload is repeated (bounded) and then :class:`LinkError`. Refused
         coefficients raise :class:`DeviceError` with code BADCOEF."""
@@ -498,8 +553,18 @@ class Device:
             raise ctl.CoefficientError(f"{controller.TYPE} vector has {vec.size} values; the "
                                        f"firmware buffer holds {ctl.LK_SHADOW_SIZE}")
         ctype = controller.TYPE
+        st = self.status()
+        if st.get("state") == "SAFE":
+            raise DeviceFaultError(st.get("fault", "?"), detail=f"the board on {self.port} "
+                                   f"is in SAFE; {ctype} not uploaded",
+                                   hint="dev.clear() first, then upload again")
+        running = st.get("state") == "RUN"
+        if running and st.get("mode") != ctype:
+            raise LabkitError(f"the loop on {self.port} runs {st.get('mode')}: a {ctype} "
+                              "cannot replace it while it runs; dev.stop() first")
         want = (ctype, int(vec.size), coef_crc(vec))
         for attempt in range(1, RETRIES + 2):
+            self.command("ABORT")
             for line in chunk_params(vec):
                 toks = split_checksum(line.decode().rstrip("\n")).split()
                 self.command(*toks)
@@ -508,7 +573,7 @@ class Device:
                 got = (rep.tokens[0] if rep.tokens else "?", _int_field(rep.fields, "n"),
                        _hex_field(rep.fields, "crc"))
             except _ReplyLost as exc:                  # committed or not? ask the board
-                got = self._board_coef()
+                got = None if running else self._board_coef()
                 why = f"COMMIT reply lost ({exc})"
             else:
                 why = "the board's echo differs from what was sent"
@@ -521,8 +586,10 @@ class Device:
                                 "the one sent, do not START it")
             self.link_log.append(msg + f"; uploading again (attempt {attempt + 1})")
             log.warning("%s: %s", self.port, self.link_log[-1])
+        if running:                       # the staged update, verified: used from now on
+            self.command("SWAP", f"{want[2]:04X}")
         self._committed = want
-        if select and self.status()["state"] == "IDLE":
+        if select and not running:
             self.set_mode(ctype)
 
     def check_period(self, controller) -> None:
@@ -553,27 +620,39 @@ class Device:
     def start(self) -> None:
         """``START``: reset the controller state and stream frames.
 
-        For a slow loop (thermal bench, 1 Hz) the watchdog is first raised to 4 control
-        periods when it is shorter: the host feeds it between frames, so it must outlast one.
+        The board must be IDLE in the mode this session selected, holding the controller it
+        uploaded (``STATUS?``: type, n and CRC-16), else :class:`LinkError` and nothing
+        starts. For a slow loop (thermal bench, 1 Hz) the watchdog is first raised to 4
+        control periods when it is shorter: the host feeds it between frames, so it must
+        outlast one.
         """
         wd_min = int(math.ceil(4000.0 / self.rate))
         st = self.status()
-        if self._committed is not None and st.get("mode") == self._committed[0]:
+        if st.get("state") == "SAFE":
+            raise DeviceFaultError(st.get("fault", "?"), detail=f"the board on {self.port} "
+                                   "is in SAFE; not starting")
+        if self._mode is not None and st.get("mode") != self._mode:
+            raise LinkError(f"not starting: the board on {self.port} is in mode "
+                            f"{st.get('mode')}, but this session selected {self._mode}")
+        mode = st.get("mode")
+        if self._committed is not None and mode != "OPEN":
             got = (st.get("coef", "NONE"), _int_field(st, "n"), _hex_field(st, "crc"))
             if got != self._committed:          # the host verifies before START
                 raise LinkError(f"not starting: the board on {self.port} holds "
-                                f"{_coef_text(got)}, but {_coef_text(self._committed)} was "
-                                "uploaded")
+                                f"{_coef_text(got)} (mode {mode}), but "
+                                f"{_coef_text(self._committed)} was uploaded")
         if int(st["wd"]) < wd_min:
             self.set_watchdog(min(wd_min, 60000))
+            st["wd"] = str(min(wd_min, 60000))
         self._fault = None
-        self._k0 = None
+        self._next_k = 0
         self._run_no += 1
         self._counts0 = (self.parser.lost, self.parser.corrupt, self.parser.garbage,
                          self.parser.duplicates, self.parser.rejected, len(self.link_log))
         self._log_t0 = self._log_t_next
         self.parser.reset_stream()
         self._rec = []                    # frames may arrive with the reply: record them
+        self._running_wd = int(st["wd"]) / 1000.0   # the watchdog runs from START on
         try:
             self._start_once()
         except BaseException:
@@ -587,8 +666,12 @@ class Device:
                 self._command("START", (), resend=False)
                 return
             except _ReplyLost as exc:
-                if self.status()["state"] == "RUN":
+                st = self.status()
+                if st["state"] == "RUN":
                     return                        # it started; only the reply was spoilt
+                if st["state"] == "SAFE":
+                    raise DeviceFaultError(st.get("fault", "?"), detail=f"START reply lost "
+                                           f"({exc}) and the board is in SAFE") from None
                 msg = f"START reply lost ({exc}) and the board is not running"
                 if attempt == RETRIES + 1:
                     raise LinkError(msg + f"; {attempt} attempts") from None
@@ -598,6 +681,7 @@ class Device:
     def stop(self) -> None:
         """``STOP``: actuator to the safe value, stream stops."""
         self.command("STOP")
+        self._running_wd = None
 
     def _periods(self, duration) -> int:
         """Control periods in ``duration`` seconds; a clear error unless it is at least one."""
@@ -653,25 +737,30 @@ class Device:
         if _changes is None:
             _, _changes = self._ref_schedule(ref, n)
         changes = collections.deque(_changes)
-        wd_s = int(self.status()["wd"]) / 1000.0
+        if self._running_wd is None:            # read() without start(): the board's
+            self._running_wd = int(self.status()["wd"]) / 1000.0   # watchdog, once
+        wd_s = self._running_wd
         ping_every = max(1, int(self.rate * wd_s / 4.0)) if feed_watchdog else None
         # while the loop runs, a lost line must be resent before the watchdog expires: the
         # keepalive goes out every quarter of the watchdog time (by frames received, or by the
-        # clock when frames are lost), and its replies are awaited an eighth of it, so all
-        # RETRIES resends fit in the remaining three quarters
-        reply_timeout = min(self.timeout, max(0.05, wd_s / 8.0))
+        # clock when frames are lost), and every reply is awaited an eighth of it
+        # (reply_timeout), so all RETRIES resends fit in the remaining three quarters
+        reply_timeout = self.reply_timeout()
         if self._rec is None:
             self._rec = []
         rows = self._rec
-        base = rows[0][0] if rows else None
+        # samples are placed by their own index since START (lost leading frames included):
+        # this read covers indices base .. base + n - 1
+        base = self._next_k
         last_cmd_k = 0
         clock = self._t.clock
         last_data = last_cmd_t = clock()
         try:
             while True:
-                if base is None and rows:
-                    base = rows[0][0]
-                got = rows[-1][0] - base + 1 if rows else 0
+                got = max(0, rows[-1][0] - base + 1) if rows else 0
+                if self._fault == "?":            # a damaged '#' line: a fault, or noise?
+                    st = self.status()
+                    self._fault = st.get("fault", "?") if st.get("state") == "SAFE" else None
                 if got >= n or self._fault:
                     break
                 if changes and got >= changes[0][0]:
@@ -692,14 +781,21 @@ class Device:
                 if self._pump(want):
                     last_data = clock()
                 elif clock() - last_data > self.timeout:
+                    st = self.status()            # a fault whose line was lost?
+                    if st.get("state") == "SAFE":
+                        self._fault = st.get("fault", "?")
+                        break
                     raise DeviceTimeoutError(
                         f"no sample frames from {self.port} for {self.timeout:g} s "
-                        f"({len(self._rec)} received): is the loop running (START)?")
-            rec = [row for row in rows if row[0] - base < n] if rows else []
+                        f"({len(self._rec)} received; the board is {st.get('state')}): is "
+                        "the loop running (START)?")
+            rec = [row for row in rows if base <= row[0] < base + n] if rows else []
         finally:
             self._rec = None
+        self._next_k = base + n
         cap = self._capture(rec)
         if self._fault:
+            self._running_wd = None
             raise DeviceFaultError(self._fault, cap, f"after {len(rec)} samples")
         return cap
 
@@ -735,6 +831,11 @@ class Device:
             self.start()
             cap = self.read(duration, feed_watchdog=True, _changes=changes)
             self.stop()
+            st = self.status()          # a fault whose line was lost still ends the run
+            if st.get("state") == "SAFE":
+                raise DeviceFaultError(st.get("fault", "?"), cap,
+                                       f"the board was in SAFE at the end of the run "
+                                       f"({len(cap)} samples received)")
             return cap
         except BaseException:
             self._safe_stop()
@@ -749,6 +850,7 @@ class Device:
         try:
             if not self._closed and self._session:
                 self.command("STOP")
+                self._running_wd = None
         except Exception:
             try:
                 self._t.write(_STOP_LINE)

@@ -93,9 +93,12 @@ def test_watchdog_silent_host_goes_safe(dev):
     assert dev.firmware.u == 0.0 and dev.firmware.state == "SAFE"
     st = dev.status()
     assert st["state"] == "SAFE" and st["fault"] == "WATCHDOG"
-    with pytest.raises(DeviceError) as e2:
-        dev.start()
-    assert e2.value.code == "STATE"
+    with pytest.raises(DeviceFaultError, match="in SAFE; not starting") as e2:
+        dev.start()                                          # the host checks first
+    assert e2.value.fault == "WATCHDOG" and "dev.clear()" in str(e2.value)
+    with pytest.raises(DeviceError, match="in SAFE: CLEAR the fault first") as e3:
+        dev.command("START")                                 # and the board refuses too
+    assert e3.value.code == "STATE"
     dev.clear()
     assert dev.status()["state"] == "IDLE"
     cap = dev.run(0.5)                                       # the host pings: no fault

@@ -278,7 +278,7 @@ def test_commit_echo_that_differs_is_caught():
 
 def test_host_to_device_bit_flips_truncation_garbage_run_completes_exactly():
     fw = D.VirtualFirmware(D._plant_for(None))
-    link = FaultyLink(fw, seed=7, p_cmd=0.1)
+    link = FaultyLink(fw, seed=7, p_cmd=0.25)
     d = _device(link)
     pi = _pi()
     d.upload(pi)

@@ -122,6 +122,7 @@ class VirtualFirmware:
         self.shadow = [0.0] * ctl.LK_SHADOW_SIZE
         self._shadow_end = 0
         self._shadow_set: set[int] = set()
+        self._staged = None       # (controller, crc, n) committed while RUN, awaiting SWAP
         #: The committed coefficient set (one slot, as in the C firmware): header at boot.
         self.coef: ctl.Controller | None = self.header.copy()
         self.mode = self.header.TYPE
@@ -255,12 +256,33 @@ class VirtualFirmware:
             c = ctl.from_vector(ctype, self.shadow[:need])
         except ctl.CoefficientError as exc:
             raise _Err("BADCOEF", str(exc)[:70]) from None
-        self.coef = c
-        self._coef_crc = coef_crc(self.shadow[:need])
-        self._coef_n = need
+        crc = coef_crc(self.shadow[:need])
         if self.state == "RUN":
+            # a run-time update is staged: SWAP crc (after the host checked the echo) uses it
+            self._staged = (c, crc, need)
+        else:
+            self.coef, self._coef_crc, self._coef_n = c, crc, need
+            self._staged = None
+        return f"OK COMMIT {ctype} n={need} crc={crc:04X}"
+
+    def _c_swap(self, args):
+        self._nargs(args, 1, "SWAP XXXX (the COMMIT echo's crc)")
+        if not re.fullmatch(r"[0-9A-F]{4}", args[0]):
+            raise _Err("SYNTAX", "usage: SWAP XXXX (the COMMIT echo's crc)")
+        crc = int(args[0], 16)
+        if self._staged is not None and self._staged[1] == crc:
+            c, self._coef_crc, self._coef_n = self._staged
+            self.coef, self._staged = c, None
             self.active = c.copy()                       # swapped in between two samples
-        return f"OK COMMIT {ctype} n={need} crc={self._coef_crc:04X}"
+        elif not (self.coef is not None and self._coef_crc == crc):
+            raise _Err("STATE", "no staged update with that crc: COMMIT while RUN first")
+        return f"OK SWAP {crc:04X}"
+
+    def _c_abort(self, args):
+        self._nargs(args, 0, "ABORT")
+        self._shadow_end = 0                      # a partial upload is forgotten
+        self._shadow_set = set()
+        return "OK ABORT"
 
     def _c_ref(self, args):
         self._nargs(args, 1, "REF v")
@@ -283,20 +305,24 @@ class VirtualFirmware:
 
     def _c_start(self, args):
         self._nargs(args, 0, "START")
-        if self.state != "IDLE":
-            raise _Err("STATE", f"START only in IDLE (state {self.state})")
+        if self.state == "SAFE":
+            raise _Err("STATE", "in SAFE: CLEAR the fault first")
+        if self.state == "RUN":
+            raise _Err("STATE", "already running")
         if self.mode != "OPEN":
             if self.coef is None or self.coef.TYPE != self.mode:
                 raise _Err("STATE", f"no {self.mode} coefficients: P + COMMIT first")
             self.active = self.coef.copy()
         self.state = "RUN"
         self.seq = 0
+        self._staged = None
         return "OK START"
 
     def _c_stop(self, args):
         self._nargs(args, 0, "STOP")
         if self.state == "RUN":
             self.state = "IDLE"
+        self._staged = None                       # an update never swapped in is dropped
         self.u = self.plant.safe_u
         self.u_open = 0.0
         return "OK STOP"
@@ -310,7 +336,7 @@ class VirtualFirmware:
 
     def _c_selftest(self, args):
         self._nargs(args, 0, "SELFTEST")
-
+        self._staged = None                       # (the C firmware stages it in that slot)
         r, y, u = golden_vectors(self.header, self.board)
         got = ctl.run(self.header.copy(), r, y)
         bad = np.flatnonzero(got != u)
@@ -321,7 +347,7 @@ class VirtualFirmware:
     _COMMANDS = {"VER?": _c_ver, "STATUS?": _c_status, "PING": _c_ping, "MODE": _c_mode,
                  "P": _c_p, "COMMIT": _c_commit, "REF": _c_ref, "U": _c_u, "WD": _c_wd,
                  "START": _c_start, "STOP": _c_stop, "CLEAR": _c_clear,
-                 "SELFTEST": _c_selftest}
+                 "SELFTEST": _c_selftest, "SWAP": _c_swap, "ABORT": _c_abort}
 
     # -- control periods ----------------------------------------------------------------
     def _trip(self, fault: str) -> None:
