@@ -525,6 +525,7 @@ class Device:
         """Open loop: actuator value [V] (selects MODE OPEN when idle)."""
         if self.status()["mode"] != "OPEN":
             self.set_mode("OPEN")
+        self._mode = "OPEN"
         self.command("U", u)
 
     def clear(self) -> None:
@@ -928,7 +929,8 @@ def default_log_path(port: str) -> Path:
 
 
 def connect(port: str | None = None, bench=None, log=None, timeout: float = 2.0,
-            header: ctl.Controller | None = None, boot_wait: float | None = None) -> Device:
+            header: ctl.Controller | None = None, boot_wait: float | None = None,
+            clear_fault: bool = False) -> Device:
     """Open the lab board, or the virtual bench when ``port`` is None.
 
     - ``port``: None (virtual device), ``"auto"`` (find the board by USB VID:PID), or a port
@@ -944,6 +946,9 @@ def connect(port: str | None = None, bench=None, log=None, timeout: float = 2.0,
     - ``boot_wait`` [s]: at most this long after opening, wait for the boot banner (an Uno
       resets when the port opens) or for the answer to a ``PING`` (a board that does not
       reset); default 2 s on a serial port, 0 when virtual.
+    - ``clear_fault``: a board found in SAFE (a fault left by an earlier session, e.g. its
+      host was killed and the watchdog tripped) raises :class:`DeviceFaultError` naming the
+      fault; with True it is cleared (``CLEAR``, noted in ``link_log``).
     """
     no_log = log is False
     if no_log:
@@ -951,7 +956,7 @@ def connect(port: str | None = None, bench=None, log=None, timeout: float = 2.0,
     if port is None:
         fw = VirtualFirmware(_plant_for(bench), header=header)
         return Device(VirtualSerial(fw), log=log, timeout=timeout, firmware=fw,
-                      boot_wait=0.0)
+                      boot_wait=0.0, clear_fault=clear_fault)
     if bench is not None or header is not None:
         raise LabkitError("bench= and header= only apply to the virtual device (port=None)")
     if port == "auto":
@@ -959,5 +964,5 @@ def connect(port: str | None = None, bench=None, log=None, timeout: float = 2.0,
     if log is None and not no_log:
         log = default_log_path(port)
     ser = open_exclusive(port)
-    return Device(SerialPort(ser), log=log, timeout=timeout,
+    return Device(SerialPort(ser), log=log, timeout=timeout, clear_fault=clear_fault,
                   boot_wait=2.0 if boot_wait is None else boot_wait)

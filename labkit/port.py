@@ -6,6 +6,7 @@ also offers: ``read``, ``write``, ``in_waiting``, ``clock``...).
 from __future__ import annotations
 
 import os
+import re
 import time
 
 from labkit import LabkitError
@@ -70,6 +71,13 @@ class SerialPort:
         return time.monotonic()
 
     def close(self):
+        try:                    # TIOCEXCL would outlive us on a pty the simulator holds open
+            import fcntl
+            import termios
+
+            fcntl.ioctl(self._ser.fileno(), termios.TIOCNXCL)
+        except (ImportError, AttributeError, OSError, ValueError):
+            pass
         self._ser.close()
 
 
@@ -99,14 +107,33 @@ def find_port() -> str:
     return hits[0].device
 
 
+def _pty_index(path: str) -> int | None:
+    """N for the slave side of a pseudo-terminal ``/dev/pts/N``, else None."""
+    m = re.fullmatch(r"/dev/pts/(\d+)", path)
+    return int(m.group(1)) if m else None
+
+
+def _holds_pty_master(pid: int, fd: str, index: int) -> bool:
+    """The fd is the master (``/dev/ptmx``) of pty ``index`` (Linux fdinfo ``tty-index``)."""
+    try:
+        with open(f"/proc/{pid}/fdinfo/{fd}") as fh:
+            return f"tty-index:\t{index}\n" in fh.read()
+    except OSError:
+        return False
+
+
 def port_holders(port: str) -> list[str]:
-    """Processes that have ``port`` open (Linux: /proc/*/fd), as ``"pid 123 (cmdline)"``;
-    empty when unknown (another OS, no permission)."""
+    """Other processes that have ``port`` open (Linux: /proc/*/fd), as
+    ``"pid 123 (cmdline)"``: whatever opened it, with or without a lock (a terminal, screen,
+    cat). For a pseudo-terminal the process holding its master side (the simulator that
+    plays the board, e.g. lk_sim) is the board's end, not a competing client. Empty when
+    unknown (another OS, no permission)."""
     try:
         target = os.path.realpath(port)
         st = os.stat(target)
     except OSError:
         return []
+    pty = _pty_index(target)
     out = []
     me = os.getpid()
     try:
@@ -121,43 +148,75 @@ def port_holders(port: str) -> list[str]:
             fds = os.listdir(fd_dir)
         except OSError:
             continue
+        holds = owner = False
         for fd in fds:
             try:
                 fst = os.stat(os.path.join(fd_dir, fd))
             except OSError:
                 continue
             if (fst.st_rdev, fst.st_ino, fst.st_dev) == (st.st_rdev, st.st_ino, st.st_dev):
-                try:
-                    with open(f"/proc/{pid}/cmdline", "rb") as fh:
-                        cmd = fh.read().replace(b"\0", b" ").decode(errors="replace").strip()
-                except OSError:
-                    cmd = "?"
-                out.append(f"pid {pid} ({cmd[:80]})")
-                break
+                holds = True
+            elif pty is not None and _holds_pty_master(pid, fd, pty):
+                owner = True
+        if holds and not owner:
+            try:
+                with open(f"/proc/{pid}/cmdline", "rb") as fh:
+                    cmd = fh.read().replace(b"\0", b" ").decode(errors="replace").strip()
+            except OSError:
+                cmd = "?"
+            out.append(f"pid {pid} ({cmd[:80]})")
     return out
 
 
+def _busy(port: str, who: str) -> DevicePortBusyError:
+    return DevicePortBusyError(
+        f"serial port {port!r} is in use: {who}. labkit opens the port exclusively so that "
+        "two programs never command one board; close the other program (another notebook, "
+        "a serial monitor, screen, a terminal) or wait for its run to finish")
+
+
 def open_exclusive(port: str):
-    """Open ``port`` with pyserial, exclusively (``exclusive=True``: an advisory lock every
-    labkit and pyserial client honours). A port another client holds raises
-    DevicePortBusyError naming the port and the holder when it can be found; nothing is
-    written to the port (the lock is taken before any configuration)."""
+    """Open ``port`` with pyserial, exclusively, and send nothing when another process has
+    it open: any process holding it (``port_holders``: /proc/*/fd on Linux, with or
+    without a lock) raises DevicePortBusyError naming its pid and command, before and again
+    just after the open; pyserial's ``exclusive=True`` (an advisory ``flock``) and, on a
+    POSIX tty, ``TIOCEXCL`` (the kernel refuses any later open but root's) keep others out
+    while labkit holds it. Nothing is written to the port here."""
     import serial
 
     kw = {"baudrate": BAUD, "timeout": 0.05, "write_timeout": 2.0}
     is_url = "://" in str(port)
+    if not is_url:
+        holders = port_holders(port)
+        if holders:
+            raise _busy(port, "held by " + "; ".join(holders))
     try:
-        return serial.serial_for_url(port, exclusive=True, **kw) if not is_url else \
+        ser = serial.serial_for_url(port, exclusive=True, **kw) if not is_url else \
             serial.serial_for_url(port, **kw)
     except (serial.SerialException, ValueError, OSError) as exc:
         text = str(exc)
         if "exclusively lock" in text or "Resource temporarily unavailable" in text or \
                 getattr(exc, "errno", None) in (11, 16):
             holders = port_holders(port)
-            who = ("held by " + "; ".join(holders)) if holders else \
-                "held by another program (its process could not be identified)"
-            raise DevicePortBusyError(
-                f"serial port {port!r} is in use: {who}. labkit opens the port exclusively "
-                "so that two programs never command one board; close the other program "
-                "(another notebook, a serial monitor) or wait for its run to finish") from None
+            raise _busy(port, ("held by " + "; ".join(holders)) if holders else
+                        "held by another program (its process could not be identified)") \
+                from None
         raise DeviceNotFoundError(f"cannot open serial port {port!r}: {exc}") from None
+    if not is_url:
+        _set_tiocexcl(ser)
+        holders = port_holders(port)              # one that opened it meanwhile
+        if holders:
+            ser.close()
+            raise _busy(port, "held by " + "; ".join(holders))
+    return ser
+
+
+def _set_tiocexcl(ser) -> None:
+    """TIOCEXCL on a POSIX tty (no-op elsewhere): further opens fail with EBUSY."""
+    try:
+        import fcntl
+        import termios
+
+        fcntl.ioctl(ser.fileno(), termios.TIOCEXCL)
+    except (ImportError, AttributeError, OSError, ValueError):
+        pass
