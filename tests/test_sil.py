@@ -210,8 +210,10 @@ def test_sil_watchdog_silent_host(harness, tmp_path):
         st = dev.status()
         assert (st["state"], st["fault"]) == ("SAFE", "WATCHDOG")
         assert "# FAULT WATCHDOG" in dev.messages
-        with pytest.raises(device.DeviceError) as e2:
-            dev.start()
+        with pytest.raises(device.DeviceFaultError, match="in SAFE; not starting"):
+            dev.start()                                  # the host checks first
+        with pytest.raises(device.DeviceError, match="CLEAR the fault first") as e2:
+            dev.command("START")                         # and the AVR refuses too
         assert e2.value.code == "STATE"
         dev.clear()
         assert dev.status()["state"] == "IDLE"
