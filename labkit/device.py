@@ -29,7 +29,6 @@ from __future__ import annotations
 import collections
 import logging
 import math
-import os
 import re
 import time
 import weakref
@@ -37,73 +36,55 @@ from pathlib import Path
 
 import numpy as np
 
-from labkit import PROTOCOL_VERSION, LabkitError
+from labkit import LabkitError
 from labkit import controllers as ctl
 from labkit.boards import BoardSpec
-from labkit.design.pid import pid_controller
-from labkit.export import golden_vectors
 from labkit.io.capture import Capture
 from labkit.io.paths import PROJECT_ROOT
-from labkit.loop import actuate, measure
+from labkit.port import (
+    KNOWN_USB_IDS,
+    DeviceNotFoundError,
+    DevicePortBusyError,
+    SerialPort,
+    find_port,
+    open_exclusive,
+    port_holders,
+)
 from labkit.protocol import (
-    BAUD,
     BAUDS,
     FRAME_LEN,
-    MAX_LINE,
-    MODES,
-    SEQ_MOD,
-    ChecksumError,
     DeviceError,
     ProtocolError,
     StreamParser,
-    add_checksum,
     check_version,
     chunk_params,
     coef_crc,
-    encode_frame,
     format_command,
     parse_kv,
     parse_reply,
     split_checksum,
-    split_checksum_bytes,
 )
 from labkit.virtual.base import Plant
+from labkit.virtual.firmware import FW_VERSION, MAX_TOKENS, VirtualFirmware, VirtualSerial
 from labkit.virtual.lti import default_plant
 
 __all__ = ["connect", "Device", "VirtualFirmware", "VirtualSerial", "find_port", "DeviceError",
            "DeviceTimeoutError", "DeviceNotFoundError", "DeviceResetError", "DeviceFaultError",
-           "DevicePortBusyError", "DevicePeriodError", "LinkError"]
+           "DevicePortBusyError", "DevicePeriodError", "LinkError", "KNOWN_USB_IDS",
+           "FW_VERSION", "MAX_TOKENS", "open_exclusive", "port_holders"]
 
-#: USB VID:PID of the boards the kit uses.
-KNOWN_USB_IDS = {
-    (0x2341, 0x0043): "Arduino Uno",
-    (0x2341, 0x0001): "Arduino Uno (early)",
-    (0x1A86, 0x7523): "CH340 USB-serial (Uno clone)",
-    (0x0403, 0x6001): "FTDI FT232 (F28335 controlCARD)",
-}
-FW_VERSION = "2.0.0"
-#: Tokens per command line the C firmware splits (firmware/core/lk_dev.c): P, index, 10 values.
-MAX_TOKENS = 12
 #: Resends of a command whose reply was corrupted, lost, or ``ERR CRC`` (the board saw a
 #: corrupted line and did not act on it): at most this many, each logged.
 RETRIES = 3
 #: Commands that may be sent twice with the effect of once (the others, COMMIT and START,
 #: are verified with STATUS? before any resend).
 IDEMPOTENT = {"VER?", "STATUS?", "PING", "MODE", "P", "REF", "U", "WD", "STOP", "CLEAR",
-              "SELFTEST"}
+              "SELFTEST", "ABORT", "SWAP"}
 log = logging.getLogger("labkit.device")
 
 
 class DeviceTimeoutError(LabkitError):
     """The device did not answer, or stopped streaming, within the timeout."""
-
-
-class DeviceNotFoundError(LabkitError):
-    """No board found on USB, or the port could not be opened."""
-
-
-class DevicePortBusyError(DeviceNotFoundError):
-    """The serial port is held by another program (labkit opens it exclusively)."""
 
 
 class LinkError(LabkitError):
@@ -129,452 +110,12 @@ class DeviceFaultError(LabkitError):
     ``fault`` is the fault name; ``capture`` holds the samples received before it.
     """
 
-    def __init__(self, fault: str, capture=None, detail: str = ""):
+    def __init__(self, fault: str, capture=None, detail: str = "",
+                 hint: str = "send CLEAR, i.e. dev.clear(), to continue"):
         self.fault = fault
         self.capture = capture
         super().__init__(f"device fault {fault}{': ' + detail if detail else ''}; the output "
-                         "went to its safe value (send CLEAR, i.e. dev.clear(), to continue)")
-
-
-# ====================================================================== virtual firmware ==
-_NUM_RE = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
-_HEX_RE = re.compile(r"^[+-]?0[xX](?=[0-9a-fA-F.]*[0-9a-fA-F])([0-9a-fA-F]*)\.?([0-9a-fA-F]*)"
-                     r"[pP][+-]?\d{1,3}$")
-_INT_RE = re.compile(r"^[+-]?\d+$")
-_NONFINITE = {"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity",
-              "-infinity"}
-
-
-class _Err(Exception):
-    def __init__(self, code, text):
-        self.code, self.text = code, text
-
-
-def _num(tok: str) -> float:
-    """A value token as the C firmware parses it: a hexadecimal float (exact, at most 7 hex
-    digits, a float32 exactly), an integer, or a decimal number rounded to float32."""
-    if tok.lower() in _NONFINITE:
-        raise _Err("RANGE", f"non-finite number {tok}")
-    m = _HEX_RE.match(tok)
-    if m is not None:
-        if len(m.group(1)) + len(m.group(2)) > 7:
-            raise _Err("SYNTAX", f"not a number: {tok}")
-        try:
-            v = float.fromhex(tok)
-        except OverflowError:
-            raise _Err("SYNTAX", f"not a float32: {tok}") from None
-        with np.errstate(over="ignore"):
-            exact = math.isfinite(v) and float(np.float32(v)) == v
-        if not exact:
-            raise _Err("SYNTAX", f"not a float32: {tok}")
-        return v
-    if not _NUM_RE.match(tok):
-        raise _Err("SYNTAX", f"not a number: {tok}")
-    with np.errstate(over="ignore"):
-        v = float(np.float32(float(tok)))
-    if not math.isfinite(v):
-        raise _Err("RANGE", f"number out of range: {tok}")
-    return v
-
-
-def _int(tok: str) -> int:
-    v = _num(tok)
-    if v != int(v):
-        raise _Err("SYNTAX", f"not an integer: {tok}")
-    return int(v)
-
-
-class VirtualFirmware:
-    """The firmware of firmware/PROTOCOL.md in Python, running a Plant on simulated time.
-
-    ``receive(bytes)`` is what the UART delivers; replies, frames and ``#`` lines accumulate
-    in ``out``. ``advance(n)`` runs n control periods (frames only while RUN). At boot the
-    firmware holds the controller of its "compiled header" (``header``: a controller;
-    default the seed-001 cancellation PI, Kp = 0.3335, Ti = 0.21 s) and prints the banner.
-    """
-
-    def __init__(self, plant: Plant, header: ctl.Controller | None = None,
-                 target: str = "virtual"):
-        self.plant = plant
-        self.board: BoardSpec = plant.board
-        self.rate = float(self.board.rate_hz)
-        self.Ts = 1.0 / self.rate
-        self.target = target
-        if header is None:
-            header = pid_controller(Kp=0.3335, Ti=0.21, Ts=self.Ts, umin=self.board.u_min,
-                                    umax=self.board.u_max, aw="clamp")
-        self.header = header
-        self.out = bytearray()
-        self.time = 0.0
-        self.boot()
-
-    # -- power-on -----------------------------------------------------------------------
-    def boot(self) -> None:
-        """Power-on reset: state IDLE, header controller, banner on the UART."""
-        self._inbuf = bytearray()
-        self._toolong = False
-        self.state = "IDLE"
-        self.fault = "NONE"
-        self.wd_ms = 1000
-        self.shadow = [0.0] * ctl.LK_SHADOW_SIZE
-        self._shadow_end = 0
-        self._shadow_set: set[int] = set()
-        #: The committed coefficient set (one slot, as in the C firmware): header at boot.
-        self.coef: ctl.Controller | None = self.header.copy()
-        self.mode = self.header.TYPE
-        self.ref = 0.0
-        self.u_open = 0.0
-        self.seq = 0
-        self.steps = 0                 # control periods since power-on
-        self._last_cmd = 0
-        self.u = self.plant.safe_u     # actuator value applied (after the board clamp)
-        self.plant.reset()
-        self.y_pin = self.plant.step(self.plant.safe_u, self.Ts)
-        self.active: ctl.Controller | None = None
-        self._coef_crc = coef_crc(self.header.vector())
-        self._coef_n = int(self.header.vector().size)
-        self._reply(f"# labkit-fw {FW_VERSION} proto={PROTOCOL_VERSION} boot")
-
-    # -- UART in ------------------------------------------------------------------------
-    def receive(self, data: bytes) -> None:
-        for b in bytes(data):
-            if b == 0x0A:
-                line, toolong = bytes(self._inbuf), self._toolong
-                self._inbuf.clear()
-                self._toolong = False
-                if toolong:
-                    self._reply("ERR TOOLONG line longer than 96 characters")
-                else:
-                    self._line(line)
-            elif not self._toolong:
-                self._inbuf.append(b)
-                if len(self._inbuf) > MAX_LINE - 1:
-                    self._toolong = True
-                    self._inbuf.clear()
-
-    def _reply(self, text: str) -> None:
-        self.out += add_checksum(text).encode("ascii") + b"\n"
-
-    def _line(self, raw: bytes) -> None:
-        if raw.endswith(b"\r"):
-            raw = raw[:-1]
-        try:                         # protocol 2: the checksum first, then anything else
-            if b"\0" in raw:          # the C firmware's line ends at a NUL: never valid
-                raise ChecksumError("NUL byte")
-            raw = split_checksum_bytes(raw)
-        except ChecksumError:
-            if raw != b"VER?":       # a bare VER? is answered (read-only identification)
-                self._reply("ERR CRC bad or missing checksum (TEXT*HH, HH = CRC-8 of TEXT)")
-                return
-        if any(b < 0x20 or b > 0x7E for b in raw):
-            self._reply("ERR SYNTAX non-printable byte")
-            return
-        toks = raw.decode("ascii").split()
-        if not toks:
-            self._reply("ERR SYNTAX empty line")
-            return
-        if len(toks) > MAX_TOKENS:
-            self._reply("ERR SYNTAX too many arguments")
-            return
-        word, args = toks[0], toks[1:]
-        handler = self._COMMANDS.get(word)
-        if handler is None:
-            self._reply(f"ERR UNKNOWN {word[:24]}")
-            return
-        try:
-            reply = handler(self, args)
-        except _Err as e:
-            self._reply(f"ERR {e.code} {e.text}"[:MAX_LINE - 1])
-            return
-        self._last_cmd = self.steps                      # a valid command feeds the watchdog
-        self._reply(reply)
-
-    @staticmethod
-    def _nargs(args, n, usage):
-        if len(args) != n:
-            raise _Err("SYNTAX", f"usage: {usage}")
-
-    def _c_ver(self, args):
-        self._nargs(args, 0, "VER?")
-        b = self.board
-        return (f"OK VER fw={FW_VERSION} proto={PROTOCOL_VERSION} target={self.target} "
-                f"rate={self.rate:g} adc={b.adc_bits},{b.adc_min:g},{b.adc_max:g} "
-                f"pwm={b.pwm_bits},{b.u_min:g},{b.u_max:g} baud={getattr(self, 'baud', BAUD)}")
-
-    def _c_status(self, args):
-        self._nargs(args, 0, "STATUS?")
-        coef = (f"{self.coef.TYPE} n={self._coef_n} crc={self._coef_crc:04X}"
-                if self.coef is not None else "NONE")
-        return (f"OK STATUS state={self.state} mode={self.mode} fault={self.fault} "
-                f"wd={self.wd_ms} seq={self.seq % SEQ_MOD} ovr=0 coef={coef}")
-
-    def _c_ping(self, args):
-        self._nargs(args, 0, "PING")
-        return "OK PING"
-
-    def _c_mode(self, args):
-        self._nargs(args, 1, "MODE OPEN|PID|SOS|RST|SS")
-        if args[0] not in MODES:
-            raise _Err("SYNTAX", "usage: MODE OPEN|PID|SOS|RST|SS")
-        if self.state != "IDLE":
-            raise _Err("STATE", f"MODE only in IDLE (state {self.state})")
-        self.mode = args[0]
-        return f"OK MODE {self.mode}"
-
-    def _c_p(self, args):
-        if len(args) < 2:
-            raise _Err("SYNTAX", "usage: P i v1 v2 ...")
-        i = _int(args[0])
-        vals = [_num(a) for a in args[1:]]
-        if i < 0 or i + len(vals) > len(self.shadow):
-            raise _Err("RANGE", f"index {i}+{len(vals)} beyond the {len(self.shadow)} slots")
-        self.shadow[i:i + len(vals)] = vals
-        self._shadow_end = max(self._shadow_end, i + len(vals))
-        self._shadow_set.update(range(i, i + len(vals)))
-        return f"OK P {i} {len(vals)}"
-
-    def _c_commit(self, args):
-        self._nargs(args, 1, "COMMIT PID|SOS|RST|SS")
-        ctype = args[0]
-        if ctype not in ctl.CLASSES:
-            raise _Err("SYNTAX", "usage: COMMIT PID|SOS|RST|SS")
-        if self.state == "RUN" and ctype != self.mode:
-            raise _Err("STATE", "COMMIT of another type while RUN")
-        written, self._shadow_end = self._shadow_end, 0
-        complete = self._shadow_set >= set(range(written))
-        self._shadow_set = set()
-        if not complete:          # a slot below the extent was not written: stale values
-            raise _Err("BADCOEF", "values missing")
-        try:
-            need = ctl.vector_size(ctype, self.shadow[:max(written, 3)])
-            if written != need:
-                raise ctl.CoefficientError(f"wrong size: {written} values, {ctype} needs {need}")
-            c = ctl.from_vector(ctype, self.shadow[:need])
-        except ctl.CoefficientError as exc:
-            raise _Err("BADCOEF", str(exc)[:70]) from None
-        self.coef = c
-        self._coef_crc = coef_crc(self.shadow[:need])
-        self._coef_n = need
-        if self.state == "RUN":
-            self.active = c.copy()                       # swapped in between two samples
-        return f"OK COMMIT {ctype} n={need} crc={self._coef_crc:04X}"
-
-    def _c_ref(self, args):
-        self._nargs(args, 1, "REF v")
-        self.ref = _num(args[0])
-        return "OK REF"
-
-    def _c_u(self, args):
-        self._nargs(args, 1, "U v")
-        v = _num(args[0])
-        self.u_open = min(max(v, self.board.u_min), self.board.u_max)
-        return "OK U"
-
-    def _c_wd(self, args):
-        self._nargs(args, 1, "WD ms")
-        ms = _int(args[0])
-        if not 50 <= ms <= 60000:
-            raise _Err("RANGE", f"watchdog {ms} ms not in 50..60000")
-        self.wd_ms = ms
-        return f"OK WD {ms}"
-
-    def _c_start(self, args):
-        self._nargs(args, 0, "START")
-        if self.state != "IDLE":
-            raise _Err("STATE", f"START only in IDLE (state {self.state})")
-        if self.mode != "OPEN":
-            if self.coef is None or self.coef.TYPE != self.mode:
-                raise _Err("STATE", f"no {self.mode} coefficients: P + COMMIT first")
-            self.active = self.coef.copy()
-        self.state = "RUN"
-        self.seq = 0
-        return "OK START"
-
-    def _c_stop(self, args):
-        self._nargs(args, 0, "STOP")
-        if self.state == "RUN":
-            self.state = "IDLE"
-        self.u = self.plant.safe_u
-        self.u_open = 0.0
-        return "OK STOP"
-
-    def _c_clear(self, args):
-        self._nargs(args, 0, "CLEAR")
-        if self.state == "SAFE":
-            self.state = "IDLE"
-        self.fault = "NONE"
-        return "OK CLEAR"
-
-    def _c_selftest(self, args):
-        self._nargs(args, 0, "SELFTEST")
-
-        r, y, u = golden_vectors(self.header, self.board)
-        got = ctl.run(self.header.copy(), r, y)
-        bad = np.flatnonzero(got != u)
-        if bad.size:
-            raise _Err("SELFTEST", f"fail k={int(bad[0])}")
-        return f"OK SELFTEST pass n={u.size}"
-
-    _COMMANDS = {"VER?": _c_ver, "STATUS?": _c_status, "PING": _c_ping, "MODE": _c_mode,
-                 "P": _c_p, "COMMIT": _c_commit, "REF": _c_ref, "U": _c_u, "WD": _c_wd,
-                 "START": _c_start, "STOP": _c_stop, "CLEAR": _c_clear,
-                 "SELFTEST": _c_selftest}
-
-    # -- control periods ----------------------------------------------------------------
-    def _trip(self, fault: str) -> None:
-        self.state = "SAFE"
-        self.fault = fault
-        self.u = self.plant.safe_u
-        self._reply(f"# FAULT {fault}")
-
-    def advance(self, n: int = 1) -> None:
-        """Run ``n`` control periods (ISR ticks)."""
-        with np.errstate(all="ignore"):           # overflow to Inf is the guard's business
-            self._advance(int(n))
-
-    def _advance(self, n: int) -> None:
-        board, plant, Ts = self.board, self.plant, self.Ts
-        wd_steps = self.wd_ms * self.rate / 1000.0
-        for _ in range(n):
-            if self.state == "RUN" and self.steps - self._last_cmd >= wd_steps:
-                self._trip("WATCHDOG")
-            if self.state == "RUN":
-                y = float(measure(self.y_pin, board))          # labkit.loop: the ADC
-                if self.mode == "OPEN":
-                    u = self.u_open
-                else:
-                    c = self.active
-                    u = float(c.step(self.ref, y))
-                    if c.fault:
-                        self._trip("NAN")
-                        u = plant.safe_u
-                u = min(max(u, board.u_min), board.u_max)
-                if self.state == "RUN":
-                    self.out += encode_frame(self.seq % SEQ_MOD, self.ref, y, u)
-                    self.seq += 1
-                self.u = u
-            else:
-                self.u = plant.safe_u
-            _, self.y_pin = actuate(plant, self.u, Ts, board)  # PWM, plant over Ts
-            self.steps += 1
-            self.time += Ts
-
-
-class VirtualSerial:
-    """A pyserial-like port wired to a VirtualFirmware (what ``Device`` reads and writes).
-
-    ``read(size)`` returns what the firmware has sent; when that is empty it runs the
-    firmware: while RUN, just enough control periods for ``size`` bytes; otherwise ``timeout``
-    seconds of simulated time (a read that times out, as on a real port).
-    """
-
-    def __init__(self, firmware: VirtualFirmware, timeout: float = 0.05):
-        self.firmware = firmware
-        self.timeout = timeout
-        self.port = "virtual"
-        self.is_open = True
-
-    def write(self, data: bytes) -> int:
-        if not self.is_open:
-            raise DeviceNotFoundError("virtual port is closed")
-        self.firmware.receive(data)
-        return len(data)
-
-    def flush(self) -> None:
-        pass
-
-    @property
-    def in_waiting(self) -> int:
-        return len(self.firmware.out)
-
-    def read(self, size: int = 1) -> bytes:
-        fw = self.firmware
-        if len(fw.out) < size:
-            if fw.state == "RUN":
-                fw.advance(max(1, -(-(size - len(fw.out)) // FRAME_LEN)))
-            elif not fw.out:
-                fw.advance(max(1, round(self.timeout * fw.rate)))
-        data = bytes(fw.out[:size])
-        del fw.out[:size]
-        return data
-
-    def reset_input_buffer(self) -> None:
-        self.firmware.out.clear()
-
-    def clock(self) -> float:
-        return self.firmware.time
-
-    def close(self) -> None:
-        self.is_open = False
-
-
-class _SerialPort:
-    """pyserial port plus the wall clock (the interface VirtualSerial also offers)."""
-
-    def __init__(self, ser):
-        self._ser = ser
-        self.port = ser.port
-
-    def write(self, data):
-        return self._ser.write(data)
-
-    def flush(self):
-        self._ser.flush()
-
-    @property
-    def in_waiting(self):
-        return self._ser.in_waiting
-
-    @property
-    def timeout(self):
-        return self._ser.timeout
-
-    def read(self, size=1):
-        return self._ser.read(size)
-
-    def reset_input_buffer(self):
-        self._ser.reset_input_buffer()
-
-    @property
-    def baudrate(self):
-        return self._ser.baudrate
-
-    @baudrate.setter
-    def baudrate(self, value):
-        self._ser.baudrate = value              # pyserial reconfigures the open port
-
-    def clock(self):
-        return time.monotonic()
-
-    def close(self):
-        self._ser.close()
-
-
-# ======================================================================== discovery ==
-def _describe(p) -> str:
-    ids = f"{p.vid:04X}:{p.pid:04X}" if p.vid is not None else "no USB id"
-    desc = p.description if p.description and p.description != "n/a" else ""
-    return f"{p.device} ({ids}{', ' + desc if desc else ''})"
-
-
-def find_port() -> str:
-    """The serial port of the one lab board on USB (by VID:PID); clear errors otherwise."""
-    from serial.tools import list_ports
-
-    ports = list(list_ports.comports())
-    hits = [p for p in ports if (p.vid, p.pid) in KNOWN_USB_IDS]
-    known = ", ".join(f"{v:04X}:{p:04X} {n}" for (v, p), n in KNOWN_USB_IDS.items())
-    if not hits:
-        seen = "; ".join(_describe(p) for p in ports) or "none"
-        raise DeviceNotFoundError(
-            f"no lab board found on USB (looked for {known}). Serial ports seen: {seen}. "
-            "Plug the board in (a data cable, not a charge-only one), or give the port, e.g. "
-            "connect(port='/dev/ttyACM0'); connect() without a port uses the virtual bench.")
-    if len(hits) > 1:
-        raise DeviceNotFoundError(
-            "several lab boards found: " + "; ".join(_describe(p) for p in hits)
-            + ". Choose one with connect(port=...).")
-    return hits[0].device
+                         f"went to its safe value ({hint})")
 
 
 def _plant_for(bench) -> Plant:
@@ -624,7 +165,7 @@ class Device:
     """
 
     def __init__(self, transport, *, log=None, timeout: float = 2.0, firmware=None,
-                 boot_wait: float = 0.0):
+                 boot_wait: float = 0.0, clear_fault: bool = False):
         self._t = transport
         self.port = getattr(transport, "port", "?")
         self.firmware = firmware
@@ -635,6 +176,11 @@ class Device:
         #: one line per resend, e.g. "P 0 ...: reply corrupted (attempt 2 of 4)"
         self.link_log: list[str] = []
         self._committed: tuple[str, int, int] | None = None
+        #: the mode this session selected (upload, set_mode): START runs nothing else
+        self._mode: str | None = None
+        #: while the loop runs: the watchdog time [s] every reply wait must fit in
+        self._running_wd: float | None = None
+        self._next_k = 0                  # index since START of the next sample read()
         self.messages: list[str] = []
         self._session = False
         self._closed = False
@@ -644,13 +190,12 @@ class Device:
         self._counts0 = (0, 0, 0, 0, 0, 0)
         self._log_t0 = 0.0
         self._log_t_next = 0.0
-        self._k0: int | None = None
         self.log_path: Path | None = None
         self._log = None
         self.info: dict = {}
         self._finalizer = weakref.finalize(self, _emergency_stop, transport)
         try:
-            self._handshake(boot_wait)
+            self._handshake(boot_wait, clear_fault)
             if log is not None:
                 from labkit.io.capture import LogWriter
 
@@ -670,7 +215,7 @@ class Device:
             raise
 
     # -- plumbing -------------------------------------------------------------------------
-    def _handshake(self, boot_wait: float) -> None:
+    def _handshake(self, boot_wait: float, clear_fault: bool = False) -> None:
         try:
             self._t.reset_input_buffer()          # whatever a former session left behind
         except OSError:
@@ -723,6 +268,18 @@ class Device:
                                  f"the port is set to {baud} (a link that ignores the rate)")
         self.command("STOP", _skip_stale=True)    # a known state whatever ran before
         self._session = True
+        st = self.status()                        # a fault left by an earlier session
+        if st.get("state") == "SAFE":
+            fault = st.get("fault", "?")
+            if not clear_fault:
+                raise DeviceFaultError(
+                    fault, detail=f"the board on {self.port} is in SAFE, a fault pending from "
+                    "an earlier session (its host stopped feeding the watchdog, or the loop "
+                    "went non-finite)", hint="connect(..., clear_fault=True) clears it")
+            self.command("CLEAR")
+            msg = f"handshake: cleared the pending fault {fault} (clear_fault=True)"
+            self.link_log.append(msg)
+            log.warning("%s: %s", self.port, msg)
 
     def _probe_baud(self) -> None:
         """Silence at the configured rate: try the other rates the firmware is built for
@@ -790,7 +347,10 @@ class Device:
                     self._replies.append((True, item))
             elif kind in ("badline", "garbage") and item:
                 if item.startswith("#"):
-                    self.messages.append(item)    # a spoilt unsolicited line
+                    self.messages.append(item)    # a spoilt unsolicited line: the banner
+                    if self._session and self._running_wd is not None:
+                        self._fault = self._fault or "?"   # is caught above; so a fault
+                                                           # (its name: STATUS?)
                 else:
                     self._replies.append((False, item))   # a reply corrupted in transit
             elif kind == "banner":
@@ -812,9 +372,7 @@ class Device:
     def _on_frame(self, f, rows) -> None:
         if not self._session:                     # a stream left running by a former session
             return
-        if self._k0 is None:
-            self._k0 = f.k
-        rel = f.k - self._k0
+        rel = f.k                                 # the frame's own index since START
         if self._rec is not None:
             self._rec.append((rel, f.r, f.y, f.u))
         t = self._log_t0 + rel * self.Ts
@@ -845,6 +403,8 @@ class Device:
         line = format_command(word, *args)
         text = split_checksum(line.decode().rstrip("\n"))
         want = text.split()[0].rstrip("?")
+        if timeout is None and self._running_wd is not None:
+            timeout = self.reply_timeout()
         attempts = RETRIES + 1
         timeouts = 0
         for attempt in range(1, attempts + 1):
@@ -854,13 +414,20 @@ class Device:
                 rep = self._await_reply(text, want, skip_stale, timeout)
             except _ReplyLost as exc:
                 why = str(exc)
-                timeouts += why.startswith("no reply")
+                lost = why.startswith("no reply")
+                timeouts += lost
+                if lost:
+                    # the line may sit unterminated in the board's buffer (a flipped '\n'):
+                    # end it, so that a resend is never appended to it
+                    self._end_stuck_line(timeout)
                 if not resend:
                     raise
             except DeviceError as exc:
-                if exc.code != "CRC":
+                if exc.code not in ("CRC", "TOOLONG"):
                     raise
-                why = "the board saw a corrupted line (ERR CRC) and did not act on it"
+                # TOOLONG for a line within the limit: it ran into a damaged one
+                why = (f"the board saw a corrupted line (ERR {exc.code}) and did not act on "
+                       "it")
             else:
                 return rep
             if attempt == attempts:
@@ -873,6 +440,29 @@ class Device:
             self.link_log.append(msg)
             log.warning("%s: %s", self.port, msg)
         raise AssertionError("unreachable")
+
+    def reply_timeout(self) -> float:
+        """How long a reply is awaited [s]: ``timeout``, and while the loop runs an eighth of
+        the watchdog time, so that every resend fits before the watchdog expires."""
+        if self._running_wd is None:
+            return self.timeout
+        return min(self.timeout, max(0.05, self._running_wd / 8.0))
+
+    def _end_stuck_line(self, timeout: float | None) -> None:
+        """Send a lone ``\\n`` (the board answers ``ERR CRC`` to what it ends) and consume
+        that answer, so the next line starts afresh."""
+        self._send(b"\n")
+        clock = self._t.clock
+        deadline = clock() + (self.timeout if timeout is None else timeout)
+        while clock() < deadline:
+            if self._replies:
+                ok, reply = self._replies[0]
+                if not ok or reply.split()[:2] == ["ERR", "CRC"]:
+                    self._replies.popleft()
+                    return
+                self._replies.popleft()           # a late reply to the stuck line itself
+                continue
+            self._pump()
 
     def _drain_stale(self) -> None:
         """Before a (re)send: read what already arrived and forget unanswered replies."""
@@ -923,6 +513,7 @@ class Device:
 
     def set_mode(self, mode: str) -> None:
         self.command("MODE", mode)
+        self._mode = str(mode)
 
     def set_watchdog(self, ms: int) -> None:
         self.command("WD", str(int(ms)))
@@ -934,6 +525,7 @@ class Device:
         """Open loop: actuator value [V] (selects MODE OPEN when idle)."""
         if self.status()["mode"] != "OPEN":
             self.set_mode("OPEN")
+        self._mode = "OPEN"
         self.command("U", u)
 
     def clear(self) -> None:
@@ -944,11 +536,15 @@ class Device:
         return self.command("SELFTEST").line     # ERR SELFTEST fail k=... raises DeviceError
 
     def upload(self, controller: ctl.Controller, select: bool = True) -> None:
-        """Upload a controller: ``P`` chunks of its vector, ``COMMIT type`` and, with
-        ``select`` (and the device idle), ``MODE type``.
+        """Upload a controller: ``ABORT`` (a partial upload of an earlier session is
+        forgotten), ``P`` chunks of its vector, ``COMMIT type`` and, with ``select``, ``MODE
+        type``: afterwards the board is IDLE with this controller selected, or, while the loop
+        runs the same type, the running controller is replaced between two samples (``SWAP``,
+        sent only once the echo matched).
 
         Refused before anything is sent when the controller's ``Ts`` is not the board's
-        period (:class:`DevicePeriodError`, naming both). The board's echo (``OK COMMIT type
+        period (:class:`DevicePeriodError`, naming both), and when the board is in SAFE
+        (:class:`DeviceFaultError`: ``dev.clear()`` first). The board's echo (``OK COMMIT type
         n=.. crc=..``: the CRC-16 of the float32 vector it committed) must match what was
         sent, else the upload is repeated (bounded) and then :class:`LinkError`. Refused
         coefficients raise :class:`DeviceError` with code BADCOEF."""
@@ -958,8 +554,18 @@ class Device:
             raise ctl.CoefficientError(f"{controller.TYPE} vector has {vec.size} values; the "
                                        f"firmware buffer holds {ctl.LK_SHADOW_SIZE}")
         ctype = controller.TYPE
+        st = self.status()
+        if st.get("state") == "SAFE":
+            raise DeviceFaultError(st.get("fault", "?"), detail=f"the board on {self.port} "
+                                   f"is in SAFE; {ctype} not uploaded",
+                                   hint="dev.clear() first, then upload again")
+        running = st.get("state") == "RUN"
+        if running and st.get("mode") != ctype:
+            raise LabkitError(f"the loop on {self.port} runs {st.get('mode')}: a {ctype} "
+                              "cannot replace it while it runs; dev.stop() first")
         want = (ctype, int(vec.size), coef_crc(vec))
         for attempt in range(1, RETRIES + 2):
+            self.command("ABORT")
             for line in chunk_params(vec):
                 toks = split_checksum(line.decode().rstrip("\n")).split()
                 self.command(*toks)
@@ -968,7 +574,7 @@ class Device:
                 got = (rep.tokens[0] if rep.tokens else "?", _int_field(rep.fields, "n"),
                        _hex_field(rep.fields, "crc"))
             except _ReplyLost as exc:                  # committed or not? ask the board
-                got = self._board_coef()
+                got = None if running else self._board_coef()
                 why = f"COMMIT reply lost ({exc})"
             else:
                 why = "the board's echo differs from what was sent"
@@ -981,8 +587,10 @@ class Device:
                                 "the one sent, do not START it")
             self.link_log.append(msg + f"; uploading again (attempt {attempt + 1})")
             log.warning("%s: %s", self.port, self.link_log[-1])
+        if running:                       # the staged update, verified: used from now on
+            self.command("SWAP", f"{want[2]:04X}")
         self._committed = want
-        if select and self.status()["state"] == "IDLE":
+        if select and not running:
             self.set_mode(ctype)
 
     def check_period(self, controller) -> None:
@@ -1013,27 +621,39 @@ class Device:
     def start(self) -> None:
         """``START``: reset the controller state and stream frames.
 
-        For a slow loop (thermal bench, 1 Hz) the watchdog is first raised to 4 control
-        periods when it is shorter: the host feeds it between frames, so it must outlast one.
+        The board must be IDLE in the mode this session selected, holding the controller it
+        uploaded (``STATUS?``: type, n and CRC-16), else :class:`LinkError` and nothing
+        starts. For a slow loop (thermal bench, 1 Hz) the watchdog is first raised to 4
+        control periods when it is shorter: the host feeds it between frames, so it must
+        outlast one.
         """
         wd_min = int(math.ceil(4000.0 / self.rate))
         st = self.status()
-        if self._committed is not None and st.get("mode") == self._committed[0]:
+        if st.get("state") == "SAFE":
+            raise DeviceFaultError(st.get("fault", "?"), detail=f"the board on {self.port} "
+                                   "is in SAFE; not starting")
+        if self._mode is not None and st.get("mode") != self._mode:
+            raise LinkError(f"not starting: the board on {self.port} is in mode "
+                            f"{st.get('mode')}, but this session selected {self._mode}")
+        mode = st.get("mode")
+        if self._committed is not None and mode != "OPEN":
             got = (st.get("coef", "NONE"), _int_field(st, "n"), _hex_field(st, "crc"))
             if got != self._committed:          # the host verifies before START
                 raise LinkError(f"not starting: the board on {self.port} holds "
-                                f"{_coef_text(got)}, but {_coef_text(self._committed)} was "
-                                "uploaded")
+                                f"{_coef_text(got)} (mode {mode}), but "
+                                f"{_coef_text(self._committed)} was uploaded")
         if int(st["wd"]) < wd_min:
             self.set_watchdog(min(wd_min, 60000))
+            st["wd"] = str(min(wd_min, 60000))
         self._fault = None
-        self._k0 = None
+        self._next_k = 0
         self._run_no += 1
         self._counts0 = (self.parser.lost, self.parser.corrupt, self.parser.garbage,
                          self.parser.duplicates, self.parser.rejected, len(self.link_log))
         self._log_t0 = self._log_t_next
         self.parser.reset_stream()
         self._rec = []                    # frames may arrive with the reply: record them
+        self._running_wd = int(st["wd"]) / 1000.0   # the watchdog runs from START on
         try:
             self._start_once()
         except BaseException:
@@ -1047,8 +667,12 @@ class Device:
                 self._command("START", (), resend=False)
                 return
             except _ReplyLost as exc:
-                if self.status()["state"] == "RUN":
+                st = self.status()
+                if st["state"] == "RUN":
                     return                        # it started; only the reply was spoilt
+                if st["state"] == "SAFE":
+                    raise DeviceFaultError(st.get("fault", "?"), detail=f"START reply lost "
+                                           f"({exc}) and the board is in SAFE") from None
                 msg = f"START reply lost ({exc}) and the board is not running"
                 if attempt == RETRIES + 1:
                     raise LinkError(msg + f"; {attempt} attempts") from None
@@ -1058,6 +682,7 @@ class Device:
     def stop(self) -> None:
         """``STOP``: actuator to the safe value, stream stops."""
         self.command("STOP")
+        self._running_wd = None
 
     def _periods(self, duration) -> int:
         """Control periods in ``duration`` seconds; a clear error unless it is at least one."""
@@ -1113,25 +738,30 @@ class Device:
         if _changes is None:
             _, _changes = self._ref_schedule(ref, n)
         changes = collections.deque(_changes)
-        wd_s = int(self.status()["wd"]) / 1000.0
+        if self._running_wd is None:            # read() without start(): the board's
+            self._running_wd = int(self.status()["wd"]) / 1000.0   # watchdog, once
+        wd_s = self._running_wd
         ping_every = max(1, int(self.rate * wd_s / 4.0)) if feed_watchdog else None
         # while the loop runs, a lost line must be resent before the watchdog expires: the
         # keepalive goes out every quarter of the watchdog time (by frames received, or by the
-        # clock when frames are lost), and its replies are awaited an eighth of it, so all
-        # RETRIES resends fit in the remaining three quarters
-        reply_timeout = min(self.timeout, max(0.05, wd_s / 8.0))
+        # clock when frames are lost), and every reply is awaited an eighth of it
+        # (reply_timeout), so all RETRIES resends fit in the remaining three quarters
+        reply_timeout = self.reply_timeout()
         if self._rec is None:
             self._rec = []
         rows = self._rec
-        base = rows[0][0] if rows else None
+        # samples are placed by their own index since START (lost leading frames included):
+        # this read covers indices base .. base + n - 1
+        base = self._next_k
         last_cmd_k = 0
         clock = self._t.clock
         last_data = last_cmd_t = clock()
         try:
             while True:
-                if base is None and rows:
-                    base = rows[0][0]
-                got = rows[-1][0] - base + 1 if rows else 0
+                got = max(0, rows[-1][0] - base + 1) if rows else 0
+                if self._fault == "?":            # a damaged '#' line: a fault, or noise?
+                    st = self.status()
+                    self._fault = st.get("fault", "?") if st.get("state") == "SAFE" else None
                 if got >= n or self._fault:
                     break
                 if changes and got >= changes[0][0]:
@@ -1152,14 +782,21 @@ class Device:
                 if self._pump(want):
                     last_data = clock()
                 elif clock() - last_data > self.timeout:
+                    st = self.status()            # a fault whose line was lost?
+                    if st.get("state") == "SAFE":
+                        self._fault = st.get("fault", "?")
+                        break
                     raise DeviceTimeoutError(
                         f"no sample frames from {self.port} for {self.timeout:g} s "
-                        f"({len(self._rec)} received): is the loop running (START)?")
-            rec = [row for row in rows if row[0] - base < n] if rows else []
+                        f"({len(self._rec)} received; the board is {st.get('state')}): is "
+                        "the loop running (START)?")
+            rec = [row for row in rows if base <= row[0] < base + n] if rows else []
         finally:
             self._rec = None
+        self._next_k = base + n
         cap = self._capture(rec)
         if self._fault:
+            self._running_wd = None
             raise DeviceFaultError(self._fault, cap, f"after {len(rec)} samples")
         return cap
 
@@ -1195,6 +832,11 @@ class Device:
             self.start()
             cap = self.read(duration, feed_watchdog=True, _changes=changes)
             self.stop()
+            st = self.status()          # a fault whose line was lost still ends the run
+            if st.get("state") == "SAFE":
+                raise DeviceFaultError(st.get("fault", "?"), cap,
+                                       f"the board was in SAFE at the end of the run "
+                                       f"({len(cap)} samples received)")
             return cap
         except BaseException:
             self._safe_stop()
@@ -1209,6 +851,7 @@ class Device:
         try:
             if not self._closed and self._session:
                 self.command("STOP")
+                self._running_wd = None
         except Exception:
             try:
                 self._t.write(_STOP_LINE)
@@ -1285,72 +928,9 @@ def default_log_path(port: str) -> Path:
     return path
 
 
-def port_holders(port: str) -> list[str]:
-    """Processes that have ``port`` open (Linux: /proc/*/fd), as ``"pid 123 (cmdline)"``;
-    empty when unknown (another OS, no permission)."""
-    try:
-        target = os.path.realpath(port)
-        st = os.stat(target)
-    except OSError:
-        return []
-    out = []
-    me = os.getpid()
-    try:
-        pids = [int(d) for d in os.listdir("/proc") if d.isdigit()]
-    except OSError:
-        return []
-    for pid in pids:
-        if pid == me:
-            continue
-        fd_dir = f"/proc/{pid}/fd"
-        try:
-            fds = os.listdir(fd_dir)
-        except OSError:
-            continue
-        for fd in fds:
-            try:
-                fst = os.stat(os.path.join(fd_dir, fd))
-            except OSError:
-                continue
-            if (fst.st_rdev, fst.st_ino, fst.st_dev) == (st.st_rdev, st.st_ino, st.st_dev):
-                try:
-                    with open(f"/proc/{pid}/cmdline", "rb") as fh:
-                        cmd = fh.read().replace(b"\0", b" ").decode(errors="replace").strip()
-                except OSError:
-                    cmd = "?"
-                out.append(f"pid {pid} ({cmd[:80]})")
-                break
-    return out
-
-
-def open_exclusive(port: str):
-    """Open ``port`` with pyserial, exclusively (``exclusive=True``: an advisory lock every
-    labkit and pyserial client honours). A port another client holds raises
-    DevicePortBusyError naming the port and the holder when it can be found; nothing is
-    written to the port (the lock is taken before any configuration)."""
-    import serial
-
-    kw = {"baudrate": BAUD, "timeout": 0.05, "write_timeout": 2.0}
-    is_url = "://" in str(port)
-    try:
-        return serial.serial_for_url(port, exclusive=True, **kw) if not is_url else \
-            serial.serial_for_url(port, **kw)
-    except (serial.SerialException, ValueError, OSError) as exc:
-        text = str(exc)
-        if "exclusively lock" in text or "Resource temporarily unavailable" in text or \
-                getattr(exc, "errno", None) in (11, 16):
-            holders = port_holders(port)
-            who = ("held by " + "; ".join(holders)) if holders else \
-                "held by another program (its process could not be identified)"
-            raise DevicePortBusyError(
-                f"serial port {port!r} is in use: {who}. labkit opens the port exclusively "
-                "so that two programs never command one board; close the other program "
-                "(another notebook, a serial monitor) or wait for its run to finish") from None
-        raise DeviceNotFoundError(f"cannot open serial port {port!r}: {exc}") from None
-
-
 def connect(port: str | None = None, bench=None, log=None, timeout: float = 2.0,
-            header: ctl.Controller | None = None, boot_wait: float | None = None) -> Device:
+            header: ctl.Controller | None = None, boot_wait: float | None = None,
+            clear_fault: bool = False) -> Device:
     """Open the lab board, or the virtual bench when ``port`` is None.
 
     - ``port``: None (virtual device), ``"auto"`` (find the board by USB VID:PID), or a port
@@ -1366,6 +946,9 @@ def connect(port: str | None = None, bench=None, log=None, timeout: float = 2.0,
     - ``boot_wait`` [s]: at most this long after opening, wait for the boot banner (an Uno
       resets when the port opens) or for the answer to a ``PING`` (a board that does not
       reset); default 2 s on a serial port, 0 when virtual.
+    - ``clear_fault``: a board found in SAFE (a fault left by an earlier session, e.g. its
+      host was killed and the watchdog tripped) raises :class:`DeviceFaultError` naming the
+      fault; with True it is cleared (``CLEAR``, noted in ``link_log``).
     """
     no_log = log is False
     if no_log:
@@ -1373,7 +956,7 @@ def connect(port: str | None = None, bench=None, log=None, timeout: float = 2.0,
     if port is None:
         fw = VirtualFirmware(_plant_for(bench), header=header)
         return Device(VirtualSerial(fw), log=log, timeout=timeout, firmware=fw,
-                      boot_wait=0.0)
+                      boot_wait=0.0, clear_fault=clear_fault)
     if bench is not None or header is not None:
         raise LabkitError("bench= and header= only apply to the virtual device (port=None)")
     if port == "auto":
@@ -1381,5 +964,5 @@ def connect(port: str | None = None, bench=None, log=None, timeout: float = 2.0,
     if log is None and not no_log:
         log = default_log_path(port)
     ser = open_exclusive(port)
-    return Device(_SerialPort(ser), log=log, timeout=timeout,
+    return Device(SerialPort(ser), log=log, timeout=timeout, clear_fault=clear_fault,
                   boot_wait=2.0 if boot_wait is None else boot_wait)

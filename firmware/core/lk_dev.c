@@ -9,6 +9,9 @@
 
 #define MSG_WATCHDOG 0x01u
 #define MSG_NAN 0x02u
+/* lk_dev.toolong: what is wrong with the line being received */
+#define LK_RX_TOOLONG 0x01u
+#define LK_RX_NUL 0x02u
 
 static const char *const state_names[] = {"IDLE", "RUN", "SAFE"};
 static const char *const fault_names[] = {"NONE", "WATCHDOG", "NAN"};
@@ -312,6 +315,9 @@ LK_NOINLINE static int cmd_p(lk_dev *d, char **tok, uint8_t nt)
     lk_out *o = &txt;
     if (nt < 3 || !parse_long(tok[1], &i))
         return err(d, F("SYNTAX"), F("usage: P index v1 v2 ...")), 0;
+    /* the index range-checked before any arithmetic on it (a long may hold LONG_MAX) */
+    if (i < 0 || i > (long)LK_SHADOW_N || (long)n > (long)LK_SHADOW_N - i)
+        return err(d, F("RANGE"), F("index outside the 64-value buffer")), 0;
     /* all or nothing: every value is checked before any is written (parsed twice rather
      * than held in an array: the AVR's stack is small) */
     for (k = 0; k < n; k++) {
@@ -319,8 +325,6 @@ LK_NOINLINE static int cmd_p(lk_dev *d, char **tok, uint8_t nt)
             return err(d, F("SYNTAX"), F("value is not a number")), 0;
         nonfinite |= (uint8_t)!finite_f(v);
     }
-    if (i < 0 || i + n > LK_SHADOW_N)
-        return err(d, F("RANGE"), F("index outside the 64-value buffer")), 0;
     if (nonfinite)
         return err(d, F("RANGE"), F("value is not finite")), 0;
     for (k = 0; k < n; k++) {
@@ -375,9 +379,17 @@ static int cmd_commit(lk_dev *d, const char *name)
     d->slot_crc[staging] = lk_crc16_floats(d->shadow, len);
     d->slot_n[staging] = len;
     d->slot_inside[staging] = clamp_inside(&d->slot[staging], d->board);
-    /* the swap: one byte, read once per sample by the control ISR */
-    d->active = staging;
-    d->have_coef = 1;
+    if (d->state == LK_RUN) {
+        /* a run-time update is staged, not used: the host compares the echo with what it
+         * sent and swaps it in with SWAP crc (a CRC-8 that let a damaged value through
+         * never reaches the running loop) */
+        d->staged = 1;
+    } else {
+        /* the swap: one byte, read once per sample by the control ISR */
+        d->active = staging;
+        d->have_coef = 1;
+        d->staged = 0;
+    }
     /* the echo: what was committed, for the host to compare with what it sent */
     {
         lk_out *o = &txt;
@@ -393,10 +405,42 @@ static int cmd_commit(lk_dev *d, const char *name)
     return 1;
 }
 
+/* SWAP XXXX: use the run-time update staged by COMMIT while RUN, whose echo (CRC-16) the
+ * host verified, from the next sample. Idempotent: the controller already active with that
+ * CRC answers OK too (a resend after a lost reply). */
+static int cmd_swap(lk_dev *d, const char *hex)
+{
+    uint16_t crc = 0;
+    uint8_t k, staging = (uint8_t)(d->active ^ 1u);
+    lk_out *o = &txt;
+    for (k = 0; k < 4; k++) {
+        char ch = hex[k];
+        int h = (ch >= '0' && ch <= '9') ? ch - '0' : (ch >= 'A' && ch <= 'F') ? ch - 'A' + 10 : -1;
+        if (h < 0)
+            return err(d, F("SYNTAX"), F("usage: SWAP XXXX (the COMMIT echo's crc)")), 0;
+        crc = (uint16_t)((crc << 4) | (uint16_t)h);
+    }
+    if (hex[4] != '\0')
+        return err(d, F("SYNTAX"), F("usage: SWAP XXXX (the COMMIT echo's crc)")), 0;
+    if (d->staged && d->slot_crc[staging] == crc) {
+        d->active = staging; /* one byte, read once per sample by the control ISR */
+        d->have_coef = 1;
+        d->staged = 0;
+    } else if (!(d->have_coef && d->slot_crc[d->active] == crc)) {
+        return err(d, F("STATE"), F("no staged update with that crc: COMMIT while RUN first")), 0;
+    }
+    o->n = 0;
+    out_p(o, F("OK SWAP "));
+    out_hex16(o, crc);
+    send(d, o);
+    return 1;
+}
+
 static int cmd_selftest(lk_dev *d)
 {
     const lk_defaults *g = d->defs;
     lk_ctrl *c = &d->slot[d->active ^ 1u]; /* the staging slot: unused by the ISR */
+    d->staged = 0;                          /* (a staged update is overwritten) */
     uint16_t k;
     uint8_t fault;
     lk_out *o = &txt;
@@ -493,7 +537,7 @@ static int dispatch(lk_dev *d, char **tok, uint8_t nt)
         return cmd_p(d, tok, nt);
     if (LK_STREQ(c, "VER?") || LK_STREQ(c, "STATUS?") || LK_STREQ(c, "PING") ||
         LK_STREQ(c, "START") || LK_STREQ(c, "STOP") || LK_STREQ(c, "CLEAR") ||
-        LK_STREQ(c, "SELFTEST")) {
+        LK_STREQ(c, "SELFTEST") || LK_STREQ(c, "ABORT")) {
         if (nt != 1)
             return err(d, F("SYNTAX"), F("no arguments expected")), 0;
         if (c[0] == 'V') {
@@ -518,6 +562,7 @@ static int dispatch(lk_dev *d, char **tok, uint8_t nt)
                 return 0;
             }
             lk_ctrl_reset(&d->slot[d->active]);
+            d->staged = 0;
             LK_CRIT_BEGIN();
             d->seq = 0;
             d->wd_ticks = 0;
@@ -531,8 +576,14 @@ static int dispatch(lk_dev *d, char **tok, uint8_t nt)
             if (d->state == LK_RUN)
                 d->state = LK_IDLE;
             d->uopen = 0.0f;
+            d->staged = 0; /* an update never swapped in is dropped */
             LK_CRIT_END();
             reply2(d, F("OK STOP"), 0);
+        } else if (LK_STREQ(c, "ABORT")) {
+            /* forget a partial upload (P without its COMMIT): the next one starts afresh */
+            d->shadow_len = 0;
+            memset(d->shadow_set, 0, sizeof d->shadow_set);
+            reply2(d, F("OK ABORT"), 0);
         } else if (LK_STREQ(c, "CLEAR")) {
             LK_CRIT_BEGIN();
             if (d->state == LK_SAFE)
@@ -546,9 +597,11 @@ static int dispatch(lk_dev *d, char **tok, uint8_t nt)
         return 1;
     }
     if (LK_STREQ(c, "MODE") || LK_STREQ(c, "COMMIT") || LK_STREQ(c, "REF") ||
-        LK_STREQ(c, "U") || LK_STREQ(c, "WD")) {
+        LK_STREQ(c, "U") || LK_STREQ(c, "WD") || LK_STREQ(c, "SWAP")) {
         if (nt != 2)
             return err(d, F("SYNTAX"), F("one argument expected")), 0;
+        if (c[0] == 'S')
+            return cmd_swap(d, tok[1]);
         if (c[0] == 'M') {
             int m = lk_type_from_name(tok[1]);
             if (m < 0)
@@ -609,10 +662,15 @@ void lk_dev_command(lk_dev *d, char *line)
     char *tok[MAXTOK];
     uint8_t nt = 0, textlen = 0;
     char *p = line;
+    size_t len = strlen(line);
+    if (len >= LK_LINE_MAX) { /* (lk_dev_rx never passes one: a caller of the host tests) */
+        err(d, F("TOOLONG"), F("line longer than 96 characters"));
+        return;
+    }
     /* the checksum first: a line that does not carry its own is never acted on (one
      * exception, read-only: a bare "VER?", so a terminal or an older host can identify
      * the board) */
-    if (lk_line_check(line, (uint8_t)strlen(line), &textlen)) {
+    if (lk_line_check(line, (uint8_t)len, &textlen)) {
         line[textlen] = '\0';
     } else if (!LK_STREQ(line, "VER?")) {
         err(d, F("CRC"), F("bad or missing checksum (TEXT*HH, HH = CRC-8 of TEXT)"));
@@ -648,8 +706,10 @@ void lk_dev_command(lk_dev *d, char *line)
 void lk_dev_rx(lk_dev *d, uint8_t c)
 {
     if (c == '\n') {
-        if (d->toolong) {
+        if (d->toolong & LK_RX_TOOLONG) {
             err(d, F("TOOLONG"), F("line longer than 96 characters"));
+        } else if (d->toolong & LK_RX_NUL) { /* a C string would end at it: never valid */
+            err(d, F("CRC"), F("bad or missing checksum (TEXT*HH, HH = CRC-8 of TEXT)"));
         } else {
             if (d->len && d->line[d->len - 1] == '\r')
                 d->len--;
@@ -660,12 +720,14 @@ void lk_dev_rx(lk_dev *d, uint8_t c)
         d->toolong = 0;
         return;
     }
-    if (d->toolong)
+    if (d->toolong & LK_RX_TOOLONG)
         return;
     if (d->len >= LK_LINE_MAX - 1u) { /* no room left for the '\n' within 96 characters */
-        d->toolong = 1;
+        d->toolong |= LK_RX_TOOLONG;
         return;
     }
+    if (c == 0u)
+        d->toolong |= LK_RX_NUL;
     d->line[d->len++] = (char)c;
 }
 

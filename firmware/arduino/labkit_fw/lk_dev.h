@@ -64,6 +64,7 @@ typedef struct lk_dev {
     uint8_t slot_inside[2];  /* its own clamp lies within the board's range: no second clamp */
     volatile uint8_t active;
     uint8_t have_coef;       /* slot[active] holds a validated controller */
+    uint8_t staged;          /* the other slot holds a run-time update awaiting SWAP */
     float shadow[LK_SHADOW_N];
     uint16_t shadow_len;     /* extent written by P since the last COMMIT */
     uint8_t shadow_set[(LK_SHADOW_N + 7) / 8]; /* which slots P wrote since then */
@@ -88,7 +89,7 @@ typedef struct lk_dev {
     float r_step, y_step;
     int16_t r_step_mv, r_step_q15;
     char line[LK_LINE_MAX + 1];
-    uint8_t len, toolong;
+    uint8_t len, toolong;    /* toolong: LK_RX_TOOLONG, LK_RX_NUL bits (lk_dev.c) */
 } lk_dev;
 
 void lk_dev_init(lk_dev *d, const lk_board *b, const lk_defaults *defs,
