@@ -5,7 +5,8 @@ are ignored; ``--u``/``--y`` pick other column names, e.g. ``--u Q1 --y T1`` for
 MODEL.json: ``{"num": [...], "den": [...], "u0": 0.0, "y0": 0.0}``, a continuous-time transfer
 function with ``y - y0 = G(s)(u - u0)``; an optional ``"dt"`` makes it discrete-time
 (coefficients in powers of z). Prints the diagnosis (``--json``: one JSON object with
-effect, params, gap_before, gap_after, ranking, explanation, effects, indistinguishable,
+effect (null when candidates tie: then ``undecided`` lists them), explained (fully | partly
+| no), params, gap_before, gap_after, ranking, explanation, effects, indistinguishable,
 next_experiment, ...). The record is read by the strict reader ``labkit.io.load``; its own
 time base is used (jitter and missing samples are simulated over each actual interval).
 Bad files or arguments -> exit 2 and one line on stderr.
@@ -63,10 +64,10 @@ def _run(args) -> int:
     from labkit.io import load
     from labkit.discrepancy import NominalModel, diagnose
 
+    from labkit.commands.metrics import _check_plot_path
+
+    plot = _check_plot_path(args.plot) if args.plot else None     # before the work
     model = NominalModel.from_dict(_read_model(Path(args.model)), source=str(args.model))
-    if args.plot and not Path(args.plot).resolve().parent.is_dir():
-        raise LabkitError(f"--plot {args.plot}: the folder {Path(args.plot).parent} does not "
-                          "exist")
     cap = load(args.data)          # the one strict reader: what it refuses, diagnose refuses
     for col in (args.u, args.y):
         if col not in cap:
@@ -76,16 +77,26 @@ def _run(args) -> int:
     kw = {"candidates": tuple(args.only)} if args.only else {}
     d = diagnose(model, cap.t, cap[args.u], cap[args.y], gain_tol=args.gain_tol,
                  time_tol=args.time_tol, units=units, second_effect=not args.one_effect, **kw)
-    if args.plot:
+    if plot is not None:
         import matplotlib
 
         matplotlib.use("Agg")
-        d.plot().savefig(args.plot, dpi=90)
+        try:
+            d.plot().savefig(plot, dpi=90)
+        except OSError as exc:
+            raise LabkitError(f"--plot {plot}: cannot write: {exc.strerror or exc}") from None
     if args.json:
         print(json.dumps(d.to_dict()))
         return 0
-    print(f"effect: {d.effect}  params: "
-          + (", ".join(f"{k}={v:.5g}" for k, v in d.params.items()) or "-"))
+    if d.headline is None:
+        names = d.undecided
+        print("effect: undecided between " + ", ".join(names[:-1]) + " and " + names[-1]
+              + f"  (leading: {d.effect}, params: "
+              + (", ".join(f"{k}={v:.5g}" for k, v in d.params.items()) or "-") + ")")
+    else:
+        print(f"effect: {d.effect}  params: "
+              + (", ".join(f"{k}={v:.5g}" for k, v in d.params.items()) or "-"))
+    print(f"explained: {d.explained}")
     print(f"gap before: {d.gap_before:.5g}  gap after: {d.gap_after:.5g}  "
           f"noise floor: {d.noise_floor:.5g}")
     print("ranking (held-out RMS, score):")

@@ -3,8 +3,9 @@
 Each effect is one physical mechanism with its own parameters, inserted at its place in the
 signal chain of the augmented model (see :mod:`labkit.discrepancy.simulate`)::
 
-    u -> rate_limit -> saturation -> backlash -> (u - u0) -> dead_zone -> transport_delay
-      -> g * G(a s) * 1/(tau_2 s + 1) [extra_pole] -> + y0 + offset -> quantization -> y
+    u -> rate_limit -> saturation -> backlash -> (u - u0) -> dead_zone -> gain_curve
+      -> transport_delay -> g * G(a s) * 1/(tau_2 s + 1) [extra_pole]
+      -> + y0 + offset + drift + periodic -> quantization -> y
 
 ``g`` (gain) and ``a`` (time scale) are the re-calibration of the nominal model, fitted jointly
 with every candidate within a tolerance; ``gain_error`` is the candidate that lets ``g`` leave
@@ -17,7 +18,11 @@ The input nonlinearities are the ones the motor handout (seed 001, experiments 4
 linear region and its dead zone) and the amplifier (gain -5 saturating at +/-15 V) describe;
 the transport delay is the dead time of the thermal plant (seed 003 eq 3, 5 s); the extra pole
 is the pole the 2nd-order equivalent of seed 000 (eq 12) leaves out of the 3rd-order product of
-the blocks (eq 13); quantisation is the ADC's (seed 002: 10/12/16 bits).
+the blocks (eq 13); quantisation is the ADC's (seed 002: 10/12/16 bits). What real benches
+add besides: an operating-point-dependent gain (``gain_curve``: a heater whose losses rise
+with temperature, an amplifier that compresses), a periodic disturbance (``periodic``: mains
+hum at 50/60 Hz and its harmonics on a scope capture) and a slow output drift (``drift``: the
+ambient temperature or an amplifier's offset moving over the record).
 """
 
 from __future__ import annotations
@@ -29,10 +34,19 @@ import numpy as np
 
 #: Every name ``diagnose`` can answer, in the contract's order.
 EFFECT_NAMES = ("none", "dead_zone", "saturation", "backlash", "rate_limit",
-                "transport_delay", "extra_pole", "quantization", "offset", "gain_error")
+                "transport_delay", "extra_pole", "quantization", "offset", "gain_error",
+                "gain_curve", "periodic", "drift")
+
+#: Effects that add to the output a term linear in their coefficients (solved in closed
+#: form with the gain, like ``offset``): the regressor columns of :func:`output_columns`.
+LINEAR_OUTPUT = ("offset", "drift", "periodic")
+
+#: Harmonics of a periodic disturbance that are fitted (mains hum: 50/60 Hz, 100/120, 150/180).
+HARMONICS = 3
 
 #: Order in which input-side effects are applied (command -> actuator -> mechanism).
-INPUT_ORDER = ("rate_limit", "saturation", "backlash", "dead_zone", "transport_delay")
+INPUT_ORDER = ("rate_limit", "saturation", "backlash", "dead_zone", "gain_curve",
+               "transport_delay")
 
 
 @dataclass(frozen=True)
@@ -67,6 +81,108 @@ def dead_zone(v: np.ndarray, width: float) -> np.ndarray:
     nothing passes for |v| <= width, the rest passes shifted by ``width`` (Coulomb friction
     of the motor, seed 001 exp. 4.1)."""
     return np.sign(v) * np.maximum(np.abs(v) - width, 0.0)
+
+
+def gain_curve(v: np.ndarray, k: float) -> np.ndarray:
+    """A smooth monotone static curve on the input deviation: ``v / (1 + k |v|)``. The
+    small-signal gain is 1; at a deviation ``|v|`` it is ``1/(1 + k|v|)^2`` (k > 0: the gain
+    falls with amplitude, a heater's losses rising with temperature or an amplifier that
+    compresses; k < 0: it rises). Monotone wherever ``1 + k|v| > 0``."""
+    return v / (1.0 + k * np.abs(v))
+
+
+def output_columns(names, t: np.ndarray, params: dict) -> tuple[list[str], np.ndarray]:
+    """The regressors of the output-side linear effects in ``names`` on the sample times
+    ``t``: ``offset`` a constant, ``drift`` the time since the record started (the output
+    moves at a constant rate), ``periodic`` the sines and cosines of the first
+    :data:`HARMONICS` harmonics of ``params["periodic"]["frequency"]``. Returns (labels,
+    matrix n x m)."""
+    cols, labels = [], []
+    if "offset" in names:
+        cols.append(np.ones(t.size))
+        labels.append("offset")
+    if "drift" in names:
+        cols.append(t - t[0])
+        labels.append("drift")
+    if "periodic" in names:
+        f = params["periodic"]["frequency"]
+        for k in range(1, HARMONICS + 1):
+            w = 2.0 * math.pi * k * f * (t - t[0])
+            cols += [np.sin(w), np.cos(w)]
+            labels += [f"sin{k}", f"cos{k}"]
+    if not cols:
+        return [], np.zeros((t.size, 0))
+    return labels, np.column_stack(cols)
+
+
+def output_params(labels, coef, t: np.ndarray, params: dict) -> dict[str, dict[str, float]]:
+    """Physical parameters of the output-side linear effects from their fitted coefficients
+    (``offset``: the offset; ``drift``: its rate per second and the total over the record;
+    ``periodic``: the frequency, each harmonic's amplitude and the RMS of the disturbance)."""
+    c = dict(zip(labels, (float(v) for v in coef)))
+    out = {}
+    if "offset" in c:
+        out["offset"] = {"offset": c["offset"]}
+    if "drift" in c:
+        out["drift"] = {"rate": c["drift"], "total": c["drift"] * float(t[-1] - t[0])}
+    if "sin1" in c:
+        p = {"frequency": params["periodic"]["frequency"]}
+        ms = 0.0
+        for k in range(1, HARMONICS + 1):
+            a = math.hypot(c[f"sin{k}"], c[f"cos{k}"])
+            p[f"amplitude{k}"] = a
+            p[f"sin{k}"], p[f"cos{k}"] = c[f"sin{k}"], c[f"cos{k}"]
+            ms += 0.5 * a * a
+        p["rms"] = math.sqrt(ms)
+        out["periodic"] = p
+    return out
+
+
+def output_disturbance(t: np.ndarray, effects: dict) -> np.ndarray:
+    """The drift and periodic terms of ``effects`` (physical parameters, as
+    :func:`output_params` returns them) on the sample times ``t``."""
+    out = np.zeros(t.size)
+    if "drift" in effects:
+        out += effects["drift"]["rate"] * (t - t[0])
+    if "periodic" in effects:
+        p = effects["periodic"]
+        for k in range(1, HARMONICS + 1):
+            w = 2.0 * math.pi * k * p["frequency"] * (t - t[0])
+            out += p[f"sin{k}"] * np.sin(w) + p[f"cos{k}"] * np.cos(w)
+    return out
+
+
+def periodic_starts(r: np.ndarray, dt: float, duration: float, k: int = 3) -> list[float]:
+    """Candidate frequencies [Hz] of a periodic disturbance in a residual ``r`` sampled every
+    ``dt``: the ``k`` periodogram lines that stand highest above their neighbourhood (at least
+    3 cycles over the record, below 0.45/dt), then mains (50 and 60 Hz) when they fit."""
+    n = r.size
+    lo_f, hi_f = 3.0 / max(duration, 1e-300), 0.45 / dt
+    out = []
+    if n >= 64:
+        x = (r - np.mean(r)) * np.hanning(n)
+        p = np.abs(np.fft.rfft(x)) ** 2
+        f = np.fft.rfftfreq(n, dt)
+        ok = (f >= lo_f) & (f <= hi_f)
+        if ok.sum() > 8:
+            from scipy.ndimage import median_filter
+
+            base = median_filter(p, size=41, mode="nearest") + 1e-300
+            ratio = np.where(ok, p / base, 0.0)
+            for i in np.argsort(ratio)[::-1][:k]:
+                if ratio[i] > 0:
+                    # refine by the parabola through the line and its neighbours
+                    if 0 < i < p.size - 1:
+                        a, b, c = np.log(p[i - 1] + 1e-300), np.log(p[i]), np.log(p[i + 1] + 1e-300)
+                        den = a - 2 * b + c
+                        d = 0.5 * (a - c) / den if den < 0 else 0.0
+                    else:
+                        d = 0.0
+                    out.append(float(f[i] + np.clip(d, -0.5, 0.5) * (f[1] - f[0])))
+    for mains in (50.0, 60.0):
+        if lo_f <= mains <= hi_f:
+            out.append(mains)
+    return out
 
 
 def saturation(u: np.ndarray, lower: float, upper: float) -> np.ndarray:
@@ -254,6 +370,10 @@ class Effect:
             return {"delay": x[0] * sc.tau}
         if n == "extra_pole":
             return {"tau": x[0] * sc.tau}
+        if n == "gain_curve":
+            return {"k": x[0] / sc.u_amp, "gain_at_max": 1.0 / (1.0 + x[0]) ** 2}
+        if n == "periodic":
+            return {"frequency": math.exp(x[0]) / sc.duration}
         return {}
 
     def normalised(self, p: dict[str, float], sc: Scales) -> list[float]:
@@ -273,12 +393,19 @@ class Effect:
             return [p["delay"] / sc.tau]
         if n == "extra_pole":
             return [p["tau"] / sc.tau]
+        if n == "gain_curve":
+            return [p["k"] * sc.u_amp]
+        if n == "periodic":
+            return [math.log(p["frequency"] * sc.duration)]
         return []
 
     def bounds(self, sc: Scales) -> tuple[list[float], list[float]]:
         lo, hi = list(self.lower), list(self.upper)
         if self.name in ("transport_delay", "extra_pole"):   # at most a quarter of the record
             hi[0] = min(hi[0], 0.25 * sc.duration / sc.tau)
+        if self.name == "periodic":                         # 2 cycles .. 0.48 of the rate
+            lo[0] = math.log(2.0)
+            hi[0] = max(math.log(0.48 * sc.duration / sc.dt), lo[0] + 1e-6)
         return lo, hi
 
 
@@ -308,6 +435,17 @@ LIBRARY: dict[str, Effect] = {e.name: e for e in (
            "a constant output offset (sensor calibration, operating point)"),
     Effect("gain_error", ("gain_factor",), (), (), (),
            "the static gain is off by more than the re-calibration tolerance"),
+    Effect("gain_curve", ("k",), (-0.5,), (4.0,),
+           ((-0.3,), (-0.15,), (0.1,), (0.25,), (0.5,), (1.0,), (2.0,)),
+           "the gain depends on the operating point: a smooth static curve at the input "
+           "(a heater's losses rising with temperature, an amplifier's compression)"),
+    # the frequency's starting points come from the residual's periodogram (periodic_starts)
+    Effect("periodic", ("frequency",), (math.log(2.0),), (math.log(1e9),), (),
+           "a periodic disturbance added to the output (mains hum at 50/60 Hz and its "
+           "harmonics, a commutator's ripple at constant speed)"),
+    Effect("drift", ("rate",), (), (), (),
+           "the output drifts at a constant rate over the record (ambient temperature, an "
+           "amplifier's offset moving)"),
 )}
 
 
@@ -328,6 +466,8 @@ def apply_input_effects(u: np.ndarray, u0: float, dt: float,
     v = x - u0
     if "dead_zone" in effects:
         v = dead_zone(v, effects["dead_zone"]["width"])
+    if "gain_curve" in effects:
+        v = gain_curve(v, effects["gain_curve"]["k"])
     if "transport_delay" in effects:
         v = transport_delay(v, effects["transport_delay"]["delay"], dt, h)
     return v

@@ -200,6 +200,15 @@ def _fmt_params(effect: str, p: dict, units: dict) -> str:
         return f"an output offset of {p['offset']:+.4g}{yu}"
     if effect == "gain_error":
         return f"a gain {100 * (p['gain_factor'] - 1):+.1f} % off the nominal"
+    if effect == "gain_curve":
+        return (f"a gain that depends on the operating point (v/(1 + {p['k']:.3g}|v|{uu and '/' + uu.strip()}): "
+                f"the incremental gain at the largest input is {100 * p['gain_at_max']:.0f} % "
+                "of the small-signal gain)")
+    if effect == "periodic":
+        return (f"a periodic disturbance at {p['frequency']:.4g} Hz (with its 2nd and 3rd "
+                f"harmonics), {p['rms']:.3g}{yu} RMS")
+    if effect == "drift":
+        return f"an output drift of {p['rate']:+.3g}{yu}/s ({p['total']:+.3g}{yu} over the record)"
     return effect
 
 
@@ -246,6 +255,10 @@ _SYMPTOM = {
     "quantization": "the output moves on a grid of levels the model does not have",
     "offset": "the output sits at a constant distance from the model",
     "gain_error": "the output is everywhere proportionally larger or smaller than the model",
+    "gain_curve": "the gain changes smoothly with the operating point: large input "
+                  "deviations move the output less (or more) than in proportion",
+    "periodic": "a periodic ripple rides on the output, whatever the input does",
+    "drift": "the output moves away from the model steadily over the record",
 }
 
 
@@ -314,8 +327,13 @@ def explain(d) -> str:
             f" cannot tell {tie}: their gaps are within the noise of each "
             f"other. What the record shows: {_shown(d, n_ch)}; which mechanism does it is not "
             f"decided. Next experiment: {d.next_experiment}")
+    if d.indistinguishable:
+        names = getattr(d, "undecided", None) or [d.effect, *d.indistinguishable]
+        parts.append(f"Verdict: undecided between {_and(names)} (the leading candidate's "
+                     f"numbers follow).")
     parts.append(
-        f"Verdict ({d.effect}{', tied' if d.effect in (d.ties or {}).values() else ''}): "
+        f"{'Leading' if d.indistinguishable else 'Verdict'} ({d.effect}"
+        f"{', tied' if d.effect in (d.ties or {}).values() else ''}): "
         f"{symptom(d.effect, feats)}. Adding {what} "
         f"cuts the RMS gap from {d.gap_before:.3g}{yu} to {d.gap_after:.3g}{yu} over the "
         f"record ({ratio:.1f}x); on held-out data"
@@ -334,11 +352,15 @@ def explain(d) -> str:
             parts.append(f"What is left is not white noise (Ljung-Box Q = {wt['Q']:.0f} over "
                          f"{wt['lags']} lags): some structure remains.")
     left = h["augmented"] / max(d.noise_floor, 1e-300)
-    if left > 1.5:       # named, but not the whole story: say so (UNEXPLAINED_RATIO)
+    if getattr(d, "explained", "fully") != "fully":
         parts.append(
-            f"The augmented model still leaves {left:.1f}x the noise floor on held-out data: "
-            f"{d.effect} explains most of the gap, not all of it (the physics may be close to, "
-            "but not exactly, this effect).")
+            f"Explained: {d.explained}. The augmented model still leaves {left:.1f}x the noise "
+            f"floor on held-out data" + (", and what it leaves is not white" if
+                                         wt is not None and not wt["white"] else "")
+            + f": {' + '.join(d.effects)} "
+            + ("explains most of the gap, not all of it (the physics may be close to, but not "
+               "exactly, this; or a mechanism outside the library acts too)"
+               if d.explained == "partly" else "does not explain the gap") + ".")
     if runner:
         r = runner[0]
         rp = _fmt_params(r["effect"], r["params"], d.units) if r["params"] else r["effect"]
@@ -351,6 +373,11 @@ def explain(d) -> str:
                      f"effects: {h['augmented']:.3g}{yu}, {ratio_h:.1f}x below the "
                      "re-calibrated model; both effects together).")
     return " ".join(parts)
+
+
+def _and(names) -> str:
+    names = list(names)
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
 
 
 _TIMING = {"rate_limit", "transport_delay", "extra_pole", "backlash"}

@@ -27,7 +27,7 @@ import scipy.linalg
 import scipy.signal
 
 from labkit import LabkitError
-from labkit.discrepancy.effects import apply_input_effects, quantize
+from labkit.discrepancy.effects import apply_input_effects, output_disturbance, quantize
 from labkit.virtual.lti import zoh
 
 
@@ -434,6 +434,9 @@ class AugmentedModel:
         s = LinearSim(m, tb).response(v, self.time_scale, tau2)
         g = self.gain * self.effects.get("gain_error", {}).get("gain_factor", 1.0)
         y = m.y0 + self.effects.get("offset", {}).get("offset", 0.0) + g * s
+        if "drift" in self.effects or "periodic" in self.effects:
+            t = tb.t if isinstance(tb, TimeBase) else np.arange(u.size) * step
+            y = y + output_disturbance(t, self.effects)
         if "quantization" in self.effects:
             q = self.effects["quantization"]
             y = quantize(y, q["step"], q["origin"], q.get("noise", 0.0))

@@ -70,6 +70,9 @@ from labkit.discrepancy.effects import (
     Scales,
     apply_input_effects,
     estimate_quantization,
+    output_columns,
+    output_params,
+    periodic_starts,
     quantize,
 )
 from labkit.discrepancy.experiment import separating_input, suggest
@@ -93,7 +96,10 @@ SECOND_EFFECT_RATIO = 1.25
 UNEXPLAINED_RATIO = 1.5  # re-calibrated gap / noise floor above which "none" is not "right"
 N_BLOCKS = 40
 QUANT_SHARE = 0.25       # q^2/12 over the held-out MSE above which a grid is named
-MAX_EFFECTS = 3          # effects stacked at most
+MAX_EFFECTS = 2          # effects stacked at most (the lattice of a quantised output besides)
+DETERMINED_REL = 0.3     # an effect joins only if its parameters' uncertainty is below this
+                         # fraction of their distance from "no effect"
+EXPLAINED_RATIO = 1.25   # held-out gap / noise floor up to which a record is fully explained
 TIE_Z = 2.0              # held-out MSE differences within this many standard errors tie
 PAIR_SEARCH = 4          # leading candidates paired when greedy stacking stays far off
 TIE_REFIT = 3            # close candidates also compared with the linear part re-fitted
@@ -130,6 +136,21 @@ def holdout_mask(n: int, n_blocks: int = N_BLOCKS) -> np.ndarray:
     return np.isin(block, fit_blocks)
 
 
+def inside_bounds(z: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``z`` moved just inside [lo, hi] (a relative 1e-12 from a finite bound, nothing from
+    an infinite one: no arithmetic on an infinite bound, which gave NaN starts)."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    margin_lo = np.where(np.isfinite(lo), 1e-12 * np.maximum(np.abs(lo), 1.0), 0.0)
+    margin_hi = np.where(np.isfinite(hi), 1e-12 * np.maximum(np.abs(hi), 1.0), 0.0)
+    a = np.where(np.isfinite(lo), lo + margin_lo, lo)
+    b = np.where(np.isfinite(hi), hi - margin_hi, hi)
+    narrow = a > b                      # a bound pair closer than the margins: its middle
+    mid = 0.5 * (np.where(np.isfinite(lo), lo, 0.0) + np.where(np.isfinite(hi), hi, 0.0))
+    a, b = np.where(narrow, mid, a), np.where(narrow, mid, b)
+    z = np.where(np.isfinite(z), z, np.where(np.isfinite(a), a, np.where(np.isfinite(b), b, 0.0)))
+    return np.clip(z, a, b)
+
+
 @dataclass
 class Fit:
     """One fitted model (set of effects) on one mask."""
@@ -138,7 +159,7 @@ class Fit:
     x: np.ndarray                  # normalised search vector: [log a] + effect parameters
     a: float
     g: float
-    c: float
+    c: dict                        # output-side linear coefficients by regressor label
     params: dict[str, dict[str, float]]
     yhat: np.ndarray
     mse_fit: float
@@ -176,6 +197,7 @@ class _Problem:
         self.quant = estimate_quantization(y)
         self.e = y - model.y0
         self.n_eval = 0
+        self._pgrid = None
 
     # -- parameter vectors ------------------------------------------------------------
     def _layout(self, effects):
@@ -211,54 +233,84 @@ class _Problem:
         return a, params, self.lin.response(v, a, tau2)
 
     def _simulate(self, effects, x, layout, mask):
-        """Prediction without quantisation, with (g, c) solved on ``mask``."""
+        """Prediction without quantisation, with the gain and the output-side linear
+        coefficients (offset, drift, periodic) solved on ``mask``: (a, params, g, lin, yhat),
+        ``lin`` the coefficients by regressor label."""
         a, params, s = self._response(effects, x, layout)
-        g, c = self._profile(s, mask, "offset" in effects, "gain_error" in effects)
-        return a, params, g, c, self.model.y0 + c + g * s
+        g, lin, add = self._profile(s, mask, effects, params)
+        return a, params, g, lin, self.model.y0 + add + g * s
 
-    def _refine_quantized(self, fitted, x, layout, lo, hi, mask, g, c):
-        """Refit (x, g, c) for a quantised output with the interval loss: a sample read as
-        level y says only that the true output lies in [y - q/2, y + q/2], so the residual
-        is the distance to that interval (plain least squares on the staircase is biased)."""
+    def _refine_quantized(self, fitted, x, layout, lo, hi, mask, g, lin):
+        """Refit (x, g, linear coefficients) for a quantised output with the interval loss:
+        a sample read as level y says only that the true output lies in [y - q/2, y + q/2],
+        so the residual is the distance to that interval (plain least squares on the
+        staircase is biased)."""
         q = self.quant[0]
         h = 0.5 * q
         free = "gain_error" in fitted
         glo, ghi = (-np.inf, np.inf) if free else (1.0 - self.gain_tol, 1.0 + self.gain_tol)
-        with_c = "offset" in fitted
-        z0 = np.concatenate((x, [g] + ([c] if with_c else [])))
-        zlo = np.concatenate((lo, [glo] + ([-np.inf] if with_c else [])))
-        zhi = np.concatenate((hi, [ghi] + ([np.inf] if with_c else [])))
-        z0 = np.clip(z0, zlo + 1e-12 * np.abs(zlo), zhi - 1e-12 * np.abs(zhi))
+        labels = list(lin)
+        m = len(labels)
+        z0 = np.concatenate((x, [g], [lin[k] for k in labels]))
+        zlo = np.concatenate((lo, [glo], np.full(m, -np.inf)))
+        zhi = np.concatenate((hi, [ghi], np.full(m, np.inf)))
+        z0 = inside_bounds(z0, zlo, zhi)
         k = x.size
 
+        def predict(z):
+            _, params, s = self._response(fitted, z[:k], layout)
+            X = output_columns(fitted, self.t, params)[1]
+            return params, self.model.y0 + z[k] * s + X @ z[k + 1:]
+
         def resid(z):
-            s = self._response(fitted, z[:k], layout)[2]
-            e = (self.y - (self.model.y0 + (z[k + 1] if with_c else 0.0) + z[k] * s))[mask]
+            e = (self.y - predict(z)[1])[mask]
             return e - np.clip(e, -h, h)
 
         sol = least_squares(resid, z0, bounds=(zlo, zhi), method="trf", diff_step=1e-4,
                             max_nfev=60 + 15 * z0.size, xtol=1e-8, ftol=1e-10)
         z = sol.x
-        a, params, s = self._response(fitted, z[:k], layout)
-        c2 = z[k + 1] if with_c else 0.0
-        return z[:k], a, params, z[k], c2, self.model.y0 + c2 + z[k] * s
+        a = math.exp(z[0]) if self.retime else 1.0
+        params, yhat = predict(z)
+        return z[:k], a, params, float(z[k]), dict(zip(labels, z[k + 1:])), yhat
 
-    def _profile(self, s, mask, with_offset: bool, free_gain: bool):
+    def _profile(self, s, mask, effects, params):
+        """The gain (within the tolerance unless ``gain_error``) and the coefficients of the
+        output-side linear effects, by least squares on ``mask``: (g, {label: coef},
+        their sum on every sample)."""
+        labels, X = output_columns(effects, self.t, params)
+        free_gain = "gain_error" in effects
         sm, em = s[mask], self.e[mask]
-        n = sm.size
-        ss, se = float(sm @ sm), float(sm @ em)
         lo, hi = 1.0 - self.gain_tol, 1.0 + self.gain_tol
-        if with_offset:
-            s1, e1 = float(sm.sum()), float(em.sum())
-            det = ss * n - s1 * s1
-            g = (se * n - s1 * e1) / det if det > 1e-12 * max(ss * n, 1e-300) else 1.0
+        if not labels:
+            ss = float(sm @ sm)
+            g = float(sm @ em) / ss if ss > 0 else 1.0
             if not free_gain:
                 g = min(max(g, lo), hi)
-            return g, (e1 - g * s1) / n
-        g = se / ss if ss > 0 else 1.0
-        if not free_gain:
-            g = min(max(g, lo), hi)
-        return g, 0.0
+            return g, {}, 0.0
+        Xm = X[mask]
+        coef = np.linalg.lstsq(np.column_stack((sm, Xm)), em, rcond=None)[0]
+        g = float(coef[0])
+        if not math.isfinite(g) or not float(sm @ sm) > 0:
+            g = 1.0
+        if (not free_gain and not lo <= g <= hi) or g != float(coef[0]):
+            g = min(max(g, lo), hi) if not free_gain else g
+            cx = np.linalg.lstsq(Xm, em - g * sm, rcond=None)[0]
+        else:
+            cx = coef[1:]
+        return g, dict(zip(labels, (float(v) for v in cx))), X @ cx
+
+    def periodic_grid(self) -> tuple[tuple[float, ...], ...]:
+        """Starting frequencies of ``periodic`` (normalised): the periodogram lines of what
+        the nominal model leaves (:func:`~labkit.discrepancy.effects.periodic_starts`)."""
+        if self._pgrid is None:
+            s = self.lin.response(self.u - self.model.u0)
+            ss = float(s @ s)
+            r = self.e - (float(s @ self.e) / ss if ss > 0 else 0.0) * s
+            fs = periodic_starts(r, self.dt, self.sc.duration)
+            lo, hi = LIBRARY["periodic"].bounds(self.sc)
+            grid = [(min(max(math.log(f * self.sc.duration), lo[0]), hi[0]),) for f in fs]
+            self._pgrid = tuple(grid) or ((0.5 * (lo[0] + hi[0]),),)
+        return self._pgrid
 
     # -- fitting ----------------------------------------------------------------------
     def fit(self, effects: tuple[str, ...], mask: np.ndarray, start: Fit | None = None) -> Fit:
@@ -281,6 +333,8 @@ class _Problem:
         if "quantization" in effects:
             x, a, params, g, c, yhat = self._refine_quantized(fitted, x, layout, lo, hi,
                                                               mask, g, c)
+        params.update(output_params(list(c), list(c.values()), self.t, params))
+        if "quantization" in effects:
             q, o = self.quant
             # the noise before the quantiser: what the unquantised prediction leaves, less
             # the quantiser's own q^2/12 (Sheppard)
@@ -288,8 +342,6 @@ class _Problem:
             sig = math.sqrt(max(mse_u - q * q / 12.0, 0.0))
             params["quantization"] = {"step": q, "origin": o, "noise": sig}
             yhat = quantize(yhat, q, o, sig)
-        if "offset" in effects:
-            params["offset"] = {"offset": c}
         if "gain_error" in effects:
             params["gain_error"] = {"gain_factor": g}
         r = self.y - yhat
@@ -310,7 +362,7 @@ class _Problem:
         nl = lp.size
         zlo = np.concatenate((llo, lo[k0:]))
         zhi = np.concatenate((lhi, hi[k0:]))
-        z0 = np.clip(np.concatenate((lp.x0, start.x[k0:])), zlo + 1e-12, zhi - 1e-12)
+        z0 = inside_bounds(np.concatenate((lp.x0, start.x[k0:])), zlo, zhi)
         saved = self.lin
 
         def x_of(z):
@@ -329,13 +381,12 @@ class _Problem:
             _, params, g, c, yhat = self._simulate(fitted, x_of(z), layout, mask)
         finally:
             self.lin = saved
+        params.update(output_params(list(c), list(c.values()), self.t, params))
         if "quantization" in effects:
             q, o = self.quant
             qn = start.params.get("quantization", {}).get("noise", 0.0)
             params["quantization"] = {"step": q, "origin": o, "noise": qn}
             yhat = quantize(yhat, q, o, qn)
-        if "offset" in effects:
-            params["offset"] = {"offset": c}
         if "gain_error" in effects:
             params["gain_error"] = {"gain_factor": g}
         r = self.y - yhat
@@ -363,7 +414,8 @@ class _Problem:
             if name in known:
                 base[sl] = known[name]
             else:
-                grids.append((sl, LIBRARY[name].grid))
+                grids.append((sl, self.periodic_grid() if name == "periodic"
+                               else LIBRARY[name].grid))
         if self.retime and start is None and not layout:
             grids.append((slice(0, 1), tuple((math.log(1 + f * self.time_tol),)
                                              for f in (-0.8, -0.4, 0.0, 0.4, 0.8))))
@@ -427,6 +479,23 @@ class Diagnosis:
     #: what the record contains (number and sizes of input changes, reversals...)
     record_features: dict = field(default_factory=dict)
     nominal: NominalModel | None = field(repr=False, default=None)
+    #: how much of the record the final model explains: "fully", "partly" or "no"
+    explained: str = "no"
+
+    @property
+    def headline(self) -> str | None:
+        """The effect the report heads with: ``effect``, or None when the record cannot tell
+        it from other candidates (then the report reads "undecided between ...")."""
+        return None if self.indistinguishable else self.effect
+
+    @property
+    def undecided(self) -> list[str]:
+        """The tied set in ranking order (the named effect and the candidates it ties with),
+        empty when the record decides."""
+        if not self.indistinguishable:
+            return []
+        names = {self.effect, *self.indistinguishable}
+        return [r["effect"] for r in self.ranking if r["effect"] in names]
 
     @property
     def model_right(self) -> bool:
@@ -436,7 +505,8 @@ class Diagnosis:
         return self.holdout["recalibrated"] <= UNEXPLAINED_RATIO * self.noise_floor
 
     def to_dict(self) -> dict:
-        d = {"effect": self.effect, "params": self.params, "gap_before": self.gap_before,
+        d = {"effect": self.headline, "leading": self.effect, "explained": self.explained,
+             "undecided": self.undecided, "params": self.params, "gap_before": self.gap_before,
              "gap_after": self.gap_after, "ranking": self.ranking,
              "explanation": self.explanation, "noise_floor": self.noise_floor,
              "effects": [{"effect": e, "params": self.model.effects.get(e, {})}
@@ -676,30 +746,38 @@ def diagnose(model, t, u=None, y=None, **kw) -> Diagnosis:
         return _diagnose(model, t, u, y, **kw)
 
 
-def _diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | None = None,
-              gain_tol: float = 0.10, time_tol: float = 0.20, candidates=CANDIDATES,
-              second_effect: bool = True, refit_linear: bool = True,
-              units: dict | None = None) -> Diagnosis:
-    """Compare ``model`` with the measured record (t, u, y); name the missing effect(s).
+@dataclass
+class Record:
+    """Stage 1, the time base and the record: the checked inputs of one diagnosis, the
+    record reduced for the fits (:func:`_reduce`), the fitting problem and the hold-out
+    split."""
 
-    ``model``: a :class:`NominalModel`, a python-control SISO system (with ``u0``, ``y0``) or
-    the MODEL.json dict. ``t`` may also be a :class:`labkit.io.capture.Capture` with channels
-    ``u`` and ``y``. ``gain_tol``/``time_tol``: how far the nominal gain and time scale may be
-    re-calibrated (a gain off by more is the ``gain_error`` effect). ``candidates``: the
-    effects to try (default: the whole library); ``second_effect``: keep adding effects while
-    one is significant on held-out data; ``refit_linear``: re-fit the nominal's poles and
-    zeros (within +/-30 %) once the effects are in. See the module docstring.
+    nominal: NominalModel
+    t: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    tb_full: TimeBase
+    tau: float
+    tb: TimeBase
+    uw: np.ndarray
+    yw: np.ndarray
+    reduction: dict
+    problem: "_Problem"
+    candidates: tuple[str, ...]          # as asked
+    cands: list[str]                     # those that apply to this record
+    mask: np.ndarray
+    blocks: np.ndarray
+    gain_tol: float
+    time_tol: float
+    units: dict
 
-    The time base is the record's own: jitter and missing samples are simulated over each
-    actual interval (ZOH); only a time that does not increase is refused. A record longer
-    than MAX_FIT_SAMPLES is decimated to the bandwidth the model needs (the report says so).
 
-    The model is simulated from rest at the operating point, as ``y - y0 = G (u - u0)``
-    says: the record should start with the plant at rest at (u0, y0), or with an input
-    step from u0 at its first sample (a record starting mid-transient shows up as a
-    discrepancy of the start).
-    """
-    t0 = time.perf_counter()
+def prepare_record(model, t, u=None, y=None, *, u0=None, y0=None, gain_tol: float = 0.10,
+                   time_tol: float = 0.20, candidates=CANDIDATES,
+                   units: dict | None = None) -> Record:
+    """Stage 1: check the arguments, the model and the record; take the record's own time
+    base; reduce a long record; set up the fitting problem and the hold-out split. Every
+    error a user can cause is a :class:`DiscrepancyError` naming it."""
     if u is None and y is None and hasattr(t, "channels"):
         cap = t
         units = units or {k: cap.units.get(k, "") for k in ("t", "u", "y")}
@@ -724,55 +802,199 @@ def _diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | 
             f"the input never leaves the operating point u0 = {nominal.u0:g}: the record "
             "does not excite the model, so it can neither confirm nor refute it (wrong input "
             "column?)")
+    _check_scale(nominal, tb_full, u, y)
     tau = nominal.dominant_time_constant(tb_full.duration)
     tb, uw, yw, reduction = _reduce(tb_full, u, y, tau)
     P = _Problem(nominal, tb, uw, yw, gain_tol, time_tol)
     cands = [c for c in candidates if c != "quantization" or P.quant is not None]
-
-    noise = noise_estimate(uw, yw, nominal.u0, P.quant)
-    sigma = noise["floor"]
     mask = holdout_mask(yw.size)
-    blocks = _block_ids(yw.size)[~mask]
-    base = P.fit((), mask)
-    fits = {c: P.fit((c,), mask, start=base) for c in cands}
+    return Record(nominal, t, u, y, tb_full, tau, tb, uw, yw, reduction, P, candidates, cands,
+                  mask, _block_ids(yw.size)[~mask], float(gain_tol), float(time_tol),
+                  dict(units or {}))
 
-    best_rms = math.sqrt(min([base.mse_held] + [f.mse_held for f in fits.values()]))
-    s_ref = max(min(sigma, best_rms), 1e-12 * max(1.0, P.sc.y_range))
 
-    def penalised(f: Fit, ref: Fit) -> float:
+def _check_scale(m: NominalModel, tb: TimeBase, u, y) -> None:
+    """A model whose poles or gain are out of all proportion with the record (coefficients
+    in the wrong units, a typo of 15 orders of magnitude) cannot be simulated in floating
+    point: refuse it, naming what is out of scale."""
+    poles = np.abs(m.poles) if m.dt is None else np.array([0.0])
+    fast = float(np.max(poles, initial=0.0))
+    if fast * tb.dt > 1e9:
+        raise DiscrepancyError(
+            f"the nominal model has a pole at |s| = {fast:.3g} rad/s, {fast * tb.dt:.3g} "
+            f"times faster than the record's sampling (every {tb.dt:.3g} s): its coefficients "
+            "are out of scale (num/den in powers of s, time in seconds?)")
+    k = m.dc_gain()
+    y_span = max(float(np.max(np.abs(y))), float(np.ptp(y)), 1e-300)
+    u_amp = float(np.max(np.abs(u - m.u0)))
+    if not math.isfinite(k) or abs(k) * u_amp > 1e12 * y_span:
+        raise DiscrepancyError(
+            f"the nominal model's static gain {k:.3g} predicts outputs up to "
+            f"{abs(k) * u_amp:.3g}, more than 1e12 times the record's (max |y| = "
+            f"{y_span:.3g}): its coefficients are out of scale")
+    with np.errstate(all="ignore"):
+        try:
+            y_nom = AugmentedModel(m).simulate_dt(tb, u)
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError):
+            y_nom = np.array([math.nan])
+    if not np.all(np.isfinite(y_nom)):
+        raise DiscrepancyError(
+            "the nominal model cannot be simulated in floating point on this record (its "
+            f"response overflows: num {m.num.tolist()}, den {m.den.tolist()}); check its "
+            "coefficients and units")
+
+
+@dataclass
+class Candidates:
+    """Stage 3, every candidate fitted alone: the re-calibrated nominal (``base``), each
+    candidate's fit, the ranking on held-out data and the noise reference of the scores."""
+
+    base: Fit
+    fits: dict
+    ranking: list
+    s_ref: float
+
+    def penalised(self, f: Fit, ref: Fit) -> float:
+        """Held-out MSE of ``f`` with the parsimony penalty for what it adds to ``ref``."""
         p = sum(len(LIBRARY[e].params) for e in f.effects if e not in ref.effects)
         if f.lin_x is not None and ref.lin_x is None:
             p += f.lin_x.size
         return f.mse_held * (1.0 + PARSIMONY * p)
 
-    def score(f: Fit, ref: Fit) -> tuple[float, bool]:
-        pen = penalised(f, ref)
-        sc = (ref.mse_held - pen) / s_ref ** 2
+    def score(self, f: Fit, ref: Fit) -> tuple[float, bool]:
+        """(score, significant) of ``f`` against ``ref`` (module docstring, step 6)."""
+        pen = self.penalised(f, ref)
+        sc = (ref.mse_held - pen) / self.s_ref ** 2
         return sc, (sc >= MIN_SCORE and pen <= (1.0 - MIN_REL) * ref.mse_held)
 
-    ranking = []
+
+def noise_stage(rec: Record) -> dict:
+    """Stage 2: the noise floor of the (reduced) record (:func:`noise_estimate`)."""
+    return noise_estimate(rec.uw, rec.yw, rec.nominal.u0, rec.problem.quant)
+
+
+def fit_candidates(rec: Record, sigma: float) -> Candidates:
+    """Stage 3: the re-calibrated nominal, every candidate alone, the ranking (a candidate
+    that does not apply to the record is listed last with a note)."""
+    P, mask = rec.problem, rec.mask
+    base = P.fit((), mask)
+    fits = {c: P.fit((c,), mask, start=base) for c in rec.cands}
+    best_rms = math.sqrt(min([base.mse_held] + [f.mse_held for f in fits.values()]))
+    s_ref = max(min(sigma, best_rms), 1e-12 * max(1.0, P.sc.y_range))
+    out = Candidates(base, fits, [], s_ref)
     for c, f in fits.items():
-        sc, sig = score(f, base)
-        ranking.append({"effect": c, "gap_after": math.sqrt(f.mse_held), "score": sc,
-                        "significant": sig, "params": f.params.get(c, {})})
-    for c in candidates:
+        sc, sig = out.score(f, base)
+        out.ranking.append({"effect": c, "gap_after": math.sqrt(f.mse_held), "score": sc,
+                            "significant": sig, "params": f.params.get(c, {})})
+    for c in rec.candidates:
         if c not in fits:
-            ranking.append({"effect": c, "gap_after": math.sqrt(base.mse_held), "score": 0.0,
-                            "significant": False, "params": {},
-                            "note": "not applicable: the output shows no quantisation grid"})
-    ranking.sort(key=lambda r: ("note" in r, -r["score"]))
-    winners = [r for r in ranking if r["significant"]]
+            out.ranking.append({"effect": c, "gap_after": math.sqrt(base.mse_held),
+                                "score": 0.0, "significant": False, "params": {},
+                                "note": "not applicable: the output shows no quantisation grid"})
+    out.ranking.sort(key=lambda r: ("note" in r, -r["score"]))
+    for r in out.ranking:
+        if r["significant"]:
+            rel = determination(P, fits[r["effect"]], r["effect"], mask)
+            r["determined"] = rel <= DETERMINED_REL
+            r["uncertainty"] = rel
+            if not r["determined"]:
+                r["significant"] = False
+                r["note"] = (f"not determined by the record: its parameters' uncertainty is "
+                             f"{rel:.2g} of their value")
+    return out
+
+
+def determination(P: "_Problem", fit: Fit, effect: str, mask: np.ndarray) -> float:
+    """How well the record determines ``effect``'s parameters in ``fit``: the largest
+    ratio of a parameter's standard uncertainty to its distance from "no effect" (a width of
+    0, a limit never reached, a rate or a frequency's amplitude of 0, a gain factor of 1).
+    The nonlinear parameters by the Jacobian of the (profiled) residual, the linear ones by
+    the regression; both scaled by the fit's residual variance. Quantisation, read off the
+    lattice of the samples, is always determined."""
+    if effect == "quantization":
+        return 0.0
+    s2 = max(fit.mse_fit, 1e-300)
+    rels = []
+    layout, lo, hi = P._layout(fit.effects)
+    fitted = tuple(e for e in fit.effects if e != "quantization")
+    sl = dict(layout).get(effect)
+    if sl is not None and fit.nominal is None:
+        x = np.asarray(fit.x, float)
+        cols = []
+        for i in range(x.size):
+            step = 1e-4 * max(1.0, abs(x[i]))
+            xp, xm = x.copy(), x.copy()
+            xp[i] = min(x[i] + step, hi[i])
+            xm[i] = max(x[i] - step, lo[i])
+            if xp[i] == xm[i]:
+                cols.append(np.zeros(int(mask.sum())))
+                continue
+            yp = P._simulate(fitted, xp, layout, mask)[4][mask]
+            ym = P._simulate(fitted, xm, layout, mask)[4][mask]
+            cols.append((yp - ym) / (xp[i] - xm[i]))
+        J = np.column_stack(cols)
+        cov = s2 * np.linalg.pinv(J.T @ J)
+        sd = np.sqrt(np.maximum(np.diag(cov), 0.0))[sl]
+        xv = x[sl]
+        if effect == "saturation":
+            for v, d in zip(xv, sd):
+                if v < 0.999:
+                    rels.append(d / max(1.0 - v, 1e-12))
+            if not rels:
+                return math.inf
+        elif effect == "rate_limit":
+            rels.append(float(sd[0]) / 2.0)        # log-rate: an e-fold is the value's size
+        else:
+            rels += [float(d) / max(abs(float(v)), 1e-300) for v, d in zip(xv, sd)]
+    if effect in ("offset", "drift", "periodic", "gain_error"):
+        if fit.nominal is not None:       # re-fitted linear part: judged when it was added
+            return float(max(rels)) if rels else 0.0
+        labels, X = output_columns(fitted, P.t, fit.params)
+        sresp = P._response(fitted, fit.x, layout)[2]
+        A = np.column_stack((sresp, X))[mask]
+        cov = s2 * np.linalg.pinv(A.T @ A)
+        sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        coef = [fit.g] + [fit.c[k] for k in labels]
+        if effect == "gain_error":
+            rels.append(sd[0] / max(abs(fit.g - 1.0), 1e-300))
+        else:
+            idx = [i + 1 for i, k in enumerate(labels)
+                   if (effect == "offset" and k == "offset") or (effect == "drift" and k == "drift")
+                   or (effect == "periodic" and k[:3] in ("sin", "cos"))]
+            z = [abs(coef[i]) / max(sd[i], 1e-300) for i in idx]
+            rels.append(1.0 / max(max(z), 1e-300))
+    return float(max(rels)) if rels else 0.0
+
+
+@dataclass
+class Selection:
+    """Stage 4: the chosen set of effects and the candidates tied with its members."""
+
+    chosen: Fit
+    ties: dict                      # tied candidate -> the chosen effect it cannot be told from
+
+
+def select_effects(rec: Record, cand: Candidates, second_effect: bool = True,
+                   refit_linear: bool = True) -> Selection:
+    """Stage 4: the best significant, determined candidate; the candidates tied with it
+    (also compared with the linear part re-fitted); further effects while the held-out gap is
+    above SECOND_EFFECT_RATIO x the floor (at most MAX_EFFECTS, each significant and
+    determined on top of the others), a pair search when greedy stacking stays far off,
+    backward elimination, and the lattice of a quantised output."""
+    P, mask, blocks = rec.problem, rec.mask, rec.blocks
+    fits, base, s_ref = cand.fits, cand.base, cand.s_ref
+    penalised, score = cand.penalised, cand.score
+    winners = [r for r in cand.ranking if r["significant"]]
     chosen = base
     tied: list[str] = []
-    tied_more: list[str] = []
+    tied_more: list = []
     if winners:
         first = fits[winners[0]["effect"]]
         chosen = first
         pen0 = penalised(first, base)
-        lp = LinearParams.of(nominal) if refit_linear else None
+        lp = LinearParams.of(rec.nominal) if refit_linear else None
         refits = {}
-        if (lp is not None and lp.size
-                and math.sqrt(first.mse_held) > SECOND_EFFECT_RATIO * s_ref):
+        if lp is not None and lp.size and math.sqrt(first.mse_held) > SECOND_EFFECT_RATIO * s_ref:
             # a model whose linear part is off can favour the wrong look-alike: compare the
             # close runners-up with the linear part re-fitted too
             for r in winners[:TIE_REFIT]:
@@ -787,17 +1009,15 @@ def _diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | 
                 a, b = refits[first.effects[0]], refits[c]
                 if b.mse_held <= a.mse_held or _tied(a, b, blocks, a.mse_held, b.mse_held):
                     tied.append(c)
-        # keep adding effects while one is significant on held-out data; a candidate as
-        # good as the one added (within the noise) is reported as indistinguishable from it
         while (second_effect and len(chosen.effects) < MAX_EFFECTS
                and math.sqrt(chosen.mse_held) > SECOND_EFFECT_RATIO * s_ref):
             tried = []
-            for c in cands:
+            for c in rec.cands:
                 if c in chosen.effects:
                     continue
                 f2 = P.fit(chosen.effects + (c,), mask, start=chosen)
                 sc2, sig2 = score(f2, chosen)
-                if sig2:
+                if sig2 and determination(P, f2, c, mask) <= DETERMINED_REL:
                     tried.append((sc2, c, f2))
             if not tried:
                 break
@@ -808,9 +1028,6 @@ def _diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | 
                 if _tied(best2, f2, blocks, pen_b, penalised(f2, chosen)):
                     tied_more.append((c, tried[0][1]))
             chosen = best2
-        # greedy selection can start from a look-alike and never recover (a saturation
-        # standing in for a rate limit plus an offset): when far from the floor, try every
-        # pair of the leading candidates
         if (second_effect and len(winners) >= 2
                 and math.sqrt(chosen.mse_held) > UNEXPLAINED_RATIO * s_ref):
             lead = [r["effect"] for r in winners[:PAIR_SEARCH]]
@@ -825,14 +1042,16 @@ def _diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | 
             if best_pair is not None and best_pair.mse_held < (1.0 - MIN_REL) * chosen.mse_held:
                 chosen = best_pair
                 tied_more.clear()
-    # backward elimination: an effect the others make redundant (a look-alike picked first,
-    # then the right one added) is dropped when the rest do as well on held-out data
+    # backward elimination: an effect the others make redundant (or that they leave
+    # undetermined) is dropped when the rest do as well on held-out data
     while len(chosen.effects) > 1:
         worst = None
         for e in chosen.effects:
             rest = tuple(x for x in chosen.effects if x != e)
             fr = P.fit(rest, mask, start=chosen)
             sc_e, sig_e = score(chosen, fr)
+            if sig_e and determination(P, chosen, e, mask) > DETERMINED_REL:
+                sig_e = False
             if not sig_e and (worst is None or sc_e < worst[0]):
                 worst = (sc_e, fr)
         if worst is None:
@@ -841,67 +1060,137 @@ def _diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | 
     ties = {c: first.effects[0] for c in tied} if winners else {}
     ties.update({c: partner for c, partner in tied_more if c not in ties})
     ties = {c: p for c, p in ties.items() if c not in chosen.effects and p in chosen.effects}
-    tied = list(ties)
     # the lattice of the samples: an output on a grid whose q^2/12 is a sizeable part of what
     # the model leaves is quantised, whether or not rounding the prediction helps the MSE
-    if (P.quant is not None and "quantization" in cands and "quantization" not in chosen.effects
+    if (P.quant is not None and "quantization" in rec.cands
+            and "quantization" not in chosen.effects
             and (second_effect or not chosen.effects)
             and P.quant[0] ** 2 / 12.0 >= QUANT_SHARE * chosen.mse_held):
         fq = P.fit(chosen.effects + ("quantization",), mask, start=chosen)
         if fq.mse_held <= 1.02 * chosen.mse_held:
             chosen = fq
-    # re-fit the linear part with the effects in; kept when significant on held-out data
+    return Selection(chosen, ties)
+
+
+def refit_linear_part(rec: Record, cand: Candidates, chosen: Fit,
+                      refit_linear: bool = True) -> tuple[Fit, dict]:
+    """Stage 5: re-fit the linear part with the effects in (each pole and zero within the
+    tolerance of :mod:`~labkit.discrepancy.linear`); kept when significant on held-out data.
+    Returns (chosen, what moved)."""
     linear = {"applied": False, "moves": []}
-    lp = LinearParams.of(nominal) if refit_linear else None
-    if lp is not None and lp.size and math.sqrt(chosen.mse_held) > SECOND_EFFECT_RATIO * s_ref:
-        fl = P.fit_linear(chosen, mask, lp)
-        sc_l, sig_l = score(fl, chosen)
+    lp = LinearParams.of(rec.nominal) if refit_linear else None
+    if (lp is not None and lp.size
+            and math.sqrt(chosen.mse_held) > SECOND_EFFECT_RATIO * cand.s_ref):
+        fl = rec.problem.fit_linear(chosen, rec.mask, lp)
+        sc_l, sig_l = cand.score(fl, chosen)
         linear.update({"tried": True, "score": sc_l, "gap_held": math.sqrt(fl.mse_held),
                        "tolerance": lp.tol})
         if sig_l:
             linear.update({"applied": True, "moves": lp.moves(fl.lin_x, chosen.a)})
             chosen = fl
-    full = np.ones(yw.size, bool)
+    return chosen, linear
+
+
+def explained_verdict(held_aug: float, held_recal: float, floor: float, white: bool,
+                      noise_coloured: bool, named: bool) -> str:
+    """How much of the record the final model explains: ``"fully"`` when its held-out gap is
+    within EXPLAINED_RATIO x the noise floor and what it leaves is white (or the noise is
+    known to be coloured, from the pre-trigger segment); ``"partly"`` when named effects
+    remove at least half the re-calibrated model's held-out mean-square gap but not all of
+    it; ``"no"`` otherwise (nothing named, or what is named removes too little)."""
+    floor = max(floor, 1e-300)
+    if held_aug <= EXPLAINED_RATIO * floor and (white or noise_coloured):
+        return "fully"
+    if named and held_aug ** 2 <= 0.5 * held_recal ** 2:
+        return "partly"
+    return "no"
+
+
+def build_report(rec: Record, noise: dict, cand: Candidates, sel: Selection, chosen: Fit,
+                 linear: dict, t_start: float) -> Diagnosis:
+    """Stage 6: refit the chosen model on the whole record, measure the gaps on every sample
+    of the original time base, the whiteness of what is left, the localisation, the verdict
+    (``explained``, the ties) and the plain-language report."""
+    P, nominal, tb = rec.problem, rec.nominal, rec.tb
+    t, u, y = rec.t, rec.u, rec.y
+    full = np.ones(rec.yw.size, bool)
     if chosen.nominal is not None:
-        P_final = _Problem(chosen.nominal, tb, uw, yw, gain_tol, 0.0)
+        P_final = _Problem(chosen.nominal, tb, rec.uw, rec.yw, rec.gain_tol, 0.0)
         final = P_final.fit(chosen.effects, full, start=chosen)
         final.nominal = chosen.nominal
     else:
         final = P.fit(chosen.effects, full, start=chosen)
-    recal = P.fit((), full, start=base)
+    recal = P.fit((), full, start=cand.base)
     aug = final.model(nominal)
     effect = chosen.effects[0] if chosen.effects else "none"
     params = dict(aug.effects.get(effect, {}))
-
-    # the whole record (every sample, original time base)
     recal_model = recal.model(nominal)
-    y_nom = AugmentedModel(nominal).simulate_dt(tb_full, u)
-    y_rec = recal_model.simulate_dt(tb_full, u) if reduction else recal.yhat
-    y_aft = aug.simulate_dt(tb_full, u) if reduction else final.yhat
+    y_nom = AugmentedModel(nominal).simulate_dt(rec.tb_full, u)
+    y_rec = recal_model.simulate_dt(rec.tb_full, u) if rec.reduction else recal.yhat
+    y_aft = aug.simulate_dt(rec.tb_full, u) if rec.reduction else final.yhat
     noise["whiteness"] = whiteness(y - y_aft)
-    feats = record_features(u, nominal.u0)
-
-
-    sc_full = Scales.of(u, y, nominal.u0, tb_full.dt, tau)
+    sigma = noise["floor"]
+    sc_full = Scales.of(u, y, nominal.u0, rec.tb_full.dt, rec.tau)
     loc = localise(t, u, y, y_rec, sigma, sc_full)
+    held_aug = math.sqrt(chosen.mse_held)
+    held_recal = math.sqrt(cand.base.mse_held)
+    explained = explained_verdict(
+        held_aug, held_recal, sigma, noise["whiteness"]["white"],
+        noise.get("pre_trigger") is not None and "not white" in noise.get("method", ""),
+        bool(chosen.effects))
     diag = Diagnosis(
         effect=effect, params=params, gap_before=_rms(y - y_nom), gap_after=_rms(y - y_aft),
-        noise_floor=sigma, ranking=ranking, explanation="", model=aug,
+        noise_floor=sigma, ranking=cand.ranking, explanation="", model=aug,
         effects=list(chosen.effects),
         recalibration={"gain": recal.g, "time_scale": recal.a,
-                       "gap": _rms(y - y_rec), "gain_tol": gain_tol, "time_tol": time_tol},
-        holdout={"nominal": math.sqrt(_held(yw - AugmentedModel(nominal).simulate_dt(tb, uw),
-                                            mask)),
-                 "recalibrated": math.sqrt(base.mse_held),
-                 "augmented": math.sqrt(chosen.mse_held), "noise_ref": s_ref},
+                       "gap": _rms(y - y_rec), "gain_tol": rec.gain_tol,
+                       "time_tol": rec.time_tol},
+        holdout={"nominal": math.sqrt(_held(rec.yw - AugmentedModel(nominal).simulate_dt(
+                     tb, rec.uw), rec.mask)),
+                 "recalibrated": held_recal, "augmented": held_aug,
+                 "noise_ref": cand.s_ref},
         localisation=loc, t=t, u=u, y=y, y_nominal=y_nom, y_recalibrated=y_rec,
-        y_after=y_aft, units=dict(units or {}), indistinguishable=tied, ties=ties,
-        linear=linear, time_base=tb_full.describe(), data_reduction=reduction, noise=noise,
-        record_features=feats, nominal=nominal)
-    diag.next_experiment = suggest(diag) if tied else ""
+        y_after=y_aft, units=rec.units, indistinguishable=list(sel.ties), ties=dict(sel.ties),
+        linear=linear, time_base=rec.tb_full.describe(), data_reduction=rec.reduction,
+        noise=noise, record_features=record_features(u, nominal.u0), nominal=nominal,
+        explained=explained)
+    diag.next_experiment = suggest(diag) if sel.ties else ""
     diag.explanation = explain(diag)
-    diag.elapsed_s = time.perf_counter() - t0
+    diag.elapsed_s = time.perf_counter() - t_start
     return diag
+
+
+def _diagnose(model, t, u=None, y=None, *, u0: float | None = None, y0: float | None = None,
+              gain_tol: float = 0.10, time_tol: float = 0.20, candidates=CANDIDATES,
+              second_effect: bool = True, refit_linear: bool = True,
+              units: dict | None = None) -> Diagnosis:
+    """Compare ``model`` with the measured record (t, u, y); name the missing effect(s).
+
+    ``model``: a :class:`NominalModel`, a python-control SISO system (with ``u0``, ``y0``) or
+    the MODEL.json dict. ``t`` may also be a :class:`labkit.io.capture.Capture` with channels
+    ``u`` and ``y``. ``gain_tol``/``time_tol``: how far the nominal gain and time scale may be
+    re-calibrated (a gain off by more is the ``gain_error`` effect). ``candidates``: the
+    effects to try (default: the whole library); ``second_effect``: keep adding effects while
+    one is significant on held-out data; ``refit_linear``: re-fit the nominal's poles and
+    zeros (within +/-30 %) once the effects are in. See the module docstring.
+
+    The stages, each a function: :func:`prepare_record` (time base and record),
+    :func:`noise_stage`, :func:`fit_candidates`, :func:`select_effects` (with ties),
+    :func:`refit_linear_part`, :func:`build_report`.
+
+    The model is simulated from rest at the operating point, as ``y - y0 = G (u - u0)``
+    says: the record should start with the plant at rest at (u0, y0), or with an input
+    step from u0 at its first sample (a record starting mid-transient shows up as a
+    discrepancy of the start).
+    """
+    t_start = time.perf_counter()
+    rec = prepare_record(model, t, u, y, u0=u0, y0=y0, gain_tol=gain_tol, time_tol=time_tol,
+                         candidates=candidates, units=units)
+    noise = noise_stage(rec)
+    cand = fit_candidates(rec, noise["floor"])
+    sel = select_effects(rec, cand, second_effect, refit_linear)
+    chosen, linear = refit_linear_part(rec, cand, sel.chosen, refit_linear)
+    return build_report(rec, noise, cand, sel, chosen, linear, t_start)
 
 
 def _held(r, mask) -> float:
