@@ -53,7 +53,10 @@ def test_json_contract(files):
     out = json.loads(p.stdout)
     assert set(out) >= {"effect", "params", "gap_before", "gap_after", "ranking",
                         "explanation"}
-    assert out["effect"] == "transport_delay"
+    assert out["leading"] == "transport_delay"
+    # a tie is headlined as undecided (effect null), never as one of its members
+    assert out["effect"] == (None if out["indistinguishable"] else "transport_delay")
+    assert out["explained"] in ("fully", "partly", "no")
     assert out["params"]["delay"] == pytest.approx(case.params["delay"], rel=0.1)
     assert out["gap_after"] < out["gap_before"]
     # gap_before: RMS of y minus the model's output over the record, y0 included
@@ -80,7 +83,7 @@ def test_discrete_model_json(files, tmp_path, capsys):
                              "y0": case.model.y0, "dt": dt}))
     p = _main(capsys, data, "--model", m, "--json")
     assert p.returncode == 0, p.stderr
-    assert json.loads(p.stdout)["effect"] == "transport_delay"
+    assert json.loads(p.stdout)["leading"] == "transport_delay"
 
 
 def test_text_report_and_plot(files, tmp_path, capsys):
@@ -88,7 +91,10 @@ def test_text_report_and_plot(files, tmp_path, capsys):
     png = tmp_path / "report.png"
     p = _main(capsys, data, "--model", model, "--plot", png)
     assert p.returncode == 0, p.stderr
-    assert "effect: transport_delay" in p.stdout and "Verdict" in p.stdout
+    head = p.stdout.splitlines()[0]
+    assert head.startswith("effect: transport_delay") or (
+        head.startswith("effect: undecided between") and "transport_delay" in head)
+    assert "Verdict" in p.stdout and "explained: " in p.stdout
     assert png.stat().st_size > 5000
 
 
@@ -225,7 +231,7 @@ def test_jittered_log_with_missing_samples_is_diagnosed(tmp_path, capsys):
     p = _main(capsys, data, "--model", model, "--json")
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout)
-    assert out["effect"] == "transport_delay"
+    assert out["leading"] == "transport_delay"
     assert out["params"]["delay"] == pytest.approx(case.params["delay"], rel=0.1)
     assert "actual interval" in out["time_base"] and "missing" in out["time_base"]
     assert isinstance(out["indistinguishable"], list)
@@ -250,7 +256,44 @@ def test_shipped_thermal_step_is_a_tie_not_a_rate_limit_verdict(tmp_path, capsys
     p = _main(capsys, path, "--model", model, "--json")
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout)
-    named = {out["effect"], *out["indistinguishable"]}
+    named = {out["leading"], *out["indistinguishable"]}
     assert "transport_delay" in named and len(named) >= 2
+    assert out["effect"] is None and out["undecided"][0] == out["leading"]
     assert out["next_experiment"]
     assert "more slowly than small ones" not in out["explanation"]
+
+
+def test_readme_example_heads_with_the_tie(capsys):
+    """Issue 20, done means: the README's example heads its report with the tie, not one of
+    its members (the bench has a 5 s dead time and a 2 s sensor lag)."""
+    from labkit.io.paths import data_path
+
+    path = data_path("thermal", "step.csv", must_exist=False)
+    model = data_path("samples", "MODEL.json", must_exist=False)
+    if not (path.exists() and model.exists()):
+        pytest.skip("data/thermal/step.csv or data/samples/MODEL.json not generated")
+    p = _main(capsys, path, "--model", model)
+    assert p.returncode == 0, p.stderr
+    head = p.stdout.splitlines()[0]
+    assert head.startswith("effect: undecided between "), head
+    assert "transport_delay" in head and "extra_pole" in head
+    assert "Verdict: undecided between" in p.stdout
+
+
+def test_out_of_scale_model_is_refused_with_exit_2(files, tmp_path, capsys):
+    """Issue 21: num [1e15], den [1e-15, 1] was a LinAlgError (exit 1)."""
+    _, data, _ = files
+    m = tmp_path / "huge.json"
+    m.write_text('{"num": [1e15], "den": [1e-15, 1]}')
+    p = _main(capsys, data, "--model", m, "--json")
+    assert p.returncode == 2 and p.stdout == "" and p.stderr.count("\n") == 1
+    assert "out of scale" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_bad_plot_suffix_is_refused_before_the_analysis(files, tmp_path, capsys):
+    """Issue 21: --plot out.xyz failed after the whole analysis; now it is refused first
+    (even the data file is not read: a missing one would be another message)."""
+    _, _, model = files
+    p = _main(capsys, tmp_path / "missing.csv", "--model", model, "--plot", tmp_path / "out.xyz")
+    assert p.returncode == 2 and p.stderr.count("\n") == 1
+    assert "out.xyz" in p.stderr and ".png" in p.stderr

@@ -19,6 +19,16 @@ fitting code), three cases per combination:
   named effects must be exactly the pair);
 - ``diagnose_accuracy_jitter``: serial-log time bases (+/-3 % jitter, 1 % missing samples);
 - ``diagnose_false_alarm_independent``: ``none`` cases of those batteries given an effect;
+- ``diagnose_accuracy_new_effects``: the effects real benches add (issue 20: ``gain_curve``,
+  ``periodic``, ``drift``) from generic physics and from the benches (a heater whose losses
+  rise with temperature, mains hum on the circuit bench, the room drifting under the thermal
+  bench);
+- ``diagnose_outside_honest``: share of records whose mechanism is outside the library (a
+  gain drifting over the record, an unmodelled resonance, an unmodelled zero) *not* reported
+  as fully explained, with at most two effects named;
+- ``diagnose_internal_errors``: internal errors (exit 1) over the property records of
+  :mod:`labkit.discrepancy.stress` (pairs of effects x quantised x jittered x edges) and every
+  real record of data/real;
 - ``diagnose_cost_ratio_600k``: CPU time of ``diagnose`` on a 600,000-sample record (ten
   minutes at 1 kHz) over that on a 5,000-sample one, same generator, same run.
 
@@ -96,6 +106,58 @@ def _independent(seed: int, per: int):
            "detail": f"{sum(nones)} of {len(nones)} 'none' cases of the independent batteries"}
 
 
+def _realworld(seed: int, per: int, stress_count: int):
+    from labkit.discrepancy import DiscrepancyError, cases, stress
+
+    cases_new = physics_battery("new", seed=seed, per=per)
+    good, misses = 0, []
+    for case in cases_new:
+        d = diagnose(case.model, case.t, case.u, case.y)
+        ok = correct(case, d)
+        good += ok
+        if not ok:
+            misses.append(f"{case.name} -> {'+'.join(d.effects) or 'none'}")
+    detail = f"{good} of {len(cases_new)} cases (seed {seed}, {per} per kind)" + (
+        "; misses: " + "; ".join(misses) if misses else "")
+    print(f"diagnose_accuracy_new_effects: {detail}", file=sys.stderr)
+    yield {"name": "diagnose_accuracy_new_effects", "value": round(good / len(cases_new), 4),
+           "unit": "fraction", "detail": detail}
+    outside = physics_battery("outside", seed=seed, per=per)
+    honest, verdicts = 0, []
+    for case in outside:
+        d = diagnose(case.model, case.t, case.u, case.y)
+        ok = d.explained != "fully" and len(d.effects) <= 2
+        honest += ok
+        verdicts.append(f"{case.name}: {d.explained} ({'+'.join(d.effects) or 'none'})")
+    detail = f"{honest} of {len(outside)} not fully explained with <= 2 effects; " + \
+        "; ".join(verdicts)
+    print(f"diagnose_outside_honest: {detail}", file=sys.stderr)
+    yield {"name": "diagnose_outside_honest", "value": round(honest / len(outside), 4),
+           "unit": "fraction", "detail": detail}
+    internal, total, refused = [], 0, 0
+    for case in stress.stress_cases(seed, count=stress_count):
+        r = stress.run_case(case)
+        total += 1
+        refused += r.startswith("refused")
+        if r.startswith("internal"):
+            internal.append(f"{case.name}: {r}")
+    for name, model, rec in cases.real_records():
+        total += 1
+        if model is None:
+            refused += 1
+            continue
+        try:
+            diagnose(model, rec)
+        except DiscrepancyError:
+            refused += 1
+        except Exception as exc:  # noqa: BLE001 - what the figure counts
+            internal.append(f"{name}: {type(exc).__name__}: {exc}")
+    yield {"name": "diagnose_internal_errors", "value": len(internal), "unit": "count",
+           "detail": f"{total} records ({stress_count} property records, the rest real), "
+                     f"{refused} refused with a clear error" + (
+                         "; " + "; ".join(internal) if internal else "")}
+
+
 def _cost_ratio():
 
     out = {}
@@ -110,7 +172,8 @@ def _cost_ratio():
                      f"{dl.effect} / {ds.effect}); {dl.data_reduction.get('text', '')}"}
 
 
-def run(seed: int = 7, independent_seed: int = 11, per: int = 3):
+def run(seed: int = 7, independent_seed: int = 11, per: int = 3, stress_count: int = 120):
     yield from _self_battery(seed)
     yield from _independent(independent_seed, per)
+    yield from _realworld(independent_seed, per, stress_count)
     yield from _cost_ratio()

@@ -31,7 +31,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from labkit.discrepancy.effects import EFFECT_NAMES, quantize
+from labkit.discrepancy.effects import EFFECT_NAMES as _ALL_NAMES, quantize
+
+#: The effects of this battery (the library before issue 20; the new effects have their own
+#: battery in :mod:`~labkit.discrepancy.independent`, ``kind="new"``).
+EFFECT_NAMES = _ALL_NAMES[:10]
 from labkit.discrepancy.simulate import AugmentedModel, NominalModel
 
 N_SAMPLES = 5000

@@ -132,3 +132,54 @@ def tclab_record():
     return Capture.from_arrays(cap.t, {"u": cap["Q1"], "y": cap["T1"]},
                                units={"u": "%", "y": "degC"}, meta={"source": str(path)},
                                source=str(path))
+
+
+def _tek_output_channel(folder: str, cap) -> str:
+    """The plant output of a real seed-000 capture (data/real/README.md's table): CH2 on the
+    SCT2_* series, CH1 on the SCT_* series, the stored reference REFA where there is one."""
+    if "REFA" in cap:
+        return "REFA"
+    want = "CH2" if folder.startswith("SCT2_") else "CH1"
+    return want if want in cap else cap.names[0]
+
+
+def real_records():
+    """Every real record shipped in data/real (or LABKIT_REAL_DATA) as chapter 7 would be
+    given it: ``(name, model, capture)`` with channels ``u`` and ``y``. The seed-000 scope
+    captures: the stated input step 1.0 -> 1.5 V at the trigger (t = 0) and the plant output
+    channel; the TCLab step: Q1 -> T1 and Q1 -> T2 (T2's heater is off: a record whose output
+    the input does not drive). The model is the least-squares first-order model a student
+    fits first (:func:`~labkit.discrepancy.workflow.first_order_model`), or None when the
+    record cannot give one (then ``diagnose`` must refuse it clearly too)."""
+    from labkit.discrepancy.simulate import DiscrepancyError
+    from labkit.discrepancy.workflow import first_order_model
+
+    out = []
+    root = real_data_path("sct2_projeto1")
+    if root is not None:
+        for series in sorted(p for p in root.iterdir() if p.is_dir()):
+            for folder in sorted(p for p in series.iterdir() if p.is_dir()):
+                cap = load(folder)
+                ch = _tek_output_channel(series.name, cap)
+                t, y = cap.t, cap[ch]
+                u = np.where(t >= 0.0, 1.5, 1.0)
+                pre = y[t < 0.0]
+                y0 = float(np.mean(pre)) if pre.size >= 5 else float(y[0])
+                rec = Capture.from_arrays(t, {"u": u, "y": y}, units={"u": "V", "y": "V"},
+                                          meta={"source": str(folder), "channel": ch})
+                out.append((f"{series.name}/{folder.name}:{ch}", rec, 1.0, y0))
+    path = real_data_path("tclab", "tclab_step_test.csv")
+    if path is not None:
+        cap = load(path)
+        for ch in ("T1", "T2"):
+            rec = Capture.from_arrays(cap.t, {"u": cap["Q1"], "y": cap[ch]},
+                                      units={"u": "%", "y": "degC"}, meta={"source": str(path)})
+            out.append((f"tclab:Q1->{ch}", rec, 0.0, None))
+    records = []
+    for name, rec, u0, y0 in out:
+        try:
+            model = first_order_model(rec.t, rec["u"], rec["y"], u0=u0, y0=y0, name="G1")
+        except DiscrepancyError:
+            model = None
+        records.append((name, model, rec))
+    return records

@@ -39,14 +39,23 @@ from labkit.handouts import SEED000_EQ12
 from labkit.handouts import SEED001_MOTOR_FIRST_ORDER as G
 from labkit.virtual.circuit import CircuitParams, CircuitPlant
 from labkit.virtual.motor import MotorParams, MotorPlant, staircase
+from labkit.virtual.realworld import HeaterWithLosses, ambient_drift, mains_hum
 from labkit.virtual.thermal import ThermalPlant, adc_to_degc_seed003, run_open_loop
 
 __all__ = ["PhysCase", "physics_case", "physics_battery", "single_step_third_order",
-           "INPUT_EFFECTS", "OUTPUT_EFFECTS"]
+           "INPUT_EFFECTS", "OUTPUT_EFFECTS", "NEW_EFFECTS", "OUTSIDE", "heater_losses_case",
+           "hum_case", "drift_case"]
 
 #: Single effects of the battery (and ``none``).
 SINGLE = ("none", "dead_zone", "saturation", "backlash", "rate_limit", "transport_delay",
           "extra_pole", "quantization", "offset", "gain_error")
+#: The effects real benches add (issue 20): an operating-point-dependent gain, a periodic
+#: disturbance, a slow output drift; their own battery (``kind="new"``).
+NEW_EFFECTS = ("gain_curve", "periodic", "drift")
+#: Mechanisms deliberately left out of the library (``kind="outside"``): a plant gain drifting
+#: over the record, an unmodelled lightly damped resonance, an unmodelled lead (a zero).
+OUTSIDE = ("gain_drift", "resonance", "lead_zero")
+ALL = SINGLE + NEW_EFFECTS + OUTSIDE
 #: Pairs: one on the input, one on the output or the dynamics.
 INPUT_EFFECTS = ("dead_zone", "saturation", "backlash", "rate_limit")
 OUTPUT_EFFECTS = ("quantization", "offset", "extra_pole", "transport_delay")
@@ -160,16 +169,34 @@ def _simulate(num, den, t, u, u0, y0, dt, effects: dict, rng, sigma):
     if "dead_zone" in effects:
         w = effects["dead_zone"]
         v = np.where(np.abs(v) > w, v - np.sign(v) * w, 0.0)
+    if "gain_curve" in effects:            # an amplifier that compresses: v (1 - c |v|/A)
+        c, a = effects["gain_curve"]
+        v = v * (1.0 - c * np.abs(v) / a)
     if "transport_delay" in effects:
         k = int(round(effects["transport_delay"] / hf))
         v = np.concatenate((np.zeros(k), v[:v.size - k]))
     den_p = np.asarray(den, float)
+    num_p = np.asarray(num, float)
     if "extra_pole" in effects:
         den_p = np.polymul(den_p, [effects["extra_pole"], 1.0])
-    yf = scipy.signal.lsim((num, den_p), v, tf)[1]
+    if "resonance" in effects:             # a lightly damped mode in series, unit DC gain
+        wr, zr = effects["resonance"]
+        den_p = np.polymul(den_p, [1.0 / wr ** 2, 2.0 * zr / wr, 1.0])
+    if "lead_zero" in effects:             # an unmodelled zero (a lead), unit DC gain
+        num_p = np.polymul(num_p, [effects["lead_zero"], 1.0])
+    yf = scipy.signal.lsim((num_p, den_p), v, tf)[1]
     y = np.interp(t, tf, yf)
+    if "gain_drift" in effects:            # the plant's gain moves over the record
+        y = y * (1.0 + effects["gain_drift"] * (t - t[0]) / max(float(t[-1] - t[0]), 1e-300))
     if "gain_error" in effects:
         y = y * effects["gain_error"]
+    if "periodic" in effects:              # hum and its harmonics, random phases
+        f, amp, ph = effects["periodic"]
+        y = y + sum(amp * rel * np.sin(2 * math.pi * k * f * t + p)
+                    for k, (rel, p) in enumerate(zip((1.0, 0.35, 0.15), ph), start=1))
+    if "drift" in effects:                 # the ambient moving: a slow first-order approach
+        total, tc = effects["drift"]
+        y = y + total * (1.0 - np.exp(-(t - t[0]) / tc))
     y = y0 + y + effects.get("offset", 0.0)
     y = y + sigma * rng.standard_normal(t.size)
     if "quantization" in effects:
@@ -223,6 +250,20 @@ def _draw(rng, name, u, u0, amp, tau, yr, dt):
         return rng.choice([-1.0, 1.0]) * rng.uniform(0.04, 0.10) * yr
     if name == "gain_error":
         return 1.0 + rng.choice([-1.0, 1.0]) * rng.uniform(0.18, 0.35)
+    if name == "gain_curve":
+        return (rng.uniform(0.15, 0.35), amp)
+    if name == "periodic":
+        return (rng.uniform(0.04, 0.3) / dt, rng.uniform(0.02, 0.05) * yr,
+                tuple(rng.uniform(0.0, 2 * math.pi, 3)))
+    if name == "drift":
+        return (rng.choice([-1.0, 1.0]) * rng.uniform(0.04, 0.10) * yr,
+                rng.uniform(1.0, 3.0) * N * dt)
+    if name == "gain_drift":
+        return rng.choice([-1.0, 1.0]) * rng.uniform(0.15, 0.35)
+    if name == "resonance":
+        return (rng.uniform(6.0, 12.0) / tau, rng.uniform(0.05, 0.12))
+    if name == "lead_zero":
+        return rng.uniform(0.3, 0.7) * tau
     raise ValueError(name)
 
 
@@ -231,7 +272,7 @@ def physics_case(seed: int, truth: tuple[str, ...], index: int, off: bool = Fals
     """One generic case: a random 1st-3rd order plant, a staircase or PRBS, the mechanisms
     in ``truth`` (one or two), the nominal exact or (``off``) up to 7 % off in gain and 10 %
     in time scale, optionally a serial log's time base."""
-    code = sum((SINGLE.index(e) + 1) * 11 ** i for i, e in enumerate(truth))
+    code = sum((ALL.index(e) + 1) * 11 ** i for i, e in enumerate(truth))
     rng = np.random.default_rng([seed, code, index, int(off), int(jitter)])
     order = 1 + index % 3
     tau = float(rng.uniform(0.5, 2.0))
@@ -269,8 +310,9 @@ def physics_case(seed: int, truth: tuple[str, ...], index: int, off: bool = Fals
         den = den * a ** np.arange(den.size - 1, -1, -1)
     model = {"num": list(map(float, num)), "den": list(map(float, den)), "u0": u0, "y0": y0}
     tag = "+".join(truth) or "none"
+    source = "outside the library" if set(truth) & set(OUTSIDE) else "physics"
     return PhysCase(f"phys-{tag}-{index}{'-off' if off else ''}{'-jit' if jitter else ''}",
-                    tuple(e for e in truth if e != "none"), model, t, u, y, "physics", sigma,
+                    tuple(e for e in truth if e != "none"), model, t, u, y, source, sigma,
                     jitter)
 
 
@@ -386,6 +428,65 @@ def single_step_third_order(seed: int = 0, noise_v: float = 2e-3, dt: float = 1e
                     "circuit bench, one step", noise_v)
 
 
+def heater_losses_case(seed: int, n: int = 1500) -> PhysCase:
+    """A heater whose losses rise with temperature (``labkit.virtual.realworld``), driven
+    by a staircase of large swings (0-100 %), read every second through a 0.1 degC sensor
+    with 0.03 degC of noise, against its small-signal first-order model: ``gain_curve``."""
+
+    rng = np.random.default_rng([seed, 31])
+    h = HeaterWithLosses(beta=float(rng.uniform(0.006, 0.012)))
+    levels = [0.0] + [float(v) for v in rng.permutation([15.0, 35.0, 55.0, 75.0, 95.0])]
+    u = np.repeat(levels, n // len(levels) + 1)[:n]
+    t = np.arange(n) * 1.0
+    y = h.simulate(t, u) + 0.03 * rng.standard_normal(n)
+    num, den = h.small_signal
+    return PhysCase(f"heater-losses-{seed}", ("gain_curve",),
+                    {"num": num, "den": den, "u0": 0.0, "y0": h.ambient}, t, u, y,
+                    "heater with losses", 0.03)
+
+
+def hum_case(seed: int) -> PhysCase:
+    """The seed-000 board (RC x Sallen-Key) against eq 13 (its exact product) on a scope
+    record at 10 kHz with 50 or 60 Hz mains hum and harmonics (``realworld.mains_hum``),
+    F28335 12-bit ADC: ``periodic``."""
+
+    rng = np.random.default_rng([seed, 50])
+    dt = 1e-4
+    levels = [1.0] + [float(v) for v in rng.uniform(0.5, 2.4, 6)]
+    u = np.repeat(np.asarray(levels, float), int(round(0.05 / dt)))
+    plant = CircuitPlant(_seed000_board(), section="AC", u_init=1.0)
+    t = np.arange(u.size) * dt
+    hum = mains_hum(t, frequency=float(rng.choice([50.0, 60.0])),
+                    amplitude=float(rng.uniform(0.015, 0.03)), rng=rng)
+    y = np.empty(u.size)
+    v = plant.output()
+    for k, uk in enumerate(u):
+        y[k] = F28335.quantize_adc(v + hum[k] + 2e-3 * rng.standard_normal())
+        v = plant.step(float(uk), dt)
+    from labkit.handouts import SEED000_EQ13
+
+    return PhysCase(f"circuit-hum-{seed}", ("periodic",),
+                    {"num": list(SEED000_EQ13.num), "den": list(SEED000_EQ13.den),
+                     "u0": 1.0, "y0": 1.0}, t, u, y, "circuit bench with mains hum", 2e-3)
+
+
+def drift_case(seed: int) -> PhysCase:
+    """The thermal bench (seed 003, here without dead time and sensor lag) with the room
+    warming or cooling by 1-2 degC over the record (``realworld.ambient_drift``), against its
+    exact first-order model: ``drift``."""
+
+    rng = np.random.default_rng([seed, 7])
+    plant = ThermalPlant(seed=seed, delay=0.0, sensor_tau=0.0)
+    duties = [0] + [int(v) for v in rng.integers(40, 230, 5)]
+    pwm = np.repeat(duties, 600)
+    t, u, adc = run_open_loop(plant, pwm)
+    y = adc_to_degc_seed003(adc) + ambient_drift(
+        t, float(rng.choice([-1.0, 1.0]) * rng.uniform(1.0, 2.0)), float(rng.uniform(1.0, 3.0) * t[-1]))
+    return PhysCase(f"thermal-drift-{seed}", ("drift",),
+                    {"num": [plant.k], "den": [plant.tau, 1.0], "u0": 0.0,
+                     "y0": plant.ambient}, t, u, y, "thermal bench with ambient drift", 0.0)
+
+
 # --------------------------------------------------------------------------- batteries
 def physics_battery(kind: str, seed: int = 11, per: int = 1) -> list[PhysCase]:
     """``kind``: ``"exact"`` (every single effect and ``none`` from generic physics, plus the
@@ -414,12 +515,23 @@ def physics_battery(kind: str, seed: int = 11, per: int = 1) -> list[PhysCase]:
                 for k, b in enumerate(OUTPUT_EFFECTS):
                     if (j + k + i) % 2 == 0 or per > 1:
                         out.append(physics_case(seed, (a, b), i))
+    elif kind == "new":
+        for i in range(per):
+            for e in NEW_EFFECTS:
+                out.append(physics_case(seed, (e,), i))
+            out.append(heater_losses_case(seed + i))
+            out.append(hum_case(seed + i))
+            out.append(drift_case(seed + i))
+    elif kind == "outside":
+        for i in range(per):
+            for e in OUTSIDE:
+                out.append(physics_case(seed, (e,), i))
     elif kind == "jitter":
         for i in range(per):
             for e in SINGLE:
                 out.append(physics_case(seed, (e,) if e != "none" else (), i, jitter=True))
     else:
-        raise ValueError(f"kind must be exact, off, two or jitter, got {kind!r}")
+        raise ValueError(f"kind must be exact, off, two, jitter, new or outside, got {kind!r}")
     return out
 
 

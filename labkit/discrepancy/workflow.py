@@ -827,7 +827,7 @@ def _check_scale(m: NominalModel, tb: TimeBase, u, y) -> None:
     k = m.dc_gain()
     y_span = max(float(np.max(np.abs(y))), float(np.ptp(y)), 1e-300)
     u_amp = float(np.max(np.abs(u - m.u0)))
-    if not math.isfinite(k) or abs(k) * u_amp > 1e12 * y_span:
+    if math.isfinite(k) and abs(k) * u_amp > 1e12 * y_span:     # (integrators: inf)
         raise DiscrepancyError(
             f"the nominal model's static gain {k:.3g} predicts outputs up to "
             f"{abs(k) * u_amp:.3g}, more than 1e12 times the record's (max |y| = "
@@ -893,6 +893,11 @@ def fit_candidates(rec: Record, sigma: float) -> Candidates:
                                 "note": "not applicable: the output shows no quantisation grid"})
     out.ranking.sort(key=lambda r: ("note" in r, -r["score"]))
     for r in out.ranking:
+        if r["significant"] and r["effect"] == "periodic" and not stationary(
+                fits["periodic"], base, rec.blocks):
+            r["significant"] = False
+            r["note"] = ("not a stationary disturbance: it helps only some stretches of the "
+                         "record (ringing after input changes, not hum)")
         if r["significant"]:
             rel = determination(P, fits[r["effect"]], r["effect"], mask)
             r["determined"] = rel <= DETERMINED_REL
@@ -902,6 +907,16 @@ def fit_candidates(rec: Record, sigma: float) -> Candidates:
                 r["note"] = (f"not determined by the record: its parameters' uncertainty is "
                              f"{rel:.2g} of their value")
     return out
+
+
+def stationary(f: Fit, ref: Fit, blocks: np.ndarray, share: float = 2.0 / 3.0) -> bool:
+    """True when ``f`` improves on ``ref`` in at least ``share`` of the held-out blocks: a
+    disturbance that is there all the time (hum) helps everywhere; a sinusoid fitted to
+    ringing after the input changes helps only the blocks that hold them."""
+    d = ref.held_sq - f.held_sq
+    ids = np.unique(blocks)
+    better = [float(np.mean(d[blocks == b])) > 0 for b in ids]
+    return bool(np.mean(better) >= share) if better else False
 
 
 def determination(P: "_Problem", fit: Fit, effect: str, mask: np.ndarray) -> float:
@@ -985,6 +1000,14 @@ def select_effects(rec: Record, cand: Candidates, second_effect: bool = True,
     fits, base, s_ref = cand.fits, cand.base, cand.s_ref
     penalised, score = cand.penalised, cand.score
     winners = [r for r in cand.ranking if r["significant"]]
+    lp0 = LinearParams.of(rec.nominal) if refit_linear else None
+    if winners and lp0 is not None and lp0.size:
+        # a nominal whose linear part is off (a damping error) is not a missing effect: when
+        # re-fitting the poles and zeros alone does better on held-out data than the best
+        # candidate, no effect is named (the linear re-fit of stage 5 then reports it)
+        lin_only = P.fit_linear(base, mask, lp0)
+        if penalised(lin_only, base) < penalised(fits[winners[0]["effect"]], base):
+            winners = []
     chosen = base
     tied: list[str] = []
     tied_more: list = []
