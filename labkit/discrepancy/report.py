@@ -279,7 +279,7 @@ def explain(d) -> str:
     if noise.get("pre_trigger") is not None and "not white" in noise.get("method", ""):
         parts.append(f"Noise floor from {noise['method']}.")
     parts.append(
-        f"Re-calibration: gain x{rc['gain']:.4f}, time scale x{rc['time_scale']:.4f} "
+        f"Re-calibration: gain x{rc['gain']:.3f}, time scale x{rc['time_scale']:.3f} "
         f"(tolerance +/-{100 * rc['gain_tol']:.0f} % and +/-{100 * rc['time_tol']:.0f} %).")
     runner = [r for r in d.ranking if r["effect"] not in d.effects[:1]]
     if d.effect == "none" and not d.model_right:
@@ -341,7 +341,7 @@ def explain(d) -> str:
         + f" from {h['recalibrated']:.3g}{yu} (re-calibrated nominal) to {win['gap_after']:.3g}{yu} "
         f"({h['recalibrated'] / max(win['gap_after'], 1e-300):.1f}x, score {win['score']:.1f}); "
         f"noise floor {d.noise_floor:.3g}{yu}.")
-    parts.append(f"Fitted jointly: gain x{d.model.gain:.4f}, time scale x{d.model.time_scale:.4f}.")
+    parts.append(f"Fitted jointly: gain x{d.model.gain:.3f}, time scale x{d.model.time_scale:.3f}.")
     parts += _linear_sentences(d, yu)
     wt = (d.noise or {}).get("whiteness")
     if wt is not None and not wt["white"]:
