@@ -13,7 +13,8 @@ import time
 import numpy as np
 import pytest
 
-from labkit.discrepancy import EFFECT_NAMES, diagnose
+from labkit.discrepancy import diagnose
+from labkit.discrepancy.battery import EFFECT_NAMES  # the battery's effects (the new ones: independent)
 from labkit.discrepancy.battery import battery, confusion, format_confusion
 
 
