@@ -265,7 +265,6 @@ def write_design(chapter: str, controller, plant, target: str, notes: str = "") 
     if target == "arduino":
         lines.append(f"the firmware:   make -C {fw} arduino PARAMS={header}")
     else:
-        lines.append(f"the firmware:   {header} as labkit_params.h of the CCS project in "
-                     f"{fw}/f28335 (its README); on the Uno: export with --target arduino "
-                     f"and make -C {fw} arduino PARAMS=...")
+        lines.append(f"the firmware:   {header} as labkit_params.h of the CCS project "
+                     f"{fw}/f28335 (its README.md)")
     return lines

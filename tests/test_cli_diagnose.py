@@ -297,3 +297,29 @@ def test_bad_plot_suffix_is_refused_before_the_analysis(files, tmp_path, capsys)
     p = _main(capsys, tmp_path / "missing.csv", "--model", model, "--plot", tmp_path / "out.xyz")
     assert p.returncode == 2 and p.stderr.count("\n") == 1
     assert "out.xyz" in p.stderr and ".png" in p.stderr
+
+
+def test_model_file_booleans_and_paths_that_are_no_file_are_refused(tmp_path):
+    """Issue 21: "dt": true is not 1 s, "num": [true] is not [1]; a MODEL path that is a folder
+    or a FIFO says what it is, not "does not exist"."""
+    import json as _json
+    import os as _os
+    import subprocess as _sp
+    import sys as _sys
+
+    data = "data/thermal/step.csv"
+    cases = {"dt": {"num": [1.0], "den": [1.0, 1.0], "dt": True},
+             "num": {"num": [True], "den": [1.0, 1.0]}}
+    for key, model in cases.items():
+        m = tmp_path / f"{key}.json"
+        m.write_text(_json.dumps(model))
+        p = _sp.run([_sys.executable, "-m", "labkit", "diagnose", data, "--model", str(m)],
+                    capture_output=True, text=True, timeout=120)
+        assert p.returncode == 2 and f"'{key}' holds a boolean" in p.stderr, p.stderr
+    fifo = tmp_path / "fifo.json"
+    _os.mkfifo(fifo)
+    for path in (tmp_path, fifo):
+        p = _sp.run([_sys.executable, "-m", "labkit", "diagnose", data, "--model", str(path)],
+                    capture_output=True, text=True, timeout=120)
+        assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+        assert "does not exist" not in p.stderr and str(path) in p.stderr, p.stderr

@@ -44,9 +44,7 @@ def register(p: argparse.ArgumentParser) -> None:
 def _read_model(path: Path) -> dict:
     from labkit.io import read_json     # strict: depth, huge numbers, NaN, long integers
 
-    if not path.is_file():
-        raise LabkitError(f"model file {path} does not exist")
-    return read_json(path, "model file")
+    return read_json(path, "model file")   # says what a path that is no file is
 
 
 def run(args) -> int:

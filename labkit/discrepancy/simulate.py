@@ -103,6 +103,10 @@ class NominalModel:
         unknown = set(d) - {"num", "den", "u0", "y0", "dt", "name"}
         if unknown:
             raise DiscrepancyError(f"{source}: unknown key(s) {', '.join(sorted(unknown))}")
+        for key in ("num", "den", "u0", "y0", "dt"):     # JSON true is not the number 1
+            v = d.get(key)
+            if isinstance(v, bool) or (isinstance(v, list) and any(isinstance(x, bool) for x in v)):
+                raise DiscrepancyError(f"{source}: '{key}' holds a boolean ({v!r}), not a number")
         try:
             return cls(d["num"], d["den"], d.get("u0", 0.0), d.get("y0", 0.0), d.get("dt"),
                        name=str(d.get("name", "G")))
