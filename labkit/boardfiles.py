@@ -22,7 +22,7 @@ from pathlib import Path
 
 from labkit import handouts
 from labkit import motor_ident
-from labkit.identify import board_from_fit, identify_capture
+from labkit.identify import board_from_fit, capture_units, identify_capture
 from labkit.io import load
 from labkit.io.paths import PROJECT_ROOT, data_dir
 from labkit.plant import IdentifiedPlant
@@ -57,7 +57,8 @@ def identified(capture: str, model: str, name: str = "G", target: str | None = N
     cap = load(Path(data if data is not None else data_dir()) / capture)
     rep, ch, notes = identify_capture(cap, model)
     return board_from_fit(rep, source=f"data/{capture}", name=name, target=target,
-                          notes="; ".join(notes), channel=ch, u1=rep.u1, t0=rep.t0)
+                          notes="; ".join(notes), units=capture_units(cap, ch), channel=ch,
+                          u1=rep.u1, t0=rep.t0)
 
 
 def write_all(folder=BOARDS_DIR, data=None) -> list[Path]:

@@ -175,6 +175,9 @@ class FitReport:
     u1: float = 1.0
     t0: float = 0.0
     stderr: dict = field(default_factory=dict)
+    #: where the input levels u0, u1, t0 came from: "recorded" (the input column), "given"
+    #: (arguments), "assumed" (seed 000's step: neither recorded nor given)
+    levels: str = "given"
 
     @property
     def residuals(self) -> np.ndarray:
@@ -560,18 +563,57 @@ def identify_capture(cap, model: str, channel: str | None = None, u0: float | No
                          + ("given: " + ", ".join(given) + "; " if given else "")
                          + "otherwise seed 000's step at the trigger)")
     rep = fit_step(t, y, model=model, delay=delay, **levels)
+    rep.levels = ("given" if len(given) == 3 else "recorded" if inp is not None
+                  else "assumed")
     return rep, ch, notes
 
 
+def capture_units(cap, channel: str, input_channel: str | None = None) -> dict:
+    """``{"u": ..., "y": ...}``: the units a capture gives its input column (the one
+    :func:`identify_capture` reads) and its output ``channel``; unknown ones left out."""
+    inp = input_channel or next((n for n in INPUT_NAMES if n in cap.names and n != channel),
+                                None)
+    out = {"u": cap.units.get(inp, "") if inp else "", "y": cap.units.get(channel, "")}
+    return {k: v for k, v in out.items() if v}
+
+
+#: a parameter whose standard error exceeds this share of its value is not determined
+UNDETERMINED = 1.0
+#: the model with fewer parameters to try when a fit is not determined
+SIMPLER = {"third": "second", "second": "first", "fopdt": "first", "first": "first"}
+
+
+def board_problems(rep: FitReport) -> list[str]:
+    """Why a fit should not become a board file: parameters the record does not determine
+    (standard error above ``UNDETERMINED`` x their value), an unstable identified plant.
+    Empty when it may."""
+    out = []
+    loose = [f"{k} = {v:.3g} +/- {rep.stderr[k]:.3g}" for k, v in rep.params.items()
+             if k != "b" and k in rep.stderr and
+             not rep.stderr[k] <= UNDETERMINED * abs(v)]          # NaN counts as loose
+    if loose:
+        out.append(f"this record cannot determine a {rep.model}-order model "
+                   f"({', '.join(loose)}); try --model {SIMPLER.get(rep.model, 'first')}"
+                   + (" or fopdt" if rep.model != "fopdt" else ""))
+    poles = np.roots(rep.den) if len(rep.den) > 1 else np.zeros(0)
+    if np.any(poles.real >= 0):
+        out.append("the identified plant is unstable (poles "
+                   + ", ".join(f"{p:.3g}" for p in poles) + ")")
+    return out
+
+
 def board_from_fit(rep: FitReport, source: str, name: str = "G", target: str | None = None,
-                   notes: str = "", **extra) -> IdentifiedPlant:
+                   notes: str = "", units: dict | None = None, **extra) -> IdentifiedPlant:
     """The board file of a fit: ``G(s)`` (num/den, seconds), its dead time, the operating
     point (``u0``, and ``y0`` = the fitted initial level ``b``), the source capture, the
-    model, fit % and residual RMS."""
+    model, fit % and residual RMS, the units (``{"u": ..., "y": ...}``; time is s) and where
+    the input levels came from (``levels``: recorded, given or assumed)."""
     return IdentifiedPlant(tuple(rep.num), tuple(rep.den), delay=rep.delay, u0=rep.u0,
                            y0=float(rep.params["b"]), source=str(source), model=rep.model,
                            fit_percent=float(rep.fit_percent), residual_rms=float(rep.rms),
-                           name=name, target=target, notes=notes, extra=dict(extra))
+                           name=name, target=target, notes=notes,
+                           units={k: str(v) for k, v in (units or {}).items() if v},
+                           extra={"levels": rep.levels, **extra})
 
 
 def record_step(bench, Ts: float, u0: float, u1: float, t_step: float, duration: float,

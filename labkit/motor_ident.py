@@ -523,7 +523,7 @@ def board(ident: MotorIdentification, source: str = "data/motor",
     return IdentifiedPlant.from_tf(
         mp.speed_model(name=name), delay=0.0, u0=float(mp.va_to_u(g.va0)), y0=float(g.vt0),
         source=str(source), model="motor (4.18)", fit_percent=float(val.fit_vt),
-        residual_rms=rms, name=name, target=None,
+        residual_rms=rms, name=name, target=None, units={"u": "V", "y": "V"},
         notes="seed 001 chapter 4: 4.1 linear region, 4.2 gains, 4.3 PRBS least squares "
               "(bias-corrected); fit % of vt in the validation (4.6.3)",
         extra={"motor": motor, "fit_ia_percent": float(val.fit_ia),

@@ -32,7 +32,7 @@ from labkit.io.paths import PROJECT_ROOT
 __all__ = ["PlantFileError", "IdentifiedPlant", "load", "resolve", "KEYS"]
 
 #: keys every board file has (the contract of ``python -m labkit identify --save``)
-KEYS = ("num", "den", "delay", "u0", "y0", "source")
+KEYS = ("num", "den", "delay", "u0", "y0", "source", "units")
 
 
 class PlantFileError(LabkitError, ValueError):
@@ -82,10 +82,20 @@ class IdentifiedPlant:
     name: str = "G"
     target: str | None = None
     notes: str = ""
+    #: units of time (always seconds: the coefficients are in s), input and output
+    units: dict = field(default_factory=lambda: {"t": "s"}, compare=False)
     extra: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self):
         where = f"plant {self.name!r}"
+        if not isinstance(self.units, dict) or not all(
+                isinstance(k, str) and isinstance(v, str) for k, v in self.units.items()):
+            raise PlantFileError(f"{where}: 'units' must map names to unit strings, got "
+                                 f"{self.units!r}")
+        if self.units.get("t", "s") != "s":
+            raise PlantFileError(f"{where}: units t = {self.units['t']!r}: a board file's "
+                                 "coefficients are in seconds (t: \"s\")")
+        object.__setattr__(self, "units", {"t": "s", **self.units})
         object.__setattr__(self, "num", _coeffs(where, "num", self.num))
         object.__setattr__(self, "den", _coeffs(where, "den", self.den))
         if self.den[0] == 0.0:
@@ -229,6 +239,12 @@ class IdentifiedPlant:
         for key in ("num", "den"):
             if key not in d:
                 raise PlantFileError(f"{where}: '{key}' is missing")
+        for key in ("u0", "y0"):
+            if key not in d:
+                raise PlantFileError(
+                    f"{where}: '{key}' is missing: a board file states its operating point "
+                    "(u0, y0: the input and output levels the model maps u - u0 to y - y0 "
+                    "around); write it with labkit.plant or python -m labkit identify --save")
         known = {f for f in cls.__dataclass_fields__ if f != "extra"}
         kw = {k: v for k, v in d.items() if k in known}
         extra = {k: v for k, v in d.items() if k not in known}

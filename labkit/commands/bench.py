@@ -22,6 +22,7 @@ BENCHMARK_MODULES = [
     "labkit.benchmarks.placement",
     "labkit.benchmarks.rst",
     "labkit.benchmarks.discrepancy",
+    "labkit.benchmarks.chapters",
 ]
 
 

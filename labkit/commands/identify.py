@@ -12,11 +12,13 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import sys
 
 from labkit import LabkitError
 from labkit.commands.metrics import default_channel_hint
 from labkit.identify import (MODELS, SEED000_STEP, IdentifyError, board_from_fit,
-                             identify_capture, pick_output)
+                             board_problems, capture_units, identify_capture,
+                             pick_output)
 from labkit.io import load
 from labkit.io.output import output_problem
 
@@ -47,6 +49,8 @@ def register(p: argparse.ArgumentParser) -> None:
                    help="also write the board file (num, den, delay, u0, y0, source, model, "
                         "fit_percent, residual_rms)")
     p.add_argument("--name", default="G", help="name of the plant in the board file (default G)")
+    p.add_argument("--allow-unstable", action="store_true",
+                   help="--save an identified plant that is unstable (refused otherwise)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -65,9 +69,24 @@ def run(args) -> int:
         raise default_channel_hint(cap, args.channel, chosen, exc) from None
     fields = {**rep.as_dict(), "u0": rep.u0, "u1": rep.u1, "t0": rep.t0, "channel": ch,
               "used": notes}
+    if rep.levels == "assumed":
+        print(f"labkit identify: warning: {cap.source} records no input and no --u0/--u1 "
+              f"were given: assumed seed 000's step u0 = {rep.u0:g} -> u1 = {rep.u1:g} V at "
+              f"t0 = {rep.t0:g} s (the board file records them as assumed)", file=sys.stderr)
     if args.save:
+        problems = [m for m in board_problems(rep)
+                    if not (args.allow_unstable and m.startswith("the identified plant is "
+                                                                 "unstable"))]
+        if problems:
+            raise LabkitError(f"{args.path}: not saved to {args.save}: "
+                              + "; ".join(problems)
+                              + ("" if args.allow_unstable or "unstable" not in problems[-1]
+                                 else " (--allow-unstable saves it anyway)"))
         board = board_from_fit(rep, source=str(args.path), name=args.name,
-                               notes="; ".join(notes), channel=ch, u1=rep.u1, t0=rep.t0)
+                               notes="; ".join(notes),
+                               units=capture_units(cap, ch, args.input_channel),
+                               channel=ch, u1=rep.u1,
+                               t0=rep.t0)
         fields["saved"] = str(board.save(args.save))
     if args.json:
         print(json.dumps(fields))
