@@ -592,7 +592,8 @@ def board_problems(rep: FitReport) -> list[str]:
              if k != "b" and k in rep.stderr and
              not rep.stderr[k] <= UNDETERMINED * abs(v)]          # NaN counts as loose
     if loose:
-        out.append(f"this record cannot determine a {rep.model}-order model "
+        kind = {"fopdt": "FOPDT"}.get(rep.model, f"{rep.model}-order")
+        out.append(f"this record cannot determine a {kind} model "
                    f"({', '.join(loose)}); try --model {SIMPLER.get(rep.model, 'first')}"
                    + (" or fopdt" if rep.model != "fopdt" else ""))
     poles = np.roots(rep.den) if len(rep.den) > 1 else np.zeros(0)

@@ -266,3 +266,65 @@ def test_conversion_round_off_is_not_stored():
     assert len(b.num) == 1 and b.num[0] == pytest.approx(-15763.83, rel=1e-12)
     shipped = load_board(PROJECT_ROOT / "data" / "boards" / "motor_identified.json")
     assert len(shipped.num) == 1, "the shipped motor board stores conversion noise"
+
+
+def test_board_files_state_their_operating_point_and_units(tmp_path):
+    """Issue 17 item 5: a file without u0 is not read as u0 = 0 beside y0 = 0.984; units are
+    recorded (time always in seconds)."""
+    d = load_board("data/boards/ch1_block2.json").to_dict()
+    assert d["units"] == {"t": "s", "y": "V"} and d["levels"] == "assumed"
+    for key in ("u0", "y0"):
+        bad = dict(d)
+        del bad[key]
+        f = tmp_path / f"no_{key}.json"
+        f.write_text(json.dumps(bad))
+        with pytest.raises(PlantFileError, match=f"'{key}' is missing: a board file states its "
+                                                 "operating point"):
+            load_board(f)
+    bad = dict(d, units={"t": "ms"})
+    (tmp_path / "ms.json").write_text(json.dumps(bad))
+    with pytest.raises(PlantFileError, match="coefficients are in seconds"):
+        load_board(tmp_path / "ms.json")
+    assert load_board("data/boards/thermal_step.json").units == {"t": "s", "u": "V", "y": "degC"}
+
+
+def test_identify_refuses_to_save_what_the_record_cannot_determine(tmp_path):
+    def identify(*args):
+        return subprocess.run([sys.executable, "-m", "labkit", "identify", *args],
+                              capture_output=True, text=True, timeout=120)
+
+    out = tmp_path / "B.json"
+    p = identify("data/thermal/step.csv", "--model", "third", "--save", str(out))
+    assert p.returncode == 2 and not out.exists(), p.stderr
+    assert "cannot determine a third-order model" in p.stderr and "try --model second" in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
+    # the model the record supports is saved, with its units and recorded input levels
+    p = identify("data/thermal/step.csv", "--model", "fopdt", "--save", str(out))
+    assert p.returncode == 0, p.stderr
+    b = load_board(out)
+    assert b.extra["levels"] == "recorded" and b.units["y"] == "degC"
+    # without an input column the assumed levels are said loudly and recorded
+    p = identify("data/ch1/plant/ALL0000", "--model", "third", "--save", str(out))
+    assert p.returncode == 0 and "warning" in p.stderr and "assumed" in p.stderr
+    assert load_board(out).extra["levels"] == "assumed"
+    p = identify("data/ch1/plant/ALL0000", "--model", "third", "--u0", "1", "--u1", "1.5",
+                 "--t0", "0", "--save", str(out))
+    assert p.returncode == 0 and "warning" not in p.stderr
+    assert load_board(out).extra["levels"] == "given"
+
+
+def test_board_problems_names_an_unstable_plant_and_loose_parameters():
+    import dataclasses
+
+    from labkit.identify import board_problems, fit_step
+
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 2.0, 1e-3)
+    y = np.where(t >= 0.5, 1 - np.exp(-(t - 0.5) / 0.2), 0.0) + rng.normal(0, 1e-3, t.size)
+    rep = fit_step(t, y, model="first", u0=0.0, u1=1.0, t0=0.5)
+    assert board_problems(rep) == []
+    unstable = dataclasses.replace(rep, den=[0.2, -1.0])
+    assert any("unstable" in m and "5" in m for m in board_problems(unstable))
+    loose = dataclasses.replace(rep, stderr={**rep.stderr, "tau": 3 * rep.params["tau"]})
+    (msg,) = board_problems(loose)
+    assert "cannot determine a first-order model" in msg and "tau = 0.2" in msg
