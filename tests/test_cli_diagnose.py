@@ -127,7 +127,7 @@ def test_bad_data_exit_2(files, tmp_path, capsys):
     p = _main(capsys, junk, "--model", model)
     assert p.returncode == 2 and "junk.csv" in p.stderr
     p = _main(capsys, noy, "--model", tmp_path / "nomodel.json")
-    assert p.returncode == 2 and "does not exist" in p.stderr
+    assert p.returncode == 2 and "nomodel.json: model file: no such file" in p.stderr
     p = _main(capsys, noy, "--model", model, "--plot", tmp_path / "nowhere" / "r.png")
     assert p.returncode == 2 and "nowhere" in p.stderr and p.stderr.count("\n") == 1
 
