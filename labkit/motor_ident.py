@@ -162,6 +162,22 @@ def choose_order(va, vt, q_max: int = 12, min_decrease: float = 0.1,
     return q, norms
 
 
+def plateau_run(d, tol: float = 0.1) -> tuple[int, int]:
+    """Indices ``(a, b)`` of the longest run of ``d`` within ``tol`` (relative) of its
+    plateau, the median of the values above half the maximum (step 4 of experiment 4.1 on the
+    derivative of the polynomial; ``d`` must have a positive maximum)."""
+    d = np.asarray(d, dtype=float)
+    top = float(np.max(d))
+    if not top > 0:
+        raise MotorIdentError(f"the derivative never rises above zero (largest {top:.3g})")
+    plateau = float(np.median(d[d >= 0.5 * top]))
+    ok = np.abs(d - plateau) <= tol * plateau
+    edges = np.diff(np.r_[0, ok.astype(int), 0])
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    k = int(np.argmax(ends - starts))
+    return int(starts[k]), int(ends[k])
+
+
 @dataclass
 class LinearRegion:
     """Result of experiment 4.1."""
@@ -184,9 +200,14 @@ class LinearRegion:
 
 def linear_region(va, vt, tol: float = 0.1, q: int | None = None, **order_kw) -> LinearRegion:
     """Experiment 4.1, steps 2-4: fit (4.19), differentiate, and take as linear region the
-    interval around the derivative's maximum where it stays within ``tol`` (relative) of that
-    maximum ("approximately parallel to the abscissa"); then fit a straight line to the
-    points inside it (obs. 4.1 iii): its zero crossing is the end of the dead zone.
+    longest interval where the derivative stays within ``tol`` (relative) of its plateau
+    ("approximately parallel to the abscissa"); then fit a straight line to the points inside
+    it (obs. 4.1 iii): its zero crossing is the end of the dead zone.
+
+    The plateau is the median of the derivative where it exceeds half its maximum (where the
+    shaft turns), not the maximum itself: a polynomial through the corner of the dead zone
+    rings, and the highest swing of that ringing would make a region of a few tenths of a
+    volt around itself (:func:`plateau_run`).
 
     Levels at which the tachometer reading is clipped (two or more levels with the same
     largest reading: the acquisition board's input limit) are left out first: they are the
@@ -208,13 +229,7 @@ def linear_region(va, vt, tol: float = 0.1, q: int | None = None, **order_kw) ->
             f"the steady tachometer voltage does not rise with va (largest slope "
             f"{d[k]:.3g} V/V over {va.min():.3g}..{va.max():.3g} V): the motor did not turn "
             "(amplifier off, levels inside the dead zone, tachometer disconnected?)")
-    ok = d >= (1.0 - tol) * d[k]
-    a = k
-    while a > 0 and ok[a - 1]:
-        a -= 1
-    b = k
-    while b < grid.size - 1 and ok[b + 1]:
-        b += 1
+    a, b = plateau_run(d, tol)
     lo, hi = float(grid[a]), float(grid[b])
     inside = (va >= lo) & (va <= hi)
     if inside.sum() < 2:

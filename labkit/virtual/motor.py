@@ -417,10 +417,65 @@ EXPERIMENTS = {
     "exp43_prbs.csv": "experiment 4.3: PRBS around the operating point, va, ia, vt at 1 kHz",
 }
 
-#: Operating point and PRBS amplitude used for experiments 4.2 and 4.3 [V of armature voltage].
+#: Operating point and PRBS amplitude used for experiments 4.2 and 4.3 [V of armature voltage]
+#: when they fit the motor's linear region (:func:`plan_experiments`).
 OPERATING_POINT_VA = 4.5
 PRBS_AMPLITUDE = 2.5
 PRBS_BIT_S = 0.05
+#: half-span of experiment 4.2's levels around the operating point [V]
+LEVELS_42_SPAN = 1.0
+#: the part of the linear region read off experiment 4.1 that experiments 4.2 and 4.3 keep
+#: clear of at each end (the identified region is narrower than the one seen by inspection:
+#: the polynomial of (4.19) rounds the corners of the dead zone and of the clipping)
+REGION_MARGIN = 0.15
+
+
+@dataclass(frozen=True)
+class ExperimentPlan:
+    """Where experiments 4.2 and 4.3 run, chosen from experiment 4.1 as a student does:
+    the linear region seen by inspection (``lo``: the first level at which the shaft turns,
+    ``hi``: the last level whose tachometer reading is not clipped by the board's input), the
+    operating point ``va0`` and the PRBS amplitude inside it (obs. 4.2 ii), the half-span
+    of 4.2's levels."""
+
+    lo: float
+    hi: float
+    va0: float
+    amplitude: float
+    span42: float
+
+
+def plan_experiments(levels, vt, margin: float = REGION_MARGIN, step: float = 0.25,
+                     turning: float = 0.05) -> ExperimentPlan:
+    """Experiments 4.2 and 4.3 planned from the steady readings ``vt`` of experiment 4.1 at
+    armature ``levels`` (seed 001 section 4.4 step 1: an operating point inside the linear
+    region; obs. 4.2 ii: the PRBS stays inside it). The linear region by inspection runs from
+    the first level whose reading exceeds ``turning`` volts to the last one below the clipped
+    top reading; with ``margin`` of its width kept clear at each end, the handout-like
+    ``OPERATING_POINT_VA`` +/- ``PRBS_AMPLITUDE`` is kept when it fits, else the operating
+    point is the middle (to ``step`` volts) and the amplitude the largest multiple of
+    ``step`` that fits."""
+    levels = np.asarray(levels, dtype=float)
+    vt = np.asarray(vt, dtype=float)
+    if levels.shape != vt.shape or levels.size < 3:
+        raise MotorBenchError("plan_experiments needs the 4.1 levels and as many readings")
+    top = vt >= vt.max() - 1e-9 * (abs(vt.max()) + 1.0)
+    unclipped = ~top if top.sum() >= 2 else np.ones(vt.size, bool)
+    turns = np.flatnonzero((vt > turning) & unclipped)
+    if turns.size < 2:
+        raise MotorBenchError("experiment 4.1: the motor does not turn below the board's "
+                              "input limit at any two levels; no linear region to plan in")
+    lo, hi = float(levels[turns[0]]), float(levels[turns[-1]])
+    m = margin * (hi - lo)
+    a, b = lo + m, hi - m
+    va0, amp = OPERATING_POINT_VA, PRBS_AMPLITUDE
+    if not (a <= va0 - amp and va0 + amp <= b):
+        va0 = step * round((a + b) / (2 * step))
+        amp = step * math.floor(min(va0 - a, b - va0) / step + 1e-9)
+        if amp < step:
+            raise MotorBenchError(f"experiment 4.1: the linear region {lo:.2f}..{hi:.2f} V "
+                                  "is too narrow for a PRBS")
+    return ExperimentPlan(lo, hi, float(va0), float(amp), float(min(LEVELS_42_SPAN, amp)))
 
 
 def generate_data(outdir, seed: int, params: MotorParams | None = None,
@@ -441,24 +496,26 @@ def generate_data(outdir, seed: int, params: MotorParams | None = None,
                        meta={"experiment": "4.1", "levels": levels.tolist(), "hold_s": 1.2,
                              "description": EXPERIMENTS["exp41_dc_levels.csv"]})
     written.append(cap.save(outdir / "exp41_dc_levels.csv"))
+    # the student reads the linear region off 4.1 and plans 4.2 and 4.3 inside it
+    steady = cap["vt"].reshape(levels.size, -1)[:, -10:].mean(axis=1)   # the last 0.5 s
+    plan = plan_experiments(levels, steady)
 
     # 4.2: levels around the operating point, with the optical tachometer reading.
     plant = MotorPlant(params, seed=seed + 1, noise=noise)
-    levels = np.round(OPERATING_POINT_VA + np.arange(-1.0, 1.0 + 1e-9, 0.25), 6)
+    levels = np.round(plan.va0 + np.arange(-plan.span42, plan.span42 + 1e-9, 0.25), 6)
     va = np.concatenate([np.full(1500, levels[0]), staircase(levels, 1.5, 1e-3)])
     cap = plant.record(va, Ts=1e-3, log_every=50, quantize=noise,
                        meta={"experiment": "4.2", "levels": levels.tolist(), "hold_s": 1.5,
-                             "operating_point_va": OPERATING_POINT_VA, "settle_s": 1.5,
+                             "operating_point_va": plan.va0, "settle_s": 1.5,
                              "description": EXPERIMENTS["exp42_operating_point.csv"]})
     written.append(cap.save(outdir / "exp42_operating_point.csv"))
 
     # 4.3: 1 s at the operating point, then 4 s of PRBS (50 ms bits) around it.
     plant = MotorPlant(params, seed=seed + 2, noise=noise)
-    va = prbs_record(OPERATING_POINT_VA, PRBS_AMPLITUDE, seed=seed, duration=4.0,
-                     bit=PRBS_BIT_S)
+    va = prbs_record(plan.va0, plan.amplitude, seed=seed, duration=4.0, bit=PRBS_BIT_S)
     cap = plant.record(va, Ts=1e-3, log_every=1, quantize=noise,
-                       meta={"experiment": "4.3", "operating_point_va": OPERATING_POINT_VA,
-                             "prbs_amplitude": PRBS_AMPLITUDE, "prbs_start_s": 1.0,
+                       meta={"experiment": "4.3", "operating_point_va": plan.va0,
+                             "prbs_amplitude": plan.amplitude, "prbs_start_s": 1.0,
                              "bit_s": PRBS_BIT_S,
                              "description": EXPERIMENTS["exp43_prbs.csv"]})
     cap = Capture.from_arrays(cap.t, {k: cap[k] for k in ("u", "va", "vi", "vt")},
