@@ -24,7 +24,7 @@ from labkit.plant import IdentifiedPlant, PlantFileError, load, resolve
 from labkit.virtual.motor import MotorParams
 
 __all__ = ["BoardClassError", "BoardClass", "CLASSES", "require", "poles_text",
-           "MOTOR_RECORDS", "WORK", "write_design"]
+           "MOTOR_RECORDS", "MOTOR_CHANNELS", "WORK", "write_design"]
 
 #: the three records of seed 001's experiments 4.1-4.3 (chapter 3 identifies the motor on them)
 MOTOR_RECORDS = ("exp41_dc_levels.csv", "exp42_operating_point.csv", "exp43_prbs.csv")
@@ -164,17 +164,73 @@ def _motor(plant: IdentifiedPlant) -> str | None:
     return None
 
 
+#: the channels each motor record needs (labkit.motor_ident: steady_levels, gains, prbs_record)
+MOTOR_CHANNELS = {"exp41_dc_levels.csv": ("u", "va", "vt"),
+                  "exp42_operating_point.csv": ("u", "va", "vt", "rpm"),
+                  "exp43_prbs.csv": ("va", "vi", "vt")}
+
+
+def _records(folder) -> str | None:
+    """Why ``folder`` is not a folder of the motor's three records (or None): each record
+    present, readable, with the channels chapter 3's identification reads."""
+    from labkit.io import load as load_capture
+
+    folder = Path(folder)
+    if not folder.exists():
+        return "there is no such folder"
+    if not folder.is_dir():
+        return "it is a file, not a folder of records"
+    gone = [f for f in MOTOR_RECORDS if not (folder / f).is_file()]
+    if gone:
+        held = sorted(p.name for p in folder.iterdir())
+        has = (f"it holds {', '.join(held[:3])}{', ...' if len(held) > 3 else ''}" if held
+               else "it is empty")
+        return f"it lacks {', '.join(gone)} ({has})"
+    for name, need in MOTOR_CHANNELS.items():
+        try:
+            cap = load_capture(folder / name)
+        except LabkitError as exc:
+            return f"its {name} cannot be read ({exc})"
+        missing = [c for c in need if c not in cap]
+        if missing:
+            return f"its {name} has channels {', '.join(cap.names)}, not {', '.join(missing)}"
+    return None
+
+
 def _motor_records(plant: IdentifiedPlant) -> str | None:
+    """A motor board file whose source is the folder of its three records (chapter 3 reads
+    the records the board points to)."""
     bad = _motor(plant)
     if bad:
         return bad
     folder = resolve(plant.source) if plant.source else None
-    if folder is None or not folder.is_dir():
-        return f"its source {plant.source or '?'} is not a folder of records"
-    gone = [f for f in MOTOR_RECORDS if not (folder / f).is_file()]
-    if gone:
-        return f"its source {plant.source} lacks {', '.join(gone)}"
+    if folder is None:
+        return "it records no source folder"
+    bad = _records(folder)
+    if bad:
+        return f"its source {plant.source}: {bad}"
     return None
+
+
+def _require_records(cls: "BoardClass", records) -> Path:
+    """Chapter 3: the folder of the three records (given, or the source of a motor board
+    file given instead), resolved; :class:`BoardClassError` naming ``records`` otherwise."""
+    path = resolve(records)
+    if path.suffix.lower() == ".json" and path.is_file():
+        try:
+            plant = load(records)
+        except PlantFileError as exc:
+            raise BoardClassError(f"{exc}; chapter {cls.chapter} needs {cls.needs}") from None
+        problem = _motor_records(plant)
+        if problem:
+            raise BoardClassError(f"{records}: chapter {cls.chapter} needs {cls.needs}; "
+                                  f"{problem.replace(RANGE, '')}. Instead: {cls.fits}")
+        return resolve(plant.source)
+    problem = _records(path)
+    if problem:
+        raise BoardClassError(f"{records}: chapter {cls.chapter} needs {cls.needs}; {problem}. "
+                              f"Instead: {cls.fits}")
+    return path
 
 
 @dataclass(frozen=True)
@@ -194,11 +250,11 @@ CLASSES = {
                      "identify a first-order model (python -m labkit identify STEP.csv "
                      "--model first --save BOARD.json), or design higher orders in chapter 4 "
                      "(lead-lag) or chapter 6 (RST)"),
-    "03": BoardClass("03", "a motor board written by labkit.motor_ident.board, whose source is "
-                     "the folder of the three records " + ", ".join(MOTOR_RECORDS),
-                     _motor_records,
-                     "record the three experiments (seed 001 section 4.1-4.3) into one folder, "
-                     "or use the shipped data/boards/motor_identified.json"),
+    "03": BoardClass("03", "the motor's three records (seed 001 experiments 4.1-4.3) in one "
+                     "folder: " + ", ".join(MOTOR_RECORDS), _records,
+                     "record the three experiments (seed 001 sections 4.6.1-4.6.2) into one "
+                     "folder as labkit logs (python -m labkit data regenerate --only motor "
+                     "writes a bench's), or use the shipped data/motor"),
     "04": BoardClass("04", "a stable plant whose dominant poles are a complex pair (seed 000: "
                      "the lead-lag cancels that pair)", _dominant_complex_pair,
                      "for real dominant poles use chapter 2's PI or chapter 6's RST; for a "
@@ -217,12 +273,16 @@ CLASSES = {
 
 def require(chapter: str, board) -> IdentifiedPlant:
     """The board file ``board`` read (:func:`labkit.plant.load`), checked against
-    ``CLASSES[chapter]``; :class:`BoardClassError` naming the file when it is outside."""
+    ``CLASSES[chapter]``; :class:`BoardClassError` naming the file when it is outside.
+    Chapter 3 starts from the motor's records: ``board`` is their folder (or a motor board
+    file naming it as its source) and the resolved folder is returned."""
     try:
         cls = CLASSES[str(chapter)]
     except KeyError:
         raise ValueError(f"chapter {chapter!r}: board classes exist for "
                          f"{', '.join(CLASSES)}") from None
+    if cls.chapter == "03":
+        return _require_records(cls, board)
     if Path(str(board)).suffix.lower() != ".json" and resolve(board).is_dir():
         raise BoardClassError(f"{board}: a folder, not a board file; chapter {cls.chapter} "
                               f"needs {cls.needs}")

@@ -39,7 +39,7 @@ from labkit import identify as _identify
 from labkit.design import pi_tustin
 from labkit.io import load
 from labkit.io.paths import data_path
-from labkit.plant import IdentifiedPlant, PlantFileError
+from labkit.plant import IdentifiedPlant, PlantFileError, resolve
 from labkit.virtual.motor import CURRENT_SENSOR_GAIN, RAD_S_PER_RPM, MotorParams
 
 
@@ -573,3 +573,62 @@ def pi_speed_loop(params: MotorParams, Kp: float, Ti: float, h: float,
     C = control.tf(b, a, h, name="C_pi")                 # powers of z^-1: (b0 z + b1)/(z - 1)
     Gd = control.c2d(params.speed_model(), h, "zoh")
     return control.feedback(control.series(C, Gd), 1, name=name)
+
+
+@dataclass(frozen=True)
+class SpeedTarget:
+    """The settling time the speed PI of chapter 3 is designed for: ``ts`` (feasible),
+    ``asked`` (the target given) and ``why`` it moved (empty when it did not)."""
+
+    ts: float
+    asked: float
+    why: str = ""
+
+
+def feasible_ts(K: float, tau: float, ts: float, r0: float, r1: float, u_max: float,
+                rule: float = 4.0) -> SpeedTarget:
+    """The 2 % settling time nearest ``ts`` that the PI by cancellation
+    (:func:`labkit.design.pid.pi_cancellation`: ``Kp = rule tau / (K ts)``) can meet on the
+    plant ``K/(tau s + 1)`` for a reference step ``r0 -> r1`` with the board output clamped
+    to ``+/-u_max``: within the actuator, the proportional kick ``|Kp| |r1 - r0|`` on top of
+    the steady output ``|r1 / K|`` at most ``u_max`` (linear, the Coulomb offset aside). A
+    target slower than the open loop (``ts > rule tau``, ``|K Kp| < 1``) is feasible: the
+    handout's own 1 s on its 0.21 s motor is one; the integrator still removes the error."""
+    for name, v in (("K", K), ("tau", tau), ("ts", ts), ("r0", r0), ("r1", r1),
+                    ("u_max", u_max), ("rule", rule)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise MotorIdentError(f"{name} = {v!r} must be a finite number")
+    if K == 0 or tau <= 0 or ts <= 0 or u_max <= 0 or rule <= 0:
+        raise MotorIdentError(f"need K != 0, tau, ts, u_max, rule > 0 (K={K!r}, tau={tau!r}, "
+                              f"ts={ts!r}, u_max={u_max!r}, rule={rule!r})")
+    room = abs(K) * u_max - abs(r1)
+    if room <= 0:
+        raise MotorIdentError(f"the reference {r1:g} V needs |u| = {abs(r1 / K):.3g} V in "
+                              f"steady state, beyond the clamp {u_max:g} V")
+    fastest = rule * tau * abs(r1 - r0) / room
+    if ts < fastest:
+        return SpeedTarget(fastest, ts, f"ts = {ts:g} s needs a proportional kick beyond the "
+                           f"{u_max:g} V clamp for the {r0:g} -> {r1:g} V step (ts >= "
+                           f"{fastest:.3g} s)")
+    return SpeedTarget(float(ts), float(ts))
+
+
+def bench_params(plant: IdentifiedPlant) -> tuple[MotorParams, str]:
+    """The motor a motor board's records were taken on, and a sentence saying which: the
+    virtual bench's true parameters when its records carry them (``meta['params']`` of
+    ``exp43_prbs.csv`` in the board's source folder), else the identified parameters
+    (:func:`params_from_board`: a real motor's logs, or a board whose records moved), so a
+    chapter that runs "the bench" runs the identified model instead and says so."""
+    identified = params_from_board(plant)
+    where = resolve(plant.source) / "exp43_prbs.csv" if plant.source else None
+    if where is not None and where.is_file():
+        meta = load(where).meta.get("params")
+        if isinstance(meta, dict):
+            try:
+                return MotorParams(**meta), f"bench: the virtual motor of {where.parent}"
+            except (TypeError, LabkitError):
+                pass
+        return identified, (f"bench: {where} records no bench parameters (a real motor's log); "
+                            "the identified model stands for the bench")
+    return identified, (f"bench: the records of {plant.source or '?'} are not there; the "
+                        "identified model stands for the bench")
