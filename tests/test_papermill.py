@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from labkit import motor_ident
+from labkit.boardzoo import PARAMETER
 from labkit.identify import board_from_fit, identify_capture, record_step
 from labkit.io import load
 from labkit.io.paths import PROJECT_ROOT
@@ -56,8 +57,8 @@ def boards(tmp_path_factory):
     params = _motor_params(SEED)
     motor.generate_data(root, SEED, params=params)
     ident = motor_ident.identify(root / "motor")
-    out["03"] = out["05"] = motor_ident.board(ident, source=str(root / "motor")).save(
-        root / "motor.json")
+    out["05"] = motor_ident.board(ident, source=str(root / "motor")).save(root / "motor.json")
+    out["03"] = root / "motor"      # chapter 3 starts from the records themselves
     # chapter 2: a first-order fit (u = va -> vt) to a step of that motor's linear model
     lin = LTIPlant(params.speed_model(amplifier=False, name="va_to_vt"), name="motor-va",
                    noise_std=2e-3, seed=SEED)
@@ -98,16 +99,18 @@ def test_notebook_runs_on_another_board(chapter, boards, tmp_path):
     src = PROJECT_ROOT / "notebooks" / name
     nb0 = nbformat.read(src, as_version=4)
     params = [c for c in nb0.cells if "parameters" in c.get("metadata", {}).get("tags", [])]
-    assert len(params) == 1 and params[0].cell_type == "code" and "board = " in params[0].source
+    name_ = PARAMETER.get(chapter, "board")       # chapter 3: the folder of the records
+    assert len(params) == 1 and params[0].cell_type == "code" and f"{name_} = " in params[0].source
     board = boards[chapter]
-    load_board(board)
+    if chapter != "03":
+        load_board(board)
     out = tmp_path / name
     # PATH=/usr/bin:/bin and this environment's python by its full path (not activated): the
     # kernel papermill starts must still be this environment's
     env = dict(os.environ, PYTHONPATH=str(PROJECT_ROOT) + os.pathsep + os.environ.get(
         "PYTHONPATH", ""), MPLBACKEND="Agg", PATH="/usr/bin:/bin")
     env.pop("VIRTUAL_ENV", None)
-    p = subprocess.run([sys.executable, "-m", "papermill", str(src), str(out), "-p", "board",
+    p = subprocess.run([sys.executable, "-m", "papermill", str(src), str(out), "-p", name_,
                         str(board), "-k", "python3", "--cwd", str(PROJECT_ROOT),
                         "--no-progress-bar"],
                        cwd=PROJECT_ROOT, env=env, capture_output=True, text=True, timeout=600)
