@@ -127,3 +127,24 @@ def test_the_bench_of_a_motor_board(tmp_path):
                               source=str(tmp_path), model=shipped.model, extra=shipped.extra)
     truth, note = mi.bench_params(moved)
     assert truth == mi.params_from_board(shipped) and "identified model stands" in note
+
+
+def test_chapter_5_targets_move_only_when_the_board_output_cannot_follow():
+    from labkit import motor_tracking as mt
+    from labkit.ui.sliders import ch5
+
+    shipped = ch5.default_state(params=mi.params_from_board(
+        load_board("data/boards/motor_identified.json")), Ts=1e-3).model()
+    t = mt.feasible_targets(shipped, 0.8, 30.0, 0.95, 0.7, 1e-3)
+    assert (t.wn, t.obs, t.why) == (30.0, 0.7, "") and t.u_peak <= 3.0
+    # a motor of small La: its electrical pole is faster than the observer, and the take-over
+    # of the turning motor with the observer at zero asks more than 3 V
+    fast = MotorParams().replace(La=0.0029, Kg=0.0895, Ka=0.0895, J=3.3e-4)
+    model = ch5.default_state(params=fast, Ts=1e-3).model()
+    asked = mt.effort(model, 0.8, 30.0, 0.95, 0.7, 1e-3)
+    assert asked > 3.0
+    t = mt.feasible_targets(model, 0.8, 30.0, 0.95, 0.7, 1e-3)
+    assert t.wn == 30.0 and t.obs < 0.7 and "observer pole moves" in t.why
+    assert t.u_peak <= 3.0 < mt.effort(model, 0.8, 30.0, 0.95, t.obs * 1.01, 1e-3)
+    with pytest.raises(mt.TrackingTargetError, match="choose a slower p3"):
+        mt.feasible_targets(model, 0.8, 30.0, 0.95, 0.7, 1e-3, u_max=0.01)
