@@ -393,3 +393,149 @@ def simulate_recursive(Gz, C, r, *, board=None, u_limits=None,
                    u_limits=u_limits)
     return LoopRecord(t=run.t, r=run.r, e=run.r - run.ym, u=run.u, v=run.v, y=run.y,
                       ym=run.ym, u_limits=u_limits)
+
+
+# ============================================================ feasible design targets ==
+@dataclass(frozen=True)
+class PoleTarget:
+    """The desired pole a chapter-4 design goes on with (:func:`feasible_target`).
+
+    ``zeta``, ``wn`` [rad/s] and ``p`` (eq 17, with wd) of the design; ``requested_wn`` the
+    natural frequency asked for (the damping is kept); ``reason`` why the requested pole is
+    infeasible on this plant ("" when it is feasible: then ``wn == requested_wn``);
+    ``design`` the :class:`LeadLagDesign` at ``p``; ``u_range`` the (min, max) of the
+    linear control signal over the step from the operating point; ``u_limits`` the
+    actuator's range it was judged against."""
+
+    zeta: float
+    wn: float
+    Ts: float
+    p: complex
+    requested_wn: float
+    reason: str
+    design: LeadLagDesign
+    u_range: tuple
+    u_limits: tuple
+
+    @property
+    def moved(self) -> bool:
+        """True when the requested target was infeasible and the pole was moved."""
+        return bool(self.reason)
+
+    def summary(self) -> str:
+        """What a student reads: feasible as asked, or why not and where the pole went."""
+        from labkit.specs import settling_time
+
+        ts_req = settling_time(self.zeta, self.requested_wn)
+        head = (f"requested: zeta = {self.zeta:.4f}, wn = {self.requested_wn:.2f} rad/s "
+                f"(envelope ts5% {ts_req * 1e3:.2f} ms)")
+        u = (f"u over the step {self.u_range[0]:.3f} .. {self.u_range[1]:.3f} V within "
+             f"{self.u_limits[0]:g} .. {self.u_limits[1]:g} V")
+        if not self.moved:
+            return f"{head}: feasible on this board (K = {self.design.K:.4f}, {u})"
+        ts = settling_time(self.zeta, self.wn)
+        return (f"{head}: INFEASIBLE on this board, {self.reason}.\n"
+                f"nearest feasible target (same zeta): wn = {self.wn:.2f} rad/s "
+                f"({self.wn / self.requested_wn:.3f}x), envelope ts5% {ts * 1e3:.2f} ms; "
+                f"K = {self.design.K:.4f}, {u}. The chapter goes on with it.")
+
+
+def _step_effort(design: LeadLagDesign, r0: float, step: float, n: int) -> np.ndarray:
+    """The linear control signal [V] of a ``step`` from the operating point ``r0`` (the
+    plant's input ``r0 / G(1)`` plus the effort transfer C / (1 + C G) times the step)."""
+    from scipy.signal import lfilter
+
+    gnum, gden, _ = _discrete_plant(design.Gz)
+    cnum, cden = design.controller_coefficients()
+    num = np.convolve(cnum, gden)
+    den = _polyadd(np.convolve(cden, gden), np.convolve(cnum, gnum))
+    u0 = r0 / (np.sum(gnum) / np.sum(gden))
+    return u0 + step * lfilter(num, den, np.ones(n))
+
+
+def check_target(Gz, zeta: float, wn: float, *, u_limits, r0: float = 1.0,
+                 step: float = 0.5):
+    """``(design, reason, u_range)`` of the lead-lag at the pole ``(zeta, wn)`` on ``Gz``:
+    ``reason`` is "" when the design exists (angle condition with K > 0), its controller
+    and closed loop are stable and the linear control signal of a ``step`` from ``r0``
+    stays within ``u_limits``; otherwise it says which of these fails (``design`` is None
+    when none exists)."""
+    from labkit.specs import z_poles
+
+    _num, _den, Ts = _discrete_plant(Gz)
+    lo, hi = (float(u_limits[0]), float(u_limits[1]))
+    if not lo < hi:
+        raise LeadLagError(f"u_limits must be (umin, umax) with umin < umax, got {u_limits}")
+    p = complex(z_poles(zeta, wn, Ts))
+    try:
+        d = leadlag_cancel(Gz, p)
+    except LeadLagError as exc:
+        return None, f"no lead-lag places the pole there ({exc})", (np.nan, np.nan)
+    if d.warnings:
+        return d, "; ".join(d.warnings), (np.nan, np.nan)
+    n = int(min(20000, np.ceil(10.0 / (zeta * wn * Ts)) + 50))
+    u = _step_effort(d, r0, step, n)
+    u_range = (float(np.min(u)), float(np.max(u)))
+    if u_range[1] > hi or u_range[0] < lo:
+        return d, (f"the {step:g} V step from {r0:g} V asks the actuator for "
+                   f"{u_range[0]:.3f} .. {u_range[1]:.3f} V, beyond its {lo:g} .. {hi:g} V"), \
+            u_range
+    return d, "", u_range
+
+
+def feasible_target(Gz, zeta: float, wn: float, *, u_limits, r0: float = 1.0,
+                    step: float = 0.5, span: tuple = (0.1, 10.0)) -> PoleTarget:
+    """The desired pole ``(zeta, wn)`` if the lead-lag by cancellation is feasible there on
+    ``Gz``, else the nearest feasible one with the same damping (seed 000 section 2.4's
+    overshoot kept, the settling time moved).
+
+    Feasible (:func:`check_target`): the angle condition has a real beta with K > 0, the
+    controller and the closed loop are stable, and the linear control signal of the
+    experiment (a ``step`` [V] from the operating point ``r0`` [V], seed 000 section 2.5.5:
+    1.0 -> 1.5 V) stays within the actuator's ``u_limits`` (the F28335's PWM, 0 .. 3.3 V).
+    ``wn`` is searched over ``span`` times the requested value (nearest in ratio), then
+    refined by bisection to the boundary of the feasible region. :class:`LeadLagError`
+    when nothing in the span is feasible.
+    """
+    from labkit.specs import z_poles
+
+    zeta, wn = float(zeta), float(wn)
+    if not (0.0 < zeta < 1.0) or not (np.isfinite(wn) and wn > 0):
+        raise LeadLagError(f"zeta = {zeta!r} must be in (0, 1) and wn = {wn!r} positive")
+    _num, _den, Ts = _discrete_plant(Gz)
+    limits = (float(u_limits[0]), float(u_limits[1]))
+
+    def target(w, reason, d, u):
+        return PoleTarget(zeta=zeta, wn=float(w), Ts=Ts, p=complex(z_poles(zeta, w, Ts)),
+                          requested_wn=wn, reason=reason, design=d, u_range=u,
+                          u_limits=limits)
+
+    d, reason, u = check_target(Gz, zeta, wn, u_limits=limits, r0=r0, step=step)
+    if not reason:
+        return target(wn, "", d, u)
+    # the pole must stay inside the unit circle's useful part: wd Ts < pi
+    top = min(span[1], 0.99 * np.pi / (Ts * np.sqrt(1.0 - zeta**2)) / wn)
+    grid = np.exp(np.linspace(np.log(span[0]), np.log(top), 241))
+    order = np.argsort(np.abs(np.log(grid)), kind="stable")
+    for i in order:
+        di, ri, ui = check_target(Gz, zeta, wn * grid[i], u_limits=limits, r0=r0,
+                                  step=step)
+        if ri:
+            continue
+        # bisect (in log wn) between this feasible factor and the requested one
+        good, bad = np.log(grid[i]), 0.0
+        for _ in range(40):
+            mid = 0.5 * (good + bad)
+            dm, rm, um = check_target(Gz, zeta, wn * np.exp(mid), u_limits=limits, r0=r0,
+                                      step=step)
+            if rm:
+                bad = mid
+            else:
+                good, di, ui = mid, dm, um
+            if abs(good - bad) < 1e-6:
+                break
+        return target(wn * np.exp(good), reason, di, ui)
+    raise LeadLagError(
+        f"no feasible pole with zeta = {zeta:.4g} and wn in {span[0] * wn:.4g} .. "
+        f"{top * wn:.4g} rad/s on this plant (at the requested wn: {reason}); change zeta, "
+        "the actuator range or the step")
