@@ -6,14 +6,16 @@ nearest feasible one, and the notebook says so), one outside stops in the first 
 The rotation is the day (``LABKIT_ZOO_ROTATION`` overrides it; it is in every test id and
 message, so ``LABKIT_ZOO_ROTATION=N pytest tests/test_zoo_ch04.py`` reproduces a failure). It
 picks the zoo's seed (the default 2027 or 11, a seed the chapter was not tuned on) and the
-boards. The three runs go side by side (papermill, one kernel each).
+boards. The three runs go side by side, each in a process of its own (papermill changes the
+working directory of the process that runs it, so threads would mix their folders).
 """
 
 from __future__ import annotations
 
 import datetime
 import os
-from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from concurrent.futures import ProcessPoolExecutor
 
 import nbformat
 import pytest
@@ -33,6 +35,13 @@ def _pick(boards, kind: str, k: int):
     return group[(base + k) % len(group)]
 
 
+def _run(job):
+    pick, board, out = job
+    out = Path(out)
+    out.parent.mkdir(parents=True)
+    return pick, (out, boardzoo.run_chapter("04", board, out))
+
+
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("zoo04")
@@ -40,13 +49,10 @@ def runs(tmp_path_factory):
     boards = boardzoo.zoo("04", root / "boards", seed=seed)
     chosen = {pick: _pick(boards, *pick) for pick in PICKS}
 
-    def run(pick):
-        out = root / f"{pick[0]}{pick[1]}" / "out.ipynb"
-        out.parent.mkdir(parents=True)
-        return pick, (out, boardzoo.run_chapter("04", chosen[pick].path, out))
-
-    with ThreadPoolExecutor(len(PICKS)) as ex:
-        done = dict(ex.map(run, PICKS))
+    jobs = [(pick, str(chosen[pick].path), str(root / f"{pick[0]}{pick[1]}" / "out.ipynb"))
+            for pick in PICKS]
+    with ProcessPoolExecutor(len(PICKS)) as ex:
+        done = dict(ex.map(_run, jobs))
     return seed, chosen, done
 
 
