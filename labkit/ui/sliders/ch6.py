@@ -29,6 +29,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from labkit import LabkitError
+from labkit.design.rst_targets import EQ13_DEN, EQ13_NUM
 from labkit.design.rst import adc_board, poly_from_poles, rst_place, simulate_rst
 from labkit.ui.sliders import Panel, SliderError, SliderResult, check_range
 from labkit.ui.sliders.ch5 import ChapterExplorer
@@ -37,8 +38,7 @@ from labkit.ui.zplane import FigureOfMerit, readout, step_figures
 #: Sallen-Key filter of seed 002 (eqs 1-4 and the appendix code)
 SALLEN_KEY = dict(R1=1e3, R2=1.5e3, R3=1e3, R4=1.45e3, C1=0.5e-6, C2=0.5e-6)
 #: desired closed loop of seed 002 eq 13 (the appendix value of 186e3)
-DESIRED_NUM = (185953.0,)
-DESIRED_DEN = (1.0, 596.3, 185953.0)
+DESIRED_NUM, DESIRED_DEN = EQ13_NUM, EQ13_DEN
 ADC_BITS = (10, 12, 16)
 
 
@@ -73,6 +73,9 @@ class Ch6State:
     (F28335: 0..3 V); ``u_limits`` of the actuator; ``noise_rms`` [V] analogue noise at the
     ADC input (seeded, so the quantiser sees a dithered signal, as on a bench); specs:
     ``rise_max`` [s], ``overshoot_max`` [%], ``noise_gain_max`` [dB] budget on ``max |U/N|``.
+    The plant is the handout's (:func:`sampled_plant`) unless ``A`` and ``B`` (powers of
+    z^-1, eq 8: a board's identified model) are given; the dominant pair is eq 15's unless
+    ``pair`` is (e.g. :meth:`labkit.design.rst_targets.DesiredLoop.pair` of another target).
     """
 
     Ts: float = 50e-6
@@ -87,12 +90,19 @@ class Ch6State:
     noise_gain_max: float = 40.0
     zlimits: tuple = (-1.1, 1.1, -0.6, 0.6)
     zoom: tuple = (0.88, 1.03, -0.1, 0.1)
+    A: tuple | None = None
+    B: tuple | None = None
+    pair: tuple | None = None
     _cache: dict = field(default_factory=dict, repr=False)
 
     def plant(self):
         if "plant" not in self._cache:
-            self._cache["plant"] = sampled_plant(self.Ts)
-            self._cache["pd"] = desired_pair(self.Ts)
+            if (self.A is None) != (self.B is None):
+                raise SliderError("Ch6State: give both A and B (the sampled plant) or neither")
+            self._cache["plant"] = (sampled_plant(self.Ts) if self.A is None else
+                                    (np.asarray(self.A, float), np.asarray(self.B, float)))
+            self._cache["pd"] = (desired_pair(self.Ts) if self.pair is None else
+                                 np.asarray(self.pair, complex))
             n = int(round(self.horizon / self.Ts)) + 1
             self._cache["noise"] = np.random.default_rng(self.seed).normal(0, self.noise_rms, n)
         return self._cache["plant"], self._cache["pd"], self._cache["noise"]

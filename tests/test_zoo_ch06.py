@@ -1,0 +1,42 @@
+"""Chapter 6 (RST) on a rotating few of its zoo (:mod:`labkit.boardzoo`): two boards inside
+its class must complete (every cell, every check in them), one outside must be refused in the
+first cell after ``parameters``, naming the board file.
+
+The boards are chosen by ``LABKIT_ZOO_ROTATION`` (default: today's ordinal), shown in each
+test id, so a failure is reproduced with ``LABKIT_ZOO_ROTATION=<n> pytest tests/test_zoo_ch06.py``.
+"""
+
+from __future__ import annotations
+
+import datetime
+import os
+
+import pytest
+
+from labkit import boardzoo
+
+pytest.importorskip("papermill")
+
+ROTATION = int(os.environ.get("LABKIT_ZOO_ROTATION", datetime.date.today().toordinal()))
+SEED = 2027
+N_INSIDE = 10                         # boardzoo.zoo(..., n=10): 10 inside, then 3 outside
+N_OUTSIDE = 3
+PICKS = ([("inside", (2 * ROTATION + i) % N_INSIDE) for i in range(2)]
+         + [("outside", N_INSIDE + ROTATION % N_OUTSIDE)])
+
+
+@pytest.fixture(scope="module")
+def boards(tmp_path_factory):
+    return boardzoo.zoo("06", tmp_path_factory.mktemp("zoo06"), n=N_INSIDE, seed=SEED)
+
+
+@pytest.mark.parametrize("kind,index", PICKS,
+                         ids=[f"rotation{ROTATION}-{k}{i}" for k, i in PICKS])
+def test_chapter_6_on_the_zoo(kind, index, boards, tmp_path):
+    assert len(boards) == N_INSIDE + N_OUTSIDE
+    b = boards[index]
+    assert b.inside is (kind == "inside"), b
+    out = boardzoo.run_chapter("06", b.path, tmp_path / "06_rst.ipynb")
+    where = (f"LABKIT_ZOO_ROTATION={ROTATION}, zoo seed {SEED}, board {index} ({b.drawn}): "
+             f"{out.status} in cell {out.cell}: {out.error[:600]}")
+    assert out.status == ("completed" if b.inside else "refused"), where
