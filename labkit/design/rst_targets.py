@@ -54,7 +54,8 @@ class TargetError(SpecError):
 def unit_rise_time(zeta: float) -> float:
     """``wn * t_r``: the 10-90 % rise time of ``wn^2/(s^2 + 2 zeta wn s + wn^2)`` at
     ``wn = 1`` (exact, by root finding on the closed-form step response; 0 < zeta < 1).
-    ``unit_rise_time(0.6901) / 5e-3`` is the errata's 420.07 rad/s."""
+    At the handout's zeta 0.6914, ``unit_rise_time(0.6914) / 5e-3`` = 420.05 rad/s (errata
+    ``002-dmp``: 420.07 on its fine grid)."""
     zeta = float(zeta)
     if not 0.0 < zeta < 1.0:
         raise SpecError(f"zeta must be in (0, 1) (an underdamped pair), got {zeta!r}")
