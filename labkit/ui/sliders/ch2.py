@@ -16,16 +16,20 @@ __all__ = ["pi_explorer_widget"]
 
 
 def pi_explorer_widget(zeta: float = 0.5912, wn: float = 10.0, step: float = 2.0,
-                       aw: str = "none"):
+                       aw: str = "none", K: float = 1.2592, tau: float = 0.21,
+                       ylabel: str = "tach [V]"):
     """Slider panel (``labkit.ui.sliders.Panel``): zeta, wn, the reference step and the
-    anti-windup mode, with the loop's response and control signal. Display ``panel.widget``."""
+    anti-windup mode, with the loop's response and control signal, on the board
+    ``K/(tau s + 1)`` (default: the handout's; ``ylabel`` names its output). The wn slider
+    spans 5-40 rad/s, widened to include ``wn``. Display ``panel.widget``."""
+    wn_lo, wn_hi = min(5.0, float(wn)), max(40.0, float(wn))
     style = {"description_width": "110px"}
     layout = w.Layout(width="340px")
     controls = {
         "zeta": w.FloatSlider(value=check_range("zeta", zeta, 0.3, 1.5), min=0.3, max=1.5,
                               step=0.01, description="zeta", continuous_update=False,
                               style=style, layout=layout),
-        "wn": w.FloatSlider(value=check_range("wn", wn, 5.0, 40.0), min=5.0, max=40.0,
+        "wn": w.FloatSlider(value=check_range("wn", wn, wn_lo, wn_hi), min=wn_lo, max=wn_hi,
                             step=0.5, description="wn [rad/s]", continuous_update=False,
                             style=style, layout=layout),
         "step": w.FloatSlider(value=check_range("step", step, 0.5, 12.0), min=0.5, max=12.0,
@@ -36,7 +40,7 @@ def pi_explorer_widget(zeta: float = 0.5912, wn: float = 10.0, step: float = 2.0
     }
 
     def render(v):
-        res = pi_explore(v["zeta"], v["wn"], step=v["step"], aw=v["aw"])
+        res = pi_explore(v["zeta"], v["wn"], step=v["step"], aw=v["aw"], K=K, tau=tau)
         fig = Figure(figsize=(5.5, 3.6), dpi=72)
         FigureCanvasAgg(fig)
         a1, a2 = fig.subplots(2, 1, sharex=True)
@@ -45,7 +49,7 @@ def pi_explorer_widget(zeta: float = 0.5912, wn: float = 10.0, step: float = 2.0
         a1.plot(lp.t, lp.r, ":", color="gray", label="r")
         a2.plot(lp.t, lp.u, label="u (clamped)")
         a2.plot(lp.t, lp.v, "--", lw=0.8, label="v (PI output)")
-        a1.set_ylabel("tach [V]")
+        a1.set_ylabel(ylabel)
         a2.set_ylabel("u [V]")
         a2.set_xlabel("t [s]")
         a1.legend(fontsize=7)

@@ -1,0 +1,258 @@
+"""The targets of chapter 2's PI designs on a board, moved to the nearest feasible ones.
+
+Seed 001 section 3.2.2 designs a PI for the first-order board ``K/(tau s + 1)`` by matching
+the closed-loop denominator with eq 3.27 (``zeta``, ``wn``) or by cancelling the pole for a
+settling time ``ts`` (rule ``ts = 4 tau_cl``), runs the 3 -> 5 V step through the +/-15 V
+amplifier and a large step (0 -> 15 V) to show windup. The handout's targets are made for its
+plant, 1.2592/(0.21 s + 1); on another board one of them can be infeasible:
+
+- matching needs ``2 zeta wn tau > 1`` (``Kp = (2 zeta wn tau - 1)/K`` must be positive): a
+  spec slower than the open loop cannot be placed by a PI with positive gain;
+- a fast target asks the amplifier for more than it gives: the linear design (and the
+  comparison of the device run with it) holds only while ``u`` stays inside the clamps;
+- the windup step must end at a level the amplifier can hold (``r/K`` inside the clamps).
+
+Each function keeps what the handout fixes (``zeta``, the overshoot spec; the rule), moves the
+one free target (``wn``; ``ts``; the level) to the nearest feasible value, rounded to three
+significant digits on the feasible side, and says why (:class:`Target`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from labkit.design.pid import DesignError, _finite, _positive, pi_matching, pi_tustin
+
+__all__ = ["Target", "PITargets", "amplifier_band", "peak_u", "matching_target",
+           "cancellation_target", "holdable_level", "chapter2_targets"]
+
+
+@dataclass(frozen=True)
+class Target:
+    """One design target: what was ``asked``, what is ``used`` and, when they differ, why
+    (``reason``)."""
+
+    name: str
+    asked: float
+    used: float
+    unit: str = ""
+    reason: str = ""
+
+    @property
+    def moved(self) -> bool:
+        return self.used != self.asked
+
+    def line(self) -> str:
+        """``'wn = 10 rad/s (as asked)'`` or ``'wn = 8.02 rad/s instead of 10: <reason>'``."""
+        u = f" {self.unit}" if self.unit else ""
+        if not self.moved:
+            return f"{self.name} = {self.used:.4g}{u} (as asked)"
+        return f"{self.name} = {self.used:.4g}{u} instead of {self.asked:.4g}{u}: {self.reason}"
+
+
+def _sig(x: float, up: bool, digits: int = 3) -> float:
+    """``x`` rounded to ``digits`` significant digits, up or down (towards the feasible side)."""
+    if x == 0 or not math.isfinite(x):
+        return x
+    e = math.floor(math.log10(abs(x))) - digits + 1
+    q = x / 10.0**e
+    q = math.ceil(q - 1e-9) if up else math.floor(q + 1e-9)
+    return float(round(q * 10.0**e, max(0, -e)))
+
+
+def amplifier_band(umin: float, umax: float, margin: float = 0.025) -> tuple[float, float]:
+    """The inputs the linear design may use: ``[umin, umax]`` less ``margin`` of the span at
+    each end (the clamps are not reached by rounding or by the ADC's quantisation)."""
+    umin, umax = _finite("umin", umin), _finite("umax", umax)
+    if not umin < umax:
+        raise DesignError(f"umin must be < umax, got umin={umin}, umax={umax}")
+    if not 0 <= margin < 0.5:
+        raise DesignError(f"margin must be in [0, 0.5), got {margin!r}")
+    m = margin * (umax - umin)
+    return umin + m, umax - m
+
+
+def peak_u(K: float, tau: float, Kp: float, Ti: float, Ts: float, r0: float,
+           r1: float) -> tuple[float, float]:
+    """``(min u, max u)`` of the discrete loop (eq 3.22 PI at period ``Ts`` on the ZOH board)
+    resting at ``r0`` (``u = r0/K``) through a step of the reference to ``r1``, linear
+    (no clamps), until it has settled."""
+    K, tau = _finite("K", K), _positive("tau", tau)
+    Ts = _positive("Ts", Ts)
+    b, a = pi_tustin(Kp, Ti, Ts)
+    Gd = control.c2d(control.tf([K], [tau, 1.0]), Ts, "zoh")
+    Su = control.feedback(control.tf(b, a, Ts), Gd)        # r -> u
+    p = np.abs(control.poles(Su))
+    if np.any(p >= 1.0):
+        return -math.inf, math.inf
+    slowest = -Ts / math.log(max(float(p.max()), 1e-300)) if p.max() > 0 else Ts
+    n = int(min(12.0 * slowest, 60.0) / Ts) + 2
+    u = r0 / K + (r1 - r0) * np.squeeze(control.step_response(Su, np.arange(n) * Ts).outputs)
+    return float(u.min()), float(u.max())
+
+
+def _within(lohi, band) -> bool:
+    return band[0] <= lohi[0] and lohi[1] <= band[1]
+
+
+def _steady(K: float, r0: float, r1: float, band) -> None:
+    for r in (r0, r1):
+        if not band[0] <= r / K <= band[1]:
+            raise DesignError(
+                f"the step {r0:g} -> {r1:g} needs u = {r / K:.4g} at {r:g} (r/K with K = "
+                f"{K:.4g}), outside the amplifier's {band[0]:.4g} .. {band[1]:.4g}: no PI "
+                "holds it; choose a step the board can hold")
+
+
+def _bisect(ok, good: float, bad: float, iters: int = 60) -> float:
+    """The boundary between ``good`` (ok) and ``bad`` (not ok), approached from ``good``."""
+    for _ in range(iters):
+        mid = math.sqrt(good * bad)
+        if ok(mid):
+            good = mid
+        else:
+            bad = mid
+        if abs(bad - good) <= 1e-9 * good:
+            break
+    return good
+
+
+def matching_target(K: float, tau: float, zeta: float, wn: float, *, Ts: float = 1e-3,
+                    r0: float = 3.0, r1: float = 5.0, umin: float = -15.0,
+                    umax: float = 15.0, margin: float = 0.025,
+                    min_loop_gain: float = 0.1) -> Target:
+    """The ``wn`` of the PI by matching (:func:`labkit.design.pid.pi_matching`) nearest to the
+    one asked that the board allows, ``zeta`` kept (it is the overshoot spec):
+
+    - at least ``(1 + min_loop_gain)/(2 zeta tau)``, so that ``K Kp >= min_loop_gain``
+      (``2 zeta wn tau <= 1`` is a spec slower than the open loop: Kp <= 0);
+    - at most the largest ``wn`` whose ``r0 -> r1`` step keeps ``u`` inside
+      :func:`amplifier_band` (:func:`peak_u`, the discrete loop at ``Ts``).
+
+    :class:`DesignError` when no ``wn`` satisfies both, or the step cannot be held at all.
+    """
+    K, tau = _finite("K", K), _positive("tau", tau)
+    zeta, wn = _positive("zeta", zeta), _positive("wn", wn)
+    if K == 0:
+        raise DesignError("plant gain K must be non-zero")
+    band = amplifier_band(umin, umax, margin)
+    _steady(K, r0, r1, band)
+    lo = _sig((1.0 + _positive("min_loop_gain", min_loop_gain)) / (2 * zeta * tau), up=True)
+
+    def ok(w: float) -> bool:
+        d = pi_matching(K, tau, zeta, w)
+        return _within(peak_u(K, tau, d.Kp, d.Ti, Ts, r0, r1), band)
+
+    if not ok(lo):
+        raise DesignError(
+            f"no PI by matching fits this board: at the slowest wn = {lo:.4g} rad/s the "
+            f"{r0:g} -> {r1:g} step already leaves the amplifier's {band[0]:.4g} .. "
+            f"{band[1]:.4g}")
+    if wn < lo:
+        x = 2 * zeta * wn * tau
+        why = ("<= 1: the spec is slower than the open loop (Kp <= 0)" if x <= 1
+               else "barely above 1 (Kp almost 0)")
+        return Target("wn", wn, lo, "rad/s",
+                      f"2 zeta wn tau = {x:.4g} (tau = {tau:.4g} s) is {why}; the slowest wn "
+                      f"with K Kp >= {min_loop_gain:g}")
+    if ok(wn):
+        return Target("wn", wn, wn, "rad/s")
+    w = _sig(_bisect(ok, lo, wn), up=False)
+    w = w if ok(w) and w >= lo else lo
+    d = pi_matching(K, tau, zeta, wn)
+    hi_u = peak_u(K, tau, d.Kp, d.Ti, Ts, r0, r1)
+    return Target("wn", wn, w, "rad/s",
+                  f"the {r0:g} -> {r1:g} step would ask u from {hi_u[0]:.3g} to "
+                  f"{hi_u[1]:.3g}, beyond the amplifier's {band[0]:.4g} .. {band[1]:.4g}; "
+                  "the fastest wn that stays inside")
+
+
+def cancellation_target(K: float, tau: float, ts: float, *, Ts: float = 1e-3,
+                        r0: float = 3.0, r1: float = 5.0, umin: float = -15.0,
+                        umax: float = 15.0, margin: float = 0.025,
+                        rule: float = 4.0) -> Target:
+    """The settling time ``ts`` of the PI by cancellation (:func:`labkit.design.pid.
+    pi_cancellation`: ``Ti = tau``, ``Kp = rule tau/(K ts)``) nearest to the one asked whose
+    ``r0 -> r1`` step keeps ``u`` inside :func:`amplifier_band` (a faster loop needs a larger
+    Kp, a larger kick of ``u`` at the step)."""
+    K, tau, ts = _finite("K", K), _positive("tau", tau), _positive("ts", ts)
+    rule = _positive("rule", rule)
+    if K == 0:
+        raise DesignError("plant gain K must be non-zero")
+    band = amplifier_band(umin, umax, margin)
+    _steady(K, r0, r1, band)
+
+    def ok(t: float) -> bool:
+        return _within(peak_u(K, tau, rule * tau / (K * t), tau, Ts, r0, r1), band)
+
+    if ok(ts):
+        return Target("ts", ts, ts, "s")
+    hi = ts
+    while not ok(hi):
+        hi *= 2.0
+        if hi > 1e6 * ts:
+            raise DesignError(f"no PI by cancellation keeps the {r0:g} -> {r1:g} step "
+                              f"inside the amplifier's {band[0]:.4g} .. {band[1]:.4g}")
+    t = _sig(_bisect(ok, hi, ts), up=True)
+    t = t if ok(t) else hi
+    return Target("ts", ts, t, "s",
+                  f"Kp = {rule * tau / (K * ts):.4g} would kick u beyond the amplifier's "
+                  f"{band[0]:.4g} .. {band[1]:.4g} at the {r0:g} -> {r1:g} step; the fastest "
+                  "settling that stays inside")
+
+
+def holdable_level(K: float, level: float, *, umin: float = -15.0, umax: float = 15.0,
+                   margin: float = 0.025, name: str = "r_big", unit: str = "V") -> Target:
+    """The reference level nearest to ``level`` that the amplifier holds in steady state
+    (``level/K`` inside :func:`amplifier_band`): a step beyond it never settles, so its
+    overshoot and its windup mean nothing."""
+    K, level = _finite("K", K), _finite(name, level)
+    if K == 0:
+        raise DesignError("plant gain K must be non-zero")
+    lo, hi = sorted(K * b for b in amplifier_band(umin, umax, margin))
+    if lo <= level <= hi:
+        return Target(name, level, level, unit)
+    edge = hi if level > hi else lo
+    used = _sig(edge, up=edge < 0)
+    band = amplifier_band(umin, umax, margin)
+    return Target(name, level, used, unit,
+                  f"holding {level:g} needs u = {level / K:.4g} (r/K, K = {K:.4g}), beyond the "
+                  f"amplifier's {band[0]:.4g} .. {band[1]:.4g}; the level nearest to it that "
+                  "it holds")
+
+
+@dataclass(frozen=True)
+class PITargets:
+    """Chapter 2's targets on one board: ``zeta`` (kept), ``wn`` (matching), ``ts``
+    (cancellation), ``r_big`` (the windup step's level), each a :class:`Target`."""
+
+    zeta: float
+    wn: Target
+    ts: Target
+    r_big: Target
+
+    @property
+    def moved(self) -> bool:
+        return any(t.moved for t in (self.wn, self.ts, self.r_big))
+
+    def summary(self) -> str:
+        head = ("targets moved to the nearest feasible ones on this board:" if self.moved
+                else "targets as asked (all feasible on this board):")
+        return "\n".join([head, f"  zeta = {self.zeta:.4g} (the overshoot spec, kept)"]
+                         + [f"  {t.line()}" for t in (self.wn, self.ts, self.r_big)])
+
+
+def chapter2_targets(K: float, tau: float, zeta: float, wn: float, ts: float, r_big: float,
+                     *, Ts: float = 1e-3, r0: float = 3.0, r1: float = 5.0,
+                     umin: float = -15.0, umax: float = 15.0,
+                     margin: float = 0.025) -> PITargets:
+    """:func:`matching_target`, :func:`cancellation_target` and :func:`holdable_level` for
+    one board, as chapter 2 uses them."""
+    kw = dict(Ts=Ts, r0=r0, r1=r1, umin=umin, umax=umax, margin=margin)
+    return PITargets(_positive("zeta", zeta), matching_target(K, tau, zeta, wn, **kw),
+                     cancellation_target(K, tau, ts, **kw),
+                     holdable_level(K, r_big, umin=umin, umax=umax, margin=margin))
