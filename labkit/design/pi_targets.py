@@ -79,8 +79,8 @@ def amplifier_band(umin: float, umax: float, margin: float = 0.025) -> tuple[flo
 def peak_u(K: float, tau: float, Kp: float, Ti: float, Ts: float, r0: float,
            r1: float) -> tuple[float, float]:
     """``(min u, max u)`` of the discrete loop (eq 3.22 PI at period ``Ts`` on the ZOH board)
-    resting at ``r0`` (``u = r0/K``) through a step of the reference to ``r1``, linear
-    (no clamps), until it has settled."""
+    resting at ``r0`` (``u = r0/K``, included) through a step of the reference to ``r1``,
+    linear (no clamps), until it has settled."""
     K, tau = _finite("K", K), _positive("tau", tau)
     Ts = _positive("Ts", Ts)
     b, a = pi_tustin(Kp, Ti, Ts)
@@ -92,7 +92,7 @@ def peak_u(K: float, tau: float, Kp: float, Ti: float, Ts: float, r0: float,
     slowest = -Ts / math.log(max(float(p.max()), 1e-300)) if p.max() > 0 else Ts
     n = int(min(12.0 * slowest, 60.0) / Ts) + 2
     u = r0 / K + (r1 - r0) * np.squeeze(control.step_response(Su, np.arange(n) * Ts).outputs)
-    return float(u.min()), float(u.max())
+    return min(float(u.min()), r0 / K), max(float(u.max()), r0 / K)
 
 
 def _within(lohi, band) -> bool:
