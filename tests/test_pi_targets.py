@@ -58,10 +58,21 @@ def test_a_target_beyond_the_amplifier_moves_wn_down_to_the_fastest_inside():
     assert not _inside(K, tau, d_up.Kp, d_up.Ti)
 
 
+def test_the_device_run_s_start_from_rest_counts_too():
+    # on the handout's board a fast wn clamps first in the start from rest (0 -> 3 V)
+    t = matching_target(H_K, H_TAU, ZETA, 100.0)
+    assert t.moved and "the 0 -> 3 step" in t.reason
+    d = pid.pi_matching(H_K, H_TAU, ZETA, t.used)
+    lo, hi = peak_u(H_K, H_TAU, d.Kp, d.Ti, 1e-3, 0.0, 3.0)
+    assert BAND[0] <= lo and hi <= BAND[1]
+    # without the start (start=None) only the 3 -> 5 V step limits it: a faster wn
+    assert matching_target(H_K, H_TAU, ZETA, 100.0, start=None).used > t.used
+
+
 def test_cancellation_settling_time_moves_up_when_its_kick_clamps():
     K, tau = 0.5 * H_K, 2.0 * H_TAU
     assert not cancellation_target(K, tau, 2.0).moved
-    t = cancellation_target(K, tau, 0.4)
+    t = cancellation_target(K, tau, 0.4, start=None)
     assert t.moved and t.used > 0.4
     assert _inside(K, tau, 4 * tau / (K * t.used), tau)
     assert not _inside(K, tau, 4 * tau / (K * t.used * 0.99), tau)

@@ -9,7 +9,8 @@ plant, 1.2592/(0.21 s + 1); on another board one of them can be infeasible:
 - matching needs ``2 zeta wn tau > 1`` (``Kp = (2 zeta wn tau - 1)/K`` must be positive): a
   spec slower than the open loop cannot be placed by a PI with positive gain;
 - a fast target asks the amplifier for more than it gives: the linear design (and the
-  comparison of the device run with it) holds only while ``u`` stays inside the clamps;
+  comparison of the device run with it) holds only while ``u`` stays inside the clamps, in
+  the 3 -> 5 V step and in the device run's start from rest (0 -> 3 V);
 - the windup step must end at a level the amplifier can hold (``r/K`` inside the clamps).
 
 Each function keeps what the handout fixes (``zeta``, the overshoot spec; the rule), moves the
@@ -99,6 +100,25 @@ def _within(lohi, band) -> bool:
     return band[0] <= lohi[0] and lohi[1] <= band[1]
 
 
+def _steps(start, r0: float, r1: float) -> tuple[tuple[float, float], ...]:
+    """The steps the chapter runs: ``start -> r0`` (the device run starts at rest and steps to
+    ``r0`` at START; ``start=None``: no such step) and ``r0 -> r1``."""
+    return ((r0, r1),) if start is None else ((_finite("start", start), r0), (r0, r1))
+
+
+def _fits(K, tau, Kp, Ti, Ts, steps, band) -> bool:
+    return all(_within(peak_u(K, tau, Kp, Ti, Ts, a, b), band) for a, b in steps)
+
+
+def _worst(K, tau, Kp, Ti, Ts, steps, band) -> str:
+    """``'the 3 -> 5 step would ask u from 6.97 to 17.5'``: the first step that leaves the band."""
+    for a, b in steps:
+        lo, hi = peak_u(K, tau, Kp, Ti, Ts, a, b)
+        if not _within((lo, hi), band):
+            return f"the {a:g} -> {b:g} step would ask u from {lo:.3g} to {hi:.3g}"
+    return "every step stays inside"
+
+
 def _steady(K: float, r0: float, r1: float, band) -> None:
     for r in (r0, r1):
         if not band[0] <= r / K <= band[1]:
@@ -121,17 +141,23 @@ def _bisect(ok, good: float, bad: float, iters: int = 60) -> float:
     return good
 
 
+def _kp_ti(K, tau, zeta, wn) -> tuple[float, float]:
+    d = pi_matching(K, tau, zeta, wn)
+    return d.Kp, d.Ti
+
+
 def matching_target(K: float, tau: float, zeta: float, wn: float, *, Ts: float = 1e-3,
-                    r0: float = 3.0, r1: float = 5.0, umin: float = -15.0,
-                    umax: float = 15.0, margin: float = 0.025,
+                    r0: float = 3.0, r1: float = 5.0, start: float | None = 0.0,
+                    umin: float = -15.0, umax: float = 15.0, margin: float = 0.025,
                     min_loop_gain: float = 0.1) -> Target:
     """The ``wn`` of the PI by matching (:func:`labkit.design.pid.pi_matching`) nearest to the
     one asked that the board allows, ``zeta`` kept (it is the overshoot spec):
 
     - at least ``(1 + min_loop_gain)/(2 zeta tau)``, so that ``K Kp >= min_loop_gain``
       (``2 zeta wn tau <= 1`` is a spec slower than the open loop: Kp <= 0);
-    - at most the largest ``wn`` whose ``r0 -> r1`` step keeps ``u`` inside
-      :func:`amplifier_band` (:func:`peak_u`, the discrete loop at ``Ts``).
+    - at most the largest ``wn`` whose steps ``start -> r0`` (the device run, from rest) and
+      ``r0 -> r1`` keep ``u`` inside :func:`amplifier_band` (:func:`peak_u`, the discrete
+      loop at ``Ts``).
 
     :class:`DesignError` when no ``wn`` satisfies both, or the step cannot be held at all.
     """
@@ -143,15 +169,17 @@ def matching_target(K: float, tau: float, zeta: float, wn: float, *, Ts: float =
     _steady(K, r0, r1, band)
     lo = _sig((1.0 + _positive("min_loop_gain", min_loop_gain)) / (2 * zeta * tau), up=True)
 
+    steps = _steps(start, r0, r1)
+
     def ok(w: float) -> bool:
         d = pi_matching(K, tau, zeta, w)
-        return _within(peak_u(K, tau, d.Kp, d.Ti, Ts, r0, r1), band)
+        return _fits(K, tau, d.Kp, d.Ti, Ts, steps, band)
 
     if not ok(lo):
         raise DesignError(
-            f"no PI by matching fits this board: at the slowest wn = {lo:.4g} rad/s the "
-            f"{r0:g} -> {r1:g} step already leaves the amplifier's {band[0]:.4g} .. "
-            f"{band[1]:.4g}")
+            f"no PI by matching fits this board: at the slowest wn = {lo:.4g} rad/s "
+            f"{_worst(K, tau, *_kp_ti(K, tau, zeta, lo), Ts, steps, band)}, beyond the "
+            f"amplifier's {band[0]:.4g} .. {band[1]:.4g}")
     if wn < lo:
         x = 2 * zeta * wn * tau
         why = ("<= 1: the spec is slower than the open loop (Kp <= 0)" if x <= 1
@@ -163,22 +191,20 @@ def matching_target(K: float, tau: float, zeta: float, wn: float, *, Ts: float =
         return Target("wn", wn, wn, "rad/s")
     w = _sig(_bisect(ok, lo, wn), up=False)
     w = w if ok(w) and w >= lo else lo
-    d = pi_matching(K, tau, zeta, wn)
-    hi_u = peak_u(K, tau, d.Kp, d.Ti, Ts, r0, r1)
     return Target("wn", wn, w, "rad/s",
-                  f"the {r0:g} -> {r1:g} step would ask u from {hi_u[0]:.3g} to "
-                  f"{hi_u[1]:.3g}, beyond the amplifier's {band[0]:.4g} .. {band[1]:.4g}; "
-                  "the fastest wn that stays inside")
+                  f"{_worst(K, tau, *_kp_ti(K, tau, zeta, wn), Ts, steps, band)}, beyond the "
+                  f"amplifier's {band[0]:.4g} .. {band[1]:.4g}; the fastest wn that stays "
+                  "inside")
 
 
 def cancellation_target(K: float, tau: float, ts: float, *, Ts: float = 1e-3,
-                        r0: float = 3.0, r1: float = 5.0, umin: float = -15.0,
-                        umax: float = 15.0, margin: float = 0.025,
+                        r0: float = 3.0, r1: float = 5.0, start: float | None = 0.0,
+                        umin: float = -15.0, umax: float = 15.0, margin: float = 0.025,
                         rule: float = 4.0) -> Target:
     """The settling time ``ts`` of the PI by cancellation (:func:`labkit.design.pid.
     pi_cancellation`: ``Ti = tau``, ``Kp = rule tau/(K ts)``) nearest to the one asked whose
-    ``r0 -> r1`` step keeps ``u`` inside :func:`amplifier_band` (a faster loop needs a larger
-    Kp, a larger kick of ``u`` at the step)."""
+    steps ``start -> r0`` and ``r0 -> r1`` keep ``u`` inside :func:`amplifier_band` (a faster
+    loop needs a larger Kp, a larger kick of ``u`` at the step)."""
     K, tau, ts = _finite("K", K), _positive("tau", tau), _positive("ts", ts)
     rule = _positive("rule", rule)
     if K == 0:
@@ -186,8 +212,10 @@ def cancellation_target(K: float, tau: float, ts: float, *, Ts: float = 1e-3,
     band = amplifier_band(umin, umax, margin)
     _steady(K, r0, r1, band)
 
+    steps = _steps(start, r0, r1)
+
     def ok(t: float) -> bool:
-        return _within(peak_u(K, tau, rule * tau / (K * t), tau, Ts, r0, r1), band)
+        return _fits(K, tau, rule * tau / (K * t), tau, Ts, steps, band)
 
     if ok(ts):
         return Target("ts", ts, ts, "s")
@@ -195,14 +223,15 @@ def cancellation_target(K: float, tau: float, ts: float, *, Ts: float = 1e-3,
     while not ok(hi):
         hi *= 2.0
         if hi > 1e6 * ts:
-            raise DesignError(f"no PI by cancellation keeps the {r0:g} -> {r1:g} step "
-                              f"inside the amplifier's {band[0]:.4g} .. {band[1]:.4g}")
+            raise DesignError(f"no PI by cancellation keeps the steps to {r0:g} and "
+                              f"{r1:g} inside the amplifier's {band[0]:.4g} .. {band[1]:.4g}")
     t = _sig(_bisect(ok, hi, ts), up=True)
     t = t if ok(t) else hi
     return Target("ts", ts, t, "s",
-                  f"Kp = {rule * tau / (K * ts):.4g} would kick u beyond the amplifier's "
-                  f"{band[0]:.4g} .. {band[1]:.4g} at the {r0:g} -> {r1:g} step; the fastest "
-                  "settling that stays inside")
+                  f"with Kp = {rule * tau / (K * ts):.4g} "
+                  f"{_worst(K, tau, rule * tau / (K * ts), tau, Ts, steps, band)}, beyond the "
+                  f"amplifier's {band[0]:.4g} .. {band[1]:.4g}; the fastest settling that "
+                  "stays inside")
 
 
 def holdable_level(K: float, level: float, *, umin: float = -15.0, umax: float = 15.0,
@@ -248,11 +277,14 @@ class PITargets:
 
 def chapter2_targets(K: float, tau: float, zeta: float, wn: float, ts: float, r_big: float,
                      *, Ts: float = 1e-3, r0: float = 3.0, r1: float = 5.0,
-                     umin: float = -15.0, umax: float = 15.0,
+                     start: float | None = 0.0, umin: float = -15.0, umax: float = 15.0,
                      margin: float = 0.025) -> PITargets:
     """:func:`matching_target`, :func:`cancellation_target` and :func:`holdable_level` for
-    one board, as chapter 2 uses them."""
+    one board, as chapter 2 uses them: the matching PI runs on the device from rest
+    (``start -> r0``, then ``r0 -> r1``); the cancellation PI only in the ``r0 -> r1``
+    simulation."""
     kw = dict(Ts=Ts, r0=r0, r1=r1, umin=umin, umax=umax, margin=margin)
-    return PITargets(_positive("zeta", zeta), matching_target(K, tau, zeta, wn, **kw),
-                     cancellation_target(K, tau, ts, **kw),
+    return PITargets(_positive("zeta", zeta), matching_target(K, tau, zeta, wn, start=start,
+                                                              **kw),
+                     cancellation_target(K, tau, ts, start=None, **kw),
                      holdable_level(K, r_big, umin=umin, umax=umax, margin=margin))
