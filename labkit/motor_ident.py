@@ -625,10 +625,11 @@ def bench_params(plant: IdentifiedPlant) -> tuple[MotorParams, str]:
         meta = load(where).meta.get("params")
         if isinstance(meta, dict):
             try:
-                return MotorParams(**meta), f"bench: the virtual motor of {where.parent}"
+                return MotorParams(**meta), f"bench: the virtual motor of {plant.source}"
             except (TypeError, LabkitError):
                 pass
-        return identified, (f"bench: {where} records no bench parameters (a real motor's log); "
+        return identified, (f"bench: {plant.source}/exp43_prbs.csv records no bench parameters "
+                            "(a real motor's log); "
                             "the identified model stands for the bench")
     return identified, (f"bench: the records of {plant.source or '?'} are not there; the "
                         "identified model stands for the bench")
