@@ -26,10 +26,12 @@ from dataclasses import dataclass, field
 
 import control as ct
 import numpy as np
+from scipy.signal import lfilter
 
 from labkit import LabkitError
 from labkit.controllers import SOS
 from labkit.loop import DiscretePlant, simulate
+from labkit.specs import settling_time, z_poles
 
 
 class LeadLagError(LabkitError):
@@ -424,8 +426,6 @@ class PoleTarget:
 
     def summary(self) -> str:
         """What a student reads: feasible as asked, or why not and where the pole went."""
-        from labkit.specs import settling_time
-
         ts_req = settling_time(self.zeta, self.requested_wn)
         head = (f"requested: zeta = {self.zeta:.4f}, wn = {self.requested_wn:.2f} rad/s "
                 f"(envelope ts5% {ts_req * 1e3:.2f} ms)")
@@ -443,8 +443,6 @@ class PoleTarget:
 def _step_effort(design: LeadLagDesign, r0: float, step: float, n: int) -> np.ndarray:
     """The linear control signal [V] of a ``step`` from the operating point ``r0`` (the
     plant's input ``r0 / G(1)`` plus the effort transfer C / (1 + C G) times the step)."""
-    from scipy.signal import lfilter
-
     gnum, gden, _ = _discrete_plant(design.Gz)
     cnum, cden = design.controller_coefficients()
     num = np.convolve(cnum, gden)
@@ -460,8 +458,6 @@ def check_target(Gz, zeta: float, wn: float, *, u_limits, r0: float = 1.0,
     and closed loop are stable and the linear control signal of a ``step`` from ``r0``
     stays within ``u_limits``; otherwise it says which of these fails (``design`` is None
     when none exists)."""
-    from labkit.specs import z_poles
-
     _num, _den, Ts = _discrete_plant(Gz)
     lo, hi = (float(u_limits[0]), float(u_limits[1]))
     if not lo < hi:
@@ -497,8 +493,6 @@ def feasible_target(Gz, zeta: float, wn: float, *, u_limits, r0: float = 1.0,
     refined by bisection to the boundary of the feasible region. :class:`LeadLagError`
     when nothing in the span is feasible.
     """
-    from labkit.specs import z_poles
-
     zeta, wn = float(zeta), float(wn)
     if not (0.0 < zeta < 1.0) or not (np.isfinite(wn) and wn > 0):
         raise LeadLagError(f"zeta = {zeta!r} must be in (0, 1) and wn = {wn!r} positive")
