@@ -17,6 +17,7 @@ from labkit import device as D
 from labkit import protocol as P
 from labkit.design import pid_controller
 from labkit.port import DevicePortBusyError, open_exclusive, port_holders
+from labkit.virtual.firmware import NoisySerial
 
 KP, TI = 0.3335, 0.21
 
@@ -25,50 +26,9 @@ def _pi(kp=KP):
     return pid_controller(kp, TI, 0.02, 10.0, 1e-3, umin=0.0, umax=5.0)
 
 
-class Wire(D.VirtualSerial):
-    """The virtual port with scripted faults: ``on_write(data)`` may change what the host
-    sends, ``on_line(line)`` what a reply or '#' line becomes (None: lost), ``drop`` is a set
-    of frame seqs never delivered, ``after_frame(seq)`` runs after a frame is passed on."""
-
-    def __init__(self, fw, on_write=None, on_line=None, drop=(), after_frame=None):
-        super().__init__(fw)
-        self.on_write, self.on_line, self.drop = on_write, on_line, set(drop)
-        self.after_frame = after_frame
-        self.pending = bytearray()
-        self.writes: list[bytes] = []
-
-    def write(self, data):
-        self.writes.append(bytes(data))
-        if self.on_write is not None:
-            data = self.on_write(bytes(data))
-        return super().write(data)
-
-    def read(self, size=1):
-        self.pending += super().read(size)
-        out, buf, i = bytearray(), self.pending, 0
-        while i < len(buf):
-            if buf[i] == P.SYNC:
-                if len(buf) - i < P.FRAME_LEN:
-                    break
-                frame = bytes(buf[i:i + P.FRAME_LEN])
-                i += P.FRAME_LEN
-                seq = P.decode_frame(frame).seq
-                if seq not in self.drop:
-                    out += frame
-                if self.after_frame is not None:
-                    self.after_frame(seq)
-                continue
-            j = buf.find(b"\n", i)
-            if j < 0:
-                break
-            line = bytes(buf[i:j + 1])
-            i = j + 1
-            if self.on_line is not None:
-                line = self.on_line(line)
-            if line:
-                out += line
-        del buf[:i]
-        return bytes(out)
+#: the virtual port with scripted faults (on_write, on_line, drop, after_frame): the one
+#: mechanism the link tests and the link probe (labkit.benchmarks.link_probe) inject by
+Wire = NoisySerial
 
 
 def _dev(wire, **kw):

@@ -28,13 +28,16 @@ from labkit.protocol import (
     SEQ_MOD,
     ChecksumError,
     add_checksum,
+    SYNC,
     coef_crc,
+    decode_frame,
     encode_frame,
     split_checksum_bytes,
 )
 from labkit.virtual.base import Plant
 
-__all__ = ["VirtualFirmware", "VirtualSerial", "FW_VERSION", "MAX_TOKENS"]
+__all__ = ["VirtualFirmware", "VirtualSerial", "NoisySerial", "flip_bits", "FW_VERSION",
+           "MAX_TOKENS"]
 
 FW_VERSION = "2.0.0"
 #: Tokens per command line the C firmware splits (firmware/core/lk_dev.c): P, index, 10 values.
@@ -109,6 +112,11 @@ class VirtualFirmware:
         self.header = header
         self.out = bytearray()
         self.time = 0.0
+        #: ground truth for link tests: a list to record every run in (None: off). Each
+        #: START appends ``{"mode", "coef": (type, n, crc) or None, "u_open", "samples"}``;
+        #: ``samples`` holds ``(k, r, y, u)`` of every frame sent (k: index since START; the
+        #: values as the frame carries them), ``swaps`` the ``(k, crc)`` of each SWAP.
+        self.trace: list | None = None
         self.boot()
 
     # -- power-on -----------------------------------------------------------------------
@@ -274,6 +282,8 @@ class VirtualFirmware:
             c, self._coef_crc, self._coef_n = self._staged
             self.coef, self._staged = c, None
             self.active = c.copy()                       # swapped in between two samples
+            if self.trace and self.state == "RUN":
+                self.trace[-1]["swaps"].append((self.seq, crc))
         elif not (self.coef is not None and self._coef_crc == crc):
             raise _Err("STATE", "no staged update with that crc: COMMIT while RUN first")
         return f"OK SWAP {crc:04X}"
@@ -316,6 +326,11 @@ class VirtualFirmware:
         self.state = "RUN"
         self.seq = 0
         self._staged = None
+        if self.trace is not None:
+            coef = (None if self.mode == "OPEN" else
+                    (self.active.TYPE, self._coef_n, self._coef_crc))
+            self.trace.append({"mode": self.mode, "coef": coef, "u_open": self.u_open,
+                               "samples": [], "swaps": []})
         return "OK START"
 
     def _c_stop(self, args):
@@ -379,7 +394,11 @@ class VirtualFirmware:
                         u = plant.safe_u
                 u = min(max(u, board.u_min), board.u_max)
                 if self.state == "RUN":
-                    self.out += encode_frame(self.seq % SEQ_MOD, self.ref, y, u)
+                    frame = encode_frame(self.seq % SEQ_MOD, self.ref, y, u)
+                    self.out += frame
+                    if self.trace:
+                        f = decode_frame(frame)
+                        self.trace[-1]["samples"].append((self.seq, f.r, f.y, f.u))
                     self.seq += 1
                 self.u = u
             else:
@@ -435,3 +454,76 @@ class VirtualSerial:
 
     def close(self) -> None:
         self.is_open = False
+
+
+def flip_bits(rng: np.random.Generator, data: bytes, ber: float) -> bytes:
+    """``data`` with each bit flipped independently with probability ``ber`` (a bit error
+    rate), drawn from ``rng``."""
+    nbits = 8 * len(data)
+    if not nbits or ber <= 0:
+        return data
+    hits = np.flatnonzero(rng.random(nbits) < ber)
+    if not hits.size:
+        return data
+    b = bytearray(data)
+    for bit in hits:
+        b[bit // 8] ^= 1 << (bit % 8)
+    return bytes(b)
+
+
+class NoisySerial(VirtualSerial):
+    """The virtual port with faults on the wire, for link tests and the link probe.
+
+    ``on_write(data)`` may change what the host sends; ``on_line(line)`` what a reply or
+    ``#`` line (its ``\n`` included) becomes, None: lost; ``on_frame(frame)`` what a frame
+    becomes (bytes, possibly more or fewer than 10; None: lost); ``drop`` is a set of frame
+    seqs never delivered; ``after_frame(seq)`` runs after each frame the firmware sent (so
+    a test can trip a fault at a known index). The firmware's own stream is clean, so it is
+    split into frames and lines exactly before the faults are applied. ``writes`` holds
+    everything the host wrote, as written.
+    """
+
+    def __init__(self, firmware: VirtualFirmware, on_write=None, on_line=None, drop=(),
+                 after_frame=None, on_frame=None, timeout: float = 0.05):
+        super().__init__(firmware, timeout=timeout)
+        self.on_write, self.on_line, self.on_frame = on_write, on_line, on_frame
+        self.drop = set(drop)
+        self.after_frame = after_frame
+        self.pending = bytearray()
+        self.writes: list[bytes] = []
+
+    def write(self, data: bytes) -> int:
+        self.writes.append(bytes(data))
+        if self.on_write is not None:
+            data = self.on_write(bytes(data))
+        return super().write(data)
+
+    def read(self, size: int = 1) -> bytes:
+        self.pending += super().read(size)
+        out, buf, i = bytearray(), self.pending, 0
+        while i < len(buf):
+            if buf[i] == SYNC:
+                if len(buf) - i < FRAME_LEN:
+                    break
+                frame = bytes(buf[i:i + FRAME_LEN])
+                i += FRAME_LEN
+                seq = decode_frame(frame).seq
+                if seq not in self.drop:
+                    if self.on_frame is not None:
+                        frame = self.on_frame(frame)
+                    if frame:
+                        out += frame
+                if self.after_frame is not None:
+                    self.after_frame(seq)
+                continue
+            j = buf.find(b"\n", i)
+            if j < 0:
+                break
+            line = bytes(buf[i:j + 1])
+            i = j + 1
+            if self.on_line is not None:
+                line = self.on_line(line)
+            if line:
+                out += line
+        del buf[:i]
+        return bytes(out)
