@@ -23,6 +23,7 @@ BENCHMARK_MODULES = [
     "labkit.benchmarks.rst",
     "labkit.benchmarks.discrepancy",
     "labkit.benchmarks.chapters",
+    "labkit.benchmarks.link_probe",
 ]
 
 
