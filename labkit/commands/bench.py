@@ -24,6 +24,7 @@ BENCHMARK_MODULES = [
     "labkit.benchmarks.discrepancy",
     "labkit.benchmarks.chapters",
     "labkit.benchmarks.link_probe",
+    "labkit.benchmarks.cli_probe",
 ]
 
 
