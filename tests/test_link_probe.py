@@ -25,6 +25,7 @@ def test_no_silent_wrong_run_no_index_error_no_internal_error(subset):
     assert res.silent_wrong == 0, res.cases
     assert res.index_errors == 0 and res.index_error_sessions == 0, res.cases
     assert res.internal_errors == 0 and res.hangs == 0, res.cases
+    assert res.misnamed_faults == 0, res.cases          # a fault mid-run is a fault
     assert res.completed + res.clear_errors == N
     # the faults were there: bits flipped, samples compared, most sessions completed
     assert res.bits_flipped >= 50 and res.samples_checked >= 20000

@@ -18,7 +18,10 @@ fault, one per session, drawn from a seeded generator:
   detached); the watchdog left the board in SAFE; the new session connects with or without
   ``clear_fault=True``;
 - ``killed_upload``: an earlier session was killed in the middle of an upload (P lines
-  without their COMMIT).
+  without their COMMIT);
+- ``fault_mid_run``: the board trips NAN or WATCHDOG at a random index of the run, its
+  ``# FAULT`` line delivered, one bit of it flipped, or lost (the run must raise
+  DeviceFaultError, its capture placed right).
 
 Outcomes: **completed** (returned normally and right), **clear error** (a
 :class:`labkit.LabkitError`: fine), **silent wrong** (returned normally, but the board ran
@@ -52,7 +55,7 @@ SEED = 21
 #: sessions of the bench run (``python -m labkit bench --only link_probe``)
 SESSIONS = 3000
 KINDS = ("ber_cmd", "ber_reply", "ber_frame", "ber_all", "lost_leading", "flip_cmd_nl",
-         "flip_reply_nl", "flip_stop", "killed_run", "killed_upload")
+         "flip_reply_nl", "flip_stop", "killed_run", "killed_upload", "fault_mid_run")
 TYPES = ("OPEN", "PID", "SOS", "RST", "SS")
 BERS = (1e-4, 3e-4)
 #: simulated seconds a session may take before it counts as a hang (a run of at most 1.2 s,
@@ -122,6 +125,7 @@ class ProbeResult:
     samples_checked: int = 0
     bits_flipped: int = 0
     late_steps: int = 0
+    misnamed_faults: int = 0               # a fault mid-run raised as another labkit error
     errors_by_kind: collections.Counter = dataclasses.field(default_factory=collections.Counter)
     clear_by_class: collections.Counter = dataclasses.field(default_factory=collections.Counter)
     cases: list = dataclasses.field(default_factory=list)   # (what, seed, i, kind, type, why)
@@ -219,11 +223,31 @@ def session(seed: int, i: int, res: ProbeResult) -> None:
                 return bytes(b)
             return data
         hooks["on_write"] = on_write
+    duration = float(rng.choice([0.3, 0.5, 0.8, 1.2]))
+    if kind == "fault_mid_run":
+        k_trip = int(rng.integers(1, int(duration * fw.rate)))
+        fault = str(rng.choice(["NAN", "WATCHDOG"]))
+        spoil = int(rng.integers(3))                 # 0 intact, 1 one bit flipped, 2 lost
+
+        def after_frame(seq):
+            if seq == k_trip and fw.state == "RUN":
+                fw._trip(fault)
+
+        def on_line(line):
+            if not line.startswith(b"# FAULT") or spoil == 0:
+                return line
+            if spoil == 2:
+                return None
+            flips[0] += 1
+            bit = int(rng.integers(8 * (len(line) - 1)))
+            b = bytearray(line)
+            b[bit // 8] ^= 1 << (bit % 8)
+            return bytes(b)
+        hooks["after_frame"], hooks["on_line"] = after_frame, on_line
     wire = _Wire(fw, drop=drop, **hooks)
     wire.limit = fw.time + HANG_S
     r0, r1 = 0.0, float(rng.uniform(0.5, 1.5))
     t_step = float(rng.uniform(0.05, 0.15))
-    duration = float(rng.choice([0.3, 0.5, 0.8, 1.2]))
     u1 = float(rng.uniform(0.5, 3.0))
     c = None if ctype == "OPEN" else _controller(ctype, rng, fw.Ts)
     cap = None
@@ -244,6 +268,9 @@ def session(seed: int, i: int, res: ProbeResult) -> None:
         res.clear_errors += 1
         res.errors_by_kind[kind] += 1
         res.clear_by_class[type(exc).__name__] += 1
+        if kind == "fault_mid_run" and not isinstance(exc, D.DeviceFaultError):
+            res.misnamed_faults += 1
+            res.note("misnamed", ident, f"{type(exc).__name__}: {exc}")
         fcap = getattr(exc, "capture", None)
         if fcap is not None and fw.trace:
             n, bad = _index_errors(fcap, fw.trace[-1], fw.Ts)
@@ -340,7 +367,10 @@ def run(sessions: int = SESSIONS, seed: int = SEED):
     yield {"name": "link_probe_clear_errors", "value": res.clear_errors, "unit": "sessions",
            "detail": "labkit errors (fine): " + ", ".join(
                f"{k} {v}" for k, v in res.clear_by_class.most_common()) + "; by kind: " +
-           ", ".join(f"{k} {v}" for k, v in sorted(res.errors_by_kind.items()))}
+           ", ".join(f"{k} {v}" for k, v in sorted(res.errors_by_kind.items())) +
+           f"; faults tripped mid-run raised as another error than DeviceFaultError: "
+           f"{res.misnamed_faults}" + (f" ({_cases(res, 'misnamed')})" if res.misnamed_faults
+                                       else "")}
     yield {"name": "link_probe_silent_wrong", "value": res.silent_wrong, "unit": "sessions",
            "detail": _cases(res, "silent") or "returned normally: every one ran the uploaded "
            "mode and vector, got its step, ended IDLE"}
