@@ -45,7 +45,7 @@ from labkit import LabkitError
 from labkit import device as D
 from labkit.controllers import RST, SOS, SS
 from labkit.design.pid import pid_controller
-from labkit.protocol import chunk_params, coef_crc, format_command
+from labkit.protocol import chunk_params, coef_crc, decode_frame, encode_frame, format_command
 from labkit.virtual.firmware import NoisySerial, VirtualFirmware, flip_bits
 from labkit.virtual.lti import default_plant
 
@@ -309,7 +309,8 @@ def session(seed: int, i: int, res: ProbeResult) -> None:
             why.append(f"swaps {truth['swaps']}")
         rs = [s[1] for s in truth["samples"]]
         k_step = int(np.ceil((t_step - 1e-12) / fw.Ts - 1e-9))   # as Device.step schedules
-        want_r1 = round(r1 * 1000) / 1000.0
+        # r1 as the board holds it (float32) and as a frame carries it (millivolts)
+        want_r1 = decode_frame(encode_frame(0, float(np.float32(r1)), 0.0, 0.0)).r
         if not rs or rs[-1] != want_r1:
             why.append("the reference step never reached the board")
         else:
