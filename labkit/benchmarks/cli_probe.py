@@ -29,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from labkit import LabkitError, cli
+from labkit import LabkitError, cli, export
+from labkit.design.pid import pid_controller
 from labkit.io.paths import PROJECT_ROOT
 
 __all__ = ["probe", "run", "SEED", "CASES", "FAMILIES"]
@@ -218,9 +219,6 @@ def probe(cases: int = CASES, seed: int = SEED, deadline: int | None = None) -> 
     """Run ``cases`` seeded cases; ``{"cases", "exit0", "exit2", "exit1", "failures"}``
     (failures: up to 8 ``(family, argv, stderr tail)``)."""
     G = _generators()
-    from labkit import export                     # the fuzz suite's good design
-    from labkit.design.pid import pid_controller
-
     rng = random.Random(seed)
     res = {"cases": 0, "exit0": 0, "exit2": 0, "exit1": 0, "failures": [],
            "by_family": {f: 0 for f in FAMILIES}}
