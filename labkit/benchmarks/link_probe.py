@@ -52,7 +52,8 @@ from labkit.virtual.lti import default_plant
 __all__ = ["probe", "run", "KINDS", "ProbeResult", "SEED", "SESSIONS"]
 
 SEED = 21
-#: sessions of the bench run (``python -m labkit bench --only link_probe``)
+#: sessions of the bench run (``python -m labkit bench --only link_probe``): 2 to 4 minutes
+#: on one core (about 60 ms a session)
 SESSIONS = 3000
 KINDS = ("ber_cmd", "ber_reply", "ber_frame", "ber_all", "lost_leading", "flip_cmd_nl",
          "flip_reply_nl", "flip_stop", "killed_run", "killed_upload", "fault_mid_run")
