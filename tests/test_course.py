@@ -11,6 +11,7 @@ grading executes every chosen notebook once); unset or ``all``: every graded not
 from __future__ import annotations
 
 import json
+import re
 import os
 import shutil
 import subprocess
@@ -267,7 +268,9 @@ def test_a_board_file_beside_the_notebook_is_graded(tmp_path):
     nb = json.loads((ROOT / "notebooks" / name).read_text(encoding="utf-8"))
     for c in nb["cells"]:
         if "parameters" in c.get("metadata", {}).get("tags", []):
-            c["source"] = 'board = "BOARD.json"\n'
+            src = "".join(c["source"])
+            c["source"] = re.sub(r'(?m)^board = .*$', 'board = "BOARD.json"', src)
+            assert 'board = "BOARD.json"' in c["source"]
     for case, board in (("outside", handouts.SEED000_BLOCK1),
                         ("inside", load_board("data/boards/ch1_plant.json"))):
         sub = tmp_path / case
