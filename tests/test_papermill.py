@@ -111,7 +111,7 @@ def test_notebook_runs_on_another_board(chapter, boards, tmp_path):
         "PYTHONPATH", ""), MPLBACKEND="Agg", PATH="/usr/bin:/bin")
     env.pop("VIRTUAL_ENV", None)
     p = subprocess.run([sys.executable, "-m", "papermill", str(src), str(out), "-p", name_,
-                        str(board), "-k", "python3", "--cwd", str(PROJECT_ROOT),
+                        str(board), "-k", "python3", "--cwd", str(tmp_path),
                         "--no-progress-bar"],
                        cwd=PROJECT_ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
