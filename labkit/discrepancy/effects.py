@@ -5,7 +5,7 @@ signal chain of the augmented model (see :mod:`labkit.discrepancy.simulate`)::
 
     u -> rate_limit -> saturation -> backlash -> (u - u0) -> dead_zone -> gain_curve
       -> transport_delay -> g * G(a s) * 1/(tau_2 s + 1) [extra_pole]
-      -> + y0 + offset + drift + periodic -> quantization -> y
+      -> + y0 + offset + drift + periodic + commutator_ripple -> quantization -> y
 
 ``g`` (gain) and ``a`` (time scale) are the re-calibration of the nominal model, fitted jointly
 with every candidate within a tolerance; ``gain_error`` is the candidate that lets ``g`` leave
@@ -21,8 +21,12 @@ is the pole the 2nd-order equivalent of seed 000 (eq 12) leaves out of the 3rd-o
 the blocks (eq 13); quantisation is the ADC's (seed 002: 10/12/16 bits). What real benches
 add besides: an operating-point-dependent gain (``gain_curve``: a heater whose losses rise
 with temperature, an amplifier that compresses), a periodic disturbance (``periodic``: mains
-hum at 50/60 Hz and its harmonics on a scope capture) and a slow output drift (``drift``: the
-ambient temperature or an amplifier's offset moving over the record).
+hum at 50/60 Hz and its harmonics on a scope capture), a slow output drift (``drift``: the
+ambient temperature or an amplifier's offset moving over the record) and a tachometer's
+commutator ripple (``commutator_ripple``: k segments per revolution give a ripple at
+``f = k w / (2 pi)``, its amplitude a fraction of the output; with ``vt = Kt w`` the ripple's
+phase is ``2 pi c \int (y - y0) dt``, ``c = k / (2 pi Kt)`` cycles per volt-second of the
+tachometer's output; seed 001 eq 4.17 and the motor bench's ``tach_ripple``).
 """
 
 from __future__ import annotations
@@ -35,11 +39,11 @@ import numpy as np
 #: Every name ``diagnose`` can answer, in the contract's order.
 EFFECT_NAMES = ("none", "dead_zone", "saturation", "backlash", "rate_limit",
                 "transport_delay", "extra_pole", "quantization", "offset", "gain_error",
-                "gain_curve", "periodic", "drift")
+                "gain_curve", "periodic", "drift", "commutator_ripple")
 
 #: Effects that add to the output a term linear in their coefficients (solved in closed
 #: form with the gain, like ``offset``): the regressor columns of :func:`output_columns`.
-LINEAR_OUTPUT = ("offset", "drift", "periodic")
+LINEAR_OUTPUT = ("offset", "drift", "periodic", "commutator_ripple")
 
 #: Harmonics of a periodic disturbance that are fitted (mains hum: 50/60 Hz, 100/120, 150/180).
 HARMONICS = 3
@@ -62,17 +66,24 @@ class Scales:
     tau: float        # dominant time constant of the nominal model [s]
     duration: float   # record length [s]
     y_range: float
+    y_area: float = 1.0   # integral of |y - y0| over the record [output units x s] (> 0)
+    y_peak: float = 1.0   # max |y - y0| (> 0)
 
     @classmethod
-    def of(cls, u: np.ndarray, y: np.ndarray, u0: float, dt: float, tau: float) -> "Scales":
+    def of(cls, u: np.ndarray, y: np.ndarray, u0: float, dt: float, tau: float,
+           y0: float | None = None) -> "Scales":
+        """``y0``: the output's operating point (the first sample when None)."""
         u_min, u_max = float(np.min(u)), float(np.max(u))
         amp = float(np.max(np.abs(u - u0)))
         rng = u_max - u_min
         tiny = 1e-12 * max(1.0, abs(u0))
         yr = float(np.ptp(y))
+        dev = np.abs(np.asarray(y, float) - (float(y[0]) if y0 is None else float(y0)))
+        area, peak = dt * float(np.sum(dev)), float(np.max(dev))
         return cls(u0=u0, u_min=u_min, u_max=u_max, u_amp=max(amp, tiny),
                    u_range=max(rng, tiny), dt=dt, tau=tau, duration=dt * (u.size - 1),
-                   y_range=yr if yr > 0 else 1.0)
+                   y_range=yr if yr > 0 else 1.0,
+                   y_area=area if area > 0 else 1.0, y_peak=peak if peak > 0 else 1.0)
 
 
 # --------------------------------------------------------------------------- transforms
@@ -91,12 +102,26 @@ def gain_curve(v: np.ndarray, k: float) -> np.ndarray:
     return v / (1.0 + k * np.abs(v))
 
 
-def output_columns(names, t: np.ndarray, params: dict) -> tuple[list[str], np.ndarray]:
+def angle(y_dev: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The integral of the output deviation since the record started (trapezoids on the
+    sample times): the shaft angle times ``Kt`` when the output is a tachometer's."""
+    y_dev = np.asarray(y_dev, float)
+    out = np.zeros(y_dev.size)
+    if y_dev.size > 1:
+        out[1:] = np.cumsum(0.5 * (y_dev[1:] + y_dev[:-1]) * np.diff(t))
+    return out
+
+
+def output_columns(names, t: np.ndarray, params: dict,
+                   s: np.ndarray | None = None) -> tuple[list[str], np.ndarray]:
     """The regressors of the output-side linear effects in ``names`` on the sample times
     ``t``: ``offset`` a constant, ``drift`` the time since the record started (the output
     moves at a constant rate), ``periodic`` the sines and cosines of the first
-    :data:`HARMONICS` harmonics of ``params["periodic"]["frequency"]``. Returns (labels,
-    matrix n x m)."""
+    :data:`HARMONICS` harmonics of ``params["periodic"]["frequency"]``,
+    ``commutator_ripple`` the model's output deviation ``s`` (unit gain) times the sine and
+    cosine of ``2 pi c_s \int s dt`` (``c_s = params["commutator_ripple"]["cycles_unit_gain"]``:
+    the ripple's frequency follows the output, its amplitude is proportional to it).
+    Returns (labels, matrix n x m)."""
     cols, labels = [], []
     if "offset" in names:
         cols.append(np.ones(t.size))
@@ -110,15 +135,24 @@ def output_columns(names, t: np.ndarray, params: dict) -> tuple[list[str], np.nd
             w = 2.0 * math.pi * k * f * (t - t[0])
             cols += [np.sin(w), np.cos(w)]
             labels += [f"sin{k}", f"cos{k}"]
+    if "commutator_ripple" in names:
+        if s is None:
+            raise ValueError("commutator_ripple needs the model's output deviation s")
+        w = 2.0 * math.pi * params["commutator_ripple"]["cycles_unit_gain"] * angle(s, t)
+        cols += [s * np.sin(w), s * np.cos(w)]
+        labels += ["rsin", "rcos"]
     if not cols:
         return [], np.zeros((t.size, 0))
     return labels, np.column_stack(cols)
 
 
-def output_params(labels, coef, t: np.ndarray, params: dict) -> dict[str, dict[str, float]]:
+def output_params(labels, coef, t: np.ndarray, params: dict,
+                  gain: float = 1.0) -> dict[str, dict[str, float]]:
     """Physical parameters of the output-side linear effects from their fitted coefficients
     (``offset``: the offset; ``drift``: its rate per second and the total over the record;
-    ``periodic``: the frequency, each harmonic's amplitude and the RMS of the disturbance)."""
+    ``periodic``: the frequency, each harmonic's amplitude and the RMS of the disturbance;
+    ``commutator_ripple``: the relative amplitude, the cycles per unit of output x second and
+    the phase, on the output deviation ``gain x s``)."""
     c = dict(zip(labels, (float(v) for v in coef)))
     out = {}
     if "offset" in c:
@@ -135,12 +169,23 @@ def output_params(labels, coef, t: np.ndarray, params: dict) -> dict[str, dict[s
             ms += 0.5 * a * a
         p["rms"] = math.sqrt(ms)
         out["periodic"] = p
+    if "rsin" in c:
+        cs = float(params["commutator_ripple"]["cycles_unit_gain"])
+        g = float(gain) if gain != 0 and math.isfinite(gain) else 1.0
+        phase = math.atan2(c["rcos"], c["rsin"]) + (math.pi if g < 0 else 0.0)
+        out["commutator_ripple"] = {
+            "amplitude": math.hypot(c["rsin"], c["rcos"]) / abs(g),
+            "cycles_per_unit": cs / g, "phase": math.remainder(phase, 2.0 * math.pi),
+            "cycles_unit_gain": cs}
     return out
 
 
-def output_disturbance(t: np.ndarray, effects: dict) -> np.ndarray:
-    """The drift and periodic terms of ``effects`` (physical parameters, as
-    :func:`output_params` returns them) on the sample times ``t``."""
+def output_disturbance(t: np.ndarray, effects: dict,
+                       y_dev: np.ndarray | None = None) -> np.ndarray:
+    """The drift, periodic and commutator-ripple terms of ``effects`` (physical parameters,
+    as :func:`output_params` returns them) on the sample times ``t``; the ripple rides on
+    the model's output deviation ``y_dev``: ``amplitude y_dev sin(2 pi c \int y_dev dt + phase)``
+    with ``c`` the ``cycles_per_unit``."""
     out = np.zeros(t.size)
     if "drift" in effects:
         out += effects["drift"]["rate"] * (t - t[0])
@@ -149,6 +194,58 @@ def output_disturbance(t: np.ndarray, effects: dict) -> np.ndarray:
         for k in range(1, HARMONICS + 1):
             w = 2.0 * math.pi * k * p["frequency"] * (t - t[0])
             out += p[f"sin{k}"] * np.sin(w) + p[f"cos{k}"] * np.cos(w)
+    if "commutator_ripple" in effects:
+        if y_dev is None:
+            raise ValueError("commutator_ripple needs the model's output deviation")
+        p = effects["commutator_ripple"]
+        w = 2.0 * math.pi * p["cycles_per_unit"] * angle(y_dev, t) + p.get("phase", 0.0)
+        out += p["amplitude"] * y_dev * np.sin(w)
+    return out
+
+
+def ripple_starts(r: np.ndarray, s: np.ndarray, t: np.ndarray, c_lo: float, c_hi: float,
+                  k: int = 3) -> list[float]:
+    """Candidate ripple rates ``c`` [cycles per unit of ``\int s dt``] for a residual ``r``
+    and the model's output deviation ``s`` (order analysis): the spectrum of ``r s`` over
+    the angle ``\int s dt`` instead of time (a line at ``c`` whatever the speed), by
+    gridding the samples' angles on a fine uniform grid and an FFT; the ``k`` lines standing
+    highest above their neighbourhood in [c_lo, c_hi], each refined on the exact sum."""
+    theta = angle(s, t)
+    w = np.asarray(r, float) * np.asarray(s, float)
+    span = float(np.ptp(theta))
+    if not (span > 0 and c_hi > c_lo > 0 and math.isfinite(c_hi)) or w.size < 64:
+        return []
+    delta = 1.0 / (8.0 * c_hi)
+    nb = int(math.ceil(span / delta)) + 2
+    if nb > 1 << 20:                        # (nb <= 3.84 n with the bounds of LIBRARY)
+        delta = span / float((1 << 20) - 2)
+        nb = 1 << 20
+    pos = (theta - float(np.min(theta))) / delta
+    i0 = np.floor(pos).astype(int)
+    fr = pos - i0
+    grid = np.bincount(i0, w * (1.0 - fr), minlength=nb + 1)
+    grid += np.bincount(i0 + 1, w * fr, minlength=nb + 1)
+    nfft = 1 << int(math.ceil(math.log2(2 * grid.size)))
+    p = np.abs(np.fft.rfft(grid, nfft)) ** 2
+    c = np.arange(p.size) / (nfft * delta)
+    ok = (c >= c_lo) & (c <= c_hi)
+    if ok.sum() < 8:
+        return []
+    from scipy.ndimage import median_filter
+
+    base = median_filter(p, size=81, mode="nearest") + 1e-300
+    ratio = np.where(ok, p / base, 0.0)
+    out: list[float] = []
+    dc = 1.0 / (nfft * delta)
+    for i in np.argsort(ratio)[::-1]:
+        if len(out) >= k or ratio[i] <= 0:
+            break
+        if any(abs(c[i] - o) < 4.0 * dc for o in out):
+            continue
+        # refine on the exact (non-uniform) sum around the line
+        cc = c[i] + np.linspace(-dc, dc, 41)
+        amp = np.abs(np.exp(-2j * math.pi * np.outer(cc, theta)) @ w)
+        out.append(float(cc[int(np.argmax(amp))]))
     return out
 
 
@@ -374,6 +471,8 @@ class Effect:
             return {"k": x[0] / sc.u_amp, "gain_at_max": 1.0 / (1.0 + x[0]) ** 2}
         if n == "periodic":
             return {"frequency": math.exp(x[0]) / sc.duration}
+        if n == "commutator_ripple":     # cycles over the record, at unit gain
+            return {"cycles_unit_gain": x[0] / sc.y_area}
         return {}
 
     def normalised(self, p: dict[str, float], sc: Scales) -> list[float]:
@@ -397,6 +496,8 @@ class Effect:
             return [p["k"] * sc.u_amp]
         if n == "periodic":
             return [math.log(p["frequency"] * sc.duration)]
+        if n == "commutator_ripple":
+            return [p["cycles_unit_gain"] * sc.y_area]
         return []
 
     def bounds(self, sc: Scales) -> tuple[list[float], list[float]]:
@@ -406,6 +507,9 @@ class Effect:
         if self.name == "periodic":                         # 2 cycles .. 0.48 of the rate
             lo[0] = math.log(2.0)
             hi[0] = max(math.log(0.48 * sc.duration / sc.dt), lo[0] + 1e-6)
+        if self.name == "commutator_ripple":                # 2 cycles .. 0.48 of the rate
+            lo[0] = 2.0                                     # at the largest output
+            hi[0] = max(0.48 * sc.y_area / (sc.dt * sc.y_peak), lo[0] + 1e-6)
         return lo, hi
 
 
@@ -442,10 +546,14 @@ LIBRARY: dict[str, Effect] = {e.name: e for e in (
     # the frequency's starting points come from the residual's periodogram (periodic_starts)
     Effect("periodic", ("frequency",), (math.log(2.0),), (math.log(1e9),), (),
            "a periodic disturbance added to the output (mains hum at 50/60 Hz and its "
-           "harmonics, a commutator's ripple at constant speed)"),
+           "harmonics)"),
     Effect("drift", ("rate",), (), (), (),
            "the output drifts at a constant rate over the record (ambient temperature, an "
            "amplifier's offset moving)"),
+    # the rate's starting points come from the residual's order spectrum (ripple_starts)
+    Effect("commutator_ripple", ("amplitude", "cycles_per_unit", "phase"), (2.0,), (1e12,), (),
+           "a ripple whose frequency and amplitude follow the output (a tachometer's "
+           "commutator: k segments per revolution, f = k w / (2 pi))"),
 )}
 
 

@@ -207,6 +207,10 @@ def _fmt_params(effect: str, p: dict, units: dict) -> str:
     if effect == "periodic":
         return (f"a periodic disturbance at {p['frequency']:.4g} Hz (with its 2nd and 3rd "
                 f"harmonics), {p['rms']:.3g}{yu} RMS")
+    if effect == "commutator_ripple":
+        return (f"a commutator ripple of {100 * p['amplitude']:.3g} % of the output, "
+                f"{p['cycles_per_unit']:.4g} cycles per{yu or ' unit'} x s of the output (its "
+                "frequency follows the output, as a tachometer's does the speed)")
     if effect == "drift":
         return f"an output drift of {p['rate']:+.3g}{yu}/s ({p['total']:+.3g}{yu} over the record)"
     return effect
@@ -259,6 +263,8 @@ _SYMPTOM = {
                   "deviations move the output less (or more) than in proportion",
     "periodic": "a periodic ripple rides on the output, whatever the input does",
     "drift": "the output moves away from the model steadily over the record",
+    "commutator_ripple": "a ripple rides on the output whose frequency and amplitude grow "
+                         "with the output (faster and larger at high speed, none at rest)",
 }
 
 

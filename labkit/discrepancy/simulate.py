@@ -438,9 +438,9 @@ class AugmentedModel:
         s = LinearSim(m, tb).response(v, self.time_scale, tau2)
         g = self.gain * self.effects.get("gain_error", {}).get("gain_factor", 1.0)
         y = m.y0 + self.effects.get("offset", {}).get("offset", 0.0) + g * s
-        if "drift" in self.effects or "periodic" in self.effects:
+        if {"drift", "periodic", "commutator_ripple"} & set(self.effects):
             t = tb.t if isinstance(tb, TimeBase) else np.arange(u.size) * step
-            y = y + output_disturbance(t, self.effects)
+            y = y + output_disturbance(t, self.effects, g * s)
         if "quantization" in self.effects:
             q = self.effects["quantization"]
             y = quantize(y, q["step"], q["origin"], q.get("noise", 0.0))

@@ -74,6 +74,7 @@ from labkit.discrepancy.effects import (
     output_params,
     periodic_starts,
     quantize,
+    ripple_starts,
 )
 from labkit.discrepancy.experiment import separating_input, suggest
 from labkit.discrepancy.linear import LinearParams
@@ -191,13 +192,14 @@ class _Problem:
         self.lin = LinearSim(model, tb)
         duration = tb.duration
         self.tau = model.dominant_time_constant(duration)
-        self.sc = Scales.of(u, y, model.u0, self.dt, self.tau)
+        self.sc = Scales.of(u, y, model.u0, self.dt, self.tau, model.y0)
         self.gain_tol, self.time_tol = float(gain_tol), float(time_tol)
         self.retime = model.retimable and time_tol > 0
         self.quant = estimate_quantization(y)
         self.e = y - model.y0
         self.n_eval = 0
         self._pgrid = None
+        self._rgrid = None
 
     # -- parameter vectors ------------------------------------------------------------
     def _layout(self, effects):
@@ -259,7 +261,7 @@ class _Problem:
 
         def predict(z):
             _, params, s = self._response(fitted, z[:k], layout)
-            X = output_columns(fitted, self.t, params)[1]
+            X = output_columns(fitted, self.t, params, s)[1]
             return params, self.model.y0 + z[k] * s + X @ z[k + 1:]
 
         def resid(z):
@@ -277,7 +279,7 @@ class _Problem:
         """The gain (within the tolerance unless ``gain_error``) and the coefficients of the
         output-side linear effects, by least squares on ``mask``: (g, {label: coef},
         their sum on every sample)."""
-        labels, X = output_columns(effects, self.t, params)
+        labels, X = output_columns(effects, self.t, params, s)
         free_gain = "gain_error" in effects
         sm, em = s[mask], self.e[mask]
         lo, hi = 1.0 - self.gain_tol, 1.0 + self.gain_tol
@@ -312,6 +314,21 @@ class _Problem:
             self._pgrid = tuple(grid) or ((0.5 * (lo[0] + hi[0]),),)
         return self._pgrid
 
+    def ripple_grid(self) -> tuple[tuple[float, ...], ...]:
+        """Starting rates of ``commutator_ripple`` (normalised: cycles over the record): the
+        lines of the order spectrum of what the nominal model leaves, over its own output's
+        angle (:func:`~labkit.discrepancy.effects.ripple_starts`)."""
+        if self._rgrid is None:
+            s = self.lin.response(self.u - self.model.u0)
+            ss = float(s @ s)
+            r = self.e - (float(s @ self.e) / ss if ss > 0 else 0.0) * s
+            lo, hi = LIBRARY["commutator_ripple"].bounds(self.sc)
+            area = self.sc.y_area
+            cs = ripple_starts(r, s, self.t, lo[0] / area, hi[0] / area)
+            grid = [(min(max(c * area, lo[0]), hi[0]),) for c in cs]
+            self._rgrid = tuple(grid) or ((math.sqrt(lo[0] * hi[0]),),)
+        return self._rgrid
+
     # -- fitting ----------------------------------------------------------------------
     def fit(self, effects: tuple[str, ...], mask: np.ndarray, start: Fit | None = None) -> Fit:
         effects = tuple(effects)
@@ -333,7 +350,7 @@ class _Problem:
         if "quantization" in effects:
             x, a, params, g, c, yhat = self._refine_quantized(fitted, x, layout, lo, hi,
                                                               mask, g, c)
-        params.update(output_params(list(c), list(c.values()), self.t, params))
+        params.update(output_params(list(c), list(c.values()), self.t, params, g))
         if "quantization" in effects:
             q, o = self.quant
             # the noise before the quantiser: what the unquantised prediction leaves, less
@@ -381,7 +398,7 @@ class _Problem:
             _, params, g, c, yhat = self._simulate(fitted, x_of(z), layout, mask)
         finally:
             self.lin = saved
-        params.update(output_params(list(c), list(c.values()), self.t, params))
+        params.update(output_params(list(c), list(c.values()), self.t, params, g))
         if "quantization" in effects:
             q, o = self.quant
             qn = start.params.get("quantization", {}).get("noise", 0.0)
@@ -415,6 +432,7 @@ class _Problem:
                 base[sl] = known[name]
             else:
                 grids.append((sl, self.periodic_grid() if name == "periodic"
+                               else self.ripple_grid() if name == "commutator_ripple"
                                else LIBRARY[name].grid))
         if self.retime and start is None and not layout:
             grids.append((slice(0, 1), tuple((math.log(1 + f * self.time_tol),)
@@ -961,11 +979,11 @@ def determination(P: "_Problem", fit: Fit, effect: str, mask: np.ndarray) -> flo
             rels.append(float(sd[0]) / 2.0)        # log-rate: an e-fold is the value's size
         else:
             rels += [float(d) / max(abs(float(v)), 1e-300) for v, d in zip(xv, sd)]
-    if effect in ("offset", "drift", "periodic", "gain_error"):
+    if effect in ("offset", "drift", "periodic", "commutator_ripple", "gain_error"):
         if fit.nominal is not None:       # re-fitted linear part: judged when it was added
             return float(max(rels)) if rels else 0.0
-        labels, X = output_columns(fitted, P.t, fit.params)
         sresp = P._response(fitted, fit.x, layout)[2]
+        labels, X = output_columns(fitted, P.t, fit.params, sresp)
         A = np.column_stack((sresp, X))[mask]
         cov = s2 * np.linalg.pinv(A.T @ A)
         sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
@@ -975,7 +993,8 @@ def determination(P: "_Problem", fit: Fit, effect: str, mask: np.ndarray) -> flo
         else:
             idx = [i + 1 for i, k in enumerate(labels)
                    if (effect == "offset" and k == "offset") or (effect == "drift" and k == "drift")
-                   or (effect == "periodic" and k[:3] in ("sin", "cos"))]
+                   or (effect == "periodic" and k[:3] in ("sin", "cos"))
+                   or (effect == "commutator_ripple" and k in ("rsin", "rcos"))]
             z = [abs(coef[i]) / max(sd[i], 1e-300) for i in idx]
             rels.append(1.0 / max(max(z), 1e-300))
     return float(max(rels)) if rels else 0.0
@@ -1153,7 +1172,7 @@ def build_report(rec: Record, noise: dict, cand: Candidates, sel: Selection, cho
     y_aft = aug.simulate_dt(rec.tb_full, u) if rec.reduction else final.yhat
     noise["whiteness"] = whiteness(y - y_aft)
     sigma = noise["floor"]
-    sc_full = Scales.of(u, y, nominal.u0, rec.tb_full.dt, rec.tau)
+    sc_full = Scales.of(u, y, nominal.u0, rec.tb_full.dt, rec.tau, nominal.y0)
     loc = localise(t, u, y, y_rec, sigma, sc_full)
     held_aug = math.sqrt(chosen.mse_held)
     held_recal = math.sqrt(cand.base.mse_held)
