@@ -44,18 +44,21 @@ from labkit.virtual.thermal import ThermalPlant, adc_to_degc_seed003, run_open_l
 
 __all__ = ["PhysCase", "physics_case", "physics_battery", "single_step_third_order",
            "INPUT_EFFECTS", "OUTPUT_EFFECTS", "NEW_EFFECTS", "OUTSIDE", "heater_losses_case",
-           "hum_case", "drift_case"]
+           "hum_case", "drift_case", "tach_ripple_case"]
 
 #: Single effects of the battery (and ``none``).
 SINGLE = ("none", "dead_zone", "saturation", "backlash", "rate_limit", "transport_delay",
           "extra_pole", "quantization", "offset", "gain_error")
 #: The effects real benches add (issue 20): an operating-point-dependent gain, a periodic
-#: disturbance, a slow output drift; their own battery (``kind="new"``).
-NEW_EFFECTS = ("gain_curve", "periodic", "drift")
+#: disturbance, a slow output drift, a tachometer's commutator ripple (its frequency tied to
+#: the speed); their own battery (``kind="new"``).
+NEW_EFFECTS = ("gain_curve", "periodic", "drift", "commutator_ripple")
 #: Mechanisms deliberately left out of the library (``kind="outside"``): a plant gain drifting
 #: over the record, an unmodelled lightly damped resonance, an unmodelled lead (a zero).
 OUTSIDE = ("gain_drift", "resonance", "lead_zero")
-ALL = SINGLE + NEW_EFFECTS + OUTSIDE
+#: The index of a name here seeds its records: names added later go at the end, so the
+#: records of the earlier names stay what they were.
+ALL = SINGLE + NEW_EFFECTS[:3] + OUTSIDE + NEW_EFFECTS[3:]
 #: Pairs: one on the input, one on the output or the dynamics.
 INPUT_EFFECTS = ("dead_zone", "saturation", "backlash", "rate_limit")
 OUTPUT_EFFECTS = ("quantization", "offset", "extra_pole", "transport_delay")
@@ -186,6 +189,10 @@ def _simulate(num, den, t, u, u0, y0, dt, effects: dict, rng, sigma):
         num_p = np.polymul(num_p, [effects["lead_zero"], 1.0])
     yf = scipy.signal.lsim((num_p, den_p), v, tf)[1]
     y = np.interp(t, tf, yf)
+    if "commutator_ripple" in effects:     # a tachometer: the ripple's phase is the angle
+        rel, cyc, ph = effects["commutator_ripple"]
+        theta = np.concatenate(([0.0], np.cumsum(0.5 * (yf[1:] + yf[:-1]) * np.diff(tf))))
+        y = y * (1.0 + rel * np.sin(2.0 * math.pi * cyc * np.interp(t, tf, theta) + ph))
     if "gain_drift" in effects:            # the plant's gain moves over the record
         y = y * (1.0 + effects["gain_drift"] * (t - t[0]) / max(float(t[-1] - t[0]), 1e-300))
     if "gain_error" in effects:
@@ -258,6 +265,9 @@ def _draw(rng, name, u, u0, amp, tau, yr, dt):
     if name == "drift":
         return (rng.choice([-1.0, 1.0]) * rng.uniform(0.04, 0.10) * yr,
                 rng.uniform(1.0, 3.0) * N * dt)
+    if name == "commutator_ripple":       # 2-5 % of the output; at the largest output
+        return (rng.uniform(0.02, 0.05),   # 0.04-0.3 cycles per sample
+                rng.uniform(0.04, 0.3) / (dt * yr), float(rng.uniform(0.0, 2 * math.pi)))
     if name == "gain_drift":
         return rng.choice([-1.0, 1.0]) * rng.uniform(0.15, 0.35)
     if name == "resonance":
@@ -487,6 +497,36 @@ def drift_case(seed: int) -> PhysCase:
                      "y0": plant.ambient}, t, u, y, "thermal bench with ambient drift", 0.0)
 
 
+def tach_ripple_case(seed: int, h: float = 1e-3, hold: float = 0.6) -> PhysCase:
+    """The motor bench (seed 001) without dry friction, its tachometer's commutator ripple
+    raised to 2-4 % of ``vt`` (``MotorParams.tach_ripple``; 8, 12 or 16
+    ``commutator_segments`` per revolution: the ripple's frequency follows the speed, up to
+    0.3 cycles per sample), a staircase of armature voltages of both signs (1.5-7.5 V, the
+    tachometer within the ADC's +/-10 V), read at 1 kHz by the PCI-1711's 12-bit ADC,
+    against the exact linear model: ``commutator_ripple``."""
+
+    rng = np.random.default_rng([seed, 12])
+    mp = MotorParams().replace(Tc=0.0, tach_ripple=float(rng.uniform(0.02, 0.04)),
+                               commutator_segments=int(rng.choice([8, 12, 16])))
+    levels = [0.0]
+    for _ in range(10):
+        while True:
+            v = rng.choice([-1.0, 1.0]) * rng.uniform(1.5, 7.5)   # vt within +/-10 V
+            if abs(v - levels[-1]) > 1.0:
+                break
+        levels.append(float(v))
+    # integrated in steps of 0.1 ms: the bench holds a shaft at rest for its first step
+    # (its stiction check), which would shift the shaft's angle, and so the ripple's phase
+    cap = MotorPlant(mp, seed=seed, max_dt=1e-4).record(staircase(levels, hold, h), Ts=h)
+    sys = control.ss2tf(mp.speed_model(amplifier=True))
+    num, den = np.ravel(sys.num[0][0]), np.ravel(sys.den[0][0])
+    num = np.trim_zeros(np.where(np.abs(num) < 1e-12 * np.max(np.abs(num)), 0.0, num), "f")
+    return PhysCase(f"motor-ripple-{seed}", ("commutator_ripple",),
+                    {"num": list(map(float, num)), "den": list(map(float, den)),
+                     "u0": 0.0, "y0": 0.0}, cap.t, cap["u"], cap["vt"],
+                    "motor bench with commutator ripple", mp.tach_noise)
+
+
 # --------------------------------------------------------------------------- batteries
 def physics_battery(kind: str, seed: int = 11, per: int = 1) -> list[PhysCase]:
     """``kind``: ``"exact"`` (every single effect and ``none`` from generic physics, plus the
@@ -522,6 +562,7 @@ def physics_battery(kind: str, seed: int = 11, per: int = 1) -> list[PhysCase]:
             out.append(heater_losses_case(seed + i))
             out.append(hum_case(seed + i))
             out.append(drift_case(seed + i))
+            out.append(tach_ripple_case(seed + i))
     elif kind == "outside":
         for i in range(per):
             for e in OUTSIDE:
