@@ -20,9 +20,9 @@ fitting code), three cases per combination:
 - ``diagnose_accuracy_jitter``: serial-log time bases (+/-3 % jitter, 1 % missing samples);
 - ``diagnose_false_alarm_independent``: ``none`` cases of those batteries given an effect;
 - ``diagnose_accuracy_new_effects``: the effects real benches add (issue 20: ``gain_curve``,
-  ``periodic``, ``drift``) from generic physics and from the benches (a heater whose losses
-  rise with temperature, mains hum on the circuit bench, the room drifting under the thermal
-  bench);
+  ``periodic``, ``drift``, ``commutator_ripple``) from generic physics and from the benches (a
+  heater whose losses rise with temperature, mains hum on the circuit bench, the room
+  drifting under the thermal bench, the motor bench's tachometer ripple);
 - ``diagnose_outside_honest``: share of records whose mechanism is outside the library (a
   gain drifting over the record, an unmodelled resonance, an unmodelled zero) *not* reported
   as fully explained, with at most two effects named;

@@ -265,8 +265,8 @@ def _draw(rng, name, u, u0, amp, tau, yr, dt):
     if name == "drift":
         return (rng.choice([-1.0, 1.0]) * rng.uniform(0.04, 0.10) * yr,
                 rng.uniform(1.0, 3.0) * N * dt)
-    if name == "commutator_ripple":       # 2-5 % of the output; at the largest output
-        return (rng.uniform(0.02, 0.05),   # 0.04-0.3 cycles per sample
+    if name == "commutator_ripple":       # 3-10 % of the output (a few segments); at the
+        return (rng.uniform(0.03, 0.10),   # largest output 0.04-0.3 cycles per sample
                 rng.uniform(0.04, 0.3) / (dt * yr), float(rng.uniform(0.0, 2 * math.pi)))
     if name == "gain_drift":
         return rng.choice([-1.0, 1.0]) * rng.uniform(0.15, 0.35)

@@ -21,7 +21,8 @@ from labkit.discrepancy import independent as phys
 
 #: The effects the stress records combine (the library's physics and the new ones).
 EFFECTS = ("dead_zone", "saturation", "backlash", "rate_limit", "transport_delay",
-           "extra_pole", "offset", "gain_error", "gain_curve", "periodic", "drift")
+           "extra_pole", "offset", "gain_error", "gain_curve", "periodic", "drift",
+           "commutator_ripple")
 
 
 @dataclass
@@ -58,6 +59,8 @@ def _edge(rng, name, u, u0, amp, tau, yr, dt, n):
         return (0.5 / dt, 0.5 * yr, (0.0, 0.0, 0.0))
     if name == "drift":
         return (10.0 * yr, 0.1 * n * dt)
+    if name == "commutator_ripple":      # as large as the output, at the sampling rate
+        return (float(rng.choice([0.0, 1.0])), 0.5 / (dt * yr), 0.0)
     raise ValueError(name)
 
 
@@ -102,7 +105,7 @@ def stress_case(seed: int, pair: tuple[str, str], quantised: bool, jitter: bool,
 
 
 def stress_cases(seed: int, count: int | None = None, n: int = 800) -> list[StressCase]:
-    """``count`` records (all combinations when None: 55 pairs x 2 x 2 x 2 = 440) in a
+    """``count`` records (all combinations when None: 66 pairs x 2 x 2 x 2 = 528) in a
     seeded random order, so any prefix samples the whole space."""
     combos = [(p, q, j, e) for p in itertools.combinations(EFFECTS, 2)
               for q in (False, True) for j in (False, True) for e in (False, True)]
