@@ -11,7 +11,8 @@ import pytest
 from labkit.discrepancy import (AugmentedModel, DiscrepancyError, NominalModel, cases, diagnose,
                                 independent, stress)
 from labkit.discrepancy import workflow as wf
-from labkit.discrepancy.effects import output_columns, output_params, periodic_starts
+from labkit.discrepancy.effects import (angle, output_columns, output_disturbance,
+                                        output_params, periodic_starts, ripple_starts)
 from labkit.discrepancy.independent import correct, physics_battery
 
 
@@ -94,11 +95,112 @@ def test_new_effects_are_named_on_the_independent_battery(new_effects):
     losses, mains hum on the circuit bench, the room drifting under the thermal bench)."""
     assert {c.effect for c, _ in new_effects} == set(independent.NEW_EFFECTS)
     assert {"heater with losses", "circuit bench with mains hum",
-            "thermal bench with ambient drift"} <= {c.source for c, _ in new_effects}
+            "thermal bench with ambient drift",
+            "motor bench with commutator ripple"} <= {c.source for c, _ in new_effects}
     good = [correct(c, d) for c, d in new_effects]
     assert np.mean(good) >= 0.95, [(c.name, d.effects) for c, d in new_effects]
     hum = [d for c, d in new_effects if c.source == "circuit bench with mains hum"][0]
     assert hum.params["frequency"] in (pytest.approx(50.0, abs=0.5), pytest.approx(60.0, abs=0.5))
+
+
+# ------------------------------------------------------------------ the commutator ripple
+def _speeds(n=3000, dt=1e-3):
+    t = np.arange(n) * dt
+    s = np.repeat([0.0, 2.0, -3.0, 5.0, 1.0, -1.5], n // 6)
+    return t, s
+
+
+def test_commutator_ripple_regressors_and_parameters_round_trip():
+    """The two regressors (the output times the sine and cosine of its angle), their fitted
+    coefficients on a unit-gain response, and the physical parameters on the output
+    ``g s`` give back the same ripple: amplitude and cycles per unit x s of the output."""
+    t, s = _speeds()
+    labels, X = output_columns(("offset", "commutator_ripple"), t,
+                               {"commutator_ripple": {"cycles_unit_gain": 25.0}}, s)
+    assert labels == ["offset", "rsin", "rcos"] and X.shape == (t.size, 3)
+    g = 1.25
+    p = output_params(labels, [0.1, 0.03, -0.04], t,
+                      {"commutator_ripple": {"cycles_unit_gain": 25.0}}, gain=g)
+    r = p["commutator_ripple"]
+    assert r["amplitude"] == pytest.approx(0.05 / g) and r["cycles_per_unit"] == pytest.approx(20.0)
+    np.testing.assert_allclose(output_disturbance(t, {"commutator_ripple": r}, g * s),
+                               X[:, 1:] @ [0.03, -0.04], atol=1e-12)
+    with pytest.raises(ValueError, match="output deviation"):
+        output_columns(("commutator_ripple",), t, {"commutator_ripple": {"cycles_unit_gain": 1.0}})
+
+
+def test_ripple_starts_find_the_rate_whatever_the_speed():
+    """Order analysis: a ripple at 25 cycles per volt-second is a line over the angle, while
+    its frequency in time moves with every speed (and reverses with it)."""
+    rng = np.random.default_rng(4)
+    t, s = _speeds()
+    r = 0.04 * s * np.sin(2 * np.pi * 25.0 * angle(s, t) + 0.7) + 0.02 * rng.standard_normal(t.size)
+    c = ripple_starts(r, s, t, 0.1, 100.0)
+    assert c and c[0] == pytest.approx(25.0, rel=2e-3)
+    assert ripple_starts(r, np.zeros_like(s), t, 0.1, 100.0) == []   # no motion, no angle
+
+
+def _ripple_cases(seeds):
+    out = []
+    for seed in seeds:
+        out += [independent.physics_case(seed, ("commutator_ripple",), i) for i in range(3)]
+        out += [independent.physics_case(seed, ("commutator_ripple",), i, jitter=True)
+                for i in range(3)]
+        out += [independent.physics_case(seed, ("commutator_ripple",), i, off=True)
+                for i in range(2)]
+        out += [independent.tach_ripple_case(seed + i) for i in range(2)]
+    return out
+
+
+def test_commutator_ripple_is_named_on_fresh_seeds():
+    """Fresh seeds (the benchmark uses 11): generic physics (exact, a serial log's time
+    base, a nominal up to 7 %/10 % off) and the motor bench's tachometer. At least 95 %
+    named ``commutator_ripple``, never mistaken for a fixed-frequency ``periodic``; on the
+    bench the rate is the tachometer's k / (2 pi Kt) and the amplitude its ``tach_ripple``."""
+    cases = _ripple_cases((47, 53))
+    got = [(c, diagnose(c.model, c.t, c.u, c.y)) for c in cases]
+    good = [d.effect == "commutator_ripple" for _, d in got]
+    assert np.mean(good) >= 0.95, [(c.name, d.effects) for c, d in got]
+    assert not any("periodic" in d.effects for _, d in got)
+    from labkit.virtual.motor import MotorParams
+    kt = MotorParams().Kt
+    for c, d in got:
+        if c.source == "motor bench with commutator ripple":
+            rng = np.random.default_rng([int(c.name.rsplit("-", 1)[1]), 12])
+            rel, k = rng.uniform(0.02, 0.04), int(rng.choice([8, 12, 16]))
+            assert d.params["cycles_per_unit"] == pytest.approx(k / (2 * np.pi * kt), rel=2e-3)
+            assert d.params["amplitude"] == pytest.approx(rel, rel=0.15)
+            assert "commutator ripple" in d.explanation
+
+
+def test_no_ripple_on_records_without_it_and_hum_stays_periodic():
+    """No false alarm on ``none`` (exact, jittered, nominal off); fixed-frequency hum (the
+    circuit bench's mains, generic periodic disturbances) is ``periodic``, not a ripple."""
+    for c in [independent.physics_case(61, (), i) for i in range(3)] + \
+             [independent.physics_case(61, (), 0, jitter=True),
+              independent.physics_case(61, (), 1, off=True)]:
+        d = diagnose(c.model, c.t, c.u, c.y)
+        assert "commutator_ripple" not in d.effects, (c.name, d.effects)
+        assert d.effect == "none", (c.name, d.effects)
+    for c in [independent.hum_case(61), independent.hum_case(67),
+              independent.physics_case(61, ("periodic",), 0),
+              independent.physics_case(61, ("periodic",), 1)]:
+        d = diagnose(c.model, c.t, c.u, c.y)
+        assert d.effect == "periodic", (c.name, d.effects)
+        assert "commutator_ripple" not in set(d.effects) | set(d.indistinguishable)
+
+
+def test_property_no_internal_error_with_the_ripple():
+    """Every pair of effects with ``commutator_ripple`` (quantised or not, jittered or not,
+    parameters at their edges: a ripple as large as the output at the sampling rate)."""
+    import itertools
+
+    pairs = [p for p in itertools.combinations(stress.EFFECTS, 2) if "commutator_ripple" in p]
+    assert len(pairs) == len(stress.EFFECTS) - 1
+    results = [stress.run_case(stress.stress_case(5, p, quantised=i % 2 == 0,
+                                                  jitter=i % 3 == 0, edge=i % 2 == 1))
+               for i, p in enumerate(pairs)]
+    assert [r for r in results if r.startswith("internal")] == []
 
 
 # ------------------------------------------------------------------ 3, 4. verdict, parsimony

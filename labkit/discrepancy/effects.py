@@ -25,7 +25,7 @@ hum at 50/60 Hz and its harmonics on a scope capture), a slow output drift (``dr
 ambient temperature or an amplifier's offset moving over the record) and a tachometer's
 commutator ripple (``commutator_ripple``: k segments per revolution give a ripple at
 ``f = k w / (2 pi)``, its amplitude a fraction of the output; with ``vt = Kt w`` the ripple's
-phase is ``2 pi c \int (y - y0) dt``, ``c = k / (2 pi Kt)`` cycles per volt-second of the
+phase is ``2 pi c int (y - y0) dt``, ``c = k / (2 pi Kt)`` cycles per volt-second of the
 tachometer's output; seed 001 eq 4.17 and the motor bench's ``tach_ripple``).
 """
 
@@ -119,7 +119,7 @@ def output_columns(names, t: np.ndarray, params: dict,
     moves at a constant rate), ``periodic`` the sines and cosines of the first
     :data:`HARMONICS` harmonics of ``params["periodic"]["frequency"]``,
     ``commutator_ripple`` the model's output deviation ``s`` (unit gain) times the sine and
-    cosine of ``2 pi c_s \int s dt`` (``c_s = params["commutator_ripple"]["cycles_unit_gain"]``:
+    cosine of ``2 pi c_s int s dt`` (``c_s = params["commutator_ripple"]["cycles_unit_gain"]``:
     the ripple's frequency follows the output, its amplitude is proportional to it).
     Returns (labels, matrix n x m)."""
     cols, labels = [], []
@@ -184,7 +184,7 @@ def output_disturbance(t: np.ndarray, effects: dict,
                        y_dev: np.ndarray | None = None) -> np.ndarray:
     """The drift, periodic and commutator-ripple terms of ``effects`` (physical parameters,
     as :func:`output_params` returns them) on the sample times ``t``; the ripple rides on
-    the model's output deviation ``y_dev``: ``amplitude y_dev sin(2 pi c \int y_dev dt + phase)``
+    the model's output deviation ``y_dev``: ``amplitude y_dev sin(2 pi c int y_dev dt + phase)``
     with ``c`` the ``cycles_per_unit``."""
     out = np.zeros(t.size)
     if "drift" in effects:
@@ -205,9 +205,9 @@ def output_disturbance(t: np.ndarray, effects: dict,
 
 def ripple_starts(r: np.ndarray, s: np.ndarray, t: np.ndarray, c_lo: float, c_hi: float,
                   k: int = 3) -> list[float]:
-    """Candidate ripple rates ``c`` [cycles per unit of ``\int s dt``] for a residual ``r``
+    """Candidate ripple rates ``c`` [cycles per unit of ``int s dt``] for a residual ``r``
     and the model's output deviation ``s`` (order analysis): the spectrum of ``r s`` over
-    the angle ``\int s dt`` instead of time (a line at ``c`` whatever the speed), by
+    the angle ``int s dt`` instead of time (a line at ``c`` whatever the speed), by
     gridding the samples' angles on a fine uniform grid and an FFT; the ``k`` lines standing
     highest above their neighbourhood in [c_lo, c_hi], each refined on the exact sum."""
     theta = angle(s, t)
