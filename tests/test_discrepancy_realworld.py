@@ -190,6 +190,13 @@ def test_no_ripple_on_records_without_it_and_hum_stays_periodic():
         assert "commutator_ripple" not in set(d.effects) | set(d.indistinguishable)
 
 
+def test_ripple_and_hum_are_told_apart_by_several_levels():
+    """Tied, a ripple and a hum ask for a staircase (the ripple moves with the level)."""
+    from labkit.discrepancy.experiment import _needs
+
+    assert _needs({"periodic", "commutator_ripple"}) == ["amplitudes"]
+
+
 def test_property_no_internal_error_with_the_ripple():
     """Every pair of effects with ``commutator_ripple`` (quantised or not, jittered or not,
     parameters at their edges: a ripple as large as the output at the sampling rate)."""

@@ -12,7 +12,9 @@ What separates what (the physics of each effect):
 - **saturation** clips only the largest inputs: steps up to the largest amplitude, and
   smaller ones, separate it from a gain error;
 - **backlash** acts at every reversal of the input direction, a dead zone only around u0:
-  reversals away from u0 separate them.
+  reversals away from u0 separate them;
+- a **commutator ripple** follows the speed (its frequency and amplitude with the output), a
+  **periodic** disturbance (hum) does not: holding several output levels separates them.
 
 >>> exp = separating_input(d, board=F28335)        # doctest: +SKIP
 >>> exp.t, exp.u, exp.description                  # doctest: +SKIP
@@ -35,7 +37,8 @@ _LAGS = {"extra_pole", "transport_delay", "backlash"}
 def _needs(names: set[str]) -> list[str]:
     """Which contrasts the tied set ``names`` needs, in the order they are run."""
     out = []
-    if ("rate_limit" in names and names & _LAGS) or names & {"saturation", "gain_error"}:
+    if ("rate_limit" in names and names & _LAGS) or names & {"saturation", "gain_error"} \
+            or {"periodic", "commutator_ripple"} <= names:
         out.append("amplitudes")
     if {"extra_pole", "transport_delay"} <= names:
         out.append("fast")
