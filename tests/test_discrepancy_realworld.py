@@ -220,6 +220,8 @@ def test_outside_the_library_is_never_fully_explained():
         assert d.explained != "fully", (c.name, d.effects)
         assert len(d.effects) <= 2, (c.name, d.effects)
         assert d.to_dict()["explained"] == d.explained
+        # a gain that moves slowly is not a ripple (fewer than RIPPLE_MIN_CYCLES cycles)
+        assert "commutator_ripple" not in d.effects, (c.name, d.effects)
 
 
 @pytest.mark.parametrize("held,recal,white,coloured,named,want", [

@@ -48,6 +48,11 @@ LINEAR_OUTPUT = ("offset", "drift", "periodic", "commutator_ripple")
 #: Harmonics of a periodic disturbance that are fitted (mains hum: 50/60 Hz, 100/120, 150/180).
 HARMONICS = 3
 
+#: Fewest cycles of a commutator ripple over a record (a few revolutions of a commutator of
+#: 8 or more segments): a slower modulation of the output is a gain that moves (``drift``,
+#: ``gain_error``, or outside the library), not a ripple.
+RIPPLE_MIN_CYCLES = 16.0
+
 #: Order in which input-side effects are applied (command -> actuator -> mechanism).
 INPUT_ORDER = ("rate_limit", "saturation", "backlash", "dead_zone", "gain_curve",
                "transport_delay")
@@ -507,8 +512,8 @@ class Effect:
         if self.name == "periodic":                         # 2 cycles .. 0.48 of the rate
             lo[0] = math.log(2.0)
             hi[0] = max(math.log(0.48 * sc.duration / sc.dt), lo[0] + 1e-6)
-        if self.name == "commutator_ripple":                # 2 cycles .. 0.48 of the rate
-            lo[0] = 2.0                                     # at the largest output
+        if self.name == "commutator_ripple":    # RIPPLE_MIN_CYCLES .. 0.48 of the rate at
+            lo[0] = RIPPLE_MIN_CYCLES               # the largest output
             hi[0] = max(0.48 * sc.y_area / (sc.dt * sc.y_peak), lo[0] + 1e-6)
         return lo, hi
 
@@ -551,7 +556,8 @@ LIBRARY: dict[str, Effect] = {e.name: e for e in (
            "the output drifts at a constant rate over the record (ambient temperature, an "
            "amplifier's offset moving)"),
     # the rate's starting points come from the residual's order spectrum (ripple_starts)
-    Effect("commutator_ripple", ("amplitude", "cycles_per_unit", "phase"), (2.0,), (1e12,), (),
+    Effect("commutator_ripple", ("amplitude", "cycles_per_unit", "phase"), (RIPPLE_MIN_CYCLES,),
+           (1e12,), (),
            "a ripple whose frequency and amplitude follow the output (a tachometer's "
            "commutator: k segments per revolution, f = k w / (2 pi))"),
 )}
