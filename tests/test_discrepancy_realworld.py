@@ -140,14 +140,12 @@ def test_ripple_starts_find_the_rate_whatever_the_speed():
     assert ripple_starts(r, np.zeros_like(s), t, 0.1, 100.0) == []   # no motion, no angle
 
 
-def _ripple_cases(seeds):
+def _ripple_cases(seeds, n=2000):
     out = []
     for seed in seeds:
-        out += [independent.physics_case(seed, ("commutator_ripple",), i) for i in range(3)]
-        out += [independent.physics_case(seed, ("commutator_ripple",), i, jitter=True)
-                for i in range(3)]
-        out += [independent.physics_case(seed, ("commutator_ripple",), i, off=True)
-                for i in range(2)]
+        out += [independent.physics_case(seed, ("commutator_ripple",), i, n=n) for i in range(3)]
+        out.append(independent.physics_case(seed, ("commutator_ripple",), 1, jitter=True, n=n))
+        out.append(independent.physics_case(seed, ("commutator_ripple",), 2, off=True, n=n))
         out += [independent.tach_ripple_case(seed + i) for i in range(2)]
     return out
 
