@@ -21,6 +21,7 @@ TOOLS = {
     "gcc": ("firmware host tests", "gcc"),
     "avr-gcc": ("Arduino firmware build", "gcc-avr avr-libc binutils-avr"),
     "avr-nm": ("Arduino firmware build (symbols)", "binutils-avr"),
+    "avr-size": ("Arduino firmware build (flash and RAM use)", "binutils-avr"),
     "simavr": ("firmware tests in simavr", "simavr libsimavr-dev libelf-dev pkg-config"),
     "chromium": ("browser test of the sliders", "chromium"),
 }

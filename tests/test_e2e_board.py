@@ -11,7 +11,6 @@ quantisation bound (plus the identification error, computed, not assumed).
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import time
 from pathlib import Path
@@ -19,6 +18,7 @@ from pathlib import Path
 import control as ct
 import numpy as np
 import pytest
+from needs import need_tools
 
 from labkit import export, specs
 from labkit.boards import ARDUINO_UNO
@@ -38,12 +38,7 @@ T_STEP, DURATION = 0.1, 0.2
 
 
 def _need_firmware():
-    missing = [t for t in ("make", "avr-gcc", "gcc", "timeout") if shutil.which(t) is None]
-    if missing:
-        pytest.skip(f"the end-to-end test needs {', '.join(missing)}")
-    if "PARAMS" not in (FIRMWARE / "Makefile").read_text():
-        pytest.skip("firmware/Makefile has no 'make arduino PARAMS=FILE.h' yet (engineer proto "
-                    "adds it): the ELF cannot be built with an exported header")
+    need_tools("make", "gcc", "avr-gcc", "avr-nm", "simavr")
 
 
 def _plant_file(sys, path: Path) -> Path:

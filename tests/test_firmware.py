@@ -6,24 +6,19 @@ from __future__ import annotations
 
 import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from needs import need_tools as need
 
 FIRMWARE = Path(__file__).resolve().parent.parent / "firmware"
 TOOLS = ("make", "gcc", "avr-gcc", "avr-size", "simavr")
 
 
 def need_tools():
-    missing = [t for t in TOOLS if shutil.which(t) is None]
-    if missing:
-        msg = f"firmware tools missing: {', '.join(missing)}"
-        if os.environ.get("CI"):
-            pytest.fail(msg + " (CI installs them: .ci/run)")
-        pytest.skip(msg)
+    need(*TOOLS)
 
 
 def test_make_firmware_test():
@@ -107,11 +102,7 @@ def test_make_firmware_test_without_the_avr_toolchain(tmp_path):
     """Issue 16: without avr-gcc (here: AVRCC pointing nowhere) and simavr, ``make test``
     still builds and runs the host tests, names what it skipped with the Debian packages
     that bring it and ends with its "N passed, 0 failed" line; under CI a skip fails."""
-    if shutil.which("make") is None or shutil.which("gcc") is None:
-        msg = "make and gcc are needed for the firmware host tests"
-        if os.environ.get("CI"):
-            pytest.fail(msg + " (CI installs them: .ci/run)")
-        pytest.skip(msg)
+    need("make", "gcc")
     args = ["make", "-s", "-C", str(FIRMWARE), "test", f"PYTHON={sys.executable}",
             "AVRCC=/nonexistent/avr-gcc", "HAVE_SIMAVR=", f"B={tmp_path / 'b'}",
             "FUZZ_LINES=20000"]

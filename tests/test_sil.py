@@ -18,7 +18,6 @@ pseudo-terminal, driven by labkit.device over pyserial exactly as a board on USB
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import subprocess
 import time
@@ -26,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from needs import need_tools
 
 from labkit.port import SerialPort, open_exclusive
 
@@ -36,12 +36,7 @@ DT_PLANT = 50e-6                    # the harness steps the plant every 50 us of
 
 
 def _need_tools():
-    missing = [t for t in ("make", "avr-gcc", "gcc") if shutil.which(t) is None]
-    if missing:
-        msg = f"SIL needs {', '.join(missing)}"
-        if os.environ.get("CI"):
-            pytest.fail(msg + " (CI installs them: .ci/run)")
-        pytest.skip(msg)
+    need_tools("make", "gcc", "avr-gcc", "avr-nm", "simavr")
 
 
 @pytest.fixture(scope="module")
