@@ -12,6 +12,7 @@ The tests run a rotating few; ``python -m labkit bench`` runs them all (``chapte
 from __future__ import annotations
 
 import math
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -107,7 +108,8 @@ def _motor_boards(root: Path, n: int, rng) -> list[ZooBoard]:
 
 def zoo(chapter: str, root, n: int = 10, seed: int = 2027) -> list[ZooBoard]:
     """``n`` boards inside chapter ``chapter``'s class and a few outside, written into the
-    folder ``root`` (drawn with ``seed``)."""
+    folder ``root`` (drawn with ``seed``); every path is inside ``root``, so a run's notebook
+    can go beside its board."""
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng([seed, int(chapter[:2])])
@@ -147,8 +149,10 @@ def zoo(chapter: str, root, n: int = 10, seed: int = 2027) -> list[ZooBoard]:
         out = [ZooBoard(folder, True, note) for folder, _p, note in _motor_records(root, n, rng)]
         (root / "empty").mkdir(exist_ok=True)
         out.append(ZooBoard(root / "empty", False, "a folder without the records"))
-        out.append(ZooBoard(PROJECT_ROOT / "data" / "ch1" / "plant" / "ALL0000", False,
-                            "a scope capture folder"))
+        scope = root / "ALL0000"                   # a copy: nothing is written beside data/
+        if not scope.exists():
+            shutil.copytree(PROJECT_ROOT / "data" / "ch1" / "plant" / "ALL0000", scope)
+        out.append(ZooBoard(scope, False, "a scope capture folder"))
         return out
     elif chapter == "05":
         out = _motor_boards(root, n, rng)

@@ -102,3 +102,15 @@ def test_a_design_is_written_beside_the_notebook_with_its_commands(tmp_path, mon
     assert lines[1] == ("its header:     python -m labkit export my_boards/ch02_design.json "
                         "--target arduino -o labkit_params_ch02.h")
     assert "make -C" in lines[2] and "arduino PARAMS=labkit_params_ch02.h" in lines[2]
+
+
+def test_every_zoo_path_is_inside_its_folder(tmp_path):
+    """A run writes its notebook beside the board: nothing may land beside data/."""
+    from labkit.boardzoo import zoo
+
+    for chapter in ("02", "03", "04", "06"):
+        root = tmp_path / chapter
+        boards = zoo(chapter, root, n=1)
+        assert any(b.inside for b in boards) and any(not b.inside for b in boards)
+        for b in boards:
+            assert b.path.resolve().is_relative_to(root.resolve()), (chapter, b.path)

@@ -6,6 +6,7 @@ misses, a port another program holds open)."""
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import pty
 import subprocess
 import sys
@@ -263,6 +264,7 @@ def test_a_port_another_program_holds_with_a_plain_open_is_refused():
     try:
         holder = subprocess.Popen(["sleep", "30"], stdin=slave)    # like cat, screen
         try:
+            _until_exec(holder.pid, b"sleep")       # Popen returns before the child's exec
             assert any(f"pid {holder.pid} (sleep 30)" == h for h in port_holders(path))
             with pytest.raises(DevicePortBusyError, match=rf"pid {holder.pid} \(sleep 30\)"):
                 open_exclusive(path)
@@ -276,6 +278,19 @@ def test_a_port_another_program_holds_with_a_plain_open_is_refused():
         ser.close()
     finally:
         os.close(master)
+
+
+def _until_exec(pid: int, program: bytes, tries: int = 500) -> None:
+    """Wait (a condition, not a time) until process ``pid`` runs ``program``."""
+    import time
+    for _ in range(tries):
+        try:
+            if Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")[0].endswith(program):
+                return
+        except OSError:
+            pass
+        time.sleep(0.01)
+    raise AssertionError(f"pid {pid} never ran {program!r}")
 
 
 def _readable(fd) -> bool:
