@@ -11,7 +11,9 @@ The tests run a rotating few; ``python -m labkit bench`` runs them all (``chapte
 
 from __future__ import annotations
 
+import datetime
 import math
+import os
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +25,7 @@ from labkit.io.paths import PROJECT_ROOT
 from labkit.plant import IdentifiedPlant
 from labkit.virtual import motor
 
-__all__ = ["ZooBoard", "zoo", "run_chapter", "NOTEBOOKS", "PARAMETER", "Outcome"]
+__all__ = ["ZooBoard", "rotation", "zoo", "run_chapter", "NOTEBOOKS", "PARAMETER", "Outcome"]
 
 #: chapter -> notebook
 NOTEBOOKS = {"02": "02_discrete_pid.ipynb", "03": "03_motor_parameters.ipynb",
@@ -31,6 +33,12 @@ NOTEBOOKS = {"02": "02_discrete_pid.ipynb", "03": "03_motor_parameters.ipynb",
              "06": "06_rst.ipynb"}
 #: the name of the parameter a chapter starts from (chapter 3: the folder of the records)
 PARAMETER = {"03": "records"}
+
+
+def rotation() -> int:
+    """Which few zoo boards the tests run today: ``$LABKIT_ZOO_ROTATION``, else today's date
+    (its ordinal), so every day draws others and a failure is repeated with the number."""
+    return int(os.environ.get("LABKIT_ZOO_ROTATION", datetime.date.today().toordinal()))
 
 
 @dataclass(frozen=True)

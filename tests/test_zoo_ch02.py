@@ -9,8 +9,6 @@ reproduces a failure. ``python -m labkit bench --only chapters`` runs the whole 
 
 from __future__ import annotations
 
-import datetime
-import os
 
 import pytest
 
@@ -18,7 +16,7 @@ from labkit import boardzoo
 
 pytest.importorskip("papermill")
 
-ROTATION = int(os.environ.get("LABKIT_ZOO_ROTATION", datetime.date.today().toordinal()))
+ROTATION = boardzoo.rotation()
 N_INSIDE = 10          # boardzoo.zoo's default n
 SLOTS = {f"rotation{ROTATION}-inside{ROTATION % N_INSIDE}": ("inside", ROTATION % N_INSIDE),
          f"rotation{ROTATION}-inside{(ROTATION + 5) % N_INSIDE}": ("inside",

@@ -10,8 +10,6 @@ the folders outside. ``python -m labkit bench --only chapters`` runs the whole z
 
 from __future__ import annotations
 
-import datetime
-import os
 
 import pytest
 
@@ -20,7 +18,7 @@ from labkit.plant import load as load_board
 
 pytest.importorskip("papermill")
 
-ROTATION = int(os.environ.get("LABKIT_ZOO_ROTATION", datetime.date.today().toordinal()))
+ROTATION = boardzoo.rotation()
 
 
 @pytest.fixture(scope="module")

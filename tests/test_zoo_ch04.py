@@ -12,8 +12,6 @@ working directory of the process that runs it, so threads would mix their folder
 
 from __future__ import annotations
 
-import datetime
-import os
 from pathlib import Path
 from concurrent.futures import ProcessPoolExecutor
 
@@ -24,7 +22,7 @@ from labkit import boardzoo
 
 pytest.importorskip("papermill")
 
-ROTATION = int(os.environ.get("LABKIT_ZOO_ROTATION", datetime.date.today().toordinal()))
+ROTATION = boardzoo.rotation()
 SEEDS = (2027, 11)
 PICKS = (("inside", 0), ("inside", 1), ("outside", 0))
 

@@ -10,8 +10,6 @@ the boards outside. ``python -m labkit bench --only chapters`` runs the whole zo
 
 from __future__ import annotations
 
-import datetime
-import os
 
 import pytest
 
@@ -19,7 +17,7 @@ from labkit import boardzoo, chapters
 
 pytest.importorskip("papermill")
 
-ROTATION = int(os.environ.get("LABKIT_ZOO_ROTATION", datetime.date.today().toordinal()))
+ROTATION = boardzoo.rotation()
 
 
 @pytest.fixture(scope="module")

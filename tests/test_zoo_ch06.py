@@ -8,8 +8,6 @@ test id, so a failure is reproduced with ``LABKIT_ZOO_ROTATION=<n> pytest tests/
 
 from __future__ import annotations
 
-import datetime
-import os
 
 import pytest
 
@@ -17,7 +15,7 @@ from labkit import boardzoo
 
 pytest.importorskip("papermill")
 
-ROTATION = int(os.environ.get("LABKIT_ZOO_ROTATION", datetime.date.today().toordinal()))
+ROTATION = boardzoo.rotation()
 SEED = 2027
 N_INSIDE = 10                         # boardzoo.zoo(..., n=10): 10 inside, then 3 outside
 N_OUTSIDE = 3
