@@ -97,11 +97,16 @@ def _first(*problems) -> str | None:
     return next((p for p in problems if p), None)
 
 
-def _first_order(plant: IdentifiedPlant) -> str | None:
+def _stable_all_pole(plant: IdentifiedPlant, order: int) -> str | None:
+    """Why ``plant`` is not a stable plant of ``order`` poles and no zeros (None if it is)."""
     zeros = np.trim_zeros(np.asarray(plant.num), "f").size - 1
-    if plant.order != 1 or zeros != 0:
+    if plant.order != order or zeros != 0:
         return f"it is of order {plant.order} with {zeros} zero(s) ({poles_text(_poles(plant))})"
-    bad = _unstable(plant)
+    return _unstable(plant)
+
+
+def _first_order(plant: IdentifiedPlant) -> str | None:
+    bad = _stable_all_pole(plant, 1)
     if bad:
         return bad
     h = handouts.SEED001_MOTOR_FIRST_ORDER
@@ -130,10 +135,7 @@ def _dominant_complex_pair(plant: IdentifiedPlant) -> str | None:
 
 
 def _second_order(plant: IdentifiedPlant) -> str | None:
-    zeros = np.trim_zeros(np.asarray(plant.num), "f").size - 1
-    if plant.order != 2 or zeros != 0:
-        return f"it is of order {plant.order} with {zeros} zero(s) ({poles_text(_poles(plant))})"
-    bad = _unstable(plant)
+    bad = _stable_all_pole(plant, 2)
     if bad:
         return bad
     p = _poles(plant)
