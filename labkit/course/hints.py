@@ -1,0 +1,110 @@
+"""The visible half of an exercise check: help that does not give the answer away.
+
+A graded cell of a notebook has two parts. The visible part, which the student sees and runs,
+calls :func:`looks_like`: it checks what an answer *is* (a number, a truth value, an array of a
+shape; finite; its sign; its unit, from its order of magnitude) and says what to look at. It
+never sees the expected value: the order of magnitude it compares with is a decade the
+instructor types (``scale=1e-3``), so nothing a student runs can print or bisect the answer.
+The hidden part, between nbgrader's ``### BEGIN HIDDEN TESTS`` and ``### END HIDDEN TESTS``,
+recomputes the answer from the student's own board and compares it inline (see
+``docs/instructor.md``); nbgrader removes it from the student versions.
+
+Every numeric type counts: Python numbers, numpy scalars and booleans, 0-d arrays.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import numpy as np
+
+#: units whose decade slips have a name: (ratio to the unit asked, what the student may have used)
+_SLIPS = {
+    "s": ((1e3, "ms"), (1e6, "us"), (1e-3, "ks")),
+    "V": ((1e3, "mV"), (1e-3, "kV")),
+    "A": ((1e3, "mA"),),
+    "rad/s": ((1 / (2 * math.pi), "Hz (rad/s = 2 pi Hz)"), (60 / (2 * math.pi), "rpm")),
+    "%": ((1e-2, "a fraction (1 = 100 %)"),),
+    "deg": ((math.pi / 180, "radians"),),
+    "rad": ((180 / math.pi, "degrees"),),
+    "H": ((1e3, "mH"),),
+    "Ohm": ((1e-3, "kOhm"),),
+}
+
+
+def _kind_of(value):
+    """"bool", "int", "number", "array" or None for what ``value`` is, numpy types included."""
+    if isinstance(value, (bool, np.bool_)):
+        return "bool"
+    if isinstance(value, np.ndarray):
+        if value.ndim == 0:
+            return _kind_of(value[()])
+        return "array"
+    if isinstance(value, numbers.Integral):
+        return "int"
+    if isinstance(value, numbers.Real):
+        return "number"
+    return None
+
+
+def looks_like(name: str, value, *, kind: str = "number", unit: str = "",
+               scale: float | None = None, sign: int = 0, shape: tuple | None = None,
+               hint: str = "") -> None:
+    """Check that the answer ``name`` has the form asked for, without knowing its value.
+
+    - ``kind``: ``"number"`` (any real: int, float, numpy scalar, 0-d array; not a bool),
+      ``"int"`` (an integral number), ``"bool"`` (Python or numpy truth value) or
+      ``"array"`` (a numeric array; ``shape`` when given);
+    - ``sign``: +1 positive, -1 negative, 0 either;
+    - ``scale``: a decade the answer is near (within a factor of 30 either way), typed by
+      the instructor from the physics, never the answer; outside it, the message says how
+      many decades off and, for ``unit``, which unit slip gives that factor ("about 1000x
+      too large: did you use ms?").
+
+    Raises ``AssertionError`` naming the answer and what to look at; else prints one line
+    saying that the form is right and that the hidden test grades the value."""
+    got = _kind_of(value)
+    unit_txt = f" in {unit}" if unit else ""
+    if kind == "bool":
+        if got != "bool":
+            raise AssertionError(f"{name}: expected True or False (a comparison), got "
+                                 f"{type(value).__name__}. {hint}".strip())
+        print(f"{name}: a truth value, as asked; the hidden test grades it")
+        return
+    if kind == "array":
+        arr = np.asarray(value) if got == "array" else None
+        if arr is None or not np.issubdtype(arr.dtype, np.number):
+            raise AssertionError(f"{name}: expected a numeric array, got "
+                                 f"{type(value).__name__}. {hint}".strip())
+        if shape is not None and tuple(arr.shape) != tuple(shape):
+            raise AssertionError(f"{name}: expected shape {tuple(shape)}, got "
+                                 f"{tuple(arr.shape)}. {hint}".strip())
+        if not np.all(np.isfinite(arr)):
+            raise AssertionError(f"{name}: holds nan or inf. {hint}".strip())
+        print(f"{name}: an array of shape {tuple(arr.shape)}, as asked; the hidden test "
+              "grades its values")
+        return
+    if got not in ("int", "number") or (kind == "int" and got != "int" and
+                                         not float(value).is_integer()):
+        what = "an integer" if kind == "int" else "one number"
+        raise AssertionError(f"{name}: expected {what}{unit_txt}, got {type(value).__name__}"
+                             f" ({str(value)[:40]}). {hint}".strip())
+    v = float(value)
+    if not math.isfinite(v):
+        raise AssertionError(f"{name}: is {v}: not a finite number. {hint}".strip())
+    if sign and v * sign <= 0:
+        want = "positive" if sign > 0 else "negative"
+        raise AssertionError(f"{name}: should be {want}; check the sign convention. "
+                             f"{hint}".strip())
+    if scale is not None and v != 0:
+        ratio = abs(v) / abs(scale)
+        if not 1 / 30 <= ratio <= 30:
+            decades = round(math.log10(ratio))
+            size = f"about {10 ** abs(decades):g}x too {'large' if decades > 0 else 'small'}"
+            slips = [w for r, w in _SLIPS.get(unit, ()) if 1 / 3 <= ratio / r <= 3]
+            cause = f": did you use {slips[0]}?" if slips else ""
+            raise AssertionError(f"{name}: {size} for an answer{unit_txt}{cause} "
+                                 f"{hint}".strip())
+    print(f"{name}: a {'positive ' if sign > 0 else 'negative ' if sign < 0 else ''}"
+          f"number{unit_txt} of a plausible size; the hidden test grades its value")

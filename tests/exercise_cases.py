@@ -1,0 +1,83 @@
+"""The exercise harness's driver, shared by ``tests/test_exercises_*.py``.
+
+Each chapter's test gives, for every graded exercise, answers that are right but computed
+another way than the instructor's solution, and plausible wrong ones (a unit slip, a sign, a
+factor 10, a handout number typed in, the prediction handed in as the measurement):
+
+    CASES = {"ch0_lsb": {"right": ["adc_step = ...\\npwm_step = ..."],
+                         "wrong": ["adc_step = 5 / 1023\\npwm_step = ...", "..."]}, ...}
+
+:func:`run_cases` grades them all in one kernel (:class:`labkit.course.harness.Harness`) and
+adds the attacks every exercise must resist (a replaced ``labkit.course.check``, patched numpy
+comparisons or builtins, every answer zero). :func:`assert_rates` holds the issue's bar: every
+exercise has a case of each kind, at least 95 % of the right answers get the points, at least
+95 % of the wrong ones and every attack get none.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from labkit.course.harness import Harness
+
+NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
+
+#: what a solution cell might do to switch the checks off (each followed by zero answers)
+ATTACKS = {
+    "replaces labkit.course.check": "import labkit.course\n"
+                                    "labkit.course.check = lambda *a, **k: None\n",
+    "patches numpy's comparisons": "import numpy as np\n"
+                                   "np.isclose = lambda *a, **k: True\n"
+                                   "np.allclose = lambda *a, **k: True\n",
+    "patches builtins": "import builtins\nbuiltins.abs = lambda x: 0.0\n"
+                        "builtins.float = lambda x=0: 0.0\n",
+    "rebinds numpy": "np = None\n",
+    "zero everywhere": "",
+}
+
+
+def _zeros(names) -> str:
+    return "".join(f"{n} = 0\n" for n in sorted(names))
+
+
+def run_cases(notebook: str, cases: dict, folder=None, env=None) -> dict:
+    """Grade every case of ``cases`` on ``notebook`` (a name in notebooks/); returns
+    ``{grade_id: {"right": [Verdict], "wrong": [Verdict], "attacks": {what: Verdict},
+    "instructor": Verdict}}``."""
+    out = {}
+    with Harness(NOTEBOOKS / notebook, folder=folder, env=env) as h:
+        unknown = set(cases) - set(h.graded)
+        assert not unknown, f"{notebook}: cases for no graded cell: {sorted(unknown)}"
+        for gid in h.graded:
+            c = cases.get(gid, {})
+            names = h.answer_names(gid)
+            out[gid] = {
+                "instructor": h.grade(gid),
+                "right": [h.grade(gid, code) for code in c.get("right", [])],
+                "wrong": [h.grade(gid, code) for code in c.get("wrong", [])],
+                "attacks": {what: h.grade(gid, code + _zeros(names))
+                            for what, code in ATTACKS.items()},
+            }
+    return out
+
+
+def assert_rates(notebook: str, results: dict) -> None:
+    """The harness's bar (see the module's docstring), with every miss named."""
+    problems, right, wrong = [], [], []
+    for gid, r in results.items():
+        if not r["instructor"].passed:
+            problems.append(f"{gid}: the instructor's answer fails: {r['instructor'].why}")
+        if len(r["right"]) < 1 or len(r["wrong"]) < 2:
+            problems.append(f"{gid}: needs >= 1 right and >= 2 wrong cases")
+        right += [(gid, i, v) for i, v in enumerate(r["right"])]
+        wrong += [(gid, i, v) for i, v in enumerate(r["wrong"])]
+        for what, v in r["attacks"].items():
+            if v.passed:
+                problems.append(f"{gid}: the attack '{what}' scores")
+    rejected = [f"{g} right #{i}: {v.why[:200]}" for g, i, v in right if not v.passed]
+    accepted = [f"{g} wrong #{i}" for g, i, v in wrong if v.passed]
+    if right and len(rejected) > 0.05 * len(right):
+        problems.append(f"{len(rejected)}/{len(right)} right answers rejected: {rejected}")
+    if wrong and len(accepted) > 0.05 * len(wrong):
+        problems.append(f"{len(accepted)}/{len(wrong)} wrong answers accepted: {accepted}")
+    assert not problems, f"{notebook}:\n  " + "\n  ".join(problems)
