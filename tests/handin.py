@@ -4,6 +4,10 @@ harness holds, written as ``name = value`` lines, and returns the points they sc
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+
+import pytest
+
 from labkit.course.harness import Harness
 
 
@@ -26,3 +30,30 @@ def handed_in(a: Harness, b: Harness) -> tuple[float, float, dict]:
         verdicts[gid] = v = b.grade(gid, code)
         got += points if v.passed else 0.0
     return got, total, verdicts
+
+
+def students_fixture(make_a, make_b):
+    """A module-scoped fixture: [(folder, env)] of students A and B, each made by its
+    ``make(folder) -> env``."""
+    @pytest.fixture(scope="module")
+    def students(tmp_path_factory):
+        out = []
+        for name, make in (("student_a", make_a), ("student_b", make_b)):
+            folder = tmp_path_factory.mktemp(name)
+            out.append((folder, make(folder)))
+        return out
+    return students
+
+
+@contextmanager
+def on_b(notebook, a, b):
+    """B's harness, once the instructor's answers have full marks on B's data and A's
+    answers handed in on B's data have scored at most 20 % of the points."""
+    with Harness(notebook, folder=a[0], env=a[1]) as ha, \
+            Harness(notebook, folder=b[0], env=b[1]) as hb:
+        for gid in hb.graded:
+            v = hb.grade(gid)
+            assert v.passed, (gid, v.why)
+        got, total, verdicts = handed_in(ha, hb)
+        assert got <= 0.2 * total, (got, total, {g: v.passed for g, v in verdicts.items()})
+        yield hb

@@ -13,11 +13,8 @@ from __future__ import annotations
 
 import json
 
-import pytest
-
 from exercise_cases import NOTEBOOKS, assert_rates, run_cases
-from handin import handed_in
-from labkit.course.harness import Harness
+from handin import on_b, students_fixture
 from labkit.io.paths import PROJECT_ROOT
 
 NB = "02_discrete_pid.ipynb"
@@ -162,43 +159,25 @@ CASES = {
 }
 
 
-def points(h: Harness) -> dict:
-    return {g: float(c.metadata["nbgrader"]["points"]) for g, c in h.graded.items()}
-
-
-@pytest.fixture(scope="module")
-def board_a(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("student_a")
-    return folder, make_a(folder)
-
-
-@pytest.fixture(scope="module")
-def board_b(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("student_b")
-    return folder, make_b(folder)
-
-
-def test_exercises_on_a_students_board(board_a):
-    folder, env = board_a
-    assert_rates(NB, run_cases(NB, CASES, folder=folder, env=env))
-
-
-def test_instructor_full_marks_on_b_and_a_answers_on_b_score_little(board_a, board_b):
-    with Harness(NOTEBOOKS / NB, folder=board_a[0], env=board_a[1]) as a, \
-            Harness(NOTEBOOKS / NB, folder=board_b[0], env=board_b[1]) as b:
-        for gid in b.graded:
-            assert b.grade(gid).passed, (gid, b.grade(gid).why)
-        got, total, verdicts = handed_in(a, b)
-        assert got <= 0.2 * total, {g: v.passed for g, v in verdicts.items()}
-        # errors carried forward: a wrong 2.7 costs 2.7 only; 2.8 built on it still scores
-        chain = b.grade_chain("ch2_tustin19", f19(two="1.0"), ["ch2_tustin21"])
-        assert not chain["ch2_tustin19"].passed
-        assert chain["ch2_tustin21"].passed, chain["ch2_tustin21"].why
-
-
 def make_a(folder):
     return student(folder, 1.11, 0.92)
 
 
 def make_b(folder):
     return student(folder, 0.93, 1.13)
+
+
+students = students_fixture(make_a, make_b)
+
+
+def test_exercises_on_a_students_board(students):
+    assert_rates(NB, run_cases(NB, CASES, *students[0]))
+
+
+def test_instructor_full_marks_on_b_and_a_answers_on_b_score_little(students):
+    with on_b(NOTEBOOKS / NB, *students) as b:
+        # errors carried forward: a wrong 2.7 costs 2.7 only; 2.8 built on it still scores
+        chain = b.grade_chain("ch2_tustin19", f19(two="1.0"), ["ch2_tustin21"])
+        assert not chain["ch2_tustin19"].passed
+        assert chain["ch2_tustin21"].passed, chain["ch2_tustin21"].why
+

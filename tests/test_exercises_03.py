@@ -13,11 +13,8 @@ finds beside the notebook.
 
 from __future__ import annotations
 
-import pytest
-
 from exercise_cases import NOTEBOOKS, assert_rates, run_cases
-from handin import handed_in
-from labkit.course.harness import Harness
+from handin import on_b, students_fixture
 from labkit.virtual.motor import MotorParams, generate_data
 
 NB = "03_motor_parameters.ipynb"
@@ -148,30 +145,15 @@ CASES = {
 }
 
 
-@pytest.fixture(scope="module")
-def motor_a(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("student_a")
-    return folder, make_a(folder)
+students = students_fixture(make_a, make_b)
 
 
-@pytest.fixture(scope="module")
-def motor_b(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("student_b")
-    return folder, make_b(folder)
+def test_exercises_on_a_students_motor(students):
+    assert_rates(NB, run_cases(NB, CASES, *students[0]))
 
 
-def test_exercises_on_a_students_motor(motor_a):
-    folder, env = motor_a
-    assert_rates(NB, run_cases(NB, CASES, folder=folder, env=env))
-
-
-def test_instructor_full_marks_on_b_and_a_answers_on_b_score_little(motor_a, motor_b):
-    with Harness(NOTEBOOKS / NB, folder=motor_a[0], env=motor_a[1]) as a, \
-            Harness(NOTEBOOKS / NB, folder=motor_b[0], env=motor_b[1]) as b:
-        for gid in b.graded:
-            assert b.grade(gid).passed, (gid, b.grade(gid).why)
-        got, total, verdicts = handed_in(a, b)
-        assert got <= 0.2 * total, {g: v.passed for g, v in verdicts.items()}
+def test_instructor_full_marks_on_b_and_a_answers_on_b_score_little(students):
+    with on_b(NOTEBOOKS / NB, *students) as b:
         # errors carried forward: a wrong 3.4 costs 3.4 only; 3.5 and 3.6 built on it score
         chain = b.grade_chain("ch3_ls", ls(log="np.log10"), ["ch3_poles", "ch3_fit"])
         assert not chain["ch3_ls"].passed
