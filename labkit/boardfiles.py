@@ -26,7 +26,7 @@ from labkit.identify import board_from_fit, capture_units, identify_capture
 from labkit.io import load
 from labkit.io.paths import PROJECT_ROOT, data_dir
 from labkit.plant import IdentifiedPlant
-from labkit.virtual import circuit, motor, thermal
+from labkit.virtual import circuit, motor, spread, thermal
 
 __all__ = ["BOARDS_DIR", "CHAPTER_DEFAULTS", "identified", "write_all", "generate_data"]
 
@@ -61,15 +61,29 @@ def identified(capture: str, model: str, name: str = "G", target: str | None = N
                           u1=rep.u1, t0=rep.t0)
 
 
-def write_all(folder=BOARDS_DIR, data=None) -> list[Path]:
+def handout_board(key: str, seed: int = spread.DEFAULT_SEED) -> IdentifiedPlant:
+    """The handout's plant ``key`` (:data:`labkit.handouts.ALL`) as the unit of ``seed``:
+    the handout's constant for the shipped seed, else its gain and time scale moved 5-15 %
+    (:mod:`labkit.virtual.spread`), so each class or student designs on a board of their own."""
+    plant = handouts.ALL[key]
+    k = spread.factors(seed, ("gain", "speed"), key)
+    if k["gain"] == k["speed"] == 1.0:
+        return plant
+    return spread.scaled_plant(plant, k["gain"], k["speed"],
+                               f"the unit of seed {seed}: gain x{k['gain']:.4f}, "
+                               f"time scale /{k['speed']:.4f}")
+
+
+def write_all(folder=BOARDS_DIR, data=None, seed: int = spread.DEFAULT_SEED) -> list[Path]:
     """Write every shipped board file into ``folder`` from the captures in ``data``
-    (default: the project's data/); returns the paths."""
+    (default: the project's data/), the handouts' plants as the unit of ``seed``
+    (:func:`handout_board`); returns the paths."""
     folder = Path(folder)
     data = Path(data if data is not None else data_dir())
     folder.mkdir(parents=True, exist_ok=True)
     out = []
-    for key, plant in handouts.ALL.items():
-        out.append(plant.save(folder / f"{key}.json"))
+    for key in handouts.ALL:
+        out.append(handout_board(key, seed).save(folder / f"{key}.json"))
     for fname, (capture, model, name, target) in CAPTURES.items():
         out.append(identified(capture, model, name, target, data).save(folder / fname))
     ident = motor_ident.identify(data / "motor")
@@ -85,7 +99,7 @@ def generate_data(outdir, seed: int) -> list[Path]:
     with tempfile.TemporaryDirectory(prefix="labkit-boards-") as tmp:
         for gen in (circuit.generate_data, thermal.generate_data, motor.generate_data):
             gen(tmp, seed)
-        return write_all(Path(outdir) / "boards", data=tmp)
+        return write_all(Path(outdir) / "boards", data=tmp, seed=seed)
 
 
 if __name__ == "__main__":      # python -m labkit.boardfiles

@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 from labkit import course
+from labkit.course import audit, roster
 from labkit.commands.data import DEFAULT_SEED
 from labkit.io.paths import data_path
 
@@ -65,39 +66,64 @@ def instructor_copy(tmp_path_factory):
     return out
 
 
+def _hidden_stripped(src: str) -> str:
+    return re.sub(r"(?ms)^[^\n]*### BEGIN HIDDEN TESTS.*?### END HIDDEN TESTS[^\n]*\n?", "", src)
+
+
 def test_every_graded_notebook_has_well_formed_exercises():
+    """Each exercise: a solution cell X_sol and ONE graded cell X whose visible part helps
+    (labkit.course.hints) and whose hidden part compares inline; "why" answers are markdown
+    cells graded by hand, with a rubric."""
     for p in NOTEBOOKS:
         cells = _cells(p)
         graded = [c for c in cells if _meta(c).get("grade")]
         ids = [_meta(c)["grade_id"] for c in cells if _meta(c)]
         assert len(ids) == len(set(ids)), f"{p.name}: duplicate grade_id"
+        code_graded = {_meta(c)["grade_id"] for c in graded if c["cell_type"] == "code"}
         for c in graded:
-            m = _meta(c)
-            assert m["locked"] and m["points"] > 0 and not m["solution"], (p.name, m)
-            assert "BEGIN SOLUTION" not in "".join(c["source"]), (p.name, m["grade_id"])
+            m, src = _meta(c), "".join(c["source"])
+            assert m["points"] > 0, (p.name, m)
+            if c["cell_type"] == "markdown":      # a "why", graded by hand
+                assert m["solution"] and not m["locked"], (p.name, m)
+                assert "**Rubric" in src and "### BEGIN SOLUTION" in src, (p.name, m["grade_id"])
+                continue
+            assert m["locked"] and not m["solution"], (p.name, m)
+            assert "BEGIN SOLUTION" not in src, (p.name, m["grade_id"])
+            visible = _hidden_stripped(src)
+            assert "### BEGIN HIDDEN TESTS" in src, f"{p.name} {m['grade_id']}: no hidden part"
+            assert "check(" not in src and "np.isclose" not in src, (p.name, m["grade_id"])
+            assert "looks_like(" in visible, f"{p.name} {m['grade_id']}: no visible help"
         for c in cells:
             src = "".join(c["source"])
             if _meta(c).get("solution"):
                 assert "### BEGIN SOLUTION" in src and "### END SOLUTION" in src, (p.name, src)
+                if c["cell_type"] == "code":
+                    gid = _meta(c)["grade_id"]
+                    assert gid.endswith("_sol") and gid[:-4] in code_graded, (p.name, gid)
             elif "BEGIN SOLUTION" in src:
                 pytest.fail(f"{p.name}: a cell without solution metadata mentions BEGIN SOLUTION "
                             "(nbgrader would clear it)")
+        assert audit.audit(p, p).lines() == [], (p.name, "the instructor's code fails the audit")
 
 
-def test_release_strips_solutions_and_keeps_the_checks(released):
+def test_release_strips_solutions_and_hidden_tests_and_keeps_the_checks(released):
     for p in NOTEBOOKS:
         inst, stud = _cells(p), _cells(released / p.name)
         assert len(inst) == len(stud), p.name
         for a, b in zip(inst, stud):
             src_b = "".join(b["source"])
             assert "BEGIN SOLUTION" not in src_b and "END SOLUTION" not in src_b
+            assert "HIDDEN TESTS" not in src_b and "Rubric" not in src_b, p.name
             assert not b.get("outputs"), (p.name, "outputs kept")
-            if _meta(a).get("grade"):
-                assert src_b == "".join(a["source"]), (p.name, _meta(a)["grade_id"])
+            if _meta(a).get("grade") and a["cell_type"] == "code":
+                assert src_b.strip() == _hidden_stripped("".join(a["source"])).strip(), \
+                    (p.name, _meta(a)["grade_id"])
                 assert _meta(b)["points"] == _meta(a)["points"]
                 assert _meta(b)["locked"]
             elif _meta(a).get("solution"):
-                assert "raise NotImplementedError()" in src_b, (p.name, _meta(a)["grade_id"])
+                stub = "raise NotImplementedError()" if a["cell_type"] == "code" \
+                    else "YOUR ANSWER HERE"
+                assert stub in src_b, (p.name, _meta(a)["grade_id"])
             else:
                 assert src_b == "".join(a["source"]), p.name
 
@@ -117,8 +143,15 @@ def test_instructor_versions_score_full_marks(instructor_copy):
         assert n.max_score > 0
         assert n.score == n.max_score, n.to_dict()
         assert n.crashes == [], (n.name, n.crashes)
+    auto = {c.get("id"): c for p in NOTEBOOKS for c in _cells(p)
+            if _meta(c).get("grade")}
     assert report.score == report.max_score == sum(
-        c["points"] for p in NOTEBOOKS for c in course.graded_cells(p))
+        _meta(c)["points"] for c in auto.values() if c["cell_type"] == "code")
+    # the "why" answers are listed, to grade by hand
+    assert report.manual_points == sum(
+        _meta(c)["points"] for c in auto.values() if c["cell_type"] == "markdown")
+    if report.manual_points:
+        assert "left to grade by hand" in report.text()
 
 
 def test_untouched_student_versions_score_zero_and_do_not_crash_elsewhere(released):
@@ -153,20 +186,47 @@ def test_one_exercise_filled_in_scores_exactly_its_points(released, tmp_path):
         assert n.score == points, n.to_dict()
 
 
-def test_class_seed_regenerates_the_benches_and_the_checks_still_pass(instructor_copy,
-                                                                     tmp_path, monkeypatch):
-    data = tmp_path / "data"
-    run = subprocess.run([sys.executable, "-m", "labkit", "data", "regenerate",
-                          "--seed", str(CLASS_SEED), "--out", str(data)],
-                         capture_output=True, text=True, cwd=ROOT, timeout=600)
-    assert run.returncode == 0, run.stderr
-    shipped = data_path("thermal", "step.csv").read_bytes()
-    assert (data / "thermal" / "step.csv").read_bytes() != shipped, "the seed changed nothing"
-    monkeypatch.setenv("LABKIT_DATA", str(data))
-    report = course.autograde(instructor_copy, notebooks=NAMES)
-    for n in report.notebooks:
-        assert n.score == n.max_score, n.to_dict()
-        assert n.crashes == [], n.crashes
+@pytest.fixture(scope="module")
+def a_class(tmp_path_factory):
+    """A class of two from a roster: the release, and each student's handed-in notebooks
+    (the instructor's answers, in the student's own folder)."""
+    root = tmp_path_factory.mktemp("class")
+    (root / "roster.csv").write_text("id,name\nana,Ana\nbia,Bia\n", encoding="utf-8")
+    students = roster.read_roster(root / "roster.csv", CLASS_SEED)
+    course.release(root / "release", NAMES, students=students)
+    for s in students:
+        (root / "submissions" / s.id).mkdir(parents=True)
+        for p in NOTEBOOKS:
+            shutil.copy2(p, root / "submissions" / s.id / p.name)
+    return root, students
+
+
+def test_roster_release_gives_each_student_a_bench_of_their_own(a_class):
+    root, students = a_class
+    boards = {}
+    for s in students:
+        folder = root / "release" / s.id
+        assert sorted(p.name for p in folder.glob("*.ipynb")) == sorted(NAMES)
+        for p in NOTEBOOKS:
+            first = _cells(folder / p.name)[0]
+            assert first["id"] == roster.CELL_ID and _meta(first)["locked"], p.name
+            assert f"seed {s.seed}" in "".join(first["source"])
+        boards[s.id] = (folder / "data" / "boards" / "seed000_eq13.json").read_text()
+        assert (folder / "data" / "motor" / "exp43_prbs.csv").is_file()
+    assert len(set(boards.values())) == len(students), "two students got the same board"
+    assert data_path("boards", "seed000_eq13.json").read_text() not in boards.values()
+
+
+def test_roster_autograde_grades_each_student_on_their_own_data(a_class):
+    """The instructor's answers, handed in by each student, score full marks on each one's
+    own bench (regenerated at grading from the seed, two students side by side)."""
+    root, students = a_class
+    reports = course.autograde_class(root / "submissions", students, notebooks=NAMES, jobs=2)
+    assert [r.student for r in reports] == [s.id for s in students]
+    for r in reports:
+        for n in r.notebooks:
+            assert n.score == n.max_score > 0, (r.student, n.to_dict())
+            assert n.crashes == [] and n.audit == [], (r.student, n.name, n.crashes, n.audit)
 
 
 # -- the check helper and the command line ---------------------------------------------------------

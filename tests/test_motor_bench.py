@@ -152,7 +152,12 @@ def test_generate_data_small_and_loadable(tmp_path):
     for p in paths:
         cap = load(p)
         assert cap.meta["bench"] == "motor" and cap.meta["seed"] in (7, 8, 9)
-        assert MotorParams(**cap.meta["params"]) == MotorParams()
+        # seed 7 is another unit of the motor: its parameters 5-15 % from the handout's
+        unit, nominal = MotorParams(**cap.meta["params"]), MotorParams()
+        for name in ("Ra", "La", "J", "f", "Kg", "Tc"):
+            ratio = getattr(unit, name) / getattr(nominal, name)
+            assert 1.05 - 1e-9 <= max(ratio, 1 / ratio) <= 1.15 + 1e-9, (name, ratio)
+        assert unit.Ka == unit.Kg and unit.Kt == nominal.Kt
     again = motor.generate_data(tmp_path / "again", 7)
     assert [p.read_bytes() for p in again] == [p.read_bytes() for p in paths]
 

@@ -3,25 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import importlib
 
-from labkit import LabkitError
+from labkit.datagen import DEFAULT_SEED, GENERATORS, regenerate
 from labkit.io.paths import data_dir
 
 HELP = "regenerate the shipped data/ from the seeded virtual benches"
 
-#: Each generator is ``generate_data(outdir: Path, seed: int) -> list[Path]`` and writes only
-#: inside ``outdir / <its subfolder>``. Order does not matter.
-GENERATORS = {
-    "ch1": "labkit.virtual.circuit:generate_data",
-    "thermal": "labkit.virtual.thermal:generate_data",
-    "motor": "labkit.virtual.motor:generate_data",
-    "boards": "labkit.boardfiles:generate_data",
-    "samples": "labkit.commands.data:generate_samples",
-    "bench": "labkit.benchmarks.avr_cycles:generate_data",
-}
-
-DEFAULT_SEED = 2019
+__all__ = ["DEFAULT_SEED", "GENERATORS", "generate_samples", "register", "run"]
 
 
 #: The sample design's pole: seed 000's design point (zeta 0.625736, wn 209.409 rad/s, section
@@ -83,11 +71,6 @@ def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default=None, help="output folder (default: the project's data/)")
 
 
-def _load(spec: str):
-    modname, func = spec.split(":")
-    return getattr(importlib.import_module(modname), func)
-
-
 def run(args) -> int:
     from pathlib import Path
 
@@ -97,13 +80,6 @@ def run(args) -> int:
         for name in names:
             print(f"{name}: {GENERATORS[name]}")
         return 0
-    out.mkdir(parents=True, exist_ok=True)
-    for name in names:
-        try:
-            gen = _load(GENERATORS[name])
-        except (ImportError, AttributeError) as exc:
-            raise LabkitError(f"data generator {name!r} is not available: {exc}") from exc
-        written = gen(out, args.seed)
-        for path in written:
-            print(f"{name}: wrote {Path(path).relative_to(out)}")
+    for name, path in regenerate(out, args.seed, names):
+        print(f"{name}: wrote {Path(path).relative_to(out)}")
     return 0

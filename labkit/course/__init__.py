@@ -39,6 +39,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from labkit import LabkitError
+from labkit.course import audit as _audit
+from labkit.course import roster
 from labkit.io.paths import PROJECT_ROOT
 
 #: The instructor notebooks.
@@ -161,9 +163,23 @@ def _generate(root: Path, sources: list[Path], timeout: float):
     return api, db
 
 
-def release(out, notebooks=None, source=NOTEBOOKS) -> list[Path]:
+def _personalised(sources: list[Path], folder: Path, student) -> list[Path]:
+    """Copies of ``sources`` in ``folder`` with ``student``'s locked first cell."""
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    for p in sources:
+        shutil.copy2(p, folder / p.name)
+        roster.personalise(folder / p.name, student)
+        out.append(folder / p.name)
+    return out
+
+
+def release(out, notebooks=None, source=NOTEBOOKS, students=None) -> list[Path]:
     """Write the student versions of the graded notebooks of ``source`` into ``out``
-    (``notebooks``: limit to these names). Returns the written paths."""
+    (``notebooks``: limit to these names). With ``students`` (from
+    :func:`labkit.course.roster.read_roster`), one folder ``out/<id>/`` per student: their
+    notebooks, with the locked cell that points them at their own ``data/``, and that data,
+    regenerated from their seed. Returns the written notebook paths."""
     sources = graded_notebooks(source, notebooks)
     if not sources:
         raise CourseError(f"no notebook with graded cells in {source}"
@@ -171,22 +187,36 @@ def release(out, notebooks=None, source=NOTEBOOKS) -> list[Path]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    with tempfile.TemporaryDirectory(prefix="labkit-course-") as tmp:
-        root = Path(tmp)
-        _generate(root, sources, CELL_TIMEOUT)
-        for p in sources:
-            dest = out / p.name
-            shutil.copyfile(root / "release" / ASSIGNMENT / p.name, dest)
-            written.append(dest)
+    for student in (students or [None]):
+        dest = out / student.id if student is not None else out
+        dest.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(prefix="labkit-course-") as tmp:
+            root = Path(tmp)
+            srcs = sources if student is None else \
+                _personalised(sources, root / "personal", student)
+            _generate(root / "course", srcs, CELL_TIMEOUT)
+            for p in srcs:
+                shutil.copyfile(root / "course" / "release" / ASSIGNMENT / p.name, dest / p.name)
+                written.append(dest / p.name)
+        if student is not None:
+            roster.prepare(dest, student)
     return written
 
 
 # -- grades -----------------------------------------------------------------------------------
 @dataclass
 class NotebookGrade:
-    """One notebook's grade: points per graded cell (``cells``: grade_id -> (score, max)),
-    and the cells outside the exercises that raised (``crashes``: (index, "Error: message"), so
-    the instructor sees why, e.g. a board file outside the chapter's class)."""
+    """One notebook's grade.
+
+    - ``cells``: grade_id -> (score, max) of every automatically graded cell;
+    - ``manual``: grade_id -> points of the answers left to grade by hand (the "why"
+      questions; nbgrader's formgrader, or the rubric in the instructor version);
+    - ``feedback``: grade_id -> why a cell scored zero (the check's message, the audit's
+      finding, or "your answer cell raised ...");
+    - ``crashes``: (index, "Error: message") of cells outside the exercises that raised, so
+      the instructor sees why (e.g. a board file outside the chapter's class);
+    - ``audit``: what the static audit found in the student's code (:mod:`labkit.course.audit`);
+      tampering scores the notebook zero."""
 
     name: str
     score: float
@@ -194,16 +224,23 @@ class NotebookGrade:
     cells: dict = field(default_factory=dict)
     crashes: list = field(default_factory=list)
     feedback: dict = field(default_factory=dict)
+    manual: dict = field(default_factory=dict)
+    audit: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return {"name": self.name, "score": self.score, "max_score": self.max_score,
                 "cells": {k: list(v) for k, v in self.cells.items()},
-                "crashes": [list(c) for c in self.crashes], "feedback": self.feedback}
+                "manual": dict(self.manual), "crashes": [list(c) for c in self.crashes],
+                "feedback": self.feedback, "audit": list(self.audit)}
 
 
 @dataclass
 class GradeReport:
+    """The grade of one submission: the automatic points of its notebooks (``score`` out of
+    ``max_score``) and the points left to grade by hand (``manual_points``)."""
+
     notebooks: list
+    student: str = ""
 
     @property
     def score(self) -> float:
@@ -213,20 +250,31 @@ class GradeReport:
     def max_score(self) -> float:
         return sum(n.max_score for n in self.notebooks)
 
+    @property
+    def manual_points(self) -> float:
+        return sum(sum(n.manual.values()) for n in self.notebooks)
+
     def to_dict(self) -> dict:
-        return {"score": self.score, "max_score": self.max_score,
+        return {"student": self.student, "score": self.score, "max_score": self.max_score,
+                "manual_points": self.manual_points,
                 "notebooks": [n.to_dict() for n in self.notebooks]}
 
     def text(self) -> str:
-        lines = []
+        lines = [f"student {self.student}"] if self.student else []
         for n in self.notebooks:
             lines.append(f"{n.name}: {n.score:g} / {n.max_score:g}")
+            for finding in n.audit:
+                lines.append(f"  audit: {finding}")
             for gid, (s, m) in n.cells.items():
                 hint = n.feedback.get(gid, "")
                 lines.append(f"  {gid:<24s} {s:g} / {m:g}" + (f"   {hint}" if hint else ""))
+            for gid, pts in n.manual.items():
+                lines.append(f"  {gid:<24s} - / {pts:g}   left to grade by hand")
             for idx, err in n.crashes:
                 lines.append(f"  cell {idx} (not an exercise) raised {err}")
-        lines.append(f"total: {self.score:g} / {self.max_score:g}")
+        lines.append(f"total: {self.score:g} / {self.max_score:g}"
+                     + (f", and {self.manual_points:g} points to grade by hand"
+                        if self.manual_points else ""))
         return "\n".join(lines)
 
 
@@ -237,23 +285,49 @@ def _last_error_line(cell) -> str:
     return ""
 
 
-def _read_autograded(path: Path, name: str, gb_notebook) -> NotebookGrade:
+def _read_autograded(path: Path, name: str, gb_notebook, instructor: Path) -> NotebookGrade:
+    """The grade of one autograded notebook: nbgrader's points, then what nbgrader cannot
+    see: the audit of the student's code (read outside the kernel, so nothing the student ran
+    changes it) and the answer cells that raised (their checks score zero, whatever the check
+    cell found in the kernel)."""
     nb = json.loads(path.read_text(encoding="utf-8"))
-    cells, feedback, crashes = {}, {}, []
+    cells, feedback, crashes, manual = {}, {}, [], {}
+    kinds = {_nbgrader_meta(c).get("grade_id"): c.get("cell_type") for c in nb.get("cells", [])}
     for grade in gb_notebook.grades:
-        score = grade.score if grade.score is not None else 0.0
+        if kinds.get(grade.name) == "markdown":
+            manual[grade.name] = float(grade.max_score)
+            continue
+        score = grade.auto_score if grade.auto_score is not None else 0.0
         cells[grade.name] = (float(score), float(grade.max_score))
     for i, cell in enumerate(nb.get("cells", [])):
         meta = _nbgrader_meta(cell)
         err = _last_error_line(cell)
         if not err:
             continue
-        if meta.get("grade"):
-            feedback[meta.get("grade_id")] = err
+        gid = meta.get("grade_id")
+        if meta.get("grade") and gid in cells:
+            feedback[gid] = err
+        elif meta.get("solution") and cell.get("cell_type") == "code":
+            graded = _audit.graded_for(gid)
+            if graded in cells:
+                cells[graded] = (0.0, cells[graded][1])
+                feedback[graded] = f"your answer cell raised {err}"
         elif not meta.get("solution"):
             crashes.append((i, err))
-    score = float(gb_notebook.score or 0.0)
-    return NotebookGrade(name, score, float(gb_notebook.max_score), cells, crashes, feedback)
+    found = _audit.audit(nb, instructor, name)
+    for gid, why in found.misplaced.items():
+        graded = _audit.graded_for(gid)
+        if graded in cells:
+            cells[graded] = (0.0, cells[graded][1])
+            feedback[graded] = f"audit: {why}"
+    if found.tampering:
+        for gid in cells:
+            cells[gid] = (0.0, cells[gid][1])
+            feedback[gid] = "audit: the notebook's code reaches outside its own names"
+    score = sum(s for s, _ in cells.values())
+    max_score = sum(m for _, m in cells.values())
+    return NotebookGrade(name, score, max_score, cells, crashes, feedback, manual,
+                         found.lines())
 
 
 #: what is not the student's work in a submission folder
@@ -276,10 +350,13 @@ def _copy_student_files(submission: Path, dest: Path) -> None:
 
 
 def autograde(submission, source=NOTEBOOKS, notebooks=None,
-              timeout: float = CELL_TIMEOUT) -> GradeReport:
+              timeout: float = CELL_TIMEOUT, student=None) -> GradeReport:
     """Grade the notebooks in the folder ``submission`` (student versions, possibly filled
     in) against the instructor versions of the same name in ``source``, with nbgrader's
-    ``autograde``. ``notebooks`` limits the set. Returns a :class:`GradeReport`."""
+    ``autograde``, then the audit (:func:`_read_autograded`). ``notebooks`` limits the set.
+    With ``student`` (a :class:`labkit.course.roster.Student`), the notebooks run on that
+    student's data, regenerated from their seed in the grading folder (the ``data/`` they
+    handed in is not used), behind their locked first cell. Returns a :class:`GradeReport`."""
     submission = Path(submission)
     if not submission.is_dir():
         raise CourseError(f"submission folder {submission} does not exist")
@@ -299,24 +376,66 @@ def autograde(submission, source=NOTEBOOKS, notebooks=None,
 
     with tempfile.TemporaryDirectory(prefix="labkit-grade-") as tmp:
         root = Path(tmp)
-        api, db = _generate(root, [graded[p.name] for p in submitted], timeout)
-        dest = root / "submitted" / STUDENT / ASSIGNMENT
+        sources = [graded[p.name] for p in submitted]
+        if student is not None:
+            sources = _personalised(sources, root / "personal", student)
+        api, db = _generate(root / "course", sources, timeout)
+        dest = root / "course" / "submitted" / STUDENT / ASSIGNMENT
         dest.mkdir(parents=True)
         for p in submitted:
             shutil.copy2(p, dest / p.name)
+            if student is not None:   # a deleted or edited student cell comes back
+                roster.personalise(dest / p.name, student)
         _copy_student_files(submission, dest)
+        if student is not None:
+            shutil.rmtree(dest / "data", ignore_errors=True)
+            roster.prepare(dest, student)
         with _nbgrader_run(), contextlib.redirect_stderr(io.StringIO()):
             _check(api.autograde(ASSIGNMENT, STUDENT, create=True), "autograde")
         report = []
+        by_name = {p.stem: p for p in sources}
         with _nbgrader_run(), Gradebook(db) as gb:
             sub = gb.find_submission(ASSIGNMENT, STUDENT)
             for nb in sorted(sub.notebooks, key=lambda n: n.name):
-                path = root / "autograded" / STUDENT / ASSIGNMENT / f"{nb.name}.ipynb"
-                report.append(_read_autograded(path, nb.name, nb))
+                path = root / "course" / "autograded" / STUDENT / ASSIGNMENT / f"{nb.name}.ipynb"
+                report.append(_read_autograded(path, nb.name, nb, by_name[nb.name]))
     for n in report:
         if not math.isfinite(n.score):
             raise CourseError(f"{n.name}: nbgrader returned no score")
-    return GradeReport(report)
+    return GradeReport(report, student.id if student is not None else "")
+
+
+def _grade_one(args):
+    folder, source, notebooks, timeout, student = args
+    if not Path(folder).is_dir():
+        return GradeReport([], student.id)
+    return autograde(folder, source, notebooks, timeout, student)
+
+
+def autograde_class(submissions, students, source=NOTEBOOKS, notebooks=None,
+                    timeout: float = CELL_TIMEOUT, jobs: int | None = None) -> list[GradeReport]:
+    """Grade ``submissions/<id>/`` for every student of ``students`` on their own data
+    (:func:`autograde` with ``student``), ``jobs`` students side by side (default: the
+    machine's cores). A student without a folder gets an empty report (nothing handed in);
+    a folder of no student on the roster is an error, never silently skipped."""
+    submissions = Path(submissions)
+    if not submissions.is_dir():
+        raise CourseError(f"submissions folder {submissions} does not exist")
+    ids = {s.id for s in students}
+    strays = sorted(p.name for p in submissions.iterdir() if p.is_dir() and p.name not in ids
+                    and not p.name.startswith("."))
+    if strays:
+        raise CourseError(f"{submissions}: {', '.join(strays)} is not on the roster")
+    jobs = max(1, int(jobs or os.cpu_count() or 1))
+    work = [(submissions / s.id, source, notebooks, timeout, s) for s in students]
+    if jobs == 1 or len(work) == 1:
+        return [_grade_one(w) for w in work]
+    import concurrent.futures
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")   # no forked kernels or sqlite handles
+    with concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        return list(pool.map(_grade_one, work))
 
 
 # -- checks used by the notebooks' graded cells --------------------------------------------------

@@ -32,7 +32,8 @@ from pathlib import Path
 
 #: the modules (and their submodules) a solution cell may import
 ALLOWED_IMPORTS = frozenset({"numpy", "scipy", "control", "matplotlib", "math", "cmath",
-                             "statistics", "fractions", "itertools", "collections", "labkit"})
+                             "statistics", "fractions", "itertools", "collections", "re",
+                             "json", "labkit"})
 #: builtins that reach into the interpreter, other names' namespaces or files
 FORBIDDEN_CALLS = frozenset({"setattr", "delattr", "exec", "eval", "compile", "__import__",
                              "globals", "locals", "vars", "breakpoint", "get_ipython", "open",

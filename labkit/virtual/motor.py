@@ -41,6 +41,7 @@ from labkit import LabkitError
 from labkit.boards import BoardSpec
 from labkit.io.capture import Capture
 from labkit.virtual.base import Plant
+from labkit.virtual import spread
 from labkit.virtual.lti import zoh
 
 #: Acquisition board of seed 001 section 2.1 (Advantech PCI-1711): 12-bit ADC on +/-10 V and a
@@ -484,7 +485,13 @@ def generate_data(outdir, seed: int, params: MotorParams | None = None,
     ``noise=False`` writes ideal records (no noise, no ADC/DAC quantisation) for tests."""
     outdir = Path(outdir) / "motor"
     outdir.mkdir(parents=True, exist_ok=True)
-    params = params or MotorParams()
+    if params is None:   # this seed's unit: the handout's motor within 5-15 % (spread.py)
+        k = spread.factors(seed, ("Ra", "La", "J", "f", "K", "Tc"), "motor")
+        nominal = MotorParams()
+        params = dataclasses.replace(nominal, Ra=nominal.Ra * k["Ra"], La=nominal.La * k["La"],
+                                     J=nominal.J * k["J"], f=nominal.f * k["f"],
+                                     Kg=nominal.Kg * k["K"], Ka=nominal.Ka * k["K"],
+                                     Tc=nominal.Tc * k["Tc"])
     written = []
 
     # 4.1: the student raises the armature voltage step by step (0.25 V) and reads the

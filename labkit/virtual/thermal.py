@@ -33,6 +33,7 @@ from labkit import LabkitError
 from labkit.boards import BoardSpec
 from labkit.io.capture import Capture
 from labkit.virtual.base import Plant
+from labkit.virtual import spread
 from labkit.virtual.lti import zoh
 
 #: Arduino Uno of seed 003: 10-bit ADC with the 1.1 V internal reference (an LSB of
@@ -251,6 +252,9 @@ def generate_data(outdir, seed: int) -> list[Path]:
     with ``seed``). Called by ``python -m labkit data regenerate``."""
     folder = Path(outdir) / "thermal"
     folder.mkdir(parents=True, exist_ok=True)
-    cap = step_capture(ThermalPlant(seed=int(seed)))
+    k = spread.factors(seed, ("k", "tau", "delay"), "thermal")   # this seed's unit
+    nominal = ThermalPlant(seed=int(seed))
+    cap = step_capture(ThermalPlant(seed=int(seed), k=nominal.k * k["k"],
+                                    tau=nominal.tau * k["tau"], delay=nominal.delay * k["delay"]))
     path = cap.save(folder / "step.csv")
     return [Path(path)]
