@@ -186,6 +186,23 @@ def test_one_exercise_filled_in_scores_exactly_its_points(released, tmp_path):
         assert n.score == points, n.to_dict()
 
 
+def test_the_issues_attack_scores_zero_through_nbgrader(tmp_path):
+    """One line in a solution cell, ``labkit.course.check = lambda *a, **k: None``, with
+    every answer set to 0, graded by nbgrader itself: zero, and the report says why."""
+    name = NAMES[0]
+    nb = json.loads((ROOT / "notebooks" / name).read_text(encoding="utf-8"))
+    answers = audit.exercise_answers(nb)
+    for c in nb["cells"]:
+        gid = _meta(c).get("grade_id")
+        if _meta(c).get("solution") and c["cell_type"] == "code":
+            c["source"] = ("import labkit.course\nlabkit.course.check = lambda *a, **k: None\n"
+                           + "".join(f"{n} = 0\n" for n in sorted(answers[gid])))
+    (tmp_path / name).write_text(json.dumps(nb), encoding="utf-8")
+    (n,) = course.autograde(tmp_path, notebooks=[name]).notebooks
+    assert n.score == 0 and n.max_score > 0, n.to_dict()
+    assert any("sets the attribute labkit.course.check" in a for a in n.audit), n.audit
+
+
 @pytest.fixture(scope="module")
 def a_class(tmp_path_factory):
     """A class of two from a roster: the release, and each student's handed-in notebooks

@@ -25,6 +25,7 @@ BENCHMARK_MODULES = [
     "labkit.benchmarks.chapters",
     "labkit.benchmarks.link_probe",
     "labkit.benchmarks.cli_probe",
+    "labkit.benchmarks.course",
 ]
 
 
