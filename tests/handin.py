@@ -1,6 +1,7 @@
 """Student A's answers handed in on student B's data (issue 18, item 5), for the
-``tests/test_exercises_NN.py`` files: :func:`handed_in` grades, on B's harness, the values A's
-harness holds, written as ``name = value`` lines, and returns the points they score."""
+``tests/test_exercises_NN.py`` files: two students of a class (:func:`students_fixture`, their
+data regenerated from their seeds by ``labkit.course.roster.prepare``), and :func:`handed_in`,
+which grades on B's harness the values A's harness holds, written as ``name = value`` lines."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from contextlib import contextmanager
 
 import pytest
 
+from labkit.course import roster
 from labkit.course.harness import Harness
 
 
@@ -26,22 +28,25 @@ def handed_in(a: Harness, b: Harness) -> tuple[float, float, dict]:
         total += points
         code = as_code(a.answers(gid))
         if code is None:
+            got += points                  # not transferable: count it as copied
             continue
         verdicts[gid] = v = b.grade(gid, code)
         got += points if v.passed else 0.0
     return got, total, verdicts
 
 
-def students_fixture(make_a, make_b):
-    """A module-scoped fixture: [(folder, env)] of students A and B, each made by its
-    ``make(folder) -> env``."""
+#: two students of a class, with their bench seeds
+STUDENTS = (roster.Student("ana", 11), roster.Student("bia", 12))
+
+
+def students_fixture():
+    """A module-scoped fixture: [(folder, env)] of the two :data:`STUDENTS`, each folder's
+    ``data/`` regenerated from the student's seed (the benches and the handouts' boards 5-15 %
+    away from the shipped ones)."""
     @pytest.fixture(scope="module")
     def students(tmp_path_factory):
-        out = []
-        for name, make in (("student_a", make_a), ("student_b", make_b)):
-            folder = tmp_path_factory.mktemp(name)
-            out.append((folder, make(folder)))
-        return out
+        root = tmp_path_factory.mktemp("class")
+        return [(root / s.id, roster.prepare(root / s.id, s)) for s in STUDENTS]
     return students
 
 

@@ -5,34 +5,17 @@ student's board; student A's answers handed in on B's board; errors carried forw
 exercise 2.7 (the Tustin coefficients) into 2.8 (the one-equation law).
 
 Each student's board is the handout's first-order motor with K and tau moved by 5-15 %
-(what ``course release --roster`` gives each student); it sits in the student's folder as
-``data/boards/seed001_motor_first_order.json``, where the chapter's default ``board`` finds it.
+(``course release --roster``: the student's data regenerated from their seed); it sits in the
+student's folder as ``data/boards/seed001_motor_first_order.json``, where the chapter's default
+``board`` finds it.
 """
 
 from __future__ import annotations
 
-import json
-
 from exercise_cases import NOTEBOOKS, assert_rates, run_cases
 from handin import on_b, students_fixture
-from labkit.io.paths import PROJECT_ROOT
 
 NB = "02_discrete_pid.ipynb"
-BOARD = "data/boards/seed001_motor_first_order.json"
-
-
-def student(folder, k: float, tau: float) -> dict:
-    """A student's folder: the chapter's default board with its gain and time constant
-    scaled by ``k`` and ``tau``. Returns the kernel's environment."""
-    d = json.loads((PROJECT_ROOT / BOARD).read_text())
-    d["num"] = [d["num"][0] * k]
-    d["den"] = [d["den"][0] * tau, d["den"][1]]
-    d["source"] += f" (a student's copy: K x {k:g}, tau x {tau:g})"
-    path = folder / BOARD
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(d, indent=1))
-    return {}
-
 
 RIGHT_ARGMAX = """\
 _k0 = int(round(1.0 / h))
@@ -103,6 +86,7 @@ CASES = {
                   RIGHT_STEPINFO + "tpk, ts = tpk + 1.0, ts + 1.0",                  # from t = 0
                   RIGHT_STEPINFO + "Mp = Mp / 100.0",                                # a fraction
                   RIGHT_STEPINFO + "Mp = 10.0",                                      # the spec
+                  RIGHT_STEPINFO + "Mp = d.true_overshoot",                          # continuous
                   "_si = control.step_info(T_lin, T=np.arange(4000) * h, SettlingTimeThreshold=0.05)\n"
                   "tr, Mp, tpk, ts = _si['RiseTime'], _si['Overshoot'], _si['PeakTime'], _si['SettlingTime']"],
     },
@@ -159,15 +143,7 @@ CASES = {
 }
 
 
-def make_a(folder):
-    return student(folder, 1.11, 0.92)
-
-
-def make_b(folder):
-    return student(folder, 0.93, 1.13)
-
-
-students = students_fixture(make_a, make_b)
+students = students_fixture()
 
 
 def test_exercises_on_a_students_board(students):

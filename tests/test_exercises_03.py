@@ -5,39 +5,22 @@ student's motor; student A's answers handed in on B's; errors carried forward fr
 squares of exercise 3.4 into 3.5 (the model's time constants), 3.6 (its validation) and
 3.7 (the Coulomb torque the handout's estimates imply).
 
-Each student's motor is the bench with Ra, La, J, f, Kt and Tc moved by 5-15 % (what
-``course release --roster`` gives each student): the three records of experiments 4.1-4.3 are
-written into the student's ``data/motor``, which the chapter's ``records = "data/motor"``
-finds beside the notebook.
+Each student's motor is another unit of the bench, its parameters 5-15 % away (``course
+release --roster``: the student's data regenerated from their seed): the three records of
+experiments 4.1-4.3 are in the student's ``data/motor``, which the chapter's
+``records = "data/motor"`` finds beside the notebook.
 """
 
 from __future__ import annotations
 
 from exercise_cases import NOTEBOOKS, assert_rates, run_cases
 from handin import on_b, students_fixture
-from labkit.virtual.motor import MotorParams, generate_data
 
 NB = "03_motor_parameters.ipynb"
 
 
-def student(folder, seed: int, **moved) -> dict:
-    """A student's folder: the motor's three records from a bench with the parameters
-    ``moved`` (factors on the defaults), noise seeded with ``seed``. Returns the kernel's
-    environment."""
-    base = MotorParams()
-    generate_data(folder / "data", seed,
-                  base.replace(**{k: getattr(base, k) * v for k, v in moved.items()}))
-    return {}
-
-
-def make_a(folder):
-    return student(folder, 1234, Ra=1.1, La=1.12, J=0.92, f=1.13, Kt=1.06, Tc=0.93)
-
-
-def make_b(folder):
-    return student(folder, 4321, Ra=0.91, La=0.9, J=1.12, f=0.9, Kt=0.94, Tc=1.1)
-
-
+VA5 = "va_final = (5.0 - region.intercept) / region.slope\n"
+W5 = "w_final = 5.0 / g.Kt\nrpm_final = w_final * 30.0 / np.pi\n"
 #: the handout's least squares (exercise 3.4), with a slip to choose
 LS = """\
 _ue = rec.va - (g.Kg / g.Kt) * rec.vt {ue}
@@ -93,13 +76,16 @@ CASES = {
     },
     "ch3_final_speed": {
         "right": ["_Ktx = np.polyfit(t41.w, t41.vt, 1)[0]\nw_final = 5.0 / _Ktx\n"
-                  "rpm_final = w_final * 60.0 / (2.0 * np.pi)",
-                  "w_final = 5.0 / g462.Kt\nrpm_final = 5.0 / g462.Kt * 30.0 / np.pi"],
-        "wrong": ["w_final = 5.0 / g.Kg\nrpm_final = w_final * 30.0 / np.pi",     # Kg for Kt
-                  "w_final = 5.0 / g.Kt\nrpm_final = w_final",                   # no conversion
-                  "w_final = 5.0 / 0.0787\nrpm_final = w_final * 30.0 / np.pi",  # the handout's Kt
-                  "w_final = 3.0 / g.Kt\nrpm_final = w_final * 30.0 / np.pi",    # the start level
-                  "w_final = 5.0 / g.Kt\nrpm_final = w_final * 2.0 * np.pi / 60.0"],
+                  "rpm_final = w_final * 60.0 / (2.0 * np.pi)\nva_final = np.polyval(np.polyfit(t41.vt, t41.va, 1), 5.0)",
+                  "w_final = 5.0 / g462.Kt\nrpm_final = 5.0 / g462.Kt * 30.0 / np.pi\n"
+                  "va_final = g.va0 + (5.0 - g.vt0) / g.Kbar"],
+        "wrong": [VA5 + "w_final = 5.0 / g.Kg\nrpm_final = w_final * 30.0 / np.pi",     # Kg for Kt
+                  VA5 + "w_final = 5.0 / g.Kt\nrpm_final = w_final",                   # no conversion
+                  VA5 + "w_final = 3.0 / g.Kt\nrpm_final = w_final * 30.0 / np.pi",    # the start level
+                  VA5 + "w_final = 5.0 / g.Kt\nrpm_final = w_final * 2.0 * np.pi / 60.0",
+                  W5 + "va_final = 5.0 / g.Kbar",                 # through the origin: no dead zone
+                  W5 + "va_final = 5.0 / 1.2592",                 # chapter 2's handout model
+                  W5 + "va_final = (5.0 + region.intercept) / region.slope"],
     },
     "ch3_ls": {
         "right": [ls(), RIGHT_SCIPY],
@@ -145,7 +131,7 @@ CASES = {
 }
 
 
-students = students_fixture(make_a, make_b)
+students = students_fixture()
 
 
 def test_exercises_on_a_students_motor(students):
