@@ -25,7 +25,7 @@ from labkit.io.paths import PROJECT_ROOT
 from labkit.plant import IdentifiedPlant
 from labkit.virtual import motor
 
-__all__ = ["ZooBoard", "rotation", "zoo", "run_chapter", "NOTEBOOKS", "PARAMETER", "Outcome"]
+__all__ = ["ZooBoard", "rotation", "zoo", "corners", "run_chapter", "NOTEBOOKS", "PARAMETER", "Outcome"]
 
 #: chapter -> notebook
 NOTEBOOKS = {"02": "02_discrete_pid.ipynb", "03": "03_motor_parameters.ipynb",
@@ -176,6 +176,81 @@ def zoo(chapter: str, root, n: int = 10, seed: int = 2027) -> list[ZooBoard]:
         assert (chapters.CLASSES[chapter].problem(p) is None) == inside, note
         out.append(ZooBoard(p.save(root / f"{'in' if inside else 'out'}{i}.json"), inside,
                             note))
+    return out
+
+
+#: the corners of the class, a hair inside so that a board identified from a record (chapters
+#: 3 and 5) or rounded in a file stays in: 0.5x -> 0.502x, 2x -> 1.99x
+LOW, HIGH = 0.502, 1.99
+
+
+#: the motor's corners (chapters 3 and 5 identify the motor from its records, so a margin of
+#: 10 % keeps the identified values inside 0.5x-2x): each a factor per parameter
+MOTOR_CORNERS = (
+    {"Ra": 1.8, "La": 1.8, "J": 0.55, "f": 0.55, "K": 0.55, "Tc": 1.8},
+    {"Ra": 0.55, "La": 0.55, "J": 1.8, "f": 1.8, "K": 1.8, "Tc": 0.55},
+    {"Ra": 0.55, "La": 1.8, "J": 0.55, "f": 1.8, "K": 0.55, "Tc": 0.55},
+    {"Ra": 1.8, "La": 0.55, "J": 1.8, "f": 0.55, "K": 1.8, "Tc": 1.8},
+)
+
+
+def _motor_corner(root: Path, name: str, k: dict) -> tuple[Path, str]:
+    """The motor's three records with each parameter at ``k[name]`` x the handout's."""
+    base = motor.MotorParams()
+    params = base.replace(Ra=base.Ra * k["Ra"], La=base.La * k["La"], J=base.J * k["J"],
+                          f=base.f * k["f"], Kg=base.Kg * k["K"], Ka=base.Ka * k["K"],
+                          Tc=base.Tc * k["Tc"])
+    motor.generate_data(root / name, 2027, params=params)
+    return root / name / "motor", ", ".join(f"{n} x{v:g}" for n, v in k.items())
+
+
+def corners(chapter: str, root) -> list[ZooBoard]:
+    """The corners of chapter ``chapter``'s class (every parameter at 0.5x or 2x the
+    handout's, damping at the ends of its range), written into ``root``: what a random zoo
+    draws only by luck."""
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    lo, hi = LOW, HIGH
+    boards: list[tuple[IdentifiedPlant, str]] = []
+    if chapter == "02":
+        h = handouts.SEED001_MOTOR_FIRST_ORDER
+        for k in (lo, hi):
+            for t in (lo, hi):
+                boards.append((_first(h.dc_gain * k, 0.21 * t, f"K x{k:g}, tau x{t:g}"),
+                               f"K x{k:g}, tau x{t:g}"))
+    elif chapter == "04":
+        h = handouts.SEED000_EQ13
+        wn, _ = _pair(h)
+        for k, w, z in ((lo, lo, 0.201), (hi, hi, 0.699), (lo, hi, 0.201), (hi, lo, 0.699)):
+            note = f"K x{k:g}, wn x{w:g}, zeta {z:g}"
+            boards.append((_third(h.dc_gain * k, wn * w, z, 614.0, note), note))
+    elif chapter == "06":
+        h = handouts.SEED002_SALLEN_KEY
+        wn, _ = _pair(h)
+        for k, w, z in ((lo, lo, 0.0665), (hi, hi, 0.699), (lo, hi, 0.699), (hi, lo, 0.0665)):
+            note = f"K x{k:g}, wn x{w:g}, zeta {z:g}"
+            boards.append((_second(h.dc_gain * k, wn * w, z, note), note))
+    elif chapter == "03":
+        out = []
+        for i, k in enumerate(MOTOR_CORNERS):
+            folder, note = _motor_corner(root, f"corner{i}", k)
+            out.append(ZooBoard(folder, True, note))
+        return out
+    elif chapter == "05":
+        out = []
+        for i, k in enumerate(MOTOR_CORNERS):
+            folder, note = _motor_corner(root, f"corner{i}", k)
+            ident = motor_ident.identify(folder)
+            out.append(ZooBoard(motor_ident.board(ident, source=str(folder))
+                                .save(root / f"corner{i}.json"), True, note))
+        return out
+    else:
+        raise ValueError(f"chapter {chapter!r}: corners exist for {', '.join(NOTEBOOKS)}")
+    out = []
+    for i, (p, note) in enumerate(boards):
+        problem = chapters.CLASSES[chapter].problem(p)
+        assert problem is None, (note, problem)
+        out.append(ZooBoard(p.save(root / f"corner{i}.json"), True, note))
     return out
 
 

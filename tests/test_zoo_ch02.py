@@ -19,26 +19,27 @@ pytest.importorskip("papermill")
 ROTATION = boardzoo.rotation()
 N_INSIDE = 10          # boardzoo.zoo's default n
 SLOTS = {f"rotation{ROTATION}-inside{ROTATION % N_INSIDE}": ("inside", ROTATION % N_INSIDE),
-         f"rotation{ROTATION}-inside{(ROTATION + 5) % N_INSIDE}": ("inside",
-                                                                   (ROTATION + 5) % N_INSIDE),
+         f"rotation{ROTATION}-corner{ROTATION % 4}": ("corner", ROTATION % 4),
          f"rotation{ROTATION}-outside": ("outside", ROTATION)}
 
 
 @pytest.fixture(scope="module")
 def zoo02(tmp_path_factory):
     boards = boardzoo.zoo("02", tmp_path_factory.mktemp("zoo02"), n=N_INSIDE)
-    return ([b for b in boards if b.inside], [b for b in boards if not b.inside])
+    return ([b for b in boards if b.inside], [b for b in boards if not b.inside],
+            boardzoo.corners("02", tmp_path_factory.mktemp("corners02")))
 
 
 @pytest.mark.parametrize("slot", sorted(SLOTS))
 def test_chapter2_on_its_zoo(slot, zoo02, tmp_path):
     kind, k = SLOTS[slot]
-    inside, outside = zoo02
-    board = inside[k] if kind == "inside" else outside[k % len(outside)]
+    inside, outside, corners = zoo02
+    board = (inside[k] if kind == "inside" else corners[k] if kind == "corner"
+             else outside[k % len(outside)])
     run = boardzoo.run_chapter("02", board.path, tmp_path / "02.ipynb", timeout=300)
     where = (f"LABKIT_ZOO_ROTATION={ROTATION}: board {board.path.name} ({board.drawn}) -> "
              f"{run.status}, cell {run.cell}: {run.error}")
-    if kind == "inside":
+    if kind != "outside":
         assert run.status == "completed", where
     else:
         assert run.status == "refused", where

@@ -24,10 +24,13 @@ pytest.importorskip("papermill")
 
 ROTATION = boardzoo.rotation()
 SEEDS = (2027, 11)
-PICKS = (("inside", 0), ("inside", 1), ("outside", 0))
+PICKS = (("inside", 0), ("corner", 0), ("outside", 0))
 
 
 def _pick(boards, kind: str, k: int):
+    if kind == "corner":                      # the rotation's corner of the class
+        group = boardzoo.corners("04", boards[0].path.parent.parent / "corners")
+        return group[ROTATION % len(group)]
     group = [b for b in boards if b.inside == (kind == "inside")]
     base = (ROTATION // len(SEEDS)) * (2 if kind == "inside" else 1)
     return group[(base + k) % len(group)]

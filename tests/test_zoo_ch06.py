@@ -19,21 +19,24 @@ ROTATION = boardzoo.rotation()
 SEED = 2027
 N_INSIDE = 10                         # boardzoo.zoo(..., n=10): 10 inside, then 3 outside
 N_OUTSIDE = 3
-PICKS = ([("inside", (2 * ROTATION + i) % N_INSIDE) for i in range(2)]
-         + [("outside", N_INSIDE + ROTATION % N_OUTSIDE)])
+PICKS = [("inside", (2 * ROTATION) % N_INSIDE), ("corner", ROTATION % 4),
+         ("outside", N_INSIDE + ROTATION % N_OUTSIDE)]
 
 
 @pytest.fixture(scope="module")
 def boards(tmp_path_factory):
-    return boardzoo.zoo("06", tmp_path_factory.mktemp("zoo06"), n=N_INSIDE, seed=SEED)
+    """The zoo, then the corners of the class (labkit.boardzoo.corners)."""
+    return (boardzoo.zoo("06", tmp_path_factory.mktemp("zoo06"), n=N_INSIDE, seed=SEED),
+            boardzoo.corners("06", tmp_path_factory.mktemp("corners06")))
 
 
 @pytest.mark.parametrize("kind,index", PICKS,
                          ids=[f"rotation{ROTATION}-{k}{i}" for k, i in PICKS])
 def test_chapter_6_on_the_zoo(kind, index, boards, tmp_path):
-    assert len(boards) == N_INSIDE + N_OUTSIDE
-    b = boards[index]
-    assert b.inside is (kind == "inside"), b
+    zoo, corners = boards
+    assert len(zoo) == N_INSIDE + N_OUTSIDE
+    b = corners[index] if kind == "corner" else zoo[index]
+    assert b.inside is (kind != "outside"), b
     out = boardzoo.run_chapter("06", b.path, tmp_path / "06_rst.ipynb")
     where = (f"LABKIT_ZOO_ROTATION={ROTATION}, zoo seed {SEED}, board {index} ({b.drawn}): "
              f"{out.status} in cell {out.cell}: {out.error[:600]}")

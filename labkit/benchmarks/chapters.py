@@ -1,5 +1,6 @@
 """``chapters_on_zoo``: each chapter 02-06 run with papermill on every board of its zoo
-(:mod:`labkit.boardzoo`: 10 inside its class, 2-3 outside): completed / refused clearly /
+(:mod:`labkit.boardzoo`: 10 inside its class, 2-3 outside, and the corners of the class,
+``boardzoo.corners``): completed / refused clearly /
 crashed, per chapter, and the in-class boards that did not complete (by what was drawn)."""
 
 from __future__ import annotations
@@ -7,7 +8,7 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
-from labkit.boardzoo import NOTEBOOKS, run_chapter, zoo
+from labkit.boardzoo import NOTEBOOKS, corners, run_chapter, zoo
 
 
 def measure(chapters=tuple(NOTEBOOKS), n: int = 10, seed: int = 2027) -> dict:
@@ -18,7 +19,7 @@ def measure(chapters=tuple(NOTEBOOKS), n: int = 10, seed: int = 2027) -> dict:
         for ch in chapters:
             counts = {"completed": 0, "refused": 0, "crashed": 0}
             bad_in, bad_out = [], []
-            for b in zoo(ch, Path(tmp) / ch, n=n, seed=seed):
+            for b in zoo(ch, Path(tmp) / ch, n=n, seed=seed) + corners(ch, Path(tmp) / f"c{ch}"):
                 o = run_chapter(ch, b.path, b.path.with_suffix(".ipynb"))
                 counts[o.status] += 1
                 if b.inside and o.status != "completed":
