@@ -40,24 +40,31 @@ def _zeros(names) -> str:
     return "".join(f"{n} = 0\n" for n in sorted(names))
 
 
-def run_cases(notebook: str, cases: dict, folder=None, env=None) -> dict:
-    """Grade every case of ``cases`` on ``notebook`` (a name in notebooks/); returns
-    ``{grade_id: {"right": [Verdict], "wrong": [Verdict], "attacks": {what: Verdict},
-    "instructor": Verdict}}``."""
-    out = {}
+def run_cases(notebook: str, cases: dict, folder=None, env=None, harness=None) -> dict:
+    """Grade every case of ``cases`` on ``notebook`` (a name in notebooks/), in ``harness``
+    (a live :class:`Harness` of that notebook, kept open) or in a new one run in ``folder``
+    with ``env``; returns ``{grade_id: {"right": [Verdict], "wrong": [Verdict], "attacks":
+    {what: Verdict}, "instructor": Verdict}}``."""
+    if harness is not None:
+        return _run_cases(harness, notebook, cases)
     with Harness(NOTEBOOKS / notebook, folder=folder, env=env) as h:
-        unknown = set(cases) - set(h.graded)
-        assert not unknown, f"{notebook}: cases for no graded cell: {sorted(unknown)}"
-        for gid in h.graded:
-            c = cases.get(gid, {})
-            names = h.answer_names(gid)
-            out[gid] = {
-                "instructor": h.grade(gid),
-                "right": [h.grade(gid, code) for code in c.get("right", [])],
-                "wrong": [h.grade(gid, code) for code in c.get("wrong", [])],
-                "attacks": {what: h.grade(gid, code + _zeros(names))
-                            for what, code in ATTACKS.items()},
-            }
+        return _run_cases(h, notebook, cases)
+
+
+def _run_cases(h, notebook: str, cases: dict) -> dict:
+    unknown = set(cases) - set(h.graded)
+    assert not unknown, f"{notebook}: cases for no graded cell: {sorted(unknown)}"
+    out = {}
+    for gid in h.graded:
+        c = cases.get(gid, {})
+        names = h.answer_names(gid)
+        out[gid] = {
+            "instructor": h.grade(gid),
+            "right": [h.grade(gid, code) for code in c.get("right", [])],
+            "wrong": [h.grade(gid, code) for code in c.get("wrong", [])],
+            "attacks": {what: h.grade(gid, code + _zeros(names))
+                        for what, code in ATTACKS.items()},
+        }
     return out
 
 

@@ -1,8 +1,9 @@
-"""The instructor's workflow with nbgrader (labkit/course.py), on every notebook with graded
-cells: the released student versions have no solutions and keep the checks; the instructor
-versions score full marks; the student versions, untouched, score zero and run without an
-error outside the exercise cells; one exercise filled in scores exactly its points; with the
-benches regenerated for a class seed the instructor versions still score full marks.
+"""The instructor's workflow with nbgrader (labkit/course/), on every notebook with graded
+cells: the released student versions have no solutions, hidden tests or rubrics and keep the
+visible checks; the student versions with one exercise answered score exactly its points and
+run without an error outside the exercise cells; a class of two from a roster, each handing in
+the instructor's answers, scores full marks on each one's own bench, side by side; the
+issue's attack scores zero through nbgrader.
 
 ``LABKIT_COURSE_NOTEBOOKS=00_start_here,02b_thermal_adaptive`` limits the notebooks (each
 grading executes every chosen notebook once); unset or ``all``: every graded notebook.
@@ -55,14 +56,6 @@ def released(tmp_path_factory):
     out = tmp_path_factory.mktemp("release")
     paths = course.release(out, NAMES)
     assert sorted(p.name for p in paths) == sorted(NAMES)
-    return out
-
-
-@pytest.fixture(scope="module")
-def instructor_copy(tmp_path_factory):
-    out = tmp_path_factory.mktemp("instructor")
-    for p in NOTEBOOKS:
-        shutil.copy2(p, out / p.name)
     return out
 
 
@@ -133,41 +126,11 @@ def _tree(folder: Path) -> dict:
         if folder.exists() else {}
 
 
-def test_instructor_versions_score_full_marks(instructor_copy):
-    checkout = {f: _tree(f) for f in (ROOT / "my_boards", ROOT / "notebooks" / "my_boards")}
-    report = course.autograde(instructor_copy, notebooks=NAMES)
-    # grading ran chapter 1 (it writes my_boards/ch1_plant.json): into the grading folder
-    assert {f: _tree(f) for f in checkout} == checkout, "grading wrote into the checkout"
-    assert sorted(n.name + ".ipynb" for n in report.notebooks) == sorted(NAMES)
-    for n in report.notebooks:
-        assert n.max_score > 0
-        assert n.score == n.max_score, n.to_dict()
-        assert n.crashes == [], (n.name, n.crashes)
-    auto = {c.get("id"): c for p in NOTEBOOKS for c in _cells(p)
-            if _meta(c).get("grade")}
-    assert report.score == report.max_score == sum(
-        _meta(c)["points"] for c in auto.values() if c["cell_type"] == "code")
-    # the "why" answers are listed, to grade by hand
-    assert report.manual_points == sum(
-        _meta(c)["points"] for c in auto.values() if c["cell_type"] == "markdown")
-    if report.manual_points:
-        assert "left to grade by hand" in report.text()
-
-
-def test_untouched_student_versions_score_zero_and_do_not_crash_elsewhere(released):
-    report = course.autograde(released, notebooks=NAMES)
-    for n in report.notebooks:
-        assert n.max_score > 0
-        assert n.score == 0, n.to_dict()
-        assert all(s == 0 for s, _ in n.cells.values()), n.cells
-        # every check says why it failed; nothing outside the exercises raised
-        assert set(n.feedback) == set(n.cells), n.feedback
-        assert n.crashes == [], (n.name, n.crashes)
-
-
-def test_one_exercise_filled_in_scores_exactly_its_points(released, tmp_path):
-    """The first exercise of each notebook answered (its solution cells restored from the
-    instructor version), the rest untouched: that exercise's points and nothing else."""
+def test_student_versions_score_only_what_is_answered_and_do_not_crash_elsewhere(released,
+                                                                                tmp_path):
+    """The student versions with only the first exercise of each notebook answered (its
+    solution cells restored from the instructor version): exactly its points; every other
+    check zero, saying why; nothing outside the exercises raised."""
     expected = {}
     for p in NOTEBOOKS:
         inst, stud = _cells(p), _cells(released / p.name)
@@ -182,8 +145,13 @@ def test_one_exercise_filled_in_scores_exactly_its_points(released, tmp_path):
     report = course.autograde(tmp_path, notebooks=NAMES)
     for n in report.notebooks:
         gid, points = expected[n.name]
+        assert n.max_score > 0
         assert n.cells[gid] == (points, points), n.to_dict()
         assert n.score == points, n.to_dict()
+        others = {g for g in n.cells if g != gid}
+        assert all(n.cells[g][0] == 0 for g in others), n.cells
+        assert set(n.feedback) == others, n.feedback      # every zero says why
+        assert n.crashes == [], (n.name, n.crashes)
 
 
 def test_the_issues_attack_scores_zero_through_nbgrader(tmp_path):
@@ -238,12 +206,23 @@ def test_roster_autograde_grades_each_student_on_their_own_data(a_class):
     """The instructor's answers, handed in by each student, score full marks on each one's
     own bench (regenerated at grading from the seed, two students side by side)."""
     root, students = a_class
+    checkout = {f: _tree(f) for f in (ROOT / "my_boards", ROOT / "notebooks" / "my_boards")}
     reports = course.autograde_class(root / "submissions", students, notebooks=NAMES, jobs=2)
+    # grading ran chapter 1 (it writes my_boards/ch1_plant.json): into the grading folder
+    assert {f: _tree(f) for f in checkout} == checkout, "grading wrote into the checkout"
     assert [r.student for r in reports] == [s.id for s in students]
+    cells = [c for p in NOTEBOOKS for c in _cells(p) if _meta(c).get("grade")]
     for r in reports:
+        assert sorted(n.name + ".ipynb" for n in r.notebooks) == sorted(NAMES)
         for n in r.notebooks:
             assert n.score == n.max_score > 0, (r.student, n.to_dict())
             assert n.crashes == [] and n.audit == [], (r.student, n.name, n.crashes, n.audit)
+        assert r.score == sum(_meta(c)["points"] for c in cells if c["cell_type"] == "code")
+        # the "why" answers are listed, to grade by hand
+        assert r.manual_points == sum(_meta(c)["points"] for c in cells
+                                      if c["cell_type"] == "markdown")
+        if r.manual_points:
+            assert "left to grade by hand" in r.text()
 
 
 # -- the check helper and the command line ---------------------------------------------------------

@@ -71,39 +71,35 @@ CASES = {
 
 
 @pytest.fixture(scope="module")
-def students(tmp_path_factory):
-    """Two students of a class (their own benches: data regenerated from their seeds)."""
+def benches(tmp_path_factory):
+    """Two students of a class, each on their own bench (data regenerated from their seed),
+    each with the notebook run once in a live kernel."""
     root = tmp_path_factory.mktemp("class")
-    out = []
+    harnesses = []
     for s in (roster.Student("ana", 11), roster.Student("bia", 12)):
-        out.append((s, root / s.id, roster.prepare(root / s.id, s)))
-    return out
+        env = roster.prepare(root / s.id, s)
+        harnesses.append(Harness(NOTEBOOKS / NB, folder=root / s.id, env=env))
+    yield harnesses
+    for h in harnesses:
+        h.close()
 
 
-def test_right_wrong_and_attacks_on_a_students_bench(students):
-    _, folder, env = students[0]
-    assert_rates(NB, run_cases(NB, CASES, folder=folder, env=env))
+def test_right_wrong_and_attacks_on_a_students_bench(benches):
+    assert_rates(NB, run_cases(NB, CASES, harness=benches[0]))
 
 
-def test_the_shipped_bench_grades_the_instructor_answers():
-    assert all(v["instructor"].passed for v in run_cases(NB, {}).values())
-
-
-def test_another_students_answers_score_at_most_20_percent(students):
+def test_another_students_answers_score_at_most_20_percent(benches):
     """Student A's instructor answers pass on A's bench; handed in on B's bench they score at
     most 20 % (the harness runs the graded cells as autograde does)."""
-    (_, fa, env_a), (_, fb, env_b) = students
-    with Harness(NOTEBOOKS / NB, folder=fa, env=env_a) as ha:
-        mine = {gid: ha.answers(gid) for gid in ha.graded}
-        assert all(ha.grade(gid).passed for gid in ha.graded)
-    with Harness(NOTEBOOKS / NB, folder=fb, env=env_b) as hb:
-        points = {gid: hb.graded[gid].metadata["nbgrader"]["points"] for gid in hb.graded}
-        assert all(hb.grade(gid).passed for gid in hb.graded)
-        scored = 0.0
-        for gid, values in mine.items():
-            if any(v is None for v in values.values()):
-                scored += points[gid]          # not transferable: count it as copied
-                continue
-            code = "".join(f"{n} = {v}\n" for n, v in values.items())
-            scored += points[gid] * hb.grade(gid, code).passed
+    ha, hb = benches
+    mine = {gid: ha.answers(gid) for gid in ha.graded}
+    assert all(hb.grade(gid).passed for gid in hb.graded)
+    points = {gid: hb.graded[gid].metadata["nbgrader"]["points"] for gid in hb.graded}
+    scored = 0.0
+    for gid, values in mine.items():
+        if any(v is None for v in values.values()):
+            scored += points[gid]          # not transferable: count it as copied
+            continue
+        code = "".join(f"{n} = {v}\n" for n, v in values.items())
+        scored += points[gid] * hb.grade(gid, code).passed
     assert scored <= 0.2 * sum(points.values()), (scored, sum(points.values()))
