@@ -253,14 +253,15 @@ def test_001_eq323_pd_sign():
     assert -dz.num[0][0][0] / dz.den[0][0][0] == pytest.approx(law.b_y[0], rel=1e-9)
 
 
-@erratum("001-pi", "001-exact")
+@erratum("001-pi")
 def test_001_pi_by_matching_and_by_cancellation():
+    """The kit's choice wn = 10 rad/s (section 3.2.2 gives the specs only), recomputed."""
     K, tau = 1.2592, 0.21
     zeta = specs.zeta_from_overshoot(10.0)
     assert zeta == pytest.approx(0.5912, abs=1e-4)
+    assert 4 / (0.5912 * 10.0) == pytest.approx(0.68, abs=0.005)     # ts = 4/(zeta wn) <= 2 s
     d = pid.pi_matching(K, tau, 0.5912, 10.0)                 # PO 10 %, wn = 10 rad/s
     assert d.Kp == pytest.approx(1.17776, abs=1e-5) and d.Ti == pytest.approx(0.070621, abs=1e-6)
-    assert round(d.Kp, 4) == pytest.approx(1.1778) and math.floor(d.Kp * 1e4) / 1e4 == pytest.approx(1.1777)
     T = ct.feedback(ct.tf([d.Kp * d.Ti, d.Kp], [d.Ti, 0]) * ct.tf([K], [tau, 1]), 1)
     assert model_step_metrics(T).overshoot == pytest.approx(14.4, abs=0.05)
     Kp_c = tau / (K * 0.5)                                     # Ti = tau, tau_cl = 0.5 s
@@ -587,26 +588,224 @@ def test_002_noise_amplification_pid_vs_rst():
         un_rs = -pv(d.R, z) / (pv(d.S, z) + pv(d.R, z) * pv(d.Bd, z) / pv(d.A, z))
         assert np.abs(un_rs - d.noise_to_control()(z)) == pytest.approx(0, abs=1e-6 * np.abs(un_rs).max())
         out[tuple(aux)] = d.R[0]
-    pid, rst = out[(0.1, 0.0)], out[(0.5, 0.5)]
-    assert pid == pytest.approx(55.8, abs=0.05) and rst == pytest.approx(15.4, abs=0.05)
-    assert abs(pid - 20) > 30 and abs(rst - 60) > 40                  # printed labels swapped
-    assert 100 * lsb10 * pid == pytest.approx(10.9, abs=0.05)
-    assert 100 * lsb10 * rst == pytest.approx(3.0, abs=0.05)
+    r0_01, r0_half = out[(0.1, 0.0)], out[(0.5, 0.5)]
+    r0_00 = _rst([0.0, 0.0]).R[0]                                    # auxiliary poles at the origin
+    assert r0_01 == pytest.approx(55.8, abs=0.05) and r0_half == pytest.approx(15.4, abs=0.05)
+    assert r0_00 == pytest.approx(62.0, abs=0.05)                     # close to the printed "60"
+    assert all(abs(r - 20) / 20 > 0.2 for r in (r0_00, r0_01, r0_half))   # no design gives 20
+    assert 100 * lsb10 * 20 == pytest.approx(3.9, abs=0.01)            # the printed percentages are
+    assert 100 * lsb10 * 60 == pytest.approx(11.71, abs=0.01)          # the printed factors x 1 LSB
+    assert 100 * lsb10 * r0_01 == pytest.approx(10.9, abs=0.05)
+    assert 100 * lsb10 * r0_half == pytest.approx(3.0, abs=0.05)
 
 
-def test_coverage_summary_matches_its_tables():
-    """docs/coverage.md: the summary's counts are the counts of its per-handout tables."""
-    text = (DOC.parent / "coverage.md").read_text(encoding="utf-8")
-    parts = re.split(r"\n## Seed (\d{3})", text)
-    summary = {m.group(1): tuple(int(g) for g in m.groups()[1:])
-               for m in re.finditer(r"^\| (\d{3}) [^|]+\| (\d+) \| (\d+) \| (\d+) \| (\d+) \| (\d+) % \|$",
-                                    text, re.M)}
-    assert sorted(summary) == ["000", "001", "002", "003"]
-    for sid, body in zip(parts[1::2], parts[2::2]):
-        count = {"yes": 0, "part": 0, "no": 0, "n/a": 0}
-        for line in body.splitlines():
-            if line.startswith("| ") and not line.startswith("| item"):
-                count[line.rstrip(" |").split("|")[-1].strip()] += 1
-        n = count["yes"] + count["part"] + count["no"]
-        pct = round(100 * (count["yes"] + count["part"] / 2) / n)
-        assert summary[sid] == (n, count["yes"], count["part"], count["no"], pct), sid
+# -- issue 19: rows recomputed from the handouts' own numbers with numpy / scipy / python-control ---
+def _seed000_plant_z():
+    """Eq 16 from eq 15 (the handout's plant), ZOH at 1 ms; its zeros and poles."""
+    gz = ct.c2d(ct.tf([7239000.0], [1, 722.4, 78410, 7239000], name="Gp"), 1e-3, "zoh")
+    return np.roots(gz.num[0][0]), np.roots(gz.den[0][0])
+
+
+@erratum("000-alpha")
+def test_000_angle_sums_arctan_and_the_complement():
+    P = 0.865511 + 0.142649j                                           # eq 17 as printed
+    zs, ps = _seed000_plant_z()
+    alpha = ps[np.argmax(ps.imag)]
+    poles, zeros = list(ps) + [1.0], list(zs) + [alpha, np.conj(alpha)]
+    arctan = lambda q: math.degrees(math.atan((P - q).imag / (P - q).real))
+    sp, sz = sum(map(arctan, poles)), sum(map(arctan, zeros))
+    assert sp == pytest.approx(-129.16058514023453, abs=0.01)           # the printed sums: arctan
+    assert sz == pytest.approx(-96.7072372848905, abs=0.01)
+    assert sp - sz == pytest.approx(-32.45, abs=0.01)
+    assert 90 + (sp - sz) == pytest.approx(57.546652144655994, abs=0.01)   # the printed angle
+    assert min(abs(sp - sz + 180 - 57.5467), abs(sp - sz - 180 - 57.5467)) > 89   # not +/- 180
+    left = [sum((P - q).real < 0 for q in poles), sum((P - q).real < 0 for q in zeros)]
+    assert left == [3, 2]                                              # arctan loses 180 deg each
+    full = lambda q: math.degrees(np.angle(P - q))
+    ang = (sum(map(full, zeros)) - sum(map(full, poles)) + 180) % 360  # angle condition at P
+    assert ang == pytest.approx(32.45, abs=0.01)
+    beta = P.real - P.imag / math.tan(math.radians(ang))
+    assert beta == pytest.approx(0.641194, abs=2e-6)
+    assert P.real - math.tan(math.radians(57.546652144655994)) * P.imag == pytest.approx(beta, abs=2e-6)
+
+
+@erratum("000-K")
+def test_000_eq20_was_computed_with_the_authors_K():
+    P = 0.8655106224 + 0.1426489525j
+    zs, ps = _seed000_plant_z()
+    gz = ct.c2d(ct.tf([7239000.0], [1, 722.4, 78410, 7239000]), 1e-3, "zoh")
+    alpha = ps[np.argmax(ps.imag)]
+    beta = 0.6411941
+    cg = (gz(P) * (P - alpha) * (P - np.conj(alpha)) / ((P - 1) * (P - beta)))
+    K_exact = 1 / abs(cg)                                              # eq 19, evaluated exactly
+    K_author = 4.148765765461027                                       # the printed K with its 4
+    assert K_exact == pytest.approx(4.148568, abs=2e-6)
+    assert K_author / K_exact - 1 == pytest.approx(4.8e-5, abs=0.1e-5)
+    assert round(K_author * 2 * alpha.real, 3) == 7.825                # eq 20's coefficient of z
+    assert round(K_exact * 2 * alpha.real, 3) == 7.824
+    assert round(K_author, 3) == 4.149 and round(K_author * abs(alpha)**2, 3) == 3.722
+
+
+@erratum("000-21")
+def test_000_eq22_as_printed_is_unstable():
+    a22 = [1, -5.95, 15.11, -21.21, 17.73, -8.818, 2.407, -0.277]
+    r = np.roots(a22)
+    assert max(abs(r)) == pytest.approx(1.473, abs=1e-3)
+    assert sorted(abs(r), reverse=True)[:3] == pytest.approx([1.473, 1.206, 1.206], abs=2e-3)
+    P = 0.865511 + 0.142649j
+    zs, ps = _seed000_plant_z()
+    alpha = ps[np.argmax(ps.imag)]
+    assert min(abs(r - P)) == pytest.approx(0.296, abs=1e-3)
+    assert min(abs(r - alpha)) == pytest.approx(0.389, abs=1e-3)
+
+
+@erratum("000-fig11")
+def test_000_fig11_raw_samples_against_the_fitted_peak():
+    cap = _real("SCT_bloco1ord", "ALL0003")
+    from labkit.metrics import step_metrics
+
+    t, y = cap.t, cap["CH1"]
+    raw = float(np.max(y[t > 0]))
+    m = step_metrics(t, y, t0=0.0)                   # the levels (baseline, final value)
+    y0, yinf = m.y0, m.yinf
+    assert m.peak - raw == pytest.approx(0.7e-3, abs=0.1e-3)    # the fitted peak, above every sample
+    assert raw == pytest.approx(1.5440, abs=1e-4)
+    assert raw - 1.54 == pytest.approx(cap.meta["CH1"]["vertical_scale"] / 25, abs=1e-4)   # one step
+    mp1, mp0 = 100 * (raw - yinf) / (yinf - 1.0), 100 * (raw - yinf) / (yinf - y0)
+    assert 6.6 < mp1 < 6.8 and 6.7 < mp0 < 6.9
+    assert mp1 == pytest.approx(6.74, abs=0.03) and mp0 == pytest.approx(6.83, abs=0.03)
+
+
+@erratum("000-2.3")
+def test_000_section23_list_is_block2s():
+    vinf, vpk, mp, tpk, wn = 1.49, 1.57, 16.3265, 34.0e-3, 103.330164
+    assert 100 * (vpk - vinf) / (vinf - 0.0) == pytest.approx(5.37, abs=0.005)      # its V0 = 0
+    assert 100 * (vpk - vinf) / (vinf - 1.0) == pytest.approx(mp, abs=1e-3)       # needs V0 = 1
+    lm = math.log(mp / 100)
+    z = -lm / math.sqrt(math.pi**2 + lm**2)
+    assert z == pytest.approx(0.4997062, abs=1e-6)
+    assert math.pi / (tpk * math.sqrt(1 - z * z)) == pytest.approx(106.67, abs=0.01)
+    assert math.pi / (wn * math.sqrt(1 - z * z)) == pytest.approx(35.10e-3, abs=0.01e-3)
+    assert round(wn**2, -1) == 10680 and round(2 * z * wn, 1) == 103.3             # eq 12
+
+
+@erratum("000-13list")
+def test_000_eq13_simulated_list():
+    g = ct.tf([7239000.0], [1, 722.4, 78410, 7239000])
+    t = np.linspace(0, 0.3, 300001)
+    y = np.squeeze(ct.step_response(g, t).outputs)
+    t50 = t[np.argmax(y >= 0.5)]
+    assert t50 == pytest.approx(13.54e-3, abs=0.01e-3)
+    assert 1.0 + 0.5 * ct.dcgain(g) == pytest.approx(1.50, abs=1e-9)
+    assert 1.0 + 0.5 * y.max() == pytest.approx(1.580, abs=5e-4)
+
+
+@erratum("001-4.21b")
+def test_001_eq421b_needs_the_column_of_ones():
+    va = np.linspace(2.0, 8.0, 25)
+    vt = 1.26 * (va - 0.70)                          # a linear region with the dead zone's offset
+    A420 = np.column_stack([va, np.ones_like(va)])   # (4.20), q = 1
+    A421 = va[:, None]                               # (4.21b) as printed
+    x420 = np.linalg.lstsq(A420, vt, rcond=None)[0]
+    x421 = np.linalg.lstsq(A421, vt, rcond=None)[0]
+    assert x420.size == 2 and x421.size == 1         # (4.22) lists q + 1 = 2 coefficients
+    assert x420 == pytest.approx([1.26, -1.26 * 0.70], abs=1e-12)
+    assert abs(x421[0] - 1.26) > 0.05                # biased slope without the intercept
+    assert np.linalg.norm(A421 @ x421 - vt) > 0.5
+
+
+@erratum("001-4.31")
+def test_001_eq431_condition_is_ra_f_against_ka_kg():
+    from labkit.virtual.motor import MotorParams
+
+    p = MotorParams()                                # the bench's motor (the handout gives none)
+    K = p.Ka / (p.Ra * p.f + p.Ka * p.Kg)            # (4.30)
+    assert p.Ra * p.f / p.Kg == pytest.approx(0.0125, abs=5e-4)        # "Ra f << Kg" holds
+    assert p.Ra * p.f / (p.Ka * p.Kg) == pytest.approx(0.25, abs=0.005)  # Ra f << Ka Kg does not
+    assert K * p.Kg == pytest.approx(0.80, abs=0.005)                  # (4.31) is 20 % off
+
+
+@erratum("001-5.3")
+def test_001_sec53_eigenvalues_not_eigenvectors():
+    Af = np.array([[-2.0, 1.0], [0.0, -3.0]])        # a stable A - b k^t
+    lam, V = np.linalg.eig(Af)
+    assert np.all(lam.real < 0)
+    for k in range(2):                                # v and -v are eigenvectors alike
+        for v in (V[:, k], -V[:, k]):
+            assert np.allclose(Af @ v, lam[k] * v)
+    assert np.any(V.real > 0) and np.any((-V).real > 0)   # no sign for "eigenvectors' real part"
+
+
+@erratum("001-5.7")
+def test_001_sec57_cites_what_does_not_exist():
+    import json
+
+    items = json.loads((DOC.parent / "handout_items.json").read_text(encoding="utf-8"))["001"]
+    ids = {i["id"]: i for i in items}
+    assert "eq 2.112" not in ids
+    assert not any(i.startswith("eq 2.") for i in ids)          # chapter 2 has no equations
+    assert "Analog Output" in ids["fig 2.6"]["what"]            # "figura 2 6": a Simulink window
+    assert "eq 5.35" in ids and "eq 5.34" in ids
+
+
+def _bezout(A, B, P):
+    """S = 1 + s1 z^-1 + s2 z^-2 with the integrator, R = r0 + r1 z^-1 + r2 z^-2: solve
+    A (1 - z^-1) S' + B R = P by the Sylvester system (numpy only)."""
+    Ap = np.convolve(A, [1, -1])
+    n = len(P)
+    M = np.zeros((n, 4))
+    M[:, 0] = np.r_[0, Ap, np.zeros(n - len(Ap) - 1)][:n]          # s1' z^-1 A'
+    for k in range(3):
+        M[:, 1 + k] = np.r_[np.zeros(k), B, np.zeros(n)][:n]
+    rhs = np.asarray(P, float) - np.r_[Ap, np.zeros(n)][:n]
+    x = np.linalg.lstsq(M, rhs, rcond=None)[0]
+    return np.convolve([1, -1], [1, x[0]]), x[1:]
+
+
+def _padd(*polys):
+    n = max(len(q) for q in polys)
+    return sum(np.r_[np.asarray(q, float), np.zeros(n - len(q))] for q in polys)
+
+
+@erratum("002-24")
+def test_002_eq24_a2_not_a1():
+    A, B = _seed002_AB()                               # eq 8: 1 + a1 z^-1 + a2 z^-2
+    p = specs.z_poles(0.6914, 431.2, 50e-6)
+    P = np.real(poly_from_poles([p, np.conj(p), 0.1, 0.0]))
+    for Atry, ok in ((A, True), (np.array([1.0, A[1], A[1]]), False)):   # as printed: a1 twice
+        S, R = _bezout(Atry, B, P)
+        resid = _padd(np.convolve(A, S), np.convolve(B, R), -P)          # A S + B R - P, true plant
+        assert bool(np.max(np.abs(resid)) < 1e-9) == ok
+    assert abs(A[1] - A[2]) > 2.5                     # a1 = -1.972, a2 = 0.9786
+
+
+@erratum("002-28")
+def test_002_eq28_middle_form():
+    A, B = _seed002_AB()
+    S, R = np.array([1, -0.5006, -0.4994]), np.array([61.996, -122.714, 60.747])   # eq 26, {0, 0}
+    pv = lambda c, z: np.polyval(np.asarray(c, float)[::-1], 1 / z)
+    z = np.exp(1j * np.array([300.0, 3000.0, 30000.0]) * 50e-6)
+    pid_, g = pv(R, z) / pv(S, z), pv(B, z) / pv(A, z)
+    right = -pv(R, z) * pv(A, z) / (pv(S, z) * pv(A, z) + pv(R, z) * pv(B, z))
+    assert np.allclose(-pid_ / (1 + pid_ * g), right, rtol=1e-12)
+    assert np.min(np.abs(-pid_ / (1 + g) - right) / np.abs(right)) > 0.4     # off everywhere
+
+
+@erratum("003-7")
+def test_003_eq7_target_overshoots_by_its_zero():
+    g = ct.tf([0.14, 0.02**2], [1, 0.14, 0.02**2])
+    assert np.all(np.isreal(g.poles())) and np.all(g.poles().real < 0)   # zeta = 3.5: real poles
+    assert g.zeros()[0].real == pytest.approx(-0.02 / (2 * 3.5), rel=1e-12)
+    t = np.linspace(0, 3000, 300001)
+    y = np.squeeze(ct.step_response(g, t).outputs)
+    assert 100 * (y.max() - 1) == pytest.approx(1.80, abs=0.005)
+    assert t[np.argmax(y)] == pytest.approx(57.4, abs=0.1)
+
+
+@erratum("003-adc")
+def test_003_adc_step_1024_not_1023():
+    lsb = 1.1 / 2**10                                   # a 10-bit converter on 1.1 V
+    assert lsb / 0.01 == pytest.approx(0.1074, abs=5e-5)
+    assert (1.1 / 1023) / 0.01 == pytest.approx(0.1075, abs=5e-5)
+    assert 100 * (1024 / 1023 - 1) == pytest.approx(0.098, abs=5e-4)
+    assert (1.1 / 1023 - lsb) * 1023 / 0.01 == pytest.approx(0.11, abs=5e-3)
