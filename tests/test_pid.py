@@ -104,12 +104,13 @@ def test_pi_matching_seed003():
 
 
 def test_pi_matching_seed001_true_overshoot():
+    # the handout gives the specs (PO 10 %, ts 2 s) and no wn: wn = 10 rad/s is the kit's
+    # choice (docs/errata.md, "the kit's choices"); with it, exactly Kp = 1.48304/1.2592
+    # = 1.17776 and Ti = 0.070621 s (the handout prints no Kp or Ti here)
     d = pid.pi_matching(1.2592, 0.21, 0.5912, 10.0)
-    # exactly Kp = 1.48304/1.2592 = 1.17776 and Ti = 0.070621; the handout-style values
-    # 1.1776 and 0.07061 are these truncated to 4 decimals (Ti from the truncated Kp)
-    assert d.Kp == pytest.approx(1.1776, abs=2e-4)
     assert d.Kp == pytest.approx(1.48304 / 1.2592, rel=1e-12)
-    assert d.Ti == pytest.approx(0.07061, abs=2e-5)
+    assert d.Kp == pytest.approx(1.17776, abs=5e-6)
+    assert d.Ti == pytest.approx(0.070621, abs=5e-7)
     assert d.Ti == pytest.approx(1.2592 * d.Kp / (0.21 * 100), rel=1e-14)
     assert d.target_overshoot == pytest.approx(10.0, abs=0.01)   # what (3.27) promises
     assert d.true_overshoot == pytest.approx(14.37, abs=0.01)    # the zero at -1/Ti
