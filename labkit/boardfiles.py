@@ -32,10 +32,11 @@ __all__ = ["BOARDS_DIR", "CHAPTER_DEFAULTS", "identified", "write_all", "generat
 
 BOARDS_DIR = PROJECT_ROOT / "data" / "boards"
 
-#: the board each chapter designs on unless its ``parameters`` cell names another
+#: the board each chapter designs on unless its ``parameters`` cell names another (chapter 3:
+#: the folder of the motor's three records it identifies, its ``records`` parameter)
 CHAPTER_DEFAULTS = {
     "02": "data/boards/seed001_motor_first_order.json",
-    "03": "data/boards/motor_identified.json",
+    "03": "data/motor",
     "04": "data/boards/seed000_eq13.json",
     "05": "data/boards/motor_identified.json",
     "06": "data/boards/seed002_sallen_key.json",

@@ -77,6 +77,25 @@ def test_the_shipped_default_of_each_chapter_is_in_its_class():
             chapters.require(chapter, rel)
 
 
+def test_each_notebooks_parameters_cell_defaults_to_chapter_defaults():
+    """One source for a chapter's default board: the notebook's ``parameters`` cell names
+    exactly boardfiles.CHAPTER_DEFAULTS (chapter 3 its ``records`` folder)."""
+    import json
+    import re
+
+    from labkit import boardzoo
+    from labkit.boardfiles import CHAPTER_DEFAULTS
+    from labkit.io.paths import PROJECT_ROOT
+
+    for chapter, rel in CHAPTER_DEFAULTS.items():
+        nb = json.loads((PROJECT_ROOT / "notebooks" / boardzoo.NOTEBOOKS[chapter])
+                        .read_text(encoding="utf-8"))
+        (cell,) = [c for c in nb["cells"] if "parameters" in c["metadata"].get("tags", [])]
+        name = boardzoo.PARAMETER.get(chapter, "board")
+        found = re.findall(rf'(?m)^{name} = "([^"]*)"', "".join(cell["source"]))
+        assert found == [rel], (chapter, found, rel)
+
+
 def test_motor_chapters_need_a_motor_board_and_its_records(tmp_path):
     with pytest.raises(chapters.BoardClassError, match="holds no identified motor parameters"):
         chapters.require("05", "data/boards/ch1_plant.json")

@@ -127,7 +127,8 @@ def test_shipped_board_files_are_what_labkit_writes(tmp_path):
         assert np.allclose(a.num, b.num, rtol=1e-9) and np.allclose(a.den, b.den, rtol=1e-9)
         assert a.source == b.source and a.model == b.model
     for chapter, rel in boardfiles.CHAPTER_DEFAULTS.items():
-        assert load_board(rel).num, chapter
+        if rel.endswith(".json"):           # chapter 3's default is its records folder
+            assert load_board(rel).num, chapter
 
 
 def test_handout_files_equal_the_constants():
