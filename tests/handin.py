@@ -1,11 +1,12 @@
 """Student A's answers handed in on student B's data (issue 18, item 5), for the
-``tests/test_exercises_NN.py`` files: two students of a class (:func:`students_fixture`, their
-data regenerated from their seeds by ``labkit.course.roster.prepare``), and :func:`handed_in`,
-which grades on B's harness the values A's harness holds, written as ``name = value`` lines."""
+``tests/test_exercises_NN.py`` files: two students of a class, their data regenerated from
+their seeds by ``labkit.course.roster.prepare``, one live harness each
+(:func:`harnesses_fixture`); :func:`handed_in` grades on B's harness the values A's harness
+holds, written as ``name = value`` lines."""
 
 from __future__ import annotations
 
-from contextlib import contextmanager
+from contextlib import ExitStack
 
 import pytest
 
@@ -39,26 +40,26 @@ def handed_in(a: Harness, b: Harness) -> tuple[float, float, dict]:
 STUDENTS = (roster.Student("ana", 11), roster.Student("bia", 12))
 
 
-def students_fixture():
-    """A module-scoped fixture: [(folder, env)] of the two :data:`STUDENTS`, each folder's
-    ``data/`` regenerated from the student's seed (the benches and the handouts' boards 5-15 %
-    away from the shipped ones)."""
+def harnesses_fixture(notebook):
+    """A module-scoped fixture: the live harnesses of ``notebook`` for the two
+    :data:`STUDENTS`, each folder's ``data/`` regenerated from the student's seed (the
+    benches and the handouts' boards 5-15 % away from the shipped ones)."""
     @pytest.fixture(scope="module")
-    def students(tmp_path_factory):
+    def harnesses(tmp_path_factory):
         root = tmp_path_factory.mktemp("class")
-        return [(root / s.id, roster.prepare(root / s.id, s)) for s in STUDENTS]
-    return students
+        with ExitStack() as stack:
+            yield [stack.enter_context(Harness(notebook, folder=root / s.id,
+                                               env=roster.prepare(root / s.id, s)))
+                   for s in STUDENTS]
+    return harnesses
 
 
-@contextmanager
-def on_b(notebook, a, b):
+def on_b(a: Harness, b: Harness) -> Harness:
     """B's harness, once the instructor's answers have full marks on B's data and A's
     answers handed in on B's data have scored at most 20 % of the points."""
-    with Harness(notebook, folder=a[0], env=a[1]) as ha, \
-            Harness(notebook, folder=b[0], env=b[1]) as hb:
-        for gid in hb.graded:
-            v = hb.grade(gid)
-            assert v.passed, (gid, v.why)
-        got, total, verdicts = handed_in(ha, hb)
-        assert got <= 0.2 * total, (got, total, {g: v.passed for g, v in verdicts.items()})
-        yield hb
+    for gid in b.graded:
+        v = b.grade(gid)
+        assert v.passed, (gid, v.why)
+    got, total, verdicts = handed_in(a, b)
+    assert got <= 0.2 * total, (got, total, {g: v.passed for g, v in verdicts.items()})
+    return b

@@ -13,7 +13,7 @@ student's folder as ``data/boards/seed001_motor_first_order.json``, where the ch
 from __future__ import annotations
 
 from exercise_cases import NOTEBOOKS, assert_rates, run_cases
-from handin import on_b, students_fixture
+from handin import harnesses_fixture, on_b
 
 NB = "02_discrete_pid.ipynb"
 
@@ -143,17 +143,17 @@ CASES = {
 }
 
 
-students = students_fixture()
+harnesses = harnesses_fixture(NOTEBOOKS / NB)
 
 
-def test_exercises_on_a_students_board(students):
-    assert_rates(NB, run_cases(NB, CASES, *students[0]))
+def test_exercises_on_a_students_board(harnesses):
+    assert_rates(NB, run_cases(NB, CASES, harness=harnesses[0]))
 
 
-def test_instructor_full_marks_on_b_and_a_answers_on_b_score_little(students):
-    with on_b(NOTEBOOKS / NB, *students) as b:
-        # errors carried forward: a wrong 2.7 costs 2.7 only; 2.8 built on it still scores
-        chain = b.grade_chain("ch2_tustin19", f19(two="1.0"), ["ch2_tustin21"])
-        assert not chain["ch2_tustin19"].passed
-        assert chain["ch2_tustin21"].passed, chain["ch2_tustin21"].why
+def test_instructor_full_marks_on_b_and_a_answers_on_b_score_little(harnesses):
+    b = on_b(*harnesses)
+    # errors carried forward: a wrong 2.7 costs 2.7 only; 2.8 built on it still scores
+    chain = b.grade_chain("ch2_tustin19", f19(two="1.0"), ["ch2_tustin21"])
+    assert not chain["ch2_tustin19"].passed
+    assert chain["ch2_tustin21"].passed, chain["ch2_tustin21"].why
 

@@ -14,7 +14,7 @@ experiments 4.1-4.3 are in the student's ``data/motor``, which the chapter's
 from __future__ import annotations
 
 from exercise_cases import NOTEBOOKS, assert_rates, run_cases
-from handin import on_b, students_fixture
+from handin import harnesses_fixture, on_b
 
 NB = "03_motor_parameters.ipynb"
 
@@ -131,21 +131,21 @@ CASES = {
 }
 
 
-students = students_fixture()
+harnesses = harnesses_fixture(NOTEBOOKS / NB)
 
 
-def test_exercises_on_a_students_motor(students):
-    assert_rates(NB, run_cases(NB, CASES, *students[0]))
+def test_exercises_on_a_students_motor(harnesses):
+    assert_rates(NB, run_cases(NB, CASES, harness=harnesses[0]))
 
 
-def test_instructor_full_marks_on_b_and_a_answers_on_b_score_little(students):
-    with on_b(NOTEBOOKS / NB, *students) as b:
-        # errors carried forward: a wrong 3.4 costs 3.4 only; 3.5 and 3.6 built on it score
-        chain = b.grade_chain("ch3_ls", ls(log="np.log10"), ["ch3_poles", "ch3_fit"])
-        assert not chain["ch3_ls"].passed
-        assert chain["ch3_poles"].passed, chain["ch3_poles"].why
-        assert chain["ch3_fit"].passed, chain["ch3_fit"].why
-        # 3.7 builds on Ra_ls only: a wrong Ra (u_e's sign) carried into Tc_41 still scores
-        chain = b.grade_chain("ch3_ls", ls(ue="+ 2 * (g.Kg / g.Kt) * rec.vt"), ["ch3_table41"])
-        assert not chain["ch3_ls"].passed
-        assert chain["ch3_table41"].passed, chain["ch3_table41"].why
+def test_instructor_full_marks_on_b_and_a_answers_on_b_score_little(harnesses):
+    b = on_b(*harnesses)
+    # errors carried forward: a wrong 3.4 costs 3.4 only; 3.5 and 3.6 built on it score
+    chain = b.grade_chain("ch3_ls", ls(log="np.log10"), ["ch3_poles", "ch3_fit"])
+    assert not chain["ch3_ls"].passed
+    assert chain["ch3_poles"].passed, chain["ch3_poles"].why
+    assert chain["ch3_fit"].passed, chain["ch3_fit"].why
+    # 3.7 builds on Ra_ls only: a wrong Ra (u_e's sign) carried into Tc_41 still scores
+    chain = b.grade_chain("ch3_ls", ls(ue="+ 2 * (g.Kg / g.Kt) * rec.vt"), ["ch3_table41"])
+    assert not chain["ch3_ls"].passed
+    assert chain["ch3_table41"].passed, chain["ch3_table41"].why
