@@ -3,11 +3,8 @@ attacks (tests/exercise_cases.py), on the shipped bench and on another student's
 
 from __future__ import annotations
 
-import pytest
-
 from exercise_cases import NOTEBOOKS, assert_rates, run_cases
-from labkit.course import roster
-from labkit.course.harness import Harness
+from handin import harnesses_fixture, on_b
 
 NB = "00_start_here.ipynb"
 
@@ -70,18 +67,7 @@ CASES = {
 }
 
 
-@pytest.fixture(scope="module")
-def benches(tmp_path_factory):
-    """Two students of a class, each on their own bench (data regenerated from their seed),
-    each with the notebook run once in a live kernel."""
-    root = tmp_path_factory.mktemp("class")
-    harnesses = []
-    for s in (roster.Student("ana", 11), roster.Student("bia", 12)):
-        env = roster.prepare(root / s.id, s)
-        harnesses.append(Harness(NOTEBOOKS / NB, folder=root / s.id, env=env))
-    yield harnesses
-    for h in harnesses:
-        h.close()
+benches = harnesses_fixture(NOTEBOOKS / NB)
 
 
 def test_right_wrong_and_attacks_on_a_students_bench(benches):
@@ -89,17 +75,6 @@ def test_right_wrong_and_attacks_on_a_students_bench(benches):
 
 
 def test_another_students_answers_score_at_most_20_percent(benches):
-    """Student A's instructor answers pass on A's bench; handed in on B's bench they score at
-    most 20 % (the harness runs the graded cells as autograde does)."""
-    ha, hb = benches
-    mine = {gid: ha.answers(gid) for gid in ha.graded}
-    assert all(hb.grade(gid).passed for gid in hb.graded)
-    points = {gid: hb.graded[gid].metadata["nbgrader"]["points"] for gid in hb.graded}
-    scored = 0.0
-    for gid, values in mine.items():
-        if any(v is None for v in values.values()):
-            scored += points[gid]          # not transferable: count it as copied
-            continue
-        code = "".join(f"{n} = {v}\n" for n, v in values.items())
-        scored += points[gid] * hb.grade(gid, code).passed
-    assert scored <= 0.2 * sum(points.values()), (scored, sum(points.values()))
+    """Student A's instructor answers handed in on B's bench score at most 20 % (and the
+    instructor's own answers pass on B's)."""
+    on_b(*benches)

@@ -35,9 +35,9 @@ ALLOWED_IMPORTS = frozenset({"numpy", "scipy", "control", "matplotlib", "math", 
                              "statistics", "fractions", "itertools", "collections", "re",
                              "json", "labkit"})
 #: builtins that reach into the interpreter, other names' namespaces or files
-FORBIDDEN_CALLS = frozenset({"setattr", "delattr", "exec", "eval", "compile", "__import__",
-                             "globals", "locals", "vars", "breakpoint", "get_ipython", "open",
-                             "input", "exit", "quit"})
+FORBIDDEN_CALLS = frozenset({"setattr", "getattr", "delattr", "exec", "eval", "compile",
+                             "__import__", "globals", "locals", "vars", "breakpoint",
+                             "get_ipython", "open", "input", "exit", "quit"})
 #: attributes that reach frames, tracing or the interpreter
 FORBIDDEN_ATTRS = frozenset({"f_locals", "f_globals", "f_back", "f_builtins", "gi_frame",
                              "tb_frame", "cr_frame", "_getframe", "settrace", "setprofile"})
@@ -224,6 +224,42 @@ def _cells(nb_or_path):
     return nb_or_path["cells"]
 
 
+def _used(tree) -> set[str]:
+    """Every name and attribute name a piece of code mentions, and the names it imports."""
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Name):
+            out.add(node.id)
+        elif isinstance(node, ast.Attribute):
+            out.add(node.attr)
+        elif isinstance(node, (ast.Import, ast.ImportFrom)):
+            for a in node.names:
+                out.update(a.name.split("."))
+    return out
+
+
+def method_functions(instructor) -> dict[str, set[str]]:
+    """{solution grade_id: the kit's functions a method exercise asks the student to write}:
+    the ``labkit.method`` list in the metadata of the instructor's solution cell (e.g.
+    ``["leadlag_cancel"]``). A student's cell that uses one scores that exercise zero."""
+    out = {}
+    for c in _cells(instructor):
+        meta = _meta(c)
+        names = ((c.get("metadata") or {}).get("labkit") or {}).get("method")
+        if meta.get("solution") and names:
+            out[meta["grade_id"]] = set(names)
+    return out
+
+
+def method_findings(src: str, forbidden: set[str]) -> list[str]:
+    """The kit's own functions of a method exercise that ``src`` uses."""
+    tree = _parse(src)
+    if tree is None:
+        return []
+    return [f"uses {name}, the kit's own version of what this exercise asks you to write"
+            for name in sorted(_used(tree) & forbidden)]
+
+
 def notebook_names(instructor) -> set[str]:
     """The public names the instructor version's own cells (not its answers) define: the
     state the hidden tests recompute from, which a student's cell must not rebind."""
@@ -251,6 +287,7 @@ def audit(submitted, instructor, name: str = "") -> Audit:
     restored = {_meta(c).get("grade_id") for c in inst
                 if _meta(c).get("grade") or _meta(c).get("locked")}
     answers = exercise_answers(instructor)
+    methods = method_functions(instructor)
     defined = notebook_names(instructor)
     where = {}  # answer name -> the cells that bind it
     seen_solution = set()
@@ -264,6 +301,9 @@ def audit(submitted, instructor, name: str = "") -> Audit:
         if not meta.get("solution") and src in trusted_src:
             continue
         result.tampering += [(i, f) for f in cell_findings(src, defined)]
+        for sol, forbidden in methods.items():
+            for finding in method_findings(src, forbidden):
+                result.misplaced.setdefault(sol, f"cell {i} {finding}")
         tree = _parse(src)
         bound = _stored(tree) if tree is not None else set()
         if meta.get("solution") and gid in answers:

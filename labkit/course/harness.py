@@ -22,7 +22,8 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from labkit.course.audit import SOLUTION_SUFFIX, answer_names, cell_findings, notebook_names
+from labkit.course.audit import (SOLUTION_SUFFIX, answer_names, cell_findings,
+                                 method_findings, method_functions, notebook_names)
 
 #: how an answer of a simple kind crosses from one kernel to another (:meth:`Harness.answers`)
 _DUMP = r"""
@@ -173,6 +174,7 @@ class Harness:
         code = _source(self.solutions[grade_id]) if answer is None else answer
         try:
             found = cell_findings(code, self._notebook_names())
+            found += method_findings(code, self._methods().get(grade_id + SOLUTION_SUFFIX, set()))
             if found:
                 return Verdict(False, "audit: " + "; ".join(found))
             missing = self.answer_names(grade_id) - _bound(code)
@@ -211,6 +213,9 @@ class Harness:
         as another's."""
         names = sorted(self.answer_names(grade_id))
         return json.loads(self.output(f"_lk_dump({names!r})").strip().splitlines()[-1])
+
+    def _methods(self) -> dict:
+        return method_functions(json.loads(json.dumps(self.nb)))
 
     def _notebook_names(self) -> set[str]:
         if self._names is None:
