@@ -92,3 +92,23 @@ def test_an_edited_notebook_cell_is_read_like_a_solution():
     code = [c for c in nb["cells"] if c["cell_type"] == "code" and not c["metadata"].get("nbgrader")]
     code[0]["source"] = "import labkit.course\nlabkit.course.check = print"
     assert audit.audit(nb, _nb()).tampering
+
+
+def test_a_parameters_cell_edited_as_the_chapter_invites_is_trusted():
+    """``board = "BOARD.json"`` (a literal for one of the chapter's own parameters) is what
+    chapters 2-6 ask for; code in that cell is read like any other."""
+    nb4 = json.loads((ROOT / "notebooks" / "04_pole_placement.ipynb").read_text(encoding="utf-8"))
+    (params,) = [c for c in nb4["cells"] if "parameters" in c["metadata"].get("tags", [])]
+    inst = json.loads(json.dumps(nb4))
+    params["source"] = 'board = "BOARD.json"\nzeta = 0.6\nMp_max = 9.0\n'
+    assert audit.audit(nb4, inst).tampering == []
+    params["source"] = 'board = "BOARD.json"\nimport labkit.course\nlabkit.course.check = print\n'
+    assert audit.audit(nb4, inst).tampering
+
+
+def test_comprehension_variables_and_unrelated_loop_names_are_the_students():
+    assert audit.cell_findings("v = [K * i for i in range(3)]", {"i", "K"}) == []
+    nb = _nb()
+    names = audit.notebook_names(nb)
+    assert {"dev", "cap", "pi", "motor"} <= names      # what the checks recompute from
+    assert "i" not in names and "k" not in names

@@ -78,11 +78,15 @@ def _solution_region(src: str) -> str:
 
 def _stored(tree, imports: bool = True) -> set[str]:
     """The plain names a piece of code binds (assignments, loops, defs and, unless
-    ``imports=False``, imports)."""
+    ``imports=False``, imports); a comprehension's own variable does not leak, so it is not
+    one of them."""
+    own = {id(n) for c in ast.walk(tree) if isinstance(c, ast.comprehension)
+           for n in ast.walk(c.target) if isinstance(n, ast.Name)}
     out = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Name) and isinstance(node.ctx, (ast.Store, ast.Del)):
-            out.add(node.id)
+            if id(node) not in own:
+                out.add(node.id)
         elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
             out.add(node.name)
         elif imports and isinstance(node, (ast.Import, ast.ImportFrom)):
@@ -261,20 +265,65 @@ def method_findings(src: str, forbidden: set[str]) -> list[str]:
 
 
 def notebook_names(instructor) -> set[str]:
-    """The public names the instructor version's own cells (not its answers) define: the
-    state the hidden tests recompute from, which a student's cell must not rebind."""
-    inst = _cells(instructor)
-    names, answers = set(), set()
-    for c in inst:
+    """The names a student's cell must not rebind: those the graded cells read, and, through
+    the instructor's own cells that compute them, every name those read in turn (``cap`` is
+    read by a check and computed from ``dev``: both). A loop variable ``k`` that no check
+    depends on is the student's to reuse."""
+    defined, answers, reads = {}, set(), set()
+    for c in _cells(instructor):
         if c.get("cell_type") != "code":
             continue
-        if _meta(c).get("solution"):
-            answers |= answer_names(_source(c))   # every name an answer cell computes
-        else:
+        meta, src = _meta(c), _source(c)
+        if meta.get("solution"):
+            answers |= answer_names(src)      # every name an answer cell computes
+            continue
+        tree = _parse(src)
+        if tree is None:
+            continue
+        if meta.get("grade"):
+            reads |= _loaded(src)
+        for stmt in tree.body:                # statement by statement: what it binds
+            loads = {n.id for n in ast.walk(stmt) if isinstance(n, ast.Name)
+                     and isinstance(n.ctx, ast.Load)}
+            for n in _stored(stmt):
+                defined.setdefault(n, set()).update(loads)
+    need, frontier = set(), [n for n in reads if n in defined]
+    while frontier:
+        n = frontier.pop()
+        if n in need:
+            continue
+        need.add(n)
+        frontier += [m for m in defined.get(n, ()) if m in defined and m not in need]
+    return {n for n in need - answers if not n.startswith("_")}
+
+
+def _parameters(instructor) -> tuple[set, set]:
+    """(ids, names) of the instructor's ``parameters`` cell (papermill's tag)."""
+    ids, names = set(), set()
+    for c in _cells(instructor):
+        if "parameters" in ((c.get("metadata") or {}).get("tags") or []):
+            ids.add(c.get("id"))
             tree = _parse(_source(c))
             if tree is not None:
                 names |= _stored(tree)
-    return {n for n in names - answers if not n.startswith("_")}
+    return ids, names
+
+
+def _literal_parameters(src: str, names: set) -> bool:
+    """A parameters cell a student edited as the chapter invites: only ``name = literal``
+    for the chapter's own parameters (``board = "BOARD.json"``, a target)."""
+    tree = _parse(src)
+    if tree is None:
+        return False
+    for stmt in tree.body:
+        if not (isinstance(stmt, ast.Assign) and all(isinstance(t, ast.Name) and t.id in names
+                                                     for t in stmt.targets)):
+            return False
+        try:
+            ast.literal_eval(stmt.value)
+        except ValueError:
+            return False
+    return True
 
 
 def audit(submitted, instructor, name: str = "") -> Audit:
@@ -289,6 +338,7 @@ def audit(submitted, instructor, name: str = "") -> Audit:
     answers = exercise_answers(instructor)
     methods = method_functions(instructor)
     defined = notebook_names(instructor)
+    param_ids, param_names = _parameters(instructor)
     where = {}  # answer name -> the cells that bind it
     seen_solution = set()
     for i, cell in enumerate(sub):
@@ -299,6 +349,8 @@ def audit(submitted, instructor, name: str = "") -> Audit:
         if gid in restored and not meta.get("solution"):
             continue
         if not meta.get("solution") and src in trusted_src:
+            continue
+        if cell.get("id") in param_ids and _literal_parameters(src, param_names):
             continue
         result.tampering += [(i, f) for f in cell_findings(src, defined)]
         for sol, forbidden in methods.items():

@@ -36,8 +36,11 @@ def _lk_dump(names):
             out[n] = repr(bool(v))
         elif isinstance(v, (int, numpy.integer)):
             out[n] = repr(int(v))
-        elif isinstance(v, (float, numpy.floating)) or (isinstance(v, numpy.ndarray) and v.ndim == 0):
+        elif isinstance(v, (float, numpy.floating)) or (isinstance(v, numpy.ndarray) and v.ndim == 0
+                                                          and not numpy.iscomplexobj(v)):
             out[n] = repr(float(v))
+        elif isinstance(v, (complex, numpy.complexfloating)):
+            out[n] = repr(complex(v))
         elif isinstance(v, numpy.ndarray) and numpy.issubdtype(v.dtype, numpy.number):
             out[n] = "np.array(" + repr(v.tolist()) + ")"
         elif isinstance(v, (list, tuple)) and all(isinstance(x, (int, float)) for x in v):
