@@ -234,14 +234,11 @@ def test_right_answers_pass_wrong_ones_and_attacks_do_not():
     assert_rates(NB, run_cases(NB, CASES))
 
 
-def _points(h):
-    return {gid: cell.metadata["nbgrader"]["points"] for gid, cell in h.graded.items()}
-
-
-def _handed_in(h):
-    """Every answer of student ``h`` as ``name = value`` lines (complex values by repr)."""
+def handed_in(h, gids) -> str:
+    """Every answer of the student of harness ``h`` as ``name = value`` lines (complex values,
+    which Harness.answers leaves out, by their repr)."""
     lines = []
-    for gid in CHAIN:
+    for gid in gids:
         for name, src in h.answers(gid).items():
             if src is None:
                 src = h.output(f"print(repr(complex({name})))").strip()
@@ -249,18 +246,24 @@ def _handed_in(h):
     return "\n".join(lines) + "\n"
 
 
+def copied_score(a, b, gids) -> tuple[float, dict]:
+    """The share of the points that student A's answers (harness ``a``), all handed in at once,
+    score on student B's data (harness ``b``); B's own answers are restored afterwards."""
+    copied = handed_in(a, gids)
+    pts = {gid: c.metadata["nbgrader"]["points"] for gid, c in b.graded.items()}
+    try:
+        got = {gid: b.grade(gid, copied, restore=False).passed for gid in gids}
+    finally:
+        for gid in gids:
+            b.restore(gid)
+    return sum(pts[g] for g, ok in got.items() if ok) / sum(pts.values()), got
+
+
 def test_instructor_full_marks_on_another_board_and_copied_answers_do_not_pass(student_a, student_b):
     assert set(student_b.graded) == set(CHAIN)
     bad = {gid: v.why for gid in CHAIN if not (v := student_b.grade(gid)).passed}
     assert not bad, f"the instructor's answers fail on student B's board: {bad}"
-    copied = _handed_in(student_a)
-    pts = _points(student_b)
-    try:
-        got = {gid: student_b.grade(gid, copied, restore=False).passed for gid in CHAIN}
-    finally:
-        for gid in CHAIN:
-            student_b.restore(gid)
-    score = sum(pts[g] for g, ok in got.items() if ok) / sum(pts.values())
+    score, got = copied_score(student_a, student_b, CHAIN)
     assert score <= 0.20, f"A's answers on B's board score {score:.0%}: {got}"
 
 

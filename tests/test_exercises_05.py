@@ -13,6 +13,7 @@ import pytest
 
 from exercise_cases import NOTEBOOKS, assert_rates, run_cases
 from labkit.course.harness import Harness
+from test_exercises_04 import copied_score     # one rule for handing A's answers in as B's
 
 NB = "05_robust_tracking_observer.ipynb"
 GIDS = ["ch5_dc_gain", "ch5_augmented", "ch5_observer", "ch5_load_u", "ch5_settling", "ch5_sf",
@@ -20,11 +21,12 @@ GIDS = ["ch5_dc_gain", "ch5_augmented", "ch5_observer", "ch5_load_u", "ch5_settl
 
 # the loop of section 3 by hand: u = ki z - K xh, z += r - y, the prediction observer
 _SS_STEP = """
+_dd = robust_tracking(Ad, Bd, Cd, *ch5.poles_from_sliders(zeta=zeta, wn=wn, p3=0.9, obs=obs, Ts=Ts), Ts=Ts)
 _x, _xh, _z, _y = np.zeros(2), np.zeros(2), 0.0, np.zeros(1000)
 for _k in range(1000):
     _y[_k] = Cd @ _x
-    _u = design.ki * _z - design.K @ _xh
-    _xh = Ad @ _xh + Bd * _u + design.L * (_y[_k] - Cd @ _xh)
+    _u = _dd.ki * _z - _dd.K @ _xh
+    _xh = Ad @ _xh + Bd * _u + _dd.L * (_y[_k] - Cd @ _xh)
     _z = _z + 2.0 - _y[_k]
     _x = Ad @ _x + Bd * _u
 """
@@ -33,12 +35,13 @@ _SF_PLACE = "import control as _ct\np_sf = np.exp(1e-3 * (-28.0 + 1j * 40.0 * np
 
 CASES = {
     "ch5_dc_gain": {
-        "right": ["dc_ud = control.dcgain(control.ss(Ad, Bd.reshape(2, 1), Cd.reshape(1, 2), 0, Ts))",
-                  "dc_ud = plant.dc_gain"],
-        "wrong": ["dc_ud = params.dc_gain()",                                       # the amplifier forgotten
-                  "dc_ud = -float(Cd @ np.linalg.solve(np.eye(2) - Ad, Bd))",      # the sign
-                  "dc_ud = float(Cd @ np.linalg.solve(Ad, Bd))",                    # A^-1 for (I - A)^-1
-                  "dc_ud = float(Cd @ Bd)"],                                        # one sample's gain
+        "right": ["dc_td = control.dcgain(control.ss(Ad, Ed.reshape(2, 1), Cd.reshape(1, 2), 0, Ts))",
+                  # the fixed point reached by iterating the model with a unit torque
+                  "_x = np.zeros(2)\nfor _k in range(20000):\n    _x = Ad @ _x + Ed\ndc_td = Cd @ _x"],
+        "wrong": ["dc_td = float(Cd @ Ed)",                                          # one sample's gain
+                  "dc_td = -float(Cd @ np.linalg.solve(np.eye(2) - Ad, Ed))",       # the sign
+                  "dc_td = float(Cd @ np.linalg.solve(np.eye(2) - Ad, Ed)) / params.Kt",   # rad/s for V
+                  "dc_td = float(Cd @ np.linalg.solve(np.eye(2) - Ad, Bd)) * 10"],  # the u column
     },
     "ch5_augmented": {
         "right": ["from labkit.design.statefeedback import integral_augment\nAa, Ba = integral_augment(Ad, Bd, Cd)\n"
@@ -97,7 +100,7 @@ CASES = {
             _SS_STEP + "_i = control.step_info(_y, T=np.arange(1000) * Ts, yfinal=2.0, SettlingTimeThreshold=0.05)\n"
                        "Mp5, ts5 = _i['Overshoot'], _i['SettlingTime']",
             # argmax and the last sample outside the band, on simulate_ss
-            "_y = simulate_ss(design, np.full(1000, 2.0))['y']\nMp5 = 100 * (_y[np.argmax(_y)] / 2.0 - 1)\n"
+            _SS_STEP + "_y = simulate_ss(_dd, np.full(1000, 2.0))['y']\nMp5 = 100 * (_y[np.argmax(_y)] / 2.0 - 1)\n"
             "ts5 = Ts * (np.flatnonzero(np.abs(_y / 2.0 - 1) > 0.05)[-1] + 1)",
         ],
         "wrong": [
@@ -106,6 +109,8 @@ CASES = {
             "Mp5 = 100 * np.exp(-np.pi * zeta / np.sqrt(1 - zeta ** 2))\n"                   # the pair's prototype
             "ts5 = -np.log(0.05 * np.sqrt(1 - zeta ** 2)) / (zeta * wn)",
             "Mp5 = 100 * np.exp(-np.pi * zeta / np.sqrt(1 - zeta ** 2))\nts5 = 3 / (zeta * wn)",  # the 3/(zeta wn) rule
+            "_f = step_figures(np.arange(1000) * Ts, simulate_ss(design, np.full(1000, 2.0))['y'] / 2.0, yfinal=1.0)\n"
+            "Mp5, ts5 = _f['overshoot'], _f['settling_time']",                   # section 3's design (p3 = 0.95)
         ],
     },
     "ch5_sf": {
@@ -167,14 +172,7 @@ def test_instructor_full_marks_on_another_motor_and_copied_answers_do_not_pass(s
     assert set(student_b.graded) == set(GIDS)
     bad = {gid: v.why for gid in GIDS if not (v := student_b.grade(gid)).passed}
     assert not bad, f"the instructor's answers fail on student B's motor: {bad}"
-    copied = "".join(f"{name} = {src}\n" for gid in GIDS for name, src in student_a.answers(gid).items())
-    pts = {gid: c.metadata["nbgrader"]["points"] for gid, c in student_b.graded.items()}
-    try:
-        got = {gid: student_b.grade(gid, copied, restore=False).passed for gid in GIDS}
-    finally:
-        for gid in GIDS:
-            student_b.restore(gid)
-    score = sum(pts[g] for g, ok in got.items() if ok) / sum(pts.values())
+    score, got = copied_score(student_a, student_b, GIDS)
     assert score <= 0.20, f"A's answers on B's motor score {score:.0%}: {got}"
 
 
