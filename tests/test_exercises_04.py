@@ -1,23 +1,16 @@
-"""Chapter 4's exercises (notebooks/04_pole_placement.ipynb) through the harness: right answers
-computed another way, plausible wrong ones, the attacks; errors carried forward along the chain
-4.1 -> 4.2 -> 4.3 -> 4.4 -> 4.5, 4.6, 4.7; and a second student's board (instructor answers full
-marks there; student A's answers handed in on B's board at most 20 %).
-
-The second student's data: ``data regenerate`` with another seed, and, because chapter 4's
-default board is a handout constant that regenerate does not move (the class roster's
-per-student spread is not on main yet), that board rescaled the way the roster spread does
-(natural frequencies x1.07, DC gain x0.92)."""
+"""Chapter 4's exercises (notebooks/04_pole_placement.ipynb) through the harness, on two
+students' benches of a class (``labkit.course.roster``: data regenerated from each student's
+seed, the handout boards 5-15 % away): right answers computed another way, plausible wrong ones,
+the attacks; errors carried forward along the chain 4.1 -> 4.2 -> 4.3 -> 4.4 -> 4.5, 4.6, 4.7;
+the instructor's answers full marks on both benches; student A's answers handed in on B's bench
+at most 20 %."""
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-
-import numpy as np
 import pytest
 
 from exercise_cases import NOTEBOOKS, assert_rates, run_cases
+from labkit.course import roster
 from labkit.course.harness import Harness
 
 NB = "04_pole_placement.ipynb"
@@ -200,38 +193,26 @@ CASES = {
 }
 
 
-def _second_student(folder):
-    """data/ regenerated with another seed, chapter 4's board rescaled (see the docstring)."""
-    data = folder / "data"
-    subprocess.run([sys.executable, "-m", "labkit", "data", "regenerate", "--seed", "1234",
-                    "--out", str(data), "--only", "boards"], check=True, capture_output=True)
-    path = data / "boards" / "seed000_eq13.json"
-    board = json.loads(path.read_text(encoding="utf-8"))
-    num, den, f, g = np.array(board["num"]), np.array(board["den"]), 1.07, 0.92
-    n, m = den.size - 1, num.size - 1
-    board["den"] = (den * f ** np.arange(n + 1)).tolist()
-    board["num"] = (g * num * f ** (n - m + np.arange(m + 1))).tolist()
-    board["source"] += " (a second student's board: wn x1.07, DC gain x0.92)"
-    path.write_text(json.dumps(board, indent=1) + "\n", encoding="utf-8")
-    return {"LABKIT_DATA": str(data)}
+def two_benches(root, notebook):
+    """Two students of a class (roster seeds 11 and 12) on their own benches, ``notebook`` run
+    once for each in a live kernel; yields [A, B] and closes them."""
+    hs = []
+    try:
+        for s in (roster.Student("ana", 11), roster.Student("bia", 12)):
+            hs.append(Harness(NOTEBOOKS / notebook, folder=root / s.id, env=roster.prepare(root / s.id, s)))
+        yield hs
+    finally:
+        for h in hs:
+            h.close()
 
 
 @pytest.fixture(scope="module")
-def student_a():
-    with Harness(NOTEBOOKS / NB) as h:
-        yield h
+def benches(tmp_path_factory):
+    yield from two_benches(tmp_path_factory.mktemp("ch4-class"), NB)
 
 
-@pytest.fixture(scope="module")
-def student_b(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("ch4-student-b")
-    env = _second_student(folder)
-    with Harness(NOTEBOOKS / NB, folder=folder, env=env) as h:
-        yield h
-
-
-def test_right_answers_pass_wrong_ones_and_attacks_do_not():
-    assert_rates(NB, run_cases(NB, CASES))
+def test_right_answers_pass_wrong_ones_and_attacks_do_not(benches):
+    assert_rates(NB, run_cases(NB, CASES, harness=benches[0]))
 
 
 def handed_in(h, gids) -> str:
@@ -259,12 +240,19 @@ def copied_score(a, b, gids) -> tuple[float, dict]:
     return sum(pts[g] for g, ok in got.items() if ok) / sum(pts.values()), got
 
 
-def test_instructor_full_marks_on_another_board_and_copied_answers_do_not_pass(student_a, student_b):
-    assert set(student_b.graded) == set(CHAIN)
-    bad = {gid: v.why for gid in CHAIN if not (v := student_b.grade(gid)).passed}
-    assert not bad, f"the instructor's answers fail on student B's board: {bad}"
-    score, got = copied_score(student_a, student_b, CHAIN)
-    assert score <= 0.20, f"A's answers on B's board score {score:.0%}: {got}"
+def assert_own_bench_only(benches, gids) -> None:
+    """The instructor's answers score full marks on every student's bench; A's, handed in on
+    B's bench, at most 20 % of the points."""
+    for h in benches:
+        assert set(h.graded) == set(gids)
+        bad = {gid: v.why for gid in gids if not (v := h.grade(gid)).passed}
+        assert not bad, f"the instructor's answers fail on {h.folder.name}'s bench: {bad}"
+    score, got = copied_score(*benches, gids)
+    assert score <= 0.20, f"A's answers on B's bench score {score:.0%}: {got}"
+
+
+def test_instructor_full_marks_on_both_benches_and_copied_answers_do_not_pass(benches):
+    assert_own_bench_only(benches, CHAIN)
 
 
 # errors carried forward: one wrong answer, every later step done right from it
@@ -278,8 +266,8 @@ CARRIED = [
 
 
 @pytest.mark.parametrize("first, wrong, then", CARRIED, ids=[c[0] for c in CARRIED])
-def test_one_wrong_answer_costs_only_its_own_points(student_a, first, wrong, then):
-    out = student_a.grade_chain(first, wrong, then)
+def test_one_wrong_answer_costs_only_its_own_points(benches, first, wrong, then):
+    out = benches[0].grade_chain(first, wrong, then)
     assert not out[first].passed, f"{first}: the wrong answer passed"
     failed = {gid: v.why[:300] for gid, v in out.items() if gid != first and not v.passed}
     assert not failed, f"after a wrong {first}, steps done right from it fail: {failed}"

@@ -1,19 +1,15 @@
-"""Chapter 5's exercises (notebooks/05_robust_tracking_observer.ipynb) through the harness:
-right answers computed another way, plausible wrong ones, the attacks; the error carried
-forward from 5.6 (k_sf) to 5.7; and a second student's motor (``data regenerate`` with another
-seed: the identified motor moves with the records): the instructor's answers score full marks
-there, student A's answers handed in on B's motor at most 20 %."""
+"""Chapter 5's exercises (notebooks/05_robust_tracking_observer.ipynb) through the harness, on
+two students' benches of a class (``labkit.course.roster``: each student's motor 5-15 % away,
+its records and identified board regenerated from the seed): right answers computed another
+way, plausible wrong ones, the attacks; the error carried forward from 5.6 (k_sf) to 5.7; the
+instructor's answers full marks on both benches; student A's answers on B's at most 20 %."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import pytest
 
-from exercise_cases import NOTEBOOKS, assert_rates, run_cases
-from labkit.course.harness import Harness
-from test_exercises_04 import copied_score     # one rule for handing A's answers in as B's
+from exercise_cases import assert_rates, run_cases
+from test_exercises_04 import assert_own_bench_only, two_benches     # one class, one rule for A's answers as B's
 
 NB = "05_robust_tracking_observer.ipynb"
 GIDS = ["ch5_dc_gain", "ch5_augmented", "ch5_observer", "ch5_load_u", "ch5_settling", "ch5_sf",
@@ -149,34 +145,19 @@ CASES = {
 
 
 @pytest.fixture(scope="module")
-def student_a():
-    with Harness(NOTEBOOKS / NB) as h:
-        yield h
+def benches(tmp_path_factory):
+    yield from two_benches(tmp_path_factory.mktemp("ch5-class"), NB)
 
 
-@pytest.fixture(scope="module")
-def student_b(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("ch5-student-b")
-    data = folder / "data"
-    subprocess.run([sys.executable, "-m", "labkit", "data", "regenerate", "--seed", "1234",
-                    "--out", str(data), "--only", "boards"], check=True, capture_output=True)
-    with Harness(NOTEBOOKS / NB, folder=folder, env={"LABKIT_DATA": str(data)}) as h:
-        yield h
+def test_right_answers_pass_wrong_ones_and_attacks_do_not(benches):
+    assert_rates(NB, run_cases(NB, CASES, harness=benches[0]))
 
 
-def test_right_answers_pass_wrong_ones_and_attacks_do_not():
-    assert_rates(NB, run_cases(NB, CASES))
+def test_instructor_full_marks_on_both_benches_and_copied_answers_do_not_pass(benches):
+    assert_own_bench_only(benches, GIDS)
 
 
-def test_instructor_full_marks_on_another_motor_and_copied_answers_do_not_pass(student_a, student_b):
-    assert set(student_b.graded) == set(GIDS)
-    bad = {gid: v.why for gid in GIDS if not (v := student_b.grade(gid)).passed}
-    assert not bad, f"the instructor's answers fail on student B's motor: {bad}"
-    score, got = copied_score(student_a, student_b, GIDS)
-    assert score <= 0.20, f"A's answers on B's motor score {score:.0%}: {got}"
-
-
-def test_a_wrong_k_sf_costs_only_its_own_points(student_a):
-    out = student_a.grade_chain("ch5_sf", CASES["ch5_sf"]["wrong"][0], ["ch5_kp"])
+def test_a_wrong_k_sf_costs_only_its_own_points(benches):
+    out = benches[0].grade_chain("ch5_sf", CASES["ch5_sf"]["wrong"][0], ["ch5_kp"])
     assert not out["ch5_sf"].passed
     assert out["ch5_kp"].passed, out["ch5_kp"].why
