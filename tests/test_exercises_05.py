@@ -15,7 +15,8 @@ NB = "05_robust_tracking_observer.ipynb"
 GIDS = ["ch5_dc_gain", "ch5_augmented", "ch5_observer", "ch5_load_u", "ch5_settling", "ch5_sf",
         "ch5_kp"]
 
-# the loop of section 3 by hand: u = ki z - K xh, z += r - y, the prediction observer
+# the loop of section 3 by hand (p3 = 0.9): u = ki z - K xh, z += r - y, the prediction observer,
+# the load torque from 0.6 s
 _SS_STEP = """
 _dd = robust_tracking(Ad, Bd, Cd, *ch5.poles_from_sliders(zeta=zeta, wn=wn, p3=0.9, obs=obs, Ts=Ts), Ts=Ts)
 _x, _xh, _z, _y = np.zeros(2), np.zeros(2), 0.0, np.zeros(1000)
@@ -24,7 +25,7 @@ for _k in range(1000):
     _u = _dd.ki * _z - _dd.K @ _xh
     _xh = Ad @ _xh + Bd * _u + _dd.L * (_y[_k] - Cd @ _xh)
     _z = _z + 2.0 - _y[_k]
-    _x = Ad @ _x + Bd * _u
+    _x = Ad @ _x + Bd * _u + Ed * (0.01 if _k >= 600 else 0.0)
 """
 _SF_PLACE = "import control as _ct\np_sf = np.exp(1e-3 * (-28.0 + 1j * 40.0 * np.sqrt(0.51)))\n" \
             "a_sf = np.real(np.poly([p_sf, np.conj(p_sf)]))[1:]\n"
@@ -93,20 +94,26 @@ CASES = {
     },
     "ch5_settling": {
         "right": [
-            _SS_STEP + "_i = control.step_info(_y, T=np.arange(1000) * Ts, yfinal=2.0, SettlingTimeThreshold=0.05)\n"
-                       "Mp5, ts5 = _i['Overshoot'], _i['SettlingTime']",
+            _SS_STEP + "_i = control.step_info(_y[:600], T=np.arange(600) * Ts, yfinal=2.0, SettlingTimeThreshold=0.05)\n"
+                       "Mp5, ts5 = _i['Overshoot'], _i['SettlingTime']\ndip5 = 2.0 - np.min(_y[600:])",
             # argmax and the last sample outside the band, on simulate_ss
-            _SS_STEP + "_y = simulate_ss(_dd, np.full(1000, 2.0))['y']\nMp5 = 100 * (_y[np.argmax(_y)] / 2.0 - 1)\n"
-            "ts5 = Ts * (np.flatnonzero(np.abs(_y / 2.0 - 1) > 0.05)[-1] + 1)",
+            _SS_STEP + "_y = simulate_ss(_dd, np.full(1000, 2.0), plant=(Ad, Bd, Cd, Ed), dist=0.01 * (np.arange(1000) >= 600))['y']\n"
+            "Mp5 = 100 * (_y[np.argmax(_y[:600])] / 2.0 - 1)\n"
+            "ts5 = Ts * (np.flatnonzero(np.abs(_y[:600] / 2.0 - 1) > 0.05)[-1] + 1)\ndip5 = 2.0 - _y[600 + np.argmin(_y[600:])]",
         ],
         "wrong": [
-            _SS_STEP + "_i = control.step_info(_y, T=np.arange(1000) * Ts, yfinal=2.0)\n"     # the 2 % band
-                       "Mp5, ts5 = _i['Overshoot'], _i['SettlingTime']",
-            "Mp5 = 100 * np.exp(-np.pi * zeta / np.sqrt(1 - zeta ** 2))\n"                   # the pair's prototype
-            "ts5 = -np.log(0.05 * np.sqrt(1 - zeta ** 2)) / (zeta * wn)",
-            "Mp5 = 100 * np.exp(-np.pi * zeta / np.sqrt(1 - zeta ** 2))\nts5 = 3 / (zeta * wn)",  # the 3/(zeta wn) rule
-            "_f = step_figures(np.arange(1000) * Ts, simulate_ss(design, np.full(1000, 2.0))['y'] / 2.0, yfinal=1.0)\n"
-            "Mp5, ts5 = _f['overshoot'], _f['settling_time']",                   # section 3's design (p3 = 0.95)
+            _SS_STEP + "_i = control.step_info(_y[:600], T=np.arange(600) * Ts, yfinal=2.0)\n"     # the 2 % band
+                       "Mp5, ts5 = _i['Overshoot'], _i['SettlingTime']\ndip5 = 2.0 - np.min(_y[600:])",
+            _SS_STEP + "Mp5 = 100 * np.exp(-np.pi * zeta / np.sqrt(1 - zeta ** 2))\n"            # the pair's prototype
+            "ts5 = -np.log(0.05 * np.sqrt(1 - zeta ** 2)) / (zeta * wn)\ndip5 = 2.0 - np.min(_y[600:])",
+            _SS_STEP + "_i = control.step_info(_y[:600], T=np.arange(600) * Ts, yfinal=2.0, SettlingTimeThreshold=0.05)\n"
+                       "Mp5, ts5 = _i['Overshoot'], _i['SettlingTime']\ndip5 = np.max(_y[600:]) - np.min(_y[600:])",  # not from 2 V
+            # section 3's design (p3 = 0.95), whose figures section 6's readout prints
+            "_y = simulate_ss(design, np.full(1000, 2.0), plant=(Ad, Bd, Cd, Ed), dist=0.01 * (np.arange(1000) >= 600))['y']\n"
+            "_f = step_figures(np.arange(600) * Ts, _y[:600] / 2.0, yfinal=1.0)\n"
+            "Mp5, ts5 = _f['overshoot'], _f['settling_time']\ndip5 = 2.0 - np.min(_y[600:])",
+            _SS_STEP + "_i = control.step_info(_y[:600], T=np.arange(600) * Ts, yfinal=2.0, SettlingTimeThreshold=0.05)\n"
+                       "Mp5, ts5 = _i['Overshoot'], _i['SettlingTime']\ndip5 = 1000 * (2.0 - np.min(_y[600:]))",  # mV
         ],
     },
     "ch5_sf": {
