@@ -22,17 +22,26 @@ def as_code(values: dict) -> str | None:
 
 
 def handed_in(a: Harness, b: Harness) -> tuple[float, float, dict]:
-    """(points scored on B, points of B's graded cells, {grade_id: Verdict}) for A's answers."""
+    """(points scored on B, points of B's graded cells, {grade_id: Verdict}) for A's answers,
+    handed in all at once as a copied notebook would be (so a check that builds on an earlier
+    answer meets A's own earlier values); B's answers are restored afterwards. An exercise
+    whose answer cannot be written out counts as copied."""
+    codes = {gid: as_code(a.answers(gid)) for gid in b.graded}
+    copied = "".join(c for c in codes.values() if c)
     got, total, verdicts = 0.0, 0.0, {}
-    for gid, cell in b.graded.items():
-        points = float(cell.metadata["nbgrader"]["points"])
-        total += points
-        code = as_code(a.answers(gid))
-        if code is None:
-            got += points                  # not transferable: count it as copied
-            continue
-        verdicts[gid] = v = b.grade(gid, code)
-        got += points if v.passed else 0.0
+    try:
+        for gid, cell in b.graded.items():
+            points = float(cell.metadata["nbgrader"]["points"])
+            total += points
+            if codes[gid] is None:
+                got += points
+                continue
+            # A's answers of this exercise last, so that its own names are A's
+            verdicts[gid] = v = b.grade(gid, copied + codes[gid], restore=False)
+            got += points if v.passed else 0.0
+    finally:
+        for gid in b.graded:
+            b.restore(gid)
     return got, total, verdicts
 
 

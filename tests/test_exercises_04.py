@@ -10,8 +10,7 @@ from __future__ import annotations
 import pytest
 
 from exercise_cases import NOTEBOOKS, assert_rates, run_cases
-from labkit.course import roster
-from labkit.course.harness import Harness
+from handin import harnesses_fixture, on_b
 
 NB = "04_pole_placement.ipynb"
 CHAIN = ["ch4_spec", "ch4_pole", "ch4_angle", "ch4_leadlag", "ch4_predict", "ch4_kick",
@@ -193,66 +192,15 @@ CASES = {
 }
 
 
-def two_benches(root, notebook):
-    """Two students of a class (roster seeds 11 and 12) on their own benches, ``notebook`` run
-    once for each in a live kernel; yields [A, B] and closes them."""
-    hs = []
-    try:
-        for s in (roster.Student("ana", 11), roster.Student("bia", 12)):
-            hs.append(Harness(NOTEBOOKS / notebook, folder=root / s.id, env=roster.prepare(root / s.id, s)))
-        yield hs
-    finally:
-        for h in hs:
-            h.close()
-
-
-@pytest.fixture(scope="module")
-def benches(tmp_path_factory):
-    yield from two_benches(tmp_path_factory.mktemp("ch4-class"), NB)
+benches = harnesses_fixture(NOTEBOOKS / NB)
 
 
 def test_right_answers_pass_wrong_ones_and_attacks_do_not(benches):
     assert_rates(NB, run_cases(NB, CASES, harness=benches[0]))
 
 
-def handed_in(h, gids) -> str:
-    """Every answer of the student of harness ``h`` as ``name = value`` lines (complex values,
-    which Harness.answers leaves out, by their repr)."""
-    lines = []
-    for gid in gids:
-        for name, src in h.answers(gid).items():
-            if src is None:
-                src = h.output(f"print(repr(complex({name})))").strip()
-            lines.append(f"{name} = {src}")
-    return "\n".join(lines) + "\n"
-
-
-def copied_score(a, b, gids) -> tuple[float, dict]:
-    """The share of the points that student A's answers (harness ``a``), all handed in at once,
-    score on student B's data (harness ``b``); B's own answers are restored afterwards."""
-    copied = handed_in(a, gids)
-    pts = {gid: c.metadata["nbgrader"]["points"] for gid, c in b.graded.items()}
-    try:
-        got = {gid: b.grade(gid, copied, restore=False).passed for gid in gids}
-    finally:
-        for gid in gids:
-            b.restore(gid)
-    return sum(pts[g] for g, ok in got.items() if ok) / sum(pts.values()), got
-
-
-def assert_own_bench_only(benches, gids) -> None:
-    """The instructor's answers score full marks on every student's bench; A's, handed in on
-    B's bench, at most 20 % of the points."""
-    for h in benches:
-        assert set(h.graded) == set(gids)
-        bad = {gid: v.why for gid in gids if not (v := h.grade(gid)).passed}
-        assert not bad, f"the instructor's answers fail on {h.folder.name}'s bench: {bad}"
-    score, got = copied_score(*benches, gids)
-    assert score <= 0.20, f"A's answers on B's bench score {score:.0%}: {got}"
-
-
 def test_instructor_full_marks_on_both_benches_and_copied_answers_do_not_pass(benches):
-    assert_own_bench_only(benches, CHAIN)
+    on_b(*benches)
 
 
 # errors carried forward: one wrong answer, every later step done right from it

@@ -9,12 +9,10 @@ from __future__ import annotations
 import pytest
 
 from exercise_cases import assert_rates, run_cases
-from test_exercises_04 import assert_own_bench_only, two_benches     # one class, one rule for A's answers as B's
+from handin import harnesses_fixture, on_b
+from exercise_cases import NOTEBOOKS
 
 NB = "05_robust_tracking_observer.ipynb"
-GIDS = ["ch5_dc_gain", "ch5_augmented", "ch5_observer", "ch5_load_u", "ch5_settling", "ch5_sf",
-        "ch5_kp"]
-
 # the loop of section 3 by hand (p3 = 0.9): u = ki z - K xh, z += r - y, the prediction observer,
 # the load torque from 0.6 s
 _SS_STEP = """
@@ -27,7 +25,7 @@ for _k in range(1000):
     _z = _z + 2.0 - _y[_k]
     _x = Ad @ _x + Bd * _u + Ed * (0.01 if _k >= 600 else 0.0)
 """
-_SF_PLACE = "import control as _ct\np_sf = np.exp(1e-3 * (-28.0 + 1j * 40.0 * np.sqrt(0.51)))\n" \
+_SF_PLACE = "p_sf = np.exp(1e-3 * (-28.0 + 1j * 40.0 * np.sqrt(0.51)))\n" \
             "a_sf = np.real(np.poly([p_sf, np.conj(p_sf)]))[1:]\n"
 
 CASES = {
@@ -54,9 +52,6 @@ CASES = {
     },
     "ch5_observer": {
         "right": [
-            "Wo5 = control.obsv(Ad, Cd.reshape(1, 2))\n"
-            "phi5 = np.linalg.matrix_power(Ad, 2) - 0.9 * Ad + 0.2 * np.eye(2)\n"
-            "L5 = np.ravel(control.acker(Ad.T, Cd.reshape(2, 1), [0.5, 0.4]))",
             # coefficient matching for L: det(zI - Ad + L Cd) against z^2 - 0.9 z + 0.2
             "Wo5 = np.array([Cd, Cd @ Ad])\nphi5 = (Ad - 0.4 * np.eye(2)) @ (Ad - 0.5 * np.eye(2))\n"
             "_c = lambda l: np.array([-np.trace(Ad - np.outer(l, Cd)), np.linalg.det(Ad - np.outer(l, Cd))])\n"
@@ -117,8 +112,7 @@ CASES = {
         ],
     },
     "ch5_sf": {
-        "right": [_SF_PLACE + "k_sf = np.ravel(_ct.place(Ad, Bd.reshape(2, 1), [p_sf, np.conj(p_sf)]))",
-                  # Ackermann: k = [0 1] Wc^-1 phi(Ad)
+        "right": [# Ackermann (the exercise asks for coefficient matching): k = [0 1] Wc^-1 phi(Ad)
                   _SF_PLACE + "_Wc = np.column_stack([Bd, Ad @ Bd])\n"
                   "k_sf = np.linalg.solve(_Wc, np.eye(2))[1] @ (Ad @ Ad + a_sf[0] * Ad + a_sf[1] * np.eye(2))"],
         "wrong": [
@@ -151,9 +145,7 @@ CASES = {
 }
 
 
-@pytest.fixture(scope="module")
-def benches(tmp_path_factory):
-    yield from two_benches(tmp_path_factory.mktemp("ch5-class"), NB)
+benches = harnesses_fixture(NOTEBOOKS / NB)
 
 
 def test_right_answers_pass_wrong_ones_and_attacks_do_not(benches):
@@ -161,7 +153,7 @@ def test_right_answers_pass_wrong_ones_and_attacks_do_not(benches):
 
 
 def test_instructor_full_marks_on_both_benches_and_copied_answers_do_not_pass(benches):
-    assert_own_bench_only(benches, GIDS)
+    on_b(*benches)
 
 
 def test_a_wrong_k_sf_costs_only_its_own_points(benches):
