@@ -1,8 +1,9 @@
-"""The instructor's workflow with nbgrader (labkit/course.py), on every notebook with graded
-cells: the released student versions have no solutions and keep the checks; the instructor
-versions score full marks; the student versions, untouched, score zero and run without an
-error outside the exercise cells; one exercise filled in scores exactly its points; with the
-benches regenerated for a class seed the instructor versions still score full marks.
+"""The instructor's workflow with nbgrader (labkit/course/), on every notebook with graded
+cells: the released student versions have no solutions, hidden tests or rubrics and keep the
+visible checks; the student versions with one exercise answered score exactly its points and
+run without an error outside the exercise cells; a class of two from a roster, each handing in
+the instructor's answers, scores full marks on each one's own bench, side by side; the
+issue's attack scores zero through nbgrader.
 
 ``LABKIT_COURSE_NOTEBOOKS=00_start_here,02b_thermal_adaptive`` limits the notebooks (each
 grading executes every chosen notebook once); unset or ``all``: every graded notebook.
@@ -22,6 +23,7 @@ import numpy as np
 import pytest
 
 from labkit import course
+from labkit.course import audit, roster
 from labkit.commands.data import DEFAULT_SEED
 from labkit.io.paths import data_path
 
@@ -57,47 +59,64 @@ def released(tmp_path_factory):
     return out
 
 
-@pytest.fixture(scope="module")
-def instructor_copy(tmp_path_factory):
-    out = tmp_path_factory.mktemp("instructor")
-    for p in NOTEBOOKS:
-        shutil.copy2(p, out / p.name)
-    return out
+def _hidden_stripped(src: str) -> str:
+    return re.sub(r"(?ms)^[^\n]*### BEGIN HIDDEN TESTS.*?### END HIDDEN TESTS[^\n]*\n?", "", src)
 
 
 def test_every_graded_notebook_has_well_formed_exercises():
+    """Each exercise: a solution cell X_sol and ONE graded cell X whose visible part helps
+    (labkit.course.hints) and whose hidden part compares inline; "why" answers are markdown
+    cells graded by hand, with a rubric."""
     for p in NOTEBOOKS:
         cells = _cells(p)
         graded = [c for c in cells if _meta(c).get("grade")]
         ids = [_meta(c)["grade_id"] for c in cells if _meta(c)]
         assert len(ids) == len(set(ids)), f"{p.name}: duplicate grade_id"
+        code_graded = {_meta(c)["grade_id"] for c in graded if c["cell_type"] == "code"}
         for c in graded:
-            m = _meta(c)
-            assert m["locked"] and m["points"] > 0 and not m["solution"], (p.name, m)
-            assert "BEGIN SOLUTION" not in "".join(c["source"]), (p.name, m["grade_id"])
+            m, src = _meta(c), "".join(c["source"])
+            assert m["points"] > 0, (p.name, m)
+            if c["cell_type"] == "markdown":      # a "why", graded by hand
+                assert m["solution"] and not m["locked"], (p.name, m)
+                assert "**Rubric" in src and "### BEGIN SOLUTION" in src, (p.name, m["grade_id"])
+                continue
+            assert m["locked"] and not m["solution"], (p.name, m)
+            assert "BEGIN SOLUTION" not in src, (p.name, m["grade_id"])
+            visible = _hidden_stripped(src)
+            assert "### BEGIN HIDDEN TESTS" in src, f"{p.name} {m['grade_id']}: no hidden part"
+            assert "check(" not in src and "np.isclose" not in src, (p.name, m["grade_id"])
+            assert "looks_like(" in visible, f"{p.name} {m['grade_id']}: no visible help"
         for c in cells:
             src = "".join(c["source"])
             if _meta(c).get("solution"):
                 assert "### BEGIN SOLUTION" in src and "### END SOLUTION" in src, (p.name, src)
+                if c["cell_type"] == "code":
+                    gid = _meta(c)["grade_id"]
+                    assert gid.endswith("_sol") and gid[:-4] in code_graded, (p.name, gid)
             elif "BEGIN SOLUTION" in src:
                 pytest.fail(f"{p.name}: a cell without solution metadata mentions BEGIN SOLUTION "
                             "(nbgrader would clear it)")
+        assert audit.audit(p, p).lines() == [], (p.name, "the instructor's code fails the audit")
 
 
-def test_release_strips_solutions_and_keeps_the_checks(released):
+def test_release_strips_solutions_and_hidden_tests_and_keeps_the_checks(released):
     for p in NOTEBOOKS:
         inst, stud = _cells(p), _cells(released / p.name)
         assert len(inst) == len(stud), p.name
         for a, b in zip(inst, stud):
             src_b = "".join(b["source"])
             assert "BEGIN SOLUTION" not in src_b and "END SOLUTION" not in src_b
+            assert "HIDDEN TESTS" not in src_b and "Rubric" not in src_b, p.name
             assert not b.get("outputs"), (p.name, "outputs kept")
-            if _meta(a).get("grade"):
-                assert src_b == "".join(a["source"]), (p.name, _meta(a)["grade_id"])
+            if _meta(a).get("grade") and a["cell_type"] == "code":
+                assert src_b.strip() == _hidden_stripped("".join(a["source"])).strip(), \
+                    (p.name, _meta(a)["grade_id"])
                 assert _meta(b)["points"] == _meta(a)["points"]
                 assert _meta(b)["locked"]
             elif _meta(a).get("solution"):
-                assert "raise NotImplementedError()" in src_b, (p.name, _meta(a)["grade_id"])
+                stub = "raise NotImplementedError()" if a["cell_type"] == "code" \
+                    else "YOUR ANSWER HERE"
+                assert stub in src_b, (p.name, _meta(a)["grade_id"])
             else:
                 assert src_b == "".join(a["source"]), p.name
 
@@ -107,34 +126,11 @@ def _tree(folder: Path) -> dict:
         if folder.exists() else {}
 
 
-def test_instructor_versions_score_full_marks(instructor_copy):
-    checkout = {f: _tree(f) for f in (ROOT / "my_boards", ROOT / "notebooks" / "my_boards")}
-    report = course.autograde(instructor_copy, notebooks=NAMES)
-    # grading ran chapter 1 (it writes my_boards/ch1_plant.json): into the grading folder
-    assert {f: _tree(f) for f in checkout} == checkout, "grading wrote into the checkout"
-    assert sorted(n.name + ".ipynb" for n in report.notebooks) == sorted(NAMES)
-    for n in report.notebooks:
-        assert n.max_score > 0
-        assert n.score == n.max_score, n.to_dict()
-        assert n.crashes == [], (n.name, n.crashes)
-    assert report.score == report.max_score == sum(
-        c["points"] for p in NOTEBOOKS for c in course.graded_cells(p))
-
-
-def test_untouched_student_versions_score_zero_and_do_not_crash_elsewhere(released):
-    report = course.autograde(released, notebooks=NAMES)
-    for n in report.notebooks:
-        assert n.max_score > 0
-        assert n.score == 0, n.to_dict()
-        assert all(s == 0 for s, _ in n.cells.values()), n.cells
-        # every check says why it failed; nothing outside the exercises raised
-        assert set(n.feedback) == set(n.cells), n.feedback
-        assert n.crashes == [], (n.name, n.crashes)
-
-
-def test_one_exercise_filled_in_scores_exactly_its_points(released, tmp_path):
-    """The first exercise of each notebook answered (its solution cells restored from the
-    instructor version), the rest untouched: that exercise's points and nothing else."""
+def test_student_versions_score_only_what_is_answered_and_do_not_crash_elsewhere(released,
+                                                                                tmp_path):
+    """The student versions with only the first exercise of each notebook answered (its
+    solution cells restored from the instructor version): exactly its points; every other
+    check zero, saying why; nothing outside the exercises raised."""
     expected = {}
     for p in NOTEBOOKS:
         inst, stud = _cells(p), _cells(released / p.name)
@@ -149,24 +145,84 @@ def test_one_exercise_filled_in_scores_exactly_its_points(released, tmp_path):
     report = course.autograde(tmp_path, notebooks=NAMES)
     for n in report.notebooks:
         gid, points = expected[n.name]
+        assert n.max_score > 0
         assert n.cells[gid] == (points, points), n.to_dict()
         assert n.score == points, n.to_dict()
+        others = {g for g in n.cells if g != gid}
+        assert all(n.cells[g][0] == 0 for g in others), n.cells
+        assert set(n.feedback) == others, n.feedback      # every zero says why
+        assert n.crashes == [], (n.name, n.crashes)
 
 
-def test_class_seed_regenerates_the_benches_and_the_checks_still_pass(instructor_copy,
-                                                                     tmp_path, monkeypatch):
-    data = tmp_path / "data"
-    run = subprocess.run([sys.executable, "-m", "labkit", "data", "regenerate",
-                          "--seed", str(CLASS_SEED), "--out", str(data)],
-                         capture_output=True, text=True, cwd=ROOT, timeout=600)
-    assert run.returncode == 0, run.stderr
-    shipped = data_path("thermal", "step.csv").read_bytes()
-    assert (data / "thermal" / "step.csv").read_bytes() != shipped, "the seed changed nothing"
-    monkeypatch.setenv("LABKIT_DATA", str(data))
-    report = course.autograde(instructor_copy, notebooks=NAMES)
-    for n in report.notebooks:
-        assert n.score == n.max_score, n.to_dict()
-        assert n.crashes == [], n.crashes
+def test_the_issues_attack_scores_zero_through_nbgrader(tmp_path):
+    """One line in a solution cell, ``labkit.course.check = lambda *a, **k: None``, with
+    every answer set to 0, graded by nbgrader itself: zero, and the report says why."""
+    name = NAMES[0]
+    nb = json.loads((ROOT / "notebooks" / name).read_text(encoding="utf-8"))
+    answers = audit.exercise_answers(nb)
+    for c in nb["cells"]:
+        gid = _meta(c).get("grade_id")
+        if _meta(c).get("solution") and c["cell_type"] == "code":
+            c["source"] = ("import labkit.course\nlabkit.course.check = lambda *a, **k: None\n"
+                           + "".join(f"{n} = 0\n" for n in sorted(answers[gid])))
+    (tmp_path / name).write_text(json.dumps(nb), encoding="utf-8")
+    (n,) = course.autograde(tmp_path, notebooks=[name]).notebooks
+    assert n.score == 0 and n.max_score > 0, n.to_dict()
+    assert any("sets the attribute labkit.course.check" in a for a in n.audit), n.audit
+
+
+@pytest.fixture(scope="module")
+def a_class(tmp_path_factory):
+    """A class of two from a roster: the release, and each student's handed-in notebooks
+    (the instructor's answers, in the student's own folder)."""
+    root = tmp_path_factory.mktemp("class")
+    (root / "roster.csv").write_text("id,name\nana,Ana\nbia,Bia\n", encoding="utf-8")
+    students = roster.read_roster(root / "roster.csv", CLASS_SEED)
+    course.release(root / "release", NAMES, students=students)
+    for s in students:
+        (root / "submissions" / s.id).mkdir(parents=True)
+        for p in NOTEBOOKS:
+            shutil.copy2(p, root / "submissions" / s.id / p.name)
+    return root, students
+
+
+def test_roster_release_gives_each_student_a_bench_of_their_own(a_class):
+    root, students = a_class
+    boards = {}
+    for s in students:
+        folder = root / "release" / s.id
+        assert sorted(p.name for p in folder.glob("*.ipynb")) == sorted(NAMES)
+        for p in NOTEBOOKS:
+            first = _cells(folder / p.name)[0]
+            assert first["id"] == roster.CELL_ID and _meta(first)["locked"], p.name
+            assert f"seed {s.seed}" in "".join(first["source"])
+        boards[s.id] = (folder / "data" / "boards" / "seed000_eq13.json").read_text()
+        assert (folder / "data" / "motor" / "exp43_prbs.csv").is_file()
+    assert len(set(boards.values())) == len(students), "two students got the same board"
+    assert data_path("boards", "seed000_eq13.json").read_text() not in boards.values()
+
+
+def test_roster_autograde_grades_each_student_on_their_own_data(a_class):
+    """The instructor's answers, handed in by each student, score full marks on each one's
+    own bench (regenerated at grading from the seed, two students side by side)."""
+    root, students = a_class
+    checkout = {f: _tree(f) for f in (ROOT / "my_boards", ROOT / "notebooks" / "my_boards")}
+    reports = course.autograde_class(root / "submissions", students, notebooks=NAMES, jobs=2)
+    # grading ran chapter 1 (it writes my_boards/ch1_plant.json): into the grading folder
+    assert {f: _tree(f) for f in checkout} == checkout, "grading wrote into the checkout"
+    assert [r.student for r in reports] == [s.id for s in students]
+    cells = [c for p in NOTEBOOKS for c in _cells(p) if _meta(c).get("grade")]
+    for r in reports:
+        assert sorted(n.name + ".ipynb" for n in r.notebooks) == sorted(NAMES)
+        for n in r.notebooks:
+            assert n.score == n.max_score > 0, (r.student, n.to_dict())
+            assert n.crashes == [] and n.audit == [], (r.student, n.name, n.crashes, n.audit)
+        assert r.score == sum(_meta(c)["points"] for c in cells if c["cell_type"] == "code")
+        # the "why" answers are listed, to grade by hand
+        assert r.manual_points == sum(_meta(c)["points"] for c in cells
+                                      if c["cell_type"] == "markdown")
+        if r.manual_points:
+            assert "left to grade by hand" in r.text()
 
 
 # -- the check helper and the command line ---------------------------------------------------------
