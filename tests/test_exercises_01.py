@@ -4,18 +4,16 @@ attacks, on one student's bench; the instructor's answers on another student's b
 A's answers handed in on student B's bench; and the errors carried forward from exercise 1.1
 (the levels) into exercise 1.2 (the peak, the overshoot and the settling time).
 
-The students' benches are ``data regenerate --seed N`` (each seed manufactures another board:
-every part within its tolerance), or the lead's roster when it is there.
+Each student's bench is the roster's (``labkit.course.roster.prepare``: the data regenerated
+from the student's seed, every part of the board drawn within its tolerance).
 """
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import pytest
 
-from exercise_cases import ATTACKS, NOTEBOOKS, _zeros, assert_rates
+from exercise_cases import NOTEBOOKS, assert_rates, run_cases
+from labkit.course import roster
 from labkit.course.harness import Harness
 
 NB = "01_plant_identification.ipynb"
@@ -259,50 +257,26 @@ CASES = {
 
 
 def _student(folder, seed: int) -> dict:
-    """A student's folder: the lead's roster when it is there, else the benches regenerated
-    with the student's seed (each seed manufactures another board). Returns the kernel's env."""
-    try:
-        from labkit.course import roster
-    except ImportError:
-        roster = None
-    if roster is not None:
-        return roster.prepare(folder, f"student{seed}", seed)
-    subprocess.run([sys.executable, "-m", "labkit", "data", "regenerate", "--seed", str(seed),
-                    "--out", str(folder / "data")], check=True, capture_output=True)
-    return {"LABKIT_DATA": str(folder / "data")}
+    """A student's folder, as ``course release --roster`` makes it; returns the kernel's env."""
+    return roster.prepare(folder, roster.Student(f"student{seed}", seed))
 
 
-def open_student(tmp_path_factory, notebook: str, seed: int, make_env=None) -> Harness:
-    """A harness on ``notebook`` in a student's folder (``make_env(folder, seed)`` writes the
-    student's data and returns the kernel's env; default :func:`_student`)."""
+def open_student(tmp_path_factory, notebook: str, seed: int) -> Harness:
+    """A harness on ``notebook`` in the folder of the roster's student of ``seed``."""
     folder = tmp_path_factory.mktemp(f"{notebook.split('_')[0]}_student{seed}")
-    return Harness(NOTEBOOKS / notebook, folder=folder, env=(make_env or _student)(folder, seed))
+    return Harness(NOTEBOOKS / notebook, folder=folder, env=_student(folder, seed))
 
 
-def student_fixture(notebook: str, seed: int, make_env=None):
+def student_fixture(notebook: str, seed: int):
     """A module-scoped fixture: one kernel per notebook per student."""
     @pytest.fixture(scope="module")
     def student(tmp_path_factory):
-        with open_student(tmp_path_factory, notebook, seed, make_env) as h:
+        with open_student(tmp_path_factory, notebook, seed) as h:
             yield h
     return student
 
 
 student_a, student_b = student_fixture(NB, SEED_A), student_fixture(NB, SEED_B)
-
-
-def grade_cases(h: Harness, cases: dict) -> dict:
-    """``exercise_cases.run_cases`` on a harness already open (one kernel per student)."""
-    assert not set(cases) - set(h.graded), sorted(set(cases) - set(h.graded))
-    out = {}
-    for gid in h.graded:
-        c, names = cases.get(gid, {}), h.answer_names(gid)
-        out[gid] = {"instructor": h.grade(gid),
-                    "right": [h.grade(gid, code) for code in c.get("right", [])],
-                    "wrong": [h.grade(gid, code) for code in c.get("wrong", [])],
-                    "attacks": {what: h.grade(gid, code + _zeros(names))
-                                for what, code in ATTACKS.items()}}
-    return out
 
 
 def handed_in(h: Harness, gid: str) -> str:
@@ -322,7 +296,7 @@ def points(h: Harness, gid: str) -> float:
 
 
 def test_cases_on_a_students_bench(student_a):
-    assert_rates(NB, grade_cases(student_a, CASES))
+    assert_rates(NB, run_cases(NB, CASES, harness=student_a))
 
 
 def instructor_failures(h: Harness) -> dict:

@@ -3,25 +3,18 @@ right answers computed another way than the instructor's, plausible wrong ones a
 attacks, on one student's bench; the instructor's answers on another student's bench; and
 student A's answers handed in on student B's bench.
 
-A student's thermal unit has its own gain, time constant and dead time (the lead's spread,
-5-15 % from the handout's). Until ``labkit.virtual.spread`` is on this branch, the step test is
-rewritten here with a unit of the test's own (``UNITS``), so the test holds either way.
+Each student's bench is the roster's (``labkit.course.roster.prepare``): a thermal unit of
+their own, its gain, time constant and dead time 5-15 % from the handout's
+(``labkit.virtual.spread``).
 """
 
 from __future__ import annotations
 
-import importlib.util
-
-import pytest
-
-from exercise_cases import assert_rates
-from test_exercises_01 import _student as _regenerated
-from test_exercises_01 import grade_cases, assert_copied_answers_fail, instructor_failures, student_fixture
+from exercise_cases import assert_rates, run_cases
+from test_exercises_01 import assert_copied_answers_fail, instructor_failures, student_fixture
 
 NB = "02b_thermal_adaptive.ipynb"
 SEED_A, SEED_B = 1234, 777
-#: the test's own units (factors on the handout's k, tau, dead time) when spread.py is absent
-UNITS = {SEED_A: (1.09, 0.92, 1.12), SEED_B: (0.93, 1.11, 0.90)}
 
 STEP = '_t, _y, _u = step.t, step["y"], step["u"]\n_du = _u[-1] - _u[0]\n'
 
@@ -178,27 +171,12 @@ CASES = {
 }
 
 
-def _student(folder, seed: int) -> dict:
-    """The student's data (roster or regenerated, as chapter 1's test); without the lead's
-    spread the thermal step is this test's unit ``UNITS[seed]``."""
-    env = _regenerated(folder, seed)
-    if importlib.util.find_spec("labkit.virtual.spread") is None:
-        from pathlib import Path
-        from labkit.virtual.thermal import ThermalPlant, step_capture
-        fk, ft, fd = UNITS[seed]
-        nominal = ThermalPlant(seed=seed)
-        cap = step_capture(ThermalPlant(seed=seed, k=nominal.k * fk, tau=nominal.tau * ft,
-                                        delay=nominal.delay * fd))
-        cap.save(Path(env["LABKIT_DATA"]) / "thermal" / "step.csv")
-    return env
-
-
-student_a = student_fixture(NB, SEED_A, _student)
-student_b = student_fixture(NB, SEED_B, _student)
+student_a = student_fixture(NB, SEED_A)
+student_b = student_fixture(NB, SEED_B)
 
 
 def test_cases_on_a_students_bench(student_a):
-    assert_rates(NB, grade_cases(student_a, CASES))
+    assert_rates(NB, run_cases(NB, CASES, harness=student_a))
 
 
 def test_instructor_answers_full_marks_on_another_bench(student_b):
