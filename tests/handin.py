@@ -15,10 +15,12 @@ from labkit.course.harness import Harness
 
 
 def as_code(values: dict) -> str | None:
-    """``name = value`` lines of :meth:`Harness.answers` (``None``: a value it cannot write)."""
+    """``name = value`` lines of :meth:`Harness.answers` (``None``: a value it cannot write;
+    a transfer function comes with the import its source needs)."""
     if any(v is None for v in values.values()):
         return None
-    return "".join(f"{n} = {v}\n" for n, v in sorted(values.items()))
+    lines = "".join(f"{n} = {v}\n" for n, v in sorted(values.items()))
+    return ("import control as _lk_ctl\n" if "_lk_ctl." in lines else "") + lines
 
 
 def handed_in(a: Harness, b: Harness) -> tuple[float, float, dict]:
@@ -49,9 +51,9 @@ def handed_in(a: Harness, b: Harness) -> tuple[float, float, dict]:
 STUDENTS = (roster.Student("ana", 11), roster.Student("bia", 12))
 
 
-def harnesses_fixture(notebook):
-    """A module-scoped fixture: the live harnesses of ``notebook`` for the two
-    :data:`STUDENTS`, each folder's ``data/`` regenerated from the student's seed (the
+def harnesses_fixture(notebook, students=STUDENTS):
+    """A module-scoped fixture: the live harnesses of ``notebook`` for two students (default
+    :data:`STUDENTS`), each folder's ``data/`` regenerated from the student's seed (the
     benches and the handouts' boards 5-15 % away from the shipped ones)."""
     @pytest.fixture(scope="module")
     def harnesses(tmp_path_factory):
@@ -59,7 +61,7 @@ def harnesses_fixture(notebook):
         with ExitStack() as stack:
             yield [stack.enter_context(Harness(notebook, folder=root / s.id,
                                                env=roster.prepare(root / s.id, s)))
-                   for s in STUDENTS]
+                   for s in students]
     return harnesses
 
 

@@ -10,11 +10,9 @@ from the student's seed, every part of the board drawn within its tolerance).
 
 from __future__ import annotations
 
-import pytest
-
 from exercise_cases import NOTEBOOKS, assert_rates, run_cases
+from handin import harnesses_fixture, on_b
 from labkit.course import roster
-from labkit.course.harness import Harness
 
 NB = "01_plant_identification.ipynb"
 SEED_A, SEED_B = 1234, 777
@@ -256,76 +254,26 @@ CASES = {
 }
 
 
-def _student(folder, seed: int) -> dict:
-    """A student's folder, as ``course release --roster`` makes it; returns the kernel's env."""
-    return roster.prepare(folder, roster.Student(f"student{seed}", seed))
+#: the two students of these tests (their seeds draw their benches)
+STUDENTS = (roster.Student(f"student{SEED_A}", SEED_A), roster.Student(f"student{SEED_B}", SEED_B))
+benches = harnesses_fixture(NOTEBOOKS / NB, STUDENTS)
 
 
-def open_student(tmp_path_factory, notebook: str, seed: int) -> Harness:
-    """A harness on ``notebook`` in the folder of the roster's student of ``seed``."""
-    folder = tmp_path_factory.mktemp(f"{notebook.split('_')[0]}_student{seed}")
-    return Harness(NOTEBOOKS / notebook, folder=folder, env=_student(folder, seed))
+def test_cases_on_a_students_bench(benches):
+    assert_rates(NB, run_cases(NB, CASES, harness=benches[0]))
 
 
-def student_fixture(notebook: str, seed: int):
-    """A module-scoped fixture: one kernel per notebook per student."""
-    @pytest.fixture(scope="module")
-    def student(tmp_path_factory):
-        with open_student(tmp_path_factory, notebook, seed) as h:
-            yield h
-    return student
-
-
-student_a, student_b = student_fixture(NB, SEED_A), student_fixture(NB, SEED_B)
-
-
-def handed_in(h: Harness, gid: str) -> str:
-    """The current answers of ``gid`` as ``name = value`` lines (a transfer function as its
-    coefficients)."""
-    lines = []
-    for name, value in sorted(h.answers(gid).items()):
-        if value is None:
-            value = h.output(f"print([list(map(float, _p[0][0])) for _p in ct.tfdata({name})])")
-            value = f"ct.tf(*{value.strip()}, name='{name}_handed')"
-        lines.append(f"{name} = {value}")
-    return "\n".join(lines) + "\n"
-
-
-def points(h: Harness, gid: str) -> float:
-    return float(h.graded[gid].metadata["nbgrader"]["points"])
-
-
-def test_cases_on_a_students_bench(student_a):
-    assert_rates(NB, run_cases(NB, CASES, harness=student_a))
-
-
-def instructor_failures(h: Harness) -> dict:
-    """{grade_id: why} of the instructor's answers that do not pass on ``h``'s bench."""
-    return {gid: v.why for gid in h.graded if not (v := h.grade(gid)).passed}
-
-
-def assert_copied_answers_fail(a: Harness, b: Harness, most: float = 0.2) -> None:
-    """Student A's answers handed in on student B's bench score at most ``most`` of B's."""
-    got = {gid: points(b, gid) for gid in b.graded if b.grade(gid, handed_in(a, gid)).passed}
-    total = sum(points(b, gid) for gid in b.graded)
-    assert sum(got.values()) <= most * total, (got, total)
-
-
-def test_instructor_answers_full_marks_on_another_bench(student_b):
-    assert not instructor_failures(student_b)
-
-
-def test_answers_of_student_a_on_student_b_score_at_most_20_percent(student_a, student_b):
+def test_instructor_answers_pass_on_another_bench_and_copied_answers_do_not(benches):
     """Chapter 1's fixed answers (the real capture of 1.7, the scope's settings of 1.8) are
-    2 of 15 points."""
-    assert_copied_answers_fail(student_a, student_b)
+    2 of 15 points: A's answers on B's bench score at most 20 %."""
+    on_b(*benches)
 
 
-def test_a_wrong_level_costs_only_exercise_1_1(student_a):
+def test_a_wrong_level_costs_only_exercise_1_1(benches):
     """y0_m from the input level (1.00 V, the seed's convention): 1.1 loses its points; 1.2,
     done right on those levels, keeps its own."""
     wrong = (PLANT + "_m = step_metrics(_t, _y)\ny0_m, yinf_m, tr_m = 1.0, _m.yinf, "
              "_m.rise_time\n")
-    out = student_a.grade_chain("ch1_levels", wrong, ["ch1_merit"])
+    out = benches[0].grade_chain("ch1_levels", wrong, ["ch1_merit"])
     assert not out["ch1_levels"].passed
     assert out["ch1_merit"].passed, out["ch1_merit"].why

@@ -10,11 +10,13 @@ their own, its gain, time constant and dead time 5-15 % from the handout's
 
 from __future__ import annotations
 
-from exercise_cases import assert_rates, run_cases
-from test_exercises_01 import assert_copied_answers_fail, instructor_failures, student_fixture
+from exercise_cases import NOTEBOOKS, assert_rates, run_cases
+from handin import harnesses_fixture, on_b
+from labkit.course import roster
 
 NB = "02b_thermal_adaptive.ipynb"
 SEED_A, SEED_B = 1234, 777
+STUDENTS = (roster.Student(f"student{SEED_A}", SEED_A), roster.Student(f"student{SEED_B}", SEED_B))
 
 STEP = '_t, _y, _u = step.t, step["y"], step["u"]\n_du = _u[-1] - _u[0]\n'
 
@@ -171,25 +173,20 @@ CASES = {
 }
 
 
-student_a = student_fixture(NB, SEED_A)
-student_b = student_fixture(NB, SEED_B)
+benches = harnesses_fixture(NOTEBOOKS / NB, STUDENTS)
 
 
-def test_cases_on_a_students_bench(student_a):
-    assert_rates(NB, run_cases(NB, CASES, harness=student_a))
+def test_cases_on_a_students_bench(benches):
+    assert_rates(NB, run_cases(NB, CASES, harness=benches[0]))
 
 
-def test_instructor_answers_full_marks_on_another_bench(student_b):
-    assert not instructor_failures(student_b)
-
-
-def test_answers_of_student_a_on_student_b_score_at_most_20_percent(student_a, student_b):
+def test_instructor_answers_pass_on_another_bench_and_copied_answers_do_not(benches):
     """Only the board's PWM step (exercise 1, 1 of 18 points) is the same for everyone."""
-    assert_copied_answers_fail(student_a, student_b)
+    on_b(*benches)
 
 
-def test_the_students_step_moves_the_answers(student_a):
+def test_the_students_step_moves_the_answers(benches):
     """The bench of the test is another unit: its gain is not the handout's (the answers
     must come from the student's record, not from a constant)."""
-    k = float(student_a.answers("ch2b_gain")["k_step"])
+    k = float(benches[0].answers("ch2b_gain")["k_step"])
     assert not 0.97 * 6.068 <= k <= 1.03 * 6.068, k

@@ -45,6 +45,10 @@ def _lk_dump(names):
             out[n] = "np.array(" + repr(v.tolist()) + ")"
         elif isinstance(v, (list, tuple)) and all(isinstance(x, (int, float)) for x in v):
             out[n] = repr(list(v))
+        elif type(v).__name__ == "TransferFunction" and v.ninputs == v.noutputs == 1:
+            num, den = (list(map(float, p[0][0])) for p in (v.num, v.den))
+            dt = v.dt if v.dt in (None, True) else float(v.dt)
+            out[n] = f"_lk_ctl.tf({num!r}, {den!r}, {dt!r}, name={n + '_handed'!r})"
         else:
             out[n] = None
     print(json.dumps(out))
@@ -212,8 +216,9 @@ class Harness:
 
     def answers(self, grade_id: str) -> dict:
         """The current values of an exercise's answers as Python source (``None`` for a value
-        that is not a number, truth value or numeric array): to hand one student's answers in
-        as another's."""
+        that is not a number, truth value, numeric array or SISO transfer function; a transfer
+        function's source needs ``import control as _lk_ctl``): to hand one student's answers
+        in as another's."""
         names = sorted(self.answer_names(grade_id))
         return json.loads(self.output(f"_lk_dump({names!r})").strip().splitlines()[-1])
 
