@@ -1,0 +1,220 @@
+"""Chapter 6's exercises (issue 18) in one live kernel per data set: every exercise's right
+answers computed another way, plausible wrong ones and the driver's attacks
+(:mod:`exercise_cases`); errors carried forward (a wrong Sylvester matrix costs only 6.2, a
+wrong design only 6.3); the instructor's answers on another student's data; and student A's
+answers handed in on student B's data.
+
+Student A is the shipped data (seed 002's board); student B has the benches regenerated with
+another seed and a Sallen-Key board of their own (each of K, wn, zeta moved by 5-15 %, as the
+roster's spread does; ``labkit.course.roster.prepare`` when it is there).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from unittest import mock
+
+import numpy as np
+import pytest
+
+import exercise_cases
+from exercise_cases import NOTEBOOKS, assert_rates, run_cases
+from labkit.course.harness import Harness
+
+NB = "06_rst.ipynb"
+SEED_B = 4242
+BOARD = "seed002_sallen_key.json"
+
+# the design of 6.3 computed by lstsq instead of solve, and the closed loop by python-control
+_LSTSQ = ("_x = np.linalg.lstsq(M6, p6, rcond=None)[0]\n"
+          "S6 = np.polymul(_x[:3], [1.0, -1.0])\nR6 = np.polymul(_x[3:], [1.0, 1.0])\n")
+_CL = ("_P = np.convolve(A, S6) + np.convolve(B, R6)\n"
+       "_cl = control.tf(np.r_[T6 * np.asarray(B), 0.0, 0.0, 0.0], _P, Ts)\n"
+       "_tt = np.arange(0, horizon, Ts)\n")
+_UN = ("_P = np.convolve(A, S6) + np.convolve(B, R6)\n"
+       "_un = control.tf(-np.convolve(A, R6), _P, Ts)\n")
+_Q = ("try:\n"
+      "    _r = fixedpoint.check_quantisation(d10k.to_controller(umin=0.0, umax=3.3), d10k.plant(),"
+      " bits={bits}, board=F28335)\n"
+      "except fixedpoint.QuantisationError as _e:\n"
+      "    _r = _e.report\n")
+
+CASES = {
+    "ch6_dc_gain": {
+        "right": ["dc6 = control.dcgain(Gd)",
+                  "dc6 = np.polyval(B[::-1], 1.0) / np.polyval(A[::-1], 1.0)",
+                  "dc6 = KG"],
+        "wrong": ["dc6 = 2.45",                                   # the handout's K_G typed
+                  "dc6 = float(np.sum(B))",                       # B(1) alone
+                  "dc6 = 20 * np.log10(np.sum(B) / np.sum(A))",   # in dB
+                  "dc6 = float(np.sum(A) / np.sum(B))"],          # upside down
+    },
+    "ch6_sylvester": {
+        "right": ["from scipy.linalg import toeplitz\n"
+                  "_a = np.r_[np.convolve(A, [1, -1]), 0.0, 0.0]\n"
+                  "_b = np.r_[np.convolve(B, [1, 1]), 0.0, 0.0]\n"
+                  "M6 = np.hstack([toeplitz(_a, np.zeros(3)), toeplitz(_b, np.zeros(3))])\n"
+                  "p6 = np.r_[np.real(np.poly([pd[0], pd[1], 0.2, 0.0])), 0.0]",
+                  "M6 = sylvester_matrix(np.convolve(A, [1, -1]), np.convolve(B, [1, 1]), 2, 2)\n"
+                  "p6 = np.r_[poly_from_poles(list(pd) + [0.2, 0.0]), 0.0]"],
+        "wrong": ["M6 = sylvester_matrix(np.convolve(A, [1, -1]), np.convolve(B, [1, 1]), 2, 2).T\n"
+                  "p6 = np.r_[poly_from_poles(list(pd) + [0.2, 0.0]), 0.0]",     # transposed
+                  "M6 = sylvester_matrix(np.convolve(A, [1, -1]), np.r_[B, 0.0], 2, 2)\n"
+                  "p6 = np.r_[poly_from_poles(list(pd) + [0.2, 0.0]), 0.0]",     # H_R left out
+                  "M6 = sylvester_matrix(np.convolve(A, [1, -1]), np.convolve(B, [1, 1]), 2, 2)\n"
+                  "p6 = np.r_[poly_from_poles(list(pd) + [0.1, 0.0]), 0.0]",     # eq 26's aux poles
+                  "M6 = sylvester_matrix(np.convolve(B, [1, 1]), np.convolve(A, [1, -1]), 2, 2)\n"
+                  "p6 = np.r_[poly_from_poles(list(pd) + [0.2, 0.0]), 0.0]"],    # B' first
+    },
+    "ch6_bezout": {
+        "right": [_LSTSQ + "T6 = np.sum(R6)",
+                  _LSTSQ + "T6 = np.sum(p6) / np.sum(B)",                      # P(1)/B(1)
+                  "_d = rst_place(A, B, poly_from_poles(np.r_[pd, 0.2, 0.0]), Hr=(1, 1), Ts=Ts)\n"
+                  "S6, R6, T6 = _d.S, _d.R, _d.T[0]"],
+        "wrong": [_LSTSQ + "R6 = np.r_[_x[3:], 0.0]\nT6 = np.sum(R6)",          # H_R left out
+                  _LSTSQ + "S6, R6 = R6, S6\nT6 = np.sum(R6)",                  # S and R swapped
+                  _LSTSQ + "T6 = R6[0]",                                        # r0, not R(1)
+                  _LSTSQ + "T6 = 1.0"],
+    },
+    "ch6_rise": {
+        "right": [_CL + "tr6 = control.step_info(_cl, T=_tt)['RiseTime']\nmeets6 = tr6 <= rise_time",
+                  _CL + "_y = np.squeeze(control.step_response(_cl, T=_tt).outputs)\n"
+                  "tr6 = (np.argmax(_y >= 0.9) - np.argmax(_y >= 0.1)) * Ts\n"
+                  "meets6 = np.bool_(tr6 <= rise_time)"],
+        "wrong": [_CL + "tr6 = 1e3 * control.step_info(_cl, T=_tt)['RiseTime']\nmeets6 = True",   # ms
+                  _CL + "_y = np.squeeze(control.step_response(_cl, T=_tt).outputs)\n"
+                  "tr6 = np.argmax(_y >= 1.0) * Ts\nmeets6 = tr6 <= rise_time",   # 0-100 %
+                  "_y = np.squeeze(control.step_response(Gd / KG, T=np.arange(0, horizon, Ts)).outputs)\n"
+                  "tr6 = (np.argmax(_y >= 0.9) - np.argmax(_y >= 0.1)) * Ts\n"
+                  "meets6 = tr6 <= rise_time",                                     # the open loop
+                  _CL + "tr6 = control.step_info(_cl, T=_tt)['RiseTime']\nmeets6 = not tr6 <= rise_time"],
+    },
+    "ch6_noise": {
+        "right": [_UN + "un3k = 20 * np.log10(np.abs(_un(np.exp(3000j * Ts))))",
+                  _UN + "un3k = 20 * np.log10(np.squeeze(control.frequency_response(_un, [3000.0]).magnitude))"],
+        "wrong": ["_un = control.tf(-np.convolve(A, R6), np.convolve(A, S6) + np.convolve(B, S6), Ts)\n"
+                  "un3k = 20 * np.log10(np.abs(_un(np.exp(3000j * Ts))))",       # the appendix's bug
+                  _UN + "un3k = 10 * np.log10(np.abs(_un(np.exp(3000j * Ts))))",   # 10 log10
+                  _UN + "un3k = 20 * np.log10(np.abs(_un(np.exp(2j * np.pi * 3000 * Ts))))",  # Hz
+                  _UN + "un3k = float(np.abs(_un(np.exp(3000j * Ts))))"],         # not in dB
+    },
+    "ch6_quant10": {
+        "right": [_Q.format(bits=10) + "kept10 = np.bool_(_r.ok)\nmove10 = np.max(_r.moves)",
+                  "from scipy.optimize import linear_sum_assignment\n"
+                  "_c = fixedpoint.to_fixed(d10k.to_controller(umin=0.0, umax=3.3), F28335, 10).coefficients\n"
+                  "_p = fixedpoint.closed_loop_poles('RST', {'R': d10k.R, 'S': d10k.S}, d10k.plant())\n"
+                  "_q = fixedpoint.closed_loop_poles('RST', _c, d10k.plant())\n"
+                  "_i, _j = linear_sum_assignment(np.abs(_p[:, None] - _q[None, :]))\n"
+                  "_mv = np.abs(_q[_j] - _p[_i])\n"
+                  "move10 = _mv.max()\n"
+                  "kept10 = bool(np.all(np.abs(_q) < 1) and np.all(_mv <= 0.1 * (1 - np.abs(_p[_i]))))"],
+        "wrong": [_Q.format(bits=16) + "kept10 = _r.ok\nmove10 = np.max(_r.moves)",       # 16 bits
+                  _Q.format(bits=12) + "kept10 = _r.ok\nmove10 = np.max(_r.moves)",       # 12 bits
+                  _Q.format(bits=10) + "kept10 = not _r.ok\nmove10 = np.max(_r.moves)",   # negated
+                  _Q.format(bits=10).replace("d10k", "d_hr") + "kept10 = _r.ok\nmove10 = np.max(_r.moves)"],
+    },
+    "ch6_rate": {
+        "right": ["_fmax = avr_cycles.max_rate(cyc['rst_ch6_q15'])\n"
+                  "rate6 = max(f for f in rates6 if f <= _fmax)\n"
+                  "period_cycles6 = 16_000_000 // rate6"],
+        "wrong": ["rate6 = max(f for f in rates6 if cyc['rst_ch6_q15'] <= 16e6 / f)\n"
+                  "period_cycles6 = 16e6 / rate6",                                # no quarter free
+                  "rate6 = max(f for f in rates6 if cyc['rst_ch6'] <= 0.75 * 16e6 / f)\n"
+                  "period_cycles6 = 16e6 / rate6",                                # float32's cycles
+                  "rate6 = max(f for f in rates6 if cyc['rst_ch6_q15'] <= 0.75 * 16e6 / f)\n"
+                  "period_cycles6 = 1.0 / rate6"],                                # seconds
+    },
+}
+
+
+def _student(folder, seed):
+    """A student's folder: the benches regenerated with ``seed`` and their own board; returns
+    the kernel's environment."""
+    try:
+        from labkit.course.roster import prepare       # the lead's spread, once on main
+    except ImportError:
+        prepare = None
+    if prepare is not None:
+        return prepare(folder, f"s{seed}", seed)
+    import dataclasses
+    from labkit.plant import load
+    subprocess.run([sys.executable, "-m", "labkit", "data", "regenerate", "--seed", str(seed),
+                    "--out", str(folder / "data")], check=True, capture_output=True)
+    path = folder / "data" / "boards" / BOARD
+    p = load(path)
+    rng = np.random.default_rng(seed)
+    k, w, z = (1 + s * rng.uniform(0.05, 0.15) for s in rng.choice([-1.0, 1.0], 3))
+    r = np.roots(p.den)[0]
+    wn, zeta = abs(r) * w, -r.real / abs(r) * z
+    dataclasses.replace(p, num=(p.dc_gain * k * wn**2,), den=(1.0, 2 * zeta * wn, wn**2)).save(path)
+    return {"LABKIT_DATA": str(folder / "data")}
+
+
+class _Reuse:
+    """run_cases on a harness already running (one kernel per notebook per data set)."""
+
+    def __init__(self, h):
+        self.h = h
+
+    def __call__(self, *a, **k):
+        return self
+
+    def __enter__(self):
+        return self.h
+
+    def __exit__(self, *exc):
+        return False
+
+
+@pytest.fixture(scope="module")
+def h_a():
+    with Harness(NOTEBOOKS / NB) as h:
+        yield h
+
+
+@pytest.fixture(scope="module")
+def h_b(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("student_b")
+    env = _student(folder, SEED_B)
+    with Harness(NOTEBOOKS / NB, folder=folder, env=env) as h:
+        yield h
+
+
+def test_right_wrong_and_attacks(h_a):
+    with mock.patch.object(exercise_cases, "Harness", _Reuse(h_a)):
+        results = run_cases(NB, CASES)
+    assert_rates(NB, results)
+
+
+def test_errors_carried_forward(h_a):
+    # a wrong Sylvester matrix (transposed), solved right: only 6.2 is lost
+    out = h_a.grade_chain("ch6_sylvester", CASES["ch6_sylvester"]["wrong"][0],
+                          ["ch6_bezout", "ch6_rise", "ch6_noise"])
+    assert not out["ch6_sylvester"].passed
+    assert all(out[g].passed for g in ("ch6_bezout", "ch6_rise", "ch6_noise")), out
+    # a wrong design (eq 26's auxiliary poles): the rise time and U/N of it still score
+    wrong = ("_d = rst_place(A, B, poly_from_poles(np.r_[pd, 0.1, 0.0]), Hr=(1, 1), Ts=Ts)\n"
+             "S6, R6, T6 = _d.S, _d.R, _d.T[0]")
+    out = h_a.grade_chain("ch6_bezout", wrong, ["ch6_rise", "ch6_noise"])
+    assert not out["ch6_bezout"].passed
+    assert out["ch6_rise"].passed and out["ch6_noise"].passed, out
+
+
+def _points(h):
+    return {gid: h.graded[gid].metadata["nbgrader"]["points"] for gid in h.graded}
+
+
+def test_instructor_full_marks_on_another_students_data(h_b):
+    failed = {gid: v.why for gid in h_b.graded if not (v := h_b.grade(gid)).passed}
+    assert not failed, failed
+
+
+def test_a_answers_on_b_score_at_most_a_fifth(h_a, h_b):
+    pts, got = _points(h_b), 0
+    for gid in h_b.graded:
+        values = h_a.answers(gid)
+        code = "\n".join(f"{n} = {v}" for n, v in values.items() if v is not None)
+        if h_b.grade(gid, code).passed:
+            got += pts[gid]
+    assert got <= 0.2 * sum(pts.values()), f"A's answers score {got} of {sum(pts.values())} on B"
