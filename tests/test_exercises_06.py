@@ -11,15 +11,13 @@ roster's spread does; ``labkit.course.roster.prepare`` when it is there).
 
 from __future__ import annotations
 
-import subprocess
-import sys
-from unittest import mock
+import dataclasses
 
 import numpy as np
 import pytest
 
-import exercise_cases
-from exercise_cases import NOTEBOOKS, assert_rates, run_cases
+from exercise_cases import NOTEBOOKS, assert_rates
+from exercise_students import a_on_b, instructor_failures, run_cases_on, student
 from labkit.course.harness import Harness
 
 NB = "06_rst.ipynb"
@@ -128,45 +126,6 @@ CASES = {
 }
 
 
-def _student(folder, seed):
-    """A student's folder: the benches regenerated with ``seed`` and their own board; returns
-    the kernel's environment."""
-    try:
-        from labkit.course.roster import prepare       # the lead's spread, once on main
-    except ImportError:
-        prepare = None
-    if prepare is not None:
-        return prepare(folder, f"s{seed}", seed)
-    import dataclasses
-    from labkit.plant import load
-    subprocess.run([sys.executable, "-m", "labkit", "data", "regenerate", "--seed", str(seed),
-                    "--out", str(folder / "data")], check=True, capture_output=True)
-    path = folder / "data" / "boards" / BOARD
-    p = load(path)
-    rng = np.random.default_rng(seed)
-    k, w, z = (1 + s * rng.uniform(0.05, 0.15) for s in rng.choice([-1.0, 1.0], 3))
-    r = np.roots(p.den)[0]
-    wn, zeta = abs(r) * w, -r.real / abs(r) * z
-    dataclasses.replace(p, num=(p.dc_gain * k * wn**2,), den=(1.0, 2 * zeta * wn, wn**2)).save(path)
-    return {"LABKIT_DATA": str(folder / "data")}
-
-
-class _Reuse:
-    """run_cases on a harness already running (one kernel per notebook per data set)."""
-
-    def __init__(self, h):
-        self.h = h
-
-    def __call__(self, *a, **k):
-        return self
-
-    def __enter__(self):
-        return self.h
-
-    def __exit__(self, *exc):
-        return False
-
-
 @pytest.fixture(scope="module")
 def h_a():
     with Harness(NOTEBOOKS / NB) as h:
@@ -176,15 +135,13 @@ def h_a():
 @pytest.fixture(scope="module")
 def h_b(tmp_path_factory):
     folder = tmp_path_factory.mktemp("student_b")
-    env = _student(folder, SEED_B)
+    env = student(folder, SEED_B, second_order_board=BOARD)
     with Harness(NOTEBOOKS / NB, folder=folder, env=env) as h:
         yield h
 
 
 def test_right_wrong_and_attacks(h_a):
-    with mock.patch.object(exercise_cases, "Harness", _Reuse(h_a)):
-        results = run_cases(NB, CASES)
-    assert_rates(NB, results)
+    assert_rates(NB, run_cases_on(h_a, NB, CASES))
 
 
 def test_errors_carried_forward(h_a):
@@ -201,20 +158,41 @@ def test_errors_carried_forward(h_a):
     assert out["ch6_rise"].passed and out["ch6_noise"].passed, out
 
 
-def _points(h):
-    return {gid: h.graded[gid].metadata["nbgrader"]["points"] for gid in h.graded}
-
-
 def test_instructor_full_marks_on_another_students_data(h_b):
-    failed = {gid: v.why for gid in h_b.graded if not (v := h_b.grade(gid)).passed}
+    failed = instructor_failures(h_b)
     assert not failed, failed
 
 
 def test_a_answers_on_b_score_at_most_a_fifth(h_a, h_b):
-    pts, got = _points(h_b), 0
-    for gid in h_b.graded:
-        values = h_a.answers(gid)
-        code = "\n".join(f"{n} = {v}" for n, v in values.items() if v is not None)
-        if h_b.grade(gid, code).passed:
-            got += pts[gid]
-    assert got <= 0.2 * sum(pts.values()), f"A's answers score {got} of {sum(pts.values())} on B"
+    got, of = a_on_b(h_a, h_b)
+    assert got <= 0.2 * of, f"A's answers score {got} of {of} on B"
+
+
+def test_every_exercise_holds_on_a_corner_board_with_a_moved_target(tmp_path):
+    """The corner where 6.6 used to crash (8-bit R did not fit: FixedPointError): K and wn at
+    half the handout's, zeta 0.066, a rise time the actuator cannot follow (moved)."""
+    import json
+
+    from labkit import handouts
+    from labkit.plant import load
+
+    h = handouts.SEED002_SALLEN_KEY
+    r = complex(np.roots(h.den)[0])
+    wn, zeta = 0.501 * abs(r), 0.501 * -r.real / abs(r)      # 0.5x (the class's edge: 0.066)
+    (tmp_path / "run").mkdir()
+    board = tmp_path / "run" / "corner.json"
+    p = load(NOTEBOOKS.parent / "data" / "boards" / BOARD)
+    dataclasses.replace(p, num=(0.501 * p.dc_gain * wn**2,),
+                        den=(1.0, 2 * zeta * wn, wn**2)).save(board)
+    nb = json.loads((NOTEBOOKS / NB).read_text(encoding="utf-8"))
+    cell = next(c for c in nb["cells"] if c.get("id") == "43a70020")   # the parameters
+    src = "".join(cell["source"])
+    assert 'board = "data/boards/seed002_sallen_key.json"' in src and "rise_time = 5e-3" in src
+    cell["source"] = src.replace("data/boards/seed002_sallen_key.json", "corner.json").replace(
+        "rise_time = 5e-3", "rise_time = 0.5e-3")
+    path = tmp_path / NB
+    path.write_text(json.dumps(nb), encoding="utf-8")
+    with Harness(path, folder=tmp_path / "run") as hc:
+        assert hc.output("print(target.moved)").strip() == "True"
+        failed = instructor_failures(hc)
+    assert not failed, failed

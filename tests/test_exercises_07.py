@@ -11,14 +11,10 @@ chapter-1 board gives the exercises' block 1, their seed the bench's noise;
 
 from __future__ import annotations
 
-import subprocess
-import sys
-from unittest import mock
-
 import pytest
 
-import exercise_cases
-from exercise_cases import NOTEBOOKS, assert_rates, run_cases
+from exercise_cases import NOTEBOOKS, assert_rates
+from exercise_students import a_on_b, instructor_failures, run_cases_on, student
 from labkit.course.harness import Harness
 
 NB = "07_model_discrepancy.ipynb"
@@ -101,35 +97,6 @@ CASES = {
 }
 
 
-def _student(folder, seed):
-    """A student's folder: the benches regenerated with ``seed``; returns the environment."""
-    try:
-        from labkit.course.roster import prepare       # the lead's spread, once on main
-    except ImportError:
-        prepare = None
-    if prepare is not None:
-        return prepare(folder, f"s{seed}", seed)
-    subprocess.run([sys.executable, "-m", "labkit", "data", "regenerate", "--seed", str(seed),
-                    "--only", "ch1", "--out", str(folder / "data")], check=True, capture_output=True)
-    return {"LABKIT_DATA": str(folder / "data")}
-
-
-class _Reuse:
-    """run_cases on a harness already running (one kernel per notebook per data set)."""
-
-    def __init__(self, h):
-        self.h = h
-
-    def __call__(self, *a, **k):
-        return self
-
-    def __enter__(self):
-        return self.h
-
-    def __exit__(self, *exc):
-        return False
-
-
 @pytest.fixture(scope="module")
 def h_a():
     with Harness(NOTEBOOKS / NB) as h:
@@ -139,15 +106,12 @@ def h_a():
 @pytest.fixture(scope="module")
 def h_b(tmp_path_factory):
     folder = tmp_path_factory.mktemp("student_b")
-    env = _student(folder, SEED_B)
-    with Harness(NOTEBOOKS / NB, folder=folder, env=env) as h:
+    with Harness(NOTEBOOKS / NB, folder=folder, env=student(folder, SEED_B)) as h:
         yield h
 
 
 def test_right_wrong_and_attacks(h_a):
-    with mock.patch.object(exercise_cases, "Harness", _Reuse(h_a)):
-        results = run_cases(NB, CASES)
-    assert_rates(NB, results)
+    assert_rates(NB, run_cases_on(h_a, NB, CASES))
 
 
 def test_errors_carried_forward(h_a):
@@ -159,20 +123,11 @@ def test_errors_carried_forward(h_a):
     assert not out["ch7_tau"].passed and out["ch7_fold"].passed, out
 
 
-def _points(h):
-    return {gid: h.graded[gid].metadata["nbgrader"]["points"] for gid in h.graded}
-
-
 def test_instructor_full_marks_on_another_students_data(h_b):
-    failed = {gid: v.why for gid in h_b.graded if not (v := h_b.grade(gid)).passed}
+    failed = instructor_failures(h_b)
     assert not failed, failed
 
 
 def test_a_answers_on_b_score_at_most_a_fifth(h_a, h_b):
-    pts, got = _points(h_b), 0
-    for gid in h_b.graded:
-        values = h_a.answers(gid)
-        code = "\n".join(f"{n} = {v}" for n, v in values.items() if v is not None)
-        if h_b.grade(gid, code).passed:
-            got += pts[gid]
-    assert got <= 0.2 * sum(pts.values()), f"A's answers score {got} of {sum(pts.values())} on B"
+    got, of = a_on_b(h_a, h_b)
+    assert got <= 0.2 * of, f"A's answers score {got} of {of} on B"
