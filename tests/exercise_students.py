@@ -1,67 +1,56 @@
-"""Students for the exercise harness (``tests/test_exercises_06.py``, ``_07.py``): a student's
-folder with data of their own, the driver run on a kernel already started, and student A's
-answers handed in on student B's data.
-
-Until ``labkit.course.roster`` is on main, a student is the benches regenerated with their
-seed (``python -m labkit data regenerate``) and, for the chapters whose board is a handout
-file, that board moved by 5-15 % per parameter, as the roster's spread does.
+"""Two students of a class for the exercise harness (``tests/test_exercises_06.py``,
+``_07.py``): each on their own bench (:func:`labkit.course.roster.prepare`), each with the
+notebook run once in a live kernel; and student A's answers handed in on student B's bench.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import subprocess
-import sys
-from pathlib import Path
-from unittest import mock
+import pytest
 
-import numpy as np
+from labkit.course import roster
+from labkit.course.harness import Harness
 
-import exercise_cases
+from exercise_cases import NOTEBOOKS
+
+#: a python-control system crosses kernels as the call that rebuilds it (name included)
+_TF = r"""
+def _lk_tf(n):
+    import control
+    v = globals().get(n, None)
+    if isinstance(v, control.TransferFunction) and v.ninputs == v.noutputs == 1:
+        print(f"control.tf({v.num[0][0].tolist()!r}, {v.den[0][0].tolist()!r}, "
+              f"{'' if v.dt in (0, None) else repr(v.dt) + ', '}name={v.name!r})")
+    else:
+        print("None")
+"""
 
 
-def student(folder: Path, seed: int, second_order_board: str | None = None) -> dict:
-    """Make ``folder`` a student's (seed ``seed``); returns the kernel's environment."""
+def class_of_two(root, notebook: str, seeds=(11, 12)) -> list[Harness]:
+    """Students "ana" and "bia" (``seeds``), each a folder under ``root`` with their data and
+    ``notebook`` running in a kernel there. Close them when done."""
+    out = []
     try:
-        from labkit.course.roster import prepare       # the lead's spread, once on main
-    except ImportError:
-        prepare = None
-    if prepare is not None:
-        return prepare(folder, f"s{seed}", seed)
-    subprocess.run([sys.executable, "-m", "labkit", "data", "regenerate", "--seed", str(seed),
-                    "--out", str(folder / "data")], check=True, capture_output=True)
-    if second_order_board:
-        from labkit.plant import load
-        path = folder / "data" / "boards" / second_order_board
-        p = load(path)
-        rng = np.random.default_rng(seed)
-        k, w, z = (1 + s * rng.uniform(0.05, 0.15) for s in rng.choice([-1.0, 1.0], 3))
-        r = np.roots(p.den)[0]
-        wn, zeta = abs(r) * w, -r.real / abs(r) * z
-        dataclasses.replace(p, num=(p.dc_gain * k * wn**2,),
-                            den=(1.0, 2 * zeta * wn, wn**2)).save(path)
-    return {"LABKIT_DATA": str(folder / "data")}
+        for sid, seed in zip(("ana", "bia"), seeds):
+            env = roster.prepare(root / sid, roster.Student(sid, seed))
+            out.append(Harness(NOTEBOOKS / notebook, folder=root / sid, env=env))
+    except BaseException:
+        for h in out:
+            h.close()
+        raise
+    return out
 
 
-class _Reuse:
-    def __init__(self, h):
-        self.h = h
+def benches_fixture(notebook: str):
+    """A module-scoped pytest fixture ``benches``: :func:`class_of_two` for ``notebook``."""
 
-    def __call__(self, *a, **k):
-        return self
+    @pytest.fixture(scope="module")
+    def benches(tmp_path_factory):
+        hs = class_of_two(tmp_path_factory.mktemp("class"), notebook)
+        yield hs
+        for h in hs:
+            h.close()
 
-    def __enter__(self):
-        return self.h
-
-    def __exit__(self, *exc):
-        return False
-
-
-def run_cases_on(h, notebook: str, cases: dict) -> dict:
-    """:func:`exercise_cases.run_cases` on the running harness ``h`` (one kernel per notebook
-    per data set)."""
-    with mock.patch.object(exercise_cases, "Harness", _Reuse(h)):
-        return exercise_cases.run_cases(notebook, cases)
+    return benches
 
 
 def points(h) -> dict:
@@ -69,7 +58,7 @@ def points(h) -> dict:
 
 
 def instructor_failures(h) -> dict:
-    """{grade_id: why} for every exercise whose instructor answer fails on ``h``'s data."""
+    """{grade_id: why} for every exercise whose instructor answer fails on ``h``'s bench."""
     out = {}
     for gid in h.graded:
         v = h.grade(gid)
@@ -78,12 +67,20 @@ def instructor_failures(h) -> dict:
     return out
 
 
-def a_on_b(h_a, h_b) -> tuple[int, int]:
-    """(points, of points) that student A's answers (``Harness.answers``, as ``name = value``
-    lines) score handed in on student B's data."""
-    pts, got = points(h_b), 0
+def a_on_b(h_a, h_b) -> tuple[float, int]:
+    """(points, of points) that student A's answers score handed in on student B's bench:
+    each answer as its value (``Harness.answers``; a transfer function as the ``control.tf``
+    call that rebuilds it); an answer that cannot cross counts as copied (full points)."""
+    h_a.run(_TF)
+    pts, got = points(h_b), 0.0
     for gid in h_b.graded:
-        code = "\n".join(f"{n} = {v}" for n, v in h_a.answers(gid).items() if v is not None)
-        if h_b.grade(gid, code).passed:
+        values = h_a.answers(gid)
+        for n, v in values.items():
+            if v is None:
+                values[n] = h_a.output(f"_lk_tf({n!r})").strip().splitlines()[-1]
+        if any(v == "None" for v in values.values()):
             got += pts[gid]
+            continue
+        code = "".join(f"{n} = {v}\n" for n, v in values.items())
+        got += pts[gid] * h_b.grade(gid, code).passed
     return got, sum(pts.values())

@@ -4,9 +4,9 @@ answers computed another way, plausible wrong ones and the driver's attacks
 wrong design only 6.3); the instructor's answers on another student's data; and student A's
 answers handed in on student B's data.
 
-Student A is the shipped data (seed 002's board); student B has the benches regenerated with
-another seed and a Sallen-Key board of their own (each of K, wn, zeta moved by 5-15 %, as the
-roster's spread does; ``labkit.course.roster.prepare`` when it is there).
+Students A and B each have their own bench (``labkit.course.roster.prepare``: the handout's
+Sallen-Key board spread by 5-15 %); a third run grades the instructor's answers on the corner
+of the chapter's class where exercise 6.6 used to crash.
 """
 
 from __future__ import annotations
@@ -14,14 +14,12 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import pytest
 
-from exercise_cases import NOTEBOOKS, assert_rates
-from exercise_students import a_on_b, instructor_failures, run_cases_on, student
+from exercise_cases import NOTEBOOKS, assert_rates, run_cases
+from exercise_students import a_on_b, benches_fixture, instructor_failures
 from labkit.course.harness import Harness
 
 NB = "06_rst.ipynb"
-SEED_B = 4242
 BOARD = "seed002_sallen_key.json"
 
 # the design of 6.3 computed by lstsq instead of solve, and the closed loop by python-control
@@ -126,25 +124,16 @@ CASES = {
 }
 
 
-@pytest.fixture(scope="module")
-def h_a():
-    with Harness(NOTEBOOKS / NB) as h:
-        yield h
+#: students A and B, each on their own bench, each with the notebook in a live kernel
+benches = benches_fixture(NB)
 
 
-@pytest.fixture(scope="module")
-def h_b(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("student_b")
-    env = student(folder, SEED_B, second_order_board=BOARD)
-    with Harness(NOTEBOOKS / NB, folder=folder, env=env) as h:
-        yield h
+def test_right_wrong_and_attacks(benches):
+    assert_rates(NB, run_cases(NB, CASES, harness=benches[0]))
 
 
-def test_right_wrong_and_attacks(h_a):
-    assert_rates(NB, run_cases_on(h_a, NB, CASES))
-
-
-def test_errors_carried_forward(h_a):
+def test_errors_carried_forward(benches):
+    h_a = benches[0]
     # a wrong Sylvester matrix (transposed), solved right: only 6.2 is lost
     out = h_a.grade_chain("ch6_sylvester", CASES["ch6_sylvester"]["wrong"][0],
                           ["ch6_bezout", "ch6_rise", "ch6_noise"])
@@ -158,13 +147,13 @@ def test_errors_carried_forward(h_a):
     assert out["ch6_rise"].passed and out["ch6_noise"].passed, out
 
 
-def test_instructor_full_marks_on_another_students_data(h_b):
-    failed = instructor_failures(h_b)
+def test_instructor_full_marks_on_another_students_data(benches):
+    failed = instructor_failures(benches[1])
     assert not failed, failed
 
 
-def test_a_answers_on_b_score_at_most_a_fifth(h_a, h_b):
-    got, of = a_on_b(h_a, h_b)
+def test_a_answers_on_b_score_at_most_a_fifth(benches):
+    got, of = a_on_b(*benches)
     assert got <= 0.2 * of, f"A's answers score {got} of {of} on B"
 
 

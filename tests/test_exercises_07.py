@@ -4,21 +4,16 @@ answers computed another way, plausible wrong ones and the driver's attacks
 wrong block 1 only exercise 3); the instructor's answers on another student's data; and
 student A's answers handed in on student B's data.
 
-Student A is the shipped data; student B has the benches regenerated with another seed (their
-chapter-1 board gives the exercises' block 1, their seed the bench's noise;
-``labkit.course.roster.prepare`` when it is there).
+Students A and B each have their own bench (``labkit.course.roster.prepare``): their chapter-1
+board gives the exercises' block 1, their seed the bench's noise.
 """
 
 from __future__ import annotations
 
-import pytest
-
-from exercise_cases import NOTEBOOKS, assert_rates
-from exercise_students import a_on_b, instructor_failures, run_cases_on, student
-from labkit.course.harness import Harness
+from exercise_cases import NOTEBOOKS, assert_rates, run_cases
+from exercise_students import a_on_b, benches_fixture, instructor_failures
 
 NB = "07_model_discrepancy.ipynb"
-SEED_B = 4242
 
 _DT = "_dt = float(rec_x.t[1] - rec_x.t[0])\n"
 _SIM = (_DT + "from scipy.signal import cont2discrete, lfilter\n"
@@ -78,14 +73,14 @@ CASES = {
     "ch7_fold": {
         "right": [_G13 + "from labkit.discrepancy import AugmentedModel, NominalModel\n"
                   "_y = AugmentedModel(NominalModel.from_lti(G13_x, u0=1.0, y0=1.0)).simulate(rec_x.t, rec_x['u'])\n"
-                  "gap13_x = np.sqrt(np.mean((rec_x['y'] - _y) ** 2))"],
+                  "res13_x = rec_x['y'] - _y\ngap13_x = np.sqrt(np.mean(res13_x ** 2))"],
         "wrong": [_G13.replace(", name='G13_x'", "")                                     # not named
-                  + "gap13_x = gap_x",
+                  + "res13_x = res_x\ngap13_x = gap_x",
                   "G13_x = control.tf(*cases.EQ12, name='G13_x') * control.tf([1.0], [1.0, 1.0 / tau1_x])\n"
-                  "gap13_x = gap_x",                                                     # 1/(s + 1/tau)
+                  "res13_x = res_x\ngap13_x = gap_x",                                   # 1/(s + 1/tau)
                   _G13.replace("[tau1_x, 1.0]", "[1e3 * tau1_x, 1.0]")                   # tau in ms
-                  + "gap13_x = gap_x",
-                  _G13 + "gap13_x = gap_x"],                                             # eq 12's gap
+                  + "res13_x = res_x\ngap13_x = gap_x",
+                  _G13 + "res13_x = res_x\ngap13_x = gap_x"],                            # eq 12's residual
     },
     "ch7_experiment": {
         "right": ["my_levels = [1.0, 1.1, 2.3, 0.5, 1.3, 1.0, 2.6, 0.8, 1.2]"],
@@ -97,24 +92,12 @@ CASES = {
 }
 
 
-@pytest.fixture(scope="module")
-def h_a():
-    with Harness(NOTEBOOKS / NB) as h:
-        yield h
+#: students A and B, each on their own bench, each with the notebook in a live kernel
+benches = benches_fixture(NB)
 
 
-@pytest.fixture(scope="module")
-def h_b(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("student_b")
-    with Harness(NOTEBOOKS / NB, folder=folder, env=student(folder, SEED_B)) as h:
-        yield h
-
-
-def test_right_wrong_and_attacks(h_a):
-    assert_rates(NB, run_cases_on(h_a, NB, CASES))
-
-
-def test_errors_carried_forward(h_a):
+def test_errors_carried_forward(benches):
+    h_a = benches[0]
     # a wrong residual (the FOH simulation): the noise floor and its ratio still score
     out = h_a.grade_chain("ch7_gap", CASES["ch7_gap"]["wrong"][0], ["ch7_floor"])
     assert not out["ch7_gap"].passed and out["ch7_floor"].passed, out
@@ -123,11 +106,15 @@ def test_errors_carried_forward(h_a):
     assert not out["ch7_tau"].passed and out["ch7_fold"].passed, out
 
 
-def test_instructor_full_marks_on_another_students_data(h_b):
-    failed = instructor_failures(h_b)
+def test_right_wrong_and_attacks(benches):
+    assert_rates(NB, run_cases(NB, CASES, harness=benches[0]))
+
+
+def test_instructor_full_marks_on_another_students_data(benches):
+    failed = instructor_failures(benches[1])
     assert not failed, failed
 
 
-def test_a_answers_on_b_score_at_most_a_fifth(h_a, h_b):
-    got, of = a_on_b(h_a, h_b)
+def test_a_answers_on_b_score_at_most_a_fifth(benches):
+    got, of = a_on_b(*benches)
     assert got <= 0.2 * of, f"A's answers score {got} of {of} on B"
