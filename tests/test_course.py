@@ -225,20 +225,7 @@ def test_roster_autograde_grades_each_student_on_their_own_data(a_class):
             assert "left to grade by hand" in r.text()
 
 
-# -- the check helper and the command line ---------------------------------------------------------
-def test_check_passes_within_tolerance_and_says_what_is_off(capsys):
-    course.check("k", 6.07, 6.068, rtol=0.01, unit=" degC/V")
-    assert "ok: k = 6.07 degC/V" in capsys.readouterr().out
-    with pytest.raises(AssertionError) as exc:
-        course.check("ts", 0.031, 0.025, rtol=0.05, unit=" s", hint="raise omega_n")
-    msg = str(exc.value)
-    assert "yours is 0.031 s" in msg and "0.025 s" in msg and "+24.0 %" in msg
-    assert msg.endswith("raise omega_n")
-    for bad in (None, "6", True, float("nan"), [6.0, 6.1], np.array([6.0, 6.1])):
-        with pytest.raises(AssertionError):
-            course.check("k", bad, 6.0)
-
-
+# -- the command line ---------------------------------------------------------------------------
 def test_cli_list_and_errors(tmp_path):
     def cli(*args):
         return subprocess.run([sys.executable, "-m", "labkit", "course", *args],

@@ -20,47 +20,50 @@ SEED_A, SEED_B = 1234, 777
 # the plant capture's samples, for the answers below
 PLANT = '_t, _y = bench["plant"].t, bench["plant"]["CH1"]\n_a = _t >= 0\n'
 
+#: the levels and the rise time by hand (medians, np.interp on the rising edge)
+HAND = ("_y0h = float(np.median(_y[_t < 0]))\n_yinfh = float(np.mean(_y[-(len(_y) // 10):]))\n"
+        "_r = (_y[_a] - _y0h) / (_yinfh - _y0h)\n_up = np.maximum.accumulate(_r)\n"
+        "_k9 = int(np.argmax(_up >= 0.9))\n"
+        "_trh = float(np.interp(0.9, _up[:_k9 + 1], _t[_a][:_k9 + 1]) - "
+        "np.interp(0.1, _up[:_k9 + 1], _t[_a][:_k9 + 1]))\n")
+
 CASES = {
     "ch1_levels": {
         "right": [
-            # python-control's step_info (sample-based: no interpolation), a median, a 20 % tail
-            PLANT + "y0_m = np.median(_y[_t < 0])\n"
+            # a 20 % tail for the final level, the crossings interpolated by hand
+            PLANT + HAND + "y0_m = np.median(_y[_t < 0])\n"
                     "yinf_m = np.mean(_y[_t > _t[-1] - 0.2 * (_t[-1] - _t[0])])\n"
-                    "tr_m = ct.step_info(_y[_a] - y0_m, _t[_a], final_output=yinf_m - y0_m)"
-                    "['RiseTime']\n",
-            # labkit's own figures, as a 0-d array and numpy scalars
-            PLANT + "_m = step_metrics(_t, _y)\n"
-                    "y0_m, yinf_m, tr_m = np.array(_m.y0), np.float32(_m.yinf), "
-                    "np.float64(_m.rise_time)\n",
+                    "tr_m = _trh\n",
+            # the crossings by np.interp on the rising edge, as a 0-d array and numpy scalars
+            PLANT + HAND + "y0_m, yinf_m, tr_m = np.array(_y0h), np.float32(_yinfh), "
+                    "np.float64(_trh)\n",
         ],
         "wrong": [
             # the input level as the initial level (the seed's convention)
-            PLANT + "_m = step_metrics(_t, _y)\ny0_m, yinf_m, tr_m = 1.0, _m.yinf, _m.rise_time\n",
+            PLANT + HAND + "y0_m, yinf_m, tr_m = 1.0, _yinfh, _trh\n",
             # the rise time in ms
-            PLANT + "_m = step_metrics(_t, _y)\n"
-                    "y0_m, yinf_m, tr_m = _m.y0, _m.yinf, 1e3 * _m.rise_time\n",
+            PLANT + HAND + ""
+                    "y0_m, yinf_m, tr_m = _y0h, _yinfh, 1e3 * _trh\n",
             # the time to 90 % counted from the step, not from the 10 % crossing
-            PLANT + "_m = step_metrics(_t, _y)\ny0_m, yinf_m = _m.y0, _m.yinf\n"
+            PLANT + HAND + "y0_m, yinf_m = _y0h, _yinfh\n"
                     "tr_m = _t[np.argmax(_a & (_y >= y0_m + 0.9 * (yinf_m - y0_m)))]\n",
             # 0-100 %: the first time the record reaches its final level
-            PLANT + "_m = step_metrics(_t, _y)\ny0_m, yinf_m = _m.y0, _m.yinf\n"
+            PLANT + HAND + "y0_m, yinf_m = _y0h, _yinfh\n"
                     "tr_m = _t[np.argmax(_a & (_y >= yinf_m))]\n",
             # the peak taken as the final level
-            PLANT + "_m = step_metrics(_t, _y)\ny0_m, yinf_m, tr_m = _m.y0, np.max(_y), "
-                    "_m.rise_time\n",
+            PLANT + HAND + "y0_m, yinf_m, tr_m = _y0h, np.max(_y), "
+                    "_trh\n",
             # the seed's 15.2 ms (section 2.3) typed in
-            PLANT + "_m = step_metrics(_t, _y)\ny0_m, yinf_m, tr_m = _m.y0, _m.yinf, 15.2e-3\n",
+            PLANT + HAND + "y0_m, yinf_m, tr_m = _y0h, _yinfh, 15.2e-3\n",
         ],
     },
     "ch1_merit": {
         "right": [
-            # python-control's step_info on the samples (argmax peak, first sample in the band)
-            PLANT + "_i = ct.step_info(_y[_a] - y0_m, _t[_a], final_output=yinf_m - y0_m, "
-                    "SettlingTimeThreshold=0.05)\n"
-                    "tpk_m, Mp_m, ts_m = _i['PeakTime'], _i['Overshoot'], _i['SettlingTime']\n",
-            # labkit's (cubic-fitted peak, interpolated band edge) with the same levels
-            PLANT + "_m = step_metrics(_t, _y, y0=float(y0_m), yinf=float(yinf_m))\n"
-                    "tpk_m, Mp_m, ts_m = _m.peak_time, _m.overshoot, _m.settling_time\n",
+            # by hand another way: the peak from a sort, the band's last exit from the end
+            PLANT + "_k = np.argsort(_y[_a])[-1]\ntpk_m = _t[_a][_k]\n"
+                    "Mp_m = 100 * (_y[_a][_k] - yinf_m) / (yinf_m - y0_m)\n"
+                    "_in = np.abs(_y[_a] - yinf_m) <= 0.05 * (yinf_m - y0_m)\n"
+                    "ts_m = _t[_a][len(_in) - np.argmin(_in[::-1])]\n",
         ],
         "wrong": [
             # the overshoot as a fraction

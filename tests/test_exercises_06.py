@@ -16,7 +16,7 @@ import dataclasses
 import numpy as np
 
 from exercise_cases import NOTEBOOKS, assert_rates, run_cases
-from exercise_students import a_on_b, benches_fixture, instructor_failures
+from handin import harnesses_fixture, on_b
 from labkit.course.harness import Harness
 
 NB = "06_rst.ipynb"
@@ -36,6 +36,13 @@ _Q = ("try:\n"
       "except fixedpoint.QuantisationError as _e:\n"
       "    _r = _e.report\n")
 
+def _toeplitz(a: str, b: str) -> str:
+    """M6 built from the columns' polynomials ``a``, ``b`` (code) with scipy's toeplitz."""
+    return ("from scipy.linalg import toeplitz\n"
+            f"_a = np.r_[{a}, np.zeros(6 - len({a}))]\n_b = np.r_[{b}, np.zeros(6 - len({b}))]\n"
+            "M6 = np.hstack([toeplitz(_a, np.zeros(3)), toeplitz(_b, np.zeros(3))])\n")
+
+
 CASES = {
     "ch6_dc_gain": {
         "right": ["dc6 = control.dcgain(Gd)",
@@ -47,27 +54,24 @@ CASES = {
                   "dc6 = float(np.sum(A) / np.sum(B))"],          # upside down
     },
     "ch6_sylvester": {
-        "right": ["from scipy.linalg import toeplitz\n"
-                  "_a = np.r_[np.convolve(A, [1, -1]), 0.0, 0.0]\n"
-                  "_b = np.r_[np.convolve(B, [1, 1]), 0.0, 0.0]\n"
-                  "M6 = np.hstack([toeplitz(_a, np.zeros(3)), toeplitz(_b, np.zeros(3))])\n"
-                  "p6 = np.r_[np.real(np.poly([pd[0], pd[1], 0.2, 0.0])), 0.0]",
-                  "M6 = sylvester_matrix(np.convolve(A, [1, -1]), np.convolve(B, [1, 1]), 2, 2)\n"
+        "right": [_toeplitz("np.convolve(A, [1, -1])", "np.convolve(B, [1, 1])")
+                  + "p6 = np.r_[np.real(np.poly([pd[0], pd[1], 0.2, 0.0])), 0.0]",
+                  # column by column, with np.pad instead of slices
+                  "M6 = np.column_stack([np.pad(np.convolve(A, [1, -1]), (_j, 2 - _j)) for _j in range(3)]\n"
+                  "                     + [np.pad(np.convolve(B, [1, 1]), (_j, 2 - _j)) for _j in range(3)])\n"
                   "p6 = np.r_[poly_from_poles(list(pd) + [0.2, 0.0]), 0.0]"],
-        "wrong": ["M6 = sylvester_matrix(np.convolve(A, [1, -1]), np.convolve(B, [1, 1]), 2, 2).T\n"
+        "wrong": [_toeplitz("np.convolve(A, [1, -1])", "np.convolve(B, [1, 1])") + "M6 = M6.T\n"
                   "p6 = np.r_[poly_from_poles(list(pd) + [0.2, 0.0]), 0.0]",     # transposed
-                  "M6 = sylvester_matrix(np.convolve(A, [1, -1]), np.r_[B, 0.0], 2, 2)\n"
-                  "p6 = np.r_[poly_from_poles(list(pd) + [0.2, 0.0]), 0.0]",     # H_R left out
-                  "M6 = sylvester_matrix(np.convolve(A, [1, -1]), np.convolve(B, [1, 1]), 2, 2)\n"
-                  "p6 = np.r_[poly_from_poles(list(pd) + [0.1, 0.0]), 0.0]",     # eq 26's aux poles
-                  "M6 = sylvester_matrix(np.convolve(B, [1, 1]), np.convolve(A, [1, -1]), 2, 2)\n"
-                  "p6 = np.r_[poly_from_poles(list(pd) + [0.2, 0.0]), 0.0]"],    # B' first
+                  _toeplitz("np.convolve(A, [1, -1])", "np.r_[B, 0.0]")
+                  + "p6 = np.r_[poly_from_poles(list(pd) + [0.2, 0.0]), 0.0]",   # H_R left out
+                  _toeplitz("np.convolve(A, [1, -1])", "np.convolve(B, [1, 1])")
+                  + "p6 = np.r_[poly_from_poles(list(pd) + [0.1, 0.0]), 0.0]",   # eq 26's aux poles
+                  _toeplitz("np.convolve(B, [1, 1])", "np.convolve(A, [1, -1])")
+                  + "p6 = np.r_[poly_from_poles(list(pd) + [0.2, 0.0]), 0.0]"],  # B' first
     },
     "ch6_bezout": {
         "right": [_LSTSQ + "T6 = np.sum(R6)",
-                  _LSTSQ + "T6 = np.sum(p6) / np.sum(B)",                      # P(1)/B(1)
-                  "_d = rst_place(A, B, poly_from_poles(np.r_[pd, 0.2, 0.0]), Hr=(1, 1), Ts=Ts)\n"
-                  "S6, R6, T6 = _d.S, _d.R, _d.T[0]"],
+                  _LSTSQ + "T6 = np.sum(p6) / np.sum(B)"],                    # P(1)/B(1)
         "wrong": [_LSTSQ + "R6 = np.r_[_x[3:], 0.0]\nT6 = np.sum(R6)",          # H_R left out
                   _LSTSQ + "S6, R6 = R6, S6\nT6 = np.sum(R6)",                  # S and R swapped
                   _LSTSQ + "T6 = R6[0]",                                        # r0, not R(1)
@@ -125,7 +129,7 @@ CASES = {
 
 
 #: students A and B, each on their own bench, each with the notebook in a live kernel
-benches = benches_fixture(NB)
+benches = harnesses_fixture(NOTEBOOKS / NB)
 
 
 def test_right_wrong_and_attacks(benches):
@@ -140,21 +144,15 @@ def test_errors_carried_forward(benches):
     assert not out["ch6_sylvester"].passed
     assert all(out[g].passed for g in ("ch6_bezout", "ch6_rise", "ch6_noise")), out
     # a wrong design (eq 26's auxiliary poles): the rise time and U/N of it still score
-    wrong = ("_d = rst_place(A, B, poly_from_poles(np.r_[pd, 0.1, 0.0]), Hr=(1, 1), Ts=Ts)\n"
-             "S6, R6, T6 = _d.S, _d.R, _d.T[0]")
+    wrong = ("_p = np.r_[poly_from_poles(np.r_[pd, 0.1, 0.0]), 0.0]\n_x = np.linalg.solve(M6, _p)\n"
+             "S6, R6 = np.convolve(_x[:3], [1, -1]), np.convolve(_x[3:], [1, 1])\nT6 = np.sum(R6)")
     out = h_a.grade_chain("ch6_bezout", wrong, ["ch6_rise", "ch6_noise"])
     assert not out["ch6_bezout"].passed
     assert out["ch6_rise"].passed and out["ch6_noise"].passed, out
 
 
-def test_instructor_full_marks_on_another_students_data(benches):
-    failed = instructor_failures(benches[1])
-    assert not failed, failed
-
-
-def test_a_answers_on_b_score_at_most_a_fifth(benches):
-    got, of = a_on_b(*benches)
-    assert got <= 0.2 * of, f"A's answers score {got} of {of} on B"
+def test_instructor_full_marks_on_another_students_data_and_a_on_b_at_most_a_fifth(benches):
+    on_b(*benches)
 
 
 def test_every_exercise_holds_on_a_corner_board_with_a_moved_target(tmp_path):
@@ -183,5 +181,5 @@ def test_every_exercise_holds_on_a_corner_board_with_a_moved_target(tmp_path):
     path.write_text(json.dumps(nb), encoding="utf-8")
     with Harness(path, folder=tmp_path / "run") as hc:
         assert hc.output("print(target.moved)").strip() == "True"
-        failed = instructor_failures(hc)
+        failed = {gid: v.why for gid in hc.graded if not (v := hc.grade(gid)).passed}
     assert not failed, failed

@@ -11,7 +11,7 @@ board gives the exercises' block 1, their seed the bench's noise.
 from __future__ import annotations
 
 from exercise_cases import NOTEBOOKS, assert_rates, run_cases
-from exercise_students import a_on_b, benches_fixture, instructor_failures
+from handin import harnesses_fixture, on_b
 
 NB = "07_model_discrepancy.ipynb"
 
@@ -93,7 +93,7 @@ CASES = {
 
 
 #: students A and B, each on their own bench, each with the notebook in a live kernel
-benches = benches_fixture(NB)
+benches = harnesses_fixture(NOTEBOOKS / NB)
 
 
 def test_errors_carried_forward(benches):
@@ -110,11 +110,5 @@ def test_right_wrong_and_attacks(benches):
     assert_rates(NB, run_cases(NB, CASES, harness=benches[0]))
 
 
-def test_instructor_full_marks_on_another_students_data(benches):
-    failed = instructor_failures(benches[1])
-    assert not failed, failed
-
-
-def test_a_answers_on_b_score_at_most_a_fifth(benches):
-    got, of = a_on_b(*benches)
-    assert got <= 0.2 * of, f"A's answers score {got} of {of} on B"
+def test_instructor_full_marks_on_another_students_data_and_a_on_b_at_most_a_fifth(benches):
+    on_b(*benches)

@@ -1,25 +1,25 @@
 """The instructor's workflow with nbgrader: release student versions, autograde submissions.
 
-The notebooks in ``notebooks/`` are the **instructor versions**: every exercise's solution is
-filled in between ``### BEGIN SOLUTION`` / ``### END SOLUTION`` in a cell with nbgrader
-metadata ``"solution": true``, and each exercise has a locked graded check cell
-(``"grade": true, "points": N``) that computes the expected answer from the notebook's own data.
+The notebooks in ``notebooks/`` are the **instructor versions**: each exercise's solution sits
+between ``### BEGIN SOLUTION`` / ``### END SOLUTION`` in a cell with nbgrader metadata
+``"solution": true`` (grade_id ``X_sol``), and its locked graded cell ``X`` has a visible part
+(:mod:`labkit.course.hints`) and a hidden part (``### BEGIN HIDDEN TESTS``) that recomputes
+the answer from the student's board or data and compares it inline (``docs/instructor.md``).
 
-- :func:`release` (``python -m labkit course release OUT``) runs nbgrader's
-  ``generate_assignment`` in a temporary course folder (its preprocessors: ``LockCells``,
-  ``ClearSolutions``, ``ClearOutput``, ``ComputeChecksums``, ``ClearHiddenTests``...) and
-  copies the student notebooks into ``OUT``: solutions replaced by
-  ``raise NotImplementedError()``, outputs cleared, checks kept and locked.
-- :func:`autograde` (``python -m labkit course autograde SUBMISSIONS``) runs nbgrader's own
-  ``autograde`` offline in a temporary course folder: it restores the graded cells from the
-  instructor versions (a student cannot edit a check), executes each notebook and records the
-  points of every graded cell in a temporary sqlite gradebook, which is read back into a
-  :class:`GradeReport`. Cells outside the exercises that raise are listed as ``crashes``.
+- :func:`release` (``python -m labkit course release OUT [--roster CSV]``) runs nbgrader's
+  ``generate_assignment`` in a temporary course folder (``ClearSolutions``,
+  ``ClearHiddenTests``, ``ClearMarkScheme``, ``ClearOutput``, ``LockCells``...) and copies the
+  student notebooks into ``OUT``; with a roster (:mod:`labkit.course.roster`), one folder and
+  one bench per student.
+- :func:`autograde` / :func:`autograde_class` (``course autograde DIR [--roster CSV --jobs N]``)
+  run nbgrader's own ``autograde`` offline in a temporary course folder: the graded and locked
+  cells are restored from the instructor versions, each notebook is executed, the points are
+  read back from a temporary gradebook, and then the static audit of the student's own code
+  (:mod:`labkit.course.audit`) and the answer cells that raised decide what nbgrader cannot
+  see. The "why" answers are listed to grade by hand; cells outside the exercises that raise
+  are listed as ``crashes``.
 
-Nothing is kept between calls: no course database to set up. Per-class variation: regenerate
-the benches with a class seed (``python -m labkit data regenerate --seed N --out DIR``), point
-``LABKIT_DATA`` at ``DIR`` and autograde the instructor versions: the checks compute their
-answers from the data, so they still give full marks (``tests/test_course.py`` does this).
+Nothing is kept between calls: no course database to set up.
 """
 
 from __future__ import annotations
@@ -436,26 +436,3 @@ def autograde_class(submissions, students, source=NOTEBOOKS, notebooks=None,
     ctx = multiprocessing.get_context("spawn")   # no forked kernels or sqlite handles
     with concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
         return list(pool.map(_grade_one, work))
-
-
-# -- checks used by the notebooks' graded cells --------------------------------------------------
-def check(what: str, value, expected: float, *, rtol: float = 0.01, atol: float = 0.0,
-          unit: str = "", hint: str = "") -> None:
-    """An exercise check: ``value`` (the student's) against ``expected`` (computed by the
-    check cell from the notebook's data). Prints ``ok: ...`` when within ``atol + rtol *
-    |expected|``; else raises ``AssertionError`` saying by how much it is off and ``hint``
-    (what to look at), which nbgrader scores as zero for the cell."""
-    try:
-        if isinstance(value, (bool, str, bytes)):
-            raise TypeError
-        v = float(value)
-    except (TypeError, ValueError):
-        raise AssertionError(f"{what}: expected one number, got {type(value).__name__} "
-                             f"({str(value)[:60]}). {hint}".strip()) from None
-    e = float(expected)
-    tol = atol + rtol * abs(e)
-    if not math.isfinite(v) or abs(v - e) > tol:
-        rel = f" ({100 * (v - e) / e:+.1f} %)" if e != 0 and math.isfinite(v) else ""
-        raise AssertionError(f"{what}: yours is {v:.6g}{unit}, the data give {e:.6g}{unit}"
-                             f"{rel}, beyond the tolerance of {tol:.3g}{unit}. {hint}".strip())
-    print(f"ok: {what} = {v:.6g}{unit} (expected {e:.6g}{unit})")

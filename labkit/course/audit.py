@@ -245,7 +245,9 @@ def _used(tree) -> set[str]:
 def method_functions(instructor) -> dict[str, set[str]]:
     """{solution grade_id: the kit's functions a method exercise asks the student to write}:
     the ``labkit.method`` list in the metadata of the instructor's solution cell (e.g.
-    ``["leadlag_cancel"]``). A student's cell that uses one scores that exercise zero."""
+    ``["leadlag_cancel"]``). The exercise scores zero when its own answer cell, or a cell the
+    student added or changed outside the exercises, uses one (another exercise's answer cell
+    may: the kit's function is the tool there)."""
     out = {}
     for c in _cells(instructor):
         meta = _meta(c)
@@ -354,6 +356,8 @@ def audit(submitted, instructor, name: str = "") -> Audit:
             continue
         result.tampering += [(i, f) for f in cell_findings(src, defined)]
         for sol, forbidden in methods.items():
+            if meta.get("solution") and gid != sol:
+                continue          # another exercise may use it (4.4 simulates with the kit)
             for finding in method_findings(src, forbidden):
                 result.misplaced.setdefault(sol, f"cell {i} {finding}")
         tree = _parse(src)
