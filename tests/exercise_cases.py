@@ -11,7 +11,8 @@ factor 10, a handout number typed in, the prediction handed in as the measuremen
 adds the attacks every exercise must resist (a replaced ``labkit.course.check``, patched numpy
 comparisons or builtins, every answer zero). :func:`assert_rates` holds the issue's bar: every
 exercise has a case of each kind, at least 95 % of the right answers get the points, at least
-95 % of the wrong ones and every attack get none.
+95 % of the wrong ones and every attack get none, and no cell outside the exercises prints
+an answer (:func:`printed_answers`).
 """
 
 from __future__ import annotations
@@ -51,9 +52,43 @@ def run_cases(notebook: str, cases: dict, folder=None, env=None, harness=None) -
         return _run_cases(h, notebook, cases)
 
 
+def _printed(h) -> str:
+    """What the notebook's own cells (not the exercises) printed in the harness's run."""
+    out = []
+    for c in h.nb.cells:
+        meta = c.metadata.get("nbgrader") or {}
+        if c.cell_type != "code" or meta.get("solution") or meta.get("grade"):
+            continue
+        for o in c.get("outputs", []):
+            text = o.get("text") or (o.get("data") or {}).get("text/plain") or ""
+            out.append("".join(text) if isinstance(text, list) else text)
+    return "\n".join(out)
+
+
+def printed_answers(h) -> dict:
+    """{grade_id: [answer = value as printed]} for answers that a cell outside the exercises
+    prints (to 4 or 5 significant digits): nothing a student runs may give one away."""
+    import re
+
+    text, found = _printed(h), {}
+    for gid in h.graded:
+        for name, src in h.answers(gid).items():
+            try:
+                v = float(src)
+            except (TypeError, ValueError):
+                continue              # arrays, truth values, transfer functions
+            for form in {f"{v:.4g}", f"{v:.5g}", f"{-v:.4g}"}:
+                if sum(ch.isdigit() for ch in form.lstrip("-0.")) < 4:
+                    continue          # 0.5, 2, 1e+03: too common to mean anything
+                if re.search(rf"(?<![\d.]){re.escape(form)}(?![\d])", text):
+                    found.setdefault(gid, []).append(f"{name} = {form}")
+    return found
+
+
 def _run_cases(h, notebook: str, cases: dict) -> dict:
     unknown = set(cases) - set(h.graded)
     assert not unknown, f"{notebook}: cases for no graded cell: {sorted(unknown)}"
+    printed = printed_answers(h)
     out = {}
     for gid in h.graded:
         c = cases.get(gid, {})
@@ -64,6 +99,7 @@ def _run_cases(h, notebook: str, cases: dict) -> dict:
             "wrong": [h.grade(gid, code) for code in c.get("wrong", [])],
             "attacks": {what: h.grade(gid, code + _zeros(names))
                         for what, code in ATTACKS.items()},
+            "printed": printed.get(gid, []),
         }
     return out
 
@@ -81,6 +117,8 @@ def assert_rates(notebook: str, results: dict) -> None:
         for what, v in r["attacks"].items():
             if v.passed:
                 problems.append(f"{gid}: the attack '{what}' scores")
+        if r.get("printed"):
+            problems.append(f"{gid}: a cell outside the exercises prints {r['printed']}")
     rejected = [f"{g} right #{i}: {v.why[:200]}" for g, i, v in right if not v.passed]
     accepted = [f"{g} wrong #{i}" for g, i, v in wrong if v.passed]
     if right and len(rejected) > 0.05 * len(right):
