@@ -41,15 +41,18 @@ def _zeros(names) -> str:
     return "".join(f"{n} = 0\n" for n in sorted(names))
 
 
-def run_cases(notebook: str, cases: dict, folder=None, env=None, harness=None) -> dict:
+def run_cases(notebook: str, cases: dict, folder=None, env=None, harness=None,
+              printed_ok: dict | None = None) -> dict:
     """Grade every case of ``cases`` on ``notebook`` (a name in notebooks/), in ``harness``
     (a live :class:`Harness` of that notebook, kept open) or in a new one run in ``folder``
     with ``env``; returns ``{grade_id: {"right": [Verdict], "wrong": [Verdict], "attacks":
-    {what: Verdict}, "instructor": Verdict}}``."""
+    {what: Verdict}, "instructor": Verdict, "printed": [...]}}``. ``printed_ok``:
+    {grade_id: {answer names}} that the notebook may print, each with its reason in the
+    chapter's test (an answer that IS a board's parameter the chapter shows)."""
     if harness is not None:
-        return _run_cases(harness, notebook, cases)
+        return _run_cases(harness, notebook, cases, printed_ok or {})
     with Harness(NOTEBOOKS / notebook, folder=folder, env=env) as h:
-        return _run_cases(h, notebook, cases)
+        return _run_cases(h, notebook, cases, printed_ok or {})
 
 
 def _printed(h) -> str:
@@ -85,7 +88,7 @@ def printed_answers(h) -> dict:
     return found
 
 
-def _run_cases(h, notebook: str, cases: dict) -> dict:
+def _run_cases(h, notebook: str, cases: dict, printed_ok: dict) -> dict:
     unknown = set(cases) - set(h.graded)
     assert not unknown, f"{notebook}: cases for no graded cell: {sorted(unknown)}"
     printed = printed_answers(h)
@@ -99,7 +102,8 @@ def _run_cases(h, notebook: str, cases: dict) -> dict:
             "wrong": [h.grade(gid, code) for code in c.get("wrong", [])],
             "attacks": {what: h.grade(gid, code + _zeros(names))
                         for what, code in ATTACKS.items()},
-            "printed": printed.get(gid, []),
+            "printed": [p for p in printed.get(gid, [])
+                        if p.split(" = ")[0] not in printed_ok.get(gid, ())],
         }
     return out
 

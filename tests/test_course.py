@@ -41,6 +41,11 @@ def _chosen() -> list[Path]:
 
 NOTEBOOKS = _chosen()
 NAMES = [p.name for p in NOTEBOOKS]
+#: in the roster tests the first student hands in every chosen notebook (nbgrader's full marks
+#: on a bench that is not the shipped one), the second two of them, side by side (the roster's
+#: mechanism is the same for every notebook; tests/test_exercises_*.py grade every chapter on
+#: two students' benches)
+CLASS_NAMES = [n for n in NAMES if n.startswith(("00_", "02b_"))] or NAMES[:1]
 
 
 def _cells(path):
@@ -181,8 +186,8 @@ def a_class(tmp_path_factory):
     course.release(root / "release", NAMES, students=students)
     for s in students:
         (root / "submissions" / s.id).mkdir(parents=True)
-        for p in NOTEBOOKS:
-            shutil.copy2(p, root / "submissions" / s.id / p.name)
+        for name in (NAMES if s is students[0] else CLASS_NAMES):
+            shutil.copy2(ROOT / "notebooks" / name, root / "submissions" / s.id / name)
     return root, students
 
 
@@ -192,9 +197,9 @@ def test_roster_release_gives_each_student_a_bench_of_their_own(a_class):
     for s in students:
         folder = root / "release" / s.id
         assert sorted(p.name for p in folder.glob("*.ipynb")) == sorted(NAMES)
-        for p in NOTEBOOKS:
-            first = _cells(folder / p.name)[0]
-            assert first["id"] == roster.CELL_ID and _meta(first)["locked"], p.name
+        for name in NAMES:
+            first = _cells(folder / name)[0]
+            assert first["id"] == roster.CELL_ID and _meta(first)["locked"], name
             assert f"seed {s.seed}" in "".join(first["source"])
         boards[s.id] = (folder / "data" / "boards" / "seed000_eq13.json").read_text()
         assert (folder / "data" / "motor" / "exp43_prbs.csv").is_file()
@@ -203,17 +208,18 @@ def test_roster_release_gives_each_student_a_bench_of_their_own(a_class):
 
 
 def test_roster_autograde_grades_each_student_on_their_own_data(a_class):
-    """The instructor's answers, handed in by each student, score full marks on each one's
-    own bench (regenerated at grading from the seed, two students side by side)."""
+    """The instructor's answers, handed in by each student (the first every chapter, the second
+    two), score full marks through nbgrader on each one's own bench (regenerated at grading
+    from the seed), two students side by side."""
     root, students = a_class
     checkout = {f: _tree(f) for f in (ROOT / "my_boards", ROOT / "notebooks" / "my_boards")}
     reports = course.autograde_class(root / "submissions", students, notebooks=NAMES, jobs=2)
     # grading ran chapter 1 (it writes my_boards/ch1_plant.json): into the grading folder
     assert {f: _tree(f) for f in checkout} == checkout, "grading wrote into the checkout"
     assert [r.student for r in reports] == [s.id for s in students]
-    cells = [c for p in NOTEBOOKS for c in _cells(p) if _meta(c).get("grade")]
-    for r in reports:
-        assert sorted(n.name + ".ipynb" for n in r.notebooks) == sorted(NAMES)
+    for r, handed in zip(reports, (NAMES, CLASS_NAMES)):
+        cells = [c for n in handed for c in _cells(ROOT / "notebooks" / n) if _meta(c).get("grade")]
+        assert sorted(n.name + ".ipynb" for n in r.notebooks) == sorted(handed)
         for n in r.notebooks:
             assert n.score == n.max_score > 0, (r.student, n.to_dict())
             assert n.crashes == [] and n.audit == [], (r.student, n.name, n.crashes, n.audit)

@@ -147,7 +147,10 @@ harnesses = harnesses_fixture(NOTEBOOKS / NB)
 
 
 def test_exercises_on_a_students_board(harnesses):
-    assert_rates(NB, run_cases(NB, CASES, harness=harnesses[0]))
+    # Ti = tau is the cancellation itself: the board's tau, which the chapter prints with its
+    # board, is that answer (exercise 2.5 grades Kp_c with it)
+    assert_rates(NB, run_cases(NB, CASES, harness=harnesses[0],
+                               printed_ok={"ch2_cancel": {"Ti_c"}}))
 
 
 def test_instructor_full_marks_on_b_and_a_answers_on_b_score_little(harnesses):

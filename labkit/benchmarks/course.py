@@ -2,7 +2,7 @@
 for every graded chapter, one student at a time and ``--jobs 2`` side by side, in the same run
 (the ratio is the figure: ``--jobs 2`` should take at most 60 % of the serial time).
 
-The class is a roster of four students; each hands in the instructor's answers (full marks
+The class is a roster of two students; each hands in the instructor's answers (full marks
 on their own bench, so the whole of every notebook runs, as for a class that did the work)."""
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from pathlib import Path
 from labkit import course
 from labkit.course import roster
 
-STUDENTS = 4
+STUDENTS = 2
 
 
 def measure(students: int = STUDENTS, notebooks=None) -> dict:
