@@ -435,7 +435,8 @@ def test_notebook_07_exercises_are_in_nbgrader_format():
     nb = json.loads((Path(__file__).resolve().parents[1] / "notebooks"
                      / "07_model_discrepancy.ipynb").read_text(encoding="utf-8"))
     cells = nb["cells"]
-    graded = [i for i, c in enumerate(cells) if c["metadata"].get("nbgrader", {}).get("grade")]
+    graded = [i for i, c in enumerate(cells) if c["metadata"].get("nbgrader", {}).get("grade")
+              and c["cell_type"] == "code"]        # the "why" answers are markdown, by hand
     assert 4 <= len(graded) <= 6
     for i in graded:
         g = cells[i]["metadata"]["nbgrader"]

@@ -22,9 +22,13 @@ def shipped():
 
 @pytest.fixture(scope="module")
 def ideal(tmp_path_factory):
+    """Noise-free records of the unit of seed 11 (its parameters 5-15 % from the handout's:
+    labkit.virtual.spread), identified."""
     folder = tmp_path_factory.mktemp("ideal")
     motor.generate_data(folder, 11, noise=False)
-    return mi.identify(folder / "motor")
+    ident = mi.identify(folder / "motor")
+    ident.unit = MotorParams(**load(folder / "motor" / "exp43_prbs.csv").meta["params"])
+    return ident
 
 
 def true_params(name="exp43_prbs.csv") -> MotorParams:
@@ -33,7 +37,8 @@ def true_params(name="exp43_prbs.csv") -> MotorParams:
 
 
 def test_noise_free_pipeline_recovers_the_motor_exactly(ideal):
-    p = MotorParams()
+    p = ideal.unit
+    assert p != MotorParams()                   # another unit than the handout's
     for k in NAMES:
         assert getattr(ideal.params, k) == pytest.approx(getattr(p, k), rel=1e-6), k
     assert ideal.params.Kg == pytest.approx(p.Kg, rel=1e-6)

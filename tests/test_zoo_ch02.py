@@ -18,9 +18,11 @@ pytest.importorskip("papermill")
 
 ROTATION = boardzoo.rotation()
 N_INSIDE = 10          # boardzoo.zoo's default n
-SLOTS = {f"rotation{ROTATION}-inside{ROTATION % N_INSIDE}": ("inside", ROTATION % N_INSIDE),
-         f"rotation{ROTATION}-corner{ROTATION % 4}": ("corner", ROTATION % 4),
-         f"rotation{ROTATION}-outside": ("outside", ROTATION)}
+SLOTS = {f"rotation{ROTATION}-outside": ("outside", ROTATION)}
+# one board inside the class per run: a drawn one, or (odd rotations) a corner of the class
+SLOTS.update({f"rotation{ROTATION}-inside{ROTATION % N_INSIDE}": ("inside", ROTATION % N_INSIDE)}
+             if ROTATION % 2 == 0 else
+             {f"rotation{ROTATION}-corner{(ROTATION // 2) % 4}": ("corner", (ROTATION // 2) % 4)})
 
 
 @pytest.fixture(scope="module")

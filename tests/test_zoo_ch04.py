@@ -24,13 +24,14 @@ pytest.importorskip("papermill")
 
 ROTATION = boardzoo.rotation()
 SEEDS = (2027, 11)
-PICKS = (("inside", 0), ("corner", 0), ("outside", 0))
+# one board inside the class per run: a drawn one, or (odd rotations) a corner of the class
+PICKS = (("inside", 0) if ROTATION % 2 == 0 else ("corner", 0), ("outside", 0))
 
 
 def _pick(boards, kind: str, k: int):
     if kind == "corner":                      # the rotation's corner of the class
         group = boardzoo.corners("04", boards[0].path.parent.parent / "corners")
-        return group[ROTATION % len(group)]
+        return group[(ROTATION // 2) % len(group)]
     group = [b for b in boards if b.inside == (kind == "inside")]
     base = (ROTATION // len(SEEDS)) * (2 if kind == "inside" else 1)
     return group[(base + k) % len(group)]

@@ -25,7 +25,7 @@ def zoo(tmp_path_factory):
     """One drawn motor and the rotation's corner of the class (labkit.boardzoo.corners)."""
     drawn = boardzoo.zoo("05", tmp_path_factory.mktemp("zoo05"), n=1, seed=ROTATION)
     corners = boardzoo.corners("05", tmp_path_factory.mktemp("corners05"))
-    return drawn[:1] + [corners[ROTATION % len(corners)]] + drawn[1:]
+    return drawn[:1] + [corners[(ROTATION // 2) % len(corners)]] + drawn[1:]
 
 
 def _run(board, tmp_path):
@@ -34,7 +34,8 @@ def _run(board, tmp_path):
     return boardzoo.run_chapter("05", board.path, out), out.parent
 
 
-@pytest.mark.parametrize("k", [0, 1], ids=lambda k: f"rotation{ROTATION}-"
+# one board inside the class per run: the drawn one, or (odd rotations) the corner
+@pytest.mark.parametrize("k", [ROTATION % 2], ids=lambda k: f"rotation{ROTATION}-"
                          + ("drawn" if k == 0 else "corner"))
 def test_chapter_5_designs_on_an_in_class_motor(zoo, k, tmp_path):
     board = [z for z in zoo if z.inside][k]

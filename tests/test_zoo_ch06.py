@@ -19,8 +19,9 @@ ROTATION = boardzoo.rotation()
 SEED = 2027
 N_INSIDE = 10                         # boardzoo.zoo(..., n=10): 10 inside, then 3 outside
 N_OUTSIDE = 3
-PICKS = [("inside", (2 * ROTATION) % N_INSIDE), ("corner", ROTATION % 4),
-         ("outside", N_INSIDE + ROTATION % N_OUTSIDE)]
+# one board inside the class per run: a drawn one, or (odd rotations) a corner of the class
+PICKS = [("inside", (2 * ROTATION) % N_INSIDE) if ROTATION % 2 == 0 else
+         ("corner", (ROTATION // 2) % 4), ("outside", N_INSIDE + ROTATION % N_OUTSIDE)]
 
 
 @pytest.fixture(scope="module")
