@@ -126,23 +126,31 @@ def interpreter_path(path: str | None = None) -> str:
     return os.pathsep.join(dict.fromkeys(first + rest))
 
 
+#: the thread pools of the numerical libraries a grading kernel may start
+_ONE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 @contextlib.contextmanager
 def _nbgrader_run():
     """Around every nbgrader call: its tools found from this interpreter
     (:func:`interpreter_path`), and its SQLAlchemy warnings and INFO log lines, which are not
     the user's business, silenced."""
-    saved = os.environ.get("PATH")
+    saved = {k: os.environ.get(k) for k in ("PATH", *_ONE_THREAD)}
     os.environ["PATH"] = interpreter_path()
+    # one BLAS thread per grading kernel: the notebooks' matrices are small, and idle BLAS
+    # threads spinning on every core slow down the students graded side by side (--jobs)
+    os.environ.update({k: "1" for k in _ONE_THREAD})
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             logging.getLogger("traitlets").setLevel(logging.WARNING)
             yield
     finally:
-        if saved is None:
-            os.environ.pop("PATH", None)
-        else:
-            os.environ["PATH"] = saved
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def _check(result: dict, what: str) -> None:
