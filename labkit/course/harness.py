@@ -86,7 +86,7 @@ class Harness:
         from nbclient import NotebookClient
 
         self.path = Path(notebook)
-        self._tmp, self._ctx, self._names = None, None, None
+        self._tmp, self._ctx, self._names, self._method_names = None, None, None, None
         if folder is None:
             self._tmp = tempfile.TemporaryDirectory(prefix="labkit-harness-")
             folder = self._tmp.name
@@ -223,7 +223,9 @@ class Harness:
         return json.loads(self.output(f"_lk_dump({names!r})").strip().splitlines()[-1])
 
     def _methods(self) -> dict:
-        return method_functions(json.loads(json.dumps(self.nb)))
+        if self._method_names is None:
+            self._method_names = method_functions(json.loads(json.dumps(self.nb)))
+        return self._method_names
 
     def _notebook_names(self) -> set[str]:
         if self._names is None:
