@@ -4,6 +4,8 @@ Kept light on purpose: importing labkit imports nothing heavy (no Jupyter, no wi
 no python-control). Import the submodule you need, e.g. ``from labkit import metrics``.
 """
 
+from labkit.i18n import _
+
 __version__ = "0.1.0"
 
 #: Version of the serial protocol spoken with the firmware (see firmware/PROTOCOL.md).
@@ -20,6 +22,7 @@ def require_version(minimum: str) -> None:
     need = tuple(int(p) for p in minimum.split(".")[:3])
     if have < need:
         raise LabkitError(
-            f"this notebook needs labkit >= {minimum}, but {__version__} is installed; "
-            "run: pip install -r environment.txt"
+            _(
+                    "this notebook needs labkit >= {minimum}, but {version} is installed; run: "
+                    "pip install -r environment.txt").format(minimum=minimum, version=__version__)
         )

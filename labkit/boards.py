@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from labkit import LabkitError
+from labkit.i18n import _
 
 __all__ = ["BoardError", "BoardSpec", "ARDUINO_UNO", "F28335"]
 
@@ -38,17 +39,22 @@ class BoardSpec:
         for name in ("adc_bits", "pwm_bits"):
             bits = getattr(self, name)
             if not (isinstance(bits, int) and 1 <= bits <= 32):
-                raise BoardError(f"BoardSpec {self.name!r}: {name} must be an integer in "
-                                 f"1..32, got {bits!r}")
+                raise BoardError(_(
+                        "BoardSpec {name!r}: {name_} must be an integer in 1..32, got {bits!r}").format(
+                        name=self.name, name_=name, bits=bits))
         if not self.adc_max > self.adc_min:
-            raise BoardError(f"BoardSpec {self.name!r}: ADC range needs adc_max > adc_min, "
-                             f"got [{self.adc_min}, {self.adc_max}]")
+            raise BoardError(_(
+                    "BoardSpec {name!r}: ADC range needs adc_max > adc_min, got [{adc_min}, "
+                    "{adc_max}]").format(
+                    name=self.name, adc_min=self.adc_min, adc_max=self.adc_max))
         if not self.u_max > self.u_min:
-            raise BoardError(f"BoardSpec {self.name!r}: actuator range needs u_max > u_min, "
-                             f"got [{self.u_min}, {self.u_max}]")
+            raise BoardError(_(
+                    "BoardSpec {name!r}: actuator range needs u_max > u_min, got [{u_min}, "
+                    "{u_max}]").format(name=self.name, u_min=self.u_min, u_max=self.u_max))
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
-            raise BoardError(f"BoardSpec {self.name!r}: rate_hz must be positive, "
-                             f"got {self.rate_hz!r}")
+            raise BoardError(_(
+                    "BoardSpec {name!r}: rate_hz must be positive, got {rate_hz!r}").format(
+                    name=self.name, rate_hz=self.rate_hz))
 
     @property
     def Ts(self) -> float:

@@ -26,6 +26,7 @@ import sys
 import warnings
 
 from labkit import LabkitError, __version__
+from labkit.i18n import N_, _, ngettext
 
 COMMANDS = {
     "metrics": "labkit.commands.metrics",
@@ -40,7 +41,7 @@ COMMANDS = {
 
 #: Largest magnitude of a number given on the command line.
 MAX_ARG = 1e12
-BUG_REPORT = ("this is a bug in labkit, not in your input: please report it with the command "
+BUG_REPORT = N_("this is a bug in labkit, not in your input: please report it with the command "
               "line and this message")
 _NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.I)
 
@@ -68,15 +69,16 @@ class _HelpFormatter(argparse.HelpFormatter):
 
 
 def _usage() -> str:
-    lines = [f"labkit {__version__}", "usage: python -m labkit COMMAND [options]", "", "commands:"]
+    lines = [f"labkit {__version__}", _("usage: python -m labkit COMMAND [options]"), "",
+             _("commands:")]
     for name, modname in COMMANDS.items():
         try:
-            helptext = importlib.import_module(modname).HELP
+            helptext = _(importlib.import_module(modname).HELP)
         except ImportError:  # a command whose module is not there yet
-            helptext = "(not available)"
+            helptext = _("(not available)")
         lines.append(f"  {name:<10} {helptext}")
     lines.append("")
-    lines.append("python -m labkit COMMAND --help shows the options of one command.")
+    lines.append(_("python -m labkit COMMAND --help shows the options of one command."))
     return "\n".join(lines)
 
 
@@ -111,8 +113,9 @@ def _check_numbers(parser: argparse.ArgumentParser, args) -> None:
                 continue
             if not math.isfinite(v) or abs(v) > MAX_ARG:
                 name = "/".join(action.option_strings) or action.dest
-                raise UsageError(f"argument {name}: {v!r} is not a finite number of "
-                                 f"magnitude <= {MAX_ARG:g}")
+                raise UsageError(_(
+                        "argument {name}: {v!r} is not a finite number of magnitude <= {MAX_ARG:g}").format(
+                        name=name, v=v, MAX_ARG=MAX_ARG))
 
 
 def _one_line(text) -> str:
@@ -127,8 +130,32 @@ def _printable_stdout() -> None:
         reconfigure(errors="backslashreplace")
 
 
+#: argparse's own messages that a user can meet: argparse looks them up through the name
+#: ``_`` of its module, which :func:`_speak_argparse` points at labkit's catalog.
+ARGPARSE_MESSAGES = (
+    N_("usage: "), N_("positional arguments"), N_("options"),
+    N_("show this help message and exit"), N_("argument %(argument_name)s: %(message)s"),
+    N_("unrecognized arguments: %s"), N_("the following arguments are required: %s"),
+    N_("one of the arguments %s is required"), N_("expected one argument"),
+    N_("expected at most one argument"), N_("expected at least one argument"),
+    N_("ambiguous option: %(option)s could match %(matches)s"),
+    N_("invalid %(type)s value: %(value)r"),
+    N_("invalid choice: %(value)r (choose from %(choices)s)"),
+    N_("not allowed with argument %s"), N_("ignored explicit argument %r"),
+    N_("expected %s argument"), N_("expected %s arguments"),
+    N_("can't open '%(filename)s': %(error)s"),
+)
+
+
+def _speak_argparse() -> None:
+    """argparse's messages (usage, errors, help headings) in labkit's language."""
+    argparse._ = _
+    argparse.ngettext = ngettext
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    _speak_argparse()
     _printable_stdout()
     if not argv or argv[0] in ("-h", "--help", "help"):
         print(_usage())
@@ -138,20 +165,24 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:
-        print(f"labkit: error: unknown command {_one_line(name)[:40]!r}; choose one of: "
-              f"{', '.join(COMMANDS)}", file=sys.stderr)
+        print(_(
+                "labkit: error: unknown command {command!r}; choose one of: "
+                "{commands}").format(
+                command=_one_line(name)[:40], commands=', '.join(COMMANDS)), file=sys.stderr)
         return 2
     prog = f"labkit {name}"
     try:
         module = importlib.import_module(COMMANDS[name])
-        parser = _Parser(prog=f"python -m labkit {name}", description=module.HELP,
+        parser = _Parser(prog=f"python -m labkit {name}", description=_(module.HELP),
                          formatter_class=_HelpFormatter)
         module.register(parser)
         try:
             args = parser.parse_args(_join_negative_numbers(parser, rest))
             _check_numbers(parser, args)
         except UsageError as exc:
-            print(f"{prog}: error: {_one_line(exc)} (python -m labkit {name} --help)",
+            print(_(
+                    "{prog}: error: {message} (python -m labkit {name} --help)").format(
+                    prog=prog, message=_one_line(exc), name=name),
                   file=sys.stderr)
             return 2
         except SystemExit as exc:          # --help
@@ -161,22 +192,25 @@ def main(argv: list[str] | None = None) -> int:
             warnings.showwarning = _show_warning(prog)
             return int(module.run(args) or 0)
     except LabkitError as exc:
-        print(f"{prog}: error: {_one_line(exc)}", file=sys.stderr)
+        print(_("{prog}: error: {message}").format(prog=prog, message=_one_line(exc)), file=sys.stderr)
         return 2
     except BrokenPipeError:                # `... | head` closed our stdout: not an error
         _silence_stdout()
         return 0
     except OSError as exc:                 # a file the user named (folder missing, no permission)
         where = f" {exc.filename}" if exc.filename else ""
-        print(f"{prog}: error: cannot use{where}: {_one_line(exc.strerror or exc)}",
+        print(_(
+                "{prog}: error: cannot use{where}: {reason}").format(
+                prog=prog, where=where, reason=_one_line(exc.strerror or exc)),
               file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
+        print(_("{prog}: interrupted").format(prog=prog), file=sys.stderr)
         return 130
     except Exception as exc:               # noqa: BLE001 - the contract: never a traceback
-        print(f"{prog}: internal error: {type(exc).__name__}: {_one_line(exc)[:300]} -- "
-              f"{BUG_REPORT}", file=sys.stderr)
+        print(_(
+                "{prog}: internal error: {kind}: {message} -- {bug_report}").format(
+                prog=prog, kind=type(exc).__name__, message=_one_line(exc)[:300], bug_report=_(BUG_REPORT)), file=sys.stderr)
         return 1
 
 
@@ -189,5 +223,7 @@ def _silence_stdout() -> None:
 
 def _show_warning(prog: str):
     def show(message, category, filename, lineno, file=None, line=None):
-        print(f"{prog}: warning: {_one_line(message)}", file=file or sys.stderr)
+        print(_(
+                "{prog}: warning: {message}").format(
+                prog=prog, message=_one_line(message)), file=file or sys.stderr)
     return show

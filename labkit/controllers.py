@@ -37,6 +37,7 @@ import numpy as np
 from scipy import signal
 
 from labkit import LabkitError
+from labkit.i18n import _
 
 F32 = np.float32
 
@@ -68,10 +69,11 @@ def _period(Ts) -> float | None:
     try:
         v = float(Ts)
     except (TypeError, ValueError):
-        raise CoefficientError(f"Ts must be a sample period in seconds, got {Ts!r}") from None
+        raise CoefficientError(_(
+                "Ts must be a sample period in seconds, got {Ts!r}").format(Ts=Ts)) from None
     if not (math.isfinite(v) and v > 0):
-        raise CoefficientError(f"Ts must be a positive finite sample period in seconds, "
-                               f"got {Ts!r}")
+        raise CoefficientError(_(
+                "Ts must be a positive finite sample period in seconds, got {Ts!r}").format(Ts=Ts))
     return v
 
 
@@ -92,22 +94,27 @@ def _as_f32_array(values, what: str) -> np.ndarray:
     try:
         arr = np.asarray(values, dtype=np.float64).ravel()
     except (TypeError, ValueError) as exc:
-        raise CoefficientError(f"{what}: not a list of numbers ({exc})") from None
+        raise CoefficientError(_(
+                "{what}: not a list of numbers ({exc})").format(what=what, exc=exc)) from None
     return arr.astype(np.float32)
 
 
 def _check_clamps(umin, umax, what: str) -> None:
     if not (_finite([umin, umax]) and umin < umax):
         raise CoefficientError(
-            f"{what}: bad clamp limits umin={float(umin):g}, umax={float(umax):g} "
-            "(need finite umin < umax)")
+            _(
+                    "{what}: bad clamp limits umin={float_umin:g}, umax={float_umax:g} (need "
+                    "finite umin < umax)").format(
+                    what=what, float_umin=float(umin), float_umax=float(umax)))
 
 
 def _count(v, what: str, lo: int, hi: int) -> int:
     """A size field of a parameter vector: an integer-valued float in [lo, hi]."""
     fv = float(v)
     if not math.isfinite(fv) or fv != int(fv) or not lo <= int(fv) <= hi:
-        raise CoefficientError(f"{what} = {fv:g} must be an integer in {lo}..{hi}")
+        raise CoefficientError(_(
+                "{what} = {fv:g} must be an integer in {lo}..{hi}").format(
+                what=what, fv=fv, lo=lo, hi=hi))
     return int(fv)
 
 
@@ -126,8 +133,10 @@ def _poly_roots_ok(coeffs, what: str, allow_integrator: bool = True, tol: float 
     if rest.size and np.max(np.abs(rest)) >= 1.0:
         worst = rest[np.argmax(np.abs(rest))]
         raise CoefficientError(
-            f"{what}: unstable, pole {complex(worst):.6g} has |z| = {abs(worst):.9g} >= 1 "
-            "(allowed: |z| < 1, plus a single integrator at z = 1)")
+            _(
+                    "{what}: unstable, pole {complex_worst:.6g} has |z| = {abs_worst:.9g} >= 1 "
+                    "(allowed: |z| < 1, plus a single integrator at z = 1)").format(
+                    what=what, complex_worst=complex(worst), abs_worst=abs(worst)))
 
 
 class Controller:
@@ -179,8 +188,9 @@ class Controller:
             self._stability(self._arrays32())
         except CoefficientError as exc:
             raise CoefficientError(
-                f"rounding the coefficients to float32 breaks stability (the design is "
-                f"stable in double precision): {exc}") from None
+                _(
+                        "rounding the coefficients to float32 breaks stability (the design is "
+                        "stable in double precision): {exc}").format(exc=exc)) from None
 
     def reset(self) -> None:
         """Controller state as at START."""
@@ -254,14 +264,17 @@ class PID(Controller):
         ad = float(arrays["ad"])
         if not -1.0 < ad < 1.0:
             raise CoefficientError(
-                f"PID: derivative filter pole ad = {ad:.9g} must be in (-1, 1)")
+                _("PID: derivative filter pole ad = {ad:.9g} must be in (-1, 1)").format(ad=ad))
 
     def _basic(self) -> None:
         v = self.vector()
         if not _finite(v):
-            raise CoefficientError(f"PID vector has a non-finite value: {v.tolist()}")
+            raise CoefficientError(_(
+                    "PID vector has a non-finite value: {v_tolist}").format(v_tolist=v.tolist()))
         if float(self.aw) not in (0.0, 1.0, 2.0):
-            raise CoefficientError(f"PID: aw = {float(self.aw):g} must be 0, 1 or 2")
+            raise CoefficientError(_(
+                    "PID: aw = {float_self_aw:g} must be 0, 1 or 2").format(
+                    float_self_aw=float(self.aw)))
         _check_clamps(self.umin, self.umax, "PID")
 
     def reset(self) -> None:
@@ -317,10 +330,14 @@ class SOS(Controller):
         sec = np.asarray(sections, dtype=np.float64)
         if sec.ndim != 2 or sec.shape[1] != 5:
             raise CoefficientError(
-                f"SOS: sections must be rows [b0, b1, b2, a1, a2]; got shape {sec.shape}")
+                _(
+                        "SOS: sections must be rows [b0, b1, b2, a1, a2]; got shape {sec_shape}").format(
+                        sec_shape=sec.shape))
         if not 1 <= sec.shape[0] <= LK_MAX_SOS:
             raise CoefficientError(
-                f"SOS: {sec.shape[0]} sections; the firmware holds 1..{LK_MAX_SOS}")
+                _(
+                        "SOS: {sec_shape_0} sections; the firmware holds 1..{LK_MAX_SOS}").format(
+                        sec_shape_0=sec.shape[0], LK_MAX_SOS=LK_MAX_SOS))
         self.sections = sec.astype(np.float32)
         self.vector64 = np.concatenate([[len(sec), float(g)], sec.ravel(), [umin, umax]])
         self._init_check({"sections": sec})
@@ -337,32 +354,36 @@ class SOS(Controller):
         """
         if den is None:
             if not hasattr(num, "num"):
-                raise CoefficientError("SOS.from_tf: give num and den, or a TransferFunction")
+                raise CoefficientError(_("SOS.from_tf: give num and den, or a TransferFunction"))
             tf = num
             if tf.ninputs != 1 or tf.noutputs != 1:
-                raise CoefficientError("SOS.from_tf: the transfer function must be SISO")
+                raise CoefficientError(_("SOS.from_tf: the transfer function must be SISO"))
             if tf.dt in (None, 0):
-                raise CoefficientError("SOS.from_tf: the transfer function is continuous; "
-                                       "discretise it first (control.c2d)")
+                raise CoefficientError(_(
+                        "SOS.from_tf: the transfer function is continuous; discretise it first "
+                        "(control.c2d)"))
             if Ts is None and tf.dt is not True:
                 Ts = float(tf.dt)
             elif Ts is not None and tf.dt is not True and not math.isclose(
                     float(tf.dt), float(Ts), rel_tol=1e-9):
-                raise CoefficientError(f"SOS.from_tf: the transfer function has dt = "
-                                       f"{tf.dt:g} s but Ts = {Ts:g} s was given")
+                raise CoefficientError(_(
+                        "SOS.from_tf: the transfer function has dt = {tf_dt:g} s but Ts = {Ts:g} "
+                        "s was given").format(tf_dt=tf.dt, Ts=Ts))
             num, den = tf.num[0][0], tf.den[0][0]
         b = np.atleast_1d(np.asarray(num, dtype=np.float64))
         a = np.atleast_1d(np.asarray(den, dtype=np.float64))
         a = np.trim_zeros(a, "f")
         if a.size == 0 or not _finite(a) or not _finite(b):
-            raise CoefficientError("SOS.from_tf: num/den must be finite and den non-zero")
+            raise CoefficientError(_("SOS.from_tf: num/den must be finite and den non-zero"))
         b = np.trim_zeros(b, "f")
         if b.size == 0:
             b = np.zeros(1)
         if b.size > a.size:
             raise CoefficientError(
-                f"SOS.from_tf: improper controller (deg num {b.size - 1} > deg den "
-                f"{a.size - 1}); it cannot run causally")
+                _(
+                        "SOS.from_tf: improper controller (deg num {b_size_1} > deg den "
+                        "{a_size_1}); it cannot run causally").format(
+                        b_size_1=b.size - 1, a_size_1=a.size - 1))
         delay = a.size - b.size                # relative degree: z^-delay in C(z)
         if a.size == 1:                       # a pure gain: one trivial section
             sos = np.array([[b[0] / a[0], 0.0, 0.0, 1.0, 0.0, 0.0]])
@@ -384,12 +405,16 @@ class SOS(Controller):
             rows.append([*(bb / lead), *aa])
         if delay:
             raise CoefficientError(
-                f"SOS.from_tf: could not place the delay z^-{delay} of C(z) in the sections")
+                _(
+                        "SOS.from_tf: could not place the delay z^-{delay} of C(z) in the sections").format(
+                        delay=delay))
         b = np.concatenate([np.zeros(a.size - b.size), b])
         if len(rows) > LK_MAX_SOS:
             raise CoefficientError(
-                f"SOS.from_tf: order {a.size - 1} needs {len(rows)} sections; the firmware "
-                f"holds at most {LK_MAX_SOS} (order {2 * LK_MAX_SOS})")
+                _(
+                        "SOS.from_tf: order {a_size_1} needs {len_rows} sections; the firmware "
+                        "holds at most {LK_MAX_SOS} (order {value3})").format(
+                        a_size_1=a.size - 1, len_rows=len(rows), LK_MAX_SOS=LK_MAX_SOS, value3=2 * LK_MAX_SOS))
         c = cls(g, rows, umin, umax, Ts=Ts)
         c.design = {"form": "SOS from C(z)", "num": b.tolist(), "den": a.tolist()}
         if c.Ts is not None:
@@ -403,7 +428,7 @@ class SOS(Controller):
 
     def _basic(self) -> None:
         if not (_finite(self.sections) and _finite(self.g)):
-            raise CoefficientError("SOS: a coefficient is not finite")
+            raise CoefficientError(_("SOS: a coefficient is not finite"))
         _check_clamps(self.umin, self.umax, "SOS")
 
     def _arrays32(self) -> dict:
@@ -452,11 +477,15 @@ class RST(Controller):
         S = np.atleast_1d(np.asarray(S, dtype=np.float64))
         T = np.atleast_1d(np.asarray(T, dtype=np.float64))
         if S.size == 0 or S[0] != 1.0:
-            raise CoefficientError(f"RST: S must start with s0 = 1; got {S.tolist()}")
+            raise CoefficientError(_(
+                    "RST: S must start with s0 = 1; got {S_tolist}").format(S_tolist=S.tolist()))
         for name, p in (("R", R), ("S", S), ("T", T)):
             if p.size == 0 or p.size - 1 > LK_MAX_RST:
                 raise CoefficientError(
-                    f"RST: degree of {name} is {p.size - 1}; the firmware holds 0..{LK_MAX_RST}")
+                    _(
+                            "RST: degree of {name} is {p_size_1}; the firmware holds "
+                            "0..{LK_MAX_RST}").format(
+                            name=name, p_size_1=p.size - 1, LK_MAX_RST=LK_MAX_RST))
         self.R = R.astype(np.float32)
         self.S = S.astype(np.float32)
         self.T = T.astype(np.float32)
@@ -472,7 +501,8 @@ class RST(Controller):
         ``s0 != 1`` the three polynomials are divided by s0 (same control law)."""
         S = np.atleast_1d(np.asarray(S, dtype=np.float64))
         if S.size == 0 or not _finite(S) or S[0] == 0:
-            raise CoefficientError(f"RST.from_polys: S must be finite with s0 != 0; got {S!r}")
+            raise CoefficientError(_(
+                    "RST.from_polys: S must be finite with s0 != 0; got {S!r}").format(S=S))
         s0 = S[0]
         R = np.atleast_1d(np.asarray(R, dtype=np.float64)) / s0
         T = np.atleast_1d(np.asarray(T, dtype=np.float64)) / s0
@@ -490,7 +520,7 @@ class RST(Controller):
 
     def _basic(self) -> None:
         if not (_finite(self.R) and _finite(self.S) and _finite(self.T)):
-            raise CoefficientError("RST: a coefficient of R, S or T is not finite")
+            raise CoefficientError(_("RST: a coefficient of R, S or T is not finite"))
         _check_clamps(self.umin, self.umax, "RST")
 
     def _arrays32(self) -> dict:
@@ -552,12 +582,16 @@ class SS(Controller):
         n = Ad.shape[0]
         if Ad.shape != (n, n) or not 1 <= n <= LK_MAX_SS:
             raise CoefficientError(
-                f"SS: Ad must be square n x n with n in 1..{LK_MAX_SS}; got {Ad.shape}")
+                _(
+                        "SS: Ad must be square n x n with n in 1..{LK_MAX_SS}; got {Ad_shape}").format(
+                        LK_MAX_SS=LK_MAX_SS, Ad_shape=Ad.shape))
         vecs = {}
         for name, v in (("Bd", Bd), ("Cd", Cd), ("K", K), ("L", L)):
             a = np.asarray(v, dtype=np.float64).ravel()
             if a.size != n:
-                raise CoefficientError(f"SS: {name} must have {n} entries; got {a.size}")
+                raise CoefficientError(_(
+                        "SS: {name} must have {n} entries; got {a_size}").format(
+                        name=name, n=n, a_size=a.size))
             vecs[name] = a.astype(np.float32)
         self.Ad = Ad.astype(np.float32)
         self.Bd, self.Cd, self.K, self.L = vecs["Bd"], vecs["Cd"], vecs["K"], vecs["L"]
@@ -618,7 +652,7 @@ class SS(Controller):
 
     def _basic(self) -> None:
         if not _finite(self.vector()):
-            raise CoefficientError("SS: a coefficient is not finite")
+            raise CoefficientError(_("SS: a coefficient is not finite"))
         _check_clamps(self.umin, self.umax, "SS")
 
     def _arrays32(self) -> dict:
@@ -630,14 +664,18 @@ class SS(Controller):
         eig = np.linalg.eigvals(obs)
         if np.max(np.abs(eig)) >= 1.0:
             raise CoefficientError(
-                f"SS: observer Ad - L*Cd unstable, max |eig| = {np.max(np.abs(eig)):.9g} >= 1")
+                _(
+                        "SS: observer Ad - L*Cd unstable, max |eig| = {np_max_np_abs_eig:.9g} >= 1").format(
+                        np_max_np_abs_eig=np.max(np.abs(eig))))
 
     def check_loop(self) -> None:
         eig = np.linalg.eigvals(self.loop_matrix())
         if np.max(np.abs(eig)) >= 1.0:
             raise CoefficientError(
-                "SS: closed loop [[Ad - Bd*K, Bd*ki], [-Cd, 1]] unstable, max |eig| = "
-                f"{np.max(np.abs(eig)):.9g} >= 1")
+                _(
+                        "SS: closed loop [[Ad - Bd*K, Bd*ki], [-Cd, 1]] unstable, max |eig| = "
+                        "{np_max_np_abs_eig:.9g} >= 1").format(
+                        np_max_np_abs_eig=np.max(np.abs(eig))))
 
     def reset(self) -> None:
         self.xh = [_ZERO] * self.n
@@ -685,13 +723,13 @@ def vector_size(ctype: str, values) -> int:
     if ctype == "PID":
         return PID.SIZE
     if v.size < 1:
-        raise CoefficientError(f"{ctype} vector is empty")
+        raise CoefficientError(_("{ctype} vector is empty").format(ctype=ctype))
     if ctype == "SOS":
         n = _count(v[0], "SOS n (sections)", 1, LK_MAX_SOS)
         return 2 + 5 * n + 2
     if ctype == "RST":
         if v.size < 3:
-            raise CoefficientError("RST vector needs nr, ns, nt first")
+            raise CoefficientError(_("RST vector needs nr, ns, nt first"))
         nr = _count(v[0], "RST nr", 0, LK_MAX_RST)
         ns = _count(v[1], "RST ns", 0, LK_MAX_RST)
         nt = _count(v[2], "RST nt", 0, LK_MAX_RST)
@@ -699,7 +737,9 @@ def vector_size(ctype: str, values) -> int:
     if ctype == "SS":
         n = _count(v[0], "SS n (states)", 1, LK_MAX_SS)
         return 1 + n * n + 4 * n + 1 + 2
-    raise CoefficientError(f"unknown controller type {ctype!r}; choose one of {', '.join(CLASSES)}")
+    raise CoefficientError(_(
+            "unknown controller type {ctype!r}; choose one of {join_CLASSES}").format(
+            ctype=ctype, join_CLASSES=', '.join(CLASSES)))
 
 
 def split_vector(ctype: str, values) -> dict:
@@ -710,9 +750,11 @@ def split_vector(ctype: str, values) -> dict:
     v = np.asarray(values, dtype=np.float64).ravel()
     need = vector_size(ctype, v)
     if v.size != need:
-        raise CoefficientError(f"{ctype} vector has {v.size} values; it needs {need}")
+        raise CoefficientError(_(
+                "{ctype} vector has {v_size} values; it needs {need}").format(
+                ctype=ctype, v_size=v.size, need=need))
     if not _finite(v):
-        raise CoefficientError(f"{ctype} vector has a non-finite value")
+        raise CoefficientError(_("{ctype} vector has a non-finite value").format(ctype=ctype))
     out = {"type": ctype, "umin": v[-2], "umax": v[-1]}
     if ctype == "PID":
         out.update(zip(("kp", "ki", "ad", "bd", "kb"), v[:5]))
@@ -791,7 +833,8 @@ def from_vector(ctype: str, values, Ts: float | None = None) -> Controller:
     try:
         v = np.asarray(values, dtype=np.float64).ravel()
     except (TypeError, ValueError) as exc:
-        raise CoefficientError(f"{ctype} vector: not a list of numbers ({exc})") from None
+        raise CoefficientError(_(
+                "{ctype} vector: not a list of numbers ({exc})").format(ctype=ctype, exc=exc)) from None
     p = split_vector(ctype, v)
     if ctype == "PID":
         return PID(p["kp"], p["ki"], p["ad"], p["bd"], p["kb"], p["umin"], p["umax"], p["aw"],
@@ -808,7 +851,9 @@ def run(controller: Controller, r, y, reset: bool = True) -> np.ndarray:
     r = _as_f32_array(r, "r")
     y = _as_f32_array(y, "y")
     if r.size != y.size:
-        raise LabkitError(f"run: r has {r.size} samples but y has {y.size}")
+        raise LabkitError(_(
+                "run: r has {r_size} samples but y has {y_size}").format(
+                r_size=r.size, y_size=y.size))
     if reset:
         controller.reset()
         controller.fault = None

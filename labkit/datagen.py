@@ -9,6 +9,7 @@ from pathlib import Path
 
 from labkit import LabkitError
 from labkit.virtual.spread import DEFAULT_SEED
+from labkit.i18n import _
 
 __all__ = ["DEFAULT_SEED", "GENERATORS", "regenerate"]
 
@@ -29,7 +30,8 @@ def _load(spec: str):
     try:
         return getattr(importlib.import_module(modname), func)
     except (ImportError, AttributeError) as exc:
-        raise LabkitError(f"data generator {spec!r} is not available: {exc}") from exc
+        raise LabkitError(_(
+                "data generator {spec!r} is not available: {exc}").format(spec=spec, exc=exc)) from exc
 
 
 def regenerate(out, seed: int = DEFAULT_SEED, names=None) -> list[tuple[str, Path]]:
@@ -40,6 +42,8 @@ def regenerate(out, seed: int = DEFAULT_SEED, names=None) -> list[tuple[str, Pat
     written = []
     for name in names or sorted(GENERATORS):
         if name not in GENERATORS:
-            raise LabkitError(f"no data generator {name!r} (one of {', '.join(sorted(GENERATORS))})")
+            raise LabkitError(_(
+                    "no data generator {name!r} (one of {join_sorted_GENERATORS})").format(
+                    name=name, join_sorted_GENERATORS=', '.join(sorted(GENERATORS))))
         written += [(name, Path(p)) for p in _load(GENERATORS[name])(out, int(seed))]
     return written

@@ -67,6 +67,7 @@ from labkit.protocol import (
 from labkit.virtual.base import Plant
 from labkit.virtual.firmware import FW_VERSION, MAX_TOKENS, VirtualFirmware, VirtualSerial
 from labkit.virtual.lti import default_plant
+from labkit.i18n import _
 
 __all__ = ["connect", "Device", "VirtualFirmware", "VirtualSerial", "find_port", "DeviceError",
            "DeviceTimeoutError", "DeviceNotFoundError", "DeviceResetError", "DeviceFaultError",
@@ -128,15 +129,17 @@ def _plant_for(bench) -> Plant:
              "motor": ("labkit.virtual.motor", "MotorPlant"),
              "circuit": ("labkit.virtual.circuit", "CircuitPlant")}
     if bench not in table:
-        raise LabkitError(f"bench={bench!r}: choose 'thermal', 'motor', 'circuit', a Plant "
-                          "instance, or None for the default first-order motor model")
+        raise LabkitError(_(
+                "bench={bench!r}: choose 'thermal', 'motor', 'circuit', a Plant instance, or None "
+                "for the default first-order motor model").format(bench=bench))
     import importlib
 
     modname, cls = table[bench]
     try:
         return getattr(importlib.import_module(modname), cls)()
     except (ImportError, AttributeError) as exc:
-        raise LabkitError(f"bench {bench!r} is not available: {exc}") from None
+        raise LabkitError(_(
+                "bench {bench!r} is not available: {exc}").format(bench=bench, exc=exc)) from None
 
 
 # ========================================================================== device ==
@@ -207,9 +210,10 @@ class Device:
                                                 "firmware": self.info})
                 except OSError as exc:
                     raise LabkitError(
-                        f"cannot create the log file {self.log_path}: "
-                        f"{exc.strerror or exc}; give another path (log='run.csv') or "
-                        "log=False") from None
+                        _(
+                                "cannot create the log file {log_path}: {exc_strerror_or_exc}; "
+                                "give another path (log='run.csv') or log=False").format(
+                                log_path=self.log_path, exc_strerror_or_exc=exc.strerror or exc)) from None
         except BaseException:
             self._finalizer()
             raise
@@ -242,9 +246,10 @@ class Device:
             rep = self.command("VER?", _skip_stale=True)
         except DeviceTimeoutError as exc:
             raise DeviceTimeoutError(
-                f"{exc}. Is the labkit firmware flashed on {self.port} (see "
-                "firmware/arduino/README.md), and is nothing else (Arduino IDE serial "
-                "monitor) using the port?") from None
+                _(
+                        "{exc}. Is the labkit firmware flashed on {port} (see "
+                        "firmware/arduino/README.md), and is nothing else (Arduino IDE serial "
+                        "monitor) using the port?").format(exc=exc, port=self.port)) from None
         except LinkError:
             self._identify_old_firmware()
             raise
@@ -257,8 +262,9 @@ class Device:
             self.board = BoardSpec(self.info.get("target", "?"), int(adc[0]), adc[1], adc[2],
                                    int(pwm[0]), pwm[1], pwm[2], self.rate)
         except (KeyError, ValueError, IndexError) as exc:
-            raise ProtocolError(f"malformed VER? reply {rep.line!r} from {self.port}: "
-                                f"{exc}") from None
+            raise ProtocolError(_(
+                    "malformed VER? reply {rep_line!r} from {port}: {exc}").format(
+                    rep_line=rep.line, port=self.port, exc=exc)) from None
         self.Ts = 1.0 / self.rate
         baud = getattr(self._t, "baudrate", None)
         if baud is not None and self.info.get("baud") not in (None, str(baud)):
@@ -275,7 +281,7 @@ class Device:
                 raise DeviceFaultError(
                     fault, detail=f"the board on {self.port} is in SAFE, a fault pending from "
                     "an earlier session (its host stopped feeding the watchdog, or the loop "
-                    "went non-finite)", hint="connect(..., clear_fault=True) clears it")
+                    "went non-finite)", hint=_("connect(..., clear_fault=True) clears it"))
             self.command("CLEAR")
             msg = f"handshake: cleared the pending fault {fault} (clear_fault=True)"
             self.link_log.append(msg)
@@ -320,7 +326,8 @@ class Device:
         try:
             self._t.write(line)
         except OSError as exc:                    # serial.SerialException is an OSError
-            raise DeviceNotFoundError(f"cannot write to {self.port}: {exc}") from None
+            raise DeviceNotFoundError(_(
+                    "cannot write to {port}: {exc}").format(port=self.port, exc=exc)) from None
 
     def _pump(self, size: int | None = None) -> int:
         """Read once, dispatch the events; return the number of frames received."""
@@ -328,7 +335,8 @@ class Device:
         try:
             data = self._t.read(want)
         except OSError as exc:
-            raise DeviceNotFoundError(f"cannot read from {self.port}: {exc}") from None
+            raise DeviceNotFoundError(_(
+                    "cannot read from {port}: {exc}").format(port=self.port, exc=exc)) from None
         if not data:
             return 0
         rows = []
@@ -363,10 +371,14 @@ class Device:
         if reset_line is not None:
             n = self._log.rows if self._log is not None else 0
             raise DeviceResetError(
-                f"the device on {self.port} was reset mid-session ({reset_line!r}); its "
-                f"controller and settings are back to the firmware defaults. "
-                + (f"The log {self.log_path} holds the {n} samples received before the reset."
-                   if self._log is not None else "Reconnect to continue."))
+                _(
+                        "the device on {port} was reset mid-session ({reset_line!r}); its "
+                        "controller and settings are back to the firmware defaults. ").format(
+                        port=self.port, reset_line=reset_line)
+                + (_(
+                        "The log {log_path} holds the {n} samples received before the reset.").format(
+                        log_path=self.log_path, n=n)
+                   if self._log is not None else _("Reconnect to continue.")))
         return nframes
 
     def _on_frame(self, f, rows) -> None:
@@ -395,8 +407,9 @@ class Device:
             return self._command(word, args, _skip_stale, resend=word in IDEMPOTENT,
                                  timeout=_timeout)
         except _ReplyLost as exc:
-            raise LinkError(f"the reply to {word!r} from {self.port} was corrupted in "
-                            f"transit ({exc}); the command may have been acted on") from None
+            raise LinkError(_(
+                    "the reply to {word!r} from {port} was corrupted in transit ({exc}); the "
+                    "command may have been acted on").format(word=word, port=self.port, exc=exc)) from None
 
     def _command(self, word: str, args, skip_stale: bool = False, resend: bool = True,
                  timeout: float | None = None):
@@ -432,14 +445,18 @@ class Device:
                 return rep
             if attempt == attempts:
                 if timeouts == attempts:
-                    raise DeviceTimeoutError(f"no reply to {text!r} within {self.timeout:g} s "
-                                             f"from {self.port} ({attempts} attempts)")
-                raise LinkError(f"{text!r} to {self.port}: {why}, {attempts} times; the link "
-                                "is too noisy (check the cable, the baud rate, the ground)")
+                    raise DeviceTimeoutError(_(
+                            "no reply to {text!r} within {timeout:g} s from {port} ({attempts} "
+                            "attempts)").format(
+                            text=text, timeout=self.timeout, port=self.port, attempts=attempts))
+                raise LinkError(_(
+                        "{text!r} to {port}: {why}, {attempts} times; the link is too noisy "
+                        "(check the cable, the baud rate, the ground)").format(
+                        text=text, port=self.port, why=why, attempts=attempts))
             msg = f"{text[:40]}: {why}; resent (attempt {attempt + 1} of {attempts})"
             self.link_log.append(msg)
             log.warning("%s: %s", self.port, msg)
-        raise AssertionError("unreachable")
+        raise AssertionError(_("unreachable"))
 
     def reply_timeout(self) -> float:
         """How long a reply is awaited [s]: ``timeout``, and while the loop runs an eighth of
@@ -482,11 +499,12 @@ class Device:
         while True:
             while not self._replies:
                 if clock() > deadline:
-                    raise _ReplyLost(f"no reply within {timeout:g} s")
+                    raise _ReplyLost(_("no reply within {timeout:g} s").format(timeout=timeout))
                 self._pump()
             ok, reply = self._replies.popleft()
             if not ok:
-                raise _ReplyLost(f"reply {reply[:40]!r} fails its checksum")
+                raise _ReplyLost(_(
+                        "reply {reply_40!r} fails its checksum").format(reply_40=reply[:40]))
             toks = reply.split()
             if skip_stale and toks[:2] != ["OK", want] and toks[:2] != ["ERR", "CRC"]:
                 continue                          # the answer to an earlier line (handshake)
@@ -496,7 +514,9 @@ class Device:
                 continue                          # a late answer to an earlier command
             rep = parse_reply(reply, command=text)
             if want == "P" and rep.tokens[:2] != text.split()[1:2] + [str(len(text.split()) - 2)]:
-                raise _ReplyLost(f"reply {reply!r} does not answer {text[:30]!r}")
+                raise _ReplyLost(_(
+                        "reply {reply!r} does not answer {text_30!r}").format(
+                        reply=reply, text_30=text[:30]))
             return rep
 
     # -- simple commands ------------------------------------------------------------------
@@ -551,18 +571,22 @@ class Device:
         self.check_period(controller)
         vec = controller.vector()
         if vec.size > ctl.LK_SHADOW_SIZE:
-            raise ctl.CoefficientError(f"{controller.TYPE} vector has {vec.size} values; the "
-                                       f"firmware buffer holds {ctl.LK_SHADOW_SIZE}")
+            raise ctl.CoefficientError(_(
+                    "{controller_TYPE} vector has {vec_size} values; the firmware buffer holds "
+                    "{ctl_LK_SHADOW_SIZE}").format(
+                    controller_TYPE=controller.TYPE, vec_size=vec.size, ctl_LK_SHADOW_SIZE=ctl.LK_SHADOW_SIZE))
         ctype = controller.TYPE
         st = self.status()
         if st.get("state") == "SAFE":
             raise DeviceFaultError(st.get("fault", "?"), detail=f"the board on {self.port} "
                                    f"is in SAFE; {ctype} not uploaded",
-                                   hint="dev.clear() first, then upload again")
+                                   hint=_("dev.clear() first, then upload again"))
         running = st.get("state") == "RUN"
         if running and st.get("mode") != ctype:
-            raise LabkitError(f"the loop on {self.port} runs {st.get('mode')}: a {ctype} "
-                              "cannot replace it while it runs; dev.stop() first")
+            raise LabkitError(_(
+                    "the loop on {port} runs {st_get_mode}: a {ctype} cannot replace it while it "
+                    "runs; dev.stop() first").format(
+                    port=self.port, st_get_mode=st.get('mode'), ctype=ctype))
         want = (ctype, int(vec.size), coef_crc(vec))
         for attempt in range(1, RETRIES + 2):
             self.command("ABORT")
@@ -583,8 +607,9 @@ class Device:
             msg = (f"upload of {ctype}: {why}: board holds {_coef_text(got)}, sent "
                    f"{_coef_text(want)}")
             if attempt == RETRIES + 1:
-                raise LinkError(msg + f"; {attempt} attempts: the board's controller is not "
-                                "the one sent, do not START it")
+                raise LinkError(msg + _(
+                        "; {attempt} attempts: the board's controller is not the one sent, do not "
+                        "START it").format(attempt=attempt))
             self.link_log.append(msg + f"; uploading again (attempt {attempt + 1})")
             log.warning("%s: %s", self.port, self.link_log[-1])
         if running:                       # the staged update, verified: used from now on
@@ -602,13 +627,16 @@ class Device:
         try:
             Ts = float(Ts)
         except (TypeError, ValueError):
-            raise DevicePeriodError(f"controller Ts = {Ts!r} is not a number of seconds") \
+            raise DevicePeriodError(_(
+                    "controller Ts = {Ts!r} is not a number of seconds").format(Ts=Ts)) \
                 from None
         if not (math.isfinite(Ts) and abs(Ts - self.Ts) <= 1e-6 * self.Ts):
             raise DevicePeriodError(
-                f"controller designed for Ts = {Ts:g} s ({_rate_text(Ts)}), but the board on "
-                f"{self.port} runs at Ts = {self.Ts:g} s ({self.rate:g} Hz): redesign (or "
-                f"discretise) it for Ts = {self.Ts:g} s")
+                _(
+                        "controller designed for Ts = {Ts:g} s ({rate_text_Ts}), but the board on "
+                        "{port} runs at Ts = {Ts_:g} s ({rate:g} Hz): redesign (or discretise) it "
+                        "for Ts = {Ts_:g} s").format(
+                        Ts=Ts, rate_text_Ts=_rate_text(Ts), port=self.port, Ts_=self.Ts, rate=self.rate))
 
     def _board_coef(self) -> tuple[str, int, int] | None:
         """(type, n, crc) of the board's committed controller, from STATUS?."""
@@ -633,15 +661,18 @@ class Device:
             raise DeviceFaultError(st.get("fault", "?"), detail=f"the board on {self.port} "
                                    "is in SAFE; not starting")
         if self._mode is not None and st.get("mode") != self._mode:
-            raise LinkError(f"not starting: the board on {self.port} is in mode "
-                            f"{st.get('mode')}, but this session selected {self._mode}")
+            raise LinkError(_(
+                    "not starting: the board on {port} is in mode {st_get_mode}, but this session "
+                    "selected {_mode}").format(
+                    port=self.port, st_get_mode=st.get('mode'), _mode=self._mode))
         mode = st.get("mode")
         if self._committed is not None and mode != "OPEN":
             got = (st.get("coef", "NONE"), _int_field(st, "n"), _hex_field(st, "crc"))
             if got != self._committed:          # the host verifies before START
-                raise LinkError(f"not starting: the board on {self.port} holds "
-                                f"{_coef_text(got)} (mode {mode}), but "
-                                f"{_coef_text(self._committed)} was uploaded")
+                raise LinkError(_(
+                        "not starting: the board on {port} holds {coef_text_got} (mode {mode}), "
+                        "but {coef_text_self__committed} was uploaded").format(
+                        port=self.port, coef_text_got=_coef_text(got), mode=mode, coef_text_self__committed=_coef_text(self._committed)))
         if int(st["wd"]) < wd_min:
             self.set_watchdog(min(wd_min, 60000))
             st["wd"] = str(min(wd_min, 60000))
@@ -675,7 +706,7 @@ class Device:
                                            f"({exc}) and the board is in SAFE") from None
                 msg = f"START reply lost ({exc}) and the board is not running"
                 if attempt == RETRIES + 1:
-                    raise LinkError(msg + f"; {attempt} attempts") from None
+                    raise LinkError(msg + _("; {attempt} attempts").format(attempt=attempt)) from None
                 self.link_log.append(msg + f"; resent (attempt {attempt + 1})")
                 log.warning("%s: %s", self.port, self.link_log[-1])
 
@@ -689,11 +720,14 @@ class Device:
         try:
             d = float(duration)
         except (TypeError, ValueError):
-            raise LabkitError(f"duration must be a number of seconds, got {duration!r}") from None
+            raise LabkitError(_(
+                    "duration must be a number of seconds, got {duration!r}").format(
+                    duration=duration)) from None
         n = int(round(d * self.rate)) if math.isfinite(d) else 0
         if n < 1:
-            raise LabkitError(f"duration must be at least one control period ({self.Ts:g} s) "
-                              f"and finite, got {duration!r}")
+            raise LabkitError(_(
+                    "duration must be at least one control period ({Ts:g} s) and finite, got "
+                    "{duration!r}").format(Ts=self.Ts, duration=duration))
         return n
 
     def _ref_schedule(self, ref, n: int):
@@ -707,22 +741,26 @@ class Device:
                 try:
                     vals = np.array([float(ref(t)) for t in tk])
                 except (TypeError, ValueError) as exc:
-                    raise LabkitError(f"ref: the function must return a number for each time "
-                                      f"t [s] ({exc})") from None
+                    raise LabkitError(_(
+                            "ref: the function must return a number for each time t [s] ({exc})").format(
+                            exc=exc)) from None
         else:
             try:
                 arr = np.asarray(ref, dtype=float)
             except (TypeError, ValueError):
-                raise LabkitError(f"ref must be a number, a function of t or an array of "
-                                  f"numbers, got {ref!r:.60}") from None
+                raise LabkitError(_(
+                        "ref must be a number, a function of t or an array of numbers, got "
+                        "{ref!r:.60}").format(ref=ref)) from None
             if arr.ndim == 0:
                 vals = np.full(n, float(arr))
             else:
                 if arr.size < n:
-                    raise LabkitError(f"ref array has {arr.size} samples; the run needs {n}")
+                    raise LabkitError(_(
+                            "ref array has {arr_size} samples; the run needs {n}").format(
+                            arr_size=arr.size, n=n))
                 vals = arr[:n].copy()
         if not np.all(np.isfinite(vals)):
-            raise LabkitError("ref contains NaN or Inf")
+            raise LabkitError(_("ref contains NaN or Inf"))
         change = [k for k in range(1, n) if abs(vals[k] - vals[k - 1]) > 1e-9]
         return float(vals[0]), [(k, float(vals[k])) for k in change]
 
@@ -736,7 +774,7 @@ class Device:
         """
         n = self._periods(duration)
         if _changes is None:
-            _, _changes = self._ref_schedule(ref, n)
+            _unused, _changes = self._ref_schedule(ref, n)
         changes = collections.deque(_changes)
         if self._running_wd is None:            # read() without start(): the board's
             self._running_wd = int(self.status()["wd"]) / 1000.0   # watchdog, once
@@ -787,9 +825,11 @@ class Device:
                         self._fault = st.get("fault", "?")
                         break
                     raise DeviceTimeoutError(
-                        f"no sample frames from {self.port} for {self.timeout:g} s "
-                        f"({len(self._rec)} received; the board is {st.get('state')}): is "
-                        "the loop running (START)?")
+                        _(
+                                "no sample frames from {port} for {timeout:g} s ({len_self__rec} "
+                                "received; the board is {st_get_state}): is the loop running "
+                                "(START)?").format(
+                                port=self.port, timeout=self.timeout, len_self__rec=len(self._rec), st_get_state=st.get('state')))
             rec = [row for row in rows if base <= row[0] < base + n] if rows else []
         finally:
             self._rec = None
@@ -797,7 +837,8 @@ class Device:
         cap = self._capture(rec)
         if self._fault:
             self._running_wd = None
-            raise DeviceFaultError(self._fault, cap, f"after {len(rec)} samples")
+            raise DeviceFaultError(self._fault, cap, _(
+                    "after {len_rec} samples").format(len_rec=len(rec)))
         return cap
 
     def _capture(self, rec):
@@ -835,8 +876,10 @@ class Device:
             st = self.status()          # a fault whose line was lost still ends the run
             if st.get("state") == "SAFE":
                 raise DeviceFaultError(st.get("fault", "?"), cap,
-                                       f"the board was in SAFE at the end of the run "
-                                       f"({len(cap)} samples received)")
+                                       _(
+                                               "the board was in SAFE at the end of the run "
+                                               "({len_cap} samples received)").format(
+                                               len_cap=len(cap)))
             return cap
         except BaseException:
             self._safe_stop()
@@ -958,7 +1001,7 @@ def connect(port: str | None = None, bench=None, log=None, timeout: float = 2.0,
         return Device(VirtualSerial(fw), log=log, timeout=timeout, firmware=fw,
                       boot_wait=0.0, clear_fault=clear_fault)
     if bench is not None or header is not None:
-        raise LabkitError("bench= and header= only apply to the virtual device (port=None)")
+        raise LabkitError(_("bench= and header= only apply to the virtual device (port=None)"))
     if port == "auto":
         port = find_port()
     if log is None and not no_log:

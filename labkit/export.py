@@ -35,6 +35,7 @@ from labkit.io.jsonfile import JsonFileError, loads_strict, read_json
 from labkit.io.output import output_problem, write_atomic
 from labkit.loop import DiscretePlant, simulate
 from labkit.virtual.lti import tf_to_ss
+from labkit.i18n import _
 
 FORMAT = "labkit-design"
 FORMAT_VERSION = 1
@@ -59,7 +60,7 @@ def c_float(x) -> str:
     """A float32 as a C literal: ``%.9g`` plus ``f`` (``.0`` added to integers: ``8.0f``)."""
     v = float(np.float32(x))
     if not math.isfinite(v):
-        raise ExportError(f"cannot export the non-finite value {v!r}")
+        raise ExportError(_("cannot export the non-finite value {v!r}").format(v=v))
     s = f"{v:.9g}"
     if not any(ch in s for ch in ".e"):
         s += ".0"
@@ -118,22 +119,30 @@ def _real_list(value, what: str, max_len: int = MAX_PLANT_ORDER + 1) -> list[flo
     if isinstance(value, (int, float, np.number)) and not isinstance(value, bool):
         value = [value]
     if not isinstance(value, (list, tuple)) or not value:
-        raise ExportError(f"{what} must be a non-empty list of numbers, got {_short(value)}")
+        raise ExportError(_(
+                "{what} must be a non-empty list of numbers, got {short_value}").format(
+                what=what, short_value=_short(value)))
     if len(value) > max_len:
-        raise ExportError(f"{what} has {len(value)} coefficients (at most {max_len})")
+        raise ExportError(_(
+                "{what} has {len_value} coefficients (at most {max_len})").format(
+                what=what, len_value=len(value), max_len=max_len))
     out = []
     for x in value:
         if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.number)):
-            raise ExportError(f"{what}: {_short(x)} is not a number")
+            raise ExportError(_(
+                    "{what}: {short_x} is not a number").format(what=what, short_x=_short(x)))
         if isinstance(x, (complex, np.complexfloating)):
-            raise ExportError(f"{what}: {_short(x)} is not a real number")
+            raise ExportError(_(
+                    "{what}: {short_x} is not a real number").format(what=what, short_x=_short(x)))
         try:
             v = float(x)
         except OverflowError:
-            raise ExportError(f"{what}: {_short(x)} is out of range") from None
+            raise ExportError(_(
+                    "{what}: {short_x} is out of range").format(what=what, short_x=_short(x))) from None
         if not math.isfinite(v) or abs(v) > MAX_COEF:
-            raise ExportError(f"{what}: {_short(x)} is not a finite number of magnitude <= "
-                              f"{MAX_COEF:g}")
+            raise ExportError(_(
+                    "{what}: {short_x} is not a finite number of magnitude <= {MAX_COEF:g}").format(
+                    what=what, short_x=_short(x), MAX_COEF=MAX_COEF))
         out.append(v)
     return out
 
@@ -150,22 +159,25 @@ def _check_plant(p: dict) -> dict:
     den = np.trim_zeros(np.asarray(p["den"], float), "f")
     var = "z" if p["dt"] else "s"
     if den.size == 0:
-        raise ExportError("the plant denominator is zero")
+        raise ExportError(_("the plant denominator is zero"))
     if num.size == 0:
-        raise ExportError("the plant numerator is zero: no loop to check")
+        raise ExportError(_("the plant numerator is zero: no loop to check"))
     if num.size > den.size:
         raise ExportError(
-            f"the plant is improper (numerator of degree {num.size - 1} in {var} over a "
-            f"denominator of degree {den.size - 1}): not a physical plant")
+            _(
+                    "the plant is improper (numerator of degree {num_size_1} in {var} over a "
+                    "denominator of degree {den_size_1}): not a physical plant").format(
+                    num_size_1=num.size - 1, var=var, den_size_1=den.size - 1))
     for k in ("A", "B", "C", "D"):
         if k in p:
             try:
                 m = np.asarray(p[k], dtype=float)
             except (TypeError, ValueError):
-                raise ExportError(f"plant matrix {k} is not a matrix of numbers") from None
+                raise ExportError(_("plant matrix {k} is not a matrix of numbers").format(k=k)) from None
             if m.ndim > 2 or m.size > MAX_PLANT_ORDER ** 2 or not np.all(np.isfinite(m)):
-                raise ExportError(f"plant matrix {k} must be a finite matrix of at most "
-                                  f"{MAX_PLANT_ORDER} x {MAX_PLANT_ORDER}")
+                raise ExportError(_(
+                        "plant matrix {k} must be a finite matrix of at most {MAX_PLANT_ORDER} x "
+                        "{MAX_PLANT_ORDER}").format(k=k, MAX_PLANT_ORDER=MAX_PLANT_ORDER))
             p[k] = m.tolist()
     return p
 
@@ -179,7 +191,9 @@ def _delay_entry(delay) -> dict:
     delay stays as it was); ExportError unless it is a finite number >= 0 [s]."""
     if isinstance(delay, bool) or not isinstance(delay, (int, float, np.floating)) \
             or not math.isfinite(delay) or delay < 0:
-        raise ExportError(f"plant delay must be a dead time >= 0 [s], got {_short(delay)}")
+        raise ExportError(_(
+                "plant delay must be a dead time >= 0 [s], got {short_delay}").format(
+                short_delay=_short(delay)))
     return {"delay": float(delay)} if delay > 0 else {}
 
 
@@ -193,15 +207,18 @@ def plant_dict(plant) -> dict | None:
         return None
     if isinstance(plant, dict):
         if "num" not in plant or "den" not in plant:
-            raise ExportError("plant dict needs 'num' and 'den'")
+            raise ExportError(_("plant dict needs 'num' and 'den'"))
         dt = plant.get("dt", 0) or 0
         if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) \
                 or dt < 0:
-            raise ExportError(f"plant dt must be 0 (continuous) or a period > 0 [s], got "
-                              f"{_short(dt)}")
+            raise ExportError(_(
+                    "plant dt must be 0 (continuous) or a period > 0 [s], got {short_dt}").format(
+                    short_dt=_short(dt)))
         name = plant.get("name", "G")
         if not isinstance(name, str) or not name or len(name) > 40:
-            raise ExportError(f"plant name must be a short string, got {_short(name)}")
+            raise ExportError(_(
+                    "plant name must be a short string, got {short_name}").format(
+                    short_name=_short(name)))
         return _check_plant({"name": name, "num": _real_list(plant["num"], "plant num"),
                              "den": _real_list(plant["den"], "plant den"), "dt": float(dt),
                              **_delay_entry(plant.get("delay", 0.0)),
@@ -209,7 +226,7 @@ def plant_dict(plant) -> dict | None:
     if hasattr(plant, "ninputs"):
 
         if plant.ninputs != 1 or plant.noutputs != 1:
-            raise ExportError("the plant must be SISO")
+            raise ExportError(_("the plant must be SISO"))
         tf = ct.tf(plant)
         pname = str(getattr(plant, "name", "") or "G")
         out = {"name": "G" if pname.startswith("sys[") else pname[:40],
@@ -226,8 +243,9 @@ def plant_dict(plant) -> dict | None:
         num, den = plant
         return _check_plant({"name": "G", "num": _real_list(num, "plant num"),
                              "den": _real_list(den, "plant den"), "dt": 0.0})
-    raise ExportError(f"cannot use {_short(plant)} as a plant: give a python-control system, "
-                      "(num, den) or a dict")
+    raise ExportError(_(
+            "cannot use {short_plant} as a plant: give a python-control system, (num, den) or a "
+            "dict").format(short_plant=_short(plant)))
 
 
 def plant_text(p: dict) -> str:
@@ -246,11 +264,14 @@ def _plant_z(p: dict, Ts: float):
     delay = float(p.get("delay", 0.0))
     if p.get("dt"):
         if not np.isclose(p["dt"], Ts):
-            raise ExportError(f"the plant is discrete with dt = {p['dt']!r} but Ts = {Ts!r}")
+            raise ExportError(_(
+                    "the plant is discrete with dt = {p_dt!r} but Ts = {Ts!r}").format(
+                    p_dt=p['dt'], Ts=Ts))
         periods = _delay_periods(delay, Ts)
         if not float(periods).is_integer():
-            raise ExportError(f"the discrete plant's dead time {delay:g} s is not a whole "
-                              f"number of periods Ts = {Ts:g} s")
+            raise ExportError(_(
+                    "the discrete plant's dead time {delay:g} s is not a whole number of periods "
+                    "Ts = {Ts:g} s").format(delay=delay, Ts=Ts))
         return num, np.concatenate([den, np.zeros(int(periods))])
     Gz = _delayed_zoh(ct.tf(num, den), Ts, delay)
     bz = np.trim_zeros(np.atleast_1d(np.asarray(Gz.num[0][0], float)), "f")
@@ -261,8 +282,10 @@ def _delay_periods(delay: float, Ts: float) -> float:
     """The dead time in periods (a whole number when within 1e-9 of one)."""
     periods = delay / Ts
     if periods > MAX_DELAY_PERIODS:
-        raise ExportError(f"the plant's dead time {delay:g} s is {periods:.0f} periods of "
-                          f"Ts = {Ts:g} s: more than the {MAX_DELAY_PERIODS} export models")
+        raise ExportError(_(
+                "the plant's dead time {delay:g} s is {periods:.0f} periods of Ts = {Ts:g} s: "
+                "more than the {MAX_DELAY_PERIODS} export models").format(
+                delay=delay, periods=periods, Ts=Ts, MAX_DELAY_PERIODS=MAX_DELAY_PERIODS))
     return float(round(periods)) if abs(periods - round(periods)) < 1e-9 else periods
 
 
@@ -334,21 +357,25 @@ def controller_period(controller: ctl.Controller) -> float:
         if v is not None:
             found.append((f"design[{key!r}]", v))
     if not found:
-        raise ExportError(f"the {controller.TYPE} controller has no sampling period (no .Ts, "
-                          "no design['h']): build it with a labkit design function that "
-                          "records Ts")
+        raise ExportError(_(
+                "the {controller_TYPE} controller has no sampling period (no .Ts, no "
+                "design['h']): build it with a labkit design function that records Ts").format(
+                controller_TYPE=controller.TYPE))
     for where, v in found:
         if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) \
                 or not math.isfinite(v) or v <= 0:
-            raise ExportError(f"the controller's sampling period {where} = {_short(v)} must be a "
-                              "number > 0 [s]")
+            raise ExportError(_(
+                    "the controller's sampling period {where} = {short_v} must be a number > 0 [s]").format(
+                    where=where, short_v=_short(v)))
     where0, ts0 = found[0]
     for where, v in found[1:]:
         if not math.isclose(float(v), float(ts0), rel_tol=1e-9):
             raise ExportError(
-                f"the {controller.TYPE} coefficients were computed for a sampling period "
-                f"{where} = {float(v)!r} s but {where0} = {float(ts0)!r} s: redesign at one "
-                "period (discrete coefficients do not carry over)")
+                _(
+                        "the {controller_TYPE} coefficients were computed for a sampling period "
+                        "{where} = {float_v!r} s but {where0} = {float_ts0!r} s: redesign at one "
+                        "period (discrete coefficients do not carry over)").format(
+                        controller_TYPE=controller.TYPE, where=where, float_v=float(v), where0=where0, float_ts0=float(ts0)))
     return float(ts0)
 
 
@@ -357,18 +384,23 @@ def check_rate(Ts: float, target: str) -> int:
     lo, hi, clock = TARGET_RATES[target]
     rate = 1.0 / Ts
     if not lo <= rate <= hi:
-        raise ExportError(f"Ts = {Ts:g} s ({rate:g} Hz) is outside what the {target} firmware "
-                          f"runs: {lo:g} Hz .. {hi:g} Hz (firmware/EXPORT.md section 1)")
+        raise ExportError(_(
+                "Ts = {Ts:g} s ({rate:g} Hz) is outside what the {target} firmware runs: {lo:g} "
+                "Hz .. {hi:g} Hz (firmware/EXPORT.md section 1)").format(
+                Ts=Ts, rate=rate, target=target, lo=lo, hi=hi))
     n = round(rate)
     if not math.isclose(rate, n, rel_tol=1e-9):
-        raise ExportError(f"Ts = {Ts!r} s is {rate:.9g} Hz: the firmware's LK_RATE_HZ is a whole "
-                          "number of Hz; design at a period of 1/N s")
+        raise ExportError(_(
+                "Ts = {Ts!r} s is {rate:.9g} Hz: the firmware's LK_RATE_HZ is a whole number of "
+                "Hz; design at a period of 1/N s").format(Ts=Ts, rate=rate))
     if target == "arduino" and n < ARDUINO_SLOW_HZ:
         clock = ARDUINO_SLOW_CLOCK
     ticks = clock / n
     if not math.isclose(ticks, round(ticks), rel_tol=0, abs_tol=1e-6):
-        raise ExportError(f"{n} Hz is not a whole number of {target} timer ticks ({clock:g} Hz "
-                          f"/ {n} = {ticks:.6g}): the board would run at another period")
+        raise ExportError(_(
+                "{n} Hz is not a whole number of {target} timer ticks ({clock:g} Hz / {n} = "
+                "{ticks:.6g}): the board would run at another period").format(
+                n=n, target=target, clock=clock, ticks=ticks))
     return int(n)
 
 
@@ -387,16 +419,19 @@ def check_export(controller: ctl.Controller, plant=None, plant_check: bool = Tru
         if isinstance(controller, ctl.SS):
             controller.check_loop()
     except ctl.CoefficientError as exc:
-        raise ExportError(f"cannot export this {controller.TYPE} controller: {exc}") from None
+        raise ExportError(_(
+                "cannot export this {controller_TYPE} controller: {exc}").format(
+                controller_TYPE=controller.TYPE, exc=exc)) from None
     out = {"poles": controller.poles(), "loop_poles": None, "Ts": Ts}
     p = plant_dict(plant)
     if p is None:
         if plant_check:
             raise ExportError(
-                "no plant given: export checks the closed loop with the plant the controller "
-                "was designed for (plant=..., the \"plant\" of DESIGN.json); to export without "
-                "that check say so: plant_check=False (python -m labkit export "
-                "--no-plant-check)")
+                _(
+                        "no plant given: export checks the closed loop with the plant the "
+                        "controller was designed for (plant=..., the \"plant\" of DESIGN.json); "
+                        "to export without that check say so: plant_check=False (python -m labkit "
+                        "export --no-plant-check)"))
         return out
     v64 = controller.vector64 if controller.vector64 is not None else vec
     lp64 = closed_loop_poles(controller.TYPE, v64, p, Ts)
@@ -404,15 +439,21 @@ def check_export(controller: ctl.Controller, plant=None, plant_check: bool = Tru
     r64 = float(np.max(np.abs(lp64))) if lp64.size else 0.0
     r32 = float(np.max(np.abs(lp32))) if lp32.size else 0.0
     if not (math.isfinite(r64) and math.isfinite(r32)):
-        raise ExportError(f"the closed loop with {_c_text(p.get('name', 'the plant'))} has no "
-                          "finite poles (coefficients out of range)")
+        raise ExportError(_(
+                "the closed loop with {c_text_p_get_name_the_plant} has no finite poles "
+                "(coefficients out of range)").format(
+                c_text_p_get_name_the_plant=_c_text(p.get('name', 'the plant'))))
     if r64 >= 1.0:
-        raise ExportError(f"the closed loop with {_c_text(p.get('name', 'the plant'))} is "
-                          f"unstable: pole radius {r64:.9g} >= 1 (in double precision)")
+        raise ExportError(_(
+                "the closed loop with {c_text_p_get_name_the_plant} is unstable: pole radius "
+                "{r64:.9g} >= 1 (in double precision)").format(
+                c_text_p_get_name_the_plant=_c_text(p.get('name', 'the plant')), r64=r64))
     if r32 >= 1.0:
         raise ExportError(
-            f"rounding the coefficients to float32 breaks stability of the closed loop: "
-            f"largest pole radius {r64:.9g} in double precision, {r32:.9g} in float32")
+            _(
+                    "rounding the coefficients to float32 breaks stability of the closed loop: "
+                    "largest pole radius {r64:.9g} in double precision, {r32:.9g} in float32").format(
+                    r64=r64, r32=r32))
     out["loop_poles"] = lp32
     return out
 
@@ -423,7 +464,7 @@ def _golden_model(controller: ctl.Controller, plant, Ts: float | None):
     if p is not None and Ts:
 
         B, A = _plant_z(p, Ts)
-        Am, Bm, Cm, Dm, _ = tf_to_ss((B, A))
+        Am, Bm, Cm, Dm, _unused = tf_to_ss((B, A))
         return Am, Bm, Cm, Dm
     if isinstance(controller, ctl.SS):                    # the observer's own model
         return (controller.Ad.astype(float), controller.Bd.astype(float),
@@ -533,10 +574,13 @@ def header(controller: ctl.Controller, target: str = "arduino", plant=None, note
     and must be one the target runs (:data:`TARGET_RATES`). ``plant`` is required for the
     closed-loop check unless ``plant_check=False``."""
     if target not in TARGETS:
-        raise ExportError(f"unknown target {_c_text(target, 40)!r}; choose one of "
-                          f"{', '.join(TARGETS)}")
+        raise ExportError(_(
+                "unknown target {c_text_target_40!r}; choose one of {join_TARGETS}").format(
+                c_text_target_40=_c_text(target, 40), join_TARGETS=', '.join(TARGETS)))
     if not isinstance(golden_n, int) or not 4 <= golden_n <= 4096:
-        raise ExportError(f"golden_n must be an integer in 4..4096, got {_short(golden_n)}")
+        raise ExportError(_(
+                "golden_n must be an integer in 4..4096, got {short_golden_n}").format(
+                short_golden_n=_short(golden_n)))
     board, target_macro, target_text = TARGETS[target]
     checks = check_export(controller, plant, plant_check=plant_check)
     Ts = checks["Ts"]
@@ -602,17 +646,22 @@ def _atomic_write(path: Path, text: str, encoding: str, what: str) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         write_atomic(path, data)
     except UnicodeEncodeError as exc:
-        raise ExportError(f"cannot write the {what} {path}: {exc.reason}") from None
+        raise ExportError(_(
+                "cannot write the {what} {path}: {exc_reason}").format(
+                what=what, path=path, exc_reason=exc.reason)) from None
     except OSError as exc:
-        raise ExportError(f"cannot write the {what} {path}: {exc.strerror or exc}") from None
+        raise ExportError(_(
+                "cannot write the {what} {path}: {exc_strerror_or_exc}").format(
+                what=what, path=path, exc_strerror_or_exc=exc.strerror or exc)) from None
 
 
 def _output_path(path, what: str, example: str) -> Path:
     path = Path(path)
     problem = output_problem(path)
     if problem and problem.startswith("is a folder"):
-        raise ExportError(f"{what} {path} is a folder: give the file name, e.g. "
-                          f"{path / example}")
+        raise ExportError(_(
+                "{what} {path} is a folder: give the file name, e.g. {path_example}").format(
+                what=what, path=path, path_example=path / example))
     if problem:
         raise ExportError(f"{what} {path} {problem}")
     return path
@@ -635,7 +684,9 @@ def _json_default(x):
         return x.item()
     if isinstance(x, complex):
         return [x.real, x.imag]
-    raise TypeError(f"design value of type {type(x).__name__} is not JSON-serialisable")
+    raise TypeError(_(
+            "design value of type {type_x___name} is not JSON-serialisable").format(
+            type_x___name=type(x).__name__))
 
 
 def _text_non_finite(x):
@@ -655,7 +706,8 @@ def _jsonable(x):
         plain = json.loads(json.dumps(x, default=_json_default, allow_nan=True))
         return _text_non_finite(plain)
     except (TypeError, ValueError, RecursionError) as exc:
-        raise ExportError(f"the design information cannot be saved as JSON: {exc}") from None
+        raise ExportError(_(
+                "the design information cannot be saved as JSON: {exc}").format(exc=exc)) from None
 
 
 def design_dict(controller: ctl.Controller, plant=None, notes: str = "") -> dict:
@@ -663,7 +715,9 @@ def design_dict(controller: ctl.Controller, plant=None, notes: str = "") -> dict
     is the controller's own period."""
     Ts = controller_period(controller)
     if not isinstance(controller.design, dict):
-        raise ExportError(f"controller.design must be a dict, got {type(controller.design).__name__}")
+        raise ExportError(_(
+                "controller.design must be a dict, got {value0}").format(
+                value0=type(controller.design).__name__))
     return {"format": FORMAT, "version": FORMAT_VERSION, "type": controller.TYPE,
             "vector": [float(v) for v in controller.vector()], "Ts": Ts,
             "vector64": None if controller.vector64 is None
@@ -683,7 +737,7 @@ def save_design(controller: ctl.Controller, path, plant=None, notes: str = "") -
     try:                                   # what load_design would refuse is not written
         design_from_dict(loads_strict(text, str(path), max_abs=MAX_COEF), path)
     except JsonFileError as exc:
-        raise ExportError(f"cannot save the design: {exc}") from None
+        raise ExportError(_("cannot save the design: {exc}").format(exc=exc)) from None
     _atomic_write(path, text, "utf-8", "design file")
     return path
 
@@ -700,7 +754,7 @@ def load_design(path) -> tuple[ctl.Controller, dict]:
         d = read_json(path, "design file", max_abs=MAX_COEF)
     except JsonFileError as exc:
         if exc.reason.endswith("no such file or folder"):
-            raise ExportError(f"{path}: no such design file") from None
+            raise ExportError(_("{path}: no such design file").format(path=path)) from None
         bad = exc.reason.startswith(("not valid JSON", "design file is not UTF-8", "empty"))
         raise ExportError(f"{exc}{' (not a JSON design file)' if bad else ''}") from None
     return design_from_dict(d, path)
@@ -710,44 +764,55 @@ def design_from_dict(d, path) -> tuple[ctl.Controller, dict]:
     """The controller of a parsed DESIGN.json ``d`` (every field checked; errors name
     ``path``) and the dict, its plant normalised (:func:`plant_dict`)."""
     if not isinstance(d, dict) or d.get("format") != FORMAT:
-        raise _design_error(path, f"not a labkit design (\"format\": \"{FORMAT}\" missing)")
+        raise _design_error(path, _(
+                "not a labkit design (\"format\": \"{FORMAT}\" missing)").format(FORMAT=FORMAT))
     if d.get("version") != FORMAT_VERSION or isinstance(d.get("version"), bool):
-        raise _design_error(path, f"design format version {_short(d.get('version'))}; this "
-                            f"labkit reads version {FORMAT_VERSION}")
+        raise _design_error(path, _(
+                "design format version {short_d_get_version}; this labkit reads version "
+                "{FORMAT_VERSION}").format(
+                short_d_get_version=_short(d.get('version')), FORMAT_VERSION=FORMAT_VERSION))
     for key in ("type", "vector", "Ts"):
         if key not in d:
-            raise _design_error(path, f"missing key {key!r}")
+            raise _design_error(path, _("missing key {key!r}").format(key=key))
     if not isinstance(d["type"], str) or d["type"].upper() not in ctl.TYPE_CODES \
             or d["type"].upper() == "OPEN":
-        raise _design_error(path, f"\"type\" must be one of PID, SOS, RST, SS, got "
-                            f"{_short(d['type'])}")
+        raise _design_error(path, _(
+                "\"type\" must be one of PID, SOS, RST, SS, got {short_d_type}").format(
+                short_d_type=_short(d['type'])))
     ts = d["Ts"]
     if isinstance(ts, bool) or not isinstance(ts, (int, float)) or not ts > 0:
-        raise _design_error(path, f"\"Ts\" must be a period > 0 [s], got {_short(ts)}")
+        raise _design_error(path, _(
+                "\"Ts\" must be a period > 0 [s], got {short_ts}").format(short_ts=_short(ts)))
     try:
         vec = _real_list(d["vector"], "\"vector\"", max_len=256)
         v64 = d.get("vector64")
         if v64 is not None:
             v64 = _real_list(v64, "\"vector64\"", max_len=256)
             if len(v64) != len(vec):
-                raise ExportError(f"\"vector64\" has {len(v64)} values, \"vector\" {len(vec)}")
+                raise ExportError(_(
+                        "\"vector64\" has {len_v64} values, \"vector\" {len_vec}").format(
+                        len_v64=len(v64), len_vec=len(vec)))
         design = d.get("design")
         if design is None:
             design = {}
         if not isinstance(design, dict):
-            raise ExportError(f"\"design\" must be an object, got a {type(design).__name__}")
+            raise ExportError(_(
+                    "\"design\" must be an object, got a {type_design___name}").format(
+                    type_design___name=type(design).__name__))
         notes = d.get("notes", "")
         if notes is None:
             notes = ""
         if not isinstance(notes, str):
-            raise ExportError(f"\"notes\" must be a string, got a {type(notes).__name__}")
+            raise ExportError(_(
+                    "\"notes\" must be a string, got a {type_notes___name}").format(
+                    type_notes___name=type(notes).__name__))
         d["plant"] = plant_dict(d.get("plant"))
     except ExportError as exc:
         raise _design_error(path, str(exc)) from None
     try:
         c = ctl.from_vector(d["type"], vec)
     except (ctl.CoefficientError, ValueError, IndexError) as exc:
-        raise _design_error(path, f"\"vector\": {exc}") from None
+        raise _design_error(path, _("\"vector\": {exc}").format(exc=exc)) from None
     c.design = dict(design)
     try:
         c.Ts = float(ts)
@@ -783,13 +848,16 @@ def export_fixed_design_file(design_path, target: str, out_path, tol: float = 0.
 
 
     if target != "arduino":
-        raise ExportError(f"--fixed-point: only the arduino target has a Q15 path (the F28335 "
-                          f"has a float unit: export {design_path} without --fixed-point)")
+        raise ExportError(_(
+                "--fixed-point: only the arduino target has a Q15 path (the F28335 has a float "
+                "unit: export {design_path} without --fixed-point)").format(
+                design_path=design_path))
     c, d = load_design(design_path)
     plant = d.get("plant")
     if plant is None:
-        raise ExportError(f"{design_path}: --fixed-point needs the design's \"plant\": the "
-                          "quantisation check closes the loop with it")
+        raise ExportError(_(
+                "{design_path}: --fixed-point needs the design's \"plant\": the quantisation "
+                "check closes the loop with it").format(design_path=design_path))
     out = _output_path(out_path, "output", "labkit_q15.h")
     try:
         check_export(c, plant, plant_check=True)

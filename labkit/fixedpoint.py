@@ -40,6 +40,7 @@ from scipy.optimize import linear_sum_assignment
 from labkit import LabkitError
 from labkit.boards import ARDUINO_UNO, BoardSpec
 from labkit.controllers import TYPE_CODES, from_vector, run, split_vector
+from labkit.i18n import _
 
 __all__ = ["FixedPointError", "QuantisationError", "FixedDesign", "FixedController",
            "QuantisationReport", "to_fixed", "quantised_coefficients", "check_quantisation",
@@ -100,7 +101,7 @@ def _dot(c, x) -> int:
     for cj, xj in zip(c, x):
         acc += cj * xj
     if not I32_MIN <= acc <= I32_MAX:  # impossible under the L1 rule: a bug, not a user error
-        raise AssertionError(f"sum of products {acc} outside int32")
+        raise AssertionError(_("sum of products {acc} outside int32").format(acc=acc))
     return acc
 
 
@@ -139,15 +140,18 @@ def _group(values, bits: int = 16, f_min: int = 0, what: str = "coefficients"):
     c = np.asarray(values, dtype=np.float64).ravel()
     lim = (1 << (bits - 1)) - 1
     if not np.all(np.isfinite(c)):
-        raise FixedPointError(f"{what}: not finite ({c.tolist()})")
+        raise FixedPointError(_(
+                "{what}: not finite ({c_tolist})").format(what=what, c_tolist=c.tolist()))
     for f in range(F_MAX, f_min - 1, -1):
         q = [_round(x * 2.0 ** f) for x in c]
         if max((abs(v) for v in q), default=0) <= lim and sum(abs(v) for v in q) <= 2 * lim + 1:
             return q, f
     raise FixedPointError(
-        f"{what}: {np.max(np.abs(c)):.6g} (sum of magnitudes {np.sum(np.abs(c)):.6g}) is too "
-        f"large for {bits}-bit coefficients with at least {f_min} fractional bits; scale the "
-        "design (the signal full scales of the board) or use the float path")
+        _(
+                "{what}: {np_max_np_abs_c:.6g} (sum of magnitudes {np_sum_np_abs_c:.6g}) is too "
+                "large for {bits}-bit coefficients with at least {f_min} fractional bits; scale "
+                "the design (the signal full scales of the board) or use the float path").format(
+                what=what, np_max_np_abs_c=np.max(np.abs(c)), np_sum_np_abs_c=np.sum(np.abs(c)), bits=bits, f_min=f_min))
 
 
 # ---------------------------------------------------------------------- designs
@@ -188,8 +192,10 @@ class FixedDesign:
 def _source(controller) -> tuple[str, dict, float | None]:
     ctype = getattr(controller, "TYPE", None)
     if ctype not in TYPE_CODES or ctype == "OPEN":
-        raise FixedPointError(f"to_fixed: expected a PID, SOS, RST or SS controller of "
-                              f"labkit.controllers, got {type(controller).__name__}")
+        raise FixedPointError(_(
+                "to_fixed: expected a PID, SOS, RST or SS controller of labkit.controllers, got "
+                "{type_controller___name}").format(
+                type_controller___name=type(controller).__name__))
     vec = getattr(controller, "vector64", None)
     if vec is None:
         vec = controller.vector()
@@ -199,11 +205,15 @@ def _source(controller) -> tuple[str, dict, float | None]:
 def _scales(board: BoardSpec) -> tuple[float, float]:
     if not isinstance(board, BoardSpec):
         raise FixedPointError(
-            f"board must be a labkit.boards.BoardSpec, not {type(board).__name__}")
+            _(
+                    "board must be a labkit.boards.BoardSpec, not {type_board___name}").format(
+                    type_board___name=type(board).__name__))
     y = max(abs(board.adc_min), abs(board.adc_max))
     u = max(abs(board.u_min), abs(board.u_max))
     if not (y > 0 and u > 0):
-        raise FixedPointError(f"board {board.name}: the ADC and actuator ranges must not be empty")
+        raise FixedPointError(_(
+                "board {board_name}: the ADC and actuator ranges must not be empty").format(
+                board_name=board.name))
     return float(y), float(u)
 
 
@@ -215,7 +225,7 @@ def _l1(A, B, n_max: int = 20000) -> np.ndarray:
     if A.size and np.max(np.abs(np.linalg.eigvals(A))) >= 1.0 - 1e-12:
         return np.full(x.size, np.inf)
     total = np.zeros(x.size)
-    for _ in range(n_max):
+    for _unused in range(n_max):
         total += np.abs(x)
         x = A @ x
         if np.max(np.abs(x)) < 1e-12 * max(1.0, np.max(total)):
@@ -238,8 +248,10 @@ def _k_of(bound: float, ref: float) -> int:
 def _clamps(p, u_scale):
     lo, hi = to_q15(p["umin"], u_scale), to_q15(p["umax"], u_scale)
     if not lo < hi:
-        raise FixedPointError(f"umin = {p['umin']:g} V and umax = {p['umax']:g} V are not "
-                              f"distinct in Q15 of the actuator full scale {u_scale:g} V")
+        raise FixedPointError(_(
+                "umin = {p_umin:g} V and umax = {p_umax:g} V are not distinct in Q15 of the "
+                "actuator full scale {u_scale:g} V").format(
+                p_umin=p['umin'], p_umax=p['umax'], u_scale=u_scale))
     return lo, hi
 
 
@@ -249,7 +261,8 @@ def to_fixed(controller, board: BoardSpec = ARDUINO_UNO, bits: int = 16) -> Fixe
     ``bits`` < 16 quantises the coefficients to fewer bits (for the analysis of
     :func:`check_quantisation`); only ``bits = 16`` gives a vector lk_q15.c runs."""
     if not isinstance(bits, int) or not 4 <= bits <= 16:
-        raise FixedPointError(f"bits = {bits!r}: coefficient words of 4..16 bits")
+        raise FixedPointError(_(
+                "bits = {bits!r}: coefficient words of 4..16 bits").format(bits=bits))
     ctype, p, Ts = _source(controller)
     Y, U = _scales(board)
     ry = Y / U
@@ -263,8 +276,9 @@ def to_fixed(controller, board: BoardSpec = ARDUINO_UNO, bits: int = 16) -> Fixe
         fa = bits - 1
         ad = _round(p["ad"] * 2.0 ** fa)
         if not -(1 << fa) < ad < (1 << fa):
-            raise FixedPointError(f"PID ad = {p['ad']:g}: the derivative filter pole must be "
-                                  "inside the unit circle")
+            raise FixedPointError(_(
+                    "PID ad = {p_ad:g}: the derivative filter pole must be inside the unit circle").format(
+                    p_ad=p['ad']))
         aw = int(p["aw"])
         s16 = 16 - bits  # analysis at fewer bits: the ad word keeps its Q15 binary point
         words = [kp, fp, ki, fi, ad << s16, bd, fd, kb, fb, lo, hi, aw]
@@ -361,7 +375,7 @@ def _tf_l1(num, den) -> float:
     B = np.zeros(m - 1)
     B[0] = 1.0
     total, x = abs(d0), B.copy()
-    for _ in range(20000):
+    for _unused in range(20000):
         h = float(c @ x)
         total += abs(h)
         x = A @ x
@@ -384,11 +398,12 @@ class FixedController:
         self.ctype = str(ctype).upper()
         self.w = [int(x) for x in words]
         if self.ctype not in ("PID", "SOS", "RST", "SS"):
-            raise FixedPointError(f"unknown controller type {ctype!r}")
+            raise FixedPointError(_("unknown controller type {ctype!r}").format(ctype=ctype))
         w = self.w
         if self.ctype == "PID":
             if len(w) != 12:
-                raise FixedPointError(f"PID fixed-point vector has {len(w)} words; needs 12")
+                raise FixedPointError(_(
+                        "PID fixed-point vector has {len_w} words; needs 12").format(len_w=len(w)))
         elif self.ctype == "SOS":
             self.n = w[0]
             self.sec = [w[1 + 7 * i:8 + 7 * i] for i in range(self.n)]
@@ -405,7 +420,7 @@ class FixedController:
             n = self.n = w[0]
             k = 1
             self.rows = []
-            for _ in range(n):
+            for _unused in range(n):
                 self.rows.append((w[k:k + n + 2], w[k + n + 2]))
                 k += n + 3
             self.K, self.fk = w[k:k + n], w[k + n]
@@ -413,14 +428,14 @@ class FixedController:
             self.ki, self.fki = w[k], w[k + 1]
         self.umin, self.umax = (w[9], w[10]) if self.ctype == "PID" else (w[-2], w[-1])
         if not self.umin < self.umax:
-            raise FixedPointError("fixed-point vector: umin must be < umax")
+            raise FixedPointError(_("fixed-point vector: umin must be < umax"))
         self.reset()
 
     def reset(self) -> None:
         if self.ctype == "PID":
             self.I, self.D, self.e1, self.y1, self.first = 0, 0, 0, 0, True
         elif self.ctype == "SOS":
-            self.st = [[0, 0, 0, 0] for _ in range(self.n)]  # x1 x2 w1 w2
+            self.st = [[0, 0, 0, 0] for _unused in range(self.n)]  # x1 x2 w1 w2
         elif self.ctype == "RST":
             self.rh = [0] * len(self.T)
             self.yh = [0] * len(self.R)
@@ -435,7 +450,7 @@ class FixedController:
     def step(self, r: int, y: int) -> int:
         r, y = int(r), int(y)
         if self.ctype == "PID":
-            kp, fp, ki, fi, ad, bd, fd, kb, fb, _, _, aw = self.w
+            kp, fp, ki, fi, ad, bd, fd, kb, fb, _unused, _unused, aw = self.w
             if self.first:
                 self.y1, self.first = y, False
             e = sat16(r - y)
@@ -541,17 +556,19 @@ def closed_loop_poles(ctype: str, coefficients: dict, plant_dt_tf) -> np.ndarray
     try:
         P = control.ss(plant_dt_tf)
     except Exception as exc:  # python-control raises several types
-        raise FixedPointError(f"plant_dt_tf: not a discrete SISO system ({exc})") from None
+        raise FixedPointError(_(
+                "plant_dt_tf: not a discrete SISO system ({exc})").format(exc=exc)) from None
     if not P.isdtime(strict=True) or P.ninputs != 1 or P.noutputs != 1:
-        raise FixedPointError("plant_dt_tf must be a discrete-time SISO system (dt set)")
+        raise FixedPointError(_("plant_dt_tf must be a discrete-time SISO system (dt set)"))
     Ap, Bp, Cp, Dp = (np.asarray(m, float) for m in (P.A, P.B, P.C, P.D))
     Ac, Bc, Cc, Dc = _controller_ss(ctype, coefficients)
     npl, nc = Ap.shape[0], Ac.shape[0]
     Bp, Cp, Dp = Bp.reshape(npl), Cp.reshape(npl), float(Dp.ravel()[0])
     den = 1.0 - Dc * Dp
     if abs(den) < 1e-12:
-        raise FixedPointError("the loop has an algebraic loop (controller and plant both "
-                              "have direct feed-through with D_c D_p = 1)")
+        raise FixedPointError(_(
+                "the loop has an algebraic loop (controller and plant both have direct "
+                "feed-through with D_c D_p = 1)"))
     M = np.concatenate([Dc * Cp, Cc]) / den           # u = M [xp; xc]
     Ycl = np.concatenate([Cp, np.zeros(nc)]) + Dp * M  # y = Ycl [xp; xc]
     A = np.zeros((npl + nc, npl + nc))
@@ -591,20 +608,24 @@ def check_quantisation(controller, plant_dt_tf, bits: int = 16,
     (with the report as ``.report``) otherwise.
     """
     if not (isinstance(tol, (int, float)) and 0 < tol < 1):
-        raise FixedPointError(f"tol = {tol!r}: a fraction in (0, 1) of the distance to |z| = 1")
+        raise FixedPointError(_(
+                "tol = {tol!r}: a fraction in (0, 1) of the distance to |z| = 1").format(tol=tol))
     ctype, exact, Ts = _source(controller)
     dt = getattr(plant_dt_tf, "dt", None)
     if Ts is not None and isinstance(dt, (int, float)) and dt not in (True, 0) and \
             not math.isclose(float(dt), float(Ts), rel_tol=1e-9):
-        raise FixedPointError(f"plant_dt_tf has dt = {dt:g} s but the controller runs at "
-                              f"Ts = {Ts:g} s")
+        raise FixedPointError(_(
+                "plant_dt_tf has dt = {dt:g} s but the controller runs at Ts = {Ts:g} s").format(
+                dt=dt, Ts=Ts))
     design = to_fixed(controller, board, bits)
     p = closed_loop_poles(ctype, exact, plant_dt_tf)
     q = closed_loop_poles(ctype, design.coefficients, plant_dt_tf)
     if np.max(np.abs(p)) >= 1.0:
         worst = p[np.argmax(np.abs(p))]
-        raise FixedPointError(f"the design itself is unstable: closed-loop pole {_z(worst)} "
-                              f"has |z| = {abs(worst):.4f} >= 1 before any quantisation")
+        raise FixedPointError(_(
+                "the design itself is unstable: closed-loop pole {z_worst} has |z| = "
+                "{abs_worst:.4f} >= 1 before any quantisation").format(
+                z_worst=_z(worst), abs_worst=abs(worst)))
     rows, cols = linear_sum_assignment(np.abs(p[:, None] - q[None, :]))
     q = q[cols[np.argsort(rows)]]
     moves = np.abs(q - p)
@@ -653,7 +674,7 @@ def _z(z, near=None) -> str:
 def fixed_header(design: FixedDesign, name: str = "LK_Q15") -> str:
     """C declarations of a fixed-point design (what ``export --fixed-point`` writes)."""
     if design.bits != 16:
-        raise FixedPointError("only 16-bit designs run on lk_q15.c")
+        raise FixedPointError(_("only 16-bit designs run on lk_q15.c"))
     words = ", ".join(str(w) for w in design.words)
     ts = "" if design.Ts is None else f"#define {name}_TS {float(design.Ts)!r}f /* s */\n"
     return (f"#define {name}_TYPE {design.type_code} /* {design.ctype} */\n"
@@ -709,7 +730,7 @@ def golden_cases(n: int = 64, board: BoardSpec = ARDUINO_UNO, seed: int = 13):
     ``u_float``: the float32 controller (labkit.controllers) on r, y = r_q, y_q times
     Y / 32768 (exact in float32), the golden vector of the float step on the AVR."""
     rng = np.random.default_rng(seed)
-    Y, _ = _scales(board)
+    Y, _unused = _scales(board)
     cases = []
     for name, ctype, vec in BENCH_VECTORS + GOLDEN_EXTRA:
         ctrl = from_vector(ctype, vec)
@@ -754,7 +775,7 @@ def golden_header_text(cases=None) -> str:
             "    uint16_t nfv;", "    const int16_t *r, *y, *u;", "    const float *uf;",
             "    uint16_t n;",
             "} q15_golden;", "", "static const q15_golden q15_golden_cases[] = {"]
-    for name, d, fvec, rq, *_ in cases:
+    for name, d, fvec, rq, *_unused in cases:
         out.append(f"    {{\"{name}\", {d.type_code}, q15g_{name}_w, {len(d.words)}, "
                    f"q15g_{name}_fv, {len(fvec)}, q15g_{name}_r, q15g_{name}_y, q15g_{name}_u, "
                    f"q15g_{name}_uf, {len(rq)}}},")
@@ -790,7 +811,8 @@ def avr_bench(golden: Path = GOLDEN_HEADER, timeout: float = 120.0,
     function (PC sampling)."""
     for tool in ("avr-gcc", "gcc", "avr-nm"):
         if shutil.which(tool) is None:
-            raise FixedPointError(f"the AVR bench needs {tool!r} (see firmware/README.md)")
+            raise FixedPointError(_(
+                    "the AVR bench needs {tool!r} (see firmware/README.md)").format(tool=tool))
     sim, core = FIRMWARE / "sim", FIRMWARE / "core"
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -808,7 +830,9 @@ def avr_bench(golden: Path = GOLDEN_HEADER, timeout: float = 120.0,
         for cmd in cmds:
             res = subprocess.run(cmd, capture_output=True, text=True)
             if res.returncode != 0:
-                raise FixedPointError(f"{cmd[0]} failed:\n{res.stderr[-2000:]}")
+                raise FixedPointError(_(
+                        "{cmd_0} failed:\n{res_stderr_2000}").format(
+                        cmd_0=cmd[0], res_stderr_2000=res.stderr[-2000:]))
         nm = subprocess.run(["avr-nm", "-n", "-C", str(elf)], capture_output=True, text=True)
         syms.write_text(nm.stdout)
         args = [str(host), str(elf), "--syms", str(syms)]
@@ -827,8 +851,9 @@ def avr_bench(golden: Path = GOLDEN_HEADER, timeout: float = 120.0,
         elif p[:1] == ["PROF"] and len(p) == 3:
             out["profile"][p[1]] = int(p[2])
     if res.returncode != 0 or not out["cycles"]:
-        raise FixedPointError(f"the AVR bench failed (exit {res.returncode}):\n"
-                              f"{res.stdout[-1500:]}{res.stderr[-1000:]}")
+        raise FixedPointError(_(
+                "the AVR bench failed (exit {res_returncode}):\n{res_stdout_1500}{res_stderr_1000}").format(
+                res_returncode=res.returncode, res_stdout_1500=res.stdout[-1500:], res_stderr_1000=res.stderr[-1000:]))
     return out
 
 
@@ -855,7 +880,8 @@ def bench_metrics(result: dict | None = None) -> list:
     res = avr_bench() if result is None else result
     bad = [k for k, ok in res["golden_ok"].items() if not ok]
     if bad:
-        raise FixedPointError(f"the AVR is not bit-exact with labkit.fixedpoint on {bad}")
+        raise FixedPointError(_(
+                "the AVR is not bit-exact with labkit.fixedpoint on {bad}").format(bad=bad))
     rows = []
     for seg, cyc in res["cycles"].items():
         kind = ("Q15 step (lk_q15.c)" if seg.endswith("_q15") else

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from labkit import LabkitError
+from labkit.i18n import _
 
 __all__ = ["CoverageError", "Citation", "CoverageRow", "load_items", "parse_coverage",
            "parse_summary", "counts", "cell_evidence", "check_citation", "SEEDS"]
@@ -68,17 +69,21 @@ def load_items(path) -> dict[str, list[dict]]:
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
-        raise CoverageError(f"{path}: cannot read the item list ({exc})") from exc
+        raise CoverageError(_(
+                "{path}: cannot read the item list ({exc})").format(path=path, exc=exc)) from exc
     out = {}
     for seed in SEEDS:
         items = data.get(seed)
         if not isinstance(items, list) or not items:
-            raise CoverageError(f"{path}: no item list for handout {seed}")
+            raise CoverageError(_(
+                    "{path}: no item list for handout {seed}").format(path=path, seed=seed))
         for it in items:
             missing = {"id", "kind", "section", "what"} - set(it)
             if missing or it["kind"] not in KINDS:
-                raise CoverageError(f"{path}: handout {seed}, item {it!r}: needs id, kind (one of "
-                                    f"{sorted(KINDS)}), section and what")
+                raise CoverageError(_(
+                        "{path}: handout {seed}, item {it!r}: needs id, kind (one of "
+                        "{sorted_KINDS}), section and what").format(
+                        path=path, seed=seed, it=it, sorted_KINDS=sorted(KINDS)))
         out[seed] = items
     return out
 
@@ -103,8 +108,10 @@ def parse_coverage(text: str) -> dict[str, list[CoverageRow]]:
             continue
         cells = _cells(line)
         if len(cells) != 4:
-            raise CoverageError(f"coverage.md line {n}: a row has 4 columns (item, what, where, "
-                                f"status), this one {len(cells)}: {line[:80]}")
+            raise CoverageError(_(
+                    "coverage.md line {n}: a row has 4 columns (item, what, where, status), this "
+                    "one {len_cells}: {line_80}").format(
+                    n=n, len_cells=len(cells), line_80=line[:80]))
         item, what, where, status = cells
         row = CoverageRow(seed, item, what, status)
         raw_where = _SPLIT.split(line.strip())[3]
@@ -164,24 +171,36 @@ def cell_evidence(notebook: Path, cell_id: str) -> tuple[str, str]:
     try:
         nb = json.loads(notebook.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
-        raise CoverageError(f"{notebook.name}: cannot read the notebook ({exc})") from exc
+        raise CoverageError(_(
+                "{notebook_name}: cannot read the notebook ({exc})").format(
+                notebook_name=notebook.name, exc=exc)) from exc
     cells = nb.get("cells", [])
     ids = [c.get("id") for c in cells]
     if cell_id not in ids:
-        raise CoverageError(f"{notebook.name}: no cell with id {cell_id!r}")
+        raise CoverageError(_(
+                "{notebook_name}: no cell with id {cell_id!r}").format(
+                notebook_name=notebook.name, cell_id=cell_id))
     k = ids.index(cell_id)
     cell = cells[k]
     if cell.get("cell_type") == "markdown":
         if k + 1 >= len(cells) or cells[k + 1].get("cell_type") != "code":
-            raise CoverageError(f"{notebook.name}#{cell_id}: a markdown cell not followed by a code cell")
+            raise CoverageError(_(
+                    "{notebook_name}#{cell_id}: a markdown cell not followed by a code cell").format(
+                    notebook_name=notebook.name, cell_id=cell_id))
         cell = cells[k + 1]
     if cell.get("cell_type") != "code":
-        raise CoverageError(f"{notebook.name}#{cell_id}: not a code cell")
+        raise CoverageError(_(
+                "{notebook_name}#{cell_id}: not a code cell").format(
+                notebook_name=notebook.name, cell_id=cell_id))
     if "nbgrader" in cell.get("metadata", {}):
-        raise CoverageError(f"{notebook.name}#{cell.get('id')}: an nbgrader cell (rewritten by the "
-                            "grading tools): cite the kit's own computation")
+        raise CoverageError(_(
+                "{notebook_name}#{cell_get_id}: an nbgrader cell (rewritten by the grading "
+                "tools): cite the kit's own computation").format(
+                notebook_name=notebook.name, cell_get_id=cell.get('id')))
     if not cell.get("outputs"):
-        raise CoverageError(f"{notebook.name}#{cell.get('id')}: the code cell has no outputs (not run)")
+        raise CoverageError(_(
+                "{notebook_name}#{cell_get_id}: the code cell has no outputs (not run)").format(
+                notebook_name=notebook.name, cell_get_id=cell.get('id')))
     return _strip_comments("".join(cell.get("source", ""))), _output_text(cell)
 
 
@@ -190,8 +209,11 @@ def check_citation(citation: Citation, notebook_dir) -> None:
     docstring)."""
     path = Path(notebook_dir) / citation.notebook
     if not path.is_file():
-        raise CoverageError(f"{citation}: notebook {citation.notebook} not found in {notebook_dir}")
+        raise CoverageError(_(
+                "{citation}: notebook {citation_notebook} not found in {notebook_dir}").format(
+                citation=citation, citation_notebook=citation.notebook, notebook_dir=notebook_dir))
     code, out = cell_evidence(path, citation.cell_id)
     if citation.check not in out and citation.check not in code:
-        raise CoverageError(f"{citation}: the check string is neither in the cell's outputs nor in "
-                            "its code outside comments")
+        raise CoverageError(_(
+                "{citation}: the check string is neither in the cell's outputs nor in its code "
+                "outside comments").format(citation=citation))

@@ -46,6 +46,7 @@ from labkit.metrics import MetricsError, model_step_metrics, step_metrics
 from labkit.io.capture import INPUT_NAMES, Capture
 from labkit.io.tektronix import trigger_reason
 from labkit.plant import IdentifiedPlant
+from labkit.i18n import _
 
 MODELS = ("first", "fopdt", "second", "third")
 
@@ -65,11 +66,12 @@ def fit_percent(measured, predicted) -> float:
     y = np.asarray(measured, dtype=float)
     yh = np.asarray(predicted, dtype=float)
     if y.shape != yh.shape:
-        raise IdentifyError(f"fit %: measured and predicted differ in shape, {y.shape} and "
-                            f"{yh.shape}")
+        raise IdentifyError(_(
+                "fit %: measured and predicted differ in shape, {y_shape} and {yh_shape}").format(
+                y_shape=y.shape, yh_shape=yh.shape))
     den = float(np.linalg.norm(y - y.mean()))
     if den == 0.0:
-        raise IdentifyError("fit % undefined: the measured signal is constant")
+        raise IdentifyError(_("fit % undefined: the measured signal is constant"))
     return 100.0 * (1.0 - float(np.linalg.norm(y - yh)) / den)
 
 
@@ -262,7 +264,7 @@ def _initial_guesses(model, t, y, u0, u1, t0):
     try:
         m = step_metrics(t, y, t0=t0)
     except MetricsError as exc:
-        raise IdentifyError(f"cannot fit a step model: {exc}") from None
+        raise IdentifyError(_("cannot fit a step model: {exc}").format(exc=exc)) from None
     K = (m.yinf - m.y0) / (u1 - u0)
     tr = max(m.rise_time, 1e-12)
     t50 = max(m.delay_time, 1e-12)
@@ -295,24 +297,29 @@ def fit_step(t, y, model: str = "second", u0: float = 0.0, u1: float = 1.0,
     than :data:`FIT_SAMPLES` are fitted on every k-th sample (the residual and fit % on all).
     """
     if model not in MODELS:
-        raise IdentifyError(f"unknown model {model!r}; choose one of {', '.join(MODELS)}")
+        raise IdentifyError(_(
+                "unknown model {model!r}; choose one of {join_MODELS}").format(
+                model=model, join_MODELS=', '.join(MODELS)))
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
     if t.shape != y.shape or t.ndim != 1 or t.size < 10:
-        raise IdentifyError(f"t and y must be 1-D arrays of the same length (>= 10), got "
-                            f"{t.shape} and {y.shape}")
+        raise IdentifyError(_(
+                "t and y must be 1-D arrays of the same length (>= 10), got {t_shape} and "
+                "{y_shape}").format(t_shape=t.shape, y_shape=y.shape))
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y))):
-        raise IdentifyError("t and y must not contain NaN or Inf")
+        raise IdentifyError(_("t and y must not contain NaN or Inf"))
     for name, v in (("u0", u0), ("u1", u1), ("t0", t0)):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise IdentifyError(f"{name} must be a finite number, got {v!r}")
+            raise IdentifyError(_(
+                    "{name} must be a finite number, got {v!r}").format(name=name, v=v))
     if u1 == u0:
-        raise IdentifyError(f"input levels u0 and u1 are equal ({u0}): no step to fit")
+        raise IdentifyError(_(
+                "input levels u0 and u1 are equal ({u0}): no step to fit").format(u0=u0))
     if model == "fopdt":
         delay = True
     elif model == "first":
         if delay:
-            raise IdentifyError("model 'first' has no delay; use model 'fopdt'")
+            raise IdentifyError(_("model 'first' has no delay; use model 'fopdt'"))
         delay = False
     delay = bool(delay)
     starts, m0 = _initial_guesses(model, t, y, u0, u1, t0)
@@ -479,12 +486,15 @@ def input_step(t, u, name: str = "u") -> StepInput:
     t = np.asarray(t, dtype=float)
     u = np.asarray(u, dtype=float)
     if u.shape != t.shape or u.size < 3 or not np.all(np.isfinite(u)):
-        raise IdentifyError(f"input column {name!r}: needs >= 3 finite samples beside t")
+        raise IdentifyError(_(
+                "input column {name!r}: needs >= 3 finite samples beside t").format(name=name))
     u_start = float(u[0])
     span = float(np.max(np.abs(u - u_start)))
     if span == 0.0:
-        raise IdentifyError(f"input column {name!r} is constant ({u_start:g}): no step to fit; "
-                            "give --u0/--u1/--t0 if the input was not recorded here")
+        raise IdentifyError(_(
+                "input column {name!r} is constant ({u_start:g}): no step to fit; give "
+                "--u0/--u1/--t0 if the input was not recorded here").format(
+                name=name, u_start=u_start))
     k = int(np.flatnonzero(np.abs(u - u_start) > 0.5 * span)[0])
     pre = u[:k]
     u0 = float(np.median(pre))
@@ -508,10 +518,14 @@ def pick_output(cap, channel: str | None = None) -> tuple[str, str]:
     src = cap.source or "capture"
     if channel is not None:
         if channel not in names:
-            raise IdentifyError(f"{src}: no channel {channel!r}; channels: {', '.join(names)}")
+            raise IdentifyError(_(
+                    "{src}: no channel {channel!r}; channels: {join_names}").format(
+                    src=src, channel=channel, join_names=', '.join(names)))
         trig = trigger_reason(cap, channel)
         if trig:
-            raise IdentifyError(f"{src}: channel {channel} cannot be the output: {trig}")
+            raise IdentifyError(_(
+                    "{src}: channel {channel} cannot be the output: {trig}").format(
+                    src=src, channel=channel, trig=trig))
         return channel, f"channel {channel} (--channel)"
     if "y" in names:
         return "y", "channel y (the output column of the table)"
@@ -526,9 +540,12 @@ def pick_output(cap, channel: str | None = None) -> tuple[str, str]:
         return "CH1", (f"channel CH1 (the first scope channel; others: "
                        f"{', '.join(c for c in cands if c != 'CH1')}; say --channel{note})")
     if not cands:
-        raise IdentifyError(f"{src}: no output channel: {', '.join(skipped) or 'only inputs'}")
-    raise IdentifyError(f"{src}: which channel is the output? choose one with --channel among: "
-                        f"{', '.join(cands)}")
+        raise IdentifyError(_(
+                "{src}: no output channel: {join_skipped_or_only_inputs}").format(
+                src=src, join_skipped_or_only_inputs=', '.join(skipped) or 'only inputs'))
+    raise IdentifyError(_(
+            "{src}: which channel is the output? choose one with --channel among: {join_cands}").format(
+            src=src, join_cands=', '.join(cands)))
 
 
 def identify_capture(cap, model: str, channel: str | None = None, u0: float | None = None,
@@ -545,8 +562,9 @@ def identify_capture(cap, model: str, channel: str | None = None, u0: float | No
     given = {k: v for k, v in (("u0", u0), ("u1", u1), ("t0", t0)) if v is not None}
     inp = input_channel or next((n for n in INPUT_NAMES if n in cap.names and n != ch), None)
     if input_channel is not None and input_channel not in cap.names:
-        raise IdentifyError(f"{cap.source}: no input column {input_channel!r}; channels: "
-                            f"{', '.join(cap.names)}")
+        raise IdentifyError(_(
+                "{cap_source}: no input column {input_channel!r}; channels: {join_cap_names}").format(
+                cap_source=cap.source, input_channel=input_channel, join_cap_names=', '.join(cap.names)))
     if len(given) < 3 and inp is not None:
         st = input_step(t, cap[inp], inp)
         if st.end is not None:
@@ -627,8 +645,9 @@ def record_step(bench, Ts: float, u0: float, u1: float, t_step: float, duration:
     record starts in steady state); the step u0 -> u1 is at ``t_step``. The input levels are in the
     record, so :func:`identify_capture` reads them from it (seed 002 section IV)."""
     if not (Ts > 0 and duration > t_step >= 0):
-        raise IdentifyError(f"record_step: need Ts > 0 and duration > t_step >= 0, got Ts = "
-                            f"{Ts}, t_step = {t_step}, duration = {duration}")
+        raise IdentifyError(_(
+                "record_step: need Ts > 0 and duration > t_step >= 0, got Ts = {Ts}, t_step = "
+                "{t_step}, duration = {duration}").format(Ts=Ts, t_step=t_step, duration=duration))
     n = int(round(duration / Ts))
     t = np.arange(n) * Ts
     u = np.where(t >= t_step - 1e-12, float(u1), float(u0))
@@ -636,7 +655,7 @@ def record_step(bench, Ts: float, u0: float, u1: float, t_step: float, duration:
         u = np.array([board.quantize_u(v) for v in u])
     y = np.empty(n)
     yk = float(getattr(bench, "y", 0.0))
-    for _ in range(int(round(settle / Ts))):
+    for _unused in range(int(round(settle / Ts))):
         yk = bench.step(float(u[0]), Ts)
     for k in range(n):
         y[k] = board.quantize_adc(yk) if board is not None else yk

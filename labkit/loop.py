@@ -44,6 +44,7 @@ from scipy.signal import lfilter
 from labkit import LabkitError
 from labkit.boards import BoardSpec
 from labkit.virtual.lti import tf_to_ss, zoh
+from labkit.i18n import _
 
 __all__ = ["LoopError", "LoopRun", "DiscretePlant", "as_plant", "measure", "actuate",
            "simulate"]
@@ -65,7 +66,9 @@ class DiscretePlant:
         self.A = np.atleast_2d(np.asarray(A, dtype=float))
         n = self.A.shape[0] if self.A.size else 0
         if self.A.size and self.A.shape != (n, n):
-            raise LoopError(f"{name}: A must be square, got shape {self.A.shape}")
+            raise LoopError(_(
+                    "{name}: A must be square, got shape {A_shape}").format(
+                    name=name, A_shape=self.A.shape))
         self.B = np.asarray(B, dtype=float).reshape(n)
         self.C = np.asarray(C, dtype=float).reshape(n)
         self.D = float(np.asarray(D, dtype=float).ravel()[0]) if np.size(D) else 0.0
@@ -93,7 +96,7 @@ class DiscretePlant:
         return p
 
     def _build(self) -> None:
-        A, B, C, D, _ = tf_to_ss(self.polys)
+        A, B, C, D, _unused = tf_to_ss(self.polys)
         self.A, self.B, self.C, self.D = np.atleast_2d(A), B, C, D
         self._lazy = False
 
@@ -103,14 +106,16 @@ class DiscretePlant:
         own matrices, after checking that its dt is Ts."""
         s = ct.ss(sys)
         if s.ninputs != 1 or s.noutputs != 1:
-            raise LoopError(f"the plant must be single-input single-output; it has "
-                            f"{s.ninputs} inputs and {s.noutputs} outputs")
+            raise LoopError(_(
+                    "the plant must be single-input single-output; it has {s_ninputs} inputs and "
+                    "{s_noutputs} outputs").format(s_ninputs=s.ninputs, s_noutputs=s.noutputs))
         A, B, C, D = (np.asarray(m, dtype=float) for m in (s.A, s.B, s.C, s.D))
         if ct.isctime(s, strict=True):
             A, B = zoh(A, B, Ts)
         elif s.dt is not True and not math.isclose(float(s.dt), Ts, rel_tol=1e-9):
-            raise LoopError(f"the plant's dt = {s.dt:g} s differs from the loop's Ts = "
-                            f"{Ts:g} s: sample the plant at the controller's period")
+            raise LoopError(_(
+                    "the plant's dt = {s_dt:g} s differs from the loop's Ts = {Ts:g} s: sample "
+                    "the plant at the controller's period").format(s_dt=s.dt, Ts=Ts))
         return cls(A, B[:, 0], C[0], D[0, 0], x0=x0, dt=Ts, name=name or sys.name or "plant")
 
     def reset(self) -> None:
@@ -154,8 +159,10 @@ def as_plant(plant, Ts: float):
         return DiscretePlant.from_system(plant, Ts)
     if isinstance(plant, tuple) and len(plant) in (3, 4):
         return DiscretePlant(*plant, dt=Ts)
-    raise LoopError(f"cannot use {type(plant).__name__} as a plant: give a virtual bench "
-                    "plant, a python-control system or a discrete (A, B, C[, D]) tuple")
+    raise LoopError(_(
+            "cannot use {type_plant___name} as a plant: give a virtual bench plant, a "
+            "python-control system or a discrete (A, B, C[, D]) tuple").format(
+            type_plant___name=type(plant).__name__))
 
 
 def measure(y: float, board: BoardSpec | None = None, y_limits=None) -> float:
@@ -211,7 +218,7 @@ def _linear(ctrl_polys, plant_polys, r: np.ndarray, Ts: float) -> LoopRun:
     char[m - dd.size:] += dd                                   # 1 + C G = 0
     char[m - ny.size:] += ny
     if char[0] == 0.0:
-        raise LoopError("the closed loop is not causal (algebraic loop)")
+        raise LoopError(_("the closed loop is not causal (algebraic loop)"))
     y = lfilter(_pad(ny, m), char, r)
     u = lfilter(_pad(nu, m), char, r)
     return LoopRun(np.arange(r.size) * Ts, r.copy(), y, y.copy(), u, u.copy())
@@ -251,23 +258,27 @@ def simulate(controller, plant, r, *, Ts: float | None = None, board: BoardSpec 
     if Ts is None:
         Ts = own
     elif own is not None and not math.isclose(float(own), float(Ts), rel_tol=1e-9):
-        raise LoopError(f"the controller was designed for Ts = {float(own):g} s but the loop "
-                        f"runs at Ts = {float(Ts):g} s: redesign at the loop's period "
-                        "(discrete coefficients do not carry over)")
+        raise LoopError(_(
+                "the controller was designed for Ts = {float_own:g} s but the loop runs at Ts = "
+                "{float_Ts:g} s: redesign at the loop's period (discrete coefficients do not "
+                "carry over)").format(float_own=float(own), float_Ts=float(Ts)))
     if Ts is None or not (math.isfinite(float(Ts)) and float(Ts) > 0):
-        raise LoopError(f"the loop needs a positive sample period Ts; got {Ts!r} (give Ts= "
-                        "or a controller that carries its Ts)")
+        raise LoopError(_(
+                "the loop needs a positive sample period Ts; got {Ts!r} (give Ts= or a controller "
+                "that carries its Ts)").format(Ts=Ts))
     Ts = float(Ts)
     r = np.asarray(r, dtype=float).ravel()
     n = r.size
     if n == 0 or not np.all(np.isfinite(r)):
-        raise LoopError("r must be a non-empty sequence of finite reference samples")
+        raise LoopError(_("r must be a non-empty sequence of finite reference samples"))
     if u_limits is None and board is not None and pwm:
         u_limits = (board.u_min, board.u_max)
     if u_limits is not None:
         u_limits = (float(u_limits[0]), float(u_limits[1]))
         if not u_limits[0] < u_limits[1]:
-            raise LoopError(f"u_limits must be (umin, umax) with umin < umax, got {u_limits}")
+            raise LoopError(_(
+                    "u_limits must be (umin, umax) with umin < umax, got {u_limits}").format(
+                    u_limits=u_limits))
     p = as_plant(plant, Ts)
     lin = getattr(controller, "linear_polys", None)
     if (lin is not None and reset and board is None and u_limits is None and y_limits is None
@@ -284,7 +295,7 @@ def simulate(controller, plant, r, *, Ts: float | None = None, board: BoardSpec 
     w = _seq("w", w, n)
     dist = _seq("dist", dist, n)
     if dist is not None and getattr(p, "E", None) is None:
-        raise LoopError("dist needs a DiscretePlant with a disturbance input E")
+        raise LoopError(_("dist needs a DiscretePlant with a disturbance input E"))
     feed = getattr(p, "D", 0.0) if isinstance(p, DiscretePlant) else 0.0
     out_y, out_ym = np.empty(n), np.empty(n)
     out_v, out_u = np.empty(n), np.empty(n)

@@ -46,6 +46,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from labkit import LabkitError
+from labkit.i18n import _
 
 #: Fewest pre-step samples used as the initial level.
 MIN_PRE = 5
@@ -129,7 +130,7 @@ def _refine_peak(tt: np.ndarray, yy: np.ndarray, k: int, sign: float, half: floa
     window is moved towards the extremum (up to four times) until it falls inside."""
     n = yy.size
     tc = float(tt[k])
-    for _ in range(4):
+    for _unused in range(4):
         kc = int(np.clip(np.searchsorted(tt, tc), 2, n - 3))
         lo = int(np.searchsorted(tt, tc - half, side="left"))
         hi = int(np.searchsorted(tt, tc + half, side="right"))
@@ -166,11 +167,12 @@ def _check_not_a_pulse(tt: np.ndarray, yy: np.ndarray, y0: float, yinf: float) -
     ratio = abs(yy[k] - y0) / abs(yinf - y0)
     if ratio > MAX_EXCURSION:
         raise MetricsError(
-            f"not a step response: the output moves {yy[k] - y0:.6g} from its initial level "
-            f"{y0:.6g} ({format_time(tt[k]).strip()} after t0) but ends only "
-            f"{yinf - y0:.6g} from it, {ratio:.0f}x less: it returns towards the initial "
-            "level (a pulse, or the input stepped back); measure a record that ends on the "
-            "step's plateau")
+            _(
+                    "not a step response: the output moves {yy_k_y0:.6g} from its initial level "
+                    "{y0:.6g} ({format_time_tt_k_strip} after t0) but ends only {yinf_y0:.6g} "
+                    "from it, {ratio:.0f}x less: it returns towards the initial level (a pulse, "
+                    "or the input stepped back); measure a record that ends on the step's plateau").format(
+                    yy_k_y0=yy[k] - y0, y0=y0, format_time_tt_k_strip=format_time(tt[k]).strip(), yinf_y0=yinf - y0, ratio=ratio))
 
 
 def step_metrics(t, y, t0: float = 0.0, band: float = 0.05, *, y0: float | None = None,
@@ -187,25 +189,29 @@ def step_metrics(t, y, t0: float = 0.0, band: float = 0.05, *, y0: float | None 
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
     if t.ndim != 1 or y.shape != t.shape:
-        raise MetricsError(f"t and y must be 1-D arrays of the same length, got shapes "
-                           f"{t.shape} and {y.shape}")
+        raise MetricsError(_(
+                "t and y must be 1-D arrays of the same length, got shapes {t_shape} and {y_shape}").format(
+                t_shape=t.shape, y_shape=y.shape))
     for name, v in (("t0", t0), ("y0", y0), ("yinf", yinf)):
         if v is not None and not (isinstance(v, (int, float, np.floating))
                                   and math.isfinite(v)):
-            raise MetricsError(f"{name} must be a finite number, got {v!r}")
+            raise MetricsError(_(
+                    "{name} must be a finite number, got {v!r}").format(name=name, v=v))
     if not (0.0 < band < 1.0):
-        raise MetricsError(f"band must be in (0, 1) (0.05 for 5 %), got {band!r}")
+        raise MetricsError(_(
+                "band must be in (0, 1) (0.05 for 5 %), got {band!r}").format(band=band))
     if not (0.0 < tail < 0.5):
-        raise MetricsError(f"tail must be in (0, 0.5), got {tail!r}")
+        raise MetricsError(_("tail must be in (0, 0.5), got {tail!r}").format(tail=tail))
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y))):
-        raise MetricsError("t and y must not contain NaN or Inf")
+        raise MetricsError(_("t and y must not contain NaN or Inf"))
     if t.size > 1 and not np.all(np.diff(t) > 0):
-        raise MetricsError("t must be strictly increasing")
+        raise MetricsError(_("t must be strictly increasing"))
     post = t >= t0
     if post.sum() < 10:
         raise MetricsError(
-            f"fewer than 10 samples after the step time t0 = {t0:g} s (record spans "
-            f"{t[0]:.6g} .. {t[-1]:.6g} s)")
+            _(
+                    "fewer than 10 samples after the step time t0 = {t0:g} s (record spans "
+                    "{t_0:.6g} .. {t_1:.6g} s)").format(t0=t0, t_0=t[0], t_1=t[-1]))
     pre = ~post
     y0_source = "given"
     if y0 is None:
@@ -216,11 +222,13 @@ def step_metrics(t, y, t0: float = 0.0, band: float = 0.05, *, y0: float | None 
             dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
             if t[post][0] - t0 > 2.0 * dt:
                 raise MetricsError(
-                    f"the record starts at t = {t[post][0]:.6g} s, {t[post][0] - t0:.6g} s "
-                    f"after the step time t0 = {t0:g} s (a zoomed window?): its first sample "
-                    "is not the initial level. Use a capture with a pre-trigger segment (for "
-                    "figures of merit of a window, give the initial level: y0=..., "
-                    "--y0 of labkit metrics)")
+                    _(
+                            "the record starts at t = {t_post_0:.6g} s, {t_post_0_t0:.6g} s after "
+                            "the step time t0 = {t0:g} s (a zoomed window?): its first sample is "
+                            "not the initial level. Use a capture with a pre-trigger segment (for "
+                            "figures of merit of a window, give the initial level: y0=..., --y0 "
+                            "of labkit metrics)").format(
+                            t_post_0=t[post][0], t_post_0_t0=t[post][0] - t0, t0=t0))
             y0 = float(y[post][0])
             y0_source = "first sample (no pre-step segment)"
     tt, yy = t[post] - t0, y[post]
@@ -232,14 +240,16 @@ def step_metrics(t, y, t0: float = 0.0, band: float = 0.05, *, y0: float | None 
                      1e-12 * max(1.0, abs(yinf)))
     if abs(step) <= 3 * resolution:
         raise MetricsError(
-            f"no step in the record: initial level {y0:.6g} and final level {yinf:.6g} "
-            f"differ by less than 3x the pre-step noise ({resolution:.3g})")
+            _(
+                    "no step in the record: initial level {y0:.6g} and final level {yinf:.6g} "
+                    "differ by less than 3x the pre-step noise ({resolution:.3g})").format(
+                    y0=y0, yinf=yinf, resolution=resolution))
     sign = 1.0 if step > 0 else -1.0
     r = (yy - y0) / step
 
     above90 = np.flatnonzero(r >= 0.9)
     if above90.size == 0:
-        raise MetricsError("the response never reaches 90 % of its final value")
+        raise MetricsError(_("the response never reaches 90 % of its final value"))
     k90 = int(above90[0])
     if k90 == 0:
         t90 = float(tt[0])
@@ -277,8 +287,10 @@ def _default_horizon(sys) -> float:
     poles = np.atleast_1d(sys.poles())
     re = -np.real(poles)
     if poles.size == 0 or np.any(re <= 0):
-        raise MetricsError(f"model {getattr(sys, 'name', '')!r} is not stable (poles "
-                           f"{np.round(poles, 6)}): it has no step figures of merit")
+        raise MetricsError(_(
+                "model {getattr_sys_name!r} is not stable (poles {np_round_poles_6}): it has no "
+                "step figures of merit").format(
+                getattr_sys_name=getattr(sys, 'name', ''), np_round_poles_6=np.round(poles, 6)))
     return float(12.0 / re.min())
 
 
@@ -295,7 +307,7 @@ def model_step_metrics(sys, band: float = 0.05, *, u0: float = 0.0, u1: float = 
     import control as ct
 
     if not ct.isctime(sys, strict=True):
-        raise MetricsError("model_step_metrics needs a continuous-time model")
+        raise MetricsError(_("model_step_metrics needs a continuous-time model"))
     T = _default_horizon(sys) if T is None else float(T)
     tgrid = np.linspace(0.0, T, int(n))
     resp = ct.step_response(sys, T=tgrid)

@@ -28,6 +28,7 @@ from labkit import LabkitError
 from labkit.io.jsonfile import JsonFileError, read_json
 from labkit.io.output import output_problem, write_atomic
 from labkit.io.paths import PROJECT_ROOT
+from labkit.i18n import _
 
 __all__ = ["PlantFileError", "IdentifiedPlant", "load", "resolve", "KEYS"]
 
@@ -43,12 +44,16 @@ def _coeffs(where: str, key: str, value) -> tuple[float, ...]:
     if isinstance(value, np.ndarray) and value.ndim == 1:
         value = value.tolist()
     if not isinstance(value, (list, tuple)) or not value:
-        raise PlantFileError(f"{where}: '{key}' must be a non-empty list of numbers")
+        raise PlantFileError(_(
+                "{where}: '{key}' must be a non-empty list of numbers").format(
+                where=where, key=key))
     out = []
     for v in value:
         if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) \
                 or not math.isfinite(v):
-            raise PlantFileError(f"{where}: '{key}' holds {v!r}, not a finite number")
+            raise PlantFileError(_(
+                    "{where}: '{key}' holds {v!r}, not a finite number").format(
+                    where=where, key=key, v=v))
         out.append(float(v))
     return tuple(out)
 
@@ -56,12 +61,16 @@ def _coeffs(where: str, key: str, value) -> tuple[float, ...]:
 def _finite(where: str, key: str, value, default=None, minimum=None):
     if value is None:
         if default is None:
-            raise PlantFileError(f"{where}: '{key}' is missing")
+            raise PlantFileError(_("{where}: '{key}' is missing").format(where=where, key=key))
         return default
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise PlantFileError(f"{where}: '{key}' is {value!r}, not a finite number")
+        raise PlantFileError(_(
+                "{where}: '{key}' is {value!r}, not a finite number").format(
+                where=where, key=key, value=value))
     if minimum is not None and value < minimum:
-        raise PlantFileError(f"{where}: '{key}' is {value}, it must be >= {minimum}")
+        raise PlantFileError(_(
+                "{where}: '{key}' is {value}, it must be >= {minimum}").format(
+                where=where, key=key, value=value, minimum=minimum))
     return float(value)
 
 
@@ -90,22 +99,26 @@ class IdentifiedPlant:
         where = f"plant {self.name!r}"
         if not isinstance(self.units, dict) or not all(
                 isinstance(k, str) and isinstance(v, str) for k, v in self.units.items()):
-            raise PlantFileError(f"{where}: 'units' must map names to unit strings, got "
-                                 f"{self.units!r}")
+            raise PlantFileError(_(
+                    "{where}: 'units' must map names to unit strings, got {units!r}").format(
+                    where=where, units=self.units))
         if self.units.get("t", "s") != "s":
-            raise PlantFileError(f"{where}: units t = {self.units['t']!r}: a board file's "
-                                 "coefficients are in seconds (t: \"s\")")
+            raise PlantFileError(_(
+                    "{where}: units t = {units_t!r}: a board file's coefficients are in seconds "
+                    "(t: \"s\")").format(where=where, units_t=self.units['t']))
         object.__setattr__(self, "units", {"t": "s", **self.units})
         object.__setattr__(self, "num", _coeffs(where, "num", self.num))
         object.__setattr__(self, "den", _coeffs(where, "den", self.den))
         if self.den[0] == 0.0:
-            raise PlantFileError(f"{where}: the leading coefficient of 'den' is 0")
+            raise PlantFileError(_(
+                    "{where}: the leading coefficient of 'den' is 0").format(where=where))
         num = np.trim_zeros(np.asarray(self.num), "f")
         if num.size == 0:
-            raise PlantFileError(f"{where}: 'num' is all zeros (no plant)")
+            raise PlantFileError(_("{where}: 'num' is all zeros (no plant)").format(where=where))
         if len(num) > len(self.den):
-            raise PlantFileError(f"{where}: improper ({len(num) - 1} zeros, "
-                                 f"{len(self.den) - 1} poles)")
+            raise PlantFileError(_(
+                    "{where}: improper ({len_num_1} zeros, {len_self_den_1} poles)").format(
+                    where=where, len_num_1=len(num) - 1, len_self_den_1=len(self.den) - 1))
         object.__setattr__(self, "delay", _finite(where, "delay", self.delay, 0.0, 0.0))
         object.__setattr__(self, "u0", _finite(where, "u0", self.u0, 0.0))
         object.__setattr__(self, "y0", _finite(where, "y0", self.y0, 0.0))
@@ -116,13 +129,15 @@ class IdentifiedPlant:
                     0.0 if key == "residual_rms" else None)))
         for key in ("source", "model", "name", "notes"):
             if not isinstance(getattr(self, key), str):
-                raise PlantFileError(f"{where}: '{key}' must be a string, got "
-                                     f"{getattr(self, key)!r}")
+                raise PlantFileError(_(
+                        "{where}: '{key}' must be a string, got {getattr_self_key!r}").format(
+                        where=where, key=key, getattr_self_key=getattr(self, key)))
         if self.target is not None and not isinstance(self.target, str):
-            raise PlantFileError(f"{where}: 'target' must be a string or null, got "
-                                 f"{self.target!r}")
+            raise PlantFileError(_(
+                    "{where}: 'target' must be a string or null, got {target!r}").format(
+                    where=where, target=self.target))
         if not isinstance(self.extra, dict):
-            raise PlantFileError(f"{where}: 'extra' must be a dict")
+            raise PlantFileError(_("{where}: 'extra' must be a dict").format(where=where))
 
     # -- the model ---------------------------------------------------------------------------
     def tf(self, name: str | None = None) -> ct.TransferFunction:
@@ -155,7 +170,7 @@ class IdentifiedPlant:
     def from_tf(cls, sys, **kwargs) -> "IdentifiedPlant":
         """From a continuous python-control SISO system (``kwargs``: the other fields)."""
         if not ct.isctime(sys, strict=True):
-            raise PlantFileError("a board file holds a continuous-time plant (dt = 0)")
+            raise PlantFileError(_("a board file holds a continuous-time plant (dt = 0)"))
         g = ct.tf(sys)
         num, den = cls.without_roundoff(np.atleast_1d(np.squeeze(g.num[0][0])),
                                         np.atleast_1d(np.squeeze(g.den[0][0])))
@@ -201,10 +216,12 @@ class IdentifiedPlant:
         """Where the plant came from (``source``) as a path (see :func:`resolve`); an error
         naming it when it does not exist."""
         if not self.source:
-            raise PlantFileError(f"plant {self.name!r}: no 'source' recorded")
+            raise PlantFileError(_("plant {name!r}: no 'source' recorded").format(name=self.name))
         p = resolve(self.source)
         if not p.exists():
-            raise PlantFileError(f"plant {self.name!r}: source {self.source} does not exist")
+            raise PlantFileError(_(
+                    "plant {name!r}: source {source} does not exist").format(
+                    name=self.name, source=self.source))
         return p
 
     # -- the file ----------------------------------------------------------------------------
@@ -221,30 +238,40 @@ class IdentifiedPlant:
         path = Path(path)
         problem = output_problem(path)
         if problem:
-            raise PlantFileError(f"{path}: cannot write the board file there: {problem}")
+            raise PlantFileError(_(
+                    "{path}: cannot write the board file there: {problem}").format(
+                    path=path, problem=problem))
         try:
             text = json.dumps(self.to_dict(), indent=1, allow_nan=False) + "\n"
         except (TypeError, ValueError) as exc:
-            raise PlantFileError(f"{path}: cannot store the plant as JSON ({exc})") from None
+            raise PlantFileError(_(
+                    "{path}: cannot store the plant as JSON ({exc})").format(path=path, exc=exc)) from None
         try:
             write_atomic(path, text.encode("utf-8"))
         except OSError as exc:
-            raise PlantFileError(f"{path}: cannot write the board file ({exc.strerror})") from None
+            raise PlantFileError(_(
+                    "{path}: cannot write the board file ({exc_strerror})").format(
+                    path=path, exc_strerror=exc.strerror)) from None
         return path
 
     @classmethod
     def from_dict(cls, d: dict, where: str = "board file") -> "IdentifiedPlant":
         if not isinstance(d, dict):
-            raise PlantFileError(f"{where}: expected a JSON object, got {type(d).__name__}")
+            raise PlantFileError(_(
+                    "{where}: expected a JSON object, got {type_d___name}").format(
+                    where=where, type_d___name=type(d).__name__))
         for key in ("num", "den"):
             if key not in d:
-                raise PlantFileError(f"{where}: '{key}' is missing")
+                raise PlantFileError(_(
+                        "{where}: '{key}' is missing").format(where=where, key=key))
         for key in ("u0", "y0"):
             if key not in d:
                 raise PlantFileError(
-                    f"{where}: '{key}' is missing: a board file states its operating point "
-                    "(u0, y0: the input and output levels the model maps u - u0 to y - y0 "
-                    "around); write it with labkit.plant or python -m labkit identify --save")
+                    _(
+                            "{where}: '{key}' is missing: a board file states its operating point "
+                            "(u0, y0: the input and output levels the model maps u - u0 to y - y0 "
+                            "around); write it with labkit.plant or python -m labkit identify "
+                            "--save").format(where=where, key=key))
         known = {f for f in cls.__dataclass_fields__ if f != "extra"}
         kw = {k: v for k, v in d.items() if k in known}
         extra = {k: v for k, v in d.items() if k not in known}

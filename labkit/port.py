@@ -11,6 +11,7 @@ import time
 
 from labkit import LabkitError
 from labkit.protocol import BAUD
+from labkit.i18n import _
 
 __all__ = ["KNOWN_USB_IDS", "find_port", "open_exclusive", "port_holders", "SerialPort",
            "DeviceNotFoundError", "DevicePortBusyError"]
@@ -97,13 +98,15 @@ def find_port() -> str:
     if not hits:
         seen = "; ".join(_describe(p) for p in ports) or "none"
         raise DeviceNotFoundError(
-            f"no lab board found on USB (looked for {known}). Serial ports seen: {seen}. "
-            "Plug the board in (a data cable, not a charge-only one), or give the port, e.g. "
-            "connect(port='/dev/ttyACM0'); connect() without a port uses the virtual bench.")
+            _(
+                    "no lab board found on USB (looked for {known}). Serial ports seen: {seen}. "
+                    "Plug the board in (a data cable, not a charge-only one), or give the port, "
+                    "e.g. connect(port='/dev/ttyACM0'); connect() without a port uses the virtual "
+                    "bench.").format(known=known, seen=seen))
     if len(hits) > 1:
         raise DeviceNotFoundError(
-            "several lab boards found: " + "; ".join(_describe(p) for p in hits)
-            + ". Choose one with connect(port=...).")
+            _("several lab boards found: ") + "; ".join(_describe(p) for p in hits)
+            + _(". Choose one with connect(port=...)."))
     return hits[0].device
 
 
@@ -189,7 +192,7 @@ def open_exclusive(port: str):
     if not is_url:
         holders = port_holders(port)
         if holders:
-            raise _busy(port, "held by " + "; ".join(holders))
+            raise _busy(port, _("held by ") + "; ".join(holders))
     try:
         ser = serial.serial_for_url(port, exclusive=True, **kw) if not is_url else \
             serial.serial_for_url(port, **kw)
@@ -198,16 +201,17 @@ def open_exclusive(port: str):
         if "exclusively lock" in text or "Resource temporarily unavailable" in text or \
                 getattr(exc, "errno", None) in (11, 16):
             holders = port_holders(port)
-            raise _busy(port, ("held by " + "; ".join(holders)) if holders else
-                        "held by another program (its process could not be identified)") \
+            raise _busy(port, (_("held by ") + "; ".join(holders)) if holders else
+                        _("held by another program (its process could not be identified)")) \
                 from None
-        raise DeviceNotFoundError(f"cannot open serial port {port!r}: {exc}") from None
+        raise DeviceNotFoundError(_(
+                "cannot open serial port {port!r}: {exc}").format(port=port, exc=exc)) from None
     if not is_url:
         _set_tiocexcl(ser)
         holders = port_holders(port)              # one that opened it meanwhile
         if holders:
             ser.close()
-            raise _busy(port, "held by " + "; ".join(holders))
+            raise _busy(port, _("held by ") + "; ".join(holders))
     return ser
 
 

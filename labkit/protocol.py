@@ -19,6 +19,7 @@ import struct
 from dataclasses import dataclass, field
 
 from labkit import PROTOCOL_VERSION, LabkitError
+from labkit.i18n import _
 
 SYNC = 0xA5
 FRAME_LEN = 10
@@ -57,7 +58,7 @@ def _crc_table() -> list[int]:
     table = []
     for byte in range(256):
         c = byte
-        for _ in range(8):
+        for _unused in range(8):
             c = ((c << 1) ^ 0x07) & 0xFF if c & 0x80 else (c << 1) & 0xFF
         table.append(c)
     return table
@@ -79,7 +80,7 @@ def crc16(data: bytes) -> int:
     c = 0xFFFF
     for b in data:
         c ^= b << 8
-        for _ in range(8):
+        for _unused in range(8):
             c = ((c << 1) ^ 0x1021) & 0xFFFF if c & 0x8000 else (c << 1) & 0xFFFF
     return c
 
@@ -102,13 +103,16 @@ def split_checksum_bytes(raw: bytes) -> bytes:
     byte before the last ``*``); ChecksumError if HH is missing or wrong."""
     star = raw.rfind(b"*")
     if star < 0 or len(raw) != star + 3:
-        raise ChecksumError(f"line {raw[:60]!r} has no *HH checksum")
+        raise ChecksumError(_("line {raw_60!r} has no *HH checksum").format(raw_60=raw[:60]))
     hh = raw[star + 1:].decode("latin-1")
     if any(ch not in _HEX for ch in hh):
-        raise ChecksumError(f"line {raw[:60]!r}: checksum {hh!r} is not two upper-case hex "
-                            "digits")
+        raise ChecksumError(_(
+                "line {raw_60!r}: checksum {hh!r} is not two upper-case hex digits").format(
+                raw_60=raw[:60], hh=hh))
     if crc8(raw[:star]) != int(hh, 16):
-        raise ChecksumError(f"line {raw[:60]!r}: checksum mismatch (corrupted in transit)")
+        raise ChecksumError(_(
+                "line {raw_60!r}: checksum mismatch (corrupted in transit)").format(
+                raw_60=raw[:60]))
     return raw[:star]
 
 
@@ -117,7 +121,7 @@ def split_checksum(line: str) -> str:
     try:
         raw = line.encode("ascii")
     except UnicodeEncodeError:
-        raise ChecksumError(f"line {line[:60]!r} has non-ASCII bytes") from None
+        raise ChecksumError(_("line {line_60!r} has non-ASCII bytes").format(line_60=line[:60])) from None
     return split_checksum_bytes(raw).decode("ascii")
 
 
@@ -125,11 +129,12 @@ def to_float32(x) -> float:
     """``x`` rounded to the float32 the firmware holds (ProtocolError when out of range)."""
     x = float(x)
     if not math.isfinite(x):
-        raise ProtocolError(f"cannot send a non-finite number ({x!r})")
+        raise ProtocolError(_("cannot send a non-finite number ({x!r})").format(x=x))
     try:
         f = struct.unpack("<f", struct.pack("<f", x))[0]
     except OverflowError:
-        raise ProtocolError(f"cannot send {x!r}: beyond the float32 range of the firmware") \
+        raise ProtocolError(_(
+                "cannot send {x!r}: beyond the float32 range of the firmware").format(x=x)) \
             from None
     return f
 
@@ -156,11 +161,15 @@ def format_command(word: str, *args) -> bytes:
         parts.append(a if isinstance(a, str) else fmt_number(a))
     text = " ".join(parts)
     if not text.isprintable() or not text.isascii() or "*" in text:
-        raise ProtocolError(f"command {text!r} has non-printable, non-ASCII or '*' characters")
+        raise ProtocolError(_(
+                "command {text!r} has non-printable, non-ASCII or '*' characters").format(
+                text=text))
     line = add_checksum(text) + "\n"
     if len(line) > MAX_LINE:
-        raise ProtocolError(f"command {text[:40]!r}... is {len(line)} characters with its "
-                            f"checksum; the firmware accepts at most {MAX_LINE}")
+        raise ProtocolError(_(
+                "command {text_40!r}... is {len_line} characters with its checksum; the firmware "
+                "accepts at most {MAX_LINE}").format(
+                text_40=text[:40], len_line=len(line), MAX_LINE=MAX_LINE))
     return line.encode("ascii")
 
 
@@ -214,16 +223,20 @@ def parse_reply(line: str, command: str | None = None) -> Reply:
     DeviceError, anything else ProtocolError."""
     toks = line.strip().split()
     if not toks:
-        raise ProtocolError(f"empty reply line{_to(command)}")
+        raise ProtocolError(_("empty reply line{to_command}").format(to_command=_to(command)))
     if toks[0] == "ERR":
         code = toks[1] if len(toks) > 1 else "?"
         raise DeviceError(code, " ".join(toks[2:]), command)
     if toks[0] != "OK" or len(toks) < 2:
-        raise ProtocolError(f"unexpected reply {line.strip()!r}{_to(command)}")
+        raise ProtocolError(_(
+                "unexpected reply {line_strip!r}{to_command}").format(
+                line_strip=line.strip(), to_command=_to(command)))
     if command is not None:
         want = command.split()[0].rstrip("?")
         if toks[1] != want:
-            raise ProtocolError(f"reply {line.strip()!r} does not answer {command!r}")
+            raise ProtocolError(_(
+                    "reply {line_strip!r} does not answer {command!r}").format(
+                    line_strip=line.strip(), command=command))
     return Reply(toks[1], toks[2:], parse_kv(toks[2:]), line.strip())
 
 
@@ -265,9 +278,10 @@ class Frame:
 def decode_frame(buf: bytes) -> Frame:
     """Decode 10 bytes; raises ProtocolError for a bad sync byte or CRC."""
     if len(buf) != FRAME_LEN or buf[0] != SYNC:
-        raise ProtocolError(f"not a frame: {bytes(buf)!r}")
+        raise ProtocolError(_("not a frame: {bytes_buf!r}").format(bytes_buf=bytes(buf)))
     if crc8(buf[1:9]) != buf[9]:
-        raise ProtocolError(f"frame CRC mismatch: {bytes(buf).hex()}")
+        raise ProtocolError(_(
+                "frame CRC mismatch: {bytes_buf_hex}").format(bytes_buf_hex=bytes(buf).hex()))
     seq = int.from_bytes(buf[1:3], "little")
     r = int.from_bytes(buf[3:5], "little", signed=True) / 1000.0
     y = int.from_bytes(buf[5:7], "little", signed=True) / 1000.0
@@ -440,6 +454,9 @@ def check_version(fields: dict[str, str], where: str = "the device") -> None:
     if proto != str(PROTOCOL_VERSION):
         fw = fields.get("fw", "?")
         raise ProtocolError(
-            f"{where} speaks protocol {proto!r} (firmware {fw}); this labkit speaks protocol "
-            f"{PROTOCOL_VERSION}: flash the firmware of this labkit (firmware/arduino or "
-            "firmware/f28335) or install the labkit that matches the board")
+            _(
+                    "{where} speaks protocol {proto!r} (firmware {fw}); this labkit speaks "
+                    "protocol {PROTOCOL_VERSION}: flash the firmware of this labkit "
+                    "(firmware/arduino or firmware/f28335) or install the labkit that matches the "
+                    "board").format(
+                    where=where, proto=proto, fw=fw, PROTOCOL_VERSION=PROTOCOL_VERSION))

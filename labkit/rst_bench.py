@@ -27,6 +27,7 @@ from labkit.identify import FitReport, identify_capture, record_step
 from labkit.io.capture import Capture
 from labkit.plant import IdentifiedPlant, load
 from labkit.virtual.lti import LTIPlant
+from labkit.i18n import _
 
 __all__ = ["TS", "LEVELS", "NOISE_STD", "BenchError", "record_levels", "board_at",
            "BenchModel", "identify_board", "sampled"]
@@ -65,16 +66,19 @@ def record_levels(plant: IdentifiedPlant, adc_range=(0.0, 3.0), levels=LEVELS,
     K = float(plant.dc_gain)
     lo, hi = (float(v) for v in adc_range)
     if not (math.isfinite(K) and K > 0):
-        raise BenchError(f"{plant.source or 'board'}: DC gain {K!r}: the bench needs a "
-                         "positive one")
+        raise BenchError(_(
+                "{plant_source_or_board}: DC gain {K!r}: the bench needs a positive one").format(
+                plant_source_or_board=plant.source or 'board', K=K))
     top = lo + headroom * (hi - lo)
     peak = K * (u1 + (u1 - u0) * _overshoot(plant))
     if peak <= top:
         return u0, u1
     f = top / peak
     if K * u0 * f <= lo:
-        raise BenchError(f"{plant.source or 'board'}: no step of the input keeps its output "
-                         f"within the ADC's {lo:g} .. {hi:g} V")
+        raise BenchError(_(
+                "{plant_source_or_board}: no step of the input keeps its output within the ADC's "
+                "{lo:g} .. {hi:g} V").format(
+                plant_source_or_board=plant.source or 'board', lo=lo, hi=hi))
     return _down3(u0 * f), _down3(u1 * f)
 
 
@@ -139,7 +143,7 @@ def identify_board(board, Ts: float = TS, seed: int = 3, name: str = "G") -> Ben
     u0, u1 = record_levels(truth, adc_range=(brd.adc_min, brd.adc_max))
     rec = record_step(bench, Ts, u0, u1, t_step=1e-3, duration=1e-3 + 8 * slowest, board=brd,
                       settle=20 * slowest, name="sallen-key step")
-    fit, _, notes = identify_capture(rec, "second")
+    fit, _unused, notes = identify_capture(rec, "second")
     G = fit.tf(name)
     A, B = sampled(G, Ts)
     return BenchModel(truth, bench, brd, rec, u0, u1, fit, notes, G, A, B, Ts)

@@ -21,6 +21,7 @@ import cmath
 import math
 
 from labkit import LabkitError
+from labkit.i18n import _
 
 
 class SpecError(LabkitError, ValueError):
@@ -30,14 +31,17 @@ class SpecError(LabkitError, ValueError):
 def _positive(name: str, value: float) -> float:
     value = float(value)
     if not math.isfinite(value) or value <= 0:
-        raise SpecError(f"{name} must be a positive finite number, got {value!r}")
+        raise SpecError(_(
+                "{name} must be a positive finite number, got {value!r}").format(
+                name=name, value=value))
     return value
 
 
 def _zeta_underdamped(zeta: float) -> float:
     zeta = float(zeta)
     if not (0.0 < zeta < 1.0):
-        raise SpecError(f"zeta must be in (0, 1) (an underdamped pair), got {zeta!r}")
+        raise SpecError(_(
+                "zeta must be in (0, 1) (an underdamped pair), got {zeta!r}").format(zeta=zeta))
     return zeta
 
 
@@ -49,7 +53,8 @@ def zeta_from_overshoot(percent: float) -> float:
     """
     percent = float(percent)
     if not (0.0 < percent < 100.0):
-        raise SpecError(f"overshoot must be in (0, 100) percent, got {percent!r}")
+        raise SpecError(_(
+                "overshoot must be in (0, 100) percent, got {percent!r}").format(percent=percent))
     lm = math.log(percent / 100.0)
     return -lm / math.sqrt(math.pi ** 2 + lm ** 2)
 
@@ -99,7 +104,8 @@ def wn_from_settling_time(ts: float, zeta: float, band: float = 0.05) -> float:
     zeta = _zeta_underdamped(zeta)
     band = float(band)
     if not (0.0 < band < 1.0):
-        raise SpecError(f"band must be in (0, 1) (0.05 for 5 %), got {band!r}")
+        raise SpecError(_(
+                "band must be in (0, 1) (0.05 for 5 %), got {band!r}").format(band=band))
     return -math.log(band * math.sqrt(1.0 - zeta ** 2)) / (zeta * ts)
 
 
@@ -147,7 +153,7 @@ def tau_from_band_time(t_band: float, band: float = 0.05) -> float:
     t_band = _positive("t_band", t_band)
     band = float(band)
     if not (0.0 < band < 1.0):
-        raise SpecError(f"band must be in (0, 1), got {band!r}")
+        raise SpecError(_("band must be in (0, 1), got {band!r}").format(band=band))
     return -t_band / math.log(band)
 
 

@@ -11,6 +11,7 @@ import shutil
 from pathlib import Path
 
 from labkit import LabkitError
+from labkit.i18n import _
 
 __all__ = ["TOOLS", "FIRMWARE", "SIMAVR", "ToolMissingError", "missing", "install_hint",
            "require"]
@@ -46,8 +47,9 @@ def missing(tools=tuple(TOOLS)) -> list[str]:
     """The tools of ``tools`` that are not installed, in order."""
     unknown = [t for t in tools if t not in TOOLS]
     if unknown:
-        raise ValueError(f"unknown tools {unknown}: labkit.toolchain.TOOLS lists "
-                         f"{', '.join(TOOLS)}")
+        raise ValueError(_(
+                "unknown tools {unknown}: labkit.toolchain.TOOLS lists {join_TOOLS}").format(
+                unknown=unknown, join_TOOLS=', '.join(TOOLS)))
     return [t for t in tools if not _present(t)]
 
 
@@ -61,5 +63,6 @@ def require(tools, what: str) -> None:
     """Raise :class:`ToolMissingError` naming the missing tools and their packages."""
     gone = missing(tools)
     if gone:
-        raise ToolMissingError(f"{what} need {', '.join(gone)}, not installed "
-                               f"(Debian: {install_hint(gone)})")
+        raise ToolMissingError(_(
+                "{what} need {join_gone}, not installed (Debian: {install_hint_gone})").format(
+                what=what, join_gone=', '.join(gone), install_hint_gone=install_hint(gone)))

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from labkit.i18n import _
 
 __all__ = ["largest", "below", "agrees", "fmt_tol"]
 
@@ -41,7 +42,8 @@ def largest(value) -> float:
 def fmt_tol(tol: float) -> str:
     """``1e-09`` as ``1e-9``; other values with two significant digits (``2.5e-3``)."""
     if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol = {tol!r}: a tolerance is a positive finite number")
+        raise ValueError(_(
+                "tol = {tol!r}: a tolerance is a positive finite number").format(tol=tol))
     mant, exp = f"{tol:.1e}".split("e")
     mant = mant.rstrip("0").rstrip(".")
     return f"{mant}e{int(exp)}"

@@ -12,8 +12,9 @@ import json
 import sys
 
 from labkit.toolchain import ToolMissingError
+from labkit.i18n import N_, _
 
-HELP = "run the benchmarks and print one JSON object per line"
+HELP = N_("run the benchmarks and print one JSON object per line")
 
 BENCHMARK_MODULES = [
     "labkit.benchmarks.ch1",
@@ -31,7 +32,7 @@ BENCHMARK_MODULES = [
 
 def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--only", action="append", default=None,
-                   help="run only benchmarks whose module name contains this text")
+                   help=_("run only benchmarks whose module name contains this text"))
 
 
 def run(args) -> int:
@@ -48,10 +49,10 @@ def run(args) -> int:
         except ToolMissingError as exc:
             unavailable += 1
             print(json.dumps({"name": modname, "skipped": str(exc)}), flush=True)
-            print(f"labkit bench: {exc}", file=sys.stderr)
+            print(_("labkit bench: {exc}").format(exc=exc), file=sys.stderr)
         except Exception as exc:  # a broken benchmark must not hide the others
             failures += 1
             print(json.dumps({"name": modname, "error": f"{type(exc).__name__}: {exc}"}),
                   flush=True)
-            print(f"labkit bench: {modname} failed: {exc}", file=sys.stderr)
+            print(_("labkit bench: {modname} failed: {exc}").format(modname=modname, exc=exc), file=sys.stderr)
     return 1 if failures else 2 if unavailable else 0

@@ -6,8 +6,9 @@ import argparse
 
 from labkit.datagen import DEFAULT_SEED, GENERATORS, regenerate
 from labkit.io.paths import data_dir
+from labkit.i18n import N_, _
 
-HELP = "regenerate the shipped data/ from the seeded virtual benches"
+HELP = N_("regenerate the shipped data/ from the seeded virtual benches")
 
 __all__ = ["DEFAULT_SEED", "GENERATORS", "generate_samples", "register", "run"]
 
@@ -66,9 +67,9 @@ def generate_samples(outdir, seed: int) -> list:
 def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("action", choices=["regenerate", "list"])
     p.add_argument("--only", choices=sorted(GENERATORS), action="append",
-                   help="regenerate only this part (repeatable)")
+                   help=_("regenerate only this part (repeatable)"))
     p.add_argument("--seed", type=int, default=DEFAULT_SEED)
-    p.add_argument("--out", default=None, help="output folder (default: the project's data/)")
+    p.add_argument("--out", default=None, help=_("output folder (default: the project's data/)"))
 
 
 def run(args) -> int:
@@ -81,5 +82,7 @@ def run(args) -> int:
             print(f"{name}: {GENERATORS[name]}")
         return 0
     for name, path in regenerate(out, args.seed, names):
-        print(f"{name}: wrote {Path(path).relative_to(out)}")
+        print(_(
+                "{name}: wrote {Path_path_relative_to_out}").format(
+                name=name, Path_path_relative_to_out=Path(path).relative_to(out)))
     return 0

@@ -20,25 +20,26 @@ import sys
 from pathlib import Path
 
 from labkit import LabkitError
+from labkit.i18n import N_, _
 
-HELP = "name the effect a model misses in a measured record (chapter 7)"
+HELP = N_("name the effect a model misses in a measured record (chapter 7)")
 
 
 def register(p: argparse.ArgumentParser) -> None:
-    p.add_argument("data", help="CSV with a header row and columns t,u,y (or a labkit log)")
-    p.add_argument("--model", required=True, help="MODEL.json: num, den, u0, y0 [, dt]")
-    p.add_argument("--u", default="u", help="input column (default u)")
-    p.add_argument("--y", default="y", help="output column (default y)")
+    p.add_argument("data", help=_("CSV with a header row and columns t,u,y (or a labkit log)"))
+    p.add_argument("--model", required=True, help=_("MODEL.json: num, den, u0, y0 [, dt]"))
+    p.add_argument("--u", default="u", help=_("input column (default u)"))
+    p.add_argument("--y", default="y", help=_("output column (default y)"))
     p.add_argument("--gain-tol", type=float, default=0.10,
-                   help="re-calibration tolerance of the gain (default 0.10 = +/-10 %%)")
+                   help=_("re-calibration tolerance of the gain (default 0.10 = +/-10 %%)"))
     p.add_argument("--time-tol", type=float, default=0.20,
-                   help="re-calibration tolerance of the time scale (default 0.20)")
+                   help=_("re-calibration tolerance of the time scale (default 0.20)"))
     p.add_argument("--only", action="append", default=None, metavar="EFFECT",
-                   help="try only this candidate effect (repeatable; default: all)")
+                   help=_("try only this candidate effect (repeatable; default: all)"))
     p.add_argument("--one-effect", action="store_true",
-                   help="do not look for a second effect on top of the first")
-    p.add_argument("--plot", default=None, help="also save the report figure to this file")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+                   help=_("do not look for a second effect on top of the first"))
+    p.add_argument("--plot", default=None, help=_("also save the report figure to this file"))
+    p.add_argument("--json", action="store_true", help=_("print one JSON object"))
 
 
 def _read_model(path: Path) -> dict:
@@ -54,7 +55,7 @@ def run(args) -> int:
         return _run(args)
     except LabkitError as exc:
         msg = " ".join(str(exc).split())
-        print(f"labkit diagnose: error: {msg}", file=sys.stderr)
+        print(_("labkit diagnose: error: {msg}").format(msg=msg), file=sys.stderr)
         return 2
 
 
@@ -69,8 +70,9 @@ def _run(args) -> int:
     cap = load(args.data)          # the one strict reader: what it refuses, diagnose refuses
     for col in (args.u, args.y):
         if col not in cap:
-            raise LabkitError(f"{args.data}: no column {col!r} (columns: "
-                              f"{', '.join(['t'] + cap.names)})")
+            raise LabkitError(_(
+                    "{args_data}: no column {col!r} (columns: {join_t_cap_names})").format(
+                    args_data=args.data, col=col, join_t_cap_names=', '.join(['t'] + cap.names)))
     units = {"t": "s", "u": cap.units.get(args.u, ""), "y": cap.units.get(args.y, "")}
     kw = {"candidates": tuple(args.only)} if args.only else {}
     d = diagnose(model, cap.t, cap[args.u], cap[args.y], gain_tol=args.gain_tol,
@@ -82,27 +84,31 @@ def _run(args) -> int:
         try:
             d.plot().savefig(plot, dpi=90)
         except OSError as exc:
-            raise LabkitError(f"--plot {plot}: cannot write: {exc.strerror or exc}") from None
+            raise LabkitError(_(
+                    "--plot {plot}: cannot write: {exc_strerror_or_exc}").format(
+                    plot=plot, exc_strerror_or_exc=exc.strerror or exc)) from None
     if args.json:
         print(json.dumps(d.to_dict()))
         return 0
     if d.headline is None:
         names = d.undecided
-        print("effect: undecided between " + ", ".join(names[:-1]) + " and " + names[-1]
-              + f"  (leading: {d.effect}, params: "
+        print(_("effect: undecided between ") + ", ".join(names[:-1]) + _(" and ") + names[-1]
+              + _("  (leading: {d_effect}, params: ").format(d_effect=d.effect)
               + (", ".join(f"{k}={v:.5g}" for k, v in d.params.items()) or "-") + ")")
     else:
-        print(f"effect: {d.effect}  params: "
+        print(_("effect: {d_effect}  params: ").format(d_effect=d.effect)
               + (", ".join(f"{k}={v:.5g}" for k, v in d.params.items()) or "-"))
-    print(f"explained: {d.explained}")
-    print(f"gap before: {d.gap_before:.5g}  gap after: {d.gap_after:.5g}  "
-          f"noise floor: {d.noise_floor:.5g}")
-    print("ranking (held-out RMS, score):")
+    print(_("explained: {d_explained}").format(d_explained=d.explained))
+    print(_(
+            "gap before: {d_gap_before:.5g}  gap after: {d_gap_after:.5g}  noise floor: "
+            "{d_noise_floor:.5g}").format(
+            d_gap_before=d.gap_before, d_gap_after=d.gap_after, d_noise_floor=d.noise_floor))
+    print(_("ranking (held-out RMS, score):"))
     for r in d.ranking:
         star = "*" if r["significant"] else " "
         print(f"  {star} {r['effect']:<16} {r['gap_after']:.5g}  {r['score']:.3f}")
     if d.indistinguishable:
-        print("indistinguishable from " + d.effect + ": " + ", ".join(d.indistinguishable))
-        print("next experiment: " + d.next_experiment)
+        print(_("indistinguishable from ") + d.effect + ": " + ", ".join(d.indistinguishable))
+        print(_("next experiment: ") + d.next_experiment)
     print(d.explanation)
     return 0

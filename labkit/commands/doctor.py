@@ -14,8 +14,9 @@ from pathlib import Path
 
 from labkit.io.paths import PROJECT_ROOT
 from labkit.toolchain import TOOLS, install_hint, missing
+from labkit.i18n import N_, _
 
-HELP = "check the installation (packages, data, tools, serial ports) and say what to fix"
+HELP = N_("check the installation (packages, data, tools, serial ports) and say what to fix")
 
 #: (import name, distribution name, minimum version, required): the core, then what the
 #: README's steps use (notebooks, sliders, papermill, nbgrader, the tests)
@@ -42,7 +43,7 @@ ENVIRONMENT = PROJECT_ROOT / "environment.txt"
 
 def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--port", default=None,
-                   help="also open this serial port (or 'auto') and do the version handshake")
+                   help=_("also open this serial port (or 'auto') and do the version handshake"))
     p.add_argument("--timeout", type=float, default=3.0)
 
 
@@ -60,15 +61,15 @@ class _Report:
         self.warnings = 0
 
     def ok(self, what: str) -> None:
-        print(f"[  ok ] {what}")
+        print(_("[  ok ] {what}").format(what=what))
 
     def warn(self, what: str, fix: str) -> None:
         self.warnings += 1
-        print(f"[ WARN] {what}\n        -> {fix}")
+        print(_("[ WARN] {what}\n        -> {fix}").format(what=what, fix=fix))
 
     def fail(self, what: str, fix: str) -> None:
         self.failures += 1
-        print(f"[ FAIL] {what}\n        -> {fix}")
+        print(_("[ FAIL] {what}\n        -> {fix}").format(what=what, fix=fix))
 
 
 def check_python(rep: _Report) -> None:
@@ -148,12 +149,12 @@ def pins(path=None) -> dict[str, str]:
         Marker = None
     out = {}
     for line in text.splitlines():
-        req, _, marker = line.split("#", 1)[0].partition(";")
+        req, _unused, marker = line.split("#", 1)[0].partition(";")
         if "==" not in req:
             continue
         if marker.strip() and (Marker is None or not Marker(marker.strip()).evaluate()):
             continue
-        name, _, version = req.partition("==")
+        name, _unused, version = req.partition("==")
         out[_canonical(name)] = version.strip()
     return out
 
@@ -169,7 +170,9 @@ def check_pins(rep: _Report, path=None) -> None:
 
     want = pins(path)
     if not want:
-        rep.warn(f"no pins to compare with ({path or ENVIRONMENT} not found)",
+        rep.warn(_(
+                "no pins to compare with ({path_or_ENVIRONMENT} not found)").format(
+                path_or_ENVIRONMENT=path or ENVIRONMENT),
                  "run doctor from a checkout of the project")
         return
     have = {}
@@ -191,7 +194,7 @@ def check_pins(rep: _Report, path=None) -> None:
     if absent:
         parts.append(f"{len(absent)} not installed: " + ", ".join(absent[:8])
                      + (" ..." if len(absent) > 8 else ""))
-    rep.warn(f"not the pinned environment ({'; '.join(parts)})",
+    rep.warn(_("not the pinned environment ({join_parts})").format(join_parts='; '.join(parts)),
              "pip install -r environment.txt (in a fresh virtual environment) to get the "
              "versions the notebooks' outputs were made with")
 
@@ -202,7 +205,7 @@ def check_tools(rep: _Report) -> None:
         if not missing([tool]):
             rep.ok(f"{tool}: {path}")
         else:
-            rep.warn(f"{tool} not found (optional: {what})", install_hint([tool]))
+            rep.warn(_("{tool} not found (optional: {what})").format(tool=tool, what=what), install_hint([tool]))
 
 
 def check_virtual(rep: _Report) -> None:
@@ -232,7 +235,7 @@ def check_ports(rep: _Report) -> None:
         rep.ok("lab board(s) on USB: " + "; ".join(
             f"{_describe(p)} = {KNOWN_USB_IDS[(p.vid, p.pid)]}" for p in boards))
     else:
-        rep.warn(f"no lab board on USB (serial ports seen: {seen})",
+        rep.warn(_("no lab board on USB (serial ports seen: {seen})").format(seen=seen),
                  "plug the board in with a data cable, or work with the virtual bench "
                  "(connect() without a port); on Linux add yourself to the 'dialout' group")
 
@@ -249,8 +252,10 @@ def check_port(rep: _Report, port: str, timeout: float) -> None:
                f"target={info.get('target')} rate={info.get('rate')} Hz, "
                f"state={st.get('state')} fault={st.get('fault')}")
         if dev.link_log:
-            rep.warn(f"the link to {dev.port} corrupted {len(dev.link_log)} line(s) during "
-                     f"the check (resent): {dev.link_log[0]}",
+            rep.warn(_(
+                    "the link to {dev_port} corrupted {len_dev_link_log} line(s) during the check "
+                    "(resent): {dev_link_log_0}").format(
+                    dev_port=dev.port, len_dev_link_log=len(dev.link_log), dev_link_log_0=dev.link_log[0]),
                      "check the USB cable and the ground between the board and the bench")
     except DevicePortBusyError as exc:
         rep.fail(str(exc), "close the program that holds the port, then run doctor again")
@@ -274,7 +279,11 @@ def run(args) -> int:
         check_port(rep, args.port, args.timeout)
     print()
     if rep.failures:
-        print(f"doctor: {rep.failures} problem(s) to fix, {rep.warnings} warning(s).")
+        print(_(
+                "doctor: {rep_failures} problem(s) to fix, {rep_warnings} warning(s).").format(
+                rep_failures=rep.failures, rep_warnings=rep.warnings))
         return 1
-    print(f"doctor: the installation is fine ({rep.warnings} warning(s) about optional parts).")
+    print(_(
+            "doctor: the installation is fine ({rep_warnings} warning(s) about optional parts).").format(
+            rep_warnings=rep.warnings))
     return 0

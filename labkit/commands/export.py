@@ -10,27 +10,32 @@ existing FILE.h as it was.
 from __future__ import annotations
 
 import argparse
+from labkit.i18n import N_, _
 
-HELP = "write the C header of a saved design (DESIGN.json) for the Arduino or the F28335"
+HELP = N_("write the C header of a saved design (DESIGN.json) for the Arduino or the F28335")
 
 
 def register(p: argparse.ArgumentParser) -> None:
-    p.add_argument("design", help="DESIGN.json written by labkit.export.save_design "
-                                  "(format: firmware/EXPORT.md)")
+    p.add_argument("design", help=_(
+            "DESIGN.json written by labkit.export.save_design (format: firmware/EXPORT.md)"))
     from labkit.export import TARGET_RATES
 
-    rates = "; ".join(f"{k} {lo:g} Hz..{hi:g} Hz" for k, (lo, hi, _) in TARGET_RATES.items())
+    rates = "; ".join(f"{k} {lo:g} Hz..{hi:g} Hz" for k, (lo, hi, _unused) in TARGET_RATES.items())
     p.add_argument("--target", choices=list(TARGET_RATES), required=True,
-                   help=f"board to export for; the design's Ts must be one it runs ({rates})")
-    p.add_argument("-o", "--output", default="labkit_params.h", help="header to write")
+                   help=_(
+                           "board to export for; the design's Ts must be one it runs ({rates})").format(
+                           rates=rates))
+    p.add_argument("-o", "--output", default="labkit_params.h", help=_("header to write"))
     p.add_argument("--fixed-point", action="store_true",
-                   help="write the Q15 fixed-point header (firmware/core/lk_q15.h, arduino "
-                        "only) instead of the float one; refused, with the reason, when the "
-                        "quantised coefficients move a closed-loop pole too far (needs the "
-                        "design's plant)")
+                   help=_(
+                           "write the Q15 fixed-point header (firmware/core/lk_q15.h, arduino "
+                           "only) instead of the float one; refused, with the reason, when the "
+                           "quantised coefficients move a closed-loop pole too far (needs the "
+                           "design's plant)"))
     p.add_argument("--no-plant-check", action="store_true",
-                   help="export even though DESIGN.json has no plant (the closed loop is "
-                        "then not checked)")
+                   help=_(
+                           "export even though DESIGN.json has no plant (the closed loop is then "
+                           "not checked)"))
 
 
 def run(args) -> int:
@@ -39,8 +44,10 @@ def run(args) -> int:
     if args.fixed_point:
         path = export_fixed_design_file(args.design, args.target, args.output)
         c, d = load_design(args.design)
-        print(f"wrote {path} (Q15 {c.TYPE} controller, target {args.target}, Ts {d['Ts']:g} s, "
-              "quantisation checked against the closed loop)")
+        print(_(
+                "wrote {path} (Q15 {c_TYPE} controller, target {args_target}, Ts {d_Ts:g} s, "
+                "quantisation checked against the closed loop)").format(
+                path=path, c_TYPE=c.TYPE, args_target=args.target, d_Ts=d['Ts']))
         return 0
 
     path = export_design_file(args.design, args.target, args.output,
@@ -50,6 +57,8 @@ def run(args) -> int:
     checked = ("closed loop NOT checked" if not plant else
                f"closed loop checked with the plant's dead time of {plant['delay']:g} s"
                if plant.get("delay") else "closed loop checked")
-    print(f"wrote {path} ({c.TYPE} controller, {c.vector().size} parameters, "
-          f"target {args.target}, Ts {d['Ts']:g} s, {checked})")
+    print(_(
+            "wrote {path} ({c_TYPE} controller, {c_vector_size} parameters, target {args_target}, "
+            "Ts {d_Ts:g} s, {checked})").format(
+            path=path, c_TYPE=c.TYPE, c_vector_size=c.vector().size, args_target=args.target, d_Ts=d['Ts'], checked=checked))
     return 0

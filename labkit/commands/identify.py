@@ -21,8 +21,9 @@ from labkit.identify import (MODELS, SEED000_STEP, IdentifyError, board_from_fit
                              pick_output)
 from labkit.io import load
 from labkit.io.output import output_problem
+from labkit.i18n import N_, _
 
-HELP = "fit a first/FOPDT/second/third-order model to a step capture (--save: board file)"
+HELP = N_("fit a first/FOPDT/second/third-order model to a step capture (--save: board file)")
 
 _U0, _U1, _T0 = SEED000_STEP
 
@@ -30,37 +31,47 @@ _U0, _U1, _T0 = SEED000_STEP
 def register(p: argparse.ArgumentParser) -> None:
     # accept "--t0 -1e-3" (argparse alone takes "-1e-3" for an option)
     p._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
-    p.add_argument("path", help="FnnnnCHx.CSV, ALLnnnn folder, plain CSV or labkit log")
-    p.add_argument("--model", required=True, choices=MODELS, help="model to fit (required)")
+    p.add_argument("path", help=_("FnnnnCHx.CSV, ALLnnnn folder, plain CSV or labkit log"))
+    p.add_argument("--model", required=True, choices=MODELS, help=_("model to fit (required)"))
     p.add_argument("--channel", default=None,
-                   help="output channel (None: y for tables; for scope captures the first "
-                        "channel that is not the trigger, said in the output)")
+                   help=_(
+                           "output channel (None: y for tables; for scope captures the first "
+                           "channel that is not the trigger, said in the output)"))
     p.add_argument("--input", default=None, dest="input_channel",
-                   help="input column (None: u, Q1 or va when the file has one)")
+                   help=_("input column (None: u, Q1 or va when the file has one)"))
     p.add_argument("--u0", type=float, default=None,
-                   help=f"input level before the step (None: from the input column, else {_U0})")
+                   help=_(
+                           "input level before the step (None: from the input column, else {U0})").format(
+                           U0=_U0))
     p.add_argument("--u1", type=float, default=None,
-                   help=f"input level after the step (None: from the input column, else {_U1})")
+                   help=_(
+                           "input level after the step (None: from the input column, else {U1})").format(
+                           U1=_U1))
     p.add_argument("--t0", type=float, default=None,
-                   help=f"step time [s] (None: from the input column, else {_T0}: the trigger)")
+                   help=_(
+                           "step time [s] (None: from the input column, else {T0}: the trigger)").format(
+                           T0=_T0))
     p.add_argument("--delay", action="store_true",
-                   help="also fit a dead time (second, third; always on for fopdt)")
+                   help=_("also fit a dead time (second, third; always on for fopdt)"))
     p.add_argument("--save", default=None, metavar="BOARD.json",
-                   help="also write the board file (num, den, delay, u0, y0, source, model, "
-                        "fit_percent, residual_rms)")
-    p.add_argument("--name", default="G", help="name of the plant in the board file (default G)")
+                   help=_(
+                           "also write the board file (num, den, delay, u0, y0, source, model, "
+                           "fit_percent, residual_rms)"))
+    p.add_argument("--name", default="G", help=_(
+            "name of the plant in the board file (default G)"))
     p.add_argument("--allow-unstable", action="store_true",
-                   help="--save an identified plant that is unstable (refused otherwise)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+                   help=_("--save an identified plant that is unstable (refused otherwise)"))
+    p.add_argument("--json", action="store_true", help=_("print one JSON object"))
 
 
 def run(args) -> int:
     if args.save:                                       # before the work
         problem = output_problem(args.save)
         if problem:
-            raise LabkitError(f"--save {args.save}: {problem}")
+            raise LabkitError(_(
+                    "--save {args_save}: {problem}").format(args_save=args.save, problem=problem))
     cap = load(args.path)
-    chosen, _ = pick_output(cap, args.channel)
+    chosen, _unused = pick_output(cap, args.channel)
     try:
         rep, ch, notes = identify_capture(cap, args.model, channel=args.channel, u0=args.u0,
                                           u1=args.u1, t0=args.t0, delay=args.delay or None,
@@ -70,18 +81,22 @@ def run(args) -> int:
     fields = {**rep.as_dict(), "u0": rep.u0, "u1": rep.u1, "t0": rep.t0, "channel": ch,
               "used": notes}
     if rep.levels == "assumed":
-        print(f"labkit identify: warning: {cap.source} records no input and no --u0/--u1 "
-              f"were given: assumed seed 000's step u0 = {rep.u0:g} -> u1 = {rep.u1:g} V at "
-              f"t0 = {rep.t0:g} s (the board file records them as assumed)", file=sys.stderr)
+        print(_(
+                "labkit identify: warning: {cap_source} records no input and no --u0/--u1 were "
+                "given: assumed seed 000's step u0 = {rep_u0:g} -> u1 = {rep_u1:g} V at t0 = "
+                "{rep_t0:g} s (the board file records them as assumed)").format(
+                cap_source=cap.source, rep_u0=rep.u0, rep_u1=rep.u1, rep_t0=rep.t0), file=sys.stderr)
     if args.save:
         problems = [m for m in board_problems(rep)
                     if not (args.allow_unstable and m.startswith("the identified plant is "
                                                                  "unstable"))]
         if problems:
-            raise LabkitError(f"{args.path}: not saved to {args.save}: "
+            raise LabkitError(_(
+                    "{args_path}: not saved to {args_save}: ").format(
+                    args_path=args.path, args_save=args.save)
                               + "; ".join(problems)
                               + ("" if args.allow_unstable or "unstable" not in problems[-1]
-                                 else " (--allow-unstable saves it anyway)"))
+                                 else _(" (--allow-unstable saves it anyway)")))
         board = board_from_fit(rep, source=str(args.path), name=args.name,
                                notes="; ".join(notes),
                                units=capture_units(cap, ch, args.input_channel),
@@ -92,12 +107,14 @@ def run(args) -> int:
         print(json.dumps(fields))
         return 0
     unit = cap.units.get(ch, "")
-    print(f"{cap.source}  channel {ch}")
+    print(_("{cap_source}  channel {ch}").format(cap_source=cap.source, ch=ch))
     for n in notes:
         print(n)
     print(rep.summary(unit))
-    print(f"num {rep.num}\nden {rep.den}\ndelay {rep.delay:.6g} s")
+    print(_(
+            "num {rep_num}\nden {rep_den}\ndelay {rep_delay:.6g} s").format(
+            rep_num=rep.num, rep_den=rep.den, rep_delay=rep.delay))
     if args.save:
-        print(f"board file written: {fields['saved']}")
+        print(_("board file written: {fields_saved}").format(fields_saved=fields['saved']))
     return 0
 

@@ -18,8 +18,9 @@ from pathlib import Path
 
 from labkit import LabkitError
 from labkit.io.tektronix import is_scope_capture, trigger_reason, trigger_source
+from labkit.i18n import N_, _
 
-HELP = "step figures of merit (rise, delay, peak, overshoot, settling) of a capture"
+HELP = N_("step figures of merit (rise, delay, peak, overshoot, settling) of a capture")
 
 
 class ChannelError(LabkitError, ValueError):
@@ -27,19 +28,21 @@ class ChannelError(LabkitError, ValueError):
 
 
 def register(p: argparse.ArgumentParser) -> None:
-    p.add_argument("path", help="FnnnnCHx.CSV, ALLnnnn folder, plain CSV or labkit log")
+    p.add_argument("path", help=_("FnnnnCHx.CSV, ALLnnnn folder, plain CSV or labkit log"))
     p.add_argument("--channel", default=None,
-                   help="channel of the step response (default: y for tables, CH1 for "
-                        "Tektronix, the only channel of a one-channel record)")
+                   help=_(
+                           "channel of the step response (default: y for tables, CH1 for "
+                           "Tektronix, the only channel of a one-channel record)"))
     p.add_argument("--t0", type=float, default=0.0,
-                   help="step time [s] (0: the trigger; a negative value is allowed)")
-    p.add_argument("--band", type=float, default=0.05, help="settling band (0.05 for 5 %%)")
+                   help=_("step time [s] (0: the trigger; a negative value is allowed)"))
+    p.add_argument("--band", type=float, default=0.05, help=_("settling band (0.05 for 5 %%)"))
     p.add_argument("--y0", type=float, default=None,
-                   help="initial level instead of the pre-step mean (the seed uses 1.00 V)")
+                   help=_("initial level instead of the pre-step mean (the seed uses 1.00 V)"))
     p.add_argument("--plot", default=None, metavar="FILE.png",
-                   help="also save a figure of the response and its figures to this file "
-                        "(its folder must exist)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+                   help=_(
+                           "also save a figure of the response and its figures to this file (its "
+                           "folder must exist)"))
+    p.add_argument("--json", action="store_true", help=_("print one JSON object"))
 
 
 def pick_channel(cap, channel: str | None) -> tuple[str, str]:
@@ -53,18 +56,25 @@ def pick_channel(cap, channel: str | None) -> tuple[str, str]:
     usable = [n for n in names if not triggers[n]]
     if channel is not None:
         if channel not in names:
-            raise ChannelError(f"{cap.source}: no channel {channel!r}; channels: "
-                               f"{', '.join(names)}")
+            raise ChannelError(_(
+                    "{cap_source}: no channel {channel!r}; channels: {join_names}").format(
+                    cap_source=cap.source, channel=channel, join_names=', '.join(names)))
         if channel == trigger_source(cap):     # a logic edge asked for by name is measured
             raise ChannelError(
-                f"{cap.source}: channel {channel} cannot be the output: {triggers[channel]}; "
-                + (f"choose the output among: {', '.join(usable)}" if usable else
-                   "the capture has no other channel (is the output's file missing?)"))
+                _(
+                        "{cap_source}: channel {channel} cannot be the output: "
+                        "{triggers_channel}; ").format(
+                        cap_source=cap.source, channel=channel, triggers_channel=triggers[channel])
+                + (_(
+                        "choose the output among: {join_usable}").format(
+                        join_usable=', '.join(usable)) if usable else
+                   _("the capture has no other channel (is the output's file missing?)")))
         return channel, "asked for with --channel"
     skipped = "; ".join(f"{n}: {why}" for n, why in triggers.items() if why)
     if not usable:
-        raise ChannelError(f"{cap.source}: no output channel: {skipped} (is the output's "
-                           "file missing?)")
+        raise ChannelError(_(
+                "{cap_source}: no output channel: {skipped} (is the output's file missing?)").format(
+                cap_source=cap.source, skipped=skipped))
     if not is_scope_capture(cap) and "y" in names:
         return "y", "the default of a table (column y)"
     if "CH1" in usable:
@@ -75,9 +85,10 @@ def pick_channel(cap, channel: str | None) -> tuple[str, str]:
             f"the only channel that is not the trigger; not {skipped}")
         return usable[0], why
     hint = f" (not {skipped})" if skipped else ""
-    raise ChannelError(f"{cap.source}: no default output channel (y for tables, CH1 for "
-                       f"Tektronix){hint}; choose one with --channel among: "
-                       f"{', '.join(usable) or 'none'}")
+    raise ChannelError(_(
+            "{cap_source}: no default output channel (y for tables, CH1 for Tektronix){hint}; "
+            "choose one with --channel among: {join_usable_or_none}").format(
+            cap_source=cap.source, hint=hint, join_usable_or_none=', '.join(usable) or 'none'))
 
 
 def load_record(path, channel: str | None):
@@ -123,9 +134,11 @@ def emit(as_json: bool, cap, channel: str, fields: dict, text: str) -> None:
             extra["notes"] = notes
         print(json.dumps({**fields, **extra}))
     else:
-        print(f"{cap.source}  channel {channel} ({why})")
+        print(_(
+                "{cap_source}  channel {channel} ({why})").format(
+                cap_source=cap.source, channel=channel, why=why))
         for n in notes:
-            print(f"note: {n}")
+            print(_("note: {n}").format(n=n))
         print(text)
 
 
@@ -134,14 +147,17 @@ def _check_plot_path(path) -> Path:
 
     p = Path(path)
     if p.is_dir():
-        raise LabkitError(f"--plot {p}: is a folder; give a file name such as {p / 'step.png'}")
+        raise LabkitError(_(
+                "--plot {p}: is a folder; give a file name such as {p_step_png}").format(
+                p=p, p_step_png=p / 'step.png'))
     problem = output_problem(p)
     if problem:
-        raise LabkitError(f"--plot {p}: {problem}")
+        raise LabkitError(_("--plot {p}: {problem}").format(p=p, problem=problem))
     if not p.parent.is_dir():
-        raise LabkitError(f"--plot {p}: the folder {p.parent} does not exist")
+        raise LabkitError(_(
+                "--plot {p}: the folder {p_parent} does not exist").format(p=p, p_parent=p.parent))
     if p.suffix.lower() not in (".png", ".pdf", ".svg", ".jpg", ".jpeg"):
-        raise LabkitError(f"--plot {p}: give a .png, .pdf, .svg or .jpg file name")
+        raise LabkitError(_("--plot {p}: give a .png, .pdf, .svg or .jpg file name").format(p=p))
     return p
 
 
@@ -164,7 +180,9 @@ def _plot(path: Path, cap, ch: str, m) -> None:
     try:
         fig.savefig(path, dpi=90)
     except OSError as exc:
-        raise LabkitError(f"--plot {path}: cannot write: {exc.strerror or exc}") from None
+        raise LabkitError(_(
+                "--plot {path}: cannot write: {exc_strerror_or_exc}").format(
+                path=path, exc_strerror_or_exc=exc.strerror or exc)) from None
     finally:
         plt.close(fig)
 

@@ -42,6 +42,7 @@ from labkit import LabkitError
 from labkit.course import audit as _audit
 from labkit.course import roster
 from labkit.io.paths import PROJECT_ROOT
+from labkit.i18n import _
 
 #: The instructor notebooks.
 NOTEBOOKS = PROJECT_ROOT / "notebooks"
@@ -66,7 +67,7 @@ def graded_cells(path) -> list[dict]:
     try:
         nb = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CourseError(f"{path}: not a readable notebook ({exc})") from None
+        raise CourseError(_("{path}: not a readable notebook ({exc})").format(path=path, exc=exc)) from None
     out = []
     for i, cell in enumerate(nb.get("cells", [])):
         meta = _nbgrader_meta(cell)
@@ -81,13 +82,15 @@ def graded_notebooks(folder=NOTEBOOKS, names=None) -> list[Path]:
     whose file name (or stem) is in ``names``."""
     folder = Path(folder)
     if not folder.is_dir():
-        raise CourseError(f"{folder} is not a folder of notebooks")
+        raise CourseError(_("{folder} is not a folder of notebooks").format(folder=folder))
     found = [p for p in sorted(folder.glob("*.ipynb")) if graded_cells(p)]
     if names:
         wanted = {Path(n).stem for n in names}
         unknown = wanted - {p.stem for p in sorted(folder.glob("*.ipynb"))}
         if unknown:
-            raise CourseError(f"no notebook {', '.join(sorted(unknown))} in {folder}")
+            raise CourseError(_(
+                    "no notebook {join_sorted_unknown} in {folder}").format(
+                    join_sorted_unknown=', '.join(sorted(unknown)), folder=folder))
         found = [p for p in found if p.stem in wanted]
     return found
 
@@ -98,8 +101,9 @@ def _nbgrader():
         from nbgrader.apps import NbGraderAPI
         from traitlets.config import Config
     except ImportError as exc:
-        raise CourseError(f"nbgrader is not installed ({exc}); pip install -r environment.txt "
-                          "(or pip install 'labkit[course]')") from None
+        raise CourseError(_(
+                "nbgrader is not installed ({exc}); pip install -r environment.txt (or pip "
+                "install 'labkit[course]')").format(exc=exc)) from None
     return NbGraderAPI, Config
 
 
@@ -157,7 +161,7 @@ def _check(result: dict, what: str) -> None:
     if not result.get("success"):
         log = (result.get("error") or "") + "\n" + (result.get("log") or "")
         lines = [ln for ln in log.splitlines() if ln.strip()]
-        raise CourseError(f"nbgrader {what} failed: " + " | ".join(lines[-6:]))
+        raise CourseError(_("nbgrader {what} failed: ").format(what=what) + " | ".join(lines[-6:]))
 
 
 def _generate(root: Path, sources: list[Path], timeout: float):
@@ -190,8 +194,10 @@ def release(out, notebooks=None, source=NOTEBOOKS, students=None) -> list[Path]:
     regenerated from their seed. Returns the written notebook paths."""
     sources = graded_notebooks(source, notebooks)
     if not sources:
-        raise CourseError(f"no notebook with graded cells in {source}"
-                          + (f" among {', '.join(notebooks)}" if notebooks else ""))
+        raise CourseError(_("no notebook with graded cells in {source}").format(source=source)
+                          + (_(
+                                  " among {join_notebooks}").format(
+                                  join_notebooks=', '.join(notebooks)) if notebooks else ""))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = []
@@ -332,8 +338,8 @@ def _read_autograded(path: Path, name: str, gb_notebook, instructor: Path) -> No
         for gid in cells:
             cells[gid] = (0.0, cells[gid][1])
             feedback[gid] = "audit: the notebook's code reaches outside its own names"
-    score = sum(s for s, _ in cells.values())
-    max_score = sum(m for _, m in cells.values())
+    score = sum(s for s, _unused in cells.values())
+    max_score = sum(m for _unused, m in cells.values())
     return NotebookGrade(name, score, max_score, cells, crashes, feedback, manual,
                          found.lines())
 
@@ -367,7 +373,8 @@ def autograde(submission, source=NOTEBOOKS, notebooks=None,
     handed in is not used), behind their locked first cell. Returns a :class:`GradeReport`."""
     submission = Path(submission)
     if not submission.is_dir():
-        raise CourseError(f"submission folder {submission} does not exist")
+        raise CourseError(_(
+                "submission folder {submission} does not exist").format(submission=submission))
     submitted = sorted(submission.glob("*.ipynb"))
     if notebooks:
         wanted = {Path(n).stem for n in notebooks}
@@ -375,10 +382,12 @@ def autograde(submission, source=NOTEBOOKS, notebooks=None,
     graded = {p.name: p for p in graded_notebooks(source)}
     missing = [p.name for p in submitted if p.name not in graded]
     if missing:
-        raise CourseError(f"{submission}: {', '.join(missing)} has no instructor version "
-                          f"with graded cells in {source}")
+        raise CourseError(_(
+                "{submission}: {join_missing} has no instructor version with graded cells in "
+                "{source}").format(
+                submission=submission, join_missing=', '.join(missing), source=source))
     if not submitted:
-        raise CourseError(f"{submission}: no notebook to grade")
+        raise CourseError(_("{submission}: no notebook to grade").format(submission=submission))
     _nbgrader()
     from nbgrader.api import Gradebook
 
@@ -409,7 +418,7 @@ def autograde(submission, source=NOTEBOOKS, notebooks=None,
                 report.append(_read_autograded(path, nb.name, nb, by_name[nb.name]))
     for n in report:
         if not math.isfinite(n.score):
-            raise CourseError(f"{n.name}: nbgrader returned no score")
+            raise CourseError(_("{n_name}: nbgrader returned no score").format(n_name=n.name))
     return GradeReport(report, student.id if student is not None else "")
 
 
@@ -428,12 +437,15 @@ def autograde_class(submissions, students, source=NOTEBOOKS, notebooks=None,
     a folder of no student on the roster is an error, never silently skipped."""
     submissions = Path(submissions)
     if not submissions.is_dir():
-        raise CourseError(f"submissions folder {submissions} does not exist")
+        raise CourseError(_(
+                "submissions folder {submissions} does not exist").format(submissions=submissions))
     ids = {s.id for s in students}
     strays = sorted(p.name for p in submissions.iterdir() if p.is_dir() and p.name not in ids
                     and not p.name.startswith("."))
     if strays:
-        raise CourseError(f"{submissions}: {', '.join(strays)} is not on the roster")
+        raise CourseError(_(
+                "{submissions}: {join_strays} is not on the roster").format(
+                submissions=submissions, join_strays=', '.join(strays)))
     jobs = max(1, int(jobs or os.cpu_count() or 1))
     work = [(submissions / s.id, source, notebooks, timeout, s) for s in students]
     if jobs == 1 or len(work) == 1:

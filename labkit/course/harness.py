@@ -24,6 +24,7 @@ from pathlib import Path
 
 from labkit.course.audit import (SOLUTION_SUFFIX, answer_names, cell_findings,
                                  method_findings, method_functions, notebook_names)
+from labkit.i18n import _
 
 #: how an answer of a simple kind crosses from one kernel to another (:meth:`Harness.answers`)
 _DUMP = r"""
@@ -113,7 +114,9 @@ class Harness:
                 self.client.execute_cell(cell, i)
                 err = self._error(cell)
                 if err:
-                    raise HarnessError(f"{self.path.name}: cell {i} raised {err}")
+                    raise HarnessError(_(
+                            "{path_name}: cell {i} raised {err}").format(
+                            path_name=self.path.name, i=i, err=err))
             self._exec(_DUMP)
         except BaseException:
             self.close()
@@ -177,7 +180,9 @@ class Harness:
         instructor's own) as ``course autograde`` does. The instructor's solution runs again
         afterwards unless ``restore=False``."""
         if grade_id not in self.graded:
-            raise HarnessError(f"{self.path.name}: no graded cell {grade_id}")
+            raise HarnessError(_(
+                    "{path_name}: no graded cell {grade_id}").format(
+                    path_name=self.path.name, grade_id=grade_id))
         code = _source(self.solutions[grade_id]) if answer is None else answer
         try:
             found = cell_findings(code, self._notebook_names())
@@ -199,7 +204,9 @@ class Harness:
     def restore(self, grade_id: str) -> None:
         err = self.run(_source(self.solutions[grade_id]))
         if err:
-            raise HarnessError(f"{self.path.name}: the instructor's {grade_id} raised {err}")
+            raise HarnessError(_(
+                    "{path_name}: the instructor's {grade_id} raised {err}").format(
+                    path_name=self.path.name, grade_id=grade_id, err=err))
 
     def grade_chain(self, first: str, answer: str, then: list[str]) -> dict:
         """Errors carried forward: ``answer`` for ``first``, then the instructor's own code

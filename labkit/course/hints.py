@@ -18,6 +18,7 @@ import math
 import numbers
 
 import numpy as np
+from labkit.i18n import _
 
 #: units whose decade slips have a name: (ratio to the unit asked, what the student may have used)
 _SLIPS = {
@@ -70,7 +71,7 @@ def looks_like(name: str, value, *, kind: str = "number", unit: str = "",
         if got != "bool":
             raise AssertionError(f"{name}: expected True or False (a comparison), got "
                                  f"{type(value).__name__}. {hint}".strip())
-        print(f"{name}: a truth value, as asked; the hidden test grades it")
+        print(_("{name}: a truth value, as asked; the hidden test grades it").format(name=name))
         return
     if kind == "array":
         arr = np.asarray(value) if got == "array" else None
@@ -82,8 +83,9 @@ def looks_like(name: str, value, *, kind: str = "number", unit: str = "",
                                  f"{tuple(arr.shape)}. {hint}".strip())
         if not np.all(np.isfinite(arr)):
             raise AssertionError(f"{name}: holds nan or inf. {hint}".strip())
-        print(f"{name}: an array of shape {tuple(arr.shape)}, as asked; the hidden test "
-              "grades its values")
+        print(_(
+                "{name}: an array of shape {tuple_arr_shape}, as asked; the hidden test grades "
+                "its values").format(name=name, tuple_arr_shape=tuple(arr.shape)))
         return
     if got not in ("int", "number") or (kind == "int" and got != "int" and
                                          not float(value).is_integer()):
@@ -106,5 +108,7 @@ def looks_like(name: str, value, *, kind: str = "number", unit: str = "",
             cause = f": did you use {slips[0]}?" if slips else ""
             raise AssertionError(f"{name}: {size} for an answer{unit_txt}{cause} "
                                  f"{hint}".strip())
-    print(f"{name}: a {'positive ' if sign > 0 else 'negative ' if sign < 0 else ''}"
-          f"number{unit_txt} of a plausible size; the hidden test grades its value")
+    print(_(
+            "{name}: a {value1}number{unit_txt} of a plausible size; the hidden test grades its "
+            "value").format(
+            name=name, value1='positive ' if sign > 0 else 'negative ' if sign < 0 else '', unit_txt=unit_txt))

@@ -26,6 +26,7 @@ from pathlib import Path
 
 from labkit import LabkitError
 from labkit.virtual.spread import DEFAULT_SEED
+from labkit.i18n import _
 
 #: the id of the locked first cell of a student's notebooks
 CELL_ID = "labkit-student"
@@ -57,29 +58,36 @@ def read_roster(path, class_seed: int = DEFAULT_SEED) -> list[Student]:
     try:
         text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
-        raise RosterError(f"{path}: cannot read the roster ({exc})") from None
+        raise RosterError(_("{path}: cannot read the roster ({exc})").format(path=path, exc=exc)) from None
     rows = list(csv.DictReader(text.splitlines()))
     if not rows:
-        raise RosterError(f"{path}: no student (a CSV with a header line and an 'id' column)")
+        raise RosterError(_(
+                "{path}: no student (a CSV with a header line and an 'id' column)").format(
+                path=path))
     header = {(k or "").strip().lower(): k for k in rows[0].keys()}
     if "id" not in header:
-        raise RosterError(f"{path}: no 'id' column (the header has "
-                          f"{', '.join(repr(k) for k in rows[0].keys())})")
+        raise RosterError(_(
+                "{path}: no 'id' column (the header has {value1})").format(
+                path=path, value1=', '.join(repr(k) for k in rows[0].keys())))
     students, seen = [], {}
     for line, row in enumerate(rows, start=2):
         sid = (row.get(header["id"]) or "").strip()
         if not _ID.match(sid):
-            raise RosterError(f"{path}, line {line}: id {sid!r} is not a folder name (letters, "
-                              "digits, '.', '_', '-')")
+            raise RosterError(_(
+                    "{path}, line {line}: id {sid!r} is not a folder name (letters, digits, '.', "
+                    "'_', '-')").format(path=path, line=line, sid=sid))
         if sid in seen:
-            raise RosterError(f"{path}, line {line}: id {sid!r} again (first on line "
-                              f"{seen[sid]})")
+            raise RosterError(_(
+                    "{path}, line {line}: id {sid!r} again (first on line {seen_sid})").format(
+                    path=path, line=line, sid=sid, seen_sid=seen[sid]))
         seen[sid] = line
         raw = (row.get(header["seed"]) or "").strip() if "seed" in header else ""
         try:
             seed = int(raw) if raw else student_seed(class_seed, sid)
         except ValueError:
-            raise RosterError(f"{path}, line {line}: seed {raw!r} is not an integer") from None
+            raise RosterError(_(
+                    "{path}, line {line}: seed {raw!r} is not an integer").format(
+                    path=path, line=line, raw=raw)) from None
         name = (row.get(header["name"]) or "").strip() if "name" in header else ""
         students.append(Student(sid, seed, name))
     return students

@@ -13,6 +13,8 @@ one sampled loop, :mod:`labkit.loop`.
 
 from __future__ import annotations
 
+from labkit.i18n import _
+
 
 def __getattr__(name):  # lazy: keep ``import labkit.design`` light
     table = {
@@ -32,4 +34,4 @@ def __getattr__(name):  # lazy: keep ``import labkit.design`` light
         import importlib
 
         return getattr(importlib.import_module(f"labkit.design.{table[name]}"), name)
-    raise AttributeError(f"module 'labkit.design' has no attribute {name!r}")
+    raise AttributeError(_("module 'labkit.design' has no attribute {name!r}").format(name=name))

@@ -32,6 +32,7 @@ from labkit import LabkitError
 from labkit.controllers import SOS
 from labkit.loop import DiscretePlant, simulate
 from labkit.specs import settling_time, z_poles
+from labkit.i18n import _
 
 
 class LeadLagError(LabkitError):
@@ -43,11 +44,14 @@ def _siso_tf(Gz, argname: str = "Gz"):
         Gz = ct.ss2tf(Gz)
     if not isinstance(Gz, ct.TransferFunction):
         raise LeadLagError(
-            f"{argname} must be a python-control TransferFunction or StateSpace, "
-            f"got {type(Gz).__name__}"
+            _(
+                    "{argname} must be a python-control TransferFunction or StateSpace, got "
+                    "{type_Gz___name}").format(argname=argname, type_Gz___name=type(Gz).__name__)
         )
     if Gz.ninputs != 1 or Gz.noutputs != 1:
-        raise LeadLagError(f"{argname} must be SISO, got {Gz.noutputs}x{Gz.ninputs}")
+        raise LeadLagError(_(
+                "{argname} must be SISO, got {Gz_noutputs}x{Gz_ninputs}").format(
+                argname=argname, Gz_noutputs=Gz.noutputs, Gz_ninputs=Gz.ninputs))
     return Gz
 
 
@@ -73,17 +77,20 @@ def _discrete_plant(Gz, argname: str = "Gz"):
     dt = Gz.dt
     if dt is None or dt is False or dt == 0:
         raise LeadLagError(
-            f"{argname} is continuous-time; sample it first, e.g. "
-            "control.c2d(G, Ts, 'zoh') (seed 000 eq 16)"
+            _(
+                    "{argname} is continuous-time; sample it first, e.g. control.c2d(G, Ts, "
+                    "'zoh') (seed 000 eq 16)").format(argname=argname)
         )
     if dt is True:
-        raise LeadLagError(f"{argname} has an unspecified sampling time (dt=True); give dt=Ts")
+        raise LeadLagError(_(
+                "{argname} has an unspecified sampling time (dt=True); give dt=Ts").format(
+                argname=argname))
     num = _lead_trim(Gz.num[0][0])
     den = _lead_trim(Gz.den[0][0])
     if num.size == 0 or not np.any(num):
-        raise LeadLagError(f"{argname} is identically zero")
+        raise LeadLagError(_("{argname} is identically zero").format(argname=argname))
     if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
-        raise LeadLagError(f"{argname} has non-finite coefficients")
+        raise LeadLagError(_("{argname} has non-finite coefficients").format(argname=argname))
     num, den = num / den[0], den / den[0]
     return num, den, float(dt)
 
@@ -96,9 +103,9 @@ def _pick_pair(poles: np.ndarray, cancel, tol: float = 1e-4):
     upper = [q for q in poles if q.imag > tol * max(1.0, abs(q))]
     if not upper:
         raise LeadLagError(
-            "the plant has no complex pole pair to cancel (poles: "
+            _("the plant has no complex pole pair to cancel (poles: ")
             + ", ".join(f"{q:.6g}" for q in poles)
-            + "); the seed-000 lead-lag design needs one"
+            + _("); the seed-000 lead-lag design needs one")
         )
     if cancel is None:
         # the dominant (slowest) pair: the largest magnitude
@@ -195,18 +202,21 @@ def leadlag_cancel(Gz, p, cancel=None) -> LeadLagDesign:
     try:
         p = complex(p)
     except (TypeError, ValueError):
-        raise LeadLagError(f"p must be a complex number, got {p!r}") from None
+        raise LeadLagError(_("p must be a complex number, got {p!r}").format(p=p)) from None
     if not np.isfinite(p.real) or not np.isfinite(p.imag):
-        raise LeadLagError(f"p must be finite, got {p}")
+        raise LeadLagError(_("p must be finite, got {p}").format(p=p))
     if abs(p) >= 1.0:
         raise LeadLagError(
-            f"p = {p:.6g} has |p| = {abs(p):.6g} >= 1: a closed-loop pole outside (or on) "
-            "the unit circle is unstable; choose |p| < 1"
+            _(
+                    "p = {p:.6g} has |p| = {abs_p:.6g} >= 1: a closed-loop pole outside (or on) "
+                    "the unit circle is unstable; choose |p| < 1").format(p=p, abs_p=abs(p))
         )
     if abs(p.imag) <= 1e-12 * max(1.0, abs(p)):
         raise LeadLagError(
-            f"p = {p.real:.6g} is real: the design places a complex pair p, p*; "
-            "give a complex p (e.g. labkit.specs.z_poles(zeta, wn, Ts) with zeta < 1)"
+            _(
+                    "p = {p_real:.6g} is real: the design places a complex pair p, p*; give a "
+                    "complex p (e.g. labkit.specs.z_poles(zeta, wn, Ts) with zeta < 1)").format(
+                    p_real=p.real)
         )
     p = complex(p.real, abs(p.imag))
 
@@ -216,7 +226,8 @@ def leadlag_cancel(Gz, p, cancel=None) -> LeadLagDesign:
     scale = max(1.0, abs(p))
     for q in list(poles) + list(zeros) + [1.0 + 0j]:
         if abs(p - q) < 1e-9 * scale:
-            raise LeadLagError(f"p = {p:.6g} coincides with a plant pole/zero or z = 1")
+            raise LeadLagError(_(
+                    "p = {p:.6g} coincides with a plant pole/zero or z = 1").format(p=p))
 
     Gp = np.polyval(num, p) / np.polyval(den, p)          # plant at p, evaluated exactly
     zc = (p - alpha) * (p - np.conj(alpha))               # controller zeros at p
@@ -230,9 +241,11 @@ def leadlag_cancel(Gz, p, cancel=None) -> LeadLagDesign:
     eps = 1e-9
     if not (eps < theta < np.pi - eps):
         raise LeadLagError(
-            f"angle condition: the extra pole must see p under {np.degrees(theta):.3f} deg, "
-            "which no real beta gives with K > 0 (p lies on the complementary root locus of "
-            "this structure); move p or change the controller structure"
+            _(
+                    "angle condition: the extra pole must see p under {np_degrees_theta:.3f} deg, "
+                    "which no real beta gives with K > 0 (p lies on the complementary root locus "
+                    "of this structure); move p or change the controller structure").format(
+                    np_degrees_theta=np.degrees(theta))
         )
     beta = float(p.real - p.imag / np.tan(theta))
     C0 = zc / ((p - 1.0) * (p - beta))
@@ -269,9 +282,9 @@ def scale_frequency(G, factor: float, name: str | None = None):
     about 11 % longer) -- the kind of drift seed 000 reports after four weeks."""
     G = _siso_tf(G, "G")
     if G.dt not in (0, None):
-        raise LeadLagError("scale_frequency needs a continuous-time plant (dt = 0)")
+        raise LeadLagError(_("scale_frequency needs a continuous-time plant (dt = 0)"))
     if not factor > 0:
-        raise LeadLagError(f"factor must be > 0, got {factor!r}")
+        raise LeadLagError(_("factor must be > 0, got {factor!r}").format(factor=factor))
     num = np.trim_zeros(np.asarray(G.num[0][0], float), "f")
     den = np.trim_zeros(np.asarray(G.den[0][0], float), "f")
     n = den.size - 1
@@ -310,9 +323,10 @@ def _monic(num, den, what):
     num = _lead_trim(num)
     den = _lead_trim(den)
     if den.size == 0 or den[0] == 0:
-        raise LeadLagError(f"{what} has a zero denominator")
+        raise LeadLagError(_("{what} has a zero denominator").format(what=what))
     if num.size > den.size:
-        raise LeadLagError(f"{what} is improper (numerator degree > denominator degree)")
+        raise LeadLagError(_(
+                "{what} is improper (numerator degree > denominator degree)").format(what=what))
     b = np.concatenate([np.zeros(den.size - num.size), num]) / den[0]
     return b, den / den[0]
 
@@ -377,18 +391,20 @@ def simulate_recursive(Gz, C, r, *, board=None, u_limits=None,
     num_p, den_p, Ts = _discrete_plant(Gz)
     bp, ap = _monic(num_p, den_p, "Gz")
     if bp[0] != 0.0:
-        raise LeadLagError("Gz must be strictly proper (a ZOH plant is): algebraic loop")
+        raise LeadLagError(_("Gz must be strictly proper (a ZOH plant is): algebraic loop"))
     Cd = _siso_tf(C, "C")
     bc, ac = _monic(Cd.num[0][0], Cd.den[0][0], "C")
     r = np.asarray(r, dtype=float)
     if r.ndim != 1 or r.size == 0 or not np.all(np.isfinite(r)):
-        raise LeadLagError("r must be a non-empty 1-D array of finite values")
+        raise LeadLagError(_("r must be a non-empty 1-D array of finite values"))
     if u_limits is None and board is not None:
         u_limits = (board.u_min, board.u_max)
     if u_limits is not None:
         lo, hi = float(u_limits[0]), float(u_limits[1])
         if not lo < hi:
-            raise LeadLagError(f"u_limits must be (umin, umax) with umin < umax, got {u_limits}")
+            raise LeadLagError(_(
+                    "u_limits must be (umin, umax) with umin < umax, got {u_limits}").format(
+                    u_limits=u_limits))
         u_limits = (lo, hi)
     plant = DiscretePlant.from_polys(bp, ap, Ts)       # eq 23
     run = simulate(RecursiveLaw(bc, ac, windup), plant, r, Ts=Ts, board=board,
@@ -443,7 +459,7 @@ class PoleTarget:
 def _step_effort(design: LeadLagDesign, r0: float, step: float, n: int) -> np.ndarray:
     """The linear control signal [V] of a ``step`` from the operating point ``r0`` (the
     plant's input ``r0 / G(1)`` plus the effort transfer C / (1 + C G) times the step)."""
-    gnum, gden, _ = _discrete_plant(design.Gz)
+    gnum, gden, _unused = _discrete_plant(design.Gz)
     cnum, cden = design.controller_coefficients()
     num = np.convolve(cnum, gden)
     den = _polyadd(np.convolve(cden, gden), np.convolve(cnum, gnum))
@@ -461,7 +477,9 @@ def check_target(Gz, zeta: float, wn: float, *, u_limits, r0: float = 1.0,
     _num, _den, Ts = _discrete_plant(Gz)
     lo, hi = (float(u_limits[0]), float(u_limits[1]))
     if not lo < hi:
-        raise LeadLagError(f"u_limits must be (umin, umax) with umin < umax, got {u_limits}")
+        raise LeadLagError(_(
+                "u_limits must be (umin, umax) with umin < umax, got {u_limits}").format(
+                u_limits=u_limits))
     p = complex(z_poles(zeta, wn, Ts))
     try:
         d = leadlag_cancel(Gz, p)
@@ -495,7 +513,9 @@ def feasible_target(Gz, zeta: float, wn: float, *, u_limits, r0: float = 1.0,
     """
     zeta, wn = float(zeta), float(wn)
     if not (0.0 < zeta < 1.0) or not (np.isfinite(wn) and wn > 0):
-        raise LeadLagError(f"zeta = {zeta!r} must be in (0, 1) and wn = {wn!r} positive")
+        raise LeadLagError(_(
+                "zeta = {zeta!r} must be in (0, 1) and wn = {wn!r} positive").format(
+                zeta=zeta, wn=wn))
     _num, _den, Ts = _discrete_plant(Gz)
     limits = (float(u_limits[0]), float(u_limits[1]))
 
@@ -518,7 +538,7 @@ def feasible_target(Gz, zeta: float, wn: float, *, u_limits, r0: float = 1.0,
             continue
         # bisect (in log wn) between this feasible factor and the requested one
         good, bad = np.log(grid[i]), 0.0
-        for _ in range(40):
+        for _unused in range(40):
             mid = 0.5 * (good + bad)
             dm, rm, um = check_target(Gz, zeta, wn * np.exp(mid), u_limits=limits, r0=r0,
                                       step=step)
@@ -530,6 +550,8 @@ def feasible_target(Gz, zeta: float, wn: float, *, u_limits, r0: float = 1.0,
                 break
         return target(wn * np.exp(good), reason, di, ui)
     raise LeadLagError(
-        f"no feasible pole with zeta = {zeta:.4g} and wn in {span[0] * wn:.4g} .. "
-        f"{top * wn:.4g} rad/s on this plant (at the requested wn: {reason}); change zeta, "
-        "the actuator range or the step")
+        _(
+                "no feasible pole with zeta = {zeta:.4g} and wn in {span_0_wn:.4g} .. "
+                "{top_wn:.4g} rad/s on this plant (at the requested wn: {reason}); change zeta, "
+                "the actuator range or the step").format(
+                zeta=zeta, span_0_wn=span[0] * wn, top_wn=top * wn, reason=reason))

@@ -27,6 +27,7 @@ import control
 import numpy as np
 
 from labkit.design.pid import DesignError, _finite, _positive, pi_matching, pi_tustin
+from labkit.i18n import _
 
 __all__ = ["Target", "PITargets", "amplifier_band", "peak_u", "matching_target",
            "cancellation_target", "holdable_level", "chapter2_targets"]
@@ -70,9 +71,10 @@ def amplifier_band(umin: float, umax: float, margin: float = 0.025) -> tuple[flo
     each end (the clamps are not reached by rounding or by the ADC's quantisation)."""
     umin, umax = _finite("umin", umin), _finite("umax", umax)
     if not umin < umax:
-        raise DesignError(f"umin must be < umax, got umin={umin}, umax={umax}")
+        raise DesignError(_(
+                "umin must be < umax, got umin={umin}, umax={umax}").format(umin=umin, umax=umax))
     if not 0 <= margin < 0.5:
-        raise DesignError(f"margin must be in [0, 0.5), got {margin!r}")
+        raise DesignError(_("margin must be in [0, 0.5), got {margin!r}").format(margin=margin))
     m = margin * (umax - umin)
     return umin + m, umax - m
 
@@ -123,14 +125,16 @@ def _steady(K: float, r0: float, r1: float, band) -> None:
     for r in (r0, r1):
         if not band[0] <= r / K <= band[1]:
             raise DesignError(
-                f"the step {r0:g} -> {r1:g} needs u = {r / K:.4g} at {r:g} (r/K with K = "
-                f"{K:.4g}), outside the amplifier's {band[0]:.4g} .. {band[1]:.4g}: no PI "
-                "holds it; choose a step the board can hold")
+                _(
+                        "the step {r0:g} -> {r1:g} needs u = {r_K:.4g} at {r:g} (r/K with K = "
+                        "{K:.4g}), outside the amplifier's {band_0:.4g} .. {band_1:.4g}: no PI "
+                        "holds it; choose a step the board can hold").format(
+                        r0=r0, r1=r1, r_K=r / K, r=r, K=K, band_0=band[0], band_1=band[1]))
 
 
 def _bisect(ok, good: float, bad: float, iters: int = 60) -> float:
     """The boundary between ``good`` (ok) and ``bad`` (not ok), approached from ``good``."""
-    for _ in range(iters):
+    for _unused in range(iters):
         mid = math.sqrt(good * bad)
         if ok(mid):
             good = mid
@@ -164,7 +168,7 @@ def matching_target(K: float, tau: float, zeta: float, wn: float, *, Ts: float =
     K, tau = _finite("K", K), _positive("tau", tau)
     zeta, wn = _positive("zeta", zeta), _positive("wn", wn)
     if K == 0:
-        raise DesignError("plant gain K must be non-zero")
+        raise DesignError(_("plant gain K must be non-zero"))
     band = amplifier_band(umin, umax, margin)
     _steady(K, r0, r1, band)
     lo = _sig((1.0 + _positive("min_loop_gain", min_loop_gain)) / (2 * zeta * tau), up=True)
@@ -177,9 +181,10 @@ def matching_target(K: float, tau: float, zeta: float, wn: float, *, Ts: float =
 
     if not ok(lo):
         raise DesignError(
-            f"no PI by matching fits this board: at the slowest wn = {lo:.4g} rad/s "
-            f"{_worst(K, tau, *_kp_ti(K, tau, zeta, lo), Ts, steps, band)}, beyond the "
-            f"amplifier's {band[0]:.4g} .. {band[1]:.4g}")
+            _(
+                    "no PI by matching fits this board: at the slowest wn = {lo:.4g} rad/s "
+                    "{value1}, beyond the amplifier's {band_0:.4g} .. {band_1:.4g}").format(
+                    lo=lo, value1=_worst(K, tau, *_kp_ti(K, tau, zeta, lo), Ts, steps, band), band_0=band[0], band_1=band[1]))
     if wn < lo:
         x = 2 * zeta * wn * tau
         why = ("<= 1: the spec is slower than the open loop (Kp <= 0)" if x <= 1
@@ -208,7 +213,7 @@ def cancellation_target(K: float, tau: float, ts: float, *, Ts: float = 1e-3,
     K, tau, ts = _finite("K", K), _positive("tau", tau), _positive("ts", ts)
     rule = _positive("rule", rule)
     if K == 0:
-        raise DesignError("plant gain K must be non-zero")
+        raise DesignError(_("plant gain K must be non-zero"))
     band = amplifier_band(umin, umax, margin)
     _steady(K, r0, r1, band)
 
@@ -223,8 +228,10 @@ def cancellation_target(K: float, tau: float, ts: float, *, Ts: float = 1e-3,
     while not ok(hi):
         hi *= 2.0
         if hi > 1e6 * ts:
-            raise DesignError(f"no PI by cancellation keeps the steps to {r0:g} and "
-                              f"{r1:g} inside the amplifier's {band[0]:.4g} .. {band[1]:.4g}")
+            raise DesignError(_(
+                    "no PI by cancellation keeps the steps to {r0:g} and {r1:g} inside the "
+                    "amplifier's {band_0:.4g} .. {band_1:.4g}").format(
+                    r0=r0, r1=r1, band_0=band[0], band_1=band[1]))
     t = _sig(_bisect(ok, hi, ts), up=True)
     t = t if ok(t) else hi
     return Target("ts", ts, t, "s",
@@ -241,7 +248,7 @@ def holdable_level(K: float, level: float, *, umin: float = -15.0, umax: float =
     overshoot and its windup mean nothing."""
     K, level = _finite("K", K), _finite(name, level)
     if K == 0:
-        raise DesignError("plant gain K must be non-zero")
+        raise DesignError(_("plant gain K must be non-zero"))
     lo, hi = sorted(K * b for b in amplifier_band(umin, umax, margin))
     if lo <= level <= hi:
         return Target(name, level, level, unit)

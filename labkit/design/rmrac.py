@@ -45,6 +45,7 @@ from labkit.io.capture import Capture
 from labkit.loop import simulate
 from labkit.thermal import reference_samples
 from labkit.virtual.thermal import ThermalPlant, adc_code, adc_to_degc_seed003
+from labkit.i18n import _
 
 
 class AdaptiveError(LabkitError):
@@ -69,13 +70,14 @@ class RMRACParams:
         for name in ("am", "gamma", "delta0", "M0", "Ts"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
-                raise AdaptiveError(f"RMRACParams.{name} must be positive, got {v!r}")
+                raise AdaptiveError(_(
+                        "RMRACParams.{name} must be positive, got {v!r}").format(name=name, v=v))
         for name in ("bm", "delta1", "sigma0", "c0"):
             if not math.isfinite(getattr(self, name)):
-                raise AdaptiveError(f"RMRACParams.{name} must be finite")
+                raise AdaptiveError(_("RMRACParams.{name} must be finite").format(name=name))
         if self.am * self.Ts >= 2 or self.delta0 * self.Ts >= 2:
-            raise AdaptiveError("Ts too large for the Euler discretisation (am Ts and "
-                                "delta0 Ts must be < 2)")
+            raise AdaptiveError(_(
+                    "Ts too large for the Euler discretisation (am Ts and delta0 Ts must be < 2)"))
 
 
 @dataclass
@@ -103,11 +105,14 @@ class RMRAC:
 
     def __post_init__(self):
         if self.variant not in ("equations", "code"):
-            raise AdaptiveError(f"variant must be 'equations' or 'code', got {self.variant!r}")
+            raise AdaptiveError(_(
+                    "variant must be 'equations' or 'code', got {variant!r}").format(
+                    variant=self.variant))
         if self.init is None:
             self.init = "code" if self.variant == "code" else "consistent"
         if self.init not in ("code", "consistent"):
-            raise AdaptiveError(f"init must be 'code' or 'consistent', got {self.init!r}")
+            raise AdaptiveError(_(
+                    "init must be 'code' or 'consistent', got {init!r}").format(init=self.init))
         self.reset()
 
     def reset(self) -> None:
@@ -214,7 +219,7 @@ def run_rmrac_on_bench(ctrl: RMRAC, plant=None, duration: float = 3600.0, ref=32
             "theta": run.extra["theta"], "m": run.extra["m"], "v": run.extra["v"],
             "eps1": run.extra["eps1"]}
     if not np.all(np.isfinite(cols["theta"])):
-        raise AdaptiveError("the adaptive law diverged (theta is not finite)")
+        raise AdaptiveError(_("the adaptive law diverged (theta is not finite)"))
     meta = {"bench": "thermal", "controller": f"RMRAC seed 003 ({ctrl.variant})",
             "init": ctrl.init, "params": asdict(ctrl.params)}
     units = {"r": "degC", "y": "degC", "ym": "degC", "u": "V", "u_law": "V", "theta": "1",
@@ -226,5 +231,5 @@ def theta_star(k: float, ambient: float, ref: float, c0: float = 1.0) -> float:
     """The theta for which the bench's steady state is y = ref under u = theta y + c0 ref:
     ref = ambient + k (theta ref + c0 ref)  ->  theta* = (1 - k c0)/k - ambient/(k ref)."""
     if k == 0 or ref == 0:
-        raise AdaptiveError("theta_star needs k != 0 and ref != 0")
+        raise AdaptiveError(_("theta_star needs k != 0 and ref != 0"))
     return (1.0 - k * c0) / k - ambient / (k * ref)

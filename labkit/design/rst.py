@@ -43,6 +43,7 @@ from labkit import LabkitError
 from labkit.boards import BoardError, BoardSpec
 from labkit.controllers import RST
 from labkit.loop import DiscretePlant, simulate
+from labkit.i18n import _
 
 __all__ = [
     "RSTError", "NotCoprimeError", "RSTDesign", "rst_place", "poly_from_poles",
@@ -66,17 +67,20 @@ def _poly(name: str, c, *, allow_empty: bool = False) -> np.ndarray:
     try:
         a = np.atleast_1d(np.asarray(c, dtype=float))
     except (TypeError, ValueError) as exc:
-        raise RSTError(f"{name} must be a sequence of real numbers (powers of z^-1), "
-                       f"got {c!r}") from exc
+        raise RSTError(_(
+                "{name} must be a sequence of real numbers (powers of z^-1), got {c!r}").format(
+                name=name, c=c)) from exc
     if a.ndim != 1:
-        raise RSTError(f"{name} must be 1-D (coefficients of z^0, z^-1, ...), got shape {a.shape}")
+        raise RSTError(_(
+                "{name} must be 1-D (coefficients of z^0, z^-1, ...), got shape {a_shape}").format(
+                name=name, a_shape=a.shape))
     if not np.all(np.isfinite(a)):
-        raise RSTError(f"{name} has non-finite coefficients: {a}")
+        raise RSTError(_("{name} has non-finite coefficients: {a}").format(name=name, a=a))
     nz = np.flatnonzero(a)
     if nz.size == 0:
         if allow_empty:
             return np.zeros(1)
-        raise RSTError(f"{name} is the zero polynomial")
+        raise RSTError(_("{name} is the zero polynomial").format(name=name))
     return a[: nz[-1] + 1].copy()
 
 
@@ -93,8 +97,9 @@ def poly_from_poles(poles) -> np.ndarray:
     p = np.atleast_1d(np.asarray(poles, dtype=complex))
     c = np.poly(p) if p.size else np.ones(1)
     if np.max(np.abs(np.imag(c))) > 1e-9 * max(1.0, np.max(np.abs(c))):
-        raise RSTError(f"poles {poles} do not come in conjugate pairs: the polynomial "
-                       "would have complex coefficients")
+        raise RSTError(_(
+                "poles {poles} do not come in conjugate pairs: the polynomial would have complex "
+                "coefficients").format(poles=poles))
     return np.real(c)
 
 
@@ -234,27 +239,32 @@ def rst_place(A, B, P, d: int = 0, Hs=(1, -1), Hr=(1,), *, T="R1", Am=None,
     Hs = _poly("Hs", Hs)
     Hr = _poly("Hr", Hr)
     if not (isinstance(d, (int, np.integer)) and d >= 0):
-        raise RSTError(f"d (the delay in samples) must be an integer >= 0, got {d!r}")
+        raise RSTError(_(
+                "d (the delay in samples) must be an integer >= 0, got {d!r}").format(d=d))
     d = int(d)
     if abs(A[0] - 1.0) > 1e-12:
-        raise RSTError(f"A must be monic (A[0] = 1), got A[0] = {A[0]:g}; divide A and B by it")
+        raise RSTError(_(
+                "A must be monic (A[0] = 1), got A[0] = {A_0:g}; divide A and B by it").format(
+                A_0=A[0]))
     if abs(P[0] - 1.0) > 1e-12:
-        raise RSTError(f"P must be monic (P[0] = 1), got P[0] = {P[0]:g}")
+        raise RSTError(_("P must be monic (P[0] = 1), got P[0] = {P_0:g}").format(P_0=P[0]))
     if abs(Hs[0] - 1.0) > 1e-12:
-        raise RSTError(f"Hs must start with 1 (so that s0 = 1), got Hs = {Hs}")
+        raise RSTError(_("Hs must start with 1 (so that s0 = 1), got Hs = {Hs}").format(Hs=Hs))
     if Ts is not None and not (np.isfinite(Ts) and Ts > 0):
-        raise RSTError(f"Ts must be a positive sampling period in seconds, got {Ts!r}")
+        raise RSTError(_(
+                "Ts must be a positive sampling period in seconds, got {Ts!r}").format(Ts=Ts))
 
     Ap = np.convolve(A, Hs)                                   # A' = A H_S
     Bp = np.concatenate([np.zeros(d), np.convolve(B, Hr)])    # B' = z^-d B H_R
     na, nb, npp = Ap.size - 1, Bp.size - 1, P.size - 1
     if nb < 0 or not np.any(Bp):
-        raise RSTError("B is zero: the plant has no input")
+        raise RSTError(_("B is zero: the plant has no input"))
     ns = max(nb - 1, npp - na, 0)      # deg S'
     nr = na - 1                        # deg R'
     if nr < 0:
-        raise RSTError("A H_S has degree 0: nothing to place (give A with at least one pole "
-                       "or keep the integrator in Hs)")
+        raise RSTError(_(
+                "A H_S has degree 0: nothing to place (give A with at least one pole or keep the "
+                "integrator in Hs)"))
     M = sylvester_matrix(Ap, Bp, ns, nr)
     n = M.shape[0]
     p = np.zeros(n)
@@ -269,8 +279,9 @@ def rst_place(A, B, P, d: int = 0, Hs=(1, -1), Hr=(1,), *, T="R1", Am=None,
     R = np.convolve(Rp, Hr)
     s0 = S[0]
     if abs(s0) < 1e-9:
-        raise RSTError("the solution has s0 = 0 (B[0] != 0 with d = 0 makes the loop "
-                       "algebraic): add a delay or give B with B[0] = 0")
+        raise RSTError(_(
+                "the solution has s0 = 0 (B[0] != 0 with d = 0 makes the loop algebraic): add a "
+                "delay or give B with B[0] = 0"))
     # s0 = 1 unless B'[0] != 0: normalise so that s0 = 1 exactly (the firmware's form)
     S, R, Sp, Rp, P = S / s0, R / s0, Sp / s0, Rp / s0, P / s0
     S[0] = 1.0
@@ -282,24 +293,27 @@ def rst_place(A, B, P, d: int = 0, Hs=(1, -1), Hr=(1,), *, T="R1", Am=None,
             Tpoly = R.copy()
         elif mode in ("R1", "tracking"):
             if abs(B1) < 1e-300:
-                raise RSTError("B(1) = 0 (a plant zero at z = 1): no pre-filter gives unit "
-                               "DC gain")
+                raise RSTError(_(
+                        "B(1) = 0 (a plant zero at z = 1): no pre-filter gives unit DC gain"))
             if mode == "R1":
                 Tpoly = np.array([float(np.sum(P)) / B1])
             else:
                 if Am is None:
-                    raise RSTError('T="tracking" needs Am, the tracking-model denominator '
-                                   "(e.g. the dominant pair P_D, eq 33), a factor of P")
+                    raise RSTError(_(
+                            "T=\"tracking\" needs Am, the tracking-model denominator (e.g. the "
+                            "dominant pair P_D, eq 33), a factor of P"))
                 Am_ = _poly("Am", Am)
                 if abs(Am_[0] - 1.0) > 1e-12:
-                    raise RSTError(f"Am must be monic, got Am = {Am_}")
+                    raise RSTError(_("Am must be monic, got Am = {Am}").format(Am=Am_))
                 F = _exact_div_zinv(P, Am_)
                 if F is None:
-                    raise RSTError(f"Am = {Am_} does not divide P = {P}: with independent "
-                                   "tracking the tracking poles must be among the roots of P")
+                    raise RSTError(_(
+                            "Am = {Am} does not divide P = {P}: with independent tracking the "
+                            "tracking poles must be among the roots of P").format(Am=Am_, P=P))
                 Tpoly = F * float(np.sum(Am_)) / B1
         else:
-            raise RSTError(f'T must be "R1", "R", "tracking" or an array, got {T!r}')
+            raise RSTError(_(
+                    "T must be \"R1\", \"R\", \"tracking\" or an array, got {T!r}").format(T=T))
     else:
         mode = "custom"
         Tpoly = _poly("T", T)
@@ -358,10 +372,11 @@ def pid_to_rst(K: float, Ti: float, Td: float, N: float, Ts: float):
     """
     for nm, v in (("K", K), ("Ti", Ti), ("Td", Td), ("N", N), ("Ts", Ts)):
         if not np.isfinite(v):
-            raise RSTError(f"{nm} must be finite, got {v!r}")
+            raise RSTError(_("{nm} must be finite, got {v!r}").format(nm=nm, v=v))
     if Ti == 0 or Ts <= 0 or N == 0 or Td + N * Ts == 0:
-        raise RSTError(f"need Ti != 0, Ts > 0, N != 0 and Td + N Ts != 0; got Ti={Ti}, "
-                       f"Ts={Ts}, Td={Td}, N={N}")
+        raise RSTError(_(
+                "need Ti != 0, Ts > 0, N != 0 and Td + N Ts != 0; got Ti={Ti}, Ts={Ts}, Td={Td}, "
+                "N={N}").format(Ti=Ti, Ts=Ts, Td=Td, N=N))
     s1 = -Td / (Td + N * Ts)
     g = -N * s1
     r0 = K * (1 + Ts / Ti + g)
@@ -378,11 +393,12 @@ def rst_to_pid(R, S, Ts: float) -> dict:
     R = np.asarray(R, dtype=float)
     S = np.asarray(S, dtype=float)
     if R.size != 3 or S.size != 3 or abs(S[0] - 1) > 1e-12 or abs(np.sum(S)) > 1e-9:
-        raise RSTError("rst_to_pid needs R = [r0, r1, r2] and S = [1, s1, s2] with S(1) = 0 "
-                       f"(an integrator); got R = {R}, S = {S}")
+        raise RSTError(_(
+                "rst_to_pid needs R = [r0, r1, r2] and S = [1, s1, s2] with S(1) = 0 (an "
+                "integrator); got R = {R}, S = {S}").format(R=R, S=S))
     s1p = S[1] + 1.0                               # S = 1 + (s1' - 1) z^-1 - s1' z^-2
     if abs(1 + s1p) < 1e-12:
-        raise RSTError("s1' = -1: a second integrator, not a PID")
+        raise RSTError(_("s1' = -1: a second integrator, not a PID"))
     kts_ti = float(np.sum(R)) / (1 + s1p)          # K Ts/Ti
     K = (R[0] - R[2] - kts_ti) / (1 + s1p)
     g = R[2] / K + s1p
@@ -401,7 +417,7 @@ def adc_board(bits: int, vmin: float = 0.0, vmax: float = 5.0) -> BoardSpec:
         return BoardSpec(f"adc{bits}", bits, float(vmin), float(vmax), 16, float(vmin),
                          float(vmax))
     except BoardError as exc:
-        raise RSTError(f"ADC: {exc}") from None
+        raise RSTError(_("ADC: {exc}").format(exc=exc)) from None
 
 
 class RSTLaw:
@@ -449,7 +465,7 @@ def simulate_rst(design: RSTDesign, r, *, w=None, n=None, board: BoardSpec | Non
     """
     r = np.asarray(r, dtype=float)
     if r.ndim != 1 or r.size < 1:
-        raise RSTError("r must be a 1-D array of reference samples")
+        raise RSTError(_("r must be a 1-D array of reference samples"))
     N_ = r.size
     if board is None and adc_bits:
         board = adc_board(adc_bits, *adc_range)
@@ -460,7 +476,9 @@ def simulate_rst(design: RSTDesign, r, *, w=None, n=None, board: BoardSpec | Non
     if u_limits is not None:
         umin, umax = float(u_limits[0]), float(u_limits[1])
         if not umin < umax:
-            raise RSTError(f"u_limits must be (umin, umax) with umin < umax, got {u_limits}")
+            raise RSTError(_(
+                    "u_limits must be (umin, umax) with umin < umax, got {u_limits}").format(
+                    u_limits=u_limits))
         u_limits = (umin, umax)
     Ts = design.Ts if design.Ts is not None else 1.0
     G = _tf(Bd, Ap, design.Ts if design.Ts is not None else True)

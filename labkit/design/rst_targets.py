@@ -30,6 +30,7 @@ from scipy.signal import lfilter
 
 from labkit.design.rst import RSTError, poly_from_poles, rst_place
 from labkit.specs import SpecError, zeta_from_overshoot
+from labkit.i18n import _
 
 __all__ = ["HANDOUT_RISE", "HANDOUT_OVERSHOOT", "EQ13_NUM", "EQ13_DEN", "DesiredLoop",
            "TargetError", "TargetCheck", "unit_rise_time", "desired_loop", "feasible_loop",
@@ -58,7 +59,8 @@ def unit_rise_time(zeta: float) -> float:
     ``002-dmp``: 420.07 on its fine grid)."""
     zeta = float(zeta)
     if not 0.0 < zeta < 1.0:
-        raise SpecError(f"zeta must be in (0, 1) (an underdamped pair), got {zeta!r}")
+        raise SpecError(_(
+                "zeta must be in (0, 1) (an underdamped pair), got {zeta!r}").format(zeta=zeta))
     wd = math.sqrt(1.0 - zeta**2)
     phi = math.acos(zeta)
 
@@ -103,9 +105,13 @@ def _spec(name: str, value, lo: float, hi: float, unit: str) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise SpecError(f"{name} must be a number [{unit}], got {value!r}") from None
+        raise SpecError(_(
+                "{name} must be a number [{unit}], got {value!r}").format(
+                name=name, unit=unit, value=value)) from None
     if isinstance(value, bool) or not math.isfinite(v) or not lo < v < hi:
-        raise SpecError(f"{name} must be in ({lo:g}, {hi:g}) {unit}, got {value!r}")
+        raise SpecError(_(
+                "{name} must be in ({lo:g}, {hi:g}) {unit}, got {value!r}").format(
+                name=name, lo=lo, hi=hi, unit=unit, value=value))
     return v
 
 
@@ -180,14 +186,18 @@ def feasible_loop(A, B, Ts: float, rise_time: float = HANDOUT_RISE,
     B = np.asarray(B, float)
     lo_u, hi_u = (float(v) for v in u_limits)
     if not lo_u < hi_u:
-        raise TargetError(f"u_limits must be (low, high) with low < high, got {u_limits!r}")
+        raise TargetError(_(
+                "u_limits must be (low, high) with low < high, got {u_limits!r}").format(
+                u_limits=u_limits))
     K = float(np.sum(B) / np.sum(A))
     for rk in r:
         if not lo_u <= rk / K <= hi_u:
             raise TargetError(
-                f"the reference {rk:g} V needs a steady control of {rk / K:.3g} V on this "
-                f"board (DC gain {K:.3g}), outside the actuator's {lo_u:g} .. {hi_u:g} V: "
-                "no rise time reaches it")
+                _(
+                        "the reference {rk:g} V needs a steady control of {rk_K:.3g} V on this "
+                        "board (DC gain {K:.3g}), outside the actuator's {lo_u:g} .. {hi_u:g} V: "
+                        "no rise time reaches it").format(
+                        rk=rk, rk_K=rk / K, K=K, lo_u=lo_u, hi_u=hi_u))
     want = desired_loop(rise_time, overshoot)
 
     def fits(loop):
@@ -201,12 +211,14 @@ def feasible_loop(A, B, Ts: float, rise_time: float = HANDOUT_RISE,
               f"{hi:.3g} V for the step {r[0]:g} -> {r[1]:g} V, outside the actuator's "
               f"{lo_u:g} .. {hi_u:g} V")
     fast, slow = want.rise_time, want.rise_time
-    for _ in range(60):
+    for _unused in range(60):
         slow *= 2.0
         if fits(desired_loop(slow, overshoot))[0]:
             break
     else:
-        raise TargetError(f"{reason}; no rise time up to {slow:.3g} s keeps it inside")
+        raise TargetError(_(
+                "{reason}; no rise time up to {slow:.3g} s keeps it inside").format(
+                reason=reason, slow=slow))
     while slow / fast - 1 > 1e-4:
         mid = math.sqrt(fast * slow)
         if fits(desired_loop(mid, overshoot))[0]:
@@ -218,5 +230,7 @@ def feasible_loop(A, B, Ts: float, rise_time: float = HANDOUT_RISE,
     used = desired_loop(float(f"{tr:.3g}"), overshoot)
     ok, lo, hi = fits(used)
     if not ok:                                # rounding up to 3 digits always slows it down
-        raise RSTError(f"the nearest feasible rise {used.rise_time:g} s does not fit")
+        raise RSTError(_(
+                "the nearest feasible rise {used_rise_time:g} s does not fit").format(
+                used_rise_time=used.rise_time))
     return TargetCheck(want, used, True, reason, lo, hi, (lo_u, hi_u))

@@ -35,6 +35,7 @@ import numpy as np
 from labkit import LabkitError
 from labkit.controllers import SS
 from labkit.loop import DiscretePlant, simulate
+from labkit.i18n import _
 
 __all__ = [
     "StateFeedbackError", "UncontrollableError", "UnobservableError", "check_controllable",
@@ -59,11 +60,14 @@ def _mat(name, M, shape=None) -> np.ndarray:
     try:
         a = np.atleast_2d(np.asarray(M, dtype=float))
     except (TypeError, ValueError) as exc:
-        raise StateFeedbackError(f"{name} must be a real matrix, got {M!r}") from exc
+        raise StateFeedbackError(_(
+                "{name} must be a real matrix, got {M!r}").format(name=name, M=M)) from exc
     if not np.all(np.isfinite(a)):
-        raise StateFeedbackError(f"{name} has non-finite entries")
+        raise StateFeedbackError(_("{name} has non-finite entries").format(name=name))
     if shape is not None and a.shape != shape:
-        raise StateFeedbackError(f"{name} must have shape {shape}, got {a.shape}")
+        raise StateFeedbackError(_(
+                "{name} must have shape {shape}, got {a_shape}").format(
+                name=name, shape=shape, a_shape=a.shape))
     return a
 
 
@@ -71,19 +75,22 @@ def _abc(A, B=None, C=None):
     A = _mat("A", A)
     n = A.shape[0]
     if A.shape != (n, n):
-        raise StateFeedbackError(f"A must be square, got shape {A.shape}")
+        raise StateFeedbackError(_(
+                "A must be square, got shape {A_shape}").format(A_shape=A.shape))
     out = [A]
     if B is not None:
         B = np.asarray(B, dtype=float).reshape(-1, 1) if np.ndim(B) <= 1 else _mat("B", B)
         if B.shape != (n, 1):
-            raise StateFeedbackError(f"B must be a column of {n} entries (single input), "
-                                     f"got shape {B.shape}")
+            raise StateFeedbackError(_(
+                    "B must be a column of {n} entries (single input), got shape {B_shape}").format(
+                    n=n, B_shape=B.shape))
         out.append(B)
     if C is not None:
         C = np.asarray(C, dtype=float).reshape(1, -1) if np.ndim(C) <= 1 else _mat("C", C)
         if C.shape != (1, n):
-            raise StateFeedbackError(f"C must be a row of {n} entries (single output), "
-                                     f"got shape {C.shape}")
+            raise StateFeedbackError(_(
+                    "C must be a row of {n} entries (single output), got shape {C_shape}").format(
+                    n=n, C_shape=C.shape))
         out.append(C)
     return out
 
@@ -115,9 +122,11 @@ def check_controllable(A, B, *, tol: float = 1e-9, what: str = "(A, B)") -> None
         rank = int(np.sum(s > tol * max(1.0, s[0])))
         names = ", ".join(_fmt(m) for m in modes) or "(numerically)"
         raise UncontrollableError(
-            f"{what} is not controllable: controllability matrix rank {rank} < {n}; "
-            f"uncontrollable mode(s) at {names}. State feedback cannot move these poles "
-            "(seed 001 Theorem 5.1); choose another input or a minimal model")
+            _(
+                    "{what} is not controllable: controllability matrix rank {rank} < {n}; "
+                    "uncontrollable mode(s) at {names}. State feedback cannot move these poles "
+                    "(seed 001 Theorem 5.1); choose another input or a minimal model").format(
+                    what=what, rank=rank, n=n, names=names))
 
 
 def check_observable(A, C, *, tol: float = 1e-9, what: str = "(C, A)") -> None:
@@ -130,9 +139,11 @@ def check_observable(A, C, *, tol: float = 1e-9, what: str = "(C, A)") -> None:
         rank = int(np.sum(s > tol * max(1.0, s[0])))
         names = ", ".join(_fmt(m) for m in modes) or "(numerically)"
         raise UnobservableError(
-            f"{what} is not observable: observability matrix rank {rank} < {n}; "
-            f"unobservable mode(s) at {names}. no observer gain L can place these poles "
-            "(seed 001 sec. 5.6); measure another output or use a minimal model")
+            _(
+                    "{what} is not observable: observability matrix rank {rank} < {n}; "
+                    "unobservable mode(s) at {names}. no observer gain L can place these poles "
+                    "(seed 001 sec. 5.6); measure another output or use a minimal model").format(
+                    what=what, rank=rank, n=n, names=names))
 
 
 def _pole_array(name: str, poles) -> np.ndarray:
@@ -140,10 +151,11 @@ def _pole_array(name: str, poles) -> np.ndarray:
     try:
         arr = np.atleast_1d(np.asarray(poles, dtype=complex)).reshape(-1)
     except (TypeError, ValueError):
-        raise StateFeedbackError(f"{name} must be a sequence of numbers (poles), "
-                                 f"got {poles!r}") from None
+        raise StateFeedbackError(_(
+                "{name} must be a sequence of numbers (poles), got {poles!r}").format(
+                name=name, poles=poles)) from None
     if not np.all(np.isfinite(arr)):
-        raise StateFeedbackError(f"{name} must be finite, got {arr}")
+        raise StateFeedbackError(_("{name} must be finite, got {arr}").format(name=name, arr=arr))
     return arr
 
 
@@ -151,16 +163,23 @@ def _place(A, B, poles, method: str) -> np.ndarray:
     poles = _pole_array("poles", poles)
     n = A.shape[0]
     if poles.size != n:
-        raise StateFeedbackError(f"need {n} poles, got {poles.size}: {poles}")
+        raise StateFeedbackError(_(
+                "need {n} poles, got {poles_size}: {poles}").format(
+                n=n, poles_size=poles.size, poles=poles))
     if np.max(np.abs(np.sort_complex(poles) - np.sort_complex(poles.conj()))) > 1e-9:
-        raise StateFeedbackError(f"complex poles must come in conjugate pairs: {poles}")
+        raise StateFeedbackError(_(
+                "complex poles must come in conjugate pairs: {poles}").format(poles=poles))
     if method not in ("place", "acker", "auto"):
-        raise StateFeedbackError(f'method must be "place", "acker" or "auto", got {method!r}')
+        raise StateFeedbackError(_(
+                "method must be \"place\", \"acker\" or \"auto\", got {method!r}").format(
+                method=method))
     repeated = any(np.sum(np.abs(poles - p) < 1e-9) > 1 for p in poles)
     if method == "place" and repeated:
         raise StateFeedbackError(
-            f"poles {poles} have a repeated value: control.place (Kautsky-Nichols) cannot "
-            "place a pole more times than there are inputs; use method='acker' or 'auto'")
+            _(
+                    "poles {poles} have a repeated value: control.place (Kautsky-Nichols) cannot "
+                    "place a pole more times than there are inputs; use method='acker' or 'auto'").format(
+                    poles=poles))
     if method == "acker" or (method == "auto" and repeated):
         K = control.acker(A, B, poles)
     else:
@@ -286,21 +305,26 @@ def robust_tracking(Ad, Bd, Cd, ctrl_poles, obs_poles, *, Ts: float | None = Non
         check_controllable(Aa, Ba, what="the plant with the integrator (Aa, Ba)")
     except UncontrollableError as exc:
         raise UncontrollableError(
-            str(exc) + ". The plant has a zero at z = 1 (DC gain 0): integral action cannot "
-            "be placed (discrete counterpart of seed 001 Theorem 5.2)") from None
+            str(exc) + _(
+                    ". The plant has a zero at z = 1 (DC gain 0): integral action cannot be "
+                    "placed (discrete counterpart of seed 001 Theorem 5.2)")) from None
     cp = _pole_array("ctrl_poles", ctrl_poles)
     op = _pole_array("obs_poles", obs_poles)
     for name, pp in (("ctrl_poles", cp), ("obs_poles", op)):
         if np.any(np.abs(pp) >= 1.0):
             raise StateFeedbackError(
-                f"{name} {np.round(pp, 6)} must lie inside the unit circle (|z| < 1): this is "
-                "the discrete design; map s-plane poles with z = exp(s Ts) (e.g. "
-                "labkit.specs.z_poles(zeta, wn, Ts))")
+                _(
+                        "{name} {np_round_pp_6} must lie inside the unit circle (|z| < 1): this "
+                        "is the discrete design; map s-plane poles with z = exp(s Ts) (e.g. "
+                        "labkit.specs.z_poles(zeta, wn, Ts))").format(
+                        name=name, np_round_pp_6=np.round(pp, 6)))
     if cp.size != n + 1:
-        raise StateFeedbackError(f"ctrl_poles needs n + 1 = {n + 1} poles (plant states + the "
-                                 f"integrator), got {cp.size}")
+        raise StateFeedbackError(_(
+                "ctrl_poles needs n + 1 = {n_1} poles (plant states + the integrator), got "
+                "{cp_size}").format(n_1=n + 1, cp_size=cp.size))
     if op.size != n:
-        raise StateFeedbackError(f"obs_poles needs n = {n} poles, got {op.size}")
+        raise StateFeedbackError(_(
+                "obs_poles needs n = {n} poles, got {op_size}").format(n=n, op_size=op.size))
     Ka = _place(Aa, Ba, cp, method)
     L = _place(Ad.T, Cd.T, op, method)
     return SSDesign(Ad=Ad, Bd=Bd[:, 0].copy(), Cd=Cd[0].copy(), K=Ka[:n].copy(),
@@ -365,26 +389,31 @@ def simulate_ss(design: SSDesign, r, *, plant=None, dist=None, u_limits=None, x0
         Ap, Bp, Cp, Ep = design.Ad, design.Bd, design.Cd, np.zeros(design.n)
     else:
         if len(plant) != 4:
-            raise StateFeedbackError("plant must be (Ad, Bd, Cd, Ed) of the true plant")
+            raise StateFeedbackError(_("plant must be (Ad, Bd, Cd, Ed) of the true plant"))
         Ap, Bpm, Cpm = _abc(*plant[:3])
         Bp, Cp = Bpm[:, 0], Cpm[0]
         Ep = np.asarray(plant[3], dtype=float).reshape(-1)
         if Ep.size != Ap.shape[0]:
-            raise StateFeedbackError(f"Ed must have {Ap.shape[0]} entries, got {Ep.size}")
+            raise StateFeedbackError(_(
+                    "Ed must have {Ap_shape_0} entries, got {Ep_size}").format(
+                    Ap_shape_0=Ap.shape[0], Ep_size=Ep.size))
     if u_limits is not None and not u_limits[0] < u_limits[1]:
-        raise StateFeedbackError(f"u_limits must be (umin, umax) with umin < umax, "
-                                 f"got {u_limits}")
+        raise StateFeedbackError(_(
+                "u_limits must be (umin, umax) with umin < umax, got {u_limits}").format(
+                u_limits=u_limits))
     aw = {True: "protocol", False: "none"}.get(anti_windup, anti_windup)
     if aw not in ("protocol", "unsigned", "none"):
-        raise StateFeedbackError(f'anti_windup must be "protocol", "unsigned" or "none", '
-                                 f"got {anti_windup!r}")
+        raise StateFeedbackError(_(
+                "anti_windup must be \"protocol\", \"unsigned\" or \"none\", got {anti_windup!r}").format(
+                anti_windup=anti_windup))
     gate = {"protocol": float(np.sign(design.ki)), "unsigned": 1.0, "none": 0.0}[aw]
     x = np.zeros(Ap.shape[0]) if x0 is None else np.asarray(x0, float).reshape(-1)
     xh = np.zeros(design.n) if xh0 is None else np.asarray(xh0, float).reshape(-1)
     for name, v, size in (("x0", x, Ap.shape[0]), ("xh0", xh, design.n)):
         if v.size != size:
-            raise StateFeedbackError(f"{name} must have {size} entries (one per state), "
-                                     f"got {v.size}")
+            raise StateFeedbackError(_(
+                    "{name} must have {size} entries (one per state), got {v_size}").format(
+                    name=name, size=size, v_size=v.size))
     law = SSLaw(design, gate, xh)
     true = DiscretePlant(Ap, Bp, Cp, E=Ep if dist is not None else None, x0=x)
     run = simulate(law, true, r, Ts=design.Ts or 1.0, u_limits=u_limits, noise=n_meas,
@@ -407,7 +436,8 @@ def motor_model(Ra: float, La: float, J: float, f: float, Kg: float, Ka: float, 
     for nm, v in (("Ra", Ra), ("La", La), ("J", J), ("f", f), ("Kg", Kg), ("Ka", Ka),
                   ("Kt", Kt)):
         if not (np.isfinite(v) and v > 0):
-            raise StateFeedbackError(f"motor parameter {nm} must be positive, got {v!r}")
+            raise StateFeedbackError(_(
+                    "motor parameter {nm} must be positive, got {v!r}").format(nm=nm, v=v))
     A = [[-Ra / La, -Kg / (Kt * La)], [Ka * Kt / J, -f / J]]
     B = [[1 / La, 0.0], [0.0, -Kt / J]]
     C = [[0.0, 1.0]]

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from labkit.discrepancy.effects import EFFECT_NAMES as _ALL_NAMES, quantize
+from labkit.i18n import _
 
 #: The effects of this battery (the library before issue 20; the new effects have their own
 #: battery in :mod:`~labkit.discrepancy.independent`, ``kind="new"``).
@@ -170,7 +171,7 @@ def _draw_effect(rng, effect: str, u, u0, dt, tau, y_range, sigma, kind):
 def make_case(seed: int, tier: int, effect: str, index: int, n: int = N_SAMPLES) -> Case:
     """One seeded case (deterministic in ``seed``, ``tier``, ``effect`` and ``index``)."""
     if effect not in EFFECT_NAMES:
-        raise ValueError(f"unknown effect {effect!r}")
+        raise ValueError(_("unknown effect {effect!r}").format(effect=effect))
     code = EFFECT_NAMES.index(effect)
     rng = np.random.default_rng([seed, tier, code, index])
     order = 1 + index % 3
@@ -190,7 +191,7 @@ def make_case(seed: int, tier: int, effect: str, index: int, n: int = N_SAMPLES)
     rel = rng.uniform(0.002, 0.004) if effect == "quantization" else rng.uniform(0.002, 0.008)
     sigma = rel * y_range
     params, y_clean = {}, y_plain
-    for _ in range(20):
+    for _unused in range(20):
         params = _draw_effect(rng, effect, u, u0, dt, tau, y_range, sigma, kind)
         if effect in ("none", "quantization"):
             break
@@ -221,7 +222,7 @@ def battery(tier: int, seed: int = 7, per_effect: int | None = None, n_none: int
     """The cases of one tier: ``per_effect`` cases of each effect (6 in tier 1, 7 in tier 2)
     and ``n_none`` cases of ``none``; tier 2 leaves out ``gain_error``."""
     if tier not in (1, 2):
-        raise ValueError("tier must be 1 or 2")
+        raise ValueError(_("tier must be 1 or 2"))
     per = per_effect or (6 if tier == 1 else 7)
     cases = []
     for effect in EFFECT_NAMES:

@@ -35,6 +35,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from labkit.i18n import _
 
 #: Every name ``diagnose`` can answer, in the contract's order.
 EFFECT_NAMES = ("none", "dead_zone", "saturation", "backlash", "rate_limit",
@@ -142,7 +143,7 @@ def output_columns(names, t: np.ndarray, params: dict,
             labels += [f"sin{k}", f"cos{k}"]
     if "commutator_ripple" in names:
         if s is None:
-            raise ValueError("commutator_ripple needs the model's output deviation s")
+            raise ValueError(_("commutator_ripple needs the model's output deviation s"))
         w = 2.0 * math.pi * params["commutator_ripple"]["cycles_unit_gain"] * angle(s, t)
         cols += [s * np.sin(w), s * np.cos(w)]
         labels += ["rsin", "rcos"]
@@ -201,7 +202,7 @@ def output_disturbance(t: np.ndarray, effects: dict,
             out += p[f"sin{k}"] * np.sin(w) + p[f"cos{k}"] * np.cos(w)
     if "commutator_ripple" in effects:
         if y_dev is None:
-            raise ValueError("commutator_ripple needs the model's output deviation")
+            raise ValueError(_("commutator_ripple needs the model's output deviation"))
         p = effects["commutator_ripple"]
         w = 2.0 * math.pi * p["cycles_per_unit"] * angle(y_dev, t) + p.get("phase", 0.0)
         out += p["amplitude"] * y_dev * np.sin(w)

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from labkit.discrepancy.simulate import DiscrepancyError
+from labkit.i18n import _
 
 __all__ = ["Experiment", "separating_input", "suggest"]
 
@@ -137,11 +138,13 @@ def separating_input(d=None, *, names=None, u0: float | None = None,
         Ts = _dt(d) if Ts is None else Ts
         effect_time = _effect_time(d) if effect_time is None else effect_time
     if names is None or u0 is None or amplitude is None or tau is None or Ts is None:
-        raise DiscrepancyError("separating_input needs a Diagnosis, or names, u0, amplitude, "
-                               "tau and Ts")
+        raise DiscrepancyError(_(
+                "separating_input needs a Diagnosis, or names, u0, amplitude, tau and Ts"))
     for nm, v in (("amplitude", amplitude), ("tau", tau), ("Ts", Ts)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-            raise DiscrepancyError(f"separating_input: {nm} must be a positive number, got {v!r}")
+            raise DiscrepancyError(_(
+                    "separating_input: {nm} must be a positive number, got {v!r}").format(
+                    nm=nm, v=v))
     names = set(names)
     needs = _needs(names)
     rng = np.random.default_rng(seed)

@@ -41,6 +41,7 @@ from labkit.virtual.circuit import CircuitParams, CircuitPlant
 from labkit.virtual.motor import MotorParams, MotorPlant, staircase
 from labkit.virtual.realworld import HeaterWithLosses, ambient_drift, mains_hum
 from labkit.virtual.thermal import ThermalPlant, adc_to_degc_seed003, run_open_loop
+from labkit.i18n import _
 
 __all__ = ["PhysCase", "physics_case", "physics_battery", "single_step_third_order",
            "INPUT_EFFECTS", "OUTPUT_EFFECTS", "NEW_EFFECTS", "OUTSIDE", "heater_losses_case",
@@ -300,7 +301,7 @@ def physics_case(seed: int, truth: tuple[str, ...], index: int, off: bool = Fals
     for name in truth:
         if name == "quantization":
             continue
-        for _ in range(20):
+        for _unused in range(20):
             eff[name] = _draw(rng, name, u, u0, amp, tau, yr, dt)
             y_e = _simulate(num, den, t, u, u0, y0, dt, eff, rng, 0.0)
             if np.sqrt(np.mean((y_e - plain) ** 2)) >= 4.0 * sigma:
@@ -338,7 +339,7 @@ def motor_case(seed: int, friction: bool = True, saturate: bool = False,
     top = 24.0 if saturate else 8.0
     lo = 1.5 if friction else 0.5
     levels = [0.0]
-    for _ in range(10):
+    for _unused in range(10):
         while True:
             v = rng.choice([-1.0, 1.0]) * rng.uniform(lo, top)
             if abs(v - levels[-1]) > 1.0:
@@ -509,7 +510,7 @@ def tach_ripple_case(seed: int, h: float = 1e-3, hold: float = 0.6) -> PhysCase:
     mp = MotorParams().replace(Tc=0.0, tach_ripple=float(rng.uniform(0.02, 0.04)),
                                commutator_segments=int(rng.choice([8, 12, 16])))
     levels = [0.0]
-    for _ in range(10):
+    for _unused in range(10):
         while True:
             v = rng.choice([-1.0, 1.0]) * rng.uniform(1.5, 7.5)   # vt within +/-10 V
             if abs(v - levels[-1]) > 1.0:
@@ -572,7 +573,9 @@ def physics_battery(kind: str, seed: int = 11, per: int = 1) -> list[PhysCase]:
             for e in SINGLE:
                 out.append(physics_case(seed, (e,) if e != "none" else (), i, jitter=True))
     else:
-        raise ValueError(f"kind must be exact, off, two, jitter, new or outside, got {kind!r}")
+        raise ValueError(_(
+                "kind must be exact, off, two, jitter, new or outside, got {kind!r}").format(
+                kind=kind))
     return out
 
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from labkit.discrepancy.simulate import NominalModel
+from labkit.i18n import _
 
 __all__ = ["LinearParams", "LINEAR_TOL"]
 
@@ -91,7 +92,7 @@ class LinearParams:
         """The nominal with parameters ``x`` (and ``G(a s)``), same static gain, u0, y0."""
         m = self.nominal
         poles, k = self._roots(x, self.real_poles, self.pairs)
-        zeros, _ = self._roots(x[k:], self.real_zeros, self.zero_pairs)
+        zeros, _unused = self._roots(x[k:], self.real_zeros, self.zero_pairs)
         poles = [p / time_scale for p in poles]
         zeros = [z / time_scale for z in zeros]
         den = np.real(np.poly(poles)) if poles else np.ones(1)

@@ -29,6 +29,7 @@ import scipy.signal
 from labkit import LabkitError
 from labkit.discrepancy.effects import apply_input_effects, output_disturbance, quantize
 from labkit.virtual.lti import zoh
+from labkit.i18n import _
 
 
 class DiscrepancyError(LabkitError):
@@ -39,12 +40,15 @@ def _poly(coeffs, what: str) -> np.ndarray:
     try:
         a = np.atleast_1d(np.asarray(coeffs, dtype=float)).ravel()
     except (TypeError, ValueError):
-        raise DiscrepancyError(f"model {what} must be a list of numbers, got {coeffs!r}") from None
+        raise DiscrepancyError(_(
+                "model {what} must be a list of numbers, got {coeffs!r}").format(
+                what=what, coeffs=coeffs)) from None
     if a.size == 0 or not np.all(np.isfinite(a)):
-        raise DiscrepancyError(f"model {what} must be a non-empty list of finite numbers")
+        raise DiscrepancyError(_(
+                "model {what} must be a non-empty list of finite numbers").format(what=what))
     a = np.trim_zeros(a, "f")
     if a.size == 0:
-        raise DiscrepancyError(f"model {what} is all zeros")
+        raise DiscrepancyError(_("model {what} is all zeros").format(what=what))
     return a
 
 
@@ -57,14 +61,17 @@ class NominalModel:
         self.den = _poly(den, "den")
         if self.num.size > self.den.size:
             raise DiscrepancyError(
-                f"model is improper: num has degree {self.num.size - 1} > den degree "
-                f"{self.den.size - 1}")
+                _(
+                        "model is improper: num has degree {num_size_1} > den degree {den_size_1}").format(
+                        num_size_1=self.num.size - 1, den_size_1=self.den.size - 1))
         for nm, v in (("u0", u0), ("y0", y0)):
             if not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise DiscrepancyError(f"model {nm} must be a finite number, got {v!r}")
+                raise DiscrepancyError(_(
+                        "model {nm} must be a finite number, got {v!r}").format(nm=nm, v=v))
         if dt is not None and (not isinstance(dt, (int, float)) or not dt > 0
                                or not math.isfinite(dt)):
-            raise DiscrepancyError(f"model dt must be a positive number of seconds, got {dt!r}")
+            raise DiscrepancyError(_(
+                    "model dt must be a positive number of seconds, got {dt!r}").format(dt=dt))
         self.u0, self.y0 = float(u0), float(y0)
         self.dt = None if dt is None else float(dt)
         self.name = name
@@ -84,29 +91,36 @@ class NominalModel:
         import control
 
         if not (sys.ninputs == 1 and sys.noutputs == 1):
-            raise DiscrepancyError("the nominal model must be SISO (one input, one output)")
+            raise DiscrepancyError(_("the nominal model must be SISO (one input, one output)"))
         tf = control.ss2tf(sys) if isinstance(sys, control.StateSpace) else sys
         num, den = tf.num[0][0], tf.den[0][0]
         dt = None if not tf.dt else float(tf.dt)
         if tf.dt is True:
-            raise DiscrepancyError("a discrete model needs a numeric sample time dt")
+            raise DiscrepancyError(_("a discrete model needs a numeric sample time dt"))
         return cls(num, den, u0, y0, dt, name=getattr(sys, "name", None) or "G")
 
     @classmethod
     def from_dict(cls, d, source: str = "model") -> "NominalModel":
         """From the MODEL.json mapping: {"num", "den", "u0", "y0", optional "dt"}."""
         if not isinstance(d, dict):
-            raise DiscrepancyError(f"{source}: expected a JSON object with num and den")
+            raise DiscrepancyError(_(
+                    "{source}: expected a JSON object with num and den").format(source=source))
         missing = [k for k in ("num", "den") if k not in d]
         if missing:
-            raise DiscrepancyError(f"{source}: missing key(s) {', '.join(missing)}")
+            raise DiscrepancyError(_(
+                    "{source}: missing key(s) {join_missing}").format(
+                    source=source, join_missing=', '.join(missing)))
         unknown = set(d) - {"num", "den", "u0", "y0", "dt", "name"}
         if unknown:
-            raise DiscrepancyError(f"{source}: unknown key(s) {', '.join(sorted(unknown))}")
+            raise DiscrepancyError(_(
+                    "{source}: unknown key(s) {join_sorted_unknown}").format(
+                    source=source, join_sorted_unknown=', '.join(sorted(unknown))))
         for key in ("num", "den", "u0", "y0", "dt"):     # JSON true is not the number 1
             v = d.get(key)
             if isinstance(v, bool) or (isinstance(v, list) and any(isinstance(x, bool) for x in v)):
-                raise DiscrepancyError(f"{source}: '{key}' holds a boolean ({v!r}), not a number")
+                raise DiscrepancyError(_(
+                        "{source}: '{key}' holds a boolean ({v!r}), not a number").format(
+                        source=source, key=key, v=v))
         try:
             return cls(d["num"], d["den"], d.get("u0", 0.0), d.get("y0", 0.0), d.get("dt"),
                        name=str(d.get("name", "G")))
@@ -195,14 +209,18 @@ class TimeBase:
     def __init__(self, t, what: str = "record"):
         t = np.asarray(t, float).ravel()
         if t.size < 20:
-            raise DiscrepancyError(f"{what} has {t.size} samples; the workflow needs at least 20")
+            raise DiscrepancyError(_(
+                    "{what} has {t_size} samples; the workflow needs at least 20").format(
+                    what=what, t_size=t.size))
         d = np.diff(t)
         bad = np.flatnonzero(~(d > 0))
         if bad.size:
             k = int(bad[0]) + 1
             raise DiscrepancyError(
-                f"{what}: time does not increase at sample {k} (t = {t[k - 1]:.9g} s then "
-                f"{t[k]:.9g} s): not a time base (sort the rows or remove the repeated ones)")
+                _(
+                        "{what}: time does not increase at sample {k} (t = {t_k_1:.9g} s then "
+                        "{t_k:.9g} s): not a time base (sort the rows or remove the repeated ones)").format(
+                        what=what, k=k, t_k_1=t[k - 1], t_k=t[k]))
         self.t = t
         self.dt = float(np.median(d))
         self.h = np.append(d, self.dt)
@@ -281,7 +299,7 @@ def _modes(A, B, C):
         num[np.abs(num) < 1e-12 * np.max(np.abs(num), initial=1e-300)] = 0.0
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", scipy.signal.BadCoefficients)
-            A, B, C, _ = _ss(np.trim_zeros(num, "f") if np.any(num) else np.zeros(1), den)
+            A, B, C, _unused = _ss(np.trim_zeros(num, "f") if np.any(num) else np.zeros(1), den)
         lam, V = np.linalg.eig(A)
     bm = np.linalg.solve(V, B.astype(complex))
     cm = C @ V
@@ -356,14 +374,16 @@ class LinearSim:
         if not model.retimable:
             if not self.uniform:
                 raise DiscrepancyError(
-                    "the discrete model has poles at z <= 0 and cannot be simulated on a "
-                    "record with an irregular time base; give a continuous-time model "
-                    "(or resample the record at the model's dt)")
+                    _(
+                            "the discrete model has poles at z <= 0 and cannot be simulated on a "
+                            "record with an irregular time base; give a continuous-time model (or "
+                            "resample the record at the model's dt)"))
             if abs(model.dt - self.dt) > 1e-3 * self.dt:
                 raise DiscrepancyError(
-                    f"the discrete model has dt = {model.dt:g} s but the record is sampled at "
-                    f"{self.dt:g} s, and the model cannot be re-sampled (it has poles at "
-                    "z <= 0)")
+                    _(
+                            "the discrete model has dt = {model_dt:g} s but the record is sampled "
+                            "at {dt:g} s, and the model cannot be re-sampled (it has poles at z "
+                            "<= 0)").format(model_dt=model.dt, dt=self.dt))
         if model.retimable and model.den_c.size > 1:
             self._ss = _ss(model.num_c, model.den_c)
         else:
@@ -453,11 +473,13 @@ class AugmentedModel:
         nonlinear = set(self.effects) - {"extra_pole", "offset", "gain_error"}
         if nonlinear:
             raise DiscrepancyError(
-                f"{', '.join(sorted(nonlinear))} is not linear: it cannot be folded into a "
-                "transfer function; simulate the AugmentedModel instead")
+                _(
+                        "{join_sorted_nonlinear} is not linear: it cannot be folded into a "
+                        "transfer function; simulate the AugmentedModel instead").format(
+                        join_sorted_nonlinear=', '.join(sorted(nonlinear))))
         m = self.nominal
         if not m.retimable:
-            raise DiscrepancyError("a discrete-only nominal model cannot be re-timed")
+            raise DiscrepancyError(_("a discrete-only nominal model cannot be re-timed"))
         g = self.gain * self.effects.get("gain_error", {}).get("gain_factor", 1.0)
         a = self.time_scale
         num = g * m.num_c * a ** np.arange(m.num_c.size - 1, -1, -1)

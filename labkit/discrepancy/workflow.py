@@ -86,6 +86,7 @@ from labkit.discrepancy.simulate import (
     NominalModel,
     TimeBase,
 )
+from labkit.i18n import _
 
 #: Candidates tried by default (every effect of the library).
 CANDIDATES = tuple(n for n in EFFECT_NAMES if n != "none")
@@ -260,7 +261,7 @@ class _Problem:
         k = x.size
 
         def predict(z):
-            _, params, s = self._response(fitted, z[:k], layout)
+            _unused, params, s = self._response(fitted, z[:k], layout)
             X = output_columns(fitted, self.t, params, s)[1]
             return params, self.model.y0 + z[k] * s + X @ z[k + 1:]
 
@@ -395,7 +396,7 @@ class _Problem:
             z = sol.x
             nominal = lp.model(z[:nl], a0)
             self.lin = LinearSim(nominal, self.tb)
-            _, params, g, c, yhat = self._simulate(fitted, x_of(z), layout, mask)
+            _unused, params, g, c, yhat = self._simulate(fitted, x_of(z), layout, mask)
         finally:
             self.lin = saved
         params.update(output_params(list(c), list(c.values()), self.t, params, g))
@@ -445,9 +446,9 @@ class _Problem:
             return np.clip(base, lo, hi)
         best, best_sse = None, math.inf
 
-        for combo in itertools.product(*[g for _, g in grids]):
+        for combo in itertools.product(*[g for _unused, g in grids]):
             x = base.copy()
-            for (sl, _), val in zip(grids, combo):
+            for (sl, _unused), val in zip(grids, combo):
                 x[sl] = val
             x = np.clip(x, lo, hi)
             yhat = self._simulate(fitted, x, layout, mask)[4]
@@ -580,8 +581,9 @@ def _as_model(model, u0, y0) -> NominalModel:
     if hasattr(model, "ninputs") and hasattr(model, "noutputs"):
         return NominalModel.from_lti(model, 0.0 if u0 is None else u0, 0.0 if y0 is None else y0)
     raise DiscrepancyError(
-        f"model must be a NominalModel, a python-control LTI system or a dict with num/den, "
-        f"got {type(model).__name__}")
+        _(
+                "model must be a NominalModel, a python-control LTI system or a dict with "
+                "num/den, got {type_model___name}").format(type_model___name=type(model).__name__))
 
 
 def _record(t, u, y):
@@ -590,15 +592,18 @@ def _record(t, u, y):
         try:
             a = np.asarray(a, dtype=float).ravel()
         except (TypeError, ValueError):
-            raise DiscrepancyError(f"record column {name} is not numeric") from None
+            raise DiscrepancyError(_("record column {name} is not numeric").format(name=name)) from None
         if not np.all(np.isfinite(a)):
             k = int(np.argmax(~np.isfinite(a)))
-            raise DiscrepancyError(f"record column {name} has a NaN/Inf at sample {k}")
+            raise DiscrepancyError(_(
+                    "record column {name} has a NaN/Inf at sample {k}").format(name=name, k=k))
         arrs.append(a)
     if not arrs[0].size == arrs[1].size == arrs[2].size:
         raise DiscrepancyError(
-            f"record columns differ in length: t {arrs[0].size}, u {arrs[1].size}, "
-            f"y {arrs[2].size}")
+            _(
+                    "record columns differ in length: t {arrs_0_size}, u {arrs_1_size}, y "
+                    "{arrs_2_size}").format(
+                    arrs_0_size=arrs[0].size, arrs_1_size=arrs[1].size, arrs_2_size=arrs[2].size))
     return arrs
 
 
@@ -619,9 +624,10 @@ def _check_stable(m: NominalModel) -> None:
         hint = ("num [K], den [tau, 1]" if m.dt is None else
                 "in powers of z, num [K (1 - p)], den [1, -p] with 0 < p < 1")
         raise DiscrepancyError(
-            f"the nominal model is unstable (pole(s) at {poles}): its open-loop simulation "
-            f"diverges and cannot be compared with a record; check the signs of den "
-            f"(a stable first-order lag is {hint})")
+            _(
+                    "the nominal model is unstable (pole(s) at {poles}): its open-loop simulation "
+                    "diverges and cannot be compared with a record; check the signs of den (a "
+                    "stable first-order lag is {hint})").format(poles=poles, hint=hint))
 
 
 def _rms(r) -> float:
@@ -801,25 +807,31 @@ def prepare_record(model, t, u=None, y=None, *, u0=None, y0=None, gain_tol: floa
         units = units or {k: cap.units.get(k, "") for k in ("t", "u", "y")}
         t, u, y = cap.t, cap["u"], cap["y"]
     if u is None or y is None:
-        raise DiscrepancyError("diagnose needs the record: t, u and y (or a Capture)")
+        raise DiscrepancyError(_("diagnose needs the record: t, u and y (or a Capture)"))
     for nm, tol in (("gain_tol", gain_tol), ("time_tol", time_tol)):
         if not (0.0 <= tol < 1.0):
-            raise DiscrepancyError(f"{nm} must be in [0, 1), got {tol!r}")
+            raise DiscrepancyError(_(
+                    "{nm} must be in [0, 1), got {tol!r}").format(nm=nm, tol=tol))
     candidates = (candidates,) if isinstance(candidates, str) else tuple(candidates)
     unknown = [c for c in candidates if c not in CANDIDATES]
     if unknown:
-        raise DiscrepancyError(f"unknown candidate effect(s) {unknown}; choose from {CANDIDATES}")
+        raise DiscrepancyError(_(
+                "unknown candidate effect(s) {unknown}; choose from {CANDIDATES}").format(
+                unknown=unknown, CANDIDATES=CANDIDATES))
     if not candidates:
-        raise DiscrepancyError(f"candidates is empty; give at least one of {CANDIDATES}")
+        raise DiscrepancyError(_(
+                "candidates is empty; give at least one of {CANDIDATES}").format(
+                CANDIDATES=CANDIDATES))
     nominal = _as_model(model, u0, y0)
     _check_stable(nominal)
     t, u, y = _record(t, u, y)
     tb_full = TimeBase(t)
     if float(np.max(np.abs(u - nominal.u0))) <= 1e-12 * max(1.0, abs(nominal.u0)):
         raise DiscrepancyError(
-            f"the input never leaves the operating point u0 = {nominal.u0:g}: the record "
-            "does not excite the model, so it can neither confirm nor refute it (wrong input "
-            "column?)")
+            _(
+                    "the input never leaves the operating point u0 = {nominal_u0:g}: the record "
+                    "does not excite the model, so it can neither confirm nor refute it (wrong "
+                    "input column?)").format(nominal_u0=nominal.u0))
     _check_scale(nominal, tb_full, u, y)
     tau = nominal.dominant_time_constant(tb_full.duration)
     tb, uw, yw, reduction = _reduce(tb_full, u, y, tau)
@@ -839,17 +851,21 @@ def _check_scale(m: NominalModel, tb: TimeBase, u, y) -> None:
     fast = float(np.max(poles, initial=0.0))
     if fast * tb.dt > 1e9:
         raise DiscrepancyError(
-            f"the nominal model has a pole at |s| = {fast:.3g} rad/s, {fast * tb.dt:.3g} "
-            f"times faster than the record's sampling (every {tb.dt:.3g} s): its coefficients "
-            "are out of scale (num/den in powers of s, time in seconds?)")
+            _(
+                    "the nominal model has a pole at |s| = {fast:.3g} rad/s, {fast_tb_dt:.3g} "
+                    "times faster than the record's sampling (every {tb_dt:.3g} s): its "
+                    "coefficients are out of scale (num/den in powers of s, time in seconds?)").format(
+                    fast=fast, fast_tb_dt=fast * tb.dt, tb_dt=tb.dt))
     k = m.dc_gain()
     y_span = max(float(np.max(np.abs(y))), float(np.ptp(y)), 1e-300)
     u_amp = float(np.max(np.abs(u - m.u0)))
     if math.isfinite(k) and abs(k) * u_amp > 1e12 * y_span:     # (integrators: inf)
         raise DiscrepancyError(
-            f"the nominal model's static gain {k:.3g} predicts outputs up to "
-            f"{abs(k) * u_amp:.3g}, more than 1e12 times the record's (max |y| = "
-            f"{y_span:.3g}): its coefficients are out of scale")
+            _(
+                    "the nominal model's static gain {k:.3g} predicts outputs up to "
+                    "{abs_k_u_amp:.3g}, more than 1e12 times the record's (max |y| = "
+                    "{y_span:.3g}): its coefficients are out of scale").format(
+                    k=k, abs_k_u_amp=abs(k) * u_amp, y_span=y_span))
     with np.errstate(all="ignore"):
         try:
             y_nom = AugmentedModel(m).simulate_dt(tb, u)
@@ -857,9 +873,11 @@ def _check_scale(m: NominalModel, tb: TimeBase, u, y) -> None:
             y_nom = np.array([math.nan])
     if not np.all(np.isfinite(y_nom)):
         raise DiscrepancyError(
-            "the nominal model cannot be simulated in floating point on this record (its "
-            f"response overflows: num {m.num.tolist()}, den {m.den.tolist()}); check its "
-            "coefficients and units")
+            _(
+                    "the nominal model cannot be simulated in floating point on this record (its "
+                    "response overflows: num {m_num_tolist}, den {m_den_tolist}); check its "
+                    "coefficients and units").format(
+                    m_num_tolist=m.num.tolist(), m_den_tolist=m.den.tolist()))
 
 
 @dataclass
@@ -1066,7 +1084,7 @@ def select_effects(rec: Record, cand: Candidates, second_effect: bool = True,
             tried.sort(key=lambda r: -r[0])
             best2 = tried[0][2]
             pen_b = penalised(best2, chosen)
-            for _, c, f2 in tried[1:]:
+            for _unused, c, f2 in tried[1:]:
                 if _tied(best2, f2, blocks, pen_b, penalised(f2, chosen)):
                     tied_more.append((c, tried[0][1]))
             chosen = best2
@@ -1250,7 +1268,7 @@ def first_order_model(t, u, y, u0: float = 0.0, y0: float | None = None,
     dt = TimeBase(t)
     v = u - u0
     if not np.any(v):
-        raise DiscrepancyError("the input never leaves u0: no response to fit a model to")
+        raise DiscrepancyError(_("the input never leaves u0: no response to fit a model to"))
     e = y - y0
 
     def resid(p):

@@ -40,6 +40,7 @@ from typing import Iterable, Mapping
 import numpy as np
 
 from labkit import LabkitError
+from labkit.i18n import _
 
 LOG_MAGIC = "# labkit-log v1"
 
@@ -80,24 +81,28 @@ class Capture:
     def __post_init__(self):
         self.t = np.asarray(self.t, dtype=float)
         if self.t.ndim != 1 or self.t.size == 0:
-            raise CaptureError("capture time vector t must be a non-empty 1-D array")
+            raise CaptureError(_("capture time vector t must be a non-empty 1-D array"))
         if not np.all(np.isfinite(self.t)):
-            raise CaptureError("capture time vector t contains NaN or Inf")
+            raise CaptureError(_("capture time vector t contains NaN or Inf"))
         if self.t.size > 1 and not np.all(np.diff(self.t) > 0):
             k = int(np.argmax(np.diff(self.t) <= 0))
-            raise CaptureError(f"capture time is not strictly increasing at sample {k + 1}")
+            raise CaptureError(_(
+                    "capture time is not strictly increasing at sample {k_1}").format(k_1=k + 1))
         chans = {}
         for name, values in self.channels.items():
             v = np.asarray(values, dtype=float)
             if v.shape != self.t.shape:
                 raise CaptureError(
-                    f"channel {name!r} has {v.size} samples but t has {self.t.size}")
+                    _(
+                            "channel {name!r} has {v_size} samples but t has {t_size}").format(
+                            name=name, v_size=v.size, t_size=self.t.size))
             chans[str(name)] = v
         self.channels = chans
         units = {str(k): str(v) for k, v in self.units.items()}
         if units.get("t", "s") != "s":
-            raise CaptureError(f"capture time is in seconds; units['t'] = {units['t']!r} "
-                               "(convert t to seconds first)")
+            raise CaptureError(_(
+                    "capture time is in seconds; units['t'] = {units_t!r} (convert t to seconds "
+                    "first)").format(units_t=units['t']))
         self.units = {"t": "s", **{k: v for k, v in units.items() if k != "t"}}
 
     # -- construction ---------------------------------------------------------------
@@ -119,9 +124,10 @@ class Capture:
             return self.channels[name]
         except KeyError:
             raise CaptureError(
-                f"no channel {name!r} in this capture"
-                f"{' (' + self.source + ')' if self.source else ''}; "
-                f"channels: {', '.join(self.names) or 'none'}") from None
+                _(
+                        "no channel {name!r} in this capture{source_if_self_source_else}; "
+                        "channels: {join_self_names_or_none}").format(
+                        name=name, source_if_self_source_else=' (' + self.source + ')' if self.source else '', join_self_names_or_none=', '.join(self.names) or 'none')) from None
 
     def __contains__(self, name: str) -> bool:
         return name in self.channels
@@ -149,8 +155,10 @@ class Capture:
             mask &= self.t <= t_end
         if not mask.any():
             raise CaptureError(
-                f"no samples between t = {t_start} and {t_end} s "
-                f"(record spans {self.t[0]:.6g} .. {self.t[-1]:.6g} s)")
+                _(
+                        "no samples between t = {t_start} and {t_end} s (record spans {t_0:.6g} "
+                        ".. {t_1:.6g} s)").format(
+                        t_start=t_start, t_end=t_end, t_0=self.t[0], t_1=self.t[-1]))
         return Capture(self.t[mask], {k: v[mask] for k, v in self.channels.items()},
                        dict(self.units), dict(self.meta), self.source)
 
@@ -168,8 +176,10 @@ class Capture:
             mask &= self.t >= t_start
         if not mask.any():
             raise CaptureError(
-                f"no samples of {channel!r} before t = {t_end} s to take a baseline from "
-                f"(record starts at {self.t[0]:.6g} s)")
+                _(
+                        "no samples of {channel!r} before t = {t_end} s to take a baseline from "
+                        "(record starts at {t_0:.6g} s)").format(
+                        channel=channel, t_end=t_end, t_0=self.t[0]))
         return float(np.mean(v[mask]))
 
     def step_time(self, channel: str, level: float | None = None) -> float:
@@ -181,13 +191,17 @@ class Capture:
         lo, hi = float(np.mean(v[:n])), float(np.mean(v[-n:]))
         if level is None:
             if abs(hi - lo) <= 0:
-                raise CaptureError(f"channel {channel!r} has no step (first and last levels equal)")
+                raise CaptureError(_(
+                        "channel {channel!r} has no step (first and last levels equal)").format(
+                        channel=channel))
             level = 0.5 * (lo + hi)
         rising = hi >= lo
         above = v >= level if rising else v <= level
         idx = np.flatnonzero(above)
         if idx.size == 0:
-            raise CaptureError(f"channel {channel!r} never crosses {level:.6g}")
+            raise CaptureError(_(
+                    "channel {channel!r} never crosses {level:.6g}").format(
+                    channel=channel, level=level))
         k = int(idx[0])
         if k == 0:
             return float(self.t[0])
@@ -213,7 +227,9 @@ def _json_default(obj):
         return obj.tolist()
     if isinstance(obj, Path):
         return str(obj)
-    raise TypeError(f"meta value of type {type(obj).__name__} is not JSON-serialisable")
+    raise TypeError(_(
+            "meta value of type {type_obj___name} is not JSON-serialisable").format(
+            type_obj___name=type(obj).__name__))
 
 
 def _fmt(x: float) -> str:
@@ -232,13 +248,14 @@ class LogWriter:
         self.names = [str(n) for n in names]
         bad = [n for n in self.names if not n or "," in n or n == "t"]
         if bad:
-            raise CaptureError(f"bad channel names for a log: {bad}")
+            raise CaptureError(_("bad channel names for a log: {bad}").format(bad=bad))
         units = {"t": "s", **(units or {})}
         try:                            # before the file is created: nothing half-written
             meta_line = json.dumps(meta or {}, default=_json_default, sort_keys=True)
             units_line = json.dumps({k: units[k] for k in ["t", *self.names] if k in units})
         except (TypeError, ValueError) as exc:
-            raise CaptureError(f"cannot write the log {self.path}: {exc}") from None
+            raise CaptureError(_(
+                    "cannot write the log {path}: {exc}").format(path=self.path, exc=exc)) from None
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._f = open(self.path, "w", newline="\n", encoding="utf-8")
         self._f.write(LOG_MAGIC + "\n")
@@ -250,7 +267,9 @@ class LogWriter:
 
     def append(self, t: float, *values: float) -> None:
         if len(values) != len(self.names):
-            raise CaptureError(f"log row needs {len(self.names)} values, got {len(values)}")
+            raise CaptureError(_(
+                    "log row needs {len_self_names} values, got {len_values}").format(
+                    len_self_names=len(self.names), len_values=len(values)))
         self._f.write(",".join(map(_fmt, (t, *values))) + "\n")
         self._f.flush()
         self.rows += 1
@@ -258,7 +277,9 @@ class LogWriter:
     def append_rows(self, rows) -> None:
         rows = np.asarray(rows, dtype=float)
         if rows.ndim != 2 or rows.shape[1] != len(self.names) + 1:
-            raise CaptureError(f"log rows need {len(self.names) + 1} columns (t first)")
+            raise CaptureError(_(
+                    "log rows need {len_self_names_1} columns (t first)").format(
+                    len_self_names_1=len(self.names) + 1))
         self._f.write("".join(",".join(map(repr, r)) + "\n" for r in rows.tolist()))
         self._f.flush()
         self.rows += rows.shape[0]
@@ -314,9 +335,13 @@ def time_scale(path, unit: str, what: str, line: int | None = None) -> float:
         return TIME_UNITS.get(u, TIME_UNITS.get(u.lower()))
     if u.lower() in ("hz", "khz", "mhz"):
         raise CaptureFormatError(
-            path, f"{what} is in {u}: a frequency axis (an FFT), not a time record", line)
+            path, _(
+                    "{what} is in {u}: a frequency axis (an FFT), not a time record").format(
+                    what=what, u=u), line)
     raise CaptureFormatError(
-        path, f"{what} has the unit {u!r}, which is not a time unit labkit knows (s, ms, us)",
+        path, _(
+                "{what} has the unit {u!r}, which is not a time unit labkit knows (s, ms, us)").format(
+                what=what, u=u),
         line)
 
 
@@ -338,14 +363,18 @@ def parse_number(path, line: int, col: str, text: str) -> float:
         shown = text.strip() or "(empty)"
         if len(shown) > 40:
             shown = shown[:40] + "..."
-        raise CaptureFormatError(path, f"column {col!r}: {shown!r} is not a number", line) from None
+        raise CaptureFormatError(path, _(
+                "column {col!r}: {shown!r} is not a number").format(col=col, shown=shown), line) from None
     if not math.isfinite(x):
-        raise CaptureFormatError(path, f"column {col!r}: {text.strip()} (NaN/Inf) is not allowed",
+        raise CaptureFormatError(path, _(
+                "column {col!r}: {text_strip} (NaN/Inf) is not allowed").format(
+                col=col, text_strip=text.strip()),
                                  line)
     if abs(x) > MAX_ABS:
         raise CaptureFormatError(
-            path, f"column {col!r}: {text.strip()} is out of range (|x| > {MAX_ABS:g}): not a "
-            "measurement", line)
+            path, _(
+                    "column {col!r}: {text_strip} is out of range (|x| > {MAX_ABS:g}): not a "
+                    "measurement").format(col=col, text_strip=text.strip(), MAX_ABS=MAX_ABS), line)
     return x
 
 
@@ -360,7 +389,9 @@ def check_time(path, t: np.ndarray, row_lines) -> None:
         k = int(bad[0]) + 1
         what = "duplicated" if d[k - 1] == 0 else "decreasing"
         raise CaptureFormatError(
-            path, f"time is {what} ({t[k - 1]:.9g} s then {t[k]:.9g} s)", row_lines[k])
+            path, _(
+                    "time is {what} ({t_k_1:.9g} s then {t_k:.9g} s)").format(
+                    what=what, t_k_1=t[k - 1], t_k=t[k]), row_lines[k])
 
 
 def _time_column(path, name: str, unit: str | None, line: int) -> float | None:
@@ -372,8 +403,9 @@ def _time_column(path, name: str, unit: str | None, line: int) -> float | None:
             scale = time_scale(path, unit, f"the time column {name!r}", line)
             if scale != TIME_UNITS[m.group(2).lower()]:
                 raise CaptureFormatError(
-                    path, f"the time column {name!r} says {m.group(2)} in its name and "
-                    f"{unit} in brackets", line)
+                    path, _(
+                            "the time column {name!r} says {m_group_2} in its name and {unit} in "
+                            "brackets").format(name=name, m_group_2=m.group(2), unit=unit), line)
         return TIME_UNITS[m.group(2).lower()]
     if low not in _TIME_NAMES:
         return None
@@ -399,13 +431,15 @@ def _parse_rows(path, texts: list[str], lines_no: list[int], names: list[str], k
         row = text.split(",")
         for j, col in zip(keep, names):
             parse_number(path, ln, col, row[j])
-    raise CaptureFormatError(path, "a row could not be read as numbers")
+    raise CaptureFormatError(path, _("a row could not be read as numbers"))
 
 
 def _torn(path, meta: dict, line: int, text: str, reason: str) -> None:
     shown = text if len(text) <= 60 else text[:60] + "..."
     meta["torn_last_row"] = {"line": line, "text": shown, "reason": reason}
-    warnings.warn(f"{path}, line {line}: torn last row dropped ({reason}): {shown!r}",
+    warnings.warn(_(
+            "{path}, line {line}: torn last row dropped ({reason}): {shown!r}").format(
+            path=path, line=line, reason=reason, shown=shown),
                   CaptureWarning, stacklevel=4)
 
 
@@ -434,28 +468,31 @@ def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dic
     header_line = lines[first]
     header = next(csv.reader([header_line]))
     names_units = [_split_name(h) for h in header]
-    names = [n for n, _ in names_units]
+    names = [n for n, _unused in names_units]
     if not names or not names[0]:
-        raise CaptureFormatError(path, "empty header row", first + 1)
+        raise CaptureFormatError(path, _("empty header row"), first + 1)
     t_scale = _time_column(path, names[0], names_units[0][1], first + 1)
     if t_scale is None:
         if ";" in header_line and "," not in header_line:
             raise CaptureFormatError(
-                path, "unknown format: the header is separated by ';' (a spreadsheet saved "
-                "with a decimal comma?); labkit reads comma-separated files with a decimal "
-                "point: save the table as CSV with ',' between columns", first + 1)
+                path, _(
+                        "unknown format: the header is separated by ';' (a spreadsheet saved with "
+                        "a decimal comma?); labkit reads comma-separated files with a decimal "
+                        "point: save the table as CSV with ',' between columns"), first + 1)
         raise CaptureFormatError(
-            path, f"unknown format: the first column is {header[0].strip()[:40]!r}, expected "
-            "a time column named t or time (or a Tektronix CSV, an ALLnnnn folder, a labkit "
-            "log)", first + 1)
+            path, _(
+                    "unknown format: the first column is {header_0_strip_40!r}, expected a time "
+                    "column named t or time (or a Tektronix CSV, an ALLnnnn folder, a labkit log)").format(
+                    header_0_strip_40=header[0].strip()[:40]), first + 1)
     if len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
-        raise CaptureFormatError(path, f"duplicated column names {dup}", first + 1)
+        raise CaptureFormatError(path, _("duplicated column names {dup}").format(dup=dup), first + 1)
     if any(not n for n in names):
-        raise CaptureFormatError(path, "a column has an empty name", first + 1)
+        raise CaptureFormatError(path, _("a column has an empty name"), first + 1)
     if len(names) < 2:
-        raise CaptureFormatError(path, f"the header has only the time column "
-                                 f"{header[0].strip()!r}: no data channel", first + 1)
+        raise CaptureFormatError(path, _(
+                "the header has only the time column {header_0_strip!r}: no data channel").format(
+                header_0_strip=header[0].strip()), first + 1)
     if "t" in units and not names_units[0][1]:          # a log's units line
         t_scale = time_scale(path, str(units["t"]), "the time column (units line)")
     for n, u in names_units[1:]:
@@ -468,15 +505,17 @@ def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dic
     if columns is not None:
         missing = [c for c in columns if c not in names[1:]]
         if missing:
-            raise CaptureFormatError(path, f"no column {missing[0]!r} (columns: "
-                                     f"{', '.join(names)})", first + 1)
+            raise CaptureFormatError(path, _(
+                    "no column {missing_0!r} (columns: {join_names})").format(
+                    missing_0=missing[0], join_names=', '.join(names)), first + 1)
         keep = [0] + [names.index(c) for c in dict.fromkeys(columns)]
     texts, data_lines = [], []
     body = [(i, lines[i]) for i in range(first + 1, len(lines))
             if lines[i].strip() and not lines[i].lstrip().startswith("#")]
     if len(body) > MAX_ROWS:
-        raise CaptureFormatError(path, f"{len(body)} data rows: more than the {MAX_ROWS} "
-                                 "labkit reads (decimate or split the record)")
+        raise CaptureFormatError(path, _(
+                "{len_body} data rows: more than the {MAX_ROWS} labkit reads (decimate or split "
+                "the record)").format(len_body=len(body), MAX_ROWS=MAX_ROWS))
     for n_row, (i, text) in enumerate(body):
         nf = text.count(",") + 1
         if n_row == len(body) - 1 and not complete and texts:
@@ -500,13 +539,16 @@ def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dic
         if nf != ncol:
             if nf < ncol:
                 raise CaptureFormatError(
-                    path, f"truncated row: {nf} fields, the header has {ncol}", i + 1)
-            raise CaptureFormatError(path, f"row has {nf} fields, the header has {ncol}", i + 1)
+                    path, _(
+                            "truncated row: {nf} fields, the header has {ncol}").format(
+                            nf=nf, ncol=ncol), i + 1)
+            raise CaptureFormatError(path, _(
+                    "row has {nf} fields, the header has {ncol}").format(nf=nf, ncol=ncol), i + 1)
         texts.append(text)
         data_lines.append(i + 1)
     del body
     if not texts:
-        raise CaptureFormatError(path, "no data rows after the header", first + 1)
+        raise CaptureFormatError(path, _("no data rows after the header"), first + 1)
     kept = [names[j] for j in keep]
     data = _parse_rows(path, texts, data_lines, kept, keep)
     t = data[:, 0] * t_scale
@@ -554,26 +596,33 @@ def check_path(path, folder_ok: bool = False) -> os.stat_result:
     except FileNotFoundError:
         if os.path.islink(path):
             raise CaptureFormatError(
-                path, f"a dangling symbolic link (to {os.readlink(path)!r})") from None
-        raise CaptureFormatError(path, "no such file or folder") from None
+                path, _(
+                        "a dangling symbolic link (to {os_readlink_path!r})").format(
+                        os_readlink_path=os.readlink(path))) from None
+        raise CaptureFormatError(path, _("no such file or folder")) from None
     except OSError as exc:
         if exc.errno == errno.ELOOP:
             raise CaptureFormatError(path, _link_trouble(path)) from None
-        raise CaptureFormatError(path, f"cannot read: {exc.strerror or exc}") from None
+        raise CaptureFormatError(path, _(
+                "cannot read: {exc_strerror_or_exc}").format(
+                exc_strerror_or_exc=exc.strerror or exc)) from None
     except ValueError as exc:                       # NUL byte in the path
-        raise CaptureFormatError(path, f"not a valid path ({exc})") from None
+        raise CaptureFormatError(path, _("not a valid path ({exc})").format(exc=exc)) from None
     mode = st.st_mode
     if stat.S_ISDIR(mode):
         if not folder_ok:
-            raise CaptureFormatError(path, "is a folder, not a file")
+            raise CaptureFormatError(path, _("is a folder, not a file"))
         return st
     if not stat.S_ISREG(mode):
-        raise CaptureFormatError(path, f"is {file_kind(mode)}, not a file: labkit reads regular files "
-                                 "only (copy the data to a file first)")
+        raise CaptureFormatError(path, _(
+                "is {file_kind_mode}, not a file: labkit reads regular files only (copy the data "
+                "to a file first)").format(file_kind_mode=file_kind(mode)))
     if st.st_size > MAX_FILE_BYTES:
         raise CaptureFormatError(
-            path, f"{st.st_size / 2**20:.0f} MiB: larger than the {MAX_FILE_BYTES // 2**20} "
-            "MiB labkit reads (decimate or split the record)")
+            path, _(
+                    "{st_st_size_2_20:.0f} MiB: larger than the {MAX_FILE_BYTES_2_20} MiB labkit "
+                    "reads (decimate or split the record)").format(
+                    st_st_size_2_20=st.st_size / 2**20, MAX_FILE_BYTES_2_20=MAX_FILE_BYTES // 2**20))
     return st
 
 
@@ -585,22 +634,26 @@ def read_bytes(path, limit: int | None = None) -> bytes:
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
     except OSError as exc:
-        raise CaptureFormatError(path, f"cannot read: {exc.strerror or exc}") from None
+        raise CaptureFormatError(path, _(
+                "cannot read: {exc_strerror_or_exc}").format(
+                exc_strerror_or_exc=exc.strerror or exc)) from None
     with os.fdopen(fd, "rb") as f:
         if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):     # swapped since the check
-            raise CaptureFormatError(path, "is not a regular file")
+            raise CaptureFormatError(path, _("is not a regular file"))
         raw = f.read(MAX_FILE_BYTES + 1 if limit is None else limit)
     if limit is None and len(raw) > MAX_FILE_BYTES:
-        raise CaptureFormatError(path, f"larger than the {MAX_FILE_BYTES // 2**20} MiB "
-                                 "labkit reads")
+        raise CaptureFormatError(path, _(
+                "larger than the {MAX_FILE_BYTES_2_20} MiB labkit reads").format(
+                MAX_FILE_BYTES_2_20=MAX_FILE_BYTES // 2**20))
     return raw
 
 
 def _text(path, raw: bytes) -> str:
     if not raw.strip():
-        raise CaptureFormatError(path, "empty file")
+        raise CaptureFormatError(path, _("empty file"))
     if b"\x00" in raw:
-        raise CaptureFormatError(path, "unknown format: binary data (NUL bytes), not a CSV file")
+        raise CaptureFormatError(path, _(
+                "unknown format: binary data (NUL bytes), not a CSV file"))
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError:
@@ -625,35 +678,39 @@ def load_log(path, columns=None) -> Capture:
     lines, complete = _read_text_lines(path)
     if lines[0].strip() != LOG_MAGIC:
         if lines[0].startswith("# labkit-log"):
-            raise CaptureFormatError(path, f"unsupported log version {lines[0].strip()[:40]!r} "
-                                     f"(this labkit reads {LOG_MAGIC!r})", 1)
-        raise CaptureFormatError(path, "not a labkit log (first line must be "
-                                 f"{LOG_MAGIC!r})", 1)
+            raise CaptureFormatError(path, _(
+                    "unsupported log version {lines_0_strip_40!r} (this labkit reads "
+                    "{LOG_MAGIC!r})").format(
+                    lines_0_strip_40=lines[0].strip()[:40], LOG_MAGIC=LOG_MAGIC), 1)
+        raise CaptureFormatError(path, _(
+                "not a labkit log (first line must be {LOG_MAGIC!r})").format(LOG_MAGIC=LOG_MAGIC), 1)
     meta, units = {}, {}
     i = 1
     while i < len(lines) and lines[i].startswith("#"):
-        key, _, value = lines[i][1:].strip().partition(":")
+        key, _unused, value = lines[i][1:].strip().partition(":")
         if key in ("meta", "units"):
             try:
                 obj = json.loads(value, parse_constant=_no_constant)
             except (json.JSONDecodeError, RecursionError, ValueError) as exc:
                 msg = exc.msg if isinstance(exc, json.JSONDecodeError) else str(exc) or "too deep"
-                raise CaptureFormatError(path, f"bad JSON in the {key} line: {msg}",
+                raise CaptureFormatError(path, _(
+                        "bad JSON in the {key} line: {msg}").format(key=key, msg=msg),
                                          i + 1) from None
             if not isinstance(obj, dict):
-                raise CaptureFormatError(path, f"the {key} line must hold a JSON object", i + 1)
+                raise CaptureFormatError(path, _(
+                        "the {key} line must hold a JSON object").format(key=key), i + 1)
             if key == "units" and not all(isinstance(v, str) for v in obj.values()):
-                raise CaptureFormatError(path, "the units line must map names to strings",
+                raise CaptureFormatError(path, _("the units line must map names to strings"),
                                          i + 1)
             (meta if key == "meta" else units).update(obj)
         i += 1
     if i >= len(lines):
-        raise CaptureFormatError(path, "no header row after the comment lines", i)
+        raise CaptureFormatError(path, _("no header row after the comment lines"), i)
     return _read_table(path, lines, i, meta, units, complete, is_log=True, columns=columns)
 
 
 def _no_constant(name):
-    raise ValueError(f"{name} is not allowed")
+    raise ValueError(_("{name} is not allowed").format(name=name))
 
 
 def load_csv(path, columns=None) -> Capture:
@@ -666,5 +723,5 @@ def load_csv(path, columns=None) -> Capture:
     while first < len(lines) and (not lines[first].strip() or lines[first].startswith("#")):
         first += 1
     if first >= len(lines):
-        raise CaptureFormatError(path, "no header row")
+        raise CaptureFormatError(path, _("no header row"))
     return _read_table(path, lines, first, {}, {}, complete, columns=columns)

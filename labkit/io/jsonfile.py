@@ -17,6 +17,7 @@ from pathlib import Path
 
 from labkit import LabkitError
 from labkit.io.capture import CaptureFormatError, check_path, read_bytes
+from labkit.i18n import _
 
 __all__ = ["JsonFileError", "read_json", "loads_strict", "MAX_JSON_BYTES", "MAX_DEPTH"]
 
@@ -64,28 +65,34 @@ def loads_strict(text: str, where: str = "<string>", max_abs: float = 1e15):
     """``json.loads`` with the refusals of the module docstring; raises JsonFileError."""
     depth, line = _depth(text)
     if depth > MAX_DEPTH:
-        raise JsonFileError(where, f"JSON nested {depth} levels deep (at most {MAX_DEPTH})",
+        raise JsonFileError(where, _(
+                "JSON nested {depth} levels deep (at most {MAX_DEPTH})").format(
+                depth=depth, MAX_DEPTH=MAX_DEPTH),
                             line)
 
     def pint(s):
         if len(s.lstrip("-")) > MAX_INT_DIGITS:
-            raise ValueError(f"an integer of {len(s.lstrip('-'))} digits is out of range")
+            raise ValueError(_(
+                    "an integer of {len_s_lstrip} digits is out of range").format(
+                    len_s_lstrip=len(s.lstrip('-'))))
         return int(s)
 
     def pfloat(s):
         x = float(s)
         if not math.isfinite(x) or abs(x) > max_abs:
-            raise ValueError(f"the number {s[:30]} is out of range (|x| > {max_abs:g})")
+            raise ValueError(_(
+                    "the number {s_30} is out of range (|x| > {max_abs:g})").format(
+                    s_30=s[:30], max_abs=max_abs))
         return x
 
     def pconst(name):
-        raise ValueError(f"{name} is not a number labkit accepts")
+        raise ValueError(_("{name} is not a number labkit accepts").format(name=name))
 
     def pairs(items):
         out = {}
         for k, v in items:
             if k in out:
-                raise ValueError(f"the key {k[:40]!r} appears twice")
+                raise ValueError(_("the key {k_40!r} appears twice").format(k_40=k[:40]))
             out[k] = v
         return out
 
@@ -93,7 +100,9 @@ def loads_strict(text: str, where: str = "<string>", max_abs: float = 1e15):
         return json.loads(text, parse_int=pint, parse_float=pfloat, parse_constant=pconst,
                           object_pairs_hook=pairs)
     except json.JSONDecodeError as exc:
-        raise JsonFileError(where, f"not valid JSON: {exc.msg} (column {exc.colno})",
+        raise JsonFileError(where, _(
+                "not valid JSON: {exc_msg} (column {exc_colno})").format(
+                exc_msg=exc.msg, exc_colno=exc.colno),
                             exc.lineno) from None
     except (ValueError, RecursionError) as exc:
         raise JsonFileError(where, str(exc) or "not valid JSON") from None
@@ -106,15 +115,18 @@ def read_json(path, what: str = "JSON file", max_abs: float = 1e15):
         check_path(path)
         st = path.stat()
         if st.st_size > MAX_JSON_BYTES:
-            raise JsonFileError(path, f"{what} of {st.st_size} bytes: more than the "
-                                f"{MAX_JSON_BYTES} labkit reads")
+            raise JsonFileError(path, _(
+                    "{what} of {st_st_size} bytes: more than the {MAX_JSON_BYTES} labkit reads").format(
+                    what=what, st_st_size=st.st_size, MAX_JSON_BYTES=MAX_JSON_BYTES))
         raw = read_bytes(path)
     except CaptureFormatError as exc:
         raise JsonFileError(path, f"{what}: {exc.reason}") from None
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise JsonFileError(path, f"{what} is not UTF-8 text (byte {exc.start})") from None
+        raise JsonFileError(path, _(
+                "{what} is not UTF-8 text (byte {exc_start})").format(
+                what=what, exc_start=exc.start)) from None
     if not text.strip():
-        raise JsonFileError(path, f"empty {what}")
+        raise JsonFileError(path, _("empty {what}").format(what=what))
     return loads_strict(text, str(path), max_abs)

@@ -17,6 +17,7 @@ import os
 from pathlib import Path
 
 from labkit import LabkitError
+from labkit.i18n import _
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 
@@ -34,8 +35,9 @@ def data_path(*parts: str, must_exist: bool = True) -> Path:
     path = data_dir().joinpath(*parts)
     if must_exist and not path.exists():
         raise DataNotFoundError(
-            f"{path} does not exist; regenerate the shipped data with "
-            "'python -m labkit data regenerate'"
+            _(
+                    "{path} does not exist; regenerate the shipped data with 'python -m labkit "
+                    "data regenerate'").format(path=path)
         )
     return path
 
@@ -49,7 +51,8 @@ def real_data_dir() -> Path:
     path = Path(env) if env else PROJECT_ROOT / "data" / "real"
     if not path.is_dir():
         where = "LABKIT_REAL_DATA" if env else "the repository's data/real"
-        raise DataNotFoundError(f"{path} ({where}) is not a folder of real captures")
+        raise DataNotFoundError(_(
+                "{path} ({where}) is not a folder of real captures").format(path=path, where=where))
     return path
 
 
@@ -58,6 +61,7 @@ def real_data_path(*parts: str, must_exist: bool = True) -> Path:
     naming it (unless ``must_exist=False``)."""
     path = real_data_dir().joinpath(*parts)
     if must_exist and not path.exists():
-        raise DataNotFoundError(f"{path} does not exist in the real captures "
-                                f"({real_data_dir()}; see data/real/README.md)")
+        raise DataNotFoundError(_(
+                "{path} does not exist in the real captures ({real_data_dir}; see "
+                "data/real/README.md)").format(path=path, real_data_dir=real_data_dir()))
     return path

@@ -25,6 +25,7 @@ import numpy as np
 
 from labkit.io.capture import (Capture, CaptureFormatError, check_path, check_time, parse_number,
                                read_bytes, read_lines, time_scale)
+from labkit.i18n import _
 
 #: Header rows in file order (row index -> (key, meta name, type)); rows 3-5 are blank.
 HEADER = [
@@ -67,41 +68,47 @@ def load_csv(path, channel_name: str | None = None) -> Capture:
     t, v = [], []
     for i, text in enumerate(lines):
         if not text.strip():
-            raise CaptureFormatError(path, "empty line inside the record", i + 1)
+            raise CaptureFormatError(path, _("empty line inside the record"), i + 1)
         fields = text.split(",")
         if len(fields) < 5:
             raise CaptureFormatError(
-                path, f"truncated row: {len(fields)} fields, a Tektronix row has 5 "
-                "(header key, header value, blank, time, value)", i + 1)
+                path, _(
+                        "truncated row: {len_fields} fields, a Tektronix row has 5 (header key, "
+                        "header value, blank, time, value)").format(len_fields=len(fields)), i + 1)
         if len(fields) > 6 or (len(fields) == 6 and fields[5].strip()):
-            raise CaptureFormatError(path, f"row has {len(fields)} fields, expected 5", i + 1)
+            raise CaptureFormatError(path, _(
+                    "row has {len_fields} fields, expected 5").format(len_fields=len(fields)), i + 1)
         key = fields[0].strip()
         if key:
             if key not in _KEYS:
-                raise CaptureFormatError(path, f"unknown header field {key!r}", i + 1)
+                raise CaptureFormatError(path, _("unknown header field {key!r}").format(key=key), i + 1)
             name, typ = _KEYS[key]
             value = fields[1].strip()
             header[name] = parse_number(path, i + 1, key, value) if typ is float else value
         t.append(parse_number(path, i + 1, "time", fields[3]))
         v.append(parse_number(path, i + 1, "value", fields[4]))
-    missing = [k for k, name, _ in HEADER if k and name not in header]
+    missing = [k for k, name, _unused in HEADER if k and name not in header]
     if missing:
-        raise CaptureFormatError(path, f"not a complete Tektronix header: missing {missing}")
+        raise CaptureFormatError(path, _(
+                "not a complete Tektronix header: missing {missing}").format(missing=missing))
     n = int(header["record_length"])
     if not 0 < n <= 10**7 or n != header["record_length"]:
-        raise CaptureFormatError(path, f"Record Length {header['record_length']!r} is not a "
-                                 "sample count", 1)
+        raise CaptureFormatError(path, _(
+                "Record Length {header_record_length!r} is not a sample count").format(
+                header_record_length=header['record_length']), 1)
     if len(t) != n:
         raise CaptureFormatError(
-            path, f"header says Record Length {n} but the file has {len(t)} samples "
-            "(truncated or padded file)", len(lines))
+            path, _(
+                    "header says Record Length {n} but the file has {len_t} samples (truncated or "
+                    "padded file)").format(n=n, len_t=len(t)), len(lines))
     # The time column is in the horizontal units: seconds on a time record; an FFT record
     # (Horizontal Units Hz) has a frequency axis and is refused.
     scale = time_scale(path, str(header["horizontal_units"]), "the horizontal axis "
                        "(Horizontal Units)", 11)
     if not header["sample_interval"] > 0:
-        raise CaptureFormatError(path, f"Sample Interval {header['sample_interval']!r} must be "
-                                 "> 0", 2)
+        raise CaptureFormatError(path, _(
+                "Sample Interval {header_sample_interval!r} must be > 0").format(
+                header_sample_interval=header['sample_interval']), 2)
     t = np.array(t) * scale
     if scale != 1.0:
         header["time_unit"] = {"file": header["horizontal_units"], "seconds_per_unit": scale}
@@ -112,9 +119,11 @@ def load_csv(path, channel_name: str | None = None) -> Capture:
         step = float(np.median(np.diff(t)))
         if not np.isclose(step, header["sample_interval"], rtol=1e-3, atol=0):
             raise CaptureFormatError(
-                path, f"the time column advances by {step:.6g} s per sample but the header "
-                f"says Sample Interval {header['sample_interval']:.6g} s (Horizontal Units "
-                f"{header['horizontal_units']}): the file was edited or is not one record", 2)
+                path, _(
+                        "the time column advances by {step:.6g} s per sample but the header says "
+                        "Sample Interval {header_sample_interval:.6g} s (Horizontal Units "
+                        "{header_horizontal_units}): the file was edited or is not one record").format(
+                        step=step, header_sample_interval=header['sample_interval'], header_horizontal_units=header['horizontal_units']), 2)
     m = _FILE_RE.match(path.name)
     kind = m.group(2) if m else header["source"]
     name = channel_name or _channel_name(str(header["source"]), kind)
@@ -135,7 +144,7 @@ def parse_settings(text: str) -> dict[str, str]:
         cmd = cmd.strip()
         if not cmd:
             continue
-        head, _, value = cmd.partition(" ")
+        head, _unused, value = cmd.partition(" ")
         if head.startswith(":"):
             nodes = head[1:].split(":")
         else:
@@ -150,7 +159,7 @@ def load_settings(path) -> dict:
     path = Path(path)
     text = read_bytes(path).decode("latin-1")
     if not text.strip().startswith(":"):
-        raise CaptureFormatError(path, "not a Tektronix settings file (must start with ':')", 1)
+        raise CaptureFormatError(path, _("not a Tektronix settings file (must start with ':')"), 1)
     s = parse_settings(text)
 
     def num(key):
@@ -216,9 +225,13 @@ def load_folder(path) -> Capture:
     try:
         entries = sorted(path.iterdir())
     except OSError as exc:
-        raise CaptureFormatError(path, f"cannot list the folder: {exc.strerror or exc}") from None
+        raise CaptureFormatError(path, _(
+                "cannot list the folder: {exc_strerror_or_exc}").format(
+                exc_strerror_or_exc=exc.strerror or exc)) from None
     if len(entries) > 1000:
-        raise CaptureFormatError(path, f"{len(entries)} entries: not an ALLnnnn capture folder")
+        raise CaptureFormatError(path, _(
+                "{len_entries} entries: not an ALLnnnn capture folder").format(
+                len_entries=len(entries)))
     files = [p for p in entries if _FILE_RE.match(p.name)]
     csvs = [p for p in files if p.suffix.upper() == ".CSV"]
     if not csvs:
@@ -226,23 +239,28 @@ def load_folder(path) -> Capture:
                       if p.is_dir() and re.match(r"^ALL\d{4}$", p.name, re.IGNORECASE))
         hint = (f"; it holds the capture folders {', '.join(subs[:6])}"
                 f"{', ...' if len(subs) > 6 else ''}: give one of them" if subs else "")
-        raise CaptureFormatError(path, "unknown format: a folder without Tektronix "
-                                 "FnnnnCHx.CSV files" + hint)
+        raise CaptureFormatError(path, _(
+                "unknown format: a folder without Tektronix FnnnnCHx.CSV files") + hint)
     caps = [load_csv(p) for p in csvs]
     ref = caps[0]
     channels, units, meta = {}, {}, {}
     for p, c in zip(csvs, caps):
         if len(c) != len(ref):
             raise CaptureFormatError(
-                p, f"{len(c)} samples, but {csvs[0].name} in the same folder has {len(ref)}: "
-                "channels of one capture must have the same length")
+                p, _(
+                        "{len_c} samples, but {csvs_0_name} in the same folder has {len_ref}: "
+                        "channels of one capture must have the same length").format(
+                        len_c=len(c), csvs_0_name=csvs[0].name, len_ref=len(ref)))
         if not np.allclose(c.t, ref.t, rtol=0, atol=1e-9 * max(1.0, abs(ref.t).max())):
             raise CaptureFormatError(
-                p, f"time base differs from {csvs[0].name} (sample interval "
-                f"{c.dt:.6g} s vs {ref.dt:.6g} s)")
+                p, _(
+                        "time base differs from {csvs_0_name} (sample interval {c_dt:.6g} s vs "
+                        "{ref_dt:.6g} s)").format(
+                        csvs_0_name=csvs[0].name, c_dt=c.dt, ref_dt=ref.dt))
         for name in c.names:
             if name in channels:
-                raise CaptureFormatError(p, f"channel {name} appears twice in the folder")
+                raise CaptureFormatError(p, _(
+                        "channel {name} appears twice in the folder").format(name=name))
             channels[name] = c[name]
             units[name] = c.units[name]
             meta[name] = c.meta[name]
@@ -290,7 +308,7 @@ def write_tek_csv(path, t0: float, dt: float, values, source: str, vertical_scal
     }
     rows = []
     for i in range(n):
-        key, name, _ = HEADER[i] if i < len(HEADER) else (None, None, None)
+        key, name, _unused = HEADER[i] if i < len(HEADER) else (None, None, None)
         left = f"{key},{hv[name]}," if key else ",,"
         t = (i - trig) * dt
         rows.append(f"{left},{_fmt_time(t, i < len(HEADER))},{values[i]:10.5f},\n")
@@ -332,7 +350,9 @@ def write_tek_folder(root, index: int, t0: float, dt: float, channels: dict, sca
     offsets = offsets or {}
     lengths = {k: np.asarray(v).size for k, v in channels.items()}
     if len(set(lengths.values())) != 1:
-        raise ValueError(f"channels of one capture need equal lengths, got {lengths}")
+        raise ValueError(_(
+                "channels of one capture need equal lengths, got {lengths}").format(
+                lengths=lengths))
     for name, values in channels.items():
         stem = "RF" + name[-1] if name.startswith("REF") else name
         source = "REF" + str(ord(name[-1]) - ord("A") + 1) if name.startswith("REF") else name

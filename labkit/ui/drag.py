@@ -42,6 +42,7 @@ import numpy as np
 from IPython.display import display
 
 from labkit.ui.sliders import SliderError, ch4
+from labkit.i18n import _
 
 _BACKEND = matplotlib.get_backend()
 from ipympl.backend_nbagg import Canvas, FigureManager  # noqa: E402  (selects ipympl...)
@@ -58,7 +59,7 @@ def pole_from_xy(x: float, y: float) -> complex:
     point mirrored above the real axis, its radius clipped to ``R_MAX``, its angle to
     ``[ANGLE_MIN, pi - ANGLE_MIN]``."""
     if not (math.isfinite(x) and math.isfinite(y)):
-        raise SliderError(f"pole position must be finite, got ({x!r}, {y!r})")
+        raise SliderError(_("pole position must be finite, got ({x!r}, {y!r})").format(x=x, y=y))
     r, a = cmath.polar(complex(x, abs(y)))
     r = min(max(r, 1e-6), R_MAX)
     a = min(max(a, ANGLE_MIN), math.pi - ANGLE_MIN)

@@ -44,6 +44,7 @@ from PIL import Image
 
 from labkit import LabkitError
 from labkit.verdicts import below
+from labkit.i18n import _
 
 
 class ExplorerError(LabkitError):
@@ -82,8 +83,9 @@ class FigureOfMerit:
 
     def __post_init__(self):
         if self.sense not in ("<=", ">="):
-            raise ExplorerError(f"FigureOfMerit {self.name!r}: sense must be '<=' or '>=', "
-                                f"got {self.sense!r}")
+            raise ExplorerError(_(
+                    "FigureOfMerit {name!r}: sense must be '<=' or '>=', got {sense!r}").format(
+                    name=self.name, sense=self.sense))
 
     @property
     def passed(self) -> bool | None:
@@ -130,7 +132,7 @@ def step_figures(t, y, band: float = 0.05, yfinal: float | None = None) -> dict:
     t = np.asarray(t, float)
     y = np.asarray(y, float)
     if t.shape != y.shape or t.ndim != 1 or t.size < 3:
-        raise ExplorerError("step_figures needs 1-D t and y of the same length (>= 3)")
+        raise ExplorerError(_("step_figures needs 1-D t and y of the same length (>= 3)"))
     nan = float("nan")
     if not np.all(np.isfinite(y)):
         return dict(overshoot=nan, rise_time=nan, settling_time=nan, peak_time=nan,
@@ -152,7 +154,7 @@ def step_figures(t, y, band: float = 0.05, yfinal: float | None = None) -> dict:
 def _as_complex(values, what):
     arr = np.atleast_1d(np.asarray(values if values is not None else [], dtype=complex))
     if arr.ndim != 1:
-        raise ExplorerError(f"{what} must be a 1-D list of complex numbers")
+        raise ExplorerError(_("{what} must be a 1-D list of complex numbers").format(what=what))
     return arr
 
 
@@ -179,7 +181,7 @@ def zplane(ax=None, poles: Mapping[str, Sequence] | None = None,
     a matplotlib legend location. Returns ``ax``.
     """
     if ax is None:
-        _, ax = plt.subplots(figsize=(4, 4))
+        _unused, ax = plt.subplots(figsize=(4, 4))
     th = np.linspace(0, 2 * np.pi, 361)
     ax.plot(np.cos(th), np.sin(th), color="0.6", lw=0.8)
     ax.axhline(0, color="0.85", lw=0.6)
@@ -264,15 +266,17 @@ class DesignExplorer:
                  zlimits=None, figsize=(8.0, 5.6), dpi: float = 72, time_unit: str = "ms",
                  show_readout: bool = True, zoom=None, pole_markers=None):
         if time_unit not in ("ms", "s"):
-            raise ExplorerError(f"time_unit must be 'ms' or 's', got {time_unit!r}")
+            raise ExplorerError(_(
+                    "time_unit must be 'ms' or 's', got {time_unit!r}").format(time_unit=time_unit))
         if zoom is not None:
             if show_readout:
-                raise ExplorerError("zoom needs show_readout=False (the close-up takes the "
-                                    "readout's panel)")
+                raise ExplorerError(_(
+                        "zoom needs show_readout=False (the close-up takes the readout's panel)"))
             zoom = tuple(float(v) for v in zoom)
             if len(zoom) != 4 or not (zoom[0] < zoom[1] and zoom[2] < zoom[3]):
-                raise ExplorerError(f"zoom must be (xmin, xmax, ymin, ymax) with min < max, "
-                                    f"got {zoom!r}")
+                raise ExplorerError(_(
+                        "zoom must be (xmin, xmax, ymin, ymax) with min < max, got {zoom!r}").format(
+                        zoom=zoom))
         markers = dict(pole_markers or {})
         self.groups = tuple(groups)
         self._tscale = 1e3 if time_unit == "ms" else 1.0
@@ -335,7 +339,7 @@ class DesignExplorer:
         self.figure.subplots_adjust(left=0.09, right=0.98, top=0.94, bottom=0.11,
                                     wspace=0.22, hspace=0.38)
         self._dynamic = ([*self._pole_lines.values(), *self._zero_lines.values(),
-                          *[a for _, pz, zz in self._zoom_lines for a in (pz, zz)],
+                          *[a for _unused, pz, zz in self._zoom_lines for a in (pz, zz)],
                           self._y_line, self._r_line, self._u_line, self._u_hi, self._u_lo]
                          + ([self._text] if show_readout else []))
         self._background = None
@@ -350,8 +354,10 @@ class DesignExplorer:
         unknown = set(view.poles) | set(view.zeros)
         unknown -= set(self.groups)
         if unknown:
-            raise ExplorerError(f"unknown pole/zero group(s) {sorted(unknown)}; "
-                                f"this explorer has {list(self.groups)}")
+            raise ExplorerError(_(
+                    "unknown pole/zero group(s) {sorted_unknown}; this explorer has "
+                    "{list_self_groups}").format(
+                    sorted_unknown=sorted(unknown), list_self_groups=list(self.groups)))
         all_poles = []
         for label in self.groups:
             pv = _as_complex(view.poles.get(label), f"poles[{label!r}]")
@@ -368,8 +374,9 @@ class DesignExplorer:
         y = np.asarray(view.y, float)
         u = np.asarray(view.u, float)
         if t.ndim != 1 or y.shape != t.shape or (u.size and u.shape != t.shape):
-            raise ExplorerError(f"t, y and u must be 1-D of the same length, got "
-                                f"{t.shape}, {y.shape}, {u.shape}")
+            raise ExplorerError(_(
+                    "t, y and u must be 1-D of the same length, got {t_shape}, {y_shape}, "
+                    "{u_shape}").format(t_shape=t.shape, y_shape=y.shape, u_shape=u.shape))
         r = np.broadcast_to(np.asarray(view.r, float), t.shape)
         self._y_line.set_data(t, y)
         self._r_line.set_data(t, r)

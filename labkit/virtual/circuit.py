@@ -52,6 +52,7 @@ from labkit.metrics import step_metrics
 from labkit.virtual.base import Plant
 from labkit.virtual.lti import zoh
 from labkit.virtual.scope import Scope
+from labkit.i18n import _
 
 #: Nominal parts (seed 000 figure 1).
 NOMINAL = {"R1a": 33e3, "R1b": 39e3, "R2": 68e3, "C1": 700e-9, "C2": 100e-9,
@@ -175,8 +176,10 @@ class CircuitParams:
 
 def _check_section(section: str) -> None:
     if section not in SECTIONS:
-        raise CircuitError(f"unknown section {section!r}; choose one of {', '.join(SECTIONS)} "
-                           "(AB = RC block, BC = Sallen-Key block, AC = whole plant)")
+        raise CircuitError(_(
+                "unknown section {section!r}; choose one of {join_SECTIONS} (AB = RC block, BC = "
+                "Sallen-Key block, AC = whole plant)").format(
+                section=section, join_SECTIONS=', '.join(SECTIONS)))
 
 
 class CircuitPlant(Plant):
@@ -247,7 +250,7 @@ class CircuitPlant(Plant):
 
     def step(self, u: float, dt: float) -> float:
         if not dt > 0:
-            raise CircuitError(f"dt must be positive, got {dt!r}")
+            raise CircuitError(_("dt must be positive, got {dt!r}").format(dt=dt))
         vin = self._vin(float(u))
         x = self._linear_step(self.x, vin, dt)
         if x is None:
@@ -262,7 +265,7 @@ class CircuitPlant(Plant):
     def _inside(self, x, vin) -> bool:
         p = self.params
         lo, hi = p.v_low + self.rail_margin, p.v_high - self.rail_margin
-        vc3, _, v2 = x
+        vc3, _unused, v2 = x
         ok = lo < v2 + p.offset2 < hi
         if self.section != "BC":
             ok = ok and lo < vc3 + p.offset1 < hi
@@ -297,7 +300,7 @@ class CircuitPlant(Plant):
         n = max(1, int(math.ceil(dt / self.max_substep - 1e-9)))
         h = dt / n
         f = self._deriv
-        for _ in range(n):
+        for _unused in range(n):
             k1 = f(x, vin)
             k2 = f(tuple(a + 0.5 * h * b for a, b in zip(x, k1)), vin)
             k3 = f(tuple(a + 0.5 * h * b for a, b in zip(x, k2)), vin)
@@ -307,7 +310,7 @@ class CircuitPlant(Plant):
         return x
 
     def output(self) -> float:
-        vB, vC, _ = self._nodes(self.x, self._vin_last)
+        vB, vC, _unused = self._nodes(self.x, self._vin_last)
         return vB if self.section == "AB" else vC
 
     def outputs(self) -> dict[str, float]:
@@ -391,10 +394,10 @@ def tolerance_monte_carlo(n: int = 500, seed: int = 0, section: str = "AC", t=No
     u0 -> u1 and figures of merit."""
     _check_section(section)
     if n < 1:
-        raise CircuitError(f"n must be >= 1, got {n}")
+        raise CircuitError(_("n must be >= 1, got {n}").format(n=n))
     rng = np.random.default_rng(seed)
     boards = []
-    for _ in range(int(n)):
+    for _unused in range(int(n)):
         parts = {k: v * (1 + TOLERANCE[k] * rng.uniform(-1, 1)) for k, v in NOMINAL.items()}
         boards.append(CircuitParams(**parts))
     return _tolerance_run(boards, section, t, u0, u1)

@@ -35,6 +35,7 @@ from labkit.protocol import (
     split_checksum_bytes,
 )
 from labkit.virtual.base import Plant
+from labkit.i18n import _
 
 __all__ = ["VirtualFirmware", "VirtualSerial", "NoisySerial", "flip_bits", "FW_VERSION",
            "MAX_TOKENS"]
@@ -60,33 +61,33 @@ def _num(tok: str) -> float:
     """A value token as the C firmware parses it: a hexadecimal float (exact, at most 7 hex
     digits, a float32 exactly), an integer, or a decimal number rounded to float32."""
     if tok.lower() in _NONFINITE:
-        raise _Err("RANGE", f"non-finite number {tok}")
+        raise _Err(_("RANGE"), _("non-finite number {tok}").format(tok=tok))
     m = _HEX_RE.match(tok)
     if m is not None:
         if len(m.group(1)) + len(m.group(2)) > 7:
-            raise _Err("SYNTAX", f"not a number: {tok}")
+            raise _Err(_("SYNTAX"), _("not a number: {tok}").format(tok=tok))
         try:
             v = float.fromhex(tok)
         except OverflowError:
-            raise _Err("SYNTAX", f"not a float32: {tok}") from None
+            raise _Err(_("SYNTAX"), _("not a float32: {tok}").format(tok=tok)) from None
         with np.errstate(over="ignore"):
             exact = math.isfinite(v) and float(np.float32(v)) == v
         if not exact:
-            raise _Err("SYNTAX", f"not a float32: {tok}")
+            raise _Err(_("SYNTAX"), _("not a float32: {tok}").format(tok=tok))
         return v
     if not _NUM_RE.match(tok):
-        raise _Err("SYNTAX", f"not a number: {tok}")
+        raise _Err(_("SYNTAX"), _("not a number: {tok}").format(tok=tok))
     with np.errstate(over="ignore"):
         v = float(np.float32(float(tok)))
     if not math.isfinite(v):
-        raise _Err("RANGE", f"number out of range: {tok}")
+        raise _Err(_("RANGE"), _("number out of range: {tok}").format(tok=tok))
     return v
 
 
 def _int(tok: str) -> int:
     v = _num(tok)
     if v != int(v):
-        raise _Err("SYNTAX", f"not an integer: {tok}")
+        raise _Err(_("SYNTAX"), _("not an integer: {tok}").format(tok=tok))
     return int(v)
 
 
@@ -172,7 +173,7 @@ class VirtualFirmware:
             raw = raw[:-1]
         try:                         # protocol 2: the checksum first, then anything else
             if b"\0" in raw:          # the C firmware's line ends at a NUL: never valid
-                raise ChecksumError("NUL byte")
+                raise ChecksumError(_("NUL byte"))
             raw = split_checksum_bytes(raw)
         except ChecksumError:
             if raw != b"VER?":       # a bare VER? is answered (read-only identification)
@@ -204,7 +205,7 @@ class VirtualFirmware:
     @staticmethod
     def _nargs(args, n, usage):
         if len(args) != n:
-            raise _Err("SYNTAX", f"usage: {usage}")
+            raise _Err(_("SYNTAX"), _("usage: {usage}").format(usage=usage))
 
     def _c_ver(self, args):
         self._nargs(args, 0, "VER?")
@@ -227,19 +228,21 @@ class VirtualFirmware:
     def _c_mode(self, args):
         self._nargs(args, 1, "MODE OPEN|PID|SOS|RST|SS")
         if args[0] not in MODES:
-            raise _Err("SYNTAX", "usage: MODE OPEN|PID|SOS|RST|SS")
+            raise _Err(_("SYNTAX"), _("usage: MODE OPEN|PID|SOS|RST|SS"))
         if self.state != "IDLE":
-            raise _Err("STATE", f"MODE only in IDLE (state {self.state})")
+            raise _Err(_("STATE"), _("MODE only in IDLE (state {state})").format(state=self.state))
         self.mode = args[0]
         return f"OK MODE {self.mode}"
 
     def _c_p(self, args):
         if len(args) < 2:
-            raise _Err("SYNTAX", "usage: P i v1 v2 ...")
+            raise _Err(_("SYNTAX"), _("usage: P i v1 v2 ..."))
         i = _int(args[0])
         vals = [_num(a) for a in args[1:]]
         if i < 0 or i + len(vals) > len(self.shadow):
-            raise _Err("RANGE", f"index {i}+{len(vals)} beyond the {len(self.shadow)} slots")
+            raise _Err(_("RANGE"), _(
+                    "index {i}+{len_vals} beyond the {len_self_shadow} slots").format(
+                    i=i, len_vals=len(vals), len_self_shadow=len(self.shadow)))
         self.shadow[i:i + len(vals)] = vals
         self._shadow_end = max(self._shadow_end, i + len(vals))
         self._shadow_set.update(range(i, i + len(vals)))
@@ -249,21 +252,23 @@ class VirtualFirmware:
         self._nargs(args, 1, "COMMIT PID|SOS|RST|SS")
         ctype = args[0]
         if ctype not in ctl.CLASSES:
-            raise _Err("SYNTAX", "usage: COMMIT PID|SOS|RST|SS")
+            raise _Err(_("SYNTAX"), _("usage: COMMIT PID|SOS|RST|SS"))
         if self.state == "RUN" and ctype != self.mode:
-            raise _Err("STATE", "COMMIT of another type while RUN")
+            raise _Err(_("STATE"), _("COMMIT of another type while RUN"))
         written, self._shadow_end = self._shadow_end, 0
         complete = self._shadow_set >= set(range(written))
         self._shadow_set = set()
         if not complete:          # a slot below the extent was not written: stale values
-            raise _Err("BADCOEF", "values missing")
+            raise _Err(_("BADCOEF"), _("values missing"))
         try:
             need = ctl.vector_size(ctype, self.shadow[:max(written, 3)])
             if written != need:
-                raise ctl.CoefficientError(f"wrong size: {written} values, {ctype} needs {need}")
+                raise ctl.CoefficientError(_(
+                        "wrong size: {written} values, {ctype} needs {need}").format(
+                        written=written, ctype=ctype, need=need))
             c = ctl.from_vector(ctype, self.shadow[:need])
         except ctl.CoefficientError as exc:
-            raise _Err("BADCOEF", str(exc)[:70]) from None
+            raise _Err(_("BADCOEF"), str(exc)[:70]) from None
         crc = coef_crc(self.shadow[:need])
         if self.state == "RUN":
             # a run-time update is staged: SWAP crc (after the host checked the echo) uses it
@@ -276,7 +281,7 @@ class VirtualFirmware:
     def _c_swap(self, args):
         self._nargs(args, 1, "SWAP XXXX (the COMMIT echo's crc)")
         if not re.fullmatch(r"[0-9A-F]{4}", args[0]):
-            raise _Err("SYNTAX", "usage: SWAP XXXX (the COMMIT echo's crc)")
+            raise _Err(_("SYNTAX"), _("usage: SWAP XXXX (the COMMIT echo's crc)"))
         crc = int(args[0], 16)
         if self._staged is not None and self._staged[1] == crc:
             c, self._coef_crc, self._coef_n = self._staged
@@ -285,7 +290,7 @@ class VirtualFirmware:
             if self.trace and self.state == "RUN":
                 self.trace[-1]["swaps"].append((self.seq, crc))
         elif not (self.coef is not None and self._coef_crc == crc):
-            raise _Err("STATE", "no staged update with that crc: COMMIT while RUN first")
+            raise _Err(_("STATE"), _("no staged update with that crc: COMMIT while RUN first"))
         return f"OK SWAP {crc:04X}"
 
     def _c_abort(self, args):
@@ -309,19 +314,20 @@ class VirtualFirmware:
         self._nargs(args, 1, "WD ms")
         ms = _int(args[0])
         if not 50 <= ms <= 60000:
-            raise _Err("RANGE", f"watchdog {ms} ms not in 50..60000")
+            raise _Err(_("RANGE"), _("watchdog {ms} ms not in 50..60000").format(ms=ms))
         self.wd_ms = ms
         return f"OK WD {ms}"
 
     def _c_start(self, args):
         self._nargs(args, 0, "START")
         if self.state == "SAFE":
-            raise _Err("STATE", "in SAFE: CLEAR the fault first")
+            raise _Err(_("STATE"), _("in SAFE: CLEAR the fault first"))
         if self.state == "RUN":
-            raise _Err("STATE", "already running")
+            raise _Err(_("STATE"), _("already running"))
         if self.mode != "OPEN":
             if self.coef is None or self.coef.TYPE != self.mode:
-                raise _Err("STATE", f"no {self.mode} coefficients: P + COMMIT first")
+                raise _Err(_("STATE"), _(
+                        "no {mode} coefficients: P + COMMIT first").format(mode=self.mode))
             self.active = self.coef.copy()
         self.state = "RUN"
         self.seq = 0
@@ -356,7 +362,7 @@ class VirtualFirmware:
         got = ctl.run(self.header.copy(), r, y)
         bad = np.flatnonzero(got != u)
         if bad.size:
-            raise _Err("SELFTEST", f"fail k={int(bad[0])}")
+            raise _Err(_("SELFTEST"), _("fail k={int_bad_0}").format(int_bad_0=int(bad[0])))
         return f"OK SELFTEST pass n={u.size}"
 
     _COMMANDS = {"VER?": _c_ver, "STATUS?": _c_status, "PING": _c_ping, "MODE": _c_mode,
@@ -379,7 +385,7 @@ class VirtualFirmware:
     def _advance(self, n: int) -> None:
         board, plant, Ts = self.board, self.plant, self.Ts
         wd_steps = self.wd_ms * self.rate / 1000.0
-        for _ in range(n):
+        for _unused in range(n):
             if self.state == "RUN" and self.steps - self._last_cmd >= wd_steps:
                 self._trip("WATCHDOG")
             if self.state == "RUN":
@@ -403,7 +409,7 @@ class VirtualFirmware:
                 self.u = u
             else:
                 self.u = plant.safe_u
-            _, self.y_pin = actuate(plant, self.u, Ts, board)  # PWM, plant over Ts
+            _unused, self.y_pin = actuate(plant, self.u, Ts, board)  # PWM, plant over Ts
             self.steps += 1
             self.time += Ts
 
@@ -424,7 +430,7 @@ class VirtualSerial:
 
     def write(self, data: bytes) -> int:
         if not self.is_open:
-            raise OSError("virtual port is closed")
+            raise OSError(_("virtual port is closed"))
         self.firmware.receive(data)
         return len(data)
 

@@ -15,6 +15,7 @@ from scipy.signal import cont2discrete
 from labkit import LabkitError
 from labkit.boards import ARDUINO_UNO, BoardSpec
 from labkit.virtual.base import Plant
+from labkit.i18n import _
 
 #: Seed 001 motor model (gain K = 1.2592, time constant tau = 0.21 s).
 MOTOR_K = 1.2592
@@ -31,7 +32,7 @@ def zoh(A, B, Ts: float) -> tuple[np.ndarray, np.ndarray]:
     flat = B.ndim == 1
     B2 = B.reshape(-1, 1) if flat else B
     n = A.shape[0]
-    Ad, Bd, _, _, _ = cont2discrete((A, B2, np.zeros((1, n)), np.zeros((1, B2.shape[1]))),
+    Ad, Bd, _unused, _unused, _unused = cont2discrete((A, B2, np.zeros((1, n)), np.zeros((1, B2.shape[1]))),
                                     float(Ts), method="zoh")
     return Ad, (Bd[:, 0] if flat else Bd)
 
@@ -68,8 +69,9 @@ class LTIPlant(Plant):
         if key not in self._cache:
             if self.dt:                       # a discrete model runs at its own period
                 if not np.isclose(self.dt, dt):
-                    raise LabkitError(f"LTIPlant {self.name}: discrete model with dt = "
-                                      f"{self.dt} stepped with dt = {dt}")
+                    raise LabkitError(_(
+                            "LTIPlant {name}: discrete model with dt = {dt} stepped with dt = "
+                            "{dt_}").format(name=self.name, dt=self.dt, dt_=dt))
                 Ad, Bd = self.A, self.B
             else:                             # exact ZOH
                 Ad, Bd = zoh(self.A, self.B, dt)
@@ -100,27 +102,32 @@ def tf_to_ss(sys):
     if hasattr(sys, "A") or hasattr(sys, "num"):            # python-control objects
         ss = ct.ss(sys)
         if ss.ninputs != 1 or ss.noutputs != 1:
-            raise LabkitError(f"LTIPlant: the model must be SISO; it has {ss.ninputs} inputs "
-                              f"and {ss.noutputs} outputs")
+            raise LabkitError(_(
+                    "LTIPlant: the model must be SISO; it has {ss_ninputs} inputs and "
+                    "{ss_noutputs} outputs").format(ss_ninputs=ss.ninputs, ss_noutputs=ss.noutputs))
         dt = ss.dt
         if dt is True:
-            raise LabkitError("LTIPlant: a discrete model needs a numeric sampling period")
+            raise LabkitError(_("LTIPlant: a discrete model needs a numeric sampling period"))
         return (np.asarray(ss.A, float), np.asarray(ss.B, float)[:, 0],
                 np.asarray(ss.C, float)[0], float(np.asarray(ss.D)[0, 0]), float(dt or 0.0))
     try:
         parts = [np.atleast_1d(np.asarray(p, dtype=float)) for p in sys]
     except (TypeError, ValueError):
-        raise LabkitError(f"LTIPlant: cannot use {sys!r} as a model; give a python-control "
-                          "system, (num, den) or (A, B, C, D)") from None
+        raise LabkitError(_(
+                "LTIPlant: cannot use {sys!r} as a model; give a python-control system, (num, "
+                "den) or (A, B, C, D)").format(sys=sys)) from None
     if len(parts) == 4:
         A = np.atleast_2d(parts[0])
         return A, parts[1].ravel(), parts[2].ravel(), float(parts[3].ravel()[0]), 0.0
     if len(parts) != 2:
-        raise LabkitError(f"LTIPlant: a model tuple has 2 (num, den) or 4 (A, B, C, D) parts; "
-                          f"got {len(parts)}")
+        raise LabkitError(_(
+                "LTIPlant: a model tuple has 2 (num, den) or 4 (A, B, C, D) parts; got {len_parts}").format(
+                len_parts=len(parts)))
     num, den = np.trim_zeros(parts[0], "f"), np.trim_zeros(parts[1], "f")
     if den.size == 0 or num.size > den.size:
-        raise LabkitError(f"LTIPlant: improper or empty model num={parts[0]}, den={parts[1]}")
+        raise LabkitError(_(
+                "LTIPlant: improper or empty model num={parts_0}, den={parts_1}").format(
+                parts_0=parts[0], parts_1=parts[1]))
     a = den / den[0]
     b = np.concatenate([np.zeros(den.size - num.size), num]) / den[0]
     n = a.size - 1

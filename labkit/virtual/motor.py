@@ -43,6 +43,7 @@ from labkit.io.capture import Capture
 from labkit.virtual.base import Plant
 from labkit.virtual import spread
 from labkit.virtual.lti import zoh
+from labkit.i18n import _
 
 #: Acquisition board of seed 001 section 2.1 (Advantech PCI-1711): 12-bit ADC on +/-10 V and a
 #: 12-bit analogue output. The handout's +5 V offset of the board output is nulled with the
@@ -91,22 +92,27 @@ class MotorParams:
         for name in ("Ra", "La", "J", "Kg", "Ka", "Kt", "current_gain", "amp_sat"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise MotorBenchError(f"MotorParams.{name} must be a finite positive number, "
-                                      f"got {v!r}")
+                raise MotorBenchError(_(
+                        "MotorParams.{name} must be a finite positive number, got {v!r}").format(
+                        name=name, v=v))
         for name in ("f", "Tc", "tach_noise", "tach_ripple", "current_noise", "va_noise",
                      "rpm_resolution"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise MotorBenchError(f"MotorParams.{name} must be finite and >= 0, got {v!r}")
+                raise MotorBenchError(_(
+                        "MotorParams.{name} must be finite and >= 0, got {v!r}").format(
+                        name=name, v=v))
         if not (math.isfinite(self.amp_gain) and self.amp_gain != 0):
-            raise MotorBenchError(f"MotorParams.amp_gain must be finite and non-zero, "
-                                  f"got {self.amp_gain!r}")
+            raise MotorBenchError(_(
+                    "MotorParams.amp_gain must be finite and non-zero, got {amp_gain!r}").format(
+                    amp_gain=self.amp_gain))
 
     def replace(self, **changes) -> "MotorParams":
         """A copy with some fields changed (``params.replace(Tc=0.0)``)."""
         bad = set(changes) - {f.name for f in dataclasses.fields(self)}
         if bad:
-            raise MotorBenchError(f"unknown MotorParams field(s): {sorted(bad)}")
+            raise MotorBenchError(_(
+                    "unknown MotorParams field(s): {sorted_bad}").format(sorted_bad=sorted(bad)))
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict:
@@ -210,11 +216,15 @@ class MotorPlant(Plant):
         if params is None:
             params = MotorParams()
         if not isinstance(params, MotorParams):
-            raise MotorBenchError(f"params must be a MotorParams, got {type(params).__name__}")
+            raise MotorBenchError(_(
+                    "params must be a MotorParams, got {type_params___name}").format(
+                    type_params___name=type(params).__name__))
         if not (max_dt > 0 and math.isfinite(max_dt)):
-            raise MotorBenchError(f"max_dt must be a positive time in seconds, got {max_dt!r}")
+            raise MotorBenchError(_(
+                    "max_dt must be a positive time in seconds, got {max_dt!r}").format(
+                    max_dt=max_dt))
         if load_step is not None and len(load_step) != 2:
-            raise MotorBenchError("load_step must be (t_step [s], torque [N m])")
+            raise MotorBenchError(_("load_step must be (t_step [s], torque [N m])"))
         self.params = params if noise else params.noise_free()
         self.seed = int(seed)
         self.noise = bool(noise)
@@ -283,11 +293,12 @@ class MotorPlant(Plant):
     def step(self, u: float, dt: float) -> float:
         """Apply board output ``u`` [V] for ``dt`` [s]; return the tachometer voltage [V]."""
         if not (math.isfinite(u) and math.isfinite(dt) and dt > 0):
-            raise MotorBenchError(f"step needs a finite u and dt > 0, got u={u!r}, dt={dt!r}")
+            raise MotorBenchError(_(
+                    "step needs a finite u and dt > 0, got u={u!r}, dt={dt!r}").format(u=u, dt=dt))
         self.va = self.params.amplifier(float(u))
         n = max(1, math.ceil(dt / self.max_dt - 1e-9))
         h = dt / n
-        for _ in range(n):
+        for _unused in range(n):
             self._advance(self.va, h)
             self.t += h
         self._meas = self._measure()
@@ -335,11 +346,13 @@ class MotorPlant(Plant):
         h = Ts
         va = np.asarray(va, dtype=float).ravel()
         if va.size == 0 or not np.all(np.isfinite(va)):
-            raise MotorBenchError("record needs a non-empty, finite armature-voltage sequence")
+            raise MotorBenchError(_("record needs a non-empty, finite armature-voltage sequence"))
         if not (h > 0 and math.isfinite(h)):
-            raise MotorBenchError(f"record needs a sample interval Ts > 0, got {h!r}")
+            raise MotorBenchError(_(
+                    "record needs a sample interval Ts > 0, got {h!r}").format(h=h))
         if int(log_every) < 1:
-            raise MotorBenchError(f"log_every must be >= 1, got {log_every!r}")
+            raise MotorBenchError(_(
+                    "log_every must be >= 1, got {log_every!r}").format(log_every=log_every))
         log_every = int(log_every)
         u = self.params.va_to_u(va)
         if quantize:
@@ -385,12 +398,14 @@ def prbs(n_bits: int = 9, length: int | None = None, seed: int = 1) -> np.ndarra
     taps = {5: (5, 3), 6: (6, 5), 7: (7, 6), 8: (8, 6, 5, 4), 9: (9, 5), 10: (10, 7),
             11: (11, 9)}
     if n_bits not in taps:
-        raise MotorBenchError(f"prbs: n_bits must be one of {sorted(taps)}, got {n_bits!r}")
+        raise MotorBenchError(_(
+                "prbs: n_bits must be one of {sorted_taps}, got {n_bits!r}").format(
+                sorted_taps=sorted(taps), n_bits=n_bits))
     period = (1 << n_bits) - 1
     length = period if length is None else int(length)
     state = int(seed) & period
     if state == 0:
-        raise MotorBenchError("prbs: seed must give a non-zero register")
+        raise MotorBenchError(_("prbs: seed must give a non-zero register"))
     out = np.empty(length)
     for k in range(length):
         bit = 0
@@ -406,7 +421,9 @@ def staircase(levels, hold: float, Ts: float) -> np.ndarray:
     per sample interval ``Ts``."""
     n = int(round(hold / Ts))
     if n < 1:
-        raise MotorBenchError(f"staircase: hold {hold!r} s is shorter than Ts = {Ts!r} s")
+        raise MotorBenchError(_(
+                "staircase: hold {hold!r} s is shorter than Ts = {Ts!r} s").format(
+                hold=hold, Ts=Ts))
     return np.repeat(np.asarray(levels, dtype=float), n)
 
 
@@ -459,13 +476,14 @@ def plan_experiments(levels, vt, margin: float = REGION_MARGIN, step: float = 0.
     levels = np.asarray(levels, dtype=float)
     vt = np.asarray(vt, dtype=float)
     if levels.shape != vt.shape or levels.size < 3:
-        raise MotorBenchError("plan_experiments needs the 4.1 levels and as many readings")
+        raise MotorBenchError(_("plan_experiments needs the 4.1 levels and as many readings"))
     top = vt >= vt.max() - 1e-9 * (abs(vt.max()) + 1.0)
     unclipped = ~top if top.sum() >= 2 else np.ones(vt.size, bool)
     turns = np.flatnonzero((vt > turning) & unclipped)
     if turns.size < 2:
-        raise MotorBenchError("experiment 4.1: the motor does not turn below the board's "
-                              "input limit at any two levels; no linear region to plan in")
+        raise MotorBenchError(_(
+                "experiment 4.1: the motor does not turn below the board's input limit at any two "
+                "levels; no linear region to plan in"))
     lo, hi = float(levels[turns[0]]), float(levels[turns[-1]])
     m = margin * (hi - lo)
     a, b = lo + m, hi - m
@@ -474,8 +492,9 @@ def plan_experiments(levels, vt, margin: float = REGION_MARGIN, step: float = 0.
         va0 = step * round((a + b) / (2 * step))
         amp = step * math.floor(min(va0 - a, b - va0) / step + 1e-9)
         if amp < step:
-            raise MotorBenchError(f"experiment 4.1: the linear region {lo:.2f}..{hi:.2f} V "
-                                  "is too narrow for a PRBS")
+            raise MotorBenchError(_(
+                    "experiment 4.1: the linear region {lo:.2f}..{hi:.2f} V is too narrow for a "
+                    "PRBS").format(lo=lo, hi=hi))
     return ExperimentPlan(lo, hi, float(va0), float(amp), float(min(LEVELS_42_SPAN, amp)))
 
 
@@ -569,9 +588,12 @@ def _sine_args(freq, amplitude, Ts, duration, scope_dt):
     for name, v in (("freq", freq), ("amplitude", amplitude), ("Ts", Ts),
                     ("duration", duration), ("scope_dt", scope_dt)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-            raise MotorBenchError(f"{name} must be a finite positive number, got {v!r}")
+            raise MotorBenchError(_(
+                    "{name} must be a finite positive number, got {v!r}").format(name=name, v=v))
     if scope_dt > Ts:
-        raise MotorBenchError(f"scope_dt = {scope_dt!r} s must not exceed Ts = {Ts!r} s")
+        raise MotorBenchError(_(
+                "scope_dt = {scope_dt!r} s must not exceed Ts = {Ts!r} s").format(
+                scope_dt=scope_dt, Ts=Ts))
     t_scope = np.arange(int(round(duration / scope_dt)) + 1) * scope_dt
     return t_scope, amplitude * np.sin(2 * np.pi * freq * t_scope)
 
@@ -617,8 +639,9 @@ def sine_output(amplitude: float = 4.5, freq: float = 1.0, knob: float = 0.0,
     the experiment (zero the offset)."""
     p = params or MotorParams()
     if not (isinstance(amplitude, (int, float)) and math.isfinite(amplitude) and amplitude >= 0):
-        raise MotorBenchError(f"amplitude must be finite and >= 0, got {amplitude!r}")
-    t_scope, _ = _sine_args(freq, 1.0, Ts, duration, scope_dt)
+        raise MotorBenchError(_(
+                "amplitude must be finite and >= 0, got {amplitude!r}").format(amplitude=amplitude))
+    t_scope, _unused = _sine_args(freq, 1.0, Ts, duration, scope_dt)
     t = np.arange(int(round(duration / Ts)) + 1) * Ts
     u = amplitude * np.sin(2 * np.pi * freq * t) / p.amp_gain          # the Gain block
     k = _sample_and_hold(t_scope, Ts)
@@ -635,7 +658,7 @@ def zero_offset(params: MotorParams | None = None, turn: float = 1e-3,
     then refines; returns the final knob and the ``(knob, mean output)`` history."""
     p = params or MotorParams()
     knob, history = 0.0, []
-    for _ in range(int(max_steps)):
+    for _unused in range(int(max_steps)):
         mean = float(np.mean(sine_output(0.0, knob=knob, params=p, duration=0.2).ch2))
         history.append((knob, mean))
         if abs(mean) < abs(p.amp_gain) * turn:

@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from labkit.i18n import _
 
 __all__ = ["mains_hum", "ambient_drift", "HeaterWithLosses"]
 
@@ -75,7 +76,7 @@ class HeaterWithLosses:
             out[k] = x
             if k + 1 < t.size:
                 h = (t[k + 1] - t[k]) / substeps
-                for _ in range(substeps):
+                for _unused in range(substeps):
                     a = f(x, u[k])
                     b = f(x + 0.5 * h * a, u[k])
                     c = f(x + 0.5 * h * b, u[k])

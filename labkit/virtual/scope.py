@@ -21,6 +21,7 @@ import numpy as np
 
 from labkit import LabkitError
 from labkit.io.tektronix import write_tek_folder
+from labkit.i18n import _
 
 
 class ScopeError(LabkitError):
@@ -42,12 +43,16 @@ class Scope:
 
     def __post_init__(self):
         if not self.horizontal_scale > 0:
-            raise ScopeError(f"horizontal_scale must be > 0 s/div, got {self.horizontal_scale}")
+            raise ScopeError(_(
+                    "horizontal_scale must be > 0 s/div, got {horizontal_scale}").format(
+                    horizontal_scale=self.horizontal_scale))
         if self.averages < 1:
-            raise ScopeError(f"averages must be >= 1, got {self.averages}")
+            raise ScopeError(_(
+                    "averages must be >= 1, got {averages}").format(averages=self.averages))
         for ch, sc in self.vertical_scale.items():
             if not sc > 0:
-                raise ScopeError(f"vertical scale of {ch} must be > 0 V/div, got {sc}")
+                raise ScopeError(_(
+                        "vertical scale of {ch} must be > 0 V/div, got {sc}").format(ch=ch, sc=sc))
 
     @property
     def dt(self) -> float:
@@ -86,10 +91,11 @@ class Scope:
         for ch, sig in signals.items():
             sig = np.asarray(sig, dtype=float)
             if sig.shape != tf.shape:
-                raise ScopeError(f"signal {ch} has {sig.size} points, expected "
-                                 f"{tf.size} (Scope.time_fine())")
+                raise ScopeError(_(
+                        "signal {ch} has {sig_size} points, expected {tf_size} (Scope.time_fine())").format(
+                        ch=ch, sig_size=sig.size, tf_size=tf.size))
             if ch not in self.vertical_scale:
-                raise ScopeError(f"no vertical scale for channel {ch}")
+                raise ScopeError(_("no vertical scale for channel {ch}").format(ch=ch))
             lsb = self.lsb(ch)
             center = round(centers.get(ch, 0.0) / lsb) * lsb
             acc = np.zeros(t.size)

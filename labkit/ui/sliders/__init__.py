@@ -27,6 +27,7 @@ import ipywidgets as w
 
 from labkit import LabkitError
 from labkit.ui.zplane import ExplorerView
+from labkit.i18n import _
 
 
 class SliderError(LabkitError):
@@ -70,9 +71,11 @@ def check_range(name: str, value: float, lo: float, hi: float) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise SliderError(f"{name} must be a number, got {value!r}") from None
+        raise SliderError(_(
+                "{name} must be a number, got {value!r}").format(name=name, value=value)) from None
     if not (lo <= v <= hi):
-        raise SliderError(f"{name} = {v!r} is outside [{lo:g}, {hi:g}]")
+        raise SliderError(_(
+                "{name} = {v!r} is outside [{lo:g}, {hi:g}]").format(name=name, v=v, lo=lo, hi=hi))
     return v
 
 

@@ -11,6 +11,7 @@ from matplotlib.figure import Figure
 
 from labkit.design.pid import pi_explore
 from labkit.ui.sliders import Panel, check_range
+from labkit.i18n import _
 
 __all__ = ["pi_explorer_widget"]
 
@@ -27,16 +28,16 @@ def pi_explorer_widget(zeta: float = 0.5912, wn: float = 10.0, step: float = 2.0
     layout = w.Layout(width="340px")
     controls = {
         "zeta": w.FloatSlider(value=check_range("zeta", zeta, 0.3, 1.5), min=0.3, max=1.5,
-                              step=0.01, description="zeta", continuous_update=False,
+                              step=0.01, description=_("zeta"), continuous_update=False,
                               style=style, layout=layout),
         "wn": w.FloatSlider(value=check_range("wn", wn, wn_lo, wn_hi), min=wn_lo, max=wn_hi,
-                            step=0.5, description="wn [rad/s]", continuous_update=False,
+                            step=0.5, description=_("wn [rad/s]"), continuous_update=False,
                             style=style, layout=layout),
         "step": w.FloatSlider(value=check_range("step", step, 0.5, 12.0), min=0.5, max=12.0,
-                              step=0.5, description="step of r [V]", continuous_update=False,
+                              step=0.5, description=_("step of r [V]"), continuous_update=False,
                               style=style, layout=layout),
         "aw": w.Dropdown(options=["none", "clamp", "backcalc"], value=aw,
-                         description="anti-windup", style=style, layout=layout),
+                         description=_("anti-windup"), style=style, layout=layout),
     }
 
     def render(v):

@@ -31,6 +31,7 @@ from labkit.design.leadlag import LeadLagError, leadlag_cancel, simulate_recursi
 from labkit.specs import z_poles
 from labkit.ui.sliders import Panel, SliderError, SliderResult, check_range
 from labkit.ui.zplane import DesignExplorer, FigureOfMerit, readout, step_figures
+from labkit.i18n import _
 
 #: seed 000 eq 13 = eq 15 (the product of the two identified blocks)
 SEED000_NUM = (7239000.0,)
@@ -66,7 +67,7 @@ class Ch4State:
         if self.plant is None:
             self.plant = ct.tf(list(SEED000_NUM), list(SEED000_DEN), name="G")
         if not ct.isctime(self.plant, strict=True):
-            raise SliderError("Ch4State.plant must be a continuous-time transfer function")
+            raise SliderError(_("Ch4State.plant must be a continuous-time transfer function"))
 
     def plant_z(self, Ts: float):
         """ZOH-sampled plant at Ts (seed 000 eq 16), cached."""
@@ -107,14 +108,14 @@ class Ch4Result(SliderResult):
 def _pole(zeta, wn, Ts, radius, angle):
     if radius is not None or angle is not None:
         if radius is None or angle is None:
-            raise SliderError("give both radius and angle (or zeta and wn)")
+            raise SliderError(_("give both radius and angle (or zeta and wn)"))
         r = check_range("radius", radius, 1e-6, 1.0 - 1e-9)
         a = check_range("angle", angle, 1e-9, math.pi - 1e-9)
         p = cmath.rect(r, a)
         s = cmath.log(p) / Ts
         return p, -s.real / abs(s), abs(s)
     if zeta is None or wn is None:
-        raise SliderError("give zeta and wn (or radius and angle)")
+        raise SliderError(_("give zeta and wn (or radius and angle)"))
     zeta = check_range("zeta", zeta, 1e-6, 1.0 - 1e-9)
     wn = check_range("wn", wn, 1e-9, math.inf)
     return complex(z_poles(zeta, wn, Ts)), zeta, wn
@@ -241,7 +242,9 @@ def make_widget(state: Ch4State | None = None, zeta: float = 0.6257, wn: float =
     0.001, angle 0.1 deg), so a slider shows exactly the value the design uses.
     """
     if rate_hz not in RATES_HZ:
-        raise SliderError(f"rate_hz must be one of {RATES_HZ}, got {rate_hz!r}")
+        raise SliderError(_(
+                "rate_hz must be one of {RATES_HZ}, got {rate_hz!r}").format(
+                RATES_HZ=RATES_HZ, rate_hz=rate_hz))
     zeta = _snap(check_range("zeta", zeta, 0.30, 0.95), 0.30, 0.005)
     wn = _snap(check_range("wn", wn, 60.0, 400.0), 60.0, 0.5)
     ex = Ch4Explorer(state)
@@ -267,7 +270,7 @@ def make_widget(state: Ch4State | None = None, zeta: float = 0.6257, wn: float =
             "wn": slider("wn", wn, 60.0, 400.0, 0.5, ".1f", "wn [rad/s]"),
         }
     controls["rate"] = w.SelectionSlider(options=list(RATES_HZ), value=rate_hz,
-                                         description="rate [Hz]", continuous_update=False,
+                                         description=_("rate [Hz]"), continuous_update=False,
                                          style=style, layout=layout)
 
     def render(v):

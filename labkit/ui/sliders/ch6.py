@@ -34,6 +34,7 @@ from labkit.design.rst import adc_board, poly_from_poles, rst_place, simulate_rs
 from labkit.ui.sliders import Panel, SliderError, SliderResult, check_range
 from labkit.ui.sliders.ch5 import ChapterExplorer
 from labkit.ui.zplane import FigureOfMerit, readout, step_figures
+from labkit.i18n import _
 
 #: Sallen-Key filter of seed 002 (eqs 1-4 and the appendix code)
 SALLEN_KEY = dict(R1=1e3, R2=1.5e3, R3=1e3, R4=1.45e3, C1=0.5e-6, C2=0.5e-6)
@@ -98,7 +99,7 @@ class Ch6State:
     def plant(self):
         if "plant" not in self._cache:
             if (self.A is None) != (self.B is None):
-                raise SliderError("Ch6State: give both A and B (the sampled plant) or neither")
+                raise SliderError(_("Ch6State: give both A and B (the sampled plant) or neither"))
             self._cache["plant"] = (sampled_plant(self.Ts) if self.A is None else
                                     (np.asarray(self.A, float), np.asarray(self.B, float)))
             self._cache["pd"] = (desired_pair(self.Ts) if self.pair is None else
@@ -156,12 +157,15 @@ def update(state: Ch6State, aux1: float = 0.1, aux2: float = 0.0, hr_order: int 
     aux2 = check_range("aux2", aux2, -0.95, 0.95)
     beta = check_range("beta", beta, 0.0, 1.0)
     if hr_order not in (0, 1, 2):
-        raise SliderError(f"hr_order must be 0, 1 or 2, got {hr_order!r}")
+        raise SliderError(_(
+                "hr_order must be 0, 1 or 2, got {hr_order!r}").format(hr_order=hr_order))
     if adc_bits not in ADC_BITS:
-        raise SliderError(f"adc_bits must be one of {ADC_BITS}, got {adc_bits!r}")
+        raise SliderError(_(
+                "adc_bits must be one of {ADC_BITS}, got {adc_bits!r}").format(
+                ADC_BITS=ADC_BITS, adc_bits=adc_bits))
     (A, B), pd, noise = state.plant()
     Hr = np.array([1.0])
-    for _ in range(int(hr_order)):
+    for _unused in range(int(hr_order)):
         Hr = np.convolve(Hr, [1.0, beta])
     title = (f"aux=({aux1:.2f}, {aux2:.2f}) H_R=(1+{beta:.2f}z^-1)^{hr_order} "
              f"ADC {adc_bits} bits")
@@ -240,15 +244,15 @@ def make_widget(state: Ch6State | None = None, aux1: float = 0.1, aux2: float = 
     fs = dict(continuous_update=False, style=style, layout=layout)
     controls = {
         "aux1": w.FloatSlider(value=aux1, min=-0.9, max=0.9, step=0.05,
-                              readout_format=".2f", description="aux pole 1", **fs),
+                              readout_format=".2f", description=_("aux pole 1"), **fs),
         "aux2": w.FloatSlider(value=aux2, min=-0.9, max=0.9, step=0.05,
-                              readout_format=".2f", description="aux pole 2", **fs),
+                              readout_format=".2f", description=_("aux pole 2"), **fs),
         "hr_order": w.SelectionSlider(options=[0, 1, 2], value=hr_order,
-                                      description="H_R order", **fs),
+                                      description=_("H_R order"), **fs),
         "beta": w.FloatSlider(value=beta, min=0.0, max=1.0, step=0.05,
-                              readout_format=".2f", description="beta", **fs),
+                              readout_format=".2f", description=_("beta"), **fs),
         "adc_bits": w.SelectionSlider(options=list(ADC_BITS), value=adc_bits,
-                                      description="ADC bits", **fs),
+                                      description=_("ADC bits"), **fs),
     }
 
     def render(v):
