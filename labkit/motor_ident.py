@@ -633,3 +633,65 @@ def bench_params(plant: IdentifiedPlant) -> tuple[MotorParams, str]:
                             "the identified model stands for the bench")
     return identified, (f"bench: the records of {plant.source or '?'} are not there; the "
                         "identified model stands for the bench")
+
+
+# -- the records' truth (a virtual bench's) or none (a real motor's logs) --------------------
+#: what chapter 3 prints when its records carry no true parameters
+NO_TRUTH = ("these records carry no true values (real logs: no 'params' in their metadata), "
+            "so nothing here is compared with the bench's truth")
+
+
+def records_params(*caps) -> MotorParams | None:
+    """The true ``MotorParams`` a virtual bench wrote into its records' metadata
+    (``meta['params']``, :meth:`labkit.virtual.motor.MotorPlant.record`), or None when no
+    record carries them (a real motor's logs, CSV files in the same format).
+    :class:`MotorIdentError` when they are unreadable or the records disagree."""
+    found = {}
+    for cap in caps:
+        p = cap.meta.get("params")
+        if p is None:
+            continue
+        where = cap.source or "a record"
+        if not isinstance(p, dict):
+            raise MotorIdentError(f"{where}: meta 'params' is {type(p).__name__}, not the "
+                                  "bench's parameters")
+        try:
+            found[where] = MotorParams(**p)
+        except (TypeError, LabkitError) as exc:
+            raise MotorIdentError(f"{where}: meta 'params' are not a motor's ({exc})") from None
+    values = list(found.values())
+    if any(v != values[0] for v in values[1:]):
+        raise MotorIdentError("the records were taken on different benches (their meta "
+                              f"'params' differ: {', '.join(map(str, found))})")
+    return values[0] if values else None
+
+
+@dataclass(frozen=True)
+class RecordsBench:
+    """The motor chapter 3's simulated experiments run on: the virtual bench's true
+    parameters when the records carry them (``true``), else the motor identified from the
+    records (a stand-in for the real one), with the sentence that says which (``note``)."""
+
+    params: MotorParams
+    true: bool
+    note: str
+
+    @property
+    def label(self) -> str:
+        """What the printouts call it: "bench" or "identified" (the stand-in)."""
+        return "bench" if self.true else "identified"
+
+
+def records_bench(cap42, cap43, gains_42: Gains) -> RecordsBench:
+    """The motor of records ``cap42`` (experiment 4.2) and ``cap43`` (4.3): their
+    :func:`records_params`, or, for real logs, the bias-corrected identification of the PRBS
+    record with the gains of 4.2 (:func:`identify_parameters`) standing in for the bench."""
+    truth = records_params(cap42, cap43)
+    if truth is not None:
+        return RecordsBench(truth, True, "bench: the virtual motor these records were taken "
+                            "on (its true parameters are in their metadata)")
+    _, est = identify_parameters(prbs_record(cap43), gains_42.Kbar, gains_42.Kt)
+    return RecordsBench(est.motor_params(), False, NO_TRUTH + ". The experiments this "
+                        "chapter simulates (the step of fig 4.3, Table 4.1, the speed loop) "
+                        "run on the motor identified from these records (experiment 4.3, "
+                        "corrected) standing in for yours; 'identified' marks its values")
