@@ -41,6 +41,7 @@ from labkit.io import load
 from labkit.io.paths import data_path
 from labkit.plant import IdentifiedPlant, PlantFileError, resolve
 from labkit.virtual.motor import CURRENT_SENSOR_GAIN, RAD_S_PER_RPM, MotorParams
+from labkit.i18n import _
 
 
 class MotorIdentError(LabkitError):
@@ -70,7 +71,9 @@ def steady_levels(cap, steady_s: float = 0.5, min_hold_s: float | None = None) -
     ``min_hold_s``, default ``steady_s``, are dropped: e.g. a settling prefix cut short)."""
     for ch in ("u", "va", "vt"):
         if ch not in cap:
-            raise MotorIdentError(f"DC-level record needs channel {ch!r}; it has {cap.names}")
+            raise MotorIdentError(_(
+                    "DC-level record needs channel {ch!r}; it has {cap_names}").format(
+                    ch=ch, cap_names=cap.names))
     u = cap["u"]
     t = cap.t
     edges = np.flatnonzero(np.diff(u) != 0) + 1
@@ -87,8 +90,10 @@ def steady_levels(cap, steady_s: float = 0.5, min_hold_s: float | None = None) -
         for k in out:
             out[k].append(float(np.mean(cap[k][sel][mask])) if k in cap else float("nan"))
     if len(out["u"]) < 2:
-        raise MotorIdentError(f"found {len(out['u'])} DC level(s) held >= {min_hold} s in "
-                              f"{cap.source or 'the record'}; need at least 2")
+        raise MotorIdentError(_(
+                "found {len_out_u} DC level(s) held >= {min_hold} s in "
+                "{cap_source_or_the_record}; need at least 2").format(
+                len_out_u=len(out['u']), min_hold=min_hold, cap_source_or_the_record=cap.source or 'the record'))
     return SteadyLevels(*(np.array(out[k]) for k in ("u", "va", "vt", "vi", "rpm")))
 
 
@@ -97,10 +102,11 @@ def _levels(va, vt) -> tuple[np.ndarray, np.ndarray]:
     va = np.asarray(va, dtype=float)
     vt = np.asarray(vt, dtype=float)
     if va.ndim != 1 or va.shape != vt.shape:
-        raise MotorIdentError(f"va and vt must be 1-D of equal length, got shapes {va.shape} "
-                              f"and {vt.shape}")
+        raise MotorIdentError(_(
+                "va and vt must be 1-D of equal length, got shapes {va_shape} and {vt_shape}").format(
+                va_shape=va.shape, vt_shape=vt.shape))
     if not (np.all(np.isfinite(va)) and np.all(np.isfinite(vt))):
-        raise MotorIdentError("va and vt must be finite (NaN or inf in the DC levels)")
+        raise MotorIdentError(_("va and vt must be finite (NaN or inf in the DC levels)"))
     return va, vt
 
 
@@ -111,14 +117,15 @@ def fit_polynomial(va, vt, q: int, through_origin: bool = True) -> tuple[np.ndar
     (same solution as (4.22), better conditioned)."""
     va, vt = _levels(va, vt)
     if q < 1:
-        raise MotorIdentError(f"polynomial degree q must be >= 1, got {q!r}")
+        raise MotorIdentError(_("polynomial degree q must be >= 1, got {q!r}").format(q=q))
     low = 1 if through_origin else 0
     if va.size <= q - low + 1:
-        raise MotorIdentError(f"{va.size} points cannot fit a degree-{q} polynomial")
+        raise MotorIdentError(_(
+                "{va_size} points cannot fit a degree-{q} polynomial").format(va_size=va.size, q=q))
     s = float(np.max(np.abs(va))) or 1.0
     powers = np.arange(q, low - 1, -1)
     A = (va[:, None] / s) ** powers[None, :]
-    x, *_ = np.linalg.lstsq(A, vt, rcond=None)
+    x, *_unused = np.linalg.lstsq(A, vt, rcond=None)
     resid = float(np.linalg.norm(A @ x - vt))
     coeffs = x / s ** powers
     if through_origin:
@@ -148,7 +155,7 @@ def choose_order(va, vt, q_max: int = 12, min_decrease: float = 0.1,
             break
         norms.append(r)
     if not norms:
-        raise MotorIdentError("not enough DC levels for any polynomial fit")
+        raise MotorIdentError(_("not enough DC levels for any polynomial fit"))
 
     def significant(k):        # step from degree k to k + 1 (1-based degrees)
         return norms[k - 1] > 0 and (norms[k - 1] - norms[k]) / norms[k - 1] >= min_decrease
@@ -169,7 +176,8 @@ def plateau_run(d, tol: float = 0.1) -> tuple[int, int]:
     d = np.asarray(d, dtype=float)
     top = float(np.max(d))
     if not top > 0:
-        raise MotorIdentError(f"the derivative never rises above zero (largest {top:.3g})")
+        raise MotorIdentError(_(
+                "the derivative never rises above zero (largest {top:.3g})").format(top=top))
     plateau = float(np.median(d[d >= 0.5 * top]))
     ok = np.abs(d - plateau) <= tol * plateau
     edges = np.diff(np.r_[0, ok.astype(int), 0])
@@ -220,29 +228,34 @@ def linear_region(va, vt, tol: float = 0.1, q: int | None = None, **order_kw) ->
         q, norms = choose_order(va, vt, **order_kw)
     else:
         norms = [fit_polynomial(va, vt, k)[1] for k in range(1, q + 1)]
-    coeffs, _ = fit_polynomial(va, vt, q)
+    coeffs, _unused = fit_polynomial(va, vt, q)
     grid = np.linspace(va.min(), va.max(), 2001)
     d = np.polyval(np.polyder(coeffs), grid)
     k = int(np.argmax(d))
     if not d[k] > 0:
         raise MotorIdentError(
-            f"the steady tachometer voltage does not rise with va (largest slope "
-            f"{d[k]:.3g} V/V over {va.min():.3g}..{va.max():.3g} V): the motor did not turn "
-            "(amplifier off, levels inside the dead zone, tachometer disconnected?)")
+            _(
+                    "the steady tachometer voltage does not rise with va (largest slope {d_k:.3g} "
+                    "V/V over {va_min:.3g}..{va_max:.3g} V): the motor did not turn (amplifier "
+                    "off, levels inside the dead zone, tachometer disconnected?)").format(
+                    d_k=d[k], va_min=va.min(), va_max=va.max()))
     a, b = plateau_run(d, tol)
     lo, hi = float(grid[a]), float(grid[b])
     inside = (va >= lo) & (va <= hi)
     if inside.sum() < 2:
-        raise MotorIdentError(f"only {int(inside.sum())} DC level(s) inside the linear region "
-                              f"[{lo:.3f}, {hi:.3f}] V; use finer levels")
+        raise MotorIdentError(_(
+                "only {int_inside_sum} DC level(s) inside the linear region [{lo:.3f}, {hi:.3f}] "
+                "V; use finer levels").format(int_inside_sum=int(inside.sum()), lo=lo, hi=hi))
     slope, intercept = np.polyfit(va[inside], vt[inside], 1)
     res = vt[inside] - (slope * va[inside] + intercept)
     spread = float(np.sum((vt[inside] - vt[inside].mean()) ** 2))
     if not slope > 0 or spread == 0 or float(np.sum(res ** 2)) > 0.1 * spread:
         raise MotorIdentError(
-            f"no linear rise of vt with va in [{lo:.3g}, {hi:.3g}] V (line slope {slope:.3g} "
-            "V/V, explains less than 90 % of the variation): the motor did not turn "
-            "(amplifier off, levels inside the dead zone, tachometer disconnected?)")
+            _(
+                    "no linear rise of vt with va in [{lo:.3g}, {hi:.3g}] V (line slope "
+                    "{slope:.3g} V/V, explains less than 90 % of the variation): the motor did "
+                    "not turn (amplifier off, levels inside the dead zone, tachometer "
+                    "disconnected?)").format(lo=lo, hi=hi, slope=slope))
     return LinearRegion(q, norms, coeffs, grid, d, lo, hi, float(slope), float(intercept),
                         float(-intercept / slope))
 
@@ -270,18 +283,18 @@ def gains(levels: SteadyLevels, va0: float | None = None) -> Gains:
     (4.32)."""
     va, vt, w = levels.va, levels.vt, levels.w
     if not np.all(np.isfinite(w)):
-        raise MotorIdentError("experiment 4.2 needs the optical tachometer channel 'rpm'")
+        raise MotorIdentError(_("experiment 4.2 needs the optical tachometer channel 'rpm'"))
     if va0 is not None:
         try:
             va0 = float(va0)
         except (TypeError, ValueError):
-            raise MotorIdentError(f"va0 = {va0!r} must be a number (volts)") from None
+            raise MotorIdentError(_("va0 = {va0!r} must be a number (volts)").format(va0=va0)) from None
         if not math.isfinite(va0):
-            raise MotorIdentError(f"va0 = {va0!r} must be finite")
+            raise MotorIdentError(_("va0 = {va0!r} must be finite").format(va0=va0))
     k = va.size // 2 if va0 is None else int(np.argmin(np.abs(va - va0)))
     dva, dvt, dw = va - va[k], vt - vt[k], w - w[k]
     if not np.any(dva) or not np.any(dw):
-        raise MotorIdentError("experiment 4.2 needs at least two different levels")
+        raise MotorIdentError(_("experiment 4.2 needs at least two different levels"))
     kbar = float(dva @ dvt / (dva @ dva))            # (4.28)
     kt = float(dw @ dvt / (dw @ dw))                 # (4.29)
     return Gains(kbar, kt, kt / kbar, float(va[k]), float(vt[k]), float(w[k]))   # (4.32)
@@ -292,8 +305,9 @@ def kg_from_4_30(Kbar: float, Kt: float, Ra: float, f: float) -> float:
     (4.32)'s ``Kt / Kbar``."""
     disc = Kt * Kt - 4.0 * Kbar * Kbar * Ra * f
     if disc < 0:
-        raise MotorIdentError(f"(4.30) has no real Kg for Kbar={Kbar:.6g}, Kt={Kt:.6g}, "
-                              f"Ra f={Ra * f:.6g}")
+        raise MotorIdentError(_(
+                "(4.30) has no real Kg for Kbar={Kbar:.6g}, Kt={Kt:.6g}, Ra f={Ra_f:.6g}").format(
+                Kbar=Kbar, Kt=Kt, Ra_f=Ra * f))
     return (Kt + math.sqrt(disc)) / (2.0 * Kbar)
 
 
@@ -343,14 +357,16 @@ def prbs_record(cap, t_start: float | None = None,
     its operating point) on; ia = 2.8633 vi (obs. 4.5)."""
     for ch in ("va", "vi", "vt"):
         if ch not in cap:
-            raise MotorIdentError(f"PRBS record needs channel {ch!r}; it has {cap.names}")
+            raise MotorIdentError(_(
+                    "PRBS record needs channel {ch!r}; it has {cap_names}").format(
+                    ch=ch, cap_names=cap.names))
     if t_start is None:
         t_start = max(float(cap.meta.get("prbs_start_s", 0.0)) - 0.2, float(cap.t[0]))
     c = cap.slice(t_start, None)
     dt = np.diff(c.t)
     h = float(np.median(dt))
     if np.max(np.abs(dt - h)) > 1e-6 * h + 1e-12:
-        raise MotorIdentError("PRBS record is not uniformly sampled")
+        raise MotorIdentError(_("PRBS record is not uniformly sampled"))
     return PrbsRecord(h, c["va"].copy(), current_gain * c["vi"], c["vt"].copy(), c.t.copy())
 
 
@@ -366,27 +382,30 @@ def ls_parameters(rec: PrbsRecord, Kg: float | None, Kt: float, Ka: float | None
     h = rec.h
     ia, vt, va = rec.ia, rec.vt, rec.va
     if ia.size < 10:
-        raise MotorIdentError("PRBS record too short for the least squares (4.40)")
+        raise MotorIdentError(_("PRBS record too short for the least squares (4.40)"))
     if Kg is None:
         Me = np.column_stack([ia[:-1], va[:-1], vt[:-1]])
-        xe, *_ = np.linalg.lstsq(Me, ia[1:], rcond=None)
+        xe, *_unused = np.linalg.lstsq(Me, ia[1:], rcond=None)
         Kg = float(-xe[2] * Kt / xe[1]) if xe[1] != 0 else float("nan")
     else:
         ue = va - (Kg / Kt) * vt                       # (4.34a)
         Me = np.column_stack([ia[:-1], ue[:-1]])       # (4.40a)
-        xe, *_ = np.linalg.lstsq(Me, ia[1:], rcond=None)       # (4.41a)
+        xe, *_unused = np.linalg.lstsq(Me, ia[1:], rcond=None)       # (4.41a)
     Ka = Kg if Ka is None else Ka
     um = Ka * Kt * ia                                  # (4.34b)
     cols = [vt[:-1], um[:-1]] + ([np.ones(vt.size - 1)] if coulomb else [])
     Mm = np.column_stack(cols)                         # (4.40b)
-    xm, *_ = np.linalg.lstsq(Mm, vt[1:], rcond=None)   # (4.41b)
+    xm, *_unused = np.linalg.lstsq(Mm, vt[1:], rcond=None)   # (4.41b)
     phi_e, gamma_e = float(xe[0]), float(xe[1])
     phi_m, gamma_m = float(xm[0]), float(xm[1])
     if not (0 < phi_e < 1 and 0 < phi_m < 1 and gamma_e > 0 and gamma_m > 0 and Kg > 0):
         raise MotorIdentError(
-            f"least squares gave phi_e={phi_e:.6g}, gamma_e={gamma_e:.6g}, phi_m={phi_m:.6g}, "
-            f"gamma_m={gamma_m:.6g}, Kg={Kg:.6g}: not a stable first-order pair; is the PRBS "
-            "inside the linear region and are the channels right?")
+            _(
+                    "least squares gave phi_e={phi_e:.6g}, gamma_e={gamma_e:.6g}, "
+                    "phi_m={phi_m:.6g}, gamma_m={gamma_m:.6g}, Kg={Kg:.6g}: not a stable "
+                    "first-order pair; is the PRBS inside the linear region and are the channels "
+                    "right?").format(
+                    phi_e=phi_e, gamma_e=gamma_e, phi_m=phi_m, gamma_m=gamma_m, Kg=Kg))
     Ra = (1.0 - phi_e) / gamma_e                   # (4.42)
     La = -Ra * h / math.log(phi_e)
     f = (1.0 - phi_m) / gamma_m
@@ -410,8 +429,9 @@ def simulate(params: MotorParams, va, h: float, x0=(0.0, 0.0), td=None):
 def _params_from(theta, Kt: float) -> MotorParams:
     Ra, La, J, f, Tc, Kg = (float(v) for v in theta)
     if min(Ra, La, J, Kg) <= 0:
-        raise MotorIdentError(f"the bias correction diverged (Ra={Ra:.4g}, La={La:.4g}, "
-                              f"J={J:.4g}, Kg={Kg:.4g}); the record does not fit (4.18)")
+        raise MotorIdentError(_(
+                "the bias correction diverged (Ra={Ra:.4g}, La={La:.4g}, J={J:.4g}, Kg={Kg:.4g}); "
+                "the record does not fit (4.18)").format(Ra=Ra, La=La, J=J, Kg=Kg))
     return MotorParams(Ra=Ra, La=La, J=J, f=max(f, 0.0), Kg=Kg, Ka=Kg, Kt=Kt, Tc=max(Tc, 0.0))
 
 
@@ -502,8 +522,9 @@ def identify(folder=None) -> MotorIdentification:
                                               "exp43_prbs")}
     for k, p in files.items():
         if not p.exists():
-            raise MotorIdentError(f"{p} is missing; regenerate it with "
-                                  "'python -m labkit data regenerate --only motor'")
+            raise MotorIdentError(_(
+                    "{p} is missing; regenerate it with 'python -m labkit data regenerate --only "
+                    "motor'").format(p=p))
     lv41 = steady_levels(load(files["exp41_dc_levels"]))
     region = linear_region(lv41.va, lv41.vt)
     cap42 = load(files["exp42_operating_point"])
@@ -512,8 +533,10 @@ def identify(folder=None) -> MotorIdentification:
     rec = prbs_record(load(files["exp43_prbs"]))
     lo, hi = float(rec.va.min()), float(rec.va.max())
     if not (region.lo <= lo and hi <= region.hi):
-        raise MotorIdentError(f"the PRBS spans va = {lo:.2f}..{hi:.2f} V, outside the linear "
-                              f"region {region.lo:.2f}..{region.hi:.2f} V (obs. 4.2 ii)")
+        raise MotorIdentError(_(
+                "the PRBS spans va = {lo:.2f}..{hi:.2f} V, outside the linear region "
+                "{region_lo:.2f}..{region_hi:.2f} V (obs. 4.2 ii)").format(
+                lo=lo, hi=hi, region_lo=region.lo, region_hi=region.hi))
     handout, params = identify_parameters(rec, g.Kbar, g.Kt)
     return MotorIdentification(lv41, region, lv42, g, rec, handout, params,
                                validate(params, rec))
@@ -550,13 +573,16 @@ def params_from_board(plant: IdentifiedPlant, base: MotorParams | None = None) -
     motor = plant.extra.get("motor")
     where = plant.source or plant.name
     if not isinstance(motor, dict):
-        raise PlantFileError(f"{where}: not a motor board file (no 'motor' parameters; write "
-                             "one with labkit.motor_ident.board)")
+        raise PlantFileError(_(
+                "{where}: not a motor board file (no 'motor' parameters; write one with "
+                "labkit.motor_ident.board)").format(where=where))
     vals = {}
     for k in BOARD_FIELDS:
         v = motor.get(k)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise PlantFileError(f"{where}: motor parameter {k!r} is {v!r}, not a finite number")
+            raise PlantFileError(_(
+                    "{where}: motor parameter {k!r} is {v!r}, not a finite number").format(
+                    where=where, k=k, v=v))
         vals[k] = float(v)
     return (base or MotorParams()).replace(**vals)
 
@@ -597,14 +623,18 @@ def feasible_ts(K: float, tau: float, ts: float, r0: float, r1: float, u_max: fl
     for name, v in (("K", K), ("tau", tau), ("ts", ts), ("r0", r0), ("r1", r1),
                     ("u_max", u_max), ("rule", rule)):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise MotorIdentError(f"{name} = {v!r} must be a finite number")
+            raise MotorIdentError(_(
+                    "{name} = {v!r} must be a finite number").format(name=name, v=v))
     if K == 0 or tau <= 0 or ts <= 0 or u_max <= 0 or rule <= 0:
-        raise MotorIdentError(f"need K != 0, tau, ts, u_max, rule > 0 (K={K!r}, tau={tau!r}, "
-                              f"ts={ts!r}, u_max={u_max!r}, rule={rule!r})")
+        raise MotorIdentError(_(
+                "need K != 0, tau, ts, u_max, rule > 0 (K={K!r}, tau={tau!r}, ts={ts!r}, "
+                "u_max={u_max!r}, rule={rule!r})").format(
+                K=K, tau=tau, ts=ts, u_max=u_max, rule=rule))
     room = abs(K) * u_max - abs(r1)
     if room <= 0:
-        raise MotorIdentError(f"the reference {r1:g} V needs |u| = {abs(r1 / K):.3g} V in "
-                              f"steady state, beyond the clamp {u_max:g} V")
+        raise MotorIdentError(_(
+                "the reference {r1:g} V needs |u| = {abs_r1_K:.3g} V in steady state, beyond the "
+                "clamp {u_max:g} V").format(r1=r1, abs_r1_K=abs(r1 / K), u_max=u_max))
     fastest = rule * tau * abs(r1 - r0) / room
     if ts < fastest:
         return SpeedTarget(fastest, ts, f"ts = {ts:g} s needs a proportional kick beyond the "
@@ -653,16 +683,20 @@ def records_params(*caps) -> MotorParams | None:
             continue
         where = cap.source or "a record"
         if not isinstance(p, dict):
-            raise MotorIdentError(f"{where}: meta 'params' is {type(p).__name__}, not the "
-                                  "bench's parameters")
+            raise MotorIdentError(_(
+                    "{where}: meta 'params' is {type_p___name}, not the bench's parameters").format(
+                    where=where, type_p___name=type(p).__name__))
         try:
             found[where] = MotorParams(**p)
         except (TypeError, LabkitError) as exc:
-            raise MotorIdentError(f"{where}: meta 'params' are not a motor's ({exc})") from None
+            raise MotorIdentError(_(
+                    "{where}: meta 'params' are not a motor's ({exc})").format(
+                    where=where, exc=exc)) from None
     values = list(found.values())
     if any(v != values[0] for v in values[1:]):
-        raise MotorIdentError("the records were taken on different benches (their meta "
-                              f"'params' differ: {', '.join(map(str, found))})")
+        raise MotorIdentError(_(
+                "the records were taken on different benches (their meta 'params' differ: "
+                "{join_map_str_found})").format(join_map_str_found=', '.join(map(str, found))))
     return values[0] if values else None
 
 
@@ -690,7 +724,7 @@ def records_bench(cap42, cap43, gains_42: Gains) -> RecordsBench:
     if truth is not None:
         return RecordsBench(truth, True, "bench: the virtual motor these records were taken "
                             "on (its true parameters are in their metadata)")
-    _, est = identify_parameters(prbs_record(cap43), gains_42.Kbar, gains_42.Kt)
+    _unused, est = identify_parameters(prbs_record(cap43), gains_42.Kbar, gains_42.Kt)
     return RecordsBench(est.motor_params(), False, NO_TRUTH + ". The experiments this "
                         "chapter simulates (the step of fig 4.3, Table 4.1, the speed loop) "
                         "run on the motor identified from these records (experiment 4.3, "

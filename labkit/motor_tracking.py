@@ -21,6 +21,7 @@ import numpy as np
 
 from labkit import LabkitError
 from labkit.design.statefeedback import robust_tracking, simulate_ss
+from labkit.i18n import _
 
 __all__ = ["TrackingTargetError", "TrackingTarget", "effort", "feasible_targets"]
 
@@ -93,7 +94,8 @@ def feasible_targets(model, zeta: float, wn: float, p3: float, obs: float, Ts: f
                     ("obs", obs), ("obs_min", obs_min), ("wn_min", wn_min)):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
                 math.isfinite(v) and v > 0):
-            raise TrackingTargetError(f"{name} = {v!r} must be a finite positive number")
+            raise TrackingTargetError(_(
+                    "{name} = {v!r} must be a finite positive number").format(name=name, v=v))
 
     def peak(w, o):
         return effort(model, zeta, w, p3, o, Ts, **runs)
@@ -110,8 +112,9 @@ def feasible_targets(model, zeta: float, wn: float, p3: float, obs: float, Ts: f
                               why + f": the observer pole moves to {o:.3g} (faster)")
     w_lo = min(wn_min, wn)
     if peak(w_lo, o_lo) > u_max:
-        raise TrackingTargetError(why + f"; even wn = {w_lo:g} rad/s with the observer at "
-                                  f"{o_lo:g} does: choose a slower p3")
+        raise TrackingTargetError(why + _(
+                "; even wn = {w_lo:g} rad/s with the observer at {o_lo:g} does: choose a slower p3").format(
+                w_lo=w_lo, o_lo=o_lo))
     w = _largest(lambda x: peak(x, o_lo) <= u_max, w_lo, float(wn))
     return TrackingTarget(w, o_lo, float(wn), float(obs), peak(w, o_lo),
                           why + f": the observer pole moves to {o_lo:g} and wn to {w:.3g} rad/s")
