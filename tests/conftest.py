@@ -4,7 +4,13 @@ missing file is an error naming it."""
 
 from __future__ import annotations
 
+import os
+
 import pytest
+
+# The tests read labkit's English messages, whatever the machine's locale (the pt_BR edition's
+# notebooks choose their language in their first cell; tests of Portuguese set it themselves).
+os.environ["LABKIT_LANG"] = "en"
 
 from labkit.io.paths import real_data_dir, real_data_path
 
