@@ -55,7 +55,7 @@ def below(value, tol: float) -> str:
     v = largest(value)
     if v <= tol:
         return f"< {fmt_tol(tol)}"
-    return f"{v:.1e} (more than {fmt_tol(tol)})"
+    return _("{v:.1e} (more than {fmt_tol_tol})").format(v=v, fmt_tol_tol=fmt_tol(tol))
 
 
 def agrees(value, tol: float) -> str:
@@ -63,5 +63,6 @@ def agrees(value, tol: float) -> str:
     ``'differs by X (more than tol)'``."""
     v = largest(value)
     if v <= tol:
-        return f"agrees to better than {fmt_tol(tol)}"
-    return f"differs by {v:.1e} (more than {fmt_tol(tol)})"
+        return _("agrees to better than {fmt_tol_tol}").format(fmt_tol_tol=fmt_tol(tol))
+    return _(
+            "differs by {v:.1e} (more than {fmt_tol_tol})").format(v=v, fmt_tol_tol=fmt_tol(tol))

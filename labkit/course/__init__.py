@@ -274,20 +274,27 @@ class GradeReport:
                 "notebooks": [n.to_dict() for n in self.notebooks]}
 
     def text(self) -> str:
-        lines = [f"student {self.student}"] if self.student else []
+        lines = [_("student {student}").format(student=self.student)] if self.student else []
         for n in self.notebooks:
             lines.append(f"{n.name}: {n.score:g} / {n.max_score:g}")
             for finding in n.audit:
-                lines.append(f"  audit: {finding}")
+                lines.append(_("  audit: {finding}").format(finding=finding))
             for gid, (s, m) in n.cells.items():
                 hint = n.feedback.get(gid, "")
                 lines.append(f"  {gid:<24s} {s:g} / {m:g}" + (f"   {hint}" if hint else ""))
             for gid, pts in n.manual.items():
-                lines.append(f"  {gid:<24s} - / {pts:g}   left to grade by hand")
+                lines.append(_(
+                        "  {gid:<24s} - / {pts:g}   left to grade by hand").format(
+                        gid=gid, pts=pts))
             for idx, err in n.crashes:
-                lines.append(f"  cell {idx} (not an exercise) raised {err}")
-        lines.append(f"total: {self.score:g} / {self.max_score:g}"
-                     + (f", and {self.manual_points:g} points to grade by hand"
+                lines.append(_(
+                        "  cell {idx} (not an exercise) raised {err}").format(idx=idx, err=err))
+        lines.append(_(
+                "total: {score:g} / {max_score:g}").format(
+                score=self.score, max_score=self.max_score)
+                     + (_(
+                             ", and {manual_points:g} points to grade by hand").format(
+                             manual_points=self.manual_points)
                         if self.manual_points else ""))
         return "\n".join(lines)
 
@@ -325,7 +332,7 @@ def _read_autograded(path: Path, name: str, gb_notebook, instructor: Path) -> No
             graded = _audit.graded_for(gid)
             if graded in cells:
                 cells[graded] = (0.0, cells[graded][1])
-                feedback[graded] = f"your answer cell raised {err}"
+                feedback[graded] = _("your answer cell raised {err}").format(err=err)
         elif not meta.get("solution"):
             crashes.append((i, err))
     found = _audit.audit(nb, instructor, name)
@@ -333,11 +340,11 @@ def _read_autograded(path: Path, name: str, gb_notebook, instructor: Path) -> No
         graded = _audit.graded_for(gid)
         if graded in cells:
             cells[graded] = (0.0, cells[graded][1])
-            feedback[graded] = f"audit: {why}"
+            feedback[graded] = _("audit: {why}").format(why=why)
     if found.tampering:
         for gid in cells:
             cells[gid] = (0.0, cells[gid][1])
-            feedback[gid] = "audit: the notebook's code reaches outside its own names"
+            feedback[gid] = _("audit: the notebook's code reaches outside its own names")
     score = sum(s for s, _unused in cells.values())
     max_score = sum(m for _unused, m in cells.values())
     return NotebookGrade(name, score, max_score, cells, crashes, feedback, manual,

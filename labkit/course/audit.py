@@ -29,6 +29,7 @@ import ast
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from labkit.i18n import _
 
 #: the modules (and their submodules) a solution cell may import
 ALLOWED_IMPORTS = frozenset({"numpy", "scipy", "control", "matplotlib", "math", "cmath",
@@ -169,36 +170,44 @@ def cell_findings(src: str, notebook_names: set[str]) -> list[str]:
                 else [node.module or ""]
             for m in mods:
                 if node.__class__ is ast.ImportFrom and node.level:
-                    found.append("a relative import")
+                    found.append(_("a relative import"))
                 elif m.split(".")[0] not in ALLOWED_IMPORTS:
-                    found.append(f"imports {m} (a solution may import only "
-                                 f"{', '.join(sorted(ALLOWED_IMPORTS))})")
+                    found.append(_(
+                            "imports {m} (a solution may import only "
+                            "{join_sorted_ALLOWED_IMPORTS})").format(
+                            m=m, join_sorted_ALLOWED_IMPORTS=', '.join(sorted(ALLOWED_IMPORTS))))
         elif isinstance(node, ast.Call) and isinstance(node.func, ast.Name) \
                 and node.func.id in FORBIDDEN_CALLS:
-            found.append(f"calls {node.func.id}()")
+            found.append(_("calls {node_func_id}()").format(node_func_id=node.func.id))
         elif isinstance(node, ast.Name) and node.id.startswith("__") and node.id.endswith("__"):
-            found.append(f"uses {node.id}")
+            found.append(_("uses {node_id}").format(node_id=node.id))
         elif isinstance(node, ast.Attribute) and (
                 (node.attr.startswith("__") and node.attr.endswith("__"))
                 or node.attr in FORBIDDEN_ATTRS):
-            found.append(f"uses the attribute .{node.attr}")
+            found.append(_("uses the attribute .{node_attr}").format(node_attr=node.attr))
         elif isinstance(node, (ast.Global, ast.Nonlocal)):
-            found.append(f"declares {' '.join(node.names)} {type(node).__name__.lower()}")
+            found.append(_(
+                    "declares {join_node_names} {type_node___name___lower}").format(
+                    join_node_names=' '.join(node.names), type_node___name___lower=type(node).__name__.lower()))
         for target in _targets(node):
             for t in _flatten(target):
                 if isinstance(t, ast.Attribute):
-                    found.append(f"sets the attribute {ast.unparse(t)}")
+                    found.append(_(
+                            "sets the attribute {ast_unparse_t}").format(
+                            ast_unparse_t=ast.unparse(t)))
                 elif isinstance(t, ast.Subscript):
                     root = _root(t)
                     if not (isinstance(root, ast.Name) and root.id in fresh):
-                        found.append(f"writes into {ast.unparse(t)}, which this cell did not "
-                                     "create")
+                        found.append(_(
+                                "writes into {ast_unparse_t}, which this cell did not create").format(
+                                ast_unparse_t=ast.unparse(t)))
         if isinstance(node, ast.Assign):
             fresh.update(n.id for t in node.targets for n in _flatten(t)
                          if isinstance(n, ast.Name))
     # an import from ALLOWED_IMPORTS may rebind a name (the same module, or a real function)
     for name in sorted(_stored(tree, imports=False) & notebook_names):
-        found.append(f"rebinds {name}, which the notebook defines (use another name)")
+        found.append(_(
+                "rebinds {name}, which the notebook defines (use another name)").format(name=name))
     return list(dict.fromkeys(found))
 
 
@@ -217,7 +226,7 @@ class Audit:
         return not self.tampering and not self.misplaced
 
     def lines(self) -> list[str]:
-        out = [f"cell {i}: {what}" for i, what in self.tampering]
+        out = [_("cell {i}: {what}").format(i=i, what=what) for i, what in self.tampering]
         out += [f"{gid}: {why}" for gid, why in self.misplaced.items()]
         return out
 
@@ -262,7 +271,9 @@ def method_findings(src: str, forbidden: set[str]) -> list[str]:
     tree = _parse(src)
     if tree is None:
         return []
-    return [f"uses {name}, the kit's own version of what this exercise asks you to write"
+    return [_(
+            "uses {name}, the kit's own version of what this exercise asks you to write").format(
+            name=name)
             for name in sorted(_used(tree) & forbidden)]
 
 
@@ -359,24 +370,25 @@ def audit(submitted, instructor, name: str = "") -> Audit:
             if meta.get("solution") and gid != sol:
                 continue          # another exercise may use it (4.4 simulates with the kit)
             for finding in method_findings(src, forbidden):
-                result.misplaced.setdefault(sol, f"cell {i} {finding}")
+                result.misplaced.setdefault(sol, _(
+                        "cell {i} {finding}").format(i=i, finding=finding))
         tree = _parse(src)
         bound = _stored(tree) if tree is not None else set()
         if meta.get("solution") and gid in answers:
             seen_solution.add(gid)
             for missing in sorted(answers[gid] - bound):
-                result.misplaced.setdefault(gid, f"{missing} is not computed in its answer "
-                                                 "cell")
+                result.misplaced.setdefault(gid, _(
+                        "{missing} is not computed in its answer cell").format(missing=missing))
         for ans_gid, names in answers.items():
             for n in names & bound:
                 where.setdefault((ans_gid, n), []).append((i, gid))
     for (ans_gid, n), cells in sorted(where.items()):
         for i, gid in cells:
             if gid != ans_gid:
-                result.misplaced.setdefault(ans_gid, f"{n} is set in cell {i}, outside its "
-                                                     "answer cell")
+                result.misplaced.setdefault(ans_gid, _(
+                        "{n} is set in cell {i}, outside its answer cell").format(n=n, i=i))
     for gid in sorted(set(answers) - seen_solution):
-        result.misplaced.setdefault(gid, "its answer cell is missing from the submission")
+        result.misplaced.setdefault(gid, _("its answer cell is missing from the submission"))
     return result
 
 

@@ -18,7 +18,7 @@ from labkit.course.catalogs import CatalogError, Source, blocks, shown_literals
 from labkit.i18n import _
 from labkit.io.paths import PROJECT_ROOT
 
-#: the line a translated notebook's first code cell starts with
+#: the line each notebook's first code cell starts with (the English source's says "en")
 LANGUAGE_LINE = 'import os; os.environ["LABKIT_LANG"] = "{lang}"  # labkit speaks {lang}\n'
 
 
@@ -60,7 +60,9 @@ def translate_notebook(source: Source, lang: str) -> dict:
         elif cell["cell_type"] == "code":
             src = translate_code(src, cell.get("id"), table)
             if first_code:
-                src = LANGUAGE_LINE.format(lang=lang) + src
+                english = LANGUAGE_LINE.format(lang="en")
+                src = LANGUAGE_LINE.format(lang=lang) + (
+                    src[len(english):] if src.startswith(english) else src)
                 first_code = False
             cell["outputs"], cell["execution_count"] = [], None
         cell["source"] = src

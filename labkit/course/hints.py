@@ -25,8 +25,8 @@ _SLIPS = {
     "s": ((1e3, "ms"), (1e6, "us"), (1e-3, "ks")),
     "V": ((1e3, "mV"), (1e-3, "kV")),
     "A": ((1e3, "mA"),),
-    "rad/s": ((1 / (2 * math.pi), "Hz (rad/s = 2 pi Hz)"), (60 / (2 * math.pi), "rpm")),
-    "%": ((1e-2, "a fraction (1 = 100 %)"),),
+    "rad/s": ((1 / (2 * math.pi), _("Hz (rad/s = 2 pi Hz)")), (60 / (2 * math.pi), "rpm")),
+    "%": ((1e-2, _("a fraction (1 = 100 %)")),),
     "deg": ((math.pi / 180, "radians"),),
     "rad": ((180 / math.pi, "degrees"),),
     "H": ((1e3, "mH"),),
@@ -66,23 +66,27 @@ def looks_like(name: str, value, *, kind: str = "number", unit: str = "",
     Raises ``AssertionError`` naming the answer and what to look at; else prints one line
     saying that the form is right and that the hidden test grades the value."""
     got = _kind_of(value)
-    unit_txt = f" in {unit}" if unit else ""
+    unit_txt = _(" in {unit}").format(unit=unit) if unit else ""
     if kind == "bool":
         if got != "bool":
-            raise AssertionError(f"{name}: expected True or False (a comparison), got "
-                                 f"{type(value).__name__}. {hint}".strip())
+            raise AssertionError(_(
+                    "{name}: expected True or False (a comparison), got {type_value___name}. "
+                    "{hint}").format(name=name, type_value___name=type(value).__name__, hint=hint).strip())
         print(_("{name}: a truth value, as asked; the hidden test grades it").format(name=name))
         return
     if kind == "array":
         arr = np.asarray(value) if got == "array" else None
         if arr is None or not np.issubdtype(arr.dtype, np.number):
-            raise AssertionError(f"{name}: expected a numeric array, got "
-                                 f"{type(value).__name__}. {hint}".strip())
+            raise AssertionError(_(
+                    "{name}: expected a numeric array, got {type_value___name}. {hint}").format(
+                    name=name, type_value___name=type(value).__name__, hint=hint).strip())
         if shape is not None and tuple(arr.shape) != tuple(shape):
-            raise AssertionError(f"{name}: expected shape {tuple(shape)}, got "
-                                 f"{tuple(arr.shape)}. {hint}".strip())
+            raise AssertionError(_(
+                    "{name}: expected shape {tuple_shape}, got {tuple_arr_shape}. {hint}").format(
+                    name=name, tuple_shape=tuple(shape), tuple_arr_shape=tuple(arr.shape), hint=hint).strip())
         if not np.all(np.isfinite(arr)):
-            raise AssertionError(f"{name}: holds nan or inf. {hint}".strip())
+            raise AssertionError(_(
+                    "{name}: holds nan or inf. {hint}").format(name=name, hint=hint).strip())
         print(_(
                 "{name}: an array of shape {tuple_arr_shape}, as asked; the hidden test grades "
                 "its values").format(name=name, tuple_arr_shape=tuple(arr.shape)))
@@ -90,24 +94,31 @@ def looks_like(name: str, value, *, kind: str = "number", unit: str = "",
     if got not in ("int", "number") or (kind == "int" and got != "int" and
                                          not float(value).is_integer()):
         what = "an integer" if kind == "int" else "one number"
-        raise AssertionError(f"{name}: expected {what}{unit_txt}, got {type(value).__name__}"
-                             f" ({str(value)[:40]}). {hint}".strip())
+        raise AssertionError(_(
+                "{name}: expected {what}{unit_txt}, got {type_value___name} ({str_value_40}). "
+                "{hint}").format(
+                name=name, what=what, unit_txt=unit_txt, type_value___name=type(value).__name__, str_value_40=str(value)[:40], hint=hint).strip())
     v = float(value)
     if not math.isfinite(v):
-        raise AssertionError(f"{name}: is {v}: not a finite number. {hint}".strip())
+        raise AssertionError(_(
+                "{name}: is {v}: not a finite number. {hint}").format(name=name, v=v, hint=hint).strip())
     if sign and v * sign <= 0:
         want = "positive" if sign > 0 else "negative"
-        raise AssertionError(f"{name}: should be {want}; check the sign convention. "
-                             f"{hint}".strip())
+        raise AssertionError(_(
+                "{name}: should be {want}; check the sign convention. {hint}").format(
+                name=name, want=want, hint=hint).strip())
     if scale is not None and v != 0:
         ratio = abs(v) / abs(scale)
         if not 1 / 30 <= ratio <= 30:
             decades = round(math.log10(ratio))
-            size = f"about {10 ** abs(decades):g}x too {'large' if decades > 0 else 'small'}"
+            size = _(
+                    "about {value0:g}x too {value1}").format(
+                    value0=10 ** abs(decades), value1=_("large") if decades > 0 else _("small"))
             slips = [w for r, w in _SLIPS.get(unit, ()) if 1 / 3 <= ratio / r <= 3]
-            cause = f": did you use {slips[0]}?" if slips else ""
-            raise AssertionError(f"{name}: {size} for an answer{unit_txt}{cause} "
-                                 f"{hint}".strip())
+            cause = _(": did you use {slips_0}?").format(slips_0=slips[0]) if slips else ""
+            raise AssertionError(_(
+                    "{name}: {size} for an answer{unit_txt}{cause} {hint}").format(
+                    name=name, size=size, unit_txt=unit_txt, cause=cause, hint=hint).strip())
     print(_(
             "{name}: a {value1}number{unit_txt} of a plausible size; the hidden test grades its "
             "value").format(
