@@ -60,11 +60,13 @@ class _HelpFormatter(argparse.HelpFormatter):
 
     def _get_help_string(self, action):
         text = action.help or ""
-        if ("default" not in text.lower() and action.default is not None
+        said = _("default").lower()
+        if ("default" not in text.lower() and said not in text.lower()
+                and action.default is not None
                 and action.default is not False
                 and action.default is not argparse.SUPPRESS and action.option_strings
                 and action.nargs != 0):
-            text += " (default: %(default)s)"
+            text += _(" (default: %(default)s)")
         return text
 
 

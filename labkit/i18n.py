@@ -87,8 +87,9 @@ def _(message: str) -> str:
 
 
 def ngettext(singular: str, plural: str, n: int) -> str:
-    """The singular or plural of a message, in the current language."""
-    return translations(language()).ngettext(singular, plural, n)
+    """The singular or plural of a message, in the current language (both forms are entries
+    of the catalog; Portuguese, like English, has one plural form)."""
+    return _(singular) if n == 1 else _(plural)
 
 
 def N_(message: str) -> str:

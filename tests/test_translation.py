@@ -1,0 +1,295 @@
+"""The Portuguese edition: one source (the English notebooks, README, instructor guide and
+labkit's messages), gettext catalogs, and the editions written from them.
+
+- every catalog is complete: no missing, untranslated or fuzzy entry; no placeholder, f-string
+  field, formula, number or nbgrader marker lost; every glossary term the English uses is
+  translated by its glossary entry;
+- the committed pt_BR edition is what the catalogs write now (a changed English paragraph
+  without its translation fails here, by name);
+- both editions print the same numbers, cell by cell;
+- cutting and reassembling is exact (identity catalogs give back the English), and a changed
+  paragraph goes fuzzy, which stops the edition;
+- labkit speaks Portuguese with ``LABKIT_LANG=pt_BR`` (or a pt_BR locale), in its messages and
+  on the command line, and every message of labkit's code goes through the catalog.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from labkit import i18n
+from labkit.course import catalogs, editions
+from labkit.io.paths import PROJECT_ROOT
+
+LANG = "pt_BR"
+SOURCES = catalogs.sources(LANG)
+NOTEBOOK_SOURCES = [s for s in SOURCES if s.kind == "notebook"]
+EDITION = editions.edition_dir(LANG)
+
+
+@pytest.mark.parametrize("source", SOURCES, ids=[s.name for s in SOURCES])
+def test_catalog_is_complete_and_faithful(source):
+    found = catalogs.problems(source, LANG)
+    assert not found, f"{len(found)} problem(s), e.g.:\n" + "\n".join(found[:15])
+
+
+def _cells(path: Path) -> list[dict]:
+    return json.loads(path.read_text(encoding="utf-8"))["cells"]
+
+
+def _src(cell) -> str:
+    s = cell["source"]
+    return "".join(s) if isinstance(s, list) else s
+
+
+@pytest.mark.parametrize("source", NOTEBOOK_SOURCES, ids=[s.path.stem for s in NOTEBOOK_SOURCES])
+def test_the_edition_is_what_the_catalogs_write(source):
+    want = editions.translate_notebook(source, LANG)["cells"]
+    have = _cells(EDITION / source.path.name)
+    assert [c.get("id") for c in have] == [c.get("id") for c in want]
+    for h, w in zip(have, want):
+        assert _src(h) == _src(w), (f"notebooks/{LANG}/{source.path.name}#{h.get('id')} is not "
+                                    f"what its catalog writes: run python -m labkit course "
+                                    f"translate {LANG}")
+        assert h.get("metadata", {}).get("nbgrader") == w.get("metadata", {}).get("nbgrader")
+    first = next(c for c in have if c["cell_type"] == "code")
+    assert _src(first).startswith(editions.LANGUAGE_LINE.format(lang=LANG))
+
+
+@pytest.mark.parametrize("doc", sorted(catalogs.DOCS))
+def test_the_documents_are_what_the_catalogs_write(doc):
+    source = next(s for s in SOURCES if s.name == doc)
+    target = editions.doc_target(doc, LANG)
+    assert target.read_text(encoding="utf-8") == editions.translate_doc(source, LANG), (
+        f"{target.name} is not what its catalog writes: run python -m labkit course translate "
+        f"{LANG}")
+
+
+_NUMBER = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
+
+
+def _printed_numbers(cell) -> Counter:
+    text = []
+    for out in cell.get("outputs", []):
+        if out.get("output_type") == "stream":
+            text.append("".join(out["text"]))
+        for key in ("text/plain", "text/markdown", "text/latex"):
+            v = out.get("data", {}).get(key)
+            if v:
+                text.append("".join(v))
+    # a png's bytes or an object's address are not figures
+    joined = re.sub(r"0x[0-9a-f]+|<Figure size [^>]*>", " ", "\n".join(text))
+    return Counter(float(x) for x in _NUMBER.findall(joined))
+
+
+@pytest.mark.parametrize("source", NOTEBOOK_SOURCES, ids=[s.path.stem for s in NOTEBOOK_SOURCES])
+def test_both_editions_print_the_same_numbers(source):
+    en = {c.get("id"): c for c in _cells(source.path) if c["cell_type"] == "code"}
+    pt = {c.get("id"): c for c in _cells(EDITION / source.path.name) if c["cell_type"] == "code"}
+    assert en.keys() == pt.keys()
+    differ = [cid for cid in en if _printed_numbers(en[cid]) != _printed_numbers(pt[cid])]
+    assert not differ, (f"{source.path.name}: cells whose printed numbers differ between the "
+                        f"editions: {differ}")
+    assert sum(sum(_printed_numbers(c).values()) for c in pt.values()) > 0
+
+
+def _identity(source, tmp_path) -> catalogs.Source:
+    """A copy of ``source`` whose catalog translates every unit by itself."""
+    from babel.messages.catalog import Catalog
+    cat = Catalog(locale=LANG)
+    for u in source.units():
+        cat.add(u.text, u.text, context=u.context)
+    out = catalogs.Source(source.name, source.path, tmp_path / "id.po", source.kind)
+    catalogs.write(cat, out.catalog)
+    return out
+
+
+@pytest.mark.parametrize("source", NOTEBOOK_SOURCES[:3] + [s for s in SOURCES if s.kind == "doc"],
+                         ids=lambda s: s.name)
+def test_cutting_and_reassembling_is_exact(source, tmp_path):
+    src = _identity(source, tmp_path)
+    if source.kind == "doc":
+        assert editions.translate_doc(src, LANG) == source.path.read_text(encoding="utf-8")
+        return
+    back = editions.translate_notebook(src, LANG)["cells"]
+    english = _cells(source.path)
+    line = editions.LANGUAGE_LINE
+    for a, b in zip(english, back):
+        sa, sb = _src(a), _src(b)
+        if sb.startswith(line.format(lang=LANG)):
+            sa = sa.replace(line.format(lang="en"), line.format(lang=LANG), 1)
+        assert sa == sb, a.get("id")
+
+
+def test_a_changed_paragraph_goes_fuzzy_and_stops_the_edition(tmp_path):
+    nb_dir = tmp_path / "notebooks"
+    (nb_dir / "locale" / LANG).mkdir(parents=True)
+    name = "00_start_here"
+    shutil.copy(PROJECT_ROOT / "notebooks" / f"{name}.ipynb", nb_dir)
+    shutil.copy(PROJECT_ROOT / "notebooks" / "locale" / LANG / f"{name}.po",
+                nb_dir / "locale" / LANG)
+    (src,) = [s for s in catalogs.sources(LANG, nb_dir) if s.kind == "notebook"]
+    assert catalogs.problems(src, LANG) == []
+    nb = json.loads(src.path.read_text(encoding="utf-8"))
+    cell = next(c for c in nb["cells"] if c["cell_type"] == "markdown")
+    old = _src(cell)
+    para = next(b for b, tr in catalogs.blocks(old) if tr)
+    cell["source"] = old.replace(para, para + " One more sentence.", 1)
+    src.path.write_text(json.dumps(nb), encoding="utf-8")
+    merge = catalogs.update(src, LANG)
+    assert merge.fuzzy == 1 and merge.untranslated == 0, merge
+    (entry,) = [m for m in catalogs.read(src.catalog, LANG) if "fuzzy" in m.flags]
+    assert entry.context == cell["id"] and entry.previous_id == [para] or \
+        entry.previous_id == para
+    found = catalogs.problems(src, LANG)
+    assert len(found) == 1 and "fuzzy" in found[0] and cell["id"] in found[0], found
+    with pytest.raises(catalogs.CatalogError, match="not complete"):
+        editions.translate_notebook(src, LANG)
+
+
+def test_glossary_terms_are_matched_in_singular_and_plural():
+    gp = catalogs.glossary_problems
+    assert gp("the overshoot and the settling time", "o sobressinal e o tempo de acomodação") == []
+    assert gp("two closed loops, state feedback", "duas malhas fechadas, realimentação de estados") == []
+    assert gp("the plant", "o processo") == ["the glossary's 'planta' for 'plant' is missing"]
+    assert gp("`plant` is a name", "`plant` é um nome") == []          # code is not prose
+    terms = dict(catalogs.glossary())
+    for en in ("pole placement", "overshoot", "settling time", "rise time", "dead zone",
+               "state observer", "robust tracking", "RST controller", "Diophantine equation",
+               "zero-order hold", "quantisation"):
+        assert en in terms, en
+
+
+def test_catalog_checks_catch_what_a_translation_can_lose():
+    ep = catalogs.entry_problems
+    assert ep("message", "{path}: no such file", "{path}: arquivo inexistente") == []
+    assert ep("message", "{path}: no such file", "{caminho}: arquivo inexistente")
+    assert ep("code", 'f"Kp = {Kp:.3g}"', 'f"Kp vale {Kp:.3g}"') == []
+    assert ep("code", 'f"Kp = {Kp:.3g}"', 'f"Kp vale {Kp:.2g}"')
+    assert ep("code", 'f"Kp = {Kp:.3g}"', 'Kp vale {Kp:.3g}')
+    assert ep("markdown", "zeta 0.5912 from $PO$", "zeta 0,5912 a partir de $PO$")
+    assert ep("markdown", "from $PO$", "de $P_O$")
+    assert ep("markdown", "### BEGIN SOLUTION\ntext", "texto")
+
+
+# --- labkit's own messages -----------------------------------------------------------------
+
+def test_the_language_follows_labkit_lang_then_the_locale(monkeypatch):
+    for var in ("LABKIT_LANG", "LC_ALL", "LC_MESSAGES", "LANG"):
+        monkeypatch.delenv(var, raising=False)
+    assert i18n.language() == "en"
+    monkeypatch.setenv("LANG", "pt_BR.UTF-8")
+    assert i18n.language() == "pt_BR"
+    monkeypatch.setenv("LABKIT_LANG", "en")
+    assert i18n.language() == "en"
+    monkeypatch.setenv("LABKIT_LANG", "pt_BR")
+    monkeypatch.setenv("LANG", "C.UTF-8")
+    assert i18n.language() == "pt_BR"
+    monkeypatch.setenv("LABKIT_LANG", "xx")
+    with pytest.warns(UserWarning, match="LABKIT_LANG='xx'"):
+        i18n._warn_unknown.cache_clear()
+        assert i18n.language() == "en"
+
+
+def test_a_labkit_error_speaks_portuguese(monkeypatch, tmp_path):
+    from labkit.plant import PlantFileError, load
+    msgs = {m.id: m.string for m in catalogs.read(SOURCES[0].catalog, LANG) if m.id}
+    monkeypatch.setenv("LABKIT_LANG", "en")
+    with pytest.raises(PlantFileError) as en:
+        load(tmp_path / "nope.json")
+    monkeypatch.setenv("LABKIT_LANG", "pt_BR")
+    with pytest.raises(PlantFileError) as pt:
+        load(tmp_path / "nope.json")
+    assert str(en.value) != str(pt.value)
+    assert any(_template_matches(t, str(pt.value)) for t in msgs.values() if t), str(pt.value)
+
+
+def test_the_compiled_catalog_is_the_po():
+    po = catalogs.read(SOURCES[0].catalog, LANG)
+    want = {m.id: m.string for m in po if m.id and m.string and "fuzzy" not in m.flags}
+    t = i18n.translations(LANG)
+    assert {k: t.gettext(k) for k in want} == want
+    assert len(want) == len([m for m in po if m.id])       # nothing left out of the .mo
+
+
+def _template_matches(template: str, text: str) -> bool:
+    pattern = re.escape(template)
+    pattern = re.sub(r"\\\{[^{}]*?\\\}", ".*", pattern)
+    pattern = re.sub(r"%(\\\(\w+\\\))?[sdrgf]", ".*", pattern)
+    return re.fullmatch(pattern, text, re.S) is not None
+
+
+#: (arguments, what the English line says) of command lines with a user's mistake
+BAD_COMMANDS = [
+    (["nosuchcommand"], "unknown command"),
+    (["metrics"], "the following arguments are required"),
+    (["metrics", "/no/such/capture.csv"], "capture.csv"),
+    (["identify", "x.csv", "--model", "ninth"], "invalid choice"),
+    (["export", "/no/such/design.json"], "design.json"),
+    (["course", "catalogs", "fr"], "editions"),
+    (["course", "release", "out", "--edition", "xx"], "editions"),
+    (["diagnose", "/no/such/record.csv"], "record.csv"),
+]
+
+
+@pytest.mark.parametrize("argv,english", BAD_COMMANDS, ids=[a[0][0] + str(i)
+                                                           for i, a in enumerate(BAD_COMMANDS)])
+def test_the_command_line_speaks_portuguese(argv, english, tmp_path):
+    def run(lang):
+        env = dict(os.environ, LABKIT_LANG=lang)
+        return subprocess.run([sys.executable, "-m", "labkit", *argv], capture_output=True,
+                              text=True, env=env, cwd=tmp_path, timeout=120)
+    en, pt = run("en"), run("pt_BR")
+    assert en.returncode == pt.returncode == 2, (en.stderr, pt.stderr)
+    assert english in en.stderr, en.stderr
+    assert len(pt.stderr.strip().splitlines()) == 1 and "Traceback" not in pt.stderr
+    assert pt.stderr != en.stderr, pt.stderr
+    msgs = [m.string for m in catalogs.read(SOURCES[0].catalog, LANG) if m.id and m.string]
+    body = pt.stderr.strip().split(": ", 1)[1]            # after "labkit CMD"
+    assert any(_template_matches("{prog}: " + t, pt.stderr.strip()) or _template_matches(t, body)
+               or t in body for t in msgs if len(t) > 12), pt.stderr
+
+
+def test_the_help_speaks_portuguese(tmp_path):
+    env = dict(os.environ, LABKIT_LANG="pt_BR")
+    out = subprocess.run([sys.executable, "-m", "labkit", "identify", "--help"],
+                         capture_output=True, text=True, env=env, timeout=120).stdout
+    assert out.startswith("uso:"), out[:80]
+    assert "opções" in out
+
+
+_SKIP = ("labkit/benchmarks/", "labkit/boardzoo.py", "labkit/i18n.py")
+
+
+def test_every_message_of_labkit_goes_through_the_catalog():
+    """No raise, print or warning in labkit's code with a literal message of its own: each goes
+    through ``_()`` (so the catalog has it)."""
+    loose = []
+    for path in sorted((PROJECT_ROOT / "labkit").rglob("*.py")):
+        rel = path.relative_to(PROJECT_ROOT).as_posix()
+        if rel.startswith(_SKIP):
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            args = []
+            if isinstance(node, ast.Raise) and isinstance(node.exc, ast.Call):
+                args = node.exc.args
+            elif isinstance(node, ast.Call) and getattr(node.func, "id", getattr(
+                    node.func, "attr", None)) in ("print", "warn"):
+                args = node.args[:1]
+            for a in args:
+                if isinstance(a, ast.JoinedStr) or (isinstance(a, ast.Constant)
+                                                    and isinstance(a.value, str)
+                                                    and re.search(r"[A-Za-z]{3}", a.value)):
+                    loose.append(f"{rel}:{node.lineno}")
+    assert not loose, "messages not through labkit.i18n._: " + ", ".join(loose)
