@@ -756,7 +756,7 @@ def load_design(path) -> tuple[ctl.Controller, dict]:
         if exc.reason.endswith("no such file or folder"):
             raise ExportError(_("{path}: no such design file").format(path=path)) from None
         bad = exc.reason.startswith(("not valid JSON", "design file is not UTF-8", "empty"))
-        raise ExportError(f"{exc}{' (not a JSON design file)' if bad else ''}") from None
+        raise ExportError(f"{exc}{_(' (not a JSON design file)') if bad else ''}") from None
     return design_from_dict(d, path)
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import gettext
 import os
 import warnings
+from contextlib import contextmanager
 from functools import lru_cache
 from pathlib import Path
 
@@ -45,8 +46,24 @@ def _code(value: str) -> str | None:
     return None
 
 
+_speaking: list[str] = []
+
+
+@contextmanager
+def speaking(lang: str):
+    """Messages in ``lang`` inside the block, whatever ``LABKIT_LANG`` says: the virtual
+    firmware's protocol replies are English, as the C firmware's are."""
+    _speaking.append(lang)
+    try:
+        yield
+    finally:
+        _speaking.pop()
+
+
 def language() -> str:
     """The language of labkit's messages now: ``LABKIT_LANG``, then the locale, then English."""
+    if _speaking:
+        return _speaking[-1]
     chosen = os.environ.get("LABKIT_LANG", "").strip()
     if chosen:
         code = _code(chosen)

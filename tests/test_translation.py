@@ -269,6 +269,9 @@ def test_the_help_speaks_portuguese(tmp_path):
 
 
 _SKIP = ("labkit/benchmarks/", "labkit/boardzoo.py", "labkit/i18n.py")
+#: the virtual firmware's protocol replies (ERR CODE text): English, as the C firmware's,
+#: and ASCII on the wire (firmware/PROTOCOL.md)
+_PROTOCOL = ("_Err",)
 
 
 def test_every_message_of_labkit_goes_through_the_catalog():
@@ -280,16 +283,24 @@ def test_every_message_of_labkit_goes_through_the_catalog():
         if rel.startswith(_SKIP):
             continue
         tree = ast.parse(path.read_text(encoding="utf-8"))
+        english = {id(n) for w in ast.walk(tree) if isinstance(w, ast.With)
+                   and any("speaking" in ast.unparse(i.context_expr) for i in w.items)
+                   for n in ast.walk(w)}          # protocol text, English on purpose
         for node in ast.walk(tree):
             args = []
+            if id(node) in english:
+                continue
             if isinstance(node, ast.Raise) and isinstance(node.exc, ast.Call):
                 args = node.exc.args
+                if getattr(node.exc.func, "id", None) in _PROTOCOL:
+                    continue
             elif isinstance(node, ast.Call) and getattr(node.func, "id", getattr(
                     node.func, "attr", None)) in ("print", "warn"):
                 args = node.args[:1]
             for a in args:
-                if isinstance(a, ast.JoinedStr) or (isinstance(a, ast.Constant)
-                                                    and isinstance(a.value, str)
-                                                    and re.search(r"[A-Za-z]{3}", a.value)):
+                text = ("".join(v.value for v in a.values if isinstance(v, ast.Constant))
+                        if isinstance(a, ast.JoinedStr) else a.value
+                        if isinstance(a, ast.Constant) and isinstance(a.value, str) else "")
+                if re.search(r"[A-Za-z]{3}", text):
                     loose.append(f"{rel}:{node.lineno}")
     assert not loose, "messages not through labkit.i18n._: " + ", ".join(loose)

@@ -391,15 +391,18 @@ def _fields(text: str) -> Counter:
 
 def _literal_fields(src: str):
     """(kind, formatted expressions) of a string literal's source, or None if it is not one."""
-    try:
-        node = ast.parse(src.strip(), mode="eval").body
+    try:                       # in brackets: a literal may span lines (implicit concatenation)
+        node = ast.parse("(" + src.strip() + "\n)", mode="eval").body
     except SyntaxError:
         return None
     if isinstance(node, ast.Constant) and isinstance(node.value, str):
         return ("str", Counter())
     if isinstance(node, ast.JoinedStr):
-        return ("f", Counter(ast.dump(v) for v in node.values
-                             if isinstance(v, ast.FormattedValue)))
+        def field(v):          # a quoted word in a field (a table's header) may be translated
+            if isinstance(v.value, ast.Constant) and isinstance(v.value.value, str):
+                return ("text", v.conversion, ast.dump(v.format_spec) if v.format_spec else "")
+            return ast.dump(v)
+        return ("f", Counter(field(v) for v in node.values if isinstance(v, ast.FormattedValue)))
     return None
 
 

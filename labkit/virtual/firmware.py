@@ -14,6 +14,7 @@ import re
 
 import numpy as np
 
+from labkit.i18n import _, speaking
 from labkit import PROTOCOL_VERSION
 from labkit import controllers as ctl
 from labkit.boards import BoardSpec
@@ -35,7 +36,6 @@ from labkit.protocol import (
     split_checksum_bytes,
 )
 from labkit.virtual.base import Plant
-from labkit.i18n import _
 
 __all__ = ["VirtualFirmware", "VirtualSerial", "NoisySerial", "flip_bits", "FW_VERSION",
            "MAX_TOKENS"]
@@ -61,33 +61,33 @@ def _num(tok: str) -> float:
     """A value token as the C firmware parses it: a hexadecimal float (exact, at most 7 hex
     digits, a float32 exactly), an integer, or a decimal number rounded to float32."""
     if tok.lower() in _NONFINITE:
-        raise _Err(_("RANGE"), _("non-finite number {tok}").format(tok=tok))
+        raise _Err("RANGE", f"non-finite number {tok}")
     m = _HEX_RE.match(tok)
     if m is not None:
         if len(m.group(1)) + len(m.group(2)) > 7:
-            raise _Err(_("SYNTAX"), _("not a number: {tok}").format(tok=tok))
+            raise _Err("SYNTAX", f"not a number: {tok}")
         try:
             v = float.fromhex(tok)
         except OverflowError:
-            raise _Err(_("SYNTAX"), _("not a float32: {tok}").format(tok=tok)) from None
+            raise _Err("SYNTAX", f"not a float32: {tok}") from None
         with np.errstate(over="ignore"):
             exact = math.isfinite(v) and float(np.float32(v)) == v
         if not exact:
-            raise _Err(_("SYNTAX"), _("not a float32: {tok}").format(tok=tok))
+            raise _Err("SYNTAX", f"not a float32: {tok}")
         return v
     if not _NUM_RE.match(tok):
-        raise _Err(_("SYNTAX"), _("not a number: {tok}").format(tok=tok))
+        raise _Err("SYNTAX", f"not a number: {tok}")
     with np.errstate(over="ignore"):
         v = float(np.float32(float(tok)))
     if not math.isfinite(v):
-        raise _Err(_("RANGE"), _("number out of range: {tok}").format(tok=tok))
+        raise _Err("RANGE", f"number out of range: {tok}")
     return v
 
 
 def _int(tok: str) -> int:
     v = _num(tok)
     if v != int(v):
-        raise _Err(_("SYNTAX"), _("not an integer: {tok}").format(tok=tok))
+        raise _Err("SYNTAX", f"not an integer: {tok}")
     return int(v)
 
 
@@ -205,7 +205,7 @@ class VirtualFirmware:
     @staticmethod
     def _nargs(args, n, usage):
         if len(args) != n:
-            raise _Err(_("SYNTAX"), _("usage: {usage}").format(usage=usage))
+            raise _Err("SYNTAX", f"usage: {usage}")
 
     def _c_ver(self, args):
         self._nargs(args, 0, "VER?")
@@ -228,21 +228,19 @@ class VirtualFirmware:
     def _c_mode(self, args):
         self._nargs(args, 1, "MODE OPEN|PID|SOS|RST|SS")
         if args[0] not in MODES:
-            raise _Err(_("SYNTAX"), _("usage: MODE OPEN|PID|SOS|RST|SS"))
+            raise _Err("SYNTAX", "usage: MODE OPEN|PID|SOS|RST|SS")
         if self.state != "IDLE":
-            raise _Err(_("STATE"), _("MODE only in IDLE (state {state})").format(state=self.state))
+            raise _Err("STATE", f"MODE only in IDLE (state {self.state})")
         self.mode = args[0]
         return f"OK MODE {self.mode}"
 
     def _c_p(self, args):
         if len(args) < 2:
-            raise _Err(_("SYNTAX"), _("usage: P i v1 v2 ..."))
+            raise _Err("SYNTAX", "usage: P i v1 v2 ...")
         i = _int(args[0])
         vals = [_num(a) for a in args[1:]]
         if i < 0 or i + len(vals) > len(self.shadow):
-            raise _Err(_("RANGE"), _(
-                    "index {i}+{len_vals} beyond the {len_self_shadow} slots").format(
-                    i=i, len_vals=len(vals), len_self_shadow=len(self.shadow)))
+            raise _Err("RANGE", f"index {i}+{len(vals)} beyond the {len(self.shadow)} slots")
         self.shadow[i:i + len(vals)] = vals
         self._shadow_end = max(self._shadow_end, i + len(vals))
         self._shadow_set.update(range(i, i + len(vals)))
@@ -252,23 +250,23 @@ class VirtualFirmware:
         self._nargs(args, 1, "COMMIT PID|SOS|RST|SS")
         ctype = args[0]
         if ctype not in ctl.CLASSES:
-            raise _Err(_("SYNTAX"), _("usage: COMMIT PID|SOS|RST|SS"))
+            raise _Err("SYNTAX", "usage: COMMIT PID|SOS|RST|SS")
         if self.state == "RUN" and ctype != self.mode:
-            raise _Err(_("STATE"), _("COMMIT of another type while RUN"))
+            raise _Err("STATE", "COMMIT of another type while RUN")
         written, self._shadow_end = self._shadow_end, 0
         complete = self._shadow_set >= set(range(written))
         self._shadow_set = set()
         if not complete:          # a slot below the extent was not written: stale values
-            raise _Err(_("BADCOEF"), _("values missing"))
+            raise _Err("BADCOEF", "values missing")
         try:
-            need = ctl.vector_size(ctype, self.shadow[:max(written, 3)])
-            if written != need:
-                raise ctl.CoefficientError(_(
-                        "wrong size: {written} values, {ctype} needs {need}").format(
-                        written=written, ctype=ctype, need=need))
-            c = ctl.from_vector(ctype, self.shadow[:need])
+            with speaking("en"):      # the reply is protocol text: English, as the C firmware's
+                need = ctl.vector_size(ctype, self.shadow[:max(written, 3)])
+                if written != need:
+                    raise ctl.CoefficientError(
+                        f"wrong size: {written} values, {ctype} needs {need}")
+                c = ctl.from_vector(ctype, self.shadow[:need])
         except ctl.CoefficientError as exc:
-            raise _Err(_("BADCOEF"), str(exc)[:70]) from None
+            raise _Err("BADCOEF", str(exc)[:70]) from None
         crc = coef_crc(self.shadow[:need])
         if self.state == "RUN":
             # a run-time update is staged: SWAP crc (after the host checked the echo) uses it
@@ -281,7 +279,7 @@ class VirtualFirmware:
     def _c_swap(self, args):
         self._nargs(args, 1, "SWAP XXXX (the COMMIT echo's crc)")
         if not re.fullmatch(r"[0-9A-F]{4}", args[0]):
-            raise _Err(_("SYNTAX"), _("usage: SWAP XXXX (the COMMIT echo's crc)"))
+            raise _Err("SYNTAX", "usage: SWAP XXXX (the COMMIT echo's crc)")
         crc = int(args[0], 16)
         if self._staged is not None and self._staged[1] == crc:
             c, self._coef_crc, self._coef_n = self._staged
@@ -290,7 +288,7 @@ class VirtualFirmware:
             if self.trace and self.state == "RUN":
                 self.trace[-1]["swaps"].append((self.seq, crc))
         elif not (self.coef is not None and self._coef_crc == crc):
-            raise _Err(_("STATE"), _("no staged update with that crc: COMMIT while RUN first"))
+            raise _Err("STATE", "no staged update with that crc: COMMIT while RUN first")
         return f"OK SWAP {crc:04X}"
 
     def _c_abort(self, args):
@@ -314,20 +312,19 @@ class VirtualFirmware:
         self._nargs(args, 1, "WD ms")
         ms = _int(args[0])
         if not 50 <= ms <= 60000:
-            raise _Err(_("RANGE"), _("watchdog {ms} ms not in 50..60000").format(ms=ms))
+            raise _Err("RANGE", f"watchdog {ms} ms not in 50..60000")
         self.wd_ms = ms
         return f"OK WD {ms}"
 
     def _c_start(self, args):
         self._nargs(args, 0, "START")
         if self.state == "SAFE":
-            raise _Err(_("STATE"), _("in SAFE: CLEAR the fault first"))
+            raise _Err("STATE", "in SAFE: CLEAR the fault first")
         if self.state == "RUN":
-            raise _Err(_("STATE"), _("already running"))
+            raise _Err("STATE", "already running")
         if self.mode != "OPEN":
             if self.coef is None or self.coef.TYPE != self.mode:
-                raise _Err(_("STATE"), _(
-                        "no {mode} coefficients: P + COMMIT first").format(mode=self.mode))
+                raise _Err("STATE", f"no {self.mode} coefficients: P + COMMIT first")
             self.active = self.coef.copy()
         self.state = "RUN"
         self.seq = 0
@@ -362,7 +359,7 @@ class VirtualFirmware:
         got = ctl.run(self.header.copy(), r, y)
         bad = np.flatnonzero(got != u)
         if bad.size:
-            raise _Err(_("SELFTEST"), _("fail k={int_bad_0}").format(int_bad_0=int(bad[0])))
+            raise _Err("SELFTEST", f"fail k={int(bad[0])}")
         return f"OK SELFTEST pass n={u.size}"
 
     _COMMANDS = {"VER?": _c_ver, "STATUS?": _c_status, "PING": _c_ping, "MODE": _c_mode,
@@ -385,7 +382,7 @@ class VirtualFirmware:
     def _advance(self, n: int) -> None:
         board, plant, Ts = self.board, self.plant, self.Ts
         wd_steps = self.wd_ms * self.rate / 1000.0
-        for _unused in range(n):
+        for _ in range(n):
             if self.state == "RUN" and self.steps - self._last_cmd >= wd_steps:
                 self._trip("WATCHDOG")
             if self.state == "RUN":
@@ -409,7 +406,7 @@ class VirtualFirmware:
                 self.u = u
             else:
                 self.u = plant.safe_u
-            _unused, self.y_pin = actuate(plant, self.u, Ts, board)  # PWM, plant over Ts
+            _, self.y_pin = actuate(plant, self.u, Ts, board)  # PWM, plant over Ts
             self.steps += 1
             self.time += Ts
 
