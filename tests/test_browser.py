@@ -14,6 +14,7 @@ set), where that is a failure.
 from __future__ import annotations
 
 import cmath
+import contextlib
 import json
 import os
 import secrets
@@ -70,16 +71,27 @@ def _wait_http(url: str, proc: subprocess.Popen, timeout: float, log: Path) -> N
 @pytest.fixture
 def lab_server(tmp_path):
     """A JupyterLab server over a temporary copy of the chapter-4 notebook."""
+    with _lab(tmp_path, NOTEBOOK) as server:
+        yield server
+
+
+@contextlib.contextmanager
+def _lab(tmp_path, notebook: Path, locale: str | None = None):
+    """JupyterLab over a temporary copy of ``notebook`` (in JupyterLab's ``locale``)."""
     root = tmp_path / "root"
     root.mkdir()
     # a clean copy: no outputs and no saved widget state (the stored panels of the static view
     # would otherwise be on the page, stale, until Run All replaces them)
-    nb = json.loads(NOTEBOOK.read_text(encoding="utf-8"))
+    nb = json.loads(notebook.read_text(encoding="utf-8"))
     nb["metadata"].pop("widgets", None)
     for cell in nb["cells"]:
         if cell["cell_type"] == "code":
             cell["outputs"], cell["execution_count"] = [], None
-    (root / NOTEBOOK.name).write_text(json.dumps(nb), encoding="utf-8")
+    (root / notebook.name).write_text(json.dumps(nb), encoding="utf-8")
+    if locale:                            # Settings > Language, as a user would choose it
+        lang = tmp_path / "settings" / "@jupyterlab" / "translation-extension"
+        lang.mkdir(parents=True)
+        (lang / "plugin.jupyterlab-settings").write_text(json.dumps({"locale": locale}))
     # render every cell (JupyterLab 4 skips the rendering of cells outside the viewport: their
     # text reads empty and an ipympl canvas there stays 0 x 0 until scrolled to)
     tracker = tmp_path / "settings" / "@jupyterlab" / "notebook-extension"
@@ -305,3 +317,44 @@ def test_chapter4_drag_pole_in_browser(lab_server):
     assert ov == pytest.approx(exp1.overshoot, abs=0.02)  # the readout is the new design
     assert exp1.overshoot < exp0.overshoot               # more damping, less overshoot
     assert shot1 != shot0                                # the figure was redrawn
+
+
+PT_NOTEBOOK = PROJECT_ROOT / "notebooks" / "pt_BR" / "00_start_here.ipynb"
+
+
+def test_a_pt_BR_notebook_in_jupyterlab_in_portuguese(tmp_path):
+    """The Portuguese edition's first notebook in JupyterLab with its language pack: the menus
+    are Portuguese, the notebook's text is its catalog's, and Run All runs it through with
+    labkit speaking Portuguese."""
+    sync_playwright = _playwright()
+    from labkit.course import catalogs
+    (src,) = [s for s in catalogs.sources("pt_BR") if s.path.name == PT_NOTEBOOK.name]
+    table = catalogs.translations(src, "pt_BR")
+    heading = next(v for (ctx, en), v in table.items() if en.startswith("# "))
+    with _lab(tmp_path, PT_NOTEBOOK, locale="pt_BR") as (base, token, log), \
+            sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS,
+                                     headless=True)
+        try:
+            page = browser.new_page(viewport={"width": 1400, "height": 1000})
+            page.set_default_timeout(60_000)
+            page.goto(f"{base}/lab/tree/{PT_NOTEBOOK.name}?token={token}")
+            page.wait_for_selector(".jp-NotebookPanel .jp-Cell", state="attached")
+            menus = page.locator(".lm-MenuBar-itemLabel").all_inner_texts()
+            assert "Arquivo" in menus and "Editar" in menus, menus
+            assert heading.lstrip("# ").strip() in page.locator(".jp-NotebookPanel h1").first \
+                .inner_text()
+            _wait_kernel_idle(page)
+            page.locator(".lm-MenuBar-itemLabel", has_text="Executar").first.click()
+            page.locator("li.lm-Menu-item[data-command='runmenu:run-all']").click()
+            last = page.locator(".jp-CodeCell .jp-InputPrompt").last
+            page.wait_for_function(
+                "(el) => /\\d/.test(el.textContent)", arg=last.element_handle(), timeout=180_000)
+            text = page.locator(".jp-NotebookPanel").inner_text()
+            assert "Traceback" not in text
+            assert "bancada virtual" in text.lower() or "placa" in text.lower()
+        except Exception:
+            page.screenshot(path=str(log.parent / "failure.png"))
+            raise
+        finally:
+            browser.close()

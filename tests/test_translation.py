@@ -182,6 +182,30 @@ def test_catalog_checks_catch_what_a_translation_can_lose():
     assert ep("markdown", "### BEGIN SOLUTION\ntext", "texto")
 
 
+def test_the_pt_BR_edition_is_released_and_graded(tmp_path, monkeypatch):
+    """``course release/autograde`` on the Portuguese edition: the student version is
+    Portuguese, the instructor's answers score full marks (the same points as the English),
+    and an unanswered notebook is told why in Portuguese."""
+    from labkit import course
+    name = "00_start_here.ipynb"
+    monkeypatch.setenv("LABKIT_LANG", "pt_BR")
+    (released,) = course.release(tmp_path / "aluno", [name], source=EDITION)
+    text = released.read_text(encoding="utf-8")
+    assert "BEGIN HIDDEN TESTS" not in text and "Rubrica" not in text
+    (tmp_path / "done").mkdir()
+    shutil.copy(EDITION / name, tmp_path / "done" / name)
+    (full,) = course.autograde(tmp_path / "done", EDITION, [name]).notebooks
+    (en,) = [p for p in course.graded_notebooks(course.NOTEBOOKS, [name])]
+    assert full.score == full.max_score == sum(c["points"] for c in course.graded_cells(en))
+    (blank,) = course.autograde(tmp_path / "aluno", EDITION, [name]).notebooks
+    assert blank.score == 0 and blank.feedback
+    said = catalogs.translations(SOURCES[0], LANG)[
+        (None, "your answer cell raised {err}")]
+    assert all(_template_matches(said, f) or not f.startswith("your answer")
+               for f in blank.feedback.values())
+    assert any(_template_matches(said, f) for f in blank.feedback.values()), blank.feedback
+
+
 # --- labkit's own messages -----------------------------------------------------------------
 
 def test_the_language_follows_labkit_lang_then_the_locale(monkeypatch):

@@ -61,6 +61,10 @@ def run(args) -> int:
         from labkit.course import catalogs
         catalogs.sources(args.edition)           # refuses a language the kit lacks
         source = course.NOTEBOOKS / args.edition
+        # the report speaks the edition's language (and so do the graders of a class, which
+        # are other processes)
+        import os
+        os.environ["LABKIT_LANG"] = args.edition
         if not any(source.glob("*.ipynb")):
             raise course.CourseError(_(
                 "--edition {lang}: {folder} holds no notebooks (run: python -m labkit course "
