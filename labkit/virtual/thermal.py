@@ -258,3 +258,51 @@ def generate_data(outdir, seed: int) -> list[Path]:
                                     tau=nominal.tau * k["tau"], delay=nominal.delay * k["delay"]))
     path = cap.save(folder / "step.csv")
     return [Path(path)]
+
+
+def unit(seed: int) -> ThermalPlant:
+    """The heater unit of ``seed`` (:mod:`labkit.virtual.spread`: its k, tau and delay a few
+    percent from the handout's; the shipped seed gives the handout's bench), as
+    :func:`generate_data` builds it for ``data/thermal/step.csv``."""
+    f = spread.factors(int(seed), ("k", "tau", "delay"), "thermal")
+    nominal = ThermalPlant(seed=int(seed))
+    return ThermalPlant(seed=int(seed), k=nominal.k * f["k"], tau=nominal.tau * f["tau"],
+                        delay=nominal.delay * f["delay"])
+
+
+def unit_of_data(path=None) -> ThermalPlant:
+    """The bench whose step test is ``path`` (default: ``thermal/step.csv`` of the data folder
+    in use, ``$LABKIT_DATA`` or the shipped ``data/``): the unit the record's meta names (its
+    seed, :func:`unit`), checked against the parameters the record carries. A record that is
+    not the virtual bench's (no meta, or parameters that are not its seed's unit) raises
+    :class:`ThermalBenchError` naming the file."""
+    from labkit.io import load
+    from labkit.io.paths import data_path
+
+    path = Path(path) if path is not None else data_path("thermal", "step.csv")
+    rec = load(path)
+    meta = getattr(rec, "meta", None) or {}
+    params = meta.get("plant") if isinstance(meta, dict) else None
+    if meta.get("bench") != "thermal" or not isinstance(params, dict) or "seed" not in params:
+        raise ThermalBenchError(
+            f"{path}: not a step test of the virtual thermal bench (its meta names no bench "
+            "'thermal' with a plant and its seed); the simulations of chapter 2b need the unit "
+            "the record was taken on: regenerate the data (python -m labkit data regenerate "
+            "--seed N) or give the unit's parameters to ThermalPlant(...)")
+    try:
+        seed = int(params["seed"])
+    except (TypeError, ValueError):
+        raise ThermalBenchError(f"{path}: the record's seed {params['seed']!r} is not an "
+                                "integer") from None
+    plant = unit(seed)
+    for name in ("k", "tau", "delay"):
+        have, want = params.get(name), getattr(plant, name)
+        if not isinstance(have, (int, float)) or not math.isclose(float(have), want,
+                                                                  rel_tol=1e-9):
+            raise ThermalBenchError(
+                f"{path}: the record says {name} = {have!r}, but the unit of its seed {seed} "
+                f"has {name} = {want:.6g}: the file was not written by this bench's generator")
+    extra = {f.name: params[f.name] for f in fields(ThermalPlant)
+             if f.init and f.name in params and f.name not in ("k", "tau", "delay", "seed",
+                                                               "name", "board")}
+    return ThermalPlant(seed=seed, k=plant.k, tau=plant.tau, delay=plant.delay, **extra)
