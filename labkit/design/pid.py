@@ -523,7 +523,8 @@ class PIDLaw:
 def simulate_pid(plant, Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, *,
                  Ts: float | None = None, r, umin: float = -math.inf, umax: float = math.inf,
                  aw: int | str = "none", Tt: float | None = None, u0: float = 0.0,
-                 bumpless: bool = False, output=None) -> LoopResult:
+                 bumpless: bool = False, output=None,
+                 operating_point: tuple[float, float] | None = None) -> LoopResult:
     """Simulate the discrete PID of eq 3.19 (float64, :class:`PIDLaw`) closing the loop on
     ``plant`` in the kit's one sampled loop (:func:`labkit.loop.simulate`).
 
@@ -537,6 +538,9 @@ def simulate_pid(plant, Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, 
     firmware (no derivative kick at START). ``bumpless=True`` also starts the integrator at
     ``u0 - Kp e(0)``, so the first output equals ``u0``, the actuator value in use when the
     controller takes over (default False: I = 0 at START, as the firmware does).
+    ``operating_point=(u_op, y_op)``: ``plant`` is a deviation model around it (a board
+    file's ``u0``, ``y0``: it maps ``u - u_op`` to ``y - y_op``); ``r``, ``u0``, the clamps and
+    the result are then in the board's absolute units (default None: ``y = plant(u)``).
     """
     if not isinstance(plant, control.InputOutputSystem) or not control.isdtime(plant, strict=True):
         raise DesignError("plant must be a discrete-time python-control system (use control.c2d)")
@@ -563,10 +567,33 @@ def simulate_pid(plant, Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, 
         if u0 != 0:
             raise DesignError("the plant has an integrator: it has no equilibrium at u0 != 0")
         x0 = np.zeros(A.shape[0])
+    # a deviation model around (u_op, y_op): y = y_op + G(u - u_op) = rest + G u with the
+    # state shifted by the equilibrium at u_op, rest = y_op - G(1) u_op (the output at u = 0)
+    rest = 0.0
+    if operating_point is not None:
+        try:
+            u_op, y_op = (float(v) for v in operating_point)
+        except (TypeError, ValueError):
+            raise DesignError(f"operating_point must be (u_op, y_op), got {operating_point!r}") \
+                from None
+        u_op, y_op = _finite("operating_point u_op", u_op), _finite("operating_point y_op", y_op)
+        if u_op != 0.0:
+            try:
+                dc = float((C @ np.linalg.solve(np.eye(A.shape[0]) - A, B))[0, 0])
+            except np.linalg.LinAlgError:
+                raise DesignError("the plant has an integrator: it has no equilibrium at the "
+                                  f"operating point u_op = {u_op:g}") from None
+        else:
+            dc = 0.0
+        rest = y_op - dc * u_op
+    if rest == 0.0:
+        sensor = None if output is None else (lambda y: float(output(y)))
+    else:
+        sensor = (lambda y: float(y) + rest) if output is None else \
+            (lambda y: float(output(float(y) + rest)))
     law = PIDLaw(c, umin, umax, mode, kb, bumpless_u0=u0 if bumpless else None)
     run = simulate(law, DiscretePlant(A, B[:, 0], C[0], x0=x0), r, Ts=Ts,
-                   sensor=None if output is None else (lambda y: float(output(y))),
-                   record=("v", "I"))
+                   sensor=sensor, record=("v", "I"))
     return LoopResult(run.t, run.r, run.ym, run.u, run.extra["v"], run.extra["I"])
 
 
@@ -612,3 +639,144 @@ def pi_explore(zeta: float, wn: float, step: float = 2.0, umax: float = 15.0,
         f"actuator clamped for {loop.saturated_time():.3f} s, max |v| = {np.abs(loop.v).max():.2f} V",
     ])
     return PIExplore(d, loop, text, os_loop, t_step)
+
+
+# --------------------------------------------------------------------------------------------
+# Chapter 2's operating point: the levels of the step on a board with its own u0, y0
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class OperatingLevels:
+    """The reference levels chapter 2 uses on one board (``low -> high`` the small step,
+    ``mid`` the bumpless start), the board's operating point ``u0``, ``y0`` and gain ``K``
+    (the deviation model ``y - y0 = K (u - u0)`` in steady state), ``asked`` the levels asked
+    for (the handout's 3, 4, 5 V) and ``why`` they moved (empty: kept)."""
+
+    low: float
+    mid: float
+    high: float
+    u0: float
+    y0: float
+    K: float
+    asked: tuple[float, float, float]
+    why: str = ""
+
+    @property
+    def moved(self) -> bool:
+        return bool(self.why)
+
+    @property
+    def rest(self) -> float:
+        """The output at u = 0 (the board at rest): ``y0 - K u0``."""
+        return self.y0 - self.K * self.u0
+
+    def u_at(self, level: float) -> float:
+        """The input that holds the output at ``level`` in steady state: u0 + (level - y0)/K."""
+        return self.u0 + (float(level) - self.y0) / self.K
+
+    def sentence(self, unit: str = "V") -> str:
+        lv = f"{self.low:.4g} -> {self.high:.4g} {unit} (bumpless start at {self.mid:.4g} {unit})"
+        head = (f"levels of the step: {lv}, held by u = {self.u_at(self.low):.4g} .. "
+                f"{self.u_at(self.high):.4g} (u0 + (Y - y0)/K around the board's operating point "
+                f"u0 = {self.u0:.4g}, y0 = {self.y0:.4g} {unit})")
+        if not self.why:
+            return head + "; the handout's levels, kept"
+        a = ", ".join(f"{v:g}" for v in self.asked)
+        return head + f"; the handout's {a} {unit} moved: {self.why}"
+
+
+def chapter2_levels(K: float, u0: float = 0.0, y0: float = 0.0, levels=(3.0, 4.0, 5.0), *,
+                    umin: float = -15.0, umax: float = 15.0, ymin: float = -10.0,
+                    ymax: float = 10.0, margin: float = 0.1) -> OperatingLevels:
+    """The levels of chapter 2's steps on a board with gain ``K`` and operating point
+    (``u0``, ``y0``): the handout's ``levels`` (seed 001: 3 -> 5 V, bumpless at 4 V) when the
+    input that holds each (u0 + (Y - y0)/K) is inside the amplifier's ``[umin, umax]`` and each
+    level inside the output range ``[ymin, ymax]`` (the ADC's), both less ``margin`` of the
+    span at each end (room for the overshoot and the integrator); otherwise the same steps
+    started at the board's own operating point y0 (where its model was identified), or, if
+    that does not fit either, centred in what fits. :class:`DesignError` when no placement of
+    the steps fits."""
+    K, u0, y0 = _finite("K", K), _finite("u0", u0), _finite("y0", y0)
+    if K == 0:
+        raise DesignError("plant gain K must be non-zero")
+    asked = tuple(_finite("level", v) for v in levels)
+    if len(asked) != 3 or not asked[0] < asked[1] < asked[2]:
+        raise DesignError(f"levels must be three increasing values (low, mid, high), got {levels!r}")
+    if not (umin < umax and ymin < ymax):
+        raise DesignError(f"need umin < umax and ymin < ymax, got {umin}, {umax}, {ymin}, {ymax}")
+    du, dy = margin * (umax - umin), margin * (ymax - ymin)
+    # the outputs whose holding input is inside the amplifier's band, and inside the ADC's
+    ends = sorted(y0 + K * (u - u0) for u in (umin + du, umax - du))
+    lo, hi = max(ends[0], ymin + dy), min(ends[1], ymax - dy)
+
+    def fits(lv) -> bool:
+        return lo <= lv[0] and lv[2] <= hi
+
+    def why_not(lv) -> str:
+        bad = [v for v in lv if not lo <= v <= hi]
+        return (f"{', '.join(f'{v:.4g}' for v in bad)} outside {lo:.4g} .. {hi:.4g}, the outputs "
+                f"this board holds with u inside {umin + du:.4g} .. {umax - du:.4g} and y inside "
+                f"{ymin + dy:.4g} .. {ymax - dy:.4g}")
+
+    if fits(asked):
+        return OperatingLevels(*asked, u0, y0, K, asked)
+    steps = np.array(asked) - asked[0]
+    at_op = tuple(float(v) for v in y0 + steps)
+    if fits(at_op):
+        return OperatingLevels(*at_op, u0, y0, K, asked,
+                               f"{why_not(asked)}; the same steps from the board's operating "
+                               f"point y0 = {y0:.4g}")
+    if steps[-1] > hi - lo:
+        raise DesignError(
+            f"the steps of {steps[-1]:g} do not fit this board: {why_not(asked)}; the board "
+            f"holds only {lo:.4g} .. {hi:.4g} (K = {K:.4g}, u0 = {u0:.4g}, y0 = {y0:.4g})")
+    start = 0.5 * (lo + hi) - 0.5 * steps[-1]
+    centred = tuple(float(_sig_round(v)) for v in start + steps)
+    if not fits(centred):
+        centred = tuple(float(v) for v in start + steps)
+    return OperatingLevels(*centred, u0, y0, K, asked,
+                           f"{why_not(asked)}, and from y0 = {y0:.4g} as well; the same steps "
+                           f"centred in {lo:.4g} .. {hi:.4g}")
+
+
+def _sig_round(x: float, digits: int = 3) -> float:
+    if x == 0 or not math.isfinite(x):
+        return x
+    return round(x, max(0, digits - 1 - math.floor(math.log10(abs(x)))))
+
+
+def chapter2_targets_on(levels: OperatingLevels, tau: float, zeta: float, wn: float, ts: float,
+                        r_big: float, *, Ts: float = 1e-3, umin: float = -15.0,
+                        umax: float = 15.0, margin: float = 0.025):
+    """:func:`labkit.design.pi_targets.chapter2_targets` for a board with an operating point:
+    the steps ``levels.low -> levels.high`` (the device run from rest, u = 0, where the output
+    is ``levels.rest``) and the windup step ``rest -> r_big``, in the board's absolute units.
+    With the output measured from ``rest`` the board is ``K/(tau s + 1)`` on the absolute input,
+    so the targets are those of the shifted levels; the levels are shifted back in the result."""
+    from dataclasses import replace
+
+    from labkit.design.pi_targets import chapter2_targets
+
+    b = levels.rest
+    tg = chapter2_targets(levels.K, tau, zeta, wn, ts, r_big - b, Ts=Ts, r0=levels.low - b,
+                          r1=levels.high - b, start=0.0, umin=umin, umax=umax, margin=margin)
+    if b == 0.0:
+        return tg
+
+    def back(t):   # the texts name the shifted levels: name the board's
+        why = t.reason
+        for shifted, board in (((0.0, levels.low - b), f"{b:.4g} (rest) -> {levels.low:g}"),
+                               ((levels.low - b, levels.high - b),
+                                f"{levels.low:g} -> {levels.high:g}")):
+            why = why.replace(f"the {shifted[0]:g} -> {shifted[1]:g} step", f"the {board} step")
+        return replace(t, reason=why)
+
+    rb = tg.r_big
+    if not rb.moved:
+        return replace(tg, wn=back(tg.wn), ts=back(tg.ts), r_big=replace(rb, asked=r_big,
+                                                                          used=r_big))
+    why = (f"holding {r_big:g} needs u = {levels.u_at(r_big):.4g} (u0 + (r - y0)/K), beyond "
+           f"the amplifier's {umin:g} .. {umax:g} (less the margin); the level nearest to it "
+           "that it holds")
+    return replace(tg, wn=back(tg.wn), ts=back(tg.ts),
+                   r_big=replace(rb, asked=r_big, used=rb.used + b, reason=why))
