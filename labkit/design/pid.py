@@ -676,9 +676,10 @@ class OperatingLevels:
 
     def sentence(self, unit: str = "V") -> str:
         lv = f"{self.low:.4g} -> {self.high:.4g} {unit} (bumpless start at {self.mid:.4g} {unit})"
-        head = (f"levels of the step: {lv}, held by u = {self.u_at(self.low):.4g} .. "
-                f"{self.u_at(self.high):.4g} (u0 + (Y - y0)/K around the board's operating point "
-                f"u0 = {self.u0:.4g}, y0 = {self.y0:.4g} {unit})")
+        # the input at the high level is exercise 2.1's answer: not printed
+        head = (f"levels of the step: {lv}, the low one held by u = {self.u_at(self.low):.4g} "
+                f"(u0 + (Y - y0)/K around the board's operating point u0 = {self.u0:.4g}, "
+                f"y0 = {self.y0:.4g} {unit})")
         if not self.why:
             return head + "; the handout's levels, kept"
         a = ", ".join(f"{v:g}" for v in self.asked)
