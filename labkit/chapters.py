@@ -22,6 +22,7 @@ from labkit import LabkitError, export, handouts
 from labkit.io.paths import PROJECT_ROOT
 from labkit.plant import IdentifiedPlant, PlantFileError, load, resolve
 from labkit.virtual.motor import MotorParams
+from labkit.i18n import _
 
 __all__ = ["BoardClassError", "BoardClass", "CLASSES", "require", "poles_text",
            "MOTOR_RECORDS", "MOTOR_CHANNELS", "WORK", "write_design"]
@@ -222,16 +223,22 @@ def _require_records(cls: "BoardClass", records) -> Path:
         try:
             plant = load(records)
         except PlantFileError as exc:
-            raise BoardClassError(f"{exc}; chapter {cls.chapter} needs {cls.needs}") from None
+            raise BoardClassError(_(
+                    "{exc}; chapter {cls_chapter} needs {cls_needs}").format(
+                    exc=exc, cls_chapter=cls.chapter, cls_needs=cls.needs)) from None
         problem = _motor_records(plant)
         if problem:
-            raise BoardClassError(f"{records}: chapter {cls.chapter} needs {cls.needs}; "
-                                  f"{problem.replace(RANGE, '')}. Instead: {cls.fits}")
+            raise BoardClassError(_(
+                    "{records}: chapter {cls_chapter} needs {cls_needs}; {problem_replace_RANGE}. "
+                    "Instead: {cls_fits}").format(
+                    records=records, cls_chapter=cls.chapter, cls_needs=cls.needs, problem_replace_RANGE=problem.replace(RANGE, ''), cls_fits=cls.fits))
         return resolve(plant.source)
     problem = _records(path)
     if problem:
-        raise BoardClassError(f"{records}: chapter {cls.chapter} needs {cls.needs}; {problem}. "
-                              f"Instead: {cls.fits}")
+        raise BoardClassError(_(
+                "{records}: chapter {cls_chapter} needs {cls_needs}; {problem}. Instead: "
+                "{cls_fits}").format(
+                records=records, cls_chapter=cls.chapter, cls_needs=cls.needs, problem=problem, cls_fits=cls.fits))
     return path
 
 
@@ -281,26 +288,33 @@ def require(chapter: str, board) -> IdentifiedPlant:
     try:
         cls = CLASSES[str(chapter)]
     except KeyError:
-        raise ValueError(f"chapter {chapter!r}: board classes exist for "
-                         f"{', '.join(CLASSES)}") from None
+        raise ValueError(_(
+                "chapter {chapter!r}: board classes exist for {join_CLASSES}").format(
+                chapter=chapter, join_CLASSES=', '.join(CLASSES))) from None
     if cls.chapter == "03":
         return _require_records(cls, board)
     if Path(str(board)).suffix.lower() != ".json" and resolve(board).is_dir():
-        raise BoardClassError(f"{board}: a folder, not a board file; chapter {cls.chapter} "
-                              f"needs {cls.needs}")
+        raise BoardClassError(_(
+                "{board}: a folder, not a board file; chapter {cls_chapter} needs {cls_needs}").format(
+                board=board, cls_chapter=cls.chapter, cls_needs=cls.needs))
     try:
         plant = load(board)
     except PlantFileError as exc:
-        raise BoardClassError(f"{exc}; chapter {cls.chapter} needs {cls.needs}") from None
+        raise BoardClassError(_(
+                "{exc}; chapter {cls_chapter} needs {cls_needs}").format(
+                exc=exc, cls_chapter=cls.chapter, cls_needs=cls.needs)) from None
     problem = cls.problem(plant)
     if problem and problem.startswith(RANGE):
         raise BoardClassError(
-            f"{board}: chapter {cls.chapter} is made for {cls.needs} within 0.5x-2x the "
-            f"handout's parameters; {problem[len(RANGE):]}. Its design targets and period "
-            "are the handout's and are checked on that range only: use a board in range")
+            _(
+                    "{board}: chapter {cls_chapter} is made for {cls_needs} within 0.5x-2x the "
+                    "handout's parameters; {problem_len_RANGE}. Its design targets and period are "
+                    "the handout's and are checked on that range only: use a board in range").format(
+                    board=board, cls_chapter=cls.chapter, cls_needs=cls.needs, problem_len_RANGE=problem[len(RANGE):]))
     if problem:
-        raise BoardClassError(f"{board}: chapter {cls.chapter} needs {cls.needs}; {problem}. "
-                              f"Instead: {cls.fits}")
+        raise BoardClassError(_(
+                "{board}: chapter {cls_chapter} needs {cls_needs}; {problem}. Instead: {cls_fits}").format(
+                board=board, cls_chapter=cls.chapter, cls_needs=cls.needs, problem=problem, cls_fits=cls.fits))
     return plant
 
 
@@ -315,7 +329,7 @@ def write_design(chapter: str, controller, plant, target: str, notes: str = "") 
     lines to print: where it went, the one command that exports its header, the one that
     builds the firmware with it."""
     if target not in ("arduino", "f28335"):
-        raise ValueError(f"target {target!r}: 'arduino' or 'f28335'")
+        raise ValueError(_("target {target!r}: 'arduino' or 'f28335'").format(target=target))
     path = WORK / f"ch{chapter}_design.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     export.save_design(controller, path, plant=plant, notes=notes)

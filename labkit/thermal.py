@@ -27,6 +27,7 @@ from labkit.identify import fit_step
 from labkit.io.capture import Capture
 from labkit.loop import simulate
 from labkit.virtual.thermal import ThermalPlant, adc_code, adc_to_degc_seed003, pwm_volts
+from labkit.i18n import _
 
 
 class ThermalError(LabkitError):
@@ -79,11 +80,13 @@ def _check_record(t, y):
     t = np.asarray(t, float)
     y = np.asarray(y, float)
     if t.ndim != 1 or t.shape != y.shape or t.size < 10:
-        raise ThermalError(f"t and y must be 1-D of equal length >= 10, got {t.shape}, {y.shape}")
+        raise ThermalError(_(
+                "t and y must be 1-D of equal length >= 10, got {t_shape}, {y_shape}").format(
+                t_shape=t.shape, y_shape=y.shape))
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y))):
-        raise ThermalError("t and y must be finite")
+        raise ThermalError(_("t and y must be finite"))
     if np.any(np.diff(t) <= 0):
-        raise ThermalError("t must be strictly increasing")
+        raise ThermalError(_("t must be strictly increasing"))
     return t, y
 
 
@@ -112,7 +115,7 @@ def fopdt_63(t, y, u0: float, u1: float, t0: float, tail: float = 0.05,
     """
     t, y = _check_record(t, y)
     if u1 == u0:
-        raise ThermalError(f"u0 and u1 are equal ({u0}): no step")
+        raise ThermalError(_("u0 and u1 are equal ({u0}): no step").format(u0=u0))
     pre = y[t < t0]
     y0 = float(np.mean(pre)) if len(pre) else float(y[0])
     ntail = max(3, int(round(tail * len(y))))
@@ -121,7 +124,9 @@ def fopdt_63(t, y, u0: float, u1: float, t0: float, tail: float = 0.05,
     noise = float(np.std(pre)) if len(pre) > 2 else 0.0
     thr = max(3.0 * noise, 0.02 * abs(dy)) if threshold is None else float(threshold)
     if abs(dy) <= thr:
-        raise ThermalError(f"the record does not move: change {dy:.4g} within threshold {thr:.4g}")
+        raise ThermalError(_(
+                "the record does not move: change {dy:.4g} within threshold {thr:.4g}").format(
+                dy=dy, thr=thr))
     rising = dy > 0
     after = t >= t0
     ta, ya = t[after], y[after]
@@ -132,14 +137,14 @@ def fopdt_63(t, y, u0: float, u1: float, t0: float, tail: float = 0.05,
             start = i
             break
     if start is None:
-        raise ThermalError("the response never leaves its initial level for good")
+        raise ThermalError(_("the response never leaves its initial level for good"))
     delay = max(0.0, float(ta[start]) - t0)
     t63 = _first_crossing(ta, ya, y0 + (1 - math.exp(-1)) * dy, rising)
     if t63 is None:
-        raise ThermalError("the response never reaches 63 % of its change")
+        raise ThermalError(_("the response never reaches 63 % of its change"))
     tau = t63 - t0 - delay
     if tau <= 0:
-        raise ThermalError("the 63 % point comes before the dead time ends; record too coarse")
+        raise ThermalError(_("the 63 % point comes before the dead time ends; record too coarse"))
     return FOPDT(dy / (u1 - u0), tau, delay, y0, float(u0), float(u1), float(t0), "63 % method")
 
 
@@ -186,10 +191,11 @@ class Seed003PI:
 
     def __post_init__(self):
         if self.anti_windup not in ("none", "conditional"):
-            raise ThermalError(f"anti_windup must be 'none' or 'conditional', got "
-                               f"{self.anti_windup!r}")
+            raise ThermalError(_(
+                    "anti_windup must be 'none' or 'conditional', got {anti_windup!r}").format(
+                    anti_windup=self.anti_windup))
         if not (self.k > 0 and self.Ts > 0 and self.ui_min < self.ui_max):
-            raise ThermalError("Seed003PI needs k > 0, Ts > 0 and ui_min < ui_max")
+            raise ThermalError(_("Seed003PI needs k > 0, Ts > 0 and ui_min < ui_max"))
 
     @classmethod
     def as_written(cls, **kw) -> "Seed003PI":
@@ -268,7 +274,9 @@ def reference_samples(ref, duration: float, Ts: float) -> tuple[np.ndarray, np.n
     """Sample times 0..duration every Ts and the reference on them; ``ref`` is a constant,
     an array with one value per sample, or a function of time."""
     if not (Ts > 0 and duration > 0):
-        raise ThermalError(f"duration and Ts must be positive, got {duration!r}, {Ts!r}")
+        raise ThermalError(_(
+                "duration and Ts must be positive, got {duration!r}, {Ts!r}").format(
+                duration=duration, Ts=Ts))
     n = int(round(duration / Ts)) + 1
     t = np.arange(n) * float(Ts)
     if callable(ref):
@@ -278,10 +286,11 @@ def reference_samples(ref, duration: float, Ts: float) -> tuple[np.ndarray, np.n
         if rr.ndim == 0:
             rr = np.full(n, float(rr))
         elif rr.shape != (n,):
-            raise ThermalError(f"the reference must have {n} samples (duration/Ts + 1), "
-                               f"got {rr.shape}")
+            raise ThermalError(_(
+                    "the reference must have {n} samples (duration/Ts + 1), got {rr_shape}").format(
+                    n=n, rr_shape=rr.shape))
     if not np.all(np.isfinite(rr)):
-        raise ThermalError("the reference must be finite")
+        raise ThermalError(_("the reference must be finite"))
     return t, rr
 
 
@@ -292,7 +301,7 @@ def overshoot(cap, y0: float | None = None) -> float:
     rf = float(cap["r"][-1])
     y0 = float(y[0]) if y0 is None else float(y0)
     if rf == y0:
-        raise ThermalError("overshoot undefined: the reference equals the initial temperature")
+        raise ThermalError(_("overshoot undefined: the reference equals the initial temperature"))
     return 100.0 * max(0.0, float(np.max((y - rf) * np.sign(rf - y0)))) / abs(rf - y0)
 
 

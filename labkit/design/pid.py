@@ -45,6 +45,7 @@ from scipy.signal import cont2discrete, lfilter
 from labkit import LabkitError, controllers
 from labkit.boards import ARDUINO_UNO
 from labkit.loop import DiscretePlant, simulate
+from labkit.i18n import _
 
 
 class DesignError(LabkitError):
@@ -55,27 +56,32 @@ def _float(name: str, value) -> float:
     try:
         return float(value)
     except (TypeError, ValueError):
-        raise DesignError(f"{name} must be a number, got {value!r}") from None
+        raise DesignError(_(
+                "{name} must be a number, got {value!r}").format(name=name, value=value)) from None
 
 
 def _positive(name: str, value: float) -> float:
     value = _float(name, value)
     if not math.isfinite(value) or value <= 0:
-        raise DesignError(f"{name} must be a positive finite number, got {value!r}")
+        raise DesignError(_(
+                "{name} must be a positive finite number, got {value!r}").format(
+                name=name, value=value))
     return value
 
 
 def _finite(name: str, value: float) -> float:
     value = _float(name, value)
     if not math.isfinite(value):
-        raise DesignError(f"{name} must be finite, got {value!r}")
+        raise DesignError(_(
+                "{name} must be finite, got {value!r}").format(name=name, value=value))
     return value
 
 
 def _nonneg(name: str, value: float) -> float:
     value = _float(name, value)
     if not math.isfinite(value) or value < 0:
-        raise DesignError(f"{name} must be >= 0 and finite, got {value!r}")
+        raise DesignError(_(
+                "{name} must be >= 0 and finite, got {value!r}").format(name=name, value=value))
     return value
 
 
@@ -164,7 +170,9 @@ class TustinLaw:
         e = np.asarray(e, float)
         y = np.asarray(y, float)
         if e.shape != y.shape:
-            raise DesignError(f"e and y must have the same shape, got {e.shape} and {y.shape}")
+            raise DesignError(_(
+                    "e and y must have the same shape, got {e_shape} and {y_shape}").format(
+                    e_shape=e.shape, y_shape=y.shape))
         return lfilter(self.b_e, self.a, e) + lfilter(self.b_y, self.a, y)
 
 
@@ -234,7 +242,8 @@ def pid_vector(Kp: float, Ti: float = math.inf, Td: float = 0.0, N: float = 10.0
     umin = _finite("umin", umin)
     umax = _finite("umax", umax)
     if not umin < umax:
-        raise DesignError(f"umin must be < umax, got umin={umin}, umax={umax}")
+        raise DesignError(_(
+                "umin must be < umax, got umin={umin}, umax={umax}").format(umin=umin, umax=umax))
     kb = 0.0
     if mode == 2:
         kb = float(Ts) / _positive("Tt", _default_tt(Ti, Td) if Tt is None else Tt)
@@ -263,7 +272,7 @@ def pid_controller(Kp: float, Ti: float = math.inf, Td: float = 0.0, N: float = 
     try:
         c = controllers.from_vector("PID", vec, Ts=Ts)
     except controllers.CoefficientError as exc:
-        raise DesignError(f"pid_controller: {exc}") from None
+        raise DesignError(_("pid_controller: {exc}").format(exc=exc)) from None
     c.design = {"form": "PID seed 001 eq 3.19 (labkit.design.pid)", "Kp": float(Kp),
                 "Ti": None if vec[1] == 0.0 else float(Ti), "Td": float(Td), "N": float(N),
                 "Ts": float(Ts), "aw": int(vec[7])}
@@ -280,7 +289,8 @@ def pid_controller(Kp: float, Ti: float = math.inf, Td: float = 0.0, N: float = 
 
 def _default_tt(Ti: float, Td: float) -> float:
     if math.isinf(_float("Ti", Ti)):
-        raise DesignError("back-calculation needs Tt when there is no integral action (Ti = inf)")
+        raise DesignError(_(
+                "back-calculation needs Tt when there is no integral action (Ti = inf)"))
     return math.sqrt(Ti * Td) if Td > 0 else float(Ti)
 
 
@@ -290,10 +300,13 @@ _AW = {"none": 0, "clamp": 1, "conditional": 1, "backcalc": 2, "back-calculation
 def _aw_mode(aw: int | str) -> int:
     if isinstance(aw, str):
         if aw.lower() not in _AW:
-            raise DesignError(f"aw must be one of {sorted(_AW)} or 0/1/2, got {aw!r}")
+            raise DesignError(_(
+                    "aw must be one of {sorted__AW} or 0/1/2, got {aw!r}").format(
+                    sorted__AW=sorted(_AW), aw=aw))
         return _AW[aw.lower()]
     if aw not in (0, 1, 2):
-        raise DesignError(f"aw must be 0 (none), 1 (clamp) or 2 (back-calculation), got {aw!r}")
+        raise DesignError(_(
+                "aw must be 0 (none), 1 (clamp) or 2 (back-calculation), got {aw!r}").format(aw=aw))
     return int(aw)
 
 
@@ -363,7 +376,7 @@ def _step_numbers(sys, band: float = 0.02, points: int = 40001) -> tuple[float, 
     # the ZOH equivalent is exact at the samples for a step input; lfilter runs it in C
     num = np.asarray(sys.num[0][0], float)
     den = np.asarray(sys.den[0][0], float)
-    bz, az, _ = cont2discrete((num, den), T[1] - T[0], method="zoh")
+    bz, az, _unused = cont2discrete((num, den), T[1] - T[0], method="zoh")
     y = lfilter(np.atleast_1d(np.squeeze(bz)), az, np.ones(points))
     yf = float(control.dcgain(sys))
     overshoot = max(0.0, 100.0 * (float(y.max()) - yf) / abs(yf))
@@ -400,22 +413,25 @@ def pi_matching(K: float, tau: float, zeta: float, wn: float, target: str = "3.2
     """
     K = _finite("K", K)
     if K == 0:
-        raise DesignError("plant gain K must be non-zero")
+        raise DesignError(_("plant gain K must be non-zero"))
     tau = _positive("tau", tau)
     zeta = _positive("zeta", zeta)
     wn = _positive("wn", wn)
     Kp = (2 * zeta * wn * tau - 1) / K
     if K * Kp <= 0:
         raise DesignError(
-            f"2 zeta wn tau = {2 * zeta * wn * tau:.4g} <= 1: the spec is slower than the open "
-            "loop; a PI with positive gain cannot place these poles (choose a larger zeta*wn)")
+            _(
+                    "2 zeta wn tau = {value0:.4g} <= 1: the spec is slower than the open loop; a "
+                    "PI with positive gain cannot place these poles (choose a larger zeta*wn)").format(
+                    value0=2 * zeta * wn * tau))
     Ti = K * Kp / (tau * wn * wn)
     if target == "3.27":
         tgt = control.tf([wn * wn], [1, 2 * zeta * wn, wn * wn], name="H_3_27")
     elif target == "eq4":
         tgt = control.tf([2 * zeta * wn, wn * wn], [1, 2 * zeta * wn, wn * wn], name="G_m")
     else:
-        raise DesignError(f"target must be '3.27' or 'eq4', got {target!r}")
+        raise DesignError(_(
+                "target must be '3.27' or 'eq4', got {target!r}").format(target=target))
     cl = _pi_closed_loop(K, tau, Kp, Ti)
     os_true, ts_true = _step_numbers(cl)
     os_tgt, ts_tgt = _step_numbers(tgt)
@@ -434,7 +450,7 @@ def pi_cancellation(K: float, tau: float, ts: float, rule: float = 4.0) -> PIDes
     ts = _positive("ts", ts)
     rule = _positive("rule", rule)
     if K == 0:
-        raise DesignError("plant gain K must be non-zero")
+        raise DesignError(_("plant gain K must be non-zero"))
     tau_cl = ts / rule
     Kp = tau / (K * tau_cl)
     cl = _pi_closed_loop(K, tau, Kp, tau)
@@ -473,7 +489,7 @@ class LoopResult:
         rf = float(self.r[-1]) if r_final is None else float(r_final)
         y0 = float(self.y[0]) if y_start is None else float(y_start)
         if rf == y0:
-            raise DesignError("overshoot undefined: the reference does not move from y(0)")
+            raise DesignError(_("overshoot undefined: the reference does not move from y(0)"))
         return 100.0 * max(0.0, (float(np.max((self.y - rf) * np.sign(rf - y0)))) / abs(rf - y0))
 
     def saturated_time(self) -> float:
@@ -543,20 +559,23 @@ def simulate_pid(plant, Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, 
     the result are then in the board's absolute units (default None: ``y = plant(u)``).
     """
     if not isinstance(plant, control.InputOutputSystem) or not control.isdtime(plant, strict=True):
-        raise DesignError("plant must be a discrete-time python-control system (use control.c2d)")
+        raise DesignError(_(
+                "plant must be a discrete-time python-control system (use control.c2d)"))
     if Ts is None:
         if plant.dt is True:
-            raise DesignError("give Ts: the plant's sampling time is unspecified (dt=True)")
+            raise DesignError(_("give Ts: the plant's sampling time is unspecified (dt=True)"))
         Ts = float(plant.dt)
     Ts = _positive("Ts", Ts)
     if plant.dt is not True and abs(float(plant.dt) - Ts) > 1e-12 * Ts:
-        raise DesignError(f"plant.dt = {plant.dt} differs from the controller's Ts = {Ts}")
+        raise DesignError(_(
+                "plant.dt = {plant_dt} differs from the controller's Ts = {Ts}").format(
+                plant_dt=plant.dt, Ts=Ts))
     sys = control.ss(plant)
     A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
     if B.shape[1] != 1 or C.shape[0] != 1:
-        raise DesignError("plant must be single-input single-output")
+        raise DesignError(_("plant must be single-input single-output"))
     if np.any(D != 0):
-        raise DesignError("plant must be strictly proper (no direct feedthrough)")
+        raise DesignError(_("plant must be strictly proper (no direct feedthrough)"))
     c = pid_three_part(Kp, Ti, Td, N, Ts)
     mode = _aw_mode(aw)
     kb = Ts / _positive("Tt", _default_tt(Ti, Td) if Tt is None else Tt) if mode == 2 else 0.0
@@ -565,7 +584,7 @@ def simulate_pid(plant, Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, 
         x0 = np.linalg.solve(np.eye(A.shape[0]) - A, B[:, 0] * u0)
     except np.linalg.LinAlgError:
         if u0 != 0:
-            raise DesignError("the plant has an integrator: it has no equilibrium at u0 != 0")
+            raise DesignError(_("the plant has an integrator: it has no equilibrium at u0 != 0"))
         x0 = np.zeros(A.shape[0])
     # a deviation model around (u_op, y_op): y = y_op + G(u - u_op) = rest + G u with the
     # state shifted by the equilibrium at u_op, rest = y_op - G(1) u_op (the output at u = 0)
@@ -574,15 +593,18 @@ def simulate_pid(plant, Kp: float, Ti: float, Td: float = 0.0, N: float = 10.0, 
         try:
             u_op, y_op = (float(v) for v in operating_point)
         except (TypeError, ValueError):
-            raise DesignError(f"operating_point must be (u_op, y_op), got {operating_point!r}") \
+            raise DesignError(_(
+                    "operating_point must be (u_op, y_op), got {operating_point!r}").format(
+                    operating_point=operating_point)) \
                 from None
         u_op, y_op = _finite("operating_point u_op", u_op), _finite("operating_point y_op", y_op)
         if u_op != 0.0:
             try:
                 dc = float((C @ np.linalg.solve(np.eye(A.shape[0]) - A, B))[0, 0])
             except np.linalg.LinAlgError:
-                raise DesignError("the plant has an integrator: it has no equilibrium at the "
-                                  f"operating point u_op = {u_op:g}") from None
+                raise DesignError(_(
+                        "the plant has an integrator: it has no equilibrium at the operating "
+                        "point u_op = {u_op:g}").format(u_op=u_op)) from None
         else:
             dc = 0.0
         rest = y_op - dc * u_op
@@ -699,12 +721,16 @@ def chapter2_levels(K: float, u0: float = 0.0, y0: float = 0.0, levels=(3.0, 4.0
     the steps fits."""
     K, u0, y0 = _finite("K", K), _finite("u0", u0), _finite("y0", y0)
     if K == 0:
-        raise DesignError("plant gain K must be non-zero")
+        raise DesignError(_("plant gain K must be non-zero"))
     asked = tuple(_finite("level", v) for v in levels)
     if len(asked) != 3 or not asked[0] < asked[1] < asked[2]:
-        raise DesignError(f"levels must be three increasing values (low, mid, high), got {levels!r}")
+        raise DesignError(_(
+                "levels must be three increasing values (low, mid, high), got {levels!r}").format(
+                levels=levels))
     if not (umin < umax and ymin < ymax):
-        raise DesignError(f"need umin < umax and ymin < ymax, got {umin}, {umax}, {ymin}, {ymax}")
+        raise DesignError(_(
+                "need umin < umax and ymin < ymax, got {umin}, {umax}, {ymin}, {ymax}").format(
+                umin=umin, umax=umax, ymin=ymin, ymax=ymax))
     du, dy = margin * (umax - umin), margin * (ymax - ymin)
     # the outputs whose holding input is inside the amplifier's band, and inside the ADC's
     ends = sorted(y0 + K * (u - u0) for u in (umin + du, umax - du))
@@ -729,8 +755,10 @@ def chapter2_levels(K: float, u0: float = 0.0, y0: float = 0.0, levels=(3.0, 4.0
                                f"point y0 = {y0:.4g}")
     if steps[-1] > hi - lo:
         raise DesignError(
-            f"the steps of {steps[-1]:g} do not fit this board: {why_not(asked)}; the board "
-            f"holds only {lo:.4g} .. {hi:.4g} (K = {K:.4g}, u0 = {u0:.4g}, y0 = {y0:.4g})")
+            _(
+                    "the steps of {steps_1:g} do not fit this board: {why_not_asked}; the board "
+                    "holds only {lo:.4g} .. {hi:.4g} (K = {K:.4g}, u0 = {u0:.4g}, y0 = {y0:.4g})").format(
+                    steps_1=steps[-1], why_not_asked=why_not(asked), lo=lo, hi=hi, K=K, u0=u0, y0=y0))
     start = 0.5 * (lo + hi) - 0.5 * steps[-1]
     centred = tuple(float(_sig_round(v)) for v in start + steps)
     if not fits(centred):

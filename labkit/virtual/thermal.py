@@ -35,6 +35,7 @@ from labkit.io.capture import Capture
 from labkit.virtual.base import Plant
 from labkit.virtual import spread
 from labkit.virtual.lti import zoh
+from labkit.i18n import _
 
 #: Arduino Uno of seed 003: 10-bit ADC with the 1.1 V internal reference (an LSB of
 #: 1.075 mV = 0.1075 degC), 8-bit PWM of a 13 V supply (LSB 13/255 = 0.0510 V, errata eq 1),
@@ -95,11 +96,13 @@ class ThermalPlant(Plant):
         for name in ("k", "tau"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
-                raise ThermalBenchError(f"ThermalPlant.{name} must be positive, got {v!r}")
+                raise ThermalBenchError(_(
+                        "ThermalPlant.{name} must be positive, got {v!r}").format(name=name, v=v))
         for name in ("delay", "sensor_tau", "noise_v"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
-                raise ThermalBenchError(f"ThermalPlant.{name} must be >= 0, got {v!r}")
+                raise ThermalBenchError(_(
+                        "ThermalPlant.{name} must be >= 0, got {v!r}").format(name=name, v=v))
         self._cache = {}
         self.reset()
 
@@ -115,9 +118,11 @@ class ThermalPlant(Plant):
         u = float(u)
         dt = float(dt)
         if not math.isfinite(u):
-            raise ThermalBenchError(f"ThermalPlant.step: u must be finite, got {u!r}")
+            raise ThermalBenchError(_(
+                    "ThermalPlant.step: u must be finite, got {u!r}").format(u=u))
         if not (math.isfinite(dt) and dt > 0):
-            raise ThermalBenchError(f"ThermalPlant.step: dt must be positive, got {dt!r}")
+            raise ThermalBenchError(_(
+                    "ThermalPlant.step: dt must be positive, got {dt!r}").format(dt=dt))
         u = min(max(u, self.board.u_min), self.board.u_max)  # the PWM stage cannot do more
         if u != self._hist[-1][1]:
             self._hist.append((self._time, u))
@@ -213,7 +218,8 @@ def run_open_loop(plant: ThermalPlant, pwm_codes, Ts: float | None = None):
     codes = np.asarray(pwm_codes)
     n_pwm = (1 << board.pwm_bits) - 1
     if codes.ndim != 1 or np.any(codes < 0) or np.any(codes > n_pwm):
-        raise ThermalBenchError(f"pwm_codes must be a 1-D sequence of integers 0..{n_pwm}")
+        raise ThermalBenchError(_(
+                "pwm_codes must be a 1-D sequence of integers 0..{n_pwm}").format(n_pwm=n_pwm))
     u = pwm_volts(codes, board)
     adc = np.empty(len(codes), dtype=int)
     v = plant.pin_voltage()
@@ -285,23 +291,28 @@ def unit_of_data(path=None) -> ThermalPlant:
     params = meta.get("plant") if isinstance(meta, dict) else None
     if meta.get("bench") != "thermal" or not isinstance(params, dict) or "seed" not in params:
         raise ThermalBenchError(
-            f"{path}: not a step test of the virtual thermal bench (its meta names no bench "
-            "'thermal' with a plant and its seed); the simulations of chapter 2b need the unit "
-            "the record was taken on: regenerate the data (python -m labkit data regenerate "
-            "--seed N) or give the unit's parameters to ThermalPlant(...)")
+            _(
+                    "{path}: not a step test of the virtual thermal bench (its meta names no "
+                    "bench 'thermal' with a plant and its seed); the simulations of chapter 2b "
+                    "need the unit the record was taken on: regenerate the data (python -m labkit "
+                    "data regenerate --seed N) or give the unit's parameters to ThermalPlant(...)").format(
+                    path=path))
     try:
         seed = int(params["seed"])
     except (TypeError, ValueError):
-        raise ThermalBenchError(f"{path}: the record's seed {params['seed']!r} is not an "
-                                "integer") from None
+        raise ThermalBenchError(_(
+                "{path}: the record's seed {params_seed!r} is not an integer").format(
+                path=path, params_seed=params['seed'])) from None
     plant = unit(seed)
     for name in ("k", "tau", "delay"):
         have, want = params.get(name), getattr(plant, name)
         if not isinstance(have, (int, float)) or not math.isclose(float(have), want,
                                                                   rel_tol=1e-9):
             raise ThermalBenchError(
-                f"{path}: the record says {name} = {have!r}, but the unit of its seed {seed} "
-                f"has {name} = {want:.6g}: the file was not written by this bench's generator")
+                _(
+                        "{path}: the record says {name} = {have!r}, but the unit of its seed "
+                        "{seed} has {name} = {want:.6g}: the file was not written by this bench's "
+                        "generator").format(path=path, name=name, have=have, seed=seed, want=want))
     extra = {f.name: params[f.name] for f in fields(ThermalPlant)
              if f.init and f.name in params and f.name not in ("k", "tau", "delay", "seed",
                                                                "name", "board")}
