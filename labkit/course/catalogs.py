@@ -43,7 +43,7 @@ _LETTERS = re.compile(r"[^\W\d_]{2,}")
 _MARKER = re.compile(r"^\s*#{0,3}\s*(BEGIN|END) (SOLUTION|HIDDEN TESTS|MARK SCHEME)\s*$")
 _FENCE = re.compile(r"^\s*(```|~~~)")
 _NUMBER = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
-_MATH = re.compile(r"\$\$.+?\$\$|\$[^$\n]+\$", re.S)
+_MATH = re.compile(r"\$\$.+?\$\$|\$[^$]+\$", re.S)
 _PLACEHOLDER = re.compile(r"\{[^{}]*\}|%\(\w+\)\w|%[sdrgf]")
 #: calls whose string arguments a code cell shows
 _SHOWN_CALLS = {"print", "Markdown", "set_title", "set_xlabel", "set_ylabel", "suptitle",
@@ -110,7 +110,7 @@ def blocks(text: str) -> list[tuple[str, bool]]:
 def _code_source(src: str) -> str:
     """A cell's code with IPython magics and shell lines blanked (same length, so the
     offsets of every literal hold)."""
-    return "".join("#" + line[1:] if line.lstrip().startswith(("%", "!")) else line
+    return "".join("#" + line[1:] if line.startswith(("%", "!")) else line
                    for line in src.splitlines(keepends=True))
 
 
@@ -422,7 +422,9 @@ def entry_problems(kind: str, msgid: str, msgstr: str) -> list[str]:
             return [_("the translation's formatted values differ from the English")]
         return []
     out = []
-    if Counter(_MATH.findall(msgid)) != Counter(_MATH.findall(msgstr)):
+    def formulas(text):
+        return Counter(" ".join(m.split()) for m in _MATH.findall(text))
+    if formulas(msgid) != formulas(msgstr):
         out.append(_("the formulas ($...$) differ from the English"))
     if not _FENCE.match(msgid) and _numbers(msgid) != _numbers(msgstr):
         out.append(_("the numbers differ from the English: {a} vs {b}").format(
