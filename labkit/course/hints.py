@@ -18,17 +18,17 @@ import math
 import numbers
 
 import numpy as np
-from labkit.i18n import _
+from labkit.i18n import N_, _
 
 #: units whose decade slips have a name: (ratio to the unit asked, what the student may have used)
 _SLIPS = {
     "s": ((1e3, "ms"), (1e6, "us"), (1e-3, "ks")),
     "V": ((1e3, "mV"), (1e-3, "kV")),
     "A": ((1e3, "mA"),),
-    "rad/s": ((1 / (2 * math.pi), _("Hz (rad/s = 2 pi Hz)")), (60 / (2 * math.pi), "rpm")),
-    "%": ((1e-2, _("a fraction (1 = 100 %)")),),
-    "deg": ((math.pi / 180, "radians"),),
-    "rad": ((180 / math.pi, "degrees"),),
+    "rad/s": ((1 / (2 * math.pi), N_("Hz (rad/s = 2 pi Hz)")), (60 / (2 * math.pi), "rpm")),
+    "%": ((1e-2, N_("a fraction (1 = 100 %)")),),
+    "deg": ((math.pi / 180, N_("radians")),),
+    "rad": ((180 / math.pi, N_("degrees")),),
     "H": ((1e3, "mH"),),
     "Ohm": ((1e-3, "kOhm"),),
 }
@@ -70,40 +70,40 @@ def looks_like(name: str, value, *, kind: str = "number", unit: str = "",
     if kind == "bool":
         if got != "bool":
             raise AssertionError(_(
-                    "{name}: expected True or False (a comparison), got {type_value___name}. "
-                    "{hint}").format(name=name, type_value___name=type(value).__name__, hint=hint).strip())
+                    "{name}: expected True or False (a comparison), got {kind_got}. "
+                    "{hint}").format(name=name, kind_got=type(value).__name__, hint=hint).strip())
         print(_("{name}: a truth value, as asked; the hidden test grades it").format(name=name))
         return
     if kind == "array":
         arr = np.asarray(value) if got == "array" else None
         if arr is None or not np.issubdtype(arr.dtype, np.number):
             raise AssertionError(_(
-                    "{name}: expected a numeric array, got {type_value___name}. {hint}").format(
-                    name=name, type_value___name=type(value).__name__, hint=hint).strip())
+                    "{name}: expected a numeric array, got {kind_got}. {hint}").format(
+                    name=name, kind_got=type(value).__name__, hint=hint).strip())
         if shape is not None and tuple(arr.shape) != tuple(shape):
             raise AssertionError(_(
-                    "{name}: expected shape {tuple_shape}, got {tuple_arr_shape}. {hint}").format(
-                    name=name, tuple_shape=tuple(shape), tuple_arr_shape=tuple(arr.shape), hint=hint).strip())
+                    "{name}: expected shape {want_shape}, got {got_shape}. {hint}").format(
+                    name=name, want_shape=tuple(shape), got_shape=tuple(arr.shape), hint=hint).strip())
         if not np.all(np.isfinite(arr)):
             raise AssertionError(_(
                     "{name}: holds nan or inf. {hint}").format(name=name, hint=hint).strip())
         print(_(
-                "{name}: an array of shape {tuple_arr_shape}, as asked; the hidden test grades "
-                "its values").format(name=name, tuple_arr_shape=tuple(arr.shape)))
+                "{name}: an array of shape {got_shape}, as asked; the hidden test grades "
+                "its values").format(name=name, got_shape=tuple(arr.shape)))
         return
     if got not in ("int", "number") or (kind == "int" and got != "int" and
                                          not float(value).is_integer()):
-        what = "an integer" if kind == "int" else "one number"
+        what = _("an integer") if kind == "int" else _("one number")
         raise AssertionError(_(
-                "{name}: expected {what}{unit_txt}, got {type_value___name} ({str_value_40}). "
+                "{name}: expected {what}{unit_txt}, got {kind_got} ({shown}). "
                 "{hint}").format(
-                name=name, what=what, unit_txt=unit_txt, type_value___name=type(value).__name__, str_value_40=str(value)[:40], hint=hint).strip())
+                name=name, what=what, unit_txt=unit_txt, kind_got=type(value).__name__, shown=str(value)[:40], hint=hint).strip())
     v = float(value)
     if not math.isfinite(v):
         raise AssertionError(_(
                 "{name}: is {v}: not a finite number. {hint}").format(name=name, v=v, hint=hint).strip())
     if sign and v * sign <= 0:
-        want = "positive" if sign > 0 else "negative"
+        want = _("positive") if sign > 0 else _("negative")
         raise AssertionError(_(
                 "{name}: should be {want}; check the sign convention. {hint}").format(
                 name=name, want=want, hint=hint).strip())
@@ -111,15 +111,16 @@ def looks_like(name: str, value, *, kind: str = "number", unit: str = "",
         ratio = abs(v) / abs(scale)
         if not 1 / 30 <= ratio <= 30:
             decades = round(math.log10(ratio))
-            size = _(
-                    "about {value0:g}x too {value1}").format(
-                    value0=10 ** abs(decades), value1=_("large") if decades > 0 else _("small"))
+            size = (_("about {factor:g}x too large") if decades > 0
+                    else _("about {factor:g}x too small")).format(factor=10 ** abs(decades))
             slips = [w for r, w in _SLIPS.get(unit, ()) if 1 / 3 <= ratio / r <= 3]
-            cause = _(": did you use {slips_0}?").format(slips_0=slips[0]) if slips else ""
+            cause = _(": did you use {slip}?").format(slip=_(slips[0])) if slips else ""
             raise AssertionError(_(
                     "{name}: {size} for an answer{unit_txt}{cause} {hint}").format(
                     name=name, size=size, unit_txt=unit_txt, cause=cause, hint=hint).strip())
-    print(_(
-            "{name}: a {value1}number{unit_txt} of a plausible size; the hidden test grades its "
-            "value").format(
-            name=name, value1='positive ' if sign > 0 else 'negative ' if sign < 0 else '', unit_txt=unit_txt))
+    said = (_("{name}: a positive number{unit_txt} of a plausible size; the hidden test grades "
+              "its value") if sign > 0 else
+            _("{name}: a negative number{unit_txt} of a plausible size; the hidden test grades "
+              "its value") if sign < 0 else
+            _("{name}: a number{unit_txt} of a plausible size; the hidden test grades its value"))
+    print(said.format(name=name, unit_txt=unit_txt))
