@@ -658,7 +658,7 @@ def _atomic_write(path: Path, text: str, encoding: str, what: str) -> None:
 def _output_path(path, what: str, example: str) -> Path:
     path = Path(path)
     problem = output_problem(path)
-    if problem and problem.startswith("is a folder"):
+    if problem and path.is_dir():
         raise ExportError(_(
                 "{what} {path} is a folder: give the file name, e.g. {path_example}").format(
                 what=what, path=path, path_example=path / example))

@@ -206,7 +206,9 @@ class FitReport:
 
     def summary(self, unit: str = "V") -> str:
         """Parameters and fit quality, fixed format."""
-        lines = [f"model {self.model}: rms {self.rms:.5f} {unit}, fit {self.fit_percent:.2f} %"]
+        lines = [_(
+                "model {model}: rms {rms:.5f} {unit}, fit {fit_percent:.2f} %").format(
+                model=self.model, rms=self.rms, unit=unit, fit_percent=self.fit_percent)]
         for k, v in self.params.items():
             err = self.stderr.get(k)
             pm = f" +/- {err:.3g}" if err is not None and math.isfinite(err) else ""
@@ -605,19 +607,27 @@ def board_problems(rep: FitReport) -> list[str]:
     """Why a fit should not become a board file: parameters the record does not determine
     (standard error above ``UNDETERMINED`` x their value), an unstable identified plant.
     Empty when it may."""
+    return [why for _kind, why in board_findings(rep)]
+
+
+def board_findings(rep: FitReport) -> list[tuple[str, str]]:
+    """:func:`board_problems` with what each is: ``("undetermined", why)`` or
+    ``("unstable", why)`` (the command line allows the second with --allow-unstable)."""
     out = []
     loose = [f"{k} = {v:.3g} +/- {rep.stderr[k]:.3g}" for k, v in rep.params.items()
              if k != "b" and k in rep.stderr and
              not rep.stderr[k] <= UNDETERMINED * abs(v)]          # NaN counts as loose
     if loose:
-        kind = {"fopdt": "FOPDT"}.get(rep.model, f"{rep.model}-order")
-        out.append(f"this record cannot determine a {kind} model "
-                   f"({', '.join(loose)}); try --model {SIMPLER.get(rep.model, 'first')}"
-                   + (" or fopdt" if rep.model != "fopdt" else ""))
+        kind = {"fopdt": "FOPDT"}.get(rep.model, _("{model}-order").format(model=rep.model))
+        out.append(("undetermined", _(
+                "this record cannot determine a {kind} model ({loose}); try --model "
+                "{simpler}").format(kind=kind, loose=', '.join(loose),
+                                    simpler=SIMPLER.get(rep.model, 'first'))
+                   + (_(" or fopdt") if rep.model != "fopdt" else "")))
     poles = np.roots(rep.den) if len(rep.den) > 1 else np.zeros(0)
     if np.any(poles.real >= 0):
-        out.append("the identified plant is unstable (poles "
-                   + ", ".join(f"{p:.3g}" for p in poles) + ")")
+        out.append(("unstable", _("the identified plant is unstable (poles {poles})").format(
+            poles=", ".join(f"{p:.3g}" for p in poles))))
     return out
 
 

@@ -87,12 +87,18 @@ class StepMetrics:
         ms = format_time
         lines = [
             f"y0            {self.y0:9.4f} {unit}  ({self.y0_source})",
-            f"yinf          {self.yinf:9.4f} {unit}",
-            f"rise 10-90%   {ms(self.rise_time)}",
-            f"delay 50%     {ms(self.delay_time)}",
-            f"peak          {self.peak:9.4f} {unit} at {ms(self.peak_time)}",
-            f"overshoot     {self.overshoot:9.3f} %",
-            f"settling {100 * self.band:g}%   {ms(self.settling_time)}",
+            _("yinf          {yinf:9.4f} {unit}").format(yinf=self.yinf, unit=unit),
+            _("rise 10-90%   {ms_self_rise_time}").format(ms_self_rise_time=ms(self.rise_time)),
+            _(
+                    "delay 50%     {ms_self_delay_time}").format(
+                    ms_self_delay_time=ms(self.delay_time)),
+            _(
+                    "peak          {peak:9.4f} {unit} at {ms_self_peak_time}").format(
+                    peak=self.peak, unit=unit, ms_self_peak_time=ms(self.peak_time)),
+            _("overshoot     {overshoot:9.3f} %").format(overshoot=self.overshoot),
+            _(
+                    "settling {value0:g}%   {ms_self_settling_time}").format(
+                    value0=100 * self.band, ms_self_settling_time=ms(self.settling_time)),
         ]
         return "\n".join(lines)
 

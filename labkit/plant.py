@@ -158,11 +158,13 @@ class IdentifiedPlant:
         den = " ".join(f"{c:.6g}" for c in self.den)
         lines = [f"{self.name}(s) = [{num}] / [{den}]"
                  + (f" e^(-{self.delay:.4g} s)" if self.delay else "")
-                 + f"   (DC gain {self.dc_gain:.6g}, order {self.order})",
-                 f"operating point u0 = {self.u0:.6g}, y0 = {self.y0:.6g}",
-                 f"source: {self.source or '?'}" + (f", model {self.model}" if self.model else "")
-                 + (f", fit {self.fit_percent:.2f} %" if self.fit_percent is not None else "")
-                 + (f", residual rms {self.residual_rms:.3g}"
+                 + _(
+                         "   (DC gain {dc_gain:.6g}, order {order})").format(
+                         dc_gain=self.dc_gain, order=self.order),
+                 _("operating point u0 = {u0:.6g}, y0 = {y0:.6g}").format(u0=self.u0, y0=self.y0),
+                 _("source: {source_or}").format(source_or=self.source or '?') + (_(", model {model}").format(model=self.model) if self.model else "")
+                 + (_(", fit {fit_percent:.2f} %").format(fit_percent=self.fit_percent) if self.fit_percent is not None else "")
+                 + (_(", residual rms {residual_rms:.3g}").format(residual_rms=self.residual_rms)
                     if self.residual_rms is not None else "")]
         return "\n".join(lines)
 

@@ -72,8 +72,10 @@ class FOPDT:
         return control.tf(g, name="G_fopdt")
 
     def summary(self, unit: str = "degC", uunit: str = "V") -> str:
-        return (f"{self.method}: k = {self.k:.4f} {unit}/{uunit}, tau = {self.tau:.2f} s, "
-                f"delay = {self.delay:.2f} s, y0 = {self.y0:.2f} {unit}")
+        return (_(
+                "{method}: k = {k:.4f} {unit}/{uunit}, tau = {tau:.2f} s, delay = {delay:.2f} s, "
+                "y0 = {y0:.2f} {unit}").format(
+                method=self.method, k=self.k, unit=unit, uunit=uunit, tau=self.tau, delay=self.delay, y0=self.y0))
 
 
 def _check_record(t, y):

@@ -17,7 +17,7 @@ import sys
 from labkit import LabkitError
 from labkit.commands.metrics import default_channel_hint
 from labkit.identify import (MODELS, SEED000_STEP, IdentifyError, board_from_fit,
-                             board_problems, capture_units, identify_capture,
+                             board_findings, capture_units, identify_capture,
                              pick_output)
 from labkit.io import load
 from labkit.io.output import output_problem
@@ -87,15 +87,13 @@ def run(args) -> int:
                 "{rep_t0:g} s (the board file records them as assumed)").format(
                 cap_source=cap.source, rep_u0=rep.u0, rep_u1=rep.u1, rep_t0=rep.t0), file=sys.stderr)
     if args.save:
-        problems = [m for m in board_problems(rep)
-                    if not (args.allow_unstable and m.startswith("the identified plant is "
-                                                                 "unstable"))]
-        if problems:
+        found = [(kind, why) for kind, why in board_findings(rep)
+                 if not (args.allow_unstable and kind == "unstable")]
+        if found:
             raise LabkitError(_(
-                    "{args_path}: not saved to {args_save}: ").format(
-                    args_path=args.path, args_save=args.save)
-                              + "; ".join(problems)
-                              + ("" if args.allow_unstable or "unstable" not in problems[-1]
+                    "{path}: not saved to {save}: ").format(path=args.path, save=args.save)
+                              + "; ".join(why for _kind, why in found)
+                              + ("" if found[-1][0] != "unstable"
                                  else _(" (--allow-unstable saves it anyway)")))
         board = board_from_fit(rep, source=str(args.path), name=args.name,
                                notes="; ".join(notes),

@@ -443,17 +443,24 @@ class PoleTarget:
     def summary(self) -> str:
         """What a student reads: feasible as asked, or why not and where the pole went."""
         ts_req = settling_time(self.zeta, self.requested_wn)
-        head = (f"requested: zeta = {self.zeta:.4f}, wn = {self.requested_wn:.2f} rad/s "
-                f"(envelope ts5% {ts_req * 1e3:.2f} ms)")
-        u = (f"u over the step {self.u_range[0]:.3f} .. {self.u_range[1]:.3f} V within "
-             f"{self.u_limits[0]:g} .. {self.u_limits[1]:g} V")
+        head = (_(
+                "requested: zeta = {zeta:.4f}, wn = {requested_wn:.2f} rad/s (envelope ts5% "
+                "{ts_req_1e3:.2f} ms)").format(
+                zeta=self.zeta, requested_wn=self.requested_wn, ts_req_1e3=ts_req * 1e3))
+        u = (_(
+                "u over the step {u_range_0:.3f} .. {u_range_1:.3f} V within {u_limits_0:g} .. "
+                "{u_limits_1:g} V").format(
+                u_range_0=self.u_range[0], u_range_1=self.u_range[1], u_limits_0=self.u_limits[0], u_limits_1=self.u_limits[1]))
         if not self.moved:
-            return f"{head}: feasible on this board (K = {self.design.K:.4f}, {u})"
+            return _(
+                    "{head}: feasible on this board (K = {design_K:.4f}, {u})").format(
+                    head=head, design_K=self.design.K, u=u)
         ts = settling_time(self.zeta, self.wn)
-        return (f"{head}: INFEASIBLE on this board, {self.reason}.\n"
-                f"nearest feasible target (same zeta): wn = {self.wn:.2f} rad/s "
-                f"({self.wn / self.requested_wn:.3f}x), envelope ts5% {ts * 1e3:.2f} ms; "
-                f"K = {self.design.K:.4f}, {u}. The chapter goes on with it.")
+        return (_(
+                "{head}: INFEASIBLE on this board, {reason}.\nnearest feasible target (same "
+                "zeta): wn = {wn:.2f} rad/s ({wn_self_requested_wn:.3f}x), envelope ts5% "
+                "{ts_1e3:.2f} ms; K = {design_K:.4f}, {u}. The chapter goes on with it.").format(
+                head=head, reason=self.reason, wn=self.wn, wn_self_requested_wn=self.wn / self.requested_wn, ts_1e3=ts * 1e3, design_K=self.design.K, u=u))
 
 
 def _step_effort(design: LeadLagDesign, r0: float, step: float, n: int) -> np.ndarray:

@@ -276,9 +276,10 @@ class PITargets:
         return any(t.moved for t in (self.wn, self.ts, self.r_big))
 
     def summary(self) -> str:
-        head = ("targets moved to the nearest feasible ones on this board:" if self.moved
-                else "targets as asked (all feasible on this board):")
-        return "\n".join([head, f"  zeta = {self.zeta:.4g} (the overshoot spec, kept)"]
+        head = (_("targets moved to the nearest feasible ones on this board:") if self.moved
+                else _("targets as asked (all feasible on this board):"))
+        return "\n".join([head, _(
+                "  zeta = {zeta:.4g} (the overshoot spec, kept)").format(zeta=self.zeta)]
                          + [f"  {t.line()}" for t in (self.wn, self.ts, self.r_big)])
 
 

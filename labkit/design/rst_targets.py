@@ -96,9 +96,10 @@ class DesiredLoop:
 
     def summary(self) -> str:
         num, den = self.tf().num[0][0], self.tf().den[0][0]
-        return (f"rise {self.rise_time * 1e3:.3g} ms, overshoot {self.overshoot:.3g} % -> "
-                f"{num[0]:.6g}/(s^2 + {den[1]:.6g} s + {den[2]:.6g}): zeta = {self.zeta:.4f}, "
-                f"wn = {self.wn:.2f} rad/s ({self.source})")
+        return (_(
+                "rise {rise_time_1e3:.3g} ms, overshoot {overshoot:.3g} % -> {num_0:.6g}/(s^2 + "
+                "{den_1:.6g} s + {den_2:.6g}): zeta = {zeta:.4f}, wn = {wn:.2f} rad/s ({source})").format(
+                rise_time_1e3=self.rise_time * 1e3, overshoot=self.overshoot, num_0=num[0], den_1=den[1], den_2=den[2], zeta=self.zeta, wn=self.wn, source=self.source))
 
 
 def _spec(name: str, value, lo: float, hi: float, unit: str) -> float:
@@ -163,12 +164,18 @@ class TargetCheck:
     u_limits: tuple
 
     def summary(self) -> str:
-        lines = [f"target asked for: {self.requested.summary()}"]
+        lines = [_(
+                "target asked for: {requested_summary}").format(
+                requested_summary=self.requested.summary())]
         if self.moved:
-            lines += [f"  infeasible on this board: {self.reason}",
-                      f"  nearest feasible target: {self.used.summary()}"]
-        lines.append(f"  control for the reference step: {self.u_lo:.3f} .. {self.u_hi:.3f} V "
-                     f"(actuator {self.u_limits[0]:g} .. {self.u_limits[1]:g} V)")
+            lines += [_("  infeasible on this board: {reason}").format(reason=self.reason),
+                      _(
+                              "  nearest feasible target: {used_summary}").format(
+                              used_summary=self.used.summary())]
+        lines.append(_(
+                "  control for the reference step: {u_lo:.3f} .. {u_hi:.3f} V (actuator "
+                "{u_limits_0:g} .. {u_limits_1:g} V)").format(
+                u_lo=self.u_lo, u_hi=self.u_hi, u_limits_0=self.u_limits[0], u_limits_1=self.u_limits[1]))
         return "\n".join(lines)
 
 

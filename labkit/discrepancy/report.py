@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from labkit.discrepancy.effects import Scales
+from labkit.i18n import _
 
 
 def _moving_rms(r: np.ndarray, w: int) -> np.ndarray:
@@ -276,42 +277,50 @@ def explain(d) -> str:
     rc = d.recalibration
     parts = []
     loc = "; ".join(d.localisation["sentences"])
-    parts.append(f"Where: {loc}.")
+    parts.append(_("Where: {loc}.").format(loc=loc))
     if d.time_base and "not resampled" in d.time_base:
-        parts.append(f"Time base: {d.time_base}.")
+        parts.append(_("Time base: {d_time_base}.").format(d_time_base=d.time_base))
     if d.data_reduction:
-        parts.append(f"Long record: {d.data_reduction['text']}.")
+        parts.append(_(
+                "Long record: {d_data_reduction_text}.").format(
+                d_data_reduction_text=d.data_reduction['text']))
     noise = d.noise or {}
     if noise.get("pre_trigger") is not None and "not white" in noise.get("method", ""):
-        parts.append(f"Noise floor from {noise['method']}.")
+        parts.append(_("Noise floor from {noise_method}.").format(noise_method=noise['method']))
     parts.append(
-        f"Re-calibration: gain x{rc['gain']:.3f}, time scale x{rc['time_scale']:.3f} "
-        f"(tolerance +/-{100 * rc['gain_tol']:.0f} % and +/-{100 * rc['time_tol']:.0f} %).")
+        _(
+                "Re-calibration: gain x{rc_gain:.3f}, time scale x{rc_time_scale:.3f} (tolerance "
+                "+/-{value2:.0f} % and +/-{value3:.0f} %).").format(
+                rc_gain=rc['gain'], rc_time_scale=rc['time_scale'], value2=100 * rc['gain_tol'], value3=100 * rc['time_tol']))
     runner = [r for r in d.ranking if r["effect"] not in d.effects[:1]]
     if d.effect == "none" and not d.model_right:
         best = d.ranking[0]
         parts.append(
-            f"Verdict: no effect of the library explains the gap. The re-calibrated nominal "
-            f"model leaves {h['recalibrated']:.3g}{yu} RMS on held-out data, "
-            f"{h['recalibrated'] / max(d.noise_floor, 1e-300):.1f}x the noise floor of "
-            f"{d.noise_floor:.3g}{yu}, and no candidate removes a significant part of it "
-            f"(best: {best['effect']}, score {best['score']:.2f}): the linear part itself is "
-            "off (pole or zero locations, damping), beyond a gain and a time scale; "
-            "re-identify it rather than add an effect. (Or the noise is not white: the floor "
-            "is estimated from sample-to-sample differences, which do not see slow noise or "
-            "drift; if the residual wanders without following the input changes, the model "
-            "may be right.)")
+            _(
+                    "Verdict: no effect of the library explains the gap. The re-calibrated "
+                    "nominal model leaves {h_recalibrated:.3g}{yu} RMS on held-out data, "
+                    "{value2:.1f}x the noise floor of {d_noise_floor:.3g}{yu}, and no candidate "
+                    "removes a significant part of it (best: {best_effect}, score "
+                    "{best_score:.2f}): the linear part itself is off (pole or zero locations, "
+                    "damping), beyond a gain and a time scale; re-identify it rather than add an "
+                    "effect. (Or the noise is not white: the floor is estimated from "
+                    "sample-to-sample differences, which do not see slow noise or drift; if the "
+                    "residual wanders without following the input changes, the model may be "
+                    "right.)").format(
+                    h_recalibrated=h['recalibrated'], yu=yu, value2=h['recalibrated'] / max(d.noise_floor, 1e-300), d_noise_floor=d.noise_floor, best_effect=best['effect'], best_score=best['score']))
         parts += _linear_sentences(d, yu)
         return " ".join(parts)
     if d.effect == "none":
         best = d.ranking[0]
         parts.append(
-            f"Verdict: the model is right within the noise. The re-calibrated nominal model "
-            f"leaves {h['recalibrated']:.3g}{yu} RMS on held-out data against a noise floor of "
-            f"{d.noise_floor:.3g}{yu}; the best candidate, {best['effect']}, would leave "
-            f"{best['gap_after']:.3g}{yu} (score {best['score']:.2f}, not significant). "
-            f"Whole record: {d.gap_before:.3g}{yu} as given, {d.gap_after:.3g}{yu} "
-            "re-calibrated.")
+            _(
+                    "Verdict: the model is right within the noise. The re-calibrated nominal "
+                    "model leaves {h_recalibrated:.3g}{yu} RMS on held-out data against a noise "
+                    "floor of {d_noise_floor:.3g}{yu}; the best candidate, {best_effect}, would "
+                    "leave {best_gap_after:.3g}{yu} (score {best_score:.2f}, not significant). "
+                    "Whole record: {d_gap_before:.3g}{yu} as given, {d_gap_after:.3g}{yu} "
+                    "re-calibrated.").format(
+                    h_recalibrated=h['recalibrated'], yu=yu, d_noise_floor=d.noise_floor, best_effect=best['effect'], best_gap_after=best['gap_after'], best_score=best['score'], d_gap_before=d.gap_before, d_gap_after=d.gap_after))
         return " ".join(parts)
     ratio = d.gap_before / d.gap_after if d.gap_after > 0 else math.inf
     ratio_h = h["recalibrated"] / h["augmented"] if h["augmented"] > 0 else math.inf
@@ -326,58 +335,72 @@ def explain(d) -> str:
         groups = {}
         for c, p in ties.items():
             groups.setdefault(p, []).append(c)
-        tie = "; nor ".join(f"{p} from {', '.join(cs)}" for p, cs in groups.items())
+        tie = "; nor ".join(_("{p} from {join_cs}").format(p=p, join_cs=', '.join(cs)) for p, cs in groups.items())
         n_ch = feats.get("changes", 0)
         parts.append(
-            f"Tie: on held-out data this record ({n_ch} input change{'s' if n_ch != 1 else ''})"
-            f" cannot tell {tie}: their gaps are within the noise of each "
-            f"other. What the record shows: {_shown(d, n_ch)}; which mechanism does it is not "
-            f"decided. Next experiment: {d.next_experiment}")
+            _(
+                    "Tie: on held-out data this record ({n_ch} input change{s_if_n_ch_1_else}) "
+                    "cannot tell {tie}: their gaps are within the noise of each other. What the "
+                    "record shows: {shown_d_n_ch}; which mechanism does it is not decided. Next "
+                    "experiment: {d_next_experiment}").format(
+                    n_ch=n_ch, s_if_n_ch_1_else='s' if n_ch != 1 else '', tie=tie, shown_d_n_ch=_shown(d, n_ch), d_next_experiment=d.next_experiment))
     if d.indistinguishable:
         names = getattr(d, "undecided", None) or [d.effect, *d.indistinguishable]
-        parts.append(f"Verdict: undecided between {_and(names)} (the leading candidate's "
-                     f"numbers follow).")
+        parts.append(_(
+                "Verdict: undecided between {and_names} (the leading candidate's numbers follow).").format(
+                and_names=_and(names)))
     parts.append(
-        f"{'Leading' if d.indistinguishable else 'Verdict'} ({d.effect}"
-        f"{', tied' if d.effect in (d.ties or {}).values() else ''}): "
-        f"{symptom(d.effect, feats)}. Adding {what} "
-        f"cuts the RMS gap from {d.gap_before:.3g}{yu} to {d.gap_after:.3g}{yu} over the "
-        f"record ({ratio:.1f}x); on held-out data"
-        + (f", {d.effect} alone takes it" if len(d.effects) > 1 else "")
-        + f" from {h['recalibrated']:.3g}{yu} (re-calibrated nominal) to {win['gap_after']:.3g}{yu} "
-        f"({h['recalibrated'] / max(win['gap_after'], 1e-300):.1f}x, score {win['score']:.1f}); "
-        f"noise floor {d.noise_floor:.3g}{yu}.")
-    parts.append(f"Fitted jointly: gain x{d.model.gain:.3f}, time scale x{d.model.time_scale:.3f}.")
+        _(
+                "{value0} ({d_effect}{value2}): {symptom_d_effect_feats}. Adding {what} cuts the "
+                "RMS gap from {d_gap_before:.3g}{yu} to {d_gap_after:.3g}{yu} over the record "
+                "({ratio:.1f}x); on held-out data").format(
+                value0=_('Leading') if d.indistinguishable else _('Verdict'), d_effect=d.effect, value2=_(', tied') if d.effect in (d.ties or {}).values() else '', symptom_d_effect_feats=symptom(d.effect, feats), what=what, d_gap_before=d.gap_before, yu=yu, d_gap_after=d.gap_after, ratio=ratio)
+        + (_(", {d_effect} alone takes it").format(d_effect=d.effect) if len(d.effects) > 1 else "")
+        + _(
+                " from {h_recalibrated:.3g}{yu} (re-calibrated nominal) to "
+                "{win_gap_after:.3g}{yu} ({value3:.1f}x, score {win_score:.1f}); noise floor "
+                "{d_noise_floor:.3g}{yu}.").format(
+                h_recalibrated=h['recalibrated'], yu=yu, win_gap_after=win['gap_after'], value3=h['recalibrated'] / max(win['gap_after'], 1e-300), win_score=win['score'], d_noise_floor=d.noise_floor))
+    parts.append(_(
+            "Fitted jointly: gain x{d_model_gain:.3f}, time scale x{d_model_time_scale:.3f}.").format(
+            d_model_gain=d.model.gain, d_model_time_scale=d.model.time_scale))
     parts += _linear_sentences(d, yu)
     wt = (d.noise or {}).get("whiteness")
     if wt is not None and not wt["white"]:
         if d.gap_after <= 1.2 * d.noise_floor:
-            parts.append(f"What is left is at the noise floor but not white (Ljung-Box Q = "
-                         f"{wt['Q']:.0f} over {wt['lags']} lags): the noise is coloured.")
+            parts.append(_(
+                    "What is left is at the noise floor but not white (Ljung-Box Q = {wt_Q:.0f} "
+                    "over {wt_lags} lags): the noise is coloured.").format(
+                    wt_Q=wt['Q'], wt_lags=wt['lags']))
         else:
-            parts.append(f"What is left is not white noise (Ljung-Box Q = {wt['Q']:.0f} over "
-                         f"{wt['lags']} lags): some structure remains.")
+            parts.append(_(
+                    "What is left is not white noise (Ljung-Box Q = {wt_Q:.0f} over {wt_lags} "
+                    "lags): some structure remains.").format(wt_Q=wt['Q'], wt_lags=wt['lags']))
     left = h["augmented"] / max(d.noise_floor, 1e-300)
     if getattr(d, "explained", "fully") != "fully":
         parts.append(
-            f"Explained: {d.explained}. The augmented model still leaves {left:.1f}x the noise "
-            f"floor on held-out data" + (", and what it leaves is not white" if
+            _(
+                    "Explained: {d_explained}. The augmented model still leaves {left:.1f}x the "
+                    "noise floor on held-out data").format(d_explained=d.explained, left=left) + (_(", and what it leaves is not white") if
                                          wt is not None and not wt["white"] else "")
             + f": {' + '.join(d.effects)} "
-            + ("explains most of the gap, not all of it (the physics may be close to, but not "
-               "exactly, this; or a mechanism outside the library acts too)"
-               if d.explained == "partly" else "does not explain the gap") + ".")
+            + (_(
+                    "explains most of the gap, not all of it (the physics may be close to, but "
+                    "not exactly, this; or a mechanism outside the library acts too)")
+               if d.explained == "partly" else _("does not explain the gap")) + ".")
     if runner:
         r = runner[0]
         rp = _fmt_params(r["effect"], r["params"], d.units) if r["params"] else r["effect"]
-        parts.append(f"Runner-up: {rp}, {r['gap_after']:.3g}{yu} held out "
-                     f"(score {r['score']:.1f}).")
+        parts.append(_(
+                "Runner-up: {rp}, {r_gap_after:.3g}{yu} held out (score {r_score:.1f}).").format(
+                rp=rp, r_gap_after=r['gap_after'], yu=yu, r_score=r['score']))
     if len(d.effects) > 1:
         more = [_fmt_params(e, d.model.effects[e], d.units) for e in d.effects[1:]]
-        parts.append(f"Still significant on top of it: "
-                     f"{' and '.join(more)} (held-out, all "
-                     f"effects: {h['augmented']:.3g}{yu}, {ratio_h:.1f}x below the "
-                     "re-calibrated model; both effects together).")
+        parts.append(_(
+                "Still significant on top of it: {and_join_more} (held-out, all effects: "
+                "{h_augmented:.3g}{yu}, {ratio_h:.1f}x below the re-calibrated model; both "
+                "effects together).").format(
+                and_join_more=' and '.join(more), h_augmented=h['augmented'], yu=yu, ratio_h=ratio_h))
     return " ".join(parts)
 
 

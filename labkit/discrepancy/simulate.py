@@ -248,11 +248,13 @@ class TimeBase:
     def describe(self) -> str:
         """One sentence for the report."""
         if self.uniform:
-            return f"uniform sampling every {self.dt:.4g} s"
+            return _("uniform sampling every {dt:.4g} s").format(dt=self.dt)
         d = self.h[:-1]
-        return (f"simulated over each actual interval (ZOH), not resampled: intervals "
-                f"{d.min():.4g} to {d.max():.4g} s around a median of {self.dt:.4g} s "
-                f"(jitter up to {100 * self.jitter:.0f} %), {self.missing} missing sample(s)")
+        return (_(
+                "simulated over each actual interval (ZOH), not resampled: intervals {d_min:.4g} "
+                "to {d_max:.4g} s around a median of {dt:.4g} s (jitter up to {value3:.0f} %), "
+                "{missing} missing sample(s)").format(
+                d_min=d.min(), d_max=d.max(), dt=self.dt, value3=100 * self.jitter, missing=self.missing))
 
     def subset(self, idx) -> "TimeBase":
         return TimeBase(self.t[idx])
@@ -490,7 +492,9 @@ class AugmentedModel:
         return NominalModel(num, den, m.u0, y0, name=name or f"{m.name}_augmented")
 
     def describe(self) -> str:
-        parts = [f"{self.nominal.name} with gain x{self.gain:.4f}, time scale x{self.time_scale:.4f}"]
+        parts = [_(
+                "{nominal_name} with gain x{gain:.4f}, time scale x{time_scale:.4f}").format(
+                nominal_name=self.nominal.name, gain=self.gain, time_scale=self.time_scale)]
         for name, p in self.effects.items():
             parts.append(name + "(" + ", ".join(f"{k}={v:.4g}" for k, v in p.items()) + ")")
         return " + ".join(parts)

@@ -18,6 +18,7 @@ import tempfile
 from pathlib import Path
 
 from labkit.io.capture import file_kind
+from labkit.i18n import _
 
 __all__ = ["output_problem", "write_atomic"]
 
@@ -29,16 +30,20 @@ def output_problem(path) -> str | None:
         st = os.stat(path)
     except FileNotFoundError:
         if os.path.islink(path):
-            return f"is a dangling symbolic link (to {os.readlink(path)!r})"
+            return _(
+                    "is a dangling symbolic link (to {os_readlink_path!r})").format(
+                    os_readlink_path=os.readlink(path))
         return None
     except OSError:                                 # the write itself says why
         return None
     except ValueError as exc:                       # NUL byte in the path
-        return f"is not a valid path ({exc})"
+        return _("is not a valid path ({exc})").format(exc=exc)
     if stat.S_ISDIR(st.st_mode):
-        return "is a folder: give a file name"
+        return _("is a folder: give a file name")
     if not stat.S_ISREG(st.st_mode):
-        return f"is {file_kind(st.st_mode)}, not a file: labkit writes regular files only"
+        return _(
+                "is {file_kind_st_st_mode}, not a file: labkit writes regular files only").format(
+                file_kind_st_st_mode=file_kind(st.st_mode))
     return None
 
 

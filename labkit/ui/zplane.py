@@ -116,7 +116,8 @@ def readout(figures: Sequence[FigureOfMerit], title: str | None = None) -> str:
     judged = [f for f in figures if f.passed is not None]
     if judged:
         failed = [f.name for f in judged if not f.passed]
-        lines.append("all specs: PASS" if not failed else f"all specs: FAIL ({', '.join(failed)})")
+        lines.append(_("all specs: PASS") if not failed else _(
+                "all specs: FAIL ({join_failed})").format(join_failed=', '.join(failed)))
     return "\n".join(lines)
 
 
