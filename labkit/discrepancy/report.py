@@ -278,14 +278,14 @@ def explain(d) -> str:
     parts = []
     loc = "; ".join(d.localisation["sentences"])
     parts.append(_("Where: {loc}.").format(loc=loc))
-    if d.time_base and "not resampled" in d.time_base:
+    if d.time_base and not d.time_base_uniform:
         parts.append(_("Time base: {d_time_base}.").format(d_time_base=d.time_base))
     if d.data_reduction:
         parts.append(_(
                 "Long record: {d_data_reduction_text}.").format(
                 d_data_reduction_text=d.data_reduction['text']))
     noise = d.noise or {}
-    if noise.get("pre_trigger") is not None and "not white" in noise.get("method", ""):
+    if noise.get("coloured"):
         parts.append(_("Noise floor from {noise_method}.").format(noise_method=noise['method']))
     parts.append(
         _(

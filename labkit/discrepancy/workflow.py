@@ -492,6 +492,8 @@ class Diagnosis:
     linear: dict = field(default_factory=dict)
     #: how the record's time base was simulated, and any decimation (plain words)
     time_base: str = ""
+    #: whether the record is uniformly sampled (else simulated over each actual interval)
+    time_base_uniform: bool = True
     data_reduction: dict = field(default_factory=dict)
     #: the noise floor's estimates and the whiteness test of the final residual
     noise: dict = field(default_factory=dict)
@@ -657,13 +659,15 @@ def noise_estimate(u: np.ndarray, y: np.ndarray, u0: float, quant=None) -> dict:
     pre = _pre_trigger(u, y, u0)
     pre_rms = float(np.std(pre)) if pre is not None else None
     floor = max(white, pre_rms or 0.0)
-    how = "second differences (white noise)"
-    if pre_rms is not None and pre_rms > white:
-        how = f"the pre-trigger segment ({pre.size} samples at rest): the noise is not white"
+    coloured = pre_rms is not None and pre_rms > white
+    how = _("second differences (white noise)")
+    if coloured:
+        how = _("the pre-trigger segment ({n} samples at rest): the noise is not white").format(
+            n=pre.size)
     if quant is not None:
         floor = math.sqrt(floor ** 2 + quant[0] ** 2 / 12.0)
-        how += f", with the output quantiser's q/sqrt(12) (q = {quant[0]:.4g})"
-    return {"floor": floor, "white": white, "pre_trigger": pre_rms,
+        how += _(", with the output quantiser's q/sqrt(12) (q = {q:.4g})").format(q=quant[0])
+    return {"floor": floor, "white": white, "pre_trigger": pre_rms, "coloured": coloured,
             "pre_trigger_samples": 0 if pre is None else int(pre.size), "method": how}
 
 
@@ -1196,7 +1200,7 @@ def build_report(rec: Record, noise: dict, cand: Candidates, sel: Selection, cho
     held_recal = math.sqrt(cand.base.mse_held)
     explained = explained_verdict(
         held_aug, held_recal, sigma, noise["whiteness"]["white"],
-        noise.get("pre_trigger") is not None and "not white" in noise.get("method", ""),
+        bool(noise.get("coloured")),
         bool(chosen.effects))
     diag = Diagnosis(
         effect=effect, params=params, gap_before=_rms(y - y_nom), gap_after=_rms(y - y_aft),
@@ -1211,7 +1215,8 @@ def build_report(rec: Record, noise: dict, cand: Candidates, sel: Selection, cho
                  "noise_ref": cand.s_ref},
         localisation=loc, t=t, u=u, y=y, y_nominal=y_nom, y_recalibrated=y_rec,
         y_after=y_aft, units=rec.units, indistinguishable=list(sel.ties), ties=dict(sel.ties),
-        linear=linear, time_base=rec.tb_full.describe(), data_reduction=rec.reduction,
+        linear=linear, time_base=rec.tb_full.describe(),
+        time_base_uniform=bool(rec.tb_full.uniform), data_reduction=rec.reduction,
         noise=noise, record_features=record_features(u, nominal.u0), nominal=nominal,
         explained=explained)
     diag.next_experiment = suggest(diag) if sel.ties else ""
