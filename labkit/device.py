@@ -98,7 +98,12 @@ class DevicePeriodError(LabkitError, ValueError):
 
 
 class _ReplyLost(Exception):
-    """Internal: the reply to a command was corrupted or did not come (outcome unknown)."""
+    """Internal: the reply to a command was corrupted or did not come (outcome unknown);
+    ``timed_out``: nothing came at all."""
+
+    def __init__(self, message: str, timed_out: bool = False):
+        super().__init__(message)
+        self.timed_out = timed_out
 
 
 class DeviceResetError(LabkitError):
@@ -427,7 +432,7 @@ class Device:
                 rep = self._await_reply(text, want, skip_stale, timeout)
             except _ReplyLost as exc:
                 why = str(exc)
-                lost = why.startswith("no reply")
+                lost = exc.timed_out
                 timeouts += lost
                 if lost:
                     # the line may sit unterminated in the board's buffer (a flipped '\n'):
@@ -499,7 +504,8 @@ class Device:
         while True:
             while not self._replies:
                 if clock() > deadline:
-                    raise _ReplyLost(_("no reply within {timeout:g} s").format(timeout=timeout))
+                    raise _ReplyLost(_("no reply within {timeout:g} s").format(timeout=timeout),
+                                     timed_out=True)
                 self._pump()
             ok, reply = self._replies.popleft()
             if not ok:

@@ -753,9 +753,9 @@ def load_design(path) -> tuple[ctl.Controller, dict]:
     try:
         d = read_json(path, "design file", max_abs=MAX_COEF)
     except JsonFileError as exc:
-        if exc.reason.endswith("no such file or folder"):
+        if exc.kind == "missing":
             raise ExportError(_("{path}: no such design file").format(path=path)) from None
-        bad = exc.reason.startswith(("not valid JSON", "design file is not UTF-8", "empty"))
+        bad = exc.kind in ("syntax", "encoding", "empty")
         raise ExportError(f"{exc}{_(' (not a JSON design file)') if bad else ''}") from None
     return design_from_dict(d, path)
 

@@ -301,9 +301,9 @@ def load(path) -> IdentifiedPlant:
         d = read_json(resolve(path), "board file", max_abs=math.inf)
     except JsonFileError as exc:
         reason = exc.reason
-        if reason.endswith("no such file or folder"):
-            reason = "no such board file"
-        elif reason.startswith(("not valid JSON", "JSON nested")):
-            reason = f"not a JSON board file ({reason})"
+        if exc.kind == "missing":
+            reason = _("no such board file")
+        elif exc.kind == "syntax":
+            reason = _("not a JSON board file ({reason})").format(reason=reason)
         raise PlantFileError(f"{path}: {reason}") from None
     return IdentifiedPlant.from_dict(d, where=str(path))

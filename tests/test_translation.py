@@ -103,25 +103,20 @@ def test_both_editions_print_the_same_numbers(source):
     assert sum(sum(_printed_numbers(c).values()) for c in pt.values()) > 0
 
 
-def _identity(source, tmp_path) -> catalogs.Source:
-    """A copy of ``source`` whose catalog translates every unit by itself."""
-    from babel.messages.catalog import Catalog
-    cat = Catalog(locale=LANG)
-    for u in source.units():
-        cat.add(u.text, u.text, context=u.context)
-    out = catalogs.Source(source.name, source.path, tmp_path / "id.po", source.kind)
-    catalogs.write(cat, out.catalog)
-    return out
+def _identity(source) -> dict:
+    """A table that translates every unit of ``source`` by itself."""
+    return {(u.context, u.text): u.text for u in source.units()}
 
 
 @pytest.mark.parametrize("source", NOTEBOOK_SOURCES[:3] + [s for s in SOURCES if s.kind == "doc"],
                          ids=lambda s: s.name)
-def test_cutting_and_reassembling_is_exact(source, tmp_path):
-    src = _identity(source, tmp_path)
+def test_cutting_and_reassembling_is_exact(source):
+    table = _identity(source)
     if source.kind == "doc":
-        assert editions.translate_doc(src, LANG) == source.path.read_text(encoding="utf-8")
+        assert editions.translate_doc(source, LANG, table) == source.path.read_text(
+            encoding="utf-8")
         return
-    back = editions.translate_notebook(src, LANG)["cells"]
+    back = editions.translate_notebook(source, LANG, table)["cells"]
     english = _cells(source.path)
     line = editions.LANGUAGE_LINE
     for a, b in zip(english, back):
@@ -149,8 +144,11 @@ def test_a_changed_paragraph_goes_fuzzy_and_stops_the_edition(tmp_path):
     merge = catalogs.update(src, LANG)
     assert merge.fuzzy == 1 and merge.untranslated == 0, merge
     (entry,) = [m for m in catalogs.read(src.catalog, LANG) if "fuzzy" in m.flags]
-    assert entry.context == cell["id"] and entry.previous_id == [para] or \
-        entry.previous_id == para
+    assert entry.context == cell["id"] and list(entry.previous_id) == [para]
+    # the old English survives the next merge too (babel alone does not read it back)
+    catalogs.update(src, LANG)
+    (again,) = [m for m in catalogs.read(src.catalog, LANG) if "fuzzy" in m.flags]
+    assert list(again.previous_id) == [para] and again.string == entry.string
     found = catalogs.problems(src, LANG)
     assert len(found) == 1 and "fuzzy" in found[0] and cell["id"] in found[0], found
     with pytest.raises(catalogs.CatalogError, match="not complete"):
@@ -247,10 +245,18 @@ def test_the_compiled_catalog_is_the_po():
 
 
 def _template_matches(template: str, text: str) -> bool:
-    pattern = re.escape(template)
-    pattern = re.sub(r"\\\{[^{}]*?\\\}", ".*", pattern)
-    pattern = re.sub(r"%(\\\(\w+\\\))?[sdrgf]", ".*", pattern)
-    return re.fullmatch(pattern, text, re.S) is not None
+    """Every literal piece of ``template`` (between its placeholders) is in ``text``, in
+    order, and the pieces hold some words."""
+    pieces = [p for p in re.split(r"\{[^{}]*\}|%\(\w+\)\w|%[sdrgf]", template) if p.strip()]
+    if sum(len(p) for p in pieces) < 12:
+        return False
+    at = 0
+    for p in pieces:
+        at = text.find(p, at)
+        if at < 0:
+            return False
+        at += len(p)
+    return True
 
 
 #: (arguments, what the English line says) of command lines with a user's mistake
@@ -259,10 +265,10 @@ BAD_COMMANDS = [
     (["metrics"], "the following arguments are required"),
     (["metrics", "/no/such/capture.csv"], "capture.csv"),
     (["identify", "x.csv", "--model", "ninth"], "invalid choice"),
-    (["export", "/no/such/design.json"], "design.json"),
+    (["export", "/no/such/design.json", "--target", "arduino"], "no such design file"),
     (["course", "catalogs", "fr"], "editions"),
     (["course", "release", "out", "--edition", "xx"], "editions"),
-    (["diagnose", "/no/such/record.csv"], "record.csv"),
+    (["diagnose", "/no/such/record.csv", "--model", "/no/such/model.json"], "model file"),
 ]
 
 
@@ -278,10 +284,10 @@ def test_the_command_line_speaks_portuguese(argv, english, tmp_path):
     assert english in en.stderr, en.stderr
     assert len(pt.stderr.strip().splitlines()) == 1 and "Traceback" not in pt.stderr
     assert pt.stderr != en.stderr, pt.stderr
-    msgs = [m.string for m in catalogs.read(SOURCES[0].catalog, LANG) if m.id and m.string]
-    body = pt.stderr.strip().split(": ", 1)[1]            # after "labkit CMD"
-    assert any(_template_matches("{prog}: " + t, pt.stderr.strip()) or _template_matches(t, body)
-               or t in body for t in msgs if len(t) > 12), pt.stderr
+    msgs = [m.string for m in catalogs.read(SOURCES[0].catalog, LANG)
+            if m.id and m.string and m.string != m.id]
+    assert any(_template_matches(t, pt.stderr) for t in msgs), pt.stderr
+    assert "erro:" in pt.stderr and "error:" not in pt.stderr
 
 
 def test_the_help_speaks_portuguese(tmp_path):

@@ -269,10 +269,43 @@ def read(path: Path, lang: str):
         return Catalog(locale=lang, project="labkit", fuzzy=False)
     try:
         with open(path, "rb") as f:
-            return read_po(f, locale=lang, abort_invalid=True)
+            cat = read_po(f, locale=lang, abort_invalid=True)
     except Exception as exc:     # babel raises its own PoFileError, or ValueError
         raise CatalogError(_("{path}: not a readable gettext catalog: {why}").format(
             path=path, why=exc)) from None
+    # babel does not read back the old English of a fuzzy entry (``#| msgid``): restore it
+    for key, prev in _previous_ids(Path(path).read_text(encoding="utf-8")).items():
+        m = cat.get(key[1], context=key[0])
+        if m is not None:
+            m.previous_id = [prev]
+    return cat
+
+
+def _po_string(lines: list[str]) -> str:
+    return "".join(ast.literal_eval(x) for x in lines)
+
+
+def _previous_ids(text: str) -> dict:
+    """(msgctxt, msgid) -> the ``#| msgid`` of each entry that has one."""
+    out = {}
+    for block in re.split(r"\n\s*\n", text):
+        if "#| msgid" not in block:
+            continue
+        parts: dict[str, list[str]] = {}
+        cur = None
+        for line in block.splitlines():
+            m = re.match(r'^(#\| )?(msgid|msgctxt) (".*")$', line)
+            if m:
+                cur = ("prev_" if m.group(1) else "") + m.group(2)
+                parts[cur] = [m.group(3)]
+            elif cur and re.match(r'^(#\| )?".*"$', line):
+                parts[cur].append(line[3:] if line.startswith("#| ") else line)
+            else:
+                cur = None
+        if "prev_msgid" in parts and "msgid" in parts:
+            ctx = _po_string(parts["msgctxt"]) if "msgctxt" in parts else None
+            out[(ctx, _po_string(parts["msgid"]))] = _po_string(parts["prev_msgid"])
+    return out
 
 
 def write(catalog, path: Path) -> None:
@@ -485,6 +518,14 @@ def glossary_problems(msgid: str, msgstr: str) -> list[str]:
     return out
 
 
+def _shown(path: Path) -> str:
+    """A path as the user knows it: relative to the project when inside it."""
+    try:
+        return str(Path(path).relative_to(PROJECT_ROOT))
+    except ValueError:
+        return str(path)
+
+
 def problems(source: Source, lang: str) -> list[str]:
     """Every reason the ``lang`` edition of ``source`` cannot be built now, one line each."""
     cat = read(source.catalog, lang)
@@ -492,7 +533,7 @@ def problems(source: Source, lang: str) -> list[str]:
     out = []
     for u in source.units():
         m = have.get((u.context, u.text))
-        head = f"{source.catalog.relative_to(PROJECT_ROOT)}: {u.where}: {u.text[:60]!r}"
+        head = f"{_shown(source.catalog)}: {u.where}: {u.text[:60]!r}"
         if m is None:
             out.append(_("{head}: no entry (run: python -m labkit course catalogs {lang})").format(
                 head=head, lang=lang))

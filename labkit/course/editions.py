@@ -48,9 +48,10 @@ def translate_code(src: str, context, table: dict) -> str:
     return "".join(out)
 
 
-def translate_notebook(source: Source, lang: str) -> dict:
-    """The ``lang`` edition of one notebook (outputs cleared), as notebook JSON."""
-    table = _complete(source, lang)
+def translate_notebook(source: Source, lang: str, table: dict | None = None) -> dict:
+    """The ``lang`` edition of one notebook (outputs cleared), as notebook JSON; ``table``
+    (context, English) -> translation replaces the catalog (no check then)."""
+    table = _complete(source, lang) if table is None else table
     nb = json.loads(source.path.read_text(encoding="utf-8"))
     first_code = True
     for cell in nb["cells"]:
@@ -71,9 +72,9 @@ def translate_notebook(source: Source, lang: str) -> dict:
     return nb
 
 
-def translate_doc(source: Source, lang: str) -> str:
+def translate_doc(source: Source, lang: str, table: dict | None = None) -> str:
     return translate_markdown(source.path.read_text(encoding="utf-8"), None,
-                              _complete(source, lang))
+                              _complete(source, lang) if table is None else table)
 
 
 def _complete(source: Source, lang: str) -> dict:

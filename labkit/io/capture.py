@@ -56,10 +56,12 @@ class CaptureWarning(UserWarning):
 class CaptureFormatError(LabkitError, ValueError):
     """A file could not be read as a capture. Names the file, the line and what is wrong."""
 
-    def __init__(self, path, message: str, line: int | None = None):
+    def __init__(self, path, message: str, line: int | None = None, missing: bool = False):
         self.path = str(path)
         self.line = line
         self.reason = message
+        #: the file is not there (the message says so in the user's language)
+        self.missing = missing
         where = f"{self.path}, line {line}" if line is not None else self.path
         super().__init__(f"{where}: {message}")
 
@@ -599,7 +601,7 @@ def check_path(path, folder_ok: bool = False) -> os.stat_result:
                 path, _(
                         "a dangling symbolic link (to {os_readlink_path!r})").format(
                         os_readlink_path=os.readlink(path))) from None
-        raise CaptureFormatError(path, _("no such file or folder")) from None
+        raise CaptureFormatError(path, _("no such file or folder"), missing=True) from None
     except OSError as exc:
         if exc.errno == errno.ELOOP:
             raise CaptureFormatError(path, _link_trouble(path)) from None

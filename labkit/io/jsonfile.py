@@ -29,8 +29,11 @@ MAX_INT_DIGITS = 18
 class JsonFileError(LabkitError, ValueError):
     """A JSON file of the kit that cannot be read (names the file, the line, the problem)."""
 
-    def __init__(self, path, message: str, line: int | None = None):
+    def __init__(self, path, message: str, line: int | None = None, kind: str = "other"):
         self.path, self.line, self.reason = str(path), line, message
+        #: what is wrong, for the callers that word it their way: "missing", "syntax"
+        #: (not JSON, too deep), "encoding", "empty", "size" or "other"
+        self.kind = kind
         where = f"{self.path}, line {line}" if line is not None else self.path
         super().__init__(f"{where}: {message}")
 
@@ -68,7 +71,7 @@ def loads_strict(text: str, where: str = "<string>", max_abs: float = 1e15):
         raise JsonFileError(where, _(
                 "JSON nested {depth} levels deep (at most {MAX_DEPTH})").format(
                 depth=depth, MAX_DEPTH=MAX_DEPTH),
-                            line)
+                            line, kind="syntax")
 
     def pint(s):
         if len(s.lstrip("-")) > MAX_INT_DIGITS:
@@ -103,9 +106,9 @@ def loads_strict(text: str, where: str = "<string>", max_abs: float = 1e15):
         raise JsonFileError(where, _(
                 "not valid JSON: {exc_msg} (column {exc_colno})").format(
                 exc_msg=exc.msg, exc_colno=exc.colno),
-                            exc.lineno) from None
+                            exc.lineno, kind="syntax") from None
     except (ValueError, RecursionError) as exc:
-        raise JsonFileError(where, str(exc) or "not valid JSON") from None
+        raise JsonFileError(where, str(exc) or _("not valid JSON"), kind="syntax") from None
 
 
 def read_json(path, what: str = "JSON file", max_abs: float = 1e15):
@@ -117,16 +120,17 @@ def read_json(path, what: str = "JSON file", max_abs: float = 1e15):
         if st.st_size > MAX_JSON_BYTES:
             raise JsonFileError(path, _(
                     "{what} of {st_st_size} bytes: more than the {MAX_JSON_BYTES} labkit reads").format(
-                    what=what, st_st_size=st.st_size, MAX_JSON_BYTES=MAX_JSON_BYTES))
+                    what=what, st_st_size=st.st_size, MAX_JSON_BYTES=MAX_JSON_BYTES), kind="size")
         raw = read_bytes(path)
     except CaptureFormatError as exc:
-        raise JsonFileError(path, f"{what}: {exc.reason}") from None
+        raise JsonFileError(path, f"{what}: {exc.reason}",
+                            kind="missing" if exc.missing else "other") from None
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise JsonFileError(path, _(
                 "{what} is not UTF-8 text (byte {exc_start})").format(
-                what=what, exc_start=exc.start)) from None
+                what=what, exc_start=exc.start), kind="encoding") from None
     if not text.strip():
-        raise JsonFileError(path, _("empty {what}").format(what=what))
+        raise JsonFileError(path, _("empty {what}").format(what=what), kind="empty")
     return loads_strict(text, str(path), max_abs)
