@@ -194,14 +194,14 @@ def test_the_pt_BR_edition_is_released_and_graded(tmp_path, monkeypatch):
     shutil.copy(EDITION / name, tmp_path / "done" / name)
     (full,) = course.autograde(tmp_path / "done", EDITION, [name]).notebooks
     (en,) = [p for p in course.graded_notebooks(course.NOTEBOOKS, [name])]
-    assert full.score == full.max_score == sum(c["points"] for c in course.graded_cells(en))
+    assert full.score == full.max_score > 0 and full.crashes == [] and full.audit == []
+    assert full.max_score + sum(full.manual.values()) == sum(
+        c["points"] for c in course.graded_cells(en))          # the same points as the English
     (blank,) = course.autograde(tmp_path / "aluno", EDITION, [name]).notebooks
     assert blank.score == 0 and blank.feedback
-    said = catalogs.translations(SOURCES[0], LANG)[
-        (None, "your answer cell raised {err}")]
-    assert all(_template_matches(said, f) or not f.startswith("your answer")
-               for f in blank.feedback.values())
-    assert any(_template_matches(said, f) for f in blank.feedback.values()), blank.feedback
+    pt = [v for (_ctx, en), v in catalogs.translations(SOURCES[0], LANG).items() if v != en]
+    for gid, why in blank.feedback.items():           # each says why, in Portuguese
+        assert any(_template_matches(t, why) for t in pt), (gid, why)
 
 
 # --- labkit's own messages -----------------------------------------------------------------
