@@ -16,6 +16,7 @@ from __future__ import annotations
 import cmath
 import contextlib
 import json
+import re
 import os
 import secrets
 import shutil
@@ -323,8 +324,8 @@ PT_NOTEBOOK = PROJECT_ROOT / "notebooks" / "pt_BR" / "00_start_here.ipynb"
 
 
 def test_a_pt_BR_notebook_in_jupyterlab_in_portuguese(tmp_path):
-    """The Portuguese edition's first notebook in JupyterLab with its language pack: the menus
-    are Portuguese, the notebook's text is its catalog's, and Run All runs it through with
+    """The Portuguese edition's first notebook in JupyterLab with its language pack: JupyterLab
+    speaks Portuguese, the notebook's text is its catalog's, and Run All runs it through with
     labkit speaking Portuguese."""
     sync_playwright = _playwright()
     from labkit.course import catalogs
@@ -340,19 +341,24 @@ def test_a_pt_BR_notebook_in_jupyterlab_in_portuguese(tmp_path):
             page.set_default_timeout(60_000)
             page.goto(f"{base}/lab/tree/{PT_NOTEBOOK.name}?token={token}")
             page.wait_for_selector(".jp-NotebookPanel .jp-Cell", state="attached")
-            menus = page.locator(".lm-MenuBar-itemLabel").all_inner_texts()
-            assert "Arquivo" in menus and "Editar" in menus, menus
+            # the language pack (4.5.post3, the newest) translates JupyterLab's panels and
+            # dialogs; the main menu bar's labels come from extension schemas it leaves in English
+            page.wait_for_selector(".jp-DirListing-headerItem")
+            headers = page.locator(".jp-DirListing-headerItem").all_inner_texts()
+            assert any("Nome" in h for h in headers), headers
             assert heading.lstrip("# ").strip() in page.locator(".jp-NotebookPanel h1").first \
                 .inner_text()
             _wait_kernel_idle(page)
-            page.locator(".lm-MenuBar-itemLabel", has_text="Executar").first.click()
+            page.locator(".lm-MenuBar-itemLabel",
+                         has_text=re.compile(r"^(Executar|Run)$")).first.click()
             page.locator("li.lm-Menu-item[data-command='runmenu:run-all']").click()
             last = page.locator(".jp-CodeCell .jp-InputPrompt").last
             page.wait_for_function(
                 "(el) => /\\d/.test(el.textContent)", arg=last.element_handle(), timeout=180_000)
             text = page.locator(".jp-NotebookPanel").inner_text()
             assert "Traceback" not in text
-            assert "bancada virtual" in text.lower() or "placa" in text.lower()
+            outputs = "\n".join(page.locator(".jp-OutputArea-output").all_inner_texts())
+            assert "o teste oculto avalia" in outputs, outputs[:2000]   # labkit's check, in pt
         except Exception:
             page.screenshot(path=str(log.parent / "failure.png"))
             raise
