@@ -64,8 +64,9 @@ def _unstable(plant: IdentifiedPlant) -> str | None:
     p = _poles(plant)
     bad = p[p.real >= 0]
     if bad.size:
-        return f"it is not stable ({poles_text(p)}: {bad.size} in the right half-plane or on " \
-               "the imaginary axis)"
+        return _(
+                "it is not stable ({poles_text_p}: {bad_size} in the right half-plane or on the "
+                "imaginary axis)").format(poles_text_p=poles_text(p), bad_size=bad.size)
     return None
 
 
@@ -83,8 +84,10 @@ def _outside(name: str, value: float, nominal: float, unit: str = "",
     lo, hi = min(lo, hi), max(lo, hi)
     if lo <= value <= hi:
         return None
-    return RANGE + (f"{name} = {value:.3g}{unit} is outside {lo:.3g}-{hi:.3g}{unit} "
-                    f"({span[0]:g}x-{span[1]:g}x the handout's {nominal:.3g}{unit})")
+    return RANGE + (_(
+            "{name} = {value:.3g}{unit} is outside {lo:.3g}-{hi:.3g}{unit} "
+            "({span_0:g}x-{span_1:g}x the handout's {nominal:.3g}{unit})").format(
+            name=name, value=value, unit=unit, lo=lo, hi=hi, span_0=span[0], span_1=span[1], nominal=nominal))
 
 
 def _pair(poles) -> tuple[float, float]:
@@ -102,7 +105,9 @@ def _stable_all_pole(plant: IdentifiedPlant, order: int) -> str | None:
     """Why ``plant`` is not a stable plant of ``order`` poles and no zeros (None if it is)."""
     zeros = np.trim_zeros(np.asarray(plant.num), "f").size - 1
     if plant.order != order or zeros != 0:
-        return f"it is of order {plant.order} with {zeros} zero(s) ({poles_text(_poles(plant))})"
+        return _(
+                "it is of order {plant_order} with {zeros} zero(s) ({poles_text__poles_plant})").format(
+                plant_order=plant.order, zeros=zeros, poles_text__poles_plant=poles_text(_poles(plant)))
     return _unstable(plant)
 
 
@@ -122,17 +127,17 @@ def _dominant_complex_pair(plant: IdentifiedPlant) -> str | None:
         return bad
     p = _poles(plant)
     if p.size < 2:
-        return f"it has {poles_text(p)}, no complex pair"
+        return _("it has {poles_text_p}, no complex pair").format(poles_text_p=poles_text(p))
     slowest = p[np.argmin(np.abs(p.real))]
     if abs(slowest.imag) <= 1e-9 * max(1.0, abs(slowest)):
-        return f"its dominant pole is real ({poles_text(p)})"
+        return _("its dominant pole is real ({poles_text_p})").format(poles_text_p=poles_text(p))
     h = handouts.SEED000_EQ13
     hp = np.roots(h.den)
     h_wn, h_zeta = _pair(hp[np.argmax(np.abs(hp.imag))])
     wn, zeta = _pair(slowest)
-    return _first(_outside("the dominant pair's wn", wn, h_wn, " rad/s"),
+    return _first(_outside(_("the dominant pair's wn"), wn, h_wn, " rad/s"),
                   _outside("its damping", zeta, 1.0, "", span=DAMPING),
-                  _outside("the DC gain", plant.dc_gain, h.dc_gain))
+                  _outside(_("the DC gain"), plant.dc_gain, h.dc_gain))
 
 
 def _second_order(plant: IdentifiedPlant) -> str | None:
@@ -141,26 +146,30 @@ def _second_order(plant: IdentifiedPlant) -> str | None:
         return bad
     p = _poles(plant)
     if abs(p[0].imag) <= 1e-9 * max(1.0, abs(p[0])):
-        return f"it is overdamped ({poles_text(p)}): no resonance for eqs 1-5"
+        return _(
+                "it is overdamped ({poles_text_p}): no resonance for eqs 1-5").format(
+                poles_text_p=poles_text(p))
     h = handouts.SEED002_SALLEN_KEY
     h_wn, h_zeta = _pair(np.roots(h.den)[0])
     wn, zeta = _pair(p[0])
     return _first(_outside("wn", wn, h_wn, " rad/s"),
                   _outside("zeta", zeta, 1.0, "", span=(min(DAMPING[0], SPAN[0] * h_zeta),
                                                         DAMPING[1])),
-                  _outside("the DC gain", plant.dc_gain, h.dc_gain))
+                  _outside(_("the DC gain"), plant.dc_gain, h.dc_gain))
 
 
 def _motor(plant: IdentifiedPlant) -> str | None:
     motor = plant.extra.get("motor")
     if not isinstance(motor, dict):
-        return ("it holds no identified motor parameters (model "
-                f"{plant.model or '?'!r}, source {plant.source or '?'})")
+        return (_(
+                "it holds no identified motor parameters (model {plant_model_or!r}, source "
+                "{plant_source_or})").format(
+                plant_model_or=plant.model or '?', plant_source_or=plant.source or '?'))
     nominal = MotorParams()
     for k in ("Ra", "La", "J", "f", "Kg", "Kt"):
         v = motor.get(k)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
-            return f"its motor parameter {k} is {v!r}, not a number"
+            return _("its motor parameter {k} is {v!r}, not a number").format(k=k, v=v)
         bad = _outside(k, float(v), getattr(nominal, k))
         if bad:
             return bad
@@ -180,23 +189,25 @@ def _records(folder) -> str | None:
 
     folder = Path(folder)
     if not folder.exists():
-        return "there is no such folder"
+        return _("there is no such folder")
     if not folder.is_dir():
-        return "it is a file, not a folder of records"
+        return _("it is a file, not a folder of records")
     gone = [f for f in MOTOR_RECORDS if not (folder / f).is_file()]
     if gone:
         held = sorted(p.name for p in folder.iterdir())
         has = (f"it holds {', '.join(held[:3])}{', ...' if len(held) > 3 else ''}" if held
-               else "it is empty")
+               else _("it is empty"))
         return f"it lacks {', '.join(gone)} ({has})"
     for name, need in MOTOR_CHANNELS.items():
         try:
             cap = load_capture(folder / name)
         except LabkitError as exc:
-            return f"its {name} cannot be read ({exc})"
+            return _("its {name} cannot be read ({exc})").format(name=name, exc=exc)
         missing = [c for c in need if c not in cap]
         if missing:
-            return f"its {name} has channels {', '.join(cap.names)}, not {', '.join(missing)}"
+            return _(
+                    "its {name} has channels {join_cap_names}, not {join_missing}").format(
+                    name=name, join_cap_names=', '.join(cap.names), join_missing=', '.join(missing))
     return None
 
 
@@ -208,7 +219,7 @@ def _motor_records(plant: IdentifiedPlant) -> str | None:
         return bad
     folder = resolve(plant.source) if plant.source else None
     if folder is None:
-        return "it records no source folder"
+        return _("it records no source folder")
     bad = _records(folder)
     if bad:
         return f"its source {plant.source}: {bad}"
@@ -254,29 +265,39 @@ class BoardClass:
 
 
 CLASSES = {
-    "02": BoardClass("02", "a stable first-order board K/(tau s + 1) (seed 001 section 3.2.2: "
-                     "the PI is designed by matching a second-order loop to it)", _first_order,
-                     "identify a first-order model (python -m labkit identify STEP.csv "
-                     "--model first --save BOARD.json), or design higher orders in chapter 4 "
-                     "(lead-lag) or chapter 6 (RST)"),
-    "03": BoardClass("03", "the motor's three records (seed 001 experiments 4.1-4.3) in one "
-                     "folder: " + ", ".join(MOTOR_RECORDS), _records,
-                     "record the three experiments (seed 001 sections 4.6.1-4.6.2) into one "
-                     "folder as labkit logs (python -m labkit data regenerate --only motor "
-                     "writes a bench's), or use the shipped data/motor"),
-    "04": BoardClass("04", "a stable plant whose dominant poles are a complex pair (seed 000: "
-                     "the lead-lag cancels that pair)", _dominant_complex_pair,
-                     "for real dominant poles use chapter 2's PI or chapter 6's RST; for a "
-                     "capture with overshoot, identify with --model third or --model second"),
-    "05": BoardClass("05", "a motor board (labkit.motor_ident.board: the identified Ra, La, J, "
-                     "f, Kg, Kt that the state-space model of eq 4.18 is built from)", _motor,
-                     "run chapter 3 on the motor's records, or use the shipped "
-                     "data/boards/motor_identified.json"),
-    "06": BoardClass("06", "a stable second-order board K wn^2/(s^2 + 2 zeta wn s + wn^2) "
-                     "without zeros (seed 002: the Sallen-Key filter, eqs 1-5)",
+    "02": BoardClass("02", _(
+            "a stable first-order board K/(tau s + 1) (seed 001 section 3.2.2: the PI is designed "
+            "by matching a second-order loop to it)"), _first_order,
+                     _(
+                             "identify a first-order model (python -m labkit identify STEP.csv "
+                             "--model first --save BOARD.json), or design higher orders in "
+                             "chapter 4 (lead-lag) or chapter 6 (RST)")),
+    "03": BoardClass("03", _(
+            "the motor's three records (seed 001 experiments 4.1-4.3) in one folder: ") + ", ".join(MOTOR_RECORDS), _records,
+                     _(
+                             "record the three experiments (seed 001 sections 4.6.1-4.6.2) into "
+                             "one folder as labkit logs (python -m labkit data regenerate --only "
+                             "motor writes a bench's), or use the shipped data/motor")),
+    "04": BoardClass("04", _(
+            "a stable plant whose dominant poles are a complex pair (seed 000: the lead-lag "
+            "cancels that pair)"), _dominant_complex_pair,
+                     _(
+                             "for real dominant poles use chapter 2's PI or chapter 6's RST; for "
+                             "a capture with overshoot, identify with --model third or --model "
+                             "second")),
+    "05": BoardClass("05", _(
+            "a motor board (labkit.motor_ident.board: the identified Ra, La, J, f, Kg, Kt that "
+            "the state-space model of eq 4.18 is built from)"), _motor,
+                     _(
+                             "run chapter 3 on the motor's records, or use the shipped "
+                             "data/boards/motor_identified.json")),
+    "06": BoardClass("06", _(
+            "a stable second-order board K wn^2/(s^2 + 2 zeta wn s + wn^2) without zeros (seed "
+            "002: the Sallen-Key filter, eqs 1-5)"),
                      _second_order,
-                     "identify a second-order model (python -m labkit identify STEP.csv "
-                     "--model second --save BOARD.json), or use chapter 4 for third order"),
+                     _(
+                             "identify a second-order model (python -m labkit identify STEP.csv "
+                             "--model second --save BOARD.json), or use chapter 4 for third order")),
 }
 
 
@@ -335,12 +356,19 @@ def write_design(chapter: str, controller, plant, target: str, notes: str = "") 
     export.save_design(controller, path, plant=plant, notes=notes)
     header = f"labkit_params_ch{chapter}.h"
     fw = Path(os.path.relpath(PROJECT_ROOT / "firmware")).as_posix()
-    lines = [f"design written: {path.as_posix()} (beside this notebook)",
-             f"its header:     python -m labkit export {path.as_posix()} --target {target} "
-             f"-o {header}"]
+    lines = [_(
+            "design written: {path_as_posix} (beside this notebook)").format(
+            path_as_posix=path.as_posix()),
+             _(
+                     "its header:     python -m labkit export {path_as_posix} --target {target} "
+                     "-o {header}").format(
+                     path_as_posix=path.as_posix(), target=target, header=header)]
     if target == "arduino":
-        lines.append(f"the firmware:   make -C {fw} arduino PARAMS={header}")
+        lines.append(_(
+                "the firmware:   make -C {fw} arduino PARAMS={header}").format(
+                fw=fw, header=header))
     else:
-        lines.append(f"the firmware:   {header} as labkit_params.h of the CCS project "
-                     f"{fw}/f28335 (its README.md)")
+        lines.append(_(
+                "the firmware:   {header} as labkit_params.h of the CCS project {fw}/f28335 (its "
+                "README.md)").format(header=header, fw=fw))
     return lines

@@ -117,11 +117,13 @@ class DeviceFaultError(LabkitError):
     """
 
     def __init__(self, fault: str, capture=None, detail: str = "",
-                 hint: str = "send CLEAR, i.e. dev.clear(), to continue"):
+                 hint: str = _("send CLEAR, i.e. dev.clear(), to continue")):
         self.fault = fault
         self.capture = capture
-        super().__init__(f"device fault {fault}{': ' + detail if detail else ''}; the output "
-                         f"went to its safe value ({hint})")
+        super().__init__(_(
+                "device fault {fault}{detail_if_detail_else}; the output went to its safe value "
+                "({hint})").format(
+                fault=fault, detail_if_detail_else=': ' + detail if detail else '', hint=hint))
 
 
 def _plant_for(bench) -> Plant:
@@ -275,8 +277,9 @@ class Device:
         if baud is not None and self.info.get("baud") not in (None, str(baud)):
             # only a link that ignores the rate (a pty of the simavr harness, USB CDC) talks
             # at another one than the UART's: noted, not an error
-            self.link_log.append(f"baud rate: the device states baud={self.info['baud']}, "
-                                 f"the port is set to {baud} (a link that ignores the rate)")
+            self.link_log.append(_(
+                    "baud rate: the device states baud={info_baud}, the port is set to {baud} (a "
+                    "link that ignores the rate)").format(info_baud=self.info['baud'], baud=baud))
         self.command("STOP", _skip_stale=True)    # a known state whatever ran before
         self._session = True
         st = self.status()                        # a fault left by an earlier session
@@ -284,11 +287,14 @@ class Device:
             fault = st.get("fault", "?")
             if not clear_fault:
                 raise DeviceFaultError(
-                    fault, detail=f"the board on {self.port} is in SAFE, a fault pending from "
-                    "an earlier session (its host stopped feeding the watchdog, or the loop "
-                    "went non-finite)", hint=_("connect(..., clear_fault=True) clears it"))
+                    fault, detail=_(
+                            "the board on {port} is in SAFE, a fault pending from an earlier "
+                            "session (its host stopped feeding the watchdog, or the loop went "
+                            "non-finite)").format(port=self.port), hint=_("connect(..., clear_fault=True) clears it"))
             self.command("CLEAR")
-            msg = f"handshake: cleared the pending fault {fault} (clear_fault=True)"
+            msg = _(
+                    "handshake: cleared the pending fault {fault} (clear_fault=True)").format(
+                    fault=fault)
             self.link_log.append(msg)
             log.warning("%s: %s", self.port, msg)
 
@@ -310,8 +316,9 @@ class Device:
             while clock() < deadline:
                 self._pump()
                 if any(r[0] and r[1].split()[:2] == ["OK", "PING"] for r in self._replies):
-                    self.link_log.append(f"baud rate: the device answers at {rate} baud "
-                                         f"(silent at {first})")
+                    self.link_log.append(_(
+                            "baud rate: the device answers at {rate} baud (silent at {first})").format(
+                            rate=rate, first=first))
                     return
 
     def _identify_old_firmware(self) -> None:
@@ -444,8 +451,9 @@ class Device:
                 if exc.code not in ("CRC", "TOOLONG"):
                     raise
                 # TOOLONG for a line within the limit: it ran into a damaged one
-                why = (f"the board saw a corrupted line (ERR {exc.code}) and did not act on "
-                       "it")
+                why = (_(
+                        "the board saw a corrupted line (ERR {exc_code}) and did not act on it").format(
+                        exc_code=exc.code))
             else:
                 return rep
             if attempt == attempts:
@@ -515,7 +523,7 @@ class Device:
             if skip_stale and toks[:2] != ["OK", want] and toks[:2] != ["ERR", "CRC"]:
                 continue                          # the answer to an earlier line (handshake)
             if len(toks) >= 2 and toks[0] == "OK" and toks[1] != want:
-                log.info("%s: skipped the late reply %r while waiting for %r", self.port,
+                log.info(_("%s: skipped the late reply %r while waiting for %r"), self.port,
                          reply[:40], text[:40])
                 continue                          # a late answer to an earlier command
             rep = parse_reply(reply, command=text)
@@ -584,8 +592,9 @@ class Device:
         ctype = controller.TYPE
         st = self.status()
         if st.get("state") == "SAFE":
-            raise DeviceFaultError(st.get("fault", "?"), detail=f"the board on {self.port} "
-                                   f"is in SAFE; {ctype} not uploaded",
+            raise DeviceFaultError(st.get("fault", "?"), detail=_(
+                    "the board on {port} is in SAFE; {ctype} not uploaded").format(
+                    port=self.port, ctype=ctype),
                                    hint=_("dev.clear() first, then upload again"))
         running = st.get("state") == "RUN"
         if running and st.get("mode") != ctype:
@@ -605,18 +614,20 @@ class Device:
                        _hex_field(rep.fields, "crc"))
             except _ReplyLost as exc:                  # committed or not? ask the board
                 got = None if running else self._board_coef()
-                why = f"COMMIT reply lost ({exc})"
+                why = _("COMMIT reply lost ({exc})").format(exc=exc)
             else:
-                why = "the board's echo differs from what was sent"
+                why = _("the board's echo differs from what was sent")
             if got == want:
                 break
-            msg = (f"upload of {ctype}: {why}: board holds {_coef_text(got)}, sent "
-                   f"{_coef_text(want)}")
+            msg = (_(
+                    "upload of {ctype}: {why}: board holds {coef_text_got}, sent {coef_text_want}").format(
+                    ctype=ctype, why=why, coef_text_got=_coef_text(got), coef_text_want=_coef_text(want)))
             if attempt == RETRIES + 1:
                 raise LinkError(msg + _(
                         "; {attempt} attempts: the board's controller is not the one sent, do not "
                         "START it").format(attempt=attempt))
-            self.link_log.append(msg + f"; uploading again (attempt {attempt + 1})")
+            self.link_log.append(msg + _(
+                    "; uploading again (attempt {attempt_1})").format(attempt_1=attempt + 1))
             log.warning("%s: %s", self.port, self.link_log[-1])
         if running:                       # the staged update, verified: used from now on
             self.command("SWAP", f"{want[2]:04X}")
@@ -664,8 +675,8 @@ class Device:
         wd_min = int(math.ceil(4000.0 / self.rate))
         st = self.status()
         if st.get("state") == "SAFE":
-            raise DeviceFaultError(st.get("fault", "?"), detail=f"the board on {self.port} "
-                                   "is in SAFE; not starting")
+            raise DeviceFaultError(st.get("fault", "?"), detail=_(
+                    "the board on {port} is in SAFE; not starting").format(port=self.port))
         if self._mode is not None and st.get("mode") != self._mode:
             raise LinkError(_(
                     "not starting: the board on {port} is in mode {st_get_mode}, but this session "
@@ -708,9 +719,9 @@ class Device:
                 if st["state"] == "RUN":
                     return                        # it started; only the reply was spoilt
                 if st["state"] == "SAFE":
-                    raise DeviceFaultError(st.get("fault", "?"), detail=f"START reply lost "
-                                           f"({exc}) and the board is in SAFE") from None
-                msg = f"START reply lost ({exc}) and the board is not running"
+                    raise DeviceFaultError(st.get("fault", "?"), detail=_(
+                            "START reply lost ({exc}) and the board is in SAFE").format(exc=exc)) from None
+                msg = _("START reply lost ({exc}) and the board is not running").format(exc=exc)
                 if attempt == RETRIES + 1:
                     raise LinkError(msg + _("; {attempt} attempts").format(attempt=attempt)) from None
                 self.link_log.append(msg + f"; resent (attempt {attempt + 1})")
@@ -934,8 +945,9 @@ class Device:
 
     def __repr__(self) -> str:
         kind = "virtual" if self.firmware is not None else "serial"
-        return (f"<labkit Device {kind} {self.port} fw={self.info.get('fw')} "
-                f"rate={self.rate:g} Hz>")
+        return (_(
+                "<labkit Device {kind} {port} fw={info_get_fw} rate={rate:g} Hz>").format(
+                kind=kind, port=self.port, info_get_fw=self.info.get('fw'), rate=self.rate))
 
 
 def _int_field(fields: dict, key: str) -> int | None:

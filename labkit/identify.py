@@ -504,8 +504,12 @@ def input_step(t, u, name: str = "u") -> StepInput:
     away = np.flatnonzero(np.abs(u[k:] - level) > 0.5 * abs(level - u0))
     end = int(k + away[0]) if away.size else None
     u1 = float(np.median(u[k:end]))
-    how = (f"from the input column {name!r}: u0 = {u0:.6g}, u1 = {u1:.6g}, t0 = {t[k]:.6g} s"
-           + (f" (fitted up to t = {t[end]:.6g} s, where the input changes again)"
+    how = (_(
+            "from the input column {name!r}: u0 = {u0:.6g}, u1 = {u1:.6g}, t0 = {t_k:.6g} s").format(
+            name=name, u0=u0, u1=u1, t_k=t[k])
+           + (_(
+                   " (fitted up to t = {t_end:.6g} s, where the input changes again)").format(
+                   t_end=t[end])
               if end is not None else ""))
     return StepInput(u0, u1, float(t[k]), how, end)
 
@@ -530,17 +534,20 @@ def pick_output(cap, channel: str | None = None) -> tuple[str, str]:
                     src=src, channel=channel, trig=trig))
         return channel, f"channel {channel} (--channel)"
     if "y" in names:
-        return "y", "channel y (the output column of the table)"
+        return "y", _("channel y (the output column of the table)")
     inputs = [n for n in names if n in INPUT_NAMES]
     cands = [n for n in names if n not in inputs and not trigger_reason(cap, n)]
     skipped = [f"{n}: {trigger_reason(cap, n)}" for n in names
                if n not in inputs and trigger_reason(cap, n)]
     note = f"; not {'; '.join(skipped)}" if skipped else ""
     if len(cands) == 1:
-        return cands[0], f"channel {cands[0]} (the only channel that is not an input or the trigger{note})"
+        return cands[0], _(
+                "channel {cands_0} (the only channel that is not an input or the trigger{note})").format(
+                cands_0=cands[0], note=note)
     if "CH1" in cands:
-        return "CH1", (f"channel CH1 (the first scope channel; others: "
-                       f"{', '.join(c for c in cands if c != 'CH1')}; say --channel{note})")
+        return "CH1", (_(
+                "channel CH1 (the first scope channel; others: {value0}; say --channel{note})").format(
+                value0=', '.join(c for c in cands if c != 'CH1'), note=note))
     if not cands:
         raise IdentifyError(_(
                 "{src}: no output channel: {join_skipped_or_only_inputs}").format(
@@ -576,12 +583,14 @@ def identify_capture(cap, model: str, channel: str | None = None, u0: float | No
     else:
         levels = dict(zip(("u0", "u1", "t0"), SEED000_STEP)) | given
         if len(given) == 3:
-            notes.append("input: levels given (--u0, --u1, --t0)")
+            notes.append(_("input: levels given (--u0, --u1, --t0)"))
         else:
-            notes.append(f"input: not recorded in the capture; u0 = {levels['u0']:g}, u1 = "
-                         f"{levels['u1']:g}, t0 = {levels['t0']:g} s ("
+            notes.append(_(
+                    "input: not recorded in the capture; u0 = {levels_u0:g}, u1 = {levels_u1:g}, "
+                    "t0 = {levels_t0:g} s (").format(
+                    levels_u0=levels['u0'], levels_u1=levels['u1'], levels_t0=levels['t0'])
                          + ("given: " + ", ".join(given) + "; " if given else "")
-                         + "otherwise seed 000's step at the trigger)")
+                         + _("otherwise seed 000's step at the trigger)"))
     rep = fit_step(t, y, model=model, delay=delay, **levels)
     rep.levels = ("given" if len(given) == 3 else "recorded" if inp is not None
                   else "assumed")

@@ -562,8 +562,9 @@ def board(ident: MotorIdentification, source: str = "data/motor",
         mp.speed_model(name=name), delay=0.0, u0=float(mp.va_to_u(g.va0)), y0=float(g.vt0),
         source=str(source), model="motor (4.18)", fit_percent=float(val.fit_vt),
         residual_rms=rms, name=name, target=None, units={"u": "V", "y": "V"},
-        notes="seed 001 chapter 4: 4.1 linear region, 4.2 gains, 4.3 PRBS least squares "
-              "(bias-corrected); fit % of vt in the validation (4.6.3)",
+        notes=_(
+                "seed 001 chapter 4: 4.1 linear region, 4.2 gains, 4.3 PRBS least squares "
+                "(bias-corrected); fit % of vt in the validation (4.6.3)"),
         extra={"motor": motor, "fit_ia_percent": float(val.fit_ia),
                "linear_region_va": [float(ident.region.lo), float(ident.region.hi)]})
 
@@ -637,9 +638,10 @@ def feasible_ts(K: float, tau: float, ts: float, r0: float, r1: float, u_max: fl
                 "clamp {u_max:g} V").format(r1=r1, abs_r1_K=abs(r1 / K), u_max=u_max))
     fastest = rule * tau * abs(r1 - r0) / room
     if ts < fastest:
-        return SpeedTarget(fastest, ts, f"ts = {ts:g} s needs a proportional kick beyond the "
-                           f"{u_max:g} V clamp for the {r0:g} -> {r1:g} V step (ts >= "
-                           f"{fastest:.3g} s)")
+        return SpeedTarget(fastest, ts, _(
+                "ts = {ts:g} s needs a proportional kick beyond the {u_max:g} V clamp for the "
+                "{r0:g} -> {r1:g} V step (ts >= {fastest:.3g} s)").format(
+                ts=ts, u_max=u_max, r0=r0, r1=r1, fastest=fastest))
     return SpeedTarget(float(ts), float(ts))
 
 
@@ -655,20 +657,25 @@ def bench_params(plant: IdentifiedPlant) -> tuple[MotorParams, str]:
         meta = load(where).meta.get("params")
         if isinstance(meta, dict):
             try:
-                return MotorParams(**meta), f"bench: the virtual motor of {plant.source}"
+                return MotorParams(**meta), _(
+                        "bench: the virtual motor of {plant_source}").format(
+                        plant_source=plant.source)
             except (TypeError, LabkitError):
                 pass
-        return identified, (f"bench: {plant.source}/exp43_prbs.csv records no bench parameters "
-                            "(a real motor's log); "
-                            "the identified model stands for the bench")
-    return identified, (f"bench: the records of {plant.source or '?'} are not there; the "
-                        "identified model stands for the bench")
+        return identified, (_(
+                "bench: {plant_source}/exp43_prbs.csv records no bench parameters (a real motor's "
+                "log); the identified model stands for the bench").format(
+                plant_source=plant.source))
+    return identified, (_(
+            "bench: the records of {plant_source_or} are not there; the identified model stands "
+            "for the bench").format(plant_source_or=plant.source or '?'))
 
 
 # -- the records' truth (a virtual bench's) or none (a real motor's logs) --------------------
 #: what chapter 3 prints when its records carry no true parameters
-NO_TRUTH = ("these records carry no true values (real logs: no 'params' in their metadata), "
-            "so nothing here is compared with the bench's truth")
+NO_TRUTH = (_(
+        "these records carry no true values (real logs: no 'params' in their metadata), so "
+        "nothing here is compared with the bench's truth"))
 
 
 def records_params(*caps) -> MotorParams | None:
@@ -722,10 +729,11 @@ def records_bench(cap42, cap43, gains_42: Gains) -> RecordsBench:
     record with the gains of 4.2 (:func:`identify_parameters`) standing in for the bench."""
     truth = records_params(cap42, cap43)
     if truth is not None:
-        return RecordsBench(truth, True, "bench: the virtual motor these records were taken "
-                            "on (its true parameters are in their metadata)")
+        return RecordsBench(truth, True, _(
+                "bench: the virtual motor these records were taken on (its true parameters are in "
+                "their metadata)"))
     _unused, est = identify_parameters(prbs_record(cap43), gains_42.Kbar, gains_42.Kt)
-    return RecordsBench(est.motor_params(), False, NO_TRUTH + ". The experiments this "
-                        "chapter simulates (the step of fig 4.3, Table 4.1, the speed loop) "
-                        "run on the motor identified from these records (experiment 4.3, "
-                        "corrected) standing in for yours; 'identified' marks its values")
+    return RecordsBench(est.motor_params(), False, NO_TRUTH + _(
+            ". The experiments this chapter simulates (the step of fig 4.3, Table 4.1, the speed "
+            "loop) run on the motor identified from these records (experiment 4.3, corrected) "
+            "standing in for yours; 'identified' marks its values"))

@@ -103,13 +103,16 @@ def feasible_targets(model, zeta: float, wn: float, p3: float, obs: float, Ts: f
     first = peak(wn, obs)
     if first <= u_max:
         return TrackingTarget(float(wn), float(obs), float(wn), float(obs), first)
-    why = (f"wn = {wn:g} rad/s with the observer at {obs:g} asks |u| = {first:.2f} V, beyond "
-           f"the board output's linear range +/-{u_max:g} V (amplifier +/-15 V over its gain)")
+    why = (_(
+            "wn = {wn:g} rad/s with the observer at {obs:g} asks |u| = {first:.2f} V, beyond the "
+            "board output's linear range +/-{u_max:g} V (amplifier +/-15 V over its gain)").format(
+            wn=wn, obs=obs, first=first, u_max=u_max))
     o_lo = min(obs_min, obs)
     if peak(wn, o_lo) <= u_max:
         o = _largest(lambda x: peak(wn, x) <= u_max, o_lo, float(obs))
         return TrackingTarget(float(wn), o, float(wn), float(obs), peak(wn, o),
-                              why + f": the observer pole moves to {o:.3g} (faster)")
+                              why + _(
+                                      ": the observer pole moves to {o:.3g} (faster)").format(o=o))
     w_lo = min(wn_min, wn)
     if peak(w_lo, o_lo) > u_max:
         raise TrackingTargetError(why + _(
@@ -117,4 +120,6 @@ def feasible_targets(model, zeta: float, wn: float, p3: float, obs: float, Ts: f
                 w_lo=w_lo, o_lo=o_lo))
     w = _largest(lambda x: peak(x, o_lo) <= u_max, w_lo, float(wn))
     return TrackingTarget(w, o_lo, float(wn), float(obs), peak(w, o_lo),
-                          why + f": the observer pole moves to {o_lo:g} and wn to {w:.3g} rad/s")
+                          why + _(
+                                  ": the observer pole moves to {o_lo:g} and wn to {w:.3g} rad/s").format(
+                                  o_lo=o_lo, w=w))

@@ -15,6 +15,7 @@ from pathlib import Path
 from labkit.io.paths import PROJECT_ROOT
 from labkit.toolchain import TOOLS, install_hint, missing
 from labkit.i18n import N_, _
+from labkit.i18n import _
 
 HELP = N_("check the installation (packages, data, tools, serial ports) and say what to fix")
 
@@ -77,7 +78,8 @@ def check_python(rep: _Report) -> None:
     if v >= (3, 11):
         rep.ok(f"Python {v.major}.{v.minor}.{v.micro}")
     else:
-        rep.fail(f"Python {v.major}.{v.minor} is too old", "install Python >= 3.11")
+        rep.fail(_(
+                "Python {v_major}.{v_minor} is too old").format(v_major=v.major, v_minor=v.minor), _("install Python >= 3.11"))
 
 
 def check_packages(rep: _Report) -> None:
@@ -85,7 +87,9 @@ def check_packages(rep: _Report) -> None:
 
     for mod, dist, minimum, required in PACKAGES:
         report = rep.fail if required else rep.warn
-        fix = f"pip install -r environment.txt   (needs {dist} >= {minimum})"
+        fix = _(
+                "pip install -r environment.txt   (needs {dist} >= {minimum})").format(
+                dist=dist, minimum=minimum)
         try:
             have = metadata.version(dist)
         except metadata.PackageNotFoundError:
@@ -97,7 +101,9 @@ def check_packages(rep: _Report) -> None:
         try:
             importlib.import_module(mod)
         except Exception as exc:  # an installed but broken package
-            report(f"{dist} {have} is installed but 'import {mod}' fails: {exc}", fix)
+            report(_(
+                    "{dist} {have} is installed but 'import {mod}' fails: {exc}").format(
+                    dist=dist, have=have, mod=mod, exc=exc), fix)
             continue
         rep.ok(f"{dist} {have}")
 
@@ -112,11 +118,13 @@ def check_labkit(rep: _Report) -> None:
         except Exception as exc:
             bad.append(f"{mod}: {exc}")
     if bad:
-        rep.fail("labkit modules do not import: " + "; ".join(bad),
-                 "reinstall with pip install -e . from the project folder")
+        rep.fail(_("labkit modules do not import: ") + "; ".join(bad),
+                 _("reinstall with pip install -e . from the project folder"))
     else:
-        rep.ok(f"labkit {labkit.__version__} (protocol {labkit.PROTOCOL_VERSION}), "
-               f"{len(LABKIT_MODULES)} modules import")
+        rep.ok(_(
+                "labkit {labkit___version} (protocol {labkit_PROTOCOL_VERSION}), "
+                "{len_LABKIT_MODULES} modules import").format(
+                labkit___version=labkit.__version__, labkit_PROTOCOL_VERSION=labkit.PROTOCOL_VERSION, len_LABKIT_MODULES=len(LABKIT_MODULES)))
 
 
 def check_data(rep: _Report) -> None:
@@ -127,8 +135,10 @@ def check_data(rep: _Report) -> None:
     root = data_dir()
     missing = [p for p in parts if not (root / p).is_dir() or not any((root / p).iterdir())]
     if missing:
-        rep.fail(f"shipped data missing in {root}: {', '.join(missing)}",
-                 "python -m labkit data regenerate")
+        rep.fail(_(
+                "shipped data missing in {root}: {join_missing}").format(
+                root=root, join_missing=', '.join(missing)),
+                 _("python -m labkit data regenerate"))
     else:
         n = sum(1 for p in parts for f in (root / p).rglob("*") if f.is_file())
         rep.ok(f"data in {root}: {', '.join(parts)} ({n} files)")
@@ -173,7 +183,7 @@ def check_pins(rep: _Report, path=None) -> None:
         rep.warn(_(
                 "no pins to compare with ({path_or_ENVIRONMENT} not found)").format(
                 path_or_ENVIRONMENT=path or ENVIRONMENT),
-                 "run doctor from a checkout of the project")
+                 _("run doctor from a checkout of the project"))
         return
     have = {}
     for name in want:               # the distribution found first, the one that is imported
@@ -185,7 +195,9 @@ def check_pins(rep: _Report, path=None) -> None:
     differ = sorted(f"{n} {have[n]} (pinned {v})" for n, v in want.items()
                     if n in have and have[n] != v)
     if not absent and not differ:
-        rep.ok(f"all {len(want)} packages at environment.txt's pinned versions")
+        rep.ok(_(
+                "all {len_want} packages at environment.txt's pinned versions").format(
+                len_want=len(want)))
         return
     parts = []
     if differ:
@@ -195,8 +207,9 @@ def check_pins(rep: _Report, path=None) -> None:
         parts.append(f"{len(absent)} not installed: " + ", ".join(absent[:8])
                      + (" ..." if len(absent) > 8 else ""))
     rep.warn(_("not the pinned environment ({join_parts})").format(join_parts='; '.join(parts)),
-             "pip install -r environment.txt (in a fresh virtual environment) to get the "
-             "versions the notebooks' outputs were made with")
+             _(
+                     "pip install -r environment.txt (in a fresh virtual environment) to get the "
+                     "versions the notebooks' outputs were made with"))
 
 
 def check_tools(rep: _Report) -> None:
@@ -214,10 +227,16 @@ def check_virtual(rep: _Report) -> None:
 
         with connect() as dev:
             info = dev.version()
-        rep.ok(f"virtual device: handshake fw={info.get('fw')} proto={info.get('proto')}")
+        rep.ok(_(
+                "virtual device: handshake fw={info_get_fw} proto={info_get_proto}").format(
+                info_get_fw=info.get('fw'), info_get_proto=info.get('proto')))
     except Exception as exc:
-        rep.fail(f"the virtual device does not work: {type(exc).__name__}: {exc}",
-                 "reinstall labkit (pip install -e .) and run python -m pytest tests/test_device.py")
+        rep.fail(_(
+                "the virtual device does not work: {type_exc___name}: {exc}").format(
+                type_exc___name=type(exc).__name__, exc=exc),
+                 _(
+                         "reinstall labkit (pip install -e .) and run python -m pytest "
+                         "tests/test_device.py"))
 
 
 def check_ports(rep: _Report) -> None:
@@ -226,18 +245,19 @@ def check_ports(rep: _Report) -> None:
 
         from labkit.port import KNOWN_USB_IDS, _describe
     except ImportError as exc:
-        rep.fail(f"cannot list serial ports: {exc}", "pip install pyserial")
+        rep.fail(_("cannot list serial ports: {exc}").format(exc=exc), _("pip install pyserial"))
         return
     ports = list(list_ports.comports())
     boards = [p for p in ports if (p.vid, p.pid) in KNOWN_USB_IDS]
     seen = "; ".join(_describe(p) for p in ports) or "none"
     if boards:
-        rep.ok("lab board(s) on USB: " + "; ".join(
+        rep.ok(_("lab board(s) on USB: ") + "; ".join(
             f"{_describe(p)} = {KNOWN_USB_IDS[(p.vid, p.pid)]}" for p in boards))
     else:
         rep.warn(_("no lab board on USB (serial ports seen: {seen})").format(seen=seen),
-                 "plug the board in with a data cable, or work with the virtual bench "
-                 "(connect() without a port); on Linux add yourself to the 'dialout' group")
+                 _(
+                         "plug the board in with a data cable, or work with the virtual bench "
+                         "(connect() without a port); on Linux add yourself to the 'dialout' group"))
 
 
 def check_port(rep: _Report, port: str, timeout: float) -> None:
@@ -248,21 +268,24 @@ def check_port(rep: _Report, port: str, timeout: float) -> None:
         with connect(port=port, timeout=timeout, log=False) as dev:
             info = dev.version()
             st = dev.status()
-        rep.ok(f"board on {dev.port}: fw={info.get('fw')} proto={info.get('proto')} "
-               f"target={info.get('target')} rate={info.get('rate')} Hz, "
-               f"state={st.get('state')} fault={st.get('fault')}")
+        rep.ok(_(
+                "board on {dev_port}: fw={info_get_fw} proto={info_get_proto} "
+                "target={info_get_target} rate={info_get_rate} Hz, state={st_get_state} "
+                "fault={st_get_fault}").format(
+                dev_port=dev.port, info_get_fw=info.get('fw'), info_get_proto=info.get('proto'), info_get_target=info.get('target'), info_get_rate=info.get('rate'), st_get_state=st.get('state'), st_get_fault=st.get('fault')))
         if dev.link_log:
             rep.warn(_(
                     "the link to {dev_port} corrupted {len_dev_link_log} line(s) during the check "
                     "(resent): {dev_link_log_0}").format(
                     dev_port=dev.port, len_dev_link_log=len(dev.link_log), dev_link_log_0=dev.link_log[0]),
-                     "check the USB cable and the ground between the board and the bench")
+                     _("check the USB cable and the ground between the board and the bench"))
     except DevicePortBusyError as exc:
-        rep.fail(str(exc), "close the program that holds the port, then run doctor again")
+        rep.fail(str(exc), _("close the program that holds the port, then run doctor again"))
     except LabkitError as exc:
-        rep.fail(f"handshake with {port} failed: {exc}",
-                 "flash the labkit firmware (firmware/arduino/README.md), close other "
-                 "programs using the port, check the cable")
+        rep.fail(_("handshake with {port} failed: {exc}").format(port=port, exc=exc),
+                 _(
+                         "flash the labkit firmware (firmware/arduino/README.md), close other "
+                         "programs using the port, check the cable"))
 
 
 def run(args) -> int:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 from labkit.i18n import N_, _
+from labkit.i18n import _
 
 HELP = N_("write the C header of a saved design (DESIGN.json) for the Arduino or the F28335")
 
@@ -54,9 +55,11 @@ def run(args) -> int:
                               plant_check=not args.no_plant_check)
     c, d = load_design(args.design)
     plant = d.get("plant")
-    checked = ("closed loop NOT checked" if not plant else
-               f"closed loop checked with the plant's dead time of {plant['delay']:g} s"
-               if plant.get("delay") else "closed loop checked")
+    checked = (_("closed loop NOT checked") if not plant else
+               _(
+                       "closed loop checked with the plant's dead time of {plant_delay:g} s").format(
+                       plant_delay=plant['delay'])
+               if plant.get("delay") else _("closed loop checked"))
     print(_(
             "wrote {path} ({c_TYPE} controller, {c_vector_size} parameters, target {args_target}, "
             "Ts {d_Ts:g} s, {checked})").format(

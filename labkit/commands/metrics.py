@@ -19,6 +19,7 @@ from pathlib import Path
 from labkit import LabkitError
 from labkit.io.tektronix import is_scope_capture, trigger_reason, trigger_source
 from labkit.i18n import N_, _
+from labkit.i18n import _
 
 HELP = N_("step figures of merit (rise, delay, peak, overshoot, settling) of a capture")
 
@@ -69,20 +70,21 @@ def pick_channel(cap, channel: str | None) -> tuple[str, str]:
                         "choose the output among: {join_usable}").format(
                         join_usable=', '.join(usable)) if usable else
                    _("the capture has no other channel (is the output's file missing?)")))
-        return channel, "asked for with --channel"
+        return channel, _("asked for with --channel")
     skipped = "; ".join(f"{n}: {why}" for n, why in triggers.items() if why)
     if not usable:
         raise ChannelError(_(
                 "{cap_source}: no output channel: {skipped} (is the output's file missing?)").format(
                 cap_source=cap.source, skipped=skipped))
     if not is_scope_capture(cap) and "y" in names:
-        return "y", "the default of a table (column y)"
+        return "y", _("the default of a table (column y)")
     if "CH1" in usable:
-        why = "the default of a Tektronix capture" if is_scope_capture(cap) else "the default (CH1)"
+        why = _("the default of a Tektronix capture") if is_scope_capture(cap) else _(
+                "the default (CH1)")
         return "CH1", why + (f"; not {skipped}" if skipped else "")
     if len(usable) == 1:
-        why = "the only channel" if len(names) == 1 else (
-            f"the only channel that is not the trigger; not {skipped}")
+        why = _("the only channel") if len(names) == 1 else (
+            _("the only channel that is not the trigger; not {skipped}").format(skipped=skipped))
         return usable[0], why
     hint = f" (not {skipped})" if skipped else ""
     raise ChannelError(_(
@@ -112,8 +114,10 @@ def default_channel_hint(cap, requested: str | None, channel: str, exc: LabkitEr
               and not trigger_reason(cap, n)]
     if requested is not None or not others:
         return exc
-    return type(exc)(f"{exc} [channel {channel} was used by default; this capture also has "
-                     f"{', '.join(others)}: choose with --channel]")
+    return type(exc)(_(
+            "{exc} [channel {channel} was used by default; this capture also has {join_others}: "
+            "choose with --channel]").format(
+            exc=exc, channel=channel, join_others=', '.join(others)))
 
 
 def emit(as_json: bool, cap, channel: str, fields: dict, text: str) -> None:
@@ -124,10 +128,10 @@ def emit(as_json: bool, cap, channel: str, fields: dict, text: str) -> None:
         (cap.meta[n].get("time_unit") for n in cap.names
          if isinstance(cap.meta.get(n), dict) and cap.meta[n].get("time_unit")), None)
     if tu:
-        notes.append(f"time read in {tu['file']}, converted to s")
+        notes.append(_("time read in {tu_file}, converted to s").format(tu_file=tu['file']))
     torn = cap.meta.get("torn_last_row")
     if torn:
-        notes.append(f"torn last row (line {torn['line']}) dropped")
+        notes.append(_("torn last row (line {torn_line}) dropped").format(torn_line=torn['line']))
     if as_json:
         extra = {"channel": channel, "channel_choice": why}
         if notes:

@@ -257,8 +257,10 @@ def leadlag_cancel(Gz, p, cancel=None) -> LeadLagDesign:
     warns = []
     if abs(beta) >= 1.0:
         warns.append(
-            f"controller pole beta = {beta:.6g} is outside the unit circle: the controller "
-            "is unstable on its own (the firmware's coefficient check refuses it)"
+            _(
+                    "controller pole beta = {beta:.6g} is outside the unit circle: the controller "
+                    "is unstable on its own (the firmware's coefficient check refuses it)").format(
+                    beta=beta)
         )
     # p, p* are placed, but the other closed-loop poles go where the root locus takes them;
     # the cancelled pair stays in the loop (internally) whatever the controller does
@@ -266,9 +268,9 @@ def leadlag_cancel(Gz, p, cancel=None) -> LeadLagDesign:
     bad = [q for q in np.roots(char) if abs(q) >= 1.0 - 1e-9]
     if bad:
         warns.append(
-            "closed loop UNSTABLE: besides p, p* it has pole(s) "
+            _("closed loop UNSTABLE: besides p, p* it has pole(s) ")
             + ", ".join(f"{q.real:.6g}{q.imag:+.6g}j (|z| {abs(q):.4f})" for q in bad)
-            + " on or outside the unit circle; move p (or cancel another pair)"
+            + _(" on or outside the unit circle; move p (or cancel another pair)")
         )
     Gname = _siso_tf(Gz)
     return LeadLagDesign(K=K, alpha=complex(alpha), beta=beta, C=C, Gz=Gname, p=p, Ts=Ts,
@@ -491,15 +493,17 @@ def check_target(Gz, zeta: float, wn: float, *, u_limits, r0: float = 1.0,
     try:
         d = leadlag_cancel(Gz, p)
     except LeadLagError as exc:
-        return None, f"no lead-lag places the pole there ({exc})", (np.nan, np.nan)
+        return None, _("no lead-lag places the pole there ({exc})").format(exc=exc), (np.nan, np.nan)
     if d.warnings:
         return d, "; ".join(d.warnings), (np.nan, np.nan)
     n = int(min(20000, np.ceil(10.0 / (zeta * wn * Ts)) + 50))
     u = _step_effort(d, r0, step, n)
     u_range = (float(np.min(u)), float(np.max(u)))
     if u_range[1] > hi or u_range[0] < lo:
-        return d, (f"the {step:g} V step from {r0:g} V asks the actuator for "
-                   f"{u_range[0]:.3f} .. {u_range[1]:.3f} V, beyond its {lo:g} .. {hi:g} V"), \
+        return d, (_(
+                "the {step:g} V step from {r0:g} V asks the actuator for {u_range_0:.3f} .. "
+                "{u_range_1:.3f} V, beyond its {lo:g} .. {hi:g} V").format(
+                step=step, r0=r0, u_range_0=u_range[0], u_range_1=u_range[1], lo=lo, hi=hi)), \
             u_range
     return d, "", u_range
 

@@ -117,8 +117,10 @@ def _worst(K, tau, Kp, Ti, Ts, steps, band) -> str:
     for a, b in steps:
         lo, hi = peak_u(K, tau, Kp, Ti, Ts, a, b)
         if not _within((lo, hi), band):
-            return f"the {a:g} -> {b:g} step would ask u from {lo:.3g} to {hi:.3g}"
-    return "every step stays inside"
+            return _(
+                    "the {a:g} -> {b:g} step would ask u from {lo:.3g} to {hi:.3g}").format(
+                    a=a, b=b, lo=lo, hi=hi)
+    return _("every step stays inside")
 
 
 def _steady(K: float, r0: float, r1: float, band) -> None:
@@ -187,19 +189,22 @@ def matching_target(K: float, tau: float, zeta: float, wn: float, *, Ts: float =
                     lo=lo, value1=_worst(K, tau, *_kp_ti(K, tau, zeta, lo), Ts, steps, band), band_0=band[0], band_1=band[1]))
     if wn < lo:
         x = 2 * zeta * wn * tau
-        why = ("<= 1: the spec is slower than the open loop (Kp <= 0)" if x <= 1
-               else "barely above 1 (Kp almost 0)")
+        why = (_("<= 1: the spec is slower than the open loop (Kp <= 0)") if x <= 1
+               else _("barely above 1 (Kp almost 0)"))
         return Target("wn", wn, lo, "rad/s",
-                      f"2 zeta wn tau = {x:.4g} (tau = {tau:.4g} s) is {why}; the slowest wn "
-                      f"with K Kp >= {min_loop_gain:g}")
+                      _(
+                              "2 zeta wn tau = {x:.4g} (tau = {tau:.4g} s) is {why}; the slowest "
+                              "wn with K Kp >= {min_loop_gain:g}").format(
+                              x=x, tau=tau, why=why, min_loop_gain=min_loop_gain))
     if ok(wn):
         return Target("wn", wn, wn, "rad/s")
     w = _sig(_bisect(ok, lo, wn), up=False)
     w = w if ok(w) and w >= lo else lo
     return Target("wn", wn, w, "rad/s",
-                  f"{_worst(K, tau, *_kp_ti(K, tau, zeta, wn), Ts, steps, band)}, beyond the "
-                  f"amplifier's {band[0]:.4g} .. {band[1]:.4g}; the fastest wn that stays "
-                  "inside")
+                  _(
+                          "{value0}, beyond the amplifier's {band_0:.4g} .. {band_1:.4g}; the "
+                          "fastest wn that stays inside").format(
+                          value0=_worst(K, tau, *_kp_ti(K, tau, zeta, wn), Ts, steps, band), band_0=band[0], band_1=band[1]))
 
 
 def cancellation_target(K: float, tau: float, ts: float, *, Ts: float = 1e-3,
@@ -235,10 +240,10 @@ def cancellation_target(K: float, tau: float, ts: float, *, Ts: float = 1e-3,
     t = _sig(_bisect(ok, hi, ts), up=True)
     t = t if ok(t) else hi
     return Target("ts", ts, t, "s",
-                  f"with Kp = {rule * tau / (K * ts):.4g} "
-                  f"{_worst(K, tau, rule * tau / (K * ts), tau, Ts, steps, band)}, beyond the "
-                  f"amplifier's {band[0]:.4g} .. {band[1]:.4g}; the fastest settling that "
-                  "stays inside")
+                  _(
+                          "with Kp = {rule_tau_K_ts:.4g} {value1}, beyond the amplifier's "
+                          "{band_0:.4g} .. {band_1:.4g}; the fastest settling that stays inside").format(
+                          rule_tau_K_ts=rule * tau / (K * ts), value1=_worst(K, tau, rule * tau / (K * ts), tau, Ts, steps, band), band_0=band[0], band_1=band[1]))
 
 
 def holdable_level(K: float, level: float, *, umin: float = -15.0, umax: float = 15.0,
@@ -256,9 +261,11 @@ def holdable_level(K: float, level: float, *, umin: float = -15.0, umax: float =
     used = _sig(edge, up=edge < 0)
     band = amplifier_band(umin, umax, margin)
     return Target(name, level, used, unit,
-                  f"holding {level:g} needs u = {level / K:.4g} (r/K, K = {K:.4g}), beyond the "
-                  f"amplifier's {band[0]:.4g} .. {band[1]:.4g}; the level nearest to it that "
-                  "it holds")
+                  _(
+                          "holding {level:g} needs u = {level_K:.4g} (r/K, K = {K:.4g}), beyond "
+                          "the amplifier's {band_0:.4g} .. {band_1:.4g}; the level nearest to it "
+                          "that it holds").format(
+                          level=level, level_K=level / K, K=K, band_0=band[0], band_1=band[1]))
 
 
 @dataclass(frozen=True)

@@ -273,7 +273,7 @@ def pid_controller(Kp: float, Ti: float = math.inf, Td: float = 0.0, N: float = 
         c = controllers.from_vector("PID", vec, Ts=Ts)
     except controllers.CoefficientError as exc:
         raise DesignError(_("pid_controller: {exc}").format(exc=exc)) from None
-    c.design = {"form": "PID seed 001 eq 3.19 (labkit.design.pid)", "Kp": float(Kp),
+    c.design = {"form": _("PID seed 001 eq 3.19 (labkit.design.pid)"), "Kp": float(Kp),
                 "Ti": None if vec[1] == 0.0 else float(Ti), "Td": float(Td), "N": float(N),
                 "Ts": float(Ts), "aw": int(vec[7])}
     if Tt is not None:
@@ -656,9 +656,16 @@ def pi_explore(zeta: float, wn: float, step: float = 2.0, umax: float = 15.0,
     text = "\n".join([
         f"Kp = {d.Kp:.4f}   Ti = {d.Ti:.5f} s   (zeta = {zeta:.3f}, wn = {wn:.2f} rad/s)",
         f"overshoot (3.27, no zero): {d.target_overshoot:6.2f} %",
-        f"overshoot, true linear:    {d.true_overshoot:6.2f} %",
-        f"overshoot, discrete loop with +/-{umax:g} V, aw = {aw}: {os_loop:6.2f} %",
-        f"actuator clamped for {loop.saturated_time():.3f} s, max |v| = {np.abs(loop.v).max():.2f} V",
+        _(
+                "overshoot, true linear:    {d_true_overshoot:6.2f} %").format(
+                d_true_overshoot=d.true_overshoot),
+        _(
+                "overshoot, discrete loop with +/-{umax:g} V, aw = {aw}: {os_loop:6.2f} %").format(
+                umax=umax, aw=aw, os_loop=os_loop),
+        _(
+                "actuator clamped for {loop_saturated_time:.3f} s, max |v| = "
+                "{np_abs_loop_v_max:.2f} V").format(
+                loop_saturated_time=loop.saturated_time(), np_abs_loop_v_max=np.abs(loop.v).max()),
     ])
     return PIExplore(d, loop, text, os_loop, t_step)
 
@@ -699,13 +706,15 @@ class OperatingLevels:
     def sentence(self, unit: str = "V") -> str:
         lv = f"{self.low:.4g} -> {self.high:.4g} {unit} (bumpless start at {self.mid:.4g} {unit})"
         # the input at the high level is exercise 2.1's answer: not printed
-        head = (f"levels of the step: {lv}, the low one held by u = {self.u_at(self.low):.4g} "
-                f"(u0 + (Y - y0)/K around the board's operating point u0 = {self.u0:.4g}, "
-                f"y0 = {self.y0:.4g} {unit})")
+        head = (_(
+                "levels of the step: {lv}, the low one held by u = {u_at_self_low:.4g} (u0 + (Y - "
+                "y0)/K around the board's operating point u0 = {u0:.4g}, y0 = {y0:.4g} {unit})").format(
+                lv=lv, u_at_self_low=self.u_at(self.low), u0=self.u0, y0=self.y0, unit=unit))
         if not self.why:
-            return head + "; the handout's levels, kept"
+            return head + _("; the handout's levels, kept")
         a = ", ".join(f"{v:g}" for v in self.asked)
-        return head + f"; the handout's {a} {unit} moved: {self.why}"
+        return head + _(
+                "; the handout's {a} {unit} moved: {why}").format(a=a, unit=unit, why=self.why)
 
 
 def chapter2_levels(K: float, u0: float = 0.0, y0: float = 0.0, levels=(3.0, 4.0, 5.0), *,
@@ -741,9 +750,11 @@ def chapter2_levels(K: float, u0: float = 0.0, y0: float = 0.0, levels=(3.0, 4.0
 
     def why_not(lv) -> str:
         bad = [v for v in lv if not lo <= v <= hi]
-        return (f"{', '.join(f'{v:.4g}' for v in bad)} outside {lo:.4g} .. {hi:.4g}, the outputs "
-                f"this board holds with u inside {umin + du:.4g} .. {umax - du:.4g} and y inside "
-                f"{ymin + dy:.4g} .. {ymax - dy:.4g}")
+        return (_(
+                "{join_f_v_4g_for_v_in_bad} outside {lo:.4g} .. {hi:.4g}, the outputs this board "
+                "holds with u inside {umin_du:.4g} .. {umax_du:.4g} and y inside {ymin_dy:.4g} .. "
+                "{ymax_dy:.4g}").format(
+                join_f_v_4g_for_v_in_bad=', '.join(f'{v:.4g}' for v in bad), lo=lo, hi=hi, umin_du=umin + du, umax_du=umax - du, ymin_dy=ymin + dy, ymax_dy=ymax - dy))
 
     if fits(asked):
         return OperatingLevels(*asked, u0, y0, K, asked)
@@ -751,8 +762,10 @@ def chapter2_levels(K: float, u0: float = 0.0, y0: float = 0.0, levels=(3.0, 4.0
     at_op = tuple(float(v) for v in y0 + steps)
     if fits(at_op):
         return OperatingLevels(*at_op, u0, y0, K, asked,
-                               f"{why_not(asked)}; the same steps from the board's operating "
-                               f"point y0 = {y0:.4g}")
+                               _(
+                                       "{why_not_asked}; the same steps from the board's "
+                                       "operating point y0 = {y0:.4g}").format(
+                                       why_not_asked=why_not(asked), y0=y0))
     if steps[-1] > hi - lo:
         raise DesignError(
             _(
@@ -764,8 +777,10 @@ def chapter2_levels(K: float, u0: float = 0.0, y0: float = 0.0, levels=(3.0, 4.0
     if not fits(centred):
         centred = tuple(float(v) for v in start + steps)
     return OperatingLevels(*centred, u0, y0, K, asked,
-                           f"{why_not(asked)}, and from y0 = {y0:.4g} as well; the same steps "
-                           f"centred in {lo:.4g} .. {hi:.4g}")
+                           _(
+                                   "{why_not_asked}, and from y0 = {y0:.4g} as well; the same "
+                                   "steps centred in {lo:.4g} .. {hi:.4g}").format(
+                                   why_not_asked=why_not(asked), y0=y0, lo=lo, hi=hi))
 
 
 def _sig_round(x: float, digits: int = 3) -> float:
@@ -804,8 +819,10 @@ def chapter2_targets_on(levels: OperatingLevels, tau: float, zeta: float, wn: fl
     if not rb.moved:
         return replace(tg, wn=back(tg.wn), ts=back(tg.ts), r_big=replace(rb, asked=r_big,
                                                                           used=r_big))
-    why = (f"holding {r_big:g} needs u = {levels.u_at(r_big):.4g} (u0 + (r - y0)/K), beyond "
-           f"the amplifier's {umin:g} .. {umax:g} (less the margin); the level nearest to it "
-           "that it holds")
+    why = (_(
+            "holding {r_big:g} needs u = {levels_u_at_r_big:.4g} (u0 + (r - y0)/K), beyond the "
+            "amplifier's {umin:g} .. {umax:g} (less the margin); the level nearest to it that it "
+            "holds").format(
+            r_big=r_big, levels_u_at_r_big=levels.u_at(r_big), umin=umin, umax=umax))
     return replace(tg, wn=back(tg.wn), ts=back(tg.ts),
                    r_big=replace(rb, asked=r_big, used=rb.used + b, reason=why))

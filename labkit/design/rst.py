@@ -345,11 +345,13 @@ def _coprime_message(Ap, Bp, A, B, Hs, Hr, d, ratio) -> str:
     where = ", ".join(f"z = {c.real:.6g}{c.imag:+.6g}j" if abs(c.imag) > 1e-12
                       else f"z = {c.real:.6g}" for c in common)
     hint = (f"common root(s) {where}" if common
-            else f"the Sylvester matrix is singular to working precision "
-                 f"(smallest/largest singular value {ratio:.2e})")
-    return ("A*Hs and z^-d*B*Hr are not coprime: " + hint + f" (A = {A}, B = {B}, d = {d}, "
-            f"Hs = {Hs}, Hr = {Hr}). Cancel the common factor from the plant model, or change "
-            "Hs/Hr so that they share no root with B/A (seed 002: M of eq 48 must be invertible)")
+            else _(
+                    "the Sylvester matrix is singular to working precision (smallest/largest "
+                    "singular value {ratio:.2e})").format(ratio=ratio))
+    return (_("A*Hs and z^-d*B*Hr are not coprime: ") + hint + _(
+            " (A = {A}, B = {B}, d = {d}, Hs = {Hs}, Hr = {Hr}). Cancel the common factor from "
+            "the plant model, or change Hs/Hr so that they share no root with B/A (seed 002: M of "
+            "eq 48 must be invertible)").format(A=A, B=B, d=d, Hs=Hs, Hr=Hr))
 
 
 # ----------------------------------------------------------------------------- PID as RST

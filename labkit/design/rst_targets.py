@@ -214,9 +214,9 @@ def feasible_loop(A, B, Ts: float, rise_time: float = HANDOUT_RISE,
     ok, lo, hi = fits(want)
     if ok:
         return TargetCheck(want, want, False, "", lo, hi, (lo_u, hi_u))
-    reason = (f"a rise of {want.rise_time * 1e3:.3g} ms needs a control of {lo:.3g} .. "
-              f"{hi:.3g} V for the step {r[0]:g} -> {r[1]:g} V, outside the actuator's "
-              f"{lo_u:g} .. {hi_u:g} V")
+    reason = _("a rise of {rise:.3g} ms needs a control of {lo:.3g} .. {hi:.3g} V for the step "
+               "{r0:g} -> {r1:g} V, outside the actuator's {lo_u:g} .. {hi_u:g} V").format(
+        rise=want.rise_time * 1e3, lo=lo, hi=hi, r0=r[0], r1=r[1], lo_u=lo_u, hi_u=hi_u)
     fast, slow = want.rise_time, want.rise_time
     for _unused in range(60):
         slow *= 2.0

@@ -298,11 +298,11 @@ def robust_tracking(Ad, Bd, Cd, ctrl_poles, obs_poles, *, Ts: float | None = Non
     """
     Ad, Bd, Cd = _abc(Ad, Bd, Cd)
     n = Ad.shape[0]
-    check_controllable(Ad, Bd, what="the plant (Ad, Bd)")
-    check_observable(Ad, Cd, what="the plant (Cd, Ad)")
+    check_controllable(Ad, Bd, what=_("the plant (Ad, Bd)"))
+    check_observable(Ad, Cd, what=_("the plant (Cd, Ad)"))
     Aa, Ba = integral_augment(Ad, Bd, Cd)
     try:
-        check_controllable(Aa, Ba, what="the plant with the integrator (Aa, Ba)")
+        check_controllable(Aa, Ba, what=_("the plant with the integrator (Aa, Ba)"))
     except UncontrollableError as exc:
         raise UncontrollableError(
             str(exc) + _(

@@ -524,43 +524,47 @@ _SAT_GRID = tuple((h, l) for h in (0.35, 0.55, 0.75, 0.9, 1.0) for l in (0.35, 0
 LIBRARY: dict[str, Effect] = {e.name: e for e in (
     Effect("dead_zone", ("width",), (0.0,), (0.9,),
            ((0.03,), (0.08,), (0.15,), (0.25,), (0.4,), (0.6,)),
-           "no output for small inputs (static friction, amplifier threshold)"),
+           _("no output for small inputs (static friction, amplifier threshold)")),
     Effect("saturation", ("lower", "upper"), (0.05, 0.05), (1.0, 1.0), _SAT_GRID,
-           "the actuator cannot deliver more than its limits"),
+           _("the actuator cannot deliver more than its limits")),
     Effect("backlash", ("width",), (0.0,), (0.6,),
            ((0.02,), (0.05,), (0.1,), (0.2,), (0.35,)),
-           "play in a gear or linkage: after a reversal the input must cross the play"),
+           _("play in a gear or linkage: after a reversal the input must cross the play")),
     Effect("rate_limit", ("rate",), (math.log(0.002),), (math.log(50.0),),
            tuple((math.log(v),) for v in (0.02, 0.05, 0.12, 0.3, 0.7, 1.5, 3.0, 7.0, 15.0)),
-           "the actuator slews at a limited rate"),
+           _("the actuator slews at a limited rate")),
     Effect("transport_delay", ("delay",), (0.0,), (1.5,),
            ((0.01,), (0.03,), (0.07,), (0.15,), (0.3,), (0.5,), (0.8,)),
-           "a dead time between input and output"),
+           _("a dead time between input and output")),
     Effect("extra_pole", ("tau",), (0.0,), (1.5,),
            ((0.01,), (0.03,), (0.07,), (0.15,), (0.3,), (0.5,), (0.8,)),
-           "a first-order lag in series (an unmodelled pole: sensor, filter, second block)"),
+           _("a first-order lag in series (an unmodelled pole: sensor, filter, second block)")),
     Effect("quantization", ("step", "origin"), (), (), (),
-           "the output is read through a quantiser (ADC or digital sensor)"),
+           _("the output is read through a quantiser (ADC or digital sensor)")),
     Effect("offset", ("offset",), (), (), (),
-           "a constant output offset (sensor calibration, operating point)"),
+           _("a constant output offset (sensor calibration, operating point)")),
     Effect("gain_error", ("gain_factor",), (), (), (),
-           "the static gain is off by more than the re-calibration tolerance"),
+           _("the static gain is off by more than the re-calibration tolerance")),
     Effect("gain_curve", ("k",), (-0.5,), (4.0,),
            ((-0.3,), (-0.15,), (0.1,), (0.25,), (0.5,), (1.0,), (2.0,)),
-           "the gain depends on the operating point: a smooth static curve at the input "
-           "(a heater's losses rising with temperature, an amplifier's compression)"),
+           _(
+                   "the gain depends on the operating point: a smooth static curve at the input "
+                   "(a heater's losses rising with temperature, an amplifier's compression)")),
     # the frequency's starting points come from the residual's periodogram (periodic_starts)
     Effect("periodic", ("frequency",), (math.log(2.0),), (math.log(1e9),), (),
-           "a periodic disturbance added to the output (mains hum at 50/60 Hz and its "
-           "harmonics)"),
+           _(
+                   "a periodic disturbance added to the output (mains hum at 50/60 Hz and its "
+                   "harmonics)")),
     Effect("drift", ("rate",), (), (), (),
-           "the output drifts at a constant rate over the record (ambient temperature, an "
-           "amplifier's offset moving)"),
+           _(
+                   "the output drifts at a constant rate over the record (ambient temperature, an "
+                   "amplifier's offset moving)")),
     # the rate's starting points come from the residual's order spectrum (ripple_starts)
     Effect("commutator_ripple", ("amplitude", "cycles_per_unit", "phase"), (RIPPLE_MIN_CYCLES,),
            (1e12,), (),
-           "a ripple whose frequency and amplitude follow the output (a tachometer's "
-           "commutator: k segments per revolution, f = k w / (2 pi))"),
+           _(
+                   "a ripple whose frequency and amplitude follow the output (a tachometer's "
+                   "commutator: k segments per revolution, f = k w / (2 pi))")),
 )}
 
 

@@ -69,15 +69,19 @@ def _effect_time(d) -> float:
 
 
 _WORDS = {
-    "amplitudes": "a staircase of steps of several amplitudes (small and large, both "
-                  "directions): a rate limit slows the large steps more than the small ones, "
-                  "a lag or a delay slows them all alike, saturation clips only the largest",
-    "fast": "a PRBS (or a fast square wave) switching every {hold} or so: a lag rounds each "
-            "switch, a delay shifts it",
-    "small": "small steps around u0 (a tenth to a third of the amplitude, both signs): a dead "
-             "zone hides them",
-    "reversals": "reversals of the input direction away from u0: backlash acts at each of "
-                 "them, a dead zone only around u0",
+    "amplitudes": _(
+            "a staircase of steps of several amplitudes (small and large, both directions): a "
+            "rate limit slows the large steps more than the small ones, a lag or a delay slows "
+            "them all alike, saturation clips only the largest"),
+    "fast": _(
+            "a PRBS (or a fast square wave) switching every {hold} or so: a lag rounds each "
+            "switch, a delay shifts it"),
+    "small": _(
+            "small steps around u0 (a tenth to a third of the amplitude, both signs): a dead zone "
+            "hides them"),
+    "reversals": _(
+            "reversals of the input direction away from u0: backlash acts at each of them, a dead "
+            "zone only around u0"),
 }
 
 
@@ -95,8 +99,9 @@ def suggest(d) -> str:
     hold = _fmt_s(max(2.0 * _effect_time(d), 3.0 * _dt(d)))
     parts = [_WORDS[k].format(hold=hold) for k in needs]
     return ("Run " + "; then ".join(parts)
-            + ". labkit generates this input for the board: "
-              "labkit.discrepancy.experiment.separating_input(diagnosis, board=...).")
+            + _(
+                    ". labkit generates this input for the board: "
+                    "labkit.discrepancy.experiment.separating_input(diagnosis, board=...)."))
 
 
 def _dt(d) -> float:
@@ -180,6 +185,8 @@ def separating_input(d=None, *, names=None, u0: float | None = None,
     words = "; then ".join(_WORDS[k].format(hold=_fmt_s(max(2.0 * (effect_time or 0.1 * tau),
                                                              3.0 * Ts)))
                            for k in needs)
-    desc = (f"{u.size} samples every {Ts:.4g} s ({u.size * Ts:.4g} s) around u0 = {u0:g}: "
+    desc = (_(
+            "{u_size} samples every {Ts:.4g} s ({u_size_Ts:.4g} s) around u0 = {u0:g}: ").format(
+            u_size=u.size, Ts=Ts, u_size_Ts=u.size * Ts, u0=u0)
             + words + (f"; quantised for {board.name}" if board is not None else ""))
     return Experiment(t, u, float(Ts), needs, desc)

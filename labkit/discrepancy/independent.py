@@ -321,7 +321,7 @@ def physics_case(seed: int, truth: tuple[str, ...], index: int, off: bool = Fals
         den = den * a ** np.arange(den.size - 1, -1, -1)
     model = {"num": list(map(float, num)), "den": list(map(float, den)), "u0": u0, "y0": y0}
     tag = "+".join(truth) or "none"
-    source = "outside the library" if set(truth) & set(OUTSIDE) else "physics"
+    source = _("outside the library") if set(truth) & set(OUTSIDE) else "physics"
     return PhysCase(f"phys-{tag}-{index}{'-off' if off else ''}{'-jit' if jitter else ''}",
                     tuple(e for e in truth if e != "none"), model, t, u, y, source, sigma,
                     jitter)
@@ -408,7 +408,7 @@ def adc_case(seed: int, n: int = N) -> PhysCase:
     y = np.array([ARDUINO_UNO.quantize_adc(float(v)) for v in y_true])
     return PhysCase(f"adc-quant-{seed}", ("quantization",),
                     {"num": list(num), "den": list(den), "u0": 1.0, "y0": 2.0}, t, u, y,
-                    "Arduino 10-bit ADC", 1e-3)
+                    _("Arduino 10-bit ADC"), 1e-3)
 
 
 def _seed000_board():
@@ -436,7 +436,7 @@ def single_step_third_order(seed: int = 0, noise_v: float = 2e-3, dt: float = 1e
     return PhysCase(f"single-step-{seed}", ("extra_pole",),
                     {"num": list(SEED000_EQ12.num), "den": list(SEED000_EQ12.den),
                      "u0": 1.0, "y0": float(np.mean(y[: n // 10]))}, t, u, y,
-                    "circuit bench, one step", noise_v)
+                    _("circuit bench, one step"), noise_v)
 
 
 def heater_losses_case(seed: int, n: int = 1500) -> PhysCase:
@@ -453,7 +453,7 @@ def heater_losses_case(seed: int, n: int = 1500) -> PhysCase:
     num, den = h.small_signal
     return PhysCase(f"heater-losses-{seed}", ("gain_curve",),
                     {"num": num, "den": den, "u0": 0.0, "y0": h.ambient}, t, u, y,
-                    "heater with losses", 0.03)
+                    _("heater with losses"), 0.03)
 
 
 def hum_case(seed: int) -> PhysCase:
@@ -478,7 +478,7 @@ def hum_case(seed: int) -> PhysCase:
 
     return PhysCase(f"circuit-hum-{seed}", ("periodic",),
                     {"num": list(SEED000_EQ13.num), "den": list(SEED000_EQ13.den),
-                     "u0": 1.0, "y0": 1.0}, t, u, y, "circuit bench with mains hum", 2e-3)
+                     "u0": 1.0, "y0": 1.0}, t, u, y, _("circuit bench with mains hum"), 2e-3)
 
 
 def drift_case(seed: int) -> PhysCase:
@@ -495,7 +495,7 @@ def drift_case(seed: int) -> PhysCase:
         t, float(rng.choice([-1.0, 1.0]) * rng.uniform(1.0, 2.0)), float(rng.uniform(1.0, 3.0) * t[-1]))
     return PhysCase(f"thermal-drift-{seed}", ("drift",),
                     {"num": [plant.k], "den": [plant.tau, 1.0], "u0": 0.0,
-                     "y0": plant.ambient}, t, u, y, "thermal bench with ambient drift", 0.0)
+                     "y0": plant.ambient}, t, u, y, _("thermal bench with ambient drift"), 0.0)
 
 
 def tach_ripple_case(seed: int, h: float = 1e-3, hold: float = 0.6) -> PhysCase:
@@ -525,7 +525,7 @@ def tach_ripple_case(seed: int, h: float = 1e-3, hold: float = 0.6) -> PhysCase:
     return PhysCase(f"motor-ripple-{seed}", ("commutator_ripple",),
                     {"num": list(map(float, num)), "den": list(map(float, den)),
                      "u0": 0.0, "y0": 0.0}, cap.t, cap["u"], cap["vt"],
-                    "motor bench with commutator ripple", mp.tach_noise)
+                    _("motor bench with commutator ripple"), mp.tach_noise)
 
 
 # --------------------------------------------------------------------------- batteries

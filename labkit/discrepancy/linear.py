@@ -118,14 +118,16 @@ class LinearParams:
             for r in reals:
                 before = -1.0 / r if r < 0 else 1.0 / r
                 after = before * math.exp(-x[k]) * time_scale
-                add(f"the time constant of the real {kind} at {r:.4g} rad/s", before, after,
+                add(_(
+                        "the time constant of the real {kind} at {r:.4g} rad/s").format(
+                        kind=kind, r=r), before, after,
                     " s")
                 k += 1
             for z in pairs:
                 wn0, zeta0 = abs(z), -z.real / abs(z)
                 wn = wn0 * math.exp(x[k]) / time_scale
                 zeta = min(zeta0 * math.exp(x[k + 1]), 0.999)
-                add(f"the natural frequency of the {kind} pair", wn0, wn, " rad/s")
-                add(f"the damping of the {kind} pair", zeta0, zeta)
+                add(_("the natural frequency of the {kind} pair").format(kind=kind), wn0, wn, " rad/s")
+                add(_("the damping of the {kind} pair").format(kind=kind), zeta0, zeta)
                 k += 2
         return out

@@ -61,9 +61,10 @@ def _level_gains(u, y, yhat, sc: Scales) -> list[str]:
             return []
         ratios.append(float(np.sum((y[sel] - y0) * m[sel]) / np.sum(m[sel] ** 2)))
     if abs(ratios[0] - ratios[1]) > 0.05:
-        out.append(f"where the model has settled, the output reaches {100 * ratios[0]:.0f} % "
-                   f"of the model's value at small inputs and {100 * ratios[1]:.0f} % at large "
-                   "inputs")
+        out.append(_(
+                "where the model has settled, the output reaches {value0:.0f} % of the model's "
+                "value at small inputs and {value1:.0f} % at large inputs").format(
+                value0=100 * ratios[0], value1=100 * ratios[1]))
     return out
 
 
@@ -137,26 +138,33 @@ def localise(t, u, y, yhat, sigma: float, sc: Scales) -> dict:
     sentences = []
     if not regions:
         sentences.append(
-            f"the residual of the re-calibrated model stays within twice the noise floor "
-            f"({thr / 2:.3g}) everywhere")
+            _(
+                    "the residual of the re-calibrated model stays within twice the noise floor "
+                    "({thr_2:.3g}) everywhere").format(thr_2=thr / 2))
     else:
         sentences.append(
-            f"the residual exceeds twice the noise floor ({thr / 2:.3g}) during "
-            f"{100.0 * flagged / n:.0f} % of the record, in {len(regions)} region(s)")
+            _(
+                    "the residual exceeds twice the noise floor ({thr_2:.3g}) during {value1:.0f} "
+                    "% of the record, in {len_regions} region(s)").format(
+                    thr_2=thr / 2, value1=100.0 * flagged / n, len_regions=len(regions)))
         if events.size:
-            sentences.append(f"{int(ev_hit.sum())} of {events.size} input changes are "
-                             "followed by a gap")
+            sentences.append(_(
+                    "{int_ev_hit_sum} of {events_size} input changes are followed by a gap").format(
+                    int_ev_hit_sum=int(ev_hit.sum()), events_size=events.size))
             top = _worst_events(t, u, r, events, settle)
             if top:
-                sentences.append("the largest after the change(s) at " + ", ".join(top))
+                sentences.append(_("the largest after the change(s) at ") + ", ".join(top))
             nrev = int(rev.sum())
             if nrev:
-                sentences.append(f"{int((ev_hit & rev).sum())} of the {nrev} reversals of "
-                                 "the input direction are followed by a gap")
+                sentences.append(_(
+                        "{int_ev_hit_rev_sum} of the {nrev} reversals of the input direction are "
+                        "followed by a gap").format(
+                        int_ev_hit_rev_sum=int((ev_hit & rev).sum()), nrev=nrev))
         frac_t = trans_samples / max(sum(b - a for a, b in regions), 1)
         if frac_t > 0.6:
-            text = (f"the gap sits at the start of transients ({100 * frac_t:.0f} % of the "
-                    "flagged time within 3 time constants of an input change)")
+            text = (_(
+                    "the gap sits at the start of transients ({value0:.0f} % of the flagged time "
+                    "within 3 time constants of an input change)").format(value0=100 * frac_t))
             # lag/lead only when the residual looks like the model's own motion (timing)
             sel = np.zeros(n, bool)
             for a, b in regions:
@@ -165,13 +173,15 @@ def localise(t, u, y, yhat, sigma: float, sc: Scales) -> dict:
             den = float(np.sqrt(np.sum(rr ** 2) * np.sum(dd ** 2)))
             corr = float(np.sum(-rr * dd)) / den if den > 0 else 0.0
             if abs(corr) > 0.5:
-                text += ("; there the output lags the model" if corr > 0 else
-                         "; there the output runs ahead of the model")
+                text += (_("; there the output lags the model") if corr > 0 else
+                         _("; there the output runs ahead of the model"))
             sentences.append(text)
         elif frac_t < 0.4:
             m = float(np.mean([reg["mean_residual"] for reg in out]))
-            sentences.append(f"the gap sits in steady state, where the output is "
-                             f"{'above' if m > 0 else 'below'} the model on average")
+            sentences.append(_(
+                    "the gap sits in steady state, where the output is {above_if_m_0_else_below} "
+                    "the model on average").format(
+                    above_if_m_0_else_below='above' if m > 0 else 'below'))
         sentences += _level_gains(u, y, yhat, sc)
     return {"regions": out, "sentences": sentences, "window_s": w * sc.dt,
             "threshold": thr, "flag": flag}
@@ -182,38 +192,51 @@ def _fmt_params(effect: str, p: dict, units: dict) -> str:
     uu = f" {uu}" if uu else ""
     yu = f" {yu}" if yu else ""
     if effect == "dead_zone":
-        return f"a dead zone of +/-{p['width']:.4g}{uu} around u0"
+        return _(
+                "a dead zone of +/-{p_width:.4g}{uu} around u0").format(p_width=p['width'], uu=uu)
     if effect == "saturation":
         sides = [f"{p[key]:.4g}{uu} ({key})" for key in ("lower", "upper")
                  if math.isfinite(p[key])]
-        return "input saturation at " + (" and ".join(sides) or "no reachable limit")
+        return _("input saturation at ") + (" and ".join(sides) or _("no reachable limit"))
     if effect == "backlash":
         return f"a backlash (play) of {p['width']:.4g}{uu}"
     if effect == "rate_limit":
-        return f"an input rate limit of {p['rate']:.4g}{uu}/s"
+        return _("an input rate limit of {p_rate:.4g}{uu}/s").format(p_rate=p['rate'], uu=uu)
     if effect == "transport_delay":
         return f"a transport delay of {_fmt_time(p['delay'])}"
     if effect == "extra_pole":
-        return f"a first-order lag of {_fmt_time(p['tau'])} in series"
+        return _(
+                "a first-order lag of {fmt_time_p_tau} in series").format(
+                fmt_time_p_tau=_fmt_time(p['tau']))
     if effect == "quantization":
-        return f"output quantisation in steps of {p['step']:.4g}{yu}"
+        return _(
+                "output quantisation in steps of {p_step:.4g}{yu}").format(p_step=p['step'], yu=yu)
     if effect == "offset":
         return f"an output offset of {p['offset']:+.4g}{yu}"
     if effect == "gain_error":
-        return f"a gain {100 * (p['gain_factor'] - 1):+.1f} % off the nominal"
+        return _(
+                "a gain {value0:+.1f} % off the nominal").format(
+                value0=100 * (p['gain_factor'] - 1))
     if effect == "gain_curve":
-        return (f"a gain that depends on the operating point (v/(1 + {p['k']:.3g}|v|{uu and '/' + uu.strip()}): "
-                f"the incremental gain at the largest input is {100 * p['gain_at_max']:.0f} % "
-                "of the small-signal gain)")
+        return (_(
+                "a gain that depends on the operating point (v/(1 + "
+                "{p_k:.3g}|v|{uu_and_uu_strip}): the incremental gain at the largest input is "
+                "{value2:.0f} % of the small-signal gain)").format(
+                p_k=p['k'], uu_and_uu_strip=uu and '/' + uu.strip(), value2=100 * p['gain_at_max']))
     if effect == "periodic":
-        return (f"a periodic disturbance at {p['frequency']:.4g} Hz (with its 2nd and 3rd "
-                f"harmonics), {p['rms']:.3g}{yu} RMS")
+        return (_(
+                "a periodic disturbance at {p_frequency:.4g} Hz (with its 2nd and 3rd harmonics), "
+                "{p_rms:.3g}{yu} RMS").format(p_frequency=p['frequency'], p_rms=p['rms'], yu=yu))
     if effect == "commutator_ripple":
-        return (f"a commutator ripple of {100 * p['amplitude']:.3g} % of the output, "
-                f"{p['cycles_per_unit']:.4g} cycles per{yu or ' unit'} x s of the output (its "
-                "frequency follows the output, as a tachometer's does the speed)")
+        return (_(
+                "a commutator ripple of {value0:.3g} % of the output, {p_cycles_per_unit:.4g} "
+                "cycles per{yu_or_unit} x s of the output (its frequency follows the output, as a "
+                "tachometer's does the speed)").format(
+                value0=100 * p['amplitude'], p_cycles_per_unit=p['cycles_per_unit'], yu_or_unit=yu or ' unit'))
     if effect == "drift":
-        return f"an output drift of {p['rate']:+.3g}{yu}/s ({p['total']:+.3g}{yu} over the record)"
+        return _(
+                "an output drift of {p_rate:+.3g}{yu}/s ({p_total:+.3g}{yu} over the record)").format(
+                p_rate=p['rate'], yu=yu, p_total=p['total'])
     return effect
 
 
@@ -229,43 +252,47 @@ def symptom(effect: str, f: dict) -> str:
     """What the effect does to *this* record: only patterns the record contains (``f``:
     :func:`~labkit.discrepancy.workflow.record_features`)."""
     many = f.get("changes", 0) > 1
-    every = "every input change" if many else "the input change"
+    every = _("every input change") if many else _("the input change")
     if effect == "rate_limit":
         if f.get("amplitudes"):
             return _SYMPTOM["rate_limit"]
-        return (f"the output leaves its level more slowly than the model after {every}, as if "
-                "the input arrived as a ramp")
+        return (_(
+                "the output leaves its level more slowly than the model after {every}, as if the "
+                "input arrived as a ramp").format(every=every))
     if effect == "dead_zone" and not f.get("small_inputs"):
-        return "the output moves less than the model predicts, by a constant amount of input"
+        return _("the output moves less than the model predicts, by a constant amount of input")
     if effect == "saturation" and not f.get("amplitudes"):
-        return "the output settles short of the model's level, as if the input were clipped"
+        return _("the output settles short of the model's level, as if the input were clipped")
     if effect == "backlash" and not f.get("reversals"):
-        return "the output waits before it follows the input"
+        return _("the output waits before it follows the input")
     if effect == "transport_delay":
-        return f"the output starts later than the model after {every}"
+        return _("the output starts later than the model after {every}").format(every=every)
     if effect == "extra_pole":
-        return (f"the output lags the model at the start of {'every transient' if many else 'the transient'}"
-                " and rounds its start")
+        return (_(
+                "the output lags the model at the start of {value0} and rounds its start").format(
+                value0='every transient' if many else 'the transient'))
     return _SYMPTOM[effect]
 
 
 _SYMPTOM = {
-    "dead_zone": "small inputs move the output less than the model predicts",
-    "saturation": "the largest inputs move the output less than the model predicts",
-    "backlash": "after each reversal of the input the output waits before it follows",
-    "rate_limit": "the output follows large input changes more slowly than small ones",
-    "transport_delay": "the output starts later than the model after every input change",
-    "extra_pole": "the output lags the model at the start of every transient and rounds "
-                  "its start",
-    "quantization": "the output moves on a grid of levels the model does not have",
-    "offset": "the output sits at a constant distance from the model",
-    "gain_error": "the output is everywhere proportionally larger or smaller than the model",
-    "gain_curve": "the gain changes smoothly with the operating point: large input "
-                  "deviations move the output less (or more) than in proportion",
-    "periodic": "a periodic ripple rides on the output, whatever the input does",
-    "drift": "the output moves away from the model steadily over the record",
-    "commutator_ripple": "a ripple rides on the output whose frequency and amplitude grow "
-                         "with the output (faster and larger at high speed, none at rest)",
+    "dead_zone": _("small inputs move the output less than the model predicts"),
+    "saturation": _("the largest inputs move the output less than the model predicts"),
+    "backlash": _("after each reversal of the input the output waits before it follows"),
+    "rate_limit": _("the output follows large input changes more slowly than small ones"),
+    "transport_delay": _("the output starts later than the model after every input change"),
+    "extra_pole": _(
+            "the output lags the model at the start of every transient and rounds its start"),
+    "quantization": _("the output moves on a grid of levels the model does not have"),
+    "offset": _("the output sits at a constant distance from the model"),
+    "gain_error": _("the output is everywhere proportionally larger or smaller than the model"),
+    "gain_curve": _(
+            "the gain changes smoothly with the operating point: large input deviations move the "
+            "output less (or more) than in proportion"),
+    "periodic": _("a periodic ripple rides on the output, whatever the input does"),
+    "drift": _("the output moves away from the model steadily over the record"),
+    "commutator_ripple": _(
+            "a ripple rides on the output whose frequency and amplitude grow with the output "
+            "(faster and larger at high speed, none at rest)"),
 }
 
 
@@ -416,21 +443,25 @@ def _shown(d, n_ch: int) -> str:
     """What a tied set has in common, in words the record supports."""
     ties = d.ties or {c: d.effect for c in d.indistinguishable}
     names = set(ties) | set(ties.values())
-    after = f"after the input change{'s' if n_ch != 1 else ''}"
+    after = _(
+            "after the input change{s_if_n_ch_1_else}").format(
+            s_if_n_ch_1_else='s' if n_ch != 1 else '')
     if names <= _TIMING:
-        return f"the output falls behind the model {after}"
+        return _("the output falls behind the model {after}").format(after=after)
     if not names & _TIMING:
-        return "the output settles at levels other than the model's"
-    return f"the output differs from the model {after}"
+        return _("the output settles at levels other than the model's")
+    return _("the output differs from the model {after}").format(after=after)
 
 
 def _linear_sentences(d, yu: str) -> list[str]:
     lin = d.linear or {}
     if not lin.get("applied"):
         return []
-    moves = "; ".join(m["text"] for m in lin["moves"]) or "nothing moved more than 0.5 %"
-    return [f"Linear part re-fitted (each pole and zero within +/-{100 * lin['tolerance']:.0f} "
-            f"% of the nominal): {moves}; held-out gap {lin['gap_held']:.3g}{yu}."]
+    moves = "; ".join(m["text"] for m in lin["moves"]) or _("nothing moved more than 0.5 %")
+    return [_(
+            "Linear part re-fitted (each pole and zero within +/-{value0:.0f} % of the nominal): "
+            "{moves}; held-out gap {lin_gap_held:.3g}{yu}.").format(
+            value0=100 * lin['tolerance'], moves=moves, lin_gap_held=lin['gap_held'], yu=yu)]
 
 
 def plot_diagnosis(d, ax=None, title: str | None = None):

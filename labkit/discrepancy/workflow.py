@@ -623,8 +623,8 @@ def _check_stable(m: NominalModel) -> None:
         poles = ", ".join(f"{where} = {complex(z).real:.4g}"
                           + (f"{complex(z).imag:+.4g}j" if abs(complex(z).imag) > 0 else "")
                           for z in bad)
-        hint = ("num [K], den [tau, 1]" if m.dt is None else
-                "in powers of z, num [K (1 - p)], den [1, -p] with 0 < p < 1")
+        hint = (_("num [K], den [tau, 1]") if m.dt is None else
+                _("in powers of z, num [K (1 - p)], den [1, -p] with 0 < p < 1"))
         raise DiscrepancyError(
             _(
                     "the nominal model is unstable (pole(s) at {poles}): its open-loop simulation "
@@ -754,11 +754,13 @@ def _reduce(tb: TimeBase, u: np.ndarray, y: np.ndarray, tau: float):
     keep = min(t2.size, MAX_FIT_SAMPLES)
     t2, u2, y2 = t2[:keep], u2[:keep], y2[:keep]
     span = float(t2[-1] - t2[0])
-    text = (f"the record has {n} samples: fitted on " + (
-        f"every {m}th sample (the input averaged over each interval, {SAMPLES_PER_TAU} or "
-        f"more samples per dominant time constant of {tau:.3g} s)" if m > 1 else "the samples")
-        + (f", its first {span:.4g} s ({keep} samples)" if keep < n // m else "")
-        + "; the gaps are measured on the whole record")
+    text = (_("the record has {n} samples: fitted on ").format(n=n) + (
+        _(
+                "every {m}th sample (the input averaged over each interval, {SAMPLES_PER_TAU} or "
+                "more samples per dominant time constant of {tau:.3g} s)").format(
+                m=m, SAMPLES_PER_TAU=SAMPLES_PER_TAU, tau=tau) if m > 1 else "the samples")
+        + (_(", its first {span:.4g} s ({keep} samples)").format(span=span, keep=keep) if keep < n // m else "")
+        + _("; the gaps are measured on the whole record"))
     return TimeBase(t2), u2, y2, {"samples": n, "decimation": m, "fit_samples": int(keep),
                                   "fit_span_s": span, "text": text}
 
@@ -930,22 +932,25 @@ def fit_candidates(rec: Record, sigma: float) -> Candidates:
         if c not in fits:
             out.ranking.append({"effect": c, "gap_after": math.sqrt(base.mse_held),
                                 "score": 0.0, "significant": False, "params": {},
-                                "note": "not applicable: the output shows no quantisation grid"})
+                                "note": _(
+                                        "not applicable: the output shows no quantisation grid")})
     out.ranking.sort(key=lambda r: ("note" in r, -r["score"]))
     for r in out.ranking:
         if r["significant"] and r["effect"] == "periodic" and not stationary(
                 fits["periodic"], base, rec.blocks):
             r["significant"] = False
-            r["note"] = ("not a stationary disturbance: it helps only some stretches of the "
-                         "record (ringing after input changes, not hum)")
+            r["note"] = (_(
+                    "not a stationary disturbance: it helps only some stretches of the record "
+                    "(ringing after input changes, not hum)"))
         if r["significant"]:
             rel = determination(P, fits[r["effect"]], r["effect"], mask)
             r["determined"] = rel <= DETERMINED_REL
             r["uncertainty"] = rel
             if not r["determined"]:
                 r["significant"] = False
-                r["note"] = (f"not determined by the record: its parameters' uncertainty is "
-                             f"{rel:.2g} of their value")
+                r["note"] = (_(
+                        "not determined by the record: its parameters' uncertainty is {rel:.2g} "
+                        "of their value").format(rel=rel))
     return out
 
 

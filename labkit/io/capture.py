@@ -42,7 +42,7 @@ import numpy as np
 from labkit import LabkitError
 from labkit.i18n import _
 
-LOG_MAGIC = "# labkit-log v1"
+LOG_MAGIC = _("# labkit-log v1")
 
 
 class CaptureError(LabkitError, ValueError):
@@ -144,8 +144,9 @@ class Capture:
 
     def __repr__(self) -> str:
         chans = ", ".join(f"{n} [{self.units.get(n, '')}]" for n in self.names)
-        return (f"Capture({len(self)} samples, t = {self.t[0]:.6g} .. {self.t[-1]:.6g} s, "
-                f"channels: {chans})")
+        return (_(
+                "Capture({len_self} samples, t = {t_0:.6g} .. {t_1:.6g} s, channels: {chans})").format(
+                len_self=len(self), t_0=self.t[0], t_1=self.t[-1], chans=chans))
 
     # -- helpers ----------------------------------------------------------------------
     def slice(self, t_start: float | None = None, t_end: float | None = None) -> "Capture":
@@ -402,7 +403,7 @@ def _time_column(path, name: str, unit: str | None, line: int) -> float | None:
     m = _TIME_SUFFIX_RE.match(name)
     if m:
         if unit:
-            scale = time_scale(path, unit, f"the time column {name!r}", line)
+            scale = time_scale(path, unit, _("the time column {name!r}").format(name=name), line)
             if scale != TIME_UNITS[m.group(2).lower()]:
                 raise CaptureFormatError(
                     path, _(
@@ -411,7 +412,7 @@ def _time_column(path, name: str, unit: str | None, line: int) -> float | None:
         return TIME_UNITS[m.group(2).lower()]
     if low not in _TIME_NAMES:
         return None
-    return time_scale(path, unit, f"the time column {name!r}", line) if unit else 1.0
+    return time_scale(path, unit, _("the time column {name!r}").format(name=name), line) if unit else 1.0
 
 
 def _parse_rows(path, texts: list[str], lines_no: list[int], names: list[str], keep):
@@ -452,8 +453,10 @@ def _cut_last_field(field: str, rows: list[str]) -> str | None:
     width = len(field.strip())
     shortest = min(len(r[r.rfind(",") + 1:].strip()) for r in rows)
     if width < shortest:
-        return (f"its last field {field.strip()!r} has {width} characters, that column has "
-                f"at least {shortest} in every other row: cut short")
+        return (_(
+                "its last field {field_strip!r} has {width} characters, that column has at least "
+                "{shortest} in every other row: cut short").format(
+                field_strip=field.strip(), width=width, shortest=shortest))
     return None
 
 
@@ -496,7 +499,7 @@ def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dic
                 "the header has only the time column {header_0_strip!r}: no data channel").format(
                 header_0_strip=header[0].strip()), first + 1)
     if "t" in units and not names_units[0][1]:          # a log's units line
-        t_scale = time_scale(path, str(units["t"]), "the time column (units line)")
+        t_scale = time_scale(path, str(units["t"]), _("the time column (units line)"))
     for n, u in names_units[1:]:
         if u:
             units.setdefault(n, u)
@@ -524,7 +527,7 @@ def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dic
             reason = None
             row = text.split(",")
             if nf < ncol:
-                reason = f"{nf} fields, the header has {ncol}"
+                reason = _("{nf} fields, the header has {ncol}").format(nf=nf, ncol=ncol)
             elif nf == ncol:
                 try:
                     for j in keep:
@@ -532,7 +535,7 @@ def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dic
                 except CaptureFormatError as exc:
                     reason = exc.reason
                 if reason is None and is_log:
-                    reason = "no line break at the end of the log"
+                    reason = _("no line break at the end of the log")
                 if reason is None:
                     reason = _cut_last_field(row[-1], texts)
             if reason is not None:
@@ -566,11 +569,11 @@ def _read_table(path: Path, lines: list[str], first: int, meta: dict, units: dic
 
 def file_kind(mode: int) -> str:
     """What a file that is not a regular one is (from its ``st_mode``), for messages."""
-    return ("a FIFO (named pipe)" if stat.S_ISFIFO(mode) else
-            "a character device" if stat.S_ISCHR(mode) else
-            "a block device" if stat.S_ISBLK(mode) else
+    return (_("a FIFO (named pipe)") if stat.S_ISFIFO(mode) else
+            _("a character device") if stat.S_ISCHR(mode) else
+            _("a block device") if stat.S_ISBLK(mode) else
             "a socket" if stat.S_ISSOCK(mode) else
-            "a folder" if stat.S_ISDIR(mode) else "not a regular file")
+            "a folder" if stat.S_ISDIR(mode) else _("not a regular file"))
 
 
 def _link_trouble(path: Path) -> str:
@@ -579,13 +582,14 @@ def _link_trouble(path: Path) -> str:
     seen, p = set(), Path(os.path.abspath(path))
     while p.is_symlink() and len(seen) < 1000:
         if p in seen:
-            return "a symbolic link loop (the link leads back to itself): not a file"
+            return _("a symbolic link loop (the link leads back to itself): not a file")
         seen.add(p)
         p = Path(os.path.normpath(p.parent / os.readlink(p)))
     if p.is_symlink():
-        return "a symbolic link loop (the link leads back to itself): not a file"
-    return (f"a chain of {len(seen)} symbolic links: more than the system follows; link to "
-            f"the file itself ({p})")
+        return _("a symbolic link loop (the link leads back to itself): not a file")
+    return (_(
+            "a chain of {len_seen} symbolic links: more than the system follows; link to the file "
+            "itself ({p})").format(len_seen=len(seen), p=p))
 
 
 def check_path(path, folder_ok: bool = False) -> os.stat_result:

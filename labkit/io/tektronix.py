@@ -103,8 +103,8 @@ def load_csv(path, channel_name: str | None = None) -> Capture:
                     "padded file)").format(n=n, len_t=len(t)), len(lines))
     # The time column is in the horizontal units: seconds on a time record; an FFT record
     # (Horizontal Units Hz) has a frequency axis and is refused.
-    scale = time_scale(path, str(header["horizontal_units"]), "the horizontal axis "
-                       "(Horizontal Units)", 11)
+    scale = time_scale(path, str(header["horizontal_units"]), _(
+            "the horizontal axis (Horizontal Units)"), 11)
     if not header["sample_interval"] > 0:
         raise CaptureFormatError(path, _(
                 "Sample Interval {header_sample_interval!r} must be > 0").format(
@@ -205,12 +205,14 @@ def trigger_reason(cap: Capture, name: str) -> str | None:
     if not is_scope_capture(cap):
         return None
     if trigger_source(cap) == name:
-        return f"it is the scope's trigger source ({name})"
+        return _("it is the scope's trigger source ({name})").format(name=name)
     v = np.asarray(cap[name], dtype=float)
     rng = float(np.ptp(v)) if v.size else 0.0
     if rng > 0 and np.unique(np.round((v - v.min()) / rng * 100)).size <= 3:
-        return (f"it is a logic edge ({v.min():.3g} -> {v.max():.3g} {cap.units.get(name, '')}"
-                ", at most three levels), the trigger, not a plant response")
+        return (_(
+                "it is a logic edge ({v_min:.3g} -> {v_max:.3g} {cap_units_get_name}, at most "
+                "three levels), the trigger, not a plant response").format(
+                v_min=v.min(), v_max=v.max(), cap_units_get_name=cap.units.get(name, '')))
     return None
 
 
@@ -237,8 +239,10 @@ def load_folder(path) -> Capture:
     if not csvs:
         subs = sorted(p.name for p in entries
                       if p.is_dir() and re.match(r"^ALL\d{4}$", p.name, re.IGNORECASE))
-        hint = (f"; it holds the capture folders {', '.join(subs[:6])}"
-                f"{', ...' if len(subs) > 6 else ''}: give one of them" if subs else "")
+        hint = (_(
+                "; it holds the capture folders {join_subs_6}{if_len_subs_6_else}: give one of "
+                "them").format(
+                join_subs_6=', '.join(subs[:6]), if_len_subs_6_else=', ...' if len(subs) > 6 else '') if subs else "")
         raise CaptureFormatError(path, _(
                 "unknown format: a folder without Tektronix FnnnnCHx.CSV files") + hint)
     caps = [load_csv(p) for p in csvs]

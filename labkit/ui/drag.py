@@ -83,7 +83,7 @@ class PoleDragger:
             self.explorer.ax_z.set_xlim(zlimits[0], zlimits[1])
             self.explorer.ax_z.set_ylim(zlimits[2], zlimits[3])
             self.explorer._zbase = tuple(zlimits)
-        self.explorer.ax_z.set_title("drag the desired pole (+)", fontsize=9)
+        self.explorer.ax_z.set_title(_("drag the desired pole (+)"), fontsize=9)
         self.figure = self.explorer.figure
         self.timings_ms: list[float] = []
         self.dragging = False
@@ -124,9 +124,11 @@ class PoleDragger:
 
     def readout_html(self) -> str:
         px, py = self.pole_pixels()
-        return (f'<pre data-px="{px:.1f}" data-py="{py:.1f}" '
-                f'data-w="{self.figure.bbox.width:.0f}" data-h="{self.figure.bbox.height:.0f}" '
-                f'style="font-size:11px;line-height:1.25">{html.escape(self.result.readout)}</pre>')
+        return (_(
+                "<pre data-px=\"{px:.1f}\" data-py=\"{py:.1f}\" "
+                "data-w=\"{figure_bbox_width:.0f}\" data-h=\"{figure_bbox_height:.0f}\" "
+                "style=\"font-size:11px;line-height:1.25\">{value4}</pre>").format(
+                px=px, py=py, figure_bbox_width=self.figure.bbox.width, figure_bbox_height=self.figure.bbox.height, value4=html.escape(self.result.readout)))
 
     # -- mouse events -----------------------------------------------------------------------
     def _connect(self) -> None:
@@ -204,5 +206,7 @@ def show(widget, png: bytes, text: str = "") -> None:
     bundle = {"application/vnd.jupyter.widget-view+json":
               {"version_major": 2, "version_minor": 0, "model_id": widget.model_id},
               "image/png": base64.b64encode(png).decode("ascii"),
-              "text/plain": text or f"{type(widget).__name__} (open in Jupyter to interact)"}
+              "text/plain": text or _(
+                      "{type_widget___name} (open in Jupyter to interact)").format(
+                      type_widget___name=type(widget).__name__)}
     display(bundle, raw=True)

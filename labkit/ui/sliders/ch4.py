@@ -280,6 +280,6 @@ def make_widget(state: Ch4State | None = None, zeta: float = 0.6257, wn: float =
         return ex.move(zeta=v["zeta"], wn=v["wn"], Ts=Ts)
 
     panel = Panel(controls, render,
-                  title="<b>Chapter 4</b>: desired closed-loop poles and sampling rate")
+                  title=_("<b>Chapter 4</b>: desired closed-loop poles and sampling rate"))
     panel.explorer = ex
     return panel

@@ -32,6 +32,7 @@ from labkit.design.statefeedback import robust_tracking, simulate_ss
 from labkit.ui.sliders import Panel, SliderResult, check_range
 from labkit.ui.zplane import DesignExplorer, FigureOfMerit, readout, step_figures
 from labkit.virtual.motor import MotorParams
+from labkit.i18n import _
 
 
 @dataclass
@@ -229,7 +230,7 @@ def make_widget(state: Ch5State | None = None, zeta: float = 0.8, wn: float = 30
     controls = {
         "zeta": slider("zeta", zeta, 0.3, 1.0, 0.01, ".2f", "zeta"),
         "wn": slider("wn", wn, 5.0, 120.0, 1.0, ".0f", "wn [rad/s]"),
-        "p3": slider("p3", p3, 0.5, 0.995, 0.005, ".3f", "3rd pole (z)"),
+        "p3": slider("p3", p3, 0.5, 0.995, 0.005, ".3f", _("3rd pole (z)")),
         "obs": slider("obs", obs, 0.0, 0.98, 0.01, ".2f", "observer (z)"),
     }
 
@@ -237,6 +238,6 @@ def make_widget(state: Ch5State | None = None, zeta: float = 0.8, wn: float = 30
         return ex.move(**v)
 
     panel = Panel(controls, render,
-                  title="<b>Chapter 5</b>: controller and observer poles")
+                  title=_("<b>Chapter 5</b>: controller and observer poles"))
     panel.explorer = ex
     return panel

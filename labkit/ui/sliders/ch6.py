@@ -144,7 +144,7 @@ def _figures(state, ov, tr, un_max, un3k, unoise, umax, umin):
         FigureOfMerit("rise 10-90", tr, "ms", limit=state.rise_max, scale=1e3),
         FigureOfMerit("max |U/N|", un_max, "dB", limit=state.noise_gain_max, fmt=".1f"),
         FigureOfMerit("|U/N| 3000", un3k, "dB", fmt=".1f"),
-        FigureOfMerit("u noise rms", unoise, "mV", scale=1e3, fmt=".2f"),
+        FigureOfMerit(_("u noise rms"), unoise, "mV", scale=1e3, fmt=".2f"),
         FigureOfMerit("u max", umax, "V", limit=state.u_limits[1]),
         FigureOfMerit("u min", umin, "V", limit=state.u_limits[0], sense=">="),
     ]
@@ -167,8 +167,9 @@ def update(state: Ch6State, aux1: float = 0.1, aux2: float = 0.0, hr_order: int 
     Hr = np.array([1.0])
     for _unused in range(int(hr_order)):
         Hr = np.convolve(Hr, [1.0, beta])
-    title = (f"aux=({aux1:.2f}, {aux2:.2f}) H_R=(1+{beta:.2f}z^-1)^{hr_order} "
-             f"ADC {adc_bits} bits")
+    title = (_(
+            "aux=({aux1:.2f}, {aux2:.2f}) H_R=(1+{beta:.2f}z^-1)^{hr_order} ADC {adc_bits} bits").format(
+            aux1=aux1, aux2=aux2, beta=beta, hr_order=hr_order, adc_bits=adc_bits))
     nan = float("nan")
     plant_poles = np.roots(A)
     plant_zeros = np.roots(B[np.flatnonzero(B)[0]:])
@@ -259,6 +260,6 @@ def make_widget(state: Ch6State | None = None, aux1: float = 0.1, aux2: float = 
         return ex.move(**v)
 
     panel = Panel(controls, render,
-                  title="<b>Chapter 6</b>: auxiliary poles, H_R and ADC resolution")
+                  title=_("<b>Chapter 6</b>: auxiliary poles, H_R and ADC resolution"))
     panel.explorer = ex
     return panel
