@@ -98,7 +98,7 @@ def suggest(d) -> str:
     needs = _needs(names)
     hold = _fmt_s(max(2.0 * _effect_time(d), 3.0 * _dt(d)))
     parts = [_WORDS[k].format(hold=hold) for k in needs]
-    return ("Run " + "; then ".join(parts)
+    return (_("Run ") + _("; then ").join(parts)
             + _(
                     ". labkit generates this input for the board: "
                     "labkit.discrepancy.experiment.separating_input(diagnosis, board=...)."))
@@ -182,7 +182,7 @@ def separating_input(d=None, *, names=None, u0: float | None = None,
         u = np.clip(u, board.u_min, board.u_max)
         u = np.array([board.quantize_u(float(v)) for v in u])
     t = np.arange(u.size) * float(Ts)
-    words = "; then ".join(_WORDS[k].format(hold=_fmt_s(max(2.0 * (effect_time or 0.1 * tau),
+    words = _("; then ").join(_WORDS[k].format(hold=_fmt_s(max(2.0 * (effect_time or 0.1 * tau),
                                                              3.0 * Ts)))
                            for k in needs)
     desc = (_(

@@ -321,7 +321,7 @@ def physics_case(seed: int, truth: tuple[str, ...], index: int, off: bool = Fals
         den = den * a ** np.arange(den.size - 1, -1, -1)
     model = {"num": list(map(float, num)), "den": list(map(float, den)), "u0": u0, "y0": y0}
     tag = "+".join(truth) or "none"
-    source = _("outside the library") if set(truth) & set(OUTSIDE) else "physics"
+    source = "outside the library" if set(truth) & set(OUTSIDE) else "physics"
     return PhysCase(f"phys-{tag}-{index}{'-off' if off else ''}{'-jit' if jitter else ''}",
                     tuple(e for e in truth if e != "none"), model, t, u, y, source, sigma,
                     jitter)

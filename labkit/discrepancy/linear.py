@@ -111,7 +111,8 @@ class LinearParams:
         def add(what, before, after, unit=""):
             if abs(after - before) > 0.005 * abs(before):
                 out.append({"parameter": what, "nominal": before, "fitted": after,
-                            "text": f"{what} moved from {before:.4g}{unit} to {after:.4g}{unit}"})
+                            "text": _("{what} moved from {before:.4g}{unit} to {after:.4g}{unit}").format(
+                                what=what, before=before, after=after, unit=unit)})
 
         for kind, reals, pairs in (("pole", self.real_poles, self.pairs),
                                    ("zero", self.real_zeros, self.zero_pairs)):

@@ -181,7 +181,7 @@ def localise(t, u, y, yhat, sigma: float, sc: Scales) -> dict:
             sentences.append(_(
                     "the gap sits in steady state, where the output is {above_if_m_0_else_below} "
                     "the model on average").format(
-                    above_if_m_0_else_below='above' if m > 0 else 'below'))
+                    above_if_m_0_else_below=_('above') if m > 0 else _('below')))
         sentences += _level_gains(u, y, yhat, sc)
     return {"regions": out, "sentences": sentences, "window_s": w * sc.dt,
             "threshold": thr, "flag": flag}
@@ -232,7 +232,7 @@ def _fmt_params(effect: str, p: dict, units: dict) -> str:
                 "a commutator ripple of {value0:.3g} % of the output, {p_cycles_per_unit:.4g} "
                 "cycles per{yu_or_unit} x s of the output (its frequency follows the output, as a "
                 "tachometer's does the speed)").format(
-                value0=100 * p['amplitude'], p_cycles_per_unit=p['cycles_per_unit'], yu_or_unit=yu or ' unit'))
+                value0=100 * p['amplitude'], p_cycles_per_unit=p['cycles_per_unit'], yu_or_unit=yu or _(' unit')))
     if effect == "drift":
         return _(
                 "an output drift of {p_rate:+.3g}{yu}/s ({p_total:+.3g}{yu} over the record)").format(
@@ -270,7 +270,7 @@ def symptom(effect: str, f: dict) -> str:
     if effect == "extra_pole":
         return (_(
                 "the output lags the model at the start of {value0} and rounds its start").format(
-                value0='every transient' if many else 'the transient'))
+                value0=_('every transient') if many else _('the transient')))
     return _SYMPTOM[effect]
 
 

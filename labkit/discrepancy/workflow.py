@@ -758,7 +758,7 @@ def _reduce(tb: TimeBase, u: np.ndarray, y: np.ndarray, tau: float):
         _(
                 "every {m}th sample (the input averaged over each interval, {SAMPLES_PER_TAU} or "
                 "more samples per dominant time constant of {tau:.3g} s)").format(
-                m=m, SAMPLES_PER_TAU=SAMPLES_PER_TAU, tau=tau) if m > 1 else "the samples")
+                m=m, SAMPLES_PER_TAU=SAMPLES_PER_TAU, tau=tau) if m > 1 else _("the samples"))
         + (_(", its first {span:.4g} s ({keep} samples)").format(span=span, keep=keep) if keep < n // m else "")
         + _("; the gaps are measured on the whole record"))
     return TimeBase(t2), u2, y2, {"samples": n, "decimation": m, "fit_samples": int(keep),

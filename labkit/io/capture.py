@@ -42,7 +42,7 @@ import numpy as np
 from labkit import LabkitError
 from labkit.i18n import _
 
-LOG_MAGIC = _("# labkit-log v1")
+LOG_MAGIC = "# labkit-log v1"
 
 
 class CaptureError(LabkitError, ValueError):
