@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from labkit import boardzoo
-from labkit.design import pid
+from labkit.design import pi_targets, pid
 from labkit.design.pid import DesignError
 
 
@@ -101,7 +101,7 @@ def test_targets_on_shifted_levels_are_the_targets_of_the_unshifted_board():
     """A board with rest output b is the board without it, levels shifted by b: the PI
     targets agree, and r_big is reported in the board's units."""
     lv = pid.chapter2_levels(0.7, 5.0, 0.0)
-    tg = pid.chapter2_targets_on(lv, 0.3, 0.5912, 10.0, 2.0, 4.0)
+    tg = pi_targets.chapter2_targets_on(lv, 0.3, 0.5912, 10.0, 2.0, 4.0)
     from labkit.design.pi_targets import chapter2_targets
     ref = chapter2_targets(0.7, 0.3, 0.5912, 10.0, 2.0, 4.0 - lv.rest, r0=lv.low - lv.rest,
                            r1=lv.high - lv.rest, start=0.0)

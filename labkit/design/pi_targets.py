@@ -21,12 +21,14 @@ significant digits on the feasible side, and says why (:class:`Target`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import re
+from dataclasses import dataclass, replace
 
 import control
 import numpy as np
 
-from labkit.design.pid import DesignError, _finite, _positive, pi_matching, pi_tustin
+from labkit.design.pid import (DesignError, OperatingLevels, _finite, _positive, pi_matching,
+                               pi_tustin)
 from labkit.i18n import _
 
 __all__ = ["Target", "PITargets", "amplifier_band", "peak_u", "matching_target",
@@ -303,3 +305,40 @@ def chapter2_targets(K: float, tau: float, zeta: float, wn: float, ts: float, r_
                                                               **kw),
                      cancellation_target(K, tau, ts, start=None, **kw),
                      holdable_level(K, r_big, umin=umin, umax=umax, margin=margin))
+
+
+def chapter2_targets_on(levels: OperatingLevels, tau: float, zeta: float, wn: float, ts: float,
+                        r_big: float, *, Ts: float = 1e-3, umin: float = -15.0,
+                        umax: float = 15.0, margin: float = 0.025):
+    """:func:`labkit.design.pi_targets.chapter2_targets` for a board with an operating point:
+    the steps ``levels.low -> levels.high`` (the device run from rest, u = 0, where the output
+    is ``levels.rest``) and the windup step ``rest -> r_big``, in the board's absolute units.
+    With the output measured from ``rest`` the board is ``K/(tau s + 1)`` on the absolute input,
+    so the targets are those of the shifted levels; the levels are shifted back in the result."""
+    b = levels.rest
+    tg = chapter2_targets(levels.K, tau, zeta, wn, ts, r_big - b, Ts=Ts, r0=levels.low - b,
+                          r1=levels.high - b, start=0.0, umin=umin, umax=umax, margin=margin)
+    if b == 0.0:
+        return tg
+
+    def back(t):   # the texts name the shifted levels "a -> b": name the board's (in any language)
+        why = t.reason
+        rest = _("{level:.4g} (rest)").format(level=b)
+        for shifted, board in (((0.0, levels.low - b), f"{rest} -> {levels.low:g}"),
+                               ((levels.low - b, levels.high - b),
+                                f"{levels.low:g} -> {levels.high:g}")):
+            pair = re.escape(f"{shifted[0]:g} -> {shifted[1]:g}")
+            why = re.sub(rf"(?<![\d.]){pair}(?![\d.])", lambda _m, s=board: s, why)
+        return replace(t, reason=why)
+
+    rb = tg.r_big
+    if not rb.moved:
+        return replace(tg, wn=back(tg.wn), ts=back(tg.ts), r_big=replace(rb, asked=r_big,
+                                                                          used=r_big))
+    why = (_(
+            "holding {r_big:g} needs u = {levels_u_at_r_big:.4g} (u0 + (r - y0)/K), beyond the "
+            "amplifier's {umin:g} .. {umax:g} (less the margin); the level nearest to it that it "
+            "holds").format(
+            r_big=r_big, levels_u_at_r_big=levels.u_at(r_big), umin=umin, umax=umax))
+    return replace(tg, wn=back(tg.wn), ts=back(tg.ts),
+                   r_big=replace(rb, asked=r_big, used=rb.used + b, reason=why))

@@ -31,7 +31,9 @@ import numpy as np
 
 from labkit import LabkitError
 from labkit.boards import BoardSpec
+from labkit.io import load
 from labkit.io.capture import Capture
+from labkit.io.paths import data_path
 from labkit.virtual.base import Plant
 from labkit.virtual import spread
 from labkit.virtual.lti import zoh
@@ -282,9 +284,6 @@ def unit_of_data(path=None) -> ThermalPlant:
     seed, :func:`unit`), checked against the parameters the record carries. A record that is
     not the virtual bench's (no meta, or parameters that are not its seed's unit) raises
     :class:`ThermalBenchError` naming the file."""
-    from labkit.io import load
-    from labkit.io.paths import data_path
-
     path = Path(path) if path is not None else data_path("thermal", "step.csv")
     rec = load(path)
     meta = getattr(rec, "meta", None) or {}
