@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 from labkit import course
+from labkit.boardzoo import rotation
 from labkit.course import audit, roster
 from labkit.commands.data import DEFAULT_SEED
 from labkit.io.paths import data_path
@@ -41,11 +42,19 @@ def _chosen() -> list[Path]:
 
 NOTEBOOKS = _chosen()
 NAMES = [p.name for p in NOTEBOOKS]
-#: in the roster tests the first student hands in every chosen notebook (nbgrader's full marks
+#: in the roster tests the first student hands in this run's chapters (TODAY; nbgrader's full marks
 #: on a bench that is not the shipped one), the second two of them, side by side (the roster's
 #: mechanism is the same for every notebook; tests/test_exercises_*.py grade every chapter on
 #: two students' benches)
 CLASS_NAMES = [n for n in NAMES if n.startswith(("00_", "02b_"))] or NAMES[:1]
+#: the chapters nbgrader grades end to end in this run: every other one by
+#: ``boardzoo.rotation()`` (so two runs cover all; ``LABKIT_ZOO_ROTATION`` repeats a run), or
+#: every chosen one when ``LABKIT_COURSE_NOTEBOOKS`` names them; tests/test_exercises_*.py
+#: grade every chapter in every run
+ROTATION = rotation()
+TODAY = [n for i, n in enumerate(NAMES)
+         if os.environ.get("LABKIT_COURSE_NOTEBOOKS", "all").strip() not in ("", "all")
+         or (i + ROTATION) % 2 == 0] or NAMES[:1]
 
 
 def _cells(path):
@@ -137,7 +146,7 @@ def test_student_versions_score_only_what_is_answered_and_do_not_crash_elsewhere
     solution cells restored from the instructor version): exactly its points; every other
     check zero, saying why; nothing outside the exercises raised."""
     expected = {}
-    for p in NOTEBOOKS:
+    for p in (p for p in NOTEBOOKS if p.name in TODAY):
         inst, stud = _cells(p), _cells(released / p.name)
         first = next(i for i, c in enumerate(inst) if _meta(c).get("grade"))
         for i in range(first):
@@ -147,7 +156,8 @@ def test_student_versions_score_only_what_is_answered_and_do_not_crash_elsewhere
         nb["cells"] = stud
         (tmp_path / p.name).write_text(json.dumps(nb), encoding="utf-8")
         expected[p.stem] = (_meta(inst[first])["grade_id"], _meta(inst[first])["points"])
-    report = course.autograde(tmp_path, notebooks=NAMES)
+    report = course.autograde(tmp_path, notebooks=TODAY)
+    assert sorted(n.name + ".ipynb" for n in report.notebooks) == sorted(TODAY), ROTATION
     for n in report.notebooks:
         gid, points = expected[n.name]
         assert n.max_score > 0
@@ -186,7 +196,7 @@ def a_class(tmp_path_factory):
     course.release(root / "release", NAMES, students=students)
     for s in students:
         (root / "submissions" / s.id).mkdir(parents=True)
-        for name in (NAMES if s is students[0] else CLASS_NAMES):
+        for name in (TODAY if s is students[0] else CLASS_NAMES):
             shutil.copy2(ROOT / "notebooks" / name, root / "submissions" / s.id / name)
     return root, students
 
@@ -217,7 +227,7 @@ def test_roster_autograde_grades_each_student_on_their_own_data(a_class):
     # grading ran chapter 1 (it writes my_boards/ch1_plant.json): into the grading folder
     assert {f: _tree(f) for f in checkout} == checkout, "grading wrote into the checkout"
     assert [r.student for r in reports] == [s.id for s in students]
-    for r, handed in zip(reports, (NAMES, CLASS_NAMES)):
+    for r, handed in zip(reports, (TODAY, CLASS_NAMES)):
         cells = [c for n in handed for c in _cells(ROOT / "notebooks" / n) if _meta(c).get("grade")]
         assert sorted(n.name + ".ipynb" for n in r.notebooks) == sorted(handed)
         for n in r.notebooks:
