@@ -153,7 +153,8 @@ def _run_all(page, attempts: int = 3) -> None:
     busy = page.locator(".jp-StatusBar-TextItem", has_text="| Busy")
     for _ in range(attempts):
         _wait_kernel_idle(page)
-        page.locator(".lm-MenuBar-itemLabel", has_text="Run").first.click()
+        page.locator(".lm-MenuBar-itemLabel",
+                     has_text=re.compile(r"^(Run|Executar)$")).first.click()
         page.locator("li.lm-Menu-item[data-command='runmenu:run-all']").click()
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline:
@@ -162,6 +163,21 @@ def _run_all(page, attempts: int = 3) -> None:
                 return
             time.sleep(0.3)
     raise TimeoutError("Run All Cells did not start the notebook's kernel")
+
+
+@contextlib.contextmanager
+def _notebook_page(pw, base: str, token: str, name: str):
+    """Headless Chromium on JupyterLab's page of the notebook ``name``, its cells attached."""
+    browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS,
+                                 headless=True)
+    try:
+        page = browser.new_page(viewport={"width": 1400, "height": 1000})
+        page.set_default_timeout(60_000)
+        page.goto(f"{base}/lab/tree/{name}?token={token}")
+        page.wait_for_selector(".jp-NotebookPanel .jp-Cell", state="attached")
+        yield page
+    finally:
+        browser.close()
 
 
 def _readout(page) -> str:
@@ -185,53 +201,44 @@ def test_chapter4_slider_in_browser(lab_server):
     from labkit.ui.sliders import ch4
 
     base, token, _log = lab_server
-    with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS,
-                                     headless=True)
+    with sync_playwright() as pw, _notebook_page(pw, base, token, NOTEBOOK.name) as page:
+        _run_all(page)
+
         try:
-            page = browser.new_page(viewport={"width": 1400, "height": 1000})
-            page.set_default_timeout(60_000)
-            page.goto(f"{base}/lab/tree/{NOTEBOOK.name}?token={token}")
-            page.wait_for_selector(".jp-NotebookPanel .jp-Cell", state="attached")
-            _run_all(page)
-
-            try:
-                # the <pre> is attached before the first callback has filled it: wait for text
-                page.wait_for_function(
-                    "() => { const e = document.querySelector('.lk-readout pre');"
-                    " return e && e.textContent.includes('overshoot'); }", timeout=90_000)
-            except Exception:
-                page.screenshot(path=str(_log.parent / "failure.png"))
-                raise
-            before = _readout(page)
-            assert "overshoot" in before
-
-            zeta_box = page.locator(".lk-slider-zeta")
-            zeta0 = float(zeta_box.locator(".widget-readout").inner_text())
-            wn = float(page.locator(".lk-slider-wn .widget-readout").inner_text())
-            expected0 = ch4.update(ch4.default_state(), zeta=zeta0, wn=wn, Ts=1e-3)
-            assert before == expected0.readout
-
-            handle = zeta_box.locator(".noUi-handle")
-            handle.focus()
-            for _ in range(ZETA_PRESSES):
-                handle.press("ArrowRight")
-            zeta1 = round(zeta0 + 0.005 * ZETA_PRESSES, 3)
+            # the <pre> is attached before the first callback has filled it: wait for text
             page.wait_for_function(
-                "z => document.querySelector('.lk-slider-zeta .widget-readout')"
-                ".textContent.trim() === z", arg=f"{zeta1:.3f}", timeout=30_000)
-            expected = ch4.update(ch4.default_state(), zeta=zeta1, wn=wn, Ts=1e-3)
-            title = expected.readout.splitlines()[0]
-            page.wait_for_function(
-                "t => { const e = document.querySelector('.lk-readout pre');"
-                " return e && e.textContent.startsWith(t); }", arg=title, timeout=30_000)
-            # let the kernel finish the queued moves: the readout must settle on zeta1
-            page.wait_for_function(
-                "t => document.querySelector('.lk-readout pre').textContent.trim() === t",
-                arg=expected.readout, timeout=30_000)
-            after = _readout(page)
-        finally:
-            browser.close()
+                "() => { const e = document.querySelector('.lk-readout pre');"
+                " return e && e.textContent.includes('overshoot'); }", timeout=90_000)
+        except Exception:
+            page.screenshot(path=str(_log.parent / "failure.png"))
+            raise
+        before = _readout(page)
+        assert "overshoot" in before
+
+        zeta_box = page.locator(".lk-slider-zeta")
+        zeta0 = float(zeta_box.locator(".widget-readout").inner_text())
+        wn = float(page.locator(".lk-slider-wn .widget-readout").inner_text())
+        expected0 = ch4.update(ch4.default_state(), zeta=zeta0, wn=wn, Ts=1e-3)
+        assert before == expected0.readout
+
+        handle = zeta_box.locator(".noUi-handle")
+        handle.focus()
+        for _ in range(ZETA_PRESSES):
+            handle.press("ArrowRight")
+        zeta1 = round(zeta0 + 0.005 * ZETA_PRESSES, 3)
+        page.wait_for_function(
+            "z => document.querySelector('.lk-slider-zeta .widget-readout')"
+            ".textContent.trim() === z", arg=f"{zeta1:.3f}", timeout=30_000)
+        expected = ch4.update(ch4.default_state(), zeta=zeta1, wn=wn, Ts=1e-3)
+        title = expected.readout.splitlines()[0]
+        page.wait_for_function(
+            "t => { const e = document.querySelector('.lk-readout pre');"
+            " return e && e.textContent.startsWith(t); }", arg=title, timeout=30_000)
+        # let the kernel finish the queued moves: the readout must settle on zeta1
+        page.wait_for_function(
+            "t => document.querySelector('.lk-readout pre').textContent.trim() === t",
+            arg=expected.readout, timeout=30_000)
+        after = _readout(page)
 
     assert after == expected.readout
     assert after != before
@@ -263,51 +270,42 @@ def test_chapter4_drag_pole_in_browser(lab_server):
     from labkit.ui.sliders import ch4
 
     base, token, _log = lab_server
-    with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS,
-                                     headless=True)
+    with sync_playwright() as pw, _notebook_page(pw, base, token, NOTEBOOK.name) as page:
+        _run_all(page)
         try:
-            page = browser.new_page(viewport={"width": 1400, "height": 1000})
-            page.set_default_timeout(60_000)
-            page.goto(f"{base}/lab/tree/{NOTEBOOK.name}?token={token}")
-            page.wait_for_selector(".jp-NotebookPanel .jp-Cell", state="attached")
-            _run_all(page)
-            try:
-                page.wait_for_function(
-                    "() => { const e = document.querySelector('.lk-drag-readout pre');"
-                    " return e && e.textContent.includes('overshoot'); }", timeout=90_000)
-                canvas = page.locator(".lk-drag .jupyter-matplotlib-canvas-div canvas").last
-                canvas.scroll_into_view_if_needed()
-                canvas.wait_for(state="visible")
-            except Exception:
-                page.screenshot(path=str(_log.parent / "failure.png"))
-                raise
-            before = _drag_readout(page)
-            pre = page.locator(".lk-drag-readout pre")
-            px, py = float(pre.get_attribute("data-px")), float(pre.get_attribute("data-py"))
-            fig_w = float(pre.get_attribute("data-w"))
-            time.sleep(1.0)                       # let the first frame arrive on the canvas
-            box = canvas.bounding_box()
-            scale = box["width"] / fig_w          # CSS pixels per figure pixel
-            x0, y0 = box["x"] + px * scale, box["y"] + py * scale
-            shot0 = canvas.screenshot()
-            page.mouse.move(x0, y0)
-            page.mouse.down()
-            page.mouse.move(x0, y0 + DRAG_PX / 2, steps=4)
-            page.mouse.move(x0, y0 + DRAG_PX, steps=4)
-            page.mouse.up()
-            try:
-                page.wait_for_function(
-                    "t => document.querySelector('.lk-drag-readout pre').textContent.trim() !== t",
-                    arg=before, timeout=30_000)
-            except Exception:
-                page.screenshot(path=str(_log.parent / "failure.png"))
-                raise
-            time.sleep(1.5)                       # the last moves and the redraw
-            after = _drag_readout(page)
-            shot1 = canvas.screenshot()
-        finally:
-            browser.close()
+            page.wait_for_function(
+                "() => { const e = document.querySelector('.lk-drag-readout pre');"
+                " return e && e.textContent.includes('overshoot'); }", timeout=90_000)
+            canvas = page.locator(".lk-drag .jupyter-matplotlib-canvas-div canvas").last
+            canvas.scroll_into_view_if_needed()
+            canvas.wait_for(state="visible")
+        except Exception:
+            page.screenshot(path=str(_log.parent / "failure.png"))
+            raise
+        before = _drag_readout(page)
+        pre = page.locator(".lk-drag-readout pre")
+        px, py = float(pre.get_attribute("data-px")), float(pre.get_attribute("data-py"))
+        fig_w = float(pre.get_attribute("data-w"))
+        time.sleep(1.0)                       # let the first frame arrive on the canvas
+        box = canvas.bounding_box()
+        scale = box["width"] / fig_w          # CSS pixels per figure pixel
+        x0, y0 = box["x"] + px * scale, box["y"] + py * scale
+        shot0 = canvas.screenshot()
+        page.mouse.move(x0, y0)
+        page.mouse.down()
+        page.mouse.move(x0, y0 + DRAG_PX / 2, steps=4)
+        page.mouse.move(x0, y0 + DRAG_PX, steps=4)
+        page.mouse.up()
+        try:
+            page.wait_for_function(
+                "t => document.querySelector('.lk-drag-readout pre').textContent.trim() !== t",
+                arg=before, timeout=30_000)
+        except Exception:
+            page.screenshot(path=str(_log.parent / "failure.png"))
+            raise
+        time.sleep(1.5)                       # the last moves and the redraw
+        after = _drag_readout(page)
+        shot1 = canvas.screenshot()
 
     p0, p1 = _pole_of(before), _pole_of(after)
     assert p1.imag < p0.imag - 0.01, (p0, p1)           # dragged down, towards the real axis
@@ -333,14 +331,8 @@ def test_a_pt_BR_notebook_in_jupyterlab_in_portuguese(tmp_path):
     table = catalogs.translations(src, "pt_BR")
     heading = next(v for (ctx, en), v in table.items() if en.startswith("# "))
     with _lab(tmp_path, PT_NOTEBOOK, locale="pt_BR") as (base, token, log), \
-            sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS,
-                                     headless=True)
+            sync_playwright() as pw, _notebook_page(pw, base, token, PT_NOTEBOOK.name) as page:
         try:
-            page = browser.new_page(viewport={"width": 1400, "height": 1000})
-            page.set_default_timeout(60_000)
-            page.goto(f"{base}/lab/tree/{PT_NOTEBOOK.name}?token={token}")
-            page.wait_for_selector(".jp-NotebookPanel .jp-Cell", state="attached")
             # the language pack (4.5.post3, the newest) translates JupyterLab's panels and
             # dialogs; the main menu bar's labels come from extension schemas it leaves in English
             page.wait_for_selector(".jp-DirListing-headerItem")
@@ -348,10 +340,7 @@ def test_a_pt_BR_notebook_in_jupyterlab_in_portuguese(tmp_path):
             assert any("Nome" in h for h in headers), headers
             assert heading.lstrip("# ").strip() in page.locator(".jp-NotebookPanel h1").first \
                 .inner_text()
-            _wait_kernel_idle(page)
-            page.locator(".lm-MenuBar-itemLabel",
-                         has_text=re.compile(r"^(Executar|Run)$")).first.click()
-            page.locator("li.lm-Menu-item[data-command='runmenu:run-all']").click()
+            _run_all(page)
             last = page.locator(".jp-CodeCell .jp-InputPrompt").last
             page.wait_for_function(
                 "(el) => /\\d/.test(el.textContent)", arg=last.element_handle(), timeout=180_000)
@@ -362,5 +351,3 @@ def test_a_pt_BR_notebook_in_jupyterlab_in_portuguese(tmp_path):
         except Exception:
             page.screenshot(path=str(log.parent / "failure.png"))
             raise
-        finally:
-            browser.close()
