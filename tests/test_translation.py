@@ -75,9 +75,6 @@ def test_the_documents_are_what_the_catalogs_write(doc):
         f"{LANG}")
 
 
-_NUMBER = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
-
-
 def _printed_numbers(cell) -> Counter:
     text = []
     for out in cell.get("outputs", []):
@@ -89,7 +86,7 @@ def _printed_numbers(cell) -> Counter:
                 text.append("".join(v))
     # a png's bytes or an object's address are not figures
     joined = re.sub(r"0x[0-9a-f]+|<Figure size [^>]*>", " ", "\n".join(text))
-    return Counter(float(x) for x in _NUMBER.findall(joined))
+    return Counter(float(x) for x in catalogs.NUMBER.findall(joined))
 
 
 @pytest.mark.parametrize("source", NOTEBOOK_SOURCES, ids=[s.path.stem for s in NOTEBOOK_SOURCES])

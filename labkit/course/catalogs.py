@@ -42,7 +42,8 @@ DOCS = {"README.md": "README.{lang}.md", "docs/instructor.md": "docs/instructor.
 _LETTERS = re.compile(r"[^\W\d_]{2,}")
 _MARKER = re.compile(r"^\s*#{0,3}\s*(BEGIN|END) (SOLUTION|HIDDEN TESTS|MARK SCHEME)\s*$")
 _FENCE = re.compile(r"^\s*(```|~~~)")
-_NUMBER = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
+#: a number as the checks that both editions show the same numbers read it
+NUMBER = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
 _MATH = re.compile(r"\$\$.+?\$\$|\$[^$]+\$", re.S)
 _PLACEHOLDER = re.compile(r"\{[^{}]*\}|%\(\w+\)\w|%[sdrgf]")
 #: calls whose string arguments a code cell shows
@@ -367,7 +368,7 @@ def update(source: Source, lang: str) -> Merge:
         else:
             pending.append((us, None, set(), None))
     unused = [m for m in old_msgs if (m.context, m.id) not in used]
-    for i, (us, string, flags, prev) in enumerate(pending):
+    for us, string, flags, prev in pending:
         u = us[0]
         if string is None:
             report.new += 1
@@ -415,7 +416,7 @@ def compile_mo(po: Path, lang: str) -> Path:
 # --- what stops an edition -------------------------------------------------------------
 
 def _numbers(text: str) -> Counter:
-    return Counter(float(x) for x in _NUMBER.findall(_MATH.sub(" ", text)))
+    return Counter(float(x) for x in NUMBER.findall(_MATH.sub(" ", text)))
 
 
 def _fields(text: str) -> Counter:

@@ -67,8 +67,7 @@ def translate_notebook(source: Source, lang: str, table: dict | None = None) -> 
                 first_code = False
             cell["outputs"], cell["execution_count"] = [], None
         cell["source"] = src
-    nb.setdefault("metadata", {})["language_info"] = nb["metadata"].get("language_info", {})
-    nb["metadata"]["labkit"] = {"edition": lang, "source": f"../{source.path.name}"}
+    nb.setdefault("metadata", {})["labkit"] = {"edition": lang, "source": f"../{source.path.name}"}
     return nb
 
 
