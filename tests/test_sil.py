@@ -30,7 +30,6 @@ from needs import need_tools
 from labkit.port import SerialPort, open_exclusive
 
 FIRMWARE = Path(__file__).resolve().parent.parent / "firmware"
-BUILD = FIRMWARE / "build"
 K, TAU, TS = 1.2592, 0.21, 1e-3
 DT_PLANT = 50e-6                    # the harness steps the plant every 50 us of MCU time
 
@@ -40,12 +39,15 @@ def _need_tools():
 
 
 @pytest.fixture(scope="module")
-def built():
+def built(tmp_path_factory):
+    """The ELF and the harness, built into a folder of this module's own (B=): the suite runs
+    in parallel, and ``make test`` builds into ``firmware/build`` meanwhile."""
     _need_tools()
-    proc = subprocess.run(["make", "-s", "-C", str(FIRMWARE), "arduino", "sim"],
+    build = tmp_path_factory.mktemp("sil-build")
+    proc = subprocess.run(["make", "-s", "-C", str(FIRMWARE), "arduino", "sim", f"B={build}"],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    return BUILD / "sim" / "lk_sim", BUILD / "avr" / "labkit_fw.elf"
+    return build / "sim" / "lk_sim", build / "avr" / "labkit_fw.elf"
 
 
 def _plant_file(path: Path) -> Path:
