@@ -20,6 +20,7 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
+from labkit.i18n import _
 from labkit import handouts
 from labkit import motor_ident
 from labkit.identify import board_from_fit, capture_units, identify_capture
@@ -71,8 +72,8 @@ def handout_board(key: str, seed: int = spread.DEFAULT_SEED) -> IdentifiedPlant:
     if k["gain"] == k["speed"] == 1.0:
         return plant
     return spread.scaled_plant(plant, k["gain"], k["speed"],
-                               f"the unit of seed {seed}: gain x{k['gain']:.4f}, "
-                               f"time scale /{k['speed']:.4f}")
+                               _("the unit of seed {seed}: gain x{gain:.4f}, time scale /{speed:.4f}").format(
+                                   seed=seed, gain=k["gain"], speed=k["speed"]))
 
 
 def write_all(folder=BOARDS_DIR, data=None, seed: int = spread.DEFAULT_SEED) -> list[Path]:

@@ -49,11 +49,13 @@ def poles_text(poles) -> str:
         else:
             parts.append(f"{p.real:.3g} +/- {abs(p.imag):.3g}j")
     if not parts:
-        return "no poles"
-    joined = parts[0] if len(parts) == 1 else ", ".join(parts[:-1]) + " and " + parts[-1]
+        return _("no poles")
+    joined = parts[0] if len(parts) == 1 else _("{first} and {last}").format(
+        first=", ".join(parts[:-1]), last=parts[-1])
     if any("j" in s for s in parts):
-        return f"poles {joined}"
-    return f"{'a real pole' if len(poles) == 1 else 'real poles'} {joined}"
+        return _("poles {joined}").format(joined=joined)
+    return (_("a real pole {joined}") if len(poles) == 1 else _("real poles {joined}")).format(
+        joined=joined)
 
 
 def _poles(plant: IdentifiedPlant) -> np.ndarray:
@@ -136,7 +138,7 @@ def _dominant_complex_pair(plant: IdentifiedPlant) -> str | None:
     h_wn, h_zeta = _pair(hp[np.argmax(np.abs(hp.imag))])
     wn, zeta = _pair(slowest)
     return _first(_outside(_("the dominant pair's wn"), wn, h_wn, " rad/s"),
-                  _outside("its damping", zeta, 1.0, "", span=DAMPING),
+                  _outside(_("its damping"), zeta, 1.0, "", span=DAMPING),
                   _outside(_("the DC gain"), plant.dc_gain, h.dc_gain))
 
 
@@ -222,7 +224,7 @@ def _motor_records(plant: IdentifiedPlant) -> str | None:
         return _("it records no source folder")
     bad = _records(folder)
     if bad:
-        return f"its source {plant.source}: {bad}"
+        return _("its source {source}: {bad}").format(source=plant.source, bad=bad)
     return None
 
 

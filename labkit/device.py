@@ -260,7 +260,7 @@ class Device:
         except LinkError:
             self._identify_old_firmware()
             raise
-        check_version(rep.fields, where=f"the device on {self.port}")
+        check_version(rep.fields, where=_("the device on {port}").format(port=self.port))
         self.info = dict(rep.fields)
         try:
             self.rate = float(self.info["rate"])
@@ -333,7 +333,7 @@ class Device:
         for _ok, text in self._replies:
             fields = parse_kv(text.split("*")[0].split())
             if text.startswith("OK VER") and fields.get("proto") not in (None, "2"):
-                check_version(fields, where=f"the device on {self.port}")
+                check_version(fields, where=_("the device on {port}").format(port=self.port))
     def _send(self, line: bytes) -> None:
         try:
             self._t.write(line)
@@ -466,7 +466,8 @@ class Device:
                         "{text!r} to {port}: {why}, {attempts} times; the link is too noisy "
                         "(check the cable, the baud rate, the ground)").format(
                         text=text, port=self.port, why=why, attempts=attempts))
-            msg = f"{text[:40]}: {why}; resent (attempt {attempt + 1} of {attempts})"
+            msg = _("{text}: {why}; resent (attempt {n} of {attempts})").format(
+                text=text[:40], why=why, n=attempt + 1, attempts=attempts)
             self.link_log.append(msg)
             log.warning("%s: %s", self.port, msg)
         raise AssertionError(_("unreachable"))
@@ -966,13 +967,13 @@ def _hex_field(fields: dict, key: str) -> int | None:
 
 def _coef_text(c) -> str:
     if not c:
-        return "no controller"
+        return _("no controller")
     t, n, crc = c
     return f"{t} n={n} crc={crc:04X}" if isinstance(crc, int) else f"{t} n={n} crc=?"
 
 
 def _rate_text(Ts: float) -> str:
-    return f"{1.0 / Ts:g} Hz" if Ts > 0 else "no rate"
+    return f"{1.0 / Ts:g} Hz" if Ts > 0 else _("no rate")
 
 
 def default_log_path(port: str) -> Path:

@@ -40,7 +40,7 @@ from scipy.optimize import linear_sum_assignment
 from labkit import LabkitError
 from labkit.boards import ARDUINO_UNO, BoardSpec
 from labkit.controllers import TYPE_CODES, from_vector, run, split_vector
-from labkit.i18n import _
+from labkit.i18n import N_, _
 
 __all__ = ["FixedPointError", "QuantisationError", "FixedDesign", "FixedController",
            "QuantisationReport", "to_fixed", "quantised_coefficients", "check_quantisation",
@@ -635,25 +635,28 @@ def check_quantisation(controller, plant_dt_tf, bits: int = 16,
     ok = not (out.any() or far.any())
     if ok:
         i = int(np.argmax(moves / allowed))
-        msg = (f"{ctype} with {bits}-bit coefficients: every closed-loop pole stays within "
-               f"{tol:.0%} of its distance to the unit circle (largest move {moves[i]:.2e} of "
-               f"the pole at {_z(p[i])}, allowed {allowed[i]:.2e})")
+        msg = _("{ctype} with {bits}-bit coefficients: every closed-loop pole stays within "
+                "{tol:.0%} of its distance to the unit circle (largest move {move:.2e} of the "
+                "pole at {pole}, allowed {allowed:.2e})").format(
+            ctype=ctype, bits=bits, tol=tol, move=moves[i], pole=_z(p[i]), allowed=allowed[i])
     else:
         i = int(np.argmax(np.where(out, np.inf, moves / allowed)))
-        what = (f"is on or outside the unit circle (|z| = {abs(q[i]):.6f}): the loop would "
-                "not be stable" if out[i] else
-                f"moves by {moves[i]:.2e}, more than the {allowed[i]:.2e} allowed "
-                f"({tol:.0%} of its distance {1 - abs(p[i]):.3g} to the unit circle)")
-        advice = {"SOS": "second-order sections with the gain and the zeros spread over "
-                         "them", "RST": "second-order sections instead of the high-order "
-                         "polynomials R, S, T", "SS": "distinct instead of repeated poles "
-                         "(a multiple pole is the most sensitive)",
-                  "PID": "a PID with separate gains"}[ctype]
-        msg = (f"{ctype} refused for {bits}-bit fixed point: with the quantised coefficients "
-               f"the closed-loop pole at {_z(p[i], q[i])} goes to {_z(q[i], p[i])}, which "
-               f"{what}. Use "
-               f"more bits (or the float path), {advice}, or a longer sampling period "
-               "(poles further from z = 1).")
+        what = (_("is on or outside the unit circle (|z| = {z:.6f}): the loop would not be "
+                  "stable").format(z=abs(q[i])) if out[i] else
+                _("moves by {move:.2e}, more than the {allowed:.2e} allowed ({tol:.0%} of its "
+                  "distance {distance:.3g} to the unit circle)").format(
+                    move=moves[i], allowed=allowed[i], tol=tol, distance=1 - abs(p[i])))
+        advice = {"SOS": N_("second-order sections with the gain and the zeros spread over "
+                            "them"), "RST": N_("second-order sections instead of the "
+                                               "high-order polynomials R, S, T"),
+                  "SS": N_("distinct instead of repeated poles (a multiple pole is the most "
+                           "sensitive)"),
+                  "PID": N_("a PID with separate gains")}[ctype]
+        msg = _("{ctype} refused for {bits}-bit fixed point: with the quantised coefficients "
+                "the closed-loop pole at {pole} goes to {moved}, which {what}. Use more bits "
+                "(or the float path), {advice}, or a longer sampling period (poles further "
+                "from z = 1).").format(ctype=ctype, bits=bits, pole=_z(p[i], q[i]),
+                                       moved=_z(q[i], p[i]), what=what, advice=_(advice))
     report = QuantisationReport(ok, bits, tol, p, q, moves, allowed, msg)
     if not ok:
         raise QuantisationError(msg, report)

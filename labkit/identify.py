@@ -539,7 +539,7 @@ def pick_output(cap, channel: str | None = None) -> tuple[str, str]:
     cands = [n for n in names if n not in inputs and not trigger_reason(cap, n)]
     skipped = [f"{n}: {trigger_reason(cap, n)}" for n in names
                if n not in inputs and trigger_reason(cap, n)]
-    note = f"; not {'; '.join(skipped)}" if skipped else ""
+    note = _("; not {skipped}").format(skipped="; ".join(skipped)) if skipped else ""
     if len(cands) == 1:
         return cands[0], _(
                 "channel {cands_0} (the only channel that is not an input or the trigger{note})").format(
@@ -627,7 +627,8 @@ def board_findings(rep: FitReport) -> list[tuple[str, str]]:
              if k != "b" and k in rep.stderr and
              not rep.stderr[k] <= UNDETERMINED * abs(v)]          # NaN counts as loose
     if loose:
-        kind = {"fopdt": "FOPDT"}.get(rep.model, _("{model}-order").format(model=rep.model))
+        kind = {"fopdt": "FOPDT", "first": _("first-order"), "second": _("second-order"),
+                "third": _("third-order")}.get(rep.model, rep.model)
         out.append(("undetermined", _(
                 "this record cannot determine a {kind} model ({loose}); try --model "
                 "{simpler}").format(kind=kind, loose=', '.join(loose),

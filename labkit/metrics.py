@@ -46,7 +46,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from labkit import LabkitError
-from labkit.i18n import _
+from labkit.i18n import N_, _
 
 #: Fewest pre-step samples used as the initial level.
 MIN_PRE = 5
@@ -71,7 +71,7 @@ class StepMetrics:
     band: float = 0.05
     t0: float = 0.0
     settled: bool = True
-    y0_source: str = "pre-step mean"
+    y0_source: str = N_("pre-step mean")
 
     def as_dict(self) -> dict:
         """Plain dict; NaN becomes None (valid JSON)."""
@@ -86,7 +86,7 @@ class StepMetrics:
         that suits it (:func:`format_time`: us below 1 ms, ms below 10 s, s above)."""
         ms = format_time
         lines = [
-            f"y0            {self.y0:9.4f} {unit}  ({self.y0_source})",
+            f"y0            {self.y0:9.4f} {unit}  ({_(self.y0_source)})",
             _("yinf          {yinf:9.4f} {unit}").format(yinf=self.yinf, unit=unit),
             _("rise 10-90%   {ms_self_rise_time}").format(ms_self_rise_time=ms(self.rise_time)),
             _(
@@ -219,11 +219,11 @@ def step_metrics(t, y, t0: float = 0.0, band: float = 0.05, *, y0: float | None 
                     "fewer than 10 samples after the step time t0 = {t0:g} s (record spans "
                     "{t_0:.6g} .. {t_1:.6g} s)").format(t0=t0, t_0=t[0], t_1=t[-1]))
     pre = ~post
-    y0_source = "given"
+    y0_source = N_("given")
     if y0 is None:
         if pre.sum() >= MIN_PRE:
             y0 = float(np.mean(y[pre]))
-            y0_source = "pre-step mean"
+            y0_source = N_("pre-step mean")
         else:
             dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
             if t[post][0] - t0 > 2.0 * dt:
@@ -236,7 +236,7 @@ def step_metrics(t, y, t0: float = 0.0, band: float = 0.05, *, y0: float | None 
                             "of labkit metrics)").format(
                             t_post_0=t[post][0], t_post_0_t0=t[post][0] - t0, t0=t0))
             y0 = float(y[post][0])
-            y0_source = "first sample (no pre-step segment)"
+            y0_source = N_("first sample (no pre-step segment)")
     tt, yy = t[post] - t0, y[post]
     if yinf is None:
         ntail = max(3, int(round(tail * yy.size)))

@@ -93,7 +93,7 @@ def steady_levels(cap, steady_s: float = 0.5, min_hold_s: float | None = None) -
         raise MotorIdentError(_(
                 "found {len_out_u} DC level(s) held >= {min_hold} s in "
                 "{cap_source_or_the_record}; need at least 2").format(
-                len_out_u=len(out['u']), min_hold=min_hold, cap_source_or_the_record=cap.source or 'the record'))
+                len_out_u=len(out['u']), min_hold=min_hold, cap_source_or_the_record=cap.source or _('the record')))
     return SteadyLevels(*(np.array(out[k]) for k in ("u", "va", "vt", "vi", "rpm")))
 
 

@@ -173,9 +173,10 @@ def port_holders(port: str) -> list[str]:
 
 def _busy(port: str, who: str) -> DevicePortBusyError:
     return DevicePortBusyError(
-        f"serial port {port!r} is in use: {who}. labkit opens the port exclusively so that "
-        "two programs never command one board; close the other program (another notebook, "
-        "a serial monitor, screen, a terminal) or wait for its run to finish")
+        _("serial port {port!r} is in use: {who}. labkit opens the port exclusively so that "
+          "two programs never command one board; close the other program (another notebook, "
+          "a serial monitor, screen, a terminal) or wait for its run to finish").format(
+            port=port, who=who))
 
 
 def open_exclusive(port: str):

@@ -448,8 +448,9 @@ class StreamParser:
         return ("garbage", text)
 
 
-def check_version(fields: dict[str, str], where: str = "the device") -> None:
+def check_version(fields: dict[str, str], where: str | None = None) -> None:
     """Raise ProtocolError unless a ``VER?`` reply states our protocol version."""
+    where = where or _("the device")
     proto = fields.get("proto")
     if proto != str(PROTOCOL_VERSION):
         fw = fields.get("fw", "?")

@@ -333,11 +333,18 @@ def test_a_pt_BR_notebook_in_jupyterlab_in_portuguese(tmp_path):
     with _lab(tmp_path, PT_NOTEBOOK, locale="pt_BR") as (base, token, log), \
             sync_playwright() as pw, _notebook_page(pw, base, token, PT_NOTEBOOK.name) as page:
         try:
-            # the language pack (4.5.post3, the newest) translates JupyterLab's panels and
-            # dialogs; the main menu bar's labels come from extension schemas it leaves in English
+            # the language pack (4.5.post3, the newest) translates JupyterLab's panels, dialogs
+            # and menus; it has no entries for the menu bar's own labels ("File", "Kernel":
+            # counted in its jupyterlab.json), which stay English
             page.wait_for_selector(".jp-DirListing-headerItem")
             headers = page.locator(".jp-DirListing-headerItem").all_inner_texts()
             assert any("Nome" in h for h in headers), headers
+            page.locator(".lm-MenuBar-itemLabel",
+                         has_text=re.compile(r"^(Run|Executar)$")).first.click()
+            item = page.locator("li.lm-Menu-item[data-command='runmenu:run-all'] "
+                                ".lm-Menu-itemLabel").inner_text().strip()
+            assert item == "Executar todas as células", item
+            page.keyboard.press("Escape")
             assert heading.lstrip("# ").strip() in page.locator(".jp-NotebookPanel h1").first \
                 .inner_text()
             _run_all(page)

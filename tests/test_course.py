@@ -73,6 +73,10 @@ def released(tmp_path_factory):
     return out
 
 
+COUNTS = ("no one two three four five six seven eight nine ten eleven twelve thirteen "
+          "fourteen fifteen").split()
+
+
 def _hidden_stripped(src: str) -> str:
     return re.sub(r"(?ms)^[^\n]*### BEGIN HIDDEN TESTS.*?### END HIDDEN TESTS[^\n]*\n?", "", src)
 
@@ -111,6 +115,15 @@ def test_every_graded_notebook_has_well_formed_exercises():
                 pytest.fail(f"{p.name}: a cell without solution metadata mentions BEGIN SOLUTION "
                             "(nbgrader would clear it)")
         assert audit.audit(p, p).lines() == [], (p.name, "the instructor's code fails the audit")
+        # the introduction's "Seven short exercises (marked *Exercise*, 11 points)" counts them
+        heads = [c for c in cells if c["cell_type"] == "markdown"
+                 and re.match(r"\s*\*\*Exercise \w+", "".join(c["source"]))]
+        for c in cells:
+            m = re.search(r"\b(\w+) (?:short )?exercises \(marked \*Exercise\*, (\d+) points\)",
+                          "".join(c["source"]))
+            if m and c["cell_type"] == "markdown":
+                assert (COUNTS.index(m.group(1).lower()), int(m.group(2))) == (
+                    len(heads), sum(_meta(g)["points"] for g in graded)), (p.name, m.group(0))
 
 
 def test_release_strips_solutions_and_hidden_tests_and_keeps_the_checks(released):

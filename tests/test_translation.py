@@ -100,6 +100,24 @@ def test_both_editions_print_the_same_numbers(source):
     assert sum(sum(_printed_numbers(c).values()) for c in pt.values()) > 0
 
 
+#: words that Portuguese text does not use: two on one printed line read as English
+_ENGLISH = re.compile(r"\b(the|of|and|with|is|are|to|from|for|by|this|that|which|than|not)\b")
+
+
+@pytest.mark.parametrize("source", NOTEBOOK_SOURCES, ids=[s.path.stem for s in NOTEBOOK_SOURCES])
+def test_the_edition_prints_portuguese(source):
+    """Every line the pt_BR edition prints or displays reads as Portuguese (no two English
+    function words on it); the C header a chapter prints stays the firmware's English."""
+    english = []
+    for c in _cells(EDITION / source.path.name):
+        for o in c.get("outputs", []):
+            text = "".join(o.get("text", "")) + "".join(o.get("data", {}).get("text/markdown", ""))
+            english += [(c.get("id"), ln.strip()) for ln in text.splitlines()
+                        if len(_ENGLISH.findall(ln)) >= 2
+                        and not ln.lstrip().startswith(("/*", "*", "#define"))]
+    assert not english, f"{source.path.name}: English in the outputs: {english[:5]}"
+
+
 def _identity(source) -> dict:
     """A table that translates every unit of ``source`` by itself."""
     return {(u.context, u.text): u.text for u in source.units()}
@@ -175,6 +193,13 @@ def test_catalog_checks_catch_what_a_translation_can_lose():
     assert ep("markdown", "zeta 0.5912 from $PO$", "zeta 0,5912 a partir de $PO$")
     assert ep("markdown", "from $PO$", "de $P_O$")
     assert ep("markdown", "### BEGIN SOLUTION\ntext", "texto")
+    # a table's header may be translated, within its column; either branch of a choice too
+    def f(text):
+        return 'f"' + text + '"'
+    assert ep("code", f("{'rise':>6s}{x:6.1f}"), f("{'subida':>6s}{x:6.1f}")) == []
+    assert ep("code", f("{'rise':>6s}{x:6.1f}"), f("{'subida [ms]':>6s}{x:6.1f}"))
+    assert ep("code", f("{'a' if x else 'b'}"), f("{'c' if x else 'd'}")) == []
+    assert ep("code", f("{'a' if x else 'b'}"), f("{'c' if y else 'd'}"))
 
 
 def test_the_pt_BR_edition_is_released_and_graded(tmp_path, monkeypatch):

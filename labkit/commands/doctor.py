@@ -93,10 +93,12 @@ def check_packages(rep: _Report) -> None:
         try:
             have = metadata.version(dist)
         except metadata.PackageNotFoundError:
-            report(f"{dist} is not installed" + ("" if required else " (optional)"), fix)
+            report(_("{dist} is not installed").format(dist=dist)
+                   + ("" if required else _(" (optional)")), fix)
             continue
         if _version_tuple(have) < _version_tuple(minimum):
-            report(f"{dist} {have} is older than {minimum}", fix)
+            report(_("{dist} {have} is older than {minimum}").format(
+                dist=dist, have=have, minimum=minimum), fix)
             continue
         try:
             importlib.import_module(mod)
@@ -141,7 +143,8 @@ def check_data(rep: _Report) -> None:
                  _("python -m labkit data regenerate"))
     else:
         n = sum(1 for p in parts for f in (root / p).rglob("*") if f.is_file())
-        rep.ok(f"data in {root}: {', '.join(parts)} ({n} files)")
+        rep.ok(_("data in {root}: {parts} ({n} files)").format(root=root, parts=", ".join(parts),
+                                                                n=n))
 
 
 def pins(path=None) -> dict[str, str]:
@@ -204,7 +207,7 @@ def check_pins(rep: _Report, path=None) -> None:
         parts.append(f"{len(differ)} differ: " + ", ".join(differ[:8])
                      + (" ..." if len(differ) > 8 else ""))
     if absent:
-        parts.append(f"{len(absent)} not installed: " + ", ".join(absent[:8])
+        parts.append(_("{n} not installed: ").format(n=len(absent)) + ", ".join(absent[:8])
                      + (" ..." if len(absent) > 8 else ""))
     rep.warn(_("not the pinned environment ({join_parts})").format(join_parts='; '.join(parts)),
              _(

@@ -118,29 +118,46 @@ def _code_source(src: str) -> str:
 def _is_text(node) -> bool:
     if isinstance(node, ast.Constant) and isinstance(node.value, str):
         return bool(_LETTERS.search(_PLACEHOLDER.sub("", node.value)))
-    if isinstance(node, ast.JoinedStr):
-        return bool(_LETTERS.search("".join(v.value for v in node.values
-                                            if isinstance(v, ast.Constant))))
+    if isinstance(node, ast.JoinedStr):          # its text, and the words held in its fields
+        return bool(_LETTERS.search("".join(           # ({'overshoot %':>12s}, {'a' if x else 'b'})
+            v.value if isinstance(v, ast.Constant) else " ".join(_field_words(v.value))
+            for v in node.values)))
     return False
 
 
-def shown_literals(src: str) -> list[tuple[int, int, str]]:
-    """The string literals a code cell shows: (start, end, source text) by character offset,
-    in source order, not overlapping."""
-    code = _code_source(src)
+def _field_words(e) -> list[str]:
+    """The quoted words of an f-string's field: a header, or either branch of a choice."""
+    if isinstance(e, ast.Constant) and isinstance(e.value, str):
+        return [e.value]
+    if isinstance(e, ast.IfExp):
+        return _field_words(e.body) + _field_words(e.orelse)
+    return []
+
+
+def _is_label(node) -> bool:
+    """A literal that reads as words (two or more, with a space between): a case name, a row
+    or a legend label held in a list, a tuple or a dict until a later line prints it."""
+    if isinstance(node, ast.Constant) and isinstance(node.value, str):
+        text = node.value
+    elif isinstance(node, ast.JoinedStr):
+        text = "".join(v.value for v in node.values if isinstance(v, ast.Constant))
+    else:
+        return False
+    text = _PLACEHOLDER.sub("", text)
+    return len(_LETTERS.findall(text)) >= 2 and bool(re.search(r"\S\s+\S", text))
+
+
+def _code_tree(src: str):
     try:
-        tree = ast.parse(code)
+        return ast.parse(_code_source(src))
     except SyntaxError:
-        return []
-    lines = code.splitlines(keepends=True)
-    starts = [0]
-    for line in lines:
-        starts.append(starts[-1] + len(line))
+        return None
 
-    def offset(lineno, col):
-        line = lines[lineno - 1]
-        return starts[lineno - 1] + len(line.encode()[:col].decode())
 
+def _shown_nodes(tree, keys: frozenset) -> list:
+    """The nodes of the string literals a cell shows: the arguments of the calls that print or
+    draw, and the labels held in list, tuple and dict literals (not those compared, and not a
+    label whose text the notebook also uses as a key: ``keys``)."""
     found: list = []
 
     def take(node):
@@ -152,15 +169,37 @@ def shown_literals(src: str) -> list[tuple[int, int, str]]:
         elif isinstance(node, ast.IfExp):
             take(node.body)
             take(node.orelse)
+        elif isinstance(node, ast.BoolOp):
+            for v in node.values:
+                take(v)
         elif isinstance(node, (ast.Tuple, ast.List)):
             for e in node.elts:
                 take(e)
+        elif isinstance(node, (ast.GeneratorExp, ast.ListComp)):
+            take(node.elt)
         elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) \
                 and node.func.attr in ("join", "format"):
             take(node.func.value)
             for a in node.args:
                 take(a)
 
+    def label(node):
+        if isinstance(node, (ast.Tuple, ast.List, ast.Set)):
+            for e in node.elts:
+                label(e)
+        elif isinstance(node, ast.Dict):
+            for e in (*node.keys, *node.values):
+                if e is not None:
+                    label(e)
+        elif isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Mod)):
+            label(node.left)
+            label(node.right)
+        elif _is_label(node) and not (isinstance(node, ast.Constant) and node.value in keys):
+            found.append(node)
+
+    compared = {id(n) for c in ast.walk(tree) if isinstance(c, ast.Compare)       # and indices
+                for n in ast.walk(c)} | {id(n) for c in ast.walk(tree)
+                                         if isinstance(c, ast.Subscript) for n in ast.walk(c.slice)}
     for node in ast.walk(tree):
         if isinstance(node, ast.Call):
             f = node.func
@@ -174,8 +213,49 @@ def shown_literals(src: str) -> list[tuple[int, int, str]]:
                     take(kw.value)
         elif isinstance(node, ast.Assert) and node.msg is not None:
             take(node.msg)
+        elif isinstance(node, (ast.Tuple, ast.List, ast.Set, ast.Dict)) \
+                and id(node) not in compared:
+            label(node)
+    return found
+
+
+def lookup_keys(sources) -> frozenset:
+    """The strings a notebook's code uses other than by showing them (an index, a compared
+    value, an argument): a label with one of these texts stays as it is, so that a lookup by
+    the English text still finds it."""
+    keys: set = set()
+    for src in sources:
+        tree = _code_tree(src)
+        if tree is None:
+            continue
+        shown = {id(n) for n in _shown_nodes(tree, frozenset())}
+        inside_f = {id(v) for j in ast.walk(tree) if isinstance(j, ast.JoinedStr)   # its text,
+                    for f in j.values for v in (f, getattr(f, "value", None))     # and a header
+                    if isinstance(v, ast.Constant)}                               # in a field
+        keys |= {n.value for n in ast.walk(tree)
+                 if isinstance(n, ast.Constant) and isinstance(n.value, str)
+                 and id(n) not in shown and id(n) not in inside_f}
+    return frozenset(keys)
+
+
+def shown_literals(src: str, keys: frozenset = frozenset()) -> list[tuple[int, int, str]]:
+    """The string literals a code cell shows (see ``_shown_nodes``): (start, end, source
+    text) by character offset, in source order, not overlapping."""
+    code = _code_source(src)
+    tree = _code_tree(src)
+    if tree is None:
+        return []
+    lines = code.splitlines(keepends=True)
+    starts = [0]
+    for line in lines:
+        starts.append(starts[-1] + len(line))
+
+    def offset(lineno, col):
+        line = lines[lineno - 1]
+        return starts[lineno - 1] + len(line.encode()[:col].decode())
+
     spans = sorted({(offset(n.lineno, n.col_offset), offset(n.end_lineno, n.end_col_offset))
-                    for n in found})
+                    for n in _shown_nodes(tree, keys)})
     out, last = [], -1
     for a, b in spans:
         if a >= last:
@@ -184,9 +264,15 @@ def shown_literals(src: str) -> list[tuple[int, int, str]]:
     return out
 
 
+def code_sources(nb: dict) -> list[str]:
+    return ["".join(c["source"]) if isinstance(c["source"], list) else c["source"]
+            for c in nb["cells"] if c["cell_type"] == "code"]
+
+
 def notebook_units(path: Path) -> list[Unit]:
     """Every translatable unit of a notebook, in cell order."""
     nb = json.loads(Path(path).read_text(encoding="utf-8"))
+    keys = lookup_keys(code_sources(nb))
     units: list[Unit] = []
     for cell in nb["cells"]:
         src = "".join(cell["source"]) if isinstance(cell["source"], list) else cell["source"]
@@ -195,7 +281,7 @@ def notebook_units(path: Path) -> list[Unit]:
         if cell["cell_type"] == "markdown":
             units += [Unit(cid, b, where, "markdown") for b, tr in blocks(src) if tr]
         elif cell["cell_type"] == "code":
-            units += [Unit(cid, t, where, "code") for _a, _b, t in shown_literals(src)]
+            units += [Unit(cid, t, where, "code") for _a, _b, t in shown_literals(src, keys)]
     return units
 
 
@@ -432,12 +518,34 @@ def _literal_fields(src: str):
     if isinstance(node, ast.Constant) and isinstance(node.value, str):
         return ("str", Counter())
     if isinstance(node, ast.JoinedStr):
-        def field(v):          # a quoted word in a field (a table's header) may be translated
-            if isinstance(v.value, ast.Constant) and isinstance(v.value.value, str):
-                return ("text", v.conversion, ast.dump(v.format_spec) if v.format_spec else "")
-            return ast.dump(v)
+        def text(e):           # a quoted word in a field (a table's header, either branch of
+            if isinstance(e, ast.Constant) and isinstance(e.value, str):    # a choice) may be
+                return ast.Constant("")                                     # translated
+            if isinstance(e, ast.IfExp):
+                return ast.IfExp(e.test, text(e.body), text(e.orelse))
+            return e
+
+        def field(v):
+            return ast.dump(ast.FormattedValue(text(v.value), v.conversion, v.format_spec))
         return ("f", Counter(field(v) for v in node.values if isinstance(v, ast.FormattedValue)))
     return None
+
+
+def _headers(src: str) -> list[tuple[str, int]]:
+    """(text, width) of each table header held in an f-string's field ({'overshoot %':>12s})."""
+    try:
+        node = ast.parse("(" + src.strip() + "\n)", mode="eval").body
+    except SyntaxError:
+        return []
+    out = []
+    for j in ast.walk(node):
+        if isinstance(j, ast.FormattedValue) and isinstance(j.value, ast.Constant) \
+                and isinstance(j.value.value, str) and isinstance(j.format_spec, ast.JoinedStr):
+            spec = "".join(v.value for v in j.format_spec.values if isinstance(v, ast.Constant))
+            m = re.fullmatch(r"[<>^]?(\d+)s?", spec)
+            if m:
+                out.append((j.value.value, int(m.group(1))))
+    return out
 
 
 def entry_problems(kind: str, msgid: str, msgstr: str) -> list[str]:
@@ -454,7 +562,8 @@ def entry_problems(kind: str, msgid: str, msgstr: str) -> list[str]:
             return [_("the translation is not a string literal")]
         if a != b:
             return [_("the translation's formatted values differ from the English")]
-        return []
+        return [_("the header {text!r} is wider than its column ({width})").format(
+                    text=t, width=w) for t, w in _headers(msgstr) if len(t) > w]
     out = []
     def formulas(text):
         return Counter(" ".join(m.split()) for m in _MATH.findall(text))
@@ -527,9 +636,10 @@ def _shown(path: Path) -> str:
         return str(path)
 
 
-def problems(source: Source, lang: str) -> list[str]:
-    """Every reason the ``lang`` edition of ``source`` cannot be built now, one line each."""
-    cat = read(source.catalog, lang)
+def problems(source: Source, lang: str, cat=None) -> list[str]:
+    """Every reason the ``lang`` edition of ``source`` cannot be built now, one line each
+    (``cat``: the catalog, if it is read already)."""
+    cat = read(source.catalog, lang) if cat is None else cat
     have = {(m.context, m.id): m for m in cat if m.id}
     out = []
     for u in source.units():
@@ -549,7 +659,8 @@ def problems(source: Source, lang: str) -> list[str]:
     return sorted(set(out), key=out.index)
 
 
-def translations(source: Source, lang: str) -> dict[tuple, str]:
+def translations(source: Source, lang: str, cat=None) -> dict[tuple, str]:
     """(context, English) -> translation, for the complete entries of a catalog."""
-    return {(m.context, m.id): m.string for m in read(source.catalog, lang)
+    cat = read(source.catalog, lang) if cat is None else cat
+    return {(m.context, m.id): m.string for m in cat
             if m.id and m.string and "fuzzy" not in m.flags}

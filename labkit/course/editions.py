@@ -14,7 +14,8 @@ import json
 from pathlib import Path
 
 from labkit.course import catalogs
-from labkit.course.catalogs import CatalogError, Source, blocks, shown_literals
+from labkit.course.catalogs import (CatalogError, Source, blocks, code_sources, lookup_keys,
+                                    shown_literals)
 from labkit.i18n import _
 from labkit.io.paths import PROJECT_ROOT
 
@@ -39,9 +40,9 @@ def translate_markdown(text: str, context, table: dict) -> str:
     return "".join(out)
 
 
-def translate_code(src: str, context, table: dict) -> str:
+def translate_code(src: str, context, table: dict, keys: frozenset = frozenset()) -> str:
     out, last = [], 0
-    for a, b, lit in shown_literals(src):
+    for a, b, lit in shown_literals(src, keys):
         out += [src[last:a], table[(context, lit)]]
         last = b
     out.append(src[last:])
@@ -53,13 +54,14 @@ def translate_notebook(source: Source, lang: str, table: dict | None = None) -> 
     (context, English) -> translation replaces the catalog (no check then)."""
     table = _complete(source, lang) if table is None else table
     nb = json.loads(source.path.read_text(encoding="utf-8"))
+    keys = lookup_keys(code_sources(nb))
     first_code = True
     for cell in nb["cells"]:
         src = _text(cell)
         if cell["cell_type"] == "markdown":
             src = translate_markdown(src, cell.get("id"), table)
         elif cell["cell_type"] == "code":
-            src = translate_code(src, cell.get("id"), table)
+            src = translate_code(src, cell.get("id"), table, keys)
             if first_code:
                 english = LANGUAGE_LINE.format(lang="en")
                 src = LANGUAGE_LINE.format(lang=lang) + (
@@ -77,12 +79,13 @@ def translate_doc(source: Source, lang: str, table: dict | None = None) -> str:
 
 
 def _complete(source: Source, lang: str) -> dict:
-    found = catalogs.problems(source, lang)
+    cat = catalogs.read(source.catalog, lang)
+    found = catalogs.problems(source, lang, cat)
     if found:
         more = _(" (and {n} more)").format(n=len(found) - 1) if len(found) > 1 else ""
         raise CatalogError(_("{source}: the {lang} catalog is not complete: {first}{more}").format(
             source=source.name, lang=lang, first=found[0], more=more))
-    return catalogs.translations(source, lang)
+    return catalogs.translations(source, lang, cat)
 
 
 def doc_target(doc: str, lang: str) -> Path:
@@ -115,9 +118,20 @@ def build(lang: str, notebooks=None, execute: bool = True,
         nb = nbformat.from_dict(translate_notebook(s, lang))
         target = out_dir / s.path.name
         if execute:
+            from nbclient.exceptions import CellExecutionError
             from nbconvert.preprocessors import ExecutePreprocessor
-            ExecutePreprocessor(timeout=1200, kernel_name="python3").preprocess(
-                nb, {"metadata": {"path": str(out_dir)}})
+            try:
+                ExecutePreprocessor(timeout=1200, kernel_name="python3").preprocess(
+                    nb, {"metadata": {"path": str(out_dir)}})
+            except CellExecutionError as exc:
+                cell = next((c for c in nb.cells for o in c.get("outputs", [])
+                             if o.get("output_type") == "error"), {})
+                raise CatalogError(_(
+                    "{target}: cell {cell} raised {error}: {value} (the English notebook runs; "
+                    "look at that cell's entries in {catalog}: a translated string the code "
+                    "uses, not only shows)").format(
+                    target=target, cell=cell.get("id", "?"), error=exc.ename,
+                    value=exc.evalue, catalog=s.catalog)) from None
         nbformat.write(nb, target)
         written.append(target)
     return written

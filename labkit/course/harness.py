@@ -191,11 +191,11 @@ class Harness:
                 return Verdict(False, "audit: " + "; ".join(found))
             missing = self.answer_names(grade_id) - _bound(code)
             if missing:
-                return Verdict(False, f"audit: {', '.join(sorted(missing))} not computed in "
-                                      "the answer")
+                return Verdict(False, _("audit: {names} not computed in the answer").format(
+                    names=", ".join(sorted(missing))))
             err = self.run(code)
             if err:
-                return Verdict(False, f"the answer raised {err}")
+                return Verdict(False, _("the answer raised {err}").format(err=err))
             return self._check_only(grade_id)
         finally:
             if restore and answer is not None:

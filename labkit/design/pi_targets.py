@@ -54,8 +54,10 @@ class Target:
         """``'wn = 10 rad/s (as asked)'`` or ``'wn = 8.02 rad/s instead of 10: <reason>'``."""
         u = f" {self.unit}" if self.unit else ""
         if not self.moved:
-            return f"{self.name} = {self.used:.4g}{u} (as asked)"
-        return f"{self.name} = {self.used:.4g}{u} instead of {self.asked:.4g}{u}: {self.reason}"
+            return _("{name} = {used:.4g}{u} (as asked)").format(name=self.name, used=self.used,
+                                                                 u=u)
+        return _("{name} = {used:.4g}{u} instead of {asked:.4g}{u}: {reason}").format(
+            name=self.name, used=self.used, u=u, asked=self.asked, reason=self.reason)
 
 
 def _sig(x: float, up: bool, digits: int = 3) -> float:

@@ -655,7 +655,7 @@ def pi_explore(zeta: float, wn: float, step: float = 2.0, umax: float = 15.0,
     os_loop = loop.overshoot(y_start=r0)
     text = "\n".join([
         f"Kp = {d.Kp:.4f}   Ti = {d.Ti:.5f} s   (zeta = {zeta:.3f}, wn = {wn:.2f} rad/s)",
-        f"overshoot (3.27, no zero): {d.target_overshoot:6.2f} %",
+        _("overshoot (3.27, no zero): {overshoot:6.2f} %").format(overshoot=d.target_overshoot),
         _(
                 "overshoot, true linear:    {d_true_overshoot:6.2f} %").format(
                 d_true_overshoot=d.true_overshoot),
@@ -704,7 +704,8 @@ class OperatingLevels:
         return self.u0 + (float(level) - self.y0) / self.K
 
     def sentence(self, unit: str = "V") -> str:
-        lv = f"{self.low:.4g} -> {self.high:.4g} {unit} (bumpless start at {self.mid:.4g} {unit})"
+        lv = _("{low:.4g} -> {high:.4g} {unit} (bumpless start at {mid:.4g} {unit})").format(
+            low=self.low, high=self.high, mid=self.mid, unit=unit)
         # the input at the high level is exercise 2.1's answer: not printed
         head = (_(
                 "levels of the step: {lv}, the low one held by u = {u_at_self_low:.4g} (u0 + (Y - "

@@ -344,7 +344,7 @@ def _coprime_message(Ap, Bp, A, B, Hs, Hr, d, ratio) -> str:
             common.append(x)
     where = ", ".join(f"z = {c.real:.6g}{c.imag:+.6g}j" if abs(c.imag) > 1e-12
                       else f"z = {c.real:.6g}" for c in common)
-    hint = (f"common root(s) {where}" if common
+    hint = (_("common root(s) {where}").format(where=where) if common
             else _(
                     "the Sylvester matrix is singular to working precision (smallest/largest "
                     "singular value {ratio:.2e})").format(ratio=ratio))

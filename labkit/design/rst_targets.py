@@ -127,11 +127,11 @@ def desired_loop(rise_time: float = HANDOUT_RISE,
     if rise_time == HANDOUT_RISE and overshoot == HANDOUT_OVERSHOOT:
         wn = math.sqrt(EQ13_DEN[2])
         return DesiredLoop(EQ13_DEN[1] / (2 * wn), wn, rise_time, overshoot,
-                           "seed 002 eq 13, the handout's reading of eqs 11-12 "
-                           "(errata 002-dmp)")
+                           _("seed 002 eq 13, the handout's reading of eqs 11-12 "
+                             "(errata 002-dmp)"))
     zeta = zeta_from_overshoot(overshoot)
     return DesiredLoop(zeta, unit_rise_time(zeta) / rise_time, rise_time, overshoot,
-                       "computed from the specifications")
+                       _("computed from the specifications"))
 
 
 def _u_range(A, B, Ts, loop: DesiredLoop, r, designs) -> tuple[float, float]:

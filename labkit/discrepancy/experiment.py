@@ -188,5 +188,5 @@ def separating_input(d=None, *, names=None, u0: float | None = None,
     desc = (_(
             "{u_size} samples every {Ts:.4g} s ({u_size_Ts:.4g} s) around u0 = {u0:g}: ").format(
             u_size=u.size, Ts=Ts, u_size_Ts=u.size * Ts, u0=u0)
-            + words + (f"; quantised for {board.name}" if board is not None else ""))
+            + words + (_("; quantised for {board}").format(board=board.name) if board is not None else ""))
     return Experiment(t, u, float(Ts), needs, desc)

@@ -195,15 +195,16 @@ def _fmt_params(effect: str, p: dict, units: dict) -> str:
         return _(
                 "a dead zone of +/-{p_width:.4g}{uu} around u0").format(p_width=p['width'], uu=uu)
     if effect == "saturation":
-        sides = [f"{p[key]:.4g}{uu} ({key})" for key in ("lower", "upper")
+        sides = [f"{p[key]:.4g}{uu} ({side})" for key, side in (("lower", _("lower")),
+                                                                 ("upper", _("upper")))
                  if math.isfinite(p[key])]
-        return _("input saturation at ") + (" and ".join(sides) or _("no reachable limit"))
+        return _("input saturation at ") + (_(" and ").join(sides) or _("no reachable limit"))
     if effect == "backlash":
-        return f"a backlash (play) of {p['width']:.4g}{uu}"
+        return _("a backlash (play) of {width:.4g}{uu}").format(width=p["width"], uu=uu)
     if effect == "rate_limit":
         return _("an input rate limit of {p_rate:.4g}{uu}/s").format(p_rate=p['rate'], uu=uu)
     if effect == "transport_delay":
-        return f"a transport delay of {_fmt_time(p['delay'])}"
+        return _("a transport delay of {delay}").format(delay=_fmt_time(p["delay"]))
     if effect == "extra_pole":
         return _(
                 "a first-order lag of {fmt_time_p_tau} in series").format(
@@ -212,7 +213,7 @@ def _fmt_params(effect: str, p: dict, units: dict) -> str:
         return _(
                 "output quantisation in steps of {p_step:.4g}{yu}").format(p_step=p['step'], yu=yu)
     if effect == "offset":
-        return f"an output offset of {p['offset']:+.4g}{yu}"
+        return _("an output offset of {offset:+.4g}{yu}").format(offset=p["offset"], yu=yu)
     if effect == "gain_error":
         return _(
                 "a gain {value0:+.1f} % off the nominal").format(
@@ -355,14 +356,15 @@ def explain(d) -> str:
     what = _fmt_params(d.effect, d.params, d.units)
     if len(d.effects) > 1:        # the whole-record numbers are those of both effects
         e2 = d.effects[1]
-        what += " (with " + _fmt_params(e2, d.model.effects[e2], d.units) + ", below)"
+        what += _(" (with {effect}, below)").format(
+            effect=_fmt_params(e2, d.model.effects[e2], d.units))
     feats = d.record_features or {}
     if d.indistinguishable:
         ties = d.ties or {c: d.effect for c in d.indistinguishable}
         groups = {}
         for c, p in ties.items():
             groups.setdefault(p, []).append(c)
-        tie = "; nor ".join(_("{p} from {join_cs}").format(p=p, join_cs=', '.join(cs)) for p, cs in groups.items())
+        tie = _("; nor ").join(_("{p} from {join_cs}").format(p=p, join_cs=', '.join(cs)) for p, cs in groups.items())
         n_ch = feats.get("changes", 0)
         parts.append(
             _(

@@ -50,7 +50,7 @@ def real_data_dir() -> Path:
     env = os.environ.get("LABKIT_REAL_DATA")
     path = Path(env) if env else PROJECT_ROOT / "data" / "real"
     if not path.is_dir():
-        where = "LABKIT_REAL_DATA" if env else "the repository's data/real"
+        where = "LABKIT_REAL_DATA" if env else _("the repository's data/real")
         raise DataNotFoundError(_(
                 "{path} ({where}) is not a folder of real captures").format(path=path, where=where))
     return path

@@ -129,7 +129,7 @@ class Panel:
             png, text = self._render(self.values())
         except LabkitError as exc:   # a user-reachable design failure: show it, keep going
             self.error = str(exc)
-            self.readout.value = readout_html(f"no design: {exc}")
+            self.readout.value = readout_html(_("no design: {exc}").format(exc=exc))
             return
         self.error = ""
         self.image.value = png

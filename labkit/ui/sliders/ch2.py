@@ -60,4 +60,4 @@ def pi_explorer_widget(zeta: float = 0.5912, wn: float = 10.0, step: float = 2.0
         fig.savefig(buf, format="png")
         return buf.getvalue(), res.readout
 
-    return Panel(controls, render, title="<b>Chapter 2</b>: PI by matching, amplifier +/-15 V")
+    return Panel(controls, render, title=_("<b>Chapter 2</b>: PI by matching, amplifier +/-15 V"))

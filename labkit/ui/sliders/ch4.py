@@ -161,7 +161,7 @@ def update(state: Ch4State, zeta: float | None = None, wn: float | None = None,
     except LeadLagError as exc:
         nan = float("nan")
         figs = _figures(state, nan, nan, nan, nan, nan, nan, nan, nan)
-        text = readout(figs, title=title) + f"\nno design: {exc}"
+        text = readout(figs, title=title) + "\n" + _("no design: {exc}").format(exc=exc)
         e = np.array([])
         return Ch4Result(zeta, wn, Ts, p, nan, complex(nan), nan, nan, nan, nan, nan,
                          ok=False, error=str(exc), u_max=nan, u_min=nan, passed=False,

@@ -231,7 +231,7 @@ def make_widget(state: Ch5State | None = None, zeta: float = 0.8, wn: float = 30
         "zeta": slider("zeta", zeta, 0.3, 1.0, 0.01, ".2f", "zeta"),
         "wn": slider("wn", wn, 5.0, 120.0, 1.0, ".0f", "wn [rad/s]"),
         "p3": slider("p3", p3, 0.5, 0.995, 0.005, ".3f", _("3rd pole (z)")),
-        "obs": slider("obs", obs, 0.0, 0.98, 0.01, ".2f", "observer (z)"),
+        "obs": slider("obs", obs, 0.0, 0.98, 0.01, ".2f", _("observer (z)")),
     }
 
     def render(v):
