@@ -44,7 +44,7 @@ from PIL import Image
 
 from labkit import LabkitError
 from labkit.verdicts import below
-from labkit.i18n import _
+from labkit.i18n import N_, _
 
 
 class ExplorerError(LabkitError):
@@ -53,11 +53,11 @@ class ExplorerError(LabkitError):
 
 #: colours of the usual groups (others cycle through the matplotlib default cycle)
 GROUP_COLORS = {
-    "plant": "k",
-    "controller": "tab:blue",
-    "closed loop": "tab:red",
-    "observer": "tab:green",
-    "desired": "tab:orange",
+    N_("plant"): "k",
+    N_("controller"): "tab:blue",
+    N_("closed loop"): "tab:red",
+    N_("observer"): "tab:green",
+    N_("desired"): "tab:orange",
 }
 
 
@@ -161,19 +161,24 @@ def _as_complex(values, what):
 
 #: pole markers (default "x"): the desired poles are a large "+", so closed-loop poles that
 #: land on them stay visible
-GROUP_POLE_MARKERS = {"desired": ("+", 14)}
+GROUP_POLE_MARKERS = {N_("desired"): ("+", 14)}
+
+
+def _in_either_language(table: dict, label: str, default):
+    """``table``'s entry for a group named in English or in the language labkit speaks."""
+    return table.get(label, {_(k): v for k, v in table.items()}.get(label, default))
 
 
 def _pole_marker(label: str):
-    return GROUP_POLE_MARKERS.get(label, ("x", 8))
+    return _in_either_language(GROUP_POLE_MARKERS, label, ("x", 8))
 
 
 def _color(label: str, index: int) -> str:
-    return GROUP_COLORS.get(label, f"C{(index + 3) % 10}")
+    return _in_either_language(GROUP_COLORS, label, f"C{(index + 3) % 10}")
 
 
 def zplane(ax=None, poles: Mapping[str, Sequence] | None = None,
-           zeros: Mapping[str, Sequence] | None = None, *, limits=None, title: str = "z-plane",
+           zeros: Mapping[str, Sequence] | None = None, *, limits=None, title: str = N_("z-plane"),
            legend_loc: str = "best"):
     """Draw the unit circle and labelled groups of poles (x) and zeros (o) on ``ax``.
 
@@ -194,10 +199,11 @@ def zplane(ax=None, poles: Mapping[str, Sequence] | None = None,
         zv = _as_complex((zeros or {}).get(label), f"zeros[{label!r}]")
         if pv.size:
             m, ms = _pole_marker(label)
-            ax.plot(pv.real, pv.imag, m, color=c, ms=ms, mew=1.8, label=f"{label} poles")
+            ax.plot(pv.real, pv.imag, m, color=c, ms=ms, mew=1.8,
+                    label=_("{group} poles").format(group=_(label)))
         if zv.size:
             ax.plot(zv.real, zv.imag, "o", color=c, ms=7, mfc="none", mew=1.4,
-                    label=f"{label} zeros")
+                    label=_("{group} zeros").format(group=_(label)))
     if limits is not None:
         ax.set_xlim(limits[0], limits[1])
         ax.set_ylim(limits[2], limits[3])
@@ -207,7 +213,7 @@ def zplane(ax=None, poles: Mapping[str, Sequence] | None = None,
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("Re z")
     ax.set_ylabel("Im z")
-    ax.set_title(title)
+    ax.set_title(_(title))
     if labels:
         ax.legend(fontsize=7, loc=legend_loc)
     return ax
@@ -300,7 +306,7 @@ class DesignExplorer:
             m, ms, *style = markers.get(label, _pole_marker(label))
             fill = {"mfc": "none"} if "hollow" in style else {}
             (self._pole_lines[label],) = self.ax_z.plot([], [], m, color=c, ms=ms, mew=1.8,
-                                                       label=label, **fill)
+                                                       label=_(label), **fill)
             (self._zero_lines[label],) = self.ax_z.plot([], [], "o", color=c, ms=7,
                                                        mfc="none", mew=1.4)
             if zoom is not None:
@@ -309,7 +315,7 @@ class DesignExplorer:
                 self._zoom_lines += [(label, pz, zz)]
         self.ax_z.legend(fontsize=7, loc="lower left")
         if zoom is not None:
-            zplane(self.ax_zoom, limits=zoom, title="close-up near z = 1")
+            zplane(self.ax_zoom, limits=zoom, title=_("close-up near z = 1"))
             self.ax_zoom.set_xlabel("")
             self.ax_zoom.tick_params(labelsize=7)
             self.ax_zoom.grid(True, color="0.9", lw=0.5)
@@ -319,14 +325,14 @@ class DesignExplorer:
 
         (self._y_line,) = self.ax_y.plot([], [], color="tab:red", lw=1.4, label="y")
         (self._r_line,) = self.ax_y.plot([], [], color="0.4", lw=1.0, ls="--", label="r")
-        self.ax_y.set_title("step response")
+        self.ax_y.set_title(_("step response"))
         self.ax_y.legend(fontsize=7, loc="lower right")
         self.ax_y.grid(True, color="0.85", lw=0.6)
 
         (self._u_line,) = self.ax_u.plot([], [], color="tab:blue", lw=1.2, label="u")
-        self._u_hi = self.ax_u.axhline(np.nan, color="tab:purple", ls=":", lw=1.2, label="limits")
+        self._u_hi = self.ax_u.axhline(np.nan, color="tab:purple", ls=":", lw=1.2, label=_("limits"))
         self._u_lo = self.ax_u.axhline(np.nan, color="tab:purple", ls=":", lw=1.2)
-        self.ax_u.set_title("control effort")
+        self.ax_u.set_title(_("control effort"))
         self.ax_u.set_xlabel(f"t [{time_unit}]")
         self.ax_u.legend(fontsize=7, loc="upper right")
         self.ax_u.grid(True, color="0.85", lw=0.6)

@@ -119,14 +119,14 @@ def poles_from_sliders(zeta: float, wn: float, p3: float, obs: float, Ts: float)
 
 def _figures(state, ov, ts, tr, dip, umax, umin, sep):
     return [
-        FigureOfMerit("overshoot", ov, "%", limit=state.overshoot_max),
-        FigureOfMerit("settling 5%", ts, "ms", limit=state.settling_max, scale=1e3,
+        FigureOfMerit(_("overshoot"), ov, "%", limit=state.overshoot_max),
+        FigureOfMerit(_("settling 5%"), ts, "ms", limit=state.settling_max, scale=1e3,
                       fmt=".1f"),
-        FigureOfMerit("rise 10-90", tr, "ms", scale=1e3, fmt=".1f"),
-        FigureOfMerit("load dip", dip, "V", fmt=".4f"),
+        FigureOfMerit(_("rise 10-90"), tr, "ms", scale=1e3, fmt=".1f"),
+        FigureOfMerit(_("load dip"), dip, "V", fmt=".4f"),
         FigureOfMerit("u max", umax, "V", limit=state.u_limits[1]),
         FigureOfMerit("u min", umin, "V", limit=state.u_limits[0], sense=">="),
-        FigureOfMerit("separation", sep, "", tol=1e-9),
+        FigureOfMerit(_("separation"), sep, "", tol=1e-9),
     ]
 
 
@@ -144,7 +144,7 @@ def update(state: Ch5State, zeta: float = 0.8, wn: float = 30.0, p3: float = 0.9
         d = robust_tracking(Ad, Bd, Cd, cp, op, Ts=Ts)
     except LabkitError as exc:
         figs = _figures(state, nan, nan, nan, nan, nan, nan, nan)
-        text = readout(figs, title=title) + f"\nno design: {exc}"
+        text = readout(figs, title=title) + "\n" + _("no design: {exc}").format(exc=exc)
         e = np.array([])
         return Ch5Result(cp, op, np.full(2, nan), nan, np.full(2, nan), nan, nan, nan, nan, nan,
                          e, ok=False, error=str(exc), u_max=nan, u_min=nan, passed=False,

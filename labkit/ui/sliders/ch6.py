@@ -140,8 +140,8 @@ def noise_gain_db(design, w=None) -> tuple[float, float]:
 
 def _figures(state, ov, tr, un_max, un3k, unoise, umax, umin):
     return [
-        FigureOfMerit("overshoot", ov, "%", limit=state.overshoot_max),
-        FigureOfMerit("rise 10-90", tr, "ms", limit=state.rise_max, scale=1e3),
+        FigureOfMerit(_("overshoot"), ov, "%", limit=state.overshoot_max),
+        FigureOfMerit(_("rise 10-90"), tr, "ms", limit=state.rise_max, scale=1e3),
         FigureOfMerit("max |U/N|", un_max, "dB", limit=state.noise_gain_max, fmt=".1f"),
         FigureOfMerit("|U/N| 3000", un3k, "dB", fmt=".1f"),
         FigureOfMerit(_("u noise rms"), unoise, "mV", scale=1e3, fmt=".2f"),
@@ -180,7 +180,8 @@ def update(state: Ch6State, aux1: float = 0.1, aux2: float = 0.0, hr_order: int 
         e = np.array([])
         return Ch6Result(e, e, e, nan, nan, nan, nan, nan, ok=False, error=str(exc),
                          u_max=nan, u_min=nan, passed=False, figures=figs,
-                         readout=readout(figs, title=title) + f"\nno design: {exc}",
+                         readout=readout(figs, title=title) + "\n"
+                         + _("no design: {exc}").format(exc=exc),
                          t=e, y=e, u=e, poles={"plant": plant_poles},
                          zeros={"plant": plant_zeros})
     n = noise.size
