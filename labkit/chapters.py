@@ -25,7 +25,7 @@ from labkit.virtual.motor import MotorParams
 from labkit.i18n import _
 
 __all__ = ["BoardClassError", "BoardClass", "CLASSES", "require", "poles_text",
-           "MOTOR_RECORDS", "MOTOR_CHANNELS", "WORK", "write_design"]
+           "MOTOR_RECORDS", "MOTOR_CHANNELS", "WORK", "write_design", "record_title"]
 
 #: the three records of seed 001's experiments 4.1-4.3 (chapter 3 identifies the motor on them)
 MOTOR_RECORDS = ("exp41_dc_levels.csv", "exp42_operating_point.csv", "exp43_prbs.csv")
@@ -179,6 +179,13 @@ def _motor(plant: IdentifiedPlant) -> str | None:
 
 
 #: the channels each motor record needs (labkit.motor_ident: steady_levels, gains, prbs_record)
+def record_title(cap) -> str:
+    """A record's experiment and description as its metadata gives them, the description in the
+    language labkit speaks (a record without one: its file)."""
+    desc = _(cap.meta["description"]) if "description" in cap.meta else cap.source
+    return f"{cap.meta.get('experiment', '?')} {desc}"
+
+
 MOTOR_CHANNELS = {"exp41_dc_levels.csv": ("u", "va", "vt"),
                   "exp42_operating_point.csv": ("u", "va", "vt", "rpm"),
                   "exp43_prbs.csv": ("va", "vi", "vt")}

@@ -258,6 +258,24 @@ def test_a_labkit_error_speaks_portuguese(monkeypatch, tmp_path):
     assert any(_template_matches(t, str(pt.value)) for t in msgs.values() if t), str(pt.value)
 
 
+def test_a_records_description_is_shown_in_portuguese(monkeypatch, tmp_path):
+    """The motor records carry their English description (data, as a scope's header does);
+    chapter 3 shows it in the language labkit speaks, and a record without one by its file."""
+    from labkit import chapters
+    from labkit.io import load
+    from labkit.virtual import motor
+    motor.generate_data(tmp_path, 7)
+    cap = load(tmp_path / "motor" / "exp42_operating_point.csv")
+    assert cap.meta["description"] == motor.EXPERIMENTS["exp42_operating_point.csv"]
+    monkeypatch.setenv("LABKIT_LANG", "en")
+    assert chapters.record_title(cap) == "4.2 " + motor.EXPERIMENTS["exp42_operating_point.csv"]
+    monkeypatch.setenv("LABKIT_LANG", "pt_BR")
+    assert chapters.record_title(cap).startswith("4.2 experimento 4.2: níveis em torno do ponto")
+    plain = tmp_path / "plain.csv"
+    plain.write_text("t,u\n0,1\n0.001,1\n")
+    assert chapters.record_title(load(plain)) == f"? {load(plain).source}"
+
+
 def test_the_compiled_catalog_is_the_po():
     po = catalogs.read(SOURCES[0].catalog, LANG)
     want = {m.id: m.string for m in po if m.id and m.string and "fuzzy" not in m.flags}

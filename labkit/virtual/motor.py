@@ -43,7 +43,7 @@ from labkit.io.capture import Capture
 from labkit.virtual.base import Plant
 from labkit.virtual import spread
 from labkit.virtual.lti import zoh
-from labkit.i18n import _
+from labkit.i18n import N_, _
 
 #: Acquisition board of seed 001 section 2.1 (Advantech PCI-1711): 12-bit ADC on +/-10 V and a
 #: 12-bit analogue output. The handout's +5 V offset of the board output is nulled with the
@@ -429,10 +429,11 @@ def staircase(levels, hold: float, Ts: float) -> np.ndarray:
 
 # -- shipped data --------------------------------------------------------------------------
 #: The experiments written by ``generate_data`` (seed 001 section 4.6).
-EXPERIMENTS = {
-    "exp41_dc_levels.csv": "experiment 4.1: DC levels 0..10 V, steady tachometer voltage",
-    "exp42_operating_point.csv": "experiment 4.2: levels around the operating point, optical rpm",
-    "exp43_prbs.csv": "experiment 4.3: PRBS around the operating point, va, ia, vt at 1 kHz",
+EXPERIMENTS = {   # written into the records in English; labkit.chapters.record_title translates
+    "exp41_dc_levels.csv": N_("experiment 4.1: DC levels 0..10 V, steady tachometer voltage"),
+    "exp42_operating_point.csv": N_("experiment 4.2: levels around the operating point, "
+                                    "optical rpm"),
+    "exp43_prbs.csv": N_("experiment 4.3: PRBS around the operating point, va, ia, vt at 1 kHz"),
 }
 
 #: Operating point and PRBS amplitude used for experiments 4.2 and 4.3 [V of armature voltage]
