@@ -204,9 +204,10 @@ def _records(folder) -> str | None:
     gone = [f for f in MOTOR_RECORDS if not (folder / f).is_file()]
     if gone:
         held = sorted(p.name for p in folder.iterdir())
-        has = (f"it holds {', '.join(held[:3])}{', ...' if len(held) > 3 else ''}" if held
-               else _("it is empty"))
-        return f"it lacks {', '.join(gone)} ({has})"
+        has = (_("it holds {files}").format(
+            files=", ".join(held[:3]) + (", ..." if len(held) > 3 else "")) if held
+            else _("it is empty"))
+        return _("it lacks {files} ({has})").format(files=", ".join(gone), has=has)
     for name, need in MOTOR_CHANNELS.items():
         try:
             cap = load_capture(folder / name)

@@ -751,7 +751,7 @@ def load_design(path) -> tuple[ctl.Controller, dict]:
     controller rebuilt from its vector, carrying the file's ``Ts``, and the whole dict."""
     path = Path(path)
     try:
-        d = read_json(path, "design file", max_abs=MAX_COEF)
+        d = read_json(path, _("design file"), max_abs=MAX_COEF)
     except JsonFileError as exc:
         if exc.kind == "missing":
             raise ExportError(_("{path}: no such design file").format(path=path)) from None

@@ -133,7 +133,7 @@ def to_mv(u: int, fs_mv: int) -> int:
     return rshr(int(u) * fs_mv, 15)
 
 
-def _group(values, bits: int = 16, f_min: int = 0, what: str = "coefficients"):
+def _group(values, bits: int = 16, f_min: int = 0, what: str = N_("coefficients")):
     """Quantise one coefficient group: the largest f in f_min..F_MAX with every
     ``|round(c 2^f)| <= 2^(bits-1) - 1`` and ``sum |c_q| <= 2^bits - 1`` (the L1 rule).
     Returns (list of ints, f)."""
@@ -141,7 +141,7 @@ def _group(values, bits: int = 16, f_min: int = 0, what: str = "coefficients"):
     lim = (1 << (bits - 1)) - 1
     if not np.all(np.isfinite(c)):
         raise FixedPointError(_(
-                "{what}: not finite ({c_tolist})").format(what=what, c_tolist=c.tolist()))
+                "{what}: not finite ({c_tolist})").format(what=_(what), c_tolist=c.tolist()))
     for f in range(F_MAX, f_min - 1, -1):
         q = [_round(x * 2.0 ** f) for x in c]
         if max((abs(v) for v in q), default=0) <= lim and sum(abs(v) for v in q) <= 2 * lim + 1:
@@ -151,7 +151,7 @@ def _group(values, bits: int = 16, f_min: int = 0, what: str = "coefficients"):
                 "{what}: {np_max_np_abs_c:.6g} (sum of magnitudes {np_sum_np_abs_c:.6g}) is too "
                 "large for {bits}-bit coefficients with at least {f_min} fractional bits; scale "
                 "the design (the signal full scales of the board) or use the float path").format(
-                what=what, np_max_np_abs_c=np.max(np.abs(c)), np_sum_np_abs_c=np.sum(np.abs(c)), bits=bits, f_min=f_min))
+                what=_(what), np_max_np_abs_c=np.max(np.abs(c)), np_sum_np_abs_c=np.sum(np.abs(c)), bits=bits, f_min=f_min))
 
 
 # ---------------------------------------------------------------------- designs

@@ -551,7 +551,7 @@ def pick_output(cap, channel: str | None = None) -> tuple[str, str]:
     if not cands:
         raise IdentifyError(_(
                 "{src}: no output channel: {join_skipped_or_only_inputs}").format(
-                src=src, join_skipped_or_only_inputs=', '.join(skipped) or 'only inputs'))
+                src=src, join_skipped_or_only_inputs=', '.join(skipped) or _('only inputs')))
     raise IdentifyError(_(
             "{src}: which channel is the output? choose one with --channel among: {join_cands}").format(
             src=src, join_cands=', '.join(cands)))

@@ -257,7 +257,8 @@ class IdentifiedPlant:
         return path
 
     @classmethod
-    def from_dict(cls, d: dict, where: str = "board file") -> "IdentifiedPlant":
+    def from_dict(cls, d: dict, where: str | None = None) -> "IdentifiedPlant":
+        where = where or _("board file")
         if not isinstance(d, dict):
             raise PlantFileError(_(
                     "{where}: expected a JSON object, got {type_d___name}").format(
@@ -298,7 +299,7 @@ def load(path) -> IdentifiedPlant:
     ``board = "data/boards/..."`` works from notebooks/). A path that is not a regular
     file (a folder, a FIFO, a device, a link loop) is refused saying what it is."""
     try:
-        d = read_json(resolve(path), "board file", max_abs=math.inf)
+        d = read_json(resolve(path), _("board file"), max_abs=math.inf)
     except JsonFileError as exc:
         reason = exc.reason
         if exc.kind == "missing":

@@ -27,7 +27,7 @@ from labkit.identify import fit_step
 from labkit.io.capture import Capture
 from labkit.loop import simulate
 from labkit.virtual.thermal import ThermalPlant, adc_code, adc_to_degc_seed003, pwm_volts
-from labkit.i18n import _
+from labkit.i18n import N_, _
 
 
 class ThermalError(LabkitError):
@@ -75,7 +75,7 @@ class FOPDT:
         return (_(
                 "{method}: k = {k:.4f} {unit}/{uunit}, tau = {tau:.2f} s, delay = {delay:.2f} s, "
                 "y0 = {y0:.2f} {unit}").format(
-                method=self.method, k=self.k, unit=unit, uunit=uunit, tau=self.tau, delay=self.delay, y0=self.y0))
+                method=_(self.method), k=self.k, unit=unit, uunit=uunit, tau=self.tau, delay=self.delay, y0=self.y0))
 
 
 def _check_record(t, y):
@@ -147,7 +147,7 @@ def fopdt_63(t, y, u0: float, u1: float, t0: float, tail: float = 0.05,
     tau = t63 - t0 - delay
     if tau <= 0:
         raise ThermalError(_("the 63 % point comes before the dead time ends; record too coarse"))
-    return FOPDT(dy / (u1 - u0), tau, delay, y0, float(u0), float(u1), float(t0), "63 % method")
+    return FOPDT(dy / (u1 - u0), tau, delay, y0, float(u0), float(u1), float(t0), N_("63 % method"))
 
 
 def fopdt_lsq(t, y, u0: float, u1: float, t0: float) -> FOPDT:
@@ -157,7 +157,7 @@ def fopdt_lsq(t, y, u0: float, u1: float, t0: float) -> FOPDT:
     rep = fit_step(t, y, model="fopdt", u0=u0, u1=u1, t0=t0)
     p = rep.params
     return FOPDT(float(p["K"]), float(p["tau"]), float(p["delay"]), float(p["b"]),
-                 float(u0), float(u1), float(t0), "least squares")
+                 float(u0), float(u1), float(t0), N_("least squares"))
 
 
 # --------------------------------------------------------------------------------------------

@@ -45,7 +45,7 @@ def register(p: argparse.ArgumentParser) -> None:
 def _read_model(path: Path) -> dict:
     from labkit.io import read_json     # strict: depth, huge numbers, NaN, long integers
 
-    return read_json(path, "model file")   # says what a path that is no file is
+    return read_json(path, _("model file"))   # says what a path that is no file is
 
 
 def run(args) -> int:

@@ -698,7 +698,7 @@ def load_log(path, columns=None) -> Capture:
             try:
                 obj = json.loads(value, parse_constant=_no_constant)
             except (json.JSONDecodeError, RecursionError, ValueError) as exc:
-                msg = exc.msg if isinstance(exc, json.JSONDecodeError) else str(exc) or "too deep"
+                msg = exc.msg if isinstance(exc, json.JSONDecodeError) else str(exc) or _("too deep")
                 raise CaptureFormatError(path, _(
                         "bad JSON in the {key} line: {msg}").format(key=key, msg=msg),
                                          i + 1) from None

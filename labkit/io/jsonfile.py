@@ -111,8 +111,10 @@ def loads_strict(text: str, where: str = "<string>", max_abs: float = 1e15):
         raise JsonFileError(where, str(exc) or _("not valid JSON"), kind="syntax") from None
 
 
-def read_json(path, what: str = "JSON file", max_abs: float = 1e15):
-    """The parsed content of a small JSON file, or a JsonFileError naming it as ``what``."""
+def read_json(path, what: str | None = None, max_abs: float = 1e15):
+    """The parsed content of a small JSON file, or a JsonFileError naming it as ``what``
+    (default: "JSON file")."""
+    what = what or _("JSON file")
     path = Path(path)
     try:
         check_path(path)
