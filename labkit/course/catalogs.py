@@ -27,6 +27,7 @@ import json
 import re
 from collections import Counter
 from dataclasses import dataclass
+from datetime import datetime, timezone
 from functools import lru_cache
 from pathlib import Path
 
@@ -493,7 +494,11 @@ def compile_mo(po: Path, lang: str) -> Path:
     from babel.messages.mofile import write_mo
     mo = Path(po).with_suffix(".mo")
     buf = io.BytesIO()
-    write_mo(buf, read(po, lang), use_fuzzy=False)
+    cat = read(po, lang)
+    # the .po carries no creation date, so Babel would write the time of compiling: a fixed
+    # one keeps the .mo the same bytes for the same .po
+    cat.creation_date = datetime(2000, 1, 1, tzinfo=timezone.utc)
+    write_mo(buf, cat, use_fuzzy=False)
     if not mo.exists() or mo.read_bytes() != buf.getvalue():
         mo.write_bytes(buf.getvalue())
     return mo
