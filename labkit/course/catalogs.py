@@ -5,8 +5,9 @@ and labkit's own messages stay the source; what a translator works on is a catal
 
 - ``notebooks/locale/<lang>/<notebook>.po``: one entry per paragraph of a markdown cell and
   per string literal a code cell shows (``print``, ``Markdown``, figure titles and axis
-  labels, ``label=``/``hint=`` keywords, ``assert`` messages), keyed by the cell id
-  (``msgctxt``) and the English text (``msgid``);
+  labels, ``label=``/``hint=`` keywords, ``assert`` messages, and the labels a cell holds in
+  list, tuple and dict literals until it prints them), keyed by the cell id (``msgctxt``) and
+  the English text (``msgid``);
 - ``docs/locale/<lang>/<doc>.po``: one entry per paragraph, keyed by its section heading;
 - ``labkit/locale/<lang>/LC_MESSAGES/labkit.po`` (compiled to ``labkit.mo``, which
   :mod:`labkit.i18n` reads): every ``_("...")`` and ``N_("...")`` in labkit's code.
@@ -15,7 +16,8 @@ and labkit's own messages stay the source; what a translator works on is a catal
 unit whose English changed keeps the old translation marked **fuzzy** (with the old English
 as ``#| msgid``), so the edition is not built from it until a translator checks it; a new
 unit is added untranslated; a unit that left the source is dropped. :func:`problems` lists
-what stops an edition (missing, fuzzy, a placeholder, number or formula the translation lost).
+what stops an edition (missing, fuzzy, a placeholder, number or formula the translation lost,
+a table header wider than its column).
 """
 
 from __future__ import annotations
