@@ -179,16 +179,16 @@ def _motor(plant: IdentifiedPlant) -> str | None:
 
 
 #: the channels each motor record needs (labkit.motor_ident: steady_levels, gains, prbs_record)
+MOTOR_CHANNELS = {"exp41_dc_levels.csv": ("u", "va", "vt"),
+                  "exp42_operating_point.csv": ("u", "va", "vt", "rpm"),
+                  "exp43_prbs.csv": ("va", "vi", "vt")}
+
+
 def record_title(cap) -> str:
     """A record's experiment and description as its metadata gives them, the description in the
     language labkit speaks (a record without one: its file)."""
     desc = _(cap.meta["description"]) if "description" in cap.meta else cap.source
     return f"{cap.meta.get('experiment', '?')} {desc}"
-
-
-MOTOR_CHANNELS = {"exp41_dc_levels.csv": ("u", "va", "vt"),
-                  "exp42_operating_point.csv": ("u", "va", "vt", "rpm"),
-                  "exp43_prbs.csv": ("va", "vi", "vt")}
 
 
 def _records(folder) -> str | None:

@@ -75,17 +75,22 @@ def test_the_documents_are_what_the_catalogs_write(doc):
         f"{LANG}")
 
 
-def _printed_numbers(cell) -> Counter:
+def _printed(cell, kinds=("text/plain", "text/markdown", "text/latex")) -> str:
+    """What a code cell printed (its streams) and displayed (as ``kinds``), one text."""
     text = []
     for out in cell.get("outputs", []):
         if out.get("output_type") == "stream":
             text.append("".join(out["text"]))
-        for key in ("text/plain", "text/markdown", "text/latex"):
+        for key in kinds:
             v = out.get("data", {}).get(key)
             if v:
                 text.append("".join(v))
+    return "\n".join(text)
+
+
+def _printed_numbers(cell) -> Counter:
     # a png's bytes or an object's address are not figures
-    joined = re.sub(r"0x[0-9a-f]+|<Figure size [^>]*>", " ", "\n".join(text))
+    joined = re.sub(r"0x[0-9a-f]+|<Figure size [^>]*>", " ", _printed(cell))
     return Counter(float(x) for x in catalogs.NUMBER.findall(joined))
 
 
@@ -108,13 +113,10 @@ _ENGLISH = re.compile(r"\b(the|of|and|with|is|are|to|from|for|by|this|that|which
 def test_the_edition_prints_portuguese(source):
     """Every line the pt_BR edition prints or displays reads as Portuguese (no two English
     function words on it); the C header a chapter prints stays the firmware's English."""
-    english = []
-    for c in _cells(EDITION / source.path.name):
-        for o in c.get("outputs", []):
-            text = "".join(o.get("text", "")) + "".join(o.get("data", {}).get("text/markdown", ""))
-            english += [(c.get("id"), ln.strip()) for ln in text.splitlines()
-                        if len(_ENGLISH.findall(ln)) >= 2
-                        and not ln.lstrip().startswith(("/*", "*", "#define"))]
+    english = [(c.get("id"), ln.strip()) for c in _cells(EDITION / source.path.name)
+               for ln in _printed(c, kinds=("text/markdown",)).splitlines()
+               if len(_ENGLISH.findall(ln)) >= 2
+               and not ln.lstrip().startswith(("/*", "*", "#define"))]
     assert not english, f"{source.path.name}: English in the outputs: {english[:5]}"
 
 

@@ -267,9 +267,14 @@ def shown_literals(src: str, keys: frozenset = frozenset()) -> list[tuple[int, i
     return out
 
 
+def cell_source(cell: dict) -> str:
+    """A notebook cell's source as one string (the JSON holds a string or a list of lines)."""
+    src = cell["source"]
+    return "".join(src) if isinstance(src, list) else src
+
+
 def code_sources(nb: dict) -> list[str]:
-    return ["".join(c["source"]) if isinstance(c["source"], list) else c["source"]
-            for c in nb["cells"] if c["cell_type"] == "code"]
+    return [cell_source(c) for c in nb["cells"] if c["cell_type"] == "code"]
 
 
 def notebook_units(path: Path) -> list[Unit]:
@@ -278,7 +283,7 @@ def notebook_units(path: Path) -> list[Unit]:
     keys = lookup_keys(code_sources(nb))
     units: list[Unit] = []
     for cell in nb["cells"]:
-        src = "".join(cell["source"]) if isinstance(cell["source"], list) else cell["source"]
+        src = cell_source(cell)
         cid = cell.get("id")
         where = f"{Path(path).name}#{cid}"
         if cell["cell_type"] == "markdown":
@@ -516,12 +521,18 @@ def _fields(text: str) -> Counter:
     return Counter(_PLACEHOLDER.findall(text))
 
 
-def _literal_fields(src: str):
-    """(kind, formatted expressions) of a string literal's source, or None if it is not one."""
-    try:                       # in brackets: a literal may span lines (implicit concatenation)
-        node = ast.parse("(" + src.strip() + "\n)", mode="eval").body
+def _parse_literal(src: str):
+    """The expression a literal's source is, or None (in brackets: a literal may span lines,
+    by implicit concatenation)."""
+    try:
+        return ast.parse("(" + src.strip() + "\n)", mode="eval").body
     except SyntaxError:
         return None
+
+
+def _literal_fields(src: str):
+    """(kind, formatted expressions) of a string literal's source, or None if it is not one."""
+    node = _parse_literal(src)
     if isinstance(node, ast.Constant) and isinstance(node.value, str):
         return ("str", Counter())
     if isinstance(node, ast.JoinedStr):
@@ -540,12 +551,9 @@ def _literal_fields(src: str):
 
 def _headers(src: str) -> list[tuple[str, int]]:
     """(text, width) of each table header held in an f-string's field ({'overshoot %':>12s})."""
-    try:
-        node = ast.parse("(" + src.strip() + "\n)", mode="eval").body
-    except SyntaxError:
-        return []
+    node = _parse_literal(src)
     out = []
-    for j in ast.walk(node):
+    for j in ast.walk(node) if node is not None else ():
         if isinstance(j, ast.FormattedValue) and isinstance(j.value, ast.Constant) \
                 and isinstance(j.value.value, str) and isinstance(j.format_spec, ast.JoinedStr):
             spec = "".join(v.value for v in j.format_spec.values if isinstance(v, ast.Constant))

@@ -23,11 +23,6 @@ from labkit.io.paths import PROJECT_ROOT
 LANGUAGE_LINE = 'import os; os.environ["LABKIT_LANG"] = "{lang}"  # labkit speaks {lang}\n'
 
 
-def _text(cell) -> str:
-    src = cell["source"]
-    return "".join(src) if isinstance(src, list) else src
-
-
 def translate_markdown(text: str, context, table: dict) -> str:
     """A markdown text with each translated block replaced (``context``: the cell id, or
     None for a document, whose blocks are keyed by their section heading)."""
@@ -57,7 +52,7 @@ def translate_notebook(source: Source, lang: str, table: dict | None = None) -> 
     keys = lookup_keys(code_sources(nb))
     first_code = True
     for cell in nb["cells"]:
-        src = _text(cell)
+        src = catalogs.cell_source(cell)
         if cell["cell_type"] == "markdown":
             src = translate_markdown(src, cell.get("id"), table)
         elif cell["cell_type"] == "code":
